@@ -1,0 +1,266 @@
+//! WGS84 Earth model: radii of curvature, Earth rate, transport rate, normal gravity and the
+//! conversions between geodetic, ECEF and local NED coordinates.
+//!
+//! References: NIMA TR8350.2 (WGS84 constants, Somigliana normal gravity); Groves (2013)
+//! §2.4 (radii, eq. 2.105–2.106), §2.4.7 (normal gravity with height); paper eq. (2), (19).
+
+use crate::types::Geodetic;
+use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+
+/// Semi-major axis a (m).
+pub const WGS84_A_M: f64 = 6_378_137.0;
+/// Flattening f.
+pub const WGS84_F: f64 = 1.0 / 298.257_223_563;
+/// First eccentricity squared e² = f (2 − f).
+pub const WGS84_E2: f64 = WGS84_F * (2.0 - WGS84_F);
+/// Semi-minor axis b = a (1 − f) (m).
+pub const WGS84_B_M: f64 = WGS84_A_M * (1.0 - WGS84_F);
+/// Earth rotation rate ω_ie (rad/s).
+pub const WGS84_OMEGA_IE_RADPS: f64 = 7.292_115_146_7e-5;
+/// Geocentric gravitational constant GM (m³/s²).
+pub const WGS84_GM_M3PS2: f64 = 3.986_004_418e14;
+/// Normal gravity at the equator γ_e (m/s²).
+pub const WGS84_GAMMA_E_MPS2: f64 = 9.780_325_335_9;
+/// Normal gravity at the poles γ_p (m/s²).
+pub const WGS84_GAMMA_P_MPS2: f64 = 9.832_184_937_8;
+
+/// Meridian radius R_M and prime-vertical radius R_N at latitude `lat_rad` (paper eq. 2):
+/// R_M = a(1−e²)/(1−e² sin²φ)^{3/2}, R_N = a/(1−e² sin²φ)^{1/2}.
+///
+/// ```
+/// let (rm, rn) = ins_models::earth::radii(0.0);
+/// assert!((rn - 6_378_137.0).abs() < 1e-6);
+/// assert!((rm - 6_335_439.327).abs() < 1e-3);
+/// ```
+#[inline]
+pub fn radii(lat_rad: f64) -> (f64, f64) {
+    let s = lat_rad.sin();
+    let w2 = 1.0 - WGS84_E2 * s * s;
+    let w = w2.sqrt();
+    (WGS84_A_M * (1.0 - WGS84_E2) / (w2 * w), WGS84_A_M / w)
+}
+
+/// Earth rate in the navigation frame ω_ie^n = ω_ie [cos φ, 0, −sin φ]ᵀ (paper eq. 19).
+#[inline]
+pub fn omega_ie_n(lat_rad: f64) -> Vector3<f64> {
+    Vector3::new(
+        WGS84_OMEGA_IE_RADPS * lat_rad.cos(),
+        0.0,
+        -WGS84_OMEGA_IE_RADPS * lat_rad.sin(),
+    )
+}
+
+/// Transport rate ω_en^n = [v_E/(R_N+h), −v_N/(R_M+h), −v_E tan φ/(R_N+h)]ᵀ (paper eq. 19).
+#[inline]
+pub fn omega_en_n(pos: &Geodetic, vel_n: &Vector3<f64>) -> Vector3<f64> {
+    let (rm, rn) = radii(pos.lat_rad);
+    omega_en_n_with_radii(pos, vel_n, rm, rn)
+}
+
+/// [`omega_en_n`] with radii already computed.
+#[inline]
+pub fn omega_en_n_with_radii(pos: &Geodetic, vel_n: &Vector3<f64>, rm: f64, rn: f64) -> Vector3<f64> {
+    let rnh = rn + pos.h_m;
+    Vector3::new(
+        vel_n.y / rnh,
+        -vel_n.x / (rm + pos.h_m),
+        -vel_n.y * pos.lat_rad.tan() / rnh,
+    )
+}
+
+/// Normal gravity magnitude (m/s²) at latitude and ellipsoidal height: Somigliana's closed
+/// formula on the ellipsoid, γ₀ = (a γ_e cos²φ + b γ_p sin²φ)/√(a² cos²φ + b² sin²φ), with the
+/// second-order free-air height correction
+/// γ(h) = γ₀ [1 − 2(1 + f + m − 2f sin²φ) h/a + 3 h²/a²], m = ω²a²b/GM (NIMA TR8350.2 eq. 4-1, 4-3).
+///
+/// ```
+/// let g = ins_models::earth::gravity(0.0, 0.0);
+/// assert!((g - 9.7803253359).abs() < 1e-9);
+/// ```
+#[inline]
+pub fn gravity(lat_rad: f64, h_m: f64) -> f64 {
+    let (s, c) = lat_rad.sin_cos();
+    let (s2, c2) = (s * s, c * c);
+    let a = WGS84_A_M;
+    let b = WGS84_B_M;
+    let g0 = (a * WGS84_GAMMA_E_MPS2 * c2 + b * WGS84_GAMMA_P_MPS2 * s2) / (a * a * c2 + b * b * s2).sqrt();
+    let m = WGS84_OMEGA_IE_RADPS * WGS84_OMEGA_IE_RADPS * a * a * b / WGS84_GM_M3PS2;
+    g0 * (1.0 - 2.0 * (1.0 + WGS84_F + m - 2.0 * WGS84_F * s2) * h_m / a + 3.0 * h_m * h_m / (a * a))
+}
+
+/// Gravity vector in NED, g^n = [0, 0, γ]ᵀ (the deflection of the vertical is neglected).
+#[inline]
+pub fn gravity_n(pos: &Geodetic) -> Vector3<f64> {
+    Vector3::new(0.0, 0.0, gravity(pos.lat_rad, pos.h_m))
+}
+
+/// D_R = diag(R_M + h, (R_N + h) cos φ, −1): maps a geodetic difference (δφ, δλ, δh) to
+/// north/east/down metres (paper eq. 8).
+#[inline]
+pub fn dr(pos: &Geodetic) -> Matrix3<f64> {
+    let (rm, rn) = radii(pos.lat_rad);
+    Matrix3::from_diagonal(&Vector3::new(rm + pos.h_m, (rn + pos.h_m) * pos.lat_rad.cos(), -1.0))
+}
+
+/// D_R⁻¹ = diag(1/(R_M + h), 1/((R_N + h) cos φ), −1): NED metres to (δφ, δλ, δh).
+#[inline]
+pub fn dr_inv(pos: &Geodetic) -> Matrix3<f64> {
+    let (rm, rn) = radii(pos.lat_rad);
+    Matrix3::from_diagonal(&Vector3::new(
+        1.0 / (rm + pos.h_m),
+        1.0 / ((rn + pos.h_m) * pos.lat_rad.cos()),
+        -1.0,
+    ))
+}
+
+/// Moves `pos` by a small NED offset (m) using the local radii: the position retraction
+/// r ⊕ δr = r + D_R⁻¹ δr.
+#[inline]
+pub fn offset_ned(pos: &Geodetic, d_ned_m: &Vector3<f64>) -> Geodetic {
+    let (rm, rn) = radii(pos.lat_rad);
+    Geodetic {
+        lat_rad: pos.lat_rad + d_ned_m.x / (rm + pos.h_m),
+        lon_rad: pos.lon_rad + d_ned_m.y / ((rn + pos.h_m) * pos.lat_rad.cos()),
+        h_m: pos.h_m - d_ned_m.z,
+    }
+}
+
+/// NED difference `to − from` in metres at `from`, by D_R (first order; exact enough for the
+/// metre-level differences of evaluation and innovations, < 1 mm error for 100 m offsets).
+#[inline]
+pub fn ned_difference(from: &Geodetic, to: &Geodetic) -> Vector3<f64> {
+    let (rm, rn) = radii(from.lat_rad);
+    let mut dlon = to.lon_rad - from.lon_rad;
+    if dlon > std::f64::consts::PI {
+        dlon -= 2.0 * std::f64::consts::PI;
+    } else if dlon < -std::f64::consts::PI {
+        dlon += 2.0 * std::f64::consts::PI;
+    }
+    Vector3::new(
+        (to.lat_rad - from.lat_rad) * (rm + from.h_m),
+        dlon * (rn + from.h_m) * from.lat_rad.cos(),
+        -(to.h_m - from.h_m),
+    )
+}
+
+/// Geodetic → ECEF (m), Groves eq. 2.112.
+pub fn geodetic_to_ecef(pos: &Geodetic) -> Vector3<f64> {
+    let (_, rn) = radii(pos.lat_rad);
+    let (sl, cl) = pos.lat_rad.sin_cos();
+    let (so, co) = pos.lon_rad.sin_cos();
+    Vector3::new(
+        (rn + pos.h_m) * cl * co,
+        (rn + pos.h_m) * cl * so,
+        ((1.0 - WGS84_E2) * rn + pos.h_m) * sl,
+    )
+}
+
+/// ECEF → geodetic by Bowring's method followed by Newton refinement (sub-millimetre
+/// everywhere outside the Earth's core).
+pub fn ecef_to_geodetic(r: &Vector3<f64>) -> Geodetic {
+    let p = (r.x * r.x + r.y * r.y).sqrt();
+    let lon = r.y.atan2(r.x);
+    let ep2 = WGS84_E2 / (1.0 - WGS84_E2);
+    let theta = (r.z * WGS84_A_M).atan2(p * WGS84_B_M);
+    let (st, ct) = theta.sin_cos();
+    let mut lat = (r.z + ep2 * WGS84_B_M * st * st * st).atan2(p - WGS84_E2 * WGS84_A_M * ct * ct * ct);
+    let mut h = 0.0;
+    for _ in 0..3 {
+        let (_, rn) = radii(lat);
+        let (sl, cl) = lat.sin_cos();
+        h = if cl.abs() > 1e-10 { p / cl - rn } else { r.z.abs() / sl.abs() - rn * (1.0 - WGS84_E2) };
+        lat = r.z.atan2(p * (1.0 - WGS84_E2 * rn / (rn + h)));
+    }
+    Geodetic::new(lat, lon, h)
+}
+
+/// Rotation from the navigation frame (NED) to ECEF, C_n^e (Groves eq. 2.150 transposed).
+pub fn c_ne(lat_rad: f64, lon_rad: f64) -> Matrix3<f64> {
+    let (sl, cl) = lat_rad.sin_cos();
+    let (so, co) = lon_rad.sin_cos();
+    Matrix3::new(-sl * co, -so, -cl * co, -sl * so, co, -cl * so, cl, 0.0, -sl)
+}
+
+/// The n→e rotation as a quaternion q_n^e (used by the quaternion position update).
+pub fn q_ne(lat_rad: f64, lon_rad: f64) -> UnitQuaternion<f64> {
+    // C_n^e = R_z(λ) · R_y(−φ − π/2).
+    UnitQuaternion::from_axis_angle(&Vector3::z_axis(), lon_rad)
+        * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), -lat_rad - std::f64::consts::FRAC_PI_2)
+}
+
+/// Latitude and longitude (rad) from q_n^e (inverse of [`q_ne`]).
+pub fn lat_lon_from_q_ne(q: &UnitQuaternion<f64>) -> (f64, f64) {
+    let c = q.to_rotation_matrix();
+    let m = c.matrix();
+    // Third column of C_n^e is the "down" axis in e: [−cφ cλ, −cφ sλ, −sφ].
+    let lat = (-m[(2, 2)]).atan2((m[(0, 2)] * m[(0, 2)] + m[(1, 2)] * m[(1, 2)]).sqrt());
+    // Second column is "east": [−sλ, cλ, 0].
+    let lon = (-m[(0, 1)]).atan2(m[(1, 1)]);
+    (lat, lon)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    #[test]
+    fn radii_at_equator_and_pole() {
+        let (rm, rn) = radii(0.0);
+        assert_relative_eq!(rn, 6_378_137.0, epsilon = 1e-6);
+        assert_relative_eq!(rm, 6_335_439.327_083, epsilon = 1e-3);
+        let (rm, rn) = radii(std::f64::consts::FRAC_PI_2);
+        // At the pole both equal a²/b = 6 399 593.6259 m.
+        assert_relative_eq!(rm, 6_399_593.625_8, epsilon = 1e-3);
+        assert_relative_eq!(rn, 6_399_593.625_8, epsilon = 1e-3);
+    }
+
+    #[test]
+    fn somigliana_gravity_published_values() {
+        // NIMA TR8350.2: γ_e = 9.7803253359, γ_p = 9.8321849378 m/s².
+        assert_relative_eq!(gravity(0.0, 0.0), 9.780_325_335_9, epsilon = 1e-9);
+        assert_relative_eq!(gravity(std::f64::consts::FRAC_PI_2, 0.0), 9.832_184_937_8, epsilon = 1e-9);
+        // TR8350.2 eq. 4-1 in its other published form, γ = γ_e (1 + k sin²φ)/√(1 − e² sin²φ)
+        // with k = 0.00193185265241: 9.806 197 7 m/s² at 45°.
+        let s2 = 0.5f64;
+        let reference = 9.780_325_335_9 * (1.0 + 0.001_931_852_652_41 * s2) / (1.0 - 0.006_694_379_990_14 * s2).sqrt();
+        assert_relative_eq!(gravity(45f64.to_radians(), 0.0), reference, epsilon = 1e-9);
+        assert_relative_eq!(gravity(45f64.to_radians(), 0.0), 9.806_197_7, epsilon = 1e-7);
+        // Free-air gradient ≈ −3.086e-6 s⁻² near the surface.
+        let grad = (gravity(0.5, 100.0) - gravity(0.5, 0.0)) / 100.0;
+        assert_relative_eq!(grad, -3.086e-6, epsilon = 0.01e-6);
+    }
+
+    #[test]
+    fn ecef_round_trip() {
+        for &(lat, lon, h) in &[(0.0, 0.0, 0.0), (44.23, -76.47, 40.0), (89.9, 170.0, 5000.0), (-33.9, 151.2, -20.0)] {
+            let p = Geodetic::from_deg(lat, lon, h);
+            let q = ecef_to_geodetic(&geodetic_to_ecef(&p));
+            assert_relative_eq!(p.lat_rad, q.lat_rad, epsilon = 1e-11);
+            assert_relative_eq!(p.lon_rad, q.lon_rad, epsilon = 1e-11);
+            assert_relative_eq!(p.h_m, q.h_m, epsilon = 1e-5);
+        }
+        // Published: the equator/Greenwich point is at (a, 0, 0).
+        let e = geodetic_to_ecef(&Geodetic::new(0.0, 0.0, 0.0));
+        assert_relative_eq!(e.x, WGS84_A_M, epsilon = 1e-6);
+    }
+
+    #[test]
+    fn q_ne_matches_c_ne_and_inverts() {
+        let (lat, lon) = (0.7, -1.3);
+        let q = q_ne(lat, lon);
+        let c = c_ne(lat, lon);
+        assert_relative_eq!(*q.to_rotation_matrix().matrix(), c, epsilon = 1e-12);
+        let (la, lo) = lat_lon_from_q_ne(&q);
+        assert_relative_eq!(la, lat, epsilon = 1e-12);
+        assert_relative_eq!(lo, lon, epsilon = 1e-12);
+    }
+
+    #[test]
+    fn ned_difference_inverts_offset() {
+        let p = Geodetic::from_deg(44.2, -76.5, 40.0);
+        let d = Vector3::new(12.0, -7.5, 1.25);
+        let q = offset_ned(&p, &d);
+        assert_relative_eq!(ned_difference(&p, &q), d, epsilon = 1e-9);
+    }
+}

@@ -1,0 +1,12 @@
+//! # ins-models
+//!
+//! Navigation models for the navfuse framework: the WGS84 Earth model ([`earth`]), rotation
+//! utilities ([`rotation`]), the strapdown mechanization ([`mechanization`]) and the shared
+//! navigation data types ([`types`]).
+
+pub mod earth;
+pub mod mechanization;
+pub mod rotation;
+pub mod types;
+
+pub use types::{GnssFix, Geodetic, ImuIncrement, Pva, ReferencePoint, SpeedSample};

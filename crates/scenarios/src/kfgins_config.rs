@@ -1,0 +1,1 @@
+//! KF-GINS configuration
