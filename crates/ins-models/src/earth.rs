@@ -43,11 +43,7 @@ pub fn radii(lat_rad: f64) -> (f64, f64) {
 /// Earth rate in the navigation frame ω_ie^n = ω_ie [cos φ, 0, −sin φ]ᵀ (paper eq. 19).
 #[inline]
 pub fn omega_ie_n(lat_rad: f64) -> Vector3<f64> {
-    Vector3::new(
-        WGS84_OMEGA_IE_RADPS * lat_rad.cos(),
-        0.0,
-        -WGS84_OMEGA_IE_RADPS * lat_rad.sin(),
-    )
+    Vector3::new(WGS84_OMEGA_IE_RADPS * lat_rad.cos(), 0.0, -WGS84_OMEGA_IE_RADPS * lat_rad.sin())
 }
 
 /// Transport rate ω_en^n = [v_E/(R_N+h), −v_N/(R_M+h), −v_E tan φ/(R_N+h)]ᵀ (paper eq. 19).
@@ -61,11 +57,7 @@ pub fn omega_en_n(pos: &Geodetic, vel_n: &Vector3<f64>) -> Vector3<f64> {
 #[inline]
 pub fn omega_en_n_with_radii(pos: &Geodetic, vel_n: &Vector3<f64>, rm: f64, rn: f64) -> Vector3<f64> {
     let rnh = rn + pos.h_m;
-    Vector3::new(
-        vel_n.y / rnh,
-        -vel_n.x / (rm + pos.h_m),
-        -vel_n.y * pos.lat_rad.tan() / rnh,
-    )
+    Vector3::new(vel_n.y / rnh, -vel_n.x / (rm + pos.h_m), -vel_n.y * pos.lat_rad.tan() / rnh)
 }
 
 /// Normal gravity magnitude (m/s²) at latitude and ellipsoidal height: Somigliana's closed
@@ -148,11 +140,7 @@ pub fn geodetic_to_ecef(pos: &Geodetic) -> Vector3<f64> {
     let (_, rn) = radii(pos.lat_rad);
     let (sl, cl) = pos.lat_rad.sin_cos();
     let (so, co) = pos.lon_rad.sin_cos();
-    Vector3::new(
-        (rn + pos.h_m) * cl * co,
-        (rn + pos.h_m) * cl * so,
-        ((1.0 - WGS84_E2) * rn + pos.h_m) * sl,
-    )
+    Vector3::new((rn + pos.h_m) * cl * co, (rn + pos.h_m) * cl * so, ((1.0 - WGS84_E2) * rn + pos.h_m) * sl)
 }
 
 /// ECEF → geodetic by Bowring's method followed by Newton refinement (sub-millimetre
@@ -223,7 +211,8 @@ mod tests {
         // TR8350.2 eq. 4-1 in its other published form, γ = γ_e (1 + k sin²φ)/√(1 − e² sin²φ)
         // with k = 0.00193185265241: 9.806 197 7 m/s² at 45°.
         let s2 = 0.5f64;
-        let reference = 9.780_325_335_9 * (1.0 + 0.001_931_852_652_41 * s2) / (1.0 - 0.006_694_379_990_14 * s2).sqrt();
+        let reference =
+            9.780_325_335_9 * (1.0 + 0.001_931_852_652_41 * s2) / (1.0 - 0.006_694_379_990_14 * s2).sqrt();
         assert_relative_eq!(gravity(45f64.to_radians(), 0.0), reference, epsilon = 1e-9);
         assert_relative_eq!(gravity(45f64.to_radians(), 0.0), 9.806_197_7, epsilon = 1e-7);
         // Free-air gradient ≈ −3.086e-6 s⁻² near the surface.
@@ -233,7 +222,9 @@ mod tests {
 
     #[test]
     fn ecef_round_trip() {
-        for &(lat, lon, h) in &[(0.0, 0.0, 0.0), (44.23, -76.47, 40.0), (89.9, 170.0, 5000.0), (-33.9, 151.2, -20.0)] {
+        for &(lat, lon, h) in
+            &[(0.0, 0.0, 0.0), (44.23, -76.47, 40.0), (89.9, 170.0, 5000.0), (-33.9, 151.2, -20.0)]
+        {
             let p = Geodetic::from_deg(lat, lon, h);
             let q = ecef_to_geodetic(&geodetic_to_ecef(&p));
             assert_relative_eq!(p.lat_rad, q.lat_rad, epsilon = 1e-11);

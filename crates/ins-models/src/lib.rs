@@ -9,4 +9,4 @@ pub mod mechanization;
 pub mod rotation;
 pub mod types;
 
-pub use types::{GnssFix, Geodetic, ImuIncrement, Pva, ReferencePoint, SpeedSample};
+pub use types::{Geodetic, GnssFix, ImuIncrement, Pva, ReferencePoint, SpeedSample};
