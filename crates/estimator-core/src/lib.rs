@@ -1,1 +1,39 @@
-//! estimator-core
+//! # estimator-core
+//!
+//! A generic error-state Kalman filter that knows nothing about navigation:
+//!
+//! - [`StateLayout`]: named error-state blocks with their offsets, built at run time;
+//! - [`ErrorState`]: the nominal state and its retraction x ⊕ δx (the one convention of the
+//!   framework, see [`state`]);
+//! - [`ProcessModel`]: propagation of the nominal state, Φ and Q per interval;
+//! - [`Measurement`]: a measurement plug-in (touched blocks, residual, sparse H, R, gating);
+//! - [`Filter`]: the driver (interval splitting at measurement epochs, predict, update with a
+//!   Cholesky solve and the Joseph form, χ² gating, injection and reset, health checks);
+//! - [`testing`]: numerical Jacobian checks usable on any measurement.
+//!
+//! ```
+//! use estimator_core::{chi2, StateLayout};
+//! let mut layout = StateLayout::new();
+//! layout.add("pos", 3).unwrap();
+//! assert_eq!(layout.dim(), 3);
+//! assert!((chi2::quantile(0.95, 3) - 7.8147).abs() < 1e-4);
+//! ```
+
+pub mod chi2;
+pub mod ekf;
+mod error;
+pub mod filter;
+pub mod layout;
+pub mod linalg;
+pub mod measurement;
+pub mod process;
+pub mod state;
+pub mod testing;
+
+pub use ekf::Covariance;
+pub use error::FilterError;
+pub use filter::{Filter, FilterOptions, MeasurementStats, UpdateRecord};
+pub use layout::{Block, BlockId, LayoutError, StateLayout};
+pub use measurement::{Gate, Linearization, Measurement, MeasurementError, UpdateOutcome};
+pub use process::{IntervalInput, ProcessError, ProcessModel, Transition};
+pub use state::ErrorState;

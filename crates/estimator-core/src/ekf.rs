@@ -1,0 +1,378 @@
+//! The error-state EKF arithmetic on a preallocated covariance: prediction, the update with a
+//! Cholesky solve and the Joseph form, symmetrisation and health checks. No heap allocation
+//! after construction.
+
+use crate::linalg::{backward_substitute, cholesky_in_place, forward_substitute};
+use crate::{chi2, BlockId, FilterError, Gate, Linearization, StateLayout, Transition};
+use nalgebra::{DMatrix, DVector};
+
+/// Largest measurement dimension the update buffers are sized for.
+pub const MAX_MEASUREMENT_DIM: usize = 12;
+
+/// Covariance P of the error state with the work buffers of the predict and update steps.
+#[derive(Debug, Clone)]
+pub struct Covariance {
+    p: DMatrix<f64>,
+    tmp: DMatrix<f64>,
+    phi_t: DMatrix<f64>,
+    // Update buffers, sized n × MAX_M or MAX_M × MAX_M.
+    pht: DMatrix<f64>,
+    k: DMatrix<f64>,
+    s: DMatrix<f64>,
+    cols: Vec<usize>,
+    dx: DVector<f64>,
+    w: Vec<f64>,
+}
+
+/// Result of [`Covariance::update`] before injection.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UpdateResult {
+    /// Normalised innovation squared.
+    pub nis: f64,
+    /// Whether the gate accepted the update (the covariance is unchanged when it did not).
+    pub accepted: bool,
+}
+
+impl Covariance {
+    /// A covariance from an initial P0 (n × n, symmetric positive definite).
+    pub fn new(p0: DMatrix<f64>) -> Result<Self, FilterError> {
+        let n = p0.nrows();
+        if p0.ncols() != n || n == 0 {
+            return Err(FilterError::Dimension(format!("P0 must be square and non-empty, got {}×{}", n, p0.ncols())));
+        }
+        let m = MAX_MEASUREMENT_DIM;
+        Ok(Self {
+            p: p0,
+            tmp: DMatrix::zeros(n, n),
+            phi_t: DMatrix::zeros(n, n),
+            pht: DMatrix::zeros(n, m),
+            k: DMatrix::zeros(n, m),
+            s: DMatrix::zeros(m, m),
+            cols: Vec::with_capacity(n),
+            dx: DVector::zeros(n),
+            w: vec![0.0; m],
+        })
+    }
+
+    /// The covariance matrix.
+    pub fn matrix(&self) -> &DMatrix<f64> {
+        &self.p
+    }
+
+    /// Mutable access (for initialisation; the filter keeps it symmetric).
+    pub fn matrix_mut(&mut self) -> &mut DMatrix<f64> {
+        &mut self.p
+    }
+
+    /// Dimension n.
+    pub fn dim(&self) -> usize {
+        self.p.nrows()
+    }
+
+    /// The last injected correction δx.
+    pub fn last_correction(&self) -> &DVector<f64> {
+        &self.dx
+    }
+
+    /// Prediction with the trapezoid process noise (paper eq. 6–7):
+    /// P ← Φ (P + ½Q) Φᵀ + ½Q ( = Φ P Φᵀ + ½(Φ Q Φᵀ + Q) ).
+    pub fn predict(&mut self, tr: &Transition) {
+        let n = self.dim();
+        for j in 0..n {
+            for i in 0..n {
+                self.p[(i, j)] += 0.5 * tr.q[(i, j)];
+            }
+        }
+        tr.phi.transpose_to(&mut self.phi_t);
+        self.tmp.gemm(1.0, &tr.phi, &self.p, 0.0);
+        self.p.gemm(1.0, &self.tmp, &self.phi_t, 0.0);
+        for j in 0..n {
+            for i in 0..n {
+                self.p[(i, j)] += 0.5 * tr.q[(i, j)];
+            }
+        }
+        self.symmetrise();
+    }
+
+    /// One measurement update over the touched blocks only (OpenVINS-style sparse H):
+    ///
+    /// - PHᵀ = P[:, c] Hᵀ and S = H P[c, c] Hᵀ + R over the touched columns c;
+    /// - S = L Lᵀ by Cholesky (never an explicit inverse); NIS = |L⁻¹ y|²;
+    /// - gate: reject when NIS > `threshold` (the state and P are left unchanged);
+    /// - K = PHᵀ S⁻¹ by two triangular solves per row; δx = K y;
+    /// - Joseph form, expanded so that it costs O(n² m):
+    ///   P ← (I − KH) P (I − KH)ᵀ + K R Kᵀ = P − K(HP) − (HP)ᵀKᵀ + K S Kᵀ,
+    ///   which holds for any gain K (Bucy & Joseph 1968), then symmetrise.
+    ///
+    /// On acceptance the correction δx is left in [`last_correction`](Self::last_correction)
+    /// for the caller to inject.
+    pub fn update(
+        &mut self,
+        layout: &StateLayout,
+        blocks: &[BlockId],
+        lin: &Linearization,
+        threshold: f64,
+        epoch_s: f64,
+        name: &str,
+    ) -> Result<UpdateResult, FilterError> {
+        let n = self.dim();
+        let m = lin.residual.len();
+        if m > MAX_MEASUREMENT_DIM {
+            return Err(FilterError::Dimension(format!(
+                "measurement '{name}' has dimension {m} > {MAX_MEASUREMENT_DIM}"
+            )));
+        }
+        self.cols.clear();
+        for b in blocks {
+            self.cols.extend(layout.block(*b).range());
+        }
+        let k_dim = self.cols.len();
+        if lin.h.nrows() != m || lin.h.ncols() != k_dim || lin.r.nrows() != m || lin.r.ncols() != m {
+            return Err(FilterError::Dimension(format!(
+                "measurement '{name}': H is {}×{} and R {}×{}, expected {m}×{k_dim} and {m}×{m}",
+                lin.h.nrows(),
+                lin.h.ncols(),
+                lin.r.nrows(),
+                lin.r.ncols()
+            )));
+        }
+        // PHᵀ (n × m).
+        for i in 0..m {
+            for r in 0..n {
+                let mut acc = 0.0;
+                for (j, &c) in self.cols.iter().enumerate() {
+                    acc += self.p[(r, c)] * lin.h[(i, j)];
+                }
+                self.pht[(r, i)] = acc;
+            }
+        }
+        // S = H (PHᵀ)[c, :] + R (m × m).
+        for i in 0..m {
+            for l in 0..m {
+                let mut acc = lin.r[(i, l)];
+                for (j, &c) in self.cols.iter().enumerate() {
+                    acc += lin.h[(i, j)] * self.pht[(c, l)];
+                }
+                self.s[(i, l)] = acc;
+            }
+        }
+        // Symmetrise S before factorising; keep a copy of S in the upper triangle for the
+        // Joseph term (the factor overwrites the lower triangle and the diagonal).
+        for i in 0..m {
+            for l in 0..i {
+                let v = 0.5 * (self.s[(i, l)] + self.s[(l, i)]);
+                self.s[(i, l)] = v;
+                self.s[(l, i)] = v;
+            }
+        }
+        let mut s_diag = [0.0; MAX_MEASUREMENT_DIM];
+        for (i, d) in s_diag.iter_mut().enumerate().take(m) {
+            *d = self.s[(i, i)];
+        }
+        if !cholesky_in_place(&mut self.s, m) {
+            return Err(FilterError::InnovationCovariance { epoch_s, measurement: name.to_string() });
+        }
+        // NIS = |L⁻¹ y|².
+        let w = &mut self.w[..m];
+        w.copy_from_slice(lin.residual.as_slice());
+        forward_substitute(&self.s, w);
+        let nis: f64 = w.iter().map(|v| v * v).sum();
+        if nis > threshold {
+            return Ok(UpdateResult { nis, accepted: false });
+        }
+        // K = PHᵀ S⁻¹: for each row r, solve S k_rᵀ = (PHᵀ)_rᵀ.
+        for r in 0..n {
+            for i in 0..m {
+                w[i] = self.pht[(r, i)];
+            }
+            forward_substitute(&self.s, w);
+            backward_substitute(&self.s, w);
+            for i in 0..m {
+                self.k[(r, i)] = w[i];
+            }
+        }
+        // δx = K y.
+        for r in 0..n {
+            let mut acc = 0.0;
+            for i in 0..m {
+                acc += self.k[(r, i)] * lin.residual[i];
+            }
+            self.dx[r] = acc;
+        }
+        // Restore S (upper triangle kept the off-diagonal entries, s_diag the diagonal).
+        for i in 0..m {
+            self.s[(i, i)] = s_diag[i];
+            for l in 0..i {
+                self.s[(i, l)] = self.s[(l, i)];
+            }
+        }
+        // Joseph form, expanded: P ← P − K PHᵀᵀ − PHᵀ Kᵀ + K S Kᵀ (only the lower triangle is
+        // computed, then mirrored).
+        for c in 0..n {
+            // ks_c = (K S)[c, :] for the K S Kᵀ term.
+            let mut ks = [0.0; MAX_MEASUREMENT_DIM];
+            for (l, ksl) in ks.iter_mut().enumerate().take(m) {
+                let mut acc = 0.0;
+                for i in 0..m {
+                    acc += self.k[(c, i)] * self.s[(i, l)];
+                }
+                *ksl = acc;
+            }
+            for r in c..n {
+                let mut acc = 0.0;
+                for i in 0..m {
+                    acc += -self.k[(r, i)] * self.pht[(c, i)] - self.pht[(r, i)] * self.k[(c, i)] + self.k[(r, i)] * ks[i];
+                }
+                self.p[(r, c)] += acc;
+            }
+        }
+        for c in 0..n {
+            for r in c + 1..n {
+                self.p[(c, r)] = self.p[(r, c)];
+            }
+        }
+        Ok(UpdateResult { nis, accepted: true })
+    }
+
+    /// P ← ½(P + Pᵀ).
+    pub fn symmetrise(&mut self) {
+        let n = self.dim();
+        for c in 0..n {
+            for r in c + 1..n {
+                let v = 0.5 * (self.p[(r, c)] + self.p[(c, r)]);
+                self.p[(r, c)] = v;
+                self.p[(c, r)] = v;
+            }
+        }
+    }
+
+    /// Checks that every diagonal entry is finite and positive; names the block otherwise.
+    pub fn check_health(&self, layout: &StateLayout, epoch_s: f64) -> Result<(), FilterError> {
+        for i in 0..self.dim() {
+            let v = self.p[(i, i)];
+            if !(v.is_finite() && v > 0.0) {
+                let (block, component) =
+                    layout.locate(i).map(|(b, c)| (b.name.clone(), c)).unwrap_or_else(|| ("?".to_string(), i));
+                return Err(FilterError::Covariance { epoch_s, block, component, value: v });
+            }
+        }
+        Ok(())
+    }
+
+    /// 1σ of every error-state component, written into `out` (length n).
+    pub fn sigmas_into(&self, out: &mut [f64]) {
+        for (i, o) in out.iter_mut().enumerate().take(self.dim()) {
+            *o = self.p[(i, i)].max(0.0).sqrt();
+        }
+    }
+}
+
+/// The NIS threshold of a gate for a measurement of dimension `dof`.
+pub fn gate_threshold(gate: Gate, dof: usize) -> f64 {
+    match gate {
+        Gate::None => f64::INFINITY,
+        Gate::ChiSquare { probability } => chi2::quantile(probability, dof),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn layout2() -> (StateLayout, BlockId, BlockId) {
+        let mut l = StateLayout::new();
+        let a = l.add("a", 2).unwrap();
+        let b = l.add("b", 1).unwrap();
+        (l, a, b)
+    }
+
+    /// Reference: the textbook dense update with an explicit inverse.
+    fn dense_update(p: &DMatrix<f64>, h: &DMatrix<f64>, r: &DMatrix<f64>, y: &DVector<f64>) -> (DMatrix<f64>, DVector<f64>) {
+        let s = h * p * h.transpose() + r;
+        let k = p * h.transpose() * s.try_inverse().unwrap();
+        let i_kh = DMatrix::identity(p.nrows(), p.nrows()) - &k * h;
+        (&i_kh * p * i_kh.transpose() + &k * r * k.transpose(), k * y)
+    }
+
+    #[test]
+    fn sparse_update_matches_dense_joseph() {
+        let (layout, _a, b) = layout2();
+        let p0 = DMatrix::from_row_slice(3, 3, &[2.0, 0.3, 0.1, 0.3, 1.5, -0.2, 0.1, -0.2, 0.8]);
+        let mut cov = Covariance::new(p0.clone()).unwrap();
+        // Measurement touching only block b (the third component).
+        let mut lin = Linearization::new(1, 1);
+        lin.h[(0, 0)] = 2.0;
+        lin.r[(0, 0)] = 0.25;
+        lin.residual[0] = 0.7;
+        let res = cov.update(&layout, &[b], &lin, f64::INFINITY, 0.0, "t").unwrap();
+        assert!(res.accepted);
+        let h_full = DMatrix::from_row_slice(1, 3, &[0.0, 0.0, 2.0]);
+        let (p_ref, dx_ref) = dense_update(&p0, &h_full, &lin.r, &lin.residual);
+        assert!((cov.matrix() - p_ref).amax() < 1e-12);
+        assert!((cov.last_correction() - dx_ref).amax() < 1e-12);
+        let s = 4.0 * 0.8 + 0.25;
+        assert!((res.nis - 0.49 / s).abs() < 1e-12);
+    }
+
+    #[test]
+    fn two_dimensional_update_over_two_blocks() {
+        let (layout, a, b) = layout2();
+        let p0 = DMatrix::from_row_slice(3, 3, &[2.0, 0.3, 0.1, 0.3, 1.5, -0.2, 0.1, -0.2, 0.8]);
+        let mut cov = Covariance::new(p0.clone()).unwrap();
+        let mut lin = Linearization::new(2, 3);
+        lin.h.copy_from_slice(&[1.0, 0.5, 0.0, 1.0, 0.2, -1.0]); // column-major 2×3
+        lin.r = DMatrix::from_row_slice(2, 2, &[0.3, 0.05, 0.05, 0.2]);
+        lin.residual = DVector::from_column_slice(&[0.4, -0.3]);
+        // Blocks given in the order b, a: H columns refer to [b0, a0, a1].
+        let res = cov.update(&layout, &[b, a], &lin, f64::INFINITY, 0.0, "t").unwrap();
+        let mut h_full = DMatrix::zeros(2, 3);
+        for i in 0..2 {
+            h_full[(i, 2)] = lin.h[(i, 0)];
+            h_full[(i, 0)] = lin.h[(i, 1)];
+            h_full[(i, 1)] = lin.h[(i, 2)];
+        }
+        let (p_ref, dx_ref) = dense_update(&p0, &h_full, &lin.r, &lin.residual);
+        assert!(res.accepted);
+        assert!((cov.matrix() - p_ref).amax() < 1e-12);
+        assert!((cov.last_correction() - dx_ref).amax() < 1e-12);
+    }
+
+    #[test]
+    fn gate_rejects_and_leaves_p_unchanged() {
+        let (layout, a, _) = layout2();
+        let p0 = DMatrix::identity(3, 3);
+        let mut cov = Covariance::new(p0.clone()).unwrap();
+        let mut lin = Linearization::new(1, 2);
+        lin.h[(0, 0)] = 1.0;
+        lin.r[(0, 0)] = 1.0;
+        lin.residual[0] = 10.0; // NIS = 100 / 2 = 50
+        let thr = gate_threshold(Gate::ChiSquare { probability: 0.999 }, 1);
+        let res = cov.update(&layout, &[a], &lin, thr, 1.0, "t").unwrap();
+        assert!(!res.accepted);
+        assert!((res.nis - 50.0).abs() < 1e-12);
+        assert_eq!(cov.matrix(), &p0);
+    }
+
+    #[test]
+    fn predict_applies_trapezoid_noise() {
+        let mut cov = Covariance::new(DMatrix::identity(2, 2)).unwrap();
+        let mut tr = Transition::new(2);
+        tr.phi[(0, 1)] = 0.1;
+        tr.q[(1, 1)] = 0.04;
+        cov.predict(&tr);
+        let phi = tr.phi.clone();
+        let q = tr.q.clone();
+        let expect = &phi * DMatrix::<f64>::identity(2, 2) * phi.transpose() + (&phi * &q * phi.transpose() + &q) * 0.5;
+        assert!((cov.matrix() - expect).amax() < 1e-15);
+    }
+
+    #[test]
+    fn health_check_names_the_block() {
+        let (layout, _, _) = layout2();
+        let mut p = DMatrix::identity(3, 3);
+        p[(2, 2)] = -1e-3;
+        let cov = Covariance::new(p).unwrap();
+        let err = cov.check_health(&layout, 12.5).unwrap_err();
+        assert!(err.to_string().contains("'b'") && err.to_string().contains("12.500"), "{err}");
+    }
+}

@@ -1,0 +1,274 @@
+//! The filter driver: propagates through each input interval, splits it at the epochs of
+//! data-driven measurements, runs every measurement's update and injects the corrections.
+
+use crate::ekf::{gate_threshold, Covariance};
+use crate::measurement::touched_dim;
+use crate::{
+    ErrorState, FilterError, IntervalInput, Linearization, Measurement, ProcessModel, StateLayout, Transition,
+    UpdateOutcome,
+};
+use nalgebra::DMatrix;
+
+/// Update counts and NIS statistics of one measurement.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct MeasurementStats {
+    /// Measurement name.
+    pub name: String,
+    /// Measurement dimension.
+    pub dim: usize,
+    /// Updates applied.
+    pub accepted: u64,
+    /// Updates rejected by the gate.
+    pub rejected: u64,
+    /// Sum of the NIS of the accepted updates.
+    pub nis_sum_accepted: f64,
+    /// Sum of the NIS of all tested updates (accepted and rejected).
+    pub nis_sum_all: f64,
+}
+
+impl MeasurementStats {
+    /// Mean NIS of the accepted updates (≈ dim for a consistent filter).
+    pub fn mean_nis_accepted(&self) -> Option<f64> {
+        (self.accepted > 0).then(|| self.nis_sum_accepted / self.accepted as f64)
+    }
+}
+
+/// One tested update, for logs and consistency checks.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UpdateRecord {
+    /// Index of the measurement in the filter.
+    pub measurement: usize,
+    /// The outcome.
+    pub outcome: UpdateOutcome,
+}
+
+struct Slot<S> {
+    model: Box<dyn Measurement<S>>,
+    lin: Linearization,
+    threshold: f64,
+    stats: MeasurementStats,
+}
+
+/// Options of the filter driver.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FilterOptions {
+    /// Two epochs closer than this are the same epoch (s). KF-GINS uses 1 ms.
+    pub time_tolerance_s: f64,
+    /// Keep an [`UpdateRecord`] of every tested update.
+    pub record_updates: bool,
+}
+
+impl Default for FilterOptions {
+    fn default() -> Self {
+        Self { time_tolerance_s: 1e-3, record_updates: false }
+    }
+}
+
+/// An error-state Kalman filter over the nominal state `S` with the process model `P` and any
+/// number of measurement plug-ins.
+pub struct Filter<S, P: ProcessModel<S>> {
+    layout: StateLayout,
+    state: S,
+    process: P,
+    cov: Covariance,
+    transition: Transition,
+    slots: Vec<Slot<S>>,
+    time_s: f64,
+    options: FilterOptions,
+    records: Vec<UpdateRecord>,
+}
+
+impl<S: ErrorState, P: ProcessModel<S>> Filter<S, P> {
+    /// A filter at time `t0_s` with the nominal state `state` and the initial covariance `p0`
+    /// over `layout`.
+    pub fn new(
+        layout: StateLayout,
+        state: S,
+        process: P,
+        p0: DMatrix<f64>,
+        t0_s: f64,
+        options: FilterOptions,
+    ) -> Result<Self, FilterError> {
+        if p0.nrows() != layout.dim() {
+            return Err(FilterError::Dimension(format!(
+                "P0 is {}×{} but the layout has {} states ({layout})",
+                p0.nrows(),
+                p0.ncols(),
+                layout.dim()
+            )));
+        }
+        let cov = Covariance::new(p0)?;
+        cov.check_health(&layout, t0_s)?;
+        let n = layout.dim();
+        Ok(Self {
+            layout,
+            state,
+            process,
+            cov,
+            transition: Transition::new(n),
+            slots: Vec::new(),
+            time_s: t0_s,
+            options,
+            records: Vec::new(),
+        })
+    }
+
+    /// Adds a measurement plug-in: binds it to the layout and sizes its buffers.
+    pub fn add_measurement(&mut self, mut model: Box<dyn Measurement<S>>) -> Result<(), FilterError> {
+        let name = model.name().to_string();
+        model.bind(&self.layout).map_err(|source| FilterError::Measurement {
+            epoch_s: self.time_s,
+            measurement: name.clone(),
+            source,
+        })?;
+        let m = model.dim();
+        let k = touched_dim(&self.layout, model.blocks());
+        let threshold = gate_threshold(model.gate(), m);
+        self.slots.push(Slot {
+            lin: Linearization::new(m, k),
+            threshold,
+            stats: MeasurementStats { name, dim: m, ..Default::default() },
+            model,
+        });
+        Ok(())
+    }
+
+    /// The state layout.
+    pub fn layout(&self) -> &StateLayout {
+        &self.layout
+    }
+
+    /// The nominal state.
+    pub fn state(&self) -> &S {
+        &self.state
+    }
+
+    /// Mutable nominal state (for aiding logic outside the filter, e.g. a static detector flag).
+    pub fn state_mut(&mut self) -> &mut S {
+        &mut self.state
+    }
+
+    /// The process model.
+    pub fn process(&self) -> &P {
+        &self.process
+    }
+
+    /// The covariance.
+    pub fn covariance(&self) -> &Covariance {
+        &self.cov
+    }
+
+    /// Current filter time (s).
+    pub fn time_s(&self) -> f64 {
+        self.time_s
+    }
+
+    /// Statistics of every measurement, in the order they were added.
+    pub fn stats(&self) -> Vec<MeasurementStats> {
+        self.slots.iter().map(|s| s.stats.clone()).collect()
+    }
+
+    /// The recorded updates (empty unless [`FilterOptions::record_updates`]).
+    pub fn records(&self) -> &[UpdateRecord] {
+        &self.records
+    }
+
+    /// Processes one input interval ending after the current time: splits it at the epochs of
+    /// data-driven measurements strictly inside it, propagating and updating at each, then
+    /// propagates to its end and runs the updates there.
+    pub fn step(&mut self, input: &P::Input) -> Result<(), FilterError> {
+        let tol = self.options.time_tolerance_s;
+        let t_end = input.end_time();
+        if !(t_end > self.time_s) {
+            return Err(FilterError::NonMonotonicTime { filter_s: self.time_s, input_s: t_end });
+        }
+        let mut rest = *input;
+        loop {
+            let t0 = rest.start_time();
+            let split = self
+                .slots
+                .iter()
+                .filter_map(|s| s.model.next_time())
+                .filter(|&t| t > t0 + tol && t < t_end - tol)
+                .fold(None, |acc: Option<f64>, t| Some(acc.map_or(t, |a| a.min(t))));
+            match split {
+                Some(ts) => {
+                    let (first, second) = rest.split_at(ts);
+                    self.propagate(&first)?;
+                    self.update_all()?;
+                    rest = second;
+                }
+                None => {
+                    self.propagate(&rest)?;
+                    self.update_all()?;
+                    return Ok(());
+                }
+            }
+        }
+    }
+
+    fn propagate(&mut self, input: &P::Input) -> Result<(), FilterError> {
+        let epoch_s = input.end_time();
+        self.process
+            .propagate(&mut self.state, input, &mut self.transition)
+            .map_err(|source| FilterError::Process { epoch_s, source })?;
+        self.cov.predict(&self.transition);
+        self.time_s = epoch_s;
+        self.check(epoch_s)
+    }
+
+    /// Runs every measurement's update at the current time.
+    pub fn update_all(&mut self) -> Result<(), FilterError> {
+        let t = self.time_s;
+        let tol = self.options.time_tolerance_s;
+        for idx in 0..self.slots.len() {
+            let slot = &mut self.slots[idx];
+            if !slot.model.prepare(t, tol, &self.state) {
+                continue;
+            }
+            slot.model.linearize(&self.state, &mut slot.lin).map_err(|source| FilterError::Measurement {
+                epoch_s: t,
+                measurement: slot.stats.name.clone(),
+                source,
+            })?;
+            for (what, ok) in [
+                ("residual", slot.lin.residual.iter().all(|v| v.is_finite())),
+                ("Jacobian", slot.lin.h.iter().all(|v| v.is_finite())),
+                ("noise", slot.lin.r.iter().all(|v| v.is_finite())),
+            ] {
+                if !ok {
+                    return Err(FilterError::NonFiniteMeasurement { epoch_s: t, measurement: slot.stats.name.clone(), what });
+                }
+            }
+            let res = self.cov.update(&self.layout, slot.model.blocks(), &slot.lin, slot.threshold, t, &slot.stats.name)?;
+            let outcome = UpdateOutcome { t_s: t, nis: res.nis, dof: slot.lin.residual.len(), accepted: res.accepted };
+            slot.stats.nis_sum_all += res.nis;
+            if res.accepted {
+                slot.stats.accepted += 1;
+                slot.stats.nis_sum_accepted += res.nis;
+                self.state.inject(&self.layout, self.cov.last_correction().as_slice());
+            } else {
+                slot.stats.rejected += 1;
+            }
+            slot.model.finish(&outcome);
+            if self.options.record_updates {
+                self.records.push(UpdateRecord { measurement: idx, outcome });
+            }
+            if res.accepted {
+                self.check(t)?;
+            }
+        }
+        Ok(())
+    }
+
+    fn check(&self, epoch_s: f64) -> Result<(), FilterError> {
+        self.cov.check_health(&self.layout, epoch_s)?;
+        self.state.check_finite().map_err(|block| FilterError::NonFiniteState { epoch_s, block })
+    }
+
+    /// Consumes the filter, returning its state, process model and covariance matrix.
+    pub fn into_parts(self) -> (S, P, DMatrix<f64>) {
+        let p = self.cov.matrix().clone();
+        (self.state, self.process, p)
+    }
+}

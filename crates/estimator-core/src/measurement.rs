@@ -1,0 +1,125 @@
+//! The [`Measurement`] trait: one plug-in per measurement model.
+//!
+//! A measurement knows which state blocks it touches, predicts its value from the nominal state
+//! and gives the innovation z − h(x̂), the Jacobian over the touched blocks only, its noise R
+//! and its gating policy. The filter ([`crate::Filter`]) owns the update; adding a measurement
+//! type never edits the filter.
+
+use crate::{BlockId, StateLayout};
+use nalgebra::{DMatrix, DVector};
+
+/// Innovation gating policy.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum Gate {
+    /// Every update is applied.
+    #[default]
+    None,
+    /// Reject when the NIS exceeds the χ² quantile of this probability (e.g. 0.999) with the
+    /// measurement's dimension as degrees of freedom.
+    ChiSquare {
+        /// Probability of the χ² quantile used as the threshold.
+        probability: f64,
+    },
+}
+
+/// Buffers a measurement writes its linearisation into (allocated once, reused every epoch).
+#[derive(Debug, Clone)]
+pub struct Linearization {
+    /// Residual (innovation) y = z − h(x̂), length m.
+    pub residual: DVector<f64>,
+    /// Jacobian ∂h/∂δx over the touched blocks, m × k (k = sum of the touched blocks' dims,
+    /// columns in the order of [`Measurement::blocks`]).
+    pub h: DMatrix<f64>,
+    /// Measurement noise covariance R, m × m.
+    pub r: DMatrix<f64>,
+}
+
+impl Linearization {
+    /// Zeroed buffers for a measurement of dimension `m` over `k` state components.
+    pub fn new(m: usize, k: usize) -> Self {
+        Self { residual: DVector::zeros(m), h: DMatrix::zeros(m, k), r: DMatrix::zeros(m, m) }
+    }
+
+    /// Sets R = diag(σ²) from standard deviations.
+    pub fn set_r_diagonal(&mut self, sigma: &[f64]) {
+        self.r.fill(0.0);
+        for (i, s) in sigma.iter().enumerate() {
+            self.r[(i, i)] = s * s;
+        }
+    }
+}
+
+/// Error raised by a measurement model.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MeasurementError {
+    /// The measurement needs a state block that the layout does not have.
+    #[error(transparent)]
+    Layout(#[from] crate::LayoutError),
+    /// Invalid configuration (a message naming the parameter).
+    #[error("{0}")]
+    Config(String),
+    /// Invalid input data at some epoch.
+    #[error("{0}")]
+    Data(String),
+}
+
+/// Outcome of one measurement update, reported back to the measurement and to the statistics.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UpdateOutcome {
+    /// Epoch of the update (s).
+    pub t_s: f64,
+    /// Normalised innovation squared yᵀ S⁻¹ y.
+    pub nis: f64,
+    /// Degrees of freedom (measurement dimension).
+    pub dof: usize,
+    /// False when the gate rejected the update.
+    pub accepted: bool,
+}
+
+/// A measurement model plug-in over the nominal state type `S`.
+///
+/// Life cycle: [`bind`](Self::bind) once to resolve block handles; then, at every filter epoch
+/// (each IMU epoch and each split time), [`prepare`](Self::prepare) decides whether there is
+/// something to apply and stages it, [`linearize`](Self::linearize) (a pure function of the
+/// staged datum and the state) fills the residual, H and R, and [`finish`](Self::finish) is told
+/// the outcome. Data-driven measurements report [`next_time`](Self::next_time) so that the
+/// filter splits the IMU interval at their epochs.
+pub trait Measurement<S>: Send {
+    /// Name used in statistics and messages (e.g. `"gnss_position"`).
+    fn name(&self) -> &str;
+
+    /// Measurement dimension m.
+    fn dim(&self) -> usize;
+
+    /// Resolves the state blocks this measurement touches in `layout`.
+    fn bind(&mut self, layout: &StateLayout) -> Result<(), MeasurementError>;
+
+    /// The touched blocks, in the column order of H. Valid after [`bind`](Self::bind).
+    fn blocks(&self) -> &[BlockId];
+
+    /// Gating policy.
+    fn gate(&self) -> Gate {
+        Gate::None
+    }
+
+    /// Time of the next datum this measurement will use, if it is data-driven.
+    fn next_time(&self) -> Option<f64> {
+        None
+    }
+
+    /// Decides whether there is something to apply at `t_s` and stages it (data older than
+    /// `t_s − tol_s` is dropped; a datum within `tol_s` of `t_s` is applied at `t_s`).
+    fn prepare(&mut self, t_s: f64, tol_s: f64, x: &S) -> bool;
+
+    /// Linearises the staged measurement at `x`: residual z − h(x), H over
+    /// [`blocks`](Self::blocks), R.
+    fn linearize(&self, x: &S, lin: &mut Linearization) -> Result<(), MeasurementError>;
+
+    /// Called after the update with its outcome.
+    fn finish(&mut self, _outcome: &UpdateOutcome) {}
+}
+
+/// Sum of the dimensions of the touched blocks.
+pub fn touched_dim(layout: &StateLayout, blocks: &[BlockId]) -> usize {
+    blocks.iter().map(|b| layout.block(*b).dim).sum()
+}

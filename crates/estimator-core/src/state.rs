@@ -1,0 +1,27 @@
+//! The error-state convention owned by the core.
+//!
+//! The filter estimates an error state δx over the [`StateLayout`](crate::StateLayout) such
+//! that the true state is the nominal state *retracted* by δx:
+//!
+//! > x_true = x̂ ⊕ δx
+//!
+//! Each block defines its own ⊕ (for a navigation state: NED metres added to the geodetic
+//! position through D_R⁻¹, velocity added, the attitude error φ applied on the left of the
+//! attitude as C_b^n ← exp(φ×) C_b^n, biases added, …). Measurement Jacobians are
+//! H = ∂h(x̂ ⊕ δx)/∂δx at δx = 0 and the process model's Φ propagates the same δx; the generic
+//! Jacobian checks ([`crate::testing`]) differentiate through [`ErrorState::inject`] and so
+//! enforce that one convention everywhere. After each update the estimated δx is injected and
+//! the error state is reset to zero (the reset Jacobian is taken as identity, which is exact to
+//! first order).
+
+use crate::StateLayout;
+
+/// A nominal state that the filter corrects with an error-state vector.
+pub trait ErrorState {
+    /// Applies x ← x ⊕ δx, with `dx` over the whole layout (length `layout.dim()`).
+    fn inject(&mut self, layout: &StateLayout, dx: &[f64]);
+
+    /// Checks that every part of the nominal state is finite; on failure returns the name of
+    /// the first offending block.
+    fn check_finite(&self) -> Result<(), String>;
+}

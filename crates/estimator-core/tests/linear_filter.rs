@@ -1,0 +1,186 @@
+//! The driver on a linear 1-D constant-velocity system against a hand-written textbook Kalman
+//! filter: same estimates, the interval split at measurement epochs, χ² gating.
+
+use estimator_core::*;
+use nalgebra::{DMatrix, Matrix2, Vector2};
+
+#[derive(Clone, Debug)]
+struct Cv {
+    x: Vector2<f64>,
+}
+
+impl ErrorState for Cv {
+    fn inject(&mut self, _l: &StateLayout, dx: &[f64]) {
+        self.x += Vector2::new(dx[0], dx[1]);
+    }
+    fn check_finite(&self) -> Result<(), String> {
+        if self.x.iter().all(|v| v.is_finite()) {
+            Ok(())
+        } else {
+            Err("pv".into())
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Tick {
+    t0: f64,
+    t1: f64,
+}
+
+impl IntervalInput for Tick {
+    fn end_time(&self) -> f64 {
+        self.t1
+    }
+    fn start_time(&self) -> f64 {
+        self.t0
+    }
+    fn split_at(&self, t: f64) -> (Self, Self) {
+        (Tick { t0: self.t0, t1: t }, Tick { t0: t, t1: self.t1 })
+    }
+}
+
+struct CvProcess {
+    q: f64,
+}
+
+impl ProcessModel<Cv> for CvProcess {
+    type Input = Tick;
+    fn propagate(&mut self, x: &mut Cv, u: &Tick, out: &mut Transition) -> Result<(), ProcessError> {
+        let dt = u.t1 - u.t0;
+        x.x[0] += x.x[1] * dt;
+        out.phi = DMatrix::from_row_slice(2, 2, &[1.0, dt, 0.0, 1.0]);
+        out.q = DMatrix::from_row_slice(2, 2, &[0.0, 0.0, 0.0, self.q * dt]);
+        out.dt_s = dt;
+        Ok(())
+    }
+}
+
+struct PosMeas {
+    data: Vec<(f64, f64)>,
+    next: usize,
+    staged: f64,
+    blocks: Vec<BlockId>,
+    gate: Gate,
+}
+
+impl Measurement<Cv> for PosMeas {
+    fn name(&self) -> &str {
+        "pos"
+    }
+    fn dim(&self) -> usize {
+        1
+    }
+    fn bind(&mut self, l: &StateLayout) -> Result<(), MeasurementError> {
+        self.blocks = vec![l.require("pv")?];
+        Ok(())
+    }
+    fn blocks(&self) -> &[BlockId] {
+        &self.blocks
+    }
+    fn gate(&self) -> Gate {
+        self.gate
+    }
+    fn next_time(&self) -> Option<f64> {
+        self.data.get(self.next).map(|d| d.0)
+    }
+    fn prepare(&mut self, t: f64, tol: f64, _x: &Cv) -> bool {
+        while self.next < self.data.len() && self.data[self.next].0 < t - tol {
+            self.next += 1;
+        }
+        match self.data.get(self.next) {
+            Some(&(td, z)) if (td - t).abs() <= tol => {
+                self.staged = z;
+                self.next += 1;
+                true
+            }
+            _ => false,
+        }
+    }
+    fn linearize(&self, x: &Cv, lin: &mut Linearization) -> Result<(), MeasurementError> {
+        lin.residual[0] = self.staged - x.x[0];
+        lin.h[(0, 0)] = 1.0;
+        lin.h[(0, 1)] = 0.0;
+        lin.r[(0, 0)] = 0.25;
+        Ok(())
+    }
+}
+
+fn make(data: Vec<(f64, f64)>, gate: Gate) -> Filter<Cv, CvProcess> {
+    let mut layout = StateLayout::new();
+    layout.add("pv", 2).unwrap();
+    let mut f = Filter::new(
+        layout,
+        Cv { x: Vector2::new(0.0, 1.0) },
+        CvProcess { q: 0.01 },
+        DMatrix::identity(2, 2),
+        0.0,
+        FilterOptions { record_updates: true, ..Default::default() },
+    )
+    .unwrap();
+    f.add_measurement(Box::new(PosMeas { data, next: 0, staged: 0.0, blocks: vec![], gate })).unwrap();
+    f
+}
+
+#[test]
+fn matches_textbook_kalman_filter_with_split_intervals() {
+    // Measurements at t = 0.35, 1.0, 1.65 … (not on the 0.5 s input grid, except 1.0).
+    let data: Vec<(f64, f64)> = (0..10).map(|i| (0.35 + 0.65 * i as f64, 1.1 * (0.35 + 0.65 * i as f64))).collect();
+    let mut f = make(data.clone(), Gate::None);
+    for k in 1..=14 {
+        f.step(&Tick { t0: 0.5 * (k - 1) as f64, t1: 0.5 * k as f64 }).unwrap();
+    }
+    // Textbook filter over the same event times.
+    let mut times: Vec<f64> = (1..=14).map(|k| 0.5 * k as f64).collect();
+    times.extend(data.iter().map(|d| d.0).filter(|&t| t < 7.0));
+    times.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    times.dedup_by(|a, b| (*a - *b).abs() < 1e-9);
+    let mut x = Vector2::new(0.0, 1.0);
+    let mut p = Matrix2::identity();
+    let mut t_prev = 0.0;
+    for t in times {
+        let dt: f64 = t - t_prev;
+        let phi = Matrix2::new(1.0, dt, 0.0, 1.0);
+        let q = Matrix2::new(0.0, 0.0, 0.0, 0.01 * dt);
+        x = phi * x;
+        p = phi * (p + q * 0.5) * phi.transpose() + q * 0.5;
+        if let Some(&(_, z)) = data.iter().find(|d| (d.0 - t).abs() < 1e-9) {
+            let h = nalgebra::RowVector2::new(1.0, 0.0);
+            let s = (h * p * h.transpose())[(0, 0)] + 0.25;
+            let k = p * h.transpose() / s;
+            x += k * (z - x[0]);
+            p = (Matrix2::identity() - k * h) * p;
+        }
+        t_prev = t;
+    }
+    assert!((f.state().x - x).amax() < 1e-10, "{} vs {}", f.state().x, x);
+    let pf = f.covariance().matrix();
+    for i in 0..2 {
+        for j in 0..2 {
+            assert!((pf[(i, j)] - p[(i, j)]).abs() < 1e-10);
+        }
+    }
+    assert_eq!(f.stats()[0].accepted, data.iter().filter(|d| d.0 < 7.0).count() as u64);
+}
+
+#[test]
+fn gate_rejects_an_outlier_and_counts_it() {
+    let mut data: Vec<(f64, f64)> = (1..=10).map(|i| (i as f64, 1.0 * i as f64)).collect();
+    data[5].1 += 50.0;
+    let mut f = make(data, Gate::ChiSquare { probability: 0.999 });
+    for k in 1..=10 {
+        f.step(&Tick { t0: (k - 1) as f64, t1: k as f64 }).unwrap();
+    }
+    let s = &f.stats()[0];
+    assert_eq!((s.accepted, s.rejected), (9, 1));
+    let rec = f.records().iter().find(|r| !r.outcome.accepted).unwrap();
+    assert!((rec.outcome.t_s - 6.0).abs() < 1e-12 && rec.outcome.nis > 100.0);
+}
+
+#[test]
+fn time_going_backwards_is_an_error() {
+    let mut f = make(vec![], Gate::None);
+    f.step(&Tick { t0: 0.0, t1: 1.0 }).unwrap();
+    let e = f.step(&Tick { t0: 1.0, t1: 0.5 }).unwrap_err();
+    assert!(matches!(e, FilterError::NonMonotonicTime { .. }));
+}
