@@ -1,1 +1,218 @@
-fn main() {}
+//! The `navfuse` command-line tool.
+
+use clap::{Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use navfuse::scenarios::evaluation::{comparison_table, Metrics};
+use navfuse::scenarios::{self, LoadedScenario, RunOptions, RunSummary, ScenarioError};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+/// The scenario run when navfuse is started without a command.
+const DEFAULT_SCENARIO: &str = "scenarios/kingston/default.yaml";
+
+#[derive(Parser)]
+#[command(name = "navfuse", version, about = "GNSS/INS fusion: loosely coupled error-state EKF with motion constraints")]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a navfuse scenario or a KF-GINS configuration (detected by its keys).
+    Run {
+        /// Scenario (.yaml) or KF-GINS configuration file.
+        file: PathBuf,
+        /// Output directory (default: the scenario's `output.dir`, or KF-GINS's `outputpath`).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Score a solution (KF-GINS .nav layout) against a reference trajectory.
+    Eval {
+        /// Solution file in the KF-GINS .nav layout (navfuse's solution.nav or KF-GINS's own).
+        #[arg(long)]
+        solution: PathBuf,
+        /// Reference file: KF-GINS .nav (11 columns) or RTKLIB .pos, by extension, unless
+        /// `--scenario` gives its format.
+        #[arg(long)]
+        reference: Option<PathBuf>,
+        /// Take the reference source (format, columns) from this scenario's `data.reference`.
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+    },
+    /// Print the navfuse scenario equivalent to a KF-GINS configuration.
+    ImportKfgins {
+        /// KF-GINS configuration (kf-gins.yaml).
+        config: PathBuf,
+    },
+    /// List the measurement plug-ins that scenario files can name.
+    Measurements,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match dispatch(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("navfuse: error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn dispatch(cli: Cli) -> Result<(), ScenarioError> {
+    match cli.command {
+        None => {
+            let path = Path::new(DEFAULT_SCENARIO);
+            if !path.exists() {
+                return Err(ScenarioError::Other(format!(
+                    "{DEFAULT_SCENARIO} not found: run navfuse from the repository root, or give a command (navfuse --help)"
+                )));
+            }
+            let (loaded, warnings) = load_any(path)?;
+            let summary = run_with_progress(&loaded, None, &warnings)?;
+            print_summary(&summary);
+            Ok(())
+        }
+        Some(Command::Run { file, out }) => {
+            let (loaded, warnings) = load_any(&file)?;
+            let summary = run_with_progress(&loaded, out, &warnings)?;
+            print_summary(&summary);
+            Ok(())
+        }
+        Some(Command::Eval { solution, reference, scenario }) => eval(&solution, reference.as_deref(), scenario.as_deref()),
+        Some(Command::ImportKfgins { config }) => {
+            let (loaded, warnings) = scenarios::import::load_kfgins(&config)?;
+            for w in warnings {
+                eprintln!("navfuse: warning: {w}");
+            }
+            print!("{}", scenarios::load::to_yaml_string(&loaded.scenario)?);
+            Ok(())
+        }
+        Some(Command::Measurements) => {
+            for name in navfuse::builtin_measurements() {
+                println!("{name}");
+            }
+            Ok(())
+        }
+    }
+}
+
+/// Loads a navfuse scenario or a KF-GINS configuration.
+fn load_any(path: &Path) -> Result<(LoadedScenario, Vec<String>), ScenarioError> {
+    if scenarios::import::is_kfgins_file(path)? {
+        scenarios::import::load_kfgins(path)
+    } else {
+        Ok((scenarios::load_scenario(path)?, Vec::new()))
+    }
+}
+
+fn run_with_progress(loaded: &LoadedScenario, out: Option<PathBuf>, warnings: &[String]) -> Result<RunSummary, ScenarioError> {
+    for w in warnings {
+        eprintln!("navfuse: warning: {w}");
+    }
+    let started = Instant::now();
+    let mut bar: Option<ProgressBar> = None;
+    let progress = move |f: f64| {
+        // Only runs longer than a second get a bar.
+        if bar.is_none() && started.elapsed() > Duration::from_secs(1) {
+            let b = ProgressBar::new(1000);
+            b.set_style(
+                ProgressStyle::with_template("{spinner} [{elapsed_precise}] {wide_bar} {percent:>3}% eta {eta}")
+                    .unwrap_or_else(|_| ProgressStyle::default_bar()),
+            );
+            bar = Some(b);
+        }
+        if let Some(b) = &bar {
+            b.set_position((f * 1000.0) as u64);
+            if f >= 1.0 {
+                b.finish_and_clear();
+            }
+        }
+    };
+    let summary = scenarios::run(loaded, RunOptions { out_dir: out, progress: Some(Box::new(progress)) })?;
+    for w in &summary.warnings {
+        eprintln!("navfuse: warning: {w}");
+    }
+    Ok(summary)
+}
+
+fn print_summary(s: &RunSummary) {
+    println!("navfuse — {} ({})", s.name, s.scenario);
+    println!(
+        "  {} IMU epochs, {:.1} s of data in {:.2} s; {}",
+        s.imu_epochs,
+        s.time_span_s.1 - s.time_span_s.0,
+        s.wall_time_s,
+        s.layout
+    );
+    for m in &s.measurements {
+        println!(
+            "  {:<16} accepted {:>6}  rejected {:>5}  mean NIS {}",
+            m.name,
+            m.accepted,
+            m.rejected,
+            m.mean_nis_accepted().map(|v| format!("{v:.2} (dof {})", m.dim)).unwrap_or_else(|| "-".into())
+        );
+    }
+    let mut rows: Vec<(&str, &Metrics)> = Vec::new();
+    if let Some(g) = &s.gnss_alone {
+        rows.push(("GNSS alone", g));
+    }
+    if let Some(n) = &s.navfuse {
+        rows.push(("navfuse", n));
+    }
+    if !rows.is_empty() {
+        println!();
+        print!("{}", comparison_table(&rows));
+    }
+    if let Some(d) = &s.output_dir {
+        println!("\n  outputs: {d}/solution.nav, solution_std.txt, solution.csv, summary.json");
+    }
+}
+
+fn eval(solution: &Path, reference: Option<&Path>, scenario: Option<&Path>) -> Result<(), ScenarioError> {
+    use navfuse::scenarios::readers::{load_reference, ReferenceSource};
+    let src: ReferenceSource = match (scenario, reference) {
+        (Some(sc), _) => {
+            let l = scenarios::load_scenario(sc)?;
+            let mut r = l
+                .scenario
+                .data
+                .reference
+                .clone()
+                .ok_or_else(|| l.invalid("data.reference", "the scenario has no reference source"))?;
+            r.path = match reference {
+                Some(p) => p.to_path_buf(),
+                None => l.resolve(&r.path),
+            };
+            r
+        }
+        (None, Some(p)) => {
+            let format = match p.extension().and_then(|e| e.to_str()) {
+                Some("pos") => "rtklib_pos",
+                _ => "kfgins_nav",
+            };
+            serde_json::from_value(serde_json::json!({ "format": format, "path": p }))
+                .map_err(|e| ScenarioError::Other(format!("reference source: {e}")))?
+        }
+        (None, None) => return Err(ScenarioError::Other("eval needs --reference or --scenario".into())),
+    };
+    let (reference, warnings) = load_reference(&src, &src.path)?;
+    for w in warnings {
+        eprintln!("navfuse: warning: {w}");
+    }
+    let sol = scenarios::evaluation::read_nav_solution(solution).map_err(|e| ScenarioError::Other(e.to_string()))?;
+    // The σ file next to the solution, if there is one (navfuse's or KF-GINS's name).
+    let dir = solution.parent().unwrap_or(Path::new("."));
+    let std = ["solution_std.txt", "KF_GINS_STD.txt"]
+        .iter()
+        .map(|n| dir.join(n))
+        .find(|p| p.exists())
+        .map(|p| scenarios::evaluation::read_nav_std(&p).map_err(|e| ScenarioError::Other(e.to_string())))
+        .transpose()?;
+    let metrics = scenarios::evaluation::evaluate_nav(&sol, std.as_deref(), reference);
+    print!("{}", comparison_table(&[(&solution.display().to_string(), &metrics)]));
+    Ok(())
+}

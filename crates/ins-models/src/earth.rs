@@ -60,6 +60,37 @@ pub fn omega_en_n_with_radii(pos: &Geodetic, vel_n: &Vector3<f64>, rm: f64, rn: 
     Vector3::new(vel_n.y / rnh, -vel_n.x / (rm + pos.h_m), -vel_n.y * pos.lat_rad.tan() / rnh)
 }
 
+/// ∂ω_in^n/∂δr: the change of ω_in^n = ω_ie^n + ω_en^n for a position change δr in N, E, D
+/// metres (δφ = δr_N/(R_M+h), δh = −δr_D; the change of R_M, R_N with latitude is neglected,
+/// Shin 2005 eq. 2.49).
+pub fn d_omega_in_d_pos(pos: &Geodetic, vel_n: &Vector3<f64>) -> Matrix3<f64> {
+    let (rm, rn) = radii(pos.lat_rad);
+    let (rmh, rnh) = (rm + pos.h_m, rn + pos.h_m);
+    let (sl, cl) = pos.lat_rad.sin_cos();
+    let tl = sl / cl;
+    let we = WGS84_OMEGA_IE_RADPS;
+    let (vn, ve) = (vel_n.x, vel_n.y);
+    Matrix3::new(
+        -we * sl / rmh,
+        0.0,
+        ve / (rnh * rnh),
+        0.0,
+        0.0,
+        -vn / (rmh * rmh),
+        -we * cl / rmh - ve / (rmh * rnh * cl * cl),
+        0.0,
+        -ve * tl / (rnh * rnh),
+    )
+}
+
+/// ∂ω_in^n/∂δv^n = ∂ω_en^n/∂v^n (Shin 2005 eq. 2.49).
+pub fn d_omega_in_d_vel(pos: &Geodetic) -> Matrix3<f64> {
+    let (rm, rn) = radii(pos.lat_rad);
+    let (rmh, rnh) = (rm + pos.h_m, rn + pos.h_m);
+    let tl = pos.lat_rad.tan();
+    Matrix3::new(0.0, 1.0 / rnh, 0.0, -1.0 / rmh, 0.0, 0.0, 0.0, -tl / rnh, 0.0)
+}
+
 /// Normal gravity magnitude (m/s²) at latitude and ellipsoidal height: Somigliana's closed
 /// formula on the ellipsoid, γ₀ = (a γ_e cos²φ + b γ_p sin²φ)/√(a² cos²φ + b² sin²φ), with the
 /// second-order free-air height correction

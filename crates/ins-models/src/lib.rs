@@ -5,8 +5,11 @@
 //! navigation data types ([`types`]).
 
 pub mod earth;
+pub mod kinematics;
 pub mod mechanization;
+pub mod process;
 pub mod rotation;
+pub mod state;
 pub mod types;
 
 pub use types::{Geodetic, GnssFix, ImuIncrement, Pva, ReferencePoint, SpeedSample};

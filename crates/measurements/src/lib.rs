@@ -1,1 +1,85 @@
-//! measurements
+//! # measurements
+//!
+//! Measurement plug-ins for the navfuse INS filter. Each model is one file implementing
+//! [`estimator_core::Measurement`] over [`ins_models::state::InsState`], plus one line that
+//! registers it for scenario files:
+//!
+//! ```ignore
+//! #[typetag::serde(name = "my_constraint")]
+//! impl InsMeasurement for MyConstraint {}
+//! ```
+//!
+//! Scenario files then name it in their `measurements:` list:
+//!
+//! ```yaml
+//! measurements:
+//!   - gnss_position: { gate_probability: 0.9999 }
+//!   - my_constraint: { std_m: 0.5 }
+//! ```
+//!
+//! Models here: [`GnssPosition`], [`GnssVelocity`].
+
+mod data;
+pub mod gnss_position;
+pub mod gnss_velocity;
+
+pub use data::{DataCursor, SensorData};
+
+/// The registered names of the plug-ins of this crate.
+pub const BUILTIN: &[&str] = &["gnss_position", "gnss_velocity"];
+pub use gnss_position::GnssPosition;
+pub use gnss_velocity::GnssVelocity;
+
+use estimator_core::{Gate, Measurement, MeasurementError};
+use ins_models::state::InsState;
+
+/// A measurement plug-in of the INS filter that scenario files can name (typetag registry).
+///
+/// The trait adds to [`Measurement`] the two steps a scenario needs: validation of the
+/// configuration read from YAML and attachment to the scenario's sensor data.
+#[typetag::serde]
+pub trait InsMeasurement: Measurement<InsState> + std::fmt::Debug {
+    /// Checks the configuration; the message names the offending key.
+    fn validate(&self) -> Result<(), String> {
+        Ok(())
+    }
+
+    /// Connects the measurement to the scenario's data (GNSS fixes, speeds, …).
+    fn attach(&mut self, _data: &SensorData) -> Result<(), MeasurementError> {
+        Ok(())
+    }
+}
+
+/// A gate from an optional χ² probability (None: no gating).
+pub fn gate_from(probability: Option<f64>) -> Gate {
+    match probability {
+        Some(p) => Gate::ChiSquare { probability: p },
+        None => Gate::None,
+    }
+}
+
+/// Validates an optional gate probability key.
+pub fn validate_gate(key: &str, p: Option<f64>) -> Result<(), String> {
+    match p {
+        Some(p) if !(p > 0.0 && p < 1.0) => Err(format!("'{key}' must be in (0, 1), got {p}")),
+        _ => Ok(()),
+    }
+}
+
+/// Validates a lever arm key.
+pub fn validate_vec3(key: &str, v: &[f64; 3]) -> Result<(), String> {
+    if v.iter().all(|x| x.is_finite()) {
+        Ok(())
+    } else {
+        Err(format!("'{key}' must be finite, got {v:?}"))
+    }
+}
+
+/// Validates a positive scale factor / std key.
+pub fn validate_positive(key: &str, v: f64) -> Result<(), String> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(format!("'{key}' must be > 0, got {v}"))
+    }
+}

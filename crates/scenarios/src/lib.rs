@@ -1,8 +1,24 @@
 //! # scenarios
 //!
-//! Scenario files, data readers, outputs and evaluation for navfuse.
+//! Scenario files, data readers, the run pipeline, outputs and evaluation for navfuse:
+//!
+//! - [`schema`]: what a YAML scenario holds; [`load`]: parsing and validation;
+//! - [`readers`]: KF-GINS, RTKLIB and generic text readers; [`kfgins_config`]: KF-GINS YAML
+//!   configurations as they are, and [`import`] to convert them into scenarios;
+//! - [`run`]: the pipeline from the readers through the filter to the outputs;
+//! - [`output`]: solution files and the summary; [`evaluation`]: accuracy against a reference.
 
+pub mod error;
 pub mod evaluation;
+pub mod import;
 pub mod kfgins_config;
+pub mod load;
 pub mod output;
 pub mod readers;
+pub mod run;
+pub mod schema;
+
+pub use error::ScenarioError;
+pub use load::{load_scenario, parse_scenario, LoadedScenario};
+pub use run::{run, RunOptions, RunSummary};
+pub use schema::Scenario;

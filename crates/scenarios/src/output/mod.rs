@@ -1,1 +1,60 @@
-//! Outputs
+//! Outputs of a run: the per-epoch solution files and the JSON summary.
+//!
+//! A run writes into a directory:
+//! - `solution.nav` — KF-GINS navigation-result layout, `week sow lat lon h vN vE vD roll pitch
+//!   yaw` (deg, deg, m, m/s, deg), space separated, no header;
+//! - `solution_std.txt` — KF-GINS `_STD` layout, `sow` then the 1σ of every error state (PVA
+//!   first: m, m/s, deg; then the other blocks in their output units, e.g. deg/h, mGal, ppm);
+//! - `solution.csv` — a header naming every column with its unit, then everything above plus
+//!   the nominal values of the non-PVA blocks and the static-detector flag;
+//! - a JSON summary ([`write_summary_json`]).
+//!
+//! [`SolutionWriter::write`] is called at every IMU epoch: the files are buffered (1 MiB each)
+//! and each record is formatted into one reused byte buffer by an integer-based fixed-point
+//! formatter ([`format`]), so there is no heap allocation per record and memory stays flat
+//! whatever the run length.
+
+pub mod columns;
+pub mod format;
+pub mod summary;
+pub mod writer;
+
+#[cfg(test)]
+mod tests;
+
+pub use columns::{BlockColumns, OutputUnit, StateColumns, PVA_BLOCK_NAMES};
+pub use summary::write_summary_json;
+pub use writer::{OutputPaths, SolutionRecord, SolutionWriter, CSV_FILE_NAME, NAV_FILE_NAME, STD_FILE_NAME};
+
+use std::path::PathBuf;
+
+/// Errors of the output writers; each names the file (or directory) concerned.
+#[derive(Debug, thiserror::Error)]
+pub enum OutputError {
+    /// Creating, writing or flushing a file or directory failed.
+    #[error("cannot write {}: {source}", path.display())]
+    Io {
+        /// The file or directory.
+        path: PathBuf,
+        /// The underlying error.
+        source: std::io::Error,
+    },
+    /// Serialising the JSON summary failed.
+    #[error("cannot serialise the JSON summary {}: {source}", path.display())]
+    Json {
+        /// The file.
+        path: PathBuf,
+        /// The underlying error.
+        source: serde_json::Error,
+    },
+    /// A record does not match the state layout the writer was created with.
+    #[error("solution record: {what} has {got} values, the state layout needs {expected}")]
+    Layout {
+        /// `"sigma"` or `"extra_values"`.
+        what: &'static str,
+        /// Length the layout needs.
+        expected: usize,
+        /// Length received.
+        got: usize,
+    },
+}

@@ -1,0 +1,277 @@
+//! The INS error-state process model (SPEC §3, paper eq. 1, 5–7): the nominal state is
+//! propagated by the strapdown mechanization, the error state by Φ ≈ I + F·dt with F the
+//! linearised mechanization in the phi-angle form (Shin 2005 §2.2; Groves 2013 §14.2), and the
+//! noise by Q = G Q_c Gᵀ dt (the filter applies the trapezoid rule).
+//!
+//! With the framework's convention x_true = x̂ ⊕ δx (δr = D_R(r_true − r̂), δv = v_true − v̂,
+//! C_true = exp(φ×) Ĉ, δb = b_true − b̂), the blocks of F are, with f^n = C_b^n f^b,
+//! ω_in^n = ω_ie^n + ω_en^n, R_M, R_N, φ the latitude, h the height:
+//!
+//! - F_rr, F_rv = I, F_vr, F_vv: position/velocity coupling through the Earth model (below);
+//! - F_vφ = −(f^n ×), F_v,ba = −C_b^n, F_v,sa = −C_b^n diag(f^b);
+//! - F_φr, F_φv: the derivative of ω_in^n with respect to position and velocity, negated
+//!   (the attitude error grows as −δω_in^n … with δω_in^n computed minus true);
+//! - F_φφ = −(ω_in^n ×), F_φ,bg = −C_b^n, F_φ,sg = −C_b^n diag(ω_ib^b);
+//! - Gauss–Markov blocks: −I/τ.
+
+use crate::earth::{d_omega_in_d_pos, d_omega_in_d_vel, gravity, radii, WGS84_OMEGA_IE_RADPS};
+use crate::mechanization::{mechanize, PositionMethod};
+use crate::rotation::skew;
+use crate::state::InsState;
+use crate::types::ImuIncrement;
+use estimator_core::{BlockId, IntervalInput, ProcessError, ProcessModel, StateLayout, Transition};
+use nalgebra::{DMatrix, Matrix3, Vector3};
+
+impl IntervalInput for ImuIncrement {
+    fn end_time(&self) -> f64 {
+        self.t_s
+    }
+    fn start_time(&self) -> f64 {
+        self.t_s - self.dt_s
+    }
+    fn split_at(&self, t_s: f64) -> (Self, Self) {
+        ImuIncrement::split_at(self, t_s)
+    }
+}
+
+/// IMU noise model in SI units, per axis (x, y, z of the body frame).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ImuNoise {
+    /// Angular random walk (rad/√s).
+    pub arw_rad_per_sqrt_s: Vector3<f64>,
+    /// Velocity random walk (m/s/√s).
+    pub vrw_mps_per_sqrt_s: Vector3<f64>,
+    /// Steady-state 1σ of the gyro bias Gauss–Markov process (rad/s).
+    pub gyro_bias_std_radps: Vector3<f64>,
+    /// Steady-state 1σ of the accelerometer bias (m/s²).
+    pub accel_bias_std_mps2: Vector3<f64>,
+    /// Steady-state 1σ of the gyro scale factor (-).
+    pub gyro_scale_std: Vector3<f64>,
+    /// Steady-state 1σ of the accelerometer scale factor (-).
+    pub accel_scale_std: Vector3<f64>,
+    /// Correlation time of the gyro bias (s).
+    pub gyro_bias_corr_time_s: f64,
+    /// Correlation time of the accelerometer bias (s).
+    pub accel_bias_corr_time_s: f64,
+    /// Correlation time of the gyro scale factor (s).
+    pub gyro_scale_corr_time_s: f64,
+    /// Correlation time of the accelerometer scale factor (s).
+    pub accel_scale_corr_time_s: f64,
+}
+
+impl ImuNoise {
+    /// Checks that every parameter is finite, non-negative, and the correlation times positive.
+    pub fn validate(&self) -> Result<(), String> {
+        let vecs = [
+            ("arw", self.arw_rad_per_sqrt_s),
+            ("vrw", self.vrw_mps_per_sqrt_s),
+            ("gyro_bias_std", self.gyro_bias_std_radps),
+            ("accel_bias_std", self.accel_bias_std_mps2),
+            ("gyro_scale_std", self.gyro_scale_std),
+            ("accel_scale_std", self.accel_scale_std),
+        ];
+        for (name, v) in vecs {
+            if v.iter().any(|x| !x.is_finite() || *x < 0.0) {
+                return Err(format!("IMU noise '{name}' must be finite and ≥ 0, got {v:?}"));
+            }
+        }
+        for (name, t) in [
+            ("gyro_bias_corr_time", self.gyro_bias_corr_time_s),
+            ("accel_bias_corr_time", self.accel_bias_corr_time_s),
+            ("gyro_scale_corr_time", self.gyro_scale_corr_time_s),
+            ("accel_scale_corr_time", self.accel_scale_corr_time_s),
+        ] {
+            if !(t.is_finite() && t > 0.0) {
+                return Err(format!("IMU noise '{name}' must be > 0 s, got {t}"));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The INS process model: mechanization + error-state linearisation.
+#[derive(Debug, Clone)]
+pub struct InsProcess {
+    /// IMU noise.
+    pub noise: ImuNoise,
+    /// Position update method of the mechanization.
+    pub method: PositionMethod,
+    offsets: Offsets,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Offsets {
+    pos: usize,
+    vel: usize,
+    att: usize,
+    bg: Option<usize>,
+    ba: Option<usize>,
+    sg: Option<usize>,
+    sa: Option<usize>,
+}
+
+impl InsProcess {
+    /// A process model for the INS blocks of `layout` (found by name).
+    pub fn new(noise: ImuNoise, method: PositionMethod, layout: &StateLayout) -> Result<Self, String> {
+        noise.validate()?;
+        let b = crate::state::InsBlocks::find(layout).map_err(|e| e.to_string())?;
+        let off = |id: BlockId| layout.offset(id);
+        Ok(Self {
+            noise,
+            method,
+            offsets: Offsets {
+                pos: off(b.pos),
+                vel: off(b.vel),
+                att: off(b.att),
+                bg: b.gyro_bias.map(off),
+                ba: b.accel_bias.map(off),
+                sg: b.gyro_scale.map(off),
+                sa: b.accel_scale.map(off),
+            },
+        })
+    }
+
+    /// Writes the continuous-time F (without the identity) scaled by dt into Φ = I + F dt, and
+    /// Q = G Q_c Gᵀ dt, evaluated at the state before the step (as KF-GINS does) with the
+    /// compensated rates of the current interval.
+    fn linearize(&self, x: &InsState, omega_b: &Vector3<f64>, f_b: &Vector3<f64>, dt: f64, out: &mut Transition) {
+        let o = self.offsets;
+        let pos = &x.pva.pos;
+        let v = &x.pva.vel_n;
+        let c_bn: Matrix3<f64> = x.pva.q_bn.to_rotation_matrix().into_inner();
+        let (rm, rn) = radii(pos.lat_rad);
+        let (rmh, rnh) = (rm + pos.h_m, rn + pos.h_m);
+        let (sl, cl) = pos.lat_rad.sin_cos();
+        let tl = sl / cl;
+        let we = WGS84_OMEGA_IE_RADPS;
+        let g = gravity(pos.lat_rad, pos.h_m);
+        let (vn, ve, vd) = (v.x, v.y, v.z);
+        let w_in = Vector3::new(we * cl + ve / rnh, -vn / rmh, -we * sl - ve * tl / rnh);
+
+        // F_rr: d(δr)/dt from the position error (Shin 2005 eq. 2.44 in NED metres).
+        let f_rr = Matrix3::new(-vd / rmh, 0.0, vn / rmh, ve * tl / rnh, -(vd + vn * tl) / rnh, ve / rnh, 0.0, 0.0, 0.0);
+        // F_vr: velocity error from the position error (Coriolis, transport, gravity gradient).
+        let f_vr = Matrix3::new(
+            -2.0 * ve * we * cl / rmh - ve * ve / (rmh * rnh * cl * cl),
+            0.0,
+            vn * vd / (rmh * rmh) - ve * ve * tl / (rnh * rnh),
+            2.0 * we * (vn * cl - vd * sl) / rmh + vn * ve / (rmh * rnh * cl * cl),
+            0.0,
+            (ve * vd + vn * ve * tl) / (rnh * rnh),
+            2.0 * we * ve * sl / rmh,
+            0.0,
+            -ve * ve / (rnh * rnh) - vn * vn / (rmh * rmh) + 2.0 * g / ((rm * rn).sqrt() + pos.h_m),
+        );
+        // F_vv: −(2ω_ie + ω_en)× and the derivative of ω_en with respect to v.
+        let f_vv = Matrix3::new(
+            vd / rmh,
+            -2.0 * (we * sl + ve * tl / rnh),
+            vn / rmh,
+            2.0 * we * sl + ve * tl / rnh,
+            (vd + vn * tl) / rnh,
+            2.0 * we * cl + ve / rnh,
+            -2.0 * vn / rmh,
+            -2.0 * (we * cl + ve / rnh),
+            0.0,
+        );
+        // ∂ω_in^n/∂δr and ∂ω_in^n/∂δv; the attitude error sees −these, since δω_in is
+        // computed − true while δr, δv are true − computed.
+        let d_win_dr = d_omega_in_d_pos(pos, v);
+        let d_win_dv = d_omega_in_d_vel(pos);
+        let f_n = c_bn * f_b;
+
+        let phi = &mut out.phi;
+        phi.fill_with_identity();
+        let mut put = |r: usize, c: usize, m: &Matrix3<f64>| {
+            for i in 0..3 {
+                for j in 0..3 {
+                    phi[(r + i, c + j)] += m[(i, j)] * dt;
+                }
+            }
+        };
+        put(o.pos, o.pos, &f_rr);
+        put(o.pos, o.vel, &Matrix3::identity());
+        put(o.vel, o.pos, &f_vr);
+        put(o.vel, o.vel, &f_vv);
+        put(o.vel, o.att, &(-skew(&f_n)));
+        put(o.att, o.pos, &(-d_win_dr));
+        put(o.att, o.vel, &(-d_win_dv));
+        put(o.att, o.att, &(-skew(&w_in)));
+        let n = &self.noise;
+        if let Some(bg) = o.bg {
+            put(o.att, bg, &(-c_bn));
+            put(bg, bg, &(-Matrix3::identity() / n.gyro_bias_corr_time_s));
+        }
+        if let Some(ba) = o.ba {
+            put(o.vel, ba, &(-c_bn));
+            put(ba, ba, &(-Matrix3::identity() / n.accel_bias_corr_time_s));
+        }
+        if let Some(sg) = o.sg {
+            put(o.att, sg, &(-c_bn * Matrix3::from_diagonal(omega_b)));
+            put(sg, sg, &(-Matrix3::identity() / n.gyro_scale_corr_time_s));
+        }
+        if let Some(sa) = o.sa {
+            put(o.vel, sa, &(-c_bn * Matrix3::from_diagonal(f_b)));
+            put(sa, sa, &(-Matrix3::identity() / n.accel_scale_corr_time_s));
+        }
+
+        // Q = G Q_c Gᵀ dt: white noise on v and φ through C_b^n, Gauss–Markov drivers 2σ²/τ.
+        let q = &mut out.q;
+        q.fill(0.0);
+        let mut put_q = |r: usize, m: &Matrix3<f64>| {
+            for i in 0..3 {
+                for j in 0..3 {
+                    q[(r + i, r + j)] = m[(i, j)] * dt;
+                }
+            }
+        };
+        let rot = |d: &Vector3<f64>| c_bn * Matrix3::from_diagonal(&d.component_mul(d)) * c_bn.transpose();
+        put_q(o.vel, &rot(&n.vrw_mps_per_sqrt_s));
+        put_q(o.att, &rot(&n.arw_rad_per_sqrt_s));
+        let gm = |s: &Vector3<f64>, tau: f64| Matrix3::from_diagonal(&(s.component_mul(s) * (2.0 / tau)));
+        if let Some(bg) = o.bg {
+            put_q(bg, &gm(&n.gyro_bias_std_radps, n.gyro_bias_corr_time_s));
+        }
+        if let Some(ba) = o.ba {
+            put_q(ba, &gm(&n.accel_bias_std_mps2, n.accel_bias_corr_time_s));
+        }
+        if let Some(sg) = o.sg {
+            put_q(sg, &gm(&n.gyro_scale_std, n.gyro_scale_corr_time_s));
+        }
+        if let Some(sa) = o.sa {
+            put_q(sa, &gm(&n.accel_scale_std, n.accel_scale_corr_time_s));
+        }
+        out.dt_s = dt;
+    }
+
+    /// Continuous-time F of the error state at `x` for the compensated rates (for tests and
+    /// analysis; allocates).
+    pub fn f_matrix(&self, x: &InsState, omega_b: &Vector3<f64>, f_b: &Vector3<f64>, n: usize) -> DMatrix<f64> {
+        let mut tr = Transition::new(n);
+        self.linearize(x, omega_b, f_b, 1.0, &mut tr);
+        tr.phi - DMatrix::identity(n, n)
+    }
+}
+
+impl ProcessModel<InsState> for InsProcess {
+    type Input = ImuIncrement;
+
+    fn propagate(&mut self, x: &mut InsState, raw: &ImuIncrement, out: &mut Transition) -> Result<(), ProcessError> {
+        let dt = raw.dt_s;
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(ProcessError::Input(format!("IMU interval ending at {:.6} s has dt = {dt} s", raw.t_s)));
+        }
+        if !(raw.dtheta_rad.iter().chain(raw.dvel_mps.iter()).all(|v| v.is_finite())) {
+            return Err(ProcessError::Input(format!("IMU sample at {:.6} s is not finite", raw.t_s)));
+        }
+        let cur = x.imu_errors.compensate(raw);
+        let omega_b = cur.omega_radps();
+        let f_b = cur.specific_force_mps2();
+        self.linearize(x, &omega_b, &f_b, dt, out);
+        x.pva = mechanize(&x.pva, &x.imu_prev, &cur, self.method);
+        x.imu_prev = cur;
+        x.imu_raw = *raw;
+        x.t_s = raw.t_s;
+        Ok(())
+    }
+}

@@ -1,0 +1,246 @@
+//! The nominal INS state and its error-state blocks.
+//!
+//! Error-state convention (owned by `estimator_core::state`, x_true = x̂ ⊕ δx), block by block:
+//!
+//! | block | dim | ⊕ |
+//! |---|---|---|
+//! | `pos` | 3 | δr^n in N, E, D metres: r ← r + D_R⁻¹ δr |
+//! | `vel` | 3 | v^n ← v^n + δv^n |
+//! | `att` | 3 | φ (n-frame): C_b^n ← exp(φ×) C_b^n, i.e. q_b^n ← q(φ) ⊗ q_b^n |
+//! | `gyro_bias` | 3 | b_g ← b_g + δb_g (rad/s) |
+//! | `accel_bias` | 3 | b_a ← b_a + δb_a (m/s²) |
+//! | `gyro_scale` | 3 | s_g ← s_g + δs_g |
+//! | `accel_scale` | 3 | s_a ← s_a + δs_a |
+//!
+//! The IMU error blocks are optional (15 states without the scale factors, 9 with no IMU error
+//! block at all). The sensor model is ω̃ = (1 + s_g) ω + b_g (per axis), so the compensation is
+//! ω = (ω̃ − b_g)/(1 + s_g), the same for the accelerometers (SPEC §2 step 1).
+
+use crate::rotation::rotvec_to_quaternion;
+use crate::types::{ImuIncrement, Pva};
+use estimator_core::{BlockId, ErrorState, LayoutError, StateLayout};
+use nalgebra::Vector3;
+
+/// Which optional IMU error blocks the filter estimates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ImuErrorBlocks {
+    /// Estimate gyro and accelerometer biases.
+    pub biases: bool,
+    /// Estimate gyro and accelerometer scale factors.
+    pub scale_factors: bool,
+}
+
+impl Default for ImuErrorBlocks {
+    fn default() -> Self {
+        Self { biases: true, scale_factors: true }
+    }
+}
+
+/// Handles of the INS blocks in the layout.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct InsBlocks {
+    /// Position error δr^n (m, NED).
+    pub pos: BlockId,
+    /// Velocity error δv^n (m/s).
+    pub vel: BlockId,
+    /// Attitude error φ (rad, n-frame).
+    pub att: BlockId,
+    /// Gyro bias error (rad/s).
+    pub gyro_bias: Option<BlockId>,
+    /// Accelerometer bias error (m/s²).
+    pub accel_bias: Option<BlockId>,
+    /// Gyro scale-factor error (-).
+    pub gyro_scale: Option<BlockId>,
+    /// Accelerometer scale-factor error (-).
+    pub accel_scale: Option<BlockId>,
+}
+
+/// Block names used in layouts, outputs and scenario files.
+pub mod names {
+    /// Position error.
+    pub const POS: &str = "pos";
+    /// Velocity error.
+    pub const VEL: &str = "vel";
+    /// Attitude error.
+    pub const ATT: &str = "att";
+    /// Gyro bias.
+    pub const GYRO_BIAS: &str = "gyro_bias";
+    /// Accelerometer bias.
+    pub const ACCEL_BIAS: &str = "accel_bias";
+    /// Gyro scale factor.
+    pub const GYRO_SCALE: &str = "gyro_scale";
+    /// Accelerometer scale factor.
+    pub const ACCEL_SCALE: &str = "accel_scale";
+}
+
+impl InsBlocks {
+    /// Adds the INS blocks to `layout` in the KF-GINS order (pos, vel, att, b_g, b_a, s_g, s_a).
+    ///
+    /// ```
+    /// use ins_models::state::{ImuErrorBlocks, InsBlocks};
+    /// let mut layout = estimator_core::StateLayout::new();
+    /// InsBlocks::add_to(&mut layout, ImuErrorBlocks { biases: true, scale_factors: false }).unwrap();
+    /// assert_eq!(layout.dim(), 15);
+    /// ```
+    pub fn add_to(layout: &mut StateLayout, opts: ImuErrorBlocks) -> Result<Self, LayoutError> {
+        let pos = layout.add(names::POS, 3)?;
+        let vel = layout.add(names::VEL, 3)?;
+        let att = layout.add(names::ATT, 3)?;
+        let (gyro_bias, accel_bias) = if opts.biases {
+            (Some(layout.add(names::GYRO_BIAS, 3)?), Some(layout.add(names::ACCEL_BIAS, 3)?))
+        } else {
+            (None, None)
+        };
+        let (gyro_scale, accel_scale) = if opts.scale_factors {
+            (Some(layout.add(names::GYRO_SCALE, 3)?), Some(layout.add(names::ACCEL_SCALE, 3)?))
+        } else {
+            (None, None)
+        };
+        Ok(Self { pos, vel, att, gyro_bias, accel_bias, gyro_scale, accel_scale })
+    }
+
+    /// Finds the INS blocks in an existing layout by name.
+    pub fn find(layout: &StateLayout) -> Result<Self, LayoutError> {
+        Ok(Self {
+            pos: layout.require(names::POS)?,
+            vel: layout.require(names::VEL)?,
+            att: layout.require(names::ATT)?,
+            gyro_bias: layout.find(names::GYRO_BIAS),
+            accel_bias: layout.find(names::ACCEL_BIAS),
+            gyro_scale: layout.find(names::GYRO_SCALE),
+            accel_scale: layout.find(names::ACCEL_SCALE),
+        })
+    }
+}
+
+/// Estimated IMU errors (SI units), per sensor axis.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ImuErrors {
+    /// Gyro bias b_g (rad/s).
+    pub gyro_bias_radps: Vector3<f64>,
+    /// Accelerometer bias b_a (m/s²).
+    pub accel_bias_mps2: Vector3<f64>,
+    /// Gyro scale-factor error s_g (-).
+    pub gyro_scale: Vector3<f64>,
+    /// Accelerometer scale-factor error s_a (-).
+    pub accel_scale: Vector3<f64>,
+}
+
+impl ImuErrors {
+    /// Compensates a raw increment: Δθ = (Δθ̃ − b_g dt)/(1 + s_g), Δv = (Δṽ − b_a dt)/(1 + s_a)
+    /// per axis (paper eq. 14–15 without the non-orthogonality).
+    #[inline]
+    pub fn compensate(&self, raw: &ImuIncrement) -> ImuIncrement {
+        let dt = raw.dt_s;
+        ImuIncrement {
+            t_s: raw.t_s,
+            dt_s: dt,
+            dtheta_rad: (raw.dtheta_rad - self.gyro_bias_radps * dt)
+                .component_div(&(Vector3::repeat(1.0) + self.gyro_scale)),
+            dvel_mps: (raw.dvel_mps - self.accel_bias_mps2 * dt)
+                .component_div(&(Vector3::repeat(1.0) + self.accel_scale)),
+        }
+    }
+}
+
+/// Auxiliary information of the current epoch that measurement plug-ins may use.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct NavAux {
+    /// Decision of the static detector for the current epoch, if one runs.
+    pub is_static: Option<bool>,
+    /// Time of the last accepted GNSS update (s).
+    pub last_gnss_update_s: Option<f64>,
+}
+
+/// The nominal INS state: PVA of the IMU centre, the estimated IMU errors, and the latest
+/// compensated IMU sample (for the next step's coning/sculling terms and for measurements that
+/// need the angular rate).
+#[derive(Debug, Clone, PartialEq)]
+pub struct InsState {
+    /// Time of the state (s).
+    pub t_s: f64,
+    /// Position, velocity and attitude.
+    pub pva: Pva,
+    /// Estimated IMU errors.
+    pub imu_errors: ImuErrors,
+    /// Handles of the INS blocks.
+    pub blocks: InsBlocks,
+    /// The previous compensated IMU increment.
+    pub imu_prev: ImuIncrement,
+    /// The raw (uncompensated) IMU increment of the last interval; measurements that need the
+    /// angular rate compensate it with the current IMU error estimates, so that their
+    /// Jacobians with respect to the IMU error blocks are exact.
+    pub imu_raw: ImuIncrement,
+    /// Auxiliary per-epoch information.
+    pub aux: NavAux,
+}
+
+impl InsState {
+    /// The state at the first IMU sample `first_raw` (which is compensated and kept as the
+    /// previous sample, as KF-GINS does; it is not propagated).
+    pub fn new(pva: Pva, imu_errors: ImuErrors, blocks: InsBlocks, first_raw: &ImuIncrement) -> Self {
+        let imu_prev = imu_errors.compensate(first_raw);
+        Self { t_s: first_raw.t_s, pva, imu_errors, blocks, imu_prev, imu_raw: *first_raw, aux: NavAux::default() }
+    }
+
+    /// Compensated angular rate ω_ib^b of the last interval (rad/s).
+    pub fn omega_ib_b(&self) -> Vector3<f64> {
+        self.imu_errors.compensate(&self.imu_raw).omega_radps()
+    }
+
+    /// Compensated specific force f^b of the last interval (m/s²).
+    pub fn f_ib_b(&self) -> Vector3<f64> {
+        self.imu_errors.compensate(&self.imu_raw).specific_force_mps2()
+    }
+
+    /// The attitude as the DCM C_b^n.
+    pub fn c_bn(&self) -> nalgebra::Matrix3<f64> {
+        self.pva.q_bn.to_rotation_matrix().into_inner()
+    }
+}
+
+#[inline]
+fn v3(dx: &[f64], offset: usize) -> Vector3<f64> {
+    Vector3::new(dx[offset], dx[offset + 1], dx[offset + 2])
+}
+
+impl ErrorState for InsState {
+    fn inject(&mut self, layout: &StateLayout, dx: &[f64]) {
+        let b = self.blocks;
+        let dr = v3(dx, layout.offset(b.pos));
+        self.pva.pos = crate::earth::offset_ned(&self.pva.pos, &dr);
+        self.pva.vel_n += v3(dx, layout.offset(b.vel));
+        let phi = v3(dx, layout.offset(b.att));
+        self.pva.q_bn = rotvec_to_quaternion(&phi) * self.pva.q_bn;
+        if let Some(id) = b.gyro_bias {
+            self.imu_errors.gyro_bias_radps += v3(dx, layout.offset(id));
+        }
+        if let Some(id) = b.accel_bias {
+            self.imu_errors.accel_bias_mps2 += v3(dx, layout.offset(id));
+        }
+        if let Some(id) = b.gyro_scale {
+            self.imu_errors.gyro_scale += v3(dx, layout.offset(id));
+        }
+        if let Some(id) = b.accel_scale {
+            self.imu_errors.accel_scale += v3(dx, layout.offset(id));
+        }
+    }
+
+    fn check_finite(&self) -> Result<(), String> {
+        let e = &self.imu_errors;
+        let q = self.pva.q_bn.coords;
+        let checks: [(&str, bool); 7] = [
+            (names::POS, self.pva.pos.is_finite()),
+            (names::VEL, self.pva.vel_n.iter().all(|v| v.is_finite())),
+            (names::ATT, q.iter().all(|v| v.is_finite())),
+            (names::GYRO_BIAS, e.gyro_bias_radps.iter().all(|v| v.is_finite())),
+            (names::ACCEL_BIAS, e.accel_bias_mps2.iter().all(|v| v.is_finite())),
+            (names::GYRO_SCALE, e.gyro_scale.iter().all(|v| v.is_finite())),
+            (names::ACCEL_SCALE, e.accel_scale.iter().all(|v| v.is_finite())),
+        ];
+        match checks.iter().find(|(_, ok)| !ok) {
+            Some((name, _)) => Err((*name).to_string()),
+            None => Ok(()),
+        }
+    }
+}

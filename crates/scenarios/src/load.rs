@@ -1,0 +1,289 @@
+//! Loading scenario files: the one place that calls the YAML crate, validation with messages
+//! that name the file, the line and the key, and conversion of the units of the key names to SI.
+
+use crate::error::ScenarioError;
+use crate::schema::Scenario;
+use serde::de::DeserializeOwned;
+use std::path::{Path, PathBuf};
+
+/// Parses YAML text into `T`. This is the only function of navfuse that uses the YAML crate
+/// (`yaml_serde`, the YAML organisation's maintained serde_yaml), so it can be swapped here.
+pub fn from_yaml_str<T: DeserializeOwned>(file: &Path, text: &str) -> Result<T, ScenarioError> {
+    yaml_serde::from_str(text).map_err(|e| ScenarioError::Yaml {
+        file: file.to_path_buf(),
+        line: e.location().map(|l| l.line()),
+        message: e.to_string(),
+    })
+}
+
+/// Serialises `T` to YAML text (for `navfuse import-kfgins`).
+pub fn to_yaml_string<T: serde::Serialize>(value: &T) -> Result<String, ScenarioError> {
+    yaml_serde::to_string(value).map_err(|e| ScenarioError::Other(format!("YAML serialisation failed: {e}")))
+}
+
+/// A scenario read from a file, with its path (relative paths inside are relative to it).
+#[derive(Debug)]
+pub struct LoadedScenario {
+    /// The scenario.
+    pub scenario: Scenario,
+    /// The file it was read from.
+    pub path: PathBuf,
+    /// The file's text (for locating keys in error messages).
+    pub text: String,
+}
+
+impl LoadedScenario {
+    /// The directory relative paths are resolved against.
+    pub fn base_dir(&self) -> PathBuf {
+        self.path.parent().map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from("."))
+    }
+
+    /// Resolves a path of the scenario.
+    pub fn resolve(&self, p: &Path) -> PathBuf {
+        if p.is_absolute() {
+            p.to_path_buf()
+        } else {
+            self.base_dir().join(p)
+        }
+    }
+
+    /// An "invalid value" error at `key` (dotted path), with the key's line when found.
+    pub fn invalid(&self, key: &str, message: impl Into<String>) -> ScenarioError {
+        ScenarioError::Invalid {
+            file: self.path.clone(),
+            line: locate_key(&self.text, key),
+            key: key.to_string(),
+            message: message.into(),
+        }
+    }
+}
+
+/// Reads and parses a scenario file (schema errors carry the line), then validates its values.
+pub fn load_scenario(path: &Path) -> Result<LoadedScenario, ScenarioError> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| ScenarioError::Io { file: path.to_path_buf(), message: format!("cannot read scenario: {e}") })?;
+    let scenario: Scenario = from_yaml_str(path, &text)?;
+    let loaded = LoadedScenario { scenario, path: path.to_path_buf(), text };
+    validate(&loaded)?;
+    Ok(loaded)
+}
+
+/// Parses scenario text that is not in a file (tests, generated scenarios); `path` names it in
+/// messages and anchors relative paths.
+pub fn parse_scenario(path: &Path, text: &str) -> Result<LoadedScenario, ScenarioError> {
+    let scenario: Scenario = from_yaml_str(path, text)?;
+    let loaded = LoadedScenario { scenario, path: path.to_path_buf(), text: text.to_string() };
+    validate(&loaded)?;
+    Ok(loaded)
+}
+
+fn check_vec(l: &LoadedScenario, key: &str, v: &[f64; 3], positive: bool) -> Result<(), ScenarioError> {
+    for x in v {
+        if !x.is_finite() {
+            return Err(l.invalid(key, format!("must be finite, got {v:?}")));
+        }
+        if positive && *x <= 0.0 {
+            return Err(l.invalid(key, format!("standard deviations must be > 0, got {v:?}")));
+        }
+        if !positive && *x < 0.0 {
+            return Err(l.invalid(key, format!("must be ≥ 0, got {v:?}")));
+        }
+    }
+    Ok(())
+}
+
+/// Checks every value that the schema cannot: positive std, ranges, consistency.
+pub fn validate(l: &LoadedScenario) -> Result<(), ScenarioError> {
+    let s = &l.scenario;
+    let m = &s.imu_model;
+    check_vec(l, "imu_model.arw_deg_per_sqrt_h", &m.arw_deg_per_sqrt_h, false)?;
+    check_vec(l, "imu_model.vrw_m_per_s_per_sqrt_h", &m.vrw_m_per_s_per_sqrt_h, false)?;
+    check_vec(l, "imu_model.gyro_bias_std_deg_per_h", &m.gyro_bias_std_deg_per_h, m.estimate_biases)?;
+    check_vec(l, "imu_model.accel_bias_std_mgal", &m.accel_bias_std_mgal, m.estimate_biases)?;
+    check_vec(l, "imu_model.gyro_scale_std_ppm", &m.gyro_scale_std_ppm, m.estimate_scale_factors)?;
+    check_vec(l, "imu_model.accel_scale_std_ppm", &m.accel_scale_std_ppm, m.estimate_scale_factors)?;
+    if !(m.corr_time_h.is_finite() && m.corr_time_h > 0.0) {
+        return Err(l.invalid("imu_model.corr_time_h", format!("must be > 0, got {}", m.corr_time_h)));
+    }
+    let i = &s.initial;
+    let st = &i.std;
+    check_vec(l, "initial.std.position_ned_m", &st.position_ned_m, true)?;
+    check_vec(l, "initial.std.velocity_ned_mps", &st.velocity_ned_mps, true)?;
+    check_vec(l, "initial.std.attitude_rpy_deg", &st.attitude_rpy_deg, true)?;
+    for (key, v) in [
+        ("initial.std.gyro_bias_deg_per_h", st.gyro_bias_deg_per_h),
+        ("initial.std.accel_bias_mgal", st.accel_bias_mgal),
+        ("initial.std.gyro_scale_ppm", st.gyro_scale_ppm),
+        ("initial.std.accel_scale_ppm", st.accel_scale_ppm),
+    ] {
+        if let Some(v) = v {
+            check_vec(l, key, &v, true)?;
+        }
+    }
+    match i.mode {
+        crate::schema::InitialMode::Given => {
+            let pos = i
+                .position_lat_lon_deg_h_m
+                .ok_or_else(|| l.invalid("initial.position_lat_lon_deg_h_m", "required when initial.mode is 'given'"))?;
+            if !(pos.iter().all(|v| v.is_finite()) && pos[0].abs() <= 90.0 && pos[1].abs() <= 360.0) {
+                return Err(l.invalid(
+                    "initial.position_lat_lon_deg_h_m",
+                    format!("latitude must be in [−90, 90] deg and longitude in [−360, 360] deg, got {pos:?} (degrees, not radians?)"),
+                ));
+            }
+            let vel = i.velocity_ned_mps.ok_or_else(|| l.invalid("initial.velocity_ned_mps", "required when initial.mode is 'given'"))?;
+            check_vec_finite(l, "initial.velocity_ned_mps", &vel)?;
+            let att = i.attitude_rpy_deg.ok_or_else(|| l.invalid("initial.attitude_rpy_deg", "required when initial.mode is 'given'"))?;
+            check_vec_finite(l, "initial.attitude_rpy_deg", &att)?;
+        }
+        crate::schema::InitialMode::Reference => {
+            if s.data.reference.is_none() {
+                return Err(l.invalid("initial.mode", "'reference' needs a data.reference source"));
+            }
+        }
+    }
+    if !(s.time.tolerance_s > 0.0 && s.time.tolerance_s < 0.5) {
+        return Err(l.invalid("time.tolerance_s", format!("must be in (0, 0.5) s, got {}", s.time.tolerance_s)));
+    }
+    if let (Some(a), Some(b)) = (s.time.start_s, s.time.end_s) {
+        if b <= a {
+            return Err(l.invalid("time.end_s", format!("must be after time.start_s ({a}), got {b}")));
+        }
+    }
+    if s.output.every_n_epochs == 0 {
+        return Err(l.invalid("output.every_n_epochs", "must be ≥ 1"));
+    }
+    s.data.imu.validate().map_err(|e| l.invalid("data.imu", e))?;
+    if let Some(g) = &s.data.gnss {
+        g.validate().map_err(|e| l.invalid("data.gnss", e))?;
+    }
+    if let Some(r) = &s.data.reference {
+        r.validate().map_err(|e| l.invalid("data.reference", e))?;
+    }
+    if let Some(sp) = &s.data.speed {
+        sp.validate().map_err(|e| l.invalid("data.speed", e))?;
+    }
+    for (k, meas) in s.measurements.iter().enumerate() {
+        meas.validate().map_err(|e| {
+            let key = format!("measurements[{k}].{}", meas.name());
+            ScenarioError::Invalid {
+                file: l.path.clone(),
+                line: locate_list_item(&l.text, "measurements", k),
+                key,
+                message: e,
+            }
+        })?;
+    }
+    Ok(())
+}
+
+fn check_vec_finite(l: &LoadedScenario, key: &str, v: &[f64; 3]) -> Result<(), ScenarioError> {
+    if v.iter().all(|x| x.is_finite()) {
+        Ok(())
+    } else {
+        Err(l.invalid(key, format!("must be finite, got {v:?}")))
+    }
+}
+
+fn indent_of(line: &str) -> usize {
+    line.len() - line.trim_start().len()
+}
+
+fn is_key_line(line: &str, key: &str) -> bool {
+    let t = line.trim_start().trim_start_matches("- ");
+    t.strip_prefix(key).is_some_and(|rest| rest.trim_start().starts_with(':'))
+}
+
+/// Finds the 1-based line of a dotted key path (`imu_model.corr_time_h`) in block-style YAML
+/// by walking the indentation; keys inside flow mappings (`{ a: 1 }`) are found on their line.
+pub fn locate_key(text: &str, dotted: &str) -> Option<usize> {
+    let parts: Vec<&str> = dotted.split('.').collect();
+    let lines: Vec<&str> = text.lines().collect();
+    let mut start = 0;
+    let mut min_indent = 0;
+    let mut found = None;
+    for (depth, part) in parts.iter().enumerate() {
+        let mut hit = None;
+        for (i, line) in lines.iter().enumerate().skip(start) {
+            if line.trim().is_empty() || line.trim_start().starts_with('#') {
+                continue;
+            }
+            if i > start && depth > 0 && indent_of(line) < min_indent {
+                break;
+            }
+            if is_key_line(line, part) {
+                hit = Some(i);
+                break;
+            }
+            // Flow mapping on the parent's line, e.g. `time: { start_s: 1 }`.
+            if depth > 0 && i == start.saturating_sub(1) && line.contains(&format!("{part}:")) {
+                hit = Some(i);
+                break;
+            }
+            if let Some(pos) = line.find('{') {
+                if line[pos..].contains(&format!("{part}:")) && depth > 0 && i + 1 == start {
+                    hit = Some(i);
+                    break;
+                }
+            }
+        }
+        match hit {
+            Some(i) => {
+                found = Some(i + 1);
+                min_indent = indent_of(lines[i]) + 1;
+                start = i + 1;
+                // A flow mapping holding the child on the same line.
+                if depth + 1 < parts.len() && lines[i].contains(&format!("{}:", parts[depth + 1])) && lines[i].contains('{') {
+                    return Some(i + 1);
+                }
+            }
+            None => return found,
+        }
+    }
+    found
+}
+
+/// Finds the 1-based line of item `index` of the top-level list `key`.
+pub fn locate_list_item(text: &str, key: &str, index: usize) -> Option<usize> {
+    let start = locate_key(text, key)?;
+    let mut count = 0;
+    for (i, line) in text.lines().enumerate().skip(start) {
+        let t = line.trim_start();
+        if t.starts_with("- ") || t == "-" {
+            if count == index {
+                return Some(i + 1);
+            }
+            count += 1;
+        } else if !t.is_empty() && !t.starts_with('#') && indent_of(line) == 0 {
+            break;
+        }
+    }
+    None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn locates_nested_keys_and_list_items() {
+        let text = "name: x\nimu_model:\n  arw: 1\n  corr_time_h: 0\ninitial:\n  std:\n    position_ned_m: [0, 1, 1]\nmeasurements:\n  - gnss_position: {}\n  - gnss_velocity:\n      std_scale: -1\ntime: { start_s: 5 }\n";
+        assert_eq!(locate_key(text, "imu_model.corr_time_h"), Some(4));
+        assert_eq!(locate_key(text, "initial.std.position_ned_m"), Some(7));
+        assert_eq!(locate_list_item(text, "measurements", 1), Some(10));
+        assert_eq!(locate_key(text, "time.start_s"), Some(12));
+    }
+}
+
+/// Fresh copies of the scenario's measurement plug-ins (a JSON round trip through their
+/// typetag registration, so every run starts from the configuration, not from a used model).
+pub fn measurements_of(l: &LoadedScenario) -> Result<Vec<Box<dyn measurements::InsMeasurement>>, ScenarioError> {
+    l.scenario
+        .measurements
+        .iter()
+        .map(|m| {
+            let v = serde_json::to_value(m).map_err(|e| ScenarioError::Other(format!("measurement '{}': {e}", m.name())))?;
+            serde_json::from_value(v).map_err(|e| ScenarioError::Other(format!("measurement '{}': {e}", m.name())))
+        })
+        .collect()
+}

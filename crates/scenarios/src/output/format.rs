@@ -1,0 +1,222 @@
+//! Allocation-free number formatting into a reused byte buffer (the writers' hot path).
+//!
+//! Fixed-point output is produced from integer arithmetic: `x` is scaled by `10^decimals`,
+//! rounded to the nearest integer and printed as digits. The rounding is that of the exact
+//! product (ties, which the product's rounding error could hide, are resolved with a fused
+//! multiply-add; exact ties go to even), so the output is the correctly rounded decimal, the
+//! same text as `format!("{:.*}", decimals, x)`. Values whose scaled magnitude does not fit an
+//! exact integer (≥ 2⁵³) fall back to `core`'s formatter, which also works on the stack.
+
+use std::io::Write as _;
+
+/// Largest number of decimals [`push_fixed`] accepts (more are clamped).
+pub const MAX_DECIMALS: usize = 15;
+
+const POW10: [f64; MAX_DECIMALS + 1] =
+    [1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15];
+
+const POW10_U64: [u64; MAX_DECIMALS + 1] = [
+    1,
+    10,
+    100,
+    1_000,
+    10_000,
+    100_000,
+    1_000_000,
+    10_000_000,
+    100_000_000,
+    1_000_000_000,
+    10_000_000_000,
+    100_000_000_000,
+    1_000_000_000_000,
+    10_000_000_000_000,
+    100_000_000_000_000,
+    1_000_000_000_000_000,
+];
+
+/// 2⁵³: every integer below it is exactly representable in an f64.
+const EXACT_INT_LIMIT: f64 = 9_007_199_254_740_992.0;
+
+/// Appends the decimal digits of `v`.
+#[inline]
+pub fn push_u64(buf: &mut Vec<u8>, mut v: u64) {
+    let mut digits = [0u8; 20];
+    let mut i = digits.len();
+    loop {
+        i -= 1;
+        // `v % 10` < 10, the cast cannot truncate.
+        digits[i] = b'0' + (v % 10) as u8;
+        v /= 10;
+        if v == 0 {
+            break;
+        }
+    }
+    buf.extend_from_slice(&digits[i..]);
+}
+
+/// Appends `v` as exactly `width` digits, zero padded on the left (`v < 10^width` expected;
+/// larger values print all their digits).
+#[inline]
+fn push_u64_padded(buf: &mut Vec<u8>, mut v: u64, width: usize) {
+    let mut digits = [b'0'; 20];
+    let width = width.min(digits.len());
+    let mut i = digits.len();
+    while v > 0 && i > 0 {
+        i -= 1;
+        digits[i] = b'0' + (v % 10) as u8;
+        v /= 10;
+    }
+    let start = (digits.len() - width).min(i);
+    buf.extend_from_slice(&digits[start..]);
+}
+
+/// Appends `x` in fixed-point notation with exactly `decimals` digits after the point
+/// (`nan`, `inf`, `-inf` for non-finite values). A value that rounds to zero prints without a
+/// minus sign.
+#[inline]
+pub fn push_fixed(buf: &mut Vec<u8>, x: f64, decimals: usize) {
+    if !x.is_finite() {
+        let s: &[u8] = if x.is_nan() {
+            b"nan"
+        } else if x > 0.0 {
+            b"inf"
+        } else {
+            b"-inf"
+        };
+        buf.extend_from_slice(s);
+        return;
+    }
+    let decimals = decimals.min(MAX_DECIMALS);
+    let ax = x.abs();
+    let p10 = POW10[decimals];
+    let prod = ax * p10;
+    if prod >= EXACT_INT_LIMIT {
+        // Writing into a Vec<u8> cannot fail; core's float formatting does not allocate.
+        let _ = write!(buf, "{:.*}", decimals, x);
+        return;
+    }
+    // Round the exact product ax·10^d (not the rounded `prod`) to the nearest integer. Below
+    // 2⁵³, `floor` and `prod − floor` are exact, and the rounding of the product is monotone,
+    // so only an apparent tie (`frac == 0.5`) can hide which side the exact product is on; the
+    // fused multiply-add gives the product's rounding error exactly (10^d ≤ 10¹⁵ is exact).
+    let fl = prod.floor();
+    let frac = prod - fl;
+    let up = if frac != 0.5 {
+        frac > 0.5
+    } else {
+        let err = ax.mul_add(p10, -prod);
+        // An exact tie rounds half to even, as core's formatter does.
+        err > 0.0 || (err == 0.0 && fl % 2.0 != 0.0)
+    };
+    let scaled = if up { fl + 1.0 } else { fl };
+    // 0 ≤ scaled ≤ 2⁵³: the conversion is exact.
+    let m = scaled as u64;
+    if m != 0 && x < 0.0 {
+        buf.push(b'-');
+    }
+    let p = POW10_U64[decimals];
+    push_u64(buf, m / p);
+    if decimals > 0 {
+        buf.push(b'.');
+        push_u64_padded(buf, m % p, decimals);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn fixed(x: f64, d: usize) -> String {
+        let mut b = Vec::new();
+        push_fixed(&mut b, x, d);
+        String::from_utf8(b).unwrap()
+    }
+
+    #[test]
+    fn output_format_simple_values() {
+        assert_eq!(fixed(0.0, 3), "0.000");
+        assert_eq!(fixed(-0.0, 3), "0.000");
+        assert_eq!(fixed(-0.00001, 3), "0.000");
+        assert_eq!(fixed(1.0, 0), "1");
+        assert_eq!(fixed(-2.5, 1), "-2.5");
+        assert_eq!(fixed(123.456789, 4), "123.4568");
+        assert_eq!(fixed(-76.4664920059, 10), "-76.4664920059");
+        assert_eq!(fixed(0.001, 4), "0.0010");
+        assert_eq!(fixed(0.0001, 4), "0.0001");
+        assert_eq!(fixed(9.99996, 4), "10.0000");
+        // Exact ties go to even (as core does); near ties follow the exact value.
+        assert_eq!(fixed(0.5, 0), "0");
+        assert_eq!(fixed(1.5, 0), "2");
+        assert_eq!(fixed(2.5, 0), "2");
+        assert_eq!(fixed(0.125, 2), "0.12");
+        assert_eq!(fixed(0.375, 2), "0.38");
+        assert_eq!(fixed(-57593.65032534185, 10), "-57593.6503253418");
+        assert_eq!(fixed(1.0005, 3), format!("{:.3}", 1.0005));
+        assert_eq!(fixed(f64::NAN, 3), "nan");
+        assert_eq!(fixed(f64::INFINITY, 3), "inf");
+        assert_eq!(fixed(f64::NEG_INFINITY, 3), "-inf");
+        assert_eq!(fixed(1e300, 2), format!("{:.2}", 1e300));
+        let mut b = Vec::new();
+        push_u64(&mut b, 0);
+        b.push(b' ');
+        push_u64(&mut b, u64::MAX);
+        assert_eq!(String::from_utf8(b).unwrap(), format!("0 {}", u64::MAX));
+    }
+
+    #[test]
+    fn output_format_matches_core_formatting() {
+        // Deterministic pseudo-random values over many magnitudes (xorshift).
+        let mut s: u64 = 0x9E37_79B9_7F4A_7C15;
+        let mut next = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            s
+        };
+        for _ in 0..50_000 {
+            let mant = (next() >> 11) as f64 / (1u64 << 53) as f64;
+            let exp = (next() % 16) as i32 - 8;
+            let sign = if next() % 2 == 0 { 1.0 } else { -1.0 };
+            // Every fourth value is a dyadic rational with few bits: many exact ties.
+            let x = if next() % 4 == 0 {
+                sign * (next() % 100_000) as f64 / f64::from(1u32 << (next() % 12))
+            } else {
+                sign * mant * 10f64.powi(exp)
+            };
+            let d = (next() % 13) as usize;
+            let ours = fixed(x, d);
+            let std = format!("{:.*}", d, x);
+            let parsed: f64 = ours.parse().unwrap();
+            let tol = 0.5 * 10f64.powi(-(d as i32)) * (1.0 + 1e-9) + x.abs() * 4.0 * f64::EPSILON;
+            assert!((parsed - x).abs() <= tol, "{x} with {d}: {ours} (std {std})");
+            // Same text as core's formatter, except no minus sign on a value printed as zero.
+            let std_unsigned_zero = match std.strip_prefix('-') {
+                Some(rest) if rest.bytes().all(|b| b == b'0' || b == b'.') => rest.to_string(),
+                _ => std.clone(),
+            };
+            assert_eq!(ours, std_unsigned_zero, "{x} with {d}");
+            assert_eq!(ours.split('.').nth(1).map_or(0, str::len), d, "{ours}");
+        }
+    }
+}
+
+#[cfg(test)]
+mod bench {
+    #[test]
+    #[ignore]
+    fn output_format_throughput() {
+        let mut b = Vec::with_capacity(1 << 16);
+        let n = 10_000_000;
+        let start = std::time::Instant::now();
+        let mut total = 0;
+        for i in 0..n {
+            b.clear();
+            super::push_fixed(&mut b, 44.123456789 + i as f64 * 1e-9, 10);
+            b.push(b' ');
+            super::push_fixed(&mut b, 1.2345 + i as f64 * 1e-6, 4);
+            total += b.len();
+        }
+        let dt = start.elapsed().as_secs_f64();
+        println!("{:.1} ns/number ({total})", dt * 1e9 / (2 * n) as f64);
+    }
+}

@@ -1,0 +1,419 @@
+//! The run pipeline: readers → filter (mechanization, propagation, measurement plug-ins) →
+//! writers and evaluation. One IMU epoch is processed without heap allocation: the IMU reader
+//! reuses its line buffer, the filter works on preallocated matrices, the writers format into
+//! reused buffers and the evaluator keeps only the previous epoch.
+
+use crate::error::ScenarioError;
+use crate::evaluation::{evaluate_gnss, Evaluator, Metrics};
+use crate::load::LoadedScenario;
+use crate::output::{write_summary_json, BlockColumns, OutputUnit, SolutionRecord, SolutionWriter, StateColumns};
+use crate::readers::{load_gnss, load_reference, load_speed, ImuReader};
+use crate::schema::{ImuModelConfig, InitialMode};
+use estimator_core::{Filter, FilterOptions, MeasurementStats, StateLayout};
+use ins_models::process::{ImuNoise, InsProcess};
+use ins_models::rotation::{euler_to_quaternion, quaternion_to_euler};
+use ins_models::state::{names, ImuErrorBlocks, ImuErrors, InsBlocks, InsState};
+use ins_models::{Geodetic, GnssFix, Pva, ReferencePoint};
+use measurements::SensorData;
+use nalgebra::{DMatrix, Vector3};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+const DEG: f64 = std::f64::consts::PI / 180.0;
+/// deg/√h → rad/√s.
+pub const DEG_PER_SQRT_H: f64 = DEG / 60.0;
+/// m/s/√h → m/s/√s.
+pub const MPS_PER_SQRT_H: f64 = 1.0 / 60.0;
+/// deg/h → rad/s.
+pub const DEG_PER_H: f64 = DEG / 3600.0;
+/// mGal → m/s².
+pub const MGAL: f64 = 1e-5;
+/// ppm → 1.
+pub const PPM: f64 = 1e-6;
+
+/// Options of one run.
+#[derive(Default)]
+pub struct RunOptions {
+    /// Output directory (overrides the scenario's `output.dir`); `None` and no scenario
+    /// directory: nothing is written.
+    pub out_dir: Option<PathBuf>,
+    /// Called now and then with the fraction done (0–1), for a progress bar.
+    pub progress: Option<Box<dyn FnMut(f64)>>,
+}
+
+/// What a run did, written to `summary.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunSummary {
+    /// Scenario name.
+    pub name: String,
+    /// Scenario file.
+    pub scenario: String,
+    /// First and last processed IMU epoch (s).
+    pub time_span_s: (f64, f64),
+    /// IMU epochs processed.
+    pub imu_epochs: u64,
+    /// Error-state layout, e.g. "21 states: pos[0..3] …".
+    pub layout: String,
+    /// Counts and NIS statistics per measurement.
+    pub measurements: Vec<MeasurementStats>,
+    /// GNSS fixes read.
+    pub gnss_fixes: usize,
+    /// Accuracy of the solution against the reference, if one is given.
+    pub navfuse: Option<Metrics>,
+    /// Accuracy of the GNSS alone against the reference, if both are given.
+    pub gnss_alone: Option<Metrics>,
+    /// Warnings from the readers.
+    pub warnings: Vec<String>,
+    /// Wall-clock time of the run (s).
+    pub wall_time_s: f64,
+    /// Output directory, if outputs were written.
+    pub output_dir: Option<String>,
+    /// Final estimated IMU errors (deg/h, mGal, ppm, ppm).
+    pub final_imu_errors: FinalImuErrors,
+}
+
+/// Final IMU error estimates in the usual units.
+#[derive(Debug, Clone, Serialize)]
+pub struct FinalImuErrors {
+    /// Gyro bias (deg/h).
+    pub gyro_bias_deg_per_h: [f64; 3],
+    /// Accelerometer bias (mGal).
+    pub accel_bias_mgal: [f64; 3],
+    /// Gyro scale factor (ppm).
+    pub gyro_scale_ppm: [f64; 3],
+    /// Accelerometer scale factor (ppm).
+    pub accel_scale_ppm: [f64; 3],
+}
+
+/// The IMU noise of the scenario in SI units.
+pub fn imu_noise(m: &ImuModelConfig) -> ImuNoise {
+    let v = |a: [f64; 3], k: f64| Vector3::from(a) * k;
+    let tau = m.corr_time_h * 3600.0;
+    ImuNoise {
+        arw_rad_per_sqrt_s: v(m.arw_deg_per_sqrt_h, DEG_PER_SQRT_H),
+        vrw_mps_per_sqrt_s: v(m.vrw_m_per_s_per_sqrt_h, MPS_PER_SQRT_H),
+        gyro_bias_std_radps: v(m.gyro_bias_std_deg_per_h, DEG_PER_H),
+        accel_bias_std_mps2: v(m.accel_bias_std_mgal, MGAL),
+        gyro_scale_std: v(m.gyro_scale_std_ppm, PPM),
+        accel_scale_std: v(m.accel_scale_std_ppm, PPM),
+        gyro_bias_corr_time_s: tau,
+        accel_bias_corr_time_s: tau,
+        gyro_scale_corr_time_s: tau,
+        accel_scale_corr_time_s: tau,
+    }
+}
+
+/// Output units of the known blocks.
+pub fn state_columns(layout: &StateLayout) -> StateColumns {
+    StateColumns::new(
+        layout
+            .blocks()
+            .iter()
+            .map(|b| {
+                let unit = match b.name.as_str() {
+                    names::POS => OutputUnit::Metre,
+                    names::VEL => OutputUnit::MetrePerSecond,
+                    names::ATT => OutputUnit::RadianAsDeg,
+                    names::GYRO_BIAS => OutputUnit::RadPerSecAsDegPerHour,
+                    names::ACCEL_BIAS => OutputUnit::MPerS2AsMilliGal,
+                    names::GYRO_SCALE | names::ACCEL_SCALE => OutputUnit::UnitlessAsPpm,
+                    _ => OutputUnit::Unitless,
+                };
+                BlockColumns::new(b.name.clone(), b.dim, unit)
+            })
+            .collect(),
+    )
+}
+
+/// Linear interpolation of a reference trajectory at `t_s` (None outside it or in a gap > 2 s).
+pub fn reference_at(reference: &[ReferencePoint], t_s: f64) -> Option<ReferencePoint> {
+    let i = reference.partition_point(|r| r.t_s < t_s);
+    if i < reference.len() && (reference[i].t_s - t_s).abs() < 1e-9 {
+        return Some(reference[i]);
+    }
+    if i == 0 || i >= reference.len() {
+        return None;
+    }
+    let (a, b) = (&reference[i - 1], &reference[i]);
+    if b.t_s - a.t_s > 2.0 {
+        return None;
+    }
+    let w = (t_s - a.t_s) / (b.t_s - a.t_s);
+    let lerp = |x: f64, y: f64| x + w * (y - x);
+    let ang = |x: f64, y: f64| x + w * ins_models::rotation::wrap_pi(y - x);
+    Some(ReferencePoint {
+        t_s,
+        pos: Geodetic::new(lerp(a.pos.lat_rad, b.pos.lat_rad), lerp(a.pos.lon_rad, b.pos.lon_rad), lerp(a.pos.h_m, b.pos.h_m)),
+        vel_n: a.vel_n.zip(b.vel_n).map(|(u, v)| u + (v - u) * w),
+        rpy_rad: a.rpy_rad.zip(b.rpy_rad).map(|(u, v)| Vector3::new(ang(u.x, v.x), ang(u.y, v.y), ang(u.z, v.z))),
+    })
+}
+
+fn initial_pva(l: &LoadedScenario, reference: &[ReferencePoint], t0: f64) -> Result<Pva, ScenarioError> {
+    let i = &l.scenario.initial;
+    match i.mode {
+        InitialMode::Given => {
+            let p = i.position_lat_lon_deg_h_m.ok_or_else(|| l.invalid("initial.position_lat_lon_deg_h_m", "missing"))?;
+            let v = i.velocity_ned_mps.ok_or_else(|| l.invalid("initial.velocity_ned_mps", "missing"))?;
+            let a = i.attitude_rpy_deg.ok_or_else(|| l.invalid("initial.attitude_rpy_deg", "missing"))?;
+            Ok(Pva {
+                pos: Geodetic::from_deg(p[0], p[1], p[2]),
+                vel_n: Vector3::from(v),
+                q_bn: euler_to_quaternion(&(Vector3::from(a) * DEG)),
+            })
+        }
+        InitialMode::Reference => {
+            let r = reference_at(reference, t0).ok_or_else(|| {
+                l.invalid("initial.mode", format!("the reference does not cover the first IMU epoch {t0:.3} s"))
+            })?;
+            let rpy = r.rpy_rad.ok_or_else(|| l.invalid("initial.mode", "the reference has no attitude"))?;
+            Ok(Pva { pos: r.pos, vel_n: r.vel_n.unwrap_or_else(Vector3::zeros), q_bn: euler_to_quaternion(&rpy) })
+        }
+    }
+}
+
+fn initial_covariance(l: &LoadedScenario, layout: &StateLayout, blocks: &InsBlocks) -> DMatrix<f64> {
+    let s = &l.scenario.initial.std;
+    let m = &l.scenario.imu_model;
+    let mut p = DMatrix::zeros(layout.dim(), layout.dim());
+    let mut set = |id: Option<estimator_core::BlockId>, std: [f64; 3], k: f64| {
+        if let Some(id) = id {
+            let o = layout.offset(id);
+            for (j, v) in std.iter().enumerate() {
+                p[(o + j, o + j)] = (v * k) * (v * k);
+            }
+        }
+    };
+    set(Some(blocks.pos), s.position_ned_m, 1.0);
+    set(Some(blocks.vel), s.velocity_ned_mps, 1.0);
+    set(Some(blocks.att), s.attitude_rpy_deg, DEG);
+    set(blocks.gyro_bias, s.gyro_bias_deg_per_h.unwrap_or(m.gyro_bias_std_deg_per_h), DEG_PER_H);
+    set(blocks.accel_bias, s.accel_bias_mgal.unwrap_or(m.accel_bias_std_mgal), MGAL);
+    set(blocks.gyro_scale, s.gyro_scale_ppm.unwrap_or(m.gyro_scale_std_ppm), PPM);
+    set(blocks.accel_scale, s.accel_scale_ppm.unwrap_or(m.accel_scale_std_ppm), PPM);
+    p
+}
+
+fn extra_values_into(x: &InsState, out: &mut Vec<f64>) {
+    out.clear();
+    let e = &x.imu_errors;
+    let b = &x.blocks;
+    for (present, v) in [
+        (b.gyro_bias.is_some(), e.gyro_bias_radps),
+        (b.accel_bias.is_some(), e.accel_bias_mps2),
+        (b.gyro_scale.is_some(), e.gyro_scale),
+        (b.accel_scale.is_some(), e.accel_scale),
+    ] {
+        if present {
+            out.extend_from_slice(v.as_slice());
+        }
+    }
+}
+
+/// Runs a loaded scenario.
+pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, ScenarioError> {
+    let wall = Instant::now();
+    let sc = &l.scenario;
+    let mut warnings: Vec<String> = Vec::new();
+
+    // Readers.
+    let gnss: Vec<GnssFix> = match &sc.data.gnss {
+        Some(src) => {
+            let (fixes, w) = load_gnss(src, &l.resolve(&src.path))?;
+            warnings.extend(w.iter().map(|w| w.to_string()));
+            fixes
+        }
+        None => Vec::new(),
+    };
+    let reference: Vec<ReferencePoint> = match &sc.data.reference {
+        Some(src) => {
+            let (r, w) = load_reference(src, &l.resolve(&src.path))?;
+            warnings.extend(w.iter().map(|w| w.to_string()));
+            r
+        }
+        None => Vec::new(),
+    };
+    let speed = match &sc.data.speed {
+        Some(src) => load_speed(src, &l.resolve(&src.path))?,
+        None => Vec::new(),
+    };
+    let imu_path = l.resolve(&sc.data.imu.path);
+    let mut imu = ImuReader::open(&sc.data.imu, &imu_path)?;
+
+    // The first IMU sample at or after the start time.
+    let start = sc.time.start_s.unwrap_or(f64::NEG_INFINITY);
+    let first = loop {
+        match imu.next() {
+            Some(Ok(s)) if s.t_s >= start - 1e-9 => break s,
+            Some(Ok(_)) => continue,
+            Some(Err(e)) => return Err(e.into()),
+            None => {
+                return Err(ScenarioError::Other(format!(
+                    "{}: no IMU sample at or after the start time {start} s",
+                    imu_path.display()
+                )))
+            }
+        }
+    };
+    let t0 = first.t_s;
+    let end = sc.time.end_s.unwrap_or(f64::INFINITY);
+
+    // State layout, nominal state, process model, filter.
+    let mut layout = StateLayout::new();
+    let blocks = InsBlocks::add_to(
+        &mut layout,
+        ImuErrorBlocks { biases: sc.imu_model.estimate_biases, scale_factors: sc.imu_model.estimate_scale_factors },
+    )
+    .map_err(|e| ScenarioError::Other(e.to_string()))?;
+    let i = &sc.initial;
+    let errors = ImuErrors {
+        gyro_bias_radps: Vector3::from(i.gyro_bias_deg_per_h) * DEG_PER_H,
+        accel_bias_mps2: Vector3::from(i.accel_bias_mgal) * MGAL,
+        gyro_scale: Vector3::from(i.gyro_scale_ppm) * PPM,
+        accel_scale: Vector3::from(i.accel_scale_ppm) * PPM,
+    };
+    let pva = initial_pva(l, &reference, t0)?;
+    let state = InsState::new(pva, errors, blocks, &first);
+    let process = InsProcess::new(imu_noise(&sc.imu_model), sc.imu_model.position_method, &layout)
+        .map_err(|e| l.invalid("imu_model", e))?;
+    let p0 = initial_covariance(l, &layout, &blocks);
+    let mut filter = Filter::new(
+        layout.clone(),
+        state,
+        process,
+        p0,
+        t0,
+        FilterOptions { time_tolerance_s: sc.time.tolerance_s, record_updates: false },
+    )?;
+    let data = SensorData { gnss: Arc::from(gnss.clone()), speed: Arc::from(speed) };
+    // The measurement plug-ins are moved out of the scenario: rebuild them from the scenario
+    // text so that `l` stays usable (a scenario can be run more than once).
+    let plugins: Vec<Box<dyn measurements::InsMeasurement>> = crate::load::measurements_of(l)?;
+    for (k, mut m) in plugins.into_iter().enumerate() {
+        m.attach(&data).map_err(|e| l.invalid(&format!("measurements[{k}]"), e.to_string()))?;
+        filter.add_measurement(m)?;
+    }
+
+    // Outputs.
+    let out_dir: Option<PathBuf> = opts.out_dir.clone().or_else(|| sc.output.dir.as_ref().map(|d| l.resolve(Path::new(d))));
+    let columns = state_columns(&layout);
+    let mut writer = match &out_dir {
+        Some(d) => {
+            std::fs::create_dir_all(d)
+                .map_err(|e| ScenarioError::Io { file: d.clone(), message: format!("cannot create output directory: {e}") })?;
+            Some(SolutionWriter::create(d, columns)?)
+        }
+        None => None,
+    };
+    let mut evaluator = (!reference.is_empty()).then(|| Evaluator::new(reference.clone()));
+
+    // Progress: fraction of the expected span (end time, else the last GNSS/reference epoch).
+    let t_last_expected = if end.is_finite() {
+        end
+    } else {
+        gnss.last().map(|g| g.t_s).into_iter().chain(reference.last().map(|r| r.t_s)).fold(f64::NAN, f64::max)
+    };
+    let mut next_progress = 0.0;
+
+    let n = layout.dim();
+    let mut sigma = vec![0.0; n];
+    let mut extra = Vec::with_capacity(n);
+    let every = sc.output.every_n_epochs as u64;
+    let mut epochs: u64 = 0;
+    let mut t_last = t0;
+    let mut emit = |filter: &Filter<InsState, InsProcess>,
+                    epochs: u64,
+                    writer: &mut Option<SolutionWriter>,
+                    evaluator: &mut Option<Evaluator>|
+     -> Result<(), ScenarioError> {
+        let x = filter.state();
+        filter.covariance().sigmas_into(&mut sigma);
+        let rpy = quaternion_to_euler(&x.pva.q_bn);
+        if let Some(ev) = evaluator.as_mut() {
+            let s3 = |o: usize| Vector3::new(sigma[o], sigma[o + 1], sigma[o + 2]);
+            ev.push(
+                x.t_s,
+                &x.pva.pos,
+                &x.pva.vel_n,
+                &rpy,
+                &s3(layout.offset(blocks.pos)),
+                &s3(layout.offset(blocks.vel)),
+                &s3(layout.offset(blocks.att)),
+            );
+        }
+        if let Some(w) = writer.as_mut() {
+            if epochs % every == 0 {
+                extra_values_into(x, &mut extra);
+                w.write(&SolutionRecord {
+                    t_s: x.t_s,
+                    gps_week: sc.gps_week,
+                    pva: &x.pva,
+                    rpy_rad: rpy,
+                    extra_values: &extra,
+                    sigma: &sigma,
+                    is_static: x.aux.is_static,
+                })?;
+            }
+        }
+        Ok(())
+    };
+    for sample in imu.by_ref() {
+        let sample = sample?;
+        if sample.t_s > end {
+            break;
+        }
+        filter.step(&sample)?;
+        epochs += 1;
+        t_last = sample.t_s;
+        emit(&filter, epochs, &mut writer, &mut evaluator)?;
+        if let Some(cb) = opts.progress.as_mut() {
+            if t_last_expected.is_finite() {
+                let f = ((t_last - t0) / (t_last_expected - t0)).clamp(0.0, 1.0);
+                if f >= next_progress {
+                    cb(f);
+                    next_progress = f + 0.005;
+                }
+            }
+        }
+    }
+    warnings.extend(imu.warnings().iter().map(|w| w.to_string()));
+    if epochs == 0 {
+        return Err(ScenarioError::Other(format!("{}: no IMU epoch to process after the first", imu_path.display())));
+    }
+
+    let navfuse = evaluator.map(Evaluator::finish);
+    let gnss_alone = (!reference.is_empty() && !gnss.is_empty()).then(|| {
+        let in_span: Vec<GnssFix> = gnss.iter().filter(|g| g.t_s >= t0 && g.t_s <= t_last).copied().collect();
+        evaluate_gnss(&in_span, &reference)
+    });
+    let x = filter.state();
+    let e = &x.imu_errors;
+    let k = |v: Vector3<f64>, s: f64| [v.x / s, v.y / s, v.z / s];
+    let summary = RunSummary {
+        name: sc.name.clone().unwrap_or_else(|| l.path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()),
+        scenario: l.path.display().to_string(),
+        time_span_s: (t0, t_last),
+        imu_epochs: epochs,
+        layout: layout.to_string(),
+        measurements: filter.stats(),
+        gnss_fixes: gnss.len(),
+        navfuse,
+        gnss_alone,
+        warnings,
+        wall_time_s: wall.elapsed().as_secs_f64(),
+        output_dir: out_dir.as_ref().map(|d| d.display().to_string()),
+        final_imu_errors: FinalImuErrors {
+            gyro_bias_deg_per_h: k(e.gyro_bias_radps, DEG_PER_H),
+            accel_bias_mgal: k(e.accel_bias_mps2, MGAL),
+            gyro_scale_ppm: k(e.gyro_scale, PPM),
+            accel_scale_ppm: k(e.accel_scale, PPM),
+        },
+    };
+    if let (Some(w), Some(d)) = (writer, &out_dir) {
+        w.finish()?;
+        write_summary_json(&d.join("summary.json"), &summary)?;
+    }
+    Ok(summary)
+}
