@@ -12,7 +12,11 @@ use std::time::{Duration, Instant};
 const DEFAULT_SCENARIO: &str = "scenarios/kingston/default.yaml";
 
 #[derive(Parser)]
-#[command(name = "navfuse", version, about = "GNSS/INS fusion: loosely coupled error-state EKF with motion constraints")]
+#[command(
+    name = "navfuse",
+    version,
+    about = "GNSS/INS fusion: loosely coupled error-state EKF with motion constraints"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
@@ -81,7 +85,9 @@ fn dispatch(cli: Cli) -> Result<(), ScenarioError> {
             print_summary(&summary);
             Ok(())
         }
-        Some(Command::Eval { solution, reference, scenario }) => eval(&solution, reference.as_deref(), scenario.as_deref()),
+        Some(Command::Eval { solution, reference, scenario }) => {
+            eval(&solution, reference.as_deref(), scenario.as_deref())
+        }
         Some(Command::ImportKfgins { config }) => {
             let (loaded, warnings) = scenarios::import::load_kfgins(&config)?;
             for w in warnings {
@@ -108,7 +114,11 @@ fn load_any(path: &Path) -> Result<(LoadedScenario, Vec<String>), ScenarioError>
     }
 }
 
-fn run_with_progress(loaded: &LoadedScenario, out: Option<PathBuf>, warnings: &[String]) -> Result<RunSummary, ScenarioError> {
+fn run_with_progress(
+    loaded: &LoadedScenario,
+    out: Option<PathBuf>,
+    warnings: &[String],
+) -> Result<RunSummary, ScenarioError> {
     for w in warnings {
         eprintln!("navfuse: warning: {w}");
     }
@@ -119,8 +129,10 @@ fn run_with_progress(loaded: &LoadedScenario, out: Option<PathBuf>, warnings: &[
         if bar.is_none() && started.elapsed() > Duration::from_secs(1) {
             let b = ProgressBar::new(1000);
             b.set_style(
-                ProgressStyle::with_template("{spinner} [{elapsed_precise}] {wide_bar} {percent:>3}% eta {eta}")
-                    .unwrap_or_else(|_| ProgressStyle::default_bar()),
+                ProgressStyle::with_template(
+                    "{spinner} [{elapsed_precise}] {wide_bar} {percent:>3}% eta {eta}",
+                )
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
             );
             bar = Some(b);
         }
@@ -203,7 +215,8 @@ fn eval(solution: &Path, reference: Option<&Path>, scenario: Option<&Path>) -> R
     for w in warnings {
         eprintln!("navfuse: warning: {w}");
     }
-    let sol = scenarios::evaluation::read_nav_solution(solution).map_err(|e| ScenarioError::Other(e.to_string()))?;
+    let sol = scenarios::evaluation::read_nav_solution(solution)
+        .map_err(|e| ScenarioError::Other(e.to_string()))?;
     // The σ file next to the solution, if there is one (navfuse's or KF-GINS's name).
     let dir = solution.parent().unwrap_or(Path::new("."));
     let std = ["solution_std.txt", "KF_GINS_STD.txt"]

@@ -142,7 +142,10 @@ mod tests {
         ];
         for (p, k, x) in table {
             let q = quantile(p, k);
-            assert!((q - x).abs() < 1e-6 * x.max(1.0) + 1e-3 * (k > 100) as u8 as f64, "p={p} k={k}: {q} vs {x}");
+            assert!(
+                (q - x).abs() < 1e-6 * x.max(1.0) + 1e-3 * (k > 100) as u8 as f64,
+                "p={p} k={k}: {q} vs {x}"
+            );
         }
     }
 

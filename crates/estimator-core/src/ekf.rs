@@ -38,7 +38,11 @@ impl Covariance {
     pub fn new(p0: DMatrix<f64>) -> Result<Self, FilterError> {
         let n = p0.nrows();
         if p0.ncols() != n || n == 0 {
-            return Err(FilterError::Dimension(format!("P0 must be square and non-empty, got {}×{}", n, p0.ncols())));
+            return Err(FilterError::Dimension(format!(
+                "P0 must be square and non-empty, got {}×{}",
+                n,
+                p0.ncols()
+            )));
         }
         let m = MAX_MEASUREMENT_DIM;
         Ok(Self {
@@ -221,7 +225,8 @@ impl Covariance {
             for r in c..n {
                 let mut acc = 0.0;
                 for i in 0..m {
-                    acc += -self.k[(r, i)] * self.pht[(c, i)] - self.pht[(r, i)] * self.k[(c, i)] + self.k[(r, i)] * ks[i];
+                    acc += -self.k[(r, i)] * self.pht[(c, i)] - self.pht[(r, i)] * self.k[(c, i)]
+                        + self.k[(r, i)] * ks[i];
                 }
                 self.p[(r, c)] += acc;
             }
@@ -251,8 +256,10 @@ impl Covariance {
         for i in 0..self.dim() {
             let v = self.p[(i, i)];
             if !(v.is_finite() && v > 0.0) {
-                let (block, component) =
-                    layout.locate(i).map(|(b, c)| (b.name.clone(), c)).unwrap_or_else(|| ("?".to_string(), i));
+                let (block, component) = layout
+                    .locate(i)
+                    .map(|(b, c)| (b.name.clone(), c))
+                    .unwrap_or_else(|| ("?".to_string(), i));
                 return Err(FilterError::Covariance { epoch_s, block, component, value: v });
             }
         }
@@ -287,7 +294,12 @@ mod tests {
     }
 
     /// Reference: the textbook dense update with an explicit inverse.
-    fn dense_update(p: &DMatrix<f64>, h: &DMatrix<f64>, r: &DMatrix<f64>, y: &DVector<f64>) -> (DMatrix<f64>, DVector<f64>) {
+    fn dense_update(
+        p: &DMatrix<f64>,
+        h: &DMatrix<f64>,
+        r: &DMatrix<f64>,
+        y: &DVector<f64>,
+    ) -> (DMatrix<f64>, DVector<f64>) {
         let s = h * p * h.transpose() + r;
         let k = p * h.transpose() * s.try_inverse().unwrap();
         let i_kh = DMatrix::identity(p.nrows(), p.nrows()) - &k * h;
@@ -362,7 +374,8 @@ mod tests {
         cov.predict(&tr);
         let phi = tr.phi.clone();
         let q = tr.q.clone();
-        let expect = &phi * DMatrix::<f64>::identity(2, 2) * phi.transpose() + (&phi * &q * phi.transpose() + &q) * 0.5;
+        let expect = &phi * DMatrix::<f64>::identity(2, 2) * phi.transpose()
+            + (&phi * &q * phi.transpose() + &q) * 0.5;
         assert!((cov.matrix() - expect).amax() < 1e-15);
     }
 

@@ -27,7 +27,9 @@ pub enum FilterError {
         block: String,
     },
     /// The innovation covariance of a measurement is not positive definite.
-    #[error("innovation covariance of measurement '{measurement}' is not positive definite at t = {epoch_s:.3} s")]
+    #[error(
+        "innovation covariance of measurement '{measurement}' is not positive definite at t = {epoch_s:.3} s"
+    )]
     InnovationCovariance {
         /// Epoch (s).
         epoch_s: f64,

@@ -4,8 +4,8 @@
 use crate::ekf::{gate_threshold, Covariance};
 use crate::measurement::touched_dim;
 use crate::{
-    ErrorState, FilterError, IntervalInput, Linearization, Measurement, ProcessModel, StateLayout, Transition,
-    UpdateOutcome,
+    ErrorState, FilterError, IntervalInput, Linearization, Measurement, ProcessModel, StateLayout,
+    Transition, UpdateOutcome,
 };
 use nalgebra::DMatrix;
 
@@ -179,7 +179,7 @@ impl<S: ErrorState, P: ProcessModel<S>> Filter<S, P> {
     pub fn step(&mut self, input: &P::Input) -> Result<(), FilterError> {
         let tol = self.options.time_tolerance_s;
         let t_end = input.end_time();
-        if !(t_end > self.time_s) {
+        if t_end.is_nan() || t_end <= self.time_s {
             return Err(FilterError::NonMonotonicTime { filter_s: self.time_s, input_s: t_end });
         }
         let mut rest = *input;
@@ -237,11 +237,23 @@ impl<S: ErrorState, P: ProcessModel<S>> Filter<S, P> {
                 ("noise", slot.lin.r.iter().all(|v| v.is_finite())),
             ] {
                 if !ok {
-                    return Err(FilterError::NonFiniteMeasurement { epoch_s: t, measurement: slot.stats.name.clone(), what });
+                    return Err(FilterError::NonFiniteMeasurement {
+                        epoch_s: t,
+                        measurement: slot.stats.name.clone(),
+                        what,
+                    });
                 }
             }
-            let res = self.cov.update(&self.layout, slot.model.blocks(), &slot.lin, slot.threshold, t, &slot.stats.name)?;
-            let outcome = UpdateOutcome { t_s: t, nis: res.nis, dof: slot.lin.residual.len(), accepted: res.accepted };
+            let res = self.cov.update(
+                &self.layout,
+                slot.model.blocks(),
+                &slot.lin,
+                slot.threshold,
+                t,
+                &slot.stats.name,
+            )?;
+            let outcome =
+                UpdateOutcome { t_s: t, nis: res.nis, dof: slot.lin.residual.len(), accepted: res.accepted };
             slot.stats.nis_sum_all += res.nis;
             if res.accepted {
                 slot.stats.accepted += 1;

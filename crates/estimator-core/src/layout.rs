@@ -138,7 +138,8 @@ impl StateLayout {
 
 impl fmt::Display for StateLayout {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let parts: Vec<String> = self.blocks.iter().map(|b| format!("{}[{}..{}]", b.name, b.offset, b.offset + b.dim)).collect();
+        let parts: Vec<String> =
+            self.blocks.iter().map(|b| format!("{}[{}..{}]", b.name, b.offset, b.offset + b.dim)).collect();
         write!(f, "{} states: {}", self.dim, parts.join(" "))
     }
 }

@@ -19,6 +19,10 @@
 //! assert!((chi2::quantile(0.95, 3) - 7.8147).abs() < 1e-4);
 //! ```
 
+// Dense kernels index several matrices with the same loop variable; iterators would hide the
+// equations.
+#![allow(clippy::needless_range_loop)]
+
 pub mod chi2;
 pub mod ekf;
 mod error;

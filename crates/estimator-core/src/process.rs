@@ -48,5 +48,6 @@ pub trait ProcessModel<S> {
 
     /// Propagates the nominal state over the input's interval and writes Φ and Q of the error
     /// state for that interval into `out` (which the filter allocated for the layout).
-    fn propagate(&mut self, x: &mut S, input: &Self::Input, out: &mut Transition) -> Result<(), ProcessError>;
+    fn propagate(&mut self, x: &mut S, input: &Self::Input, out: &mut Transition)
+        -> Result<(), ProcessError>;
 }

@@ -125,7 +125,8 @@ fn make(data: Vec<(f64, f64)>, gate: Gate) -> Filter<Cv, CvProcess> {
 #[test]
 fn matches_textbook_kalman_filter_with_split_intervals() {
     // Measurements at t = 0.35, 1.0, 1.65 … (not on the 0.5 s input grid, except 1.0).
-    let data: Vec<(f64, f64)> = (0..10).map(|i| (0.35 + 0.65 * i as f64, 1.1 * (0.35 + 0.65 * i as f64))).collect();
+    let data: Vec<(f64, f64)> =
+        (0..10).map(|i| (0.35 + 0.65 * i as f64, 1.1 * (0.35 + 0.65 * i as f64))).collect();
     let mut f = make(data.clone(), Gate::None);
     for k in 1..=14 {
         f.step(&Tick { t0: 0.5 * (k - 1) as f64, t1: 0.5 * k as f64 }).unwrap();

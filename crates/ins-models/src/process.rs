@@ -134,7 +134,14 @@ impl InsProcess {
     /// Writes the continuous-time F (without the identity) scaled by dt into Φ = I + F dt, and
     /// Q = G Q_c Gᵀ dt, evaluated at the state before the step (as KF-GINS does) with the
     /// compensated rates of the current interval.
-    fn linearize(&self, x: &InsState, omega_b: &Vector3<f64>, f_b: &Vector3<f64>, dt: f64, out: &mut Transition) {
+    fn linearize(
+        &self,
+        x: &InsState,
+        omega_b: &Vector3<f64>,
+        f_b: &Vector3<f64>,
+        dt: f64,
+        out: &mut Transition,
+    ) {
         let o = self.offsets;
         let pos = &x.pva.pos;
         let v = &x.pva.vel_n;
@@ -149,7 +156,17 @@ impl InsProcess {
         let w_in = Vector3::new(we * cl + ve / rnh, -vn / rmh, -we * sl - ve * tl / rnh);
 
         // F_rr: d(δr)/dt from the position error (Shin 2005 eq. 2.44 in NED metres).
-        let f_rr = Matrix3::new(-vd / rmh, 0.0, vn / rmh, ve * tl / rnh, -(vd + vn * tl) / rnh, ve / rnh, 0.0, 0.0, 0.0);
+        let f_rr = Matrix3::new(
+            -vd / rmh,
+            0.0,
+            vn / rmh,
+            ve * tl / rnh,
+            -(vd + vn * tl) / rnh,
+            ve / rnh,
+            0.0,
+            0.0,
+            0.0,
+        );
         // F_vr: velocity error from the position error (Coriolis, transport, gravity gradient).
         let f_vr = Matrix3::new(
             -2.0 * ve * we * cl / rmh - ve * ve / (rmh * rnh * cl * cl),
@@ -246,7 +263,13 @@ impl InsProcess {
 
     /// Continuous-time F of the error state at `x` for the compensated rates (for tests and
     /// analysis; allocates).
-    pub fn f_matrix(&self, x: &InsState, omega_b: &Vector3<f64>, f_b: &Vector3<f64>, n: usize) -> DMatrix<f64> {
+    pub fn f_matrix(
+        &self,
+        x: &InsState,
+        omega_b: &Vector3<f64>,
+        f_b: &Vector3<f64>,
+        n: usize,
+    ) -> DMatrix<f64> {
         let mut tr = Transition::new(n);
         self.linearize(x, omega_b, f_b, 1.0, &mut tr);
         tr.phi - DMatrix::identity(n, n)
@@ -256,10 +279,18 @@ impl InsProcess {
 impl ProcessModel<InsState> for InsProcess {
     type Input = ImuIncrement;
 
-    fn propagate(&mut self, x: &mut InsState, raw: &ImuIncrement, out: &mut Transition) -> Result<(), ProcessError> {
+    fn propagate(
+        &mut self,
+        x: &mut InsState,
+        raw: &ImuIncrement,
+        out: &mut Transition,
+    ) -> Result<(), ProcessError> {
         let dt = raw.dt_s;
         if !(dt.is_finite() && dt > 0.0) {
-            return Err(ProcessError::Input(format!("IMU interval ending at {:.6} s has dt = {dt} s", raw.t_s)));
+            return Err(ProcessError::Input(format!(
+                "IMU interval ending at {:.6} s has dt = {dt} s",
+                raw.t_s
+            )));
         }
         if !(raw.dtheta_rad.iter().chain(raw.dvel_mps.iter()).all(|v| v.is_finite())) {
             return Err(ProcessError::Input(format!("IMU sample at {:.6} s is not finite", raw.t_s)));

@@ -180,7 +180,15 @@ impl InsState {
     /// previous sample, as KF-GINS does; it is not propagated).
     pub fn new(pva: Pva, imu_errors: ImuErrors, blocks: InsBlocks, first_raw: &ImuIncrement) -> Self {
         let imu_prev = imu_errors.compensate(first_raw);
-        Self { t_s: first_raw.t_s, pva, imu_errors, blocks, imu_prev, imu_raw: *first_raw, aux: NavAux::default() }
+        Self {
+            t_s: first_raw.t_s,
+            pva,
+            imu_errors,
+            blocks,
+            imu_prev,
+            imu_raw: *first_raw,
+            aux: NavAux::default(),
+        }
     }
 
     /// Compensated angular rate ω_ib^b of the last interval (rad/s).

@@ -6,7 +6,9 @@
 //! R = diag(σ_N², σ_E², σ_D²) from the receiver's std (floored by the reader), scaled by
 //! `std_scale`, or fixed by `std_m`.
 
-use crate::{gate_from, validate_gate, validate_positive, validate_vec3, DataCursor, InsMeasurement, SensorData};
+use crate::{
+    gate_from, validate_gate, validate_positive, validate_vec3, DataCursor, InsMeasurement, SensorData,
+};
 use estimator_core::{BlockId, Gate, Linearization, Measurement, MeasurementError, StateLayout};
 use ins_models::earth::ned_difference;
 use ins_models::rotation::skew;
@@ -57,7 +59,8 @@ struct Runtime {
 impl GnssPosition {
     /// A GNSS position measurement over `fixes` with the given lever arm and no gating.
     pub fn new(lever_arm_m: [f64; 3], fixes: Arc<[GnssFix]>) -> Self {
-        let mut m = Self { lever_arm_m, std_scale: 1.0, std_m: None, gate_probability: None, rt: Runtime::default() };
+        let mut m =
+            Self { lever_arm_m, std_scale: 1.0, std_m: None, gate_probability: None, rt: Runtime::default() };
         m.rt.data = fixes;
         m
     }
@@ -140,7 +143,9 @@ impl InsMeasurement for GnssPosition {
 
     fn attach(&mut self, data: &SensorData) -> Result<(), MeasurementError> {
         if data.gnss.is_empty() {
-            return Err(MeasurementError::Config("gnss_position needs a 'gnss' data source with at least one fix".into()));
+            return Err(MeasurementError::Config(
+                "gnss_position needs a 'gnss' data source with at least one fix".into(),
+            ));
         }
         self.rt.data = Arc::clone(&data.gnss);
         self.rt.cursor = DataCursor::default();

@@ -7,7 +7,9 @@
 //! - H_att = −(C(ω×l))× + (ω_in×)(Cl)×  (from C_true = exp(φ×)Ĉ);
 //! - H_bg = C (l×) diag(1/(1+s_g)), H_sg = C (l×) diag(ω_i/(1+s_{g,i}))  (∂ω/∂b = −diag(1/(1+s)));
 
-use crate::{gate_from, validate_gate, validate_positive, validate_vec3, DataCursor, InsMeasurement, SensorData};
+use crate::{
+    gate_from, validate_gate, validate_positive, validate_vec3, DataCursor, InsMeasurement, SensorData,
+};
 use estimator_core::{BlockId, Gate, Linearization, Measurement, MeasurementError, StateLayout};
 use ins_models::earth::{d_omega_in_d_pos, d_omega_in_d_vel, omega_en_n, omega_ie_n};
 use ins_models::rotation::skew;
@@ -73,7 +75,8 @@ impl Measurement<InsState> for GnssVelocity {
     }
 
     fn bind(&mut self, layout: &StateLayout) -> Result<(), MeasurementError> {
-        let mut blocks = vec![layout.require(names::VEL)?, layout.require(names::ATT)?, layout.require(names::POS)?];
+        let mut blocks =
+            vec![layout.require(names::VEL)?, layout.require(names::ATT)?, layout.require(names::POS)?];
         self.rt.has_bg = false;
         self.rt.has_sg = false;
         if let Some(b) = layout.find(names::GYRO_BIAS) {
@@ -111,7 +114,8 @@ impl Measurement<InsState> for GnssVelocity {
     }
 
     fn linearize(&self, x: &InsState, lin: &mut Linearization) -> Result<(), MeasurementError> {
-        let (z, std) = self.rt.staged.ok_or_else(|| MeasurementError::Data("no GNSS velocity staged".into()))?;
+        let (z, std) =
+            self.rt.staged.ok_or_else(|| MeasurementError::Data("no GNSS velocity staged".into()))?;
         let c = x.c_bn();
         let l = Vector3::from(self.lever_arm_m);
         let w_ib = x.omega_ib_b();
@@ -123,7 +127,8 @@ impl Measurement<InsState> for GnssVelocity {
         let h_att = -skew(&c_wl) + skew(&w_in) * skew(&cl);
         let c_lx = c * skew(&l);
         let s = x.imu_errors.gyro_scale;
-        let h_bg = c_lx * Matrix3::from_diagonal(&Vector3::new(1.0 / (1.0 + s.x), 1.0 / (1.0 + s.y), 1.0 / (1.0 + s.z)));
+        let h_bg = c_lx
+            * Matrix3::from_diagonal(&Vector3::new(1.0 / (1.0 + s.x), 1.0 / (1.0 + s.y), 1.0 / (1.0 + s.z)));
         let h_sg = c_lx * Matrix3::from_diagonal(&w_ib.component_div(&(Vector3::repeat(1.0) + s)));
         let h_vel = Matrix3::identity() + skew(&cl) * d_omega_in_d_vel(&x.pva.pos);
         let h_pos = skew(&cl) * d_omega_in_d_pos(&x.pva.pos, &x.pva.vel_n);

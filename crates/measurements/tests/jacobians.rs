@@ -113,12 +113,23 @@ fn a_wrong_sign_is_caught_and_named() {
     }
     let mut layout = StateLayout::new();
     let blocks = InsBlocks::add_to(&mut layout, ImuErrorBlocks::default()).unwrap();
-    let pva = Pva { pos: Geodetic::from_deg(44.0, -76.0, 50.0), vel_n: Vector3::new(5.0, 1.0, 0.0), q_bn: euler_to_quaternion(&Vector3::new(0.1, 0.2, 1.0)) };
+    let pva = Pva {
+        pos: Geodetic::from_deg(44.0, -76.0, 50.0),
+        vel_n: Vector3::new(5.0, 1.0, 0.0),
+        q_bn: euler_to_quaternion(&Vector3::new(0.1, 0.2, 1.0)),
+    };
     let raw = ImuIncrement::zero(1.0, 0.01);
     let x = InsState::new(pva, ImuErrors::default(), blocks, &raw);
     let mut m = Wrong(GnssPosition::new([0.5, 0.3, -1.0], vec![].into()));
     m.bind(&layout).unwrap();
-    m.0.stage(GnssFix { t_s: 1.0, pos: x.pva.pos, pos_std_m: Vector3::repeat(1.0), vel_n: None, vel_std_mps: None, quality: None });
+    m.0.stage(GnssFix {
+        t_s: 1.0,
+        pos: x.pva.pos,
+        pos_std_m: Vector3::repeat(1.0),
+        vel_n: None,
+        vel_std_mps: None,
+        quality: None,
+    });
     let err = check_measurement_jacobian(&m, &layout, &x, &check()).unwrap_err();
     assert!(err.contains("wrong_gnss_position") && err.contains("block 'att'"), "{err}");
 }

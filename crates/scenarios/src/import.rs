@@ -83,8 +83,10 @@ pub fn scenario_from_kfgins(cfg: &KfginsConfig, config_path: &Path) -> Scenario 
 /// Loads a KF-GINS configuration file as a navfuse scenario; also returns the loader's
 /// warnings (unknown keys).
 pub fn load_kfgins(path: &Path) -> Result<(LoadedScenario, Vec<String>), ScenarioError> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| ScenarioError::Io { file: path.to_path_buf(), message: format!("cannot read configuration: {e}") })?;
+    let text = std::fs::read_to_string(path).map_err(|e| ScenarioError::Io {
+        file: path.to_path_buf(),
+        message: format!("cannot read configuration: {e}"),
+    })?;
     let (cfg, warnings) = KfginsConfig::from_str_named(&text, path)?;
     let scenario = scenario_from_kfgins(&cfg, path);
     let loaded = LoadedScenario { scenario, path: path.to_path_buf(), text };

@@ -146,13 +146,9 @@ impl std::fmt::Display for ConfigError {
     }
 }
 
-/// Split a yaml_serde message into (key path, message without the location suffix).
-fn split_yaml_message(e: &yaml_serde::Error) -> (Option<String>, String) {
-    let mut msg = e.to_string();
-    // Drop " at line L column C" (the line is reported separately).
-    if let Some(i) = msg.rfind(" at line ") {
-        msg.truncate(i);
-    }
+/// Split a YAML error message into (key path, message).
+fn split_yaml_message(e: &crate::yaml::YamlError) -> (Option<String>, String) {
+    let msg = e.message.clone();
     // "missing field `initpos`" → key initpos (possibly prefixed by a path "imunoise: ").
     let (path, rest) = match msg.split_once(": ") {
         Some((p, r)) if !p.contains(' ') && !p.is_empty() => (Some(p.to_string()), r.to_string()),
@@ -172,11 +168,11 @@ impl KfginsConfig {
     /// Parse the text of a configuration; `file` is used in messages. Returns the warnings
     /// (unknown keys).
     pub fn from_str_named(text: &str, file: &Path) -> Result<(Self, Vec<String>), ConfigError> {
-        let err = |e: yaml_serde::Error| {
+        let err = |e: crate::yaml::YamlError| {
             let (key, message) = split_yaml_message(&e);
-            ConfigError { file: file.to_path_buf(), line: e.location().map(|l| l.line()), key, message }
+            ConfigError { file: file.to_path_buf(), line: e.line, key, message }
         };
-        let value: yaml_serde::Value = yaml_serde::from_str(text).map_err(err)?;
+        let value: crate::yaml::Value = crate::yaml::from_str(text).map_err(err)?;
         let Some(map) = value.as_mapping() else {
             return Err(ConfigError {
                 file: file.to_path_buf(),
@@ -203,7 +199,7 @@ impl KfginsConfig {
                 }
             }
         }
-        let cfg: KfginsConfig = yaml_serde::from_str(text).map_err(err)?;
+        let cfg: KfginsConfig = crate::yaml::from_str(text).map_err(err)?;
         cfg.validate().map_err(|(key, message)| ConfigError {
             file: file.to_path_buf(),
             line: line_of_key(text, key.split('.').next_back().unwrap_or(&key)),
@@ -450,7 +446,7 @@ fn line_of_key(text: &str, key: &str) -> Option<usize> {
 /// True when `text` looks like a KF-GINS configuration (a YAML mapping with the keys
 /// `imupath` and `imunoise`).
 pub fn is_kfgins_config(text: &str) -> bool {
-    match yaml_serde::from_str::<yaml_serde::Value>(text) {
+    match crate::yaml::from_str::<crate::yaml::Value>(text) {
         Ok(v) => v.as_mapping().is_some_and(|m| m.contains_key("imupath") && m.contains_key("imunoise")),
         Err(_) => false,
     }

@@ -17,6 +17,7 @@ pub mod output;
 pub mod readers;
 pub mod run;
 pub mod schema;
+pub mod yaml;
 
 pub use error::ScenarioError;
 pub use load::{load_scenario, parse_scenario, LoadedScenario};

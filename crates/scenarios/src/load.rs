@@ -6,19 +6,19 @@ use crate::schema::Scenario;
 use serde::de::DeserializeOwned;
 use std::path::{Path, PathBuf};
 
-/// Parses YAML text into `T`. This is the only function of navfuse that uses the YAML crate
-/// (`yaml_serde`, the YAML organisation's maintained serde_yaml), so it can be swapped here.
+/// Parses the YAML text of `file` into `T` (through [`crate::yaml`]), with the file and the
+/// line in errors.
 pub fn from_yaml_str<T: DeserializeOwned>(file: &Path, text: &str) -> Result<T, ScenarioError> {
-    yaml_serde::from_str(text).map_err(|e| ScenarioError::Yaml {
+    crate::yaml::from_str(text).map_err(|e| ScenarioError::Yaml {
         file: file.to_path_buf(),
-        line: e.location().map(|l| l.line()),
+        line: e.line,
         message: e.to_string(),
     })
 }
 
 /// Serialises `T` to YAML text (for `navfuse import-kfgins`).
 pub fn to_yaml_string<T: serde::Serialize>(value: &T) -> Result<String, ScenarioError> {
-    yaml_serde::to_string(value).map_err(|e| ScenarioError::Other(format!("YAML serialisation failed: {e}")))
+    crate::yaml::to_string(value).map_err(|e| ScenarioError::Other(format!("YAML serialisation failed: {e}")))
 }
 
 /// A scenario read from a file, with its path (relative paths inside are relative to it).
@@ -60,8 +60,10 @@ impl LoadedScenario {
 
 /// Reads and parses a scenario file (schema errors carry the line), then validates its values.
 pub fn load_scenario(path: &Path) -> Result<LoadedScenario, ScenarioError> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| ScenarioError::Io { file: path.to_path_buf(), message: format!("cannot read scenario: {e}") })?;
+    let text = std::fs::read_to_string(path).map_err(|e| ScenarioError::Io {
+        file: path.to_path_buf(),
+        message: format!("cannot read scenario: {e}"),
+    })?;
     let scenario: Scenario = from_yaml_str(path, &text)?;
     let loaded = LoadedScenario { scenario, path: path.to_path_buf(), text };
     validate(&loaded)?;
@@ -122,18 +124,22 @@ pub fn validate(l: &LoadedScenario) -> Result<(), ScenarioError> {
     }
     match i.mode {
         crate::schema::InitialMode::Given => {
-            let pos = i
-                .position_lat_lon_deg_h_m
-                .ok_or_else(|| l.invalid("initial.position_lat_lon_deg_h_m", "required when initial.mode is 'given'"))?;
+            let pos = i.position_lat_lon_deg_h_m.ok_or_else(|| {
+                l.invalid("initial.position_lat_lon_deg_h_m", "required when initial.mode is 'given'")
+            })?;
             if !(pos.iter().all(|v| v.is_finite()) && pos[0].abs() <= 90.0 && pos[1].abs() <= 360.0) {
                 return Err(l.invalid(
                     "initial.position_lat_lon_deg_h_m",
                     format!("latitude must be in [−90, 90] deg and longitude in [−360, 360] deg, got {pos:?} (degrees, not radians?)"),
                 ));
             }
-            let vel = i.velocity_ned_mps.ok_or_else(|| l.invalid("initial.velocity_ned_mps", "required when initial.mode is 'given'"))?;
+            let vel = i.velocity_ned_mps.ok_or_else(|| {
+                l.invalid("initial.velocity_ned_mps", "required when initial.mode is 'given'")
+            })?;
             check_vec_finite(l, "initial.velocity_ned_mps", &vel)?;
-            let att = i.attitude_rpy_deg.ok_or_else(|| l.invalid("initial.attitude_rpy_deg", "required when initial.mode is 'given'"))?;
+            let att = i.attitude_rpy_deg.ok_or_else(|| {
+                l.invalid("initial.attitude_rpy_deg", "required when initial.mode is 'given'")
+            })?;
             check_vec_finite(l, "initial.attitude_rpy_deg", &att)?;
         }
         crate::schema::InitialMode::Reference => {
@@ -143,7 +149,9 @@ pub fn validate(l: &LoadedScenario) -> Result<(), ScenarioError> {
         }
     }
     if !(s.time.tolerance_s > 0.0 && s.time.tolerance_s < 0.5) {
-        return Err(l.invalid("time.tolerance_s", format!("must be in (0, 0.5) s, got {}", s.time.tolerance_s)));
+        return Err(
+            l.invalid("time.tolerance_s", format!("must be in (0, 0.5) s, got {}", s.time.tolerance_s))
+        );
     }
     if let (Some(a), Some(b)) = (s.time.start_s, s.time.end_s) {
         if b <= a {
@@ -233,7 +241,10 @@ pub fn locate_key(text: &str, dotted: &str) -> Option<usize> {
                 min_indent = indent_of(lines[i]) + 1;
                 start = i + 1;
                 // A flow mapping holding the child on the same line.
-                if depth + 1 < parts.len() && lines[i].contains(&format!("{}:", parts[depth + 1])) && lines[i].contains('{') {
+                if depth + 1 < parts.len()
+                    && lines[i].contains(&format!("{}:", parts[depth + 1]))
+                    && lines[i].contains('{')
+                {
                     return Some(i + 1);
                 }
             }
@@ -277,13 +288,17 @@ mod tests {
 
 /// Fresh copies of the scenario's measurement plug-ins (a JSON round trip through their
 /// typetag registration, so every run starts from the configuration, not from a used model).
-pub fn measurements_of(l: &LoadedScenario) -> Result<Vec<Box<dyn measurements::InsMeasurement>>, ScenarioError> {
+pub fn measurements_of(
+    l: &LoadedScenario,
+) -> Result<Vec<Box<dyn measurements::InsMeasurement>>, ScenarioError> {
     l.scenario
         .measurements
         .iter()
         .map(|m| {
-            let v = serde_json::to_value(m).map_err(|e| ScenarioError::Other(format!("measurement '{}': {e}", m.name())))?;
-            serde_json::from_value(v).map_err(|e| ScenarioError::Other(format!("measurement '{}': {e}", m.name())))
+            let v = serde_json::to_value(m)
+                .map_err(|e| ScenarioError::Other(format!("measurement '{}': {e}", m.name())))?;
+            serde_json::from_value(v)
+                .map_err(|e| ScenarioError::Other(format!("measurement '{}': {e}", m.name())))
         })
         .collect()
 }

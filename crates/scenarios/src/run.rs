@@ -6,7 +6,9 @@
 use crate::error::ScenarioError;
 use crate::evaluation::{evaluate_gnss, Evaluator, Metrics};
 use crate::load::LoadedScenario;
-use crate::output::{write_summary_json, BlockColumns, OutputUnit, SolutionRecord, SolutionWriter, StateColumns};
+use crate::output::{
+    write_summary_json, BlockColumns, OutputUnit, SolutionRecord, SolutionWriter, StateColumns,
+};
 use crate::readers::{load_gnss, load_reference, load_speed, ImuReader};
 use crate::schema::{ImuModelConfig, InitialMode};
 use estimator_core::{Filter, FilterOptions, MeasurementStats, StateLayout};
@@ -145,9 +147,16 @@ pub fn reference_at(reference: &[ReferencePoint], t_s: f64) -> Option<ReferenceP
     let ang = |x: f64, y: f64| x + w * ins_models::rotation::wrap_pi(y - x);
     Some(ReferencePoint {
         t_s,
-        pos: Geodetic::new(lerp(a.pos.lat_rad, b.pos.lat_rad), lerp(a.pos.lon_rad, b.pos.lon_rad), lerp(a.pos.h_m, b.pos.h_m)),
+        pos: Geodetic::new(
+            lerp(a.pos.lat_rad, b.pos.lat_rad),
+            lerp(a.pos.lon_rad, b.pos.lon_rad),
+            lerp(a.pos.h_m, b.pos.h_m),
+        ),
         vel_n: a.vel_n.zip(b.vel_n).map(|(u, v)| u + (v - u) * w),
-        rpy_rad: a.rpy_rad.zip(b.rpy_rad).map(|(u, v)| Vector3::new(ang(u.x, v.x), ang(u.y, v.y), ang(u.z, v.z))),
+        rpy_rad: a
+            .rpy_rad
+            .zip(b.rpy_rad)
+            .map(|(u, v)| Vector3::new(ang(u.x, v.x), ang(u.y, v.y), ang(u.z, v.z))),
     })
 }
 
@@ -155,7 +164,9 @@ fn initial_pva(l: &LoadedScenario, reference: &[ReferencePoint], t0: f64) -> Res
     let i = &l.scenario.initial;
     match i.mode {
         InitialMode::Given => {
-            let p = i.position_lat_lon_deg_h_m.ok_or_else(|| l.invalid("initial.position_lat_lon_deg_h_m", "missing"))?;
+            let p = i
+                .position_lat_lon_deg_h_m
+                .ok_or_else(|| l.invalid("initial.position_lat_lon_deg_h_m", "missing"))?;
             let v = i.velocity_ned_mps.ok_or_else(|| l.invalid("initial.velocity_ned_mps", "missing"))?;
             let a = i.attitude_rpy_deg.ok_or_else(|| l.invalid("initial.attitude_rpy_deg", "missing"))?;
             Ok(Pva {
@@ -166,10 +177,17 @@ fn initial_pva(l: &LoadedScenario, reference: &[ReferencePoint], t0: f64) -> Res
         }
         InitialMode::Reference => {
             let r = reference_at(reference, t0).ok_or_else(|| {
-                l.invalid("initial.mode", format!("the reference does not cover the first IMU epoch {t0:.3} s"))
+                l.invalid(
+                    "initial.mode",
+                    format!("the reference does not cover the first IMU epoch {t0:.3} s"),
+                )
             })?;
             let rpy = r.rpy_rad.ok_or_else(|| l.invalid("initial.mode", "the reference has no attitude"))?;
-            Ok(Pva { pos: r.pos, vel_n: r.vel_n.unwrap_or_else(Vector3::zeros), q_bn: euler_to_quaternion(&rpy) })
+            Ok(Pva {
+                pos: r.pos,
+                vel_n: r.vel_n.unwrap_or_else(Vector3::zeros),
+                q_bn: euler_to_quaternion(&rpy),
+            })
         }
     }
 }
@@ -264,7 +282,10 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
     let mut layout = StateLayout::new();
     let blocks = InsBlocks::add_to(
         &mut layout,
-        ImuErrorBlocks { biases: sc.imu_model.estimate_biases, scale_factors: sc.imu_model.estimate_scale_factors },
+        ImuErrorBlocks {
+            biases: sc.imu_model.estimate_biases,
+            scale_factors: sc.imu_model.estimate_scale_factors,
+        },
     )
     .map_err(|e| ScenarioError::Other(e.to_string()))?;
     let i = &sc.initial;
@@ -297,12 +318,15 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
     }
 
     // Outputs.
-    let out_dir: Option<PathBuf> = opts.out_dir.clone().or_else(|| sc.output.dir.as_ref().map(|d| l.resolve(Path::new(d))));
+    let out_dir: Option<PathBuf> =
+        opts.out_dir.clone().or_else(|| sc.output.dir.as_ref().map(|d| l.resolve(Path::new(d))));
     let columns = state_columns(&layout);
     let mut writer = match &out_dir {
         Some(d) => {
-            std::fs::create_dir_all(d)
-                .map_err(|e| ScenarioError::Io { file: d.clone(), message: format!("cannot create output directory: {e}") })?;
+            std::fs::create_dir_all(d).map_err(|e| ScenarioError::Io {
+                file: d.clone(),
+                message: format!("cannot create output directory: {e}"),
+            })?;
             Some(SolutionWriter::create(d, columns)?)
         }
         None => None,
@@ -344,7 +368,7 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
             );
         }
         if let Some(w) = writer.as_mut() {
-            if epochs % every == 0 {
+            if epochs.is_multiple_of(every) {
                 extra_values_into(x, &mut extra);
                 w.write(&SolutionRecord {
                     t_s: x.t_s,
@@ -380,7 +404,10 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
     }
     warnings.extend(imu.warnings().iter().map(|w| w.to_string()));
     if epochs == 0 {
-        return Err(ScenarioError::Other(format!("{}: no IMU epoch to process after the first", imu_path.display())));
+        return Err(ScenarioError::Other(format!(
+            "{}: no IMU epoch to process after the first",
+            imu_path.display()
+        )));
     }
 
     let navfuse = evaluator.map(Evaluator::finish);
@@ -392,7 +419,9 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
     let e = &x.imu_errors;
     let k = |v: Vector3<f64>, s: f64| [v.x / s, v.y / s, v.z / s];
     let summary = RunSummary {
-        name: sc.name.clone().unwrap_or_else(|| l.path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()),
+        name: sc.name.clone().unwrap_or_else(|| {
+            l.path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()
+        }),
         scenario: l.path.display().to_string(),
         time_span_s: (t0, t_last),
         imu_epochs: epochs,

@@ -15,59 +15,87 @@ pub const MAX_DECIMALS: usize = 15;
 const POW10: [f64; MAX_DECIMALS + 1] =
     [1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15];
 
-const POW10_U64: [u64; MAX_DECIMALS + 1] = [
-    1,
-    10,
-    100,
-    1_000,
-    10_000,
-    100_000,
-    1_000_000,
-    10_000_000,
-    100_000_000,
-    1_000_000_000,
-    10_000_000_000,
-    100_000_000_000,
-    1_000_000_000_000,
-    10_000_000_000_000,
-    100_000_000_000_000,
-    1_000_000_000_000_000,
-];
+/// `(m / 10^d, m % 10^d)` with a constant divisor per `d`, so that the compiler replaces the
+/// 64-bit division by a multiplication.
+#[inline]
+fn split_pow10(m: u64, d: usize) -> (u64, u64) {
+    #[inline(always)]
+    fn qr<const P: u64>(m: u64) -> (u64, u64) {
+        (m / P, m % P)
+    }
+    match d {
+        0 => (m, 0),
+        1 => qr::<10>(m),
+        2 => qr::<100>(m),
+        3 => qr::<1_000>(m),
+        4 => qr::<10_000>(m),
+        5 => qr::<100_000>(m),
+        6 => qr::<1_000_000>(m),
+        7 => qr::<10_000_000>(m),
+        8 => qr::<100_000_000>(m),
+        9 => qr::<1_000_000_000>(m),
+        10 => qr::<10_000_000_000>(m),
+        11 => qr::<100_000_000_000>(m),
+        12 => qr::<1_000_000_000_000>(m),
+        13 => qr::<10_000_000_000_000>(m),
+        14 => qr::<100_000_000_000_000>(m),
+        _ => qr::<1_000_000_000_000_000>(m),
+    }
+}
 
 /// 2⁵³: every integer below it is exactly representable in an f64.
 const EXACT_INT_LIMIT: f64 = 9_007_199_254_740_992.0;
 
+/// "00" to "99".
+const DIGIT_PAIRS: &[u8; 200] = b"\
+0001020304050607080910111213141516171819\
+2021222324252627282930313233343536373839\
+4041424344454647484950515253545556575859\
+6061626364656667686970717273747576777879\
+8081828384858687888990919293949596979899";
+
+/// Writes the digits of `v` right-aligned into `digits`, at least `min_width` of them (zero
+/// padded), and returns the index of the first one.
+#[inline]
+fn digits_into(digits: &mut [u8; 20], mut v: u64, min_width: usize) -> usize {
+    let mut i = digits.len();
+    while v >= 100 {
+        // `v % 100` < 100: the index is in range and the cast cannot truncate.
+        let pair = (v % 100) as usize * 2;
+        v /= 100;
+        i -= 2;
+        digits[i..i + 2].copy_from_slice(&DIGIT_PAIRS[pair..pair + 2]);
+    }
+    if v >= 10 {
+        let pair = v as usize * 2;
+        i -= 2;
+        digits[i..i + 2].copy_from_slice(&DIGIT_PAIRS[pair..pair + 2]);
+    } else {
+        i -= 1;
+        digits[i] = b'0' + v as u8;
+    }
+    let start = digits.len() - min_width.min(digits.len());
+    while i > start {
+        i -= 1;
+        digits[i] = b'0';
+    }
+    i
+}
+
 /// Appends the decimal digits of `v`.
 #[inline]
-pub fn push_u64(buf: &mut Vec<u8>, mut v: u64) {
+pub fn push_u64(buf: &mut Vec<u8>, v: u64) {
     let mut digits = [0u8; 20];
-    let mut i = digits.len();
-    loop {
-        i -= 1;
-        // `v % 10` < 10, the cast cannot truncate.
-        digits[i] = b'0' + (v % 10) as u8;
-        v /= 10;
-        if v == 0 {
-            break;
-        }
-    }
+    let i = digits_into(&mut digits, v, 1);
     buf.extend_from_slice(&digits[i..]);
 }
 
-/// Appends `v` as exactly `width` digits, zero padded on the left (`v < 10^width` expected;
-/// larger values print all their digits).
+/// Appends `v` as at least `width` digits, zero padded on the left.
 #[inline]
-fn push_u64_padded(buf: &mut Vec<u8>, mut v: u64, width: usize) {
-    let mut digits = [b'0'; 20];
-    let width = width.min(digits.len());
-    let mut i = digits.len();
-    while v > 0 && i > 0 {
-        i -= 1;
-        digits[i] = b'0' + (v % 10) as u8;
-        v /= 10;
-    }
-    let start = (digits.len() - width).min(i);
-    buf.extend_from_slice(&digits[start..]);
+fn push_u64_padded(buf: &mut Vec<u8>, v: u64, width: usize) {
+    let mut digits = [0u8; 20];
+    let i = digits_into(&mut digits, v, width);
+    buf.extend_from_slice(&digits[i..]);
 }
 
 /// Appends `x` in fixed-point notation with exactly `decimals` digits after the point
@@ -96,29 +124,30 @@ pub fn push_fixed(buf: &mut Vec<u8>, x: f64, decimals: usize) {
         return;
     }
     // Round the exact product ax·10^d (not the rounded `prod`) to the nearest integer. Below
-    // 2⁵³, `floor` and `prod − floor` are exact, and the rounding of the product is monotone,
+    // 2⁵³, the floor and `prod − floor` are exact, and the rounding of the product is monotone,
     // so only an apparent tie (`frac == 0.5`) can hide which side the exact product is on; the
     // fused multiply-add gives the product's rounding error exactly (10^d ≤ 10¹⁵ is exact).
-    let fl = prod.floor();
+    // Truncation is the floor here (0 ≤ prod < 2⁵³) and one instruction, unlike `floor`
+    // without SSE4.1.
+    let int = prod as u64;
+    let fl = int as f64;
     let frac = prod - fl;
     let up = if frac != 0.5 {
         frac > 0.5
     } else {
         let err = ax.mul_add(p10, -prod);
         // An exact tie rounds half to even, as core's formatter does.
-        err > 0.0 || (err == 0.0 && fl % 2.0 != 0.0)
+        err > 0.0 || (err == 0.0 && int % 2 == 1)
     };
-    let scaled = if up { fl + 1.0 } else { fl };
-    // 0 ≤ scaled ≤ 2⁵³: the conversion is exact.
-    let m = scaled as u64;
+    let m = int + u64::from(up);
     if m != 0 && x < 0.0 {
         buf.push(b'-');
     }
-    let p = POW10_U64[decimals];
-    push_u64(buf, m / p);
+    let (whole, fraction) = split_pow10(m, decimals);
+    push_u64(buf, whole);
     if decimals > 0 {
         buf.push(b'.');
-        push_u64_padded(buf, m % p, decimals);
+        push_u64_padded(buf, fraction, decimals);
     }
 }
 
@@ -197,26 +226,5 @@ mod tests {
             assert_eq!(ours, std_unsigned_zero, "{x} with {d}");
             assert_eq!(ours.split('.').nth(1).map_or(0, str::len), d, "{ours}");
         }
-    }
-}
-
-#[cfg(test)]
-mod bench {
-    #[test]
-    #[ignore]
-    fn output_format_throughput() {
-        let mut b = Vec::with_capacity(1 << 16);
-        let n = 10_000_000;
-        let start = std::time::Instant::now();
-        let mut total = 0;
-        for i in 0..n {
-            b.clear();
-            super::push_fixed(&mut b, 44.123456789 + i as f64 * 1e-9, 10);
-            b.push(b' ');
-            super::push_fixed(&mut b, 1.2345 + i as f64 * 1e-6, 4);
-            total += b.len();
-        }
-        let dt = start.elapsed().as_secs_f64();
-        println!("{:.1} ns/number ({total})", dt * 1e9 / (2 * n) as f64);
     }
 }

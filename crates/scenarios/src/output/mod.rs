@@ -11,7 +11,7 @@
 //!
 //! [`SolutionWriter::write`] is called at every IMU epoch: the files are buffered (1 MiB each)
 //! and each record is formatted into one reused byte buffer by an integer-based fixed-point
-//! formatter ([`format`]), so there is no heap allocation per record and memory stays flat
+//! formatter ([`mod@format`]), so there is no heap allocation per record and memory stays flat
 //! whatever the run length.
 
 pub mod columns;

@@ -258,33 +258,3 @@ fn output_summary_json_round_trip() {
     assert_eq!(back["rmse"], 1.5);
     assert!(back["nan"].is_null());
 }
-
-/// Throughput check: `cargo test -p scenarios --release output_writer_throughput -- --ignored --nocapture`.
-#[test]
-#[ignore]
-fn output_writer_throughput() {
-    let dir = tempfile::tempdir().unwrap();
-    let mut w = SolutionWriter::create(dir.path(), StateColumns::kf_gins_21()).unwrap();
-    let ex = extra();
-    let s = sigma(1);
-    let n = 720_000; // one hour at 200 Hz
-    let start = std::time::Instant::now();
-    for i in 0..n {
-        let p = pva(i % 1000);
-        let rec = SolutionRecord {
-            t_s: 152_743.0 + 0.005 * i as f64,
-            gps_week: 1485,
-            pva: &p,
-            rpy_rad: Vector3::new(0.01, -0.02, 1.0 + 1e-6 * i as f64),
-            extra_values: &ex,
-            sigma: &s,
-            is_static: Some(i % 2 == 0),
-        };
-        w.write(&rec).unwrap();
-    }
-    let paths = w.finish().unwrap();
-    let dt = start.elapsed().as_secs_f64();
-    let bytes: u64 =
-        [&paths.nav, &paths.std, &paths.csv].iter().map(|p| std::fs::metadata(p).unwrap().len()).sum();
-    println!("{n} records in {dt:.3} s ({:.0} ns/record, {:.1} MB)", dt * 1e9 / n as f64, bytes as f64 / 1e6);
-}

@@ -11,7 +11,7 @@ fn data(rel: &str) -> PathBuf {
 }
 
 fn yaml<T: serde::de::DeserializeOwned>(text: &str) -> T {
-    yaml_serde::from_str(text).unwrap_or_else(|e| panic!("{e}"))
+    crate::yaml::from_str(text).unwrap_or_else(|e| panic!("{e}"))
 }
 
 fn ok<T>(r: Result<T, ReadError>) -> T {

@@ -701,12 +701,12 @@ mod tests {
         let y =
             "format: text\npath: imu.txt\nrate_hz: 10\ngyro_columns: [1, 2, 3]\naccel_columns: [4, 5, 6]\n\
                  gyro_unit: rad_per_s\naccel_unit: m_per_s2\naxes: rfu\n";
-        let s: ImuSource = yaml_serde::from_str(y).unwrap_or_else(|e| panic!("{e}"));
+        let s: ImuSource = crate::yaml::from_str(y).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(s.validate(), Ok(()));
         assert_eq!(s.gyro_unit, Some(GyroUnit::RadPerS));
 
         // Unknown key: rejected, with a line number.
-        let e = yaml_serde::from_str::<ImuSource>("format: kfgins\npath: a\nrate: 3\n")
+        let e = crate::yaml::from_str::<ImuSource>("format: kfgins\npath: a\nrate: 3\n")
             .err()
             .map(|e| e.to_string());
         let e = e.unwrap_or_default();
@@ -733,7 +733,7 @@ mod tests {
     fn readers_sources_gnss_validate() {
         let y = "format: text\npath: g.txt\nheight: msl\nundulation_m: -34.1\ntime_column: 0\nlat_column: 1\n\
                  lon_column: 2\nheight_column: 3\npos_std_columns: [4, 5, 6]\nvel_columns: [7, 8, 9]\nvel_frame: enu\n";
-        let s: GnssSource = yaml_serde::from_str(y).unwrap_or_else(|e| panic!("{e}"));
+        let s: GnssSource = crate::yaml::from_str(y).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(s.validate(), Ok(()));
         assert_eq!(s.pos_std_floor_m, 0.01);
         assert!((s.height_correction_m() + 34.1).abs() < 1e-12);
@@ -746,7 +746,7 @@ mod tests {
         let mut bad = s;
         bad.max_quality = Some(1);
         assert!(bad.validate().err().unwrap_or_default().contains("quality_column"));
-        let r: GnssSource = yaml_serde::from_str("format: rtklib_pos\npath: a.pos\nmax_quality: 2\n")
+        let r: GnssSource = crate::yaml::from_str("format: rtklib_pos\npath: a.pos\nmax_quality: 2\n")
             .unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(r.validate(), Ok(()));
     }
@@ -755,12 +755,12 @@ mod tests {
     fn readers_sources_reference_and_speed() {
         let y = "format: text\npath: t.txt\ntime_column: 0\nlat_column: 1\nlon_column: 2\nheight_column: 3\n\
                  vel_columns: [4, 5, 6]\nvel_frame: neu\nrpy_columns: [7, 8, 9]\nyaw_convention: azimuth_0_360\n";
-        let s: ReferenceSource = yaml_serde::from_str(y).unwrap_or_else(|e| panic!("{e}"));
+        let s: ReferenceSource = crate::yaml::from_str(y).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(s.validate(), Ok(()));
         assert_eq!(s.vel_frame, Some(VelFrame::Enu));
         assert_eq!(s.yaw_convention, Some(YawConvention::Azimuth0To360));
         let sp: SpeedSource =
-            yaml_serde::from_str("format: text\npath: o.txt\n").unwrap_or_else(|e| panic!("{e}"));
+            crate::yaml::from_str("format: text\npath: o.txt\n").unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(sp.validate(), Ok(()));
         assert_eq!((sp.time_column, sp.speed_column), (0, 1));
     }

@@ -1,0 +1,39 @@
+//! The Kingston KF-GINS parity scenario end to end: the solution written to `solution.nav`,
+//! scored against the SPAN reference at its 1 Hz epochs, is at least as accurate as KF-GINS on
+//! the same inputs (2.20 m horizontal, 1.62 m vertical; acceptance bounds 2.20 m / 1.70 m).
+
+use navfuse::scenarios::{self, evaluation, RunOptions};
+use std::path::Path;
+
+#[test]
+fn kfgins_parity_scenario_matches_kfgins_accuracy() {
+    let dir = tempfile::tempdir().unwrap();
+    let loaded = scenarios::load_scenario(Path::new("scenarios/kingston/kfgins-parity.yaml")).unwrap();
+    let summary =
+        scenarios::run(&loaded, RunOptions { out_dir: Some(dir.path().to_path_buf()), progress: None })
+            .unwrap();
+    let m = summary.navfuse.as_ref().unwrap();
+    let g = summary.gnss_alone.as_ref().unwrap();
+    eprintln!(
+        "navfuse: hor {:.3} vert {:.3}; GNSS: hor {:.3}",
+        m.horizontal_rmse_m, m.vertical_rmse_m, g.horizontal_rmse_m
+    );
+    assert!(m.horizontal_rmse_m <= 2.20, "horizontal RMSE {}", m.horizontal_rmse_m);
+    assert!(m.vertical_rmse_m <= 1.70, "vertical RMSE {}", m.vertical_rmse_m);
+    assert!((g.horizontal_rmse_m - 4.85).abs() < 0.05, "GNSS alone {}", g.horizontal_rmse_m);
+    assert_eq!(summary.measurements[0].accepted, 3530);
+    assert_eq!(summary.imu_epochs, 35304);
+
+    // The written files: one line per IMU epoch, and the file-based evaluation agrees.
+    let sol = evaluation::read_nav_solution(&dir.path().join("solution.nav")).unwrap();
+    assert_eq!(sol.len(), 35304);
+    let std = evaluation::read_nav_std(&dir.path().join("solution_std.txt")).unwrap();
+    let src = loaded.scenario.data.reference.clone().unwrap();
+    let (reference, _) = scenarios::readers::load_reference(&src, &loaded.resolve(&src.path)).unwrap();
+    let from_file = evaluation::evaluate_nav(&sol, Some(&std), reference);
+    assert!((from_file.horizontal_rmse_m - m.horizontal_rmse_m).abs() < 1e-3);
+    assert!(from_file.horizontal_rmse_m <= 2.20 && from_file.vertical_rmse_m <= 1.70);
+    let summary_json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary_json["measurements"][0]["accepted"], 3530);
+}
