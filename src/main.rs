@@ -31,6 +31,10 @@ enum Command {
         /// Output directory (default: the scenario's `output.dir`, or KF-GINS's `outputpath`).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Simulated GNSS outages FIRST,PERIOD,DURATION (s, relative to the first IMU epoch),
+        /// overriding the scenario's `gnss_outages`.
+        #[arg(long, value_name = "FIRST,PERIOD,DURATION")]
+        gnss_outages: Option<String>,
     },
     /// Score a solution (KF-GINS .nav layout) against a reference trajectory.
     Eval {
@@ -75,13 +79,17 @@ fn dispatch(cli: Cli) -> Result<(), ScenarioError> {
                 )));
             }
             let (loaded, warnings) = load_any(path)?;
-            let summary = run_with_progress(&loaded, None, &warnings)?;
+            let summary = run_with_progress(&loaded, None, None, &warnings)?;
             print_summary(&summary);
             Ok(())
         }
-        Some(Command::Run { file, out }) => {
+        Some(Command::Run { file, out, gnss_outages }) => {
+            let outages = gnss_outages
+                .map(|s| scenarios::outages::OutageSchedule::parse_cli(&s))
+                .transpose()
+                .map_err(ScenarioError::Other)?;
             let (loaded, warnings) = load_any(&file)?;
-            let summary = run_with_progress(&loaded, out, &warnings)?;
+            let summary = run_with_progress(&loaded, out, outages, &warnings)?;
             print_summary(&summary);
             Ok(())
         }
@@ -117,6 +125,7 @@ fn load_any(path: &Path) -> Result<(LoadedScenario, Vec<String>), ScenarioError>
 fn run_with_progress(
     loaded: &LoadedScenario,
     out: Option<PathBuf>,
+    gnss_outages: Option<scenarios::outages::OutageSchedule>,
     warnings: &[String],
 ) -> Result<RunSummary, ScenarioError> {
     for w in warnings {
@@ -143,7 +152,10 @@ fn run_with_progress(
             }
         }
     };
-    let summary = scenarios::run(loaded, RunOptions { out_dir: out, progress: Some(Box::new(progress)) })?;
+    let summary = scenarios::run(
+        loaded,
+        RunOptions { out_dir: out, progress: Some(Box::new(progress)), gnss_outages },
+    )?;
     for w in &summary.warnings {
         eprintln!("navfuse: warning: {w}");
     }
@@ -178,6 +190,21 @@ fn print_summary(s: &RunSummary) {
     if !rows.is_empty() {
         println!();
         print!("{}", comparison_table(&rows));
+    }
+    if let Some(o) = &s.outages {
+        println!("\n  GNSS outages: {} ({} fixes removed)", o.outages.len(), s.gnss_fixes_removed);
+        for (name, sp) in [
+            ("max horizontal drift", o.max_horizontal_m),
+            ("end horizontal drift", o.end_horizontal_m),
+            ("max vertical drift", o.max_vertical_m),
+        ] {
+            if let Some(sp) = sp {
+                println!(
+                    "    {name:<22} mean {:>7.3} m  rms {:>7.3} m  max {:>7.3} m",
+                    sp.mean, sp.rms, sp.max
+                );
+            }
+        }
     }
     if let Some(d) = &s.output_dir {
         println!("\n  outputs: {d}/solution.nav, solution_std.txt, solution.csv, summary.json");

@@ -9,9 +9,11 @@ use std::path::Path;
 fn kfgins_parity_scenario_matches_kfgins_accuracy() {
     let dir = tempfile::tempdir().unwrap();
     let loaded = scenarios::load_scenario(Path::new("scenarios/kingston/kfgins-parity.yaml")).unwrap();
-    let summary =
-        scenarios::run(&loaded, RunOptions { out_dir: Some(dir.path().to_path_buf()), progress: None })
-            .unwrap();
+    let summary = scenarios::run(
+        &loaded,
+        RunOptions { out_dir: Some(dir.path().to_path_buf()), progress: None, gnss_outages: None },
+    )
+    .unwrap();
     let m = summary.navfuse.as_ref().unwrap();
     let g = summary.gnss_alone.as_ref().unwrap();
     eprintln!(

@@ -4,12 +4,14 @@
 //! utilities ([`rotation`]), the strapdown mechanization ([`mechanization`]) and the shared
 //! navigation data types ([`types`]).
 
+pub mod alignment;
 pub mod earth;
 pub mod kinematics;
 pub mod mechanization;
 pub mod process;
 pub mod rotation;
 pub mod state;
+pub mod static_detector;
 pub mod types;
 
 pub use types::{Geodetic, GnssFix, ImuIncrement, Pva, ReferencePoint, SpeedSample};

@@ -17,7 +17,7 @@
 use crate::earth::{d_omega_in_d_pos, d_omega_in_d_vel, gravity, radii, WGS84_OMEGA_IE_RADPS};
 use crate::mechanization::{mechanize, PositionMethod};
 use crate::rotation::skew;
-use crate::state::InsState;
+use crate::state::{ExtraProcess, ExtraStates, InsState};
 use crate::types::ImuIncrement;
 use estimator_core::{BlockId, IntervalInput, ProcessError, ProcessModel, StateLayout, Transition};
 use nalgebra::{DMatrix, Matrix3, Vector3};
@@ -97,6 +97,7 @@ pub struct InsProcess {
     /// Position update method of the mechanization.
     pub method: PositionMethod,
     offsets: Offsets,
+    extra: Vec<(usize, usize, ExtraProcess)>,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -111,6 +112,29 @@ struct Offsets {
 }
 
 impl InsProcess {
+    /// A process model for the INS blocks of `layout` (found by name) and the extra blocks of
+    /// `extra` (plug-in owned blocks, propagated by their [`ExtraProcess`]).
+    pub fn with_extra(
+        noise: ImuNoise,
+        method: PositionMethod,
+        layout: &StateLayout,
+        extra: &ExtraStates,
+    ) -> Result<Self, String> {
+        let mut p = Self::new(noise, method, layout)?;
+        for (spec, id) in extra.specs.iter().zip(&extra.ids) {
+            match spec.process {
+                ExtraProcess::RandomConstant => {}
+                ExtraProcess::RandomWalk { density_per_sqrt_s }
+                    if density_per_sqrt_s.is_finite() && density_per_sqrt_s >= 0.0 => {}
+                ExtraProcess::GaussMarkov { std, corr_time_s }
+                    if std.is_finite() && std >= 0.0 && corr_time_s > 0.0 => {}
+                other => return Err(format!("state block '{}': invalid process {other:?}", spec.name)),
+            }
+            p.extra.push((layout.offset(*id), layout.block(*id).dim, spec.process));
+        }
+        Ok(p)
+    }
+
     /// A process model for the INS blocks of `layout` (found by name).
     pub fn new(noise: ImuNoise, method: PositionMethod, layout: &StateLayout) -> Result<Self, String> {
         noise.validate()?;
@@ -128,6 +152,7 @@ impl InsProcess {
                 sg: b.gyro_scale.map(off),
                 sa: b.accel_scale.map(off),
             },
+            extra: Vec::new(),
         })
     }
 
@@ -257,6 +282,20 @@ impl InsProcess {
         }
         if let Some(sa) = o.sa {
             put_q(sa, &gm(&n.accel_scale_std, n.accel_scale_corr_time_s));
+        }
+        for &(o, dim, process) in &self.extra {
+            for k in o..o + dim {
+                match process {
+                    ExtraProcess::RandomConstant => {}
+                    ExtraProcess::RandomWalk { density_per_sqrt_s } => {
+                        q[(k, k)] = density_per_sqrt_s * density_per_sqrt_s * dt
+                    }
+                    ExtraProcess::GaussMarkov { std, corr_time_s } => {
+                        phi[(k, k)] -= dt / corr_time_s;
+                        q[(k, k)] = 2.0 * std * std / corr_time_s * dt;
+                    }
+                }
+            }
         }
         out.dt_s = dt;
     }

@@ -143,6 +143,69 @@ impl ImuErrors {
     }
 }
 
+/// How an extra (plug-in owned) state block evolves between epochs.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum ExtraProcess {
+    /// Constant: Φ = I, no process noise.
+    RandomConstant,
+    /// Random walk with the given noise density (block units per √s).
+    RandomWalk {
+        /// Noise density (units/√s).
+        density_per_sqrt_s: f64,
+    },
+    /// First-order Gauss–Markov with steady-state std and correlation time.
+    GaussMarkov {
+        /// Steady-state 1σ (block units).
+        std: f64,
+        /// Correlation time (s).
+        corr_time_s: f64,
+    },
+}
+
+/// A state block that a measurement plug-in adds to the filter (an odometer scale factor, a
+/// lever arm, a mount angle, a time offset …). Its retraction is additive (x ← x + δx) and its
+/// dynamics are given by [`ExtraProcess`]; the INS process model propagates it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExtraBlockSpec {
+    /// Unique block name (e.g. `odo_scale`).
+    pub name: String,
+    /// Initial nominal value, one per component.
+    pub initial: Vec<f64>,
+    /// Initial 1σ, one per component (> 0).
+    pub initial_std: Vec<f64>,
+    /// Dynamics.
+    pub process: ExtraProcess,
+}
+
+/// The nominal values of the extra blocks, with their handles.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ExtraStates {
+    /// Specifications, in layout order.
+    pub specs: Vec<ExtraBlockSpec>,
+    /// Layout handles, parallel to `specs`.
+    pub ids: Vec<BlockId>,
+    /// Nominal values, parallel to `specs`.
+    pub values: Vec<Vec<f64>>,
+}
+
+impl ExtraStates {
+    /// Adds the blocks of `specs` to `layout` (after the INS blocks) with their initial values.
+    pub fn add_to(layout: &mut StateLayout, specs: Vec<ExtraBlockSpec>) -> Result<Self, LayoutError> {
+        let mut ids = Vec::with_capacity(specs.len());
+        for s in &specs {
+            ids.push(layout.add(&s.name, s.initial.len())?);
+        }
+        let values = specs.iter().map(|s| s.initial.clone()).collect();
+        Ok(Self { specs, ids, values })
+    }
+
+    /// The nominal value of an extra block.
+    pub fn value(&self, id: BlockId) -> Option<&[f64]> {
+        self.ids.iter().position(|b| *b == id).map(|i| self.values[i].as_slice())
+    }
+}
+
 /// Auxiliary information of the current epoch that measurement plug-ins may use.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct NavAux {
@@ -173,6 +236,8 @@ pub struct InsState {
     pub imu_raw: ImuIncrement,
     /// Auxiliary per-epoch information.
     pub aux: NavAux,
+    /// Plug-in owned state blocks.
+    pub extra: ExtraStates,
 }
 
 impl InsState {
@@ -188,6 +253,7 @@ impl InsState {
             imu_prev,
             imu_raw: *first_raw,
             aux: NavAux::default(),
+            extra: ExtraStates::default(),
         }
     }
 
@@ -232,6 +298,12 @@ impl ErrorState for InsState {
         if let Some(id) = b.accel_scale {
             self.imu_errors.accel_scale += v3(dx, layout.offset(id));
         }
+        for (id, values) in self.extra.ids.iter().zip(self.extra.values.iter_mut()) {
+            let o = layout.offset(*id);
+            for (k, v) in values.iter_mut().enumerate() {
+                *v += dx[o + k];
+            }
+        }
     }
 
     fn check_finite(&self) -> Result<(), String> {
@@ -246,9 +318,14 @@ impl ErrorState for InsState {
             (names::GYRO_SCALE, e.gyro_scale.iter().all(|v| v.is_finite())),
             (names::ACCEL_SCALE, e.accel_scale.iter().all(|v| v.is_finite())),
         ];
-        match checks.iter().find(|(_, ok)| !ok) {
-            Some((name, _)) => Err((*name).to_string()),
-            None => Ok(()),
+        if let Some((name, _)) = checks.iter().find(|(_, ok)| !ok) {
+            return Err((*name).to_string());
         }
+        for (spec, values) in self.extra.specs.iter().zip(&self.extra.values) {
+            if values.iter().any(|v| !v.is_finite()) {
+                return Err(spec.name.clone());
+            }
+        }
+        Ok(())
     }
 }

@@ -31,7 +31,7 @@ pub use gnss_position::GnssPosition;
 pub use gnss_velocity::GnssVelocity;
 
 use estimator_core::{Gate, Measurement, MeasurementError};
-use ins_models::state::InsState;
+use ins_models::state::{ExtraBlockSpec, InsState};
 
 /// A measurement plug-in of the INS filter that scenario files can name (typetag registry).
 ///
@@ -47,6 +47,12 @@ pub trait InsMeasurement: Measurement<InsState> + std::fmt::Debug {
     /// Connects the measurement to the scenario's data (GNSS fixes, speeds, …).
     fn attach(&mut self, _data: &SensorData) -> Result<(), MeasurementError> {
         Ok(())
+    }
+
+    /// State blocks this measurement adds to the filter (e.g. an odometer scale factor). The
+    /// pipeline appends them to the layout after the INS blocks, before binding.
+    fn extra_blocks(&self) -> Vec<ExtraBlockSpec> {
+        Vec::new()
     }
 }
 

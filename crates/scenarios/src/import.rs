@@ -76,6 +76,7 @@ pub fn scenario_from_kfgins(cfg: &KfginsConfig, config_path: &Path) -> Scenario 
             },
         },
         measurements: vec![Box::new(GnssPosition::new(cfg.antlever, Vec::new().into()))],
+        gnss_outages: None,
         output: OutputConfig { dir: Some(out.display().to_string()), every_n_epochs: 1 },
     }
 }

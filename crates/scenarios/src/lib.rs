@@ -13,6 +13,7 @@ pub mod evaluation;
 pub mod import;
 pub mod kfgins_config;
 pub mod load;
+pub mod outages;
 pub mod output;
 pub mod readers;
 pub mod run;

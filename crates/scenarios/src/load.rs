@@ -158,6 +158,9 @@ pub fn validate(l: &LoadedScenario) -> Result<(), ScenarioError> {
             return Err(l.invalid("time.end_s", format!("must be after time.start_s ({a}), got {b}")));
         }
     }
+    if let Some(o) = &s.gnss_outages {
+        o.validate().map_err(|e| l.invalid("gnss_outages", e))?;
+    }
     if s.output.every_n_epochs == 0 {
         return Err(l.invalid("output.every_n_epochs", "must be ≥ 1"));
     }

@@ -6,6 +6,7 @@
 use crate::error::ScenarioError;
 use crate::evaluation::{evaluate_gnss, Evaluator, Metrics};
 use crate::load::LoadedScenario;
+use crate::outages::{OutageEvaluator, OutageReport, OutageSchedule};
 use crate::output::{
     write_summary_json, BlockColumns, OutputUnit, SolutionRecord, SolutionWriter, StateColumns,
 };
@@ -14,7 +15,7 @@ use crate::schema::{ImuModelConfig, InitialMode};
 use estimator_core::{Filter, FilterOptions, MeasurementStats, StateLayout};
 use ins_models::process::{ImuNoise, InsProcess};
 use ins_models::rotation::{euler_to_quaternion, quaternion_to_euler};
-use ins_models::state::{names, ImuErrorBlocks, ImuErrors, InsBlocks, InsState};
+use ins_models::state::{names, ExtraBlockSpec, ExtraStates, ImuErrorBlocks, ImuErrors, InsBlocks, InsState};
 use ins_models::{Geodetic, GnssFix, Pva, ReferencePoint};
 use measurements::SensorData;
 use nalgebra::{DMatrix, Vector3};
@@ -43,6 +44,8 @@ pub struct RunOptions {
     pub out_dir: Option<PathBuf>,
     /// Called now and then with the fraction done (0–1), for a progress bar.
     pub progress: Option<Box<dyn FnMut(f64)>>,
+    /// GNSS outages overriding the scenario's `gnss_outages`.
+    pub gnss_outages: Option<OutageSchedule>,
 }
 
 /// What a run did, written to `summary.json`.
@@ -66,6 +69,10 @@ pub struct RunSummary {
     pub navfuse: Option<Metrics>,
     /// Accuracy of the GNSS alone against the reference, if both are given.
     pub gnss_alone: Option<Metrics>,
+    /// GNSS outages applied and the drift inside each (when a reference is given).
+    pub outages: Option<OutageReport>,
+    /// GNSS fixes removed by the outages.
+    pub gnss_fixes_removed: usize,
     /// Warnings from the readers.
     pub warnings: Vec<String>,
     /// Wall-clock time of the run (s).
@@ -192,7 +199,12 @@ fn initial_pva(l: &LoadedScenario, reference: &[ReferencePoint], t0: f64) -> Res
     }
 }
 
-fn initial_covariance(l: &LoadedScenario, layout: &StateLayout, blocks: &InsBlocks) -> DMatrix<f64> {
+fn initial_covariance(
+    l: &LoadedScenario,
+    layout: &StateLayout,
+    blocks: &InsBlocks,
+    extra: &ExtraStates,
+) -> DMatrix<f64> {
     let s = &l.scenario.initial.std;
     let m = &l.scenario.imu_model;
     let mut p = DMatrix::zeros(layout.dim(), layout.dim());
@@ -211,6 +223,12 @@ fn initial_covariance(l: &LoadedScenario, layout: &StateLayout, blocks: &InsBloc
     set(blocks.accel_bias, s.accel_bias_mgal.unwrap_or(m.accel_bias_std_mgal), MGAL);
     set(blocks.gyro_scale, s.gyro_scale_ppm.unwrap_or(m.gyro_scale_std_ppm), PPM);
     set(blocks.accel_scale, s.accel_scale_ppm.unwrap_or(m.accel_scale_std_ppm), PPM);
+    for (spec, id) in extra.specs.iter().zip(&extra.ids) {
+        let o = layout.offset(*id);
+        for (j, v) in spec.initial_std.iter().enumerate() {
+            p[(o + j, o + j)] = v * v;
+        }
+    }
     p
 }
 
@@ -228,6 +246,9 @@ fn extra_values_into(x: &InsState, out: &mut Vec<f64>) {
             out.extend_from_slice(v.as_slice());
         }
     }
+    for v in &x.extra.values {
+        out.extend_from_slice(v);
+    }
 }
 
 /// Runs a loaded scenario.
@@ -237,7 +258,7 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
     let mut warnings: Vec<String> = Vec::new();
 
     // Readers.
-    let gnss: Vec<GnssFix> = match &sc.data.gnss {
+    let mut gnss: Vec<GnssFix> = match &sc.data.gnss {
         Some(src) => {
             let (fixes, w) = load_gnss(src, &l.resolve(&src.path))?;
             warnings.extend(w.iter().map(|w| w.to_string()));
@@ -278,6 +299,11 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
     let t0 = first.t_s;
     let end = sc.time.end_s.unwrap_or(f64::INFINITY);
 
+    // The measurement plug-ins, fresh from the configuration (a scenario can be run more than
+    // once), and the state blocks they add.
+    let plugins: Vec<Box<dyn measurements::InsMeasurement>> = crate::load::measurements_of(l)?;
+    let extra_specs: Vec<ExtraBlockSpec> = plugins.iter().flat_map(|m| m.extra_blocks()).collect();
+
     // State layout, nominal state, process model, filter.
     let mut layout = StateLayout::new();
     let blocks = InsBlocks::add_to(
@@ -288,6 +314,8 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
         },
     )
     .map_err(|e| ScenarioError::Other(e.to_string()))?;
+    let extra = ExtraStates::add_to(&mut layout, extra_specs)
+        .map_err(|e| l.invalid("measurements", e.to_string()))?;
     let i = &sc.initial;
     let errors = ImuErrors {
         gyro_bias_radps: Vector3::from(i.gyro_bias_deg_per_h) * DEG_PER_H,
@@ -296,10 +324,12 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
         accel_scale: Vector3::from(i.accel_scale_ppm) * PPM,
     };
     let pva = initial_pva(l, &reference, t0)?;
-    let state = InsState::new(pva, errors, blocks, &first);
-    let process = InsProcess::new(imu_noise(&sc.imu_model), sc.imu_model.position_method, &layout)
-        .map_err(|e| l.invalid("imu_model", e))?;
-    let p0 = initial_covariance(l, &layout, &blocks);
+    let mut state = InsState::new(pva, errors, blocks, &first);
+    let process =
+        InsProcess::with_extra(imu_noise(&sc.imu_model), sc.imu_model.position_method, &layout, &extra)
+            .map_err(|e| l.invalid("imu_model", e))?;
+    let p0 = initial_covariance(l, &layout, &blocks, &extra);
+    state.extra = extra;
     let mut filter = Filter::new(
         layout.clone(),
         state,
@@ -308,10 +338,15 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
         t0,
         FilterOptions { time_tolerance_s: sc.time.tolerance_s, record_updates: false },
     )?;
+    // GNSS outages: the fixes inside the windows are removed before any measurement sees them.
+    let gnss_all = gnss.clone();
+    let schedule = opts.gnss_outages.clone().or_else(|| sc.gnss_outages.clone());
+    let t_data_end = gnss.last().map(|g| g.t_s).unwrap_or(t0).max(if end.is_finite() { end } else { t0 });
+    let windows = schedule.as_ref().map(|s| s.windows(t0, t_data_end)).unwrap_or_default();
+    let gnss_fixes_removed = crate::outages::remove_fixes(&mut gnss, &windows);
+    let mut outage_eval =
+        (!windows.is_empty() && !reference.is_empty()).then(|| OutageEvaluator::new(windows.clone()));
     let data = SensorData { gnss: Arc::from(gnss.clone()), speed: Arc::from(speed) };
-    // The measurement plug-ins are moved out of the scenario: rebuild them from the scenario
-    // text so that `l` stays usable (a scenario can be run more than once).
-    let plugins: Vec<Box<dyn measurements::InsMeasurement>> = crate::load::measurements_of(l)?;
     for (k, mut m) in plugins.into_iter().enumerate() {
         m.attach(&data).map_err(|e| l.invalid(&format!("measurements[{k}]"), e.to_string()))?;
         filter.add_measurement(m)?;
@@ -392,6 +427,9 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
         epochs += 1;
         t_last = sample.t_s;
         emit(&filter, epochs, &mut writer, &mut evaluator)?;
+        if let Some(oe) = outage_eval.as_mut() {
+            oe.push(sample.t_s, &filter.state().pva.pos, &reference);
+        }
         if let Some(cb) = opts.progress.as_mut() {
             if t_last_expected.is_finite() {
                 let f = ((t_last - t0) / (t_last_expected - t0)).clamp(0.0, 1.0);
@@ -411,8 +449,10 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
     }
 
     let navfuse = evaluator.map(Evaluator::finish);
-    let gnss_alone = (!reference.is_empty() && !gnss.is_empty()).then(|| {
-        let in_span: Vec<GnssFix> = gnss.iter().filter(|g| g.t_s >= t0 && g.t_s <= t_last).copied().collect();
+    // GNSS alone is scored on all its fixes (outages are a test of the filter, not of the GNSS).
+    let gnss_alone = (!reference.is_empty() && !gnss_all.is_empty()).then(|| {
+        let in_span: Vec<GnssFix> =
+            gnss_all.iter().filter(|g| g.t_s >= t0 && g.t_s <= t_last).copied().collect();
         evaluate_gnss(&in_span, &reference)
     });
     let x = filter.state();
@@ -427,7 +467,9 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
         imu_epochs: epochs,
         layout: layout.to_string(),
         measurements: filter.stats(),
-        gnss_fixes: gnss.len(),
+        gnss_fixes: gnss_all.len(),
+        outages: outage_eval.map(OutageEvaluator::finish),
+        gnss_fixes_removed,
         navfuse,
         gnss_alone,
         warnings,

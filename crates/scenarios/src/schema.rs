@@ -61,6 +61,9 @@ pub struct Scenario {
     /// Measurement plug-ins, by registered name.
     #[serde(default)]
     pub measurements: Vec<Box<dyn InsMeasurement>>,
+    /// Simulated GNSS outages (the command line's `--gnss-outages` wins).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gnss_outages: Option<crate::outages::OutageSchedule>,
     /// Outputs.
     #[serde(default)]
     pub output: OutputConfig,
