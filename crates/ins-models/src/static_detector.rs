@@ -79,42 +79,57 @@ pub struct StaticDetectorConfig {
 
 impl StaticDetectorConfig {
     /// Preset for the Kingston 2008 tactical-grade (HG1700-class, wavelet-denoised, 10 Hz)
-    /// IMU of `data/kingston2008-navinst`.
+    /// IMU of `data/kingston2008-navinst`: 2 s window, `|mean|f| − g| ≤ 0.05 m/s²`,
+    /// `mean|ω| ≤ 0.07 deg/s`, `√λ_max ≤ 0.02 m/s²`, `(λ_max − λ_min)/2 ≤ 2e-4 (m/s²)²`,
+    /// 1 s minimum duration.
     ///
-    /// Chosen from the statistics of the drive against the INSPVA "speed < 0.05 m/s" flag
-    /// (1 s window). At rest the 1 s statistics are: | mean|f| − g | ≲ 0.01 m/s², mean |ω|
-    /// ≈ 0.01–0.03 deg/s, √λ_max ≈ 0.005–0.01 m/s², spread ≲ 5e-5 (m/s²)². While moving,
-    /// even slowly, the spread of `f` and the rate rise by one to two orders of magnitude, so
-    /// the thresholds sit well above the static distribution (to keep the recall) and well
-    /// below the moving one. The 0.5 s minimum duration removes the short "stopped-looking"
-    /// windows in slow creeping traffic.
+    /// Chosen from the distributions of the 1 s statistics against the INSPVA
+    /// "speed < 0.05 m/s" flag, then a grid search over window, rate, std, covariance and
+    /// duration maximising the recall at a precision ≥ 0.99. Static percentiles (5/50/90 %):
+    /// mean |ω| 0.010/0.020/0.052 deg/s, √λ_max 0.005/0.008/0.020 m/s²; moving 5th percentile:
+    /// 0.24 deg/s and 0.07 m/s². The remaining false decisions are in slow creeping traffic
+    /// (0.05–0.35 m/s at nearly constant speed, which no IMU-only test can tell from rest) and
+    /// at the 1 Hz edges of the stops. On the whole drive: precision 0.996, recall 0.85 (see
+    /// the tests). The 2 s window and the 1 s run length are what buy the precision (a 1 s
+    /// window with 0.5 s gives ≈ 0.98/0.90). With this data the covariance test is not
+    /// binding (its threshold is `accel_std_max²/2`, the largest spread the std test lets
+    /// through): the denoised tactical noise is nearly isotropic and motion raises the spread
+    /// and the std together; it is kept as a backstop for other mounts.
     pub const fn kingston_tactical() -> Self {
         Self {
-            window_s: 1.0,
+            window_s: 2.0,
             accel_norm_tol_mps2: 0.05,
-            gyro_norm_max_deg_per_s: 0.1,
-            accel_std_max_mps2: 0.025,
-            accel_cov_max_mps2_sq: 2.5e-4,
-            min_duration_s: 0.5,
+            gyro_norm_max_deg_per_s: 0.07,
+            accel_std_max_mps2: 0.02,
+            accel_cov_max_mps2_sq: 2.0e-4,
+            min_duration_s: 1.0,
         }
     }
 
     /// Preset for a roof-mounted consumer MEMS IMU at 100 Hz with heavy engine vibration while
     /// parked (the rtklibexplorer drive of `data/rtklibexplorer-drive0708`: static gyro std
-    /// ≈ 0.68/2.6/0.06 deg/s, accelerometer std ≈ 0.1–0.3 m/s² per axis, unfiltered).
+    /// ≈ 0.68/2.6/0.06 deg/s, unfiltered): 1 s window, `|mean|f| − g| ≤ 0.25 m/s²`,
+    /// `mean|ω| ≤ 3 deg/s`, `√λ_max ≤ 0.4 m/s²`, `(λ_max − λ_min)/2 ≤ 0.015 (m/s²)²`, 1 s
+    /// minimum duration.
     ///
-    /// The vibration makes the static statistics much larger than the tactical ones (mean |ω|
-    /// ≈ 2–3 deg/s, √λ_max ≈ 0.3 m/s²), so these thresholds are far looser, and they have to
-    /// accept a magnitude error of ≈ 1.3 % of g (the accelerometer of this drive reads
-    /// |f| ≈ 1.013 g at rest). The ability to separate rest from slow motion is therefore much
-    /// weaker than for the tactical IMU; see the tests for the measured precision and recall.
+    /// The vibration makes the static statistics overlap the moving ones for the rate and
+    /// std tests (static 90 % percentile: mean |ω| 2.5 deg/s, √λ_max 0.20 m/s²; moving 5 %:
+    /// 2.4 deg/s, 0.32 m/s²), and the accelerometer reads |f| ≈ 1.013 g at rest, so the
+    /// magnitude test has to accept ≈ 0.14 m/s² of error and is nearly useless. Those three
+    /// thresholds are only loose backstops. The discriminating test on this drive is the
+    /// inter-axis covariance (Rågmark 2021): the engine vibration is a narrow, axis-stable
+    /// pattern whose eigenvalue spread stays ≲ 0.016 (m/s²)² (90 %), while driving gives
+    /// ≥ 0.026 (95 %). Measured on the drive against "RTK speed < 0.05 m/s": precision 0.985,
+    /// recall 0.77. **These values were tuned on that single drive (in-sample)**; another
+    /// vehicle, mount or engine speed will need re-tuning, and low-pass filtering the IMU
+    /// first (as the source does) is the better route for MEMS data.
     pub const fn mems_100hz() -> Self {
         Self {
             window_s: 1.0,
             accel_norm_tol_mps2: 0.25,
-            gyro_norm_max_deg_per_s: 4.0,
-            accel_std_max_mps2: 0.6,
-            accel_cov_max_mps2_sq: 0.15,
+            gyro_norm_max_deg_per_s: 3.0,
+            accel_std_max_mps2: 0.4,
+            accel_cov_max_mps2_sq: 0.015,
             min_duration_s: 1.0,
         }
     }
@@ -214,9 +229,9 @@ impl Sums {
 ///     };
 ///     decisions.push(det.push(&s, g));
 /// }
-/// // The 1 s window fills after 10 samples, then 0.5 s of continuous "static" windows are needed.
-/// assert!(!decisions[9]);
-/// assert!(decisions[39] && det.is_static());
+/// // The 2 s window fills after 20 samples, then 1 s of continuous "static" windows is needed.
+/// assert!(!decisions[19] && !decisions[28]);
+/// assert!(decisions[29] && decisions[39] && det.is_static());
 /// ```
 #[derive(Debug, Clone)]
 pub struct StaticDetector {
@@ -621,7 +636,9 @@ mod tests {
         let (imu, truth) = kingston();
         let g = crate::earth::gravity(44.2325f64.to_radians(), 40.0);
         let cfg = StaticDetectorConfig::kingston_tactical();
-        print_statistics("kingston", cfg, &imu, &truth, g);
+        // The statistics are printed with a 1 s window for the calibration notes.
+        let cfg1 = StaticDetectorConfig { window_s: 1.0, ..cfg };
+        print_statistics("kingston", cfg1, &imu, &truth, g);
         let (dec, stats) = run(cfg, &imu, g);
         let (p, r) = precision_recall(&dec, &truth);
         let truth_frac = truth.iter().filter(|x| x.1).count() as f64 / truth.len() as f64;
@@ -631,8 +648,9 @@ mod tests {
             100.0 * truth_frac,
             stats.segments.len()
         );
+        // Measured: precision 0.996, recall 0.848.
         assert!(p >= 0.98, "precision {p}");
-        assert!(r >= 0.5, "recall {r}");
+        assert!(r >= 0.75, "recall {r}");
     }
 
     #[test]
@@ -648,35 +666,162 @@ mod tests {
             100.0 * stats.static_fraction(),
             stats.segments
         );
+        // Measured (in-sample tuning): precision 0.985, recall 0.773. The initial ~36 s stop is
+        // found, but broken into a few segments by vibration bursts (≈ 26 s of it detected).
+        assert!(p >= 0.95, "precision {p}");
+        assert!(r >= 0.6, "recall {r}");
+        let t0 = imu.first().map_or(0.0, |s| s.t_s);
+        let initial: f64 = stats.segments.iter().filter(|s| s.0 < t0 + 40.0).map(|s| s.1 - s.0).sum();
+        println!("rtklib: static time detected in the first 40 s: {initial:.1} s");
+        assert!(initial > 20.0, "initial static time {initial}");
     }
-    #[test]
-    fn dbg_sweep() {
-        let (imu, truth) = rtklib();
-        let g = crate::earth::gravity(40.0966f64.to_radians(), 1600.0);
-        for w in [0.5, 1.0] {
-            for gy in [3.0] {
-                for sd in [0.4] {
-                    for cv in [0.008, 0.01, 0.015, 0.02] {
-                        for md in [0.5, 1.0, 2.0, 3.0] {
-                            for nt in [0.25] {
-                                let cfg = StaticDetectorConfig {
-                                    window_s: w,
-                                    accel_norm_tol_mps2: nt,
-                                    gyro_norm_max_deg_per_s: gy,
-                                    accel_std_max_mps2: sd,
-                                    accel_cov_max_mps2_sq: cv,
-                                    min_duration_s: md,
-                                };
-                                let (dec, _) = run(cfg, &imu, g);
-                                let (p, r) = precision_recall(&dec, &truth);
-                                println!(
-                                    "SW w={w} gy={gy} sd={sd} cv={cv:e} md={md} nt={nt} p={p:.4} r={r:.4}"
-                                );
-                            }
-                        }
-                    }
-                }
-            }
+
+    /// Deterministic pseudo-random numbers (xorshift64*, Box–Muller).
+    struct Rng(u64);
+    impl Rng {
+        fn uniform(&mut self) -> f64 {
+            self.0 ^= self.0 >> 12;
+            self.0 ^= self.0 << 25;
+            self.0 ^= self.0 >> 27;
+            ((self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 + 0.5) / (1u64 << 53) as f64
         }
+        fn normal(&mut self) -> f64 {
+            let (u1, u2) = (self.uniform(), self.uniform());
+            (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+        }
+        fn vec3(&mut self, s: f64) -> Vector3<f64> {
+            Vector3::new(self.normal(), self.normal(), self.normal()) * s
+        }
+    }
+
+    fn static_sample(t: f64, dt: f64, f: Vector3<f64>, w: Vector3<f64>) -> ImuIncrement {
+        ImuIncrement { t_s: t, dt_s: dt, dtheta_rad: w * dt, dvel_mps: f * dt }
+    }
+
+    #[test]
+    fn config_validation_names_the_key() {
+        let good = StaticDetectorConfig::mems_100hz();
+        assert!(StaticDetector::new(good).is_ok());
+        let cases: [(&str, fn(&mut StaticDetectorConfig)); 6] = [
+            ("window_s", |c| c.window_s = -1.0),
+            ("accel_norm_tol_mps2", |c| c.accel_norm_tol_mps2 = f64::NAN),
+            ("gyro_norm_max_deg_per_s", |c| c.gyro_norm_max_deg_per_s = 0.0),
+            ("accel_std_max_mps2", |c| c.accel_std_max_mps2 = f64::INFINITY),
+            ("accel_cov_max_mps2_sq", |c| c.accel_cov_max_mps2_sq = -1e-3),
+            ("min_duration_s", |c| c.min_duration_s = 0.0),
+        ];
+        for (key, edit) in cases {
+            let mut c = good;
+            edit(&mut c);
+            let err = StaticDetector::new(c).expect_err(key);
+            assert!(err.contains(key), "{err}");
+        }
+    }
+
+    #[test]
+    fn statistics_are_rotation_invariant() {
+        let rot = crate::rotation::euler_to_dcm(&Vector3::new(0.7, -0.4, 2.2));
+        let cfg = StaticDetectorConfig::kingston_tactical();
+        let (mut a, mut b) = (StaticDetector::new(cfg).expect("cfg"), StaticDetector::new(cfg).expect("cfg"));
+        let mut rng = Rng(7);
+        for k in 1..=100 {
+            // Anisotropic, correlated noise so that the off-diagonal entries are not zero.
+            let e = rng.vec3(0.01);
+            let f = Vector3::new(0.1, 0.2, -9.8) + Vector3::new(e.x, e.x + 0.3 * e.y, 0.2 * e.z);
+            let w = rng.vec3(1e-4);
+            a.push(&static_sample(k as f64 * 0.1, 0.1, f, w), 9.8);
+            b.push(&static_sample(k as f64 * 0.1, 0.1, rot * f, rot * w), 9.8);
+        }
+        let (sa, sb) = (a.last_statistics().expect("full"), b.last_statistics().expect("full"));
+        assert!((sa.accel_norm_error_mps2 - sb.accel_norm_error_mps2).abs() < 1e-12);
+        assert!((sa.gyro_norm_mean_radps - sb.gyro_norm_mean_radps).abs() < 1e-15);
+        assert!((sa.accel_std_max_mps2 - sb.accel_std_max_mps2).abs() < 1e-9);
+        assert!((sa.accel_cov_spread_mps2_sq - sb.accel_cov_spread_mps2_sq).abs() < 1e-10);
+        assert!(sa.accel_cov_spread_mps2_sq > 1e-5);
+    }
+
+    #[test]
+    fn running_sums_match_a_direct_computation() {
+        let cfg = StaticDetectorConfig { window_s: 1.0, ..StaticDetectorConfig::kingston_tactical() };
+        let mut det = StaticDetector::new(cfg).expect("cfg");
+        let mut rng = Rng(11);
+        let mut hist = Vec::new();
+        for k in 1..=10_037 {
+            let f = Vector3::new(0.3, -0.2, -9.8) + rng.vec3(0.05);
+            let w = rng.vec3(1e-3);
+            hist.push((f, w));
+            det.push(&static_sample(k as f64 * 0.1, 0.1, f, w), 9.8);
+        }
+        let last = &hist[hist.len() - 10..];
+        let n = last.len() as f64;
+        let m: Vector3<f64> = last.iter().map(|x| x.0).sum::<Vector3<f64>>() / n;
+        let cov: Matrix3<f64> =
+            last.iter().map(|x| (x.0 - m) * (x.0 - m).transpose()).sum::<Matrix3<f64>>() / n;
+        let eig = cov.symmetric_eigenvalues();
+        let st = det.last_statistics().expect("full");
+        assert!((st.accel_std_max_mps2 - eig.max().sqrt()).abs() < 1e-12);
+        assert!((st.accel_cov_spread_mps2_sq - 0.5 * (eig.max() - eig.min())).abs() < 1e-12);
+        let wn = last.iter().map(|x| x.1.norm()).sum::<f64>() / n;
+        assert!((st.gyro_norm_mean_radps - wn).abs() < 1e-15);
+        let fnorm = last.iter().map(|x| x.0.norm()).sum::<f64>() / n;
+        assert!((st.accel_norm_error_mps2 - (fnorm - 9.8)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn motion_gaps_and_bad_samples_end_the_static_decision() {
+        let cfg = StaticDetectorConfig::kingston_tactical();
+        let mut det = StaticDetector::new(cfg).expect("cfg");
+        let f = Vector3::new(0.0, 0.0, -9.8);
+        let mut t = 0.0;
+        let feed = |det: &mut StaticDetector, n: usize, f: Vector3<f64>, w: Vector3<f64>, t: &mut f64| {
+            let mut d = false;
+            for _ in 0..n {
+                *t += 0.1;
+                d = det.push(&static_sample(*t, 0.1, f, w), 9.8);
+            }
+            d
+        };
+        assert!(feed(&mut det, 40, f, Vector3::zeros(), &mut t));
+        // A turn at 1 deg/s: the rate test fails at once.
+        assert!(!feed(&mut det, 1, f, Vector3::new(0.0, 0.0, 1f64.to_radians() * 10.0), &mut t));
+        assert!(!feed(&mut det, 10, f, Vector3::zeros(), &mut t), "the turn is still in the window");
+        assert!(feed(&mut det, 30, f, Vector3::zeros(), &mut t));
+        // Acceleration along x: the norm/std tests fail.
+        assert!(!feed(&mut det, 3, Vector3::new(0.5, 0.0, -9.8), Vector3::zeros(), &mut t));
+        assert!(feed(&mut det, 40, f, Vector3::zeros(), &mut t));
+        // A non-finite sample clears the window.
+        let bad = ImuIncrement {
+            t_s: t + 0.1,
+            dt_s: 0.1,
+            dtheta_rad: Vector3::new(f64::NAN, 0.0, 0.0),
+            dvel_mps: f,
+        };
+        t += 0.1;
+        assert!(!det.push(&bad, 9.8) && !det.is_static());
+        assert!(det.last_statistics().is_none());
+        assert!(!feed(&mut det, 29, f, Vector3::zeros(), &mut t));
+        assert!(feed(&mut det, 1, f, Vector3::zeros(), &mut t));
+        // A 10 s time gap clears the window too.
+        t += 10.0;
+        assert!(!feed(&mut det, 1, f, Vector3::zeros(), &mut t));
+        assert!(det.last_statistics().is_none());
+        // Wrong gravity (e.g. g given in g-units): the magnitude test fails.
+        let mut det2 = StaticDetector::new(cfg).expect("cfg");
+        for k in 1..=50 {
+            assert!(!det2.push(&static_sample(k as f64 * 0.1, 0.1, f, Vector3::zeros()), 1.0));
+        }
+    }
+
+    #[test]
+    fn precision_recall_conventions() {
+        assert_eq!(precision_recall(&[], &[]), (1.0, 1.0));
+        let truth = [(0.0, false), (1.0, false)];
+        assert_eq!(precision_recall(&[(0.2, false)], &truth), (1.0, 1.0));
+        assert_eq!(precision_recall(&[(0.2, true), (0.7, true)], &truth), (0.0, 1.0));
+        // Nearest-time matching, and a decision 0.7 s away from any truth epoch is skipped.
+        let truth = [(0.0, true), (1.0, false), (3.0, true)];
+        let dec = [(0.4, true), (0.6, true), (1.7, true), (2.5, false)];
+        let (p, r) = precision_recall(&dec, &truth);
+        assert!((p - 0.5).abs() < 1e-12 && (r - 0.5).abs() < 1e-12, "{p} {r}");
     }
 }

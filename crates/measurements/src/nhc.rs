@@ -319,7 +319,7 @@ impl VehicleVelocity {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use ins_models::rotation::euler_to_quaternion;
     use ins_models::state::{ImuErrorBlocks, ImuErrors, InsBlocks};

@@ -1,0 +1,444 @@
+//! Zero angular-rate updates (SPEC §4; paper eq. 9; Groves 2013 §16.3.2; Shin 2005 §5.2):
+//!
+//! - [`Zaru`] (YAML `zaru`, 3-D): while static the body does not rotate with respect to the
+//!   Earth, so the compensated gyro rate equals the Earth rate seen in the body frame; this
+//!   makes the three gyro biases observable.
+//! - [`HeadingZaru`] (YAML `heading_zaru`, 1-D): during straight-line motion the vehicle does
+//!   not turn, so the body-z component of ω_nb^b is zero; the paper applies ZARU this way to
+//!   the heading axis while driving straight, which bounds the heading drift (z gyro bias).
+//!
+//! The filter needs a fixed dimension per measurement, hence two registrations rather than
+//! one model whose rows change.
+//!
+//! # Models and Jacobians (x_true = x̂ ⊕ δx, C_true = exp(φ×) Ĉ, Ĉ = Ĉ_b^n)
+//!
+//! The compensated rate is ω = (ω̃ − b_g) ⊘ (1 + s_g) ([`InsState::omega_ib_b`]), so
+//! ∂ω/∂b_g = −diag(1/(1+s_g)), ∂ω/∂s_g = −diag(ω_i/(1+s_g,i)); and C_n^b,true a ≈ Ĉᵀa + Ĉᵀ(a×)φ
+//! for any n-frame vector a.
+//!
+//! `zaru`: h(x) = ω − Ĉᵀ ω_ie^n, z = 0, y = −h(x̂);
+//! H_att = −Ĉᵀ(ω_ie^n×), H_bg = −diag(1/(1+s_g)), H_sg = −diag(ω_i/(1+s_g,i)).
+//!
+//! `heading_zaru`: h(x) = e_zᵀ(ω − Ĉᵀ ω_in^n), ω_in^n = ω_ie^n + ω_en^n(v), z = 0;
+//! H_vel = −e_zᵀ Ĉᵀ ∂ω_en/∂v (≈ tan φ / R, kept: it matters at high latitude),
+//! H_att = −e_zᵀ Ĉᵀ(ω_in^n×), H_bg = −e_zᵀ/(1+s_g,z), H_sg = −e_zᵀ ω_z/(1+s_g,z).
+//!
+//! Both neglect the latitude dependence of ω_ie^n (∂/∂δr_N ≈ ω_ie/R ≈ 10⁻¹¹ s⁻¹ m⁻¹), as the
+//! generic numerical check tolerates.
+//!
+//! # Straight-line detection (`heading_zaru`)
+//!
+//! [`prepare`](Measurement::prepare) sees every filter epoch. It accumulates |h(x̂)| (the yaw
+//! rate relative to the navigation frame) and the horizontal speed into a fixed ring of 16 bins
+//! of width `window_s`/16 (no allocation after construction): each bin keeps the mean yaw rate
+//! and the minimum speed of its epochs. The motion is straight when the ring is full (it then
+//! spans ≈ `window_s`, or 16 epochs if the epochs are coarser than the bins), every bin's mean
+//! yaw rate is ≤ `max_yaw_rate_deg_per_s`, every bin's minimum speed is ≥ `min_speed_mps`, and
+//! the static detector does not say static. A time gap longer than half the window restarts
+//! the ring.
+
+use crate::nhc::{gyro_partials, horizontal_speed, put_row, validate_non_negative, GyroBlocks, Throttle};
+use crate::{gate_from, validate_gate, validate_positive, InsMeasurement};
+use estimator_core::{BlockId, Gate, Linearization, Measurement, MeasurementError, StateLayout};
+use ins_models::earth::{d_omega_in_d_vel, omega_en_n, omega_ie_n};
+use ins_models::rotation::skew;
+use ins_models::state::{names, InsState};
+use nalgebra::{Matrix3, RowVector3, Vector3};
+use serde::{Deserialize, Serialize};
+
+fn default_std() -> f64 {
+    0.01
+}
+
+fn default_interval() -> f64 {
+    0.1
+}
+
+/// Zero angular-rate update while static (YAML name `zaru`).
+///
+/// ```
+/// use measurements::Zaru;
+/// let m: Zaru = yaml_serde::from_str("std_deg_per_s: 0.005").unwrap();
+/// assert_eq!((m.std_deg_per_s, m.interval_s), (0.005, 0.1));
+/// ```
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Zaru {
+    /// 1σ of each angular-rate component while static (deg/s).
+    #[serde(default = "default_std")]
+    pub std_deg_per_s: f64,
+    /// Minimum time between two updates (s).
+    #[serde(default = "default_interval")]
+    pub interval_s: f64,
+    /// χ² gate probability; no gating when absent.
+    #[serde(default)]
+    pub gate_probability: Option<f64>,
+    #[serde(skip)]
+    rt: Runtime,
+}
+
+#[derive(Debug, Clone, Default)]
+struct Runtime {
+    blocks: Vec<BlockId>,
+    gyro: GyroBlocks,
+    throttle: Throttle,
+}
+
+impl Default for Zaru {
+    fn default() -> Self {
+        Self {
+            std_deg_per_s: default_std(),
+            interval_s: default_interval(),
+            gate_probability: None,
+            rt: Runtime::default(),
+        }
+    }
+}
+
+impl Measurement<InsState> for Zaru {
+    fn name(&self) -> &str {
+        "zaru"
+    }
+
+    fn dim(&self) -> usize {
+        3
+    }
+
+    fn bind(&mut self, layout: &StateLayout) -> Result<(), MeasurementError> {
+        let mut blocks = vec![layout.require(names::ATT)?];
+        self.rt.gyro = GyroBlocks::bind(layout, &mut blocks);
+        self.rt.blocks = blocks;
+        Ok(())
+    }
+
+    fn blocks(&self) -> &[BlockId] {
+        &self.rt.blocks
+    }
+
+    fn gate(&self) -> Gate {
+        gate_from(self.gate_probability)
+    }
+
+    fn prepare(&mut self, t_s: f64, tol_s: f64, x: &InsState) -> bool {
+        x.aux.is_static == Some(true) && self.rt.throttle.fire(t_s, self.interval_s, tol_s)
+    }
+
+    fn linearize(&self, x: &InsState, lin: &mut Linearization) -> Result<(), MeasurementError> {
+        let c_nb = x.c_bn().transpose();
+        let w_ie = omega_ie_n(x.pva.pos.lat_rad);
+        let h = x.omega_ib_b() - c_nb * w_ie;
+        let h_att = -c_nb * skew(&w_ie);
+        let (db, ds) = gyro_partials(x);
+        let (h_bg, h_sg) = (Matrix3::from_diagonal(&db), Matrix3::from_diagonal(&ds));
+        for i in 0..3 {
+            lin.residual[i] = -h[i];
+            put_row(&mut lin.h, i, 0, &h_att.row(i).into_owned());
+            let mut col = 3;
+            if self.rt.gyro.bias {
+                put_row(&mut lin.h, i, col, &h_bg.row(i).into_owned());
+                col += 3;
+            }
+            if self.rt.gyro.scale {
+                put_row(&mut lin.h, i, col, &h_sg.row(i).into_owned());
+            }
+        }
+        lin.set_r_diagonal(&[self.std_deg_per_s.to_radians(); 3]);
+        Ok(())
+    }
+}
+
+#[typetag::serde(name = "zaru")]
+impl InsMeasurement for Zaru {
+    fn validate(&self) -> Result<(), String> {
+        validate_positive("std_deg_per_s", self.std_deg_per_s)?;
+        validate_non_negative("interval_s", self.interval_s)?;
+        validate_gate("gate_probability", self.gate_probability)
+    }
+}
+
+fn default_heading_std() -> f64 {
+    0.1
+}
+
+fn default_max_yaw_rate() -> f64 {
+    0.5
+}
+
+fn default_heading_min_speed() -> f64 {
+    3.0
+}
+
+fn default_window() -> f64 {
+    2.0
+}
+
+fn default_heading_interval() -> f64 {
+    1.0
+}
+
+/// Heading-axis zero angular-rate update during straight-line motion (YAML name
+/// `heading_zaru`).
+///
+/// ```
+/// use measurements::HeadingZaru;
+/// let m: HeadingZaru = yaml_serde::from_str("max_yaw_rate_deg_per_s: 0.3\nwindow_s: 3.0").unwrap();
+/// assert_eq!((m.max_yaw_rate_deg_per_s, m.window_s, m.min_speed_mps), (0.3, 3.0, 3.0));
+/// ```
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HeadingZaru {
+    /// 1σ of the body-z angular rate relative to the navigation frame (deg/s).
+    #[serde(default = "default_heading_std")]
+    pub std_deg_per_s: f64,
+    /// Straight line: every bin of the window has a mean |yaw rate| below this (deg/s).
+    #[serde(default = "default_max_yaw_rate")]
+    pub max_yaw_rate_deg_per_s: f64,
+    /// Straight line: the horizontal speed stays above this over the window (m/s).
+    #[serde(default = "default_heading_min_speed")]
+    pub min_speed_mps: f64,
+    /// Length of the straight-line detection window (s).
+    #[serde(default = "default_window")]
+    pub window_s: f64,
+    /// Minimum time between two updates (s).
+    #[serde(default = "default_heading_interval")]
+    pub interval_s: f64,
+    /// χ² gate probability; no gating when absent.
+    #[serde(default)]
+    pub gate_probability: Option<f64>,
+    #[serde(skip)]
+    rt: HeadingRuntime,
+}
+
+const BINS: usize = 16;
+
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct Bin {
+    t0_s: f64,
+    sum_rate: f64,
+    n: u32,
+    min_speed: f64,
+}
+
+/// Fixed-size ring of time bins over the detection window.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct StraightLine {
+    bins: [Bin; BINS],
+    head: usize,
+    len: usize,
+    last_s: Option<f64>,
+}
+
+impl StraightLine {
+    fn push(&mut self, t_s: f64, rate: f64, speed: f64, window_s: f64) {
+        let bin_w = window_s / BINS as f64;
+        if let Some(last) = self.last_s {
+            if t_s < last || t_s - last > 0.5 * window_s {
+                self.len = 0;
+            }
+        }
+        self.last_s = Some(t_s);
+        if self.len == 0 || t_s - self.bins[self.head].t0_s >= bin_w {
+            self.head = (self.head + 1) % BINS;
+            self.bins[self.head] = Bin { t0_s: t_s, sum_rate: 0.0, n: 0, min_speed: f64::INFINITY };
+            self.len = (self.len + 1).min(BINS);
+        }
+        let b = &mut self.bins[self.head];
+        b.sum_rate += rate;
+        b.n += 1;
+        b.min_speed = b.min_speed.min(speed);
+    }
+
+    fn straight(&self, max_rate: f64, min_speed: f64) -> bool {
+        self.len == BINS
+            && self.bins.iter().all(|b| b.n > 0 && b.sum_rate / f64::from(b.n) <= max_rate && b.min_speed >= min_speed)
+    }
+}
+
+#[derive(Debug, Clone, Default)]
+struct HeadingRuntime {
+    blocks: Vec<BlockId>,
+    gyro: GyroBlocks,
+    throttle: Throttle,
+    ring: StraightLine,
+}
+
+impl Default for HeadingZaru {
+    fn default() -> Self {
+        Self {
+            std_deg_per_s: default_heading_std(),
+            max_yaw_rate_deg_per_s: default_max_yaw_rate(),
+            min_speed_mps: default_heading_min_speed(),
+            window_s: default_window(),
+            interval_s: default_heading_interval(),
+            gate_probability: None,
+            rt: HeadingRuntime::default(),
+        }
+    }
+}
+
+/// The heading-ZARU prediction e_zᵀ(ω − Ĉᵀω_in^n) and its rows over vel and att.
+fn heading_model(x: &InsState) -> (f64, RowVector3<f64>, RowVector3<f64>) {
+    let c_nb = x.c_bn().transpose();
+    let w_in = omega_ie_n(x.pva.pos.lat_rad) + omega_en_n(&x.pva.pos, &x.pva.vel_n);
+    let h = x.omega_ib_b().z - (c_nb * w_in).z;
+    let h_vel = -(c_nb * d_omega_in_d_vel(&x.pva.pos)).row(2).into_owned();
+    let h_att = -(c_nb * skew(&w_in)).row(2).into_owned();
+    (h, h_vel, h_att)
+}
+
+impl Measurement<InsState> for HeadingZaru {
+    fn name(&self) -> &str {
+        "heading_zaru"
+    }
+
+    fn dim(&self) -> usize {
+        1
+    }
+
+    fn bind(&mut self, layout: &StateLayout) -> Result<(), MeasurementError> {
+        let mut blocks = vec![layout.require(names::VEL)?, layout.require(names::ATT)?];
+        self.rt.gyro = GyroBlocks::bind(layout, &mut blocks);
+        self.rt.blocks = blocks;
+        Ok(())
+    }
+
+    fn blocks(&self) -> &[BlockId] {
+        &self.rt.blocks
+    }
+
+    fn gate(&self) -> Gate {
+        gate_from(self.gate_probability)
+    }
+
+    fn prepare(&mut self, t_s: f64, tol_s: f64, x: &InsState) -> bool {
+        let (rate, _, _) = heading_model(x);
+        self.rt.ring.push(t_s, rate.abs(), horizontal_speed(x), self.window_s);
+        let straight = x.aux.is_static != Some(true)
+            && self.rt.ring.straight(self.max_yaw_rate_deg_per_s.to_radians(), self.min_speed_mps);
+        straight && self.rt.throttle.fire(t_s, self.interval_s, tol_s)
+    }
+
+    fn linearize(&self, x: &InsState, lin: &mut Linearization) -> Result<(), MeasurementError> {
+        let (h, h_vel, h_att) = heading_model(x);
+        lin.residual[0] = -h;
+        put_row(&mut lin.h, 0, 0, &h_vel);
+        put_row(&mut lin.h, 0, 3, &h_att);
+        let (db, ds) = gyro_partials(x);
+        let mut col = 6;
+        if self.rt.gyro.bias {
+            put_row(&mut lin.h, 0, col, &RowVector3::new(0.0, 0.0, db.z));
+            col += 3;
+        }
+        if self.rt.gyro.scale {
+            put_row(&mut lin.h, 0, col, &RowVector3::new(0.0, 0.0, ds.z));
+        }
+        lin.set_r_diagonal(&[self.std_deg_per_s.to_radians()]);
+        Ok(())
+    }
+}
+
+#[typetag::serde(name = "heading_zaru")]
+impl InsMeasurement for HeadingZaru {
+    fn validate(&self) -> Result<(), String> {
+        validate_positive("std_deg_per_s", self.std_deg_per_s)?;
+        validate_positive("max_yaw_rate_deg_per_s", self.max_yaw_rate_deg_per_s)?;
+        validate_non_negative("min_speed_mps", self.min_speed_mps)?;
+        validate_positive("window_s", self.window_s)?;
+        validate_non_negative("interval_s", self.interval_s)?;
+        validate_gate("gate_probability", self.gate_probability)
+    }
+}
+
+/// Unused helper kept private: the body-frame Earth rate (for tests).
+#[cfg(test)]
+fn earth_rate_b(x: &InsState) -> Vector3<f64> {
+    x.c_bn().transpose() * omega_ie_n(x.pva.pos.lat_rad)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::nhc::tests::level_state;
+
+    #[test]
+    fn zaru_residual_is_earth_rate_minus_compensated_rate() {
+        // A gyro reading the Earth rate plus a bias of 0.01 rad/s on x, with that bias
+        // estimated: the residual is zero. Without the estimate it is −bias.
+        let (layout, x0) = level_state(Vector3::zeros(), 30.0, Vector3::zeros());
+        let bias = Vector3::new(0.01, 0.0, 0.0);
+        let w_true = earth_rate_b(&x0);
+        let (_, mut x) = level_state(Vector3::zeros(), 30.0, w_true + bias);
+        let mut m = Zaru::default();
+        m.bind(&layout).unwrap();
+        let mut lin = Linearization::new(3, 9);
+        m.linearize(&x, &mut lin).unwrap();
+        assert!((lin.residual - nalgebra::DVector::from_column_slice(&[-0.01, 0.0, 0.0])).norm() < 1e-12);
+        x.imu_errors.gyro_bias_radps = bias;
+        m.linearize(&x, &mut lin).unwrap();
+        assert!(lin.residual.norm() < 1e-12, "{}", lin.residual);
+        assert!((lin.r[(0, 0)] - 0.01f64.to_radians().powi(2)).abs() < 1e-20);
+    }
+
+    #[test]
+    fn zaru_only_while_static() {
+        let (layout, mut x) = level_state(Vector3::zeros(), 0.0, Vector3::zeros());
+        let mut m = Zaru::default();
+        m.bind(&layout).unwrap();
+        assert!(!m.prepare(1.0, 1e-3, &x));
+        x.aux.is_static = Some(true);
+        assert!(m.prepare(1.0, 1e-3, &x));
+        assert!(!m.prepare(1.01, 1e-3, &x));
+        assert!(m.prepare(1.2, 1e-3, &x));
+    }
+
+    #[test]
+    fn heading_zaru_residual_is_minus_yaw_rate_over_n() {
+        let (layout, x) = level_state(Vector3::new(10.0, 0.0, 0.0), 0.0, Vector3::new(0.0, 0.0, 0.002));
+        let mut m = HeadingZaru::default();
+        m.bind(&layout).unwrap();
+        let mut lin = Linearization::new(1, 12);
+        m.linearize(&x, &mut lin).unwrap();
+        // Level, heading north: e_zᵀ Ĉᵀ ω_in^n = ω_in,D = −ω_ie sin φ − v_E tan φ /(R_N+h).
+        let w_d = -ins_models::earth::WGS84_OMEGA_IE_RADPS * 45f64.to_radians().sin();
+        assert!((lin.residual[0] - (-0.002 + w_d)).abs() < 1e-12, "{}", lin.residual[0]);
+    }
+
+    /// Drives `m` through `secs` of 100 Hz epochs with yaw rate `w_z` and speed `v`.
+    fn drive(m: &mut HeadingZaru, x: &mut InsState, t0: f64, secs: f64, w_z: f64, v: f64) -> usize {
+        x.pva.vel_n = Vector3::new(v, 0.0, 0.0);
+        x.imu_raw.dtheta_rad = Vector3::new(0.0, 0.0, w_z * x.imu_raw.dt_s);
+        let n = (secs * 100.0).round() as usize;
+        (0..n).filter(|k| m.prepare(t0 + *k as f64 * 0.01, 1e-3, x)).count()
+    }
+
+    #[test]
+    fn heading_zaru_needs_a_full_straight_fast_window() {
+        let (layout, mut x) = level_state(Vector3::zeros(), 0.0, Vector3::zeros());
+        let mut m = HeadingZaru::default();
+        m.bind(&layout).unwrap();
+        // Straight at 10 m/s: nothing during the first window (2 s), then one update per second.
+        assert_eq!(drive(&mut m, &mut x, 0.0, 1.8, 0.0, 10.0), 0);
+        assert_eq!(drive(&mut m, &mut x, 1.8, 3.2, 0.0, 10.0), 3);
+        // Turning at 2 deg/s: none, and none in the window after the turn.
+        assert_eq!(drive(&mut m, &mut x, 5.0, 3.0, 2f64.to_radians(), 10.0), 0);
+        assert_eq!(drive(&mut m, &mut x, 8.0, 1.8, 0.0, 10.0), 0);
+        assert!(drive(&mut m, &mut x, 9.8, 2.0, 0.0, 10.0) > 0);
+        // Too slow, or flagged static: none.
+        assert_eq!(drive(&mut m, &mut x, 12.0, 5.0, 0.0, 1.0), 0);
+        x.aux.is_static = Some(true);
+        assert_eq!(drive(&mut m, &mut x, 17.0, 5.0, 0.0, 10.0), 0);
+        x.aux.is_static = None;
+        // A gap in time restarts the window.
+        assert!(drive(&mut m, &mut x, 22.0, 3.0, 0.0, 10.0) > 0);
+        assert_eq!(drive(&mut m, &mut x, 40.0, 1.5, 0.0, 10.0), 0);
+    }
+
+    #[test]
+    fn yaml_keys_are_checked() {
+        assert!(yaml_serde::from_str::<HeadingZaru>("max_yaw_rate: 1.0").is_err());
+        let bad: HeadingZaru = yaml_serde::from_str("window_s: 0.0").unwrap();
+        assert!(bad.validate().unwrap_err().contains("window_s"));
+        let bad: Zaru = yaml_serde::from_str("std_deg_per_s: -1.0").unwrap();
+        assert!(bad.validate().unwrap_err().contains("std_deg_per_s"));
+    }
+}

@@ -1,0 +1,146 @@
+//! GNSS position and odometer models.
+//!
+//! GNSS: at every epoch t₀ + j/rate (j ≥ 1) outside the outages, the antenna position
+//! r_ant^e = r_imu^e + C_n^e C_b^n l^b (exact, through ECEF) plus white noise N(0, σ²) in
+//! north, east and down, moved by D_R⁻¹; with probability `outliers.probability` an extra
+//! error of `outliers.magnitude_m` in a uniformly random 3-D direction is added. The file
+//! reports the configured σ (what a receiver would claim; outliers are not flagged).
+//!
+//! Odometer: the speed along the body's forward axis plus white noise, at its own rate.
+
+use ins_models::earth::{c_ne, ecef_to_geodetic, geodetic_to_ecef, offset_ned};
+use ins_models::types::{Geodetic, Pva};
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+use super::rng::Rng;
+use super::SimError;
+
+/// Rare large GNSS errors.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutlierConfig {
+    /// Probability that an epoch is an outlier (0–1).
+    pub probability: f64,
+    /// Size of the outlier error (m), in a random direction.
+    pub magnitude_m: f64,
+}
+
+/// The simulated GNSS receiver (position solutions).
+///
+/// ```
+/// use scenarios::simulate::gnss_model::GnssConfig;
+/// let g = GnssConfig { rate_hz: 1.0, pos_std_ned_m: [0.3, 0.3, 0.6], lever_arm_m: [0.0; 3],
+///     outages_start_duration_s: vec![[100.0, 30.0]], outliers: None };
+/// assert!(g.validate().is_ok());
+/// assert!(g.in_outage(110.0) && !g.in_outage(130.0));
+/// ```
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GnssConfig {
+    /// Solution rate (Hz).
+    pub rate_hz: f64,
+    /// White position noise std north, east, down (m), also written as the reported std.
+    pub pos_std_ned_m: [f64; 3],
+    /// Antenna position in the body frame, forward, right, down (m).
+    #[serde(default)]
+    pub lever_arm_m: [f64; 3],
+    /// Outages as `[start_s, duration_s]`, relative to the start of the simulation; epochs
+    /// with start ≤ t − t₀ < start + duration are dropped.
+    #[serde(default)]
+    pub outages_start_duration_s: Vec<[f64; 2]>,
+    /// Outliers (none by default).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub outliers: Option<OutlierConfig>,
+}
+
+impl GnssConfig {
+    /// Checks the values; the message names the key.
+    pub fn validate(&self) -> Result<(), SimError> {
+        let bad = |key: &str, message: String| Err(SimError::Invalid { key: format!("gnss.{key}"), message });
+        if !(self.rate_hz.is_finite() && self.rate_hz > 0.0 && self.rate_hz <= 100.0) {
+            return bad("rate_hz", format!("must be in (0, 100] Hz (got {})", self.rate_hz));
+        }
+        if !self.pos_std_ned_m.iter().all(|s| s.is_finite() && *s > 0.0) {
+            return bad("pos_std_ned_m", format!("must be > 0 (got {:?})", self.pos_std_ned_m));
+        }
+        if !self.lever_arm_m.iter().all(|s| s.is_finite()) {
+            return bad("lever_arm_m", "must be finite".into());
+        }
+        for (k, [s, d]) in self.outages_start_duration_s.iter().enumerate() {
+            if !(s.is_finite() && d.is_finite() && *d >= 0.0) {
+                return bad(&format!("outages_start_duration_s[{k}]"), format!("needs a finite start and a duration ≥ 0 (got [{s}, {d}])"));
+            }
+        }
+        if let Some(o) = &self.outliers {
+            if !(o.probability.is_finite() && (0.0..=1.0).contains(&o.probability)) {
+                return bad("outliers.probability", format!("must be in [0, 1] (got {})", o.probability));
+            }
+            if !(o.magnitude_m.is_finite() && o.magnitude_m >= 0.0) {
+                return bad("outliers.magnitude_m", format!("must be ≥ 0 (got {})", o.magnitude_m));
+            }
+        }
+        Ok(())
+    }
+
+    /// True when `t_rel_s` (seconds since the start) falls in an outage.
+    pub fn in_outage(&self, t_rel_s: f64) -> bool {
+        self.outages_start_duration_s.iter().any(|[s, d]| t_rel_s >= *s && t_rel_s < s + d)
+    }
+}
+
+/// The odometer (forward speed).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OdometerConfig {
+    /// Output rate (Hz).
+    pub rate_hz: f64,
+    /// White noise std of the speed (m/s).
+    pub speed_std_mps: f64,
+}
+
+impl OdometerConfig {
+    /// Checks the values; the message names the key.
+    pub fn validate(&self) -> Result<(), SimError> {
+        if !(self.rate_hz.is_finite() && self.rate_hz > 0.0 && self.rate_hz <= 1000.0) {
+            return Err(SimError::Invalid {
+                key: "odometer.rate_hz".into(),
+                message: format!("must be in (0, 1000] Hz (got {})", self.rate_hz),
+            });
+        }
+        if !(self.speed_std_mps.is_finite() && self.speed_std_mps >= 0.0) {
+            return Err(SimError::Invalid {
+                key: "odometer.speed_std_mps".into(),
+                message: format!("must be ≥ 0 (got {})", self.speed_std_mps),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// The true antenna position for the IMU state `pva` and the lever arm `l^b` (FRD, m).
+pub fn antenna_position(pva: &Pva, lever_arm_m: &Vector3<f64>) -> Geodetic {
+    if lever_arm_m.iter().all(|x| *x == 0.0) {
+        return pva.pos;
+    }
+    let c_n_e = c_ne(pva.pos.lat_rad, pva.pos.lon_rad);
+    let r = geodetic_to_ecef(&pva.pos) + c_n_e * (pva.q_bn * lever_arm_m);
+    ecef_to_geodetic(&r)
+}
+
+/// One noisy GNSS fix at the antenna: (position, was it an outlier).
+pub fn noisy_fix(cfg: &GnssConfig, pva: &Pva, rng: &mut Rng) -> (Geodetic, bool) {
+    let truth = antenna_position(pva, &Vector3::from(cfg.lever_arm_m));
+    let mut err = rng.normal3(&Vector3::from(cfg.pos_std_ned_m));
+    let mut outlier = false;
+    if let Some(o) = &cfg.outliers {
+        // Draw both numbers every epoch so the noise stream does not depend on the outcome.
+        let u = rng.uniform();
+        let dir = Vector3::new(rng.normal(), rng.normal(), rng.normal());
+        if u < o.probability && dir.norm() > 0.0 {
+            err += dir.normalize() * o.magnitude_m;
+            outlier = true;
+        }
+    }
+    (offset_ned(&truth, &err), outlier)
+}
