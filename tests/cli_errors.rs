@@ -12,7 +12,9 @@ fn repo() -> PathBuf {
 fn scenario_in(dir: &Path, edit: impl Fn(String) -> String) -> PathBuf {
     let text = std::fs::read_to_string(repo().join("scenarios/kingston/kfgins-parity.yaml")).unwrap();
     let data = repo().join("data/kingston2008-navinst");
-    let text = text.replace("../../data/kingston2008-navinst", data.to_str().unwrap()).replace("../../out/kingston-parity", "out");
+    let text = text
+        .replace("../../data/kingston2008-navinst", data.to_str().unwrap())
+        .replace("../../out/kingston-parity", "out");
     let path = dir.join("scenario.yaml");
     std::fs::write(&path, edit(text)).unwrap();
     path
@@ -43,7 +45,12 @@ fn imu_copy(dir: &Path, n: usize, bad_line: usize, replacement: &str) -> PathBuf
 fn corrupted_imu_line_names_file_and_line() {
     let dir = tempfile::tempdir().unwrap();
     let imu = imu_copy(dir.path(), 3000, 1234, "152266.39 0.0001 abc 0.0002 0.01 0.02 9.8");
-    let sc = scenario_in(dir.path(), |t| t.replace(&format!("{}/imu_10hz.txt", repo().join("data/kingston2008-navinst").display()), imu.to_str().unwrap()));
+    let sc = scenario_in(dir.path(), |t| {
+        t.replace(
+            &format!("{}/imu_10hz.txt", repo().join("data/kingston2008-navinst").display()),
+            imu.to_str().unwrap(),
+        )
+    });
     let (ok, err) = run(&["run", sc.to_str().unwrap(), "--out", dir.path().join("o").to_str().unwrap()]);
     assert!(!ok);
     assert!(err.contains("imu_bad.txt:1234") && err.contains("abc"), "{err}");
@@ -54,7 +61,12 @@ fn corrupted_imu_line_names_file_and_line() {
 fn nan_and_non_monotonic_time_are_rejected() {
     let dir = tempfile::tempdir().unwrap();
     let imu = imu_copy(dir.path(), 500, 77, "152150.69 NaN 0 0 0 0 9.8");
-    let sc = scenario_in(dir.path(), |t| t.replace(&format!("{}/imu_10hz.txt", repo().join("data/kingston2008-navinst").display()), imu.to_str().unwrap()));
+    let sc = scenario_in(dir.path(), |t| {
+        t.replace(
+            &format!("{}/imu_10hz.txt", repo().join("data/kingston2008-navinst").display()),
+            imu.to_str().unwrap(),
+        )
+    });
     let (ok, err) = run(&["run", sc.to_str().unwrap(), "--out", dir.path().join("o").to_str().unwrap()]);
     assert!(!ok && err.contains("imu_bad.txt:77"), "{err}");
 
@@ -67,7 +79,9 @@ fn nan_and_non_monotonic_time_are_rejected() {
 #[test]
 fn unknown_yaml_key_names_the_line() {
     let dir = tempfile::tempdir().unwrap();
-    let sc = scenario_in(dir.path(), |t| t.replace("  corr_time_h: 1.0", "  corr_time_h: 1.0\n  corr_time_hours: 2.0"));
+    let sc = scenario_in(dir.path(), |t| {
+        t.replace("  corr_time_h: 1.0", "  corr_time_h: 1.0\n  corr_time_hours: 2.0")
+    });
     let (ok, err) = run(&["run", sc.to_str().unwrap()]);
     assert!(!ok);
     assert!(err.contains("scenario.yaml:") && err.contains("corr_time_hours"), "{err}");
@@ -76,11 +90,17 @@ fn unknown_yaml_key_names_the_line() {
 #[test]
 fn zero_std_names_the_key_and_line() {
     let dir = tempfile::tempdir().unwrap();
-    let sc = scenario_in(dir.path(), |t| t.replace("position_ned_m: [1.0, 1.0, 2.0]", "position_ned_m: [1.0, 0.0, 2.0]"));
+    let sc = scenario_in(dir.path(), |t| {
+        t.replace("position_ned_m: [1.0, 1.0, 2.0]", "position_ned_m: [1.0, 0.0, 2.0]")
+    });
     let (ok, err) = run(&["run", sc.to_str().unwrap()]);
     assert!(!ok);
-    let line = std::fs::read_to_string(&sc).unwrap().lines().position(|l| l.contains("position_ned_m")).unwrap() + 1;
-    assert!(err.contains(&format!("scenario.yaml:{line}")) && err.contains("initial.std.position_ned_m"), "{err}");
+    let line =
+        std::fs::read_to_string(&sc).unwrap().lines().position(|l| l.contains("position_ned_m")).unwrap() + 1;
+    assert!(
+        err.contains(&format!("scenario.yaml:{line}")) && err.contains("initial.std.position_ned_m"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -94,7 +114,12 @@ fn wrong_unit_name_is_rejected_with_the_choices() {
 #[test]
 fn negative_measurement_std_is_rejected() {
     let dir = tempfile::tempdir().unwrap();
-    let sc = scenario_in(dir.path(), |t| t.replace("      lever_arm_m: [0.0, 0.0, 0.0]", "      lever_arm_m: [0.0, 0.0, 0.0]\n      std_m: [1.0, -1.0, 1.0]"));
+    let sc = scenario_in(dir.path(), |t| {
+        t.replace(
+            "      lever_arm_m: [0.0, 0.0, 0.0]",
+            "      lever_arm_m: [0.0, 0.0, 0.0]\n      std_m: [1.0, -1.0, 1.0]",
+        )
+    });
     let (ok, err) = run(&["run", sc.to_str().unwrap()]);
     assert!(!ok && err.contains("std_m") && err.contains("measurements[0]"), "{err}");
 }

@@ -32,6 +32,10 @@ use nalgebra::Vector3;
 /// standard deviations (a ratio of 10 means a heading accuracy of ≈ 1/10 rad ≈ 5.7°).
 pub const GYROCOMPASS_MIN_RATIO: f64 = 10.0;
 
+/// Below this `cos L` (within ≈ 0.06° of a pole) gyrocompassing is refused even for a perfect
+/// gyro: the horizontal Earth rate vanishes there and the heading is undefined.
+const MIN_COS_LAT: f64 = 1e-3;
+
 /// Levelling: roll and pitch (rad) from the mean specific force in body FRD over a static
 /// window (Groves 2013 eq. 5.101; Shin 2005 eq. 4.4):
 /// `roll = atan2(−f_y, −f_z)`, `pitch = atan2(f_x, √(f_y² + f_z²))`.
@@ -60,7 +64,8 @@ pub fn level(mean_f_b: &Vector3<f64>) -> (f64, f64) {
 /// `gyro_bias_std_radps` is negative, or when the horizontal Earth rate is too weak against
 /// the gyro bias: the test is `Ω cos L ≥ GYROCOMPASS_MIN_RATIO · σ_bg`
 /// ([`GYROCOMPASS_MIN_RATIO`] = 10), which keeps the bias-induced heading error
-/// `≈ σ_bg/(Ω cos L)` below ≈ 0.1 rad. It also refuses when the measured horizontal rate is
+/// `≈ σ_bg/(Ω cos L)` below ≈ 0.1 rad; and always within ≈ 0.06° of a pole
+/// (`cos L < 1e-3`). It also refuses when the measured horizontal rate is
 /// zero (nothing to read a direction from).
 ///
 /// ```
@@ -90,8 +95,9 @@ pub fn gyrocompass(
     if !finite || gyro_bias_std_radps < 0.0 {
         return None;
     }
-    let horizontal = WGS84_OMEGA_IE_RADPS * lat_rad.cos().abs();
-    if horizontal < GYROCOMPASS_MIN_RATIO * gyro_bias_std_radps || horizontal <= 0.0 {
+    let cos_lat = lat_rad.cos().abs();
+    let horizontal = WGS84_OMEGA_IE_RADPS * cos_lat;
+    if horizontal < GYROCOMPASS_MIN_RATIO * gyro_bias_std_radps || cos_lat < MIN_COS_LAT {
         return None;
     }
     let c_bh = euler_to_dcm(&Vector3::new(roll, pitch, 0.0));
@@ -272,4 +278,240 @@ pub fn heading_from_velocity(vel_n: &Vector3<f64>, min_speed_mps: f64) -> Option
         return None;
     }
     Some(vel_n.y.atan2(vel_n.x))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::earth::omega_ie_n;
+    use crate::rotation::wrap_pi;
+
+    /// Deterministic pseudo-random numbers (xorshift64*, Box–Muller).
+    struct Rng(u64);
+    impl Rng {
+        fn uniform(&mut self) -> f64 {
+            self.0 ^= self.0 >> 12;
+            self.0 ^= self.0 << 25;
+            self.0 ^= self.0 >> 27;
+            ((self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        }
+        fn normal(&mut self) -> f64 {
+            let (u1, u2) = (self.uniform(), self.uniform());
+            (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+        }
+        fn vec3(&mut self, s: f64) -> Vector3<f64> {
+            Vector3::new(self.normal(), self.normal(), self.normal()) * s
+        }
+    }
+
+    /// Exact static increments at attitude `rpy` and latitude `lat`, plus optional white noise.
+    fn synth(
+        rpy: Vector3<f64>,
+        lat: f64,
+        n: usize,
+        dt: f64,
+        noise: Option<(&mut Rng, f64, f64)>,
+    ) -> Vec<ImuIncrement> {
+        let c_nb = euler_to_dcm(&rpy).transpose();
+        let w_b = c_nb * omega_ie_n(lat);
+        let f_b = -(c_nb * Vector3::new(0.0, 0.0, gravity(lat, 0.0)));
+        let mut out = Vec::with_capacity(n);
+        let mut noise = noise;
+        for k in 1..=n {
+            let (ew, ef) = match noise.as_mut() {
+                Some((rng, sw, sf)) => (rng.vec3(*sw), rng.vec3(*sf)),
+                None => (Vector3::zeros(), Vector3::zeros()),
+            };
+            out.push(ImuIncrement {
+                t_s: k as f64 * dt,
+                dt_s: dt,
+                dtheta_rad: (w_b + ew) * dt,
+                dvel_mps: (f_b + ef) * dt,
+            });
+        }
+        out
+    }
+
+    #[test]
+    fn exact_static_data_recovers_the_attitude() {
+        let deg = std::f64::consts::PI / 180.0;
+        for lat_deg in [-60.0, -30.0, 0.0, 20.0, 44.23, 70.0] {
+            for rpy_deg in [
+                [0.0, 0.0, 0.0],
+                [1.5, -2.0, 45.0],
+                [-10.0, 5.0, 179.0],
+                [30.0, -40.0, -120.0],
+                [-0.2, -0.3, -160.28],
+                [170.0, 20.0, 10.0],
+            ] {
+                let rpy = Vector3::new(rpy_deg[0] * deg, rpy_deg[1] * deg, rpy_deg[2] * deg);
+                let lat = lat_deg * deg;
+                let a = coarse_align(&synth(rpy, lat, 50, 0.01, None), lat, 1e-7, 1e-4).expect("align");
+                assert!((a.roll_rad - rpy.x).abs() < 1e-9, "{lat_deg} {rpy_deg:?} roll {}", a.roll_rad);
+                assert!((a.pitch_rad - rpy.y).abs() < 1e-9, "{lat_deg} {rpy_deg:?} pitch {}", a.pitch_rad);
+                let yaw = a.yaw_rad.expect("heading");
+                assert!(wrap_pi(yaw - rpy.z).abs() < 1e-9, "{lat_deg} {rpy_deg:?} yaw {yaw}");
+                assert!(a.f_norm_error_mps2.abs() < 1e-12);
+                assert_eq!(a.samples, 50);
+            }
+        }
+    }
+
+    #[test]
+    fn noisy_data_errors_match_the_returned_std() {
+        let lat = 44.0f64.to_radians();
+        let mut rng = Rng(0x1234_5678);
+        let (mut z_tilt, mut z_yaw, mut count) = (0.0, 0.0, 0.0);
+        for trial in 0..200 {
+            let rpy = Vector3::new(0.03, -0.02, -3.0 + 0.03 * trial as f64);
+            // 2000 samples with 2e-4 rad/s and 5e-3 m/s² white noise, no bias.
+            let samples = synth(rpy, lat, 2000, 0.01, Some((&mut rng, 2e-4, 5e-3)));
+            let a = coarse_align(&samples, lat, 0.0, 0.0).expect("align");
+            let ys = a.yaw_std_rad.expect("yaw std");
+            let yaw = a.yaw_rad.expect("yaw");
+            z_yaw += (wrap_pi(yaw - rpy.z) / ys).powi(2);
+            z_tilt += ((a.roll_rad - rpy.x) / a.tilt_std_rad).powi(2)
+                + ((a.pitch_rad - rpy.y) / a.tilt_std_rad).powi(2);
+            count += 1.0;
+        }
+        let (rms_yaw, rms_tilt) = ((z_yaw / count).sqrt(), (z_tilt / (2.0 * count)).sqrt());
+        println!("normalised RMS errors: yaw {rms_yaw:.3}, tilt {rms_tilt:.3}");
+        assert!((0.8..1.25).contains(&rms_yaw), "yaw {rms_yaw}");
+        assert!((0.8..1.25).contains(&rms_tilt), "tilt {rms_tilt}");
+    }
+
+    #[test]
+    fn bias_std_enters_the_accuracy() {
+        let lat = 45.0f64.to_radians();
+        let s = synth(Vector3::new(0.0, 0.0, 1.0), lat, 10, 0.1, None);
+        let sbg = 1.0f64.to_radians() / 3600.0; // 1 deg/h
+        let a = coarse_align(&s, lat, sbg, 1e-3).expect("align");
+        let expect_yaw = sbg / (WGS84_OMEGA_IE_RADPS * lat.cos());
+        let ys = a.yaw_std_rad.expect("yaw std");
+        // Bias term plus tan(L)·σ_tilt (1e-3/g ≈ 1e-4 rad).
+        assert!((ys - expect_yaw).abs() < 2e-4 && ys >= expect_yaw, "{ys} {expect_yaw}");
+        assert!((a.tilt_std_rad - 1e-3 / gravity(lat, 0.0)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn gyrocompass_refuses_near_the_pole_and_with_mems_gyros() {
+        let tactical = 1.0f64.to_radians() / 3600.0; // 1 deg/h
+        let mems = 10.0f64.to_radians() / 3600.0; // 10 deg/h
+        for (lat_deg, bias, ok) in [
+            (45.0, tactical, true),
+            (0.0, tactical, true),
+            (-44.0, tactical, true),
+            (80.0, tactical, false),
+            (89.9, tactical, false),
+            (90.0, 0.0, false),
+            (45.0, mems, false),
+            (0.0, mems, false),
+        ] {
+            let lat = f64::to_radians(lat_deg);
+            let s = synth(Vector3::new(0.01, 0.02, 0.5), lat, 20, 0.1, None);
+            let a = coarse_align(&s, lat, bias, 1e-3).expect("align");
+            assert_eq!(a.yaw_rad.is_some(), ok, "lat {lat_deg} bias {bias}");
+            assert_eq!(a.yaw_std_rad.is_some(), ok);
+        }
+        let w = Vector3::new(1e-5, 2e-5, -3e-5);
+        assert!(gyrocompass(&w, 0.0, 0.0, 0.7, -1.0).is_none());
+        assert!(gyrocompass(&w, f64::NAN, 0.0, 0.7, 1e-7).is_none());
+        assert!(gyrocompass(&Vector3::new(0.0, 0.0, -1e-5), 0.0, 0.0, 0.7, 1e-7).is_none());
+    }
+
+    #[test]
+    fn coarse_align_rejects_bad_windows() {
+        assert!(coarse_align(&[], 0.5, 1e-6, 1e-3).unwrap_err().contains("no samples"));
+        let mut s = synth(Vector3::zeros(), 0.5, 10, 0.1, None);
+        assert!(coarse_align(&s, 0.5, f64::NAN, 1e-3).unwrap_err().contains("gyro_bias_std_radps"));
+        assert!(coarse_align(&s, 0.5, 1e-6, -1.0).unwrap_err().contains("accel_bias_std_mps2"));
+        assert!(coarse_align(&s, f64::INFINITY, 1e-6, 1e-3).is_err());
+        s[3].dt_s = 0.0;
+        assert!(coarse_align(&s, 0.5, 1e-6, 1e-3).unwrap_err().contains("sample 3"));
+        s[3].dt_s = 0.1;
+        s[4].dvel_mps.x = f64::NAN;
+        assert!(coarse_align(&s, 0.5, 1e-6, 1e-3).is_err());
+        // Specific force in g-units instead of m/s².
+        let g_units: Vec<_> = synth(Vector3::zeros(), 0.5, 10, 0.1, None)
+            .iter()
+            .map(|x| ImuIncrement { dvel_mps: x.dvel_mps / 9.8, ..*x })
+            .collect();
+        assert!(coarse_align(&g_units, 0.5, 1e-6, 1e-3).unwrap_err().contains("not close to g"));
+    }
+
+    #[test]
+    fn heading_from_velocity_cases() {
+        let pi = std::f64::consts::PI;
+        for (v, yaw) in [
+            (Vector3::new(3.0, 0.0, 0.0), 0.0),
+            (Vector3::new(0.0, 3.0, 5.0), pi / 2.0),
+            (Vector3::new(0.0, -3.0, 0.0), -pi / 2.0),
+            (Vector3::new(-2.0, -2.0, 0.0), -0.75 * pi),
+        ] {
+            let y = heading_from_velocity(&v, 1.0).expect("moving");
+            assert!((y - yaw).abs() < 1e-15, "{v:?}");
+        }
+        assert!(heading_from_velocity(&Vector3::new(0.5, 0.5, 3.0), 1.0).is_none());
+        assert!(heading_from_velocity(&Vector3::zeros(), 0.0).is_none());
+        assert!(heading_from_velocity(&Vector3::new(f64::NAN, 3.0, 0.0), 1.0).is_none());
+    }
+
+    /// Whitespace-separated floats per line, `#` comments skipped.
+    fn read_table(path: &str) -> Vec<Vec<f64>> {
+        let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{path}: {e}"));
+        text.lines()
+            .map(|l| l.split('#').next().unwrap_or("").trim())
+            .filter(|l| !l.is_empty())
+            .map(|l| l.split_whitespace().map(|v| v.parse::<f64>().expect("float")).collect())
+            .collect()
+    }
+
+    #[test]
+    fn kingston_static_start_alignment() {
+        const IMU: &str =
+            concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/kingston2008-navinst/imu_10hz.txt");
+        let rows = read_table(IMU);
+        let t0 = rows[0][0];
+        // RFU → FRD: (x, y, z)_FRD = (y, x, −z)_RFU for both f and ω.
+        let rfu_to_frd = |v: Vector3<f64>| Vector3::new(v.y, v.x, -v.z);
+        // Source-script biases (SOURCE.md), RFU, subtracted in the second run.
+        let b_w = Vector3::new(-40.84e-7, 12.3e-7, 2.06e-6);
+        let b_f = Vector3::new(-70.88e-4, 40.80e-4, 61.00e-4);
+        let lat = 44.23249074f64.to_radians();
+        let (ref_roll, ref_pitch, ref_az) = (-0.2260f64, -0.3205f64, 199.7182f64);
+        let mut results = Vec::new();
+        for (label, sign) in [("raw", 0.0), ("bias-corrected", 1.0)] {
+            let mut prev = t0 - 0.1;
+            let samples: Vec<ImuIncrement> = rows
+                .iter()
+                .take_while(|r| r[0] < t0 + 500.0)
+                .map(|r| {
+                    let dt = r[0] - prev;
+                    prev = r[0];
+                    let w = rfu_to_frd(Vector3::new(r[1], r[2], r[3]) - sign * b_w);
+                    let f = rfu_to_frd(Vector3::new(r[4], r[5], r[6]) - sign * b_f);
+                    ImuIncrement { t_s: r[0], dt_s: dt, dtheta_rad: w * dt, dvel_mps: f * dt }
+                })
+                .collect();
+            // HG1700-class: gyro bias ≈ 1 deg/h, accelerometer bias ≈ 1 mg.
+            let a = coarse_align(&samples, lat, 1.0f64.to_radians() / 3600.0, 1e-3 * 9.80665).expect("align");
+            let yaw_deg = a.yaw_rad.expect("tactical gyro gyrocompasses").to_degrees();
+            let d_yaw = wrap_pi((yaw_deg - ref_az).to_radians()).to_degrees();
+            println!(
+                "kingston {label}: n={} roll {:.4}° (ref {ref_roll}) pitch {:.4}° (ref {ref_pitch}) yaw {:.3}° \
+                 (ref {ref_az}, err {d_yaw:.3}°, 1σ {:.2}°), tilt 1σ {:.4}°, |f|−g {:.4} m/s²",
+                a.samples,
+                a.roll_rad.to_degrees(),
+                a.pitch_rad.to_degrees(),
+                yaw_deg.rem_euclid(360.0),
+                a.yaw_std_rad.unwrap_or(f64::NAN).to_degrees(),
+                a.tilt_std_rad.to_degrees(),
+                a.f_norm_error_mps2
+            );
+            results.push((a.roll_rad.to_degrees() - ref_roll, a.pitch_rad.to_degrees() - ref_pitch, d_yaw));
+        }
+        let (dr, dp, dy) = results[0];
+        assert!(dr.abs() < 0.1 && dp.abs() < 0.1, "raw roll/pitch errors {dr} {dp}");
+        assert!(dy.abs() < 5.0, "raw heading error {dy}");
+    }
 }

@@ -294,7 +294,7 @@ impl StaticDetector {
         // Time gap or time going backwards: start over.
         if let (Some(t_prev), Some(dt_nom)) = (self.last_t, self.nominal_dt) {
             let step = s.t_s - t_prev;
-            if !(step > 0.0) || step > 5.0 * dt_nom {
+            if step <= 0.0 || step > 5.0 * dt_nom {
                 self.reset();
             }
         }
@@ -702,7 +702,8 @@ mod tests {
     fn config_validation_names_the_key() {
         let good = StaticDetectorConfig::mems_100hz();
         assert!(StaticDetector::new(good).is_ok());
-        let cases: [(&str, fn(&mut StaticDetectorConfig)); 6] = [
+        type Edit = fn(&mut StaticDetectorConfig);
+        let cases: [(&str, Edit); 6] = [
             ("window_s", |c| c.window_s = -1.0),
             ("accel_norm_tol_mps2", |c| c.accel_norm_tol_mps2 = f64::NAN),
             ("gyro_norm_max_deg_per_s", |c| c.gyro_norm_max_deg_per_s = 0.0),

@@ -17,18 +17,30 @@
 //!   - my_constraint: { std_m: 0.5 }
 //! ```
 //!
-//! Models here: [`GnssPosition`], [`GnssVelocity`].
+//! Models here: [`GnssPosition`], [`GnssVelocity`], and the motion constraints [`Nhc`],
+//! [`Zupt`], [`Zaru`], [`HeadingZaru`], [`HeightConstraint`] and the [`Odometer`].
 
 mod data;
 pub mod gnss_position;
 pub mod gnss_velocity;
+pub mod height;
+pub mod nhc;
+pub mod odometer;
+pub mod zaru;
+pub mod zupt;
 
 pub use data::{DataCursor, SensorData};
 
 /// The registered names of the plug-ins of this crate.
-pub const BUILTIN: &[&str] = &["gnss_position", "gnss_velocity"];
+pub const BUILTIN: &[&str] =
+    &["gnss_position", "gnss_velocity", "nhc", "zupt", "zaru", "heading_zaru", "height", "odometer"];
 pub use gnss_position::GnssPosition;
 pub use gnss_velocity::GnssVelocity;
+pub use height::HeightConstraint;
+pub use nhc::Nhc;
+pub use odometer::Odometer;
+pub use zaru::{HeadingZaru, Zaru};
+pub use zupt::Zupt;
 
 use estimator_core::{Gate, Measurement, MeasurementError};
 use ins_models::state::{ExtraBlockSpec, InsState};

@@ -304,7 +304,14 @@ impl VehicleVelocity {
 
     /// Writes `scale` × row `axis` of the partials into row `row` of `h`, columns in the order
     /// vel, att, [gyro_bias], [gyro_scale].
-    pub(crate) fn write_row(&self, gyro: &GyroBlocks, axis: usize, scale: f64, h: &mut DMatrix<f64>, row: usize) {
+    pub(crate) fn write_row(
+        &self,
+        gyro: &GyroBlocks,
+        axis: usize,
+        scale: f64,
+        h: &mut DMatrix<f64>,
+        row: usize,
+    ) {
         put_row(h, row, 0, &(self.d_vel.row(axis) * scale));
         put_row(h, row, 3, &(self.d_att.row(axis) * scale));
         let mut col = 6;
@@ -325,7 +332,11 @@ pub(crate) mod tests {
     use ins_models::state::{ImuErrorBlocks, ImuErrors, InsBlocks};
     use ins_models::{Geodetic, ImuIncrement, Pva};
 
-    pub(crate) fn level_state(vel_n: Vector3<f64>, yaw_deg: f64, w_b: Vector3<f64>) -> (StateLayout, InsState) {
+    pub(crate) fn level_state(
+        vel_n: Vector3<f64>,
+        yaw_deg: f64,
+        w_b: Vector3<f64>,
+    ) -> (StateLayout, InsState) {
         let mut layout = StateLayout::new();
         let blocks = InsBlocks::add_to(&mut layout, ImuErrorBlocks::default()).unwrap();
         let pva = Pva {
@@ -343,7 +354,7 @@ pub(crate) mod tests {
         let (layout, x) = level_state(Vector3::new(10.0, 0.0, 0.3), 45.0, Vector3::zeros());
         let mut m = Nhc::default();
         m.bind(&layout).unwrap();
-        let mut lin = Linearization::new(2, 15);
+        let mut lin = Linearization::new(2, 12);
         m.linearize(&x, &mut lin).unwrap();
         let s = 10.0 * std::f64::consts::FRAC_1_SQRT_2;
         // ω_in adds nothing measurable at this tolerance (|l| = 0).
@@ -359,7 +370,7 @@ pub(crate) mod tests {
         let (layout, x) = level_state(Vector3::new(10.0, 0.0, 0.0), 0.0, Vector3::new(0.0, 0.0, 0.5));
         let mut m = Nhc::new([-1.0, 0.0, 0.0], [0.0; 3]);
         m.bind(&layout).unwrap();
-        let mut lin = Linearization::new(2, 21);
+        let mut lin = Linearization::new(2, 12);
         m.linearize(&x, &mut lin).unwrap();
         assert!((lin.residual[0] - 0.5).abs() < 1e-3, "{}", lin.residual[0]);
         // Mount yaw 90°: the vehicle forward axis is the IMU's right axis, so the IMU's forward

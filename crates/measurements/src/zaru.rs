@@ -43,7 +43,7 @@ use estimator_core::{BlockId, Gate, Linearization, Measurement, MeasurementError
 use ins_models::earth::{d_omega_in_d_vel, omega_en_n, omega_ie_n};
 use ins_models::rotation::skew;
 use ins_models::state::{names, InsState};
-use nalgebra::{Matrix3, RowVector3, Vector3};
+use nalgebra::{Matrix3, RowVector3};
 use serde::{Deserialize, Serialize};
 
 fn default_std() -> f64 {
@@ -250,7 +250,10 @@ impl StraightLine {
 
     fn straight(&self, max_rate: f64, min_speed: f64) -> bool {
         self.len == BINS
-            && self.bins.iter().all(|b| b.n > 0 && b.sum_rate / f64::from(b.n) <= max_rate && b.min_speed >= min_speed)
+            && self
+                .bins
+                .iter()
+                .all(|b| b.n > 0 && b.sum_rate / f64::from(b.n) <= max_rate && b.min_speed >= min_speed)
     }
 }
 
@@ -349,16 +352,16 @@ impl InsMeasurement for HeadingZaru {
     }
 }
 
-/// Unused helper kept private: the body-frame Earth rate (for tests).
-#[cfg(test)]
-fn earth_rate_b(x: &InsState) -> Vector3<f64> {
-    x.c_bn().transpose() * omega_ie_n(x.pva.pos.lat_rad)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::nhc::tests::level_state;
+    use nalgebra::Vector3;
+
+    /// The Earth rate in the body frame, Ĉᵀ ω_ie^n.
+    fn earth_rate_b(x: &InsState) -> Vector3<f64> {
+        x.c_bn().transpose() * omega_ie_n(x.pva.pos.lat_rad)
+    }
 
     #[test]
     fn zaru_residual_is_earth_rate_minus_compensated_rate() {
@@ -372,7 +375,7 @@ mod tests {
         m.bind(&layout).unwrap();
         let mut lin = Linearization::new(3, 9);
         m.linearize(&x, &mut lin).unwrap();
-        assert!((lin.residual - nalgebra::DVector::from_column_slice(&[-0.01, 0.0, 0.0])).norm() < 1e-12);
+        assert!((&lin.residual - nalgebra::DVector::from_column_slice(&[-0.01, 0.0, 0.0])).norm() < 1e-12);
         x.imu_errors.gyro_bias_radps = bias;
         m.linearize(&x, &mut lin).unwrap();
         assert!(lin.residual.norm() < 1e-12, "{}", lin.residual);
@@ -416,9 +419,10 @@ mod tests {
         let (layout, mut x) = level_state(Vector3::zeros(), 0.0, Vector3::zeros());
         let mut m = HeadingZaru::default();
         m.bind(&layout).unwrap();
-        // Straight at 10 m/s: nothing during the first window (2 s), then one update per second.
+        // Straight at 10 m/s: nothing until the 16th bin opens (1.875 s), then one update per
+        // second: 1.875, 2.875, 3.875, 4.875 s.
         assert_eq!(drive(&mut m, &mut x, 0.0, 1.8, 0.0, 10.0), 0);
-        assert_eq!(drive(&mut m, &mut x, 1.8, 3.2, 0.0, 10.0), 3);
+        assert_eq!(drive(&mut m, &mut x, 1.8, 3.2, 0.0, 10.0), 4);
         // Turning at 2 deg/s: none, and none in the window after the turn.
         assert_eq!(drive(&mut m, &mut x, 5.0, 3.0, 2f64.to_radians(), 10.0), 0);
         assert_eq!(drive(&mut m, &mut x, 8.0, 1.8, 0.0, 10.0), 0);

@@ -58,7 +58,12 @@ struct Runtime {
 
 impl Default for Zupt {
     fn default() -> Self {
-        Self { std_mps: default_std(), interval_s: default_interval(), gate_probability: None, rt: Runtime::default() }
+        Self {
+            std_mps: default_std(),
+            interval_s: default_interval(),
+            gate_probability: None,
+            rt: Runtime::default(),
+        }
     }
 }
 

@@ -1,13 +1,16 @@
-//! Every GNSS measurement's analytic Jacobian against central differences through the
-//! error-state retraction, at random states (any latitude, attitude, velocity, lever arm and
-//! IMU errors), with the generic check of `estimator_core::testing`.
+//! Every measurement's analytic Jacobian against central differences through the error-state
+//! retraction, at random states (any latitude, attitude, velocity, lever arm, mount angles,
+//! IMU errors, static flag and optional extra blocks), with the generic check of
+//! `estimator_core::testing`.
 
 use estimator_core::testing::{check_measurement_jacobian, JacobianCheck};
 use estimator_core::{Measurement, StateLayout};
 use ins_models::rotation::euler_to_quaternion;
 use ins_models::state::{ImuErrorBlocks, ImuErrors, InsBlocks, InsState};
 use ins_models::{Geodetic, GnssFix, ImuIncrement, Pva};
-use measurements::{GnssPosition, GnssVelocity};
+use measurements::{
+    GnssPosition, GnssVelocity, HeadingZaru, HeightConstraint, InsMeasurement, Nhc, Odometer, Zaru, Zupt,
+};
 use nalgebra::Vector3;
 use proptest::prelude::*;
 
@@ -38,6 +41,38 @@ prop_compose! {
         x.imu_raw = raw;
         (layout, x)
     }
+}
+
+prop_compose! {
+    /// [`state`] with a random static flag, optionally without gyro/accel biases, and with an
+    /// optional `odo_scale` extra block (as an `odometer` with `estimate_scale` adds it).
+    fn constraint_state()((layout, x) in state(), is_static in any::<Option<bool>>(), biases in any::<bool>(),
+                          odo_scale in proptest::option::of(-0.05..0.05f64))
+        -> (StateLayout, InsState, bool) {
+        let (mut layout, mut x) = (layout, x);
+        if !biases {
+            // Rebuild the layout without the bias blocks (the biases stay in the nominal state).
+            let scales = layout.find("gyro_scale").is_some();
+            layout = StateLayout::new();
+            x.blocks = InsBlocks::add_to(&mut layout, ImuErrorBlocks { biases: false, scale_factors: scales }).unwrap();
+        }
+        x.aux.is_static = is_static;
+        if let Some(k) = odo_scale {
+            let specs = Odometer::new([0.0; 3], [0.0; 3], true).extra_blocks();
+            x.extra = ins_models::state::ExtraStates::add_to(&mut layout, specs).unwrap();
+            x.extra.values[0][0] = k;
+        }
+        (layout, x, odo_scale.is_some())
+    }
+}
+
+/// Mount angles (deg) from a unit random vector: roll, yaw in ±180°, pitch in ±89°.
+fn mount_deg(v: Vector3<f64>) -> [f64; 3] {
+    [v.x * 180.0, v.y * 89.0, v.z * 180.0]
+}
+
+fn horizontal_speed(x: &InsState) -> f64 {
+    x.pva.vel_n.x.hypot(x.pva.vel_n.y)
 }
 
 fn check() -> JacobianCheck {
@@ -75,6 +110,63 @@ proptest! {
         let mut m = GnssVelocity::new((lever * 2.0).into());
         m.bind(&layout).unwrap();
         m.stage(x.pva.vel_n + Vector3::new(0.1, -0.2, 0.05), Vector3::repeat(0.1));
+        check_measurement_jacobian(&m, &layout, &x, &check()).map_err(TestCaseError::fail)?;
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 64, failure_persistence: None, ..ProptestConfig::default() })]
+
+    #[test]
+    fn nhc_jacobian((layout, x, _) in constraint_state(), lever in v3(), mount in v3()) {
+        let mut m = Nhc::new((lever * 2.0).into(), mount_deg(mount));
+        m.bind(&layout).unwrap();
+        let fired = m.prepare(x.t_s, 1e-3, &x);
+        prop_assert_eq!(fired, x.aux.is_static != Some(true) && horizontal_speed(&x) >= 0.5);
+        check_measurement_jacobian(&m, &layout, &x, &check()).map_err(TestCaseError::fail)?;
+    }
+
+    #[test]
+    fn zupt_jacobian((layout, x, _) in constraint_state()) {
+        let mut m = Zupt::default();
+        m.bind(&layout).unwrap();
+        prop_assert_eq!(m.prepare(x.t_s, 1e-3, &x), x.aux.is_static == Some(true));
+        check_measurement_jacobian(&m, &layout, &x, &check()).map_err(TestCaseError::fail)?;
+    }
+
+    #[test]
+    fn zaru_jacobian((layout, x, _) in constraint_state()) {
+        let mut m = Zaru::default();
+        m.bind(&layout).unwrap();
+        prop_assert_eq!(m.prepare(x.t_s, 1e-3, &x), x.aux.is_static == Some(true));
+        check_measurement_jacobian(&m, &layout, &x, &check()).map_err(TestCaseError::fail)?;
+    }
+
+    #[test]
+    fn heading_zaru_jacobian((layout, x, _) in constraint_state()) {
+        let mut m = HeadingZaru::default();
+        m.bind(&layout).unwrap();
+        // One epoch never fills the straight-line window.
+        prop_assert!(!m.prepare(x.t_s, 1e-3, &x));
+        check_measurement_jacobian(&m, &layout, &x, &check()).map_err(TestCaseError::fail)?;
+    }
+
+    #[test]
+    fn height_jacobian((layout, x, _) in constraint_state(), dh in -5.0..5.0f64) {
+        let mut m = HeightConstraint::default();
+        m.bind(&layout).unwrap();
+        m.stage(x.pva.pos.h_m + dh);
+        check_measurement_jacobian(&m, &layout, &x, &check()).map_err(TestCaseError::fail)?;
+    }
+
+    #[test]
+    fn odometer_jacobian((layout, x, has_scale) in constraint_state(), lever in v3(), mount in v3(),
+                         speed in -30.0..30.0f64) {
+        let mut m = Odometer::new((lever * 2.0).into(), mount_deg(mount), has_scale);
+        m.bind(&layout).unwrap();
+        prop_assert_eq!(m.blocks().len(), 2 + usize::from(layout.find("gyro_bias").is_some())
+            + usize::from(layout.find("gyro_scale").is_some()) + usize::from(has_scale));
+        m.stage(speed);
         check_measurement_jacobian(&m, &layout, &x, &check()).map_err(TestCaseError::fail)?;
     }
 }

@@ -18,6 +18,8 @@ pub mod output;
 pub mod readers;
 pub mod run;
 pub mod schema;
+pub mod simulate;
+pub mod study;
 pub mod yaml;
 
 pub use error::ScenarioError;

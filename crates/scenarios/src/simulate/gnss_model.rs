@@ -69,7 +69,10 @@ impl GnssConfig {
         }
         for (k, [s, d]) in self.outages_start_duration_s.iter().enumerate() {
             if !(s.is_finite() && d.is_finite() && *d >= 0.0) {
-                return bad(&format!("outages_start_duration_s[{k}]"), format!("needs a finite start and a duration ≥ 0 (got [{s}, {d}])"));
+                return bad(
+                    &format!("outages_start_duration_s[{k}]"),
+                    format!("needs a finite start and a duration ≥ 0 (got [{s}, {d}])"),
+                );
             }
         }
         if let Some(o) = &self.outliers {

@@ -155,10 +155,16 @@ impl ImuConfig {
             (Some(g), None) => g.params(),
             (None, Some(p)) => p,
             (Some(_), Some(_)) => {
-                return Err(SimError::Invalid { key: "imu".into(), message: "give 'grade' or 'params', not both".into() })
+                return Err(SimError::Invalid {
+                    key: "imu".into(),
+                    message: "give 'grade' or 'params', not both".into(),
+                })
             }
             (None, None) => {
-                return Err(SimError::Invalid { key: "imu".into(), message: "give 'grade' or 'params'".into() })
+                return Err(SimError::Invalid {
+                    key: "imu".into(),
+                    message: "give 'grade' or 'params'".into(),
+                })
             }
         };
         p.validate()?;
@@ -235,8 +241,12 @@ impl ImuErrorModel {
         let out = ImuIncrement {
             t_s: inc.t_s,
             dt_s: dt,
-            dtheta_rad: (one + self.gyro_scale).component_mul(&inc.dtheta_rad) + self.gyro_bias_radps * dt + n_theta,
-            dvel_mps: (one + self.accel_scale).component_mul(&inc.dvel_mps) + self.accel_bias_mps2 * dt + n_vel,
+            dtheta_rad: (one + self.gyro_scale).component_mul(&inc.dtheta_rad)
+                + self.gyro_bias_radps * dt
+                + n_theta,
+            dvel_mps: (one + self.accel_scale).component_mul(&inc.dvel_mps)
+                + self.accel_bias_mps2 * dt
+                + n_vel,
         };
         let phi = (-dt / self.si.tau_s).exp();
         let drive = (1.0 - phi * phi).max(0.0).sqrt();

@@ -172,7 +172,8 @@ struct Seg {
 /// Raised-cosine window over [0, t] with ramps τ: returns (w(u), W(u) = ∫₀ᵘ w).
 fn window(u: f64, t: f64, tau: f64) -> (f64, f64) {
     let pi = std::f64::consts::PI;
-    let rise = |s: f64| (0.5 * (1.0 - (pi * s / tau).cos()), 0.5 * s - tau / (2.0 * pi) * (pi * s / tau).sin());
+    let rise =
+        |s: f64| (0.5 * (1.0 - (pi * s / tau).cos()), 0.5 * s - tau / (2.0 * pi) * (pi * s / tau).sin());
     let u = u.clamp(0.0, t);
     if tau <= 0.0 {
         return (1.0, u);
@@ -263,7 +264,8 @@ impl TrajectoryConfig {
         if self.segments.is_empty() {
             return Err(invalid("trajectory.segments".into(), "at least one segment is needed".into()));
         }
-        let initial = Motion { speed: self.initial_speed_mps, yaw: self.initial_heading_deg.to_radians(), grade: 0.0 };
+        let initial =
+            Motion { speed: self.initial_speed_mps, yaw: self.initial_heading_deg.to_radians(), grade: 0.0 };
         let mut segs = Vec::with_capacity(self.segments.len());
         let (mut t0, mut state) = (0.0, initial);
         for (k, s) in self.segments.iter().enumerate() {
@@ -279,7 +281,10 @@ impl TrajectoryConfig {
                     if state.speed > 1e-9 {
                         return Err(invalid(
                             key("static"),
-                            format!("the vehicle moves at {:.3} m/s here; brake with 'stop' first", state.speed),
+                            format!(
+                                "the vehicle moves at {:.3} m/s here; brake with 'stop' first",
+                                state.speed
+                            ),
                         ));
                     }
                     state.speed = 0.0;
@@ -301,13 +306,19 @@ impl TrajectoryConfig {
                 }
                 Segment::Turn { yaw_rate_deg_per_s, .. } => {
                     if !(yaw_rate_deg_per_s.is_finite() && yaw_rate_deg_per_s.abs() <= 90.0) {
-                        return Err(invalid(key("yaw_rate_deg_per_s"), "must be finite, |rate| ≤ 90 deg/s".into()));
+                        return Err(invalid(
+                            key("yaw_rate_deg_per_s"),
+                            "must be finite, |rate| ≤ 90 deg/s".into(),
+                        ));
                     }
                     Kind::Yaw { amplitude: yaw_rate_deg_per_s.to_radians() * duration / held }
                 }
                 Segment::Climb { grade, .. } => {
                     if !(grade.is_finite() && grade.abs() < 1.0) {
-                        return Err(invalid(key("grade"), format!("must be finite with |grade| < 1 (got {grade})")));
+                        return Err(invalid(
+                            key("grade"),
+                            format!("must be finite with |grade| < 1 (got {grade})"),
+                        ));
                     }
                     Kind::Grade { amplitude: grade }
                 }

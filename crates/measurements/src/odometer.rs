@@ -1,0 +1,314 @@
+//! Odometer / OBD-II forward speed, optionally with an estimated scale-factor error (SPEC §3
+//! extra blocks, §4; Groves 2013 §16.3; Niu et al.; Shin 2005).
+//!
+//! # Model
+//!
+//! With v^v the vehicle-frame velocity of the odometer's reference point, exactly as in the
+//! NHC (`crate::nhc`: v^v = C_b^v (C_n^b v^n + ω_nb^b × l), own `lever_arm_m` and
+//! `mount_rpy_deg`, C_b^v = euler_to_dcm(mount)ᵀ) and k the odometer scale-factor error:
+//!
+//! > h(x) = (1 + k) v^v_x,   y = z − h(x̂).
+//!
+//! k is the nominal value of the extra block `odo_scale` (dim 1, added through
+//! [`extra_blocks`](InsMeasurement::extra_blocks), additive retraction, random walk) when
+//! `estimate_scale: true`, and 0 otherwise.
+//!
+//! # Jacobian
+//!
+//! H = (1 + k) · row x of [∂v^v/∂δv, ∂v^v/∂φ, ∂v^v/∂δb_g, ∂v^v/∂δs_g] (the NHC partials, see
+//! `crate::nhc`) and ∂h/∂δk = v^v_x.
+//!
+//! # Data
+//!
+//! The speeds (`SensorData.speed`) are time-stamped; [`next_time`](Measurement::next_time)
+//! makes the filter split the IMU interval at their epochs. OBD speeds are unsigned and
+//! quantised: samples below `min_speed_mps` (or not finite) are skipped, and the measured speed
+//! takes the sign of the predicted forward speed when the vehicle is clearly reversing
+//! (predicted v^v_x < −`min_speed_mps`); otherwise it counts as forward.
+
+use crate::nhc::{mount_dcm, validate_non_negative, GyroBlocks, VehicleVelocity};
+use crate::{
+    gate_from, validate_gate, validate_positive, validate_vec3, DataCursor, InsMeasurement, SensorData,
+};
+use estimator_core::{BlockId, Gate, Linearization, Measurement, MeasurementError, StateLayout};
+use ins_models::state::{names, ExtraBlockSpec, ExtraProcess, InsState};
+use ins_models::SpeedSample;
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+
+/// Name of the odometer scale-factor block.
+pub const ODO_SCALE: &str = "odo_scale";
+
+fn default_std() -> f64 {
+    0.1
+}
+
+fn default_min_speed() -> f64 {
+    0.3
+}
+
+fn default_scale_std() -> f64 {
+    0.01
+}
+
+fn default_scale_rw() -> f64 {
+    1e-5
+}
+
+/// Forward-speed update from an odometer (YAML name `odometer`).
+///
+/// ```
+/// use measurements::Odometer;
+/// use measurements::InsMeasurement;
+/// let m: Odometer = yaml_serde::from_str("estimate_scale: true\nscale_std: 0.02").unwrap();
+/// let spec = &m.extra_blocks()[0];
+/// assert_eq!((spec.name.as_str(), spec.initial_std[0]), ("odo_scale", 0.02));
+/// ```
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Odometer {
+    /// 1σ of the speed (m/s).
+    #[serde(default = "default_std")]
+    pub std_mps: f64,
+    /// Speeds below this are skipped (m/s).
+    #[serde(default = "default_min_speed")]
+    pub min_speed_mps: f64,
+    /// Lever arm from the IMU centre to the odometer's reference point, body FRD (m).
+    #[serde(default)]
+    pub lever_arm_m: [f64; 3],
+    /// ZYX Euler angles of the vehicle frame relative to the IMU body frame (deg).
+    #[serde(default)]
+    pub mount_rpy_deg: [f64; 3],
+    /// Estimate the scale-factor error in an extra `odo_scale` block.
+    #[serde(default)]
+    pub estimate_scale: bool,
+    /// Initial 1σ of the scale-factor error (-).
+    #[serde(default = "default_scale_std")]
+    pub scale_std: f64,
+    /// Random-walk density of the scale-factor error (1/√s).
+    #[serde(default = "default_scale_rw")]
+    pub scale_random_walk_per_sqrt_s: f64,
+    /// χ² gate probability; no gating when absent.
+    #[serde(default)]
+    pub gate_probability: Option<f64>,
+    #[serde(skip)]
+    rt: Runtime,
+}
+
+#[derive(Debug, Clone, Default)]
+struct Runtime {
+    data: Arc<[SpeedSample]>,
+    cursor: DataCursor,
+    /// The signed speed to apply (m/s).
+    staged: Option<f64>,
+    blocks: Vec<BlockId>,
+    gyro: GyroBlocks,
+    scale: Option<BlockId>,
+}
+
+impl Default for Odometer {
+    fn default() -> Self {
+        Self {
+            std_mps: default_std(),
+            min_speed_mps: default_min_speed(),
+            lever_arm_m: [0.0; 3],
+            mount_rpy_deg: [0.0; 3],
+            estimate_scale: false,
+            scale_std: default_scale_std(),
+            scale_random_walk_per_sqrt_s: default_scale_rw(),
+            gate_probability: None,
+            rt: Runtime::default(),
+        }
+    }
+}
+
+impl Odometer {
+    /// An odometer with the given lever arm (m) and mount angles (deg), estimating its scale
+    /// factor or not; other keys at their defaults.
+    pub fn new(lever_arm_m: [f64; 3], mount_rpy_deg: [f64; 3], estimate_scale: bool) -> Self {
+        Self { lever_arm_m, mount_rpy_deg, estimate_scale, ..Self::default() }
+    }
+
+    /// Stages a signed forward speed directly (tests, interactive use).
+    pub fn stage(&mut self, speed_mps: f64) {
+        self.rt.staged = Some(speed_mps);
+    }
+
+    fn vehicle_velocity(&self, x: &InsState) -> VehicleVelocity {
+        VehicleVelocity::at(x, &mount_dcm(&self.mount_rpy_deg), &Vector3::from(self.lever_arm_m))
+    }
+
+    fn scale(&self, x: &InsState) -> Result<f64, MeasurementError> {
+        match self.rt.scale {
+            None => Ok(0.0),
+            Some(id) => x
+                .extra
+                .value(id)
+                .and_then(|v| v.first().copied())
+                .ok_or_else(|| MeasurementError::Data(format!("the state has no '{ODO_SCALE}' value"))),
+        }
+    }
+}
+
+impl Measurement<InsState> for Odometer {
+    fn name(&self) -> &str {
+        "odometer"
+    }
+
+    fn dim(&self) -> usize {
+        1
+    }
+
+    fn bind(&mut self, layout: &StateLayout) -> Result<(), MeasurementError> {
+        let mut blocks = vec![layout.require(names::VEL)?, layout.require(names::ATT)?];
+        self.rt.gyro = GyroBlocks::bind(layout, &mut blocks);
+        self.rt.scale = None;
+        if self.estimate_scale {
+            let id = layout.require(ODO_SCALE)?;
+            if layout.block(id).dim != 1 {
+                return Err(MeasurementError::Config(format!("block '{ODO_SCALE}' must have dimension 1")));
+            }
+            blocks.push(id);
+            self.rt.scale = Some(id);
+        }
+        self.rt.blocks = blocks;
+        Ok(())
+    }
+
+    fn blocks(&self) -> &[BlockId] {
+        &self.rt.blocks
+    }
+
+    fn gate(&self) -> Gate {
+        gate_from(self.gate_probability)
+    }
+
+    fn next_time(&self) -> Option<f64> {
+        self.rt.cursor.next_time(&self.rt.data, |s| s.t_s)
+    }
+
+    fn prepare(&mut self, t_s: f64, tol_s: f64, x: &InsState) -> bool {
+        let data = Arc::clone(&self.rt.data);
+        let speed = self.rt.cursor.take(&data, t_s, tol_s, |s| s.t_s).map(|i| data[i].speed_mps);
+        self.rt.staged = match speed {
+            Some(s) if s.is_finite() && s.abs() >= self.min_speed_mps => {
+                let reversing = self.vehicle_velocity(x).v.x < -self.min_speed_mps;
+                Some(if reversing { -s.abs() } else { s.abs() })
+            }
+            _ => None,
+        };
+        self.rt.staged.is_some()
+    }
+
+    fn linearize(&self, x: &InsState, lin: &mut Linearization) -> Result<(), MeasurementError> {
+        let z = self.rt.staged.ok_or_else(|| MeasurementError::Data("no speed staged".into()))?;
+        let k = self.scale(x)?;
+        let vv = self.vehicle_velocity(x);
+        lin.residual[0] = z - (1.0 + k) * vv.v.x;
+        vv.write_row(&self.rt.gyro, 0, 1.0 + k, &mut lin.h, 0);
+        if self.rt.scale.is_some() {
+            lin.h[(0, 6 + self.rt.gyro.cols())] = vv.v.x;
+        }
+        lin.set_r_diagonal(&[self.std_mps]);
+        Ok(())
+    }
+}
+
+#[typetag::serde(name = "odometer")]
+impl InsMeasurement for Odometer {
+    fn validate(&self) -> Result<(), String> {
+        validate_positive("std_mps", self.std_mps)?;
+        validate_non_negative("min_speed_mps", self.min_speed_mps)?;
+        validate_vec3("lever_arm_m", &self.lever_arm_m)?;
+        validate_vec3("mount_rpy_deg", &self.mount_rpy_deg)?;
+        validate_positive("scale_std", self.scale_std)?;
+        validate_non_negative("scale_random_walk_per_sqrt_s", self.scale_random_walk_per_sqrt_s)?;
+        validate_gate("gate_probability", self.gate_probability)
+    }
+
+    fn attach(&mut self, data: &SensorData) -> Result<(), MeasurementError> {
+        if data.speed.is_empty() {
+            return Err(MeasurementError::Config(
+                "odometer needs a 'speed' data source with at least one sample".into(),
+            ));
+        }
+        self.rt.data = Arc::clone(&data.speed);
+        self.rt.cursor = DataCursor::default();
+        Ok(())
+    }
+
+    fn extra_blocks(&self) -> Vec<ExtraBlockSpec> {
+        if !self.estimate_scale {
+            return Vec::new();
+        }
+        vec![ExtraBlockSpec {
+            name: ODO_SCALE.to_string(),
+            initial: vec![0.0],
+            initial_std: vec![self.scale_std],
+            process: ExtraProcess::RandomWalk { density_per_sqrt_s: self.scale_random_walk_per_sqrt_s },
+        }]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::nhc::tests::level_state;
+    use ins_models::state::ExtraStates;
+
+    #[test]
+    fn residual_with_scale_factor_and_lever_arm() {
+        // Heading east at 10 m/s, yawing right at 0.2 rad/s; odometer point 0.5 m to the right
+        // of the IMU: ω × l = (0, 0, 0.2) × (0, 0.5, 0) = (−0.1, 0, 0), forward speed 9.9.
+        let (mut layout, mut x) =
+            level_state(Vector3::new(0.0, 10.0, 0.0), 90.0, Vector3::new(0.0, 0.0, 0.2));
+        let m0 = Odometer::new([0.0, 0.5, 0.0], [0.0; 3], true);
+        x.extra = ExtraStates::add_to(&mut layout, m0.extra_blocks()).unwrap();
+        x.extra.values[0][0] = 0.02;
+        let mut m = m0;
+        m.bind(&layout).unwrap();
+        m.stage(10.0);
+        let mut lin = Linearization::new(1, 13);
+        m.linearize(&x, &mut lin).unwrap();
+        let expected = 10.0 - 1.02 * 9.9;
+        assert!((lin.residual[0] - expected).abs() < 1e-4, "{} vs {expected}", lin.residual[0]);
+        assert!((lin.h[(0, 12)] - 9.9).abs() < 1e-4, "∂h/∂k = v_x");
+        assert!((lin.r[(0, 0)] - 0.01).abs() < 1e-15);
+    }
+
+    #[test]
+    fn data_driven_skips_slow_and_signs_reversing() {
+        let (layout, mut x) = level_state(Vector3::new(5.0, 0.0, 0.0), 0.0, Vector3::zeros());
+        let mut m = Odometer::default();
+        m.bind(&layout).unwrap();
+        assert!(m.extra_blocks().is_empty());
+        let speed: Vec<SpeedSample> = [(1.0, 5.0), (2.0, 0.2), (3.0, f64::NAN), (4.0, 4.0)]
+            .iter()
+            .map(|&(t_s, speed_mps)| SpeedSample { t_s, speed_mps })
+            .collect();
+        m.attach(&SensorData { speed: speed.into(), ..Default::default() }).unwrap();
+        assert_eq!(m.next_time(), Some(1.0));
+        assert!(!m.prepare(0.5, 1e-3, &x));
+        assert!(m.prepare(1.0005, 1e-3, &x));
+        assert_eq!(m.rt.staged, Some(5.0));
+        assert_eq!(m.next_time(), Some(2.0));
+        assert!(!m.prepare(2.0, 1e-3, &x), "below min_speed_mps");
+        assert!(!m.prepare(3.0, 1e-3, &x), "not finite");
+        x.pva.vel_n = Vector3::new(-4.0, 0.0, 0.0);
+        assert!(m.prepare(4.0, 1e-3, &x));
+        assert_eq!(m.rt.staged, Some(-4.0), "reversing");
+        assert_eq!(m.next_time(), None);
+    }
+
+    #[test]
+    fn needs_speed_data_scale_block_and_valid_keys() {
+        let (layout, _) = level_state(Vector3::zeros(), 0.0, Vector3::zeros());
+        let mut m = Odometer::new([0.0; 3], [0.0; 3], true);
+        assert!(m.bind(&layout).is_err(), "no odo_scale block in the layout");
+        assert!(m.attach(&SensorData::default()).is_err());
+        assert!(yaml_serde::from_str::<Odometer>("scale: 0.01").is_err());
+        let bad: Odometer = yaml_serde::from_str("scale_std: 0.0").unwrap();
+        assert!(bad.validate().unwrap_err().contains("scale_std"));
+    }
+}

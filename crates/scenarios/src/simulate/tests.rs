@@ -1,0 +1,373 @@
+//! Tests of the simulator: exactness against the mechanization, determinism, noise
+//! statistics, outages, and the generated scenario end to end.
+
+use super::gnss_model::{antenna_position, GnssConfig, OdometerConfig, OutlierConfig};
+use super::imu_model::{ImuConfig, ImuGrade};
+use super::trajectory::{Segment, TrajectoryConfig};
+use super::*;
+use ins_models::earth::{ned_difference, radii};
+use ins_models::kinematics::exact_increment;
+use ins_models::mechanization::{mechanize, PositionMethod};
+use ins_models::rotation::quaternion_to_euler;
+use std::path::Path;
+
+fn ok<T, E: std::fmt::Display>(r: Result<T, E>) -> T {
+    r.unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// A 600 s drive with accelerations, turns both ways, a climb, a descent and a stop.
+fn drive_600s() -> TrajectoryConfig {
+    use Segment::*;
+    TrajectoryConfig {
+        start_lat_lon_deg_h_m: [44.23, -76.49, 80.0],
+        initial_heading_deg: 20.0,
+        initial_speed_mps: 0.0,
+        ramp_s: 1.0,
+        segments: vec![
+            Static { duration_s: 30.0 },
+            Accelerate { duration_s: 12.0, accel_mps2: 1.0 },
+            Cruise { duration_s: 40.0 },
+            Turn { duration_s: 30.0, yaw_rate_deg_per_s: 3.0 },
+            Climb { duration_s: 40.0, grade: 0.06 },
+            Accelerate { duration_s: 6.0, accel_mps2: 0.5 },
+            Turn { duration_s: 45.0, yaw_rate_deg_per_s: -4.0 },
+            Cruise { duration_s: 60.0 },
+            Stop { duration_s: 20.0, brake_s: Some(6.0) },
+            Accelerate { duration_s: 10.0, accel_mps2: 1.2 },
+            Turn { duration_s: 20.0, yaw_rate_deg_per_s: 4.5 },
+            Climb { duration_s: 50.0, grade: -0.05 },
+            Turn { duration_s: 60.0, yaw_rate_deg_per_s: -3.0 },
+            Accelerate { duration_s: 5.0, accel_mps2: -0.4 },
+            Cruise { duration_s: 152.0 },
+            Stop { duration_s: 20.0, brake_s: None },
+        ],
+    }
+}
+
+fn short_config(seed: u64) -> SimulationConfig {
+    use Segment::*;
+    SimulationConfig {
+        name: Some("sim-test".into()),
+        seed,
+        gps_week: 2300,
+        start_sow_s: 100_000.0,
+        trajectory: TrajectoryConfig {
+            start_lat_lon_deg_h_m: [30.5, 114.3, 20.0],
+            initial_heading_deg: -30.0,
+            initial_speed_mps: 0.0,
+            ramp_s: 1.0,
+            segments: vec![
+                Static { duration_s: 30.0 },
+                Accelerate { duration_s: 10.0, accel_mps2: 1.2 },
+                Cruise { duration_s: 30.0 },
+                Turn { duration_s: 30.0, yaw_rate_deg_per_s: 3.0 },
+                Cruise { duration_s: 40.0 },
+                Climb { duration_s: 30.0, grade: 0.05 },
+                Turn { duration_s: 45.0, yaw_rate_deg_per_s: -2.0 },
+                Stop { duration_s: 20.0, brake_s: Some(6.0) },
+                Accelerate { duration_s: 10.0, accel_mps2: 1.0 },
+                Turn { duration_s: 20.0, yaw_rate_deg_per_s: 4.5 },
+                Cruise { duration_s: 35.0 },
+            ],
+        },
+        imu: ImuConfig { rate_hz: 100.0, grade: Some(ImuGrade::Icm20602), params: None },
+        gnss: Some(GnssConfig {
+            rate_hz: 1.0,
+            pos_std_ned_m: [0.3, 0.3, 0.6],
+            lever_arm_m: [0.0, 0.0, -1.0],
+            outages_start_duration_s: vec![],
+            outliers: None,
+        }),
+        odometer: Some(OdometerConfig { rate_hz: 10.0, speed_std_mps: 0.05 }),
+        truth_rate_hz: 10.0,
+        initial_std: InitialStdConfig::default(),
+    }
+}
+
+fn read_columns(path: &Path) -> Vec<Vec<f64>> {
+    ok(std::fs::read_to_string(path))
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
+        .map(|l| l.split_whitespace().map(|x| ok(x.parse::<f64>())).collect())
+        .collect()
+}
+
+#[test]
+fn simulate_trajectory_segments_behave() {
+    let traj = ok(drive_600s().build());
+    assert_eq!(traj.duration_s(), 600.0);
+    // Speeds and headings at the segment ends hit their nominal values exactly.
+    assert_eq!(traj.speed_mps(30.0), 0.0);
+    assert!((traj.speed_mps(42.0) - 12.0).abs() < 1e-12);
+    assert!((traj.heading_rad(112.0).to_degrees() - 110.0).abs() < 1e-9);
+    assert!((traj.speed_mps(158.0) - 15.0).abs() < 1e-12);
+    assert!(traj.is_static(270.0) && !traj.is_static(268.0));
+    // The climb: peak grade in the middle, level at both ends.
+    assert!((traj.grade(132.0) - 0.06).abs() < 1e-12);
+    assert_eq!(traj.grade(112.0), 0.0);
+    // Velocity is the derivative of the position (central differences, NED metres).
+    for &t in &[5.0, 43.3, 97.77, 131.0, 200.01, 333.3, 590.0] {
+        let h = 1e-3;
+        let d = ned_difference(&traj.pva(t - h).pos, &traj.pva(t + h).pos) / (2.0 * h);
+        let v = traj.pva(t).vel_n;
+        assert!((d - v).norm() < 1e-6, "t = {t}: {d} vs {v}");
+        // Body x along the velocity.
+        let rpy = quaternion_to_euler(&traj.pva(t).q_bn);
+        assert!(rpy.x.abs() < 1e-12);
+        assert!((rpy.y - traj.grade(t).atan()).abs() < 1e-12);
+    }
+    // Invalid segments are rejected with the key.
+    let mut bad = drive_600s();
+    bad.segments.insert(2, Segment::Static { duration_s: 5.0 });
+    let e = bad.build().err().map(|e| e.to_string()).unwrap_or_default();
+    assert!(e.contains("segments[2].static"), "{e}");
+    let mut bad = drive_600s();
+    bad.segments[1] = Segment::Accelerate { duration_s: 10.0, accel_mps2: -1.0 };
+    let e = bad.build().err().map(|e| e.to_string()).unwrap_or_default();
+    assert!(e.contains("segments[1].accel_mps2"), "{e}");
+}
+
+/// The project's mechanization over the exact increments reproduces the truth (< 1 cm after
+/// 10 min at 200 Hz).
+#[test]
+fn simulate_noise_free_mechanization_matches_truth() {
+    let traj = ok(drive_600s().build());
+    let dt = 0.005;
+    let n = (600.0 / dt) as usize;
+    let mut pva = traj.pva(0.0);
+    let mut prev = exact_increment(&traj, -dt, 0.0, 1);
+    let (mut max_err, mut max_vel_err) = (0.0f64, 0.0f64);
+    for k in 1..=n {
+        let cur = exact_increment(&traj, (k - 1) as f64 * dt, k as f64 * dt, 1);
+        pva = mechanize(&pva, &prev, &cur, PositionMethod::Quaternion);
+        prev = cur;
+        if k % 200 == 0 {
+            let truth = traj.pva(k as f64 * dt);
+            max_err = max_err.max(ned_difference(&truth.pos, &pva.pos).norm());
+            max_vel_err = max_vel_err.max((truth.vel_n - pva.vel_n).norm());
+        }
+    }
+    let truth = traj.pva(600.0);
+    let err = ned_difference(&truth.pos, &pva.pos);
+    let att = (truth.q_bn.inverse() * pva.q_bn).angle();
+    println!(
+        "mechanization after 600 s: position error {:.3e} m (N {:.2e} E {:.2e} D {:.2e}), max {max_err:.3e} m, \
+         max velocity error {max_vel_err:.3e} m/s, attitude {att:.3e} rad",
+        err.norm(),
+        err.x,
+        err.y,
+        err.z
+    );
+    assert!(err.norm() < 0.01, "{err}");
+    assert!(max_err < 0.01);
+    assert!(att < 1e-6);
+}
+
+#[test]
+fn simulate_is_deterministic() {
+    let dir = ok(tempfile::tempdir());
+    let mut cfg = short_config(11);
+    cfg.trajectory.segments.truncate(3);
+    let (a, b, c) = (dir.path().join("a"), dir.path().join("b"), dir.path().join("c"));
+    let oa = ok(simulate(&cfg, &a));
+    let ob = ok(simulate(&cfg, &b));
+    cfg.seed = 12;
+    let oc = ok(simulate(&cfg, &c));
+    for f in
+        [writer::IMU_FILE, writer::GNSS_FILE, writer::TRUTH_FILE, writer::ODO_FILE, writer::SCENARIO_FILE]
+    {
+        let (x, y) = (ok(std::fs::read(a.join(f))), ok(std::fs::read(b.join(f))));
+        assert!(x == y, "{f} differs between two runs with the same seed");
+    }
+    for f in [writer::IMU_FILE, writer::GNSS_FILE, writer::ODO_FILE] {
+        assert!(ok(std::fs::read(a.join(f))) != ok(std::fs::read(c.join(f))), "{f} same with another seed");
+    }
+    // The truth does not depend on the seed.
+    assert!(ok(std::fs::read(a.join(writer::TRUTH_FILE))) == ok(std::fs::read(c.join(writer::TRUTH_FILE))));
+    assert_eq!(oa.initial_gyro_bias_deg_per_h, ob.initial_gyro_bias_deg_per_h);
+    assert_ne!(oa.initial_gyro_bias_deg_per_h, oc.initial_gyro_bias_deg_per_h);
+    assert_eq!(oa.imu_samples, 7000);
+}
+
+/// The white noise on a static segment has the std of the grade: ARW·√dt and VRW·√dt.
+#[test]
+fn simulate_noise_statistics_match_the_grade() {
+    let dir = ok(tempfile::tempdir());
+    let mut cfg = short_config(5);
+    cfg.trajectory.segments = vec![Segment::Static { duration_s: 100.0 }];
+    cfg.imu.rate_hz = 200.0;
+    cfg.gnss = None;
+    cfg.odometer = None;
+    let out = ok(simulate(&cfg, dir.path()));
+    let rows = read_columns(&out.imu_path);
+    assert_eq!(rows.len(), 20_000);
+    let dt: f64 = 0.005;
+    let p = ImuGrade::Icm20602.params();
+    let expect_theta = p.arw_deg_per_sqrt_h[0].to_radians() / 60.0 * dt.sqrt();
+    let expect_vel = p.vrw_m_per_s_per_sqrt_h[0] / 60.0 * dt.sqrt();
+    // Differences of consecutive samples remove the (static) signal and the slow bias.
+    let std_of = |col: usize| {
+        let d: Vec<f64> = rows.windows(2).map(|w| w[1][col] - w[0][col]).collect();
+        let m = d.iter().sum::<f64>() / d.len() as f64;
+        (d.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (d.len() - 1) as f64).sqrt() / 2f64.sqrt()
+    };
+    for axis in 0..3 {
+        let (st, sv) = (std_of(1 + axis), std_of(4 + axis));
+        println!(
+            "axis {axis}: σ(Δθ) = {st:.4e} rad (ARW·√dt = {expect_theta:.4e}, ratio {:.4}), \
+             σ(Δv) = {sv:.4e} m/s (VRW·√dt = {expect_vel:.4e}, ratio {:.4})",
+            st / expect_theta,
+            sv / expect_vel
+        );
+        assert!((st / expect_theta - 1.0).abs() < 0.03);
+        assert!((sv / expect_vel - 1.0).abs() < 0.03);
+    }
+    // The mean increments are the Earth rate / −g (scaled) plus the bias.
+    let mean = |col: usize| rows.iter().map(|r| r[col]).sum::<f64>() / rows.len() as f64;
+    let g = ins_models::earth::gravity(30.5f64.to_radians(), 20.0);
+    assert!((mean(6) / dt + g).abs() < 0.05, "{}", mean(6) / dt);
+    // The initial biases over many seeds have the configured std.
+    let n = 4000;
+    let b: Vec<f64> = (0..n)
+        .map(|s| imu_model::ImuErrorModel::new(&p, s).gyro_bias_radps.x.to_degrees() * 3600.0)
+        .collect();
+    let sd = (b.iter().map(|x| x * x).sum::<f64>() / n as f64).sqrt();
+    println!("initial gyro bias std over {n} seeds: {sd:.1} deg/h (configured 200)");
+    assert!((sd / 200.0 - 1.0).abs() < 0.05);
+}
+
+#[test]
+fn simulate_gnss_outages_and_outliers() {
+    let dir = ok(tempfile::tempdir());
+    let mut cfg = short_config(3);
+    cfg.trajectory.segments.truncate(4);
+    cfg.imu.rate_hz = 50.0;
+    if let Some(g) = cfg.gnss.as_mut() {
+        g.outages_start_duration_s = vec![[20.0, 15.0], [60.0, 5.5]];
+        g.outliers = Some(OutlierConfig { probability: 0.1, magnitude_m: 20.0 });
+    }
+    let out = ok(simulate(&cfg, dir.path()));
+    let rows = read_columns(out.gnss_path.as_deref().unwrap_or(Path::new("missing")));
+    let t0 = cfg.start_sow_s;
+    assert_eq!(rows.len() as u64, out.gnss_epochs);
+    assert_eq!(out.gnss_epochs + out.gnss_outage_epochs, 100);
+    assert_eq!(out.gnss_outage_epochs, 15 + 6);
+    for r in &rows {
+        let t = r[0] - t0;
+        assert!(!(20.0..35.0).contains(&t) && !(60.0..65.5).contains(&t), "epoch {t} inside an outage");
+        assert_eq!(r.len(), 7);
+        assert_eq!(&r[4..7], &[0.3, 0.3, 0.6]);
+    }
+    assert!(out.gnss_outliers > 0 && out.gnss_outliers < 25, "{}", out.gnss_outliers);
+    // With outliers, the scenario gates the GNSS.
+    let text = ok(std::fs::read_to_string(&out.scenario_path));
+    assert!(text.contains("gate_probability"), "{text}");
+}
+
+#[test]
+fn simulate_lever_arm_moves_the_antenna() {
+    let traj = ok(drive_600s().build());
+    let pva = traj.pva(100.0);
+    let l = nalgebra::Vector3::new(1.0, -0.5, -2.0);
+    let ant = antenna_position(&pva, &l);
+    let d = ned_difference(&pva.pos, &ant);
+    let expected = pva.q_bn * l;
+    assert!((d - expected).norm() < 1e-6, "{d} vs {expected}");
+    let _ = radii(pva.pos.lat_rad);
+}
+
+/// The generated scenario loads, runs, and the fusion beats the GNSS alone; the KF-GINS
+/// configuration loads too.
+#[test]
+fn simulate_scenario_runs_and_beats_gnss() {
+    let dir = ok(tempfile::tempdir());
+    let cfg = short_config(42);
+    let out = ok(simulate(&cfg, dir.path()));
+    assert_eq!(out.duration_s, 300.0);
+    let loaded = ok(crate::load_scenario(&out.scenario_path));
+    let summary = ok(crate::run(&loaded, Default::default()));
+    let fused = summary.navfuse.as_ref().map(|m| m.horizontal_rmse_m).unwrap_or(f64::NAN);
+    let gnss = summary.gnss_alone.as_ref().map(|m| m.horizontal_rmse_m).unwrap_or(f64::NAN);
+    let fused_v = summary.navfuse.as_ref().map(|m| m.vertical_rmse_m).unwrap_or(f64::NAN);
+    let gnss_v = summary.gnss_alone.as_ref().map(|m| m.vertical_rmse_m).unwrap_or(f64::NAN);
+    println!(
+        "generated scenario: fused horizontal RMSE {fused:.3} m vs GNSS alone {gnss:.3} m; vertical {fused_v:.3} m vs \
+         {gnss_v:.3} m; {} IMU epochs, {} fixes",
+        summary.imu_epochs, summary.gnss_fixes
+    );
+    assert!(fused < gnss, "fused {fused} vs GNSS {gnss}");
+    assert_eq!(summary.gnss_fixes as u64, out.gnss_epochs);
+    // The KF-GINS configuration describes the same run.
+    let (k, warnings) = ok(crate::kfgins_config::load(&out.kfgins_config_path));
+    assert!(warnings.is_empty(), "{warnings:?}");
+    assert_eq!(k.imudatarate, 100.0);
+    assert_eq!(k.starttime, out.first_imu_sow_s);
+    assert_eq!(k.imunoise.gbstd, [200.0; 3]);
+    assert_eq!(k.antlever, [0.0, 0.0, -1.0]);
+    let (imported, _) = ok(crate::import::load_kfgins(&out.kfgins_config_path));
+    assert!(crate::import::kfgins_output_dir(&imported).is_some());
+    // The odometer file has the forward speed.
+    let odo = read_columns(out.odometer_path.as_deref().unwrap_or(Path::new("missing")));
+    assert_eq!(odo.len(), 3000);
+}
+
+#[test]
+fn simulate_config_yaml_and_preset() {
+    let cfg = SimulationConfig::icm20602_drive_1800s();
+    ok(cfg.validate());
+    assert_eq!(ok(cfg.duration_s()), 1800.0);
+    let traj = ok(cfg.trajectory.build());
+    // Static start of 60 s, several stops of 10–20 s, cruise at 10–15 m/s.
+    let mut stops = Vec::new();
+    let (mut t, mut run_start) = (60.5, None);
+    let mut vmax = 0.0f64;
+    while t < 1800.0 {
+        vmax = vmax.max(traj.speed_mps(t));
+        match (traj.is_static(t), run_start) {
+            (true, None) => run_start = Some(t),
+            (false, Some(s)) => {
+                stops.push(t - s);
+                run_start = None;
+            }
+            _ => {}
+        }
+        t += 0.5;
+    }
+    assert!(traj.is_static(30.0) && !traj.is_static(61.0));
+    println!("preset stops (s): {stops:?}, max speed {vmax} m/s");
+    assert!(stops.len() >= 4 && stops.iter().all(|s| (9.5..=20.5).contains(s)), "{stops:?}");
+    assert!((14.9..=15.1).contains(&vmax));
+    // YAML round trip through the project's YAML entry point; unknown keys are rejected.
+    let text = ok(crate::load::to_yaml_string(&cfg));
+    let back = ok(SimulationConfig::from_yaml_str(Path::new("sim.yaml"), &text));
+    assert_eq!(back, cfg);
+    let bad = text.replace("seed:", "sead:");
+    assert!(SimulationConfig::from_yaml_str(Path::new("sim.yaml"), &bad).is_err());
+    let bad = text.replacen("duration_s: 60.0", "duration_s: 60.0\n      speed: 3", 1);
+    let e = SimulationConfig::from_yaml_str(Path::new("sim.yaml"), &bad).err().map(|e| e.to_string());
+    assert!(e.is_some_and(|e| e.contains("speed")));
+    let mut both = cfg.clone();
+    both.imu.params = Some(ImuGrade::Tactical.params());
+    assert!(both.validate().is_err());
+}
+
+/// The full 1800 s preset (ignored: writes ≈ 50 MB; run with `--ignored`).
+#[test]
+#[ignore]
+fn simulate_preset_full_run() {
+    let dir = ok(tempfile::tempdir());
+    let t = std::time::Instant::now();
+    let out = ok(simulate(&SimulationConfig::icm20602_drive_1800s(), dir.path()));
+    let sim_s = t.elapsed().as_secs_f64();
+    let loaded = ok(crate::load_scenario(&out.scenario_path));
+    let summary = ok(crate::run(&loaded, Default::default()));
+    let h =
+        |m: &Option<crate::evaluation::Metrics>| m.as_ref().map(|m| m.horizontal_rmse_m).unwrap_or(f64::NAN);
+    println!(
+        "preset: {} IMU samples simulated in {sim_s:.1} s; fused horizontal RMSE {:.3} m, GNSS alone {:.3} m",
+        out.imu_samples,
+        h(&summary.navfuse),
+        h(&summary.gnss_alone)
+    );
+    assert!(h(&summary.navfuse) < h(&summary.gnss_alone));
+}

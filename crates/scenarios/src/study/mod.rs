@@ -1,0 +1,331 @@
+//! Studies: several solutions (scenarios) compared as the paper's evaluation does (SPEC §6,
+//! Figures 4–7), each run with full GNSS and with GNSS outages, into a Markdown report and SVG
+//! figures.
+//!
+//! - [`config`]: the study file ([`StudyConfig`]);
+//! - [`series`]: the error series of a solution against its reference;
+//! - [`plots`]: the figures (RMSE bars, error panels with ±3σ, trajectory, outage drift);
+//! - [`report`]: the Markdown report;
+//! - [`run_study`]: all of it.
+//!
+//! Outputs in the output directory: `<slug>/full/` and `<slug>/outages/` (the runs' own
+//! outputs, `summary.json` included), `study.md`, `rmse_bars.svg`, `errors_position.svg`,
+//! `errors_velocity.svg`, `errors_attitude.svg`, `trajectory.svg`, `outage_drift.svg` (the
+//! figures whose data exist).
+
+pub mod config;
+pub mod plots;
+pub mod report;
+pub mod series;
+
+#[cfg(test)]
+mod tests;
+
+pub use config::{load_study, parse_study, LoadedStudy, StudyConfig, StudySolution};
+pub use series::{error_series, ErrorSeries};
+
+use crate::error::ScenarioError;
+use crate::evaluation::{read_nav_solution, read_nav_std, Metrics, NavEpoch};
+use crate::load::LoadedScenario;
+use crate::output::{NAV_FILE_NAME, STD_FILE_NAME};
+use crate::readers::{load_gnss, load_reference};
+use crate::run::{RunOptions, RunSummary};
+use ins_models::types::ReferencePoint;
+use plots::{BarGroup, DriftSeries, ErrorFigure, TrajectoryFigure};
+use std::path::{Path, PathBuf};
+
+/// The results of one solution.
+#[derive(Debug, Clone)]
+pub struct StudyRow {
+    /// Label from the study file.
+    pub label: String,
+    /// Output sub-directory name.
+    pub slug: String,
+    /// The run with full GNSS.
+    pub full: RunSummary,
+    /// The run with the study's GNSS outages.
+    pub outages: RunSummary,
+}
+
+/// What a study produced.
+#[derive(Debug, Clone)]
+pub struct StudyReport {
+    /// Study name.
+    pub name: String,
+    /// One row per solution, in the study's order.
+    pub rows: Vec<StudyRow>,
+    /// GNSS alone against the reference (from the first solution's full-GNSS run).
+    pub gnss_alone: Option<Metrics>,
+    /// The Markdown report (`study.md`).
+    pub markdown_path: PathBuf,
+    /// The figures written.
+    pub figures: Vec<PathBuf>,
+    /// What was skipped and why.
+    pub notes: Vec<String>,
+}
+
+fn nav_err(e: crate::evaluation::NavFileError) -> ScenarioError {
+    ScenarioError::Other(e.to_string())
+}
+
+/// Runs a study: every solution with full GNSS (`out_dir/<slug>/full`) and with the study's
+/// outages (`out_dir/<slug>/outages`), then writes `out_dir/study.md` and the figures.
+/// `progress` is told what is being done.
+pub fn run_study(
+    study_path: &Path,
+    out_dir: &Path,
+    mut progress: Option<&mut dyn FnMut(&str)>,
+) -> Result<StudyReport, ScenarioError> {
+    let mut say = |m: &str| {
+        if let Some(p) = progress.as_mut() {
+            p(m);
+        }
+    };
+    let study = load_study(study_path)?;
+    let cfg = &study.config;
+    std::fs::create_dir_all(out_dir).map_err(|e| ScenarioError::Io {
+        file: out_dir.to_path_buf(),
+        message: format!("cannot create output directory: {e}"),
+    })?;
+    let mut rows: Vec<StudyRow> = Vec::with_capacity(cfg.solutions.len());
+    let mut loaded: Vec<LoadedScenario> = Vec::with_capacity(cfg.solutions.len());
+    let mut notes: Vec<String> = Vec::new();
+    for (i, sol) in cfg.solutions.iter().enumerate() {
+        let path = study.scenario_path(i).unwrap_or_else(|| sol.scenario.clone());
+        let slug = study.slugs.get(i).cloned().unwrap_or_else(|| format!("solution-{}", i + 1));
+        let mut l = crate::load_scenario(&path)?;
+        if l.scenario.gnss_outages.take().is_some() {
+            notes.push(format!(
+                "{}: the scenario's own gnss_outages are ignored (full GNSS, then the study's outages)",
+                sol.label
+            ));
+        }
+        say(&format!("{}: full GNSS", sol.label));
+        let full = crate::run(
+            &l,
+            RunOptions { out_dir: Some(out_dir.join(&slug).join("full")), ..Default::default() },
+        )?;
+        say(&format!("{}: GNSS outages", sol.label));
+        let outages = crate::run(
+            &l,
+            RunOptions {
+                out_dir: Some(out_dir.join(&slug).join("outages")),
+                gnss_outages: Some(cfg.outages.clone()),
+                ..Default::default()
+            },
+        )?;
+        rows.push(StudyRow { label: sol.label.clone(), slug, full, outages });
+        loaded.push(l);
+    }
+    let gnss_alone = rows.first().and_then(|r| r.full.gnss_alone.clone());
+    say("figures");
+    let detail = study.detail_index();
+    let mut figures: Vec<PathBuf> = Vec::new();
+
+    // Figure 4.
+    let mut groups: Vec<BarGroup> = Vec::new();
+    let bars = |m: &Metrics| [m.pos_rmse_m.n, m.pos_rmse_m.e, m.pos_rmse_m.d, m.horizontal_rmse_m];
+    if let Some(g) = &gnss_alone {
+        groups.push(BarGroup { label: "GNSS alone".into(), values: bars(g) });
+    }
+    for r in &rows {
+        if let Some(m) = &r.full.navfuse {
+            groups.push(BarGroup { label: r.label.clone(), values: bars(m) });
+        }
+    }
+    if groups.is_empty() {
+        notes.push("no RMSE figure: no solution has a reference".into());
+    } else {
+        let p = out_dir.join("rmse_bars.svg");
+        plots::plot_rmse_bars(&p, &format!("{}: position RMSE with full GNSS", cfg.name), &groups)?;
+        figures.push(p);
+    }
+
+    // Figures 5–7 and the map, for the detail solution.
+    if let (Some(row), Some(l)) = (rows.get(detail), loaded.get(detail)) {
+        detail_figures(l, row, out_dir, &mut figures, &mut notes)?;
+    }
+
+    // Per-outage drift.
+    let drift: Vec<DriftSeries> = rows
+        .iter()
+        .filter_map(|r| {
+            let o = r.outages.outages.as_ref()?;
+            let t0 = r.outages.time_span_s.0;
+            let points: Vec<(f64, f64)> =
+                o.outages.iter().map(|d| (d.start_s - t0, d.max_horizontal_m)).collect();
+            (!points.is_empty()).then(|| DriftSeries { label: r.label.clone(), points })
+        })
+        .collect();
+    if drift.is_empty() {
+        notes.push("no outage-drift figure: no outage was scored against a reference".into());
+    } else {
+        let p = out_dir.join("outage_drift.svg");
+        let title = format!("{}: largest horizontal drift in each GNSS outage", cfg.name);
+        plots::plot_outage_drift(&p, &title, &drift)?;
+        figures.push(p);
+    }
+
+    let detail_label = rows.get(detail).map(|r| r.label.clone()).unwrap_or_default();
+    let text = report::markdown(&report::ReportInput {
+        study: &study,
+        out_dir,
+        rows: &rows,
+        gnss_alone: gnss_alone.as_ref(),
+        detail_label: &detail_label,
+        figures: &figures,
+        notes: &notes,
+    });
+    let markdown_path = out_dir.join("study.md");
+    std::fs::write(&markdown_path, text).map_err(|e| ScenarioError::Io {
+        file: markdown_path.clone(),
+        message: format!("cannot write the report: {e}"),
+    })?;
+    say("done");
+    Ok(StudyReport { name: cfg.name.clone(), rows, gnss_alone, markdown_path, figures, notes })
+}
+
+/// The error figures and the trajectory map of one solution.
+fn detail_figures(
+    l: &LoadedScenario,
+    row: &StudyRow,
+    out_dir: &Path,
+    figures: &mut Vec<PathBuf>,
+    notes: &mut Vec<String>,
+) -> Result<(), ScenarioError> {
+    let Some(ref_src) = &l.scenario.data.reference else {
+        notes.push(format!("{}: no reference in the scenario: no error figure, no map", row.label));
+        return Ok(());
+    };
+    let (reference, _) = load_reference(ref_src, &l.resolve(&ref_src.path))?;
+    let full_dir = out_dir.join(&row.slug).join("full");
+    let solution = read_nav_solution(&full_dir.join(NAV_FILE_NAME)).map_err(nav_err)?;
+    let std = read_nav_std(&full_dir.join(STD_FILE_NAME)).map_err(nav_err)?;
+    let series = error_series(&solution, &std, &reference);
+    let t0 = row.full.time_span_s.0;
+    if series.is_empty() {
+        notes.push(format!("{}: no reference epoch inside the solution span: no error figure", row.label));
+    } else {
+        let t: Vec<f64> = series.t_s.iter().map(|t| t - t0).collect();
+        let time_label = format!("time since {t0:.1} s GPS (s)");
+        let mut figs: Vec<(&str, String, &str, [&str; 3], &[Vec<f64>; 3], &[Vec<f64>; 3])> = vec![(
+            "errors_position.svg",
+            format!("{}: position error (solution − reference) and ±3σ", row.label),
+            "m",
+            ["North", "East", "Down"],
+            &series.pos_m,
+            &series.pos_sigma_m,
+        )];
+        if series.has_velocity() {
+            figs.push((
+                "errors_velocity.svg",
+                format!("{}: velocity error (solution − reference) and ±3σ", row.label),
+                "m/s",
+                ["North", "East", "Down"],
+                &series.vel_mps,
+                &series.vel_sigma_mps,
+            ));
+        } else {
+            notes.push(format!("{}: the reference has no velocity: no velocity-error figure", row.label));
+        }
+        if series.has_attitude() {
+            figs.push((
+                "errors_attitude.svg",
+                format!("{}: attitude error (solution − reference) and ±3σ", row.label),
+                "deg",
+                ["Roll", "Pitch", "Yaw"],
+                &series.att_deg,
+                &series.att_sigma_deg,
+            ));
+        } else {
+            notes.push(format!("{}: the reference has no attitude: no attitude-error figure", row.label));
+        }
+        for (file, title, unit, components, err, sigma) in figs {
+            let p = out_dir.join(file);
+            plots::plot_errors(
+                &p,
+                &ErrorFigure {
+                    title: &title,
+                    unit,
+                    components,
+                    time_label: &time_label,
+                    t_s: &t,
+                    err,
+                    sigma,
+                },
+            )?;
+            figures.push(p);
+        }
+    }
+
+    // The map around the first reference point.
+    let Some(origin) = reference.iter().find(|r| r.pos.is_finite()).map(|r| r.pos) else {
+        return Ok(());
+    };
+    let (t_a, t_b) = row.full.time_span_s;
+    let inside = |t: f64| t >= t_a - 1.0 && t <= t_b + 1.0;
+    let en_ref: Vec<(f64, f64)> = reference
+        .iter()
+        .filter(|r| inside(r.t_s) && r.pos.is_finite())
+        .map(|r| series::local_en(&origin, &r.pos))
+        .collect();
+    let en_gnss: Vec<(f64, f64)> = match &l.scenario.data.gnss {
+        Some(src) => load_gnss(src, &l.resolve(&src.path))?
+            .0
+            .iter()
+            .filter(|g| inside(g.t_s) && g.pos.is_finite())
+            .map(|g| series::local_en(&origin, &g.pos))
+            .collect(),
+        None => Vec::new(),
+    };
+    let en_sol: Vec<(f64, f64)> = solution.iter().map(|e| series::local_en(&origin, &e.pos)).collect();
+    let outage_tracks = outage_tracks(row, out_dir, &origin)?;
+    let p = out_dir.join("trajectory.svg");
+    plots::plot_trajectory(
+        &p,
+        &TrajectoryFigure {
+            title: &format!("{}: trajectory (local east/north around the first reference point)", row.label),
+            reference: &en_ref,
+            gnss: &en_gnss,
+            solution: &en_sol,
+            solution_label: &format!("{} (full GNSS)", row.label),
+            outage_tracks: &outage_tracks,
+            outage_label: "outage run, inside the GNSS outages",
+        },
+    )?;
+    figures.push(p);
+    Ok(())
+}
+
+/// The outage run's solution inside each outage window, in local east/north.
+fn outage_tracks(
+    row: &StudyRow,
+    out_dir: &Path,
+    origin: &ins_models::Geodetic,
+) -> Result<Vec<Vec<(f64, f64)>>, ScenarioError> {
+    let windows: Vec<(f64, f64)> = match &row.outages.outages {
+        Some(o) => o.outages.iter().map(|d| (d.start_s, d.end_s)).collect(),
+        None => return Ok(Vec::new()),
+    };
+    let path = out_dir.join(&row.slug).join("outages").join(NAV_FILE_NAME);
+    if windows.is_empty() || !path.exists() {
+        return Ok(Vec::new());
+    }
+    let sol: Vec<NavEpoch> = read_nav_solution(&path).map_err(nav_err)?;
+    Ok(windows
+        .iter()
+        .map(|&(a, b)| {
+            sol.iter().filter(|e| e.t_s >= a && e.t_s < b).map(|e| series::local_en(origin, &e.pos)).collect()
+        })
+        .filter(|v: &Vec<(f64, f64)>| v.len() > 1)
+        .collect())
+}
+
+/// The reference points as used by the figures (re-exported for tests and callers that plot
+/// their own runs).
+pub fn reference_en(reference: &[ReferencePoint]) -> Vec<(f64, f64)> {
+    let Some(origin) = reference.iter().find(|r| r.pos.is_finite()).map(|r| r.pos) else {
+        return Vec::new();
+    };
+    reference.iter().filter(|r| r.pos.is_finite()).map(|r| series::local_en(&origin, &r.pos)).collect()
+}
