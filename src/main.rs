@@ -54,6 +54,27 @@ enum Command {
         /// KF-GINS configuration (kf-gins.yaml).
         config: PathBuf,
     },
+    /// Run the paper's study: every solution of a study file with full GNSS and with outages,
+    /// then `study.md` and the figures.
+    Study {
+        /// Study file (e.g. scenarios/kingston/study.yaml).
+        file: PathBuf,
+        /// Output directory.
+        #[arg(long, default_value = "out/study")]
+        out: PathBuf,
+    },
+    /// Simulate a land-vehicle drive: KF-GINS-format IMU, GNSS, truth and odometer files, a
+    /// KF-GINS configuration and a navfuse scenario.
+    Simulate {
+        /// Simulation configuration (YAML); without it, the built-in ICM20602 1800 s drive.
+        config: Option<PathBuf>,
+        /// Output directory.
+        #[arg(long, default_value = "out/simulation")]
+        out: PathBuf,
+        /// Override the configuration's random seed.
+        #[arg(long)]
+        seed: Option<u64>,
+    },
     /// List the measurement plug-ins that scenario files can name.
     Measurements,
 }
@@ -102,6 +123,41 @@ fn dispatch(cli: Cli) -> Result<(), ScenarioError> {
                 eprintln!("navfuse: warning: {w}");
             }
             print!("{}", scenarios::load::to_yaml_string(&loaded.scenario)?);
+            Ok(())
+        }
+        Some(Command::Study { file, out }) => {
+            let mut progress = |step: &str| eprintln!("navfuse study: {step}");
+            let report = scenarios::study::run_study(&file, &out, Some(&mut progress))?;
+            println!("navfuse study — {}: {} solutions", report.name, report.rows.len());
+            for row in &report.rows {
+                let m = row.full.navfuse.as_ref();
+                let o = row.outages.outages.as_ref().and_then(|o| o.max_horizontal_m);
+                println!(
+                    "  {:<40} horizontal RMSE {}  outage max drift mean {}",
+                    row.label,
+                    m.map(|m| format!("{:7.3} m", m.horizontal_rmse_m)).unwrap_or_else(|| "      -".into()),
+                    o.map(|o| format!("{:7.3} m", o.mean)).unwrap_or_else(|| "      -".into()),
+                );
+            }
+            println!("  report: {}", report.markdown_path.display());
+            Ok(())
+        }
+        Some(Command::Simulate { config, out, seed }) => {
+            use navfuse::scenarios::simulate::{simulate, SimulationConfig};
+            let mut cfg = match &config {
+                Some(p) => SimulationConfig::from_file(p).map_err(|e| ScenarioError::Other(e.to_string()))?,
+                None => SimulationConfig::icm20602_drive_1800s(),
+            };
+            if let Some(seed) = seed {
+                cfg.seed = seed;
+            }
+            let o = simulate(&cfg, &out).map_err(|e| ScenarioError::Other(e.to_string()))?;
+            println!(
+                "navfuse simulate — {:.0} s, {} IMU samples, {} GNSS epochs ({} in outages, {} outliers)",
+                o.duration_s, o.imu_samples, o.gnss_epochs, o.gnss_outage_epochs, o.gnss_outliers
+            );
+            println!("  scenario: {}", o.scenario_path.display());
+            println!("  KF-GINS configuration: {}", o.kfgins_config_path.display());
             Ok(())
         }
         Some(Command::Measurements) => {

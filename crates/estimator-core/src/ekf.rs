@@ -278,7 +278,7 @@ impl Covariance {
 pub fn gate_threshold(gate: Gate, dof: usize) -> f64 {
     match gate {
         Gate::None => f64::INFINITY,
-        Gate::ChiSquare { probability } => chi2::quantile(probability, dof),
+        Gate::ChiSquare { probability, .. } => chi2::quantile(probability, dof),
     }
 }
 
@@ -358,7 +358,7 @@ mod tests {
         lin.h[(0, 0)] = 1.0;
         lin.r[(0, 0)] = 1.0;
         lin.residual[0] = 10.0; // NIS = 100 / 2 = 50
-        let thr = gate_threshold(Gate::ChiSquare { probability: 0.999 }, 1);
+        let thr = gate_threshold(Gate::ChiSquare { probability: 0.999, reacquire_after: 0 }, 1);
         let res = cov.update(&layout, &[a], &lin, thr, 1.0, "t").unwrap();
         assert!(!res.accepted);
         assert!((res.nis - 50.0).abs() < 1e-12);

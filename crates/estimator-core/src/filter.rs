@@ -20,6 +20,9 @@ pub struct MeasurementStats {
     pub accepted: u64,
     /// Updates rejected by the gate.
     pub rejected: u64,
+    /// Updates applied although the gate rejected them, after `reacquire_after` consecutive
+    /// rejections (counted in `accepted` too).
+    pub reacquired: u64,
     /// Sum of the NIS of the accepted updates.
     pub nis_sum_accepted: f64,
     /// Sum of the NIS of all tested updates (accepted and rejected).
@@ -46,6 +49,8 @@ struct Slot<S> {
     model: Box<dyn Measurement<S>>,
     lin: Linearization,
     threshold: f64,
+    reacquire_after: u32,
+    consecutive_rejections: u32,
     stats: MeasurementStats,
 }
 
@@ -124,9 +129,15 @@ impl<S: ErrorState, P: ProcessModel<S>> Filter<S, P> {
         let m = model.dim();
         let k = touched_dim(&self.layout, model.blocks());
         let threshold = gate_threshold(model.gate(), m);
+        let reacquire_after = match model.gate() {
+            crate::Gate::ChiSquare { reacquire_after, .. } => reacquire_after,
+            crate::Gate::None => 0,
+        };
         self.slots.push(Slot {
             lin: Linearization::new(m, k),
             threshold,
+            reacquire_after,
+            consecutive_rejections: 0,
             stats: MeasurementStats { name, dim: m, ..Default::default() },
             model,
         });
@@ -244,14 +255,27 @@ impl<S: ErrorState, P: ProcessModel<S>> Filter<S, P> {
                     });
                 }
             }
+            // After `reacquire_after` consecutive rejections the gate opens until an innovation passes it.
+            let reacquire = slot.reacquire_after > 0 && slot.consecutive_rejections >= slot.reacquire_after;
+            let threshold = if reacquire { f64::INFINITY } else { slot.threshold };
             let res = self.cov.update(
                 &self.layout,
                 slot.model.blocks(),
                 &slot.lin,
-                slot.threshold,
+                threshold,
                 t,
                 &slot.stats.name,
             )?;
+            if res.accepted {
+                // The gate stays open until an innovation passes it again.
+                if res.nis > slot.threshold {
+                    slot.stats.reacquired += 1;
+                } else {
+                    slot.consecutive_rejections = 0;
+                }
+            } else {
+                slot.consecutive_rejections += 1;
+            }
             let outcome =
                 UpdateOutcome { t_s: t, nis: res.nis, dof: slot.lin.residual.len(), accepted: res.accepted };
             slot.stats.nis_sum_all += res.nis;

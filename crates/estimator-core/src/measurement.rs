@@ -19,6 +19,10 @@ pub enum Gate {
     ChiSquare {
         /// Probability of the χ² quantile used as the threshold.
         probability: f64,
+        /// After this many consecutive rejections the updates are applied anyway until one
+        /// passes the gate again (a filter whose covariance became too small would otherwise
+        /// lock its aiding out for good, e.g. after a GNSS outage); 0 = never.
+        reacquire_after: u32,
     },
 }
 

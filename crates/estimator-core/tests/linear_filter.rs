@@ -168,7 +168,7 @@ fn matches_textbook_kalman_filter_with_split_intervals() {
 fn gate_rejects_an_outlier_and_counts_it() {
     let mut data: Vec<(f64, f64)> = (1..=10).map(|i| (i as f64, 1.0 * i as f64)).collect();
     data[5].1 += 50.0;
-    let mut f = make(data, Gate::ChiSquare { probability: 0.999 });
+    let mut f = make(data, Gate::ChiSquare { probability: 0.999, reacquire_after: 0 });
     for k in 1..=10 {
         f.step(&Tick { t0: (k - 1) as f64, t1: k as f64 }).unwrap();
     }
@@ -176,6 +176,20 @@ fn gate_rejects_an_outlier_and_counts_it() {
     assert_eq!((s.accepted, s.rejected), (9, 1));
     let rec = f.records().iter().find(|r| !r.outcome.accepted).unwrap();
     assert!((rec.outcome.t_s - 6.0).abs() < 1e-12 && rec.outcome.nis > 100.0);
+}
+
+#[test]
+fn gate_reacquires_after_consecutive_rejections() {
+    // A jump of 50 m at t = 5 that persists: rejected 3 times, then applied until it passes the gate.
+    let data: Vec<(f64, f64)> =
+        (1..=10).map(|i| (i as f64, i as f64 + if i >= 5 { 50.0 } else { 0.0 })).collect();
+    let mut f = make(data, Gate::ChiSquare { probability: 0.999, reacquire_after: 3 });
+    for k in 1..=10 {
+        f.step(&Tick { t0: (k - 1) as f64, t1: k as f64 }).unwrap();
+    }
+    let s = &f.stats()[0];
+    assert!(s.rejected == 3 && s.reacquired >= 1, "{s:?}");
+    assert!((f.state().x[0] - 60.0).abs() < 2.0, "{}", f.state().x);
 }
 
 #[test]

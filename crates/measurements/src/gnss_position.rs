@@ -44,6 +44,10 @@ pub struct GnssPosition {
     /// χ² gate probability (e.g. 0.9999); no gating when absent.
     #[serde(default)]
     pub gate_probability: Option<f64>,
+    /// Apply the update anyway after this many consecutive gate rejections (re-acquisition
+    /// after an outage); never when absent.
+    #[serde(default)]
+    pub gate_reacquire_after: Option<u32>,
     #[serde(skip)]
     rt: Runtime,
 }
@@ -59,8 +63,14 @@ struct Runtime {
 impl GnssPosition {
     /// A GNSS position measurement over `fixes` with the given lever arm and no gating.
     pub fn new(lever_arm_m: [f64; 3], fixes: Arc<[GnssFix]>) -> Self {
-        let mut m =
-            Self { lever_arm_m, std_scale: 1.0, std_m: None, gate_probability: None, rt: Runtime::default() };
+        let mut m = Self {
+            lever_arm_m,
+            std_scale: 1.0,
+            std_m: None,
+            gate_probability: None,
+            gate_reacquire_after: None,
+            rt: Runtime::default(),
+        };
         m.rt.data = fixes;
         m
     }
@@ -94,7 +104,7 @@ impl Measurement<InsState> for GnssPosition {
     }
 
     fn gate(&self) -> Gate {
-        gate_from(self.gate_probability)
+        gate_from(self.gate_probability, self.gate_reacquire_after)
     }
 
     fn next_time(&self) -> Option<f64> {

@@ -39,6 +39,10 @@ pub struct GnssVelocity {
     /// χ² gate probability; no gating when absent.
     #[serde(default)]
     pub gate_probability: Option<f64>,
+    /// Apply the update anyway after this many consecutive gate rejections (re-acquisition
+    /// after an outage); never when absent.
+    #[serde(default)]
+    pub gate_reacquire_after: Option<u32>,
     #[serde(skip)]
     rt: Runtime,
 }
@@ -56,7 +60,14 @@ struct Runtime {
 impl GnssVelocity {
     /// A GNSS velocity measurement with the given lever arm (data attached later).
     pub fn new(lever_arm_m: [f64; 3]) -> Self {
-        Self { lever_arm_m, std_scale: 1.0, std_mps: None, gate_probability: None, rt: Runtime::default() }
+        Self {
+            lever_arm_m,
+            std_scale: 1.0,
+            std_mps: None,
+            gate_probability: None,
+            gate_reacquire_after: None,
+            rt: Runtime::default(),
+        }
     }
 
     /// Stages a velocity and its std directly (tests, interactive use).
@@ -96,7 +107,7 @@ impl Measurement<InsState> for GnssVelocity {
     }
 
     fn gate(&self) -> Gate {
-        gate_from(self.gate_probability)
+        gate_from(self.gate_probability, self.gate_reacquire_after)
     }
 
     fn next_time(&self) -> Option<f64> {

@@ -68,10 +68,11 @@ pub trait InsMeasurement: Measurement<InsState> + std::fmt::Debug {
     }
 }
 
-/// A gate from an optional χ² probability (None: no gating).
-pub fn gate_from(probability: Option<f64>) -> Gate {
+/// A gate from an optional χ² probability (None: no gating) and the number of consecutive
+/// rejections after which the next update is applied anyway (None or 0: never).
+pub fn gate_from(probability: Option<f64>, reacquire_after: Option<u32>) -> Gate {
     match probability {
-        Some(p) => Gate::ChiSquare { probability: p },
+        Some(p) => Gate::ChiSquare { probability: p, reacquire_after: reacquire_after.unwrap_or(0) },
         None => Gate::None,
     }
 }

@@ -37,6 +37,17 @@
 //! check (`tests/jacobians.rs`) confirms. The position dependence of ω_in^n (through latitude
 //! and height, of order |l| ω_ie / R ≈ 10⁻¹¹ s⁻¹) is neglected, as in Shin 2005.
 //!
+//! # Mount misalignment states
+//!
+//! With `estimate_mount: true` the plug-in adds a state block `nhc_mount` (dim 2): small
+//! misalignment angles e = (e_θ, e_ψ) of the vehicle frame about its y (pitch) and z (yaw)
+//! axes, a random constant with 1σ `mount_std_deg`. The vehicle velocity becomes
+//! v^v = (I − [e]×) v^v₀ (first order in e; a 2° misalignment errs by 0.06 %), so
+//! ∂v^v/∂e = (v^v₀×) restricted to the e_y, e_z columns, and every other partial is
+//! premultiplied by (I − [e]×). An unknown pitch mount biases the vertical velocity (0.5° at
+//! 10 m/s is 0.09 m/s) and an unknown yaw mount the course; estimating them lets the
+//! constraint stay tight.
+//!
 //! # Conditions
 //!
 //! Not applied while the static detector says static (`aux.is_static == Some(true)`; ZUPT
@@ -47,7 +58,7 @@ use crate::{gate_from, validate_gate, validate_positive, validate_vec3, InsMeasu
 use estimator_core::{BlockId, Gate, Linearization, Measurement, MeasurementError, StateLayout};
 use ins_models::earth::{d_omega_in_d_vel, omega_en_n, omega_ie_n};
 use ins_models::rotation::{euler_to_dcm, skew};
-use ins_models::state::{names, InsState};
+use ins_models::state::{names, ExtraBlockSpec, ExtraProcess, InsState};
 use nalgebra::{DMatrix, Matrix3, RowVector3, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -93,15 +104,29 @@ pub struct Nhc {
     /// χ² gate probability; no gating when absent.
     #[serde(default)]
     pub gate_probability: Option<f64>,
+    /// Estimate the pitch and yaw misalignment of the vehicle frame (state block `nhc_mount`).
+    #[serde(default)]
+    pub estimate_mount: bool,
+    /// Initial 1σ of the estimated misalignment angles (deg).
+    #[serde(default = "default_mount_std")]
+    pub mount_std_deg: f64,
     #[serde(skip)]
     rt: Runtime,
 }
+
+fn default_mount_std() -> f64 {
+    2.0
+}
+
+/// Name of the mount misalignment block added by `estimate_mount`.
+pub const MOUNT_BLOCK: &str = "nhc_mount";
 
 #[derive(Debug, Clone, Default)]
 struct Runtime {
     blocks: Vec<BlockId>,
     gyro: GyroBlocks,
     throttle: Throttle,
+    mount: Option<BlockId>,
 }
 
 impl Default for Nhc {
@@ -113,6 +138,8 @@ impl Default for Nhc {
             interval_s: default_interval(),
             min_speed_mps: default_min_speed(),
             gate_probability: None,
+            estimate_mount: false,
+            mount_std_deg: default_mount_std(),
             rt: Runtime::default(),
         }
     }
@@ -137,6 +164,12 @@ impl Measurement<InsState> for Nhc {
     fn bind(&mut self, layout: &StateLayout) -> Result<(), MeasurementError> {
         let mut blocks = vec![layout.require(names::VEL)?, layout.require(names::ATT)?];
         self.rt.gyro = GyroBlocks::bind(layout, &mut blocks);
+        self.rt.mount = None;
+        if self.estimate_mount {
+            let id = layout.require(MOUNT_BLOCK)?;
+            blocks.push(id);
+            self.rt.mount = Some(id);
+        }
         self.rt.blocks = blocks;
         Ok(())
     }
@@ -146,7 +179,7 @@ impl Measurement<InsState> for Nhc {
     }
 
     fn gate(&self) -> Gate {
-        gate_from(self.gate_probability)
+        gate_from(self.gate_probability, None)
     }
 
     fn prepare(&mut self, t_s: f64, tol_s: f64, x: &InsState) -> bool {
@@ -155,10 +188,30 @@ impl Measurement<InsState> for Nhc {
     }
 
     fn linearize(&self, x: &InsState, lin: &mut Linearization) -> Result<(), MeasurementError> {
-        let vv = VehicleVelocity::at(x, &mount_dcm(&self.mount_rpy_deg), &Vector3::from(self.lever_arm_m));
+        let c_bv0 = mount_dcm(&self.mount_rpy_deg);
+        let l = Vector3::from(self.lever_arm_m);
+        // The estimated misalignment e = (0, e_θ, e_ψ): C_b^v = (I − [e]×) C_b^v₀.
+        let e = match self.rt.mount {
+            Some(id) => {
+                let v = x
+                    .extra
+                    .value(id)
+                    .ok_or_else(|| MeasurementError::Data(format!("no '{MOUNT_BLOCK}' value")))?;
+                Vector3::new(0.0, v[0], v[1])
+            }
+            None => Vector3::zeros(),
+        };
+        let vv = VehicleVelocity::at(x, &((Matrix3::identity() - skew(&e)) * c_bv0), &l);
+        let v0 = c_bv0 * VehicleVelocity::at(x, &Matrix3::identity(), &l).v;
+        let d_mount = skew(&v0);
+        let mount_col = 6 + 3 * usize::from(self.rt.gyro.bias) + 3 * usize::from(self.rt.gyro.scale);
         for (row, axis) in [1usize, 2].into_iter().enumerate() {
             lin.residual[row] = -vv.v[axis];
             vv.write_row(&self.rt.gyro, axis, 1.0, &mut lin.h, row);
+            if self.rt.mount.is_some() {
+                lin.h[(row, mount_col)] = d_mount[(axis, 1)];
+                lin.h[(row, mount_col + 1)] = d_mount[(axis, 2)];
+            }
         }
         lin.set_r_diagonal(&self.std_mps);
         Ok(())
@@ -167,6 +220,19 @@ impl Measurement<InsState> for Nhc {
 
 #[typetag::serde(name = "nhc")]
 impl InsMeasurement for Nhc {
+    fn extra_blocks(&self) -> Vec<ExtraBlockSpec> {
+        if !self.estimate_mount {
+            return Vec::new();
+        }
+        let std = self.mount_std_deg.to_radians();
+        vec![ExtraBlockSpec {
+            name: MOUNT_BLOCK.to_string(),
+            initial: vec![0.0, 0.0],
+            initial_std: vec![std, std],
+            process: ExtraProcess::RandomConstant,
+        }]
+    }
+
     fn validate(&self) -> Result<(), String> {
         for s in self.std_mps {
             validate_positive("std_mps", s)?;

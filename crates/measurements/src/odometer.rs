@@ -92,6 +92,10 @@ pub struct Odometer {
     /// χ² gate probability; no gating when absent.
     #[serde(default)]
     pub gate_probability: Option<f64>,
+    /// Apply the update anyway after this many consecutive gate rejections (re-acquisition
+    /// after an outage); never when absent.
+    #[serde(default)]
+    pub gate_reacquire_after: Option<u32>,
     #[serde(skip)]
     rt: Runtime,
 }
@@ -118,6 +122,7 @@ impl Default for Odometer {
             scale_std: default_scale_std(),
             scale_random_walk_per_sqrt_s: default_scale_rw(),
             gate_probability: None,
+            gate_reacquire_after: None,
             rt: Runtime::default(),
         }
     }
@@ -181,7 +186,7 @@ impl Measurement<InsState> for Odometer {
     }
 
     fn gate(&self) -> Gate {
-        gate_from(self.gate_probability)
+        gate_from(self.gate_probability, self.gate_reacquire_after)
     }
 
     fn next_time(&self) -> Option<f64> {

@@ -116,7 +116,7 @@ impl Measurement<InsState> for Zaru {
     }
 
     fn gate(&self) -> Gate {
-        gate_from(self.gate_probability)
+        gate_from(self.gate_probability, None)
     }
 
     fn prepare(&mut self, t_s: f64, tol_s: f64, x: &InsState) -> bool {
@@ -310,7 +310,7 @@ impl Measurement<InsState> for HeadingZaru {
     }
 
     fn gate(&self) -> Gate {
-        gate_from(self.gate_probability)
+        gate_from(self.gate_probability, None)
     }
 
     fn prepare(&mut self, t_s: f64, tol_s: f64, x: &InsState) -> bool {

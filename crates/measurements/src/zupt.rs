@@ -86,7 +86,7 @@ impl Measurement<InsState> for Zupt {
     }
 
     fn gate(&self) -> Gate {
-        gate_from(self.gate_probability)
+        gate_from(self.gate_probability, None)
     }
 
     fn prepare(&mut self, t_s: f64, tol_s: f64, x: &InsState) -> bool {

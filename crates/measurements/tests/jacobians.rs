@@ -127,6 +127,23 @@ proptest! {
     }
 
     #[test]
+    fn nhc_with_mount_states_jacobian((layout, x, _) in constraint_state(), lever in v3(), mount in v3(), e in v3()) {
+        let mut m = Nhc::new((lever * 2.0).into(), mount_deg(mount));
+        m.estimate_mount = true;
+        let (mut layout, mut x) = (layout, x);
+        let first = x.extra.specs.len();
+        let mut extra = std::mem::take(&mut x.extra);
+        let added = ins_models::state::ExtraStates::add_to(&mut layout, m.extra_blocks()).unwrap();
+        extra.specs.extend(added.specs);
+        extra.ids.extend(added.ids);
+        extra.values.extend(added.values);
+        extra.values[first] = vec![e.y * 0.03, e.z * 0.03];
+        x.extra = extra;
+        m.bind(&layout).unwrap();
+        check_measurement_jacobian(&m, &layout, &x, &check()).map_err(TestCaseError::fail)?;
+    }
+
+    #[test]
     fn zupt_jacobian((layout, x, _) in constraint_state()) {
         let mut m = Zupt::default();
         m.bind(&layout).unwrap();

@@ -74,9 +74,11 @@ pub fn scenario_from_kfgins(cfg: &KfginsConfig, config_path: &Path) -> Scenario 
                 gyro_scale_ppm: Some(cfg.initsgstd.unwrap_or(n.gsstd)),
                 accel_scale_ppm: Some(cfg.initsastd.unwrap_or(n.asstd)),
             },
+            alignment: Default::default(),
         },
         measurements: vec![Box::new(GnssPosition::new(cfg.antlever, Vec::new().into()))],
         gnss_outages: None,
+        static_detector: None,
         output: OutputConfig { dir: Some(out.display().to_string()), every_n_epochs: 1 },
     }
 }

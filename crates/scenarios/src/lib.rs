@@ -11,6 +11,7 @@
 pub mod error;
 pub mod evaluation;
 pub mod import;
+pub mod initialisation;
 pub mod kfgins_config;
 pub mod load;
 pub mod outages;

@@ -147,6 +147,30 @@ pub fn validate(l: &LoadedScenario) -> Result<(), ScenarioError> {
                 return Err(l.invalid("initial.mode", "'reference' needs a data.reference source"));
             }
         }
+        _ => {
+            if i.position_lat_lon_deg_h_m.is_none() && s.data.gnss.is_none() {
+                return Err(l.invalid(
+                    "initial.mode",
+                    "alignment modes take the position from the GNSS: give data.gnss or initial.position_lat_lon_deg_h_m",
+                ));
+            }
+            let a = &i.alignment;
+            for (k, v) in [
+                ("initial.alignment.static_window_s", a.static_window_s),
+                ("initial.alignment.gnss_min_speed_mps", a.gnss_min_speed_mps),
+                ("initial.alignment.max_wait_s", a.max_wait_s),
+            ] {
+                if !(v.is_finite() && v > 0.0) {
+                    return Err(l.invalid(k, format!("must be > 0, got {v}")));
+                }
+            }
+            if a.wait_for_static && s.static_detector.is_none() {
+                return Err(l.invalid("initial.alignment.wait_for_static", "needs a static_detector"));
+            }
+        }
+    }
+    if let Some(d) = &s.static_detector {
+        d.resolve().map_err(|e| l.invalid("static_detector", e))?;
     }
     if !(s.time.tolerance_s > 0.0 && s.time.tolerance_s < 0.5) {
         return Err(

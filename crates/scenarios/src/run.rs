@@ -5,18 +5,21 @@
 
 use crate::error::ScenarioError;
 use crate::evaluation::{evaluate_gnss, Evaluator, Metrics};
+use crate::initialisation::{initialise, InitialisationReport};
 use crate::load::LoadedScenario;
 use crate::outages::{OutageEvaluator, OutageReport, OutageSchedule};
 use crate::output::{
     write_summary_json, BlockColumns, OutputUnit, SolutionRecord, SolutionWriter, StateColumns,
 };
 use crate::readers::{load_gnss, load_reference, load_speed, ImuReader};
-use crate::schema::{ImuModelConfig, InitialMode};
+use crate::schema::ImuModelConfig;
 use estimator_core::{Filter, FilterOptions, MeasurementStats, StateLayout};
+use ins_models::earth::gravity;
 use ins_models::process::{ImuNoise, InsProcess};
-use ins_models::rotation::{euler_to_quaternion, quaternion_to_euler};
+use ins_models::rotation::quaternion_to_euler;
 use ins_models::state::{names, ExtraBlockSpec, ExtraStates, ImuErrorBlocks, ImuErrors, InsBlocks, InsState};
-use ins_models::{Geodetic, GnssFix, Pva, ReferencePoint};
+use ins_models::static_detector::{precision_recall, StaticDetector, StaticStatsBuilder};
+use ins_models::{Geodetic, GnssFix, ReferencePoint};
 use measurements::SensorData;
 use nalgebra::{DMatrix, Vector3};
 use serde::Serialize;
@@ -24,7 +27,8 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
-const DEG: f64 = std::f64::consts::PI / 180.0;
+/// Degrees → radians.
+pub const DEG: f64 = std::f64::consts::PI / 180.0;
 /// deg/√h → rad/√s.
 pub const DEG_PER_SQRT_H: f64 = DEG / 60.0;
 /// m/s/√h → m/s/√s.
@@ -65,6 +69,10 @@ pub struct RunSummary {
     pub measurements: Vec<MeasurementStats>,
     /// GNSS fixes read.
     pub gnss_fixes: usize,
+    /// How the state was initialised.
+    pub initialisation: InitialisationReport,
+    /// Static detector decisions and their score against the reference speed.
+    pub static_detection: Option<StaticDetection>,
     /// Accuracy of the solution against the reference, if one is given.
     pub navfuse: Option<Metrics>,
     /// Accuracy of the GNSS alone against the reference, if both are given.
@@ -81,6 +89,27 @@ pub struct RunSummary {
     pub output_dir: Option<String>,
     /// Final estimated IMU errors (deg/h, mGal, ppm, ppm).
     pub final_imu_errors: FinalImuErrors,
+}
+
+/// Reference speed below which an epoch counts as static when scoring the detector (m/s).
+pub const STATIC_SPEED_MPS: f64 = 0.05;
+
+/// The static detector's decisions over a run.
+#[derive(Debug, Clone, Serialize)]
+pub struct StaticDetection {
+    /// Share of IMU epochs decided static.
+    pub static_share: f64,
+    /// Number of static segments.
+    pub segments: usize,
+    /// IMU epochs decided static.
+    pub static_epochs: u64,
+    /// Precision against the reference (speed < 0.05 m/s = static): the share of static
+    /// decisions that are static in the reference.
+    pub precision_vs_reference: Option<f64>,
+    /// Recall against the reference: the share of reference-static epochs found.
+    pub recall_vs_reference: Option<f64>,
+    /// Reference epochs scored.
+    pub reference_epochs_scored: usize,
 }
 
 /// Final IMU error estimates in the usual units.
@@ -167,38 +196,6 @@ pub fn reference_at(reference: &[ReferencePoint], t_s: f64) -> Option<ReferenceP
     })
 }
 
-fn initial_pva(l: &LoadedScenario, reference: &[ReferencePoint], t0: f64) -> Result<Pva, ScenarioError> {
-    let i = &l.scenario.initial;
-    match i.mode {
-        InitialMode::Given => {
-            let p = i
-                .position_lat_lon_deg_h_m
-                .ok_or_else(|| l.invalid("initial.position_lat_lon_deg_h_m", "missing"))?;
-            let v = i.velocity_ned_mps.ok_or_else(|| l.invalid("initial.velocity_ned_mps", "missing"))?;
-            let a = i.attitude_rpy_deg.ok_or_else(|| l.invalid("initial.attitude_rpy_deg", "missing"))?;
-            Ok(Pva {
-                pos: Geodetic::from_deg(p[0], p[1], p[2]),
-                vel_n: Vector3::from(v),
-                q_bn: euler_to_quaternion(&(Vector3::from(a) * DEG)),
-            })
-        }
-        InitialMode::Reference => {
-            let r = reference_at(reference, t0).ok_or_else(|| {
-                l.invalid(
-                    "initial.mode",
-                    format!("the reference does not cover the first IMU epoch {t0:.3} s"),
-                )
-            })?;
-            let rpy = r.rpy_rad.ok_or_else(|| l.invalid("initial.mode", "the reference has no attitude"))?;
-            Ok(Pva {
-                pos: r.pos,
-                vel_n: r.vel_n.unwrap_or_else(Vector3::zeros),
-                q_bn: euler_to_quaternion(&rpy),
-            })
-        }
-    }
-}
-
 fn initial_covariance(
     l: &LoadedScenario,
     layout: &StateLayout,
@@ -281,21 +278,28 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
     let imu_path = l.resolve(&sc.data.imu.path);
     let mut imu = ImuReader::open(&sc.data.imu, &imu_path)?;
 
-    // The first IMU sample at or after the start time.
-    let start = sc.time.start_s.unwrap_or(f64::NEG_INFINITY);
-    let first = loop {
-        match imu.next() {
-            Some(Ok(s)) if s.t_s >= start - 1e-9 => break s,
-            Some(Ok(_)) => continue,
-            Some(Err(e)) => return Err(e.into()),
-            None => {
-                return Err(ScenarioError::Other(format!(
-                    "{}: no IMU sample at or after the start time {start} s",
-                    imu_path.display()
-                )))
-            }
-        }
+    // The static detector (fed every IMU sample, from the first one).
+    let mut detector = match &sc.static_detector {
+        Some(spec) => Some(
+            StaticDetector::new(spec.resolve().map_err(|e| l.invalid("static_detector", e))?)
+                .map_err(|e| l.invalid("static_detector", e))?,
+        ),
+        None => None,
     };
+    // Initial state (this reads the alignment samples).
+    let start = sc.time.start_s.unwrap_or(f64::NEG_INFINITY);
+    let noise = imu_noise(&sc.imu_model);
+    let mut init = initialise(
+        l,
+        &mut imu,
+        start,
+        &gnss,
+        &reference,
+        detector.as_mut(),
+        noise.gyro_bias_std_radps.max(),
+        noise.accel_bias_std_mps2.max(),
+    )?;
+    let first = init.first;
     let t0 = first.t_s;
     let end = sc.time.end_s.unwrap_or(f64::INFINITY);
 
@@ -318,16 +322,17 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
         .map_err(|e| l.invalid("measurements", e.to_string()))?;
     let i = &sc.initial;
     let errors = ImuErrors {
-        gyro_bias_radps: Vector3::from(i.gyro_bias_deg_per_h) * DEG_PER_H,
+        gyro_bias_radps: init
+            .gyro_bias_radps
+            .unwrap_or_else(|| Vector3::from(i.gyro_bias_deg_per_h) * DEG_PER_H),
         accel_bias_mps2: Vector3::from(i.accel_bias_mgal) * MGAL,
         gyro_scale: Vector3::from(i.gyro_scale_ppm) * PPM,
         accel_scale: Vector3::from(i.accel_scale_ppm) * PPM,
     };
-    let pva = initial_pva(l, &reference, t0)?;
-    let mut state = InsState::new(pva, errors, blocks, &first);
-    let process =
-        InsProcess::with_extra(imu_noise(&sc.imu_model), sc.imu_model.position_method, &layout, &extra)
-            .map_err(|e| l.invalid("imu_model", e))?;
+    let mut state = InsState::new(init.pva, errors, blocks, &first);
+    state.aux.is_static = detector.as_ref().map(StaticDetector::is_static);
+    let process = InsProcess::with_extra(noise, sc.imu_model.position_method, &layout, &extra)
+        .map_err(|e| l.invalid("imu_model", e))?;
     let p0 = initial_covariance(l, &layout, &blocks, &extra);
     state.extra = extra;
     let mut filter = Filter::new(
@@ -342,7 +347,10 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
     let gnss_all = gnss.clone();
     let schedule = opts.gnss_outages.clone().or_else(|| sc.gnss_outages.clone());
     let t_data_end = gnss.last().map(|g| g.t_s).unwrap_or(t0).max(if end.is_finite() { end } else { t0 });
-    let windows = schedule.as_ref().map(|s| s.windows(t0, t_data_end)).unwrap_or_default();
+    // Outage times are relative to the first IMU epoch of the data (not to the end of an
+    // alignment window).
+    let t_origin = init.report.first_imu_t_s;
+    let windows = schedule.as_ref().map(|s| s.windows(t_origin, t_data_end)).unwrap_or_default();
     let gnss_fixes_removed = crate::outages::remove_fixes(&mut gnss, &windows);
     let mut outage_eval =
         (!windows.is_empty() && !reference.is_empty()).then(|| OutageEvaluator::new(windows.clone()));
@@ -375,6 +383,10 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
         gnss.last().map(|g| g.t_s).into_iter().chain(reference.last().map(|r| r.t_s)).fold(f64::NAN, f64::max)
     };
     let mut next_progress = 0.0;
+    let mut static_stats = StaticStatsBuilder::default();
+    let mut static_truth: Vec<(f64, bool)> = Vec::new();
+    let mut static_decisions: Vec<(f64, bool)> = Vec::new();
+    let mut ref_cursor = reference.partition_point(|r| r.t_s < t0);
 
     let n = layout.dim();
     let mut sigma = vec![0.0; n];
@@ -418,10 +430,27 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
         }
         Ok(())
     };
-    for sample in imu.by_ref() {
+    let replay = std::mem::take(&mut init.replay);
+    for sample in replay.into_iter().map(Ok).chain(imu.by_ref()) {
         let sample = sample?;
         if sample.t_s > end {
             break;
+        }
+        if let Some(d) = detector.as_mut() {
+            let pos = filter.state().pva.pos;
+            let decision = d.push(&sample, gravity(pos.lat_rad, pos.h_m));
+            filter.state_mut().aux.is_static = Some(decision);
+            static_stats.push(sample.t_s, decision);
+            // The decision at the first IMU epoch after each reference epoch, for scoring.
+            while ref_cursor < reference.len() && reference[ref_cursor].t_s <= sample.t_s {
+                if sample.t_s - reference[ref_cursor].t_s < 0.5 {
+                    if let Some(v) = reference[ref_cursor].vel_n {
+                        static_truth.push((reference[ref_cursor].t_s, v.norm() < STATIC_SPEED_MPS));
+                        static_decisions.push((reference[ref_cursor].t_s, decision));
+                    }
+                }
+                ref_cursor += 1;
+            }
         }
         filter.step(&sample)?;
         epochs += 1;
@@ -455,6 +484,23 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
             gnss_all.iter().filter(|g| g.t_s >= t0 && g.t_s <= t_last).copied().collect();
         evaluate_gnss(&in_span, &reference)
     });
+    let static_detection = detector.is_some().then(|| {
+        let st = static_stats.finish();
+        let (precision, recall) = if static_truth.is_empty() {
+            (None, None)
+        } else {
+            let (p, r) = precision_recall(&static_decisions, &static_truth);
+            (Some(p), Some(r))
+        };
+        StaticDetection {
+            static_share: st.static_fraction(),
+            segments: st.segments.len(),
+            static_epochs: st.static_epochs,
+            precision_vs_reference: precision,
+            recall_vs_reference: recall,
+            reference_epochs_scored: static_truth.len(),
+        }
+    });
     let x = filter.state();
     let e = &x.imu_errors;
     let k = |v: Vector3<f64>, s: f64| [v.x / s, v.y / s, v.z / s];
@@ -468,6 +514,8 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
         layout: layout.to_string(),
         measurements: filter.stats(),
         gnss_fixes: gnss_all.len(),
+        initialisation: init.report,
+        static_detection,
         outages: outage_eval.map(OutageEvaluator::finish),
         gnss_fixes_removed,
         navfuse,

@@ -61,6 +61,9 @@ pub struct Scenario {
     /// Measurement plug-ins, by registered name.
     #[serde(default)]
     pub measurements: Vec<Box<dyn InsMeasurement>>,
+    /// Static detector driving ZUPT/ZARU (its decisions go to the outputs and the summary).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub static_detector: Option<StaticDetectorSpec>,
     /// Simulated GNSS outages (the command line's `--gnss-outages` wins).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub gnss_outages: Option<crate::outages::OutageSchedule>,
@@ -146,7 +149,7 @@ pub struct ImuModelConfig {
     pub corr_time_h: f64,
 }
 
-/// How the initial state is set.
+/// How the initial state is set (SPEC §5).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum InitialMode {
@@ -155,6 +158,150 @@ pub enum InitialMode {
     Given,
     /// Position, velocity and attitude from the reference trajectory at the start epoch.
     Reference,
+    /// (a) attitude zero; position given or from the first GNSS fix, velocity given or zero.
+    ZeroAttitude,
+    /// (b) static coarse alignment: roll/pitch by levelling, heading by gyrocompassing when the
+    /// gyro allows it, else from the GNSS velocity once moving (`alignment.heading`).
+    CoarseAlignment,
+    /// Levelling on the first static samples (if any), heading from the GNSS velocity once
+    /// moving (MEMS IMUs, where gyrocompassing is impossible).
+    GnssHeading,
+}
+
+/// How the heading is found by a coarse alignment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HeadingSource {
+    /// Gyrocompassing when feasible, else the GNSS velocity once moving.
+    #[default]
+    Auto,
+    /// Gyrocompassing only (an error when the gyro cannot sense the Earth rate).
+    Gyrocompass,
+    /// The GNSS velocity once moving.
+    GnssVelocity,
+}
+
+/// Options of the alignment modes.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AlignmentConfig {
+    /// Length of static data used for levelling and gyrocompassing (s).
+    #[serde(default = "default_static_window")]
+    pub static_window_s: f64,
+    /// Wait for the static detector's decision before collecting the window (needs
+    /// `static_detector`); otherwise the first `static_window_s` of data are used.
+    #[serde(default)]
+    pub wait_for_static: bool,
+    /// Heading source of `coarse_alignment`.
+    #[serde(default)]
+    pub heading: HeadingSource,
+    /// GNSS speed above which the GNSS heading is taken (m/s).
+    #[serde(default = "default_gnss_speed")]
+    pub gnss_min_speed_mps: f64,
+    /// Give up waiting after this long (s).
+    #[serde(default = "default_max_wait")]
+    pub max_wait_s: f64,
+}
+
+fn default_static_window() -> f64 {
+    60.0
+}
+fn default_gnss_speed() -> f64 {
+    3.0
+}
+fn default_max_wait() -> f64 {
+    1800.0
+}
+
+impl Default for AlignmentConfig {
+    fn default() -> Self {
+        Self {
+            static_window_s: default_static_window(),
+            wait_for_static: false,
+            heading: HeadingSource::Auto,
+            gnss_min_speed_mps: default_gnss_speed(),
+            max_wait_s: default_max_wait(),
+        }
+    }
+}
+
+/// Named static-detector presets.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DetectorPreset {
+    /// Tactical-grade IMU at 10 Hz (calibrated on the Kingston drive).
+    KingstonTactical,
+    /// Vibrating MEMS IMU at 100 Hz (calibrated on the rtklibexplorer drive).
+    Mems100hz,
+}
+
+/// The static detector of a scenario: a preset, any of whose thresholds can be overridden, or
+/// every threshold given.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StaticDetectorSpec {
+    /// Starting point.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub preset: Option<DetectorPreset>,
+    /// Sliding window (s).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub window_s: Option<f64>,
+    /// Tolerance on |mean |f| − g| (m/s²).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub accel_norm_tol_mps2: Option<f64>,
+    /// Maximum mean |ω| (deg/s).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gyro_norm_max_deg_per_s: Option<f64>,
+    /// Maximum std of f in any direction (m/s²).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub accel_std_max_mps2: Option<f64>,
+    /// Maximum inter-axis covariance spread of f ((m/s²)²).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub accel_cov_max_mps2_sq: Option<f64>,
+    /// Continuous static time before a static decision (s).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min_duration_s: Option<f64>,
+}
+
+impl StaticDetectorSpec {
+    /// The detector configuration (preset, then overrides).
+    pub fn resolve(&self) -> Result<ins_models::static_detector::StaticDetectorConfig, String> {
+        use ins_models::static_detector::StaticDetectorConfig as C;
+        let base = match self.preset {
+            Some(DetectorPreset::KingstonTactical) => Some(C::kingston_tactical()),
+            Some(DetectorPreset::Mems100hz) => Some(C::mems_100hz()),
+            None => None,
+        };
+        let pick = |v: Option<f64>, b: Option<f64>, key: &str| {
+            v.or(b).ok_or_else(|| format!("'{key}' is required without a preset"))
+        };
+        let cfg = C {
+            window_s: pick(self.window_s, base.map(|b| b.window_s), "window_s")?,
+            accel_norm_tol_mps2: pick(
+                self.accel_norm_tol_mps2,
+                base.map(|b| b.accel_norm_tol_mps2),
+                "accel_norm_tol_mps2",
+            )?,
+            gyro_norm_max_deg_per_s: pick(
+                self.gyro_norm_max_deg_per_s,
+                base.map(|b| b.gyro_norm_max_deg_per_s),
+                "gyro_norm_max_deg_per_s",
+            )?,
+            accel_std_max_mps2: pick(
+                self.accel_std_max_mps2,
+                base.map(|b| b.accel_std_max_mps2),
+                "accel_std_max_mps2",
+            )?,
+            accel_cov_max_mps2_sq: pick(
+                self.accel_cov_max_mps2_sq,
+                base.map(|b| b.accel_cov_max_mps2_sq),
+                "accel_cov_max_mps2_sq",
+            )?,
+            min_duration_s: pick(self.min_duration_s, base.map(|b| b.min_duration_s), "min_duration_s")?,
+        };
+        cfg.validate()?;
+        Ok(cfg)
+    }
 }
 
 /// The initial state.
@@ -187,6 +334,9 @@ pub struct InitialConfig {
     pub accel_scale_ppm: [f64; 3],
     /// Initial standard deviations.
     pub std: InitialStd,
+    /// Options of the alignment modes.
+    #[serde(default)]
+    pub alignment: AlignmentConfig,
 }
 
 /// Initial standard deviations (the IMU error ones default to the IMU model's).

@@ -343,9 +343,25 @@ fn simulate_config_yaml_and_preset() {
     assert_eq!(back, cfg);
     let bad = text.replace("seed:", "sead:");
     assert!(SimulationConfig::from_yaml_str(Path::new("sim.yaml"), &bad).is_err());
-    let bad = text.replacen("duration_s: 60.0", "duration_s: 60.0\n      speed: 3", 1);
-    let e = SimulationConfig::from_yaml_str(Path::new("sim.yaml"), &bad).err().map(|e| e.to_string());
-    assert!(e.is_some_and(|e| e.contains("speed")));
+    assert!(text.contains("- static:"), "{text}");
+    let yaml =
+        "seed: 1\nstart_sow_s: 10\nimu: { grade: mems }\ntrajectory:\n  start_lat_lon_deg_h_m: [1, 2, 3]\n  \
+                initial_heading_deg: 0\n  segments:\n    - static: { duration_s: 5 }\n";
+    let c = ok(SimulationConfig::from_yaml_str(Path::new("sim.yaml"), yaml));
+    assert_eq!(c.trajectory.segments, vec![Segment::Static { duration_s: 5.0 }]);
+    assert_eq!(c.imu.rate_hz, 200.0);
+    for bad in [
+        yaml.replace("{ duration_s: 5 }", "{ duration_s: 5, speed: 3 }"),
+        yaml.replace("- static:", "- sit:"),
+        yaml.replace(
+            "- static: { duration_s: 5 }",
+            "- { static: { duration_s: 5 }, cruise: { duration_s: 5 } }",
+        ),
+    ] {
+        let e = SimulationConfig::from_yaml_str(Path::new("sim.yaml"), &bad).err().map(|e| e.to_string());
+        println!("rejected: {e:?}");
+        assert!(e.is_some_and(|e| e.contains("sim.yaml:8")), "{bad}");
+    }
     let mut both = cfg.clone();
     both.imu.params = Some(ImuGrade::Tactical.params());
     assert!(both.validate().is_err());

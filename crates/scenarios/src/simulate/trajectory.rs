@@ -48,9 +48,11 @@ fn default_ramp() -> f64 {
     1.0
 }
 
-/// One manoeuvre of the trajectory (YAML: `- turn: { duration_s: 30, yaw_rate_deg_per_s: 3 }`).
+/// One manoeuvre of the trajectory. In YAML a segment is a map with exactly one key, the
+/// segment's name: `- turn: { duration_s: 30, yaw_rate_deg_per_s: 3 }` (unknown keys are
+/// rejected).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case", deny_unknown_fields)]
+#[serde(try_from = "SegmentItem", into = "SegmentItem")]
 pub enum Segment {
     /// Standing still (the vehicle must already be at rest).
     Static {
@@ -88,9 +90,113 @@ pub enum Segment {
         /// Total duration, braking included (s).
         duration_s: f64,
         /// Braking time (s); default 5 s, at most `duration_s`.
-        #[serde(default, skip_serializing_if = "Option::is_none")]
         brake_s: Option<f64>,
     },
+}
+
+/// Parameters of a segment that only has a duration.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct DurationOnly {
+    duration_s: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct AccelerateItem {
+    duration_s: f64,
+    accel_mps2: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TurnItem {
+    duration_s: f64,
+    yaw_rate_deg_per_s: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ClimbItem {
+    duration_s: f64,
+    grade: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct StopItem {
+    duration_s: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    brake_s: Option<f64>,
+}
+
+/// The serde form of a [`Segment`]: a map with one key per kind (exactly one present). It
+/// does not depend on how a data format represents enums.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SegmentItem {
+    #[serde(rename = "static", default, skip_serializing_if = "Option::is_none")]
+    stand: Option<DurationOnly>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    accelerate: Option<AccelerateItem>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    cruise: Option<DurationOnly>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    turn: Option<TurnItem>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    climb: Option<ClimbItem>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    stop: Option<StopItem>,
+}
+
+impl TryFrom<SegmentItem> for Segment {
+    type Error = String;
+
+    fn try_from(i: SegmentItem) -> Result<Self, String> {
+        let mut found = Vec::with_capacity(1);
+        if let Some(p) = i.stand {
+            found.push(Segment::Static { duration_s: p.duration_s });
+        }
+        if let Some(p) = i.accelerate {
+            found.push(Segment::Accelerate { duration_s: p.duration_s, accel_mps2: p.accel_mps2 });
+        }
+        if let Some(p) = i.cruise {
+            found.push(Segment::Cruise { duration_s: p.duration_s });
+        }
+        if let Some(p) = i.turn {
+            found.push(Segment::Turn { duration_s: p.duration_s, yaw_rate_deg_per_s: p.yaw_rate_deg_per_s });
+        }
+        if let Some(p) = i.climb {
+            found.push(Segment::Climb { duration_s: p.duration_s, grade: p.grade });
+        }
+        if let Some(p) = i.stop {
+            found.push(Segment::Stop { duration_s: p.duration_s, brake_s: p.brake_s });
+        }
+        match (found.pop(), found.is_empty()) {
+            (Some(s), true) => Ok(s),
+            _ => Err("a segment is a map with exactly one of the keys static, accelerate, cruise, turn, climb, stop"
+                .to_string()),
+        }
+    }
+}
+
+impl From<Segment> for SegmentItem {
+    fn from(s: Segment) -> Self {
+        let mut i = SegmentItem::default();
+        match s {
+            Segment::Static { duration_s } => i.stand = Some(DurationOnly { duration_s }),
+            Segment::Accelerate { duration_s, accel_mps2 } => {
+                i.accelerate = Some(AccelerateItem { duration_s, accel_mps2 })
+            }
+            Segment::Cruise { duration_s } => i.cruise = Some(DurationOnly { duration_s }),
+            Segment::Turn { duration_s, yaw_rate_deg_per_s } => {
+                i.turn = Some(TurnItem { duration_s, yaw_rate_deg_per_s })
+            }
+            Segment::Climb { duration_s, grade } => i.climb = Some(ClimbItem { duration_s, grade }),
+            Segment::Stop { duration_s, brake_s } => i.stop = Some(StopItem { duration_s, brake_s }),
+        }
+        i
+    }
 }
 
 impl Segment {

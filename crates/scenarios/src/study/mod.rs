@@ -30,7 +30,6 @@ use crate::load::LoadedScenario;
 use crate::output::{NAV_FILE_NAME, STD_FILE_NAME};
 use crate::readers::{load_gnss, load_reference};
 use crate::run::{RunOptions, RunSummary};
-use ins_models::types::ReferencePoint;
 use plots::{BarGroup, DriftSeries, ErrorFigure, TrajectoryFigure};
 use std::path::{Path, PathBuf};
 
@@ -208,53 +207,33 @@ fn detail_figures(
     } else {
         let t: Vec<f64> = series.t_s.iter().map(|t| t - t0).collect();
         let time_label = format!("time since {t0:.1} s GPS (s)");
-        let mut figs: Vec<(&str, String, &str, [&str; 3], &[Vec<f64>; 3], &[Vec<f64>; 3])> = vec![(
-            "errors_position.svg",
-            format!("{}: position error (solution − reference) and ±3σ", row.label),
-            "m",
-            ["North", "East", "Down"],
-            &series.pos_m,
-            &series.pos_sigma_m,
-        )];
+        const NED: [&str; 3] = ["North", "East", "Down"];
+        let mut draw = |file: &str,
+                        what: &str,
+                        unit: &str,
+                        components: [&str; 3],
+                        err: &[Vec<f64>; 3],
+                        sigma: &[Vec<f64>; 3]|
+         -> Result<(), ScenarioError> {
+            let p = out_dir.join(file);
+            let title = format!("{}: {what} error (solution − reference) and ±3σ", row.label);
+            let fig =
+                ErrorFigure { title: &title, unit, components, time_label: &time_label, t_s: &t, err, sigma };
+            plots::plot_errors(&p, &fig)?;
+            figures.push(p);
+            Ok(())
+        };
+        draw("errors_position.svg", "position", "m", NED, &series.pos_m, &series.pos_sigma_m)?;
         if series.has_velocity() {
-            figs.push((
-                "errors_velocity.svg",
-                format!("{}: velocity error (solution − reference) and ±3σ", row.label),
-                "m/s",
-                ["North", "East", "Down"],
-                &series.vel_mps,
-                &series.vel_sigma_mps,
-            ));
+            draw("errors_velocity.svg", "velocity", "m/s", NED, &series.vel_mps, &series.vel_sigma_mps)?;
         } else {
             notes.push(format!("{}: the reference has no velocity: no velocity-error figure", row.label));
         }
         if series.has_attitude() {
-            figs.push((
-                "errors_attitude.svg",
-                format!("{}: attitude error (solution − reference) and ±3σ", row.label),
-                "deg",
-                ["Roll", "Pitch", "Yaw"],
-                &series.att_deg,
-                &series.att_sigma_deg,
-            ));
+            let rpy = ["Roll", "Pitch", "Yaw"];
+            draw("errors_attitude.svg", "attitude", "deg", rpy, &series.att_deg, &series.att_sigma_deg)?;
         } else {
             notes.push(format!("{}: the reference has no attitude: no attitude-error figure", row.label));
-        }
-        for (file, title, unit, components, err, sigma) in figs {
-            let p = out_dir.join(file);
-            plots::plot_errors(
-                &p,
-                &ErrorFigure {
-                    title: &title,
-                    unit,
-                    components,
-                    time_label: &time_label,
-                    t_s: &t,
-                    err,
-                    sigma,
-                },
-            )?;
-            figures.push(p);
         }
     }
 
@@ -319,13 +298,4 @@ fn outage_tracks(
         })
         .filter(|v: &Vec<(f64, f64)>| v.len() > 1)
         .collect())
-}
-
-/// The reference points as used by the figures (re-exported for tests and callers that plot
-/// their own runs).
-pub fn reference_en(reference: &[ReferencePoint]) -> Vec<(f64, f64)> {
-    let Some(origin) = reference.iter().find(|r| r.pos.is_finite()).map(|r| r.pos) else {
-        return Vec::new();
-    };
-    reference.iter().filter(|r| r.pos.is_finite()).map(|r| series::local_en(&origin, &r.pos)).collect()
 }

@@ -152,7 +152,7 @@ pub fn decimate<T: Copy>(v: &[T], max: usize) -> Vec<T> {
     }
     let step = v.len().div_ceil(max - 1);
     let mut out: Vec<T> = v.iter().step_by(step).copied().collect();
-    if (v.len() - 1) % step != 0 {
+    if !(v.len() - 1).is_multiple_of(step) {
         if let Some(last) = v.last() {
             out.push(*last);
         }
