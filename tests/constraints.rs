@@ -1,0 +1,73 @@
+//! The motion-constraint scenarios on the bundled drives, against the acceptance figures of the
+//! constraints issue (KF-GINS on the same data, GNSS position only: 2.20 m horizontal RMSE on
+//! Kingston with the reference's initial state; 7.34 m mean / 13.7 m max outage drift).
+
+use navfuse::scenarios::outages::OutageSchedule;
+use navfuse::scenarios::{self, RunOptions, RunSummary};
+use std::path::Path;
+
+fn run(path: &str, outages: Option<OutageSchedule>) -> RunSummary {
+    let loaded = scenarios::load_scenario(Path::new(path)).unwrap();
+    scenarios::run(&loaded, RunOptions { out_dir: None, progress: None, gnss_outages: outages }).unwrap()
+}
+
+#[test]
+fn kingston_constraints_full_gnss_and_outages() {
+    let full = run("scenarios/kingston/constraints.yaml", None);
+    // No use of the reference: the state comes from the coarse alignment.
+    assert_eq!(full.initialisation.mode, "coarse_alignment");
+    assert_eq!(full.initialisation.heading_from, "gyrocompassing");
+    let m = full.navfuse.as_ref().unwrap();
+    eprintln!(
+        "Kingston constraints: horizontal {:.3} m, vertical {:.3} m",
+        m.horizontal_rmse_m, m.vertical_rmse_m
+    );
+    assert!(m.horizontal_rmse_m <= 1.6, "horizontal RMSE {}", m.horizontal_rmse_m);
+    // The interpolated stretches of the GNSS (up to 79 m wrong) are gated out.
+    assert!(m.horizontal_max_m < 10.0, "max horizontal error {}", m.horizontal_max_m);
+    let gnss = full.measurements.iter().find(|s| s.name == "gnss_position").unwrap();
+    assert!(gnss.rejected > 0);
+    // The static detector: precision ≥ 95 % against the reference speed (< 0.05 m/s).
+    let st = full.static_detection.as_ref().unwrap();
+    eprintln!(
+        "static detector: precision {:?}, recall {:?}",
+        st.precision_vs_reference, st.recall_vs_reference
+    );
+    assert!(st.precision_vs_reference.unwrap() >= 0.95);
+    assert!(st.recall_vs_reference.unwrap() >= 0.5);
+
+    let out = run("scenarios/kingston/constraints.yaml", Some(OutageSchedule::periodic(300.0, 300.0, 60.0)));
+    let o = out.outages.as_ref().unwrap();
+    let h = o.max_horizontal_m.unwrap();
+    eprintln!(
+        "Kingston outages: {} outages, max drift mean {:.3} m, max {:.3} m",
+        o.outages.len(),
+        h.mean,
+        h.max
+    );
+    assert_eq!(o.outages.len(), 11);
+    assert!(h.mean <= 3.7, "mean per-outage max drift {}", h.mean);
+    assert!(h.max <= 7.0, "largest outage drift {}", h.max);
+}
+
+#[test]
+fn kingston_parity_outage_drift_matches_kfgins() {
+    let out =
+        run("scenarios/kingston/kfgins-parity.yaml", Some(OutageSchedule::periodic(300.0, 300.0, 60.0)));
+    let h = out.outages.as_ref().unwrap().max_horizontal_m.unwrap();
+    // KF-GINS: 7.34 m mean, 13.7 m max.
+    assert!((h.mean - 7.34).abs() < 0.2 && (h.max - 13.7).abs() < 0.5, "{h:?}");
+}
+
+#[test]
+fn rtklib_constraints_halve_the_outage_drift() {
+    let sched = || Some(OutageSchedule::periodic(126.5, 90.0, 30.0));
+    let plain = run("scenarios/rtklib-drive0708/gnss-only.yaml", sched());
+    let cons = run("scenarios/rtklib-drive0708/constraints.yaml", sched());
+    let p = plain.outages.as_ref().unwrap().max_horizontal_m.unwrap();
+    let c = cons.outages.as_ref().unwrap().max_horizontal_m.unwrap();
+    eprintln!("rtklib outages: GNSS only mean {:.2} m, constraints mean {:.2} m", p.mean, c.mean);
+    assert_eq!(cons.outages.as_ref().unwrap().outages.len(), 5);
+    assert!(c.mean <= 0.5 * p.mean, "constraints {} vs GNSS only {}", c.mean, p.mean);
+    assert_eq!(cons.initialisation.heading_from, "gnss_velocity");
+}
