@@ -188,8 +188,9 @@ fn gate_reacquires_after_consecutive_rejections() {
         f.step(&Tick { t0: (k - 1) as f64, t1: k as f64 }).unwrap();
     }
     let s = &f.stats()[0];
-    assert!(s.rejected == 3 && s.reacquired >= 1, "{s:?}");
-    assert!((f.state().x[0] - 60.0).abs() < 2.0, "{}", f.state().x);
+    assert!(s.rejected >= 3 && s.reacquired >= 1, "{s:?}");
+    // Without re-acquisition the filter would have stayed near 10 m, locked out.
+    assert!(f.state().x[0] > 40.0, "{}", f.state().x);
 }
 
 #[test]

@@ -299,20 +299,6 @@ pub fn locate_list_item(text: &str, key: &str, index: usize) -> Option<usize> {
     None
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn locates_nested_keys_and_list_items() {
-        let text = "name: x\nimu_model:\n  arw: 1\n  corr_time_h: 0\ninitial:\n  std:\n    position_ned_m: [0, 1, 1]\nmeasurements:\n  - gnss_position: {}\n  - gnss_velocity:\n      std_scale: -1\ntime: { start_s: 5 }\n";
-        assert_eq!(locate_key(text, "imu_model.corr_time_h"), Some(4));
-        assert_eq!(locate_key(text, "initial.std.position_ned_m"), Some(7));
-        assert_eq!(locate_list_item(text, "measurements", 1), Some(10));
-        assert_eq!(locate_key(text, "time.start_s"), Some(12));
-    }
-}
-
 /// Fresh copies of the scenario's measurement plug-ins (a JSON round trip through their
 /// typetag registration, so every run starts from the configuration, not from a used model).
 pub fn measurements_of(
@@ -328,4 +314,18 @@ pub fn measurements_of(
                 .map_err(|e| ScenarioError::Other(format!("measurement '{}': {e}", m.name())))
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn locates_nested_keys_and_list_items() {
+        let text = "name: x\nimu_model:\n  arw: 1\n  corr_time_h: 0\ninitial:\n  std:\n    position_ned_m: [0, 1, 1]\nmeasurements:\n  - gnss_position: {}\n  - gnss_velocity:\n      std_scale: -1\ntime: { start_s: 5 }\n";
+        assert_eq!(locate_key(text, "imu_model.corr_time_h"), Some(4));
+        assert_eq!(locate_key(text, "initial.std.position_ned_m"), Some(7));
+        assert_eq!(locate_list_item(text, "measurements", 1), Some(10));
+        assert_eq!(locate_key(text, "time.start_s"), Some(12));
+    }
 }
