@@ -38,12 +38,13 @@ impl LoadedScenario {
         self.path.parent().map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from("."))
     }
 
-    /// Resolves a path of the scenario.
+    /// Resolves a path of the scenario (relative to its file), with `.` and `..` folded
+    /// lexically so that messages show short paths.
     pub fn resolve(&self, p: &Path) -> PathBuf {
         if p.is_absolute() {
             p.to_path_buf()
         } else {
-            self.base_dir().join(p)
+            normalize(&self.base_dir().join(p))
         }
     }
 
@@ -55,6 +56,30 @@ impl LoadedScenario {
             key: key.to_string(),
             message: message.into(),
         }
+    }
+}
+
+/// Folds `.` and `..` components of a path lexically (without touching the file system).
+pub fn normalize(p: &Path) -> PathBuf {
+    use std::path::Component;
+    let mut out: Vec<Component> = Vec::new();
+    for c in p.components() {
+        match c {
+            Component::CurDir => {}
+            Component::ParentDir => match out.last() {
+                Some(Component::Normal(_)) => {
+                    out.pop();
+                }
+                Some(Component::RootDir) | Some(Component::Prefix(_)) => {}
+                _ => out.push(c),
+            },
+            _ => out.push(c),
+        }
+    }
+    if out.is_empty() {
+        PathBuf::from(".")
+    } else {
+        out.iter().collect()
     }
 }
 
@@ -319,6 +344,13 @@ pub fn measurements_of(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn paths_are_folded() {
+        assert_eq!(normalize(Path::new("scenarios/kingston/../../data/x.txt")), PathBuf::from("data/x.txt"));
+        assert_eq!(normalize(Path::new("../a/./b")), PathBuf::from("../a/b"));
+        assert_eq!(normalize(Path::new("/x/../y")), PathBuf::from("/y"));
+    }
 
     #[test]
     fn locates_nested_keys_and_list_items() {
