@@ -69,5 +69,7 @@ fn rtklib_constraints_halve_the_outage_drift() {
     eprintln!("rtklib outages: GNSS only mean {:.2} m, constraints mean {:.2} m", p.mean, c.mean);
     assert_eq!(cons.outages.as_ref().unwrap().outages.len(), 5);
     assert!(c.mean <= 0.5 * p.mean, "constraints {} vs GNSS only {}", c.mean, p.mean);
+    // KF-GINS, GNSS position only: 43.4 m.
+    assert!(c.mean <= 10.0, "constraints: mean per-outage max drift {}", c.mean);
     assert_eq!(cons.initialisation.heading_from, "gnss_velocity");
 }

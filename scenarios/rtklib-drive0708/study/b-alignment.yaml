@@ -51,7 +51,8 @@ imu_model:
   arw_deg_per_sqrt_h: [3.8, 14.2, 0.6]
   vrw_m_per_s_per_sqrt_h: [0.5, 0.6, 0.9]
   gyro_bias_std_deg_per_h: [720.0, 720.0, 720.0]      # source config: 0.2 deg/s
-  accel_bias_std_mgal: [20000.0, 20000.0, 20000.0]    # source config: 0.2 m/s²
+  # The source config says 0.2 m/s²; the estimates on this drive reach 0.27 m/s² (x), so 0.5.
+  accel_bias_std_mgal: [50000.0, 50000.0, 50000.0]
   corr_time_h: 1.0
 initial:
   mode: gnss_heading
@@ -65,6 +66,7 @@ initial:
 measurements:
   - gnss_position:
       lever_arm_m: [0.0, -0.05, 0.0]      # antenna 5 cm left of the IMU (source's offsets)
+      std_scale: 3.0                      # the file's 1 cm std is a floor set by its author
       gate_probability: 0.99999
       gate_reacquire_after: 8
   - gnss_velocity:
