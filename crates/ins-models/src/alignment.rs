@@ -286,23 +286,7 @@ mod tests {
     use crate::earth::omega_ie_n;
     use crate::rotation::wrap_pi;
 
-    /// Deterministic pseudo-random numbers (xorshift64*, Box–Muller).
-    struct Rng(u64);
-    impl Rng {
-        fn uniform(&mut self) -> f64 {
-            self.0 ^= self.0 >> 12;
-            self.0 ^= self.0 << 25;
-            self.0 ^= self.0 >> 27;
-            ((self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-        }
-        fn normal(&mut self) -> f64 {
-            let (u1, u2) = (self.uniform(), self.uniform());
-            (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-        }
-        fn vec3(&mut self, s: f64) -> Vector3<f64> {
-            Vector3::new(self.normal(), self.normal(), self.normal()) * s
-        }
-    }
+    use crate::rng::Rng;
 
     /// Exact static increments at attitude `rpy` and latitude `lat`, plus optional white noise.
     fn synth(
@@ -360,7 +344,7 @@ mod tests {
     #[test]
     fn noisy_data_errors_match_the_returned_std() {
         let lat = 44.0f64.to_radians();
-        let mut rng = Rng(0x1234_5678);
+        let mut rng = Rng::new(0x1234_5678, 0);
         let (mut z_tilt, mut z_yaw, mut count) = (0.0, 0.0, 0.0);
         for trial in 0..200 {
             let rpy = Vector3::new(0.03, -0.02, -3.0 + 0.03 * trial as f64);

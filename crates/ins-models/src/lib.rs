@@ -9,6 +9,7 @@ pub mod earth;
 pub mod kinematics;
 pub mod mechanization;
 pub mod process;
+pub mod rng;
 pub mod rotation;
 pub mod state;
 pub mod static_detector;

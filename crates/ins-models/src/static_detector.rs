@@ -676,23 +676,7 @@ mod tests {
         assert!(initial > 20.0, "initial static time {initial}");
     }
 
-    /// Deterministic pseudo-random numbers (xorshift64*, Box–Muller).
-    struct Rng(u64);
-    impl Rng {
-        fn uniform(&mut self) -> f64 {
-            self.0 ^= self.0 >> 12;
-            self.0 ^= self.0 << 25;
-            self.0 ^= self.0 >> 27;
-            ((self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-        }
-        fn normal(&mut self) -> f64 {
-            let (u1, u2) = (self.uniform(), self.uniform());
-            (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-        }
-        fn vec3(&mut self, s: f64) -> Vector3<f64> {
-            Vector3::new(self.normal(), self.normal(), self.normal()) * s
-        }
-    }
+    use crate::rng::Rng;
 
     fn static_sample(t: f64, dt: f64, f: Vector3<f64>, w: Vector3<f64>) -> ImuIncrement {
         ImuIncrement { t_s: t, dt_s: dt, dtheta_rad: w * dt, dvel_mps: f * dt }
@@ -724,7 +708,7 @@ mod tests {
         let rot = crate::rotation::euler_to_dcm(&Vector3::new(0.7, -0.4, 2.2));
         let cfg = StaticDetectorConfig::kingston_tactical();
         let (mut a, mut b) = (StaticDetector::new(cfg).expect("cfg"), StaticDetector::new(cfg).expect("cfg"));
-        let mut rng = Rng(7);
+        let mut rng = Rng::new(7, 0);
         for k in 1..=100 {
             // Anisotropic, correlated noise so that the off-diagonal entries are not zero.
             let e = rng.vec3(0.01);
@@ -745,7 +729,7 @@ mod tests {
     fn running_sums_match_a_direct_computation() {
         let cfg = StaticDetectorConfig { window_s: 1.0, ..StaticDetectorConfig::kingston_tactical() };
         let mut det = StaticDetector::new(cfg).expect("cfg");
-        let mut rng = Rng(11);
+        let mut rng = Rng::new(11, 0);
         let mut hist = Vec::new();
         for k in 1..=10_037 {
             let f = Vector3::new(0.3, -0.2, -9.8) + rng.vec3(0.05);

@@ -27,7 +27,8 @@
 
 pub mod gnss_model;
 pub mod imu_model;
-pub mod rng;
+/// The seeded noise generator (shared with the tests of `ins_models`).
+pub use ins_models::rng;
 pub mod trajectory;
 pub mod writer;
 

@@ -16,7 +16,7 @@ fn splitmix64(state: &mut u64) -> u64 {
 /// xoshiro256** generator with a cached second Box–Muller deviate.
 ///
 /// ```
-/// use scenarios::simulate::rng::Rng;
+/// use ins_models::rng::Rng;
 /// let mut a = Rng::new(42, 1);
 /// let mut b = Rng::new(42, 1);
 /// assert_eq!(a.normal(), b.normal());
@@ -71,5 +71,12 @@ impl Rng {
     /// Three independent normal deviates scaled per axis by `std`.
     pub fn normal3(&mut self, std: &nalgebra::Vector3<f64>) -> nalgebra::Vector3<f64> {
         nalgebra::Vector3::new(self.normal() * std.x, self.normal() * std.y, self.normal() * std.z)
+    }
+}
+
+impl Rng {
+    /// Three independent normal draws scaled by the same `std`.
+    pub fn vec3(&mut self, std: f64) -> nalgebra::Vector3<f64> {
+        nalgebra::Vector3::new(self.normal(), self.normal(), self.normal()) * std
     }
 }
