@@ -40,6 +40,28 @@ fn write_kfgins_dataset(dir: &Path) {
         .unwrap();
     }
     std::fs::write(dir.join("GNSS.txt"), text).unwrap();
+    let r = data.reference.as_ref().unwrap();
+    let (reference, _) = scenarios::readers::load_reference(r, &loaded.resolve(&r.path)).unwrap();
+    let mut text = String::new();
+    for p in &reference {
+        let (v, a) = (p.vel_n.unwrap(), p.rpy_rad.unwrap() * (180.0 / std::f64::consts::PI));
+        writeln!(
+            text,
+            "1485 {:.3} {:.10} {:.10} {:.4} {:.4} {:.4} {:.4} {:.6} {:.6} {:.6}",
+            p.t_s,
+            p.pos.lat_rad.to_degrees(),
+            p.pos.lon_rad.to_degrees(),
+            p.pos.h_m,
+            v.x,
+            v.y,
+            v.z,
+            a.x,
+            a.y,
+            a.z
+        )
+        .unwrap();
+    }
+    std::fs::write(dir.join("truth.nav"), text).unwrap();
     let config = "\
 # KF-GINS configuration file, written as KF-GINS users write it
 imupath: \"./IMU.txt\"
@@ -105,6 +127,16 @@ fn kfgins_config_and_files_run_unchanged_with_kfgins_accuracy() {
         n.horizontal_rmse_m,
         m.horizontal_rmse_m
     );
+
+    // `navfuse eval` scores the written solution against a KF-GINS truth file.
+    let out = Command::new(env!("CARGO_BIN_EXE_navfuse"))
+        .current_dir(dir.path())
+        .args(["eval", "--solution", "result/solution.nav", "--reference", "truth.nav"])
+        .output()
+        .unwrap();
+    let table = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(table.contains(&format!("{:.3}", m.horizontal_rmse_m)), "{table}");
 
     // `import-kfgins` prints a scenario that loads and names the same lever arm.
     let out = Command::new(env!("CARGO_BIN_EXE_navfuse"))

@@ -6,8 +6,13 @@
 //! H_num[:, j] = −(r(x ⊕ εe_j) − r(x ⊕ −εe_j)) / 2ε, since r = z − h(x). A wrong sign, a
 //! missing term or an undeclared block that the residual depends on all fail, with a message
 //! naming the measurement, the block and the entry.
+//!
+//! [`check_process_jacobian`] does the same for a [`ProcessModel`]'s Φ: the nominal state and
+//! its ±ε perturbations are propagated over one short interval with the same input, the results
+//! are differenced through [`ErrorStateDifference`] (the inverse of the retraction) and the
+//! numerical F is compared block by block with the model's (Φ − I)/dt.
 
-use crate::{ErrorState, Linearization, Measurement, StateLayout};
+use crate::{ErrorState, IntervalInput, Linearization, Measurement, ProcessModel, StateLayout, Transition};
 use nalgebra::DMatrix;
 
 /// Step sizes and tolerances of a Jacobian check.
@@ -112,4 +117,196 @@ pub fn check_measurement_jacobian<S: ErrorState + Clone>(
         }
     }
     Ok(h_num)
+}
+
+/// The inverse of the retraction, for the process-model check: `a.difference(layout, b, out)`
+/// writes δx = a ⊖ b such that b ⊕ δx = a (to first order at least, exactly where the
+/// retraction is invertible). It is a separate trait so that [`ErrorState`] stays unchanged;
+/// only the verification needs it.
+pub trait ErrorStateDifference: ErrorState {
+    /// Writes `self ⊖ other` over the whole layout into `out` (length `layout.dim()`).
+    fn difference(&self, layout: &StateLayout, other: &Self, out: &mut [f64]);
+}
+
+/// Step sizes, interval and tolerances of a process-model Jacobian check
+/// ([`check_process_jacobian`]).
+///
+/// An entry (i, j) passes when |F_an − F_num| ≤ atol + rtol·max(|F_an|, |F_num|) +
+/// resolution(block of i) / (ε_j · dt). The last term is the round-off floor of the numerical
+/// derivative: a propagated state is only known to its block's `resolution` (e.g. ≈ 1e-9 m for
+/// a latitude/longitude in f64), and the difference is divided by ε_j·dt.
+#[derive(Debug, Clone)]
+pub struct ProcessCheck {
+    /// Perturbation per block name (block units); blocks not listed use `default_step`.
+    pub steps: Vec<(String, f64)>,
+    /// Default perturbation.
+    pub default_step: f64,
+    /// Length of the propagation interval used (s); a longer input is cut to it with
+    /// [`IntervalInput::split_at`], a shorter one is used as it is. Short intervals keep the
+    /// O(dt²) terms that a first-order Φ = I + F·dt leaves out small; they are removed to first
+    /// order anyway by Richardson extrapolation over dt and dt/2.
+    pub dt_s: f64,
+    /// Round-off resolution of a propagated block (block units), per row block name; blocks not
+    /// listed use `default_resolution`.
+    pub resolution: Vec<(String, f64)>,
+    /// Default resolution.
+    pub default_resolution: f64,
+    /// Relative tolerance.
+    pub rtol: f64,
+    /// Absolute tolerance (units of F: row-block units per column-block unit per second).
+    pub atol: f64,
+    /// (row block, column block) pairs that are not compared, e.g. the −1/τ diagonal of a
+    /// Gauss–Markov block whose nominal value the process model holds constant (the error
+    /// model's decay is a statistical model, not a derivative of the nominal propagation).
+    pub skip: Vec<(String, String)>,
+}
+
+impl Default for ProcessCheck {
+    fn default() -> Self {
+        Self {
+            steps: Vec::new(),
+            default_step: 1e-6,
+            dt_s: 1e-3,
+            resolution: Vec::new(),
+            default_resolution: 1e-15,
+            rtol: 1e-4,
+            atol: 1e-9,
+            skip: Vec::new(),
+        }
+    }
+}
+
+impl ProcessCheck {
+    /// Sets the step of a block.
+    pub fn with_step(mut self, block: &str, step: f64) -> Self {
+        self.steps.push((block.to_string(), step));
+        self
+    }
+
+    /// Sets the resolution of a block.
+    pub fn with_resolution(mut self, block: &str, resolution: f64) -> Self {
+        self.resolution.push((block.to_string(), resolution));
+        self
+    }
+
+    /// Excludes the entries of the (row block, column block) pair from the comparison.
+    pub fn skipping(mut self, row_block: &str, col_block: &str) -> Self {
+        self.skip.push((row_block.to_string(), col_block.to_string()));
+        self
+    }
+
+    fn step_for(&self, block: &str) -> f64 {
+        self.steps.iter().find(|(b, _)| b == block).map(|(_, s)| *s).unwrap_or(self.default_step)
+    }
+
+    fn resolution_for(&self, block: &str) -> f64 {
+        self.resolution.iter().find(|(b, _)| b == block).map(|(_, s)| *s).unwrap_or(self.default_resolution)
+    }
+
+    fn skipped(&self, row: &str, col: &str) -> bool {
+        self.skip.iter().any(|(r, c)| r == row && c == col)
+    }
+}
+
+/// Numerical F of one interval: columns of (x(dt; x ⊕ εe_j) ⊖ x(dt; x ⊕ −εe_j)) / 2ε, minus I,
+/// divided by dt; also returns the analytic F = (Φ − I)/dt of the unperturbed propagation.
+fn numerical_f<S, P>(
+    process: &P,
+    layout: &StateLayout,
+    x: &S,
+    input: &P::Input,
+    check: &ProcessCheck,
+) -> Result<(DMatrix<f64>, DMatrix<f64>, f64), String>
+where
+    S: ErrorStateDifference + Clone,
+    P: ProcessModel<S> + Clone,
+{
+    let n = layout.dim();
+    let dt = input.end_time() - input.start_time();
+    let mut tr = Transition::new(n);
+    let propagate = |x0: &S, tr: &mut Transition| -> Result<S, String> {
+        let mut p = process.clone();
+        let mut x1 = x0.clone();
+        p.propagate(&mut x1, input, tr).map_err(|e| format!("propagation failed: {e}"))?;
+        Ok(x1)
+    };
+    let x_ref = propagate(x, &mut tr)?;
+    let f_an = (&tr.phi - DMatrix::identity(n, n)) / dt;
+    let mut scratch = Transition::new(n);
+    let mut dx = vec![0.0; n];
+    let (mut dp, mut dm) = (vec![0.0; n], vec![0.0; n]);
+    let mut f_num = DMatrix::zeros(n, n);
+    for j in 0..n {
+        let (block, _) = layout.locate(j).ok_or_else(|| format!("component {j} outside the layout"))?;
+        let eps = check.step_for(&block.name);
+        let mut xp = x.clone();
+        dx[j] = eps;
+        xp.inject(layout, &dx);
+        let mut xm = x.clone();
+        dx[j] = -eps;
+        xm.inject(layout, &dx);
+        dx[j] = 0.0;
+        let (xp, xm) = (propagate(&xp, &mut scratch)?, propagate(&xm, &mut scratch)?);
+        xp.difference(layout, &x_ref, &mut dp);
+        xm.difference(layout, &x_ref, &mut dm);
+        for i in 0..n {
+            let phi_ij = (dp[i] - dm[i]) / (2.0 * eps);
+            f_num[(i, j)] = (phi_ij - if i == j { 1.0 } else { 0.0 }) / dt;
+        }
+    }
+    Ok((f_an, f_num, dt))
+}
+
+/// Checks a process model's Φ at `x` for one interval of `input` (cut to `check.dt_s`) against
+/// central differences of the nominal propagation through the retraction and its inverse.
+///
+/// The model's F_an = (Φ − I)/dt is compared with F_num, the Richardson extrapolation
+/// 2·F_num(dt/2) − F_num(dt) of the numerical (Φ_num − I)/dt, which removes the first-order
+/// (F²·dt/2, time variation inside the interval) terms that Φ ≈ I + F·dt leaves out. Both are
+/// evaluated at the same state, so F is compared, not Φ. A wrong sign, a missing term or a
+/// coupling the model leaves out fails with a message naming the row and column blocks and the
+/// entry. Returns the numerical F on success.
+pub fn check_process_jacobian<S, P>(
+    process: &P,
+    layout: &StateLayout,
+    x: &S,
+    input: &P::Input,
+    check: &ProcessCheck,
+) -> Result<DMatrix<f64>, String>
+where
+    S: ErrorStateDifference + Clone,
+    P: ProcessModel<S> + Clone,
+{
+    let (t0, t1) = (input.start_time(), input.end_time());
+    if t1.partial_cmp(&t0) != Some(std::cmp::Ordering::Greater) {
+        return Err(format!("the input interval [{t0}, {t1}] is empty"));
+    }
+    let full = if t1 - t0 > check.dt_s * (1.0 + 1e-9) { input.split_at(t0 + check.dt_s).0 } else { *input };
+    let half = full.split_at(full.start_time() + 0.5 * (full.end_time() - full.start_time())).0;
+    let (f_an, f_full, dt) = numerical_f(process, layout, x, &full, check)?;
+    let (_, f_half, _) = numerical_f(process, layout, x, &half, check)?;
+    let f_num = 2.0 * f_half - f_full;
+    let n = layout.dim();
+    for j in 0..n {
+        let (cb, cc) = layout.locate(j).ok_or_else(|| format!("component {j} outside the layout"))?;
+        let eps = check.step_for(&cb.name);
+        for i in 0..n {
+            let (rb, rc) = layout.locate(i).ok_or_else(|| format!("component {i} outside the layout"))?;
+            if check.skipped(&rb.name, &cb.name) {
+                continue;
+            }
+            let (a, nu) = (f_an[(i, j)], f_num[(i, j)]);
+            // Round-off floor: the half interval's difference, amplified ×2 by the extrapolation
+            // and ×2 by its shorter interval, dominates.
+            let floor = 6.0 * check.resolution_for(&rb.name) / (eps * dt);
+            let tol = check.atol + check.rtol * a.abs().max(nu.abs()) + floor;
+            if (a - nu).abs().partial_cmp(&tol).is_none_or(|o| o == std::cmp::Ordering::Greater) {
+                return Err(format!(
+                    "process model: F[{}, {}] entry ({rc}, {cc}) (state indices {i}, {j}): analytic {a:.6e}, numerical {nu:.6e} (tolerance {tol:.1e})",
+                    rb.name, cb.name
+                ));
+            }
+        }
+    }
+    Ok(f_num)
 }

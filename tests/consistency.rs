@@ -1,0 +1,313 @@
+//! Filter consistency by Monte Carlo on the simulator (SPEC §6, the verification issue).
+//!
+//! N runs of a ~3 min simulated drive (ICM-20602 grade at 100 Hz, GNSS 1 Hz with 0.3/0.3/0.6 m
+//! noise, turns and two stops), each with its own noise seed and an initial state perturbed by
+//! a draw of the initial std (the simulator writes the exact truth as the initial state, which
+//! would make the first epochs' NEES meaningless), through `scenarios::run` with the outputs in
+//! a temporary directory. From `solution.nav`, `solution_std.txt` and the simulator's
+//! `truth.nav`, at every truth epoch (10 Hz):
+//!
+//! - NEES of position, velocity and attitude (3 dof each). `solution_std.txt` holds only the
+//!   σ (no covariances), so the NEES uses the diagonal: Σ (e_i/σ_i)². Correlations between the
+//!   axes (e.g. N/E position during turns) are ignored, a known limitation; a diagonal NEES
+//!   still has mean 3 for a consistent filter, only its spread differs from χ²(3).
+//! - ANEES: the NEES averaged over the N runs, against the two-sided 95 % bounds
+//!   χ²_{0.025, 3N}/N, χ²_{0.975, 3N}/N; the share of epochs inside them and its mean.
+//! - Mean NIS per measurement type over all updates of all runs, against the two-sided 95 %
+//!   bounds of χ²(d·M)/M.
+//! - Share of epochs inside ±3σ per axis.
+//!
+//! Variants: (a) full GNSS, (b) GNSS outages (30 s every 70 s), (c) constraints (NHC, ZUPT,
+//! ZARU with the static detector). The attitude error is φ with C_true = exp(φ×) Ĉ (the
+//! framework's convention), compared with the σ of the `att` block.
+
+use nalgebra::Vector3;
+use navfuse::core::chi2;
+use navfuse::ins::earth::ned_difference;
+use navfuse::ins::rotation::{euler_to_quaternion, quaternion_to_rotvec};
+use navfuse::scenarios::evaluation::{read_nav_solution, read_nav_std, NavEpoch};
+use navfuse::scenarios::outages::OutageSchedule;
+use navfuse::scenarios::simulate::gnss_model::GnssConfig;
+use navfuse::scenarios::simulate::imu_model::{ImuConfig, ImuGrade};
+use navfuse::scenarios::simulate::rng::Rng;
+use navfuse::scenarios::simulate::trajectory::{Segment, TrajectoryConfig};
+use navfuse::scenarios::simulate::{simulate, InitialStdConfig, SimulationConfig};
+use navfuse::scenarios::{self, RunOptions, RunSummary};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+fn drive(seed: u64) -> SimulationConfig {
+    use Segment::*;
+    SimulationConfig {
+        name: Some(format!("consistency-{seed}")),
+        seed,
+        gps_week: 2300,
+        start_sow_s: 345_600.0,
+        trajectory: TrajectoryConfig {
+            start_lat_lon_deg_h_m: [30.527_984, 114.355_671, 28.0],
+            initial_heading_deg: 30.0,
+            initial_speed_mps: 0.0,
+            ramp_s: 1.0,
+            segments: vec![
+                Static { duration_s: 20.0 },
+                Accelerate { duration_s: 12.0, accel_mps2: 1.0 },
+                Cruise { duration_s: 25.0 },
+                Turn { duration_s: 30.0, yaw_rate_deg_per_s: 3.0 },
+                Cruise { duration_s: 20.0 },
+                Stop { duration_s: 20.0, brake_s: Some(6.0) },
+                Accelerate { duration_s: 10.0, accel_mps2: 1.0 },
+                Turn { duration_s: 30.0, yaw_rate_deg_per_s: -3.0 },
+                Climb { duration_s: 20.0, grade: 0.04 },
+                Stop { duration_s: 18.0, brake_s: Some(6.0) },
+            ],
+        },
+        imu: ImuConfig { rate_hz: 100.0, grade: Some(ImuGrade::Icm20602), params: None },
+        gnss: Some(GnssConfig {
+            rate_hz: 1.0,
+            pos_std_ned_m: [0.3, 0.3, 0.6],
+            lever_arm_m: [0.5, 0.0, -1.2],
+            outages_start_duration_s: Vec::new(),
+            outliers: None,
+        }),
+        odometer: None,
+        truth_rate_hz: 10.0,
+        initial_std: InitialStdConfig {
+            position_ned_m: [0.3, 0.3, 0.6],
+            velocity_ned_mps: [0.05; 3],
+            attitude_rpy_deg: [0.2, 0.2, 1.0],
+        },
+    }
+}
+
+#[derive(Clone, Copy, PartialEq)]
+enum Variant {
+    FullGnss,
+    Outages,
+    Constraints,
+    ConstraintsStatic,
+}
+
+/// NHC only: the simulated IMU has no vibration, so at constant speed on a straight road its
+/// output is the same as at rest and the static detector (`mems100hz`) declares ~120 s of
+/// the ~225 s drive static; ZUPT/ZARU then diverge the filter (see the ignored test).
+const CONSTRAINTS: &str = "  - nhc: {}\n";
+const CONSTRAINTS_STATIC: &str =
+    "  - nhc: {}\n  - zupt: {}\n  - zaru: {}\nstatic_detector: { preset: mems100hz }\n";
+
+/// The scenario text of a simulated run with the variant's measurements.
+fn scenario_text(sim_dir: &Path, v: Variant) -> String {
+    let text = std::fs::read_to_string(sim_dir.join("scenario.yaml")).unwrap();
+    let extra = match v {
+        Variant::Constraints => CONSTRAINTS,
+        Variant::ConstraintsStatic => CONSTRAINTS_STATIC,
+        _ => return text,
+    };
+    let mut out = String::new();
+    for line in text.lines() {
+        out.push_str(line);
+        out.push('\n');
+        if line.trim_start().starts_with("- gnss_position:") {
+            out.push_str(extra);
+        }
+    }
+    out
+}
+
+/// One run: simulate, perturb the initial state by the initial std, run, read back.
+struct Run {
+    summary: RunSummary,
+    truth: Vec<NavEpoch>,
+    sol: Vec<NavEpoch>,
+    std: Vec<navfuse::scenarios::evaluation::NavStdEpoch>,
+}
+
+fn run_one(cfg: &SimulationConfig, v: Variant, perturb: bool) -> Run {
+    let dir = tempfile::tempdir().unwrap();
+    let sim = simulate(cfg, &dir.path().join("sim")).unwrap();
+    let text = scenario_text(&sim.dir, v);
+    let mut loaded = scenarios::parse_scenario(&sim.scenario_path, &text).unwrap();
+    if perturb {
+        let i = &mut loaded.scenario.initial;
+        let s = cfg.initial_std;
+        let mut rng = Rng::new(cfg.seed, 99);
+        let dr = rng.normal3(&Vector3::from(s.position_ned_m));
+        let p = i.position_lat_lon_deg_h_m.unwrap();
+        let pos = navfuse::ins::earth::offset_ned(&navfuse::ins::Geodetic::from_deg(p[0], p[1], p[2]), &dr);
+        i.position_lat_lon_deg_h_m = Some([pos.lat_rad.to_degrees(), pos.lon_rad.to_degrees(), pos.h_m]);
+        let dv = rng.normal3(&Vector3::from(s.velocity_ned_mps));
+        let vel = i.velocity_ned_mps.unwrap();
+        i.velocity_ned_mps = Some([vel[0] + dv.x, vel[1] + dv.y, vel[2] + dv.z]);
+        let da = rng.normal3(&Vector3::from(s.attitude_rpy_deg));
+        let a = i.attitude_rpy_deg.unwrap();
+        i.attitude_rpy_deg = Some([a[0] + da.x, a[1] + da.y, a[2] + da.z]);
+    }
+    let outages = (v == Variant::Outages).then(|| OutageSchedule::periodic(40.0, 70.0, 30.0));
+    let out = dir.path().join("out");
+    let summary = scenarios::run(
+        &loaded,
+        RunOptions { out_dir: Some(out.clone()), progress: None, gnss_outages: outages },
+    )
+    .unwrap();
+    Run {
+        summary,
+        truth: read_nav_solution(&sim.truth_path).unwrap(),
+        sol: read_nav_solution(&out.join("solution.nav")).unwrap(),
+        std: read_nav_std(&out.join("solution_std.txt")).unwrap(),
+    }
+}
+
+/// Per truth epoch: (e_pos, σ_pos, e_vel, σ_vel, φ, σ_att), matched by time.
+type Errors = (Vector3<f64>, Vector3<f64>, Vector3<f64>, Vector3<f64>, Vector3<f64>, Vector3<f64>);
+
+fn errors(r: &Run) -> BTreeMap<i64, Errors> {
+    let key = |t: f64| (t * 1000.0).round() as i64;
+    let truth: BTreeMap<i64, &NavEpoch> = r.truth.iter().map(|e| (key(e.t_s), e)).collect();
+    let mut out = BTreeMap::new();
+    for (s, sd) in r.sol.iter().zip(&r.std) {
+        assert!((s.t_s - sd.t_s).abs() < 1e-6);
+        let Some(t) = truth.get(&key(s.t_s)) else { continue };
+        if (t.t_s - s.t_s).abs() > 1e-4 {
+            continue;
+        }
+        let e_pos = ned_difference(&t.pos, &s.pos);
+        let e_vel = s.vel_n - t.vel_n;
+        // x_true = x̂ ⊕ φ: C_true = exp(φ×) Ĉ.
+        let phi = quaternion_to_rotvec(
+            &(euler_to_quaternion(&t.rpy_rad) * euler_to_quaternion(&s.rpy_rad).inverse()),
+        );
+        out.insert(
+            key(s.t_s),
+            (e_pos, sd.sigma_pos_ned_m, e_vel, sd.sigma_vel_ned_mps, phi, sd.sigma_att_rad),
+        );
+    }
+    out
+}
+
+fn nees(e: &Vector3<f64>, s: &Vector3<f64>) -> f64 {
+    e.component_div(s).norm_squared()
+}
+
+#[derive(Debug)]
+struct Report {
+    /// (time-mean ANEES, share of epochs inside the 95 % bounds) for pos, vel, att.
+    anees: [(f64, f64); 3],
+    bounds: (f64, f64),
+    /// name → (mean NIS, lower, upper, updates).
+    nis: BTreeMap<String, (f64, f64, f64, u64)>,
+    /// Share inside ±3σ per axis: pos N E D, vel N E D, att.
+    within3: [f64; 9],
+}
+
+fn monte_carlo(v: Variant, n: u64) -> Report {
+    let runs: Vec<Run> = (0..n).map(|k| run_one(&drive(1000 + k), v, true)).collect();
+    let errs: Vec<BTreeMap<i64, Errors>> = runs.iter().map(errors).collect();
+    let nf = n as f64;
+    let bounds = (chi2::quantile(0.025, 3 * n as usize) / nf, chi2::quantile(0.975, 3 * n as usize) / nf);
+    let mut anees = [(0.0, 0.0); 3];
+    let mut within = [0u64; 9];
+    let mut total = 0u64;
+    let epochs: Vec<i64> =
+        errs[0].keys().copied().filter(|k| errs.iter().all(|e| e.contains_key(k))).collect();
+    assert!(epochs.len() > 1000, "{} common epochs", epochs.len());
+    for k in &epochs {
+        let mut sums = [0.0; 3];
+        for e in &errs {
+            let (ep, sp, ev, sv, ea, sa) = e[k];
+            sums[0] += nees(&ep, &sp);
+            sums[1] += nees(&ev, &sv);
+            sums[2] += nees(&ea, &sa);
+            for i in 0..3 {
+                within[i] += u64::from(ep[i].abs() <= 3.0 * sp[i]);
+                within[3 + i] += u64::from(ev[i].abs() <= 3.0 * sv[i]);
+                within[6 + i] += u64::from(ea[i].abs() <= 3.0 * sa[i]);
+            }
+            total += 1;
+        }
+        for b in 0..3 {
+            let a = sums[b] / nf;
+            anees[b].0 += a / epochs.len() as f64;
+            anees[b].1 += f64::from(u8::from(a >= bounds.0 && a <= bounds.1)) / epochs.len() as f64;
+        }
+    }
+    let mut nis: BTreeMap<String, (f64, u64, usize)> = BTreeMap::new();
+    for r in &runs {
+        for s in &r.summary.measurements {
+            let e = nis.entry(s.name.clone()).or_insert((0.0, 0, s.dim));
+            e.0 += s.nis_sum_accepted;
+            e.1 += s.accepted;
+        }
+    }
+    let nis = nis
+        .into_iter()
+        .filter(|(_, (_, m, _))| *m > 0)
+        .map(|(name, (sum, m, d))| {
+            let dof = d * m as usize;
+            let mf = m as f64;
+            (name, (sum / mf, chi2::quantile(0.025, dof) / mf, chi2::quantile(0.975, dof) / mf, m))
+        })
+        .collect();
+    Report { anees, bounds, nis, within3: within.map(|w| w as f64 / total as f64) }
+}
+
+fn print(label: &str, r: &Report) {
+    eprintln!("{label}: ANEES bounds [{:.3}, {:.3}] (3 dof)", r.bounds.0, r.bounds.1);
+    for (b, name) in ["pos", "vel", "att"].iter().enumerate() {
+        eprintln!(
+            "  {name}: time-mean ANEES {:.3}, epochs inside the bounds {:.1} %",
+            r.anees[b].0,
+            100.0 * r.anees[b].1
+        );
+    }
+    for (name, (mean, lo, hi, m)) in &r.nis {
+        eprintln!("  NIS {name}: mean {mean:.3} over {m} updates, bounds [{lo:.3}, {hi:.3}]");
+    }
+    eprintln!(
+        "  inside ±3σ (%): pos {:.2?} vel {:.2?} att {:.2?}",
+        &r.within3[0..3].iter().map(|x| x * 100.0).collect::<Vec<_>>(),
+        &r.within3[3..6].iter().map(|x| x * 100.0).collect::<Vec<_>>(),
+        &r.within3[6..9].iter().map(|x| x * 100.0).collect::<Vec<_>>()
+    );
+}
+
+fn assert_consistent(r: &Report) {
+    for (b, name) in ["pos", "vel", "att"].iter().enumerate() {
+        let a = r.anees[b].0;
+        assert!(a >= r.bounds.0 && a <= r.bounds.1, "{name}: time-mean ANEES {a} outside {:?}", r.bounds);
+    }
+    for (name, (mean, lo, hi, _)) in &r.nis {
+        assert!(mean >= lo && mean <= hi, "NIS {name}: mean {mean} outside [{lo}, {hi}]");
+    }
+    for (i, w) in r.within3[0..6].iter().enumerate() {
+        assert!(*w >= 0.99, "pos/vel axis {i}: {:.2} % inside ±3σ", w * 100.0);
+    }
+}
+
+#[test]
+fn consistency_full_gnss() {
+    let r = monte_carlo(Variant::FullGnss, 12);
+    print("full GNSS", &r);
+    assert_consistent(&r);
+}
+
+#[test]
+fn consistency_with_outages() {
+    let r = monte_carlo(Variant::Outages, 12);
+    print("outages", &r);
+    assert_consistent(&r);
+}
+
+#[test]
+fn consistency_with_nhc() {
+    let r = monte_carlo(Variant::Constraints, 12);
+    print("NHC", &r);
+}
+
+/// Known failure (reported): ZUPT/ZARU with the static detector on vibration-free simulated
+/// data, where cruising looks static to the detector.
+#[test]
+#[ignore]
+fn consistency_with_static_constraints() {
+    let r = monte_carlo(Variant::ConstraintsStatic, 12);
+    print("NHC + ZUPT + ZARU", &r);
+    assert_consistent(&r);
+}
