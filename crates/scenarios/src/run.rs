@@ -286,6 +286,7 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
         ),
         None => None,
     };
+    let max_ins_speed = sc.static_detector.as_ref().map_or(f64::INFINITY, |s| s.max_ins_speed_mps);
     // Initial state (this reads the alignment samples).
     let start = sc.time.start_s.unwrap_or(f64::NEG_INFINITY);
     let noise = imu_noise(&sc.imu_model);
@@ -438,7 +439,8 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
         }
         if let Some(d) = detector.as_mut() {
             let pos = filter.state().pva.pos;
-            let decision = d.push(&sample, gravity(pos.lat_rad, pos.h_m));
+            let imu_static = d.push(&sample, gravity(pos.lat_rad, pos.h_m));
+            let decision = imu_static && filter.state().pva.vel_n.norm() < max_ins_speed;
             filter.state_mut().aux.is_static = Some(decision);
             static_stats.push(sample.t_s, decision);
             // The decision at the first IMU epoch after each reference epoch, for scoring.

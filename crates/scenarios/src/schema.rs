@@ -237,7 +237,7 @@ pub enum DetectorPreset {
 
 /// The static detector of a scenario: a preset, any of whose thresholds can be overridden, or
 /// every threshold given.
-#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct StaticDetectorSpec {
     /// Starting point.
@@ -261,6 +261,14 @@ pub struct StaticDetectorSpec {
     /// Continuous static time before a static decision (s).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub min_duration_s: Option<f64>,
+    /// A static decision also needs the filter's own speed below this (m/s): an IMU alone cannot
+    /// tell a smooth cruise from rest, and a false ZUPT is worse than a missed one.
+    #[serde(default = "default_max_ins_speed")]
+    pub max_ins_speed_mps: f64,
+}
+
+fn default_max_ins_speed() -> f64 {
+    1.0
 }
 
 impl StaticDetectorSpec {
@@ -300,6 +308,9 @@ impl StaticDetectorSpec {
             min_duration_s: pick(self.min_duration_s, base.map(|b| b.min_duration_s), "min_duration_s")?,
         };
         cfg.validate()?;
+        if !(self.max_ins_speed_mps.is_finite() && self.max_ins_speed_mps > 0.0) {
+            return Err(format!("'max_ins_speed_mps' must be > 0, got {}", self.max_ins_speed_mps));
+        }
         Ok(cfg)
     }
 }

@@ -286,7 +286,7 @@ impl SimulationConfig {
             gnss: Some(GnssConfig {
                 rate_hz: 1.0,
                 pos_std_ned_m: [0.3, 0.3, 0.6],
-                lever_arm_m: [0.5, 0.0, -1.2],
+                lever_arm_m: [0.0, 0.0, 0.0],
                 outages_start_duration_s: Vec::new(),
                 outliers: None::<OutlierConfig>,
             }),
