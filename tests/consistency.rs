@@ -17,9 +17,9 @@
 //!   bounds of χ²(d·M)/M.
 //! - Share of epochs inside ±3σ per axis.
 //!
-//! Variants: (a) full GNSS, (b) GNSS outages (30 s every 70 s), (c) constraints (NHC, ZUPT,
-//! ZARU with the static detector). The attitude error is φ with C_true = exp(φ×) Ĉ (the
-//! framework's convention), compared with the σ of the `att` block.
+//! Variants: (a) full GNSS, (b) GNSS outages (30 s every 70 s), (c) NHC alone, (d) NHC, ZUPT,
+//! ZARU with a static detector set from the simulated IMU's noise. The attitude error is φ with
+//! C_true = exp(φ×) Ĉ (the framework's convention), compared with the σ of the `att` block.
 
 use nalgebra::Vector3;
 use navfuse::core::chi2;
@@ -87,19 +87,36 @@ enum Variant {
     ConstraintsStatic,
 }
 
-/// NHC only: the simulated IMU has no vibration, so at constant speed on a straight road its
-/// output is the same as at rest and the static detector (`mems100hz`) declares ~120 s of
-/// the ~225 s drive static; ZUPT/ZARU then diverge the filter (see the ignored test).
+/// NHC only (default std 0.1 m/s).
 const CONSTRAINTS: &str = "  - nhc: {}\n";
-const CONSTRAINTS_STATIC: &str =
-    "  - nhc: {}\n  - zupt: {}\n  - zaru: {}\nstatic_detector: { preset: mems100hz }\n";
+
+/// NHC + ZUPT + ZARU with a static detector set from the simulated ICM-20602 noise at 100 Hz
+/// (it has no vibration, so the IMU alone cannot tell a smooth cruise from rest; the
+/// detector's `max_ins_speed_mps` gate, 1 m/s by default, keeps ZUPT/ZARU at the stops):
+///
+/// - per-sample noise: ARW 0.2 deg/√h → 0.2/60·√100 = 0.033 deg/s of rate, VRW 0.2 m/s/√h →
+///   0.033 m/s² of specific force; the gyro bias (200 deg/h 1σ per axis, 0.056 deg/s) and the
+///   accelerometer bias (1000 mGal, 0.01 m/s²) shift the window means;
+/// - window 1 s, |mean |f| − g| ≤ 0.1 m/s² (≥ 3σ of the accelerometer bias along g), mean
+///   |ω| ≤ 0.5 deg/s (3σ of the bias norm ≈ 0.29 deg/s plus the noise's mean norm ≈ 0.05),
+///   √λ_max(Σ_f) ≤ 0.1 m/s² (3 × the noise), (λ_max − λ_min)/2 ≤ 0.005 (m/s²)², 0.5 s run;
+/// - ZARU std = the per-sample rate noise (its residual is one sample's rate: R is that
+///   sample's noise, the bias uncertainty is in HPHᵀ).
+fn constraints_static() -> String {
+    let zaru_std = 0.2 / 60.0 * 100f64.sqrt();
+    format!(
+        "  - nhc: {{}}\n  - zupt: {{}}\n  - zaru: {{ std_deg_per_s: {zaru_std:?} }}\n\
+         static_detector: {{ window_s: 1.0, accel_norm_tol_mps2: 0.1, gyro_norm_max_deg_per_s: 0.5, \
+         accel_std_max_mps2: 0.1, accel_cov_max_mps2_sq: 0.005, min_duration_s: 0.5, max_ins_speed_mps: 1.0 }}\n"
+    )
+}
 
 /// The scenario text of a simulated run with the variant's measurements.
 fn scenario_text(sim_dir: &Path, v: Variant) -> String {
     let text = std::fs::read_to_string(sim_dir.join("scenario.yaml")).unwrap();
     let extra = match v {
-        Variant::Constraints => CONSTRAINTS,
-        Variant::ConstraintsStatic => CONSTRAINTS_STATIC,
+        Variant::Constraints => CONSTRAINTS.to_string(),
+        Variant::ConstraintsStatic => constraints_static(),
         _ => return text,
     };
     let mut out = String::new();
@@ -107,7 +124,7 @@ fn scenario_text(sim_dir: &Path, v: Variant) -> String {
         out.push_str(line);
         out.push('\n');
         if line.trim_start().starts_with("- gnss_position:") {
-            out.push_str(extra);
+            out.push_str(&extra);
         }
     }
     out
@@ -302,12 +319,39 @@ fn consistency_with_nhc() {
     print("NHC", &r);
 }
 
-/// Known failure (reported): ZUPT/ZARU with the static detector on vibration-free simulated
-/// data, where cruising looks static to the detector.
+/// Still not consistent by the full criterion (kept ignored). With the `max_ins_speed_mps`
+/// gate and the ZARU std equal to the per-sample gyro noise the filter no longer diverges:
+/// over 12 runs the time-mean ANEES is pos 2.76, vel 1.96, att 2.75 (bounds [1.78, 4.54]) and
+/// the NIS of `gnss_position` (3.04, [2.90, 3.10]) and `zaru` (2.97, [2.93, 3.07]) are inside
+/// their bounds. What fails is the NIS of the two pseudo-measurements, far *below* their lower
+/// bounds: `nhc` 0.016 (bounds [1.97, 2.03]) and `zupt` 0.10 ([2.93, 3.07]). The simulated
+/// vehicle's lateral/vertical velocity and its velocity at rest are exactly zero, so the only
+/// "noise" of these constraints is zero and any R > 0 makes S = HPHᵀ + R too large. Shrinking
+/// R until the NIS reaches the bound does not give a consistent filter either (measured: NHC
+/// 1e-4 m/s and ZUPT 5e-4 m/s bring NIS nhc to 1.97 but ZUPT NIS to 3.50, GNSS NIS to 3.28 and
+/// the velocity ANEES to 8.9: the filter's own linearisation and discretisation errors and the
+/// static detector's lag at the start of motion are then no longer covered). The NIS test is
+/// not meaningful for an exact, noise-free constraint; the state consistency is checked by
+/// [`consistency_with_static_constraints_state`].
 #[test]
 #[ignore]
 fn consistency_with_static_constraints() {
     let r = monte_carlo(Variant::ConstraintsStatic, 12);
     print("NHC + ZUPT + ZARU", &r);
+    assert_consistent(&r);
+}
+
+/// NHC + ZUPT + ZARU with the static detector: the state (ANEES, ±3σ shares) and the NIS of
+/// the measurements with a real noise (`gnss_position`, `zaru`) are consistent, with the
+/// same bounds as the other variants; the NIS of the noise-free constraints `nhc` and `zupt`
+/// is excluded (see [`consistency_with_static_constraints`]).
+#[test]
+fn consistency_with_static_constraints_state() {
+    let mut r = monte_carlo(Variant::ConstraintsStatic, 12);
+    print("NHC + ZUPT + ZARU (state)", &r);
+    for name in ["gnss_position", "zaru", "nhc", "zupt"] {
+        assert!(r.nis.contains_key(name), "no '{name}' update");
+    }
+    r.nis.retain(|name, _| name != "nhc" && name != "zupt");
     assert_consistent(&r);
 }
