@@ -77,6 +77,19 @@ enum Command {
     },
     /// List the measurement plug-ins that scenario files can name.
     Measurements,
+    /// Run many scenarios or KF-GINS configurations in parallel, each into OUT/<stem>/, then
+    /// print a combined table and write OUT/batch_summary.json.
+    Batch {
+        /// Scenario (.yaml) or KF-GINS configuration files.
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
+        /// Output directory of the batch.
+        #[arg(long)]
+        out: PathBuf,
+        /// Worker threads (default: one per core).
+        #[arg(long)]
+        threads: Option<usize>,
+    },
 }
 
 fn main() -> ExitCode {
@@ -165,6 +178,15 @@ fn dispatch(cli: Cli) -> Result<(), ScenarioError> {
                 println!("{name}");
             }
             Ok(())
+        }
+        Some(Command::Batch { files, out, threads }) => {
+            let report = scenarios::batch::run_batch(&files, &out, threads)?;
+            print!("{}", scenarios::batch::summary_table(&report));
+            println!("  summary: {}", report.summary_path);
+            match report.failures() {
+                0 => Ok(()),
+                k => Err(ScenarioError::Other(format!("batch: {k} of {} runs failed", report.rows.len()))),
+            }
         }
     }
 }

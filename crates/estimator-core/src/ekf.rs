@@ -22,6 +22,64 @@ pub struct Covariance {
     cols: Vec<usize>,
     dx: DVector<f64>,
     w: Vec<f64>,
+    // Nonzero pattern of Φ, checked at every prediction and rebuilt when it changes.
+    phi_pattern: PhiPattern,
+}
+
+/// The nonzero pattern of an n × n matrix Φ (one flag per entry, column-major) and the column
+/// indices of the nonzero entries of each row (CSR without values: the values are read from
+/// Φ), with the work buffers of the sparse product (n ≤ 32 only), whose columns are padded to
+/// a multiple of 4 rows with zeros.
+#[derive(Debug, Clone, Default)]
+struct PhiPattern {
+    nonzero: Vec<u8>,
+    start: Vec<usize>,
+    col: Vec<usize>,
+    m: Vec<f64>,
+    b: Vec<f64>,
+    a: Vec<f64>,
+}
+
+impl PhiPattern {
+    fn with_dim(n: usize) -> Self {
+        // Larger states go through the dense products and need no work buffers.
+        let ld = if n <= 32 { n.div_ceil(4) * 4 } else { 0 };
+        Self {
+            // Flags that no matrix has (2): the first call builds the rows.
+            nonzero: vec![2; n * n],
+            start: vec![0; n + 1],
+            col: Vec::with_capacity(n * n),
+            m: vec![0.0; ld * n],
+            b: vec![0.0; ld * n],
+            a: vec![0.0; ld * n],
+        }
+    }
+
+    /// Compares the pattern of the column-major n × n matrix `phi` with the stored one (n²
+    /// comparisons, vectorised) and rebuilds the rows if it changed; returns the number of
+    /// nonzero entries.
+    #[inline(always)]
+    fn refresh(&mut self, phi: &[f64], n: usize) -> usize {
+        let mut diff = 0u8;
+        for (&v, &z) in phi.iter().zip(&self.nonzero) {
+            diff |= u8::from(v != 0.0) ^ z;
+        }
+        if diff != 0 {
+            for (z, &v) in self.nonzero.iter_mut().zip(phi) {
+                *z = u8::from(v != 0.0);
+            }
+            self.col.clear();
+            for r in 0..n {
+                for c in 0..n {
+                    if self.nonzero[c * n + r] == 1 {
+                        self.col.push(c);
+                    }
+                }
+                self.start[r + 1] = self.col.len();
+            }
+        }
+        self.col.len()
+    }
 }
 
 /// Result of [`Covariance::update`] before injection.
@@ -55,6 +113,7 @@ impl Covariance {
             cols: Vec::with_capacity(n),
             dx: DVector::zeros(n),
             w: vec![0.0; m],
+            phi_pattern: PhiPattern::with_dim(n),
         })
     }
 
@@ -80,21 +139,77 @@ impl Covariance {
 
     /// Prediction with the trapezoid process noise (paper eq. 6–7):
     /// P ← Φ (P + ½Q) Φᵀ + ½Q ( = Φ P Φᵀ + ½(Φ Q Φᵀ + Q) ).
+    ///
+    /// The nonzero pattern of Φ is read at every call (n² comparisons; the rows are rebuilt
+    /// only when it changes). A sparse Φ (the INS one has about a fifth of its entries
+    /// nonzero) goes through a product that skips its zero entries ([`sparse_predict`]), a
+    /// dense one through two dense products; both give the same P to rounding, exactly
+    /// symmetric.
     pub fn predict(&mut self, tr: &Transition) {
-        let n = self.dim();
-        for j in 0..n {
-            for i in 0..n {
-                self.p[(i, j)] += 0.5 * tr.q[(i, j)];
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU supports AVX2 (checked just above).
+                unsafe { self.predict_avx2(tr) };
+                return;
             }
         }
+        self.predict_impl(tr);
+    }
+
+    /// [`Self::predict_impl`] compiled for AVX2 (same operations in the same order, four
+    /// lanes: the same bits as without AVX2).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn predict_avx2(&mut self, tr: &Transition) {
+        self.predict_impl(tr)
+    }
+
+    #[inline(always)]
+    fn predict_impl(&mut self, tr: &Transition) {
+        let n = self.dim();
+        let nnz = self.phi_pattern.refresh(tr.phi.as_slice(), n);
+        // The sparse product costs about 2·nnz·n multiply-adds, the dense one 2n³ (faster per
+        // operation): the sparse one pays off below roughly half the entries.
+        if 2 * nnz > n * n {
+            self.predict_dense(tr);
+            return;
+        }
+        let pat = &mut self.phi_pattern;
+        let mut s = SparsePredict {
+            n,
+            phi: tr.phi.as_slice(),
+            q: tr.q.as_slice(),
+            start: &pat.start,
+            col: &pat.col,
+            p: self.p.as_mut_slice(),
+            m: &mut pat.m,
+            b: &mut pat.b,
+            a: &mut pat.a,
+        };
+        // One instance per dimension up to 32, with constant loop bounds (no bounds checks in
+        // the loops, full vectorisation); larger states go through the dense products.
+        macro_rules! dims {
+            ($($n:literal => $ld:literal),*) => {
+                match n {
+                    $($n => sparse_predict::<$n, $ld>(&mut s),)*
+                    _ => self.predict_dense(tr),
+                }
+            };
+        }
+        dims!(1 => 4, 2 => 4, 3 => 4, 4 => 4, 5 => 8, 6 => 8, 7 => 8, 8 => 8, 9 => 12, 10 => 12,
+            11 => 12, 12 => 12, 13 => 16, 14 => 16, 15 => 16, 16 => 16, 17 => 20, 18 => 20,
+            19 => 20, 20 => 20, 21 => 24, 22 => 24, 23 => 24, 24 => 24, 25 => 28, 26 => 28,
+            27 => 28, 28 => 28, 29 => 32, 30 => 32, 31 => 32, 32 => 32)
+    }
+
+    /// P ← Φ M Φᵀ + ½Q with M = P + ½Q, by two dense products.
+    fn predict_dense(&mut self, tr: &Transition) {
+        add_scaled(self.p.as_mut_slice(), tr.q.as_slice(), 0.5);
         tr.phi.transpose_to(&mut self.phi_t);
         self.tmp.gemm(1.0, &tr.phi, &self.p, 0.0);
         self.p.gemm(1.0, &self.tmp, &self.phi_t, 0.0);
-        for j in 0..n {
-            for i in 0..n {
-                self.p[(i, j)] += 0.5 * tr.q[(i, j)];
-            }
-        }
+        add_scaled(self.p.as_mut_slice(), tr.q.as_slice(), 0.5);
         self.symmetrise();
     }
 
@@ -274,6 +389,92 @@ impl Covariance {
     }
 }
 
+/// a ← a + k·b (same length).
+fn add_scaled(a: &mut [f64], b: &[f64], k: f64) {
+    for (x, y) in a.iter_mut().zip(b) {
+        *x += k * y;
+    }
+}
+
+/// The operands of [`sparse_predict`]: Φ, Q and P column-major n × n, the column indices of
+/// the nonzero entries of row i of Φ in `col[start[i]..start[i + 1]]`, and three work buffers
+/// of n columns padded to LD rows (the padding stays zero).
+struct SparsePredict<'a> {
+    n: usize,
+    phi: &'a [f64],
+    q: &'a [f64],
+    start: &'a [usize],
+    col: &'a [usize],
+    p: &'a mut [f64],
+    m: &'a mut [f64],
+    b: &'a mut [f64],
+    a: &'a mut [f64],
+}
+
+/// P ← Φ M Φᵀ + ½Q with M = P + ½Q over the nonzero entries of Φ only (n = N ≤ LD):
+/// 1. M = P + ½Q into the padded buffer `m`;
+/// 2. B = M Φᵀ column by column, B[:, i] = Σ_j Φ_ij M[:, j] (M is symmetric — P is kept
+///    exactly symmetric, Q is symmetric to rounding — so B = (ΦM)ᵀ);
+/// 3. A = Bᵀ = Φ M;
+/// 4. R = A Φᵀ column by column, R[:, l] = Σ_j Φ_lj A[:, j]; its lower triangle plus the
+///    symmetric part of ½Q is written into P and mirrored into the upper triangle.
+///
+/// The columns of steps 2 and 4 are accumulated in LD-long arrays (registers); multiplications
+/// and additions stay separate (no fused multiply-add), so that every build gives the same bits.
+#[inline(always)]
+fn sparse_predict<const N: usize, const LD: usize>(s: &mut SparsePredict<'_>) {
+    let n = N;
+    let (phi, q) = (&s.phi[..N * N], &s.q[..N * N]);
+    assert!(s.n == N && s.p.len() == N * N && s.m.len() == N * LD && s.b.len() == N * LD);
+    assert!(s.a.len() == N * LD && s.start.len() == N + 1);
+    for ((mc, pc), qc) in s.m.chunks_exact_mut(LD).zip(s.p.chunks_exact(n)).zip(q.chunks_exact(n)) {
+        for ((x, &pv), &qv) in mc.iter_mut().zip(pc).zip(qc) {
+            *x = pv + 0.5 * qv;
+        }
+    }
+    let column = |src: &[f64], j: usize| -> [f64; LD] {
+        let mut c = [0.0; LD];
+        c.copy_from_slice(&src[j * LD..(j + 1) * LD]);
+        c
+    };
+    for i in 0..n {
+        let mut acc = [0.0; LD];
+        for &j in &s.col[s.start[i]..s.start[i + 1]] {
+            let v = phi[j * n + i];
+            let mj = column(s.m, j);
+            for k in 0..LD {
+                acc[k] += v * mj[k];
+            }
+        }
+        s.b[i * LD..(i + 1) * LD].copy_from_slice(&acc);
+    }
+    for (c, ac) in s.a.chunks_exact_mut(LD).enumerate() {
+        for (r, x) in ac[..n].iter_mut().enumerate() {
+            *x = s.b[r * LD + c];
+        }
+    }
+    for l in 0..n {
+        let mut acc = [0.0; LD];
+        for &j in &s.col[s.start[l]..s.start[l + 1]] {
+            let v = phi[j * n + l];
+            let aj = column(s.a, j);
+            for k in 0..LD {
+                acc[k] += v * aj[k];
+            }
+        }
+        let pc = &mut s.p[l * n..(l + 1) * n];
+        let qc = &q[l * n..(l + 1) * n];
+        for i in l..n {
+            pc[i] = acc[i] + 0.25 * (qc[i] + q[i * n + l]);
+        }
+    }
+    for c in 0..n {
+        for r in c + 1..n {
+            s.p[r * n + c] = s.p[c * n + r];
+        }
+    }
+}
+
 /// The NIS threshold of a gate for a measurement of dimension `dof`.
 pub fn gate_threshold(gate: Gate, dof: usize) -> f64 {
     match gate {
@@ -377,6 +578,45 @@ mod tests {
         let expect = &phi * DMatrix::<f64>::identity(2, 2) * phi.transpose()
             + (&phi * &q * phi.transpose() + &q) * 0.5;
         assert!((cov.matrix() - expect).amax() < 1e-15);
+    }
+
+    /// The sparse prediction (and the dense fallback) against the textbook formula, for
+    /// patterns that change between calls, a dense Φ and several dimensions.
+    #[test]
+    fn predict_matches_dense_formula_for_any_pattern() {
+        let mut seed = 7u64;
+        let mut rnd = move || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+        };
+        for &n in &[1usize, 3, 9, 15, 21, 24, 33] {
+            let a = DMatrix::from_fn(n, n, |_, _| rnd());
+            let p0 = &a * a.transpose() + DMatrix::identity(n, n);
+            let mut cov = Covariance::new(p0.clone()).unwrap();
+            let mut p_ref = p0;
+            for (k, density) in [0.1, 0.1, 0.3, 0.9, 0.2].into_iter().enumerate() {
+                let mut tr = Transition::new(n);
+                for j in 0..n {
+                    for i in 0..n {
+                        if i == j || rnd() + 0.5 < density {
+                            tr.phi[(i, j)] = if i == j { 1.0 } else { 0.0 } + 0.1 * rnd();
+                        }
+                    }
+                }
+                // A zero on the diagonal too, after the first call.
+                if k > 0 && n > 1 {
+                    tr.phi[(1, 1)] = 0.0;
+                }
+                let g = DMatrix::from_fn(n, n, |_, _| rnd());
+                tr.q = &g * g.transpose() * 1e-3;
+                cov.predict(&tr);
+                let m = &p_ref + &tr.q * 0.5;
+                p_ref = &tr.phi * m * tr.phi.transpose() + &tr.q * 0.5;
+                let d = (cov.matrix() - &p_ref).amax() / p_ref.amax();
+                assert!(d < 1e-12, "n = {n}, call {k}: relative difference {d:e}");
+                assert_eq!(cov.matrix(), &cov.matrix().transpose(), "not symmetric");
+            }
+        }
     }
 
     #[test]

@@ -8,6 +8,7 @@
 //! - [`run`]: the pipeline from the readers through the filter to the outputs;
 //! - [`output`]: solution files and the summary; [`evaluation`]: accuracy against a reference.
 
+pub mod batch;
 pub mod error;
 pub mod evaluation;
 pub mod import;

@@ -1,0 +1,98 @@
+//! Batch speed-up: 8 simulated 15 min drives (200 Hz ICM-20602 IMU, 1 Hz GNSS, seeds 1–8,
+//! navfuse scenarios with the truth as reference) through `scenarios::batch::run_batch` on 1
+//! and on 2 threads, alternately and back to back in this process, outputs at every epoch.
+//!
+//! `cargo bench --bench batch` (a `harness = false` bench; options after `--`: `--rounds N`,
+//! default 2, each round runs the batch on 1 then on 2 threads). The datasets are simulated
+//! once into `target/full-job/batch/` (delete it to redo them). Prints the wall time of every
+//! batch, the speed-up of each round, and checks that the results do not depend on the thread
+//! count.
+
+use scenarios::batch::{run_batch, summary_table, BatchReport};
+use scenarios::simulate::trajectory::Segment;
+use scenarios::simulate::{simulate, SimulationConfig};
+use std::path::{Path, PathBuf};
+
+/// The first 900 s of the built-in drive: its segments up to the last stop that fits, then a
+/// static period.
+fn drive_900s(seed: u64) -> SimulationConfig {
+    let mut cfg = SimulationConfig::icm20602_drive_1800s();
+    let dur = |s: &Segment| match s {
+        Segment::Static { duration_s }
+        | Segment::Accelerate { duration_s, .. }
+        | Segment::Cruise { duration_s }
+        | Segment::Turn { duration_s, .. }
+        | Segment::Climb { duration_s, .. }
+        | Segment::Stop { duration_s, .. } => *duration_s,
+    };
+    let (mut t, mut keep, mut t_keep) = (0.0, 0, 0.0);
+    for (i, s) in cfg.trajectory.segments.iter().enumerate() {
+        if t + dur(s) > 900.0 {
+            break;
+        }
+        t += dur(s);
+        if matches!(s, Segment::Stop { .. } | Segment::Static { .. }) {
+            (keep, t_keep) = (i + 1, t);
+        }
+    }
+    cfg.trajectory.segments.truncate(keep);
+    cfg.trajectory.segments.push(Segment::Static { duration_s: 900.0 - t_keep });
+    cfg.seed = seed;
+    cfg.name = Some(format!("sim-900s-seed{seed}"));
+    cfg
+}
+
+fn datasets() -> Vec<PathBuf> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("target").join("full-job").join("batch");
+    (1..=8)
+        .map(|seed| {
+            let dir = root.join(format!("seed{seed}"));
+            let scenario = dir.join("scenario.yaml");
+            if !scenario.exists() {
+                let out = simulate(&drive_900s(seed), &dir).expect("simulation");
+                eprintln!("simulated seed {seed}: {} IMU samples → {}", out.imu_samples, dir.display());
+            }
+            // One output directory per run: name the file after the seed.
+            let named = dir.join(format!("seed{seed}.yaml"));
+            if !named.exists() {
+                std::fs::copy(&scenario, &named).expect("copy scenario");
+            }
+            named
+        })
+        .collect()
+}
+
+fn results(r: &BatchReport) -> Vec<(String, u64, Option<f64>, Option<f64>)> {
+    r.rows.iter().map(|x| (x.name.clone(), x.epochs, x.horizontal_rmse_m, x.vertical_rmse_m)).collect()
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let rounds: usize = args
+        .iter()
+        .position(|a| a == "--rounds")
+        .and_then(|i| args.get(i + 1))
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(2);
+    let files = datasets();
+    let out = Path::new(env!("CARGO_MANIFEST_DIR")).join("target").join("full-job").join("batch-out");
+    let mut first: Option<BatchReport> = None;
+    for round in 1..=rounds {
+        let mut wall = [0.0; 2];
+        for (k, threads) in [1usize, 2].into_iter().enumerate() {
+            let r = run_batch(&files, &out, Some(threads)).expect("batch");
+            assert_eq!(r.failures(), 0, "{}", summary_table(&r));
+            wall[k] = r.wall_time_s;
+            println!("round {round}: {threads} thread(s): {:.2} s", r.wall_time_s);
+            match &first {
+                None => {
+                    print!("{}", summary_table(&r));
+                    first = Some(r);
+                }
+                Some(f) => assert_eq!(results(f), results(&r), "results depend on the thread count"),
+            }
+        }
+        println!("round {round}: speed-up 2 threads vs 1: {:.2}×", wall[0] / wall[1]);
+    }
+    println!("results identical on 1 and 2 threads: yes");
+}
