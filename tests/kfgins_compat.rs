@@ -109,6 +109,15 @@ fn kfgins_config_and_files_run_unchanged_with_kfgins_accuracy() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "navfuse failed: {stderr}");
     let nav = dir.path().join("result/solution.nav");
+    // The same configuration named by a relative path from its parent directory.
+    let parent = dir.path().parent().unwrap();
+    let rel = dir.path().file_name().unwrap().to_str().unwrap();
+    let out2 = Command::new(env!("CARGO_BIN_EXE_navfuse"))
+        .current_dir(parent)
+        .args(["run", &format!("{rel}/kf-gins.yaml"), "--out", &format!("{rel}/result2")])
+        .output()
+        .unwrap();
+    assert!(out2.status.success(), "relative config path: {}", String::from_utf8_lossy(&out2.stderr));
     let sol = evaluation::read_nav_solution(&nav).unwrap();
     let loaded = scenarios::load_scenario(Path::new("scenarios/kingston/kfgins-parity.yaml")).unwrap();
     let src = loaded.scenario.data.reference.clone().unwrap();

@@ -29,9 +29,12 @@ fn source<T: serde::de::DeserializeOwned>(v: serde_json::Value) -> T {
 /// The navfuse scenario equivalent to a KF-GINS configuration read from `config_path`.
 /// Paths are resolved as KF-GINS users expect ([`KfginsConfig::resolve`]).
 pub fn scenario_from_kfgins(cfg: &KfginsConfig, config_path: &Path) -> Scenario {
-    let imu_path = cfg.resolve(config_path, &cfg.imupath);
-    let gnss_path = cfg.resolve(config_path, &cfg.gnsspath);
-    let out = cfg.resolve(config_path, &cfg.outputpath);
+    // Absolute, so that the scenario's own relative-path rule (relative to its file) does not
+    // apply a second time.
+    let abs = |p: PathBuf| std::path::absolute(&p).map(|a| crate::load::normalize(&a)).unwrap_or(p);
+    let imu_path = abs(cfg.resolve(config_path, &cfg.imupath));
+    let gnss_path = abs(cfg.resolve(config_path, &cfg.gnsspath));
+    let out = abs(cfg.resolve(config_path, &cfg.outputpath));
     let n = &cfg.imunoise;
     let imu: ImuSource = source(serde_json::json!({
         "format": "kfgins", "path": imu_path, "rate_hz": cfg.imudatarate,
