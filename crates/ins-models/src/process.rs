@@ -223,11 +223,16 @@ impl InsProcess {
         let f_n = c_bn * f_b;
 
         let phi = &mut out.phi;
-        phi.fill_with_identity();
+        // Every block written below is written exactly once per call and the others never
+        // change from the identity (Φ) or zero (Q) they were created with, so each block is
+        // set (I·[r = c] + F dt) rather than clearing the whole matrices every epoch.
+        // (Precondition: `out` was created by `Transition::new` for this layout and only this
+        // model writes it — the filter guarantees both.)
         let mut put = |r: usize, c: usize, m: &Matrix3<f64>| {
             for i in 0..3 {
                 for j in 0..3 {
-                    phi[(r + i, c + j)] += m[(i, j)] * dt;
+                    let id = if r + i == c + j { 1.0 } else { 0.0 };
+                    phi[(r + i, c + j)] = id + m[(i, j)] * dt;
                 }
             }
         };
@@ -259,7 +264,6 @@ impl InsProcess {
 
         // Q = G Q_c Gᵀ dt: white noise on v and φ through C_b^n, Gauss–Markov drivers 2σ²/τ.
         let q = &mut out.q;
-        q.fill(0.0);
         let mut put_q = |r: usize, m: &Matrix3<f64>| {
             for i in 0..3 {
                 for j in 0..3 {
@@ -291,7 +295,7 @@ impl InsProcess {
                         q[(k, k)] = density_per_sqrt_s * density_per_sqrt_s * dt
                     }
                     ExtraProcess::GaussMarkov { std, corr_time_s } => {
-                        phi[(k, k)] -= dt / corr_time_s;
+                        phi[(k, k)] = 1.0 - dt / corr_time_s;
                         q[(k, k)] = 2.0 * std * std / corr_time_s * dt;
                     }
                 }

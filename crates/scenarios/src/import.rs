@@ -82,7 +82,9 @@ pub fn scenario_from_kfgins(cfg: &KfginsConfig, config_path: &Path) -> Scenario 
         measurements: vec![Box::new(GnssPosition::new(cfg.antlever, Vec::new().into()))],
         gnss_outages: None,
         static_detector: None,
-        output: OutputConfig { dir: Some(out.display().to_string()), every_n_epochs: 1 },
+        // The files KF-GINS writes (navigation, IMU errors, std) at every IMU epoch; the CSV
+        // repeats them and is left out.
+        output: OutputConfig { dir: Some(out.display().to_string()), every_n_epochs: 1, csv: false, imu_errors: true },
     }
 }
 

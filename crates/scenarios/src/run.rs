@@ -9,7 +9,7 @@ use crate::initialisation::{initialise, InitialisationReport};
 use crate::load::LoadedScenario;
 use crate::outages::{OutageEvaluator, OutageReport, OutageSchedule};
 use crate::output::{
-    write_summary_json, BlockColumns, OutputUnit, SolutionRecord, SolutionWriter, StateColumns,
+    write_summary_json, BlockColumns, OutputUnit, SolutionRecord, SolutionWriter, StateColumns, WriterOptions,
 };
 use crate::readers::{load_gnss, load_reference, load_speed, ImuReader};
 use crate::schema::ImuModelConfig;
@@ -371,7 +371,11 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
                 file: d.clone(),
                 message: format!("cannot create output directory: {e}"),
             })?;
-            Some(SolutionWriter::create(d, columns)?)
+            Some(SolutionWriter::create_with(
+                d,
+                columns,
+                WriterOptions { csv: sc.output.csv, imu_errors: sc.output.imu_errors },
+            )?)
         }
         None => None,
     };

@@ -384,6 +384,12 @@ pub struct OutputConfig {
     /// Write one record every N IMU epochs (1 = every epoch, like KF-GINS).
     #[serde(default = "default_every")]
     pub every_n_epochs: u32,
+    /// Write `solution.csv` (every value and σ with a header).
+    #[serde(default = "default_true")]
+    pub csv: bool,
+    /// Write `solution_imu_err.txt` (KF-GINS `IMU_ERR` layout).
+    #[serde(default = "default_true")]
+    pub imu_errors: bool,
 }
 
 fn default_every() -> u32 {
@@ -392,6 +398,6 @@ fn default_every() -> u32 {
 
 impl Default for OutputConfig {
     fn default() -> Self {
-        Self { dir: None, every_n_epochs: 1 }
+        Self { dir: None, every_n_epochs: 1, csv: true, imu_errors: true }
     }
 }

@@ -119,7 +119,7 @@ fn output_writer_round_trips_nav_std_and_csv() {
     assert_eq!(std.lines().count(), 3);
 
     // .csv
-    let csv = std::fs::read_to_string(&paths.csv).unwrap();
+    let csv = std::fs::read_to_string(paths.csv.as_ref().unwrap()).unwrap();
     let mut it = csv.lines();
     let header: Vec<&str> = it.next().unwrap().split(',').collect();
     assert_eq!(header.len(), 11 + 12 + 21 + 1);
@@ -213,7 +213,7 @@ fn output_writer_pva_first_in_std_whatever_the_layout_order() {
     for (a, b) in v.iter().zip(expected) {
         assert!((a - b).abs() < 1e-9, "{v:?}");
     }
-    let csv = std::fs::read_to_string(&paths.csv).unwrap();
+    let csv = std::fs::read_to_string(paths.csv.as_ref().unwrap()).unwrap();
     let header = csv.lines().next().unwrap();
     assert!(header.contains(",odo_scale_ppm,sigma_pos_n_m,"), "{header}");
     assert!(header.ends_with(",sigma_odo_scale_ppm,static"), "{header}");

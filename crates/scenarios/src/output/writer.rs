@@ -16,6 +16,24 @@ pub const NAV_FILE_NAME: &str = "solution.nav";
 pub const STD_FILE_NAME: &str = "solution_std.txt";
 /// File name of the CSV with every column.
 pub const CSV_FILE_NAME: &str = "solution.csv";
+/// File name of the KF-GINS-layout IMU error file.
+pub const IMU_ERR_FILE_NAME: &str = "solution_imu_err.txt";
+
+/// Which files a [`SolutionWriter`] writes besides `solution.nav` and `solution_std.txt`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct WriterOptions {
+    /// `solution.csv` (every value and σ, with a header).
+    pub csv: bool,
+    /// `solution_imu_err.txt` (KF-GINS `IMU_ERR` layout: sow, then the nominal values of the
+    /// non-PVA blocks — gyro bias deg/h, accel bias mGal, scale factors ppm, …).
+    pub imu_errors: bool,
+}
+
+impl Default for WriterOptions {
+    fn default() -> Self {
+        Self { csv: true, imu_errors: true }
+    }
+}
 
 /// Size of each file's write buffer.
 const BUFFER_BYTES: usize = 1 << 20;
@@ -59,8 +77,10 @@ pub struct OutputPaths {
     pub nav: PathBuf,
     /// KF-GINS `_STD` layout.
     pub std: PathBuf,
-    /// CSV with a header.
-    pub csv: PathBuf,
+    /// CSV with a header, if written.
+    pub csv: Option<PathBuf>,
+    /// KF-GINS `IMU_ERR` layout, if written.
+    pub imu_err: Option<PathBuf>,
     /// Records written to each file.
     pub records: u64,
 }
@@ -116,7 +136,8 @@ impl Sink {
 pub struct SolutionWriter {
     nav: Sink,
     std: Sink,
-    csv: Sink,
+    csv: Option<Sink>,
+    imu_err: Option<Sink>,
     columns: StateColumns,
     total_dim: usize,
     extra_dim: usize,
@@ -129,20 +150,33 @@ pub struct SolutionWriter {
 }
 
 impl SolutionWriter {
-    /// Creates `out_dir` if needed and opens the three files in it (truncating old ones).
+    /// Creates `out_dir` if needed and opens every file in it (truncating old ones).
     pub fn create(out_dir: &Path, columns: StateColumns) -> Result<Self, OutputError> {
+        Self::create_with(out_dir, columns, WriterOptions::default())
+    }
+
+    /// Like [`create`](Self::create), writing only the files `opts` asks for besides the
+    /// `.nav` and `_std` files.
+    pub fn create_with(out_dir: &Path, columns: StateColumns, opts: WriterOptions) -> Result<Self, OutputError> {
         std::fs::create_dir_all(out_dir)
             .map_err(|source| OutputError::Io { path: out_dir.to_path_buf(), source })?;
 
         let (sigma_order, sigma_cols, extra_cols) = plan(&columns);
-        let mut csv = Sink::create(out_dir.join(CSV_FILE_NAME))?;
-        csv.write(csv_header(&columns, &sigma_order).as_bytes())?;
+        let csv = if opts.csv {
+            let mut csv = Sink::create(out_dir.join(CSV_FILE_NAME))?;
+            csv.write(csv_header(&columns, &sigma_order).as_bytes())?;
+            Some(csv)
+        } else {
+            None
+        };
+        let imu_err = if opts.imu_errors { Some(Sink::create(out_dir.join(IMU_ERR_FILE_NAME))?) } else { None };
         let nav = Sink::create(out_dir.join(NAV_FILE_NAME))?;
         let std = Sink::create(out_dir.join(STD_FILE_NAME))?;
         Ok(Self {
             nav,
             std,
             csv,
+            imu_err,
             total_dim: columns.total_dim(),
             extra_dim: columns.extra_dim(),
             columns,
@@ -204,7 +238,23 @@ impl SolutionWriter {
         line.push(b'\n');
         self.std.write(line)?;
 
+        // _imu_err
+        if let Some(sink) = self.imu_err.as_mut() {
+            line.clear();
+            push_fixed(line, sow, TIME_DECIMALS);
+            for c in &self.extra_cols {
+                line.push(b' ');
+                push_fixed(line, rec.extra_values[c.index] * c.scale, c.decimals);
+            }
+            line.push(b'\n');
+            sink.write(line)?;
+        }
+
         // .csv
+        let Some(csv) = self.csv.as_mut() else {
+            self.records += 1;
+            return Ok(());
+        };
         line.clear();
         push_fixed(line, rec.t_s, TIME_DECIMALS);
         line.push(b',');
@@ -225,7 +275,7 @@ impl SolutionWriter {
             None => {}
         }
         line.push(b'\n');
-        self.csv.write(line)?;
+        csv.write(line)?;
 
         self.records += 1;
         Ok(())
@@ -236,8 +286,9 @@ impl SolutionWriter {
         let records = self.records;
         let nav = self.nav.finish()?;
         let std = self.std.finish()?;
-        let csv = self.csv.finish()?;
-        Ok(OutputPaths { nav, std, csv, records })
+        let csv = self.csv.map(Sink::finish).transpose()?;
+        let imu_err = self.imu_err.map(Sink::finish).transpose()?;
+        Ok(OutputPaths { nav, std, csv, imu_err, records })
     }
 }
 
