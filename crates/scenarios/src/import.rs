@@ -84,7 +84,12 @@ pub fn scenario_from_kfgins(cfg: &KfginsConfig, config_path: &Path) -> Scenario 
         static_detector: None,
         // The files KF-GINS writes (navigation, IMU errors, std) at every IMU epoch; the CSV
         // repeats them and is left out.
-        output: OutputConfig { dir: Some(out.display().to_string()), every_n_epochs: 1, csv: false, imu_errors: true },
+        output: OutputConfig {
+            dir: Some(out.display().to_string()),
+            every_n_epochs: 1,
+            csv: false,
+            imu_errors: true,
+        },
     }
 }
 

@@ -25,8 +25,8 @@ mod tests;
 pub use columns::{BlockColumns, OutputUnit, StateColumns, PVA_BLOCK_NAMES};
 pub use summary::write_summary_json;
 pub use writer::{
-    OutputPaths, SolutionRecord, SolutionWriter, WriterOptions, CSV_FILE_NAME, IMU_ERR_FILE_NAME, NAV_FILE_NAME,
-    STD_FILE_NAME,
+    OutputPaths, SolutionRecord, SolutionWriter, WriterOptions, CSV_FILE_NAME, IMU_ERR_FILE_NAME,
+    NAV_FILE_NAME, STD_FILE_NAME,
 };
 
 use std::path::PathBuf;

@@ -157,7 +157,11 @@ impl SolutionWriter {
 
     /// Like [`create`](Self::create), writing only the files `opts` asks for besides the
     /// `.nav` and `_std` files.
-    pub fn create_with(out_dir: &Path, columns: StateColumns, opts: WriterOptions) -> Result<Self, OutputError> {
+    pub fn create_with(
+        out_dir: &Path,
+        columns: StateColumns,
+        opts: WriterOptions,
+    ) -> Result<Self, OutputError> {
         std::fs::create_dir_all(out_dir)
             .map_err(|source| OutputError::Io { path: out_dir.to_path_buf(), source })?;
 
@@ -169,7 +173,8 @@ impl SolutionWriter {
         } else {
             None
         };
-        let imu_err = if opts.imu_errors { Some(Sink::create(out_dir.join(IMU_ERR_FILE_NAME))?) } else { None };
+        let imu_err =
+            if opts.imu_errors { Some(Sink::create(out_dir.join(IMU_ERR_FILE_NAME))?) } else { None };
         let nav = Sink::create(out_dir.join(NAV_FILE_NAME))?;
         let std = Sink::create(out_dir.join(STD_FILE_NAME))?;
         Ok(Self {
