@@ -17,14 +17,7 @@ use std::path::{Path, PathBuf};
 /// static period.
 fn drive_900s(seed: u64) -> SimulationConfig {
     let mut cfg = SimulationConfig::icm20602_drive_1800s();
-    let dur = |s: &Segment| match s {
-        Segment::Static { duration_s }
-        | Segment::Accelerate { duration_s, .. }
-        | Segment::Cruise { duration_s }
-        | Segment::Turn { duration_s, .. }
-        | Segment::Climb { duration_s, .. }
-        | Segment::Stop { duration_s, .. } => *duration_s,
-    };
+    let dur = Segment::duration_s;
     let (mut t, mut keep, mut t_keep) = (0.0, 0, 0.0);
     for (i, s) in cfg.trajectory.segments.iter().enumerate() {
         if t + dur(s) > 900.0 {

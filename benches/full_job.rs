@@ -28,14 +28,7 @@ const CHILD_ENV: &str = "NAVFUSE_FULL_JOB_CHILD";
 fn drive(duration_s: f64) -> SimulationConfig {
     let mut cfg = SimulationConfig::icm20602_drive_1800s();
     let base = cfg.trajectory.segments.clone();
-    let dur = |s: &Segment| match s {
-        Segment::Static { duration_s }
-        | Segment::Accelerate { duration_s, .. }
-        | Segment::Cruise { duration_s }
-        | Segment::Turn { duration_s, .. }
-        | Segment::Climb { duration_s, .. }
-        | Segment::Stop { duration_s, .. } => *duration_s,
-    };
+    let dur = Segment::duration_s;
     let mut segs = vec![base[0].clone()];
     let mut t = dur(&base[0]);
     // (index into segs, time) after the last segment that leaves the vehicle at rest.

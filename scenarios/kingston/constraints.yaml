@@ -90,6 +90,7 @@ measurements:
       std_deg_per_s: 0.03   # the y gyro's noise at 10 Hz is 0.022 deg/s
   - height:
       std_m: 0.5
+      grade_std: 0.05        # downtown Kingston is not flat: the hold loosens with the distance
   - odometer:
       std_mps: 0.2
       estimate_scale: true

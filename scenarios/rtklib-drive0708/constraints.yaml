@@ -86,6 +86,7 @@ measurements:
       std_deg_per_s: 1.0     # the vibration makes the instantaneous rate noisy at rest
   - height:
       std_m: 0.3
+      grade_std: 0.05        # the first half of the drive climbs a hill
 static_detector:
   preset: mems100hz
 output:

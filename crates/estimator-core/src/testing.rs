@@ -47,6 +47,25 @@ impl JacobianCheck {
     }
 }
 
+/// `x ⊕ (+ε e_j)` and `x ⊕ (−ε e_j)`; `dx` is a zeroed scratch vector of the layout's dimension
+/// and is left zeroed.
+fn perturbed<S: ErrorState + Clone>(
+    x: &S,
+    layout: &StateLayout,
+    dx: &mut [f64],
+    j: usize,
+    eps: f64,
+) -> (S, S) {
+    let mut xp = x.clone();
+    dx[j] = eps;
+    xp.inject(layout, dx);
+    let mut xm = x.clone();
+    dx[j] = -eps;
+    xm.inject(layout, dx);
+    dx[j] = 0.0;
+    (xp, xm)
+}
+
 /// The analytic Jacobian of a measurement expanded to all n error-state columns.
 pub fn full_jacobian<S>(m: &dyn Measurement<S>, layout: &StateLayout, lin: &Linearization) -> DMatrix<f64> {
     let mut h = DMatrix::zeros(lin.h.nrows(), layout.dim());
@@ -83,13 +102,7 @@ pub fn check_measurement_jacobian<S: ErrorState + Clone>(
     for j in 0..n {
         let (block, _) = layout.locate(j).ok_or_else(|| format!("component {j} outside the layout"))?;
         let eps = check.step_for(&block.name);
-        let mut xp = x.clone();
-        dx[j] = eps;
-        xp.inject(layout, &dx);
-        let mut xm = x.clone();
-        dx[j] = -eps;
-        xm.inject(layout, &dx);
-        dx[j] = 0.0;
+        let (xp, xm) = perturbed(x, layout, &mut dx, j, eps);
         m.linearize(&xp, &mut lin_p).map_err(|e| format!("linearize at +ε failed: {e}"))?;
         m.linearize(&xm, &mut lin_m).map_err(|e| format!("linearize at −ε failed: {e}"))?;
         for i in 0..dim {
@@ -239,13 +252,7 @@ where
     for j in 0..n {
         let (block, _) = layout.locate(j).ok_or_else(|| format!("component {j} outside the layout"))?;
         let eps = check.step_for(&block.name);
-        let mut xp = x.clone();
-        dx[j] = eps;
-        xp.inject(layout, &dx);
-        let mut xm = x.clone();
-        dx[j] = -eps;
-        xm.inject(layout, &dx);
-        dx[j] = 0.0;
+        let (xp, xm) = perturbed(x, layout, &mut dx, j, eps);
         let (xp, xm) = (propagate(&xp, &mut scratch)?, propagate(&xm, &mut scratch)?);
         xp.difference(layout, &x_ref, &mut dp);
         xm.difference(layout, &x_ref, &mut dm);

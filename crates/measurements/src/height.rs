@@ -16,6 +16,13 @@
 //! z = h_ref, h(x) = h (ellipsoidal height of the IMU centre), y = h_ref − ĥ. The position
 //! error is δr = (N, E, D) metres with r ← r + D_R⁻¹δr, so h_true = ĥ − δr_D and
 //! H = ∂h/∂δr = [0, 0, −1] over the `pos` block.
+//!
+//! # Hills
+//!
+//! The flat-road assumption of the paper (`grade_std: 0`) bounds the vertical drift on flat
+//! roads but drags the solution on hills. With `grade_std` (the 1σ road grade, e.g. 0.02) the
+//! constraint's std grows with the horizontal distance d travelled since the GNSS was lost:
+//! σ = √(std_m² + (grade_std·d)²), d integrated from the filter's horizontal speed.
 
 use crate::nhc::{validate_non_negative, Throttle};
 use crate::{gate_from, validate_gate, validate_positive, InsMeasurement, SensorData};
@@ -56,6 +63,10 @@ pub struct HeightConstraint {
     /// GNSS counts as lost when no fix lies within this time before the epoch (s).
     #[serde(default = "default_gap")]
     pub gnss_gap_s: f64,
+    /// 1σ of the road grade (-): the std grows by `grade_std` × the distance travelled since
+    /// the GNSS was lost; 0 = flat roads.
+    #[serde(default)]
+    pub grade_std: f64,
     /// χ² gate probability; no gating when absent.
     #[serde(default)]
     pub gate_probability: Option<f64>,
@@ -70,7 +81,11 @@ struct Runtime {
     next: usize,
     last_fix_s: Option<f64>,
     h_ref_m: Option<f64>,
-    staged: Option<f64>,
+    /// Horizontal distance travelled since the GNSS was lost (m), and the last epoch seen.
+    distance_m: f64,
+    last_epoch_s: Option<f64>,
+    /// Staged reference height and its std.
+    staged: Option<(f64, f64)>,
     blocks: Vec<BlockId>,
     throttle: Throttle,
 }
@@ -81,6 +96,7 @@ impl Default for HeightConstraint {
             std_m: default_std(),
             interval_s: default_interval(),
             gnss_gap_s: default_gap(),
+            grade_std: 0.0,
             gate_probability: None,
             rt: Runtime::default(),
         }
@@ -90,7 +106,7 @@ impl Default for HeightConstraint {
 impl HeightConstraint {
     /// Stages a reference height directly (tests, interactive use).
     pub fn stage(&mut self, h_ref_m: f64) {
-        self.rt.staged = Some(h_ref_m);
+        self.rt.staged = Some((h_ref_m, self.std_m));
     }
 
     /// The current reference height, if GNSS was ever available.
@@ -132,15 +148,24 @@ impl Measurement<InsState> for HeightConstraint {
         }
         let available = rt.last_fix_s.is_some_and(|lf| t_s - lf <= self.gnss_gap_s + tol_s);
         rt.staged = None;
+        let dt = rt.last_epoch_s.map_or(0.0, |t0| (t_s - t0).max(0.0));
+        rt.last_epoch_s = Some(t_s);
         if available {
             if x.pva.pos.h_m.is_finite() {
                 rt.h_ref_m = Some(x.pva.pos.h_m);
             }
+            rt.distance_m = 0.0;
             return false;
+        }
+        let v = x.pva.vel_n;
+        let speed = (v.x * v.x + v.y * v.y).sqrt();
+        if speed.is_finite() {
+            rt.distance_m += speed * dt;
         }
         match rt.h_ref_m {
             Some(h) if rt.throttle.fire(t_s, self.interval_s, tol_s) => {
-                rt.staged = Some(h);
+                let grade = self.grade_std * rt.distance_m;
+                rt.staged = Some((h, (self.std_m * self.std_m + grade * grade).sqrt()));
                 true
             }
             _ => false,
@@ -148,13 +173,13 @@ impl Measurement<InsState> for HeightConstraint {
     }
 
     fn linearize(&self, x: &InsState, lin: &mut Linearization) -> Result<(), MeasurementError> {
-        let h_ref =
+        let (h_ref, std) =
             self.rt.staged.ok_or_else(|| MeasurementError::Data("no reference height staged".into()))?;
         lin.residual[0] = h_ref - x.pva.pos.h_m;
         lin.h[(0, 0)] = 0.0;
         lin.h[(0, 1)] = 0.0;
         lin.h[(0, 2)] = -1.0;
-        lin.set_r_diagonal(&[self.std_m]);
+        lin.set_r_diagonal(&[std]);
         Ok(())
     }
 }
@@ -165,6 +190,7 @@ impl InsMeasurement for HeightConstraint {
         validate_positive("std_m", self.std_m)?;
         validate_non_negative("interval_s", self.interval_s)?;
         validate_positive("gnss_gap_s", self.gnss_gap_s)?;
+        validate_non_negative("grade_std", self.grade_std)?;
         validate_gate("gate_probability", self.gate_probability)
     }
 
@@ -226,7 +252,7 @@ mod tests {
             let t = -1.0 + f64::from(k) * 0.1;
             x.pva.pos.h_m = 200.0 + t; // a climbing filter height
             if m.prepare(t, 1e-3, &x) {
-                applied.push((t, m.rt.staged.unwrap()));
+                applied.push((t, m.rt.staged.unwrap().0));
             }
         }
         // Nothing before the first fix, nor while GNSS is available (gap ≤ 1.5 s after 10 s);
@@ -238,6 +264,28 @@ mod tests {
         assert!(applied.iter().all(|(t, _)| *t > 11.5 && *t < 30.0));
         assert_eq!(applied.len(), 19, "{applied:?}");
         assert!((m.reference_height_m().unwrap() - (200.0 + 38.9)).abs() < 1e-6);
+    }
+
+    #[test]
+    fn std_grows_with_the_distance_on_hilly_roads() {
+        let (layout, mut x) = level_state(Vector3::new(10.0, 0.0, 0.0), 0.0, Vector3::zeros());
+        let mut m: HeightConstraint =
+            yaml_serde::from_str("std_m: 0.5\ngrade_std: 0.02\ninterval_s: 0.0").unwrap();
+        m.bind(&layout).unwrap();
+        let fixes: Vec<GnssFix> = (0..=10).map(|t| fix(f64::from(t))).collect();
+        m.attach(&SensorData { gnss: fixes.into(), ..Default::default() }).unwrap();
+        let mut last = None;
+        for k in 0..=300 {
+            let t = f64::from(k) * 0.1;
+            x.pva.pos.h_m = 200.0;
+            if m.prepare(t, 1e-3, &x) {
+                last = Some((t, m.rt.staged.unwrap().1));
+            }
+        }
+        // Lost from 11.5 s; at 30 s the vehicle has gone ≈ 10 m/s × 18.5 s = 185 m.
+        let (t, std) = last.unwrap();
+        let d = 10.0 * (t - 11.5);
+        assert!((std - (0.25f64 + (0.02 * d).powi(2)).sqrt()).abs() < 0.05, "{t} {std} {d}");
     }
 
     #[test]
