@@ -9,6 +9,31 @@ use crate::{
 };
 use nalgebra::DMatrix;
 
+/// Predicts with the accumulated transition Φ = I + Σ(Φ_k − I) (= Σ Φ_k − (count − 1)·I),
+/// Q = Σ Q_k and resets the accumulator (nothing when `count` is 0).
+fn apply_accumulated(cov: &mut Covariance, acc: &mut Transition, count: &mut u32) {
+    if *count == 0 {
+        return;
+    }
+    // acc.phi holds Σ Φ_k = count·I + Σ(Φ_k − I).
+    let k = f64::from(*count);
+    for i in 0..acc.phi.nrows() {
+        acc.phi[(i, i)] -= k - 1.0;
+    }
+    cov.predict(acc);
+    acc.phi.fill(0.0);
+    acc.q.fill(0.0);
+    acc.dt_s = 0.0;
+    *count = 0;
+}
+
+/// A transition whose Φ and Q are both zero (the accumulator of Σ Φ, Σ Q).
+fn zero_transition(n: usize) -> Transition {
+    let mut t = Transition::new(n);
+    t.phi.fill(0.0);
+    t
+}
+
 /// Update counts and NIS statistics of one measurement.
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
 pub struct MeasurementStats {
@@ -61,11 +86,18 @@ pub struct FilterOptions {
     pub time_tolerance_s: f64,
     /// Keep an [`UpdateRecord`] of every tested update.
     pub record_updates: bool,
+    /// Propagate the covariance once every this many intervals (1 = every interval, exact).
+    /// Between two propagations the transitions are accumulated to first order,
+    /// Φ_acc = I + Σ(Φ_k − I), Q_acc = Σ Q_k (error O((F·Δt)²) over the accumulated span Δt);
+    /// the accumulated propagation is always applied before a measurement update, so the
+    /// updates see a propagated covariance, but the covariance read between two propagations
+    /// (e.g. for the output σ) lags by up to this many intervals.
+    pub covariance_every: u32,
 }
 
 impl Default for FilterOptions {
     fn default() -> Self {
-        Self { time_tolerance_s: 1e-3, record_updates: false }
+        Self { time_tolerance_s: 1e-3, record_updates: false, covariance_every: 1 }
     }
 }
 
@@ -77,6 +109,9 @@ pub struct Filter<S, P: ProcessModel<S>> {
     process: P,
     cov: Covariance,
     transition: Transition,
+    /// Σ Φ_k and Σ Q_k since the last covariance propagation (`covariance_every` > 1).
+    accumulated: Transition,
+    accumulated_count: u32,
     slots: Vec<Slot<S>>,
     time_s: f64,
     options: FilterOptions,
@@ -111,6 +146,8 @@ impl<S: ErrorState, P: ProcessModel<S>> Filter<S, P> {
             process,
             cov,
             transition: Transition::new(n),
+            accumulated: zero_transition(n),
+            accumulated_count: 0,
             slots: Vec::new(),
             time_s: t0_s,
             options,
@@ -223,9 +260,31 @@ impl<S: ErrorState, P: ProcessModel<S>> Filter<S, P> {
         self.process
             .propagate(&mut self.state, input, &mut self.transition)
             .map_err(|source| FilterError::Process { epoch_s, source })?;
-        self.cov.predict(&self.transition);
         self.time_s = epoch_s;
+        if self.options.covariance_every <= 1 {
+            self.cov.predict(&self.transition);
+        } else {
+            let (acc, tr) = (&mut self.accumulated, &self.transition);
+            // Σ Φ_k over the slices (vectorised), the identities are taken out at the flush.
+            for (a, p) in acc.phi.as_mut_slice().iter_mut().zip(tr.phi.as_slice()) {
+                *a += p;
+            }
+            for (a, q) in acc.q.as_mut_slice().iter_mut().zip(tr.q.as_slice()) {
+                *a += q;
+            }
+            acc.dt_s += tr.dt_s;
+            self.accumulated_count += 1;
+            if self.accumulated_count >= self.options.covariance_every {
+                self.flush_covariance();
+            }
+        }
         self.check(epoch_s)
+    }
+
+    /// Applies the accumulated covariance propagation now (a no-op when nothing is pending,
+    /// always the case with `covariance_every` = 1).
+    pub fn flush_covariance(&mut self) {
+        apply_accumulated(&mut self.cov, &mut self.accumulated, &mut self.accumulated_count);
     }
 
     /// Runs every measurement's update at the current time.
@@ -237,6 +296,9 @@ impl<S: ErrorState, P: ProcessModel<S>> Filter<S, P> {
             if !slot.model.prepare(t, tol, &self.state) {
                 continue;
             }
+            // The update needs the propagated covariance (the slot borrow is still alive, hence
+            // the free function over the disjoint fields).
+            apply_accumulated(&mut self.cov, &mut self.accumulated, &mut self.accumulated_count);
             slot.model.linearize(&self.state, &mut slot.lin).map_err(|source| FilterError::Measurement {
                 epoch_s: t,
                 measurement: slot.stats.name.clone(),

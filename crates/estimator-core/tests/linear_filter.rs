@@ -200,3 +200,40 @@ fn time_going_backwards_is_an_error() {
     let e = f.step(&Tick { t0: 1.0, t1: 0.5 }).unwrap_err();
     assert!(matches!(e, FilterError::NonMonotonicTime { .. }));
 }
+
+#[test]
+fn low_rate_covariance_propagation_stays_close_and_flushes_before_updates() {
+    let data: Vec<(f64, f64)> = (1..=20).map(|i| (i as f64, 1.05 * i as f64)).collect();
+    let run = |every: u32| {
+        let mut layout = StateLayout::new();
+        layout.add("pv", 2).unwrap();
+        let mut f = Filter::new(
+            layout,
+            Cv { x: Vector2::new(0.0, 1.0) },
+            CvProcess { q: 0.01 },
+            DMatrix::identity(2, 2),
+            0.0,
+            FilterOptions { covariance_every: every, ..Default::default() },
+        )
+        .unwrap();
+        f.add_measurement(Box::new(PosMeas {
+            data: data.clone(),
+            next: 0,
+            staged: 0.0,
+            blocks: vec![],
+            gate: Gate::None,
+        }))
+        .unwrap();
+        for k in 1..=200 {
+            f.step(&Tick { t0: 0.1 * (k - 1) as f64, t1: 0.1 * k as f64 }).unwrap();
+        }
+        f.flush_covariance();
+        (f.state().x, f.covariance().matrix().clone(), f.stats()[0].accepted)
+    };
+    let (x1, p1, n1) = run(1);
+    let (x4, p4, n4) = run(4);
+    assert_eq!(n1, n4);
+    // Φ of a constant-velocity model accumulates exactly; only Q is first order.
+    assert!((x1 - x4).amax() < 1e-3, "{x1} vs {x4}");
+    assert!((&p1 - &p4).amax() < 0.02 * p1.amax(), "{p1} vs {p4}");
+}

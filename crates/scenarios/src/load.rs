@@ -202,6 +202,9 @@ pub fn validate(l: &LoadedScenario) -> Result<(), ScenarioError> {
             l.invalid("time.tolerance_s", format!("must be in (0, 0.5) s, got {}", s.time.tolerance_s))
         );
     }
+    if s.time.covariance_every_n_epochs == 0 {
+        return Err(l.invalid("time.covariance_every_n_epochs", "must be ≥ 1"));
+    }
     if let (Some(a), Some(b)) = (s.time.start_s, s.time.end_s) {
         if b <= a {
             return Err(l.invalid("time.end_s", format!("must be after time.start_s ({a}), got {b}")));

@@ -342,7 +342,11 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
         process,
         p0,
         t0,
-        FilterOptions { time_tolerance_s: sc.time.tolerance_s, record_updates: false },
+        FilterOptions {
+            time_tolerance_s: sc.time.tolerance_s,
+            record_updates: false,
+            covariance_every: sc.time.covariance_every_n_epochs,
+        },
     )?;
     // GNSS outages: the fixes inside the windows are removed before any measurement sees them.
     let gnss_all = gnss.clone();

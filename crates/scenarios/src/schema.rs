@@ -102,6 +102,14 @@ pub struct TimeConfig {
     /// Two epochs closer than this are the same (s).
     #[serde(default = "default_tolerance")]
     pub tolerance_s: f64,
+    /// Propagate the covariance once every N IMU epochs (first-order accumulation of Φ and Q
+    /// in between, always flushed before an update); 1 = every epoch (exact, the default).
+    #[serde(default = "default_cov_every")]
+    pub covariance_every_n_epochs: u32,
+}
+
+fn default_cov_every() -> u32 {
+    1
 }
 
 fn default_tolerance() -> f64 {
@@ -110,7 +118,7 @@ fn default_tolerance() -> f64 {
 
 impl Default for TimeConfig {
     fn default() -> Self {
-        Self { start_s: None, end_s: None, tolerance_s: default_tolerance() }
+        Self { start_s: None, end_s: None, tolerance_s: default_tolerance(), covariance_every_n_epochs: 1 }
     }
 }
 
