@@ -25,6 +25,40 @@ fn write_located(
     write!(f, ": {message}")
 }
 
+/// `Display` (`file:line: column 'field': message`) and the `file`, `line` and `field`
+/// constructors shared by [`ReadError`] and [`ReadWarning`].
+macro_rules! located {
+    ($t:ident, $what:literal) => {
+        impl fmt::Display for $t {
+            fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                write_located(f, &self.file, self.line, self.field.as_deref(), &self.message)
+            }
+        }
+
+        impl $t {
+            #[doc = concat!($what, " about the whole file.")]
+            pub fn file(file: &Path, message: impl Into<String>) -> Self {
+                Self { file: file.to_path_buf(), line: None, field: None, message: message.into() }
+            }
+
+            #[doc = concat!($what, " about one line (the first concerned).")]
+            pub fn line(file: &Path, line: usize, message: impl Into<String>) -> Self {
+                Self { file: file.to_path_buf(), line: Some(line), field: None, message: message.into() }
+            }
+
+            #[doc = concat!($what, " about one value (line and column).")]
+            pub fn field(file: &Path, line: usize, field: &str, message: impl Into<String>) -> Self {
+                Self {
+                    file: file.to_path_buf(),
+                    line: Some(line),
+                    field: Some(field.to_string()),
+                    message: message.into(),
+                }
+            }
+        }
+    };
+}
+
 /// A data file could not be read: I/O failure, malformed line, bad value, bad time order.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub struct ReadError {
@@ -38,33 +72,9 @@ pub struct ReadError {
     pub message: String,
 }
 
-impl fmt::Display for ReadError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write_located(f, &self.file, self.line, self.field.as_deref(), &self.message)
-    }
-}
+located!(ReadError, "An error");
 
 impl ReadError {
-    /// An error about the whole file (open failure, empty file, bad configuration).
-    pub fn file(file: &Path, message: impl Into<String>) -> Self {
-        Self { file: file.to_path_buf(), line: None, field: None, message: message.into() }
-    }
-
-    /// An error about one line.
-    pub fn line(file: &Path, line: usize, message: impl Into<String>) -> Self {
-        Self { file: file.to_path_buf(), line: Some(line), field: None, message: message.into() }
-    }
-
-    /// An error about one value (line and column).
-    pub fn field(file: &Path, line: usize, field: &str, message: impl Into<String>) -> Self {
-        Self {
-            file: file.to_path_buf(),
-            line: Some(line),
-            field: Some(field.to_string()),
-            message: message.into(),
-        }
-    }
-
     /// An I/O error, with the line where it happened if known.
     pub fn io(file: &Path, line: Option<usize>, err: &std::io::Error) -> Self {
         Self { file: file.to_path_buf(), line, field: None, message: format!("I/O error: {err}") }
@@ -86,33 +96,7 @@ pub struct ReadWarning {
     pub message: String,
 }
 
-impl fmt::Display for ReadWarning {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write_located(f, &self.file, self.line, self.field.as_deref(), &self.message)
-    }
-}
-
-impl ReadWarning {
-    /// A warning about the whole file.
-    pub fn file(file: &Path, message: impl Into<String>) -> Self {
-        Self { file: file.to_path_buf(), line: None, field: None, message: message.into() }
-    }
-
-    /// A warning whose first occurrence is at `line`.
-    pub fn line(file: &Path, line: usize, message: impl Into<String>) -> Self {
-        Self { file: file.to_path_buf(), line: Some(line), field: None, message: message.into() }
-    }
-
-    /// A warning about a column, first seen at `line`.
-    pub fn field(file: &Path, line: usize, field: &str, message: impl Into<String>) -> Self {
-        Self {
-            file: file.to_path_buf(),
-            line: Some(line),
-            field: Some(field.to_string()),
-            message: message.into(),
-        }
-    }
-}
+located!(ReadWarning, "A warning");
 
 /// Counts occurrences of one kind of problem and turns them into a single [`ReadWarning`].
 #[derive(Debug, Clone, Default)]

@@ -34,6 +34,21 @@ fn draw_err<E: std::fmt::Display>(path: &Path) -> impl Fn(E) -> ScenarioError + 
     move |e| ScenarioError::Io { file: path.to_path_buf(), message: format!("cannot draw the figure: {e}") }
 }
 
+/// The legend box every figure uses: white, framed, at `pos`, labels in `font_size`.
+fn draw_legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    pos: SeriesLabelPosition,
+    font_size: u32,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    chart
+        .configure_series_labels()
+        .position(pos)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font((FONT, font_size))
+        .draw()
+}
+
 fn create_parent(path: &Path) -> Result<(), ScenarioError> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|e| ScenarioError::Io {
@@ -176,14 +191,7 @@ pub fn plot_rmse_bars(path: &Path, title: &str, groups: &[BarGroup]) -> Result<(
         });
         chart.draw_series(texts).map_err(&e)?;
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font((FONT, 14))
-        .draw()
-        .map_err(&e)?;
+    draw_legend(&mut chart, SeriesLabelPosition::UpperRight, 14).map_err(&e)?;
     root.present().map_err(&e)?;
     Ok(())
 }
@@ -273,14 +281,7 @@ pub fn plot_errors(path: &Path, fig: &ErrorFigure<'_>) -> Result<(), ScenarioErr
                     .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], red.stroke_width(2)));
             }
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font((FONT, 13))
-            .draw()
-            .map_err(&e)?;
+        draw_legend(&mut chart, SeriesLabelPosition::UpperRight, 13).map_err(&e)?;
     }
     root.present().map_err(&e)?;
     Ok(())
@@ -390,14 +391,7 @@ pub fn plot_trajectory(path: &Path, fig: &TrajectoryFigure<'_>) -> Result<(), Sc
             .label("start")
             .legend(|(x, y)| Cross::new((x + 10, y), 5, BLACK.stroke_width(2)));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font((FONT, 14))
-        .draw()
-        .map_err(&e)?;
+    draw_legend(&mut chart, SeriesLabelPosition::UpperLeft, 14).map_err(&e)?;
     root.present().map_err(&e)?;
     Ok(())
 }
@@ -448,14 +442,7 @@ pub fn plot_outage_drift(path: &Path, title: &str, series: &[DriftSeries]) -> Re
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
         chart.draw_series(s.points.iter().map(|&p| Circle::new(p, 4, c.filled()))).map_err(&e)?;
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font((FONT, 14))
-        .draw()
-        .map_err(&e)?;
+    draw_legend(&mut chart, SeriesLabelPosition::UpperLeft, 14).map_err(&e)?;
     root.present().map_err(&e)?;
     Ok(())
 }
