@@ -18,7 +18,7 @@
 use crate::earth::{
     gravity_n, lat_lon_from_q_ne, offset_ned, omega_en_n_with_radii, omega_ie_n, q_ne, radii,
 };
-use crate::rotation::{quaternion_to_rotvec, rotvec_to_quaternion, skew, wrap_pi};
+use crate::rotation::{rotvec_to_quaternion, skew, wrap_pi};
 use crate::types::{Geodetic, ImuIncrement, Pva};
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
@@ -252,8 +252,11 @@ fn position_update_quaternion(prev: &Pva, vel_n: &Vector3<f64>, dt: f64) -> Geod
 /// q_{n(k−1)}^{n(k)} = q(−ζ),   ζ = (ω_ie^n + ω_en^n)_{k−1/2} Δt
 /// ```
 ///
-/// where the mid-point is the mean of the old and new position (halfway along the rotation
-/// between q_n^e(k−1) and q_n^e(k), heights averaged) and velocity. The result is normalised.
+/// where the mid-point is the mean of the old and new position and velocity: mean latitude,
+/// mean longitude (of the wrapped step), mean height. It differs from the point halfway along
+/// the rotation between q_n^e(k−1) and q_n^e(k) by O(Δλ² sin φ) — about 1e-15 rad for one
+/// 200 Hz step at 40 m/s, far below what the rates evaluated there can resolve — and costs no
+/// trigonometry. The result is normalised.
 fn attitude_update(
     prev: &Pva,
     pos: &Geodetic,
@@ -262,10 +265,8 @@ fn attitude_update(
     imu_cur: &ImuIncrement,
 ) -> UnitQuaternion<f64> {
     let dt = imu_cur.dt_s;
-    let q_ne_prev = q_ne(prev.pos.lat_rad, prev.pos.lon_rad);
-    let q_ne_cur = q_ne(pos.lat_rad, pos.lon_rad);
-    let half_step = rotvec_to_quaternion(&(0.5 * quaternion_to_rotvec(&(q_ne_prev.inverse() * q_ne_cur))));
-    let (lat_mid, lon_mid) = lat_lon_from_q_ne(&(q_ne_prev * half_step));
+    let lat_mid = 0.5 * (prev.pos.lat_rad + pos.lat_rad);
+    let lon_mid = wrap_pi(prev.pos.lon_rad + 0.5 * wrap_pi(pos.lon_rad - prev.pos.lon_rad));
     let pos_mid = Geodetic::new(lat_mid, lon_mid, 0.5 * (prev.pos.h_m + pos.h_m));
     let vel_mid = 0.5 * (prev.vel_n + vel_n);
     let (w_ie, w_en) = omega_in_n(&pos_mid, &vel_mid);

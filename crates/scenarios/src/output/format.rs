@@ -54,48 +54,68 @@ const DIGIT_PAIRS: &[u8; 200] = b"\
 6061626364656667686970717273747576777879\
 8081828384858687888990919293949596979899";
 
-/// Writes the digits of `v` right-aligned into `digits`, at least `min_width` of them (zero
-/// padded), and returns the index of the first one.
+/// 10⁰ … 10¹⁹ (every power of ten that fits a `u64`).
+const POW10_U64: [u64; 20] = {
+    let mut t = [1u64; 20];
+    let mut i = 1;
+    while i < 20 {
+        t[i] = t[i - 1] * 10;
+        i += 1;
+    }
+    t
+};
+
+/// Number of decimal digits of `v` (1 for 0): ⌊log₁₀ v⌋ + 1 from the bit length
+/// (log₁₀ 2 ≈ 1233 / 4096) and one comparison.
 #[inline]
-fn digits_into(digits: &mut [u8; 20], mut v: u64, min_width: usize) -> usize {
-    let mut i = digits.len();
+fn decimal_len(v: u64) -> usize {
+    let bits = (64 - (v | 1).leading_zeros()) as usize;
+    let t = (bits * 1233) >> 12;
+    t + 1 - usize::from((v | 1) < POW10_U64[t])
+}
+
+/// Bytes reserved for one formatted number (sign, 20 integer digits, point, 15 decimals, room).
+const SCRATCH: usize = 48;
+
+/// Writes the digits of `v` so that the last one is at `end − 1`, going left; digits to the
+/// left of the most significant one are left as they are.
+#[inline]
+fn digits_backward(out: &mut [u8], end: usize, mut v: u64) {
+    let mut i = end;
     while v >= 100 {
         // `v % 100` < 100: the index is in range and the cast cannot truncate.
         let pair = (v % 100) as usize * 2;
         v /= 100;
         i -= 2;
-        digits[i..i + 2].copy_from_slice(&DIGIT_PAIRS[pair..pair + 2]);
+        out[i..i + 2].copy_from_slice(&DIGIT_PAIRS[pair..pair + 2]);
     }
     if v >= 10 {
         let pair = v as usize * 2;
         i -= 2;
-        digits[i..i + 2].copy_from_slice(&DIGIT_PAIRS[pair..pair + 2]);
+        out[i..i + 2].copy_from_slice(&DIGIT_PAIRS[pair..pair + 2]);
     } else {
-        i -= 1;
-        digits[i] = b'0' + v as u8;
+        out[i - 1] = b'0' + v as u8;
     }
-    let start = digits.len() - min_width.min(digits.len());
-    while i > start {
-        i -= 1;
-        digits[i] = b'0';
-    }
-    i
+}
+
+/// Grows `buf` by [`SCRATCH`] bytes of `'0'` (one fixed-size fill, no `memcpy` call for a
+/// few bytes) and returns where they start. The number is then written in place, byte by
+/// byte, and the buffer truncated to its end: nothing is read back, so there is no
+/// store-to-load forwarding stall as with a scratch array copied after its byte stores.
+#[inline(always)]
+fn open_scratch(buf: &mut Vec<u8>) -> usize {
+    let l = buf.len();
+    buf.resize(l + SCRATCH, b'0');
+    l
 }
 
 /// Appends the decimal digits of `v`.
 #[inline]
 pub fn push_u64(buf: &mut Vec<u8>, v: u64) {
-    let mut digits = [0u8; 20];
-    let i = digits_into(&mut digits, v, 1);
-    buf.extend_from_slice(&digits[i..]);
-}
-
-/// Appends `v` as at least `width` digits, zero padded on the left.
-#[inline]
-fn push_u64_padded(buf: &mut Vec<u8>, v: u64, width: usize) {
-    let mut digits = [0u8; 20];
-    let i = digits_into(&mut digits, v, width);
-    buf.extend_from_slice(&digits[i..]);
+    let start = open_scratch(buf);
+    let n = decimal_len(v);
+    digits_backward(&mut buf[start..], n, v);
+    buf.truncate(start + n);
 }
 
 /// Appends `x` in fixed-point notation with exactly `decimals` digits after the point
@@ -129,8 +149,11 @@ pub fn push_fixed(buf: &mut Vec<u8>, x: f64, decimals: usize) {
     // fused multiply-add gives the product's rounding error exactly (10^d ≤ 10¹⁵ is exact).
     // Truncation is the floor here (0 ≤ prod < 2⁵³) and one instruction, unlike `floor`
     // without SSE4.1.
-    let int = prod as u64;
-    let fl = int as f64;
+    // Through i64 (0 ≤ prod < 2⁵³ fits): one conversion instruction each way on x86-64,
+    // where the u64 ones are sequences with a branch.
+    let int_i = prod as i64;
+    let fl = int_i as f64;
+    let int = int_i as u64;
     let frac = prod - fl;
     let up = if frac != 0.5 {
         frac > 0.5
@@ -140,15 +163,25 @@ pub fn push_fixed(buf: &mut Vec<u8>, x: f64, decimals: usize) {
         err > 0.0 || (err == 0.0 && int % 2 == 1)
     };
     let m = int + u64::from(up);
+    // The number is laid out in a zero-filled scratch at the end of `buf`: [-]whole[.fraction],
+    // the fraction's leading zeros being the scratch's own (m < 2⁵³: at most 1 + 16 + 1 + 15
+    // bytes).
+    let start = open_scratch(buf);
+    let out = &mut buf[start..];
+    let mut len = 0;
     if m != 0 && x < 0.0 {
-        buf.push(b'-');
+        out[0] = b'-';
+        len = 1;
     }
     let (whole, fraction) = split_pow10(m, decimals);
-    push_u64(buf, whole);
+    len += decimal_len(whole);
+    digits_backward(out, len, whole);
     if decimals > 0 {
-        buf.push(b'.');
-        push_u64_padded(buf, fraction, decimals);
+        out[len] = b'.';
+        len += 1 + decimals;
+        digits_backward(out, len, fraction);
     }
+    buf.truncate(start + len);
 }
 
 #[cfg(test)]
@@ -190,6 +223,24 @@ mod tests {
         b.push(b' ');
         push_u64(&mut b, u64::MAX);
         assert_eq!(String::from_utf8(b).unwrap(), format!("0 {}", u64::MAX));
+    }
+
+    #[test]
+    fn output_format_decimal_len_at_every_power_of_ten() {
+        assert_eq!(decimal_len(0), 1);
+        for (i, &p) in POW10_U64.iter().enumerate() {
+            assert_eq!(decimal_len(p), i + 1, "10^{i}");
+            if p > 1 {
+                assert_eq!(decimal_len(p - 1), i, "10^{i} - 1");
+            }
+        }
+        assert_eq!(decimal_len(u64::MAX), 20);
+        let mut b = Vec::new();
+        for v in [0, 9, 10, 99, 100, 12_345, 10_000_000_000_000_000_000, u64::MAX] {
+            b.clear();
+            push_u64(&mut b, v);
+            assert_eq!(b, v.to_string().as_bytes());
+        }
     }
 
     #[test]

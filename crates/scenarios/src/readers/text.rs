@@ -8,7 +8,9 @@
 //! made once per file from the first data line: comma if it contains one, white space
 //! otherwise.
 //!
-//! Numbers are parsed with `str::parse::<f64>`; NaN and infinities are rejected.
+//! Numbers are parsed by a fast path for plain decimals (Clinger's: exact integer, one
+//! division by an exact power of ten, the same bits as `str::parse`) and by
+//! `str::parse::<f64>` otherwise; NaN and infinities are rejected.
 
 use std::fs::File;
 use std::io::{BufRead, BufReader};
@@ -242,10 +244,54 @@ impl LineReader {
     }
 }
 
+/// Powers of ten that are exact in an f64 (10⁰ … 10²²).
+const EXACT_POW10: [f64; 23] = [
+    1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16,
+    1e17, 1e18, 1e19, 1e20, 1e21, 1e22,
+];
+
+/// Clinger's fast path for the plain decimals of sensor logs (`[+-]digits[.digits]`, at most
+/// 19 digits): with the digits read as an integer m ≤ 2⁵³ and k ≤ 22 decimals, m and 10^k are
+/// exact f64s and one IEEE division gives the correctly rounded m / 10^k — the same value as
+/// `str::parse`. Anything else (exponents, more digits, other text) returns `None` and goes
+/// through `str::parse`.
+#[inline]
+fn parse_plain_decimal(token: &[u8]) -> Option<f64> {
+    let (neg, digits) = match token.split_first() {
+        Some((b'-', rest)) => (true, rest),
+        Some((b'+', rest)) => (false, rest),
+        _ => (false, token),
+    };
+    let (mut m, mut n_digits, mut decimals, mut point) = (0u64, 0usize, 0usize, false);
+    for &c in digits {
+        if c.is_ascii_digit() {
+            if n_digits == 19 {
+                return None;
+            }
+            m = m * 10 + u64::from(c - b'0');
+            n_digits += 1;
+            decimals += usize::from(point);
+        } else if c == b'.' && !point {
+            point = true;
+        } else {
+            return None;
+        }
+    }
+    if n_digits == 0 || m > 1 << 53 || decimals >= EXACT_POW10.len() {
+        return None;
+    }
+    // m ≤ 2⁵³: the conversion is exact.
+    let v = m as f64 / EXACT_POW10[decimals];
+    Some(if neg { -v } else { v })
+}
+
 /// Parse a finite number; the error message quotes the token.
 pub fn parse_f64(token: &str) -> Result<f64, String> {
     if token.is_empty() {
         return Err("empty field".to_string());
+    }
+    if let Some(v) = parse_plain_decimal(token.as_bytes()) {
+        return Ok(v);
     }
     match token.parse::<f64>() {
         Ok(v) if v.is_finite() => Ok(v),
@@ -330,6 +376,33 @@ mod tests {
         assert!(e.contains("missing"), "{e}");
         let e = r.require_columns(7).err().map(|e| e.to_string()).unwrap_or_default();
         assert!(e.contains("expected at least 7, found 4"), "{e}");
+    }
+
+    /// The fast path gives the same bits as `str::parse` (and defers to it for anything else).
+    #[test]
+    fn readers_text_fast_decimals_match_core_parsing() {
+        let mut seed = 0x2545_F491_4F6C_DD1Du64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        let fixed = ["0", "-0", "-0.0", "+1.5", "1.", ".5", "-.25", "9007199254740993", "0.1",
+            "123456789012345678.9", "1e5", "12.34.5", "-", ".", "1_0", " 1", "0x10", "inf"];
+        let mut tokens: Vec<String> = fixed.iter().map(|s| s.to_string()).collect();
+        for _ in 0..100_000 {
+            let int = next() % 10u64.pow((next() % 12) as u32 + 1);
+            let d = (next() % 20) as usize;
+            let frac = next() % 10u64.pow(d.min(19) as u32).max(1);
+            let sign = if next() % 2 == 0 { "-" } else { "" };
+            tokens.push(if d == 0 { format!("{sign}{int}") } else { format!("{sign}{int}.{frac:0d$}") });
+        }
+        for t in &tokens {
+            let core = t.parse::<f64>().ok().filter(|v| v.is_finite());
+            let ours = parse_f64(t).ok();
+            assert_eq!(ours.map(f64::to_bits), core.map(f64::to_bits), "{t:?}");
+        }
     }
 
     #[test]
