@@ -285,7 +285,7 @@ fn print_summary(s: &RunSummary) {
         }
     }
     if let Some(d) = &s.output_dir {
-        println!("\n  outputs: {d}/solution.nav, solution_std.txt, solution.csv, summary.json");
+        println!("\n  outputs in {d}: {}", s.output_files.join(", "));
     }
 }
 

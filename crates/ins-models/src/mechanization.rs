@@ -171,10 +171,10 @@ fn gravity_coriolis_increment(
 ///
 /// (rotation compensation ½Δθ×Δv and two-sample sculling compensation). The quantities at
 /// t_{k−1/2} come from a first pass with the rates at t_{k−1}:
-/// v_{k−1/2} = v_{k−1} + ½(Δv_f^n + Δv_{g/cor}^n)_{k−1}, latitude/longitude by half a step of
-/// the n→e quaternion
-/// ([`propagate_lat_lon`] with ζ_{k−1}/2, ξ/2) and h_{k−1/2} = h_{k−1} − v_{D,k−1} Δt/2
-/// (eq. 17); then ω_ie^n, ω_en^n and g^n are recomputed there.
+/// v_{k−1/2} = v_{k−1} + ½(Δv_f^n + Δv_{g/cor}^n)_{k−1} and r_{k−1/2} = r_{k−1} +
+/// D_R⁻¹ v_{k−1} Δt/2 (eq. 17; first order: the position only enters the rates and gravity
+/// evaluated there, whose sensitivity to a 1e-14 rad second-order term is nil); then ω_ie^n,
+/// ω_en^n and g^n are recomputed there.
 fn velocity_update(prev: &Pva, imu_prev: &ImuIncrement, imu_cur: &ImuIncrement) -> Vector3<f64> {
     let dt = imu_cur.dt_s;
     let (dth, dv) = (&imu_cur.dtheta_rad, &imu_cur.dvel_mps);
@@ -189,8 +189,7 @@ fn velocity_update(prev: &Pva, imu_prev: &ImuIncrement, imu_cur: &ImuIncrement) 
     let dv_first = specific_force_increment(&c_bn_dv, &zeta)
         + gravity_coriolis_increment(&prev.pos, &prev.vel_n, &w_ie, &w_en, dt);
     let vel_mid = prev.vel_n + 0.5 * dv_first;
-    let (lat_mid, lon_mid) = propagate_lat_lon(&prev.pos, &(0.5 * zeta), 0.5 * dt);
-    let pos_mid = Geodetic::new(lat_mid, lon_mid, prev.pos.h_m - 0.5 * prev.vel_n.z * dt);
+    let pos_mid = offset_ned(&prev.pos, &(prev.vel_n * (0.5 * dt)));
 
     // Second pass: rates and gravity at t_{k−1/2} (eq. 16).
     let (w_ie, w_en) = omega_in_n(&pos_mid, &vel_mid);

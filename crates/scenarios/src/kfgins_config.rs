@@ -48,7 +48,9 @@ pub struct KfginsConfig {
     pub outputpath: String,
     /// Number of columns of the IMU file (only the first 7 are used).
     pub imudatalen: u32,
-    /// IMU data rate (Hz).
+    /// IMU data rate (Hz). Written as an integer when it is one: KF-GINS reads this key with
+    /// `as<int>()` and rejects `200.0`.
+    #[serde(serialize_with = "integer_when_integral")]
     pub imudatarate: f64,
     /// Start of processing (GPS seconds of week).
     pub starttime: f64,
@@ -463,6 +465,16 @@ pub fn load(path: &Path) -> Result<(KfginsConfig, Vec<String>), ConfigError> {
     KfginsConfig::from_str_named(&text, path)
 }
 
+/// Serialises a float as an integer when it has no fractional part (and fits an i64).
+fn integer_when_integral<S: serde::Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+    if v.fract() == 0.0 && v.abs() < 9.0e15 {
+        // |v| < 2⁵³ and integral: the conversion is exact.
+        s.serialize_i64(*v as i64)
+    } else {
+        s.serialize_f64(*v)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -563,6 +575,20 @@ antlever:  [ 0.136, -0.301, -0.184 ]
         let (c, _) = parse(&with).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(c.initbgstd, Some([1.0, 2.0, 3.0]));
         assert!((c.init_gyr_bias_std_radps().y - 2.0 * DEG / 3600.0).abs() < eps);
+    }
+
+    /// KF-GINS reads `imudatarate` as an integer: a written configuration must say `200`, not
+    /// `200.0` (KF-GINS stops with "Failed when loading configuration" otherwise).
+    #[test]
+    fn kfgins_config_writes_an_integral_rate_as_an_integer() {
+        let (mut c, _) = parse(EXAMPLE).unwrap_or_else(|e| panic!("{e}"));
+        let text = crate::load::to_yaml_string(&c).unwrap_or_else(|e| panic!("{e}"));
+        assert!(text.contains("\nimudatarate: 200\n"), "{text}");
+        let (back, _) = parse(&text).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(back, c);
+        c.imudatarate = 99.5;
+        let text = crate::load::to_yaml_string(&c).unwrap_or_else(|e| panic!("{e}"));
+        assert!(text.contains("\nimudatarate: 99.5\n"), "{text}");
     }
 
     #[test]

@@ -87,9 +87,14 @@ pub struct RunSummary {
     pub wall_time_s: f64,
     /// Output directory, if outputs were written.
     pub output_dir: Option<String>,
+    /// Names of the files written in it.
+    pub output_files: Vec<String>,
     /// Final estimated IMU errors (deg/h, mGal, ppm, ppm).
     pub final_imu_errors: FinalImuErrors,
 }
+
+/// File name of the run summary written in the output directory.
+pub const SUMMARY_FILE_NAME: &str = "summary.json";
 
 /// Reference speed below which an epoch counts as static when scoring the detector (m/s).
 pub const STATIC_SPEED_MPS: f64 = 0.05;
@@ -514,7 +519,7 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
     let x = filter.state();
     let e = &x.imu_errors;
     let k = |v: Vector3<f64>, s: f64| [v.x / s, v.y / s, v.z / s];
-    let summary = RunSummary {
+    let mut summary = RunSummary {
         name: sc.name.clone().unwrap_or_else(|| {
             l.path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()
         }),
@@ -533,6 +538,7 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
         warnings,
         wall_time_s: wall.elapsed().as_secs_f64(),
         output_dir: out_dir.as_ref().map(|d| d.display().to_string()),
+        output_files: Vec::new(),
         final_imu_errors: FinalImuErrors {
             gyro_bias_deg_per_h: k(e.gyro_bias_radps, DEG_PER_H),
             accel_bias_mgal: k(e.accel_bias_mps2, MGAL),
@@ -541,8 +547,14 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
         },
     };
     if let (Some(w), Some(d)) = (writer, &out_dir) {
-        w.finish()?;
-        write_summary_json(&d.join("summary.json"), &summary)?;
+        let paths = w.finish()?;
+        summary.output_files = [Some(paths.nav), Some(paths.std), paths.imu_err, paths.csv]
+            .into_iter()
+            .flatten()
+            .filter_map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
+            .chain(std::iter::once(SUMMARY_FILE_NAME.to_string()))
+            .collect();
+        write_summary_json(&d.join(SUMMARY_FILE_NAME), &summary)?;
     }
     Ok(summary)
 }

@@ -250,38 +250,61 @@ const EXACT_POW10: [f64; 23] = [
     1e17, 1e18, 1e19, 1e20, 1e21, 1e22,
 ];
 
-/// Clinger's fast path for the plain decimals of sensor logs (`[+-]digits[.digits]`, at most
-/// 19 digits): with the digits read as an integer m ≤ 2⁵³ and k ≤ 22 decimals, m and 10^k are
-/// exact f64s and one IEEE division gives the correctly rounded m / 10^k — the same value as
-/// `str::parse`. Anything else (exponents, more digits, other text) returns `None` and goes
-/// through `str::parse`.
+/// Clinger's fast path for the decimals of sensor logs (`[+-]digits[.digits][e[+-]digits]`,
+/// at most 19 significant-or-not digits): with the digits read as an integer m ≤ 2⁵³ and the
+/// value m·10^k, |k| ≤ 22, both m and 10^|k| are exact f64s and one IEEE multiplication or
+/// division gives the correctly rounded value — the same bits as `str::parse`. Anything else
+/// (more digits, larger exponents, other text) returns `None` and goes through `str::parse`.
 #[inline]
 fn parse_plain_decimal(token: &[u8]) -> Option<f64> {
-    let (neg, digits) = match token.split_first() {
+    let (neg, rest) = match token.split_first() {
         Some((b'-', rest)) => (true, rest),
         Some((b'+', rest)) => (false, rest),
         _ => (false, token),
     };
-    let (mut m, mut n_digits, mut decimals, mut point) = (0u64, 0usize, 0usize, false);
-    for &c in digits {
+    let (mut m, mut n_digits, mut decimals, mut point) = (0u64, 0usize, 0i32, false);
+    let mut i = 0;
+    while let Some(&c) = rest.get(i) {
         if c.is_ascii_digit() {
             if n_digits == 19 {
                 return None;
             }
             m = m * 10 + u64::from(c - b'0');
             n_digits += 1;
-            decimals += usize::from(point);
+            decimals += i32::from(point);
         } else if c == b'.' && !point {
             point = true;
         } else {
+            break;
+        }
+        i += 1;
+    }
+    let mut exp = 0i32;
+    if let Some(&c) = rest.get(i) {
+        if c != b'e' && c != b'E' {
             return None;
         }
+        let e = &rest[i + 1..];
+        let (e_neg, e_digits) = match e.split_first() {
+            Some((b'-', r)) => (true, r),
+            Some((b'+', r)) => (false, r),
+            _ => (false, e),
+        };
+        if e_digits.is_empty() || e_digits.len() > 3 || !e_digits.iter().all(u8::is_ascii_digit) {
+            return None;
+        }
+        exp = e_digits.iter().fold(0, |acc, &d| acc * 10 + i32::from(d - b'0'));
+        if e_neg {
+            exp = -exp;
+        }
     }
-    if n_digits == 0 || m > 1 << 53 || decimals >= EXACT_POW10.len() {
+    if n_digits == 0 || m > 1 << 53 {
         return None;
     }
+    let k = exp - decimals;
+    let p = EXACT_POW10.get(k.unsigned_abs() as usize)?;
     // m ≤ 2⁵³: the conversion is exact.
-    let v = m as f64 / EXACT_POW10[decimals];
+    let v = if k >= 0 { m as f64 * p } else { m as f64 / p };
     Some(if neg { -v } else { v })
 }
 
@@ -389,14 +412,25 @@ mod tests {
             seed
         };
         let fixed = ["0", "-0", "-0.0", "+1.5", "1.", ".5", "-.25", "9007199254740993", "0.1",
-            "123456789012345678.9", "1e5", "12.34.5", "-", ".", "1_0", " 1", "0x10", "inf"];
+            "123456789012345678.9", "1e5", "12.34.5", "-", ".", "1_0", " 1", "0x10", "inf", "1e",
+            "1e+", "e5", ".e1", "1.5E-3", "-2.849568117745e-6", "1e-22", "1e22", "1e23", "5e-324",
+            "1e0400", "1.0e+2x", "4.876565544596e-2", "9.9e308", "1e-400"];
         let mut tokens: Vec<String> = fixed.iter().map(|s| s.to_string()).collect();
         for _ in 0..100_000 {
             let int = next() % 10u64.pow((next() % 12) as u32 + 1);
             let d = (next() % 20) as usize;
             let frac = next() % 10u64.pow(d.min(19) as u32).max(1);
             let sign = if next() % 2 == 0 { "-" } else { "" };
-            tokens.push(if d == 0 { format!("{sign}{int}") } else { format!("{sign}{int}.{frac:0d$}") });
+            let e = match next() % 3 {
+                0 => String::new(),
+                1 => format!("e{}", (next() % 60) as i64 - 30),
+                _ => format!("E+{}", next() % 25),
+            };
+            tokens.push(if d == 0 {
+                format!("{sign}{int}{e}")
+            } else {
+                format!("{sign}{int}.{frac:0d$}{e}")
+            });
         }
         for t in &tokens {
             let core = t.parse::<f64>().ok().filter(|v| v.is_finite());
