@@ -228,11 +228,15 @@ impl InsProcess {
         // set (I·[r = c] + F dt) rather than clearing the whole matrices every epoch.
         // (Precondition: `out` was created by `Transition::new` for this layout and only this
         // model writes it — the filter guarantees both.)
+        // Column-major, one bounds check per block column.
+        let nr = phi.nrows();
         let mut put = |r: usize, c: usize, m: &Matrix3<f64>| {
-            for i in 0..3 {
-                for j in 0..3 {
+            let ps = phi.as_mut_slice();
+            for j in 0..3 {
+                let col = &mut ps[(c + j) * nr + r..(c + j) * nr + r + 3];
+                for (i, x) in col.iter_mut().enumerate() {
                     let id = if r + i == c + j { 1.0 } else { 0.0 };
-                    phi[(r + i, c + j)] = id + m[(i, j)] * dt;
+                    *x = id + m[(i, j)] * dt;
                 }
             }
         };
@@ -265,9 +269,11 @@ impl InsProcess {
         // Q = G Q_c Gᵀ dt: white noise on v and φ through C_b^n, Gauss–Markov drivers 2σ²/τ.
         let q = &mut out.q;
         let mut put_q = |r: usize, m: &Matrix3<f64>| {
-            for i in 0..3 {
-                for j in 0..3 {
-                    q[(r + i, r + j)] = m[(i, j)] * dt;
+            let qs = q.as_mut_slice();
+            for j in 0..3 {
+                let col = &mut qs[(r + j) * nr + r..(r + j) * nr + r + 3];
+                for (i, x) in col.iter_mut().enumerate() {
+                    *x = m[(i, j)] * dt;
                 }
             }
         };
