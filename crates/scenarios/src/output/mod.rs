@@ -9,10 +9,11 @@
 //!   the nominal values of the non-PVA blocks and the static-detector flag;
 //! - a JSON summary ([`write_summary_json`]).
 //!
-//! [`SolutionWriter::write`] is called at every IMU epoch: the files are buffered (1 MiB each)
-//! and each record is formatted into one reused byte buffer by an integer-based fixed-point
-//! formatter ([`mod@format`]), so there is no heap allocation per record and memory stays flat
-//! whatever the run length.
+//! [`SolutionWriter::write`] is called at every IMU epoch: each record is formatted straight
+//! into its file's buffer (1 MiB, written out when full, at `finish` and on drop) by an
+//! integer-based fixed-point formatter ([`mod@format`]: eight digits at a time, one formatter
+//! per run of columns chosen when the writer is created), so there is no heap allocation per
+//! record and memory stays flat whatever the run length.
 
 pub mod columns;
 pub mod format;

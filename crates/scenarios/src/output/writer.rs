@@ -1,13 +1,13 @@
 //! [`SolutionWriter`]: the per-epoch solution files of a run (`.nav`, `_std`, `.csv`).
 
 use super::columns::{BlockColumns, StateColumns, PVA_BLOCK_NAMES};
-use super::format::{push_fixed, push_u64};
+use super::format::{run_formatter, Line, OutputBuffer, RunFormatter, Separator};
 use super::OutputError;
 use ins_models::rotation::wrap_pi;
 use ins_models::types::Pva;
 use nalgebra::Vector3;
 use std::fs::File;
-use std::io::{BufWriter, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// File name of the KF-GINS-layout navigation solution.
@@ -35,8 +35,11 @@ impl Default for WriterOptions {
     }
 }
 
-/// Size of each file's write buffer.
+/// Size of each file's write buffer (it is written out when a line ends beyond this).
 const BUFFER_BYTES: usize = 1 << 20;
+/// Room in each write buffer beyond [`BUFFER_BYTES`] for the line that crosses it (a longer
+/// line makes the buffer grow).
+const LINE_SLACK: usize = 16 << 10;
 
 /// Seconds in a GPS week.
 const SECONDS_PER_WEEK: f64 = 604_800.0;
@@ -85,39 +88,79 @@ pub struct OutputPaths {
     pub records: u64,
 }
 
-/// Where one printed column takes its value from.
+/// Where a run of printed columns takes its values from, and how they are printed: one state
+/// block, or consecutive blocks with the same unit scale and decimals whose values are
+/// contiguous (e.g. `pos` then `vel` σ), so that one formatter call prints them all.
 #[derive(Debug, Clone, Copy)]
-struct Column {
-    /// Index into `sigma` or `extra_values`.
-    index: usize,
+struct Columns {
+    /// Index of the first value into `sigma` or `extra_values`.
+    start: usize,
+    /// Number of values.
+    len: usize,
     /// SI → printed unit.
     scale: f64,
+    /// Decimals printed.
     decimals: usize,
+    /// `' '` then each value with the unit's decimals (`_std`, `_imu_err` files).
+    space: RunFormatter,
+    /// `','` then each value with the unit's decimals (CSV).
+    comma: RunFormatter,
 }
 
-/// A buffered output file that names itself in its errors.
+impl Columns {
+    /// The values of the run in `all` (`sigma` or `extra_values`, whose lengths the writer
+    /// checked against the layout).
+    #[inline]
+    fn of<'a>(&self, all: &'a [f64]) -> &'a [f64] {
+        &all[self.start..self.start + self.len]
+    }
+}
+
+/// A buffered output file that names itself in its errors. Lines are formatted directly into
+/// its buffer (no intermediate line copy), which is written out when a line ends beyond
+/// [`BUFFER_BYTES`], at [`finish`](Self::finish), or when the sink is dropped (like a
+/// `BufWriter`, ignoring errors then).
 struct Sink {
     path: PathBuf,
-    w: BufWriter<File>,
+    file: File,
+    buf: OutputBuffer,
 }
 
 impl Sink {
     fn create(path: PathBuf) -> Result<Self, OutputError> {
         match File::create(&path) {
-            Ok(f) => Ok(Self { w: BufWriter::with_capacity(BUFFER_BYTES, f), path }),
+            Ok(file) => Ok(Self { file, path, buf: OutputBuffer::with_capacity(BUFFER_BYTES + LINE_SLACK) }),
             Err(source) => Err(OutputError::Io { path, source }),
         }
     }
 
+    /// Writes the buffer out if it holds [`BUFFER_BYTES`] or more (called after each line).
     #[inline]
-    fn write(&mut self, bytes: &[u8]) -> Result<(), OutputError> {
-        self.w.write_all(bytes).map_err(|source| OutputError::Io { path: self.path.clone(), source })
+    fn end_line(&mut self) -> Result<(), OutputError> {
+        if self.buf.len() >= BUFFER_BYTES {
+            self.write_out()?;
+        }
+        Ok(())
+    }
+
+    /// Writes the buffer to the file and empties it (also on error: the bytes are lost with
+    /// the error reported).
+    fn write_out(&mut self) -> Result<(), OutputError> {
+        let r = self.file.write_all(self.buf.as_bytes());
+        self.buf.clear();
+        r.map_err(|source| OutputError::Io { path: self.path.clone(), source })
     }
 
     fn finish(mut self) -> Result<PathBuf, OutputError> {
-        match self.w.flush() {
-            Ok(()) => Ok(self.path),
-            Err(source) => Err(OutputError::Io { path: self.path, source }),
+        self.write_out()?;
+        Ok(std::mem::take(&mut self.path))
+    }
+}
+
+impl Drop for Sink {
+    fn drop(&mut self) {
+        if !self.buf.is_empty() {
+            let _ = self.write_out();
         }
     }
 }
@@ -141,11 +184,10 @@ pub struct SolutionWriter {
     columns: StateColumns,
     total_dim: usize,
     extra_dim: usize,
-    /// σ columns in print order (PVA blocks first).
-    sigma_cols: Vec<Column>,
-    /// Nominal-value columns of the non-PVA blocks, layout order.
-    extra_cols: Vec<Column>,
-    line: Vec<u8>,
+    /// σ column runs in print order (PVA blocks first).
+    sigma_cols: Vec<Columns>,
+    /// Nominal-value column runs of the non-PVA blocks, layout order.
+    extra_cols: Vec<Columns>,
     records: u64,
 }
 
@@ -168,7 +210,7 @@ impl SolutionWriter {
         let (sigma_order, sigma_cols, extra_cols) = plan(&columns);
         let csv = if opts.csv {
             let mut csv = Sink::create(out_dir.join(CSV_FILE_NAME))?;
-            csv.write(csv_header(&columns, &sigma_order).as_bytes())?;
+            csv.buf.extend_from_slice(csv_header(&columns, &sigma_order).as_bytes());
             Some(csv)
         } else {
             None
@@ -187,7 +229,6 @@ impl SolutionWriter {
             columns,
             sigma_cols,
             extra_cols,
-            line: Vec::with_capacity(1024),
             records: 0,
         })
     }
@@ -224,35 +265,34 @@ impl SolutionWriter {
         let vel = &rec.pva.vel_n;
 
         // .nav
-        let line = &mut self.line;
-        line.clear();
-        push_u64(line, u64::from(rec.gps_week));
-        line.push(b' ');
-        push_fixed(line, sow, TIME_DECIMALS);
-        push_pva(line, b' ', pos.lat_rad, pos.lon_rad, pos.h_m, vel, &rpy_deg);
+        let mut line = self.nav.buf.line();
+        line.u64::<0>(u64::from(rec.gps_week));
+        line.fixed_run::<TIME_DECIMALS, b' '>(&[sow], 1.0);
+        push_pva::<b' '>(&mut line, pos.lat_rad, pos.lon_rad, pos.h_m, vel, &rpy_deg);
         line.push(b'\n');
-        self.nav.write(line)?;
+        drop(line);
+        self.nav.end_line()?;
 
         // _std
-        line.clear();
-        push_fixed(line, sow, TIME_DECIMALS);
+        let mut line = self.std.buf.line();
+        line.fixed_run::<TIME_DECIMALS, 0>(&[sow], 1.0);
         for c in &self.sigma_cols {
-            line.push(b' ');
-            push_fixed(line, rec.sigma[c.index] * c.scale, c.decimals);
+            (c.space)(&mut line, c.of(rec.sigma), c.scale);
         }
         line.push(b'\n');
-        self.std.write(line)?;
+        drop(line);
+        self.std.end_line()?;
 
         // _imu_err
         if let Some(sink) = self.imu_err.as_mut() {
-            line.clear();
-            push_fixed(line, sow, TIME_DECIMALS);
+            let mut line = sink.buf.line();
+            line.fixed_run::<TIME_DECIMALS, 0>(&[sow], 1.0);
             for c in &self.extra_cols {
-                line.push(b' ');
-                push_fixed(line, rec.extra_values[c.index] * c.scale, c.decimals);
+                (c.space)(&mut line, c.of(rec.extra_values), c.scale);
             }
             line.push(b'\n');
-            sink.write(line)?;
+            drop(line);
+            sink.end_line()?;
         }
 
         // .csv
@@ -260,18 +300,15 @@ impl SolutionWriter {
             self.records += 1;
             return Ok(());
         };
-        line.clear();
-        push_fixed(line, rec.t_s, TIME_DECIMALS);
-        line.push(b',');
-        push_u64(line, u64::from(rec.gps_week));
-        push_pva(line, b',', pos.lat_rad, pos.lon_rad, pos.h_m, vel, &rpy_deg);
+        let mut line = csv.buf.line();
+        line.fixed_run::<TIME_DECIMALS, 0>(&[rec.t_s], 1.0);
+        line.u64::<b','>(u64::from(rec.gps_week));
+        push_pva::<b','>(&mut line, pos.lat_rad, pos.lon_rad, pos.h_m, vel, &rpy_deg);
         for c in &self.extra_cols {
-            line.push(b',');
-            push_fixed(line, rec.extra_values[c.index] * c.scale, c.decimals);
+            (c.comma)(&mut line, c.of(rec.extra_values), c.scale);
         }
         for c in &self.sigma_cols {
-            line.push(b',');
-            push_fixed(line, rec.sigma[c.index] * c.scale, c.decimals);
+            (c.comma)(&mut line, c.of(rec.sigma), c.scale);
         }
         line.push(b',');
         match rec.is_static {
@@ -280,7 +317,8 @@ impl SolutionWriter {
             None => {}
         }
         line.push(b'\n');
-        csv.write(line)?;
+        drop(line);
+        csv.end_line()?;
 
         self.records += 1;
         Ok(())
@@ -297,36 +335,26 @@ impl SolutionWriter {
     }
 }
 
-/// `lat lon h vN vE vD roll pitch yaw` (the first separator is written too).
+/// `lat lon h vN vE vD roll pitch yaw`, each value preceded by the separator `SEP`: three runs
+/// with compile-time decimals (the scale 1 is exact).
 #[inline]
-fn push_pva(
-    line: &mut Vec<u8>,
-    sep: u8,
+fn push_pva<const SEP: u8>(
+    line: &mut Line<'_>,
     lat_rad: f64,
     lon_rad: f64,
     h_m: f64,
     vel: &Vector3<f64>,
     rpy_deg: &Vector3<f64>,
 ) {
-    line.push(sep);
-    push_fixed(line, lat_rad.to_degrees(), LATLON_DECIMALS);
-    line.push(sep);
-    push_fixed(line, lon_rad.to_degrees(), LATLON_DECIMALS);
-    line.push(sep);
-    push_fixed(line, h_m, METRE_DECIMALS);
-    for v in vel.iter() {
-        line.push(sep);
-        push_fixed(line, *v, METRE_DECIMALS);
-    }
-    for a in rpy_deg.iter() {
-        line.push(sep);
-        push_fixed(line, *a, ANGLE_DECIMALS);
-    }
+    line.fixed_run::<LATLON_DECIMALS, SEP>(&[lat_rad.to_degrees(), lon_rad.to_degrees()], 1.0);
+    line.fixed_run::<METRE_DECIMALS, SEP>(&[h_m, vel.x, vel.y, vel.z], 1.0);
+    line.fixed_run::<ANGLE_DECIMALS, SEP>(rpy_deg.as_slice(), 1.0);
 }
 
 /// The block print order (PVA blocks first, in pos, vel, att order, then the others in layout
-/// order), the σ columns in that order and the nominal-value columns of the non-PVA blocks.
-fn plan(columns: &StateColumns) -> (Vec<usize>, Vec<Column>, Vec<Column>) {
+/// order), the σ column runs in that order and the nominal-value column runs of the non-PVA
+/// blocks (layout order).
+fn plan(columns: &StateColumns) -> (Vec<usize>, Vec<Columns>, Vec<Columns>) {
     let mut offsets = Vec::with_capacity(columns.blocks.len());
     let mut extra_offsets = Vec::with_capacity(columns.blocks.len());
     let (mut off, mut extra_off) = (0, 0);
@@ -344,21 +372,38 @@ fn plan(columns: &StateColumns) -> (Vec<usize>, Vec<Column>, Vec<Column>) {
     }
     order.extend(columns.blocks.iter().enumerate().filter(|(_, b)| !b.is_pva()).map(|(i, _)| i));
 
-    fn block_cols(b: &BlockColumns, start: usize) -> impl Iterator<Item = Column> + '_ {
-        (0..b.dim).map(move |k| Column {
-            index: start + k,
+    fn block_cols(b: &BlockColumns, start: usize) -> Columns {
+        Columns {
+            start,
+            len: b.dim,
             scale: b.unit.scale(),
             decimals: b.unit.decimals(),
-        })
+            space: run_formatter(b.unit.decimals(), Separator::Space),
+            comma: run_formatter(b.unit.decimals(), Separator::Comma),
+        }
     }
-    let sigma_cols = order.iter().flat_map(|&i| block_cols(&columns.blocks[i], offsets[i])).collect();
-    let extra_cols = columns
-        .blocks
-        .iter()
-        .zip(&extra_offsets)
-        .filter(|(b, _)| !b.is_pva())
-        .flat_map(|(b, &o)| block_cols(b, o))
-        .collect();
+    /// Appends `c`, merged into the last run if it continues it (same values as printing the
+    /// two apart, with one formatter call less per line).
+    fn push_merged(runs: &mut Vec<Columns>, c: Columns) {
+        match runs.last_mut() {
+            Some(last)
+                if last.start + last.len == c.start
+                    && last.decimals == c.decimals
+                    && last.scale.to_bits() == c.scale.to_bits() =>
+            {
+                last.len += c.len;
+            }
+            _ => runs.push(c),
+        }
+    }
+    let mut sigma_cols = Vec::with_capacity(order.len());
+    for &i in &order {
+        push_merged(&mut sigma_cols, block_cols(&columns.blocks[i], offsets[i]));
+    }
+    let mut extra_cols = Vec::with_capacity(columns.blocks.len());
+    for (b, &o) in columns.blocks.iter().zip(&extra_offsets).filter(|(b, _)| !b.is_pva()) {
+        push_merged(&mut extra_cols, block_cols(b, o));
+    }
     (order, sigma_cols, extra_cols)
 }
 
@@ -391,4 +436,191 @@ fn csv_header(columns: &StateColumns, sigma_order: &[usize]) -> String {
     let mut s = names.join(",");
     s.push('\n');
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::output::columns::OutputUnit;
+    use crate::output::format::{push_fixed, push_u64};
+    use ins_models::types::Geodetic;
+    use nalgebra::UnitQuaternion;
+
+    /// The lines as the writer printed them before it wrote runs into its files' buffers: one
+    /// `push_fixed` per value, each after its separator (`.nav`, `_std`, `_imu_err`, `.csv`).
+    fn reference_lines(columns: &StateColumns, rec: &SolutionRecord) -> [Vec<u8>; 4] {
+        let (order, _, _) = plan(columns);
+        let mut offsets = Vec::new();
+        let (mut off, mut extra_off) = (0, 0);
+        for b in &columns.blocks {
+            offsets.push((off, extra_off));
+            off += b.dim;
+            if !b.is_pva() {
+                extra_off += b.dim;
+            }
+        }
+        let offsets = &offsets;
+        let sigma: Vec<(f64, usize)> = order
+            .iter()
+            .flat_map(|&i| {
+                let b = &columns.blocks[i];
+                (0..b.dim).map(move |k| (rec.sigma[offsets[i].0 + k] * b.unit.scale(), b.unit.decimals()))
+            })
+            .collect();
+        let extra: Vec<(f64, usize)> = columns
+            .blocks
+            .iter()
+            .enumerate()
+            .filter(|(_, b)| !b.is_pva())
+            .flat_map(|(i, b)| {
+                (0..b.dim)
+                    .map(move |k| (rec.extra_values[offsets[i].1 + k] * b.unit.scale(), b.unit.decimals()))
+            })
+            .collect();
+        let sow = rec.t_s.rem_euclid(SECONDS_PER_WEEK);
+        let rpy: Vec<f64> = rec.rpy_rad.iter().map(|&a| wrap_pi(a).to_degrees()).collect();
+        let p = &rec.pva;
+        let pva = [
+            (p.pos.lat_rad.to_degrees(), LATLON_DECIMALS),
+            (p.pos.lon_rad.to_degrees(), LATLON_DECIMALS),
+            (p.pos.h_m, METRE_DECIMALS),
+            (p.vel_n.x, METRE_DECIMALS),
+            (p.vel_n.y, METRE_DECIMALS),
+            (p.vel_n.z, METRE_DECIMALS),
+            (rpy[0], ANGLE_DECIMALS),
+            (rpy[1], ANGLE_DECIMALS),
+            (rpy[2], ANGLE_DECIMALS),
+        ];
+        let values = |line: &mut Vec<u8>, sep: u8, vs: &[(f64, usize)]| {
+            for &(x, d) in vs {
+                line.push(sep);
+                push_fixed(line, x, d);
+            }
+        };
+        let mut nav = Vec::new();
+        push_u64(&mut nav, u64::from(rec.gps_week));
+        values(&mut nav, b' ', &[(sow, TIME_DECIMALS)]);
+        values(&mut nav, b' ', &pva);
+        nav.push(b'\n');
+        let mut std = Vec::new();
+        push_fixed(&mut std, sow, TIME_DECIMALS);
+        values(&mut std, b' ', &sigma);
+        std.push(b'\n');
+        let mut imu = Vec::new();
+        push_fixed(&mut imu, sow, TIME_DECIMALS);
+        values(&mut imu, b' ', &extra);
+        imu.push(b'\n');
+        let mut csv = Vec::new();
+        push_fixed(&mut csv, rec.t_s, TIME_DECIMALS);
+        csv.push(b',');
+        push_u64(&mut csv, u64::from(rec.gps_week));
+        values(&mut csv, b',', &pva);
+        values(&mut csv, b',', &extra);
+        values(&mut csv, b',', &sigma);
+        csv.extend_from_slice(match rec.is_static {
+            Some(true) => b",1\n",
+            Some(false) => b",0\n",
+            None => b",\n",
+        });
+        [nav, std, imu, csv]
+    }
+
+    #[test]
+    fn output_writer_lines_match_per_value_formatting() {
+        // The KF-GINS layout (runs merged: pos + vel, the two scale-factor blocks) and one
+        // where no block continues the previous one in print order.
+        let odd = StateColumns::new(vec![
+            BlockColumns::new("att", 3, OutputUnit::RadianAsDeg),
+            BlockColumns::new("odo_scale", 1, OutputUnit::UnitlessAsPpm),
+            BlockColumns::new("lever", 3, OutputUnit::Metre),
+            BlockColumns::new("vel", 3, OutputUnit::MetrePerSecond),
+            BlockColumns::new("pos", 3, OutputUnit::Metre),
+            BlockColumns::new("misc", 2, OutputUnit::Unitless),
+        ]);
+        let (_, sigma_runs, extra_runs) = plan(&StateColumns::kf_gins_21());
+        assert_eq!(sigma_runs.iter().map(|c| c.len).collect::<Vec<_>>(), [6, 3, 3, 3, 6]);
+        assert_eq!(extra_runs.iter().map(|c| c.len).collect::<Vec<_>>(), [3, 3, 6]);
+        let (_, sigma_runs, _) = plan(&odd);
+        assert_eq!(sigma_runs.len(), 6);
+        for columns in [StateColumns::kf_gins_21(), StateColumns::pva(), odd] {
+            let dir = tempfile::tempdir().unwrap();
+            let mut w = SolutionWriter::create(dir.path(), columns.clone()).unwrap();
+            let mut expected: [Vec<u8>; 4] = Default::default();
+            let mut s: u64 = 0x9E37_79B9_7F4A_7C15;
+            let mut u = move || {
+                s ^= s << 13;
+                s ^= s >> 7;
+                s ^= s << 17;
+                (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+            };
+            for i in 0..200 {
+                let pva = Pva {
+                    pos: Geodetic::from_deg(30.5 + u(), 114.35 + 300.0 * u(), 28.0 + 100.0 * u()),
+                    vel_n: Vector3::new(20.0 * u(), 20.0 * u(), 0.1 * u()),
+                    q_bn: UnitQuaternion::identity(),
+                };
+                let mut sigma: Vec<f64> = (0..columns.total_dim()).map(|_| 1e-3 * (u() + 0.5)).collect();
+                let mut extra: Vec<f64> = (0..columns.extra_dim()).map(|_| 1e-4 * u()).collect();
+                // Values for the fallbacks (non-finite, too large for the integer path), zeros.
+                match i {
+                    3 => sigma[0] = f64::NAN,
+                    4 => sigma[5] = 1e300,
+                    5 if !extra.is_empty() => extra[0] = f64::NEG_INFINITY,
+                    6 => sigma.iter_mut().for_each(|v| *v = 0.0),
+                    _ => {}
+                }
+                let rec = SolutionRecord {
+                    t_s: 604_800.0 * 2300.0 + 345_600.0 + 0.005 * i as f64,
+                    gps_week: 2300,
+                    pva: &pva,
+                    rpy_rad: Vector3::new(u(), u(), 7.0 * u()),
+                    extra_values: &extra,
+                    sigma: &sigma,
+                    is_static: [Some(true), Some(false), None][i % 3],
+                };
+                w.write(&rec).unwrap();
+                for (e, line) in expected.iter_mut().zip(reference_lines(&columns, &rec)) {
+                    e.extend_from_slice(&line);
+                }
+            }
+            let paths = w.finish().unwrap();
+            let files = [Some(paths.nav), Some(paths.std), paths.imu_err, paths.csv];
+            for (path, e) in files.iter().zip(&expected) {
+                let got = std::fs::read(path.as_ref().unwrap()).unwrap();
+                let got = if path.as_ref().unwrap().ends_with(CSV_FILE_NAME) {
+                    got.splitn(2, |&b| b == b'\n').nth(1).unwrap().to_vec()
+                } else {
+                    got
+                };
+                assert!(got == *e, "{}", path.as_ref().unwrap().display());
+            }
+        }
+    }
+
+    #[test]
+    fn output_writer_dropped_without_finish_keeps_its_lines() {
+        let dir = tempfile::tempdir().unwrap();
+        let pva = Pva {
+            pos: Geodetic::from_deg(30.0, 114.0, 20.0),
+            vel_n: Vector3::zeros(),
+            q_bn: UnitQuaternion::identity(),
+        };
+        let mut w = SolutionWriter::create(dir.path(), StateColumns::pva()).unwrap();
+        let rec = SolutionRecord {
+            t_s: 10.0,
+            gps_week: 1,
+            pva: &pva,
+            rpy_rad: Vector3::zeros(),
+            extra_values: &[],
+            sigma: &[0.1; 9],
+            is_static: None,
+        };
+        w.write(&rec).unwrap();
+        drop(w);
+        let nav = std::fs::read_to_string(dir.path().join(NAV_FILE_NAME)).unwrap();
+        assert_eq!(
+            nav,
+            "1 10.000000 30.0000000000 114.0000000000 20.0000 0.0000 0.0000 0.0000 0.000000 0.000000 0.000000\n"
+        );
+    }
 }
