@@ -354,7 +354,10 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
         },
     )?;
     // GNSS outages: the fixes inside the windows are removed before any measurement sees them.
-    let gnss_all = gnss.clone();
+    // All the fixes are kept only to score the GNSS alone against a reference (memory: a
+    // run without reference holds one copy of the fixes, the plug-ins').
+    let gnss_fixes = gnss.len();
+    let gnss_all = if reference.is_empty() { Vec::new() } else { gnss.clone() };
     let schedule = opts.gnss_outages.clone().or_else(|| sc.gnss_outages.clone());
     let t_data_end = gnss.last().map(|g| g.t_s).unwrap_or(t0).max(if end.is_finite() { end } else { t0 });
     // Outage times are relative to the first IMU epoch of the data (not to the end of an
@@ -364,7 +367,8 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
     let gnss_fixes_removed = crate::outages::remove_fixes(&mut gnss, &windows);
     let mut outage_eval =
         (!windows.is_empty() && !reference.is_empty()).then(|| OutageEvaluator::new(windows.clone()));
-    let data = SensorData { gnss: Arc::from(gnss.clone()), speed: Arc::from(speed) };
+    let gnss_last_t_s = gnss.last().map(|g| g.t_s);
+    let data = SensorData { gnss: Arc::from(gnss), speed: Arc::from(speed) };
     for (k, mut m) in plugins.into_iter().enumerate() {
         m.attach(&data).map_err(|e| l.invalid(&format!("measurements[{k}]"), e.to_string()))?;
         filter.add_measurement(m)?;
@@ -394,7 +398,7 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
     let t_last_expected = if end.is_finite() {
         end
     } else {
-        gnss.last().map(|g| g.t_s).into_iter().chain(reference.last().map(|r| r.t_s)).fold(f64::NAN, f64::max)
+        gnss_last_t_s.into_iter().chain(reference.last().map(|r| r.t_s)).fold(f64::NAN, f64::max)
     };
     let mut next_progress = 0.0;
     let mut static_stats = StaticStatsBuilder::default();
@@ -528,7 +532,7 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
         imu_epochs: epochs,
         layout: layout.to_string(),
         measurements: filter.stats(),
-        gnss_fixes: gnss_all.len(),
+        gnss_fixes,
         initialisation: init.report,
         static_detection,
         outages: outage_eval.map(OutageEvaluator::finish),
