@@ -38,4 +38,13 @@ fn kfgins_parity_scenario_matches_kfgins_accuracy() {
     let summary_json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary_json["measurements"][0]["accepted"], 3530);
+    // The summary names exactly the files written (the parity scenario turns the CSV off or on:
+    // whichever it is, each listed file exists and every solution file is listed).
+    let listed: Vec<String> = serde_json::from_value(summary_json["output_files"].clone()).unwrap();
+    for name in &listed {
+        assert!(dir.path().join(name).is_file(), "{name} listed but not written");
+    }
+    for name in ["solution.nav", "solution_std.txt", "solution.csv", "solution_imu_err.txt", "summary.json"] {
+        assert_eq!(listed.iter().any(|l| l == name), dir.path().join(name).is_file(), "{name}: {listed:?}");
+    }
 }
