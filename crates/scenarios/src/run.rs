@@ -268,7 +268,7 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
         }
         None => Vec::new(),
     };
-    let reference: Vec<ReferencePoint> = match &sc.data.reference {
+    let mut reference: Vec<ReferencePoint> = match &sc.data.reference {
         Some(src) => {
             let (r, w) = load_reference(src, &l.resolve(&src.path))?;
             warnings.extend(w.iter().map(|w| w.to_string()));
@@ -392,7 +392,10 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
         }
         None => None,
     };
-    let mut evaluator = (!reference.is_empty()).then(|| Evaluator::new(reference.clone()));
+    // The evaluator keeps the reference (sorted, finite epochs) and shares it back: one copy.
+    let mut evaluator = (!reference.is_empty()).then(|| Evaluator::new(std::mem::take(&mut reference)));
+    let reference: Arc<[ReferencePoint]> =
+        evaluator.as_ref().map_or_else(|| Arc::from(Vec::new()), Evaluator::reference);
 
     // Progress: fraction of the expected span (end time, else the last GNSS/reference epoch).
     let t_last_expected = if end.is_finite() {

@@ -7,6 +7,7 @@ use ins_models::rotation::wrap_pi;
 use ins_models::types::{Geodetic, GnssFix, ReferencePoint};
 use nalgebra::Vector3;
 use std::borrow::Cow;
+use std::sync::Arc;
 
 /// Default largest time between two consecutive solution epochs across which the solution is
 /// interpolated (s); reference epochs inside longer solution gaps are not scored.
@@ -43,7 +44,8 @@ struct SolEpoch {
 /// state after a measurement update).
 #[derive(Debug, Clone)]
 pub struct Evaluator {
-    reference: Vec<ReferencePoint>,
+    /// Shared with the caller ([`Evaluator::reference`]) so that a run holds it once.
+    reference: Arc<[ReferencePoint]>,
     next: usize,
     prev: Option<SolEpoch>,
     max_gap_s: f64,
@@ -59,12 +61,17 @@ impl Evaluator {
             reference.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
         }
         Self {
-            reference,
+            reference: Arc::from(reference),
             next: 0,
             prev: None,
             max_gap_s: DEFAULT_MAX_SOLUTION_GAP_S,
             acc: Accumulator::default(),
         }
+    }
+
+    /// The reference the evaluator scores against (time-sorted, finite epochs only), shared.
+    pub fn reference(&self) -> Arc<[ReferencePoint]> {
+        Arc::clone(&self.reference)
     }
 
     /// Sets the largest solution gap interpolated across (s; `f64::INFINITY` for no limit).
