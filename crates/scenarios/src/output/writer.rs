@@ -134,6 +134,16 @@ impl Sink {
         }
     }
 
+    /// Appends one line: what `fill` writes, then `'\n'`; then [`end_line`](Self::end_line).
+    #[inline]
+    fn line(&mut self, fill: impl FnOnce(&mut Line<'_>)) -> Result<(), OutputError> {
+        let mut line = self.buf.line();
+        fill(&mut line);
+        line.push(b'\n');
+        drop(line);
+        self.end_line()
+    }
+
     /// Writes the buffer out if it holds [`BUFFER_BYTES`] or more (called after each line).
     #[inline]
     fn end_line(&mut self) -> Result<(), OutputError> {
@@ -265,60 +275,52 @@ impl SolutionWriter {
         let vel = &rec.pva.vel_n;
 
         // .nav
-        let mut line = self.nav.buf.line();
-        line.u64::<0>(u64::from(rec.gps_week));
-        line.fixed_run::<TIME_DECIMALS, b' '>(&[sow], 1.0);
-        push_pva::<b' '>(&mut line, pos.lat_rad, pos.lon_rad, pos.h_m, vel, &rpy_deg);
-        line.push(b'\n');
-        drop(line);
-        self.nav.end_line()?;
+        self.nav.line(|line| {
+            line.u64::<0>(u64::from(rec.gps_week));
+            line.fixed_run::<TIME_DECIMALS, b' '>(&[sow], 1.0);
+            push_pva::<b' '>(line, pos.lat_rad, pos.lon_rad, pos.h_m, vel, &rpy_deg);
+        })?;
 
         // _std
-        let mut line = self.std.buf.line();
-        line.fixed_run::<TIME_DECIMALS, 0>(&[sow], 1.0);
-        for c in &self.sigma_cols {
-            (c.space)(&mut line, c.of(rec.sigma), c.scale);
-        }
-        line.push(b'\n');
-        drop(line);
-        self.std.end_line()?;
+        let sigma_cols = &self.sigma_cols;
+        self.std.line(|line| {
+            line.fixed_run::<TIME_DECIMALS, 0>(&[sow], 1.0);
+            for c in sigma_cols {
+                (c.space)(line, c.of(rec.sigma), c.scale);
+            }
+        })?;
 
         // _imu_err
+        let extra_cols = &self.extra_cols;
         if let Some(sink) = self.imu_err.as_mut() {
-            let mut line = sink.buf.line();
-            line.fixed_run::<TIME_DECIMALS, 0>(&[sow], 1.0);
-            for c in &self.extra_cols {
-                (c.space)(&mut line, c.of(rec.extra_values), c.scale);
-            }
-            line.push(b'\n');
-            drop(line);
-            sink.end_line()?;
+            sink.line(|line| {
+                line.fixed_run::<TIME_DECIMALS, 0>(&[sow], 1.0);
+                for c in extra_cols {
+                    (c.space)(line, c.of(rec.extra_values), c.scale);
+                }
+            })?;
         }
 
         // .csv
-        let Some(csv) = self.csv.as_mut() else {
-            self.records += 1;
-            return Ok(());
-        };
-        let mut line = csv.buf.line();
-        line.fixed_run::<TIME_DECIMALS, 0>(&[rec.t_s], 1.0);
-        line.u64::<b','>(u64::from(rec.gps_week));
-        push_pva::<b','>(&mut line, pos.lat_rad, pos.lon_rad, pos.h_m, vel, &rpy_deg);
-        for c in &self.extra_cols {
-            (c.comma)(&mut line, c.of(rec.extra_values), c.scale);
+        if let Some(csv) = self.csv.as_mut() {
+            csv.line(|line| {
+                line.fixed_run::<TIME_DECIMALS, 0>(&[rec.t_s], 1.0);
+                line.u64::<b','>(u64::from(rec.gps_week));
+                push_pva::<b','>(line, pos.lat_rad, pos.lon_rad, pos.h_m, vel, &rpy_deg);
+                for c in extra_cols {
+                    (c.comma)(line, c.of(rec.extra_values), c.scale);
+                }
+                for c in sigma_cols {
+                    (c.comma)(line, c.of(rec.sigma), c.scale);
+                }
+                line.push(b',');
+                match rec.is_static {
+                    Some(true) => line.push(b'1'),
+                    Some(false) => line.push(b'0'),
+                    None => {}
+                }
+            })?;
         }
-        for c in &self.sigma_cols {
-            (c.comma)(&mut line, c.of(rec.sigma), c.scale);
-        }
-        line.push(b',');
-        match rec.is_static {
-            Some(true) => line.push(b'1'),
-            Some(false) => line.push(b'0'),
-            None => {}
-        }
-        line.push(b'\n');
-        drop(line);
-        csv.end_line()?;
 
         self.records += 1;
         Ok(())
