@@ -3,6 +3,7 @@
 //! after construction.
 
 use crate::linalg::{backward_substitute, cholesky_in_place, forward_substitute};
+use crate::sparse_predict::PhiPattern;
 use crate::{chi2, BlockId, FilterError, Gate, Linearization, StateLayout, Transition};
 use nalgebra::{DMatrix, DVector};
 
@@ -24,86 +25,6 @@ pub struct Covariance {
     w: Vec<f64>,
     // Nonzero pattern of Φ, checked at every prediction and rebuilt when it changes.
     phi_pattern: PhiPattern,
-}
-
-/// The nonzero pattern of an n × n matrix Φ (one flag per entry, column-major), split into
-/// its *coupled* rows (with a nonzero off the diagonal) and its *diagonal* rows (at most the
-/// diagonal entry: the bias and scale-factor states of an INS, Φ_ii = 1 − dt/τ), with the
-/// column indices of the nonzero entries of each coupled row (CSR without values: they are read
-/// from Φ) and the work buffers of the sparse product (n ≤ 32 only), whose columns are padded
-/// to a multiple of 4 rows.
-#[derive(Debug, Clone, Default)]
-struct PhiPattern {
-    /// 1 for a nonzero entry, 0 for a zero (64-bit flags: compared four at a time with the
-    /// 64-bit lanes of a vector comparison, without packing).
-    nonzero: Vec<u64>,
-    nnz: usize,
-    /// The coupled rows, ascending.
-    coupled: Vec<usize>,
-    /// For every row, its index in `coupled`, or [`DIAGONAL_ROW`].
-    slot: Vec<usize>,
-    start: Vec<usize>,
-    col: Vec<usize>,
-    /// Work buffers: M = P + ½Q, then Wᵀ = M Φ_cᵀ and W = Φ_c M, then Z = W Φ_cᵀ.
-    m: Vec<f64>,
-    wt: Vec<f64>,
-    w: Vec<f64>,
-    z: Vec<f64>,
-}
-
-/// [`PhiPattern::slot`] of a row whose only nonzero entry, if any, is on the diagonal.
-const DIAGONAL_ROW: usize = usize::MAX;
-
-impl PhiPattern {
-    fn with_dim(n: usize) -> Self {
-        // Larger states go through the dense products and need no work buffers.
-        let ld = if n <= 32 { n.div_ceil(4) * 4 } else { 0 };
-        Self {
-            // Flags that no matrix has (2): the first call builds the rows.
-            nonzero: vec![2; n * n],
-            nnz: 0,
-            coupled: Vec::with_capacity(n),
-            slot: vec![DIAGONAL_ROW; n],
-            start: vec![0; n + 1],
-            col: Vec::with_capacity(n * n),
-            m: vec![0.0; ld * n],
-            wt: vec![0.0; ld * n],
-            w: vec![0.0; ld * n],
-            z: vec![0.0; ld * n],
-        }
-    }
-
-    /// Compares the pattern of the column-major n × n matrix `phi` with the stored one (n²
-    /// comparisons, vectorised) and rebuilds the rows if it changed; returns the number of
-    /// nonzero entries.
-    #[inline(always)]
-    fn refresh(&mut self, phi: &[f64], n: usize) -> usize {
-        let mut diff = 0u64;
-        for (&v, &z) in phi.iter().zip(&self.nonzero) {
-            diff |= u64::from(v != 0.0) ^ z;
-        }
-        if diff != 0 {
-            for (z, &v) in self.nonzero.iter_mut().zip(phi) {
-                *z = u64::from(v != 0.0);
-            }
-            self.nnz = self.nonzero.iter().filter(|&&z| z == 1).count();
-            self.coupled.clear();
-            self.col.clear();
-            self.start[0] = 0;
-            for r in 0..n {
-                let off_diagonal = (0..n).any(|c| c != r && self.nonzero[c * n + r] == 1);
-                if !off_diagonal {
-                    self.slot[r] = DIAGONAL_ROW;
-                    continue;
-                }
-                self.slot[r] = self.coupled.len();
-                self.coupled.push(r);
-                self.col.extend((0..n).filter(|&c| self.nonzero[c * n + r] == 1));
-                self.start[self.coupled.len()] = self.col.len();
-            }
-        }
-        self.nnz
-    }
 }
 
 /// Result of [`Covariance::update`] before injection.
@@ -166,60 +87,13 @@ impl Covariance {
     ///
     /// The nonzero pattern of Φ is read at every call (n² comparisons; the rows are rebuilt
     /// only when it changes). A sparse Φ (the INS one has about a fifth of its entries
-    /// nonzero) goes through a product that skips its zero entries ([`sparse_predict`]), a
+    /// nonzero) goes through a product that skips its zero entries (module `sparse_predict`), a
     /// dense one through two dense products; both give the same P to rounding, exactly
     /// symmetric.
     pub fn predict(&mut self, tr: &Transition) {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx2") {
-                // SAFETY: the CPU supports AVX2 (checked just above).
-                unsafe { self.predict_avx2(tr) };
-                return;
-            }
-        }
-        self.predict_impl(tr);
-    }
-
-    /// [`Self::predict_impl`] compiled for AVX2 (same operations in the same order, four
-    /// lanes: the same bits as without AVX2).
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn predict_avx2(&mut self, tr: &Transition) {
-        self.predict_impl(tr)
-    }
-
-    #[inline(always)]
-    fn predict_impl(&mut self, tr: &Transition) {
-        let n = self.dim();
-        let nnz = self.phi_pattern.refresh(tr.phi.as_slice(), n);
-        // The sparse product costs about 2·nnz·n multiply-adds, the dense one 2n³ (faster per
-        // operation): the sparse one pays off below roughly half the entries.
-        if 2 * nnz > n * n {
+        if !self.phi_pattern.predict(tr.phi.as_slice(), tr.q.as_slice(), self.p.as_mut_slice()) {
             self.predict_dense(tr);
-            return;
         }
-        let mut s = SparsePredict {
-            n,
-            phi: tr.phi.as_slice(),
-            q: tr.q.as_slice(),
-            p: self.p.as_mut_slice(),
-            pat: &mut self.phi_pattern,
-        };
-        // One instance per dimension up to 32, with constant loop bounds (no bounds checks in
-        // the loops, full vectorisation); larger states go through the dense products.
-        macro_rules! dims {
-            ($($n:literal => $ld:literal),*) => {
-                match n {
-                    $($n => sparse_predict::<$n, $ld>(&mut s),)*
-                    _ => self.predict_dense(tr),
-                }
-            };
-        }
-        dims!(1 => 4, 2 => 4, 3 => 4, 4 => 4, 5 => 8, 6 => 8, 7 => 8, 8 => 8, 9 => 12, 10 => 12,
-            11 => 12, 12 => 12, 13 => 16, 14 => 16, 15 => 16, 16 => 16, 17 => 20, 18 => 20,
-            19 => 20, 20 => 20, 21 => 24, 22 => 24, 23 => 24, 24 => 24, 25 => 28, 26 => 28,
-            27 => 28, 28 => 28, 29 => 32, 30 => 32, 31 => 32, 32 => 32)
     }
 
     /// P ← Φ M Φᵀ + ½Q with M = P + ½Q, by two dense products.
@@ -387,7 +261,18 @@ impl Covariance {
 
     /// Checks that every diagonal entry is finite and positive; names the block otherwise.
     pub fn check_health(&self, layout: &StateLayout, epoch_s: f64) -> Result<(), FilterError> {
-        for i in 0..self.dim() {
+        // Fast path, one branch: every diagonal entry in (0, ∞) (a NaN fails both comparisons).
+        let n = self.dim();
+        let p = self.p.as_slice();
+        let mut healthy = true;
+        for i in 0..n {
+            let v = p[i * (n + 1)];
+            healthy &= (v > 0.0) & (v < f64::INFINITY);
+        }
+        if healthy {
+            return Ok(());
+        }
+        for i in 0..n {
             let v = self.p[(i, i)];
             if !(v.is_finite() && v > 0.0) {
                 let (block, component) = layout
@@ -412,160 +297,6 @@ impl Covariance {
 fn add_scaled(a: &mut [f64], b: &[f64], k: f64) {
     for (x, y) in a.iter_mut().zip(b) {
         *x += k * y;
-    }
-}
-
-/// The operands of [`sparse_predict`]: Φ, Q and P column-major n × n, the pattern of Φ and
-/// its work buffers (n columns padded to LD rows).
-struct SparsePredict<'a> {
-    n: usize,
-    phi: &'a [f64],
-    q: &'a [f64],
-    p: &'a mut [f64],
-    pat: &'a mut PhiPattern,
-}
-
-/// P ← Φ M Φᵀ + ½Q with M = P + ½Q, over the nonzero entries of Φ only (n = N ≤ LD).
-///
-/// With the rows split into the coupled ones c (a nonzero off the diagonal) and the diagonal
-/// ones u (Φ_uu = d_u, nothing else), Φ M Φᵀ has three kinds of entries:
-/// - (Φ M Φᵀ)_uv = d_u M_uv d_v;
-/// - (Φ M Φᵀ)_{u c_a} = d_u (M Φ_cᵀ)_{u a};
-/// - (Φ M Φᵀ)_{c_a c_b} = (Φ_c M Φ_cᵀ)_ab.
-///
-/// Steps:
-/// 1. M = P + ½Q into the padded buffer `m`;
-/// 2. Wᵀ = M Φ_cᵀ column by column, Wᵀ[:, a] = Σ_j Φ_{c_a j} M[:, j] (M is symmetric — P is
-///    kept exactly symmetric, Q is symmetric to rounding — so Wᵀ is the transpose of Φ_c M);
-/// 3. W = (Wᵀ)ᵀ, r × n (r = number of coupled rows);
-/// 4. Z = W Φ_cᵀ, r × r, column by column, Z[:, b] = Σ_j Φ_{c_b j} W[:, j];
-/// 5. the lower triangle of P from the three kinds of entries plus ½Q (its lower triangle:
-///    Q is symmetric), mirrored into the upper triangle (P exactly symmetric).
-///
-/// For the 21-state INS (9 coupled rows, 83 of Φ's 95 nonzeros in them) this is about 2/3 of
-/// the multiply-adds of Φ M Φᵀ over all the nonzeros, and without its full transpose. The
-/// columns of steps 2 and 4 are accumulated in registers (LD-long arrays, 4-lane chunks);
-/// multiplications and additions stay separate (no fused multiply-add), so that every build
-/// gives the same bits.
-#[inline(always)]
-fn sparse_predict<const N: usize, const LD: usize>(s: &mut SparsePredict<'_>) {
-    let n = N;
-    let (phi, q) = (&s.phi[..N * N], &s.q[..N * N]);
-    let pat = &mut *s.pat;
-    assert!(s.n == N && s.p.len() == N * N && pat.m.len() == N * LD && pat.wt.len() == N * LD);
-    assert!(pat.w.len() == N * LD && pat.z.len() == N * LD && pat.slot.len() == N);
-    let r = pat.coupled.len();
-    assert!(r <= N && pat.start.len() > r);
-    // 1. M = P + ½Q.
-    for ((mc, pc), qc) in pat.m.chunks_exact_mut(LD).zip(s.p.chunks_exact(n)).zip(q.chunks_exact(n)) {
-        for ((x, &pv), &qv) in mc.iter_mut().zip(pc).zip(qc) {
-            *x = pv + 0.5 * qv;
-        }
-    }
-    // 2. Wᵀ = M Φ_cᵀ.
-    for (a, &ca) in pat.coupled.iter().enumerate() {
-        let mut acc = [0.0; LD];
-        for &j in &pat.col[pat.start[a]..pat.start[a + 1]] {
-            let v = phi[j * n + ca];
-            let mut mj = [0.0; LD];
-            mj.copy_from_slice(&pat.m[j * LD..(j + 1) * LD]);
-            for k in 0..LD {
-                acc[k] += v * mj[k];
-            }
-        }
-        pat.wt[a * LD..(a + 1) * LD].copy_from_slice(&acc);
-    }
-    // 3. W = (Wᵀ)ᵀ: column j of W holds row j of Wᵀ (r entries, the rest of the padding is
-    // never read).
-    for a in 0..r {
-        for j in 0..n {
-            pat.w[j * LD + a] = pat.wt[a * LD + j];
-        }
-    }
-    // 4. Z = W Φ_cᵀ, the r rows in 4-row chunks accumulated in registers.
-    let zc = ZColumns { n, ld: LD, phi, coupled: &pat.coupled, start: &pat.start, col: &pat.col };
-    match r.div_ceil(4) {
-        0 => {}
-        1 => zc.run::<1>(&pat.w, &mut pat.z),
-        2 => zc.run::<2>(&pat.w, &mut pat.z),
-        3 => zc.run::<3>(&pat.w, &mut pat.z),
-        4 => zc.run::<4>(&pat.w, &mut pat.z),
-        5 => zc.run::<5>(&pat.w, &mut pat.z),
-        6 => zc.run::<6>(&pat.w, &mut pat.z),
-        7 => zc.run::<7>(&pat.w, &mut pat.z),
-        _ => zc.run::<8>(&pat.w, &mut pat.z),
-    }
-    // 5. Column j of Φ M Φᵀ, all rows at once (vectorised) from the entries of the diagonal
-    // rows, then its coupled rows from Wᵀ or Z; plus ½Q; its lower part into P, mirrored.
-    let mut d = [0.0; LD];
-    for (i, di) in d.iter_mut().enumerate().take(n) {
-        *di = phi[i * n + i];
-    }
-    for j in 0..n {
-        let dj = d[j];
-        let sj = pat.slot[j];
-        let qj = &q[j * n..(j + 1) * n];
-        let pj = &mut s.p[j * n..(j + 1) * n];
-        // The coupled rows are overwritten after the vector loop, in P itself: a scalar store
-        // into an array read back as vectors would stall the store-to-load forwarding.
-        if sj == DIAGONAL_ROW {
-            let mj = &pat.m[j * LD..j * LD + n];
-            for i in j..n {
-                pj[i] = d[i] * mj[i] * dj + 0.5 * qj[i];
-            }
-            for (a, &ca) in pat.coupled.iter().enumerate() {
-                if ca >= j {
-                    pj[ca] = dj * pat.wt[a * LD + j] + 0.5 * qj[ca];
-                }
-            }
-        } else {
-            let wb = &pat.wt[sj * LD..sj * LD + n];
-            for i in j..n {
-                pj[i] = d[i] * wb[i] + 0.5 * qj[i];
-            }
-            for (a, &ca) in pat.coupled.iter().enumerate() {
-                if ca >= j {
-                    pj[ca] = pat.z[sj * LD + a] + 0.5 * qj[ca];
-                }
-            }
-        }
-        for i in j + 1..n {
-            s.p[i * n + j] = s.p[j * n + i];
-        }
-    }
-}
-
-/// Step 4 of [`sparse_predict`]: Z[:, b] = Σ_j Φ_{c_b j} W[:, j] for every coupled row c_b,
-/// with the r ≤ 4C rows of each column in C independent 4-lane accumulators.
-struct ZColumns<'a> {
-    n: usize,
-    ld: usize,
-    phi: &'a [f64],
-    coupled: &'a [usize],
-    start: &'a [usize],
-    col: &'a [usize],
-}
-
-impl ZColumns<'_> {
-    #[inline(always)]
-    fn run<const C: usize>(&self, w: &[f64], z: &mut [f64]) {
-        let ld = self.ld;
-        assert!(4 * C <= ld);
-        for (b, &cb) in self.coupled.iter().enumerate() {
-            let mut acc = [[0.0; 4]; C];
-            for &j in &self.col[self.start[b]..self.start[b + 1]] {
-                let v = self.phi[j * self.n + cb];
-                let wj = &w[j * ld..j * ld + 4 * C];
-                for (a, wc) in acc.iter_mut().zip(wj.chunks_exact(4)) {
-                    for t in 0..4 {
-                        a[t] += v * wc[t];
-                    }
-                }
-            }
-            for (zc, a) in z[b * ld..b * ld + 4 * C].chunks_exact_mut(4).zip(&acc) {
-                zc.copy_from_slice(a);
-            }
-        }
     }
 }
 

@@ -31,6 +31,7 @@ pub mod layout;
 pub mod linalg;
 pub mod measurement;
 pub mod process;
+mod sparse_predict;
 pub mod state;
 pub mod testing;
 
