@@ -268,7 +268,14 @@ impl PhiPattern {
         for i in 0..N {
             d[i] = phi[i * N + i];
         }
-        for j in 0..N {
+        // Right to left, whole columns (constant trip counts): the rows above the diagonal of
+        // column j are overwritten later by the mirror of the columns left of it.
+        // Coupled rows c0..c0 + r (the INS: position, velocity, attitude) are overwritten as one
+        // run.
+        let contiguous =
+            coupled.first().map(|&c| c as usize).filter(|&c0| r > 0 && coupled[r - 1] as usize == c0 + r - 1);
+        assert!(contiguous.is_none_or(|c0| c0 + r <= N));
+        for j in (0..N).rev() {
             let dj = d[j];
             let sj = slot[j];
             let qj = &q[j * N..(j + 1) * N];
@@ -278,22 +285,34 @@ impl PhiPattern {
             // forwarding.
             if sj == DIAGONAL_ROW {
                 let mj = &m[j];
-                for i in j..N {
+                for i in 0..N {
                     pj[i] = A::madd(0.5, qj[i], d[i] * mj[i] * dj);
                 }
                 let wj = &w[j];
-                for a in first_below[j] as usize..r {
-                    let ca = coupled[a] as usize;
-                    pj[ca] = A::madd(0.5, qj[ca], dj * wj[a]);
+                if let Some(c0) = contiguous {
+                    for a in 0..r {
+                        pj[c0 + a] = A::madd(0.5, qj[c0 + a], dj * wj[a]);
+                    }
+                } else {
+                    for a in 0..r {
+                        let ca = coupled[a] as usize;
+                        pj[ca] = A::madd(0.5, qj[ca], dj * wj[a]);
+                    }
                 }
             } else {
                 let (wb, zb) = (&wt[sj as usize], &z[sj as usize]);
-                for i in j..N {
+                for i in 0..N {
                     pj[i] = A::madd(0.5, qj[i], d[i] * wb[i]);
                 }
-                for a in first_below[j] as usize..r {
-                    let ca = coupled[a] as usize;
-                    pj[ca] = A::madd(0.5, qj[ca], zb[a]);
+                if let Some(c0) = contiguous {
+                    for a in 0..r {
+                        pj[c0 + a] = A::madd(0.5, qj[c0 + a], zb[a]);
+                    }
+                } else {
+                    for a in 0..r {
+                        let ca = coupled[a] as usize;
+                        pj[ca] = A::madd(0.5, qj[ca], zb[a]);
+                    }
                 }
             }
             for i in j + 1..N {
