@@ -210,8 +210,8 @@ impl PhiPattern {
     /// 3. W = (Wᵀ)ᵀ, r × n;
     /// 4. Z = W Φ_cᵀ, r × r, column by column, Z[:, b] = Σ_j Φ_{c_b j} W[:, j], in 4-row
     ///    chunks accumulated in registers;
-    /// 5. the lower triangle of P from the three kinds of entries plus ½Q, mirrored into the
-    ///    upper triangle.
+    /// 5. the columns of P, right to left, from the three kinds of entries plus ½Q; the lower
+    ///    triangle of each mirrored into the upper triangle (P exactly symmetric).
     #[inline(always)]
     fn kernel<const N: usize, const LD: usize, A: MulAdd>(&mut self, phi: &[f64], q: &[f64], p: &mut [f64]) {
         let Self { coupled, slot, first_below, entries, start, m, wt, w, z, .. } = self;
