@@ -1,16 +1,22 @@
 //! Shared line tokenizer and number parsing for the text readers.
 //!
-//! [`LineReader`] reads a text file line by line into one reused buffer and splits each data
-//! line into token spans (also reused), so that streaming a file of millions of lines does not
-//! allocate per line. It skips the first `header_lines` physical lines, blank lines and
-//! comment lines (after leading white space, starting with the comment prefix), tolerates CRLF
-//! line endings, and splits on white space or on commas. With [`Delimiter::Auto`] the choice is
-//! made once per file from the first data line: comma if it contains one, white space
-//! otherwise.
+//! [`LineReader`] reads a text file in large blocks into one reused byte buffer and takes each
+//! line from there in place (no copy per line), and splits each data line into token spans
+//! (also reused), so that streaming a file of millions of lines does not allocate per line.
+//! It skips the first `header_lines` physical lines, blank lines and comment lines (after
+//! leading white space, starting with the comment prefix), tolerates CRLF line endings, and
+//! splits on white space or on commas. With [`Delimiter::Auto`] the choice is made once per
+//! file from the first data line: comma if it contains one, white space otherwise.
+//!
+//! Each line is checked to be UTF-8 as it is found: the search for its end (eight bytes at a
+//! time) also tells whether it is all ASCII, which is valid UTF-8; only a line with other
+//! bytes goes through `str::from_utf8`.
 //!
 //! Numbers are parsed by a fast path for plain decimals (Clinger's: exact integer, one
-//! division by an exact power of ten, the same bits as `str::parse`) and by
-//! `str::parse::<f64>` otherwise; NaN and infinities are rejected.
+//! multiplication or division by an exact power of ten, the same bits as `str::parse`; digits
+//! read eight at a time) and by `str::parse::<f64>` otherwise; NaN and infinities are
+//! rejected. With white space as the delimiter, the fast path runs while the line is split
+//! (one pass over its bytes), and [`LineReader::f64`] returns the value it found.
 
 use std::fs::File;
 use std::io::{BufRead, BufReader};
@@ -50,6 +56,34 @@ impl Default for TextOptions {
     }
 }
 
+/// Bytes read from the source at a time (the buffer grows for a longer line).
+const BLOCK_BYTES: usize = 1 << 16;
+/// Initialised bytes kept beyond the buffer's content, so that an 8-byte load starting on any
+/// byte of the content stays in bounds.
+const SLACK: usize = 8;
+/// One in every byte.
+const ONES: u64 = 0x0101_0101_0101_0101;
+/// The high bit of every byte.
+const HIGHS: u64 = 0x8080_8080_8080_8080;
+
+/// Little-endian load of the 8 bytes `buf[i..i + 8]`.
+#[inline(always)]
+fn load8(buf: &[u8], i: usize) -> u64 {
+    u64::from_le_bytes(buf[i..i + 8].try_into().unwrap())
+}
+
+/// White space as `str::split_ascii_whitespace` splits on (`u8::is_ascii_whitespace`).
+#[inline(always)]
+fn is_split_space(c: u8) -> bool {
+    matches!(c, b' ' | b'\t' | b'\n' | b'\x0C' | b'\r')
+}
+
+/// The ASCII characters that `str::trim` removes (Unicode `White_Space`): `\t` to `\r`, space.
+#[inline(always)]
+fn is_trim_space(c: u8) -> bool {
+    matches!(c, b'\t'..=b'\r' | b' ')
+}
+
 /// Streaming tokenizer over a text source; see the module documentation.
 pub struct LineReader {
     reader: Box<dyn BufRead>,
@@ -58,8 +92,22 @@ pub struct LineReader {
     /// Resolved delimiter (`Auto` until the first data line is seen).
     delim: Delimiter,
     line_no: usize,
-    buf: String,
+    /// Bytes read: `data[pos..filled]` not taken yet, then at least [`SLACK`] bytes.
+    data: Vec<u8>,
+    pos: usize,
+    filled: usize,
+    /// The current line is `data[line_start..line_end]` without its line ending (the `'\r'`
+    /// and `'\n'` at its end).
+    line_start: usize,
+    line_end: usize,
+    /// The current line is all ASCII.
+    ascii: bool,
+    /// The source has no more bytes.
+    source_done: bool,
+    /// Token spans of the current line (absolute indices into `data`).
     spans: Vec<(usize, usize)>,
+    /// Value of each token as found by the fast path while splitting, NaN if not parsed there.
+    values: Vec<f64>,
     eof: bool,
 }
 
@@ -73,7 +121,8 @@ impl LineReader {
     /// Open `path` for reading.
     pub fn open(path: &Path, opts: TextOptions) -> Result<Self, ReadError> {
         let f = File::open(path).map_err(|e| ReadError::file(path, format!("cannot open: {e}")))?;
-        Ok(Self::from_reader(path, Box::new(BufReader::with_capacity(1 << 16, f)), opts))
+        // Reads of a block or more bypass the BufReader's own buffer.
+        Ok(Self::from_reader(path, Box::new(BufReader::with_capacity(1 << 12, f)), opts))
     }
 
     /// Read from any buffered source; `name` is used in messages.
@@ -85,8 +134,15 @@ impl LineReader {
             opts,
             delim,
             line_no: 0,
-            buf: String::with_capacity(256),
+            data: vec![0; BLOCK_BYTES + SLACK],
+            pos: 0,
+            filled: 0,
+            line_start: 0,
+            line_end: 0,
+            ascii: true,
+            source_done: false,
             spans: Vec::with_capacity(32),
+            values: Vec::with_capacity(32),
             eof: false,
         }
     }
@@ -101,33 +157,101 @@ impl LineReader {
         self.line_no
     }
 
-    /// Text of the current line, without the line ending.
-    pub fn text(&self) -> &str {
-        self.buf.trim_end_matches(['\r', '\n'])
+    /// Bytes of the current line, without the line ending.
+    #[inline]
+    fn line_bytes(&self) -> &[u8] {
+        &self.data[self.line_start..self.line_end]
     }
 
-    /// Read one physical line into the buffer; `false` at end of file.
+    /// Text of the current line, without the line ending.
+    pub fn text(&self) -> &str {
+        // Checked when the line was read.
+        std::str::from_utf8(self.line_bytes()).expect("lines are checked to be UTF-8")
+    }
+
+    /// Read one physical line (in place in the buffer); `false` at end of file.
+    ///
+    /// The end of the line is searched for eight bytes at a time (a zero-byte test on the
+    /// bytes xor `'\n'`: its lowest set bit is exact, the borrows only go upwards), the bytes
+    /// up to it or-ed together to know if the line is ASCII.
     fn read_physical(&mut self) -> Result<bool, ReadError> {
         if self.eof {
             return Ok(false);
         }
-        self.buf.clear();
-        match self.reader.read_line(&mut self.buf) {
-            Ok(0) => {
-                self.eof = true;
-                Ok(false)
-            }
-            Ok(_) => {
-                self.line_no += 1;
-                Ok(true)
-            }
-            Err(e) => {
-                let line = self.line_no + 1;
-                if e.kind() == std::io::ErrorKind::InvalidData {
-                    Err(ReadError::line(&self.file, line, "not valid UTF-8 text"))
-                } else {
-                    Err(ReadError::io(&self.file, Some(line), &e))
+        let mut scan = self.pos;
+        let mut high = 0u64;
+        let nl_end = loop {
+            let data = &self.data[..];
+            while scan + 8 <= self.filled {
+                let w = load8(data, scan);
+                let x = w ^ (ONES * u64::from(b'\n'));
+                let hit = x.wrapping_sub(ONES) & !x & HIGHS;
+                if hit != 0 {
+                    let bit = hit.trailing_zeros() & !7;
+                    high |= w & ((1u64 << bit) - 1);
+                    scan += (bit / 8) as usize;
+                    break;
                 }
+                high |= w;
+                scan += 8;
+            }
+            while scan < self.filled && data[scan] != b'\n' {
+                high |= u64::from(data[scan]);
+                scan += 1;
+            }
+            if scan < self.filled {
+                break scan + 1;
+            }
+            if self.source_done {
+                if self.pos == self.filled {
+                    self.eof = true;
+                    return Ok(false);
+                }
+                break self.filled;
+            }
+            self.refill(&mut scan)?;
+        };
+        let start = self.pos;
+        self.pos = nl_end;
+        self.ascii = high & HIGHS == 0;
+        if !self.ascii && std::str::from_utf8(&self.data[start..nl_end]).is_err() {
+            return Err(ReadError::line(&self.file, self.line_no + 1, "not valid UTF-8 text"));
+        }
+        let mut end = nl_end;
+        while end > start && matches!(self.data[end - 1], b'\r' | b'\n') {
+            end -= 1;
+        }
+        self.line_start = start;
+        self.line_end = end;
+        self.line_no += 1;
+        Ok(true)
+    }
+
+    /// Moves the bytes not taken yet to the front of the buffer (`scan` with them), grows the
+    /// buffer if they fill it, and reads more; at the end of the source, `source_done`.
+    #[cold]
+    #[inline(never)]
+    fn refill(&mut self, scan: &mut usize) -> Result<(), ReadError> {
+        self.data.copy_within(self.pos..self.filled, 0);
+        *scan -= self.pos;
+        self.filled -= self.pos;
+        self.pos = 0;
+        if self.data.len() - SLACK - self.filled < BLOCK_BYTES / 2 {
+            self.data.resize(2 * self.data.len(), 0);
+        }
+        let room = self.data.len() - SLACK;
+        loop {
+            match self.reader.read(&mut self.data[self.filled..room]) {
+                Ok(0) => {
+                    self.source_done = true;
+                    return Ok(());
+                }
+                Ok(n) => {
+                    self.filled += n;
+                    return Ok(());
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) => return Err(ReadError::io(&self.file, Some(self.line_no + 1), &e)),
             }
         }
     }
@@ -136,25 +260,33 @@ impl LineReader {
     /// headers such as RTKLIB's `%` lines). `false` at end of file.
     pub fn next_raw_line(&mut self) -> Result<bool, ReadError> {
         self.spans.clear();
+        self.values.clear();
         self.read_physical()
+    }
+
+    /// True if the current line is blank or a comment (after `str::trim`).
+    fn is_blank_or_comment(&self) -> bool {
+        let prefix = self.opts.comment_prefix.as_bytes();
+        let line = self.line_bytes();
+        let trimmed = if self.ascii {
+            let s = line.iter().position(|&c| !is_trim_space(c)).unwrap_or(line.len());
+            let e = line.iter().rposition(|&c| !is_trim_space(c)).map_or(s, |e| e + 1);
+            &line[s..e]
+        } else {
+            self.text().trim().as_bytes()
+        };
+        trimmed.is_empty() || (!prefix.is_empty() && trimmed.starts_with(prefix))
     }
 
     /// Advance to the next data line and split it; `false` at end of file.
     pub fn next_record(&mut self) -> Result<bool, ReadError> {
         loop {
             self.spans.clear();
+            self.values.clear();
             if !self.read_physical()? {
                 return Ok(false);
             }
-            if self.line_no <= self.opts.header_lines {
-                continue;
-            }
-            let trimmed = self.buf.trim();
-            if trimmed.is_empty() {
-                continue;
-            }
-            if !self.opts.comment_prefix.is_empty() && trimmed.starts_with(self.opts.comment_prefix.as_str())
-            {
+            if self.line_no <= self.opts.header_lines || self.is_blank_or_comment() {
                 continue;
             }
             self.tokenize_current();
@@ -162,21 +294,35 @@ impl LineReader {
         }
     }
 
-    /// Split the current buffer into token spans (resolving `Auto` on first use).
+    /// Split the current line into token spans (resolving `Auto` on first use). With white
+    /// space as the delimiter, each token is also given to the fast number parser as it is
+    /// found (its value kept for [`f64`](Self::f64)).
     pub fn tokenize_current(&mut self) {
         self.spans.clear();
-        let end = self.buf.trim_end_matches(['\r', '\n']).len();
-        let line = &self.buf[..end];
+        self.values.clear();
+        let (start, end) = (self.line_start, self.line_end);
         if self.delim == Delimiter::Auto {
-            self.delim = if line.contains(',') { Delimiter::Comma } else { Delimiter::Whitespace };
+            self.delim =
+                if self.line_bytes().contains(&b',') { Delimiter::Comma } else { Delimiter::Whitespace };
         }
-        let base = line.as_ptr() as usize;
         match self.delim {
             Delimiter::Comma => {
-                for field in line.split(',') {
-                    let t = field.trim();
-                    let start = t.as_ptr() as usize - base;
-                    self.spans.push((start, start + t.len()));
+                let line = &self.data[start..end];
+                let mut s = 0;
+                for field in line.split(|&c| c == b',') {
+                    // `str::trim` on the field: white space by Unicode's definition.
+                    let (ts, te) = if self.ascii {
+                        let a = field.iter().position(|&c| !is_trim_space(c)).unwrap_or(field.len());
+                        let b = field.iter().rposition(|&c| !is_trim_space(c)).map_or(a, |b| b + 1);
+                        (a, b)
+                    } else {
+                        let f = std::str::from_utf8(field).expect("lines are checked to be UTF-8");
+                        let t = f.trim_start();
+                        let a = f.len() - t.len();
+                        (a, a + t.trim_end().len())
+                    };
+                    self.spans.push((start + s + ts, start + s + te));
+                    s += field.len() + 1;
                 }
                 // A trailing comma leaves one empty last field: drop it.
                 if let Some(&(s, e)) = self.spans.last() {
@@ -184,11 +330,33 @@ impl LineReader {
                         self.spans.pop();
                     }
                 }
+                self.values.resize(self.spans.len(), f64::NAN);
             }
             Delimiter::Whitespace | Delimiter::Auto => {
-                for t in line.split_ascii_whitespace() {
-                    let start = t.as_ptr() as usize - base;
-                    self.spans.push((start, start + t.len()));
+                let data = &self.data[..];
+                let mut i = start;
+                loop {
+                    while i < end && is_split_space(data[i]) {
+                        i += 1;
+                    }
+                    if i == end {
+                        break;
+                    }
+                    let t = i;
+                    let mut value = f64::NAN;
+                    match plain_decimal_prefix(data, t, end) {
+                        Some((v, stop)) if stop == end || is_split_space(data[stop]) => {
+                            value = v;
+                            i = stop;
+                        }
+                        _ => {
+                            while i < end && !is_split_space(data[i]) {
+                                i += 1;
+                            }
+                        }
+                    }
+                    self.spans.push((t, i));
+                    self.values.push(value);
                 }
             }
         }
@@ -207,7 +375,8 @@ impl LineReader {
     /// Token `i` of the current line (empty string if absent).
     pub fn token(&self, i: usize) -> &str {
         match self.spans.get(i) {
-            Some(&(s, e)) => &self.buf[s..e],
+            // Tokens end at ASCII bytes of a line checked to be UTF-8.
+            Some(&(s, e)) => std::str::from_utf8(&self.data[s..e]).expect("lines are checked to be UTF-8"),
             None => "",
         }
     }
@@ -223,14 +392,25 @@ impl LineReader {
     }
 
     /// Parse token `i` as a finite `f64`; `name` is the column name used in errors.
+    #[inline]
     pub fn f64(&self, i: usize, name: &str) -> Result<f64, ReadError> {
-        let Some(&(s, e)) = self.spans.get(i) else {
+        match self.values.get(i) {
+            Some(&v) if !v.is_nan() => Ok(v),
+            _ => self.f64_slow(i, name),
+        }
+    }
+
+    /// [`f64`](Self::f64) for a token the fast path did not parse while splitting.
+    #[cold]
+    #[inline(never)]
+    fn f64_slow(&self, i: usize, name: &str) -> Result<f64, ReadError> {
+        if i >= self.spans.len() {
             return Err(self.field_error(
                 name,
                 format!("missing (column {i}, 0-based; the line has {} columns)", self.spans.len()),
             ));
-        };
-        parse_f64(&self.buf[s..e]).map_err(|m| self.field_error(name, m))
+        }
+        parse_f64(self.token(i)).map_err(|m| self.field_error(name, m))
     }
 
     /// An error about the current line.
@@ -250,62 +430,112 @@ const EXACT_POW10: [f64; 23] = [
     1e19, 1e20, 1e21, 1e22,
 ];
 
-/// Clinger's fast path for the decimals of sensor logs (`[+-]digits[.digits][e[+-]digits]`,
-/// at most 19 significant-or-not digits): with the digits read as an integer m ≤ 2⁵³ and the
-/// value m·10^k, |k| ≤ 22, both m and 10^|k| are exact f64s and one IEEE multiplication or
-/// division gives the correctly rounded value — the same bits as `str::parse`. Anything else
-/// (more digits, larger exponents, other text) returns `None` and goes through `str::parse`.
-#[inline]
-fn parse_plain_decimal(token: &[u8]) -> Option<f64> {
-    let (neg, rest) = match token.split_first() {
-        Some((b'-', rest)) => (true, rest),
-        Some((b'+', rest)) => (false, rest),
-        _ => (false, token),
+/// 10⁰ … 10⁸ as integers.
+const POW10_U64: [u64; 9] = [1, 10, 100, 1_000, 10_000, 100_000, 1_000_000, 10_000_000, 100_000_000];
+
+/// The digits that start `buf[i..end]`, up to eight: their value and their count.
+///
+/// SWAR on the 8 bytes from `i` (read from `buf`, or from a copy padded with spaces where
+/// fewer than 8 bytes are left): xor `'0'` turns a digit into its value (0 to 9) and any other
+/// byte into more than 9, which adding `0x76` to the low 7 bits (no carry out of a byte) or
+/// the high bit flags; the lowest flag ends the digits (count capped by `end`). The digits
+/// are shifted to the top of the word (leading zeros below) and combined by three
+/// multiplications (pairs, then groups of four, then eight: fast_float's
+/// `parse_eight_digits_unrolled`).
+#[inline(always)]
+fn digits8(buf: &[u8], i: usize, end: usize) -> (u64, usize) {
+    let w = if i + 8 <= buf.len() {
+        load8(buf, i)
+    } else {
+        let mut b = [b' '; 8];
+        b[..buf.len() - i].copy_from_slice(&buf[i..]);
+        u64::from_le_bytes(b)
     };
-    let (mut m, mut n_digits, mut decimals, mut point) = (0u64, 0usize, 0i32, false);
-    let mut i = 0;
-    while let Some(&c) = rest.get(i) {
-        if c.is_ascii_digit() {
-            if n_digits == 19 {
-                return None;
-            }
-            m = m * 10 + u64::from(c - b'0');
-            n_digits += 1;
-            decimals += i32::from(point);
-        } else if c == b'.' && !point {
-            point = true;
-        } else {
-            break;
+    let x = w ^ (ONES * u64::from(b'0'));
+    let non_digit = (((x & !HIGHS) + ONES * 0x76) | x) & HIGHS;
+    let n = ((non_digit.trailing_zeros() / 8) as usize).min(end - i);
+    // n = 0: nothing is kept (the shift by 64 is None).
+    let mut v = x.checked_shl(64 - 8 * n as u32).unwrap_or(0);
+    v = v.wrapping_mul(10).wrapping_add(v >> 8);
+    v = (((v & 0x0000_00FF_0000_00FF).wrapping_mul(0x000F_4240_0000_0064))
+        .wrapping_add(((v >> 16) & 0x0000_00FF_0000_00FF).wrapping_mul(0x0000_2710_0000_0001)))
+        >> 32;
+    (v, n)
+}
+
+/// Reads a run of digits from `i` into `m` (at most 19 digits in all, counted by `n_digits`);
+/// returns the position after them, `None` beyond 19 digits.
+#[inline(always)]
+fn digit_run(buf: &[u8], mut i: usize, end: usize, m: &mut u64, n_digits: &mut usize) -> Option<usize> {
+    loop {
+        if i >= end {
+            return Some(i);
         }
+        let (v, n) = digits8(buf, i, end);
+        if *n_digits + n > 19 {
+            return None;
+        }
+        // m < 10^(19 − n) before: no overflow.
+        *m = *m * POW10_U64[n] + v;
+        *n_digits += n;
+        i += n;
+        if n < 8 {
+            return Some(i);
+        }
+    }
+}
+
+/// Clinger's fast path for the decimals of sensor logs (`[+-]digits[.digits][e[+-]digits]`,
+/// at most 19 significant-or-not digits and 3 exponent digits) at the start of
+/// `buf[i..end]`: with the digits read as an integer m ≤ 2⁵³ and the value m·10^k, |k| ≤ 22,
+/// both m and 10^|k| are exact f64s and one IEEE multiplication or division gives the
+/// correctly rounded value — the same bits as `str::parse`. Returns the value and the
+/// position after the number, which the caller checks is the end of its token; `None` for
+/// anything else (more digits, larger exponents, no digit), left to `str::parse`.
+#[inline(always)]
+fn plain_decimal_prefix(buf: &[u8], mut i: usize, end: usize) -> Option<(f64, usize)> {
+    let neg = buf[i] == b'-';
+    if neg || buf[i] == b'+' {
         i += 1;
     }
-    let mut exp = 0i32;
-    if let Some(&c) = rest.get(i) {
-        if c != b'e' && c != b'E' {
-            return None;
-        }
-        let e = &rest[i + 1..];
-        let (e_neg, e_digits) = match e.split_first() {
-            Some((b'-', r)) => (true, r),
-            Some((b'+', r)) => (false, r),
-            _ => (false, e),
-        };
-        if e_digits.is_empty() || e_digits.len() > 3 || !e_digits.iter().all(u8::is_ascii_digit) {
-            return None;
-        }
-        exp = e_digits.iter().fold(0, |acc, &d| acc * 10 + i32::from(d - b'0'));
-        if e_neg {
-            exp = -exp;
-        }
+    let (mut m, mut n_digits) = (0u64, 0usize);
+    i = digit_run(buf, i, end, &mut m, &mut n_digits)?;
+    let mut decimals = 0;
+    if i < end && buf[i] == b'.' {
+        let int_digits = n_digits;
+        i = digit_run(buf, i + 1, end, &mut m, &mut n_digits)?;
+        decimals = (n_digits - int_digits) as i32;
     }
     if n_digits == 0 || m > 1 << 53 {
         return None;
+    }
+    let mut exp = 0i32;
+    if i < end && (buf[i] | 0x20) == b'e' {
+        i += 1;
+        let e_neg = i < end && buf[i] == b'-';
+        if e_neg || (i < end && buf[i] == b'+') {
+            i += 1;
+        }
+        let e_start = i;
+        while i < end && buf[i].is_ascii_digit() {
+            if i - e_start == 3 {
+                return None;
+            }
+            exp = exp * 10 + i32::from(buf[i] - b'0');
+            i += 1;
+        }
+        if i == e_start {
+            return None;
+        }
+        if e_neg {
+            exp = -exp;
+        }
     }
     let k = exp - decimals;
     let p = EXACT_POW10.get(k.unsigned_abs() as usize)?;
     // m ≤ 2⁵³: the conversion is exact.
     let v = if k >= 0 { m as f64 * p } else { m as f64 / p };
-    Some(if neg { -v } else { v })
+    Some((if neg { -v } else { v }, i))
 }
 
 /// Parse a finite number; the error message quotes the token.
@@ -313,8 +543,11 @@ pub fn parse_f64(token: &str) -> Result<f64, String> {
     if token.is_empty() {
         return Err("empty field".to_string());
     }
-    if let Some(v) = parse_plain_decimal(token.as_bytes()) {
-        return Ok(v);
+    let b = token.as_bytes();
+    if let Some((v, stop)) = plain_decimal_prefix(b, 0, b.len()) {
+        if stop == b.len() {
+            return Ok(v);
+        }
     }
     match token.parse::<f64>() {
         Ok(v) if v.is_finite() => Ok(v),
@@ -468,6 +701,179 @@ mod tests {
             let ours = parse_f64(t).ok();
             assert_eq!(ours.map(f64::to_bits), core.map(f64::to_bits), "{t:?}");
         }
+    }
+
+    /// The values found while splitting a line (fast path on the line buffer, tokens ending at
+    /// white space) are those of `str::parse` on each token, for tokens at any position of the
+    /// line, of the buffer and of the file (lines crossing blocks, a last line without a line
+    /// ending).
+    #[test]
+    fn readers_text_split_and_parse_in_one_pass_match_core_parsing() {
+        let mut seed = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        let odd = [
+            "-0",
+            "+0.0",
+            "-0.000",
+            "+1.5",
+            "1.",
+            ".5",
+            "-.25",
+            "9.9999995",
+            "9007199254740993",
+            "9007199254740992",
+            "1234567890123456789",
+            "12345678901234567890",
+            "0.00000000000000000001",
+            "1e22",
+            "1e23",
+            "1e-22",
+            "1E-23",
+            "1e0400",
+            "1e+",
+            "1.5x",
+            "abc",
+            "nan",
+            "inf",
+            "-inf",
+            "1_0",
+            "12.34.5",
+            "-",
+            "+",
+            ".",
+            "e5",
+            "1e5e5",
+            "0x10",
+            "1.0e+2x",
+            "12345678",
+            "123456789",
+            "1234567.8",
+            "12345678.90123456",
+            "-2.849568117745e-6",
+            "345600.005000",
+            "4.9e-324",
+        ];
+        let mut text = String::new();
+        let mut expected: Vec<Vec<String>> = Vec::new();
+        for l in 0..20_000 {
+            let n = 1 + (next() % 9) as usize;
+            let mut toks = Vec::new();
+            for _ in 0..n {
+                let t = if next() % 4 == 0 {
+                    odd[(next() % odd.len() as u64) as usize].to_string()
+                } else {
+                    let int = next() % 10u64.pow((next() % 12) as u32 + 1);
+                    let d = (next() % 20) as usize;
+                    let frac = next() % 10u64.pow(d.min(19) as u32).max(1);
+                    let sign = ["", "-", "+"][(next() % 3) as usize];
+                    let e = match next() % 4 {
+                        0 | 1 => String::new(),
+                        2 => format!("e{}", (next() % 60) as i64 - 30),
+                        _ => format!("E+{}", next() % 25),
+                    };
+                    if d == 0 {
+                        format!("{sign}{int}{e}")
+                    } else {
+                        format!("{sign}{int}.{frac:0d$}{e}")
+                    }
+                };
+                toks.push(t);
+            }
+            let seps = [" ", "  ", "\t", " \t ", "\x0C", "\r"];
+            if next() % 5 == 0 {
+                text.push_str(seps[(next() % seps.len() as u64) as usize]);
+            }
+            for (k, t) in toks.iter().enumerate() {
+                if k > 0 {
+                    text.push_str(seps[(next() % seps.len() as u64) as usize]);
+                }
+                text.push_str(t);
+            }
+            if next() % 7 == 0 {
+                text.push(' ');
+            }
+            if l % 3 == 0 {
+                text.push('\r');
+            }
+            text.push('\n');
+            expected.push(toks);
+        }
+        // The last line without a line ending.
+        text.push_str("7 -0 1.25e-3");
+        expected.push(vec!["7".into(), "-0".into(), "1.25e-3".into()]);
+        let opts = TextOptions { delimiter: Delimiter::Whitespace, ..TextOptions::default() };
+        let mut r = reader(&text, opts);
+        for toks in &expected {
+            assert!(r.next_record().unwrap_or(false));
+            assert_eq!(r.len(), toks.len(), "line {}: {:?}", r.line(), r.text());
+            for (i, t) in toks.iter().enumerate() {
+                assert_eq!(r.token(i), t);
+                let core = t.parse::<f64>().ok().filter(|v| v.is_finite());
+                let ours = r.f64(i, "x").ok();
+                assert_eq!(ours.map(f64::to_bits), core.map(f64::to_bits), "{t:?}");
+            }
+        }
+        assert!(!r.next_record().unwrap_or(true));
+    }
+
+    /// Edge cases of the fast path, by value and by sign.
+    #[test]
+    fn readers_text_fast_path_edge_cases() {
+        let bits = |t: &str| parse_f64(t).ok().map(f64::to_bits);
+        assert_eq!(bits("-0"), Some((-0.0f64).to_bits()));
+        assert_eq!(bits("-0.0e5"), Some((-0.0f64).to_bits()));
+        assert_eq!(bits("+0"), Some(0.0f64.to_bits()));
+        assert_eq!(bits("+12345678.5"), Some(12_345_678.5f64.to_bits()));
+        assert_eq!(parse_f64("9.9999995").ok(), Some(9.9999995));
+        assert_eq!(parse_f64("1234567890123456789").ok(), Some(1_234_567_890_123_456_789.0));
+        assert_eq!(parse_f64("123456789012345678901234").ok(), Some(123_456_789_012_345_678_901_234.0));
+        assert_eq!(parse_f64("0.000000000000000000000000001").ok(), Some(1e-27));
+        assert_eq!(parse_f64("1e-3").ok(), Some(0.001));
+        assert_eq!(parse_f64("1E+022").ok(), Some(1e22));
+        assert!(parse_f64("1e0400").is_err());
+        assert!(parse_f64("1.5 ").is_err());
+        assert!(parse_f64("+").is_err());
+        assert!(parse_f64("").is_err());
+        assert!(parse_f64("-inf").is_err());
+    }
+
+    /// Lines longer than a block, blocks that end inside a line, non-ASCII text (valid UTF-8
+    /// is read, anything else is an error at its line), comment and blank lines.
+    #[test]
+    fn readers_text_long_lines_utf8_and_comments() {
+        let long: Vec<String> = (0..30_000).map(|i| format!("{i}.5")).collect();
+        let text = format!("# é comment\n\u{3000}\n{}\n  \t\n1 é 2\n3,4\n", long.join(" "));
+        let mut r = reader(&text, TextOptions { delimiter: Delimiter::Whitespace, ..TextOptions::default() });
+        assert!(r.next_record().unwrap_or(false));
+        assert_eq!(r.line(), 3);
+        assert_eq!(r.len(), 30_000);
+        assert_eq!(r.f64(29_999, "x").ok(), Some(29_999.5));
+        assert!(r.next_record().unwrap_or(false));
+        assert_eq!((r.line(), r.token(1), r.f64(2, "x").ok()), (5, "é", Some(2.0)));
+        assert!(r.f64(1, "x").is_err());
+        assert!(r.next_record().unwrap_or(false));
+        assert_eq!((r.len(), r.token(0)), (1, "3,4"));
+        assert!(!r.next_record().unwrap_or(true));
+
+        let bytes = b"1 2\n3 \xFF 4\n".to_vec();
+        let mut r = LineReader::from_reader(
+            Path::new("b.txt"),
+            Box::new(std::io::Cursor::new(bytes)),
+            TextOptions::default(),
+        );
+        assert!(r.next_record().unwrap_or(false));
+        let e = r.next_record().err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("b.txt:2") && e.contains("not valid UTF-8"), "{e}");
+
+        // Comma fields are trimmed as `str::trim` does, also of non-ASCII white space.
+        let mut r = reader("a ,\u{3000}b\u{3000}, 1.5 ,\n", TextOptions::default());
+        assert!(r.next_record().unwrap_or(false));
+        assert_eq!((r.len(), r.token(0), r.token(1), r.f64(2, "x").ok()), (3, "a", "b", Some(1.5)));
     }
 
     #[test]
