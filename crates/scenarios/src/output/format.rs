@@ -21,6 +21,10 @@
 //!   ([`run_formatter`], [`Line::fixed_run`]); the write position is a local of the line (a
 //!   register along a run), the buffer's capacity is checked once per run (once per value
 //!   for single values) and never filled per value. The writers use these.
+//! - [`Line::fixed_memo`] and [`Line::fixed_run_memo`] (through a [`MemoRunFormatter`] from
+//!   [`memo_run_formatter`]) do the same, reusing the text kept in a [`MemoText`] when the value
+//!   is the one (same bits) it was last printed for: for a value printed in several files, or
+//!   columns that stay the same from line to line.
 //! - [`push_fixed`] / [`push_u64`] append to a `Vec<u8>`, the number of decimals chosen at run
 //!   time.
 
@@ -472,12 +476,155 @@ impl Line<'_> {
         }
     }
 
+    /// [`fixed`](Self::fixed)`::<D, SEP>(x)`, taken from `memo` when it holds the text of the
+    /// same `x` (same bits); otherwise formatted and kept there (values left to the fallback
+    /// are not kept). For a value printed in several places, or one that stays the same from
+    /// line to line.
+    #[inline(always)]
+    pub fn fixed_memo<const D: usize, const SEP: u8>(&mut self, x: f64, memo: &mut MemoText) {
+        let out = self.window();
+        if memo.holds(x) {
+            memo.put(out);
+            self.pos += usize::from(memo.len);
+        } else {
+            self.fixed_memo_miss::<D, SEP>(x, memo);
+        }
+    }
+
+    /// [`fixed_memo`](Self::fixed_memo) when `memo` does not hold `x`.
+    #[inline(never)]
+    fn fixed_memo_miss<const D: usize, const SEP: u8>(&mut self, x: f64, memo: &mut MemoText) {
+        match fixed_into::<D, SEP>(self.window(), x) {
+            Some(n) => {
+                memo.keep(x, self.window(), n);
+                self.pos += n;
+            }
+            None => self.fixed_cold(SEP, x, D),
+        }
+    }
+
+    /// [`fixed_run`](Self::fixed_run)`::<D, SEP>(values, scale)`, each value `v·scale` taken
+    /// from its entry of `memo` (one per value) when that holds the text of the same value
+    /// (same bits), otherwise formatted and kept there (values left to the fallback are not
+    /// kept). For columns whose values stay the same from line to line (the nominal values of
+    /// bias and scale-factor states change at measurement updates only): a value printed
+    /// again costs a compare and a fixed-size copy.
+    ///
+    /// # Panics
+    /// If `memo` and `values` differ in length.
+    #[inline(never)]
+    pub fn fixed_run_memo<const D: usize, const SEP: u8>(
+        &mut self,
+        values: &[f64],
+        scale: f64,
+        memo: &mut [MemoText],
+    ) {
+        assert_eq!(values.len(), memo.len(), "one memo entry per value");
+        let (mut rest, mut memo) = (values, memo);
+        while !rest.is_empty() {
+            let room = rest.len() * WINDOW;
+            let start = self.pos;
+            self.buf.reserve_at(start, room);
+            let spare = &mut self.buf.bytes[start..start + room];
+            let mut at = 0;
+            let mut cold = None;
+            for (i, (&v, m)) in rest.iter().zip(memo.iter_mut()).enumerate() {
+                let x = v * scale;
+                // `at` ≤ 19·i, as in `fixed_run`.
+                let out: &mut [u8; WINDOW] = (&mut spare[at..at + WINDOW]).try_into().unwrap();
+                if m.holds(x) {
+                    m.put(out);
+                    at += usize::from(m.len);
+                    continue;
+                }
+                match fixed_into::<D, SEP>(out, x) {
+                    Some(n) => {
+                        m.keep(x, out, n);
+                        at += n;
+                    }
+                    None => {
+                        cold = Some(i);
+                        break;
+                    }
+                }
+            }
+            self.pos = start + at;
+            let Some(i) = cold else { break };
+            self.fixed_cold(SEP, rest[i] * scale, D);
+            rest = &rest[i + 1..];
+            memo = &mut memo[i + 1..];
+        }
+    }
+
     /// Appends the separator `SEP` (none if `SEP == 0`) and the decimal digits of `v` (no
     /// leading zeros; `u64_into`).
     #[inline]
     pub fn u64<const SEP: u8>(&mut self, v: u64) {
         let n = u64_into::<SEP>(self.window(), v);
         self.pos += n;
+    }
+}
+
+/// Bytes of text a [`MemoText`] keeps: a number of the fast path with its separator is at most
+/// 19 bytes.
+const MEMO_BYTES: usize = 24;
+
+/// The text of a value as last printed through it by [`Line::fixed_memo`] or
+/// [`Line::fixed_run_memo`] (with one number of decimals and separator), keyed by the bits of
+/// the value. [`Default`]: holds nothing.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct MemoText {
+    bits: u64,
+    /// Length of the text; 0: holds nothing (a printed number has at least one byte).
+    len: u8,
+    text: [u8; MEMO_BYTES],
+}
+
+impl MemoText {
+    /// True if this holds the text of `x`.
+    #[inline(always)]
+    fn holds(&self, x: f64) -> bool {
+        (self.bits == x.to_bits()) & (self.len != 0)
+    }
+
+    /// Stores the text at the start of `out` (a fixed-size copy: the bytes beyond the text
+    /// are scratch, overwritten or left outside the content).
+    #[inline(always)]
+    fn put(&self, out: &mut [u8; WINDOW]) {
+        out[..MEMO_BYTES].copy_from_slice(&self.text);
+    }
+
+    /// Keeps the text of `x`, the first `n` (≤ 19) bytes of `out`.
+    #[inline(always)]
+    fn keep(&mut self, x: f64, out: &[u8; WINDOW], n: usize) {
+        debug_assert!(n <= 19);
+        self.bits = x.to_bits();
+        self.len = n as u8;
+        self.text.copy_from_slice(&out[..MEMO_BYTES]);
+    }
+}
+
+/// A memoised run formatter: [`Line::fixed_run_memo`] for one number of decimals and
+/// separator, chosen once by [`memo_run_formatter`].
+pub type MemoRunFormatter = fn(&mut Line<'_>, &[f64], f64, &mut [MemoText]);
+
+/// The instance of [`Line::fixed_run_memo`] for `decimals` (clamped to [`MAX_DECIMALS`], as
+/// [`push_fixed`] does) and `sep`.
+pub fn memo_run_formatter(decimals: usize, sep: Separator) -> MemoRunFormatter {
+    macro_rules! pick {
+        ($sep:expr; $($d:literal)*) => {
+            match decimals.min(MAX_DECIMALS) {
+                $($d => |l: &mut Line<'_>, v: &[f64], s: f64, m: &mut [MemoText]| {
+                    l.fixed_run_memo::<$d, $sep>(v, s, m)
+                },)*
+                _ => unreachable!("decimals are clamped to MAX_DECIMALS"),
+            }
+        };
+    }
+    match sep {
+        Separator::None => pick!(0; 0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15),
+        Separator::Space => pick!(b' '; 0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15),
+        Separator::Comma => pick!(b','; 0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15),
     }
 }
 
@@ -758,6 +905,57 @@ mod tests {
                     let got = std::str::from_utf8(buf.as_bytes()).unwrap();
                     assert_eq!(got, expected, "{d} decimals");
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn output_format_memoised_runs_match_plain_runs() {
+        // Values repeated (same bits), changed, ±0, fallbacks (not kept) at every position,
+        // with a scale; the memo is reused over many lines, as the writer does.
+        let pool = [0.0, -0.0, 1.5, -2.25e-5, 99_999_999.999_999_99, 1e300, f64::NAN, f64::INFINITY, 7.0e-3];
+        let mut s: u64 = 0x2545_F491_4F6C_DD1D;
+        let mut next = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            s
+        };
+        for d in [0, 3, 4, 6, 10, 15] {
+            let f = run_formatter(d, Separator::Space);
+            let g = memo_run_formatter(d, Separator::Space);
+            let mut memo = vec![MemoText::default(); 5];
+            let mut single = MemoText::default();
+            let mut values = [0.0; 5];
+            for _ in 0..2_000 {
+                for v in values.iter_mut() {
+                    if next() % 3 == 0 {
+                        *v = pool[(next() % pool.len() as u64) as usize];
+                    }
+                }
+                let mut plain = OutputBuffer::default();
+                let mut line = plain.line();
+                f(&mut line, &values, 0.1);
+                f(&mut line, &values[..1], 1.0);
+                drop(line);
+                let mut memoised = OutputBuffer::default();
+                let mut line = memoised.line();
+                g(&mut line, &values, 0.1, &mut memo);
+                line.push(b' ');
+                match d {
+                    0 => line.fixed_memo::<0, 0>(values[0], &mut single),
+                    3 => line.fixed_memo::<3, 0>(values[0], &mut single),
+                    4 => line.fixed_memo::<4, 0>(values[0], &mut single),
+                    6 => line.fixed_memo::<6, 0>(values[0], &mut single),
+                    10 => line.fixed_memo::<10, 0>(values[0], &mut single),
+                    _ => line.fixed_memo::<15, 0>(values[0], &mut single),
+                }
+                drop(line);
+                assert_eq!(
+                    std::str::from_utf8(memoised.as_bytes()).unwrap(),
+                    std::str::from_utf8(plain.as_bytes()).unwrap(),
+                    "{d} decimals, {values:?}"
+                );
             }
         }
     }

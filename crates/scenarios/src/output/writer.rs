@@ -1,7 +1,10 @@
 //! [`SolutionWriter`]: the per-epoch solution files of a run (`.nav`, `_std`, `.csv`).
 
 use super::columns::{BlockColumns, StateColumns, PVA_BLOCK_NAMES};
-use super::format::{run_formatter, Line, OutputBuffer, RunFormatter, Separator};
+use super::format::{
+    memo_run_formatter, run_formatter, Line, MemoRunFormatter, MemoText, OutputBuffer, RunFormatter,
+    Separator,
+};
 use super::OutputError;
 use ins_models::rotation::wrap_pi;
 use ins_models::types::Pva;
@@ -105,6 +108,9 @@ struct Columns {
     space: RunFormatter,
     /// `','` then each value with the unit's decimals (CSV).
     comma: RunFormatter,
+    /// [`space`](Self::space), memoised per value (`_imu_err` file: nominal values that change
+    /// at measurement updates only).
+    space_memo: MemoRunFormatter,
 }
 
 impl Columns {
@@ -113,6 +119,12 @@ impl Columns {
     #[inline]
     fn of<'a>(&self, all: &'a [f64]) -> &'a [f64] {
         &all[self.start..self.start + self.len]
+    }
+
+    /// The entries of the run in `memo` (one per value of `extra_values`).
+    #[inline]
+    fn memo_of<'a>(&self, memo: &'a mut [MemoText]) -> &'a mut [MemoText] {
+        &mut memo[self.start..self.start + self.len]
     }
 }
 
@@ -198,6 +210,11 @@ pub struct SolutionWriter {
     sigma_cols: Vec<Columns>,
     /// Nominal-value column runs of the non-PVA blocks, layout order.
     extra_cols: Vec<Columns>,
+    /// The time column of the `.nav`, `_std` and `_imu_err` files: formatted once per record.
+    sow_memo: MemoText,
+    /// The `_imu_err` text of each nominal value of the non-PVA blocks (layout order), reused
+    /// while the value stays the same.
+    extra_memo: Vec<MemoText>,
     records: u64,
 }
 
@@ -218,6 +235,7 @@ impl SolutionWriter {
             .map_err(|source| OutputError::Io { path: out_dir.to_path_buf(), source })?;
 
         let (sigma_order, sigma_cols, extra_cols) = plan(&columns);
+        let columns_extra_dim = columns.extra_dim();
         let csv = if opts.csv {
             let mut csv = Sink::create(out_dir.join(CSV_FILE_NAME))?;
             csv.buf.extend_from_slice(csv_header(&columns, &sigma_order).as_bytes());
@@ -239,6 +257,8 @@ impl SolutionWriter {
             columns,
             sigma_cols,
             extra_cols,
+            sow_memo: MemoText::default(),
+            extra_memo: vec![MemoText::default(); columns_extra_dim],
             records: 0,
         })
     }
@@ -274,17 +294,19 @@ impl SolutionWriter {
         let pos = &rec.pva.pos;
         let vel = &rec.pva.vel_n;
 
-        // .nav
+        // .nav (the time is formatted here and reused by the `_std` and `_imu_err` lines)
+        let sow_memo = &mut self.sow_memo;
         self.nav.line(|line| {
             line.u64::<0>(u64::from(rec.gps_week));
-            line.fixed_run::<TIME_DECIMALS, b' '>(&[sow], 1.0);
+            line.push(b' ');
+            line.fixed_memo::<TIME_DECIMALS, 0>(sow, sow_memo);
             push_pva::<b' '>(line, pos.lat_rad, pos.lon_rad, pos.h_m, vel, &rpy_deg);
         })?;
 
         // _std
         let sigma_cols = &self.sigma_cols;
         self.std.line(|line| {
-            line.fixed_run::<TIME_DECIMALS, 0>(&[sow], 1.0);
+            line.fixed_memo::<TIME_DECIMALS, 0>(sow, sow_memo);
             for c in sigma_cols {
                 (c.space)(line, c.of(rec.sigma), c.scale);
             }
@@ -292,11 +314,12 @@ impl SolutionWriter {
 
         // _imu_err
         let extra_cols = &self.extra_cols;
+        let extra_memo = &mut self.extra_memo;
         if let Some(sink) = self.imu_err.as_mut() {
             sink.line(|line| {
-                line.fixed_run::<TIME_DECIMALS, 0>(&[sow], 1.0);
+                line.fixed_memo::<TIME_DECIMALS, 0>(sow, sow_memo);
                 for c in extra_cols {
-                    (c.space)(line, c.of(rec.extra_values), c.scale);
+                    (c.space_memo)(line, c.of(rec.extra_values), c.scale, c.memo_of(extra_memo));
                 }
             })?;
         }
@@ -382,6 +405,7 @@ fn plan(columns: &StateColumns) -> (Vec<usize>, Vec<Columns>, Vec<Columns>) {
             decimals: b.unit.decimals(),
             space: run_formatter(b.unit.decimals(), Separator::Space),
             comma: run_formatter(b.unit.decimals(), Separator::Comma),
+            space_memo: memo_run_formatter(b.unit.decimals(), Separator::Space),
         }
     }
     /// Appends `c`, merged into the last run if it continues it (same values as printing the
@@ -555,6 +579,7 @@ mod tests {
                 s ^= s << 17;
                 (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
             };
+            let mut extra_prev: Vec<f64> = Vec::new();
             for i in 0..200 {
                 let pva = Pva {
                     pos: Geodetic::from_deg(30.5 + u(), 114.35 + 300.0 * u(), 28.0 + 100.0 * u()),
@@ -562,7 +587,16 @@ mod tests {
                     q_bn: UnitQuaternion::identity(),
                 };
                 let mut sigma: Vec<f64> = (0..columns.total_dim()).map(|_| 1e-3 * (u() + 0.5)).collect();
+                // The nominal values change at some records only (as at measurement updates),
+                // and then some of them only: the memoised `_imu_err` text is reused.
                 let mut extra: Vec<f64> = (0..columns.extra_dim()).map(|_| 1e-4 * u()).collect();
+                if i % 4 != 0 && extra_prev.len() == extra.len() {
+                    for (k, (e, p)) in extra.iter_mut().zip(&extra_prev).enumerate() {
+                        if (k + i) % 3 != 0 {
+                            *e = *p;
+                        }
+                    }
+                }
                 // Values for the fallbacks (non-finite, too large for the integer path), zeros.
                 match i {
                     3 => sigma[0] = f64::NAN,
@@ -571,8 +605,11 @@ mod tests {
                     6 => sigma.iter_mut().for_each(|v| *v = 0.0),
                     _ => {}
                 }
+                extra_prev.clone_from(&extra);
+                let t_s = 604_800.0 * 2300.0 + 345_600.0 + 0.005 * i as f64;
                 let rec = SolutionRecord {
-                    t_s: 604_800.0 * 2300.0 + 345_600.0 + 0.005 * i as f64,
+                    // A time left to the fallback (twice: it is not memoised).
+                    t_s: if i == 8 || i == 9 { f64::NAN } else { t_s },
                     gps_week: 2300,
                     pva: &pva,
                     rpy_rad: Vector3::new(u(), u(), 7.0 * u()),
