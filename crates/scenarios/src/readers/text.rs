@@ -104,10 +104,9 @@ pub struct LineReader {
     ascii: bool,
     /// The source has no more bytes.
     source_done: bool,
-    /// Token spans of the current line (absolute indices into `data`).
-    spans: Vec<(usize, usize)>,
-    /// Value of each token as found by the fast path while splitting, NaN if not parsed there.
-    values: Vec<f64>,
+    /// Tokens of the current line: span (absolute indices into `data`) and value as found by
+    /// the fast path while splitting (NaN if not parsed there).
+    spans: Vec<(usize, usize, f64)>,
     eof: bool,
 }
 
@@ -142,7 +141,6 @@ impl LineReader {
             ascii: true,
             source_done: false,
             spans: Vec::with_capacity(32),
-            values: Vec::with_capacity(32),
             eof: false,
         }
     }
@@ -260,7 +258,6 @@ impl LineReader {
     /// headers such as RTKLIB's `%` lines). `false` at end of file.
     pub fn next_raw_line(&mut self) -> Result<bool, ReadError> {
         self.spans.clear();
-        self.values.clear();
         self.read_physical()
     }
 
@@ -282,7 +279,6 @@ impl LineReader {
     pub fn next_record(&mut self) -> Result<bool, ReadError> {
         loop {
             self.spans.clear();
-            self.values.clear();
             if !self.read_physical()? {
                 return Ok(false);
             }
@@ -299,7 +295,6 @@ impl LineReader {
     /// found (its value kept for [`f64`](Self::f64)).
     pub fn tokenize_current(&mut self) {
         self.spans.clear();
-        self.values.clear();
         let (start, end) = (self.line_start, self.line_end);
         if self.delim == Delimiter::Auto {
             self.delim =
@@ -321,16 +316,15 @@ impl LineReader {
                         let a = f.len() - t.len();
                         (a, a + t.trim_end().len())
                     };
-                    self.spans.push((start + s + ts, start + s + te));
+                    self.spans.push((start + s + ts, start + s + te, f64::NAN));
                     s += field.len() + 1;
                 }
                 // A trailing comma leaves one empty last field: drop it.
-                if let Some(&(s, e)) = self.spans.last() {
+                if let Some(&(s, e, _)) = self.spans.last() {
                     if s == e && self.spans.len() > 1 {
                         self.spans.pop();
                     }
                 }
-                self.values.resize(self.spans.len(), f64::NAN);
             }
             Delimiter::Whitespace | Delimiter::Auto => {
                 let data = &self.data[..];
@@ -355,8 +349,7 @@ impl LineReader {
                             }
                         }
                     }
-                    self.spans.push((t, i));
-                    self.values.push(value);
+                    self.spans.push((t, i, value));
                 }
             }
         }
@@ -376,7 +369,7 @@ impl LineReader {
     pub fn token(&self, i: usize) -> &str {
         match self.spans.get(i) {
             // Tokens end at ASCII bytes of a line checked to be UTF-8.
-            Some(&(s, e)) => std::str::from_utf8(&self.data[s..e]).expect("lines are checked to be UTF-8"),
+            Some(&(s, e, _)) => std::str::from_utf8(&self.data[s..e]).expect("lines are checked to be UTF-8"),
             None => "",
         }
     }
@@ -394,8 +387,8 @@ impl LineReader {
     /// Parse token `i` as a finite `f64`; `name` is the column name used in errors.
     #[inline]
     pub fn f64(&self, i: usize, name: &str) -> Result<f64, ReadError> {
-        match self.values.get(i) {
-            Some(&v) if !v.is_nan() => Ok(v),
+        match self.spans.get(i) {
+            Some(&(_, _, v)) if !v.is_nan() => Ok(v),
             _ => self.f64_slow(i, name),
         }
     }
@@ -433,17 +426,11 @@ const EXACT_POW10: [f64; 23] = [
 /// 10⁰ … 10⁸ as integers.
 const POW10_U64: [u64; 9] = [1, 10, 100, 1_000, 10_000, 100_000, 1_000_000, 10_000_000, 100_000_000];
 
-/// The digits that start `buf[i..end]`, up to eight: their value and their count.
-///
-/// SWAR on the 8 bytes from `i` (read from `buf`, or from a copy padded with spaces where
-/// fewer than 8 bytes are left): xor `'0'` turns a digit into its value (0 to 9) and any other
-/// byte into more than 9, which adding `0x76` to the low 7 bits (no carry out of a byte) or
-/// the high bit flags; the lowest flag ends the digits (count capped by `end`). The digits
-/// are shifted to the top of the word (leading zeros below) and combined by three
-/// multiplications (pairs, then groups of four, then eight: fast_float's
-/// `parse_eight_digits_unrolled`).
+/// The 8 bytes from `buf[i]` on xor `'0'` (digits become their values 0 to 9, any other byte
+/// more than 9): a little-endian load, or a copy padded with spaces where fewer than 8 bytes
+/// are left.
 #[inline(always)]
-fn digits8(buf: &[u8], i: usize, end: usize) -> (u64, usize) {
+fn digit_word(buf: &[u8], i: usize) -> u64 {
     let w = if i + 8 <= buf.len() {
         load8(buf, i)
     } else {
@@ -451,32 +438,47 @@ fn digits8(buf: &[u8], i: usize, end: usize) -> (u64, usize) {
         b[..buf.len() - i].copy_from_slice(&buf[i..]);
         u64::from_le_bytes(b)
     };
-    let x = w ^ (ONES * u64::from(b'0'));
+    w ^ (ONES * u64::from(b'0'))
+}
+
+/// Number of leading digits (0 to 8) of a [`digit_word`]: a byte above 9 has its high bit set
+/// or its low 7 bits plus `0x76` reach the high bit (no carry out of a byte); the lowest such
+/// flag ends the digits.
+#[inline(always)]
+fn leading_digits(x: u64) -> usize {
     let non_digit = (((x & !HIGHS) + ONES * 0x76) | x) & HIGHS;
-    let n = ((non_digit.trailing_zeros() / 8) as usize).min(end - i);
+    (non_digit.trailing_zeros() / 8) as usize
+}
+
+/// Value of the first `n` (≤ 8) digits of a [`digit_word`]: the digits are shifted to the top
+/// of the word (leading zeros below; nothing kept for `n = 0`) and combined by three
+/// multiplications (pairs, then groups of four, then eight: fast_float's
+/// `parse_eight_digits_unrolled`).
+#[inline(always)]
+fn digits_value(x: u64, n: usize) -> u64 {
     // n = 0: nothing is kept (the shift by 64 is None).
     let mut v = x.checked_shl(64 - 8 * n as u32).unwrap_or(0);
     v = v.wrapping_mul(10).wrapping_add(v >> 8);
-    v = (((v & 0x0000_00FF_0000_00FF).wrapping_mul(0x000F_4240_0000_0064))
+    (((v & 0x0000_00FF_0000_00FF).wrapping_mul(0x000F_4240_0000_0064))
         .wrapping_add(((v >> 16) & 0x0000_00FF_0000_00FF).wrapping_mul(0x0000_2710_0000_0001)))
-        >> 32;
-    (v, n)
+        >> 32
 }
 
-/// Reads a run of digits from `i` into `m` (at most 19 digits in all, counted by `n_digits`);
-/// returns the position after them, `None` beyond 19 digits.
+/// Reads a run of digits from `i` (before `end`) into `m`, eight at a time (at most 19 digits
+/// in all, counted by `n_digits`); returns the position after them, `None` beyond 19 digits.
 #[inline(always)]
 fn digit_run(buf: &[u8], mut i: usize, end: usize, m: &mut u64, n_digits: &mut usize) -> Option<usize> {
     loop {
         if i >= end {
             return Some(i);
         }
-        let (v, n) = digits8(buf, i, end);
+        let x = digit_word(buf, i);
+        let n = leading_digits(x).min(end - i);
         if *n_digits + n > 19 {
             return None;
         }
         // m < 10^(19 − n) before: no overflow.
-        *m = *m * POW10_U64[n] + v;
+        *m = *m * POW10_U64[n] + digits_value(x, n);
         *n_digits += n;
         i += n;
         if n < 8 {
@@ -492,19 +494,46 @@ fn digit_run(buf: &[u8], mut i: usize, end: usize, m: &mut u64, n_digits: &mut u
 /// correctly rounded value — the same bits as `str::parse`. Returns the value and the
 /// position after the number, which the caller checks is the end of its token; `None` for
 /// anything else (more digits, larger exponents, no digit), left to `str::parse`.
+///
+/// Digits are read eight at a time ([`digit_word`]); when the first word has a point after
+/// its leading digits, the point is squeezed out (the bytes after it taken from the word one
+/// byte further on), so that a short integer part and the first decimals are one word.
 #[inline(always)]
 fn plain_decimal_prefix(buf: &[u8], mut i: usize, end: usize) -> Option<(f64, usize)> {
     let neg = buf[i] == b'-';
     if neg || buf[i] == b'+' {
         i += 1;
     }
-    let (mut m, mut n_digits) = (0u64, 0usize);
-    i = digit_run(buf, i, end, &mut m, &mut n_digits)?;
-    let mut decimals = 0;
-    if i < end && buf[i] == b'.' {
-        let int_digits = n_digits;
-        i = digit_run(buf, i + 1, end, &mut m, &mut n_digits)?;
-        decimals = (n_digits - int_digits) as i32;
+    let (mut m, mut n_digits, mut decimals) = (0u64, 0usize, 0usize);
+    if i < end {
+        let x = digit_word(buf, i);
+        let p = leading_digits(x).min(end - i);
+        if p < end - i && p < 8 && (x >> (8 * p)) as u8 == b'.' ^ b'0' {
+            // Digits before the point, then the bytes after it.
+            let below = (1u64 << (8 * p)) - 1;
+            let xs = (x & below) | (digit_word(buf, i + 1) & !below);
+            // At least the p digits before the point; the bytes after it end at `end`.
+            let n = leading_digits(xs).min(end - i - 1);
+            m = digits_value(xs, n);
+            n_digits = n;
+            i += n + 1;
+            if n == 8 {
+                i = digit_run(buf, i, end, &mut m, &mut n_digits)?;
+            }
+            decimals = n_digits - p;
+        } else {
+            m = digits_value(x, p);
+            n_digits = p;
+            i += p;
+            if p == 8 {
+                i = digit_run(buf, i, end, &mut m, &mut n_digits)?;
+            }
+            if i < end && buf[i] == b'.' {
+                let int_digits = n_digits;
+                i = digit_run(buf, i + 1, end, &mut m, &mut n_digits)?;
+                decimals = n_digits - int_digits;
+            }
+        }
     }
     if n_digits == 0 || m > 1 << 53 {
         return None;
@@ -531,7 +560,8 @@ fn plain_decimal_prefix(buf: &[u8], mut i: usize, end: usize) -> Option<(f64, us
             exp = -exp;
         }
     }
-    let k = exp - decimals;
+    // decimals ≤ 19.
+    let k = exp - decimals as i32;
     let p = EXACT_POW10.get(k.unsigned_abs() as usize)?;
     // m ≤ 2⁵³: the conversion is exact.
     let v = if k >= 0 { m as f64 * p } else { m as f64 / p };
