@@ -20,7 +20,10 @@
 //! Run: `cargo bench -p scenarios --bench format` (add `-- --quick` for a short run).
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use scenarios::output::format::{push_fixed, run_formatter, OutputBuffer, RunFormatter, Separator};
+use scenarios::output::format::{
+    memo_run_formatter, push_fixed, run_formatter, MemoRunFormatter, MemoText, OutputBuffer, RunFormatter,
+    Separator,
+};
 use std::hint::black_box;
 
 // ---------------------------------------------------------------------------------------------
@@ -346,6 +349,65 @@ fn lines_writer(
     }
 }
 
+/// [`lines_writer`] as the writer does it now: the time formatted once (memoised) for the three
+/// lines, the `_imu_err` values memoised per column (here they change at every epoch: the cost
+/// of the misses).
+fn lines_writer_memo(
+    ep: &Epoch,
+    b: &MemoBlocks,
+    memo: &mut Memo,
+    nav: &mut OutputBuffer,
+    std: &mut OutputBuffer,
+    imu: &mut OutputBuffer,
+) {
+    let n = &ep.nav;
+    let mut l = nav.line();
+    l.u64::<0>(ep.week);
+    l.push(b' ');
+    l.fixed_memo::<6, 0>(n[0], &mut memo.time);
+    l.fixed_run::<10, b' '>(&[n[1], n[2]], 1.0);
+    l.fixed_run::<4, b' '>(&[n[3], n[4], n[5], n[6]], 1.0);
+    l.fixed_run::<6, b' '>(&n[7..10], 1.0);
+    l.push(b'\n');
+    drop(l);
+    // The three lines of an epoch have the same time.
+    let mut l = std.line();
+    l.fixed_memo::<6, 0>(ep.std[0], &mut memo.time);
+    for &(first, n, f) in &b.std {
+        f(&mut l, &ep.std[first..first + n], SCALE);
+    }
+    l.push(b'\n');
+    drop(l);
+    let mut l = imu.line();
+    l.fixed_memo::<6, 0>(ep.imu[0], &mut memo.time);
+    for &(first, n, f) in &b.imu {
+        f(&mut l, &ep.imu[first..first + n], SCALE, &mut memo.imu[first..first + n]);
+    }
+    l.push(b'\n');
+}
+
+/// The runs of [`Blocks`], the `_imu_err` ones memoised.
+struct MemoBlocks {
+    std: Vec<(usize, usize, RunFormatter)>,
+    imu: Vec<(usize, usize, MemoRunFormatter)>,
+}
+
+fn memo_blocks() -> MemoBlocks {
+    MemoBlocks {
+        std: STD_BLOCKS.iter().map(|&(first, n, d)| (first, n, run_formatter(d, Separator::Space))).collect(),
+        imu: IMU_BLOCKS
+            .iter()
+            .map(|&(first, n, d)| (first, n, memo_run_formatter(d, Separator::Space)))
+            .collect(),
+    }
+}
+
+/// The writer's memoised texts.
+struct Memo {
+    time: MemoText,
+    imu: [MemoText; 13],
+}
+
 /// Stands for the files' 1 MiB buffers: emptied when full.
 const FILE_BYTES: usize = 1 << 20;
 
@@ -382,6 +444,16 @@ fn bench(c: &mut Criterion) {
     for (new, old) in files.iter().zip(&reference) {
         assert!(new.as_bytes() == old.as_slice(), "the writer's formatters differ from the old formatter");
     }
+    let mb = memo_blocks();
+    let mut memo = Memo { time: MemoText::default(), imu: [MemoText::default(); 13] };
+    let mut files = [(); 3].map(|_| OutputBuffer::with_capacity(FILE_BYTES + 4096));
+    for ep in &eps {
+        let [nav, std, imu] = &mut files;
+        lines_writer_memo(ep, &mb, &mut memo, nav, std, imu);
+    }
+    for (new, old) in files.iter().zip(&reference) {
+        assert!(new.as_bytes() == old.as_slice(), "the memoised formatters differ from the old formatter");
+    }
 
     let mut g = c.benchmark_group("format");
     g.throughput(Throughput::Elements((EPOCHS * VALUES_PER_EPOCH) as u64));
@@ -416,6 +488,20 @@ fn bench(c: &mut Criterion) {
                 }
                 let [nav, std, imu] = &mut lines;
                 lines_writer(ep, &b, nav, std, imu);
+                black_box(&lines);
+            }
+        })
+    });
+    g.bench_function("writer_formatters_memo", |bch| {
+        let mut lines = [(); 3].map(|_| OutputBuffer::with_capacity(1024));
+        let mut memo = Memo { time: MemoText::default(), imu: [MemoText::default(); 13] };
+        bch.iter(|| {
+            for ep in &eps {
+                for l in &mut lines {
+                    l.clear();
+                }
+                let [nav, std, imu] = &mut lines;
+                lines_writer_memo(ep, &mb, &mut memo, nav, std, imu);
                 black_box(&lines);
             }
         })
