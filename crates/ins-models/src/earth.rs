@@ -34,16 +34,80 @@ pub const WGS84_GAMMA_P_MPS2: f64 = 9.832_184_937_8;
 /// ```
 #[inline]
 pub fn radii(lat_rad: f64) -> (f64, f64) {
-    let s = lat_rad.sin();
+    radii_sin(lat_rad.sin())
+}
+
+/// [`radii`] from sin φ (paper eq. 2), for callers that already hold the latitude's sine.
+#[inline]
+pub fn radii_sin(sin_lat: f64) -> (f64, f64) {
+    let s = sin_lat;
     let w2 = 1.0 - WGS84_E2 * s * s;
     let w = w2.sqrt();
     (WGS84_A_M * (1.0 - WGS84_E2) / (w2 * w), WGS84_A_M / w)
 }
 
+/// Below this latitude offset (rad) [`LatTrig::near`] uses the angle-sum identities with the
+/// Taylor series of sin δ and cos δ instead of evaluating sin and cos afresh.
+const NEAR_LAT_RAD: f64 = 1e-4;
+
+/// Sine and cosine of a latitude φ, evaluated once and shared by the radii, the Earth rate,
+/// the transport rate and gravity of one epoch (tan φ = sin φ / cos φ).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LatTrig {
+    /// The latitude φ (rad).
+    pub lat_rad: f64,
+    /// sin φ.
+    pub sin: f64,
+    /// cos φ.
+    pub cos: f64,
+}
+
+impl LatTrig {
+    /// sin φ and cos φ of `lat_rad`.
+    #[inline]
+    pub fn new(lat_rad: f64) -> Self {
+        let (sin, cos) = lat_rad.sin_cos();
+        Self { lat_rad, sin, cos }
+    }
+
+    /// tan φ = sin φ / cos φ (within about 1.5 ulp of a correctly rounded tan φ).
+    #[inline]
+    pub fn tan(&self) -> f64 {
+        self.sin / self.cos
+    }
+
+    /// The sine and cosine of a nearby latitude `lat_rad` = φ + δ from those of φ, by the
+    /// angle-sum identities sin(φ + δ) = sin φ cos δ + cos φ sin δ and
+    /// cos(φ + δ) = cos φ cos δ − sin φ sin δ, with cos δ = 1 − δ²/2 and sin δ = δ − δ³/6 for
+    /// |δ| < 1e-4 rad. The series' truncation errors (δ⁴/24 < 5e-18 and δ⁵/120 < 1e-22) are
+    /// below half an ulp of the terms they belong to, and δ = `lat_rad` − φ is exact when the
+    /// two latitudes are within a factor of two (Sterbenz), so the results are within a few ulp
+    /// of sin and cos of `lat_rad` (one epoch moves a vehicle by ~1e-8 rad). Larger offsets
+    /// (and non-finite ones) evaluate sin and cos afresh.
+    #[inline]
+    pub fn near(&self, lat_rad: f64) -> Self {
+        let d = lat_rad - self.lat_rad;
+        if d.abs() < NEAR_LAT_RAD {
+            let d2 = d * d;
+            let cd = 1.0 - 0.5 * d2;
+            let sd = d - d * d2 * (1.0 / 6.0);
+            Self { lat_rad, sin: self.sin * cd + self.cos * sd, cos: self.cos * cd - self.sin * sd }
+        } else {
+            Self::new(lat_rad)
+        }
+    }
+}
+
 /// Earth rate in the navigation frame ω_ie^n = ω_ie [cos φ, 0, −sin φ]ᵀ (paper eq. 19).
 #[inline]
 pub fn omega_ie_n(lat_rad: f64) -> Vector3<f64> {
-    Vector3::new(WGS84_OMEGA_IE_RADPS * lat_rad.cos(), 0.0, -WGS84_OMEGA_IE_RADPS * lat_rad.sin())
+    omega_ie_n_trig(&LatTrig::new(lat_rad))
+}
+
+/// [`omega_ie_n`] from the latitude's sine and cosine (paper eq. 19).
+#[inline]
+pub fn omega_ie_n_trig(t: &LatTrig) -> Vector3<f64> {
+    Vector3::new(WGS84_OMEGA_IE_RADPS * t.cos, 0.0, -WGS84_OMEGA_IE_RADPS * t.sin)
 }
 
 /// Transport rate ω_en^n = [v_E/(R_N+h), −v_N/(R_M+h), −v_E tan φ/(R_N+h)]ᵀ (paper eq. 19).
@@ -56,8 +120,14 @@ pub fn omega_en_n(pos: &Geodetic, vel_n: &Vector3<f64>) -> Vector3<f64> {
 /// [`omega_en_n`] with radii already computed.
 #[inline]
 pub fn omega_en_n_with_radii(pos: &Geodetic, vel_n: &Vector3<f64>, rm: f64, rn: f64) -> Vector3<f64> {
-    let rnh = rn + pos.h_m;
-    Vector3::new(vel_n.y / rnh, -vel_n.x / (rm + pos.h_m), -vel_n.y * pos.lat_rad.tan() / rnh)
+    omega_en_n_tan(pos.h_m, pos.lat_rad.tan(), vel_n, rm, rn)
+}
+
+/// [`omega_en_n`] from the height `h_m`, tan φ and the radii (paper eq. 19).
+#[inline]
+pub fn omega_en_n_tan(h_m: f64, tan_lat: f64, vel_n: &Vector3<f64>, rm: f64, rn: f64) -> Vector3<f64> {
+    let rnh = rn + h_m;
+    Vector3::new(vel_n.y / rnh, -vel_n.x / (rm + h_m), -vel_n.y * tan_lat / rnh)
 }
 
 /// ∂ω_in^n/∂δr: the change of ω_in^n = ω_ie^n + ω_en^n for a position change δr in N, E, D
@@ -102,7 +172,13 @@ pub fn d_omega_in_d_vel(pos: &Geodetic) -> Matrix3<f64> {
 /// ```
 #[inline]
 pub fn gravity(lat_rad: f64, h_m: f64) -> f64 {
-    let (s, c) = lat_rad.sin_cos();
+    gravity_trig(&LatTrig::new(lat_rad), h_m)
+}
+
+/// [`gravity`] from the latitude's sine and cosine (NIMA TR8350.2 eq. 4-1, 4-3).
+#[inline]
+pub fn gravity_trig(t: &LatTrig, h_m: f64) -> f64 {
+    let (s, c) = (t.sin, t.cos);
     let (s2, c2) = (s * s, c * c);
     let a = WGS84_A_M;
     let b = WGS84_B_M;
@@ -141,9 +217,15 @@ pub fn dr_inv(pos: &Geodetic) -> Matrix3<f64> {
 #[inline]
 pub fn offset_ned(pos: &Geodetic, d_ned_m: &Vector3<f64>) -> Geodetic {
     let (rm, rn) = radii(pos.lat_rad);
+    offset_ned_with(pos, d_ned_m, rm, rn, pos.lat_rad.cos())
+}
+
+/// [`offset_ned`] with the radii R_M, R_N and cos φ of `pos` already computed.
+#[inline]
+pub fn offset_ned_with(pos: &Geodetic, d_ned_m: &Vector3<f64>, rm: f64, rn: f64, cos_lat: f64) -> Geodetic {
     Geodetic {
         lat_rad: pos.lat_rad + d_ned_m.x / (rm + pos.h_m),
-        lon_rad: pos.lon_rad + d_ned_m.y / ((rn + pos.h_m) * pos.lat_rad.cos()),
+        lon_rad: pos.lon_rad + d_ned_m.y / ((rn + pos.h_m) * cos_lat),
         h_m: pos.h_m - d_ned_m.z,
     }
 }

@@ -13,10 +13,15 @@
 //! of Shin (2005) eq. 2.49 and 2.58 / Savage (1998) eq. 7.2.2.2-22; they are exact for rates
 //! and specific forces linear in time over the two intervals.
 //!
+//! The latitude's sine and cosine are evaluated once per epoch, at t_{k−1}; those of the other
+//! latitudes of the step (mid-points, φ_k), which differ from it by ~1e-8 rad, follow from them
+//! by the angle-sum identities ([`LatTrig::near`]), and tan φ = sin φ / cos φ.
+//!
 //! Everything works on fixed-size stack types; [`mechanize`] never allocates.
 
 use crate::earth::{
-    gravity_n, lat_lon_from_q_ne, offset_ned, omega_en_n_with_radii, omega_ie_n, q_ne, radii,
+    gravity_trig, lat_lon_from_q_ne, offset_ned_with, omega_en_n_tan, omega_ie_n_trig, q_ne, radii_sin,
+    LatTrig,
 };
 use crate::rotation::{rotvec_to_quaternion, skew, wrap_pi};
 use crate::types::{Geodetic, ImuIncrement, Pva};
@@ -71,21 +76,70 @@ pub enum PositionMethod {
 /// assert!(pva.vel_n.norm() < 1e-9);
 /// ```
 pub fn mechanize(prev: &Pva, imu_prev: &ImuIncrement, imu_cur: &ImuIncrement, method: PositionMethod) -> Pva {
+    let c_bn = prev.q_bn.to_rotation_matrix().into_inner();
+    mechanize_at(prev, &LatTrig::new(prev.pos.lat_rad), &c_bn, imu_prev, imu_cur, method)
+}
+
+/// [`mechanize`] with the sine and cosine of `prev`'s latitude (`trig0`) and C_b^n(k−1)
+/// (`c_bn`, the DCM of `prev.q_bn`) already computed, as the process model has them.
+pub(crate) fn mechanize_at(
+    prev: &Pva,
+    trig0: &LatTrig,
+    c_bn: &Matrix3<f64>,
+    imu_prev: &ImuIncrement,
+    imu_cur: &ImuIncrement,
+    method: PositionMethod,
+) -> Pva {
     let dt = imu_cur.dt_s;
-    let vel_n = velocity_update(prev, imu_prev, imu_cur);
+    let at0 = Local::new(&prev.pos, *trig0);
+    let vel_n = velocity_update(prev, &at0, c_bn, imu_prev, imu_cur);
     let pos = match method {
-        PositionMethod::Simple => position_update_simple(prev, &vel_n, dt),
-        PositionMethod::Quaternion => position_update_quaternion(prev, &vel_n, dt),
+        PositionMethod::Simple => position_update_simple(prev, &at0, &vel_n, dt),
+        PositionMethod::Quaternion => position_update_quaternion(prev, &at0, &vel_n, dt),
     };
-    let q_bn = attitude_update(prev, &pos, &vel_n, imu_prev, imu_cur);
+    let q_bn = attitude_update(prev, &at0, &pos, &vel_n, imu_prev, imu_cur);
     Pva { pos, vel_n, q_bn }
 }
 
-/// Earth rate plus transport rate, ω_in^n = ω_ie^n + ω_en^n (paper eq. 19), at `pos`, `vel_n`.
-#[inline]
-fn omega_in_n(pos: &Geodetic, vel_n: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
-    let (rm, rn) = radii(pos.lat_rad);
-    (omega_ie_n(pos.lat_rad), omega_en_n_with_radii(pos, vel_n, rm, rn))
+/// A position with the sine and cosine of its latitude and its radii of curvature.
+#[derive(Clone, Copy)]
+struct Local {
+    pos: Geodetic,
+    trig: LatTrig,
+    rm: f64,
+    rn: f64,
+}
+
+impl Local {
+    #[inline]
+    fn new(pos: &Geodetic, trig: LatTrig) -> Self {
+        let (rm, rn) = radii_sin(trig.sin);
+        Self { pos: *pos, trig, rm, rn }
+    }
+
+    /// `pos`, near this position: its trigonometry from this one's ([`LatTrig::near`]).
+    #[inline]
+    fn near(&self, pos: &Geodetic) -> Self {
+        Self::new(pos, self.trig.near(pos.lat_rad))
+    }
+
+    /// r ⊕ δr = r + D_R⁻¹ δr ([`crate::earth::offset_ned`]) as a [`Local`].
+    #[inline]
+    fn offset(&self, d_ned_m: &Vector3<f64>) -> Self {
+        self.near(&offset_ned_with(&self.pos, d_ned_m, self.rm, self.rn, self.trig.cos))
+    }
+
+    /// Earth rate plus transport rate, ω_in^n = ω_ie^n + ω_en^n (paper eq. 19), here for `vel_n`.
+    #[inline]
+    fn omega_in_n(&self, vel_n: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+        (omega_ie_n_trig(&self.trig), omega_en_n_tan(self.pos.h_m, self.trig.tan(), vel_n, self.rm, self.rn))
+    }
+
+    /// Gravity vector g^n = [0, 0, γ(φ, h)]ᵀ ([`crate::earth::gravity_n`]).
+    #[inline]
+    fn gravity_n(&self) -> Vector3<f64> {
+        Vector3::new(0.0, 0.0, gravity_trig(&self.trig, self.pos.h_m))
+    }
 }
 
 /// Propagates latitude and longitude through the n→e quaternion (paper eq. 20–21; Shin 2005
@@ -110,13 +164,14 @@ fn omega_in_n(pos: &Geodetic, vel_n: &Vector3<f64>) -> (Vector3<f64>, Vector3<f6
 /// coherently (≈ 15 µm in 2 min at 200 Hz). Within 1e-6 rad of a pole, or for steps crossing
 /// it, φ and λ are read from the absolute q_n^e ([`lat_lon_from_q_ne`]) instead.
 #[inline]
-fn propagate_lat_lon(pos: &Geodetic, zeta: &Vector3<f64>, dt: f64) -> (f64, f64) {
-    let dq = rotvec_to_quaternion(&(-omega_ie_n(pos.lat_rad) * dt)) * rotvec_to_quaternion(zeta);
+fn propagate_lat_lon(at0: &Local, zeta: &Vector3<f64>, dt: f64) -> (f64, f64) {
+    let pos = &at0.pos;
+    let dq = rotvec_to_quaternion(&(-omega_ie_n_trig(&at0.trig) * dt)) * rotvec_to_quaternion(zeta);
     let (w, v) = (dq.w, dq.imag());
     // u = z + 2w (v × z) + 2 v × (v × z), north and east components.
     let u_n = 2.0 * (w * v.y + v.x * v.z);
     let u_e = 2.0 * (v.y * v.z - w * v.x);
-    let (sin_lat0, cos_lat0) = pos.lat_rad.sin_cos();
+    let (sin_lat0, cos_lat0) = (at0.trig.sin, at0.trig.cos);
     let mut cos_lat1 = cos_lat0;
     let (mut dlat, mut dlon) = (0.0, 0.0);
     let mut incremental = cos_lat0 > 1e-6;
@@ -131,7 +186,7 @@ fn propagate_lat_lon(pos: &Geodetic, zeta: &Vector3<f64>, dt: f64) -> (f64, f64)
         }
         dlon = 2.0 * half;
         dlat = sin_dlat.asin();
-        cos_lat1 = (pos.lat_rad + dlat).cos();
+        cos_lat1 = at0.trig.near(pos.lat_rad + dlat).cos;
     }
     if incremental && cos_lat1 > 1e-6 {
         (pos.lat_rad + dlat, wrap_pi(pos.lon_rad + dlon))
@@ -152,13 +207,13 @@ fn specific_force_increment(c_bn_dv: &Vector3<f64>, zeta: &Vector3<f64>) -> Vect
 /// Δv_{g/cor}^n = [g^n − (2ω_ie^n + ω_en^n) × v^n]·dt.
 #[inline]
 fn gravity_coriolis_increment(
-    pos: &Geodetic,
+    at: &Local,
     vel_n: &Vector3<f64>,
     w_ie: &Vector3<f64>,
     w_en: &Vector3<f64>,
     dt: f64,
 ) -> Vector3<f64> {
-    (gravity_n(pos) - (2.0 * w_ie + w_en).cross(vel_n)) * dt
+    (at.gravity_n() - (2.0 * w_ie + w_en).cross(vel_n)) * dt
 }
 
 /// Velocity update (paper eq. 16–17; Shin 2005 eq. 2.45–2.52):
@@ -175,28 +230,34 @@ fn gravity_coriolis_increment(
 /// D_R⁻¹ v_{k−1} Δt/2 (eq. 17; first order: the position only enters the rates and gravity
 /// evaluated there, whose sensitivity to a 1e-14 rad second-order term is nil); then ω_ie^n,
 /// ω_en^n and g^n are recomputed there.
-fn velocity_update(prev: &Pva, imu_prev: &ImuIncrement, imu_cur: &ImuIncrement) -> Vector3<f64> {
+fn velocity_update(
+    prev: &Pva,
+    at0: &Local,
+    c_bn: &Matrix3<f64>,
+    imu_prev: &ImuIncrement,
+    imu_cur: &ImuIncrement,
+) -> Vector3<f64> {
     let dt = imu_cur.dt_s;
     let (dth, dv) = (&imu_cur.dtheta_rad, &imu_cur.dvel_mps);
     let rotation = 0.5 * dth.cross(dv);
     let sculling = (imu_prev.dtheta_rad.cross(dv) + imu_prev.dvel_mps.cross(dth)) / 12.0;
     let dv_f_b = dv + rotation + sculling;
-    let c_bn_dv = prev.q_bn.to_rotation_matrix().into_inner() * dv_f_b;
+    let c_bn_dv = c_bn * dv_f_b;
 
     // First pass at t_{k−1}: extrapolate velocity and position to t_{k−1/2} (eq. 17).
-    let (w_ie, w_en) = omega_in_n(&prev.pos, &prev.vel_n);
+    let (w_ie, w_en) = at0.omega_in_n(&prev.vel_n);
     let zeta = (w_ie + w_en) * dt;
     let dv_first = specific_force_increment(&c_bn_dv, &zeta)
-        + gravity_coriolis_increment(&prev.pos, &prev.vel_n, &w_ie, &w_en, dt);
+        + gravity_coriolis_increment(at0, &prev.vel_n, &w_ie, &w_en, dt);
     let vel_mid = prev.vel_n + 0.5 * dv_first;
-    let pos_mid = offset_ned(&prev.pos, &(prev.vel_n * (0.5 * dt)));
+    let mid = at0.offset(&(prev.vel_n * (0.5 * dt)));
 
     // Second pass: rates and gravity at t_{k−1/2} (eq. 16).
-    let (w_ie, w_en) = omega_in_n(&pos_mid, &vel_mid);
+    let (w_ie, w_en) = mid.omega_in_n(&vel_mid);
     let zeta = (w_ie + w_en) * dt;
     prev.vel_n
         + specific_force_increment(&c_bn_dv, &zeta)
-        + gravity_coriolis_increment(&pos_mid, &vel_mid, &w_ie, &w_en, dt)
+        + gravity_coriolis_increment(&mid, &vel_mid, &w_ie, &w_en, dt)
 }
 
 /// Position update, simple method (paper eq. 18; Niu & Chen), trapezoid on the velocities:
@@ -209,18 +270,19 @@ fn velocity_update(prev: &Pva, imu_prev: &ImuIncrement, imu_cur: &ImuIncrement) 
 ///
 /// with h̄ = (h_{k−1} + h_k)/2 and φ̄ = (φ_{k−1} + φ_k)/2 the mid-point (for R_M, φ̄ is
 /// predicted with R_M(φ_{k−1}) first). Longitude wrapped to (−π, π].
-fn position_update_simple(prev: &Pva, vel_n: &Vector3<f64>, dt: f64) -> Geodetic {
+fn position_update_simple(prev: &Pva, at0: &Local, vel_n: &Vector3<f64>, dt: f64) -> Geodetic {
     let v_mean = 0.5 * (prev.vel_n + vel_n);
     let p = &prev.pos;
     let h = p.h_m - v_mean.z * dt;
     let h_mid = 0.5 * (p.h_m + h);
-    let (rm_prev, _) = radii(p.lat_rad);
+    let rm_prev = at0.rm;
     let lat_mid_pred = p.lat_rad + 0.5 * v_mean.x * dt / (rm_prev + h_mid);
-    let (rm_mid, _) = radii(lat_mid_pred);
+    let (rm_mid, _) = radii_sin(at0.trig.near(lat_mid_pred).sin);
     let lat = p.lat_rad + v_mean.x * dt / (rm_mid + h_mid);
     let lat_mid = 0.5 * (p.lat_rad + lat);
-    let (_, rn_mid) = radii(lat_mid);
-    let lon = p.lon_rad + v_mean.y * dt / ((rn_mid + h_mid) * lat_mid.cos());
+    let trig_mid = at0.trig.near(lat_mid);
+    let (_, rn_mid) = radii_sin(trig_mid.sin);
+    let lon = p.lon_rad + v_mean.y * dt / ((rn_mid + h_mid) * trig_mid.cos);
     Geodetic::new(lat, wrap_pi(lon), h)
 }
 
@@ -235,11 +297,11 @@ fn position_update_simple(prev: &Pva, vel_n: &Vector3<f64>, dt: f64) -> Geodetic
 ///
 /// with v_{k−1/2} = (v_{k−1} + v_k)/2 and the mid-point position r_{k−1} + D_R⁻¹ v_{k−1/2} Δt/2
 /// for the rates; φ_k and λ_k are read from q_{n(k)}^{e(k)} ([`lat_lon_from_q_ne`]).
-fn position_update_quaternion(prev: &Pva, vel_n: &Vector3<f64>, dt: f64) -> Geodetic {
+fn position_update_quaternion(prev: &Pva, at0: &Local, vel_n: &Vector3<f64>, dt: f64) -> Geodetic {
     let vel_mid = 0.5 * (prev.vel_n + vel_n);
-    let pos_mid = offset_ned(&prev.pos, &(vel_mid * (0.5 * dt)));
-    let (w_ie, w_en) = omega_in_n(&pos_mid, &vel_mid);
-    let (lat, lon) = propagate_lat_lon(&prev.pos, &((w_ie + w_en) * dt), dt);
+    let mid = at0.offset(&(vel_mid * (0.5 * dt)));
+    let (w_ie, w_en) = mid.omega_in_n(&vel_mid);
+    let (lat, lon) = propagate_lat_lon(at0, &((w_ie + w_en) * dt), dt);
     Geodetic::new(lat, lon, prev.pos.h_m - vel_mid.z * dt)
 }
 
@@ -258,6 +320,7 @@ fn position_update_quaternion(prev: &Pva, vel_n: &Vector3<f64>, dt: f64) -> Geod
 /// trigonometry. The result is normalised.
 fn attitude_update(
     prev: &Pva,
+    at0: &Local,
     pos: &Geodetic,
     vel_n: &Vector3<f64>,
     imu_prev: &ImuIncrement,
@@ -268,7 +331,7 @@ fn attitude_update(
     let lon_mid = wrap_pi(prev.pos.lon_rad + 0.5 * wrap_pi(pos.lon_rad - prev.pos.lon_rad));
     let pos_mid = Geodetic::new(lat_mid, lon_mid, 0.5 * (prev.pos.h_m + pos.h_m));
     let vel_mid = 0.5 * (prev.vel_n + vel_n);
-    let (w_ie, w_en) = omega_in_n(&pos_mid, &vel_mid);
+    let (w_ie, w_en) = at0.near(&pos_mid).omega_in_n(&vel_mid);
     let q_nn = rotvec_to_quaternion(&(-(w_ie + w_en) * dt));
 
     let coning = imu_prev.dtheta_rad.cross(&imu_cur.dtheta_rad) / 12.0;
@@ -319,7 +382,7 @@ mod alloc_counter {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::earth::{gravity_n, ned_difference};
+    use crate::earth::{gravity_n, ned_difference, omega_ie_n};
     use crate::kinematics::{exact_increment, ConstantTurn, Stationary, Trajectory};
     use crate::rotation::{euler_to_quaternion, quaternion_to_euler};
 

@@ -14,8 +14,10 @@
 //! - F_φφ = −(ω_in^n ×), F_φ,bg = −C_b^n, F_φ,sg = −C_b^n diag(ω_ib^b);
 //! - Gauss–Markov blocks: −I/τ.
 
-use crate::earth::{d_omega_in_d_pos, d_omega_in_d_vel, gravity, radii, WGS84_OMEGA_IE_RADPS};
-use crate::mechanization::{mechanize, PositionMethod};
+#[cfg(doc)]
+use crate::earth::{d_omega_in_d_pos, d_omega_in_d_vel};
+use crate::earth::{gravity_trig, radii_sin, LatTrig, WGS84_OMEGA_IE_RADPS};
+use crate::mechanization::{mechanize_at, PositionMethod};
 use crate::rotation::skew;
 use crate::state::{ExtraProcess, ExtraStates, InsState};
 use crate::types::ImuIncrement;
@@ -158,10 +160,14 @@ impl InsProcess {
 
     /// Writes the continuous-time F (without the identity) scaled by dt into Φ = I + F dt, and
     /// Q = G Q_c Gᵀ dt, evaluated at the state before the step (as KF-GINS does) with the
-    /// compensated rates of the current interval.
+    /// compensated rates of the current interval. `trig` holds sin φ and cos φ of the state's
+    /// latitude and `c_bn` its C_b^n (both shared with the mechanization of the same epoch).
+    #[allow(clippy::too_many_arguments)]
     fn linearize(
         &self,
         x: &InsState,
+        trig: &LatTrig,
+        c_bn: &Matrix3<f64>,
         omega_b: &Vector3<f64>,
         f_b: &Vector3<f64>,
         dt: f64,
@@ -170,13 +176,13 @@ impl InsProcess {
         let o = self.offsets;
         let pos = &x.pva.pos;
         let v = &x.pva.vel_n;
-        let c_bn: Matrix3<f64> = x.pva.q_bn.to_rotation_matrix().into_inner();
-        let (rm, rn) = radii(pos.lat_rad);
+        let c_bn = *c_bn;
+        let (rm, rn) = radii_sin(trig.sin);
         let (rmh, rnh) = (rm + pos.h_m, rn + pos.h_m);
-        let (sl, cl) = pos.lat_rad.sin_cos();
+        let (sl, cl) = (trig.sin, trig.cos);
         let tl = sl / cl;
         let we = WGS84_OMEGA_IE_RADPS;
-        let g = gravity(pos.lat_rad, pos.h_m);
+        let g = gravity_trig(trig, pos.h_m);
         let (vn, ve, vd) = (v.x, v.y, v.z);
         let w_in = Vector3::new(we * cl + ve / rnh, -vn / rmh, -we * sl - ve * tl / rnh);
 
@@ -216,83 +222,80 @@ impl InsProcess {
             -2.0 * (we * cl + ve / rnh),
             0.0,
         );
-        // ∂ω_in^n/∂δr and ∂ω_in^n/∂δv; the attitude error sees −these, since δω_in is
-        // computed − true while δr, δv are true − computed.
-        let d_win_dr = d_omega_in_d_pos(pos, v);
-        let d_win_dv = d_omega_in_d_vel(pos);
+        // ∂ω_in^n/∂δr and ∂ω_in^n/∂δv ([`d_omega_in_d_pos`], [`d_omega_in_d_vel`], Shin 2005
+        // eq. 2.49, here from the shared trigonometry); the attitude error sees −these, since
+        // δω_in is computed − true while δr, δv are true − computed.
+        let d_win_dr = Matrix3::new(
+            -we * sl / rmh,
+            0.0,
+            ve / (rnh * rnh),
+            0.0,
+            0.0,
+            -vn / (rmh * rmh),
+            -we * cl / rmh - ve / (rmh * rnh * cl * cl),
+            0.0,
+            -ve * tl / (rnh * rnh),
+        );
+        let d_win_dv = Matrix3::new(0.0, 1.0 / rnh, 0.0, -1.0 / rmh, 0.0, 0.0, 0.0, -tl / rnh, 0.0);
         let f_n = c_bn * f_b;
 
-        let phi = &mut out.phi;
         // Every block written below is written exactly once per call and the others never
         // change from the identity (Φ) or zero (Q) they were created with, so each block is
         // set (I·[r = c] + F dt) rather than clearing the whole matrices every epoch.
         // (Precondition: `out` was created by `Transition::new` for this layout and only this
         // model writes it — the filter guarantees both.)
-        // Column-major, one bounds check per block column.
-        let nr = phi.nrows();
-        let mut put = |r: usize, c: usize, m: &Matrix3<f64>| {
-            let ps = phi.as_mut_slice();
-            for j in 0..3 {
-                let col = &mut ps[(c + j) * nr + r..(c + j) * nr + r + 3];
-                for (i, x) in col.iter_mut().enumerate() {
-                    let id = if r + i == c + j { 1.0 } else { 0.0 };
-                    *x = id + m[(i, j)] * dt;
-                }
-            }
-        };
-        put(o.pos, o.pos, &f_rr);
-        put(o.pos, o.vel, &Matrix3::identity());
-        put(o.vel, o.pos, &f_vr);
-        put(o.vel, o.vel, &f_vv);
-        put(o.vel, o.att, &(-skew(&f_n)));
-        put(o.att, o.pos, &(-d_win_dr));
-        put(o.att, o.vel, &(-d_win_dv));
-        put(o.att, o.att, &(-skew(&w_in)));
+        let nr = out.phi.nrows();
+        let phi = out.phi.as_mut_slice();
+        put_block(phi, nr, o.pos, o.pos, &f_rr, dt);
+        put_block(phi, nr, o.pos, o.vel, &Matrix3::identity(), dt);
+        put_block(phi, nr, o.vel, o.pos, &f_vr, dt);
+        put_block(phi, nr, o.vel, o.vel, &f_vv, dt);
+        put_block(phi, nr, o.vel, o.att, &(-skew(&f_n)), dt);
+        put_block(phi, nr, o.att, o.pos, &(-d_win_dr), dt);
+        put_block(phi, nr, o.att, o.vel, &(-d_win_dv), dt);
+        put_block(phi, nr, o.att, o.att, &(-skew(&w_in)), dt);
         let n = &self.noise;
+        // Gauss–Markov blocks −I/τ: Φ = I − I dt/τ.
+        let put_gm = |phi: &mut [f64], b: usize, tau: f64| {
+            put_diag(phi, nr, b, &Vector3::repeat(1.0 + (-1.0 / tau) * dt))
+        };
         if let Some(bg) = o.bg {
-            put(o.att, bg, &(-c_bn));
-            put(bg, bg, &(-Matrix3::identity() / n.gyro_bias_corr_time_s));
+            put_block(phi, nr, o.att, bg, &(-c_bn), dt);
+            put_gm(phi, bg, n.gyro_bias_corr_time_s);
         }
         if let Some(ba) = o.ba {
-            put(o.vel, ba, &(-c_bn));
-            put(ba, ba, &(-Matrix3::identity() / n.accel_bias_corr_time_s));
+            put_block(phi, nr, o.vel, ba, &(-c_bn), dt);
+            put_gm(phi, ba, n.accel_bias_corr_time_s);
         }
         if let Some(sg) = o.sg {
-            put(o.att, sg, &(-c_bn * Matrix3::from_diagonal(omega_b)));
-            put(sg, sg, &(-Matrix3::identity() / n.gyro_scale_corr_time_s));
+            put_block(phi, nr, o.att, sg, &(-c_bn * Matrix3::from_diagonal(omega_b)), dt);
+            put_gm(phi, sg, n.gyro_scale_corr_time_s);
         }
         if let Some(sa) = o.sa {
-            put(o.vel, sa, &(-c_bn * Matrix3::from_diagonal(f_b)));
-            put(sa, sa, &(-Matrix3::identity() / n.accel_scale_corr_time_s));
+            put_block(phi, nr, o.vel, sa, &(-c_bn * Matrix3::from_diagonal(f_b)), dt);
+            put_gm(phi, sa, n.accel_scale_corr_time_s);
         }
 
         // Q = G Q_c Gᵀ dt: white noise on v and φ through C_b^n, Gauss–Markov drivers 2σ²/τ.
-        let q = &mut out.q;
-        let mut put_q = |r: usize, m: &Matrix3<f64>| {
-            let qs = q.as_mut_slice();
-            for j in 0..3 {
-                let col = &mut qs[(r + j) * nr + r..(r + j) * nr + r + 3];
-                for (i, x) in col.iter_mut().enumerate() {
-                    *x = m[(i, j)] * dt;
-                }
-            }
-        };
+        let nq = out.q.nrows();
+        let q = out.q.as_mut_slice();
         let rot = |d: &Vector3<f64>| c_bn * Matrix3::from_diagonal(&d.component_mul(d)) * c_bn.transpose();
-        put_q(o.vel, &rot(&n.vrw_mps_per_sqrt_s));
-        put_q(o.att, &rot(&n.arw_rad_per_sqrt_s));
-        let gm = |s: &Vector3<f64>, tau: f64| Matrix3::from_diagonal(&(s.component_mul(s) * (2.0 / tau)));
+        put_q_block(q, nq, o.vel, &rot(&n.vrw_mps_per_sqrt_s), dt);
+        put_q_block(q, nq, o.att, &rot(&n.arw_rad_per_sqrt_s), dt);
+        let gm = |s: &Vector3<f64>, tau: f64| s.component_mul(s) * (2.0 / tau) * dt;
         if let Some(bg) = o.bg {
-            put_q(bg, &gm(&n.gyro_bias_std_radps, n.gyro_bias_corr_time_s));
+            put_diag(q, nq, bg, &gm(&n.gyro_bias_std_radps, n.gyro_bias_corr_time_s));
         }
         if let Some(ba) = o.ba {
-            put_q(ba, &gm(&n.accel_bias_std_mps2, n.accel_bias_corr_time_s));
+            put_diag(q, nq, ba, &gm(&n.accel_bias_std_mps2, n.accel_bias_corr_time_s));
         }
         if let Some(sg) = o.sg {
-            put_q(sg, &gm(&n.gyro_scale_std, n.gyro_scale_corr_time_s));
+            put_diag(q, nq, sg, &gm(&n.gyro_scale_std, n.gyro_scale_corr_time_s));
         }
         if let Some(sa) = o.sa {
-            put_q(sa, &gm(&n.accel_scale_std, n.accel_scale_corr_time_s));
+            put_diag(q, nq, sa, &gm(&n.accel_scale_std, n.accel_scale_corr_time_s));
         }
+        let (phi, q) = (&mut out.phi, &mut out.q);
         for &(o, dim, process) in &self.extra {
             for k in o..o + dim {
                 match process {
@@ -320,8 +323,54 @@ impl InsProcess {
         n: usize,
     ) -> DMatrix<f64> {
         let mut tr = Transition::new(n);
-        self.linearize(x, omega_b, f_b, 1.0, &mut tr);
+        let c_bn = x.pva.q_bn.to_rotation_matrix().into_inner();
+        self.linearize(x, &LatTrig::new(x.pva.pos.lat_rad), &c_bn, omega_b, f_b, 1.0, &mut tr);
         tr.phi - DMatrix::identity(n, n)
+    }
+}
+
+/// The three columns, rows `r..r + 3`, of the 3×3 block at (`r`, `c`) of a column-major
+/// matrix with `nr` rows stored in `s` (one bounds check per column).
+#[inline(always)]
+fn block_columns(s: &mut [f64], nr: usize, r: usize, c: usize) -> [&mut [f64]; 3] {
+    let (c0, rest) = s[c * nr + r..].split_at_mut(nr);
+    let (c1, c2) = rest.split_at_mut(nr);
+    [&mut c0[..3], &mut c1[..3], &mut c2[..3]]
+}
+
+/// Sets the 3×3 block at (`r`, `c`) of Φ (column-major, `nr` rows) to I·[r = c] + `m`·dt.
+/// (`0.0 + x` rather than `x` keeps the zeros positive, as the identity's zeros were.)
+#[inline(always)]
+fn put_block(phi: &mut [f64], nr: usize, r: usize, c: usize, m: &Matrix3<f64>, dt: f64) {
+    let m = m.as_slice();
+    let diag = if r == c { 1.0 } else { 0.0 };
+    for (j, col) in block_columns(phi, nr, r, c).into_iter().enumerate() {
+        for (i, x) in col.iter_mut().enumerate() {
+            let id = if i == j { diag } else { 0.0 };
+            *x = id + m[3 * j + i] * dt;
+        }
+    }
+}
+
+/// Sets the diagonal 3×3 block at (`b`, `b`) of a column-major matrix with `nr` rows to
+/// diag(`d`) (zeros off the diagonal).
+#[inline(always)]
+fn put_diag(s: &mut [f64], nr: usize, b: usize, d: &Vector3<f64>) {
+    for (j, col) in block_columns(s, nr, b, b).into_iter().enumerate() {
+        for (i, x) in col.iter_mut().enumerate() {
+            *x = if i == j { d[j] } else { 0.0 };
+        }
+    }
+}
+
+/// Sets the diagonal 3×3 block at (`b`, `b`) of Q (column-major, `nr` rows) to `m`·dt.
+#[inline(always)]
+fn put_q_block(q: &mut [f64], nr: usize, b: usize, m: &Matrix3<f64>, dt: f64) {
+    let m = m.as_slice();
+    for (j, col) in block_columns(q, nr, b, b).into_iter().enumerate() {
+        for (i, x) in col.iter_mut().enumerate() {
+            *x = m[3 * j + i] * dt;
+        }
     }
 }
 
@@ -347,8 +396,11 @@ impl ProcessModel<InsState> for InsProcess {
         let cur = x.imu_errors.compensate(raw);
         let omega_b = cur.omega_radps();
         let f_b = cur.specific_force_mps2();
-        self.linearize(x, &omega_b, &f_b, dt, out);
-        x.pva = mechanize(&x.pva, &x.imu_prev, &cur, self.method);
+        // The latitude's sine and cosine and C_b^n, once for both (the same state at t_{k−1}).
+        let trig = LatTrig::new(x.pva.pos.lat_rad);
+        let c_bn = x.pva.q_bn.to_rotation_matrix().into_inner();
+        self.linearize(x, &trig, &c_bn, &omega_b, &f_b, dt, out);
+        x.pva = mechanize_at(&x.pva, &trig, &c_bn, &x.imu_prev, &cur, self.method);
         x.imu_prev = cur;
         x.imu_raw = *raw;
         x.t_s = raw.t_s;
