@@ -111,6 +111,10 @@ pub fn euler_to_quaternion(rpy: &Vector3<f64>) -> UnitQuaternion<f64> {
 /// yaw = atan2(c₂₁cθ + (c₂₂sφ + c₂₃cφ)sθ, c₁₁cθ + (c₁₂sφ + c₁₃cφ)sθ), wrapped to (−π, π].
 /// Away from ±90° pitch this equals atan2(c₂₁, c₁₁); near ±90° it stays consistent with the
 /// (then ill-conditioned) roll, so that the angles reproduce the DCM to rounding error.
+/// The sines and cosines of pitch and roll there are the ratios the two atan2 were taken of,
+/// sθ = −c₃₁/ρ, cθ = √(c₃₂² + c₃₃²)/ρ with ρ = √(c₃₁² + c₃₂² + c₃₃²), and
+/// sφ = c₃₂/√(c₃₂² + c₃₃²), cφ = c₃₃/√(c₃₂² + c₃₃²) (sin atan2(y, x) = y/√(x² + y²),
+/// cos atan2(y, x) = x/√(x² + y²)): no further trigonometry, and within a few ulp of it.
 ///
 /// At gimbal lock (cos pitch < 1e-12) only roll ∓ yaw is defined; then roll = 0 and the
 /// combination goes into yaw.
@@ -125,8 +129,10 @@ pub fn dcm_to_euler(c: &Matrix3<f64>) -> Vector3<f64> {
     let cos_pitch = c[(2, 1)].hypot(c[(2, 2)]);
     let pitch = (-c[(2, 0)]).atan2(cos_pitch);
     let roll = if cos_pitch < GIMBAL_LOCK_COS { 0.0 } else { c[(2, 1)].atan2(c[(2, 2)]) };
-    let (sp, cp) = pitch.sin_cos();
-    let (sr, cr) = roll.sin_cos();
+    let rho = (c[(2, 0)] * c[(2, 0)] + cos_pitch * cos_pitch).sqrt();
+    let (sp, cp) = if rho > 0.0 { (-c[(2, 0)] / rho, cos_pitch / rho) } else { (0.0, 1.0) };
+    let (sr, cr) =
+        if cos_pitch < GIMBAL_LOCK_COS { (0.0, 1.0) } else { (c[(2, 1)] / cos_pitch, c[(2, 2)] / cos_pitch) };
     let sin_yaw = c[(1, 0)] * cp + (c[(1, 1)] * sr + c[(1, 2)] * cr) * sp;
     let cos_yaw = c[(0, 0)] * cp + (c[(0, 1)] * sr + c[(0, 2)] * cr) * sp;
     Vector3::new(roll, pitch, wrap_pi(sin_yaw.atan2(cos_yaw)))
