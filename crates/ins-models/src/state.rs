@@ -309,6 +309,21 @@ impl ErrorState for InsState {
     fn check_finite(&self) -> Result<(), String> {
         let e = &self.imu_errors;
         let q = self.pva.q_bn.coords;
+        // Fast path: one pass without early exits over the 22 INS values (a non-finite value
+        // makes the sum of the values times zero NaN); the named checks only when it fails.
+        let p = &self.pva.pos;
+        let ins = [p.lat_rad, p.lon_rad, p.h_m]
+            .into_iter()
+            .chain(self.pva.vel_n.iter().copied())
+            .chain(q.iter().copied())
+            .chain(e.gyro_bias_radps.iter().copied())
+            .chain(e.accel_bias_mps2.iter().copied())
+            .chain(e.gyro_scale.iter().copied())
+            .chain(e.accel_scale.iter().copied());
+        let ins_finite = ins.fold(0.0, |acc, v| acc + v * 0.0) == 0.0;
+        if ins_finite && self.extra.values.iter().all(|values| values.iter().all(|v| v.is_finite())) {
+            return Ok(());
+        }
         let checks: [(&str, bool); 7] = [
             (names::POS, self.pva.pos.is_finite()),
             (names::VEL, self.pva.vel_n.iter().all(|v| v.is_finite())),
