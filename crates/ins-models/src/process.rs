@@ -244,56 +244,53 @@ impl InsProcess {
         // set (I·[r = c] + F dt) rather than clearing the whole matrices every epoch.
         // (Precondition: `out` was created by `Transition::new` for this layout and only this
         // model writes it — the filter guarantees both.)
-        let nr = out.phi.nrows();
-        let phi = out.phi.as_mut_slice();
-        put_block(phi, nr, o.pos, o.pos, &f_rr, dt);
-        put_block(phi, nr, o.pos, o.vel, &Matrix3::identity(), dt);
-        put_block(phi, nr, o.vel, o.pos, &f_vr, dt);
-        put_block(phi, nr, o.vel, o.vel, &f_vv, dt);
-        put_block(phi, nr, o.vel, o.att, &(-skew(&f_n)), dt);
-        put_block(phi, nr, o.att, o.pos, &(-d_win_dr), dt);
-        put_block(phi, nr, o.att, o.vel, &(-d_win_dv), dt);
-        put_block(phi, nr, o.att, o.att, &(-skew(&w_in)), dt);
+        let mut phi = Blocks::new(&mut out.phi);
+        phi.put(o.pos, o.pos, &f_rr, dt);
+        phi.put(o.pos, o.vel, &Matrix3::identity(), dt);
+        phi.put(o.vel, o.pos, &f_vr, dt);
+        phi.put(o.vel, o.vel, &f_vv, dt);
+        phi.put(o.vel, o.att, &(-skew(&f_n)), dt);
+        phi.put(o.att, o.pos, &(-d_win_dr), dt);
+        phi.put(o.att, o.vel, &(-d_win_dv), dt);
+        phi.put(o.att, o.att, &(-skew(&w_in)), dt);
         let n = &self.noise;
         // Gauss–Markov blocks −I/τ: Φ = I − I dt/τ.
-        let put_gm = |phi: &mut [f64], b: usize, tau: f64| {
-            put_diag(phi, nr, b, &Vector3::repeat(1.0 + (-1.0 / tau) * dt))
-        };
+        let put_gm =
+            |phi: &mut Blocks, b: usize, tau: f64| phi.put_diag(b, &Vector3::repeat(1.0 + (-1.0 / tau) * dt));
         if let Some(bg) = o.bg {
-            put_block(phi, nr, o.att, bg, &(-c_bn), dt);
-            put_gm(phi, bg, n.gyro_bias_corr_time_s);
+            phi.put(o.att, bg, &(-c_bn), dt);
+            put_gm(&mut phi, bg, n.gyro_bias_corr_time_s);
         }
         if let Some(ba) = o.ba {
-            put_block(phi, nr, o.vel, ba, &(-c_bn), dt);
-            put_gm(phi, ba, n.accel_bias_corr_time_s);
+            phi.put(o.vel, ba, &(-c_bn), dt);
+            put_gm(&mut phi, ba, n.accel_bias_corr_time_s);
         }
         if let Some(sg) = o.sg {
-            put_block(phi, nr, o.att, sg, &(-c_bn * Matrix3::from_diagonal(omega_b)), dt);
-            put_gm(phi, sg, n.gyro_scale_corr_time_s);
+            phi.put(o.att, sg, &neg_scale_columns(&c_bn, omega_b), dt);
+            put_gm(&mut phi, sg, n.gyro_scale_corr_time_s);
         }
         if let Some(sa) = o.sa {
-            put_block(phi, nr, o.vel, sa, &(-c_bn * Matrix3::from_diagonal(f_b)), dt);
-            put_gm(phi, sa, n.accel_scale_corr_time_s);
+            phi.put(o.vel, sa, &neg_scale_columns(&c_bn, f_b), dt);
+            put_gm(&mut phi, sa, n.accel_scale_corr_time_s);
         }
 
         // Q = G Q_c Gᵀ dt: white noise on v and φ through C_b^n, Gauss–Markov drivers 2σ²/τ.
-        let nq = out.q.nrows();
-        let q = out.q.as_mut_slice();
-        let rot = |d: &Vector3<f64>| c_bn * Matrix3::from_diagonal(&d.component_mul(d)) * c_bn.transpose();
-        put_q_block(q, nq, o.vel, &rot(&n.vrw_mps_per_sqrt_s), dt);
-        put_q_block(q, nq, o.att, &rot(&n.arw_rad_per_sqrt_s), dt);
+        let mut q = Blocks::new(&mut out.q);
+        let rot = |d: &Vector3<f64>| rotate_diagonal(&c_bn, &d.component_mul(d));
+        q.put_q(o.vel, &rot(&n.vrw_mps_per_sqrt_s), dt);
+        q.put_q(o.att, &rot(&n.arw_rad_per_sqrt_s), dt);
         let gm = |s: &Vector3<f64>, tau: f64| s.component_mul(s) * (2.0 / tau) * dt;
         if let Some(bg) = o.bg {
-            put_diag(q, nq, bg, &gm(&n.gyro_bias_std_radps, n.gyro_bias_corr_time_s));
+            q.put_diag(bg, &gm(&n.gyro_bias_std_radps, n.gyro_bias_corr_time_s));
         }
         if let Some(ba) = o.ba {
-            put_diag(q, nq, ba, &gm(&n.accel_bias_std_mps2, n.accel_bias_corr_time_s));
+            q.put_diag(ba, &gm(&n.accel_bias_std_mps2, n.accel_bias_corr_time_s));
         }
         if let Some(sg) = o.sg {
-            put_diag(q, nq, sg, &gm(&n.gyro_scale_std, n.gyro_scale_corr_time_s));
+            q.put_diag(sg, &gm(&n.gyro_scale_std, n.gyro_scale_corr_time_s));
         }
         if let Some(sa) = o.sa {
-            put_diag(q, nq, sa, &gm(&n.accel_scale_std, n.accel_scale_corr_time_s));
+            q.put_diag(sa, &gm(&n.accel_scale_std, n.accel_scale_corr_time_s));
         }
         let (phi, q) = (&mut out.phi, &mut out.q);
         for &(o, dim, process) in &self.extra {
@@ -329,48 +326,72 @@ impl InsProcess {
     }
 }
 
-/// The three columns, rows `r..r + 3`, of the 3×3 block at (`r`, `c`) of a column-major
-/// matrix with `nr` rows stored in `s` (one bounds check per column).
+/// −C diag(d) (column j of C scaled by −d_j).
 #[inline(always)]
-fn block_columns(s: &mut [f64], nr: usize, r: usize, c: usize) -> [&mut [f64]; 3] {
-    let (c0, rest) = s[c * nr + r..].split_at_mut(nr);
-    let (c1, c2) = rest.split_at_mut(nr);
-    [&mut c0[..3], &mut c1[..3], &mut c2[..3]]
+fn neg_scale_columns(c: &Matrix3<f64>, d: &Vector3<f64>) -> Matrix3<f64> {
+    Matrix3::from_fn(|i, j| -c[(i, j)] * d[j])
 }
 
-/// Sets the 3×3 block at (`r`, `c`) of Φ (column-major, `nr` rows) to I·[r = c] + `m`·dt.
-/// (`0.0 + x` rather than `x` keeps the zeros positive, as the identity's zeros were.)
+/// C diag(d) Cᵀ, entry (i, j) = Σ_k (c_ik d_k) c_jk summed in the order k = 0, 1, 2 (the
+/// rounding of the product of the three matrices, without the products with zero).
 #[inline(always)]
-fn put_block(phi: &mut [f64], nr: usize, r: usize, c: usize, m: &Matrix3<f64>, dt: f64) {
-    let m = m.as_slice();
-    let diag = if r == c { 1.0 } else { 0.0 };
-    for (j, col) in block_columns(phi, nr, r, c).into_iter().enumerate() {
-        for (i, x) in col.iter_mut().enumerate() {
-            let id = if i == j { diag } else { 0.0 };
-            *x = id + m[3 * j + i] * dt;
+fn rotate_diagonal(c: &Matrix3<f64>, d: &Vector3<f64>) -> Matrix3<f64> {
+    let cd = Matrix3::from_fn(|i, k| c[(i, k)] * d[k]);
+    Matrix3::from_fn(|i, j| cd[(i, 0)] * c[(j, 0)] + cd[(i, 1)] * c[(j, 1)] + cd[(i, 2)] * c[(j, 2)])
+}
+
+/// A square column-major matrix (Φ or Q) for writing 3×3 blocks: the size is checked once
+/// when it is made, each block by two comparisons, and the nine entries are then written
+/// without further bounds checks.
+struct Blocks<'a> {
+    s: &'a mut [f64],
+    n: usize,
+}
+
+impl<'a> Blocks<'a> {
+    /// The n×n matrix `m`.
+    #[inline(always)]
+    fn new(m: &'a mut DMatrix<f64>) -> Self {
+        let n = m.nrows();
+        assert_eq!(m.ncols(), n, "Φ and Q are square");
+        let s = m.as_mut_slice();
+        assert_eq!(s.len(), n * n);
+        Self { s, n }
+    }
+
+    /// Sets the 3×3 block at rows `r..r + 3`, columns `c..c + 3` to `f(i, j)`.
+    #[inline(always)]
+    fn set(&mut self, r: usize, c: usize, f: impl Fn(usize, usize) -> f64) {
+        let n = self.n;
+        assert!(n >= 3 && r <= n - 3 && c <= n - 3, "3×3 block at ({r}, {c}) outside the {n}×{n} matrix");
+        for j in 0..3 {
+            for i in 0..3 {
+                let k = (c + j) * n + r + i;
+                // SAFETY: r + i < n and c + j < n (r, c ≤ n − 3 asserted above), so
+                // k < (c + j + 1) n ≤ n² = self.s.len() (checked in `new`).
+                unsafe { *self.s.get_unchecked_mut(k) = f(i, j) };
+            }
         }
     }
-}
 
-/// Sets the diagonal 3×3 block at (`b`, `b`) of a column-major matrix with `nr` rows to
-/// diag(`d`) (zeros off the diagonal).
-#[inline(always)]
-fn put_diag(s: &mut [f64], nr: usize, b: usize, d: &Vector3<f64>) {
-    for (j, col) in block_columns(s, nr, b, b).into_iter().enumerate() {
-        for (i, x) in col.iter_mut().enumerate() {
-            *x = if i == j { d[j] } else { 0.0 };
-        }
+    /// Sets the block at (`r`, `c`) of Φ to I·[r = c] + `m`·dt. (`0.0 + x` rather than `x`
+    /// keeps the zeros positive, as the identity's zeros were.)
+    #[inline(always)]
+    fn put(&mut self, r: usize, c: usize, m: &Matrix3<f64>, dt: f64) {
+        let diag = if r == c { 1.0 } else { 0.0 };
+        self.set(r, c, |i, j| (if i == j { diag } else { 0.0 }) + m[(i, j)] * dt);
     }
-}
 
-/// Sets the diagonal 3×3 block at (`b`, `b`) of Q (column-major, `nr` rows) to `m`·dt.
-#[inline(always)]
-fn put_q_block(q: &mut [f64], nr: usize, b: usize, m: &Matrix3<f64>, dt: f64) {
-    let m = m.as_slice();
-    for (j, col) in block_columns(q, nr, b, b).into_iter().enumerate() {
-        for (i, x) in col.iter_mut().enumerate() {
-            *x = m[3 * j + i] * dt;
-        }
+    /// Sets the diagonal block at (`b`, `b`) to diag(`d`) (zeros off the diagonal).
+    #[inline(always)]
+    fn put_diag(&mut self, b: usize, d: &Vector3<f64>) {
+        self.set(b, b, |i, j| if i == j { d[j] } else { 0.0 });
+    }
+
+    /// Sets the diagonal block at (`b`, `b`) of Q to `m`·dt.
+    #[inline(always)]
+    fn put_q(&mut self, b: usize, m: &Matrix3<f64>, dt: f64) {
+        self.set(b, b, |i, j| m[(i, j)] * dt);
     }
 }
 
@@ -405,5 +426,20 @@ impl ProcessModel<InsState> for InsProcess {
         x.imu_raw = *raw;
         x.t_s = raw.t_s;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rotation::euler_to_dcm;
+
+    #[test]
+    fn block_products_match_the_matrix_products_bit_for_bit() {
+        let c = euler_to_dcm(&Vector3::new(0.3, -0.7, 2.9));
+        for d in [Vector3::new(1.3e-3, 2.0e-4, 7.7e-5), Vector3::new(-0.5, 9.81, 0.25)] {
+            assert_eq!(neg_scale_columns(&c, &d), -c * Matrix3::from_diagonal(&d));
+            assert_eq!(rotate_diagonal(&c, &d), c * Matrix3::from_diagonal(&d) * c.transpose());
+        }
     }
 }

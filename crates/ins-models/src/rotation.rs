@@ -126,7 +126,7 @@ pub fn euler_to_quaternion(rpy: &Vector3<f64>) -> UnitQuaternion<f64> {
 /// assert!((dcm_to_euler(&euler_to_dcm(&rpy)) - rpy).norm() < 1e-12);
 /// ```
 pub fn dcm_to_euler(c: &Matrix3<f64>) -> Vector3<f64> {
-    let cos_pitch = c[(2, 1)].hypot(c[(2, 2)]);
+    let cos_pitch = (c[(2, 1)] * c[(2, 1)] + c[(2, 2)] * c[(2, 2)]).sqrt();
     let pitch = (-c[(2, 0)]).atan2(cos_pitch);
     let roll = if cos_pitch < GIMBAL_LOCK_COS { 0.0 } else { c[(2, 1)].atan2(c[(2, 2)]) };
     let rho = (c[(2, 0)] * c[(2, 0)] + cos_pitch * cos_pitch).sqrt();

@@ -309,18 +309,15 @@ impl ErrorState for InsState {
     fn check_finite(&self) -> Result<(), String> {
         let e = &self.imu_errors;
         let q = self.pva.q_bn.coords;
-        // Fast path: one pass without early exits over the 22 INS values (a non-finite value
-        // makes the sum of the values times zero NaN); the named checks only when it fails.
-        let p = &self.pva.pos;
-        let ins = [p.lat_rad, p.lon_rad, p.h_m]
-            .into_iter()
-            .chain(self.pva.vel_n.iter().copied())
-            .chain(q.iter().copied())
-            .chain(e.gyro_bias_radps.iter().copied())
-            .chain(e.accel_bias_mps2.iter().copied())
-            .chain(e.gyro_scale.iter().copied())
-            .chain(e.accel_scale.iter().copied());
-        let ins_finite = ins.fold(0.0, |acc, v| acc + v * 0.0) == 0.0;
+        // Fast path: one branch-free pass over the 22 INS values; the named checks only when it
+        // fails.
+        let (p, v) = (&self.pva.pos, &self.pva.vel_n);
+        let (bg, ba, sg, sa) = (&e.gyro_bias_radps, &e.accel_bias_mps2, &e.gyro_scale, &e.accel_scale);
+        let ins: [f64; 22] = [
+            p.lat_rad, p.lon_rad, p.h_m, v.x, v.y, v.z, q.x, q.y, q.z, q.w, bg.x, bg.y, bg.z, ba.x, ba.y,
+            ba.z, sg.x, sg.y, sg.z, sa.x, sa.y, sa.z,
+        ];
+        let ins_finite = ins.iter().fold(true, |ok, v| ok & v.is_finite());
         if ins_finite && self.extra.values.iter().all(|values| values.iter().all(|v| v.is_finite())) {
             return Ok(());
         }
