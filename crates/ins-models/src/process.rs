@@ -184,59 +184,55 @@ impl InsProcess {
         let we = WGS84_OMEGA_IE_RADPS;
         let g = gravity_trig(trig, pos.h_m);
         let (vn, ve, vd) = (v.x, v.y, v.z);
-        let w_in = Vector3::new(we * cl + ve / rnh, -vn / rmh, -we * sl - ve * tl / rnh);
+        // The reciprocals of R_M + h, R_N + h and cos²φ, once (F only enters the covariance;
+        // x·(1/y) differs from x/y by rounding).
+        let (irm, irn) = (1.0 / rmh, 1.0 / rnh);
+        let k = irm * irn / (cl * cl); // 1/((R_M + h)(R_N + h) cos²φ)
+        let ve_tl_irn = ve * tl * irn;
+        let w_in = Vector3::new(we * cl + ve * irn, -vn * irm, -we * sl - ve_tl_irn);
 
         // F_rr: d(δr)/dt from the position error (Shin 2005 eq. 2.44 in NED metres).
-        let f_rr = Matrix3::new(
-            -vd / rmh,
-            0.0,
-            vn / rmh,
-            ve * tl / rnh,
-            -(vd + vn * tl) / rnh,
-            ve / rnh,
-            0.0,
-            0.0,
-            0.0,
-        );
+        let f_rr =
+            Matrix3::new(-vd * irm, 0.0, vn * irm, ve_tl_irn, -(vd + vn * tl) * irn, ve * irn, 0.0, 0.0, 0.0);
         // F_vr: velocity error from the position error (Coriolis, transport, gravity gradient).
         let f_vr = Matrix3::new(
-            -2.0 * ve * we * cl / rmh - ve * ve / (rmh * rnh * cl * cl),
+            -2.0 * ve * we * cl * irm - ve * ve * k,
             0.0,
-            vn * vd / (rmh * rmh) - ve * ve * tl / (rnh * rnh),
-            2.0 * we * (vn * cl - vd * sl) / rmh + vn * ve / (rmh * rnh * cl * cl),
+            vn * vd * irm * irm - ve * ve * tl * irn * irn,
+            2.0 * we * (vn * cl - vd * sl) * irm + vn * ve * k,
             0.0,
-            (ve * vd + vn * ve * tl) / (rnh * rnh),
-            2.0 * we * ve * sl / rmh,
+            (ve * vd + vn * ve * tl) * irn * irn,
+            2.0 * we * ve * sl * irm,
             0.0,
-            -ve * ve / (rnh * rnh) - vn * vn / (rmh * rmh) + 2.0 * g / ((rm * rn).sqrt() + pos.h_m),
+            -ve * ve * irn * irn - vn * vn * irm * irm + 2.0 * g / ((rm * rn).sqrt() + pos.h_m),
         );
         // F_vv: −(2ω_ie + ω_en)× and the derivative of ω_en with respect to v.
         let f_vv = Matrix3::new(
-            vd / rmh,
-            -2.0 * (we * sl + ve * tl / rnh),
-            vn / rmh,
-            2.0 * we * sl + ve * tl / rnh,
-            (vd + vn * tl) / rnh,
-            2.0 * we * cl + ve / rnh,
-            -2.0 * vn / rmh,
-            -2.0 * (we * cl + ve / rnh),
+            vd * irm,
+            -2.0 * (we * sl + ve_tl_irn),
+            vn * irm,
+            2.0 * we * sl + ve_tl_irn,
+            (vd + vn * tl) * irn,
+            2.0 * we * cl + ve * irn,
+            -2.0 * vn * irm,
+            -2.0 * (we * cl + ve * irn),
             0.0,
         );
         // ∂ω_in^n/∂δr and ∂ω_in^n/∂δv ([`d_omega_in_d_pos`], [`d_omega_in_d_vel`], Shin 2005
         // eq. 2.49, here from the shared trigonometry); the attitude error sees −these, since
         // δω_in is computed − true while δr, δv are true − computed.
         let d_win_dr = Matrix3::new(
-            -we * sl / rmh,
+            -we * sl * irm,
             0.0,
-            ve / (rnh * rnh),
+            ve * irn * irn,
             0.0,
             0.0,
-            -vn / (rmh * rmh),
-            -we * cl / rmh - ve / (rmh * rnh * cl * cl),
+            -vn * irm * irm,
+            -we * cl * irm - ve * k,
             0.0,
-            -ve * tl / (rnh * rnh),
+            -ve * tl * irn * irn,
         );
-        let d_win_dv = Matrix3::new(0.0, 1.0 / rnh, 0.0, -1.0 / rmh, 0.0, 0.0, 0.0, -tl / rnh, 0.0);
+        let d_win_dv = Matrix3::new(0.0, irn, 0.0, -irm, 0.0, 0.0, 0.0, -tl * irn, 0.0);
         let f_n = c_bn * f_b;
 
         // Every block written below is written exactly once per call and the others never
