@@ -77,22 +77,47 @@ pub enum PositionMethod {
 /// ```
 pub fn mechanize(prev: &Pva, imu_prev: &ImuIncrement, imu_cur: &ImuIncrement, method: PositionMethod) -> Pva {
     let c_bn = prev.q_bn.to_rotation_matrix().into_inner();
-    mechanize_at(prev, &LatTrig::new(prev.pos.lat_rad), &c_bn, imu_prev, imu_cur, method)
+    mechanize_at(prev, &EarthAt::new(&prev.pos), &c_bn, imu_prev, imu_cur, method)
 }
 
-/// [`mechanize`] with the sine and cosine of `prev`'s latitude (`trig0`) and C_b^n(k−1)
+/// The Earth model at the state before the step (t_{k−1}): sin φ, cos φ, the radii R_M, R_N
+/// (paper eq. 2) and the normal gravity γ, shared by the linearisation and the mechanization
+/// of one epoch.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct EarthAt {
+    /// sin φ and cos φ.
+    pub(crate) trig: LatTrig,
+    /// Meridian radius R_M (m).
+    pub(crate) rm: f64,
+    /// Prime-vertical radius R_N (m).
+    pub(crate) rn: f64,
+    /// Normal gravity γ(φ, h) (m/s²).
+    pub(crate) g: f64,
+}
+
+impl EarthAt {
+    /// The Earth model at `pos`.
+    #[inline]
+    pub(crate) fn new(pos: &Geodetic) -> Self {
+        let trig = LatTrig::new(pos.lat_rad);
+        let (rm, rn) = radii_sin(trig.sin);
+        Self { trig, rm, rn, g: gravity_trig(&trig, pos.h_m) }
+    }
+}
+
+/// [`mechanize`] with the Earth model at `prev.pos` (`e0`, [`EarthAt::new`]) and C_b^n(k−1)
 /// (`c_bn`, the DCM of `prev.q_bn`) already computed, as the process model has them.
 pub(crate) fn mechanize_at(
     prev: &Pva,
-    trig0: &LatTrig,
+    e0: &EarthAt,
     c_bn: &Matrix3<f64>,
     imu_prev: &ImuIncrement,
     imu_cur: &ImuIncrement,
     method: PositionMethod,
 ) -> Pva {
     let dt = imu_cur.dt_s;
-    let at0 = Local::new(&prev.pos, *trig0);
-    let vel_n = velocity_update(prev, &at0, c_bn, imu_prev, imu_cur);
+    let at0 = Local { pos: prev.pos, trig: e0.trig, rm: e0.rm, rn: e0.rn };
+    let vel_n = velocity_update(prev, &at0, e0.g, c_bn, imu_prev, imu_cur);
     let pos = match method {
         PositionMethod::Simple => position_update_simple(prev, &at0, &vel_n, dt),
         PositionMethod::Quaternion => position_update_quaternion(prev, &at0, &vel_n, dt),
@@ -135,10 +160,10 @@ impl Local {
         (omega_ie_n_trig(&self.trig), omega_en_n_tan(self.pos.h_m, self.trig.tan(), vel_n, self.rm, self.rn))
     }
 
-    /// Gravity vector g^n = [0, 0, γ(φ, h)]ᵀ ([`crate::earth::gravity_n`]).
+    /// Normal gravity γ(φ, h) ([`crate::earth::gravity`]).
     #[inline]
-    fn gravity_n(&self) -> Vector3<f64> {
-        Vector3::new(0.0, 0.0, gravity_trig(&self.trig, self.pos.h_m))
+    fn gravity(&self) -> f64 {
+        gravity_trig(&self.trig, self.pos.h_m)
     }
 }
 
@@ -204,16 +229,16 @@ fn specific_force_increment(c_bn_dv: &Vector3<f64>, zeta: &Vector3<f64>) -> Vect
 }
 
 /// Gravity/Coriolis velocity increment (paper eq. 16, second line):
-/// Δv_{g/cor}^n = [g^n − (2ω_ie^n + ω_en^n) × v^n]·dt.
+/// Δv_{g/cor}^n = [g^n − (2ω_ie^n + ω_en^n) × v^n]·dt, g^n = [0, 0, `g`]ᵀ.
 #[inline]
 fn gravity_coriolis_increment(
-    at: &Local,
+    g: f64,
     vel_n: &Vector3<f64>,
     w_ie: &Vector3<f64>,
     w_en: &Vector3<f64>,
     dt: f64,
 ) -> Vector3<f64> {
-    (at.gravity_n() - (2.0 * w_ie + w_en).cross(vel_n)) * dt
+    (Vector3::new(0.0, 0.0, g) - (2.0 * w_ie + w_en).cross(vel_n)) * dt
 }
 
 /// Velocity update (paper eq. 16–17; Shin 2005 eq. 2.45–2.52):
@@ -233,6 +258,7 @@ fn gravity_coriolis_increment(
 fn velocity_update(
     prev: &Pva,
     at0: &Local,
+    g0: f64,
     c_bn: &Matrix3<f64>,
     imu_prev: &ImuIncrement,
     imu_cur: &ImuIncrement,
@@ -248,7 +274,7 @@ fn velocity_update(
     let (w_ie, w_en) = at0.omega_in_n(&prev.vel_n);
     let zeta = (w_ie + w_en) * dt;
     let dv_first = specific_force_increment(&c_bn_dv, &zeta)
-        + gravity_coriolis_increment(at0, &prev.vel_n, &w_ie, &w_en, dt);
+        + gravity_coriolis_increment(g0, &prev.vel_n, &w_ie, &w_en, dt);
     let vel_mid = prev.vel_n + 0.5 * dv_first;
     let mid = at0.offset(&(prev.vel_n * (0.5 * dt)));
 
@@ -257,7 +283,7 @@ fn velocity_update(
     let zeta = (w_ie + w_en) * dt;
     prev.vel_n
         + specific_force_increment(&c_bn_dv, &zeta)
-        + gravity_coriolis_increment(&mid, &vel_mid, &w_ie, &w_en, dt)
+        + gravity_coriolis_increment(mid.gravity(), &vel_mid, &w_ie, &w_en, dt)
 }
 
 /// Position update, simple method (paper eq. 18; Niu & Chen), trapezoid on the velocities:

@@ -14,10 +14,8 @@
 //! - F_φφ = −(ω_in^n ×), F_φ,bg = −C_b^n, F_φ,sg = −C_b^n diag(ω_ib^b);
 //! - Gauss–Markov blocks: −I/τ.
 
-#[cfg(doc)]
-use crate::earth::{d_omega_in_d_pos, d_omega_in_d_vel};
-use crate::earth::{gravity_trig, radii_sin, LatTrig, WGS84_OMEGA_IE_RADPS};
-use crate::mechanization::{mechanize_at, PositionMethod};
+use crate::earth::WGS84_OMEGA_IE_RADPS;
+use crate::mechanization::{mechanize_at, EarthAt, PositionMethod};
 use crate::rotation::skew;
 use crate::state::{ExtraProcess, ExtraStates, InsState};
 use crate::types::ImuIncrement;
@@ -160,13 +158,13 @@ impl InsProcess {
 
     /// Writes the continuous-time F (without the identity) scaled by dt into Φ = I + F dt, and
     /// Q = G Q_c Gᵀ dt, evaluated at the state before the step (as KF-GINS does) with the
-    /// compensated rates of the current interval. `trig` holds sin φ and cos φ of the state's
-    /// latitude and `c_bn` its C_b^n (both shared with the mechanization of the same epoch).
+    /// compensated rates of the current interval. `e0` is the Earth model at the state's
+    /// position and `c_bn` its C_b^n (both shared with the mechanization of the same epoch).
     #[allow(clippy::too_many_arguments)]
     fn linearize(
         &self,
         x: &InsState,
-        trig: &LatTrig,
+        e0: &EarthAt,
         c_bn: &Matrix3<f64>,
         omega_b: &Vector3<f64>,
         f_b: &Vector3<f64>,
@@ -177,12 +175,12 @@ impl InsProcess {
         let pos = &x.pva.pos;
         let v = &x.pva.vel_n;
         let c_bn = *c_bn;
-        let (rm, rn) = radii_sin(trig.sin);
+        let (rm, rn) = (e0.rm, e0.rn);
         let (rmh, rnh) = (rm + pos.h_m, rn + pos.h_m);
-        let (sl, cl) = (trig.sin, trig.cos);
+        let (sl, cl) = (e0.trig.sin, e0.trig.cos);
         let tl = sl / cl;
         let we = WGS84_OMEGA_IE_RADPS;
-        let g = gravity_trig(trig, pos.h_m);
+        let g = e0.g;
         let (vn, ve, vd) = (v.x, v.y, v.z);
         // The reciprocals of R_M + h, R_N + h and cos²φ, once (F only enters the covariance;
         // x·(1/y) differs from x/y by rounding).
@@ -218,7 +216,7 @@ impl InsProcess {
             -2.0 * (we * cl + ve * irn),
             0.0,
         );
-        // ∂ω_in^n/∂δr and ∂ω_in^n/∂δv ([`d_omega_in_d_pos`], [`d_omega_in_d_vel`], Shin 2005
+        // ∂ω_in^n/∂δr and ∂ω_in^n/∂δv (earth::d_omega_in_d_pos and d_omega_in_d_vel, Shin 2005
         // eq. 2.49, here from the shared trigonometry); the attitude error sees −these, since
         // δω_in is computed − true while δr, δv are true − computed.
         let d_win_dr = Matrix3::new(
@@ -317,7 +315,7 @@ impl InsProcess {
     ) -> DMatrix<f64> {
         let mut tr = Transition::new(n);
         let c_bn = x.pva.q_bn.to_rotation_matrix().into_inner();
-        self.linearize(x, &LatTrig::new(x.pva.pos.lat_rad), &c_bn, omega_b, f_b, 1.0, &mut tr);
+        self.linearize(x, &EarthAt::new(&x.pva.pos), &c_bn, omega_b, f_b, 1.0, &mut tr);
         tr.phi - DMatrix::identity(n, n)
     }
 }
@@ -413,11 +411,12 @@ impl ProcessModel<InsState> for InsProcess {
         let cur = x.imu_errors.compensate(raw);
         let omega_b = cur.omega_radps();
         let f_b = cur.specific_force_mps2();
-        // The latitude's sine and cosine and C_b^n, once for both (the same state at t_{k−1}).
-        let trig = LatTrig::new(x.pva.pos.lat_rad);
+        // The Earth model (sin φ, cos φ, R_M, R_N, γ) and C_b^n once for both (the same state
+        // at t_{k−1}).
+        let e0 = EarthAt::new(&x.pva.pos);
         let c_bn = x.pva.q_bn.to_rotation_matrix().into_inner();
-        self.linearize(x, &trig, &c_bn, &omega_b, &f_b, dt, out);
-        x.pva = mechanize_at(&x.pva, &trig, &c_bn, &x.imu_prev, &cur, self.method);
+        self.linearize(x, &e0, &c_bn, &omega_b, &f_b, dt, out);
+        x.pva = mechanize_at(&x.pva, &e0, &c_bn, &x.imu_prev, &cur, self.method);
         x.imu_prev = cur;
         x.imu_raw = *raw;
         x.t_s = raw.t_s;
