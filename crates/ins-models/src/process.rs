@@ -14,8 +14,8 @@
 //! - F_φφ = −(ω_in^n ×), F_φ,bg = −C_b^n, F_φ,sg = −C_b^n diag(ω_ib^b);
 //! - Gauss–Markov blocks: −I/τ.
 
-use crate::earth::{d_omega_in_d_pos, d_omega_in_d_vel, gravity, radii, WGS84_OMEGA_IE_RADPS};
-use crate::mechanization::{mechanize, PositionMethod};
+use crate::earth::WGS84_OMEGA_IE_RADPS;
+use crate::mechanization::{mechanize_at, EarthAt, PositionMethod};
 use crate::rotation::skew;
 use crate::state::{ExtraProcess, ExtraStates, InsState};
 use crate::types::ImuIncrement;
@@ -158,10 +158,14 @@ impl InsProcess {
 
     /// Writes the continuous-time F (without the identity) scaled by dt into Φ = I + F dt, and
     /// Q = G Q_c Gᵀ dt, evaluated at the state before the step (as KF-GINS does) with the
-    /// compensated rates of the current interval.
+    /// compensated rates of the current interval. `e0` is the Earth model at the state's
+    /// position and `c_bn` its C_b^n (both shared with the mechanization of the same epoch).
+    #[allow(clippy::too_many_arguments)]
     fn linearize(
         &self,
         x: &InsState,
+        e0: &EarthAt,
+        c_bn: &Matrix3<f64>,
         omega_b: &Vector3<f64>,
         f_b: &Vector3<f64>,
         dt: f64,
@@ -170,129 +174,119 @@ impl InsProcess {
         let o = self.offsets;
         let pos = &x.pva.pos;
         let v = &x.pva.vel_n;
-        let c_bn: Matrix3<f64> = x.pva.q_bn.to_rotation_matrix().into_inner();
-        let (rm, rn) = radii(pos.lat_rad);
+        let c_bn = *c_bn;
+        let (rm, rn) = (e0.rm, e0.rn);
         let (rmh, rnh) = (rm + pos.h_m, rn + pos.h_m);
-        let (sl, cl) = pos.lat_rad.sin_cos();
+        let (sl, cl) = (e0.trig.sin, e0.trig.cos);
         let tl = sl / cl;
         let we = WGS84_OMEGA_IE_RADPS;
-        let g = gravity(pos.lat_rad, pos.h_m);
+        let g = e0.g;
         let (vn, ve, vd) = (v.x, v.y, v.z);
-        let w_in = Vector3::new(we * cl + ve / rnh, -vn / rmh, -we * sl - ve * tl / rnh);
+        // The reciprocals of R_M + h, R_N + h and cos²φ, once (F only enters the covariance;
+        // x·(1/y) differs from x/y by rounding).
+        let (irm, irn) = (1.0 / rmh, 1.0 / rnh);
+        let k = irm * irn / (cl * cl); // 1/((R_M + h)(R_N + h) cos²φ)
+        let ve_tl_irn = ve * tl * irn;
+        let w_in = Vector3::new(we * cl + ve * irn, -vn * irm, -we * sl - ve_tl_irn);
 
         // F_rr: d(δr)/dt from the position error (Shin 2005 eq. 2.44 in NED metres).
-        let f_rr = Matrix3::new(
-            -vd / rmh,
-            0.0,
-            vn / rmh,
-            ve * tl / rnh,
-            -(vd + vn * tl) / rnh,
-            ve / rnh,
-            0.0,
-            0.0,
-            0.0,
-        );
+        let f_rr =
+            Matrix3::new(-vd * irm, 0.0, vn * irm, ve_tl_irn, -(vd + vn * tl) * irn, ve * irn, 0.0, 0.0, 0.0);
         // F_vr: velocity error from the position error (Coriolis, transport, gravity gradient).
         let f_vr = Matrix3::new(
-            -2.0 * ve * we * cl / rmh - ve * ve / (rmh * rnh * cl * cl),
+            -2.0 * ve * we * cl * irm - ve * ve * k,
             0.0,
-            vn * vd / (rmh * rmh) - ve * ve * tl / (rnh * rnh),
-            2.0 * we * (vn * cl - vd * sl) / rmh + vn * ve / (rmh * rnh * cl * cl),
+            vn * vd * irm * irm - ve * ve * tl * irn * irn,
+            2.0 * we * (vn * cl - vd * sl) * irm + vn * ve * k,
             0.0,
-            (ve * vd + vn * ve * tl) / (rnh * rnh),
-            2.0 * we * ve * sl / rmh,
+            (ve * vd + vn * ve * tl) * irn * irn,
+            2.0 * we * ve * sl * irm,
             0.0,
-            -ve * ve / (rnh * rnh) - vn * vn / (rmh * rmh) + 2.0 * g / ((rm * rn).sqrt() + pos.h_m),
+            -ve * ve * irn * irn - vn * vn * irm * irm + 2.0 * g / ((rm * rn).sqrt() + pos.h_m),
         );
         // F_vv: −(2ω_ie + ω_en)× and the derivative of ω_en with respect to v.
         let f_vv = Matrix3::new(
-            vd / rmh,
-            -2.0 * (we * sl + ve * tl / rnh),
-            vn / rmh,
-            2.0 * we * sl + ve * tl / rnh,
-            (vd + vn * tl) / rnh,
-            2.0 * we * cl + ve / rnh,
-            -2.0 * vn / rmh,
-            -2.0 * (we * cl + ve / rnh),
+            vd * irm,
+            -2.0 * (we * sl + ve_tl_irn),
+            vn * irm,
+            2.0 * we * sl + ve_tl_irn,
+            (vd + vn * tl) * irn,
+            2.0 * we * cl + ve * irn,
+            -2.0 * vn * irm,
+            -2.0 * (we * cl + ve * irn),
             0.0,
         );
-        // ∂ω_in^n/∂δr and ∂ω_in^n/∂δv; the attitude error sees −these, since δω_in is
-        // computed − true while δr, δv are true − computed.
-        let d_win_dr = d_omega_in_d_pos(pos, v);
-        let d_win_dv = d_omega_in_d_vel(pos);
+        // ∂ω_in^n/∂δr and ∂ω_in^n/∂δv (earth::d_omega_in_d_pos and d_omega_in_d_vel, Shin 2005
+        // eq. 2.49, here from the shared trigonometry); the attitude error sees −these, since
+        // δω_in is computed − true while δr, δv are true − computed.
+        let d_win_dr = Matrix3::new(
+            -we * sl * irm,
+            0.0,
+            ve * irn * irn,
+            0.0,
+            0.0,
+            -vn * irm * irm,
+            -we * cl * irm - ve * k,
+            0.0,
+            -ve * tl * irn * irn,
+        );
+        let d_win_dv = Matrix3::new(0.0, irn, 0.0, -irm, 0.0, 0.0, 0.0, -tl * irn, 0.0);
         let f_n = c_bn * f_b;
 
-        let phi = &mut out.phi;
         // Every block written below is written exactly once per call and the others never
         // change from the identity (Φ) or zero (Q) they were created with, so each block is
         // set (I·[r = c] + F dt) rather than clearing the whole matrices every epoch.
         // (Precondition: `out` was created by `Transition::new` for this layout and only this
         // model writes it — the filter guarantees both.)
-        // Column-major, one bounds check per block column.
-        let nr = phi.nrows();
-        let mut put = |r: usize, c: usize, m: &Matrix3<f64>| {
-            let ps = phi.as_mut_slice();
-            for j in 0..3 {
-                let col = &mut ps[(c + j) * nr + r..(c + j) * nr + r + 3];
-                for (i, x) in col.iter_mut().enumerate() {
-                    let id = if r + i == c + j { 1.0 } else { 0.0 };
-                    *x = id + m[(i, j)] * dt;
-                }
-            }
-        };
-        put(o.pos, o.pos, &f_rr);
-        put(o.pos, o.vel, &Matrix3::identity());
-        put(o.vel, o.pos, &f_vr);
-        put(o.vel, o.vel, &f_vv);
-        put(o.vel, o.att, &(-skew(&f_n)));
-        put(o.att, o.pos, &(-d_win_dr));
-        put(o.att, o.vel, &(-d_win_dv));
-        put(o.att, o.att, &(-skew(&w_in)));
+        let mut phi = Blocks::new(&mut out.phi);
+        phi.put(o.pos, o.pos, &f_rr, dt);
+        phi.put(o.pos, o.vel, &Matrix3::identity(), dt);
+        phi.put(o.vel, o.pos, &f_vr, dt);
+        phi.put(o.vel, o.vel, &f_vv, dt);
+        phi.put(o.vel, o.att, &(-skew(&f_n)), dt);
+        phi.put(o.att, o.pos, &(-d_win_dr), dt);
+        phi.put(o.att, o.vel, &(-d_win_dv), dt);
+        phi.put(o.att, o.att, &(-skew(&w_in)), dt);
         let n = &self.noise;
+        // Gauss–Markov blocks −I/τ: Φ = I − I dt/τ.
+        let put_gm =
+            |phi: &mut Blocks, b: usize, tau: f64| phi.put_diag(b, &Vector3::repeat(1.0 + (-1.0 / tau) * dt));
         if let Some(bg) = o.bg {
-            put(o.att, bg, &(-c_bn));
-            put(bg, bg, &(-Matrix3::identity() / n.gyro_bias_corr_time_s));
+            phi.put(o.att, bg, &(-c_bn), dt);
+            put_gm(&mut phi, bg, n.gyro_bias_corr_time_s);
         }
         if let Some(ba) = o.ba {
-            put(o.vel, ba, &(-c_bn));
-            put(ba, ba, &(-Matrix3::identity() / n.accel_bias_corr_time_s));
+            phi.put(o.vel, ba, &(-c_bn), dt);
+            put_gm(&mut phi, ba, n.accel_bias_corr_time_s);
         }
         if let Some(sg) = o.sg {
-            put(o.att, sg, &(-c_bn * Matrix3::from_diagonal(omega_b)));
-            put(sg, sg, &(-Matrix3::identity() / n.gyro_scale_corr_time_s));
+            phi.put(o.att, sg, &neg_scale_columns(&c_bn, omega_b), dt);
+            put_gm(&mut phi, sg, n.gyro_scale_corr_time_s);
         }
         if let Some(sa) = o.sa {
-            put(o.vel, sa, &(-c_bn * Matrix3::from_diagonal(f_b)));
-            put(sa, sa, &(-Matrix3::identity() / n.accel_scale_corr_time_s));
+            phi.put(o.vel, sa, &neg_scale_columns(&c_bn, f_b), dt);
+            put_gm(&mut phi, sa, n.accel_scale_corr_time_s);
         }
 
         // Q = G Q_c Gᵀ dt: white noise on v and φ through C_b^n, Gauss–Markov drivers 2σ²/τ.
-        let q = &mut out.q;
-        let mut put_q = |r: usize, m: &Matrix3<f64>| {
-            let qs = q.as_mut_slice();
-            for j in 0..3 {
-                let col = &mut qs[(r + j) * nr + r..(r + j) * nr + r + 3];
-                for (i, x) in col.iter_mut().enumerate() {
-                    *x = m[(i, j)] * dt;
-                }
-            }
-        };
-        let rot = |d: &Vector3<f64>| c_bn * Matrix3::from_diagonal(&d.component_mul(d)) * c_bn.transpose();
-        put_q(o.vel, &rot(&n.vrw_mps_per_sqrt_s));
-        put_q(o.att, &rot(&n.arw_rad_per_sqrt_s));
-        let gm = |s: &Vector3<f64>, tau: f64| Matrix3::from_diagonal(&(s.component_mul(s) * (2.0 / tau)));
+        let mut q = Blocks::new(&mut out.q);
+        let rot = |d: &Vector3<f64>| rotate_diagonal(&c_bn, &d.component_mul(d));
+        q.put_q(o.vel, &rot(&n.vrw_mps_per_sqrt_s), dt);
+        q.put_q(o.att, &rot(&n.arw_rad_per_sqrt_s), dt);
+        let gm = |s: &Vector3<f64>, tau: f64| s.component_mul(s) * (2.0 / tau) * dt;
         if let Some(bg) = o.bg {
-            put_q(bg, &gm(&n.gyro_bias_std_radps, n.gyro_bias_corr_time_s));
+            q.put_diag(bg, &gm(&n.gyro_bias_std_radps, n.gyro_bias_corr_time_s));
         }
         if let Some(ba) = o.ba {
-            put_q(ba, &gm(&n.accel_bias_std_mps2, n.accel_bias_corr_time_s));
+            q.put_diag(ba, &gm(&n.accel_bias_std_mps2, n.accel_bias_corr_time_s));
         }
         if let Some(sg) = o.sg {
-            put_q(sg, &gm(&n.gyro_scale_std, n.gyro_scale_corr_time_s));
+            q.put_diag(sg, &gm(&n.gyro_scale_std, n.gyro_scale_corr_time_s));
         }
         if let Some(sa) = o.sa {
-            put_q(sa, &gm(&n.accel_scale_std, n.accel_scale_corr_time_s));
+            q.put_diag(sa, &gm(&n.accel_scale_std, n.accel_scale_corr_time_s));
         }
+        let (phi, q) = (&mut out.phi, &mut out.q);
         for &(o, dim, process) in &self.extra {
             for k in o..o + dim {
                 match process {
@@ -320,8 +314,78 @@ impl InsProcess {
         n: usize,
     ) -> DMatrix<f64> {
         let mut tr = Transition::new(n);
-        self.linearize(x, omega_b, f_b, 1.0, &mut tr);
+        let c_bn = x.pva.q_bn.to_rotation_matrix().into_inner();
+        self.linearize(x, &EarthAt::new(&x.pva.pos), &c_bn, omega_b, f_b, 1.0, &mut tr);
         tr.phi - DMatrix::identity(n, n)
+    }
+}
+
+/// −C diag(d) (column j of C scaled by −d_j).
+#[inline(always)]
+fn neg_scale_columns(c: &Matrix3<f64>, d: &Vector3<f64>) -> Matrix3<f64> {
+    Matrix3::from_fn(|i, j| -c[(i, j)] * d[j])
+}
+
+/// C diag(d) Cᵀ, entry (i, j) = Σ_k (c_ik d_k) c_jk summed in the order k = 0, 1, 2 (the
+/// rounding of the product of the three matrices, without the products with zero).
+#[inline(always)]
+fn rotate_diagonal(c: &Matrix3<f64>, d: &Vector3<f64>) -> Matrix3<f64> {
+    let cd = Matrix3::from_fn(|i, k| c[(i, k)] * d[k]);
+    Matrix3::from_fn(|i, j| cd[(i, 0)] * c[(j, 0)] + cd[(i, 1)] * c[(j, 1)] + cd[(i, 2)] * c[(j, 2)])
+}
+
+/// A square column-major matrix (Φ or Q) for writing 3×3 blocks: the size is checked once
+/// when it is made, each block by two comparisons, and the nine entries are then written
+/// without further bounds checks.
+struct Blocks<'a> {
+    s: &'a mut [f64],
+    n: usize,
+}
+
+impl<'a> Blocks<'a> {
+    /// The n×n matrix `m`.
+    #[inline(always)]
+    fn new(m: &'a mut DMatrix<f64>) -> Self {
+        let n = m.nrows();
+        assert_eq!(m.ncols(), n, "Φ and Q are square");
+        let s = m.as_mut_slice();
+        assert_eq!(s.len(), n * n);
+        Self { s, n }
+    }
+
+    /// Sets the 3×3 block at rows `r..r + 3`, columns `c..c + 3` to `f(i, j)`.
+    #[inline(always)]
+    fn set(&mut self, r: usize, c: usize, f: impl Fn(usize, usize) -> f64) {
+        let n = self.n;
+        assert!(n >= 3 && r <= n - 3 && c <= n - 3, "3×3 block at ({r}, {c}) outside the {n}×{n} matrix");
+        for j in 0..3 {
+            for i in 0..3 {
+                let k = (c + j) * n + r + i;
+                // SAFETY: r + i < n and c + j < n (r, c ≤ n − 3 asserted above), so
+                // k < (c + j + 1) n ≤ n² = self.s.len() (checked in `new`).
+                unsafe { *self.s.get_unchecked_mut(k) = f(i, j) };
+            }
+        }
+    }
+
+    /// Sets the block at (`r`, `c`) of Φ to I·[r = c] + `m`·dt. (`0.0 + x` rather than `x`
+    /// keeps the zeros positive, as the identity's zeros were.)
+    #[inline(always)]
+    fn put(&mut self, r: usize, c: usize, m: &Matrix3<f64>, dt: f64) {
+        let diag = if r == c { 1.0 } else { 0.0 };
+        self.set(r, c, |i, j| (if i == j { diag } else { 0.0 }) + m[(i, j)] * dt);
+    }
+
+    /// Sets the diagonal block at (`b`, `b`) to diag(`d`) (zeros off the diagonal).
+    #[inline(always)]
+    fn put_diag(&mut self, b: usize, d: &Vector3<f64>) {
+        self.set(b, b, |i, j| if i == j { d[j] } else { 0.0 });
+    }
+
+    /// Sets the diagonal block at (`b`, `b`) of Q to `m`·dt.
+    #[inline(always)]
+    fn put_q(&mut self, b: usize, m: &Matrix3<f64>, dt: f64) {
+        self.set(b, b, |i, j| m[(i, j)] * dt);
     }
 }
 
@@ -347,11 +411,30 @@ impl ProcessModel<InsState> for InsProcess {
         let cur = x.imu_errors.compensate(raw);
         let omega_b = cur.omega_radps();
         let f_b = cur.specific_force_mps2();
-        self.linearize(x, &omega_b, &f_b, dt, out);
-        x.pva = mechanize(&x.pva, &x.imu_prev, &cur, self.method);
+        // The Earth model (sin φ, cos φ, R_M, R_N, γ) and C_b^n once for both (the same state
+        // at t_{k−1}).
+        let e0 = EarthAt::new(&x.pva.pos);
+        let c_bn = x.pva.q_bn.to_rotation_matrix().into_inner();
+        self.linearize(x, &e0, &c_bn, &omega_b, &f_b, dt, out);
+        x.pva = mechanize_at(&x.pva, &e0, &c_bn, &x.imu_prev, &cur, self.method);
         x.imu_prev = cur;
         x.imu_raw = *raw;
         x.t_s = raw.t_s;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rotation::euler_to_dcm;
+
+    #[test]
+    fn block_products_match_the_matrix_products_bit_for_bit() {
+        let c = euler_to_dcm(&Vector3::new(0.3, -0.7, 2.9));
+        for d in [Vector3::new(1.3e-3, 2.0e-4, 7.7e-5), Vector3::new(-0.5, 9.81, 0.25)] {
+            assert_eq!(neg_scale_columns(&c, &d), -c * Matrix3::from_diagonal(&d));
+            assert_eq!(rotate_diagonal(&c, &d), c * Matrix3::from_diagonal(&d) * c.transpose());
+        }
     }
 }

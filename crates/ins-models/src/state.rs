@@ -309,6 +309,18 @@ impl ErrorState for InsState {
     fn check_finite(&self) -> Result<(), String> {
         let e = &self.imu_errors;
         let q = self.pva.q_bn.coords;
+        // Fast path: one branch-free pass over the 22 INS values; the named checks only when it
+        // fails.
+        let (p, v) = (&self.pva.pos, &self.pva.vel_n);
+        let (bg, ba, sg, sa) = (&e.gyro_bias_radps, &e.accel_bias_mps2, &e.gyro_scale, &e.accel_scale);
+        let ins: [f64; 22] = [
+            p.lat_rad, p.lon_rad, p.h_m, v.x, v.y, v.z, q.x, q.y, q.z, q.w, bg.x, bg.y, bg.z, ba.x, ba.y,
+            ba.z, sg.x, sg.y, sg.z, sa.x, sa.y, sa.z,
+        ];
+        let ins_finite = ins.iter().fold(true, |ok, v| ok & v.is_finite());
+        if ins_finite && self.extra.values.iter().all(|values| values.iter().all(|v| v.is_finite())) {
+            return Ok(());
+        }
         let checks: [(&str, bool); 7] = [
             (names::POS, self.pva.pos.is_finite()),
             (names::VEL, self.pva.vel_n.iter().all(|v| v.is_finite())),
