@@ -261,15 +261,18 @@ impl Covariance {
 
     /// Checks that every diagonal entry is finite and positive; names the block otherwise.
     pub fn check_health(&self, layout: &StateLayout, epoch_s: f64) -> Result<(), FilterError> {
-        // Fast path, one branch: every diagonal entry in (0, ∞) (a NaN fails both comparisons).
+        // Fast path, one branch: the smallest diagonal entry is positive and their sum finite
+        // (a NaN or an infinity makes the sum non-finite; a sum that overflows only sends a
+        // healthy P through the exact check below).
         let n = self.dim();
         let p = self.p.as_slice();
-        let mut healthy = true;
+        let (mut lo, mut sum) = (f64::INFINITY, 0.0);
         for i in 0..n {
             let v = p[i * (n + 1)];
-            healthy &= (v > 0.0) & (v < f64::INFINITY);
+            lo = if v < lo { v } else { lo };
+            sum += v;
         }
-        if healthy {
+        if lo > 0.0 && sum.is_finite() {
             return Ok(());
         }
         for i in 0..n {

@@ -112,9 +112,10 @@ impl Measurement<InsState> for GnssPosition {
     }
 
     fn prepare(&mut self, t_s: f64, tol_s: f64, _x: &InsState) -> bool {
-        let data = Arc::clone(&self.rt.data);
-        self.rt.staged = self.rt.cursor.take(&data, t_s, tol_s, |f| f.t_s).map(|i| data[i]);
-        self.rt.staged.is_some()
+        // Split borrows of the run-time fields (no reference-count traffic per epoch).
+        let rt = &mut self.rt;
+        rt.staged = rt.cursor.take(&rt.data, t_s, tol_s, |f| f.t_s).map(|i| rt.data[i]);
+        rt.staged.is_some()
     }
 
     fn linearize(&self, x: &InsState, lin: &mut Linearization) -> Result<(), MeasurementError> {

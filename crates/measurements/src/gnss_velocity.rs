@@ -115,13 +115,13 @@ impl Measurement<InsState> for GnssVelocity {
     }
 
     fn prepare(&mut self, t_s: f64, tol_s: f64, _x: &InsState) -> bool {
-        let data = Arc::clone(&self.rt.data);
-        self.rt.staged = self
-            .rt
+        let rt = &mut self.rt;
+        let data = &rt.data;
+        rt.staged = rt
             .cursor
-            .take(&data, t_s, tol_s, |f| f.t_s)
+            .take(data, t_s, tol_s, |f| f.t_s)
             .and_then(|i| Some((data[i].vel_n?, data[i].vel_std_mps.unwrap_or(Vector3::repeat(0.1)))));
-        self.rt.staged.is_some()
+        rt.staged.is_some()
     }
 
     fn linearize(&self, x: &InsState, lin: &mut Linearization) -> Result<(), MeasurementError> {

@@ -194,8 +194,8 @@ impl Measurement<InsState> for Odometer {
     }
 
     fn prepare(&mut self, t_s: f64, tol_s: f64, x: &InsState) -> bool {
-        let data = Arc::clone(&self.rt.data);
-        let speed = self.rt.cursor.take(&data, t_s, tol_s, |s| s.t_s).map(|i| data[i].speed_mps);
+        let rt = &mut self.rt;
+        let speed = rt.cursor.take(&rt.data, t_s, tol_s, |s| s.t_s).map(|i| rt.data[i].speed_mps);
         self.rt.staged = match speed {
             Some(s) if s.is_finite() && s.abs() >= self.min_speed_mps => {
                 let reversing = self.vehicle_velocity(x).v.x < -self.min_speed_mps;
