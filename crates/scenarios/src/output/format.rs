@@ -231,14 +231,16 @@ fn resolve_tie(ax: f64, p10: f64, prod: f64, m: u64, d: f64) -> u64 {
 /// `|x|·10^D` is rounded by [`round_scaled`] to `m ≤ 2⁵²` and written by [`put_scaled`]; a
 /// minus sign is stored unconditionally and kept (by advancing past it) only for a negative
 /// value with `m ≠ 0`, so a value that rounds to zero prints without one.
+// `!(prod < 2⁵²)` is meant: it is also true for nan, in one comparison.
+#[allow(clippy::neg_cmp_op_on_partial_ord)]
 #[inline(always)]
 fn fixed_into<const D: usize, const SEP: u8>(out: &mut [u8; WINDOW], x: f64) -> Option<usize> {
     const { assert!(D <= MAX_DECIMALS) };
     let p10 = const { POW10[D] };
     let ax = x.abs();
     let prod = ax * p10;
-    // Also taken by ±inf (≥ 2⁵²) and nan.
-    if prod >= TWO_POW_52 || prod.is_nan() {
+    // Also taken by ±inf (≥ 2⁵²) and nan (unordered: not below): one comparison.
+    if !(prod < TWO_POW_52) {
         return None;
     }
     let m = round_scaled(ax, p10, prod);
@@ -449,6 +451,13 @@ impl Line<'_> {
     /// once per epoch, between other work that evicts their code from the caches).
     #[inline(never)]
     pub fn fixed_run<const D: usize, const SEP: u8>(&mut self, values: &[f64], scale: f64) {
+        self.fixed_run_body::<D, SEP>(values, scale);
+    }
+
+    /// The body of [`fixed_run`](Self::fixed_run), inlined there and in
+    /// [`fixed_runs`](Self::fixed_runs).
+    #[inline(always)]
+    fn fixed_run_body<const D: usize, const SEP: u8>(&mut self, values: &[f64], scale: f64) {
         let mut rest = values;
         while !rest.is_empty() {
             let room = rest.len() * WINDOW;
@@ -514,6 +523,59 @@ impl Line<'_> {
     /// If `memo` and `values` differ in length.
     #[inline(never)]
     pub fn fixed_run_memo<const D: usize, const SEP: u8>(
+        &mut self,
+        values: &[f64],
+        scale: f64,
+        memo: &mut [MemoText],
+    ) {
+        self.fixed_run_memo_body::<D, SEP>(values, scale, memo);
+    }
+
+    /// [`fixed_run`](Self::fixed_run)`::<D, SEP>(&all[r.start..r.start + r.len], r.scale)`
+    /// with `D = r.decimals` for every run `r` of `runs`, in order: the runs of a whole line
+    /// in one call (one prologue, the constants loaded once), the loops of the usual decimals
+    /// (3, 4, 6, 10) inlined here, the others through their [`fixed_run`](Self::fixed_run).
+    ///
+    /// # Panics
+    /// If a run is not within `all`.
+    #[inline(never)]
+    pub fn fixed_runs<const SEP: u8>(&mut self, all: &[f64], runs: &[RunSpec]) {
+        for r in runs {
+            let v = &all[r.start..r.start + r.len];
+            match r.decimals {
+                3 => self.fixed_run_body::<3, SEP>(v, r.scale),
+                4 => self.fixed_run_body::<4, SEP>(v, r.scale),
+                6 => self.fixed_run_body::<6, SEP>(v, r.scale),
+                10 => self.fixed_run_body::<10, SEP>(v, r.scale),
+                d => fixed_run_dyn::<SEP>(self, d, v, r.scale),
+            }
+        }
+    }
+
+    /// [`fixed_run_memo`](Self::fixed_run_memo) for every run `r` of `runs` (values
+    /// `all[r.start..r.start + r.len]`, memo entries `memo[r.start..r.start + r.len]`), in
+    /// order, in one call as [`fixed_runs`](Self::fixed_runs) does.
+    ///
+    /// # Panics
+    /// If a run is not within `all` or `memo`.
+    #[inline(never)]
+    pub fn fixed_runs_memo<const SEP: u8>(&mut self, all: &[f64], runs: &[RunSpec], memo: &mut [MemoText]) {
+        for r in runs {
+            let v = &all[r.start..r.start + r.len];
+            let m = &mut memo[r.start..r.start + r.len];
+            match r.decimals {
+                3 => self.fixed_run_memo_body::<3, SEP>(v, r.scale, m),
+                4 => self.fixed_run_memo_body::<4, SEP>(v, r.scale, m),
+                6 => self.fixed_run_memo_body::<6, SEP>(v, r.scale, m),
+                d => fixed_run_memo_dyn::<SEP>(self, d, v, r.scale, m),
+            }
+        }
+    }
+
+    /// The body of [`fixed_run_memo`](Self::fixed_run_memo), inlined there and in
+    /// [`fixed_runs_memo`](Self::fixed_runs_memo).
+    #[inline(always)]
+    fn fixed_run_memo_body<const D: usize, const SEP: u8>(
         &mut self,
         values: &[f64],
         scale: f64,
@@ -626,6 +688,48 @@ pub fn memo_run_formatter(decimals: usize, sep: Separator) -> MemoRunFormatter {
         Separator::Space => pick!(b' '; 0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15),
         Separator::Comma => pick!(b','; 0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15),
     }
+}
+
+/// One run of values of a line for [`Line::fixed_runs`] / [`Line::fixed_runs_memo`]: the
+/// values `all[start..start + len]`, multiplied by `scale`, printed with `decimals` decimals
+/// (clamped to [`MAX_DECIMALS`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RunSpec {
+    /// Index of the first value.
+    pub start: usize,
+    /// Number of values.
+    pub len: usize,
+    /// Factor applied to each value before printing.
+    pub scale: f64,
+    /// Decimals printed.
+    pub decimals: usize,
+}
+
+/// [`Line::fixed_run`] with the decimals chosen at run time (clamped to [`MAX_DECIMALS`]).
+fn fixed_run_dyn<const SEP: u8>(l: &mut Line<'_>, decimals: usize, v: &[f64], s: f64) {
+    macro_rules! pick {
+        ($($d:literal)*) => {
+            match decimals.min(MAX_DECIMALS) {
+                $($d => l.fixed_run::<$d, SEP>(v, s),)*
+                _ => unreachable!("decimals are clamped to MAX_DECIMALS"),
+            }
+        };
+    }
+    pick!(0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15)
+}
+
+/// [`Line::fixed_run_memo`] with the decimals chosen at run time (clamped to
+/// [`MAX_DECIMALS`]).
+fn fixed_run_memo_dyn<const SEP: u8>(l: &mut Line<'_>, decimals: usize, v: &[f64], s: f64, m: &mut [MemoText]) {
+    macro_rules! pick {
+        ($($d:literal)*) => {
+            match decimals.min(MAX_DECIMALS) {
+                $($d => l.fixed_run_memo::<$d, SEP>(v, s, m),)*
+                _ => unreachable!("decimals are clamped to MAX_DECIMALS"),
+            }
+        };
+    }
+    pick!(0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15)
 }
 
 /// A run formatter: [`Line::fixed_run`] for one number of decimals and separator, chosen once

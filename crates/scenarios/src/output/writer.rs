@@ -2,8 +2,7 @@
 
 use super::columns::{BlockColumns, StateColumns, PVA_BLOCK_NAMES};
 use super::format::{
-    memo_run_formatter, run_formatter, Line, MemoRunFormatter, MemoText, OutputBuffer, RunFormatter,
-    Separator,
+    run_formatter, Line, MemoText, OutputBuffer, RunFormatter, RunSpec, Separator,
 };
 use super::OutputError;
 use ins_models::rotation::wrap_pi;
@@ -104,13 +103,8 @@ struct Columns {
     scale: f64,
     /// Decimals printed.
     decimals: usize,
-    /// `' '` then each value with the unit's decimals (`_std`, `_imu_err` files).
-    space: RunFormatter,
     /// `','` then each value with the unit's decimals (CSV).
     comma: RunFormatter,
-    /// [`space`](Self::space), memoised per value (`_imu_err` file: nominal values that change
-    /// at measurement updates only).
-    space_memo: MemoRunFormatter,
 }
 
 impl Columns {
@@ -121,10 +115,9 @@ impl Columns {
         &all[self.start..self.start + self.len]
     }
 
-    /// The entries of the run in `memo` (one per value of `extra_values`).
-    #[inline]
-    fn memo_of<'a>(&self, memo: &'a mut [MemoText]) -> &'a mut [MemoText] {
-        &mut memo[self.start..self.start + self.len]
+    /// The run for [`Line::fixed_runs`] and [`Line::fixed_runs_memo`].
+    fn spec(&self) -> RunSpec {
+        RunSpec { start: self.start, len: self.len, scale: self.scale, decimals: self.decimals }
     }
 }
 
@@ -210,6 +203,11 @@ pub struct SolutionWriter {
     sigma_cols: Vec<Columns>,
     /// Nominal-value column runs of the non-PVA blocks, layout order.
     extra_cols: Vec<Columns>,
+    /// [`sigma_cols`](Self::sigma_cols) as runs of one [`Line::fixed_runs`] call (`_std`).
+    sigma_specs: Vec<RunSpec>,
+    /// [`extra_cols`](Self::extra_cols) as runs of one [`Line::fixed_runs_memo`] call
+    /// (`_imu_err`).
+    extra_specs: Vec<RunSpec>,
     /// The time column of the `.nav`, `_std` and `_imu_err` files: formatted once per record.
     sow_memo: MemoText,
     /// The `_imu_err` text of each nominal value of the non-PVA blocks (layout order), reused
@@ -255,6 +253,8 @@ impl SolutionWriter {
             total_dim: columns.total_dim(),
             extra_dim: columns.extra_dim(),
             columns,
+            sigma_specs: sigma_cols.iter().map(Columns::spec).collect(),
+            extra_specs: extra_cols.iter().map(Columns::spec).collect(),
             sigma_cols,
             extra_cols,
             sow_memo: MemoText::default(),
@@ -304,25 +304,24 @@ impl SolutionWriter {
         })?;
 
         // _std
-        let sigma_cols = &self.sigma_cols;
+        let sigma_specs = &self.sigma_specs;
         self.std.line(|line| {
             line.fixed_memo::<TIME_DECIMALS, 0>(sow, sow_memo);
-            for c in sigma_cols {
-                (c.space)(line, c.of(rec.sigma), c.scale);
-            }
+            line.fixed_runs::<b' '>(rec.sigma, sigma_specs);
         })?;
 
         // _imu_err
-        let extra_cols = &self.extra_cols;
+        let extra_specs = &self.extra_specs;
         let extra_memo = &mut self.extra_memo;
         if let Some(sink) = self.imu_err.as_mut() {
             sink.line(|line| {
                 line.fixed_memo::<TIME_DECIMALS, 0>(sow, sow_memo);
-                for c in extra_cols {
-                    (c.space_memo)(line, c.of(rec.extra_values), c.scale, c.memo_of(extra_memo));
-                }
+                line.fixed_runs_memo::<b' '>(rec.extra_values, extra_specs, extra_memo);
             })?;
         }
+
+        let sigma_cols = &self.sigma_cols;
+        let extra_cols = &self.extra_cols;
 
         // .csv
         if let Some(csv) = self.csv.as_mut() {
@@ -360,8 +359,16 @@ impl SolutionWriter {
     }
 }
 
-/// `lat lon h vN vE vD roll pitch yaw`, each value preceded by the separator `SEP`: three runs
-/// with compile-time decimals (the scale 1 is exact).
+/// The runs of [`push_pva`]'s values: lat, lon; h, vN, vE, vD; roll, pitch, yaw (the scale 1
+/// is exact).
+const PVA_RUNS: [RunSpec; 3] = [
+    RunSpec { start: 0, len: 2, scale: 1.0, decimals: LATLON_DECIMALS },
+    RunSpec { start: 2, len: 4, scale: 1.0, decimals: METRE_DECIMALS },
+    RunSpec { start: 6, len: 3, scale: 1.0, decimals: ANGLE_DECIMALS },
+];
+
+/// `lat lon h vN vE vD roll pitch yaw`, each value preceded by the separator `SEP`: one
+/// [`Line::fixed_runs`] call for the three runs ([`PVA_RUNS`]).
 #[inline]
 fn push_pva<const SEP: u8>(
     line: &mut Line<'_>,
@@ -371,9 +378,18 @@ fn push_pva<const SEP: u8>(
     vel: &Vector3<f64>,
     rpy_deg: &Vector3<f64>,
 ) {
-    line.fixed_run::<LATLON_DECIMALS, SEP>(&[lat_rad.to_degrees(), lon_rad.to_degrees()], 1.0);
-    line.fixed_run::<METRE_DECIMALS, SEP>(&[h_m, vel.x, vel.y, vel.z], 1.0);
-    line.fixed_run::<ANGLE_DECIMALS, SEP>(rpy_deg.as_slice(), 1.0);
+    let values = [
+        lat_rad.to_degrees(),
+        lon_rad.to_degrees(),
+        h_m,
+        vel.x,
+        vel.y,
+        vel.z,
+        rpy_deg.x,
+        rpy_deg.y,
+        rpy_deg.z,
+    ];
+    line.fixed_runs::<SEP>(&values, &PVA_RUNS);
 }
 
 /// The block print order (PVA blocks first, in pos, vel, att order, then the others in layout
@@ -403,9 +419,7 @@ fn plan(columns: &StateColumns) -> (Vec<usize>, Vec<Columns>, Vec<Columns>) {
             len: b.dim,
             scale: b.unit.scale(),
             decimals: b.unit.decimals(),
-            space: run_formatter(b.unit.decimals(), Separator::Space),
             comma: run_formatter(b.unit.decimals(), Separator::Comma),
-            space_memo: memo_run_formatter(b.unit.decimals(), Separator::Space),
         }
     }
     /// Appends `c`, merged into the last run if it continues it (same values as printing the

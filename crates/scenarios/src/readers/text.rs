@@ -16,7 +16,10 @@
 //! multiplication or division by an exact power of ten, the same bits as `str::parse`; digits
 //! read eight at a time) and by `str::parse::<f64>` otherwise; NaN and infinities are
 //! rejected. With white space as the delimiter, the fast path runs while the line is split
-//! (one pass over its bytes), and [`LineReader::f64`] returns the value it found.
+//! (one pass over its bytes), and [`LineReader::f64`] returns the value it found; there, the
+//! common shapes (at most 16 digits, at most 3 exponent digits) are read from a fixed-size
+//! window at the token's start with no end bound (`fast_decimal`: the line always ends at a
+//! byte that stops a number), the others with the bounded reader.
 
 use std::fs::File;
 use std::io::{BufRead, BufReader};
@@ -58,9 +61,12 @@ impl Default for TextOptions {
 
 /// Bytes read from the source at a time (the buffer grows for a longer line).
 const BLOCK_BYTES: usize = 1 << 16;
-/// Initialised bytes kept beyond the buffer's content, so that an 8-byte load starting on any
-/// byte of the content stays in bounds.
-const SLACK: usize = 8;
+/// Initialised bytes kept beyond the buffer's content, so that an 8-byte load, or a
+/// [`TOKEN_WINDOW`] taken at any byte of the content, stays in bounds.
+const SLACK: usize = 64;
+/// Bytes from a token's start that [`fast_decimal`] looks at (as one fixed-size array: no
+/// bounds check per load).
+const TOKEN_WINDOW: usize = 32;
 /// One in every byte.
 const ONES: u64 = 0x0101_0101_0101_0101;
 /// The high bit of every byte.
@@ -242,6 +248,9 @@ impl LineReader {
             match self.reader.read(&mut self.data[self.filled..room]) {
                 Ok(0) => {
                     self.source_done = true;
+                    // A last line without a line ending ends at a byte that is not part of a
+                    // number (what [`fast_decimal`] relies on), not at a stale byte.
+                    self.data[self.filled] = b'\n';
                     return Ok(());
                 }
                 Ok(n) => {
@@ -338,16 +347,24 @@ impl LineReader {
                     }
                     let t = i;
                     let mut value = f64::NAN;
-                    match plain_decimal_prefix(data, t, end) {
-                        Some((v, stop)) if stop == end || is_split_space(data[stop]) => {
+                    // `t < end ≤ filled`: the window is within the content and its slack.
+                    let w: &[u8; TOKEN_WINDOW] = data[t..t + TOKEN_WINDOW].try_into().unwrap();
+                    match fast_decimal(w) {
+                        Some((v, n)) if t + n == end || is_split_space(data[t + n]) => {
                             value = v;
-                            i = stop;
+                            i = t + n;
                         }
-                        _ => {
-                            while i < end && !is_split_space(data[i]) {
-                                i += 1;
+                        _ => match plain_decimal_prefix(data, t, end) {
+                            Some((v, stop)) if stop == end || is_split_space(data[stop]) => {
+                                value = v;
+                                i = stop;
                             }
-                        }
+                            _ => {
+                                while i < end && !is_split_space(data[i]) {
+                                    i += 1;
+                                }
+                            }
+                        },
                     }
                     self.spans.push((t, i, value));
                 }
@@ -565,6 +582,89 @@ fn plain_decimal_prefix(buf: &[u8], mut i: usize, end: usize) -> Option<(f64, us
     let p = EXACT_POW10.get(k.unsigned_abs() as usize)?;
     // m ≤ 2⁵³: the conversion is exact.
     let v = if k >= 0 { m as f64 * p } else { m as f64 / p };
+    Some((if neg { -v } else { v }, i))
+}
+
+/// Little-endian load of the 8 bytes from `w[i]` on, xor `'0'` in every byte (a
+/// [`digit_word`] within a token window).
+#[inline(always)]
+fn window_digits(w: &[u8; TOKEN_WINDOW], i: usize) -> u64 {
+    u64::from_le_bytes(w[i..i + 8].try_into().unwrap()) ^ (ONES * u64::from(b'0'))
+}
+
+/// [`plain_decimal_prefix`] for the common shapes of sensor logs, on the [`TOKEN_WINDOW`]
+/// bytes from a token's start, with no end bound: a token of the current line always ends
+/// at a byte that is not part of a number (white space, the line ending, or the `'\n'` put
+/// after a last line without one), so the digit runs stop there by themselves.
+///
+/// Shapes: `[+-]` then at most 7 digits, a point and at most 15 more digits (16 in all), or
+/// at most 7 digits and no point; then optionally `e`/`E`, `[+-]` and 1 to 3 digits. The
+/// mantissa is read in at most two 8-byte steps (the point squeezed out of the first word as
+/// in [`plain_decimal_prefix`]), the exponent in one. Returns the value (the same bits as
+/// `str::parse`, by the same Clinger conditions) and the token's length so far (the caller
+/// checks that white space or the line's end follows); `None` for anything else, left to
+/// [`plain_decimal_prefix`].
+#[inline(always)]
+fn fast_decimal(w: &[u8; TOKEN_WINDOW]) -> Option<(f64, usize)> {
+    let c = w[0];
+    let neg = c == b'-';
+    let s = usize::from(neg | (c == b'+'));
+    let x = window_digits(w, s);
+    let p = leading_digits(x);
+    let (mut m, n_digits, decimals, mut i);
+    if p < 8 && (x >> (8 * p)) as u8 == b'.' ^ b'0' {
+        // Digits before the point, then the bytes after it.
+        let below = (1u64 << (8 * p)) - 1;
+        let xs = (x & below) | (window_digits(w, s + 1) & !below);
+        let n = leading_digits(xs);
+        m = digits_value(xs, n);
+        i = s + n + 1;
+        let mut nd = n;
+        if n == 8 {
+            let y = window_digits(w, i);
+            let n2 = leading_digits(y);
+            if n2 == 8 {
+                return None;
+            }
+            // m < 10⁸, n2 < 8: no overflow.
+            m = m * POW10_U64[n2] + digits_value(y, n2);
+            i += n2;
+            nd += n2;
+        }
+        n_digits = nd;
+        decimals = nd - p;
+    } else {
+        if p == 8 {
+            return None;
+        }
+        m = digits_value(x, p);
+        n_digits = p;
+        decimals = 0;
+        i = s + p;
+    }
+    if n_digits == 0 || m > 1 << 53 {
+        return None;
+    }
+    let mut exp = 0i32;
+    if (w[i] | 0x20) == b'e' {
+        let c = w[i + 1];
+        let e_neg = c == b'-';
+        let es = i + 1 + usize::from(e_neg | (c == b'+'));
+        let y = window_digits(w, es);
+        let k = leading_digits(y);
+        if k == 0 || k > 3 {
+            return None;
+        }
+        // At most 3 digits: below 1000.
+        let e = digits_value(y, k) as i32;
+        exp = if e_neg { -e } else { e };
+        i = es + k;
+    }
+    // decimals ≤ 15.
+    let k = exp - decimals as i32;
+    let p10 = *EXACT_POW10.get(k.unsigned_abs() as usize)?;
+    // m ≤ 2⁵³: the conversion is exact.
+    let v = if k >= 0 { m as f64 * p10 } else { m as f64 / p10 };
     Some((if neg { -v } else { v }, i))
 }
 
