@@ -288,10 +288,33 @@ impl Covariance {
         Ok(())
     }
 
-    /// 1σ of every error-state component, written into `out` (length n).
+    /// 1σ of every error-state component, σ_i = √max(P_ii, 0), written into `out` (its first
+    /// min(n, `out.len()`) entries).
+    ///
+    /// P_ii is entry i(n + 1) of the column-major storage; the diagonal is read two entries at
+    /// a time, so that the two square roots are one packed `sqrtpd` (the same correctly
+    /// rounded square root as the scalar one).
     pub fn sigmas_into(&self, out: &mut [f64]) {
-        for (i, o) in out.iter_mut().enumerate().take(self.dim()) {
-            *o = self.p[(i, i)].max(0.0).sqrt();
+        let n = self.dim();
+        let m = out.len().min(n);
+        let p = self.p.as_slice();
+        assert_eq!(p.len(), n * n);
+        let step = n + 1;
+        let sigma = |d: f64| d.max(0.0).sqrt();
+        // In both loops below the entry read is k = i(n + 1) for the component i < m ≤ n being
+        // written, and i(n + 1) ≤ (n − 1)(n + 1) = n² − 1 < n² = p.len() (asserted above).
+        let mut pairs = out[..m].chunks_exact_mut(2);
+        let mut k = 0;
+        for pair in &mut pairs {
+            // SAFETY: k and k + n + 1 are the entries of components i and i + 1 < m (see above).
+            let (a, b) = unsafe { (*p.get_unchecked(k), *p.get_unchecked(k + step)) };
+            pair[0] = sigma(a);
+            pair[1] = sigma(b);
+            k += 2 * step;
+        }
+        for o in pairs.into_remainder() {
+            // SAFETY: k is the entry of the last component m − 1 (see above).
+            *o = sigma(unsafe { *p.get_unchecked(k) });
         }
     }
 }

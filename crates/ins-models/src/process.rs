@@ -100,7 +100,7 @@ pub struct InsProcess {
     extra: Vec<(usize, usize, ExtraProcess)>,
 }
 
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 struct Offsets {
     pos: usize,
     vel: usize,
@@ -109,6 +109,12 @@ struct Offsets {
     ba: Option<usize>,
     sg: Option<usize>,
     sa: Option<usize>,
+}
+
+impl Offsets {
+    /// The KF-GINS layout: r, v, φ, b_g, b_a, s_g, s_a in this order.
+    const KF_GINS: Self =
+        Self { pos: 0, vel: 3, att: 6, bg: Some(9), ba: Some(12), sg: Some(15), sa: Some(18) };
 }
 
 impl InsProcess {
@@ -233,58 +239,25 @@ impl InsProcess {
         let d_win_dv = Matrix3::new(0.0, irn, 0.0, -irm, 0.0, 0.0, 0.0, -tl * irn, 0.0);
         let f_n = c_bn * f_b;
 
-        // Every block written below is written exactly once per call and the others never
-        // change from the identity (Φ) or zero (Q) they were created with, so each block is
-        // set (I·[r = c] + F dt) rather than clearing the whole matrices every epoch.
-        // (Precondition: `out` was created by `Transition::new` for this layout and only this
-        // model writes it — the filter guarantees both.)
-        let mut phi = Blocks::new(&mut out.phi);
-        phi.put(o.pos, o.pos, &f_rr, dt);
-        phi.put(o.pos, o.vel, &Matrix3::identity(), dt);
-        phi.put(o.vel, o.pos, &f_vr, dt);
-        phi.put(o.vel, o.vel, &f_vv, dt);
-        phi.put(o.vel, o.att, &(-skew(&f_n)), dt);
-        phi.put(o.att, o.pos, &(-d_win_dr), dt);
-        phi.put(o.att, o.vel, &(-d_win_dv), dt);
-        phi.put(o.att, o.att, &(-skew(&w_in)), dt);
-        let n = &self.noise;
-        // Gauss–Markov blocks −I/τ: Φ = I − I dt/τ.
-        let put_gm =
-            |phi: &mut Blocks, b: usize, tau: f64| phi.put_diag(b, &Vector3::repeat(1.0 + (-1.0 / tau) * dt));
-        if let Some(bg) = o.bg {
-            phi.put(o.att, bg, &(-c_bn), dt);
-            put_gm(&mut phi, bg, n.gyro_bias_corr_time_s);
-        }
-        if let Some(ba) = o.ba {
-            phi.put(o.vel, ba, &(-c_bn), dt);
-            put_gm(&mut phi, ba, n.accel_bias_corr_time_s);
-        }
-        if let Some(sg) = o.sg {
-            phi.put(o.att, sg, &neg_scale_columns(&c_bn, omega_b), dt);
-            put_gm(&mut phi, sg, n.gyro_scale_corr_time_s);
-        }
-        if let Some(sa) = o.sa {
-            phi.put(o.vel, sa, &neg_scale_columns(&c_bn, f_b), dt);
-            put_gm(&mut phi, sa, n.accel_scale_corr_time_s);
-        }
-
-        // Q = G Q_c Gᵀ dt: white noise on v and φ through C_b^n, Gauss–Markov drivers 2σ²/τ.
-        let mut q = Blocks::new(&mut out.q);
-        let rot = |d: &Vector3<f64>| rotate_diagonal(&c_bn, &d.component_mul(d));
-        q.put_q(o.vel, &rot(&n.vrw_mps_per_sqrt_s), dt);
-        q.put_q(o.att, &rot(&n.arw_rad_per_sqrt_s), dt);
-        let gm = |s: &Vector3<f64>, tau: f64| s.component_mul(s) * (2.0 / tau) * dt;
-        if let Some(bg) = o.bg {
-            q.put_diag(bg, &gm(&n.gyro_bias_std_radps, n.gyro_bias_corr_time_s));
-        }
-        if let Some(ba) = o.ba {
-            q.put_diag(ba, &gm(&n.accel_bias_std_mps2, n.accel_bias_corr_time_s));
-        }
-        if let Some(sg) = o.sg {
-            q.put_diag(sg, &gm(&n.gyro_scale_std, n.gyro_scale_corr_time_s));
-        }
-        if let Some(sa) = o.sa {
-            q.put_diag(sa, &gm(&n.accel_scale_std, n.accel_scale_corr_time_s));
+        let jac = Jacobian {
+            f_rr,
+            f_vr,
+            f_vv,
+            f_n,
+            d_win_dr,
+            d_win_dv,
+            w_in,
+            c_bn,
+            omega_b: *omega_b,
+            f_b: *f_b,
+            dt,
+        };
+        // The 21-state KF-GINS layout with its offsets and size as constants (every index of
+        // the writes below folds to a constant), any other layout with them at run time.
+        if o == Offsets::KF_GINS && out.phi.nrows() == KF_GINS_DIM {
+            write_blocks::<KF_GINS_DIM>(Offsets::KF_GINS, &self.noise, &jac, out);
+        } else {
+            write_blocks::<0>(o, &self.noise, &jac, out);
         }
         let (phi, q) = (&mut out.phi, &mut out.q);
         for &(o, dim, process) in &self.extra {
@@ -320,6 +293,93 @@ impl InsProcess {
     }
 }
 
+/// The blocks of F at one epoch and the inputs of Q (see [`InsProcess::linearize`]).
+struct Jacobian {
+    f_rr: Matrix3<f64>,
+    f_vr: Matrix3<f64>,
+    f_vv: Matrix3<f64>,
+    /// f^n = C_b^n f^b.
+    f_n: Vector3<f64>,
+    /// ∂ω_in^n/∂δr and ∂ω_in^n/∂δv.
+    d_win_dr: Matrix3<f64>,
+    d_win_dv: Matrix3<f64>,
+    /// ω_in^n.
+    w_in: Vector3<f64>,
+    c_bn: Matrix3<f64>,
+    omega_b: Vector3<f64>,
+    f_b: Vector3<f64>,
+    dt: f64,
+}
+
+/// Size of the KF-GINS error state (position, velocity, attitude, gyro and accelerometer
+/// biases and scale factors).
+const KF_GINS_DIM: usize = 21;
+
+/// Writes Φ = I + F dt and Q = G Q_c Gᵀ dt of `j` into `out` for the blocks at `o`; `N` is the
+/// state dimension if known at compile time (then it must be `out`'s), else 0.
+#[inline(always)]
+fn write_blocks<const N: usize>(o: Offsets, n: &ImuNoise, j: &Jacobian, out: &mut Transition) {
+    let Jacobian { f_rr, f_vr, f_vv, f_n, d_win_dr, d_win_dv, w_in, c_bn, dt, .. } = *j;
+    let (omega_b, f_b) = (&j.omega_b, &j.f_b);
+    // Every entry written below is written exactly once per call, and the others never
+    // change from the identity (Φ) or zero (Q) they were created with: each block's
+    // entries that can be nonzero are set to I·[r = c] + F dt, and its structural zeros
+    // (entries of F that are the literal 0, e.g. F_rr's third row, the diagonals of the
+    // skew blocks) are not written at all, their 1 + 0·dt or 0 + 0·dt being what Φ
+    // already holds. (Precondition: `out` was created by `Transition::new` for this
+    // layout and only this model writes it — the filter guarantees both.)
+    const ALL: [(usize, usize); 9] = [(0, 0), (1, 0), (2, 0), (0, 1), (1, 1), (2, 1), (0, 2), (1, 2), (2, 2)];
+    const DIAG: [(usize, usize); 3] = [(0, 0), (1, 1), (2, 2)];
+    const OFF_DIAG: [(usize, usize); 6] = [(1, 0), (2, 0), (0, 1), (2, 1), (0, 2), (1, 2)];
+    let mut phi = Blocks::<N>::new(&mut out.phi);
+    phi.put(o.pos, o.pos, &f_rr, dt, [(0, 0), (1, 0), (1, 1), (0, 2), (1, 2)]);
+    phi.put(o.pos, o.vel, &Matrix3::identity(), dt, DIAG);
+    phi.put(o.vel, o.pos, &f_vr, dt, [(0, 0), (1, 0), (2, 0), (0, 2), (1, 2), (2, 2)]);
+    phi.put(o.vel, o.vel, &f_vv, dt, [(0, 0), (1, 0), (2, 0), (0, 1), (1, 1), (2, 1), (0, 2), (1, 2)]);
+    phi.put(o.vel, o.att, &(-skew(&f_n)), dt, OFF_DIAG);
+    phi.put(o.att, o.pos, &(-d_win_dr), dt, [(0, 0), (2, 0), (0, 2), (1, 2), (2, 2)]);
+    phi.put(o.att, o.vel, &(-d_win_dv), dt, [(1, 0), (0, 1), (2, 1)]);
+    phi.put(o.att, o.att, &(-skew(&w_in)), dt, OFF_DIAG);
+    // Gauss–Markov blocks −I/τ: Φ = I − I dt/τ.
+    let put_gm =
+        |phi: &mut Blocks<N>, b: usize, tau: f64| phi.put_diag(b, &Vector3::repeat(1.0 + (-1.0 / tau) * dt));
+    if let Some(bg) = o.bg {
+        phi.put(o.att, bg, &(-c_bn), dt, ALL);
+        put_gm(&mut phi, bg, n.gyro_bias_corr_time_s);
+    }
+    if let Some(ba) = o.ba {
+        phi.put(o.vel, ba, &(-c_bn), dt, ALL);
+        put_gm(&mut phi, ba, n.accel_bias_corr_time_s);
+    }
+    if let Some(sg) = o.sg {
+        phi.put(o.att, sg, &neg_scale_columns(&c_bn, omega_b), dt, ALL);
+        put_gm(&mut phi, sg, n.gyro_scale_corr_time_s);
+    }
+    if let Some(sa) = o.sa {
+        phi.put(o.vel, sa, &neg_scale_columns(&c_bn, f_b), dt, ALL);
+        put_gm(&mut phi, sa, n.accel_scale_corr_time_s);
+    }
+
+    // Q = G Q_c Gᵀ dt: white noise on v and φ through C_b^n, Gauss–Markov drivers 2σ²/τ.
+    let mut q = Blocks::<N>::new(&mut out.q);
+    let rot = |d: &Vector3<f64>| rotate_diagonal(&c_bn, &d.component_mul(d));
+    q.put_q(o.vel, &rot(&n.vrw_mps_per_sqrt_s), dt);
+    q.put_q(o.att, &rot(&n.arw_rad_per_sqrt_s), dt);
+    let gm = |s: &Vector3<f64>, tau: f64| s.component_mul(s) * (2.0 / tau) * dt;
+    if let Some(bg) = o.bg {
+        q.put_diag(bg, &gm(&n.gyro_bias_std_radps, n.gyro_bias_corr_time_s));
+    }
+    if let Some(ba) = o.ba {
+        q.put_diag(ba, &gm(&n.accel_bias_std_mps2, n.accel_bias_corr_time_s));
+    }
+    if let Some(sg) = o.sg {
+        q.put_diag(sg, &gm(&n.gyro_scale_std, n.gyro_scale_corr_time_s));
+    }
+    if let Some(sa) = o.sa {
+        q.put_diag(sa, &gm(&n.accel_scale_std, n.accel_scale_corr_time_s));
+    }
+}
+
 /// −C diag(d) (column j of C scaled by −d_j).
 #[inline(always)]
 fn neg_scale_columns(c: &Matrix3<f64>, d: &Vector3<f64>) -> Matrix3<f64> {
@@ -337,55 +397,75 @@ fn rotate_diagonal(c: &Matrix3<f64>, d: &Vector3<f64>) -> Matrix3<f64> {
 /// A square column-major matrix (Φ or Q) for writing 3×3 blocks: the size is checked once
 /// when it is made, each block by two comparisons, and the nine entries are then written
 /// without further bounds checks.
-struct Blocks<'a> {
+struct Blocks<'a, const N: usize> {
     s: &'a mut [f64],
     n: usize,
 }
 
-impl<'a> Blocks<'a> {
-    /// The n×n matrix `m`.
+impl<'a, const N: usize> Blocks<'a, N> {
+    /// The n×n matrix `m` (n = `N` unless `N` is 0).
     #[inline(always)]
     fn new(m: &'a mut DMatrix<f64>) -> Self {
         let n = m.nrows();
+        assert!(N == 0 || n == N, "a {n}×{n} matrix for a {N}×{N} layout");
+        // (With N > 0 the size is a constant from here on.)
+        let n = if N == 0 { n } else { N };
         assert_eq!(m.ncols(), n, "Φ and Q are square");
         let s = m.as_mut_slice();
         assert_eq!(s.len(), n * n);
         Self { s, n }
     }
 
-    /// Sets the 3×3 block at rows `r..r + 3`, columns `c..c + 3` to `f(i, j)`.
+    /// Sets the entries `at` = [(i, j), …] of the 3×3 block at rows `r..r + 3`, columns
+    /// `c..c + 3` to `f(i, j)`, leaving the block's other entries as they are.
     #[inline(always)]
-    fn set(&mut self, r: usize, c: usize, f: impl Fn(usize, usize) -> f64) {
+    fn set<const K: usize>(
+        &mut self,
+        r: usize,
+        c: usize,
+        at: [(usize, usize); K],
+        f: impl Fn(usize, usize) -> f64,
+    ) {
         let n = self.n;
         assert!(n >= 3 && r <= n - 3 && c <= n - 3, "3×3 block at ({r}, {c}) outside the {n}×{n} matrix");
-        for j in 0..3 {
-            for i in 0..3 {
-                let k = (c + j) * n + r + i;
-                // SAFETY: r + i < n and c + j < n (r, c ≤ n − 3 asserted above), so
-                // k < (c + j + 1) n ≤ n² = self.s.len() (checked in `new`).
-                unsafe { *self.s.get_unchecked_mut(k) = f(i, j) };
-            }
+        for (i, j) in at {
+            // (Constant after inlining: the entries are literals.)
+            assert!(i < 3 && j < 3);
+            let k = (c + j) * n + r + i;
+            // SAFETY: r + i < n and c + j < n (r, c ≤ n − 3 and i, j < 3 asserted above), so
+            // k < (c + j + 1) n ≤ n² = self.s.len() (checked in `new`).
+            unsafe { *self.s.get_unchecked_mut(k) = f(i, j) };
         }
     }
 
-    /// Sets the block at (`r`, `c`) of Φ to I·[r = c] + `m`·dt. (`0.0 + x` rather than `x`
-    /// keeps the zeros positive, as the identity's zeros were.)
+    /// Sets the entries `at` of the block at (`r`, `c`) of Φ to I·[r = c] + `m`·dt. (`0.0 + x`
+    /// rather than `x` keeps the zeros positive, as the identity's zeros were.)
     #[inline(always)]
-    fn put(&mut self, r: usize, c: usize, m: &Matrix3<f64>, dt: f64) {
+    fn put<const K: usize>(
+        &mut self,
+        r: usize,
+        c: usize,
+        m: &Matrix3<f64>,
+        dt: f64,
+        at: [(usize, usize); K],
+    ) {
         let diag = if r == c { 1.0 } else { 0.0 };
-        self.set(r, c, |i, j| (if i == j { diag } else { 0.0 }) + m[(i, j)] * dt);
+        self.set(r, c, at, |i, j| (if i == j { diag } else { 0.0 }) + m[(i, j)] * dt);
     }
 
-    /// Sets the diagonal block at (`b`, `b`) to diag(`d`) (zeros off the diagonal).
+    /// Sets the diagonal of the block at (`b`, `b`) to `d` (its off-diagonal entries stay
+    /// the zeros they are).
     #[inline(always)]
     fn put_diag(&mut self, b: usize, d: &Vector3<f64>) {
-        self.set(b, b, |i, j| if i == j { d[j] } else { 0.0 });
+        self.set(b, b, [(0, 0), (1, 1), (2, 2)], |i, _| d[i]);
     }
 
     /// Sets the diagonal block at (`b`, `b`) of Q to `m`·dt.
     #[inline(always)]
     fn put_q(&mut self, b: usize, m: &Matrix3<f64>, dt: f64) {
-        self.set(b, b, |i, j| m[(i, j)] * dt);
+        self.set(b, b, [(0, 0), (1, 0), (2, 0), (0, 1), (1, 1), (2, 1), (0, 2), (1, 2), (2, 2)], |i, j| {
+            m[(i, j)] * dt
+        });
     }
 }
 

@@ -317,7 +317,16 @@ impl ErrorState for InsState {
             p.lat_rad, p.lon_rad, p.h_m, v.x, v.y, v.z, q.x, q.y, q.z, q.w, bg.x, bg.y, bg.z, ba.x, ba.y,
             ba.z, sg.x, sg.y, sg.z, sa.x, sa.y, sa.z,
         ];
-        let ins_finite = ins.iter().fold(true, |ok, v| ok & v.is_finite());
+        // v·0 is ±0 for a finite v and NaN for ±∞ and NaN, so the sum of those products is
+        // zero exactly when all of them are finite; summed in four lanes (packed products
+        // and sums, no compare per value).
+        let mut lanes = [0.0f64; 4];
+        for chunk in ins.chunks(4) {
+            for (l, v) in lanes.iter_mut().zip(chunk) {
+                *l += v * 0.0;
+            }
+        }
+        let ins_finite = (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]) == 0.0;
         if ins_finite && self.extra.values.iter().all(|values| values.iter().all(|v| v.is_finite())) {
             return Ok(());
         }
