@@ -103,99 +103,6 @@ pub fn euler_to_quaternion(rpy: &Vector3<f64>) -> UnitQuaternion<f64> {
     ))
 }
 
-/// atan(x) for finite x ≥ 0, after fdlibm's `s_atan.c` (Sun Microsystems, 1993:
-/// "Permission to use, copy, modify, and distribute this software is freely granted,
-/// provided that this notice is preserved."): the argument is reduced to |t| < 7/16 with
-/// atan(x) = atan(c) + atan((x − c)/(1 + c x)) for c = ½, 1, 3/2 and atan(x) = π/2 − atan(1/x)
-/// beyond 39/16, then atan(t) = t − t·(a₀t² + a₁t⁴ + … + a₁₀t²²), a minimax polynomial in t²
-/// (the atan(c) are split in a high and a low part so that the sum keeps full precision).
-/// Error below 1 ulp. (fdlibm's shortcuts for x < 2⁻²⁷ and x ≥ 2⁶⁶, there only to save time
-/// and raise the inexact flag, are left out: the polynomial gives the same there.)
-// (The constants are fdlibm's, printed to 21 digits; each is the double nearest to it.)
-#[allow(clippy::excessive_precision)]
-#[inline]
-fn atan_nonneg(x: f64) -> f64 {
-    const ATAN_HI: [f64; 4] = [
-        4.63647609000806093515e-01,
-        std::f64::consts::FRAC_PI_4,
-        9.82793723247329054082e-01,
-        std::f64::consts::FRAC_PI_2,
-    ];
-    const ATAN_LO: [f64; 4] = [
-        2.26987774529616870924e-17,
-        3.06161699786838301793e-17,
-        1.39033110312309984516e-17,
-        6.12323399573676603587e-17,
-    ];
-    const AT: [f64; 11] = [
-        3.33333333333329318027e-01,
-        -1.99999999998764832476e-01,
-        1.42857142725034663711e-01,
-        -1.11111104054623557880e-01,
-        9.09088713343650656196e-02,
-        -7.69187620504482999495e-02,
-        6.66107313738753120669e-02,
-        -5.83357013379057348645e-02,
-        4.97687799461593236017e-02,
-        -3.65315727442169155270e-02,
-        1.62858201153657823623e-02,
-    ];
-    let (t, id) = if x < 0.4375 {
-        (x, None)
-    } else if x < 0.6875 {
-        ((2.0 * x - 1.0) / (2.0 + x), Some(0))
-    } else if x < 1.1875 {
-        ((x - 1.0) / (x + 1.0), Some(1))
-    } else if x < 2.4375 {
-        ((x - 1.5) / (1.0 + 1.5 * x), Some(2))
-    } else {
-        (-1.0 / x, Some(3))
-    };
-    let z = t * t;
-    let w = z * z;
-    // The odd and even coefficients in w = t⁴, two independent Horner chains.
-    let s1 = z * (AT[0] + w * (AT[2] + w * (AT[4] + w * (AT[6] + w * (AT[8] + w * AT[10])))));
-    let s2 = w * (AT[1] + w * (AT[3] + w * (AT[5] + w * (AT[7] + w * AT[9]))));
-    match id {
-        None => t - t * (s1 + s2),
-        Some(i) => ATAN_HI[i] - ((t * (s1 + s2) - ATAN_LO[i]) - t),
-    }
-}
-
-/// atan2(y, x) ∈ [−π, π] for the Euler angles, after fdlibm's `e_atan2.c` (same notice as
-/// [`atan_nonneg`]): atan(|y/x|) placed in the quadrant of (x, y), with atan2(±0, ±0),
-/// infinities and NaN as IEEE 754 / C99 define them (they go to [`f64::atan2`]). Within about
-/// 1 ulp of the correctly rounded value (the quotient's rounding plus that of
-/// [`atan_nonneg`]); glibc's atan2, which it replaces on the per-epoch path, is correctly
-/// rounded but about twice the instructions.
-#[allow(clippy::excessive_precision)]
-#[inline]
-pub(crate) fn fast_atan2(y: f64, x: f64) -> f64 {
-    const PI_LO: f64 = 1.2246467991473531772e-16;
-    let (ay, ax) = (y.abs(), x.abs());
-    // (Both false for NaN.)
-    if !(ay > 0.0 && ax > 0.0 && ay < f64::INFINITY && ax < f64::INFINITY) {
-        return y.atan2(x);
-    }
-    // Exponent difference (of the magnitudes; both finite and nonzero here).
-    let k = ((ay.to_bits() >> 52) as i64) - ((ax.to_bits() >> 52) as i64);
-    let z = if k > 60 {
-        // |y/x| > 2^60: atan(|y/x|) = π/2 to within an ulp.
-        0.5 * PI + 0.5 * PI_LO
-    } else if x < 0.0 && k < -60 {
-        // |y|/|x| < 2^−60 with x < 0: the result is ±π (z = 0 below).
-        0.0
-    } else {
-        atan_nonneg(ay / ax)
-    };
-    let z = if x > 0.0 { z } else { PI - (z - PI_LO) };
-    if y.is_sign_negative() {
-        -z
-    } else {
-        z
-    }
-}
-
 /// Euler angles `[roll, pitch, yaw]` (rad) from a DCM C_b^n (Groves 2013 eq. 2.23; Shin 2005
 /// eq. 2.22):
 /// roll = atan2(c₃₂, c₃₃), pitch = atan2(−c₃₁, √(c₃₂² + c₃₃²)) (the same as asin(−c₃₁), but
@@ -224,20 +131,20 @@ pub fn dcm_to_euler(c: &Matrix3<f64>) -> Vector3<f64> {
     let (c31, c32, c33) = (c[(2, 0)], c[(2, 1)], c[(2, 2)]);
     let cos_pitch2 = c32 * c32 + c33 * c33;
     let cos_pitch = cos_pitch2.sqrt();
-    let pitch = fast_atan2(-c31, cos_pitch);
+    let pitch = (-c31).atan2(cos_pitch);
     if cos_pitch < GIMBAL_LOCK_COS {
         // Roll = 0: sφ = 0, cφ = 1, and sθ, cθ as above (ρ = 0 only for a zero third row).
         let rho = (c31 * c31 + cos_pitch2).sqrt();
         let (sp, cp) = if rho > 0.0 { (-c31 / rho, cos_pitch / rho) } else { (0.0, 1.0) };
         let sin_yaw = c[(1, 0)] * cp + c[(1, 2)] * sp;
         let cos_yaw = c[(0, 0)] * cp + c[(0, 2)] * sp;
-        return Vector3::new(0.0, pitch, wrap_pi(fast_atan2(sin_yaw, cos_yaw)));
+        return Vector3::new(0.0, pitch, wrap_pi(sin_yaw.atan2(cos_yaw)));
     }
-    let roll = fast_atan2(c32, c33);
+    let roll = c32.atan2(c33);
     // ρc · (sin ψ, cos ψ) (see above).
     let sin_yaw = c[(1, 0)] * cos_pitch2 - (c[(1, 1)] * c32 + c[(1, 2)] * c33) * c31;
     let cos_yaw = c[(0, 0)] * cos_pitch2 - (c[(0, 1)] * c32 + c[(0, 2)] * c33) * c31;
-    Vector3::new(roll, pitch, wrap_pi(fast_atan2(sin_yaw, cos_yaw)))
+    Vector3::new(roll, pitch, wrap_pi(sin_yaw.atan2(cos_yaw)))
 }
 
 /// Euler angles `[roll, pitch, yaw]` (rad) from a quaternion q_b^n, through its DCM
@@ -521,61 +428,6 @@ mod tests {
             assert!(q.angle_to(&qn) < 1e-14);
             assert!(dcm_to_quaternion(&euler_to_dcm(&rpy)).angle_to(&q) < 1e-14);
         }
-    }
-
-    #[test]
-    fn fast_atan2_within_one_ulp_of_libm() {
-        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
-        let mut next = || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            seed
-        };
-        let ulps = |a: f64, b: f64| (a.to_bits() as i64 - b.to_bits() as i64).unsigned_abs();
-        let mut worst = 0;
-        for i in 0..2_000_000 {
-            // Unit-scale arguments (as from a DCM) and, every fourth, wide exponent ranges.
-            let (u, v) = (next(), next());
-            let (y, x) = if i % 4 == 3 {
-                let e = |r: u64| {
-                    ((r >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 2f64.powi((r % 200) as i32 - 100)
-                };
-                (e(u), e(v))
-            } else {
-                let f = |r: u64| 2.0 * ((r >> 11) as f64 / (1u64 << 53) as f64) - 1.0;
-                (f(u), f(v))
-            };
-            let (a, b) = (fast_atan2(y, x), y.atan2(x));
-            if a.signum() == b.signum() {
-                worst = worst.max(ulps(a, b));
-            } else {
-                panic!("atan2({y:e}, {x:e}): {a:e} vs {b:e}");
-            }
-        }
-        assert!(worst <= 1, "worst {worst} ulp");
-        for (y, x) in [
-            (0.0, 1.0),
-            (-0.0, 1.0),
-            (0.0, -1.0),
-            (-0.0, -1.0),
-            (1.0, 0.0),
-            (-1.0, -0.0),
-            (1.0, f64::INFINITY),
-            (f64::INFINITY, -1.0),
-            (1e-300, -1.0),
-            (1e300, 1e-300),
-            (1.0, 1.0),
-            (-1.0, -1.0),
-            (0.4375, 1.0),
-            (0.6875, 1.0),
-            (1.1875, 1.0),
-            (2.4375, 1.0),
-        ] {
-            let (a, b) = (fast_atan2(y, x), y.atan2(x));
-            assert!(a == b || ulps(a, b) <= 1, "atan2({y:e}, {x:e}): {a:e} vs {b:e}");
-        }
-        assert!(fast_atan2(f64::NAN, 1.0).is_nan() && fast_atan2(1.0, f64::NAN).is_nan());
     }
 
     #[test]
