@@ -33,8 +33,8 @@ const DIAGONAL_ROW: u8 = u8::MAX;
 #[derive(Debug, Clone, Default)]
 pub(crate) struct PhiPattern {
     n: usize,
-    /// 1 for a nonzero entry, 0 for a zero (64-bit flags: compared four at a time with the
-    /// 64-bit lanes of a vector comparison, without packing).
+    /// All ones for a nonzero entry, 0 for a zero (64-bit flags: the lanes of a vector
+    /// comparison, compared with them by one exclusive or, without packing).
     nonzero: Vec<u64>,
     nnz: usize,
     /// The coupled rows, ascending.
@@ -45,20 +45,58 @@ pub(crate) struct PhiPattern {
     /// if none): the coupled rows of the lower triangle of column j.
     first_below: Vec<u8>,
     /// The nonzeros of the coupled rows, row after row (`start[a]..start[a + 1]` for row
-    /// `coupled[a]`): the index of the entry in Φ (column-major) and its column.
+    /// `coupled[a]`): the index of the entry in Φ (column-major) and the offset j·LD of its
+    /// column j in the work buffers M and W (columns of LD entries).
     entries: Vec<(u32, u32)>,
     start: Vec<usize>,
-    /// Work buffers, n columns of LD: M = P + ½Q; Wᵀ = M Φ_cᵀ (column a for coupled row a);
-    /// W = Φ_c M (column j holds the r entries of column j); Z = W Φ_cᵀ (r × r).
+    /// Work buffers, columns of LD: M = P + ½Q (n columns); Wᵀ = M Φ_cᵀ (column a for coupled
+    /// row a; LD columns, the last ones padding for the 4 × 4 tiles of step 3); W = Φ_c M
+    /// (column j holds the r entries of column j; LD columns); Z = W Φ_cᵀ (r × r; n columns).
     m: Vec<f64>,
     wt: Vec<f64>,
     w: Vec<f64>,
     z: Vec<f64>,
 }
 
-/// Multiply-add of the kernel: `madd(a, b, c) = a·b + c`, separate or fused.
+/// The flag of [`PhiPattern::nonzero`] for an entry v: all ones if v ≠ 0 (the lane of a vector
+/// comparison), else 0.
+#[inline(always)]
+fn nonzero_flag(v: f64) -> u64 {
+    if v != 0.0 {
+        u64::MAX
+    } else {
+        0
+    }
+}
+
+/// Multiply-add of the kernel: `madd(a, b, c) = a·b + c`, separate or fused; and the 4 × 4
+/// tile transpose of steps 3 and 5 (shuffles in the AVX2 instance).
 trait MulAdd {
     fn madd(a: f64, b: f64, c: f64) -> f64;
+
+    /// Writes the transpose of the 4 × 4 tile whose column t is `src[t * ss..t * ss + 4]` into
+    /// `dst[s * ds..s * ds + 4]` for the `cols` ≤ 4 first columns s of the transpose.
+    ///
+    /// # Safety
+    ///
+    /// `src + t * ss + 0..4` (t < 4) readable and `dst + s * ds + 0..4` (s < `cols`) writable
+    /// (all 16 entries are read before the first one is written).
+    #[inline(always)]
+    unsafe fn transpose4(src: *const f64, ss: usize, dst: *mut f64, ds: usize, cols: usize) {
+        let mut t = [[0.0; 4]; 4];
+        for (c, tc) in t.iter_mut().enumerate() {
+            for (i, v) in tc.iter_mut().enumerate() {
+                // SAFETY: readable by the contract.
+                *v = unsafe { *src.add(c * ss + i) };
+            }
+        }
+        for s in 0..cols.min(4) {
+            for (c, tc) in t.iter().enumerate() {
+                // SAFETY: writable by the contract.
+                unsafe { *dst.add(s * ds + c) = tc[s] };
+            }
+        }
+    }
 }
 
 /// Two roundings (every target).
@@ -82,6 +120,35 @@ impl MulAdd for Fused {
     fn madd(a: f64, b: f64, c: f64) -> f64 {
         a.mul_add(b, c)
     }
+
+    /// Four unaligned loads, four in-lane unpacks, four lane permutes, `cols` stores (AVX is
+    /// enabled in the only caller, `predict_avx2_fma`).
+    #[inline(always)]
+    unsafe fn transpose4(src: *const f64, ss: usize, dst: *mut f64, ds: usize, cols: usize) {
+        use std::arch::x86_64::*;
+        // SAFETY: the pointers are valid by the contract; AVX is available (the only caller
+        // is compiled for, and chosen on, AVX2 + FMA).
+        unsafe {
+            let r0 = _mm256_loadu_pd(src);
+            let r1 = _mm256_loadu_pd(src.add(ss));
+            let r2 = _mm256_loadu_pd(src.add(2 * ss));
+            let r3 = _mm256_loadu_pd(src.add(3 * ss));
+            let t0 = _mm256_unpacklo_pd(r0, r1);
+            let t1 = _mm256_unpackhi_pd(r0, r1);
+            let t2 = _mm256_unpacklo_pd(r2, r3);
+            let t3 = _mm256_unpackhi_pd(r2, r3);
+            _mm256_storeu_pd(dst, _mm256_permute2f128_pd(t0, t2, 0x20));
+            if cols > 1 {
+                _mm256_storeu_pd(dst.add(ds), _mm256_permute2f128_pd(t1, t3, 0x20));
+            }
+            if cols > 2 {
+                _mm256_storeu_pd(dst.add(2 * ds), _mm256_permute2f128_pd(t0, t2, 0x31));
+            }
+            if cols > 3 {
+                _mm256_storeu_pd(dst.add(3 * ds), _mm256_permute2f128_pd(t1, t3, 0x31));
+            }
+        }
+    }
 }
 
 impl PhiPattern {
@@ -99,8 +166,8 @@ impl PhiPattern {
             entries: Vec::with_capacity(n * n),
             start: vec![0; n + 1],
             m: vec![0.0; ld * n],
-            wt: vec![0.0; ld * n],
-            w: vec![0.0; ld * n],
+            wt: vec![0.0; ld * ld],
+            w: vec![0.0; ld * ld],
             z: vec![0.0; ld * n],
         }
     }
@@ -113,7 +180,7 @@ impl PhiPattern {
         let n = self.n;
         let mut diff = 0u64;
         for (&v, &z) in phi.iter().zip(&self.nonzero) {
-            diff |= u64::from(v != 0.0) ^ z;
+            diff |= nonzero_flag(v) ^ z;
         }
         if diff != 0 {
             self.rebuild(phi, n);
@@ -124,9 +191,9 @@ impl PhiPattern {
     #[cold]
     fn rebuild(&mut self, phi: &[f64], n: usize) {
         for (z, &v) in self.nonzero.iter_mut().zip(phi) {
-            *z = u64::from(v != 0.0);
+            *z = nonzero_flag(v);
         }
-        self.nnz = self.nonzero.iter().filter(|&&z| z == 1).count();
+        self.nnz = self.nonzero.iter().filter(|&&z| z != 0).count();
         self.coupled.clear();
         self.entries.clear();
         self.start[0] = 0;
@@ -134,7 +201,7 @@ impl PhiPattern {
             return;
         }
         for r in 0..n {
-            let off_diagonal = (0..n).any(|c| c != r && self.nonzero[c * n + r] == 1);
+            let off_diagonal = (0..n).any(|c| c != r && self.nonzero[c * n + r] != 0);
             if !off_diagonal {
                 self.slot[r] = DIAGONAL_ROW;
                 continue;
@@ -142,8 +209,11 @@ impl PhiPattern {
             // n ≤ 32: every index fits (u8 rows, u32 entries).
             self.slot[r] = self.coupled.len() as u8;
             self.coupled.push(r as u8);
+            let ld = n.div_ceil(4) * 4;
             self.entries.extend(
-                (0..n).filter(|&c| self.nonzero[c * n + r] == 1).map(|c| ((c * n + r) as u32, c as u32)),
+                (0..n)
+                    .filter(|&c| self.nonzero[c * n + r] != 0)
+                    .map(|c| ((c * n + r) as u32, (c * ld) as u32)),
             );
             self.start[self.coupled.len()] = self.entries.len();
         }
@@ -207,11 +277,15 @@ impl PhiPattern {
     /// 2. Wᵀ = M Φ_cᵀ column by column, Wᵀ[:, a] = Σ_j Φ_{c_a j} M[:, j] (M is symmetric — P
     ///    is kept exactly symmetric, Q is symmetric to rounding — so Wᵀ is the transpose of
     ///    W = Φ_c M), accumulated in registers;
-    /// 3. W = (Wᵀ)ᵀ, r × n;
+    /// 3. W = (Wᵀ)ᵀ, r × n, by 4 × 4 tile transposes;
     /// 4. Z = W Φ_cᵀ, r × r, column by column, Z[:, b] = Σ_j Φ_{c_b j} W[:, j], in 4-row
     ///    chunks accumulated in registers;
-    /// 5. the columns of P, right to left, from the three kinds of entries plus ½Q; the lower
-    ///    triangle of each mirrored into the upper triangle (P exactly symmetric).
+    /// 5. the columns of P from the three kinds of entries plus ½Q (the coupled rows only from
+    ///    the 4-row chunk of the diagonal down); then the lower triangle mirrored into the
+    ///    upper one, by 4 × 4 tile transposes below the diagonal tiles and entry by entry in
+    ///    them (P exactly symmetric).
+    ///
+    /// The plan's indices are used unchecked: `rebuild` made them for this n (< N², < N·LD).
     #[inline(always)]
     fn kernel<const N: usize, const LD: usize, A: MulAdd>(&mut self, phi: &[f64], q: &[f64], p: &mut [f64]) {
         let Self { coupled, slot, first_below, entries, start, m, wt, w, z, .. } = self;
@@ -222,32 +296,44 @@ impl PhiPattern {
         let (wt, _) = wt.as_chunks_mut::<LD>();
         let (w, _) = w.as_chunks_mut::<LD>();
         let (z, _) = z.as_chunks_mut::<LD>();
-        assert!(m.len() == N && wt.len() == N && w.len() == N && z.len() == N);
+        assert!(m.len() == N && wt.len() == LD && w.len() == LD && z.len() == N);
         assert!(r <= N && start.len() > r && slot.len() == N && first_below.len() == N);
         // 1. M = P + ½Q.
         for j in 0..N {
             let (mj, pj, qj) = (&mut m[j], &p[j * N..(j + 1) * N], &q[j * N..(j + 1) * N]);
-            for i in 0..N {
-                mj[i] = A::madd(0.5, qj[i], pj[i]);
-            }
+            by_fours::<N>(mj, |i| A::madd(0.5, qj[i], pj[i]));
         }
         // 2. Wᵀ = M Φ_cᵀ.
         for a in 0..r {
             let mut acc = [0.0; LD];
-            for &(k, j) in &entries[start[a]..start[a + 1]] {
-                let v = phi[k as usize];
-                let mj = &m[j as usize];
+            let m0 = m.as_ptr().cast::<f64>();
+            for &(k, o) in &entries[start[a]..start[a + 1]] {
+                debug_assert!(
+                    (k as usize) < N * N && (o as usize) < N * LD && (o as usize).is_multiple_of(LD)
+                );
+                // SAFETY: the plan was built for n = N (`rebuild`): k = c·N + row < N² and the
+                // column offset o = c·LD with c < N, and `phi` has N² entries, `m` N columns of
+                // LD (asserted above).
+                let (v, mj) =
+                    unsafe { (*phi.get_unchecked(k as usize), &*m0.add(o as usize).cast::<[f64; LD]>()) };
                 for i in 0..LD {
                     acc[i] = A::madd(v, mj[i], acc[i]);
                 }
             }
             wt[a] = acc;
         }
-        // 3. W = (Wᵀ)ᵀ: column j of W holds row j of Wᵀ (r entries; the padding is never read).
-        for a in 0..r {
-            let wta = &wt[a];
-            for j in 0..N {
-                w[j][a] = wta[j];
+        // 3. W = (Wᵀ)ᵀ: column j of W holds row j of Wᵀ (r entries), by 4 × 4 tiles; the
+        // lanes r..4⌈r/4⌉ of W (from padding columns of Wᵀ) only reach the padding of Z.
+        {
+            let (src, dst) = (wt.as_ptr().cast::<f64>(), w.as_mut_ptr().cast::<f64>());
+            for a0 in (0..r).step_by(4) {
+                for j0 in (0..N).step_by(4) {
+                    // SAFETY: a0 + 4 ≤ LD and j0 + 4 ≤ LD (r ≤ N ≤ LD, LD a multiple of 4): the
+                    // tile reads columns a0..a0 + 4 of Wᵀ (LD of them), rows j0..j0 + 4, and
+                    // writes columns j0..j0 + 4 of W (LD of them), rows a0..a0 + 4; separate
+                    // buffers.
+                    unsafe { A::transpose4(src.add(a0 * LD + j0), LD, dst.add(j0 * LD + a0), LD, 4) };
+                }
             }
         }
         // 4. Z = W Φ_cᵀ.
@@ -268,16 +354,24 @@ impl PhiPattern {
         for i in 0..N {
             d[i] = phi[i * N + i];
         }
-        // Right to left, whole columns (constant trip counts): the rows above the diagonal of
-        // column j are overwritten later by the mirror of the columns left of it.
+        // Column j whole (constant trip count, vectorised), its coupled rows from the 4-row chunk
+        // holding the diagonal down: the entries above that chunk, and above the diagonal in
+        // it, are overwritten by the mirror below.
         // Coupled rows c0..c0 + r (the INS: position, velocity, attitude) are overwritten as one
         // run.
-        let contiguous =
-            coupled.first().map(|&c| c as usize).filter(|&c0| r > 0 && coupled[r - 1] as usize == c0 + r - 1);
+        // (Plain branches: a closure here was left out of line, with a call spilling every
+        // vector register.)
+        let contiguous = if r > 0 && coupled[r - 1] as usize == coupled[0] as usize + r - 1 {
+            Some(coupled[0] as usize)
+        } else {
+            None
+        };
         assert!(contiguous.is_none_or(|c0| c0 + r <= N));
-        for j in (0..N).rev() {
-            let dj = d[j];
-            let sj = slot[j];
+        for j in 0..N {
+            let (dj, sj) = (d[j], slot[j]);
+            let i0 = j & !3;
+            // The coupled rows ≥ i0: a0..r.
+            let a0 = first_below[i0] as usize;
             let qj = &q[j * N..(j + 1) * N];
             let pj = &mut p[j * N..(j + 1) * N];
             // The coupled rows are overwritten after the vector loop, in P itself: a scalar
@@ -285,40 +379,82 @@ impl PhiPattern {
             // forwarding.
             if sj == DIAGONAL_ROW {
                 let mj = &m[j];
-                for i in 0..N {
-                    pj[i] = A::madd(0.5, qj[i], d[i] * mj[i] * dj);
-                }
+                by_fours::<N>(pj, |i| A::madd(0.5, qj[i], d[i] * mj[i] * dj));
                 let wj = &w[j];
                 if let Some(c0) = contiguous {
-                    for a in 0..r {
-                        pj[c0 + a] = A::madd(0.5, qj[c0 + a], dj * wj[a]);
-                    }
+                    overwrite_run::<A>(&mut pj[c0 + a0..c0 + r], &qj[c0 + a0..c0 + r], &wj[a0..r], dj);
                 } else {
-                    for a in 0..r {
+                    for a in a0..r {
                         let ca = coupled[a] as usize;
                         pj[ca] = A::madd(0.5, qj[ca], dj * wj[a]);
                     }
                 }
             } else {
                 let (wb, zb) = (&wt[sj as usize], &z[sj as usize]);
-                for i in 0..N {
-                    pj[i] = A::madd(0.5, qj[i], d[i] * wb[i]);
-                }
+                by_fours::<N>(pj, |i| A::madd(0.5, qj[i], d[i] * wb[i]));
                 if let Some(c0) = contiguous {
-                    for a in 0..r {
-                        pj[c0 + a] = A::madd(0.5, qj[c0 + a], zb[a]);
-                    }
+                    overwrite_run::<A>(&mut pj[c0 + a0..c0 + r], &qj[c0 + a0..c0 + r], &zb[a0..r], 1.0);
                 } else {
-                    for a in 0..r {
+                    for a in a0..r {
                         let ca = coupled[a] as usize;
                         pj[ca] = A::madd(0.5, qj[ca], zb[a]);
                     }
                 }
             }
-            for i in j + 1..N {
-                p[i * N + j] = p[j * N + i];
+        }
+        // The lower triangle mirrored into the upper one (P exactly symmetric): the 4 × 4 tiles
+        // below the diagonal tiles transposed, then the diagonal tiles entry by entry.
+        let pp = p.as_mut_ptr();
+        for i0 in (4..N).step_by(4) {
+            for j0 in (0..i0).step_by(4) {
+                // SAFETY: reads rows i0..i0 + 4 of columns j0..j0 + 4 ≤ i0 ≤ N − 1: at most index
+                // (i0 − 1)·N + i0 + 3 ≤ N² − N + 2 < N² (N ≥ 5); rows beyond N − 1 spill into
+                // the next column and are never stored. Writes rows j0..j0 + 4 ≤ i0 of the
+                // columns i0..min(i0 + 4, N).
+                unsafe { A::transpose4(pp.add(j0 * N + i0), N, pp.add(i0 * N + j0), N, N - i0) };
             }
         }
+        for t0 in (0..N).step_by(4) {
+            let t1 = (t0 + 4).min(N);
+            for j in t0..t1 {
+                for i in j + 1..t1 {
+                    p[i * N + j] = p[j * N + i];
+                }
+            }
+        }
+    }
+}
+
+/// `out[i] = f(i)` for i < N, four entries at a time (one vector operation each) and the
+/// N mod 4 last ones one by one: explicit, as the loop vectoriser does not always take these
+/// loops in the large inlined kernel.
+#[inline(always)]
+fn by_fours<const N: usize>(out: &mut [f64], f: impl Fn(usize) -> f64) {
+    let out = &mut out[..N];
+    let (o4, ot) = out.as_chunks_mut::<4>();
+    for (k, o) in o4.iter_mut().enumerate() {
+        *o = std::array::from_fn(|t| f(4 * k + t));
+    }
+    let base = N - ot.len();
+    for (t, o) in ot.iter_mut().enumerate() {
+        *o = f(base + t);
+    }
+}
+
+/// The run of coupled rows of a column in step 5 of [`PhiPattern::kernel`]:
+/// `p[i] = ½q[i] + s·v[i]` (s = d_j, or 1 exactly), four rows at a time.
+#[inline(always)]
+fn overwrite_run<A: MulAdd>(p: &mut [f64], q: &[f64], v: &[f64], s: f64) {
+    let (p4, pt) = p.as_chunks_mut::<4>();
+    let (q4, qt) = q.as_chunks::<4>();
+    let (v4, vt) = v.as_chunks::<4>();
+    for ((p, q), v) in p4.iter_mut().zip(q4).zip(v4) {
+        // Both operands loaded before the store (one vector operation).
+        let (q, v) = (*q, *v);
+        *p = std::array::from_fn(|t| A::madd(0.5, q[t], s * v[t]));
+    }
+    for ((p, q), v) in pt.iter_mut().zip(qt).zip(vt) {
+        *p = A::madd(0.5, *q, s * v);
     }
 }
 
@@ -336,9 +472,16 @@ fn z_columns<const C: usize, const LD: usize, A: MulAdd>(
     assert!(4 * C <= LD && z.len() >= r && start.len() > r);
     for b in 0..r {
         let mut acc = [[0.0; 4]; C];
-        for &(k, j) in &entries[start[b]..start[b + 1]] {
-            let v = phi[k as usize];
-            let wj = &w[j as usize];
+        let w0 = w.as_ptr().cast::<f64>();
+        for &(k, o) in &entries[start[b]..start[b + 1]] {
+            debug_assert!(
+                (k as usize) < phi.len() && (o as usize) < w.len() * LD && (o as usize).is_multiple_of(LD)
+            );
+            // SAFETY: the plan was built for n = N (`rebuild`): k < N² = `phi.len()` and the
+            // column offset o = c·LD with c < N ≤ LD = `w.len()` (asserted by the caller,
+            // `kernel`).
+            let (v, wj) =
+                unsafe { (*phi.get_unchecked(k as usize), &*w0.add(o as usize).cast::<[f64; LD]>()) };
             for (c, a) in acc.iter_mut().enumerate() {
                 for t in 0..4 {
                     a[t] = A::madd(v, wj[4 * c + t], a[t]);
@@ -404,6 +547,89 @@ mod tests {
                 for j in 0..21 {
                     assert_eq!(pa[j * 21 + i], pa[i * 21 + j]);
                     assert_eq!(pb[j * 21 + i], pb[i * 21 + j]);
+                }
+            }
+        }
+    }
+
+    /// Both instances against the dense formula Φ (P + ½Q) Φᵀ + ½Q, with P exactly symmetric,
+    /// for every dimension 1..=32 (n mod 4 = 0..3) and coupled rows that are one run at the
+    /// start, one run in the middle, or scattered (r mod 4 = 0..3), the plan rebuilt between
+    /// the patterns.
+    #[test]
+    fn instances_match_dense_formula_for_runs_and_scattered_rows() {
+        let mut seed = 5u64;
+        let mut rnd = move || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+        };
+        for n in 1..=MAX_SPARSE_DIM {
+            let (mut fused, mut separate) = (PhiPattern::with_dim(n), PhiPattern::with_dim(n));
+            for kind in 0..4 {
+                // The coupled rows: a run from 0, a run from n/3, every third row, or rows
+                // 1, 2 and the last one.
+                let r = (n / 3 + kind).clamp(1, n);
+                let coupled: Vec<usize> = match kind {
+                    0 => (0..r).collect(),
+                    1 => (n / 3..(n / 3 + r).min(n)).collect(),
+                    2 => (0..n).step_by(3).collect(),
+                    _ => [1, 2, n - 1].into_iter().filter(|&c| c < n).collect(),
+                };
+                let mut phi = vec![0.0; n * n];
+                for i in 0..n {
+                    phi[i * n + i] = 1.0 + 0.1 * rnd();
+                }
+                for &c in &coupled {
+                    for j in 0..n {
+                        if j != c && rnd() < 0.1 {
+                            phi[j * n + c] = rnd();
+                        }
+                    }
+                    // At least one entry off the diagonal.
+                    phi[((c + 1) % n) * n + c] = if n > 1 { 0.5 } else { 0.0 };
+                }
+                let g: Vec<f64> = (0..n * n).map(|_| rnd()).collect();
+                let h: Vec<f64> = (0..n * n).map(|_| rnd()).collect();
+                let (mut q, mut p0) = (vec![0.0; n * n], vec![0.0; n * n]);
+                for i in 0..n {
+                    for j in 0..n {
+                        let s: f64 = (0..n).map(|k| g[k * n + i] * g[k * n + j]).sum();
+                        let t: f64 = (0..n).map(|k| h[k * n + i] * h[k * n + j]).sum();
+                        q[j * n + i] = 1e-3 * t;
+                        p0[j * n + i] = s + if i == j { 1.0 } else { 0.0 };
+                    }
+                }
+                // The reference: Φ M Φᵀ + ½Q, M = P + ½Q, dense.
+                let m: Vec<f64> = p0.iter().zip(&q).map(|(p, q)| p + 0.5 * q).collect();
+                let mut pm = vec![0.0; n * n];
+                for i in 0..n {
+                    for j in 0..n {
+                        pm[j * n + i] = (0..n).map(|k| phi[k * n + i] * m[j * n + k]).sum();
+                    }
+                }
+                let mut expect = vec![0.0; n * n];
+                for i in 0..n {
+                    for j in 0..n {
+                        let s: f64 = (0..n).map(|k| pm[k * n + i] * phi[k * n + j]).sum();
+                        expect[j * n + i] = s + 0.5 * q[j * n + i];
+                    }
+                }
+                let scale = expect.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                let (mut pa, mut pb) = (p0.clone(), p0);
+                if !separate.predict_with::<Separate>(&phi, &q, &mut pa) {
+                    // Too dense for the sparse product (small n): nothing to compare.
+                    assert!(!fused.predict(&phi, &q, &mut pb));
+                    continue;
+                }
+                assert!(fused.predict(&phi, &q, &mut pb));
+                for (name, got) in [("separate", &pa), ("fused", &pb)] {
+                    let diff = got.iter().zip(&expect).fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+                    assert!(diff <= 1e-13 * scale, "{name}, n = {n}, kind {kind}: {:e}", diff / scale);
+                    for i in 0..n {
+                        for j in 0..n {
+                            assert_eq!(got[j * n + i], got[i * n + j], "{name}, n = {n}, kind {kind}");
+                        }
+                    }
                 }
             }
         }
