@@ -464,16 +464,24 @@ impl Line<'_> {
             let start = self.pos;
             self.buf.reserve_at(start, room);
             let spare = &mut self.buf.bytes[start..start + room];
-            let mut at = 0;
+            let base = spare.as_mut_ptr();
+            // The write position as an offset from `base`; the values through a plain slice
+            // iterator (one pointer), the index of a value left to the fallback recovered from
+            // what is left of it.
+            let mut at = 0usize;
+            let mut it = rest.iter();
             let mut cold = None;
-            for (i, &v) in rest.iter().enumerate() {
-                // `at` ≤ 19·i (a number takes at most 19 bytes), so the window is within the
-                // `WINDOW·len` bytes made room for.
-                let out: &mut [u8; WINDOW] = (&mut spare[at..at + WINDOW]).try_into().unwrap();
+            while let Some(&v) = it.next() {
+                // SAFETY: before the `i`-th value (from 0) `at ≤ 19·i` (a number takes at most
+                // 19 bytes, `fixed_into`), and `i < rest.len()`, so
+                // `at + WINDOW ≤ 19·i + 32 ≤ 32·rest.len() = room`: the window lies within
+                // `spare`, which is borrowed mutably here and not otherwise accessed while
+                // `out` lives.
+                let out = unsafe { &mut *base.add(at).cast::<[u8; WINDOW]>() };
                 match fixed_into::<D, SEP>(out, v * scale) {
                     Some(n) => at += n,
                     None => {
-                        cold = Some(i);
+                        cold = Some(rest.len() - it.len() - 1);
                         break;
                     }
                 }
