@@ -63,15 +63,20 @@ const WINDOW: usize = 32;
 /// on these ranges — `⌊h·10486 / 2²⁰⌋ = ⌊h / 100⌋` for `h < 10⁴` (the error `h·0.24 / 2²⁰` is
 /// below 0.01), `⌊y·103 / 2¹⁰⌋ = ⌊y / 10⌋` for `y < 100` (error `y·0.6 / 1024` below 0.1) —
 /// and no lane overflows into the next one (`h·10486 < 2²⁷`, `y·103 < 2¹⁴`); the masks drop
-/// the bits a shift brings in from the lane above. About 25 instructions, no branch.
+/// the bits a shift brings in from the lane above. Each split `q | ((x − q·k) << s)` (the two
+/// parts in disjoint bits, so `|` is `+`) is computed as `(x << s) − q·(k·2^s − 1)`: a shift,
+/// a multiplication and a subtraction, no negative intermediate (the result is the sum of two
+/// non-negative parts) and no overflow (`x << s < 2⁶³`). About 20 instructions, no branch.
 #[inline(always)]
 fn bcd8(v: u32) -> u64 {
     debug_assert!(u64::from(v) < E8);
     let halves = u64::from(v / 10_000) | (u64::from(v % 10_000) << 32);
     let hundreds = ((halves * 10_486) >> 20) & 0x0000_007F_0000_007F;
-    let pairs = hundreds | ((halves - hundreds * 100) << 16);
+    // hundreds | ((halves − hundreds·100) << 16)
+    let pairs = (halves << 16) - hundreds * ((100 << 16) - 1);
     let tens = ((pairs * 103) >> 10) & 0x000F_000F_000F_000F;
-    tens | ((pairs - tens * 10) << 8)
+    // tens | ((pairs − tens·10) << 8)
+    (pairs << 8) - tens * ((10 << 8) - 1)
 }
 
 /// [`bcd8`] in ASCII.
@@ -250,7 +255,9 @@ fn fixed_into<const D: usize, const SEP: u8>(out: &mut [u8; WINDOW], x: f64) -> 
         at = 1;
     }
     out[at] = b'-';
-    at += usize::from((m != 0) & (x < 0.0));
+    // The sign bit of `x` if `m ≠ 0` (`0 < m ≤ 2⁵²` has the top bit of `−m` set; `x` is not
+    // nan here, and `−0` rounds to `m = 0`): one `and` and a shift, no comparison.
+    at += ((m.wrapping_neg() & x.to_bits()) >> 63) as usize;
     Some(put_scaled::<D>(out, at, m))
 }
 
