@@ -78,6 +78,15 @@ fn load8(buf: &[u8], i: usize) -> u64 {
     u64::from_le_bytes(buf[i..i + 8].try_into().unwrap())
 }
 
+/// The high bit of the first `'\n'` byte of `w`, and possibly of later bytes (a zero-byte
+/// test on `w` xor `'\n'`: its lowest set bit is exact, the borrows only go upwards); 0 if
+/// there is none.
+#[inline(always)]
+fn newline_flags(w: u64) -> u64 {
+    let x = w ^ (ONES * u64::from(b'\n'));
+    x.wrapping_sub(ONES) & !x & HIGHS
+}
+
 /// White space as `str::split_ascii_whitespace` splits on (`u8::is_ascii_whitespace`).
 #[inline(always)]
 fn is_split_space(c: u8) -> bool {
@@ -175,9 +184,9 @@ impl LineReader {
 
     /// Read one physical line (in place in the buffer); `false` at end of file.
     ///
-    /// The end of the line is searched for eight bytes at a time (a zero-byte test on the
-    /// bytes xor `'\n'`: its lowest set bit is exact, the borrows only go upwards), the bytes
-    /// up to it or-ed together to know if the line is ASCII.
+    /// The end of the line is searched for sixteen bytes at a time (two words), then eight,
+    /// then byte by byte near the end of the content ([`newline_flags`]), the bytes up to it
+    /// or-ed together to know if the line is ASCII.
     fn read_physical(&mut self) -> Result<bool, ReadError> {
         if self.eof {
             return Ok(false);
@@ -186,18 +195,41 @@ impl LineReader {
         let mut high = 0u64;
         let nl_end = loop {
             let data = &self.data[..];
-            while scan + 8 <= self.filled {
-                let w = load8(data, scan);
-                let x = w ^ (ONES * u64::from(b'\n'));
-                let hit = x.wrapping_sub(ONES) & !x & HIGHS;
-                if hit != 0 {
-                    let bit = hit.trailing_zeros() & !7;
-                    high |= w & ((1u64 << bit) - 1);
-                    scan += (bit / 8) as usize;
-                    break;
+            'words: {
+                let mut chunks = data[scan..self.filled].chunks_exact(16);
+                for c in chunks.by_ref() {
+                    let (w0, w1) = (load8(c, 0), load8(c, 8));
+                    let (h0, h1) = (newline_flags(w0), newline_flags(w1));
+                    if h0 | h1 != 0 {
+                        let (w, hit) = if h0 != 0 {
+                            (w0, h0)
+                        } else {
+                            high |= w0;
+                            scan += 8;
+                            (w1, h1)
+                        };
+                        let bit = hit.trailing_zeros() & !7;
+                        high |= w & ((1u64 << bit) - 1);
+                        scan += (bit / 8) as usize;
+                        break 'words;
+                    }
+                    high |= w0 | w1;
+                    scan += 16;
                 }
-                high |= w;
-                scan += 8;
+                // Fewer than 16 bytes left: at most one word.
+                let rest = chunks.remainder();
+                if rest.len() >= 8 {
+                    let w = load8(rest, 0);
+                    let hit = newline_flags(w);
+                    if hit != 0 {
+                        let bit = hit.trailing_zeros() & !7;
+                        high |= w & ((1u64 << bit) - 1);
+                        scan += (bit / 8) as usize;
+                        break 'words;
+                    }
+                    high |= w;
+                    scan += 8;
+                }
             }
             while scan < self.filled && data[scan] != b'\n' {
                 high |= u64::from(data[scan]);
@@ -338,21 +370,28 @@ impl LineReader {
             Delimiter::Whitespace | Delimiter::Auto => {
                 let data = &self.data[..];
                 let mut i = start;
-                loop {
-                    while i < end && is_split_space(data[i]) {
-                        i += 1;
-                    }
-                    if i == end {
-                        break;
-                    }
+                while i < end && is_split_space(data[i]) {
+                    i += 1;
+                }
+                while i < end {
                     let t = i;
                     let mut value = f64::NAN;
                     // `t < end ≤ filled`: the window is within the content and its slack.
                     let w: &[u8; TOKEN_WINDOW] = data[t..t + TOKEN_WINDOW].try_into().unwrap();
                     match fast_decimal(w) {
-                        Some((v, n)) if t + n == end || is_split_space(data[t + n]) => {
+                        // The byte at `end` is a line ending (`'\r'` or `'\n'`), so a number
+                        // read by `fast_decimal` stops at or before it, and white space there
+                        // also covers the line's end; the number's length is below the window.
+                        Some((v, n)) if is_split_space(w[n % TOKEN_WINDOW]) => {
                             value = v;
                             i = t + n;
+                            self.spans.push((t, i, value));
+                            // The byte after the number is white space (or the line's end).
+                            i += 1;
+                            while i < end && is_split_space(data[i]) {
+                                i += 1;
+                            }
+                            continue;
                         }
                         _ => match plain_decimal_prefix(data, t, end) {
                             Some((v, stop)) if stop == end || is_split_space(data[stop]) => {
@@ -367,6 +406,9 @@ impl LineReader {
                         },
                     }
                     self.spans.push((t, i, value));
+                    while i < end && is_split_space(data[i]) {
+                        i += 1;
+                    }
                 }
             }
         }
@@ -470,11 +512,12 @@ fn leading_digits(x: u64) -> usize {
 /// Value of the first `n` (≤ 8) digits of a [`digit_word`]: the digits are shifted to the top
 /// of the word (leading zeros below; nothing kept for `n = 0`) and combined by three
 /// multiplications (pairs, then groups of four, then eight: fast_float's
-/// `parse_eight_digits_unrolled`).
+/// `parse_eight_digits_unrolled`). No branch: the shift by `8·(8 − n)` is made of two
+/// shifts by half of it (each below 64, so that `n = 0` shifts everything out).
 #[inline(always)]
 fn digits_value(x: u64, n: usize) -> u64 {
-    // n = 0: nothing is kept (the shift by 64 is None).
-    let mut v = x.checked_shl(64 - 8 * n as u32).unwrap_or(0);
+    let half = 4 * (8 - n as u32);
+    let mut v = (x << half) << half;
     v = v.wrapping_mul(10).wrapping_add(v >> 8);
     (((v & 0x0000_00FF_0000_00FF).wrapping_mul(0x000F_4240_0000_0064))
         .wrapping_add(((v >> 16) & 0x0000_00FF_0000_00FF).wrapping_mul(0x0000_2710_0000_0001)))
@@ -580,9 +623,16 @@ fn plain_decimal_prefix(buf: &[u8], mut i: usize, end: usize) -> Option<(f64, us
     // decimals ≤ 19.
     let k = exp - decimals as i32;
     let p = EXACT_POW10.get(k.unsigned_abs() as usize)?;
-    // m ≤ 2⁵³: the conversion is exact.
-    let v = if k >= 0 { m as f64 * p } else { m as f64 / p };
-    Some((if neg { -v } else { v }, i))
+    // m ≤ 2⁵³: the conversion (signed: one instruction) is exact.
+    let v = if k >= 0 { m as i64 as f64 * p } else { m as i64 as f64 / p };
+    Some((with_sign(v, neg), i))
+}
+
+/// `-v` if `neg`, else `v`, for `v` ≥ +0 (a quotient or product of non-negative numbers):
+/// the sign bit set without a branch.
+#[inline(always)]
+fn with_sign(v: f64, neg: bool) -> f64 {
+    f64::from_bits(v.to_bits() | (u64::from(neg) << 63))
 }
 
 /// Little-endian load of the 8 bytes from `w[i]` on, xor `'0'` in every byte (a
@@ -650,22 +700,38 @@ fn fast_decimal(w: &[u8; TOKEN_WINDOW]) -> Option<(f64, usize)> {
         let c = w[i + 1];
         let e_neg = c == b'-';
         let es = i + 1 + usize::from(e_neg | (c == b'+'));
-        let y = window_digits(w, es);
-        let k = leading_digits(y);
-        if k == 0 || k > 3 {
+        // Byte by byte (exponents are short): a digit's value, anything else above 9.
+        // `es + 3` < 23 < TOKEN_WINDOW: the `%` only spares bounds checks.
+        let digit = |j: usize| u32::from(w[j % TOKEN_WINDOW].wrapping_sub(b'0'));
+        let mut e = digit(es);
+        if e > 9 {
             return None;
         }
+        let mut k = 1;
+        let d1 = digit(es + 1);
+        if d1 <= 9 {
+            e = 10 * e + d1;
+            k = 2;
+            let d2 = digit(es + 2);
+            if d2 <= 9 {
+                if digit(es + 3) <= 9 {
+                    return None;
+                }
+                e = 10 * e + d2;
+                k = 3;
+            }
+        }
         // At most 3 digits: below 1000.
-        let e = digits_value(y, k) as i32;
+        let e = e as i32;
         exp = if e_neg { -e } else { e };
         i = es + k;
     }
     // decimals ≤ 15.
     let k = exp - decimals as i32;
     let p10 = *EXACT_POW10.get(k.unsigned_abs() as usize)?;
-    // m ≤ 2⁵³: the conversion is exact.
-    let v = if k >= 0 { m as f64 * p10 } else { m as f64 / p10 };
-    Some((if neg { -v } else { v }, i))
+    // m ≤ 2⁵³: the conversion (signed: one instruction) is exact.
+    let v = if k >= 0 { m as i64 as f64 * p10 } else { m as i64 as f64 / p10 };
+    Some((with_sign(v, neg), i))
 }
 
 /// Parse a finite number; the error message quotes the token.
