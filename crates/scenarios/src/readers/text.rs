@@ -87,6 +87,39 @@ fn newline_flags(w: u64) -> u64 {
     x.wrapping_sub(ONES) & !x & HIGHS
 }
 
+/// For the 16 bytes of `c`, one bit per byte (bit k for `c[k]`): the bytes that are `'\n'`,
+/// and the bytes with their high bit set (not ASCII). SSE2 (part of every x86-64): two
+/// byte-wise compares and masks.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn chunk_flags(c: &[u8; 16]) -> (u32, u32) {
+    use std::arch::x86_64::{_mm_cmpeq_epi8, _mm_movemask_epi8, _mm_set1_epi8, _mm_set_epi64x};
+    let lo = u64::from_le_bytes(c[..8].try_into().unwrap()) as i64;
+    let hi = u64::from_le_bytes(c[8..].try_into().unwrap()) as i64;
+    // SAFETY: these intrinsics only need SSE2, which every x86-64 target has (they touch no
+    // memory).
+    unsafe {
+        let v = _mm_set_epi64x(hi, lo);
+        let nl = _mm_movemask_epi8(_mm_cmpeq_epi8(v, _mm_set1_epi8(b'\n' as i8))) as u32;
+        (nl, _mm_movemask_epi8(v) as u32)
+    }
+}
+
+/// [`chunk_flags`] without SIMD, byte by byte (other targets; tests).
+#[cfg_attr(target_arch = "x86_64", allow(dead_code))]
+#[inline(always)]
+fn chunk_flags_portable(c: &[u8; 16]) -> (u32, u32) {
+    let (mut nl, mut hi) = (0u32, 0u32);
+    for (k, &b) in c.iter().enumerate() {
+        nl |= u32::from(b == b'\n') << k;
+        hi |= u32::from(b >> 7) << k;
+    }
+    (nl, hi)
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+use chunk_flags_portable as chunk_flags;
+
 /// White space as `str::split_ascii_whitespace` splits on (`u8::is_ascii_whitespace`).
 #[inline(always)]
 fn is_split_space(c: u8) -> bool {
@@ -184,36 +217,31 @@ impl LineReader {
 
     /// Read one physical line (in place in the buffer); `false` at end of file.
     ///
-    /// The end of the line is searched for sixteen bytes at a time (two words), then eight,
-    /// then byte by byte near the end of the content ([`newline_flags`]), the bytes up to it
-    /// or-ed together to know if the line is ASCII.
+    /// The end of the line is searched for sixteen bytes at a time ([`chunk_flags`]: a mask
+    /// of the `'\n'` bytes and one of the non-ASCII bytes), then, near the end of the
+    /// content, one word ([`newline_flags`]) and byte by byte; the bytes up to it are checked
+    /// on the way to know if the line is ASCII.
     fn read_physical(&mut self) -> Result<bool, ReadError> {
         if self.eof {
             return Ok(false);
         }
         let mut scan = self.pos;
         let mut high = 0u64;
+        let mut non_ascii = 0u32;
         let nl_end = loop {
             let data = &self.data[..];
             'words: {
                 let mut chunks = data[scan..self.filled].chunks_exact(16);
                 for c in chunks.by_ref() {
-                    let (w0, w1) = (load8(c, 0), load8(c, 8));
-                    let (h0, h1) = (newline_flags(w0), newline_flags(w1));
-                    if h0 | h1 != 0 {
-                        let (w, hit) = if h0 != 0 {
-                            (w0, h0)
-                        } else {
-                            high |= w0;
-                            scan += 8;
-                            (w1, h1)
-                        };
-                        let bit = hit.trailing_zeros() & !7;
-                        high |= w & ((1u64 << bit) - 1);
-                        scan += (bit / 8) as usize;
+                    let (nl, hi) = chunk_flags(c.try_into().unwrap());
+                    if nl != 0 {
+                        let k = nl.trailing_zeros();
+                        // Bit k is the first '\n': the bits below it are the line's bytes.
+                        non_ascii |= hi & ((1u32 << k) - 1);
+                        scan += k as usize;
                         break 'words;
                     }
-                    high |= w0 | w1;
+                    non_ascii |= hi;
                     scan += 16;
                 }
                 // Fewer than 16 bytes left: at most one word.
@@ -249,7 +277,7 @@ impl LineReader {
         };
         let start = self.pos;
         self.pos = nl_end;
-        self.ascii = high & HIGHS == 0;
+        self.ascii = high & HIGHS == 0 && non_ascii == 0;
         if !self.ascii && std::str::from_utf8(&self.data[start..nl_end]).is_err() {
             return Err(ReadError::line(&self.file, self.line_no + 1, "not valid UTF-8 text"));
         }
@@ -1070,6 +1098,22 @@ mod tests {
         let mut r = reader("a ,\u{3000}b\u{3000}, 1.5 ,\n", TextOptions::default());
         assert!(r.next_record().unwrap_or(false));
         assert_eq!((r.len(), r.token(0), r.token(1), r.f64(2, "x").ok()), (3, "a", "b", Some(1.5)));
+    }
+
+    /// The SIMD flags of a 16-byte chunk are those of the portable byte loop.
+    #[test]
+    fn readers_text_chunk_flags() {
+        let mut seed = 0x1234_5678_9ABC_DEF1u64;
+        for _ in 0..10_000 {
+            let mut c = [0u8; 16];
+            for b in &mut c {
+                seed ^= seed << 13;
+                seed ^= seed >> 7;
+                seed ^= seed << 17;
+                *b = [b'\n', b'1', b' ', 0xC3, 0x80, b'\r', 0xFF, b'e'][(seed % 8) as usize];
+            }
+            assert_eq!(chunk_flags(&c), chunk_flags_portable(&c), "{c:?}");
+        }
     }
 
     #[test]
