@@ -396,9 +396,14 @@ impl LineReader {
                 }
             }
             Delimiter::Whitespace | Delimiter::Auto => {
+                // Filled in a local vector (its length kept in a register), put back after.
+                let mut spans = std::mem::take(&mut self.spans);
                 let data = &self.data[..];
+                // Bounded by the line: `line.get(i)` is also the test `i < end`.
+                let line = &data[..end];
+                let space_at = |i: usize| line.get(i).is_some_and(|&c| is_split_space(c));
                 let mut i = start;
-                while i < end && is_split_space(data[i]) {
+                while space_at(i) {
                     i += 1;
                 }
                 while i < end {
@@ -411,12 +416,10 @@ impl LineReader {
                         // read by `fast_decimal` stops at or before it, and white space there
                         // also covers the line's end; the number's length is below the window.
                         Some((v, n)) if is_split_space(w[n % TOKEN_WINDOW]) => {
-                            value = v;
-                            i = t + n;
-                            self.spans.push((t, i, value));
+                            spans.push((t, t + n, v));
                             // The byte after the number is white space (or the line's end).
-                            i += 1;
-                            while i < end && is_split_space(data[i]) {
+                            i = t + n + 1;
+                            while space_at(i) {
                                 i += 1;
                             }
                             continue;
@@ -433,11 +436,12 @@ impl LineReader {
                             }
                         },
                     }
-                    self.spans.push((t, i, value));
-                    while i < end && is_split_space(data[i]) {
+                    spans.push((t, i, value));
+                    while space_at(i) {
                         i += 1;
                     }
                 }
+                self.spans = spans;
             }
         }
     }
