@@ -17,7 +17,7 @@
 //! read eight at a time) and by `str::parse::<f64>` otherwise; NaN and infinities are
 //! rejected. With white space as the delimiter, the fast path runs while the line is split
 //! (one pass over its bytes), and [`LineReader::f64`] returns the value it found; there, the
-//! common shapes (at most 16 digits, at most 3 exponent digits) are read from a fixed-size
+//! common shapes (at most 14 digits, at most 3 exponent digits) are read from a fixed-size
 //! window at the token's start with no end bound (`fast_decimal`: the line always ends at a
 //! byte that stops a number), the others with the bounded reader.
 
@@ -104,6 +104,40 @@ fn chunk_flags(c: &[u8; 16]) -> (u32, u32) {
         (nl, _mm_movemask_epi8(v) as u32)
     }
 }
+
+/// The bytes of `c` that are not ASCII digits, one bit per byte (bit k for `c[k]`), and bit
+/// 16 set (so that the trailing zeros count at most 16). SSE2: the bytes minus `'0'` are
+/// digits where their unsigned minimum with 9 is themselves.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn non_digit_mask(c: &[u8; 16]) -> u32 {
+    use std::arch::x86_64::{
+        _mm_cmpeq_epi8, _mm_min_epu8, _mm_movemask_epi8, _mm_set1_epi8, _mm_set_epi64x, _mm_sub_epi8,
+    };
+    let lo = u64::from_le_bytes(c[..8].try_into().unwrap()) as i64;
+    let hi = u64::from_le_bytes(c[8..].try_into().unwrap()) as i64;
+    // SAFETY: these intrinsics only need SSE2, which every x86-64 target has (they touch no
+    // memory).
+    let digits = unsafe {
+        let d = _mm_sub_epi8(_mm_set_epi64x(hi, lo), _mm_set1_epi8(b'0' as i8));
+        _mm_movemask_epi8(_mm_cmpeq_epi8(_mm_min_epu8(d, _mm_set1_epi8(9)), d)) as u32
+    };
+    (!digits & 0xFFFF) | 0x1_0000
+}
+
+/// [`non_digit_mask`] without SIMD, byte by byte (other targets; tests).
+#[cfg_attr(target_arch = "x86_64", allow(dead_code))]
+#[inline(always)]
+fn non_digit_mask_portable(c: &[u8; 16]) -> u32 {
+    let mut m = 0x1_0000u32;
+    for (k, &b) in c.iter().enumerate() {
+        m |= u32::from(!b.is_ascii_digit()) << k;
+    }
+    m
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+use non_digit_mask_portable as non_digit_mask;
 
 /// [`chunk_flags`] without SIMD, byte by byte (other targets; tests).
 #[cfg_attr(target_arch = "x86_64", allow(dead_code))]
@@ -679,10 +713,12 @@ fn window_digits(w: &[u8; TOKEN_WINDOW], i: usize) -> u64 {
 /// at a byte that is not part of a number (white space, the line ending, or the `'\n'` put
 /// after a last line without one), so the digit runs stop there by themselves.
 ///
-/// Shapes: `[+-]` then at most 7 digits, a point and at most 15 more digits (16 in all), or
-/// at most 7 digits and no point; then optionally `e`/`E`, `[+-]` and 1 to 3 digits. The
-/// mantissa is read in at most two 8-byte steps (the point squeezed out of the first word as
-/// in [`plain_decimal_prefix`]), the exponent in one. Returns the value (the same bits as
+/// Shapes: `[+-]` then at most 7 digits, a point and more digits (at most 14 digits in all,
+/// the next non-digit within 16 bytes after the sign), or at most 7 digits and no point; then
+/// optionally `e`/`E`, `[+-]` and 1 to 3 digits. The digits are located by one mask of the
+/// 16 bytes after the sign ([`non_digit_mask`]), their value read in at most two 8-byte steps
+/// (the point squeezed out of the first word as in [`plain_decimal_prefix`]), the exponent
+/// byte by byte. Returns the value (the same bits as
 /// `str::parse`, by the same Clinger conditions) and the token's length so far (the caller
 /// checks that white space or the line's end follows); `None` for anything else, left to
 /// [`plain_decimal_prefix`].
@@ -692,31 +728,33 @@ fn fast_decimal(w: &[u8; TOKEN_WINDOW]) -> Option<(f64, usize)> {
     let neg = c == b'-';
     let s = usize::from(neg | (c == b'+'));
     let x = window_digits(w, s);
-    let p = leading_digits(x);
+    // Bit k: byte `s + k` is not a digit (bit 16 always set).
+    let nd_mask = non_digit_mask(w[s..s + 16].try_into().unwrap());
+    let p = nd_mask.trailing_zeros() as usize;
     let (mut m, n_digits, decimals, mut i);
-    if p < 8 && (x >> (8 * p)) as u8 == b'.' ^ b'0' {
+    if p < 8 && w[s + p] == b'.' {
+        // Digits after the point: up to the next non-digit, which must be within the 16
+        // bytes (else left to the bounded reader).
+        let d = (nd_mask >> (p + 1)).trailing_zeros() as usize;
+        if p + 1 + d >= 16 {
+            return None;
+        }
+        let nd = p + d;
         // Digits before the point, then the bytes after it.
         let below = (1u64 << (8 * p)) - 1;
         let xs = (x & below) | (window_digits(w, s + 1) & !below);
-        let n = leading_digits(xs);
-        m = digits_value(xs, n);
-        i = s + n + 1;
-        let mut nd = n;
-        if n == 8 {
-            let y = window_digits(w, i);
-            let n2 = leading_digits(y);
-            if n2 == 8 {
-                return None;
-            }
-            // m < 10⁸, n2 < 8: no overflow.
-            m = m * POW10_U64[n2] + digits_value(y, n2);
-            i += n2;
-            nd += n2;
+        m = digits_value(xs, nd.min(8));
+        if nd > 8 {
+            // The 9th digit is at `s + 9` (8 digits and the point before it); nd ≤ 14, so
+            // m < 10⁸ and fewer than 8 more digits: no overflow.
+            let n2 = nd - 8;
+            m = m * POW10_U64[n2] + digits_value(window_digits(w, s + 9), n2);
         }
+        i = s + p + 1 + d;
         n_digits = nd;
-        decimals = nd - p;
+        decimals = d;
     } else {
-        if p == 8 {
+        if p >= 8 {
             return None;
         }
         m = digits_value(x, p);
@@ -1104,7 +1142,7 @@ mod tests {
         assert_eq!((r.len(), r.token(0), r.token(1), r.f64(2, "x").ok()), (3, "a", "b", Some(1.5)));
     }
 
-    /// The SIMD flags of a 16-byte chunk are those of the portable byte loop.
+    /// The SIMD masks of a 16-byte chunk are those of the portable byte loops.
     #[test]
     fn readers_text_chunk_flags() {
         let mut seed = 0x1234_5678_9ABC_DEF1u64;
@@ -1114,9 +1152,13 @@ mod tests {
                 seed ^= seed << 13;
                 seed ^= seed >> 7;
                 seed ^= seed << 17;
-                *b = [b'\n', b'1', b' ', 0xC3, 0x80, b'\r', 0xFF, b'e'][(seed % 8) as usize];
+                *b = [
+                    b'\n', b'1', b' ', 0xC3, 0x80, b'\r', 0xFF, b'e', b'0', b'9', b'/', b':', b'.', 0xB9,
+                    0xB0, b'5',
+                ][(seed % 16) as usize];
             }
             assert_eq!(chunk_flags(&c), chunk_flags_portable(&c), "{c:?}");
+            assert_eq!(non_digit_mask(&c), non_digit_mask_portable(&c), "{c:?}");
         }
     }
 
