@@ -17,7 +17,7 @@
 //! read eight at a time) and by `str::parse::<f64>` otherwise; NaN and infinities are
 //! rejected. With white space as the delimiter, the fast path runs while the line is split
 //! (one pass over its bytes), and [`LineReader::f64`] returns the value it found; there, the
-//! common shapes (at most 16 digits, at most 3 exponent digits) are read from a fixed-size
+//! common shapes (at most 14 digits, at most 3 exponent digits) are read from a fixed-size
 //! window at the token's start with no end bound (`fast_decimal`: the line always ends at a
 //! byte that stops a number), the others with the bounded reader.
 
@@ -77,6 +77,82 @@ const HIGHS: u64 = 0x8080_8080_8080_8080;
 fn load8(buf: &[u8], i: usize) -> u64 {
     u64::from_le_bytes(buf[i..i + 8].try_into().unwrap())
 }
+
+/// The high bit of the first `'\n'` byte of `w`, and possibly of later bytes (a zero-byte
+/// test on `w` xor `'\n'`: its lowest set bit is exact, the borrows only go upwards); 0 if
+/// there is none.
+#[inline(always)]
+fn newline_flags(w: u64) -> u64 {
+    let x = w ^ (ONES * u64::from(b'\n'));
+    x.wrapping_sub(ONES) & !x & HIGHS
+}
+
+/// For the 16 bytes of `c`, one bit per byte (bit k for `c[k]`): the bytes that are `'\n'`,
+/// and the bytes with their high bit set (not ASCII). SSE2 (part of every x86-64): two
+/// byte-wise compares and masks.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn chunk_flags(c: &[u8; 16]) -> (u32, u32) {
+    use std::arch::x86_64::{_mm_cmpeq_epi8, _mm_movemask_epi8, _mm_set1_epi8, _mm_set_epi64x};
+    let lo = u64::from_le_bytes(c[..8].try_into().unwrap()) as i64;
+    let hi = u64::from_le_bytes(c[8..].try_into().unwrap()) as i64;
+    // SAFETY: these intrinsics only need SSE2, which every x86-64 target has (they touch no
+    // memory).
+    unsafe {
+        let v = _mm_set_epi64x(hi, lo);
+        let nl = _mm_movemask_epi8(_mm_cmpeq_epi8(v, _mm_set1_epi8(b'\n' as i8))) as u32;
+        (nl, _mm_movemask_epi8(v) as u32)
+    }
+}
+
+/// The bytes of `c` that are not ASCII digits, one bit per byte (bit k for `c[k]`), and bit
+/// 16 set (so that the trailing zeros count at most 16). SSE2: the bytes minus `'0'` are
+/// digits where their unsigned minimum with 9 is themselves.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn non_digit_mask(c: &[u8; 16]) -> u32 {
+    use std::arch::x86_64::{
+        _mm_cmpeq_epi8, _mm_min_epu8, _mm_movemask_epi8, _mm_set1_epi8, _mm_set_epi64x, _mm_sub_epi8,
+    };
+    let lo = u64::from_le_bytes(c[..8].try_into().unwrap()) as i64;
+    let hi = u64::from_le_bytes(c[8..].try_into().unwrap()) as i64;
+    // SAFETY: these intrinsics only need SSE2, which every x86-64 target has (they touch no
+    // memory).
+    let digits = unsafe {
+        let d = _mm_sub_epi8(_mm_set_epi64x(hi, lo), _mm_set1_epi8(b'0' as i8));
+        _mm_movemask_epi8(_mm_cmpeq_epi8(_mm_min_epu8(d, _mm_set1_epi8(9)), d)) as u32
+    };
+    (!digits & 0xFFFF) | 0x1_0000
+}
+
+/// [`non_digit_mask`] without SIMD, byte by byte (other targets; tests).
+#[cfg_attr(target_arch = "x86_64", allow(dead_code))]
+#[inline(always)]
+fn non_digit_mask_portable(c: &[u8; 16]) -> u32 {
+    let mut m = 0x1_0000u32;
+    for (k, &b) in c.iter().enumerate() {
+        m |= u32::from(!b.is_ascii_digit()) << k;
+    }
+    m
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+use non_digit_mask_portable as non_digit_mask;
+
+/// [`chunk_flags`] without SIMD, byte by byte (other targets; tests).
+#[cfg_attr(target_arch = "x86_64", allow(dead_code))]
+#[inline(always)]
+fn chunk_flags_portable(c: &[u8; 16]) -> (u32, u32) {
+    let (mut nl, mut hi) = (0u32, 0u32);
+    for (k, &b) in c.iter().enumerate() {
+        nl |= u32::from(b == b'\n') << k;
+        hi |= u32::from(b >> 7) << k;
+    }
+    (nl, hi)
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+use chunk_flags_portable as chunk_flags;
 
 /// White space as `str::split_ascii_whitespace` splits on (`u8::is_ascii_whitespace`).
 #[inline(always)]
@@ -175,29 +251,47 @@ impl LineReader {
 
     /// Read one physical line (in place in the buffer); `false` at end of file.
     ///
-    /// The end of the line is searched for eight bytes at a time (a zero-byte test on the
-    /// bytes xor `'\n'`: its lowest set bit is exact, the borrows only go upwards), the bytes
-    /// up to it or-ed together to know if the line is ASCII.
+    /// The end of the line is searched for sixteen bytes at a time ([`chunk_flags`]: a mask
+    /// of the `'\n'` bytes and one of the non-ASCII bytes), then, near the end of the
+    /// content, one word ([`newline_flags`]) and byte by byte; the bytes up to it are checked
+    /// on the way to know if the line is ASCII.
     fn read_physical(&mut self) -> Result<bool, ReadError> {
         if self.eof {
             return Ok(false);
         }
         let mut scan = self.pos;
         let mut high = 0u64;
+        let mut non_ascii = 0u32;
         let nl_end = loop {
             let data = &self.data[..];
-            while scan + 8 <= self.filled {
-                let w = load8(data, scan);
-                let x = w ^ (ONES * u64::from(b'\n'));
-                let hit = x.wrapping_sub(ONES) & !x & HIGHS;
-                if hit != 0 {
-                    let bit = hit.trailing_zeros() & !7;
-                    high |= w & ((1u64 << bit) - 1);
-                    scan += (bit / 8) as usize;
-                    break;
+            'words: {
+                let mut chunks = data[scan..self.filled].chunks_exact(16);
+                for c in chunks.by_ref() {
+                    let (nl, hi) = chunk_flags(c.try_into().unwrap());
+                    if nl != 0 {
+                        let k = nl.trailing_zeros();
+                        // Bit k is the first '\n': the bits below it are the line's bytes.
+                        non_ascii |= hi & ((1u32 << k) - 1);
+                        scan += k as usize;
+                        break 'words;
+                    }
+                    non_ascii |= hi;
+                    scan += 16;
                 }
-                high |= w;
-                scan += 8;
+                // Fewer than 16 bytes left: at most one word.
+                let rest = chunks.remainder();
+                if rest.len() >= 8 {
+                    let w = load8(rest, 0);
+                    let hit = newline_flags(w);
+                    if hit != 0 {
+                        let bit = hit.trailing_zeros() & !7;
+                        high |= w & ((1u64 << bit) - 1);
+                        scan += (bit / 8) as usize;
+                        break 'words;
+                    }
+                    high |= w;
+                    scan += 8;
+                }
             }
             while scan < self.filled && data[scan] != b'\n' {
                 high |= u64::from(data[scan]);
@@ -217,7 +311,7 @@ impl LineReader {
         };
         let start = self.pos;
         self.pos = nl_end;
-        self.ascii = high & HIGHS == 0;
+        self.ascii = high & HIGHS == 0 && non_ascii == 0;
         if !self.ascii && std::str::from_utf8(&self.data[start..nl_end]).is_err() {
             return Err(ReadError::line(&self.file, self.line_no + 1, "not valid UTF-8 text"));
         }
@@ -336,23 +430,33 @@ impl LineReader {
                 }
             }
             Delimiter::Whitespace | Delimiter::Auto => {
+                // Filled in a local vector (its length kept in a register), put back after.
+                let mut spans = std::mem::take(&mut self.spans);
                 let data = &self.data[..];
+                // Bounded by the line: `line.get(i)` is also the test `i < end`.
+                let line = &data[..end];
+                let space_at = |i: usize| line.get(i).is_some_and(|&c| is_split_space(c));
                 let mut i = start;
-                loop {
-                    while i < end && is_split_space(data[i]) {
-                        i += 1;
-                    }
-                    if i == end {
-                        break;
-                    }
+                while space_at(i) {
+                    i += 1;
+                }
+                while i < end {
                     let t = i;
                     let mut value = f64::NAN;
                     // `t < end ≤ filled`: the window is within the content and its slack.
                     let w: &[u8; TOKEN_WINDOW] = data[t..t + TOKEN_WINDOW].try_into().unwrap();
                     match fast_decimal(w) {
-                        Some((v, n)) if t + n == end || is_split_space(data[t + n]) => {
-                            value = v;
-                            i = t + n;
+                        // The byte at `end` is a line ending (`'\r'` or `'\n'`), so a number
+                        // read by `fast_decimal` stops at or before it, and white space there
+                        // also covers the line's end; the number's length is below the window.
+                        Some((v, n)) if is_split_space(w[n % TOKEN_WINDOW]) => {
+                            spans.push((t, t + n, v));
+                            // The byte after the number is white space (or the line's end).
+                            i = t + n + 1;
+                            while space_at(i) {
+                                i += 1;
+                            }
+                            continue;
                         }
                         _ => match plain_decimal_prefix(data, t, end) {
                             Some((v, stop)) if stop == end || is_split_space(data[stop]) => {
@@ -366,8 +470,12 @@ impl LineReader {
                             }
                         },
                     }
-                    self.spans.push((t, i, value));
+                    spans.push((t, i, value));
+                    while space_at(i) {
+                        i += 1;
+                    }
                 }
+                self.spans = spans;
             }
         }
     }
@@ -470,11 +578,12 @@ fn leading_digits(x: u64) -> usize {
 /// Value of the first `n` (≤ 8) digits of a [`digit_word`]: the digits are shifted to the top
 /// of the word (leading zeros below; nothing kept for `n = 0`) and combined by three
 /// multiplications (pairs, then groups of four, then eight: fast_float's
-/// `parse_eight_digits_unrolled`).
+/// `parse_eight_digits_unrolled`). No branch: the shift by `8·(8 − n)` is made of two
+/// shifts by half of it (each below 64, so that `n = 0` shifts everything out).
 #[inline(always)]
 fn digits_value(x: u64, n: usize) -> u64 {
-    // n = 0: nothing is kept (the shift by 64 is None).
-    let mut v = x.checked_shl(64 - 8 * n as u32).unwrap_or(0);
+    let half = 4 * (8 - n as u32);
+    let mut v = (x << half) << half;
     v = v.wrapping_mul(10).wrapping_add(v >> 8);
     (((v & 0x0000_00FF_0000_00FF).wrapping_mul(0x000F_4240_0000_0064))
         .wrapping_add(((v >> 16) & 0x0000_00FF_0000_00FF).wrapping_mul(0x0000_2710_0000_0001)))
@@ -580,9 +689,16 @@ fn plain_decimal_prefix(buf: &[u8], mut i: usize, end: usize) -> Option<(f64, us
     // decimals ≤ 19.
     let k = exp - decimals as i32;
     let p = EXACT_POW10.get(k.unsigned_abs() as usize)?;
-    // m ≤ 2⁵³: the conversion is exact.
-    let v = if k >= 0 { m as f64 * p } else { m as f64 / p };
-    Some((if neg { -v } else { v }, i))
+    // m ≤ 2⁵³: the conversion (signed: one instruction) is exact.
+    let v = if k >= 0 { m as i64 as f64 * p } else { m as i64 as f64 / p };
+    Some((with_sign(v, neg), i))
+}
+
+/// `-v` if `neg`, else `v`, for `v` ≥ +0 (a quotient or product of non-negative numbers):
+/// the sign bit set without a branch.
+#[inline(always)]
+fn with_sign(v: f64, neg: bool) -> f64 {
+    f64::from_bits(v.to_bits() | (u64::from(neg) << 63))
 }
 
 /// Little-endian load of the 8 bytes from `w[i]` on, xor `'0'` in every byte (a
@@ -597,10 +713,12 @@ fn window_digits(w: &[u8; TOKEN_WINDOW], i: usize) -> u64 {
 /// at a byte that is not part of a number (white space, the line ending, or the `'\n'` put
 /// after a last line without one), so the digit runs stop there by themselves.
 ///
-/// Shapes: `[+-]` then at most 7 digits, a point and at most 15 more digits (16 in all), or
-/// at most 7 digits and no point; then optionally `e`/`E`, `[+-]` and 1 to 3 digits. The
-/// mantissa is read in at most two 8-byte steps (the point squeezed out of the first word as
-/// in [`plain_decimal_prefix`]), the exponent in one. Returns the value (the same bits as
+/// Shapes: `[+-]` then at most 7 digits, a point and more digits (at most 14 digits in all,
+/// the next non-digit within 16 bytes after the sign), or at most 7 digits and no point; then
+/// optionally `e`/`E`, `[+-]` and 1 to 3 digits. The digits are located by one mask of the
+/// 16 bytes after the sign ([`non_digit_mask`]), their value read in at most two 8-byte steps
+/// (the point squeezed out of the first word as in [`plain_decimal_prefix`]), the exponent
+/// byte by byte. Returns the value (the same bits as
 /// `str::parse`, by the same Clinger conditions) and the token's length so far (the caller
 /// checks that white space or the line's end follows); `None` for anything else, left to
 /// [`plain_decimal_prefix`].
@@ -610,31 +728,33 @@ fn fast_decimal(w: &[u8; TOKEN_WINDOW]) -> Option<(f64, usize)> {
     let neg = c == b'-';
     let s = usize::from(neg | (c == b'+'));
     let x = window_digits(w, s);
-    let p = leading_digits(x);
+    // Bit k: byte `s + k` is not a digit (bit 16 always set).
+    let nd_mask = non_digit_mask(w[s..s + 16].try_into().unwrap());
+    let p = nd_mask.trailing_zeros() as usize;
     let (mut m, n_digits, decimals, mut i);
-    if p < 8 && (x >> (8 * p)) as u8 == b'.' ^ b'0' {
+    if p < 8 && w[s + p] == b'.' {
+        // Digits after the point: up to the next non-digit, which must be within the 16
+        // bytes (else left to the bounded reader).
+        let d = (nd_mask >> (p + 1)).trailing_zeros() as usize;
+        if p + 1 + d >= 16 {
+            return None;
+        }
+        let nd = p + d;
         // Digits before the point, then the bytes after it.
         let below = (1u64 << (8 * p)) - 1;
         let xs = (x & below) | (window_digits(w, s + 1) & !below);
-        let n = leading_digits(xs);
-        m = digits_value(xs, n);
-        i = s + n + 1;
-        let mut nd = n;
-        if n == 8 {
-            let y = window_digits(w, i);
-            let n2 = leading_digits(y);
-            if n2 == 8 {
-                return None;
-            }
-            // m < 10⁸, n2 < 8: no overflow.
-            m = m * POW10_U64[n2] + digits_value(y, n2);
-            i += n2;
-            nd += n2;
+        m = digits_value(xs, nd.min(8));
+        if nd > 8 {
+            // The 9th digit is at `s + 9` (8 digits and the point before it); nd ≤ 14, so
+            // m < 10⁸ and fewer than 8 more digits: no overflow.
+            let n2 = nd - 8;
+            m = m * POW10_U64[n2] + digits_value(window_digits(w, s + 9), n2);
         }
+        i = s + p + 1 + d;
         n_digits = nd;
-        decimals = nd - p;
+        decimals = d;
     } else {
-        if p == 8 {
+        if p >= 8 {
             return None;
         }
         m = digits_value(x, p);
@@ -650,22 +770,38 @@ fn fast_decimal(w: &[u8; TOKEN_WINDOW]) -> Option<(f64, usize)> {
         let c = w[i + 1];
         let e_neg = c == b'-';
         let es = i + 1 + usize::from(e_neg | (c == b'+'));
-        let y = window_digits(w, es);
-        let k = leading_digits(y);
-        if k == 0 || k > 3 {
+        // Byte by byte (exponents are short): a digit's value, anything else above 9.
+        // `es + 3` < 23 < TOKEN_WINDOW: the `%` only spares bounds checks.
+        let digit = |j: usize| u32::from(w[j % TOKEN_WINDOW].wrapping_sub(b'0'));
+        let mut e = digit(es);
+        if e > 9 {
             return None;
         }
+        let mut k = 1;
+        let d1 = digit(es + 1);
+        if d1 <= 9 {
+            e = 10 * e + d1;
+            k = 2;
+            let d2 = digit(es + 2);
+            if d2 <= 9 {
+                if digit(es + 3) <= 9 {
+                    return None;
+                }
+                e = 10 * e + d2;
+                k = 3;
+            }
+        }
         // At most 3 digits: below 1000.
-        let e = digits_value(y, k) as i32;
+        let e = e as i32;
         exp = if e_neg { -e } else { e };
         i = es + k;
     }
     // decimals ≤ 15.
     let k = exp - decimals as i32;
     let p10 = *EXACT_POW10.get(k.unsigned_abs() as usize)?;
-    // m ≤ 2⁵³: the conversion is exact.
-    let v = if k >= 0 { m as f64 * p10 } else { m as f64 / p10 };
-    Some((if neg { -v } else { v }, i))
+    // m ≤ 2⁵³: the conversion (signed: one instruction) is exact.
+    let v = if k >= 0 { m as i64 as f64 * p10 } else { m as i64 as f64 / p10 };
+    Some((with_sign(v, neg), i))
 }
 
 /// Parse a finite number; the error message quotes the token.
@@ -1004,6 +1140,26 @@ mod tests {
         let mut r = reader("a ,\u{3000}b\u{3000}, 1.5 ,\n", TextOptions::default());
         assert!(r.next_record().unwrap_or(false));
         assert_eq!((r.len(), r.token(0), r.token(1), r.f64(2, "x").ok()), (3, "a", "b", Some(1.5)));
+    }
+
+    /// The SIMD masks of a 16-byte chunk are those of the portable byte loops.
+    #[test]
+    fn readers_text_chunk_flags() {
+        let mut seed = 0x1234_5678_9ABC_DEF1u64;
+        for _ in 0..10_000 {
+            let mut c = [0u8; 16];
+            for b in &mut c {
+                seed ^= seed << 13;
+                seed ^= seed >> 7;
+                seed ^= seed << 17;
+                *b = [
+                    b'\n', b'1', b' ', 0xC3, 0x80, b'\r', 0xFF, b'e', b'0', b'9', b'/', b':', b'.', 0xB9,
+                    0xB0, b'5',
+                ][(seed % 16) as usize];
+            }
+            assert_eq!(chunk_flags(&c), chunk_flags_portable(&c), "{c:?}");
+            assert_eq!(non_digit_mask(&c), non_digit_mask_portable(&c), "{c:?}");
+        }
     }
 
     #[test]
