@@ -735,7 +735,13 @@ fn fixed_run_dyn<const SEP: u8>(l: &mut Line<'_>, decimals: usize, v: &[f64], s:
 
 /// [`Line::fixed_run_memo`] with the decimals chosen at run time (clamped to
 /// [`MAX_DECIMALS`]).
-fn fixed_run_memo_dyn<const SEP: u8>(l: &mut Line<'_>, decimals: usize, v: &[f64], s: f64, m: &mut [MemoText]) {
+fn fixed_run_memo_dyn<const SEP: u8>(
+    l: &mut Line<'_>,
+    decimals: usize,
+    v: &[f64],
+    s: f64,
+    m: &mut [MemoText],
+) {
     macro_rules! pick {
         ($($d:literal)*) => {
             match decimals.min(MAX_DECIMALS) {

@@ -1,9 +1,7 @@
 //! [`SolutionWriter`]: the per-epoch solution files of a run (`.nav`, `_std`, `.csv`).
 
 use super::columns::{BlockColumns, StateColumns, PVA_BLOCK_NAMES};
-use super::format::{
-    run_formatter, Line, MemoText, OutputBuffer, RunFormatter, RunSpec, Separator,
-};
+use super::format::{run_formatter, Line, MemoText, OutputBuffer, RunFormatter, RunSpec, Separator};
 use super::OutputError;
 use ins_models::rotation::wrap_pi;
 use ins_models::types::Pva;
