@@ -3,7 +3,9 @@
 //! and on 2 threads, alternately and back to back in this process, outputs at every epoch.
 //!
 //! `cargo bench --bench batch` (a `harness = false` bench; options after `--`: `--rounds N`,
-//! default 2, each round runs the batch on 1 then on 2 threads). The datasets are simulated
+//! default 2, each round runs the batch on 1 then on 2 threads; `--out DIR`, default
+//! `target/full-job/batch-out`, e.g. a RAM disk to time the runs without the disk's write-back:
+//! each batch writes about 1.4 GB). The datasets are simulated
 //! once into `target/full-job/batch/` (delete it to redo them). Prints the wall time of every
 //! batch, the speed-up of each round, and checks that the results do not depend on the thread
 //! count.
@@ -68,7 +70,16 @@ fn main() {
         .and_then(|v| v.parse().ok())
         .unwrap_or(2);
     let files = datasets();
-    let out = Path::new(env!("CARGO_MANIFEST_DIR")).join("target").join("full-job").join("batch-out");
+    // `--out DIR`: where the runs write (default `target/full-job/batch-out`); a RAM disk
+    // (`/dev/shm/...`) takes the disk's write-back out of the timing (BENCHMARKS.md §5).
+    let out = args
+        .iter()
+        .position(|a| a == "--out")
+        .and_then(|i| args.get(i + 1))
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| {
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("target").join("full-job").join("batch-out")
+        });
     let mut first: Option<BatchReport> = None;
     for round in 1..=rounds {
         let mut wall = [0.0; 2];

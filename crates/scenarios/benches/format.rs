@@ -408,8 +408,8 @@ struct Memo {
     imu: [MemoText; 13],
 }
 
-/// Stands for the files' 1 MiB buffers: emptied when full.
-const FILE_BYTES: usize = 1 << 20;
+/// Stands for the files' write buffers: emptied when full.
+const FILE_BYTES: usize = 1 << 18;
 
 fn bench(c: &mut Criterion) {
     let eps = epochs();

@@ -10,7 +10,7 @@
 //! - a JSON summary ([`write_summary_json`]).
 //!
 //! [`SolutionWriter::write`] is called at every IMU epoch: each record is formatted straight
-//! into its file's buffer (1 MiB, written out when full, at `finish` and on drop) by an
+//! into its file's buffer (256 KiB, written out when full, at `finish` and on drop) by an
 //! integer-based fixed-point formatter ([`mod@format`]: eight digits at a time, one formatter
 //! per run of columns chosen when the writer is created), so there is no heap allocation per
 //! record and memory stays flat whatever the run length.

@@ -35,8 +35,12 @@ impl Default for WriterOptions {
     }
 }
 
-/// Size of each file's write buffer (it is written out when a line ends beyond this).
-const BUFFER_BYTES: usize = 1 << 20;
+/// Size of each file's write buffer (it is written out when a line ends beyond this). 256 KiB:
+/// the four buffers of a run (1 MiB) stay in a core's L2 cache between the formatting and the
+/// `write(2)` that copies them out. With 1 MiB buffers, two runs writing at the same time (a
+/// batch on 2 threads) spent 0.52–0.68 s each in the kernel instead of 0.13–0.15 s on the 1 h
+/// job; 64 KiB buffers cost a single run more system time (BENCHMARKS.md §5).
+const BUFFER_BYTES: usize = 1 << 18;
 /// Room in each write buffer beyond [`BUFFER_BYTES`] for the line that crosses it (a longer
 /// line makes the buffer grow).
 const LINE_SLACK: usize = 16 << 10;
