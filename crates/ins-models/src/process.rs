@@ -100,7 +100,7 @@ pub struct InsProcess {
     extra: Vec<(usize, usize, ExtraProcess)>,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy)]
 struct Offsets {
     pos: usize,
     vel: usize,
@@ -109,12 +109,6 @@ struct Offsets {
     ba: Option<usize>,
     sg: Option<usize>,
     sa: Option<usize>,
-}
-
-impl Offsets {
-    /// The KF-GINS layout: r, v, φ, b_g, b_a, s_g, s_a in this order.
-    const KF_GINS: Self =
-        Self { pos: 0, vel: 3, att: 6, bg: Some(9), ba: Some(12), sg: Some(15), sa: Some(18) };
 }
 
 impl InsProcess {
@@ -252,13 +246,7 @@ impl InsProcess {
             f_b: *f_b,
             dt,
         };
-        // The 21-state KF-GINS layout with its offsets and size as constants (every index of
-        // the writes below folds to a constant), any other layout with them at run time.
-        if o == Offsets::KF_GINS && out.phi.nrows() == KF_GINS_DIM {
-            write_blocks::<KF_GINS_DIM>(Offsets::KF_GINS, &self.noise, &jac, out);
-        } else {
-            write_blocks::<0>(o, &self.noise, &jac, out);
-        }
+        write_blocks(o, &self.noise, &jac, out);
         let (phi, q) = (&mut out.phi, &mut out.q);
         for &(o, dim, process) in &self.extra {
             for k in o..o + dim {
@@ -311,14 +299,9 @@ struct Jacobian {
     dt: f64,
 }
 
-/// Size of the KF-GINS error state (position, velocity, attitude, gyro and accelerometer
-/// biases and scale factors).
-const KF_GINS_DIM: usize = 21;
-
-/// Writes Φ = I + F dt and Q = G Q_c Gᵀ dt of `j` into `out` for the blocks at `o`; `N` is the
-/// state dimension if known at compile time (then it must be `out`'s), else 0.
+/// Writes Φ = I + F dt and Q = G Q_c Gᵀ dt of `j` into `out` for the blocks at `o`.
 #[inline(always)]
-fn write_blocks<const N: usize>(o: Offsets, n: &ImuNoise, j: &Jacobian, out: &mut Transition) {
+fn write_blocks(o: Offsets, n: &ImuNoise, j: &Jacobian, out: &mut Transition) {
     let Jacobian { f_rr, f_vr, f_vv, f_n, d_win_dr, d_win_dv, w_in, c_bn, dt, .. } = *j;
     let (omega_b, f_b) = (&j.omega_b, &j.f_b);
     // Every entry written below is written exactly once per call, and the others never
@@ -331,7 +314,7 @@ fn write_blocks<const N: usize>(o: Offsets, n: &ImuNoise, j: &Jacobian, out: &mu
     const ALL: [(usize, usize); 9] = [(0, 0), (1, 0), (2, 0), (0, 1), (1, 1), (2, 1), (0, 2), (1, 2), (2, 2)];
     const DIAG: [(usize, usize); 3] = [(0, 0), (1, 1), (2, 2)];
     const OFF_DIAG: [(usize, usize); 6] = [(1, 0), (2, 0), (0, 1), (2, 1), (0, 2), (1, 2)];
-    let mut phi = Blocks::<N>::new(&mut out.phi);
+    let mut phi = Blocks::new(&mut out.phi);
     phi.put(o.pos, o.pos, &f_rr, dt, [(0, 0), (1, 0), (1, 1), (0, 2), (1, 2)]);
     phi.put(o.pos, o.vel, &Matrix3::identity(), dt, DIAG);
     phi.put(o.vel, o.pos, &f_vr, dt, [(0, 0), (1, 0), (2, 0), (0, 2), (1, 2), (2, 2)]);
@@ -342,7 +325,7 @@ fn write_blocks<const N: usize>(o: Offsets, n: &ImuNoise, j: &Jacobian, out: &mu
     phi.put(o.att, o.att, &(-skew(&w_in)), dt, OFF_DIAG);
     // Gauss–Markov blocks −I/τ: Φ = I − I dt/τ.
     let put_gm =
-        |phi: &mut Blocks<N>, b: usize, tau: f64| phi.put_diag(b, &Vector3::repeat(1.0 + (-1.0 / tau) * dt));
+        |phi: &mut Blocks, b: usize, tau: f64| phi.put_diag(b, &Vector3::repeat(1.0 + (-1.0 / tau) * dt));
     if let Some(bg) = o.bg {
         phi.put(o.att, bg, &(-c_bn), dt, ALL);
         put_gm(&mut phi, bg, n.gyro_bias_corr_time_s);
@@ -361,7 +344,7 @@ fn write_blocks<const N: usize>(o: Offsets, n: &ImuNoise, j: &Jacobian, out: &mu
     }
 
     // Q = G Q_c Gᵀ dt: white noise on v and φ through C_b^n, Gauss–Markov drivers 2σ²/τ.
-    let mut q = Blocks::<N>::new(&mut out.q);
+    let mut q = Blocks::new(&mut out.q);
     let rot = |d: &Vector3<f64>| rotate_diagonal(&c_bn, &d.component_mul(d));
     q.put_q(o.vel, &rot(&n.vrw_mps_per_sqrt_s), dt);
     q.put_q(o.att, &rot(&n.arw_rad_per_sqrt_s), dt);
@@ -397,19 +380,16 @@ fn rotate_diagonal(c: &Matrix3<f64>, d: &Vector3<f64>) -> Matrix3<f64> {
 /// A square column-major matrix (Φ or Q) for writing 3×3 blocks: the size is checked once
 /// when it is made, each block by two comparisons, and the nine entries are then written
 /// without further bounds checks.
-struct Blocks<'a, const N: usize> {
+struct Blocks<'a> {
     s: &'a mut [f64],
     n: usize,
 }
 
-impl<'a, const N: usize> Blocks<'a, N> {
-    /// The n×n matrix `m` (n = `N` unless `N` is 0).
+impl<'a> Blocks<'a> {
+    /// The n×n matrix `m`.
     #[inline(always)]
     fn new(m: &'a mut DMatrix<f64>) -> Self {
         let n = m.nrows();
-        assert!(N == 0 || n == N, "a {n}×{n} matrix for a {N}×{N} layout");
-        // (With N > 0 the size is a constant from here on.)
-        let n = if N == 0 { n } else { N };
         assert_eq!(m.ncols(), n, "Φ and Q are square");
         let s = m.as_mut_slice();
         assert_eq!(s.len(), n * n);
