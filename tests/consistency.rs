@@ -18,7 +18,10 @@
 //! - Share of epochs inside ±3σ per axis.
 //!
 //! Variants: (a) full GNSS, (b) GNSS outages (30 s every 70 s), (c) NHC alone, (d) NHC, ZUPT,
-//! ZARU with a static detector set from the simulated IMU's noise. The attitude error is φ with
+//! ZARU with a static detector set from the simulated IMU's noise, on a vehicle with a body
+//! vibration (lateral/vertical velocity while driving, idle motion at rest) so that the
+//! constraints have a real noise whose NIS can be tested. The NIS of a gated measurement is
+//! over its accepted updates (a 0.999 gate lowers the mean of χ²(3) by < 0.5 %). The attitude error is φ with
 //! C_true = exp(φ×) Ĉ (the framework's convention), compared with the σ of the `att` block.
 
 use nalgebra::Vector3;
@@ -31,6 +34,7 @@ use navfuse::scenarios::simulate::gnss_model::GnssConfig;
 use navfuse::scenarios::simulate::imu_model::{ImuConfig, ImuGrade};
 use navfuse::scenarios::simulate::rng::Rng;
 use navfuse::scenarios::simulate::trajectory::{Segment, TrajectoryConfig};
+use navfuse::scenarios::simulate::vibration::VibrationConfig;
 use navfuse::scenarios::simulate::{simulate, InitialStdConfig, SimulationConfig};
 use navfuse::scenarios::{self, RunOptions, RunSummary};
 use std::collections::BTreeMap;
@@ -70,6 +74,7 @@ fn drive(seed: u64) -> SimulationConfig {
             outliers: None,
         }),
         odometer: None,
+        vibration: None,
         truth_rate_hz: 10.0,
         initial_std: InitialStdConfig {
             position_ned_m: [0.3, 0.3, 0.6],
@@ -87,27 +92,51 @@ enum Variant {
     ConstraintsStatic,
 }
 
-/// NHC only (default std 0.1 m/s).
-const CONSTRAINTS: &str = "  - nhc: {}\n";
+/// The body vibration of the constraint variant (`simulate::vibration`): lateral/vertical
+/// body velocity 0.05/0.03 m/s RMS while driving (what NHC neglects), 0.002 m/s RMS on every
+/// axis at rest (idle vibration, what ZUPT neglects; its specific force is
+/// 2π·7.6 Hz·0.002 m/s ≈ 0.095 m/s² RMS per axis in the 2–12 Hz band). Without it the
+/// constraints hold exactly and their NIS cannot be tested.
+fn vibration() -> VibrationConfig {
+    VibrationConfig {
+        moving_lateral_vertical_rms_mps: [0.05, 0.03],
+        rest_rms_mps: 0.002,
+        band_hz: [2.0, 12.0],
+    }
+}
 
-/// NHC + ZUPT + ZARU with a static detector set from the simulated ICM-20602 noise at 100 Hz
-/// (it has no vibration, so the IMU alone cannot tell a smooth cruise from rest; the
-/// detector's `max_ins_speed_mps` gate, 1 m/s by default, keeps ZUPT/ZARU at the stops):
+/// NHC alone, its std the vibration's lateral/vertical RMS.
+fn constraints_nhc() -> String {
+    let [y, z] = vibration().moving_lateral_vertical_rms_mps;
+    format!("  - nhc: {{ std_mps: [{y:?}, {z:?}] }}\n")
+}
+
+/// NHC + ZUPT + ZARU with a static detector, every value set from the simulation, none tuned
+/// on the result:
 ///
-/// - per-sample noise: ARW 0.2 deg/√h → 0.2/60·√100 = 0.033 deg/s of rate, VRW 0.2 m/s/√h →
-///   0.033 m/s² of specific force; the gyro bias (200 deg/h 1σ per axis, 0.056 deg/s) and the
-///   accelerometer bias (1000 mGal, 0.01 m/s²) shift the window means;
-/// - window 1 s, |mean |f| − g| ≤ 0.1 m/s² (≥ 3σ of the accelerometer bias along g), mean
-///   |ω| ≤ 0.5 deg/s (3σ of the bias norm ≈ 0.29 deg/s plus the noise's mean norm ≈ 0.05),
-///   √λ_max(Σ_f) ≤ 0.1 m/s² (3 × the noise), (λ_max − λ_min)/2 ≤ 0.005 (m/s²)², 0.5 s run;
+/// - NHC std = the vibration's lateral/vertical RMS (0.05, 0.03 m/s); ZUPT std = its RMS at rest
+///   (0.002 m/s) with a χ² gate at 0.999: the detector's one-second window still says static
+///   for a few tenths of a second after the vehicle starts to creep (the raised-cosine start has
+///   almost no acceleration), and a 2 mm/s ZUPT must not take those epochs;
+/// - per-sample noise at 100 Hz: ARW 0.2 deg/√h → 0.2/60·√100 = 0.033 deg/s of rate, VRW
+///   0.2 m/s/√h → 0.033 m/s² of specific force; the gyro bias (200 deg/h 1σ per axis,
+///   0.056 deg/s) and the accelerometer bias (1000 mGal, 0.01 m/s²) shift the window means;
+/// - detector window 1 s: |mean |f| − g| ≤ 0.1 m/s² (≥ 3σ of the accelerometer bias along g),
+///   mean |ω| ≤ 0.5 deg/s (3σ of the bias norm ≈ 0.29 deg/s plus the noise's mean norm
+///   ≈ 0.05), √λ_max(Σ_f) ≤ 0.3 m/s² (3 × the idle vibration with the noise, 0.10 per axis),
+///   (λ_max − λ_min)/2 ≤ 0.01 (m/s²)² (the per-axis variance: the rest motion is isotropic),
+///   0.5 s run; the `max_ins_speed_mps` gate (1 m/s) keeps ZUPT/ZARU at the stops;
 /// - ZARU std = the per-sample rate noise (its residual is one sample's rate: R is that
 ///   sample's noise, the bias uncertainty is in HPHᵀ).
 fn constraints_static() -> String {
     let zaru_std = 0.2 / 60.0 * 100f64.sqrt();
+    let [y, z] = vibration().moving_lateral_vertical_rms_mps;
+    let r = vibration().rest_rms_mps;
     format!(
-        "  - nhc: {{}}\n  - zupt: {{}}\n  - zaru: {{ std_deg_per_s: {zaru_std:?} }}\n\
+        "  - nhc: {{ std_mps: [{y:?}, {z:?}] }}\n  - zupt: {{ std_mps: {r:?}, gate_probability: 0.999 }}\n\
+         \x20 - zaru: {{ std_deg_per_s: {zaru_std:?} }}\n\
          static_detector: {{ window_s: 1.0, accel_norm_tol_mps2: 0.1, gyro_norm_max_deg_per_s: 0.5, \
-         accel_std_max_mps2: 0.1, accel_cov_max_mps2_sq: 0.005, min_duration_s: 0.5, max_ins_speed_mps: 1.0 }}\n"
+         accel_std_max_mps2: 0.3, accel_cov_max_mps2_sq: 0.01, min_duration_s: 0.5, max_ins_speed_mps: 1.0 }}\n"
     )
 }
 
@@ -115,7 +144,7 @@ fn constraints_static() -> String {
 fn scenario_text(sim_dir: &Path, v: Variant) -> String {
     let text = std::fs::read_to_string(sim_dir.join("scenario.yaml")).unwrap();
     let extra = match v {
-        Variant::Constraints => CONSTRAINTS.to_string(),
+        Variant::Constraints => constraints_nhc(),
         Variant::ConstraintsStatic => constraints_static(),
         _ => return text,
     };
@@ -216,7 +245,15 @@ struct Report {
 }
 
 fn monte_carlo(v: Variant, n: u64) -> Report {
-    let runs: Vec<Run> = (0..n).map(|k| run_one(&drive(1000 + k), v, true)).collect();
+    let runs: Vec<Run> = (0..n)
+        .map(|k| {
+            let mut cfg = drive(1000 + k);
+            if matches!(v, Variant::Constraints | Variant::ConstraintsStatic) {
+                cfg.vibration = Some(vibration());
+            }
+            run_one(&cfg, v, true)
+        })
+        .collect();
     let errs: Vec<BTreeMap<i64, Errors>> = runs.iter().map(errors).collect();
     let nf = n as f64;
     let bounds = (chi2::quantile(0.025, 3 * n as usize) / nf, chi2::quantile(0.975, 3 * n as usize) / nf);
@@ -317,41 +354,20 @@ fn consistency_with_outages() {
 fn consistency_with_nhc() {
     let r = monte_carlo(Variant::Constraints, 12);
     print("NHC", &r);
-}
-
-/// Still not consistent by the full criterion (kept ignored). With the `max_ins_speed_mps`
-/// gate and the ZARU std equal to the per-sample gyro noise the filter no longer diverges:
-/// over 12 runs the time-mean ANEES is pos 2.76, vel 1.96, att 2.75 (bounds [1.78, 4.54]) and
-/// the NIS of `gnss_position` (3.04, [2.90, 3.10]) and `zaru` (2.97, [2.93, 3.07]) are inside
-/// their bounds. What fails is the NIS of the two pseudo-measurements, far *below* their lower
-/// bounds: `nhc` 0.016 (bounds [1.97, 2.03]) and `zupt` 0.10 ([2.93, 3.07]). The simulated
-/// vehicle's lateral/vertical velocity and its velocity at rest are exactly zero, so the only
-/// "noise" of these constraints is zero and any R > 0 makes S = HPHᵀ + R too large. Shrinking
-/// R until the NIS reaches the bound does not give a consistent filter either (measured: NHC
-/// 1e-4 m/s and ZUPT 5e-4 m/s bring NIS nhc to 1.97 but ZUPT NIS to 3.50, GNSS NIS to 3.28 and
-/// the velocity ANEES to 8.9: the filter's own linearisation and discretisation errors and the
-/// static detector's lag at the start of motion are then no longer covered). The NIS test is
-/// not meaningful for an exact, noise-free constraint; the state consistency is checked by
-/// [`consistency_with_static_constraints_state`].
-#[test]
-#[ignore]
-fn consistency_with_static_constraints() {
-    let r = monte_carlo(Variant::ConstraintsStatic, 12);
-    print("NHC + ZUPT + ZARU", &r);
+    assert!(r.nis.contains_key("nhc"), "no 'nhc' update");
     assert_consistent(&r);
 }
 
-/// NHC + ZUPT + ZARU with the static detector: the state (ANEES, ±3σ shares) and the NIS of
-/// the measurements with a real noise (`gnss_position`, `zaru`) are consistent, with the
-/// same bounds as the other variants; the NIS of the noise-free constraints `nhc` and `zupt`
-/// is excluded (see [`consistency_with_static_constraints`]).
+/// NHC + ZUPT + ZARU with the static detector on the vibrating vehicle: the state (ANEES,
+/// ±3σ shares) and the NIS of every measurement, the constraints included, inside the same
+/// bounds as the other variants. (Before the simulator had a body vibration the NIS of `nhc`
+/// and `zupt` stayed far below their bounds, 0.016 and 0.10: their residuals had no noise.)
 #[test]
-fn consistency_with_static_constraints_state() {
-    let mut r = monte_carlo(Variant::ConstraintsStatic, 12);
-    print("NHC + ZUPT + ZARU (state)", &r);
+fn consistency_with_static_constraints() {
+    let r = monte_carlo(Variant::ConstraintsStatic, 12);
+    print("NHC + ZUPT + ZARU", &r);
     for name in ["gnss_position", "zaru", "nhc", "zupt"] {
         assert!(r.nis.contains_key(name), "no '{name}' update");
     }
-    r.nis.retain(|name, _| name != "nhc" && name != "zupt");
     assert_consistent(&r);
 }

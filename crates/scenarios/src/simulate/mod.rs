@@ -6,6 +6,7 @@
 //! - [`trajectory`]: the segments and the smooth [`trajectory::SegmentTrajectory`];
 //! - [`imu_model`]: IMU grades, parameters and the error process;
 //! - [`gnss_model`]: GNSS and odometer models;
+//! - [`vibration`]: the vehicle's body vibration (what NHC and ZUPT neglect);
 //! - [`writer`]: the output files;
 //! - [`rng`]: the seeded generator (xoshiro256** + Box–Muller, no external crate).
 //!
@@ -30,6 +31,7 @@ pub mod imu_model;
 /// The seeded noise generator (shared with the tests of `ins_models`).
 pub use ins_models::rng;
 pub mod trajectory;
+pub mod vibration;
 pub mod writer;
 
 #[cfg(test)]
@@ -44,6 +46,7 @@ use serde::{Deserialize, Serialize};
 use gnss_model::{GnssConfig, OdometerConfig, OutlierConfig};
 use imu_model::{ImuConfig, ImuErrorModel, ImuGrade};
 use trajectory::{Segment, TrajectoryConfig};
+use vibration::VibrationConfig;
 
 /// Seconds in a GPS week.
 const SECONDS_PER_WEEK: f64 = 604_800.0;
@@ -120,6 +123,7 @@ impl Default for InitialStdConfig {
 /// imu: { rate_hz: 100, grade: icm20602 }
 /// gnss: { rate_hz: 1, pos_std_ned_m: [0.3, 0.3, 0.6], outages_start_duration_s: [[40, 10]] }
 /// odometer: { rate_hz: 10, speed_std_mps: 0.05 }
+/// vibration: { moving_lateral_vertical_rms_mps: [0.05, 0.03], rest_rms_mps: 0.002 }
 /// "#;
 /// let cfg = SimulationConfig::from_yaml_str(std::path::Path::new("sim.yaml"), yaml).unwrap();
 /// assert_eq!(cfg.duration_s().unwrap(), 95.0);
@@ -147,6 +151,9 @@ pub struct SimulationConfig {
     /// The odometer (none: no `odo.txt`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub odometer: Option<OdometerConfig>,
+    /// The vehicle's body vibration (none: NHC and ZUPT hold exactly).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub vibration: Option<VibrationConfig>,
     /// Rate of `truth.nav` (Hz); default 10.
     #[serde(default = "default_truth_rate")]
     pub truth_rate_hz: f64,
@@ -175,6 +182,15 @@ impl SimulationConfig {
         Ok(self.trajectory.build()?.duration_s())
     }
 
+    /// The trajectory with its vibration, if any (random stream 7 of the seed).
+    pub fn build_trajectory(&self) -> Result<trajectory::SegmentTrajectory, SimError> {
+        let traj = self.trajectory.build()?;
+        Ok(match &self.vibration {
+            Some(v) => traj.with_vibration(vibration::Vibration::new(v, &mut rng::Rng::new(self.seed, 7))),
+            None => traj,
+        })
+    }
+
     /// Checks every value (trajectory, sensors, time base).
     pub fn validate(&self) -> Result<(), SimError> {
         let traj = self.trajectory.build()?;
@@ -184,6 +200,9 @@ impl SimulationConfig {
         }
         if let Some(o) = &self.odometer {
             o.validate()?;
+        }
+        if let Some(v) = &self.vibration {
+            v.validate()?;
         }
         if !(self.truth_rate_hz.is_finite() && self.truth_rate_hz > 0.0 && self.truth_rate_hz <= 1000.0) {
             return Err(SimError::Invalid {
@@ -291,6 +310,7 @@ impl SimulationConfig {
                 outliers: None::<OutlierConfig>,
             }),
             odometer: Some(OdometerConfig { rate_hz: 10.0, speed_std_mps: 0.05 }),
+            vibration: None,
             truth_rate_hz: 10.0,
             initial_std: InitialStdConfig::default(),
         }
@@ -351,7 +371,7 @@ fn arr(v: &Vector3<f64>, k: f64) -> [f64; 3] {
 /// (see [`writer`] for the formats).
 pub fn simulate(cfg: &SimulationConfig, out_dir: &Path) -> Result<SimulationOutput, SimError> {
     cfg.validate()?;
-    let traj = cfg.trajectory.build()?;
+    let traj = cfg.build_trajectory()?;
     let params = cfg.imu.error_params()?;
     std::fs::create_dir_all(out_dir).map_err(|e| SimError::Io {
         path: out_dir.to_path_buf(),

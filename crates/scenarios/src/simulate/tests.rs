@@ -79,6 +79,7 @@ fn short_config(seed: u64) -> SimulationConfig {
             outliers: None,
         }),
         odometer: Some(OdometerConfig { rate_hz: 10.0, speed_std_mps: 0.05 }),
+        vibration: None,
         truth_rate_hz: 10.0,
         initial_std: InitialStdConfig::default(),
     }
@@ -161,6 +162,60 @@ fn simulate_noise_free_mechanization_matches_truth() {
     assert!(err.norm() < 0.01, "{err}");
     assert!(max_err < 0.01);
     assert!(att < 1e-6);
+}
+
+/// With the body vibration the truth breaks NHC and ZUPT by the configured RMS (body-y/z
+/// velocity while driving, every axis at rest), its velocity is the derivative of its
+/// position, and the mechanization over the exact increments still follows it (the IMU
+/// senses the vibration).
+#[test]
+fn simulate_vibration_breaks_the_constraints_by_its_rms_and_stays_exact() {
+    let vib = vibration::VibrationConfig {
+        moving_lateral_vertical_rms_mps: [0.05, 0.03],
+        rest_rms_mps: 0.003,
+        band_hz: [2.0, 12.0],
+    };
+    let traj =
+        ok(drive_600s().build()).with_vibration(vibration::Vibration::new(&vib, &mut rng::Rng::new(9, 7)));
+    let (mut moving, mut rest) = ((0.0, 0.0, 0usize), (Vector3::zeros(), 0usize));
+    let h = 1e-4;
+    for i in 0..60_000 {
+        let t = i as f64 * 0.01;
+        let p = traj.pva(t);
+        let v_b = p.q_bn.inverse() * p.vel_n;
+        if traj.speed_mps(t) > 5.0 {
+            moving = (moving.0 + v_b.y * v_b.y, moving.1 + v_b.z * v_b.z, moving.2 + 1);
+        } else if traj.is_static(t) {
+            rest = (rest.0 + v_b.component_mul(&v_b), rest.1 + 1);
+        }
+        if i % 101 == 0 {
+            let d = ned_difference(&traj.pva(t - h).pos, &traj.pva(t + h).pos) / (2.0 * h);
+            assert!((d - p.vel_n).norm() < 1e-4, "t {t}: d(pos)/dt {d} vs vel {}", p.vel_n);
+        }
+    }
+    let (ry, rz) = ((moving.0 / moving.2 as f64).sqrt(), (moving.1 / moving.2 as f64).sqrt());
+    let rr = (rest.0 / rest.1 as f64).map(f64::sqrt);
+    println!("vibration RMS: moving y {ry:.4} z {rz:.4} m/s, rest {rr:?}");
+    assert!((ry - 0.05).abs() < 0.01 && (rz - 0.03).abs() < 0.006, "{ry} {rz}");
+    assert!(rr.iter().all(|r| (r - 0.003).abs() < 0.0008), "{rr}");
+
+    let dt = 0.005;
+    let mut pva = traj.pva(0.0);
+    let mut prev = exact_increment(&traj, -dt, 0.0, 1);
+    for k in 1..=(300.0 / dt) as usize {
+        let cur = exact_increment(&traj, (k - 1) as f64 * dt, k as f64 * dt, 1);
+        pva = mechanize(&pva, &prev, &cur, PositionMethod::Quaternion);
+        prev = cur;
+    }
+    let truth = traj.pva(300.0);
+    let err = ned_difference(&truth.pos, &pva.pos);
+    println!(
+        "mechanization with vibration after 300 s: {:.3e} m, {:.3e} m/s",
+        err.norm(),
+        (truth.vel_n - pva.vel_n).norm()
+    );
+    assert!(err.norm() < 0.02, "{err}");
+    assert!((truth.vel_n - pva.vel_n).norm() < 1e-3);
 }
 
 #[test]

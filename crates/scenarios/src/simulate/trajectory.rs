@@ -31,6 +31,11 @@
 //!
 //! Before the first segment the vehicle keeps its initial state (so increments before t = 0
 //! exist); after the last one it keeps its final speed and heading.
+//!
+//! # Vibration
+//! [`SegmentTrajectory::with_vibration`] adds the small body velocities of a real car (lateral
+//! and vertical while driving, all axes at rest; [`super::vibration`]) to the position and
+//! velocity; without it the vehicle satisfies NHC and ZUPT exactly.
 
 use ins_models::earth::radii;
 use ins_models::kinematics::Trajectory;
@@ -39,10 +44,14 @@ use ins_models::types::{Geodetic, Pva};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
+use super::vibration::Vibration;
 use super::SimError;
 
 /// Spacing of the position knots (s).
 pub const KNOT_STEP_S: f64 = 0.05;
+
+/// Step of the central differences of the nominal motion used by the vibration (s).
+const VIBRATION_DIFFERENCE_STEP_S: f64 = 1e-3;
 
 fn default_ramp() -> f64 {
     1.0
@@ -342,6 +351,8 @@ pub struct SegmentTrajectory {
     duration: f64,
     /// (lat, lon unwrapped, h) every [`KNOT_STEP_S`] from t = 0.
     knots: Vec<Vector3<f64>>,
+    /// Optional body vibration added to the position and velocity.
+    vibration: Option<Vibration>,
 }
 
 fn invalid(key: String, message: String) -> SimError {
@@ -449,6 +460,7 @@ impl TrajectoryConfig {
             segs,
             duration: t0,
             knots: Vec::new(),
+            vibration: None,
         };
         traj.compute_knots();
         Ok(traj)
@@ -456,6 +468,13 @@ impl TrajectoryConfig {
 }
 
 impl SegmentTrajectory {
+    /// The same trajectory with a body vibration added to its position and velocity (see
+    /// [`super::vibration`]; the speed, heading, grade and static flags stay the nominal ones).
+    pub fn with_vibration(mut self, vibration: Vibration) -> Self {
+        self.vibration = Some(vibration);
+        self
+    }
+
     /// Total duration of the segments (s).
     pub fn duration_s(&self) -> f64 {
         self.duration
@@ -557,9 +576,28 @@ impl SegmentTrajectory {
 impl Trajectory for SegmentTrajectory {
     fn pva(&self, t_s: f64) -> Pva {
         let m = self.motion(t_s);
-        let y = self.position(t_s);
-        let pos = Geodetic::new(y.x, ins_models::rotation::wrap_pi(y.y), y.z);
+        let mut y = self.position(t_s);
         let q_bn = euler_to_quaternion(&Vector3::new(0.0, m.grade.atan(), m.yaw));
-        Pva { pos, vel_n: Self::vel_n(&m), q_bn }
+        let mut vel_n = Self::vel_n(&m);
+        if let Some(vib) = &self.vibration {
+            // Rates of the smooth nominal motion by central differences (the vibration itself
+            // is differentiated analytically).
+            let h = VIBRATION_DIFFERENCE_STEP_S;
+            let c = |t: f64| {
+                let m = self.motion(t);
+                euler_to_quaternion(&Vector3::new(0.0, m.grade.atan(), m.yaw))
+                    .to_rotation_matrix()
+                    .into_inner()
+            };
+            let speed_rate = (self.motion(t_s + h).speed - self.motion(t_s - h).speed) / (2.0 * h);
+            let c_rate = (c(t_s + h) - c(t_s - h)) / (2.0 * h);
+            let c_bn = q_bn.to_rotation_matrix().into_inner();
+            let (dn, dv) = vib.ned(t_s, m.speed, speed_rate, &c_bn, &c_rate);
+            let (rm, rn) = radii(y.x);
+            y += Vector3::new(dn.x / (rm + y.z), dn.y / ((rn + y.z) * y.x.cos()), -dn.z);
+            vel_n += dv;
+        }
+        let pos = Geodetic::new(y.x, ins_models::rotation::wrap_pi(y.y), y.z);
+        Pva { pos, vel_n, q_bn }
     }
 }
