@@ -112,3 +112,28 @@ fn icm20602_constraints_halve_the_gnss_alone_rmse() {
     let ratio = report("NHC + ZUPT + ZARU", constraints_only.navfuse.as_ref().unwrap(), &gnss);
     assert!(ratio <= 24.0 / 45.0, "fused / GNSS-alone horizontal RMSE {ratio:.3} > the paper's 24/45");
 }
+
+/// The same drive over eight noise seeds (the longer variant, `--ignored`): the ratio of one
+/// seed is a sample, this is its distribution. Measured: NHC + ZUPT + ZARU 0.506–0.557 (mean
+/// 0.526), i.e. the paper's 24/45 = 0.533 on average but not ≤ 0.5 — the 200 deg/h, τ = 1 h
+/// Gauss–Markov gyro bias of the paper's Table 1 wanders ≈ 4.7 deg/h/√s between the stops, and
+/// no constraint of this set observes it while driving (with the filter and the simulation at
+/// 20 deg/h, seed 2024 gives 0.41 instead of 0.51).
+#[test]
+#[ignore]
+fn icm20602_constraints_over_seeds() {
+    let mut ratios = Vec::new();
+    for seed in 1..=8 {
+        let mut cfg = SimulationConfig::icm20602_drive_1800s();
+        cfg.seed = seed;
+        let dir = tempfile::tempdir().unwrap();
+        let sim = simulate(&cfg, dir.path()).unwrap();
+        let base = std::fs::read_to_string(&sim.scenario_path).unwrap();
+        let r = run(&base, &sim.scenario_path, &constraints(false));
+        let gnss = r.gnss_alone.clone().unwrap();
+        ratios.push(report(&format!("seed {seed}: NHC + ZUPT + ZARU"), r.navfuse.as_ref().unwrap(), &gnss));
+    }
+    let mean = ratios.iter().sum::<f64>() / ratios.len() as f64;
+    eprintln!("ratios {ratios:.3?}, mean {mean:.3}");
+    assert!(mean <= 24.0 / 45.0, "mean fused / GNSS-alone ratio {mean:.3} > the paper's 24/45");
+}

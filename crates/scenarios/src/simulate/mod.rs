@@ -237,7 +237,7 @@ impl SimulationConfig {
     }
 
     /// The built-in 1800 s land drive: 200 Hz ICM-20602 IMU, GNSS at 1 Hz with
-    /// 0.3/0.3/0.6 m noise and a 0.5/0/−1.2 m antenna lever arm, odometer at 10 Hz (0.05 m/s),
+    /// 0.3/0.3/0.6 m noise and the antenna at the IMU (no lever arm), odometer at 10 Hz (0.05 m/s),
     /// a 60 s static start, then accelerations, left and right turns, two hills and four
     /// static stops of 10–20 s, cruising at 10–15 m/s (Wuhan, seed 2024, week 2300).
     pub fn icm20602_drive_1800s() -> Self {
