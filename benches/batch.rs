@@ -4,8 +4,11 @@
 //!
 //! `cargo bench --bench batch` (a `harness = false` bench; options after `--`: `--rounds N`,
 //! default 2, each round runs the batch on 1 then on 2 threads; `--out DIR`, default
-//! `target/full-job/batch-out`, e.g. a RAM disk to time the runs without the disk's write-back:
-//! each batch writes about 1.4 GB). The datasets are simulated
+//! `target/full-job/batch-out`, e.g. a RAM disk to time the runs without the disk's write-back;
+//! `--csv`: write `solution.csv` as well). By default each run writes the outputs KF-GINS
+//! writes, at every epoch — `solution.nav`, `solution_std.txt`, `solution_imu_err.txt`, about
+//! 0.57 GB per batch — and not the CSV, which repeats them all with more digits (1.4 GB per
+//! batch with it, more than this machine's disk takes in at the 2-thread rate). The datasets are simulated
 //! once into `target/full-job/batch/` (delete it to redo them). Prints the wall time of every
 //! batch, the speed-up of each round, and checks that the results do not depend on the thread
 //! count.
@@ -37,7 +40,7 @@ fn drive_900s(seed: u64) -> SimulationConfig {
     cfg
 }
 
-fn datasets() -> Vec<PathBuf> {
+fn datasets(csv: bool) -> Vec<PathBuf> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("target").join("full-job").join("batch");
     (1..=8)
         .map(|seed| {
@@ -47,11 +50,12 @@ fn datasets() -> Vec<PathBuf> {
                 let out = simulate(&drive_900s(seed), &dir).expect("simulation");
                 eprintln!("simulated seed {seed}: {} IMU samples → {}", out.imu_samples, dir.display());
             }
-            // One output directory per run: name the file after the seed.
-            let named = dir.join(format!("seed{seed}.yaml"));
-            if !named.exists() {
-                std::fs::copy(&scenario, &named).expect("copy scenario");
-            }
+            // One output directory per run: name the file after the seed (and the CSV choice).
+            let named = dir.join(if csv { format!("seed{seed}-csv.yaml") } else { format!("seed{seed}.yaml") });
+            let text = std::fs::read_to_string(&scenario).expect("read scenario");
+            let text = text.replace("every_n_epochs: 1 }", &format!("every_n_epochs: 1, csv: {csv} }}"));
+            assert!(text.contains(&format!("csv: {csv}")), "the simulator's output line changed");
+            std::fs::write(&named, text).expect("write scenario");
             named
         })
         .collect()
@@ -69,7 +73,7 @@ fn main() {
         .and_then(|i| args.get(i + 1))
         .and_then(|v| v.parse().ok())
         .unwrap_or(2);
-    let files = datasets();
+    let files = datasets(args.iter().any(|a| a == "--csv"));
     // `--out DIR`: where the runs write (default `target/full-job/batch-out`); a RAM disk
     // (`/dev/shm/...`) takes the disk's write-back out of the timing (BENCHMARKS.md §5).
     let out = args
