@@ -7,7 +7,8 @@
 //! `std_scale`, or fixed by `std_m`.
 
 use crate::{
-    gate_from, validate_gate, validate_positive, validate_vec3, DataCursor, InsMeasurement, SensorData,
+    gate_from, validate_gate, validate_positive, validate_vec3, InsMeasurement, SensorData, Series,
+    SeriesCursor,
 };
 use estimator_core::{BlockId, Gate, Linearization, Measurement, MeasurementError, StateLayout};
 use ins_models::earth::ned_difference;
@@ -16,7 +17,6 @@ use ins_models::state::{names, InsState};
 use ins_models::GnssFix;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
-use std::sync::Arc;
 
 fn default_scale() -> f64 {
     1.0
@@ -54,15 +54,14 @@ pub struct GnssPosition {
 
 #[derive(Debug, Clone, Default)]
 struct Runtime {
-    data: Arc<[GnssFix]>,
-    cursor: DataCursor,
+    cursor: SeriesCursor<GnssFix>,
     staged: Option<GnssFix>,
     blocks: Vec<BlockId>,
 }
 
 impl GnssPosition {
     /// A GNSS position measurement over `fixes` with the given lever arm and no gating.
-    pub fn new(lever_arm_m: [f64; 3], fixes: Arc<[GnssFix]>) -> Self {
+    pub fn new(lever_arm_m: [f64; 3], fixes: Series<GnssFix>) -> Self {
         let mut m = Self {
             lever_arm_m,
             std_scale: 1.0,
@@ -71,7 +70,7 @@ impl GnssPosition {
             gate_reacquire_after: None,
             rt: Runtime::default(),
         };
-        m.rt.data = fixes;
+        m.rt.cursor = SeriesCursor::open(&fixes);
         m
     }
 
@@ -108,17 +107,20 @@ impl Measurement<InsState> for GnssPosition {
     }
 
     fn next_time(&self) -> Option<f64> {
-        self.rt.cursor.next_time(&self.rt.data, |f| f.t_s)
+        self.rt.cursor.next_time()
     }
 
     fn prepare(&mut self, t_s: f64, tol_s: f64, _x: &InsState) -> bool {
-        // Split borrows of the run-time fields (no reference-count traffic per epoch).
         let rt = &mut self.rt;
-        rt.staged = rt.cursor.take(&rt.data, t_s, tol_s, |f| f.t_s).map(|i| rt.data[i]);
-        rt.staged.is_some()
+        rt.staged = rt.cursor.take(t_s, tol_s);
+        // A read error is reported by `linearize`.
+        rt.staged.is_some() || rt.cursor.error().is_some()
     }
 
     fn linearize(&self, x: &InsState, lin: &mut Linearization) -> Result<(), MeasurementError> {
+        if let Some(e) = self.rt.cursor.error() {
+            return Err(MeasurementError::Data(e.to_string()));
+        }
         let fix = self.rt.staged.ok_or_else(|| MeasurementError::Data("no GNSS fix staged".into()))?;
         let lever_n = x.c_bn() * self.lever();
         let y = ned_difference(&x.pva.pos, &fix.pos) - lever_n;
@@ -158,8 +160,10 @@ impl InsMeasurement for GnssPosition {
                 "gnss_position needs a 'gnss' data source with at least one fix".into(),
             ));
         }
-        self.rt.data = Arc::clone(&data.gnss);
-        self.rt.cursor = DataCursor::default();
-        Ok(())
+        self.rt.cursor = SeriesCursor::open(&data.gnss);
+        match self.rt.cursor.error() {
+            Some(e) => Err(MeasurementError::Data(e.to_string())),
+            None => Ok(()),
+        }
     }
 }

@@ -8,7 +8,7 @@
 //! - H_bg = C (l×) diag(1/(1+s_g)), H_sg = C (l×) diag(ω_i/(1+s_{g,i}))  (∂ω/∂b = −diag(1/(1+s)));
 
 use crate::{
-    gate_from, validate_gate, validate_positive, validate_vec3, DataCursor, InsMeasurement, SensorData,
+    gate_from, validate_gate, validate_positive, validate_vec3, InsMeasurement, SensorData, SeriesCursor,
 };
 use estimator_core::{BlockId, Gate, Linearization, Measurement, MeasurementError, StateLayout};
 use ins_models::earth::{d_omega_in_d_pos, d_omega_in_d_vel, omega_en_n, omega_ie_n};
@@ -17,7 +17,6 @@ use ins_models::state::{names, InsState};
 use ins_models::GnssFix;
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
-use std::sync::Arc;
 
 fn default_scale() -> f64 {
     1.0
@@ -49,8 +48,8 @@ pub struct GnssVelocity {
 
 #[derive(Debug, Clone, Default)]
 struct Runtime {
-    data: Arc<[GnssFix]>,
-    cursor: DataCursor,
+    /// Over the fixes that carry a velocity.
+    cursor: SeriesCursor<GnssFix>,
     staged: Option<(Vector3<f64>, Vector3<f64>)>,
     blocks: Vec<BlockId>,
     has_bg: bool,
@@ -111,20 +110,23 @@ impl Measurement<InsState> for GnssVelocity {
     }
 
     fn next_time(&self) -> Option<f64> {
-        self.rt.cursor.next_time(&self.rt.data, |f| f.t_s)
+        self.rt.cursor.next_time()
     }
 
     fn prepare(&mut self, t_s: f64, tol_s: f64, _x: &InsState) -> bool {
         let rt = &mut self.rt;
-        let data = &rt.data;
         rt.staged = rt
             .cursor
-            .take(data, t_s, tol_s, |f| f.t_s)
-            .and_then(|i| Some((data[i].vel_n?, data[i].vel_std_mps.unwrap_or(Vector3::repeat(0.1)))));
-        rt.staged.is_some()
+            .take(t_s, tol_s)
+            .and_then(|f| Some((f.vel_n?, f.vel_std_mps.unwrap_or(Vector3::repeat(0.1)))));
+        // A read error is reported by `linearize`.
+        rt.staged.is_some() || rt.cursor.error().is_some()
     }
 
     fn linearize(&self, x: &InsState, lin: &mut Linearization) -> Result<(), MeasurementError> {
+        if let Some(e) = self.rt.cursor.error() {
+            return Err(MeasurementError::Data(e.to_string()));
+        }
         let (z, std) =
             self.rt.staged.ok_or_else(|| MeasurementError::Data("no GNSS velocity staged".into()))?;
         let c = x.c_bn();
@@ -186,14 +188,15 @@ impl InsMeasurement for GnssVelocity {
     }
 
     fn attach(&mut self, data: &SensorData) -> Result<(), MeasurementError> {
-        let with_vel: Vec<GnssFix> = data.gnss.iter().filter(|f| f.vel_n.is_some()).copied().collect();
-        if with_vel.is_empty() {
+        self.rt.cursor = SeriesCursor::open_where(&data.gnss, |f: &GnssFix| f.vel_n.is_some());
+        if let Some(e) = self.rt.cursor.error() {
+            return Err(MeasurementError::Data(e.to_string()));
+        }
+        if self.rt.cursor.next_time().is_none() {
             return Err(MeasurementError::Config(
                 "gnss_velocity needs a 'gnss' data source with velocities (none of its fixes has one)".into(),
             ));
         }
-        self.rt.data = with_vel.into();
-        self.rt.cursor = DataCursor::default();
         Ok(())
     }
 }

@@ -25,12 +25,11 @@
 //! σ = √(std_m² + (grade_std·d)²), d integrated from the filter's horizontal speed.
 
 use crate::nhc::{validate_non_negative, Throttle};
-use crate::{gate_from, validate_gate, validate_positive, InsMeasurement, SensorData};
+use crate::{gate_from, validate_gate, validate_positive, InsMeasurement, SensorData, SeriesCursor};
 use estimator_core::{BlockId, Gate, Linearization, Measurement, MeasurementError, StateLayout};
 use ins_models::state::{names, InsState};
 use ins_models::GnssFix;
 use serde::{Deserialize, Serialize};
-use std::sync::Arc;
 
 fn default_std() -> f64 {
     0.5
@@ -76,9 +75,9 @@ pub struct HeightConstraint {
 
 #[derive(Debug, Clone, Default)]
 struct Runtime {
-    gnss: Arc<[GnssFix]>,
-    /// Index of the first fix later than the last epoch seen.
-    next: usize,
+    /// At the first fix later than the last epoch seen (only the time of the last fix before
+    /// it is kept).
+    gnss: SeriesCursor<GnssFix>,
     last_fix_s: Option<f64>,
     h_ref_m: Option<f64>,
     /// Horizontal distance travelled since the GNSS was lost (m), and the last epoch seen.
@@ -139,12 +138,17 @@ impl Measurement<InsState> for HeightConstraint {
 
     fn prepare(&mut self, t_s: f64, tol_s: f64, x: &InsState) -> bool {
         let rt = &mut self.rt;
-        while let Some(f) = rt.gnss.get(rt.next) {
-            if f.t_s > t_s + tol_s {
+        while let Some(t_fix) = rt.gnss.next_time() {
+            if t_fix > t_s + tol_s {
                 break;
             }
-            rt.last_fix_s = Some(f.t_s);
-            rt.next += 1;
+            rt.last_fix_s = Some(t_fix);
+            rt.gnss.pop();
+        }
+        if rt.gnss.error().is_some() {
+            // Reported by `linearize`.
+            rt.staged = None;
+            return true;
         }
         let available = rt.last_fix_s.is_some_and(|lf| t_s - lf <= self.gnss_gap_s + tol_s);
         rt.staged = None;
@@ -173,6 +177,9 @@ impl Measurement<InsState> for HeightConstraint {
     }
 
     fn linearize(&self, x: &InsState, lin: &mut Linearization) -> Result<(), MeasurementError> {
+        if let Some(e) = self.rt.gnss.error() {
+            return Err(MeasurementError::Data(e.to_string()));
+        }
         let (h_ref, std) =
             self.rt.staged.ok_or_else(|| MeasurementError::Data("no reference height staged".into()))?;
         lin.residual[0] = h_ref - x.pva.pos.h_m;
@@ -200,8 +207,10 @@ impl InsMeasurement for HeightConstraint {
                 "height needs a 'gnss' data source (it holds the last height before each GNSS loss)".into(),
             ));
         }
-        self.rt.gnss = Arc::clone(&data.gnss);
-        self.rt.next = 0;
+        self.rt.gnss = SeriesCursor::open(&data.gnss);
+        if let Some(e) = self.rt.gnss.error() {
+            return Err(MeasurementError::Data(e.to_string()));
+        }
         self.rt.last_fix_s = None;
         self.rt.h_ref_m = None;
         Ok(())

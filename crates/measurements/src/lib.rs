@@ -29,7 +29,7 @@ pub mod odometer;
 pub mod zaru;
 pub mod zupt;
 
-pub use data::{DataCursor, SensorData};
+pub use data::{SampleStream, SensorData, Series, SeriesCursor, SeriesError, Timed};
 
 /// The registered names of the plug-ins of this crate.
 pub const BUILTIN: &[&str] =

@@ -28,14 +28,13 @@
 
 use crate::nhc::{mount_dcm, validate_non_negative, GyroBlocks, VehicleVelocity};
 use crate::{
-    gate_from, validate_gate, validate_positive, validate_vec3, DataCursor, InsMeasurement, SensorData,
+    gate_from, validate_gate, validate_positive, validate_vec3, InsMeasurement, SensorData, SeriesCursor,
 };
 use estimator_core::{BlockId, Gate, Linearization, Measurement, MeasurementError, StateLayout};
 use ins_models::state::{names, ExtraBlockSpec, ExtraProcess, InsState};
 use ins_models::SpeedSample;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
-use std::sync::Arc;
 
 /// Name of the odometer scale-factor block.
 pub const ODO_SCALE: &str = "odo_scale";
@@ -102,8 +101,7 @@ pub struct Odometer {
 
 #[derive(Debug, Clone, Default)]
 struct Runtime {
-    data: Arc<[SpeedSample]>,
-    cursor: DataCursor,
+    cursor: SeriesCursor<SpeedSample>,
     /// The signed speed to apply (m/s).
     staged: Option<f64>,
     blocks: Vec<BlockId>,
@@ -190,12 +188,12 @@ impl Measurement<InsState> for Odometer {
     }
 
     fn next_time(&self) -> Option<f64> {
-        self.rt.cursor.next_time(&self.rt.data, |s| s.t_s)
+        self.rt.cursor.next_time()
     }
 
     fn prepare(&mut self, t_s: f64, tol_s: f64, x: &InsState) -> bool {
         let rt = &mut self.rt;
-        let speed = rt.cursor.take(&rt.data, t_s, tol_s, |s| s.t_s).map(|i| rt.data[i].speed_mps);
+        let speed = rt.cursor.take(t_s, tol_s).map(|s| s.speed_mps);
         self.rt.staged = match speed {
             Some(s) if s.is_finite() && s.abs() >= self.min_speed_mps => {
                 let reversing = self.vehicle_velocity(x).v.x < -self.min_speed_mps;
@@ -203,10 +201,14 @@ impl Measurement<InsState> for Odometer {
             }
             _ => None,
         };
-        self.rt.staged.is_some()
+        // A read error is reported by `linearize`.
+        self.rt.staged.is_some() || self.rt.cursor.error().is_some()
     }
 
     fn linearize(&self, x: &InsState, lin: &mut Linearization) -> Result<(), MeasurementError> {
+        if let Some(e) = self.rt.cursor.error() {
+            return Err(MeasurementError::Data(e.to_string()));
+        }
         let z = self.rt.staged.ok_or_else(|| MeasurementError::Data("no speed staged".into()))?;
         let k = self.scale(x)?;
         let vv = self.vehicle_velocity(x);
@@ -238,8 +240,10 @@ impl InsMeasurement for Odometer {
                 "odometer needs a 'speed' data source with at least one sample".into(),
             ));
         }
-        self.rt.data = Arc::clone(&data.speed);
-        self.rt.cursor = DataCursor::default();
+        self.rt.cursor = SeriesCursor::open(&data.speed);
+        if let Some(e) = self.rt.cursor.error() {
+            return Err(MeasurementError::Data(e.to_string()));
+        }
         Ok(())
     }
 

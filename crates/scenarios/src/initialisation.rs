@@ -84,6 +84,66 @@ impl Samples<'_> {
     }
 }
 
+/// A stream of GNSS fixes in time order.
+pub type FixStream = Box<dyn Iterator<Item = Result<GnssFix, ScenarioError>>>;
+
+/// Fixes older than the start time by more than this are not kept by a [`GnssPrefix`] (s): the
+/// initialisation looks at fixes from 1 s before the start on (`fix_near`), and at the one
+/// before a fix when they are at most 2 s apart (`fix_velocity`).
+const PREFIX_MARGIN_S: f64 = 3.5;
+
+/// The GNSS fixes the initialisation looks at, read on demand from a stream: a bounded prefix
+/// of the file (fixes more than [`PREFIX_MARGIN_S`] before the start time are dropped as they
+/// are read, and reading stops at the first fix after the last time asked for, at most the
+/// alignment's `max_wait_s` after the start plus a few seconds).
+pub struct GnssPrefix {
+    stream: FixStream,
+    min_t_s: f64,
+    fixes: Vec<GnssFix>,
+    done: bool,
+}
+
+impl GnssPrefix {
+    /// The prefix of `stream` from about `start_s` on (`f64::NEG_INFINITY`: from the first fix).
+    pub fn new(stream: FixStream, start_s: f64) -> Self {
+        Self { stream, min_t_s: start_s - PREFIX_MARGIN_S, fixes: Vec::new(), done: false }
+    }
+
+    /// A prefix of no fix.
+    pub fn empty() -> Self {
+        Self::new(Box::new(std::iter::empty()), f64::NEG_INFINITY)
+    }
+
+    /// Reads one more kept fix; false at the end of the stream.
+    fn read_one(&mut self) -> Result<bool, ScenarioError> {
+        while !self.done {
+            match self.stream.next() {
+                Some(f) => {
+                    let f = f?;
+                    if f.t_s >= self.min_t_s {
+                        self.fixes.push(f);
+                        return Ok(true);
+                    }
+                }
+                None => self.done = true,
+            }
+        }
+        Ok(false)
+    }
+
+    /// The fixes held once one later than `t_s` is (or the stream has ended).
+    fn through(&mut self, t_s: f64) -> Result<&[GnssFix], ScenarioError> {
+        while self.fixes.last().is_none_or(|f| f.t_s <= t_s) && self.read_one()? {}
+        Ok(&self.fixes)
+    }
+
+    /// Fix `k` of the prefix, reading up to it.
+    fn get(&mut self, k: usize) -> Result<Option<GnssFix>, ScenarioError> {
+        while self.fixes.len() <= k && self.read_one()? {}
+        Ok(self.fixes.get(k).copied())
+    }
+}
+
 /// The first GNSS fix at or after `t_s − 1 s`.
 fn fix_near(gnss: &[GnssFix], t_s: f64) -> Option<&GnssFix> {
     let i = gnss.partition_point(|f| f.t_s < t_s - 1.0);
@@ -106,7 +166,7 @@ pub fn initialise(
     l: &LoadedScenario,
     imu: &mut ImuReader,
     start_s: f64,
-    gnss: &[GnssFix],
+    gnss: &mut GnssPrefix,
     reference: &[ReferencePoint],
     detector: Option<&mut StaticDetector>,
     gyro_bias_std_radps: f64,
@@ -133,8 +193,11 @@ pub fn initialise(
             }
         }
     };
-    let position_at = |t: f64| -> Result<Geodetic, ScenarioError> {
-        given_pos.or_else(|| fix_near(gnss, t).map(|f| f.pos)).ok_or_else(|| {
+    let position_at = |gnss: &mut GnssPrefix, t: f64| -> Result<Geodetic, ScenarioError> {
+        if let Some(p) = given_pos {
+            return Ok(p);
+        }
+        fix_near(gnss.through(t + 5.0)?, t).map(|f| f.pos).ok_or_else(|| {
             l.invalid(
                 "initial.position_lat_lon_deg_h_m",
                 format!("no GNSS fix near t = {t:.3} s to take the initial position from"),
@@ -162,7 +225,7 @@ pub fn initialise(
     };
     match i.mode {
         InitialMode::Given => {
-            let pos = position_at(first.t_s)?;
+            let pos = position_at(gnss, first.t_s)?;
             let vel = Vector3::from(i.velocity_ned_mps.unwrap_or_default());
             let rpy = Vector3::from(i.attitude_rpy_deg.unwrap_or_default()) * DEG;
             Ok(Initialisation {
@@ -191,7 +254,7 @@ pub fn initialise(
             })
         }
         InitialMode::ZeroAttitude => {
-            let pos = position_at(first.t_s)?;
+            let pos = position_at(gnss, first.t_s)?;
             let vel = Vector3::from(i.velocity_ned_mps.unwrap_or_default());
             let rpy = Vector3::zeros();
             Ok(Initialisation {
@@ -238,7 +301,7 @@ pub fn initialise(
                     None => break,
                 }
             }
-            let lat = position_at(cur.t_s)?.lat_rad;
+            let lat = position_at(gnss, cur.t_s)?.lat_rad;
             let al = coarse_align(&samples, lat, gyro_bias_std_radps, accel_bias_std_mps2).map_err(|e| {
                 l.invalid(
                     "initial.mode",
@@ -261,7 +324,7 @@ pub fn initialise(
             };
             if !want_gnss {
                 let rpy = Vector3::new(al.roll_rad, al.pitch_rad, gyro_heading.unwrap_or(0.0));
-                let pos = position_at(cur.t_s)?;
+                let pos = position_at(gnss, cur.t_s)?;
                 let pva = pva_of(pos, Vector3::zeros(), &rpy);
                 let rep = report("coarse_alignment", cur.t_s, src.read, rpy, "gyrocompassing", Some(&al));
                 return Ok(Initialisation {
@@ -273,9 +336,9 @@ pub fn initialise(
                 });
             }
             // Heading from the GNSS velocity once moving: wait for a fast enough fix.
-            let mut k = gnss.partition_point(|f| f.t_s < cur.t_s);
+            let mut k = gnss.through(cur.t_s)?.partition_point(|f| f.t_s < cur.t_s);
             loop {
-                let Some(fix) = gnss.get(k) else {
+                let Some(fix) = gnss.get(k)? else {
                     return Err(l.invalid(
                         "initial.alignment.gnss_min_speed_mps",
                         "the GNSS never reaches the speed needed for its heading",
@@ -287,7 +350,7 @@ pub fn initialise(
                         format!("no GNSS heading within {} s of the start", a.max_wait_s),
                     ));
                 }
-                if let Some(v) = fix_velocity(gnss, k) {
+                if let Some(v) = fix_velocity(&gnss.fixes, k) {
                     if let Some(yaw_gnss) = heading_from_velocity(&v, a.gnss_min_speed_mps) {
                         // The filter starts at the end of the static window; the heading found
                         // when the vehicle moves is carried back to that epoch by integrating
@@ -313,9 +376,11 @@ pub fn initialise(
                         }
                         let yaw0 = ins_models::rotation::wrap_pi(yaw_gnss - dpsi);
                         let rpy = Vector3::new(al.roll_rad, al.pitch_rad, yaw0);
-                        let pos = given_pos
-                            .or_else(|| fix_near(gnss, static_end.t_s).map(|f| f.pos))
-                            .unwrap_or(fix.pos);
+                        let pos = match given_pos {
+                            Some(p) => p,
+                            None => fix_near(gnss.through(static_end.t_s + 5.0)?, static_end.t_s)
+                                .map_or(fix.pos, |f| f.pos),
+                        };
                         let pva = pva_of(pos, Vector3::zeros(), &rpy);
                         let mode = if coarse { "coarse_alignment" } else { "gnss_heading" };
                         let mut rep = report(mode, static_end.t_s, src.read, rpy, "gnss_velocity", Some(&al));

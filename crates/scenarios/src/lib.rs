@@ -5,7 +5,8 @@
 //! - [`schema`]: what a YAML scenario holds; [`load`]: parsing and validation;
 //! - [`readers`]: KF-GINS, RTKLIB and generic text readers; [`kfgins_config`]: KF-GINS YAML
 //!   configurations as they are, and [`import`] to convert them into scenarios;
-//! - [`run`]: the pipeline from the readers through the filter to the outputs;
+//! - [`run`]: the pipeline from the readers through the filter to the outputs; [`streams`]:
+//!   the GNSS and speed files streamed to the measurement plug-ins;
 //! - [`output`]: solution files and the summary; [`evaluation`]: accuracy against a reference.
 
 pub mod batch;
@@ -21,6 +22,7 @@ pub mod readers;
 pub mod run;
 pub mod schema;
 pub mod simulate;
+pub mod streams;
 pub mod study;
 pub mod yaml;
 

@@ -114,10 +114,15 @@ impl OutageSchedule {
     }
 }
 
+/// True when `t_s` falls inside one of the windows `[start, end)`.
+pub fn in_outage(windows: &[(f64, f64)], t_s: f64) -> bool {
+    windows.iter().any(|&(a, b)| t_s >= a && t_s < b)
+}
+
 /// Removes the fixes that fall inside any window; returns how many were removed.
 pub fn remove_fixes(fixes: &mut Vec<GnssFix>, windows: &[(f64, f64)]) -> usize {
     let before = fixes.len();
-    fixes.retain(|f| !windows.iter().any(|&(a, b)| f.t_s >= a && f.t_s < b));
+    fixes.retain(|f| !in_outage(windows, f.t_s));
     before - fixes.len()
 }
 

@@ -1,18 +1,21 @@
-//! The run pipeline: readers → filter (mechanization, propagation, measurement plug-ins) →
+//! The run pipeline: readers (the IMU, GNSS and speed files streamed, see [`crate::streams`]) → filter (mechanization, propagation, measurement plug-ins) →
 //! writers and evaluation. One IMU epoch is processed without heap allocation: the IMU reader
 //! reuses its line buffer, the filter works on preallocated matrices, the writers format into
 //! reused buffers and the evaluator keeps only the previous epoch.
 
 use crate::error::ScenarioError;
 use crate::evaluation::{evaluate_gnss, Evaluator, Metrics};
-use crate::initialisation::{initialise, InitialisationReport};
+use crate::initialisation::{initialise, GnssPrefix, InitialisationReport};
 use crate::load::LoadedScenario;
 use crate::outages::{OutageEvaluator, OutageReport, OutageSchedule};
 use crate::output::{
     write_summary_json, BlockColumns, OutputUnit, SolutionRecord, SolutionWriter, StateColumns, WriterOptions,
 };
-use crate::readers::{load_gnss, load_reference, load_speed, ImuReader};
+use crate::readers::{load_reference, GnssReader, ImuReader};
 use crate::schema::ImuModelConfig;
+use crate::streams::{
+    count_outages, gnss_series, scan_gnss, scan_speed, speed_series, GnssScan, OutageCount,
+};
 use estimator_core::{Filter, FilterOptions, MeasurementStats, StateLayout};
 use ins_models::earth::gravity;
 use ins_models::process::{ImuNoise, InsProcess};
@@ -20,7 +23,7 @@ use ins_models::rotation::quaternion_to_euler;
 use ins_models::state::{names, ExtraBlockSpec, ExtraStates, ImuErrorBlocks, ImuErrors, InsBlocks, InsState};
 use ins_models::static_detector::{precision_recall, StaticDetector, StaticStatsBuilder};
 use ins_models::{Geodetic, GnssFix, ReferencePoint};
-use measurements::SensorData;
+use measurements::{SensorData, Series};
 use nalgebra::{DMatrix, Vector3};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -259,14 +262,17 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
     let sc = &l.scenario;
     let mut warnings: Vec<String> = Vec::new();
 
-    // Readers.
-    let mut gnss: Vec<GnssFix> = match &sc.data.gnss {
-        Some(src) => {
-            let (fixes, w) = load_gnss(src, &l.resolve(&src.path))?;
-            warnings.extend(w.iter().map(|w| w.to_string()));
-            fixes
+    // Readers. The GNSS and speed files are read once here, streaming (validation: their errors
+    // and warnings come before the run starts), and re-read lazily by the plug-ins
+    // (`crate::streams`); only with a reference are all the fixes kept, to score the GNSS alone.
+    let gnss_file = sc.data.gnss.as_ref().map(|src| (src, l.resolve(&src.path)));
+    let gnss_scan = match &gnss_file {
+        Some((src, path)) => {
+            let scan = scan_gnss(src, path, sc.data.reference.is_some())?;
+            warnings.extend(scan.warnings.iter().map(|w| w.to_string()));
+            scan
         }
-        None => Vec::new(),
+        None => GnssScan::default(),
     };
     let mut reference: Vec<ReferencePoint> = match &sc.data.reference {
         Some(src) => {
@@ -277,8 +283,12 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
         None => Vec::new(),
     };
     let speed = match &sc.data.speed {
-        Some(src) => load_speed(src, &l.resolve(&src.path))?,
-        None => Vec::new(),
+        Some(src) => {
+            let path = l.resolve(&src.path);
+            let n = scan_speed(src, &path)?;
+            speed_series(src.clone(), path, n)
+        }
+        None => Series::default(),
     };
     let imu_path = l.resolve(&sc.data.imu.path);
     let mut imu = ImuReader::open(&sc.data.imu, &imu_path)?;
@@ -295,11 +305,18 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
     // Initial state (this reads the alignment samples).
     let start = sc.time.start_s.unwrap_or(f64::NEG_INFINITY);
     let noise = imu_noise(&sc.imu_model);
+    let mut gnss_prefix = match &gnss_file {
+        Some((src, path)) => GnssPrefix::new(
+            Box::new(GnssReader::open(src, path)?.map(|f| f.map_err(ScenarioError::from))),
+            start,
+        ),
+        None => GnssPrefix::empty(),
+    };
     let mut init = initialise(
         l,
         &mut imu,
         start,
-        &gnss,
+        &mut gnss_prefix,
         &reference,
         detector.as_mut(),
         noise.gyro_bias_std_radps.max(),
@@ -353,22 +370,31 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
             covariance_every: sc.time.covariance_every_n_epochs,
         },
     )?;
-    // GNSS outages: the fixes inside the windows are removed before any measurement sees them.
-    // All the fixes are kept only to score the GNSS alone against a reference (memory: a
-    // run without reference holds one copy of the fixes, the plug-ins').
-    let gnss_fixes = gnss.len();
-    let gnss_all = if reference.is_empty() { Vec::new() } else { gnss.clone() };
+    drop(gnss_prefix);
+    // GNSS outages: the fixes inside the windows are filtered out of the stream before any
+    // measurement sees them. All the fixes are kept only to score the GNSS alone against a
+    // reference (memory: a run without reference holds no fix, only the plug-ins' look-ahead).
+    let gnss_fixes = gnss_scan.fixes;
+    let gnss_all = if reference.is_empty() { Vec::new() } else { gnss_scan.all.unwrap_or_default() };
     let schedule = opts.gnss_outages.clone().or_else(|| sc.gnss_outages.clone());
-    let t_data_end = gnss.last().map(|g| g.t_s).unwrap_or(t0).max(if end.is_finite() { end } else { t0 });
+    let t_data_end = gnss_scan.last_t_s.unwrap_or(t0).max(if end.is_finite() { end } else { t0 });
     // Outage times are relative to the first IMU epoch of the data (not to the end of an
     // alignment window).
     let t_origin = init.report.first_imu_t_s;
     let windows = schedule.as_ref().map(|s| s.windows(t_origin, t_data_end)).unwrap_or_default();
-    let gnss_fixes_removed = crate::outages::remove_fixes(&mut gnss, &windows);
+    let outage_count = match &gnss_file {
+        Some((src, path)) if !windows.is_empty() => count_outages(src, path, &windows)?,
+        _ => OutageCount { removed: 0, kept: gnss_fixes, last_kept_t_s: gnss_scan.last_t_s },
+    };
+    let gnss_fixes_removed = outage_count.removed;
     let mut outage_eval =
         (!windows.is_empty() && !reference.is_empty()).then(|| OutageEvaluator::new(windows.clone()));
-    let gnss_last_t_s = gnss.last().map(|g| g.t_s);
-    let data = SensorData { gnss: Arc::from(gnss), speed: Arc::from(speed) };
+    let gnss_last_t_s = outage_count.last_kept_t_s;
+    let gnss = match gnss_file {
+        Some((src, path)) => gnss_series(src.clone(), path, windows.clone(), outage_count.kept),
+        None => Series::default(),
+    };
+    let data = SensorData { gnss, speed };
     for (k, mut m) in plugins.into_iter().enumerate() {
         m.attach(&data).map_err(|e| l.invalid(&format!("measurements[{k}]"), e.to_string()))?;
         filter.add_measurement(m)?;

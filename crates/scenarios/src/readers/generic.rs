@@ -15,6 +15,7 @@ use super::text::{LineReader, TimeOrder};
 use super::RawFix;
 
 /// Shared position/time part of a column map.
+#[derive(Debug)]
 struct PosMap {
     week: Option<usize>,
     time: usize,
@@ -74,36 +75,64 @@ fn max3(c: Option<[usize; 3]>) -> usize {
     c.map_or(0, |c| c.into_iter().max().unwrap_or(0))
 }
 
-/// Read a generic GNSS text file (heights as in the file, std `None` when not mapped).
-pub(crate) fn read_gnss(src: &GnssSource, l: &mut LineReader) -> Result<Vec<RawFix>, ReadError> {
-    let file = l.file().to_path_buf();
-    let map = PosMap {
-        week: src.week_column,
-        time: src.time_column.ok_or_else(|| missing(&file, "time_column"))?,
-        lat: src.lat_column.ok_or_else(|| missing(&file, "lat_column"))?,
-        lon: src.lon_column.ok_or_else(|| missing(&file, "lon_column"))?,
-        h: src.height_column.ok_or_else(|| missing(&file, "height_column"))?,
-        angle_to_deg: angle_to_deg(src.angle_unit),
-    };
-    let frame = src.vel_frame.unwrap_or_default();
-    let min_cols = 1 + [
-        map.max_col(),
-        max3(src.pos_std_columns),
-        max3(src.vel_columns),
-        max3(src.vel_std_columns),
-        src.quality_column.unwrap_or(0),
-    ]
-    .into_iter()
-    .max()
-    .unwrap_or(0);
-    let mut out = Vec::new();
-    let mut order = TimeOrder::default();
-    let mut week0 = None;
-    while l.next_record()? {
-        l.require_columns(min_cols)?;
-        let (t, pos) = map.read(l, &mut week0)?;
-        order.check(&file, l.line(), t)?;
-        let std = match src.pos_std_columns {
+/// Parses the data lines of a generic GNSS text file one at a time (heights as in the file,
+/// std `None` when not mapped).
+#[derive(Debug)]
+pub(crate) struct GnssParser {
+    map: PosMap,
+    frame: VelFrame,
+    min_cols: usize,
+    pos_std: Option<[usize; 3]>,
+    vel: Option<[usize; 3]>,
+    vel_std: Option<[usize; 3]>,
+    quality: Option<usize>,
+    order: TimeOrder,
+    week0: Option<f64>,
+}
+
+impl GnssParser {
+    /// The parser of the column map of `src` (errors name `file`).
+    pub(crate) fn new(src: &GnssSource, file: &std::path::Path) -> Result<Self, ReadError> {
+        let map = PosMap {
+            week: src.week_column,
+            time: src.time_column.ok_or_else(|| missing(file, "time_column"))?,
+            lat: src.lat_column.ok_or_else(|| missing(file, "lat_column"))?,
+            lon: src.lon_column.ok_or_else(|| missing(file, "lon_column"))?,
+            h: src.height_column.ok_or_else(|| missing(file, "height_column"))?,
+            angle_to_deg: angle_to_deg(src.angle_unit),
+        };
+        let min_cols = 1 + [
+            map.max_col(),
+            max3(src.pos_std_columns),
+            max3(src.vel_columns),
+            max3(src.vel_std_columns),
+            src.quality_column.unwrap_or(0),
+        ]
+        .into_iter()
+        .max()
+        .unwrap_or(0);
+        Ok(Self {
+            map,
+            frame: src.vel_frame.unwrap_or_default(),
+            min_cols,
+            pos_std: src.pos_std_columns,
+            vel: src.vel_columns,
+            vel_std: src.vel_std_columns,
+            quality: src.quality_column,
+            order: TimeOrder::default(),
+            week0: None,
+        })
+    }
+
+    /// The next fix of `l`, `None` at the end of the file.
+    pub(crate) fn next(&mut self, l: &mut LineReader) -> Result<Option<RawFix>, ReadError> {
+        if !l.next_record()? {
+            return Ok(None);
+        }
+        l.require_columns(self.min_cols)?;
+        let (t, pos) = self.map.read(l, &mut self.week0)?;
+        self.order.check(l.file(), l.line(), t)?;
+        let std = match self.pos_std {
             Some(c) => {
                 let s = vec3(l, c, ["std_n", "std_e", "std_d"])?;
                 check_std(l, &s, &["std_n", "std_e", "std_d"])?;
@@ -111,11 +140,11 @@ pub(crate) fn read_gnss(src: &GnssSource, l: &mut LineReader) -> Result<Vec<RawF
             }
             None => None,
         };
-        let vel = match src.vel_columns {
-            Some(c) => Some(to_ned(vec3(l, c, ["vel_n", "vel_e", "vel_vertical"])?, frame)),
+        let vel = match self.vel {
+            Some(c) => Some(to_ned(vec3(l, c, ["vel_n", "vel_e", "vel_vertical"])?, self.frame)),
             None => None,
         };
-        let vel_std = match src.vel_std_columns {
+        let vel_std = match self.vel_std {
             Some(c) => {
                 let s = vec3(l, c, ["std_vn", "std_ve", "std_vvertical"])?;
                 check_std(l, &s, &["std_vn", "std_ve", "std_vvertical"])?;
@@ -123,7 +152,7 @@ pub(crate) fn read_gnss(src: &GnssSource, l: &mut LineReader) -> Result<Vec<RawF
             }
             None => None,
         };
-        let quality = match src.quality_column {
+        let quality = match self.quality {
             Some(c) => {
                 let q = l.f64(c, "quality")?;
                 if !(0.0..=255.0).contains(&q) || q.fract() != 0.0 {
@@ -133,9 +162,8 @@ pub(crate) fn read_gnss(src: &GnssSource, l: &mut LineReader) -> Result<Vec<RawF
             }
             None => None,
         };
-        out.push(RawFix { t, pos, std, vel, vel_std, quality, line: l.line() });
+        Ok(Some(RawFix { t, pos, std, vel, vel_std, quality, line: l.line() }))
     }
-    Ok(out)
 }
 
 /// Read a generic reference text file (heights as in the file, no offset applied).
@@ -185,18 +213,37 @@ pub(crate) fn read_reference(
     Ok(out)
 }
 
-/// Read a speed text file (time offset applied).
-pub(crate) fn read_speed(src: &SpeedSource, l: &mut LineReader) -> Result<Vec<SpeedSample>, ReadError> {
-    let file = l.file().to_path_buf();
-    let min_cols = 1 + src.time_column.max(src.speed_column);
-    let mut out = Vec::new();
-    let mut order = TimeOrder::default();
-    while l.next_record()? {
-        l.require_columns(min_cols)?;
-        let t = l.f64(src.time_column, "time")?;
-        order.check(&file, l.line(), t)?;
-        let speed_mps = l.f64(src.speed_column, "speed")?;
-        out.push(SpeedSample { t_s: t + src.time_offset_s, speed_mps });
+/// Parses the data lines of a speed text file one at a time (time offset applied).
+#[derive(Debug)]
+pub(crate) struct SpeedParser {
+    time: usize,
+    speed: usize,
+    offset_s: f64,
+    min_cols: usize,
+    order: TimeOrder,
+}
+
+impl SpeedParser {
+    /// The parser of the column map of `src`.
+    pub(crate) fn new(src: &SpeedSource) -> Self {
+        Self {
+            time: src.time_column,
+            speed: src.speed_column,
+            offset_s: src.time_offset_s,
+            min_cols: 1 + src.time_column.max(src.speed_column),
+            order: TimeOrder::default(),
+        }
     }
-    Ok(out)
+
+    /// The next sample of `l`, `None` at the end of the file.
+    pub(crate) fn next(&mut self, l: &mut LineReader) -> Result<Option<SpeedSample>, ReadError> {
+        if !l.next_record()? {
+            return Ok(None);
+        }
+        l.require_columns(self.min_cols)?;
+        let t = l.f64(self.time, "time")?;
+        self.order.check(l.file(), l.line(), t)?;
+        let speed_mps = l.f64(self.speed, "speed")?;
+        Ok(Some(SpeedSample { t_s: t + self.offset_s, speed_mps }))
+    }
 }

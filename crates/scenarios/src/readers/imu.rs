@@ -80,7 +80,7 @@ impl ImuReader {
     pub fn from_reader(
         src: &ImuSource,
         name: &Path,
-        reader: Box<dyn std::io::BufRead>,
+        reader: Box<dyn std::io::BufRead + Send>,
     ) -> Result<Self, ReadError> {
         Self::with_lines(src, LineReader::from_reader(name, reader, src.text_options()))
     }

@@ -29,27 +29,36 @@ const GNSS_NAMES: [&str; 13] = [
     "std_vd",
 ];
 
-/// Read a KF-GINS GNSS file (7 or 13 columns; all lines must have the layout of the first).
-pub(crate) fn read_gnss(l: &mut LineReader) -> Result<Vec<RawFix>, ReadError> {
-    let mut out = Vec::new();
-    let mut order = TimeOrder::default();
-    let mut layout: Option<(usize, usize)> = None;
-    let mut v = [0.0; 13];
-    while l.next_record()? {
+/// Parses the data lines of a KF-GINS GNSS file one at a time (7 or 13 columns; all lines
+/// must have the layout of the first).
+#[derive(Debug, Default)]
+pub(crate) struct GnssParser {
+    order: TimeOrder,
+    layout: Option<(usize, usize)>,
+    v: [f64; 13],
+}
+
+impl GnssParser {
+    /// The next fix of `l`, `None` at the end of the file.
+    pub(crate) fn next(&mut self, l: &mut LineReader) -> Result<Option<RawFix>, ReadError> {
+        if !l.next_record()? {
+            return Ok(None);
+        }
+        let v = &mut self.v;
         let n = l.len();
         if n != 7 && n != 13 {
             return Err(l.error(format!(
                 "a KF-GINS GNSS line has 7 columns (t lat lon h σN σE σD) or 13 (… vN vE vD σvN σvE σvD); found {n}"
             )));
         }
-        let (n0, line0) = *layout.get_or_insert((n, l.line()));
+        let (n0, line0) = *self.layout.get_or_insert((n, l.line()));
         if n != n0 {
             return Err(l.error(format!("{n} columns, but the first data line ({line0}) has {n0}")));
         }
         for (k, slot) in v.iter_mut().take(n).enumerate() {
             *slot = l.f64(k, GNSS_NAMES[k])?;
         }
-        order.check(l.file(), l.line(), v[0])?;
+        self.order.check(l.file(), l.line(), v[0])?;
         check_lat_lon(l, v[1], v[2])?;
         let std = Vector3::new(v[4], v[5], v[6]);
         check_std(l, &std, &GNSS_NAMES[4..7])?;
@@ -60,7 +69,7 @@ pub(crate) fn read_gnss(l: &mut LineReader) -> Result<Vec<RawFix>, ReadError> {
         } else {
             (None, None)
         };
-        out.push(RawFix {
+        Ok(Some(RawFix {
             t: v[0],
             pos: Geodetic::from_deg(v[1], v[2], v[3]),
             std: Some(std),
@@ -68,9 +77,15 @@ pub(crate) fn read_gnss(l: &mut LineReader) -> Result<Vec<RawFix>, ReadError> {
             vel_std,
             quality: None,
             line: l.line(),
-        });
+        }))
     }
-    Ok(out)
+}
+
+/// Read a KF-GINS GNSS file (see [`GnssParser`]).
+#[cfg(test)]
+pub(crate) fn read_gnss(l: &mut LineReader) -> Result<Vec<RawFix>, ReadError> {
+    let mut p = GnssParser::default();
+    std::iter::from_fn(|| p.next(l).transpose()).collect()
 }
 
 pub(crate) fn check_lat_lon(l: &LineReader, lat_deg: f64, lon_deg: f64) -> Result<(), ReadError> {

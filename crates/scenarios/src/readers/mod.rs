@@ -17,8 +17,9 @@
 //!   floor, velocity std likewise with `vel_std_floor_mps`; zero/missing values and dropped
 //!   epochs are reported once per file as a [`ReadWarning`] with a count and the first line.
 //!
-//! The IMU reader streams ([`ImuReader`]); the others load the whole file (GNSS, reference and
-//! speed files are small).
+//! The IMU, GNSS and speed readers stream ([`ImuReader`], [`GnssReader`], [`SpeedReader`]: one
+//! line at a time into reused buffers); [`load_gnss`] and [`load_speed`] collect them. The
+//! reference trajectory is loaded whole ([`load_reference`]: it is only there for evaluation).
 
 pub mod axes;
 pub mod error;
@@ -72,16 +73,179 @@ fn invalid(path: &Path, what: &str, m: String) -> ReadError {
     ReadError::file(path, format!("invalid {what} source: {m}"))
 }
 
-/// Load a GNSS file described by `src` from `path` (already resolved).
-pub fn load_gnss(src: &GnssSource, path: &Path) -> Result<(Vec<GnssFix>, Vec<ReadWarning>), ReadError> {
-    src.validate().map_err(|m| invalid(path, "GNSS", m))?;
-    let raw = match src.format {
-        GnssFormat::Kfgins => kfgins::read_gnss(&mut LineReader::open(path, Opts::default())?)?,
-        GnssFormat::Text => generic::read_gnss(src, &mut LineReader::open(path, src.text_options())?)?,
-        GnssFormat::RtklibPos => read_rtklib_pos(path)?
-            .epochs
-            .iter()
-            .map(|e| RawFix {
+/// The parser of one GNSS format.
+#[derive(Debug)]
+enum GnssParser {
+    Kfgins(kfgins::GnssParser),
+    Text(generic::GnssParser),
+    Rtklib(rtklib::RtkParser),
+}
+
+/// Datum, offset, quality filter and floors of the fixes of one file, one fix at a time, and
+/// the counts behind its warnings.
+#[derive(Debug)]
+struct GnssFinisher {
+    dh: f64,
+    offset_s: f64,
+    pos_floor_m: f64,
+    vel_floor_mps: f64,
+    max_quality: Option<u8>,
+    /// Epochs parsed, and what the first one had (position std; velocity, velocity std).
+    parsed: usize,
+    first: Option<(bool, bool, bool)>,
+    kept: usize,
+    dropped_q: WarningCounter,
+    zero_pos: WarningCounter,
+    zero_vel: WarningCounter,
+}
+
+impl GnssFinisher {
+    fn new(src: &GnssSource) -> Self {
+        Self {
+            dh: src.height_correction_m(),
+            offset_s: src.time_offset_s,
+            pos_floor_m: src.pos_std_floor_m,
+            vel_floor_mps: src.vel_std_floor_mps,
+            max_quality: src.max_quality,
+            parsed: 0,
+            first: None,
+            kept: 0,
+            dropped_q: WarningCounter::default(),
+            zero_pos: WarningCounter::default(),
+            zero_vel: WarningCounter::default(),
+        }
+    }
+
+    /// The fix of `r`, `None` if the quality filter drops it.
+    fn finish(&mut self, r: &RawFix) -> Option<GnssFix> {
+        self.parsed += 1;
+        self.first.get_or_insert((r.std.is_some(), r.vel.is_some(), r.vel_std.is_some()));
+        if let (Some(max), Some(q)) = (self.max_quality, r.quality) {
+            if q > max {
+                self.dropped_q.hit(r.line);
+                return None;
+            }
+        }
+        let pos_std_m = match r.std {
+            Some(s) => {
+                if s.iter().any(|v| *v == 0.0) {
+                    self.zero_pos.hit(r.line);
+                }
+                s.map(|v| v.max(self.pos_floor_m))
+            }
+            None => Vector3::repeat(self.pos_floor_m),
+        };
+        let vel_std_mps = r.vel_std.map(|s| {
+            if s.iter().any(|v| *v == 0.0) {
+                self.zero_vel.hit(r.line);
+            }
+            s.map(|v| v.max(self.vel_floor_mps))
+        });
+        self.kept += 1;
+        Some(GnssFix {
+            t_s: r.t + self.offset_s,
+            pos: Geodetic::new(r.pos.lat_rad, r.pos.lon_rad, r.pos.h_m + self.dh),
+            pos_std_m,
+            vel_n: r.vel,
+            vel_std_mps,
+            quality: r.quality,
+        })
+    }
+
+    /// The warnings, once per kind, about the fixes finished so far.
+    fn warnings(&self, path: &Path) -> Vec<ReadWarning> {
+        let mut warnings = Vec::new();
+        if self.first.is_some_and(|(std, _, _)| !std) {
+            warnings.push(ReadWarning::file(
+                path,
+                format!(
+                    "no position standard deviation in the file: all {} epochs use pos_std_floor_m = {} m",
+                    self.parsed, self.pos_floor_m
+                ),
+            ));
+        }
+        if self.first.is_some_and(|(_, vel, vel_std)| vel && !vel_std) {
+            warnings
+                .push(ReadWarning::file(path, "velocity without standard deviation: vel_std_mps left unset"));
+        }
+        self.zero_pos.flush(
+            path,
+            None,
+            &format!("epoch(s) with a zero position std, raised to pos_std_floor_m = {} m", self.pos_floor_m),
+            &mut warnings,
+        );
+        self.zero_vel.flush(
+            path,
+            None,
+            &format!(
+                "epoch(s) with a zero velocity std, raised to vel_std_floor_mps = {} m/s",
+                self.vel_floor_mps
+            ),
+            &mut warnings,
+        );
+        if let Some(max) = self.max_quality {
+            self.dropped_q.flush(
+                path,
+                Some("Q"),
+                &format!("epoch(s) dropped with quality flag > max_quality = {max}"),
+                &mut warnings,
+            );
+        }
+        if self.kept == 0 {
+            warnings.push(ReadWarning::file(path, "no GNSS epoch kept"));
+        }
+        warnings
+    }
+}
+
+/// A streaming reader of a GNSS file: an iterator over its fixes in time order (datum,
+/// offset, quality filter and floors applied), reading one line at a time into a reused
+/// buffer. After an error it yields nothing more. [`load_gnss`] collects it.
+#[derive(Debug)]
+pub struct GnssReader {
+    lines: LineReader,
+    parser: GnssParser,
+    finisher: GnssFinisher,
+    done: bool,
+}
+
+impl GnssReader {
+    /// Open the GNSS file described by `src` at `path` (already resolved).
+    pub fn open(src: &GnssSource, path: &Path) -> Result<Self, ReadError> {
+        src.validate().map_err(|m| invalid(path, "GNSS", m))?;
+        let (lines, parser) = match src.format {
+            GnssFormat::Kfgins => {
+                (LineReader::open(path, Opts::default())?, GnssParser::Kfgins(kfgins::GnssParser::default()))
+            }
+            GnssFormat::Text => (
+                LineReader::open(path, src.text_options())?,
+                GnssParser::Text(generic::GnssParser::new(src, path)?),
+            ),
+            GnssFormat::RtklibPos => (
+                LineReader::open(path, rtklib::text_options())?,
+                GnssParser::Rtklib(rtklib::RtkParser::default()),
+            ),
+        };
+        Ok(Self { lines, parser, finisher: GnssFinisher::new(src), done: false })
+    }
+
+    /// The file read.
+    pub fn file(&self) -> &Path {
+        self.lines.file()
+    }
+
+    /// The warnings about the fixes read so far (complete once the iterator has ended), once
+    /// per kind.
+    pub fn warnings(&self) -> Vec<ReadWarning> {
+        self.finisher.warnings(self.lines.file())
+    }
+
+    fn next_raw(&mut self) -> Result<Option<RawFix>, ReadError> {
+        let l = &mut self.lines;
+        Ok(match &mut self.parser {
+            GnssParser::Kfgins(p) => p.next(l)?,
+            GnssParser::Text(p) => p.next(l)?,
+            GnssParser::Rtklib(p) => p.next(l)?.map(|e| RawFix {
                 t: e.t_s,
                 pos: e.pos,
                 std: Some(e.pos_std_m),
@@ -89,95 +253,39 @@ pub fn load_gnss(src: &GnssSource, path: &Path) -> Result<(Vec<GnssFix>, Vec<Rea
                 vel_std: e.vel_std_mps,
                 quality: Some(e.quality),
                 line: e.line,
-            })
-            .collect(),
-    };
-    finish_gnss(src, path, raw)
+            }),
+        })
+    }
 }
 
-/// Datum, offset, quality filter and floors; warnings once per kind.
-fn finish_gnss(
-    src: &GnssSource,
-    path: &Path,
-    raw: Vec<RawFix>,
-) -> Result<(Vec<GnssFix>, Vec<ReadWarning>), ReadError> {
-    let dh = src.height_correction_m();
-    let mut warnings = Vec::new();
-    let mut dropped_q = WarningCounter::default();
-    let mut zero_pos = WarningCounter::default();
-    let mut zero_vel = WarningCounter::default();
-    let mut out = Vec::with_capacity(raw.len());
-    for r in &raw {
-        if let (Some(max), Some(q)) = (src.max_quality, r.quality) {
-            if q > max {
-                dropped_q.hit(r.line);
-                continue;
+impl Iterator for GnssReader {
+    type Item = Result<GnssFix, ReadError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        while !self.done {
+            match self.next_raw() {
+                Ok(Some(r)) => {
+                    if let Some(f) = self.finisher.finish(&r) {
+                        return Some(Ok(f));
+                    }
+                }
+                Ok(None) => self.done = true,
+                Err(e) => {
+                    self.done = true;
+                    return Some(Err(e));
+                }
             }
         }
-        let pos_std_m = match r.std {
-            Some(s) => {
-                if s.iter().any(|v| *v == 0.0) {
-                    zero_pos.hit(r.line);
-                }
-                s.map(|v| v.max(src.pos_std_floor_m))
-            }
-            None => Vector3::repeat(src.pos_std_floor_m),
-        };
-        let vel_std_mps = r.vel_std.map(|s| {
-            if s.iter().any(|v| *v == 0.0) {
-                zero_vel.hit(r.line);
-            }
-            s.map(|v| v.max(src.vel_std_floor_mps))
-        });
-        out.push(GnssFix {
-            t_s: r.t + src.time_offset_s,
-            pos: Geodetic::new(r.pos.lat_rad, r.pos.lon_rad, r.pos.h_m + dh),
-            pos_std_m,
-            vel_n: r.vel,
-            vel_std_mps,
-            quality: r.quality,
-        });
+        None
     }
-    if raw.first().is_some_and(|r| r.std.is_none()) {
-        warnings.push(ReadWarning::file(
-            path,
-            format!(
-                "no position standard deviation in the file: all {} epochs use pos_std_floor_m = {} m",
-                raw.len(),
-                src.pos_std_floor_m
-            ),
-        ));
-    }
-    if raw.first().is_some_and(|r| r.vel.is_some() && r.vel_std.is_none()) {
-        warnings.push(ReadWarning::file(path, "velocity without standard deviation: vel_std_mps left unset"));
-    }
-    zero_pos.flush(
-        path,
-        None,
-        &format!("epoch(s) with a zero position std, raised to pos_std_floor_m = {} m", src.pos_std_floor_m),
-        &mut warnings,
-    );
-    zero_vel.flush(
-        path,
-        None,
-        &format!(
-            "epoch(s) with a zero velocity std, raised to vel_std_floor_mps = {} m/s",
-            src.vel_std_floor_mps
-        ),
-        &mut warnings,
-    );
-    if let Some(max) = src.max_quality {
-        dropped_q.flush(
-            path,
-            Some("Q"),
-            &format!("epoch(s) dropped with quality flag > max_quality = {max}"),
-            &mut warnings,
-        );
-    }
-    if out.is_empty() {
-        warnings.push(ReadWarning::file(path, "no GNSS epoch kept"));
-    }
-    Ok((out, warnings))
+}
+
+/// Load a GNSS file described by `src` from `path` (already resolved): [`GnssReader`]
+/// collected.
+pub fn load_gnss(src: &GnssSource, path: &Path) -> Result<(Vec<GnssFix>, Vec<ReadWarning>), ReadError> {
+    let mut r = GnssReader::open(src, path)?;
+    let fixes = r.by_ref().collect::<Result<Vec<_>, _>>()?;
+    Ok((fixes, r.warnings()))
 }
 
 /// Load a reference trajectory described by `src` from `path` (already resolved).
@@ -209,8 +317,46 @@ pub fn load_reference(
     Ok((points, warnings))
 }
 
-/// Load a vehicle-speed file described by `src` from `path` (already resolved).
+/// A streaming reader of a vehicle-speed file: an iterator over its samples in time order
+/// (time offset applied), one line at a time. After an error it yields nothing more.
+#[derive(Debug)]
+pub struct SpeedReader {
+    lines: LineReader,
+    parser: generic::SpeedParser,
+    done: bool,
+}
+
+impl SpeedReader {
+    /// Open the speed file described by `src` at `path` (already resolved).
+    pub fn open(src: &SpeedSource, path: &Path) -> Result<Self, ReadError> {
+        src.validate().map_err(|m| invalid(path, "speed", m))?;
+        let lines = LineReader::open(path, src.text_options())?;
+        Ok(Self { lines, parser: generic::SpeedParser::new(src), done: false })
+    }
+
+    /// The file read.
+    pub fn file(&self) -> &Path {
+        self.lines.file()
+    }
+}
+
+impl Iterator for SpeedReader {
+    type Item = Result<SpeedSample, ReadError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        if self.done {
+            return None;
+        }
+        let r = self.parser.next(&mut self.lines).transpose();
+        if !matches!(r, Some(Ok(_))) {
+            self.done = true;
+        }
+        r
+    }
+}
+
+/// Load a vehicle-speed file described by `src` from `path` (already resolved):
+/// [`SpeedReader`] collected.
 pub fn load_speed(src: &SpeedSource, path: &Path) -> Result<Vec<SpeedSample>, ReadError> {
-    src.validate().map_err(|m| invalid(path, "speed", m))?;
-    generic::read_speed(src, &mut LineReader::open(path, src.text_options())?)
+    SpeedReader::open(src, path)?.collect()
 }

@@ -264,191 +264,220 @@ fn covariance(sd: &[f64; 6]) -> Matrix3<f64> {
     Matrix3::new(xx, xy, zx, xy, yy, yz, zx, yz, zz)
 }
 
+/// The text options of an RTKLIB `.pos` file (no comment prefix: `%` lines are headers).
+pub(crate) fn text_options() -> TextOptions {
+    TextOptions { comment_prefix: String::new(), ..TextOptions::default() }
+}
+
 /// Read an RTKLIB `.pos` file.
 pub fn read_rtklib_pos(path: &Path) -> Result<RtkPosFile, ReadError> {
-    let lines =
-        LineReader::open(path, TextOptions { comment_prefix: String::new(), ..TextOptions::default() })?;
-    read_rtklib_pos_from(lines)
+    read_rtklib_pos_from(LineReader::open(path, text_options())?)
+}
+
+/// Parses the epochs of an RTKLIB `.pos` file one at a time (the `%` header lines on the
+/// way; any text options).
+#[derive(Debug, Default)]
+pub(crate) struct RtkParser {
+    header: Option<(RtkTimeSystem, Columns)>,
+    header_err: Option<(usize, String)>,
+    order: TimeOrder,
+    first_week: Option<u32>,
+    sd: [f64; 6],
+    sdv: [f64; 6],
+}
+
+impl RtkParser {
+    /// The next epoch of `l`, `None` at the end of the file (an error there if the file has
+    /// no valid column header).
+    pub(crate) fn next(&mut self, l: &mut LineReader) -> Result<Option<RtkEpoch>, ReadError> {
+        loop {
+            if !l.next_raw_line()? {
+                return self.check_end(l.file()).map(|_| None);
+            }
+            let text = l.text().trim();
+            if text.is_empty() {
+                continue;
+            }
+            if let Some(rest) = text.strip_prefix('%') {
+                // Candidate column header: a '%' line whose first word is a time system and that
+                // names position columns. Other '%' lines (program, options) are ignored.
+                let first = rest.split_ascii_whitespace().next().unwrap_or("");
+                let looks_like_columns =
+                    rest.contains("latitude") || rest.contains("ecef") || rest.contains("baseline");
+                if looks_like_columns {
+                    match parse_header(rest) {
+                        Ok(h) => {
+                            self.header = Some(h);
+                            self.header_err = None;
+                        }
+                        Err(m) => self.header_err = Some((l.line(), m)),
+                    }
+                } else if first.eq_ignore_ascii_case("gpst") || first.eq_ignore_ascii_case("utc") {
+                    self.header_err = Some((l.line(), "the column header names no position columns".into()));
+                }
+                continue;
+            }
+            if let Some((line, m)) = self.header_err.take() {
+                return Err(ReadError::line(l.file(), line, m));
+            }
+            let Some((ts, cols)) = self.header.as_ref() else {
+                return Err(l.error(
+                    "data before any RTKLIB column header ('%  GPST  latitude(deg) longitude(deg) height(m) Q ns …')",
+                ));
+            };
+            l.tokenize_current();
+            l.require_columns(cols.min_len().max(2))?;
+            // Time.
+            let (week, sow) = if l.token(0).contains('/')
+                || (l.token(0).contains('-') && l.token(1).contains(':'))
+            {
+                let (y, mo, d, h, mi, s) =
+                    parse_date_time(l.token(0), l.token(1)).map_err(|m| l.field_error("time", m))?;
+                let (shift, leap) = match ts {
+                    RtkTimeSystem::Gpst => (0.0, 0.0),
+                    RtkTimeSystem::Utc => {
+                        (0.0, gps_minus_utc_s(y, mo, d).map_err(|m| l.field_error("time", m))?)
+                    }
+                    RtkTimeSystem::Jst => {
+                        (-9.0 * 3600.0, gps_minus_utc_s(y, mo, d).map_err(|m| l.field_error("time", m))?)
+                    }
+                };
+                let (w, s0) = gps_week_sow(y, mo, d, h, mi, s + shift + leap);
+                let w = u32::try_from(w)
+                    .map_err(|_| l.field_error("time", "date before the GPS epoch (1980-01-06)"))?;
+                (w, s0)
+            } else {
+                let w = l.f64(0, "week")?;
+                let s = l.f64(1, "sow")?;
+                if w < 0.0 || w.fract() != 0.0 || w > 1.0e5 {
+                    return Err(l.field_error("week", format!("not a GPS week number: \"{}\"", l.token(0))));
+                }
+                if !(0.0..SECONDS_PER_WEEK + 1.0).contains(&s) {
+                    return Err(l.field_error("sow", format!("seconds of week out of range: {s}")));
+                }
+                if *ts != RtkTimeSystem::Gpst {
+                    return Err(l.field_error("time", "week/seconds-of-week time is only supported in GPST"));
+                }
+                (w as u32, s)
+            };
+            let w0 = *self.first_week.get_or_insert(week);
+            let t_s = sow + (f64::from(week) - f64::from(w0)) * SECONDS_PER_WEEK;
+            self.order.check(l.file(), l.line(), t_s)?;
+
+            let get = |i: Option<usize>, name: &str| -> Result<f64, ReadError> {
+                match i {
+                    Some(i) => l.f64(i, name),
+                    None => Ok(0.0),
+                }
+            };
+            let p = [get(cols.p[0], "p0")?, get(cols.p[1], "p1")?, get(cols.p[2], "p2")?];
+            let qf = get(cols.q, "Q")?;
+            if !(0.0..=255.0).contains(&qf) || qf.fract() != 0.0 {
+                return Err(
+                    l.field_error("Q", format!("not a quality flag: \"{}\"", l.token(cols.q.unwrap_or(0))))
+                );
+            }
+            let ns = get(cols.ns, "ns")?;
+            let names_sd = ["sd0", "sd1", "sd2", "sd3", "sd4", "sd5"];
+            let sd = &mut self.sd;
+            for ((slot, col), name) in sd.iter_mut().zip(cols.sd).zip(names_sd) {
+                *slot = get(col, name)?;
+            }
+            for (k, v) in sd.iter().take(3).enumerate() {
+                if *v < 0.0 {
+                    return Err(l.field_error(names_sd[k], format!("negative standard deviation {v}")));
+                }
+            }
+            let has_vel = cols.v[0].is_some();
+            let v = if has_vel {
+                Some(Vector3::new(get(cols.v[0], "vel0")?, get(cols.v[1], "vel1")?, get(cols.v[2], "vel2")?))
+            } else {
+                None
+            };
+            let has_sdv = cols.sdv[..3].iter().all(Option::is_some);
+            if has_sdv {
+                for (slot, col) in self.sdv.iter_mut().zip(cols.sdv) {
+                    *slot = get(col, "sdv")?;
+                }
+            }
+            let (pos, pos_std, vel_n, vel_std) = match cols.coordinates {
+                Some(RtkCoordinates::Ecef) => {
+                    let r = Vector3::new(p[0], p[1], p[2]);
+                    if r.norm() < 1.0e6 {
+                        return Err(l.error(format!("ECEF position {r:?} is not near the Earth's surface")));
+                    }
+                    let pos = ecef_to_geodetic(&r);
+                    let c_en = c_ne(pos.lat_rad, pos.lon_rad).transpose();
+                    let pn = c_en * covariance(sd) * c_en.transpose();
+                    let std = Vector3::new(
+                        pn[(0, 0)].max(0.0).sqrt(),
+                        pn[(1, 1)].max(0.0).sqrt(),
+                        pn[(2, 2)].max(0.0).sqrt(),
+                    );
+                    let vel = v.map(|v| c_en * v);
+                    let vstd = has_sdv.then(|| {
+                        let vn = c_en * covariance(&self.sdv) * c_en.transpose();
+                        Vector3::new(
+                            vn[(0, 0)].max(0.0).sqrt(),
+                            vn[(1, 1)].max(0.0).sqrt(),
+                            vn[(2, 2)].max(0.0).sqrt(),
+                        )
+                    });
+                    (pos, std, vel, vstd)
+                }
+                _ => {
+                    if !(-90.0..=90.0).contains(&p[0]) || !(-360.0..=360.0).contains(&p[1]) {
+                        return Err(l.error(format!("latitude/longitude out of range: {} {}", p[0], p[1])));
+                    }
+                    let pos = Geodetic::from_deg(p[0], p[1], p[2]);
+                    let std = Vector3::new(sd[0], sd[1], sd[2]);
+                    // RTKLIB velocities are ENU-named (vn, ve, vu): up → down.
+                    let vel = v.map(|v| Vector3::new(v[0], v[1], -v[2]));
+                    let vstd = has_sdv
+                        .then(|| Vector3::new(self.sdv[0].abs(), self.sdv[1].abs(), self.sdv[2].abs()));
+                    (pos, std, vel, vstd)
+                }
+            };
+            return Ok(Some(RtkEpoch {
+                week,
+                sow,
+                t_s,
+                pos,
+                quality: qf as u8,
+                ns: if ns >= 0.0 { ns as u32 } else { 0 },
+                pos_std_m: pos_std,
+                vel_n,
+                vel_std_mps: vel_std,
+                line: l.line(),
+            }));
+        }
+    }
+
+    /// At the end of the file: the time system and the columns of the header, or the error
+    /// of a missing or invalid one.
+    fn check_end(&self, file: &Path) -> Result<(RtkTimeSystem, &Columns), ReadError> {
+        if let Some((line, m)) = &self.header_err {
+            return Err(ReadError::line(file, *line, m.clone()));
+        }
+        match &self.header {
+            Some((ts, cols)) => Ok((*ts, cols)),
+            None => {
+                Err(ReadError::file(file, "no RTKLIB column header line ('%  GPST  latitude(deg) …') found"))
+            }
+        }
+    }
 }
 
 /// Read an RTKLIB `.pos` solution from an open [`LineReader`] (any text options; `%` lines
 /// are handled here).
 pub fn read_rtklib_pos_from(mut l: LineReader) -> Result<RtkPosFile, ReadError> {
-    let file = l.file().to_path_buf();
-    let mut header: Option<(RtkTimeSystem, Columns)> = None;
-    let mut header_err: Option<(usize, String)> = None;
-    let mut epochs = Vec::new();
-    let mut order = TimeOrder::default();
-    let mut first_week: Option<u32> = None;
-    let mut sd = [0.0; 6];
-    let mut sdv = [0.0; 6];
-    while l.next_raw_line()? {
-        let text = l.text().trim();
-        if text.is_empty() {
-            continue;
-        }
-        if let Some(rest) = text.strip_prefix('%') {
-            // Candidate column header: a '%' line whose first word is a time system and that
-            // names position columns. Other '%' lines (program, options) are ignored.
-            let first = rest.split_ascii_whitespace().next().unwrap_or("");
-            let looks_like_columns =
-                rest.contains("latitude") || rest.contains("ecef") || rest.contains("baseline");
-            if looks_like_columns {
-                match parse_header(rest) {
-                    Ok(h) => {
-                        header = Some(h);
-                        header_err = None;
-                    }
-                    Err(m) => header_err = Some((l.line(), m)),
-                }
-            } else if first.eq_ignore_ascii_case("gpst") || first.eq_ignore_ascii_case("utc") {
-                header_err = Some((l.line(), "the column header names no position columns".into()));
-            }
-            continue;
-        }
-        if let Some((line, m)) = header_err.take() {
-            return Err(ReadError::line(&file, line, m));
-        }
-        let Some((ts, cols)) = header.as_ref() else {
-            return Err(l.error(
-                "data before any RTKLIB column header ('%  GPST  latitude(deg) longitude(deg) height(m) Q ns …')",
-            ));
-        };
-        l.tokenize_current();
-        l.require_columns(cols.min_len().max(2))?;
-        // Time.
-        let (week, sow) = if l.token(0).contains('/')
-            || (l.token(0).contains('-') && l.token(1).contains(':'))
-        {
-            let (y, mo, d, h, mi, s) =
-                parse_date_time(l.token(0), l.token(1)).map_err(|m| l.field_error("time", m))?;
-            let (shift, leap) = match ts {
-                RtkTimeSystem::Gpst => (0.0, 0.0),
-                RtkTimeSystem::Utc => (0.0, gps_minus_utc_s(y, mo, d).map_err(|m| l.field_error("time", m))?),
-                RtkTimeSystem::Jst => {
-                    (-9.0 * 3600.0, gps_minus_utc_s(y, mo, d).map_err(|m| l.field_error("time", m))?)
-                }
-            };
-            let (w, s0) = gps_week_sow(y, mo, d, h, mi, s + shift + leap);
-            let w = u32::try_from(w)
-                .map_err(|_| l.field_error("time", "date before the GPS epoch (1980-01-06)"))?;
-            (w, s0)
-        } else {
-            let w = l.f64(0, "week")?;
-            let s = l.f64(1, "sow")?;
-            if w < 0.0 || w.fract() != 0.0 || w > 1.0e5 {
-                return Err(l.field_error("week", format!("not a GPS week number: \"{}\"", l.token(0))));
-            }
-            if !(0.0..SECONDS_PER_WEEK + 1.0).contains(&s) {
-                return Err(l.field_error("sow", format!("seconds of week out of range: {s}")));
-            }
-            if *ts != RtkTimeSystem::Gpst {
-                return Err(l.field_error("time", "week/seconds-of-week time is only supported in GPST"));
-            }
-            (w as u32, s)
-        };
-        let w0 = *first_week.get_or_insert(week);
-        let t_s = sow + (f64::from(week) - f64::from(w0)) * SECONDS_PER_WEEK;
-        order.check(&file, l.line(), t_s)?;
-
-        let get = |i: Option<usize>, name: &str| -> Result<f64, ReadError> {
-            match i {
-                Some(i) => l.f64(i, name),
-                None => Ok(0.0),
-            }
-        };
-        let p = [get(cols.p[0], "p0")?, get(cols.p[1], "p1")?, get(cols.p[2], "p2")?];
-        let qf = get(cols.q, "Q")?;
-        if !(0.0..=255.0).contains(&qf) || qf.fract() != 0.0 {
-            return Err(
-                l.field_error("Q", format!("not a quality flag: \"{}\"", l.token(cols.q.unwrap_or(0))))
-            );
-        }
-        let ns = get(cols.ns, "ns")?;
-        let names_sd = ["sd0", "sd1", "sd2", "sd3", "sd4", "sd5"];
-        for ((slot, col), name) in sd.iter_mut().zip(cols.sd).zip(names_sd) {
-            *slot = get(col, name)?;
-        }
-        for (k, v) in sd.iter().take(3).enumerate() {
-            if *v < 0.0 {
-                return Err(l.field_error(names_sd[k], format!("negative standard deviation {v}")));
-            }
-        }
-        let has_vel = cols.v[0].is_some();
-        let v = if has_vel {
-            Some(Vector3::new(get(cols.v[0], "vel0")?, get(cols.v[1], "vel1")?, get(cols.v[2], "vel2")?))
-        } else {
-            None
-        };
-        let has_sdv = cols.sdv[..3].iter().all(Option::is_some);
-        if has_sdv {
-            for (slot, col) in sdv.iter_mut().zip(cols.sdv) {
-                *slot = get(col, "sdv")?;
-            }
-        }
-        let (pos, pos_std, vel_n, vel_std) = match cols.coordinates {
-            Some(RtkCoordinates::Ecef) => {
-                let r = Vector3::new(p[0], p[1], p[2]);
-                if r.norm() < 1.0e6 {
-                    return Err(l.error(format!("ECEF position {r:?} is not near the Earth's surface")));
-                }
-                let pos = ecef_to_geodetic(&r);
-                let c_en = c_ne(pos.lat_rad, pos.lon_rad).transpose();
-                let pn = c_en * covariance(&sd) * c_en.transpose();
-                let std = Vector3::new(
-                    pn[(0, 0)].max(0.0).sqrt(),
-                    pn[(1, 1)].max(0.0).sqrt(),
-                    pn[(2, 2)].max(0.0).sqrt(),
-                );
-                let vel = v.map(|v| c_en * v);
-                let vstd = has_sdv.then(|| {
-                    let vn = c_en * covariance(&sdv) * c_en.transpose();
-                    Vector3::new(
-                        vn[(0, 0)].max(0.0).sqrt(),
-                        vn[(1, 1)].max(0.0).sqrt(),
-                        vn[(2, 2)].max(0.0).sqrt(),
-                    )
-                });
-                (pos, std, vel, vstd)
-            }
-            _ => {
-                if !(-90.0..=90.0).contains(&p[0]) || !(-360.0..=360.0).contains(&p[1]) {
-                    return Err(l.error(format!("latitude/longitude out of range: {} {}", p[0], p[1])));
-                }
-                let pos = Geodetic::from_deg(p[0], p[1], p[2]);
-                let std = Vector3::new(sd[0], sd[1], sd[2]);
-                // RTKLIB velocities are ENU-named (vn, ve, vu): up → down.
-                let vel = v.map(|v| Vector3::new(v[0], v[1], -v[2]));
-                let vstd = has_sdv.then(|| Vector3::new(sdv[0].abs(), sdv[1].abs(), sdv[2].abs()));
-                (pos, std, vel, vstd)
-            }
-        };
-        epochs.push(RtkEpoch {
-            week,
-            sow,
-            t_s,
-            pos,
-            quality: qf as u8,
-            ns: if ns >= 0.0 { ns as u32 } else { 0 },
-            pos_std_m: pos_std,
-            vel_n,
-            vel_std_mps: vel_std,
-            line: l.line(),
-        });
-    }
-    if let Some((line, m)) = header_err {
-        return Err(ReadError::line(&file, line, m));
-    }
-    let Some((time_system, cols)) = header else {
-        return Err(ReadError::file(
-            &file,
-            "no RTKLIB column header line ('%  GPST  latitude(deg) …') found",
-        ));
-    };
+    let mut p = RtkParser::default();
+    let epochs = std::iter::from_fn(|| p.next(&mut l).transpose()).collect::<Result<Vec<_>, _>>()?;
+    let (time_system, cols) = p.check_end(l.file())?;
     Ok(RtkPosFile {
         time_system,
         coordinates: cols.coordinates.unwrap_or(RtkCoordinates::Geodetic),
-        first_week: first_week.unwrap_or(0),
+        first_week: p.first_week.unwrap_or(0),
         epochs,
     })
 }

@@ -168,7 +168,7 @@ fn is_trim_space(c: u8) -> bool {
 
 /// Streaming tokenizer over a text source; see the module documentation.
 pub struct LineReader {
-    reader: Box<dyn BufRead>,
+    reader: Box<dyn BufRead + Send>,
     file: PathBuf,
     opts: TextOptions,
     /// Resolved delimiter (`Auto` until the first data line is seen).
@@ -207,7 +207,7 @@ impl LineReader {
     }
 
     /// Read from any buffered source; `name` is used in messages.
-    pub fn from_reader(name: &Path, reader: Box<dyn BufRead>, opts: TextOptions) -> Self {
+    pub fn from_reader(name: &Path, reader: Box<dyn BufRead + Send>, opts: TextOptions) -> Self {
         let delim = opts.delimiter;
         Self {
             reader,
