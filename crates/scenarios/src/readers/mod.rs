@@ -78,7 +78,7 @@ fn invalid(path: &Path, what: &str, m: String) -> ReadError {
 enum GnssParser {
     Kfgins(kfgins::GnssParser),
     Text(generic::GnssParser),
-    Rtklib(rtklib::RtkParser),
+    Rtklib(Box<rtklib::RtkParser>),
 }
 
 /// Datum, offset, quality filter and floors of the fixes of one file, one fix at a time, and
@@ -223,7 +223,7 @@ impl GnssReader {
             ),
             GnssFormat::RtklibPos => (
                 LineReader::open(path, rtklib::text_options())?,
-                GnssParser::Rtklib(rtklib::RtkParser::default()),
+                GnssParser::Rtklib(Box::default()),
             ),
         };
         Ok(Self { lines, parser, finisher: GnssFinisher::new(src), done: false })
