@@ -56,7 +56,9 @@ pub trait InsMeasurement: Measurement<InsState> + std::fmt::Debug {
         Ok(())
     }
 
-    /// Connects the measurement to the scenario's data (GNSS fixes, speeds, …).
+    /// Connects the measurement to the scenario's data (GNSS fixes, speeds, …): a data-driven
+    /// plug-in opens its own [`SeriesCursor`] over a [`Series`] here (an error opening it is
+    /// returned).
     fn attach(&mut self, _data: &SensorData) -> Result<(), MeasurementError> {
         Ok(())
     }

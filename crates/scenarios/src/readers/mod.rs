@@ -221,10 +221,9 @@ impl GnssReader {
                 LineReader::open(path, src.text_options())?,
                 GnssParser::Text(generic::GnssParser::new(src, path)?),
             ),
-            GnssFormat::RtklibPos => (
-                LineReader::open(path, rtklib::text_options())?,
-                GnssParser::Rtklib(Box::default()),
-            ),
+            GnssFormat::RtklibPos => {
+                (LineReader::open(path, rtklib::text_options())?, GnssParser::Rtklib(Box::default()))
+            }
         };
         Ok(Self { lines, parser, finisher: GnssFinisher::new(src), done: false })
     }
