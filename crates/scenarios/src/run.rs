@@ -1,7 +1,8 @@
-//! The run pipeline: readers (the IMU, GNSS and speed files streamed, see [`crate::streams`]) → filter (mechanization, propagation, measurement plug-ins) →
-//! writers and evaluation. One IMU epoch is processed without heap allocation: the IMU reader
-//! reuses its line buffer, the filter works on preallocated matrices, the writers format into
-//! reused buffers and the evaluator keeps only the previous epoch.
+//! The run pipeline: readers (the IMU, GNSS and speed files streamed, see [`crate::streams`]) →
+//! filter (mechanization, propagation, measurement plug-ins) → writers and evaluation. One IMU
+//! epoch is processed without heap allocation: the IMU, GNSS and speed readers reuse their line
+//! buffers, the filter works on preallocated matrices, the writers format into reused buffers
+//! and the evaluator keeps only the previous epoch.
 
 use crate::error::ScenarioError;
 use crate::evaluation::{evaluate_gnss, Evaluator, Metrics};
