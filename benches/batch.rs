@@ -5,7 +5,8 @@
 //! `cargo bench --bench batch` (a `harness = false` bench; options after `--`: `--rounds N`,
 //! default 2, each round runs the batch on 1 then on 2 threads; `--out DIR`, default
 //! `target/full-job/batch-out`, e.g. a RAM disk to time the runs without the disk's write-back;
-//! `--csv`: write `solution.csv` as well). By default each run writes the outputs KF-GINS
+//! `--csv`: write `solution.csv` as well; `--no-sync`: do not wait for the write-back of the
+//! previous batch before timing the next). By default each run writes the outputs KF-GINS
 //! writes, at every epoch — `solution.nav`, `solution_std.txt`, `solution_imu_err.txt`, about
 //! 0.57 GB per batch — and not the CSV, which repeats them all with more digits (1.4 GB per
 //! batch with it, more than this machine's disk takes in at the 2-thread rate). The datasets are simulated
@@ -51,7 +52,8 @@ fn datasets(csv: bool) -> Vec<PathBuf> {
                 eprintln!("simulated seed {seed}: {} IMU samples → {}", out.imu_samples, dir.display());
             }
             // One output directory per run: name the file after the seed (and the CSV choice).
-            let named = dir.join(if csv { format!("seed{seed}-csv.yaml") } else { format!("seed{seed}.yaml") });
+            let named =
+                dir.join(if csv { format!("seed{seed}-csv.yaml") } else { format!("seed{seed}.yaml") });
             let text = std::fs::read_to_string(&scenario).expect("read scenario");
             let text = text.replace("every_n_epochs: 1 }", &format!("every_n_epochs: 1, csv: {csv} }}"));
             assert!(text.contains(&format!("csv: {csv}")), "the simulator's output line changed");
@@ -59,6 +61,16 @@ fn datasets(csv: bool) -> Vec<PathBuf> {
             named
         })
         .collect()
+}
+
+/// Waits until the page cache has written everything back (`sync`), so that a timed batch does
+/// not pay for the write-back of the one before it: back to back, the 2-thread batch ran while
+/// the kernel flushed the 1-thread batch's files, on the same two cores (BENCHMARKS.md §5).
+fn write_back() {
+    match std::process::Command::new("sync").status() {
+        Ok(s) if s.success() => {}
+        other => eprintln!("warning: `sync` failed ({other:?}); the batches are timed without it"),
+    }
 }
 
 fn results(r: &BatchReport) -> Vec<(String, u64, Option<f64>, Option<f64>)> {
@@ -84,10 +96,14 @@ fn main() {
         .unwrap_or_else(|| {
             Path::new(env!("CARGO_MANIFEST_DIR")).join("target").join("full-job").join("batch-out")
         });
+    let sync = !args.iter().any(|a| a == "--no-sync");
     let mut first: Option<BatchReport> = None;
     for round in 1..=rounds {
         let mut wall = [0.0; 2];
         for (k, threads) in [1usize, 2].into_iter().enumerate() {
+            if sync {
+                write_back();
+            }
             let r = run_batch(&files, &out, Some(threads)).expect("batch");
             assert_eq!(r.failures(), 0, "{}", summary_table(&r));
             wall[k] = r.wall_time_s;

@@ -2,7 +2,6 @@
 
 use super::OutputError;
 use serde::Serialize;
-use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::Path;
 
@@ -15,7 +14,7 @@ pub fn write_summary_json(path: &Path, value: &impl Serialize) -> Result<(), Out
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|source| OutputError::Io { path: dir.to_path_buf(), source })?;
     }
-    let mut w = BufWriter::new(File::create(path).map_err(io_err)?);
+    let mut w = BufWriter::new(super::writer::create_replacing(path).map_err(io_err)?);
     serde_json::to_writer_pretty(&mut w, value)
         .map_err(|source| OutputError::Json { path: path.to_path_buf(), source })?;
     w.write_all(b"\n").map_err(io_err)?;

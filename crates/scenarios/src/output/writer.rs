@@ -133,9 +133,29 @@ struct Sink {
     buf: OutputBuffer,
 }
 
+/// Creates `path` for writing as a new file: an existing *regular* file is removed first
+/// rather than truncated (a symbolic link or anything else is opened as `File::create` does).
+///
+/// Why: ext4 (default `auto_da_alloc`) flushes a file that was truncated to zero and rewritten
+/// when it is closed, so re-running into an output directory waited for the disk at every
+/// close — 0.3–0.5 s per batch of eight 15 min runs here, which did not shrink with more
+/// threads (batch speed-up on 2 cores 1.66–1.91× overwriting, 1.97–2.02× into fresh files;
+/// BENCHMARKS.md §5). A reader that still has the old file open keeps the old contents.
+pub(crate) fn create_replacing(path: &Path) -> std::io::Result<File> {
+    if std::fs::symlink_metadata(path).is_ok_and(|m| m.file_type().is_file()) {
+        match std::fs::remove_file(path) {
+            Ok(()) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            // Not removable (a read-only directory, …): truncate as before.
+            Err(_) => return File::create(path),
+        }
+    }
+    File::create(path)
+}
+
 impl Sink {
     fn create(path: PathBuf) -> Result<Self, OutputError> {
-        match File::create(&path) {
+        match create_replacing(&path) {
             Ok(file) => Ok(Self { file, path, buf: OutputBuffer::with_capacity(BUFFER_BYTES + LINE_SLACK) }),
             Err(source) => Err(OutputError::Io { path, source }),
         }
@@ -677,5 +697,33 @@ mod tests {
             nav,
             "1 10.000000 30.0000000000 114.0000000000 20.0000 0.0000 0.0000 0.0000 0.000000 0.000000 0.000000\n"
         );
+    }
+}
+
+#[cfg(test)]
+mod replacing_tests {
+    use super::create_replacing;
+    use std::io::Write;
+
+    #[test]
+    fn replaces_a_regular_file_and_writes_through_a_link() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("a.txt");
+        std::fs::write(&p, "old contents, longer than the new ones\n").unwrap();
+        create_replacing(&p).unwrap().write_all(b"new\n").unwrap();
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), "new\n");
+        #[cfg(unix)]
+        {
+            let target = dir.path().join("target.txt");
+            std::fs::write(&target, "old\n").unwrap();
+            let link = dir.path().join("link.txt");
+            std::os::unix::fs::symlink(&target, &link).unwrap();
+            create_replacing(&link).unwrap().write_all(b"through the link\n").unwrap();
+            assert!(std::fs::symlink_metadata(&link).unwrap().file_type().is_symlink());
+            assert_eq!(std::fs::read_to_string(&target).unwrap(), "through the link\n");
+        }
+        // A file that does not exist yet is created.
+        create_replacing(&dir.path().join("new.txt")).unwrap();
+        assert!(dir.path().join("new.txt").exists());
     }
 }
