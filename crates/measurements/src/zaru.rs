@@ -19,7 +19,14 @@
 //! `zaru`: h(x) = ω − Ĉᵀ ω_ie^n, z = 0, y = −h(x̂);
 //! H_att = −Ĉᵀ(ω_ie^n×), H_bg = −diag(1/(1+s_g)), H_sg = −diag(ω_i/(1+s_g,i)).
 //!
-//! `heading_zaru`: h(x) = e_zᵀ(ω − Ĉᵀ ω_in^n), ω_in^n = ω_ie^n + ω_en^n(v), z = 0;
+//! `heading_zaru`: h(x) = e_zᵀ(ω̄ − Ĉᵀ ω_in^n), ω_in^n = ω_ie^n + ω_en^n(v), z = 0, where ω̄ is
+//! the compensated rate *averaged over the N straight-line samples since the last update*
+//! (ω̄_z = (ΣΔθ̃_z/Σdt − b_g,z)/(1 + s_g,z)), so that R = σ²/N + σ_jitter²: the update uses every
+//! sample's information at the update rate. (One sample per update wasted 19 of 20 samples at
+//! 200 Hz and 10 Hz updates; and updating at every sample instead makes the sample's noise,
+//! already integrated into the attitude by the mechanization, correlated with the state — the
+//! filter assumes it is not — which measurably degraded the solution: ICM-20602 drive
+//! 0.213 m at 10 Hz, 0.235 m at 50 Hz, 0.46 m at 200 Hz.)
 //! H_vel = −e_zᵀ Ĉᵀ ∂ω_en/∂v (≈ tan φ / R, kept: it matters at high latitude),
 //! H_att = −e_zᵀ Ĉᵀ(ω_in^n×), H_bg = −e_zᵀ/(1+s_g,z), H_sg = −e_zᵀ ω_z/(1+s_g,z).
 //!
@@ -187,9 +194,15 @@ fn default_heading_interval() -> f64 {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct HeadingZaru {
-    /// 1σ of the body-z angular rate relative to the navigation frame (deg/s).
+    /// 1σ of one sample's body-z angular rate relative to the navigation frame (deg/s): the
+    /// gyro's per-sample noise (ARW/60·√rate). The residual is the mean rate over the N samples
+    /// since the last update, whose white part has this std / √N.
     #[serde(default = "default_heading_std")]
     pub std_deg_per_s: f64,
+    /// 1σ of the vehicle's own yaw rate on a straight road (steering corrections), which does
+    /// not average out over an update interval (deg/s); default 0 (added to R as a variance).
+    #[serde(default)]
+    pub yaw_jitter_std_deg_per_s: f64,
     /// Straight line: every bin of the window has a mean |yaw rate| below this (deg/s).
     #[serde(default = "default_max_yaw_rate")]
     pub max_yaw_rate_deg_per_s: f64,
@@ -257,18 +270,30 @@ impl StraightLine {
     }
 }
 
+/// The raw body-z rotation and time summed over the straight-line samples since the last update.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct RateSum {
+    dtheta_z_rad: f64,
+    dt_s: f64,
+    n: u32,
+    /// An update used the sum: start a new one at the next epoch.
+    used: bool,
+}
+
 #[derive(Debug, Clone, Default)]
 struct HeadingRuntime {
     blocks: Vec<BlockId>,
     gyro: GyroBlocks,
     throttle: Throttle,
     ring: StraightLine,
+    sum: RateSum,
 }
 
 impl Default for HeadingZaru {
     fn default() -> Self {
         Self {
             std_deg_per_s: default_heading_std(),
+            yaw_jitter_std_deg_per_s: 0.0,
             max_yaw_rate_deg_per_s: default_max_yaw_rate(),
             min_speed_mps: default_heading_min_speed(),
             window_s: default_window(),
@@ -279,11 +304,21 @@ impl Default for HeadingZaru {
     }
 }
 
-/// The heading-ZARU prediction e_zᵀ(ω − Ĉᵀω_in^n) and its rows over vel and att.
-fn heading_model(x: &InsState) -> (f64, RowVector3<f64>, RowVector3<f64>) {
+impl HeadingZaru {
+    /// Stages the raw mean body-z rate ΣΔθ̃_z/Σdt of `samples` straight-line samples directly,
+    /// as [`prepare`](Measurement::prepare) sums them during a run (tests, interactive use).
+    pub fn stage(&mut self, mean_raw_rate_z_radps: f64, samples: u32) {
+        let dt = f64::from(samples.max(1));
+        self.rt.sum = RateSum { dtheta_z_rad: mean_raw_rate_z_radps * dt, dt_s: dt, n: samples.max(1), used: true };
+    }
+}
+
+/// The heading-ZARU prediction e_zᵀ(ω − Ĉᵀω_in^n) for a compensated body-z rate `omega_z`,
+/// and its rows over vel and att.
+fn heading_model(x: &InsState, omega_z: f64) -> (f64, RowVector3<f64>, RowVector3<f64>) {
     let c_nb = x.c_bn().transpose();
     let w_in = omega_ie_n(x.pva.pos.lat_rad) + omega_en_n(&x.pva.pos, &x.pva.vel_n);
-    let h = x.omega_ib_b().z - (c_nb * w_in).z;
+    let h = omega_z - (c_nb * w_in).z;
     let h_vel = -(c_nb * d_omega_in_d_vel(&x.pva.pos)).row(2).into_owned();
     let h_att = -(c_nb * skew(&w_in)).row(2).into_owned();
     (h, h_vel, h_att)
@@ -314,15 +349,38 @@ impl Measurement<InsState> for HeadingZaru {
     }
 
     fn prepare(&mut self, t_s: f64, tol_s: f64, x: &InsState) -> bool {
-        let (rate, _, _) = heading_model(x);
+        let (rate, _, _) = heading_model(x, x.omega_ib_b().z);
         self.rt.ring.push(t_s, rate.abs(), horizontal_speed(x), self.window_s);
         let straight = x.aux.is_static != Some(true)
             && self.rt.ring.straight(self.max_yaw_rate_deg_per_s.to_radians(), self.min_speed_mps);
-        straight && self.rt.throttle.fire(t_s, self.interval_s, tol_s)
+        let sum = &mut self.rt.sum;
+        if !straight || sum.used {
+            *sum = RateSum::default();
+        }
+        if !straight {
+            return false;
+        }
+        sum.dtheta_z_rad += x.imu_raw.dtheta_rad.z;
+        sum.dt_s += x.imu_raw.dt_s;
+        sum.n += 1;
+        let fire = self.rt.throttle.fire(t_s, self.interval_s, tol_s);
+        sum.used = fire;
+        fire
     }
 
+    /// Residual −h(x̂) with the *mean* compensated body-z rate over the samples summed since
+    /// the last update, ω̄_z = (ΣΔθ̃_z/Σdt − b̂_z)/(1 + ŝ_z), and R = σ²/N + σ_jitter² (the
+    /// white sample noise averages over N samples; the vehicle's yaw jitter does not). One
+    /// sample (the current one) when nothing was summed (a direct call outside a run).
     fn linearize(&self, x: &InsState, lin: &mut Linearization) -> Result<(), MeasurementError> {
-        let (h, h_vel, h_att) = heading_model(x);
+        let sum = &self.rt.sum;
+        let (omega_z, n) = if sum.n > 0 && sum.dt_s > 0.0 {
+            let e = &x.imu_errors;
+            ((sum.dtheta_z_rad / sum.dt_s - e.gyro_bias_radps.z) / (1.0 + e.gyro_scale.z), sum.n)
+        } else {
+            (x.omega_ib_b().z, 1)
+        };
+        let (h, h_vel, h_att) = heading_model(x, omega_z);
         lin.residual[0] = -h;
         put_row(&mut lin.h, 0, 0, &h_vel);
         put_row(&mut lin.h, 0, 3, &h_att);
@@ -333,9 +391,12 @@ impl Measurement<InsState> for HeadingZaru {
             col += 3;
         }
         if self.rt.gyro.scale {
-            put_row(&mut lin.h, 0, col, &RowVector3::new(0.0, 0.0, ds.z));
+            // ∂ω̄_z/∂s_z = −ω̄_z/(1 + s_z) (the one-sample form of `gyro_partials` uses ω_z).
+            let d = if sum.n > 0 { -omega_z / (1.0 + x.imu_errors.gyro_scale.z) } else { ds.z };
+            put_row(&mut lin.h, 0, col, &RowVector3::new(0.0, 0.0, d));
         }
-        lin.set_r_diagonal(&[self.std_deg_per_s.to_radians()]);
+        let (sd, jit) = (self.std_deg_per_s.to_radians(), self.yaw_jitter_std_deg_per_s.to_radians());
+        lin.set_r_diagonal(&[(sd * sd / f64::from(n) + jit * jit).sqrt()]);
         Ok(())
     }
 }
@@ -344,6 +405,7 @@ impl Measurement<InsState> for HeadingZaru {
 impl InsMeasurement for HeadingZaru {
     fn validate(&self) -> Result<(), String> {
         validate_positive("std_deg_per_s", self.std_deg_per_s)?;
+        validate_non_negative("yaw_jitter_std_deg_per_s", self.yaw_jitter_std_deg_per_s)?;
         validate_positive("max_yaw_rate_deg_per_s", self.max_yaw_rate_deg_per_s)?;
         validate_non_negative("min_speed_mps", self.min_speed_mps)?;
         validate_positive("window_s", self.window_s)?;
@@ -435,6 +497,42 @@ mod tests {
         // A gap in time restarts the window.
         assert!(drive(&mut m, &mut x, 22.0, 3.0, 0.0, 10.0) > 0);
         assert_eq!(drive(&mut m, &mut x, 40.0, 1.5, 0.0, 10.0), 0);
+    }
+
+    #[test]
+    fn heading_zaru_averages_the_samples_since_the_last_update() {
+        let (layout, mut x) = level_state(Vector3::zeros(), 0.0, Vector3::zeros());
+        let mut m = HeadingZaru { interval_s: 0.1, ..HeadingZaru::default() };
+        m.bind(&layout).unwrap();
+        x.pva.vel_n = Vector3::new(10.0, 0.0, 0.0);
+        let w_d = -ins_models::earth::WGS84_OMEGA_IE_RADPS * 45f64.to_radians().sin();
+        // Straight, the raw rate alternating ±1e-3 rad/s about the navigation-frame rate plus 2e-4.
+        let (mut t, mut fired) = (0.0, Vec::new());
+        for k in 0..400 {
+            let w = w_d + 2e-4 + if k % 2 == 0 { 1e-3 } else { -1e-3 };
+            x.imu_raw.dtheta_rad = Vector3::new(0.0, 0.0, w * x.imu_raw.dt_s);
+            if m.prepare(t, 1e-4, &x) {
+                let mut lin = Linearization::new(1, 12);
+                m.linearize(&x, &mut lin).unwrap();
+                fired.push((m.rt.sum.n, lin.residual[0], lin.r[(0, 0)]));
+            }
+            t += 0.01;
+        }
+        // After the first update (the window just filled) every update averages the 10 samples
+        // since the previous one: the alternation cancels, the residual is −2e-4 and R = σ²/10.
+        assert!(fired.len() >= 10, "{fired:?}");
+        for &(n, r, rr) in &fired[1..] {
+            assert_eq!(n, 10);
+            assert!((r + 2e-4).abs() < 1e-10, "{r}");
+            assert!((rr - m.std_deg_per_s.to_radians().powi(2) / 10.0).abs() < 1e-18);
+        }
+        // With a yaw jitter the variance adds to R.
+        m.yaw_jitter_std_deg_per_s = 0.05;
+        let mut lin = Linearization::new(1, 12);
+        m.stage(w_d, 100);
+        m.linearize(&x, &mut lin).unwrap();
+        let want = m.std_deg_per_s.to_radians().powi(2) / 100.0 + 0.05f64.to_radians().powi(2);
+        assert!((lin.r[(0, 0)] - want).abs() < 1e-18 && lin.residual[0].abs() < 1e-12);
     }
 
     #[test]

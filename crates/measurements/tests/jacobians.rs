@@ -169,6 +169,16 @@ proptest! {
     }
 
     #[test]
+    fn heading_zaru_mean_rate_jacobian((layout, x, _) in constraint_state(), rate in -0.05..0.05f64,
+                                       n in 1u32..400) {
+        // The residual of a run: the mean raw rate of n straight-line samples.
+        let mut m = HeadingZaru::default();
+        m.bind(&layout).unwrap();
+        m.stage(rate, n);
+        check_measurement_jacobian(&m, &layout, &x, &check()).map_err(TestCaseError::fail)?;
+    }
+
+    #[test]
     fn height_jacobian((layout, x, _) in constraint_state(), dh in -5.0..5.0f64) {
         let mut m = HeightConstraint::default();
         m.bind(&layout).unwrap();
