@@ -18,10 +18,11 @@
 //! - Share of epochs inside ±3σ per axis.
 //!
 //! Variants: (a) full GNSS, (b) GNSS outages (30 s every 70 s), (c) NHC alone, (d) NHC, ZUPT,
-//! ZARU with a static detector set from the simulated IMU's noise, on a vehicle with a body
-//! vibration (lateral/vertical velocity while driving, idle motion at rest) so that the
-//! constraints have a real noise whose NIS can be tested. The NIS of a gated measurement is
-//! over its accepted updates (a 0.999 gate lowers the mean of χ²(3) by < 0.5 %). The attitude error is φ with
+//! ZARU and the straight-line heading ZARU with a static detector set from the simulated IMU's
+//! noise; (c) and (d) on a vehicle with a body vibration (lateral/vertical velocity while
+//! driving, idle motion at rest) so that the constraints have a real noise whose NIS can be
+//! tested. The NIS of a gated measurement is over its accepted updates (a 0.999 gate lowers
+//! the mean of χ²(1) by 1.2 %, of χ²(3) by 0.5 %). The attitude error is φ with
 //! C_true = exp(φ×) Ĉ (the framework's convention), compared with the σ of the `att` block.
 
 use nalgebra::Vector3;
@@ -127,7 +128,9 @@ fn constraints_nhc() -> String {
 ///   (λ_max − λ_min)/2 ≤ 0.01 (m/s²)² (the per-axis variance: the rest motion is isotropic),
 ///   0.5 s run; the `max_ins_speed_mps` gate (1 m/s) keeps ZUPT/ZARU at the stops;
 /// - ZARU std = the per-sample rate noise (its residual is one sample's rate: R is that
-///   sample's noise, the bias uncertainty is in HPHᵀ).
+///   sample's noise, the bias uncertainty is in HPHᵀ); the straight-line `heading_zaru` the
+///   same per-sample std (it averages the samples since its last update, R = σ²/N), gated at
+///   0.999 (its detector lags the start of a turn).
 fn constraints_static() -> String {
     let zaru_std = 0.2 / 60.0 * 100f64.sqrt();
     let [y, z] = vibration().moving_lateral_vertical_rms_mps;
@@ -135,6 +138,7 @@ fn constraints_static() -> String {
     format!(
         "  - nhc: {{ std_mps: [{y:?}, {z:?}] }}\n  - zupt: {{ std_mps: {r:?}, gate_probability: 0.999 }}\n\
          \x20 - zaru: {{ std_deg_per_s: {zaru_std:?} }}\n\
+         \x20 - heading_zaru: {{ std_deg_per_s: {zaru_std:?}, interval_s: 0.1, gate_probability: 0.999 }}\n\
          static_detector: {{ window_s: 1.0, accel_norm_tol_mps2: 0.1, gyro_norm_max_deg_per_s: 0.5, \
          accel_std_max_mps2: 0.3, accel_cov_max_mps2_sq: 0.01, min_duration_s: 0.5, max_ins_speed_mps: 1.0 }}\n"
     )
@@ -366,7 +370,7 @@ fn consistency_with_nhc() {
 fn consistency_with_static_constraints() {
     let r = monte_carlo(Variant::ConstraintsStatic, 12);
     print("NHC + ZUPT + ZARU", &r);
-    for name in ["gnss_position", "zaru", "nhc", "zupt"] {
+    for name in ["gnss_position", "zaru", "nhc", "zupt", "heading_zaru"] {
         assert!(r.nis.contains_key(name), "no '{name}' update");
     }
     assert_consistent(&r);

@@ -4,14 +4,16 @@
 //! 0.05 m/s noise), processed with the simulator's own scenario plus motion constraints.
 //!
 //! The issue asks for a fused horizontal RMSE ≤ 0.5 × the GNSS-alone RMSE "with constraints
-//! (NHC, ZUPT/ZARU at stops)" (paper: 45 → 24 cm, itself a ratio of 0.53). Measured here
+//! (NHC, ZUPT/ZARU at stops)" (paper: 45 → 24 cm, a ratio of 0.53, with "ZARU also applied
+//! while the vehicle moves in a straight line, where it corrects the heading"). Measured here
 //! (deterministic, seed 2024): GNSS alone 0.425 m; GNSS position only 0.280 m (0.66);
-//! NHC + ZUPT + ZARU 0.217 m (0.51, no better with tighter NHC std, a heading ZARU or
-//! per-epoch updates: what is left is the along-track error, which none of these
-//! constraints observes); NHC + ZUPT + ZARU + the drive's odometer 0.134 m (0.32). The 0.5
-//! acceptance is therefore asserted with the odometer (one of the project's constraint
-//! plug-ins, and part of the simulated drive); the NHC + ZUPT + ZARU set alone is held to the
-//! paper's own ratio 24/45.
+//! NHC + ZUPT + ZARU at the stops 0.217 m (0.51, no better with a tighter NHC std: what is left
+//! is the along-track error, driven by the 200 deg/h Gauss–Markov gyro bias wandering between
+//! the stops); the same with the paper's straight-line ZARU (`heading_zaru`, the mean yaw rate
+//! of every straight-line sample) 0.203 m (**0.477**, asserted ≤ 0.5); NHC + ZUPT + ZARU + the
+//! drive's odometer 0.134 m (0.32, asserted ≤ 0.5). The stops-only set is held to the paper's
+//! own ratio 24/45. Over eight other seeds (`--ignored`): 0.456–0.516, mean 0.480, with the
+//! straight-line ZARU; 0.506–0.557, mean 0.526, at the stops only.
 //!
 //! The constraint settings follow from the simulation, not from tuning on it:
 //!
@@ -24,7 +26,12 @@
 //!   1σ per axis. Window 1 s, |mean |f| − g| ≤ 0.1 m/s², mean |ω| ≤ 0.5 deg/s (3σ bias norm
 //!   0.29 deg/s + the noise's mean norm 0.075 deg/s), √λ_max(Σ_f) ≤ 0.1 m/s² (2 × the noise),
 //!   (λ_max − λ_min)/2 ≤ 0.005 (m/s²)², 0.5 s run. A smooth cruise passes these tests as well
-//!   as rest does; the `max_ins_speed_mps` gate (1 m/s) keeps ZUPT/ZARU at the stops.
+//!   as rest does; the `max_ins_speed_mps` gate (1 m/s) keeps ZUPT/ZARU at the stops;
+//! - heading ZARU: std = the per-sample gyro noise (it averages the samples, R = σ²/N), 10 Hz,
+//!   no yaw jitter (the simulated vehicle does not turn on a straight line), the default
+//!   straight-line detector (2 s window, ≤ 0.5 deg/s, ≥ 3 m/s) and a χ² gate at 0.999: the
+//!   detector's window lags the start of a turn by a tenth of a second or so, and those
+//!   updates (0.2 % of them) must not pass.
 
 use navfuse::scenarios::evaluation::Metrics;
 use navfuse::scenarios::simulate::{simulate, SimulationConfig};
@@ -33,13 +40,28 @@ use navfuse::scenarios::{self, RunOptions, RunSummary};
 const RATE_HZ: f64 = 200.0;
 const ARW_DEG_PER_SQRT_H: f64 = 0.2;
 
-fn constraints(odometer: bool) -> String {
+/// Which constraints a run adds to the GNSS position updates.
+#[derive(Clone, Copy, PartialEq)]
+enum Set {
+    /// NHC, ZUPT and ZARU at the stops.
+    Stops,
+    /// NHC, ZUPT, ZARU at the stops and the heading ZARU on straight lines (the paper's set).
+    Straight,
+    /// `Stops` and the drive's odometer.
+    Odometer,
+}
+
+fn constraints(set: Set) -> String {
     let zaru_std = ARW_DEG_PER_SQRT_H / 60.0 * RATE_HZ.sqrt();
     let mut s = format!(
         "  - nhc: {{ std_mps: [0.05, 0.05] }}\n  - zupt: {{ std_mps: 0.02 }}\n  - zaru: {{ std_deg_per_s: {zaru_std:?} }}\n"
     );
-    if odometer {
-        s.push_str("  - odometer: { std_mps: 0.05 }\n");
+    match set {
+        Set::Stops => {}
+        Set::Straight => s.push_str(&format!(
+            "  - heading_zaru: {{ std_deg_per_s: {zaru_std:?}, interval_s: 0.1, gate_probability: 0.999 }}\n"
+        )),
+        Set::Odometer => s.push_str("  - odometer: { std_mps: 0.05 }\n"),
     }
     s
 }
@@ -88,7 +110,7 @@ fn icm20602_constraints_halve_the_gnss_alone_rmse() {
     let sim = simulate(&cfg, dir.path()).unwrap();
     let base = std::fs::read_to_string(&sim.scenario_path).unwrap();
 
-    let with_odo = run(&base, &sim.scenario_path, &constraints(true));
+    let with_odo = run(&base, &sim.scenario_path, &constraints(Set::Odometer));
     let gnss = with_odo.gnss_alone.clone().unwrap();
     let st = with_odo.static_detection.as_ref().unwrap();
     eprintln!(
@@ -108,32 +130,46 @@ fn icm20602_constraints_halve_the_gnss_alone_rmse() {
     let ratio = report("NHC + ZUPT + ZARU + odometer", with_odo.navfuse.as_ref().unwrap(), &gnss);
     assert!(ratio <= 0.5, "fused / GNSS-alone horizontal RMSE {ratio:.3} > 0.5");
 
-    let constraints_only = run(&base, &sim.scenario_path, &constraints(false));
-    let ratio = report("NHC + ZUPT + ZARU", constraints_only.navfuse.as_ref().unwrap(), &gnss);
+    let straight = run(&base, &sim.scenario_path, &constraints(Set::Straight));
+    let m = straight.measurements.iter().find(|m| m.name == "heading_zaru").unwrap();
+    assert!(m.accepted > 1000, "{} heading ZARU updates", m.accepted);
+    let ratio =
+        report("NHC + ZUPT + ZARU at stops and on straight lines", straight.navfuse.as_ref().unwrap(), &gnss);
+    assert!(ratio <= 0.5, "fused / GNSS-alone horizontal RMSE {ratio:.3} > 0.5");
+
+    let stops = run(&base, &sim.scenario_path, &constraints(Set::Stops));
+    let ratio = report("NHC + ZUPT + ZARU at stops", stops.navfuse.as_ref().unwrap(), &gnss);
     assert!(ratio <= 24.0 / 45.0, "fused / GNSS-alone horizontal RMSE {ratio:.3} > the paper's 24/45");
 }
 
 /// The same drive over eight noise seeds (the longer variant, `--ignored`): the ratio of one
-/// seed is a sample, this is its distribution. Measured: NHC + ZUPT + ZARU 0.506–0.557 (mean
-/// 0.526), i.e. the paper's 24/45 = 0.533 on average but not ≤ 0.5 — the 200 deg/h, τ = 1 h
-/// Gauss–Markov gyro bias of the paper's Table 1 wanders ≈ 4.7 deg/h/√s between the stops, and
-/// no constraint of this set observes it while driving (with the filter and the simulation at
-/// 20 deg/h, seed 2024 gives 0.41 instead of 0.51).
+/// seed is a sample, this is its distribution. Measured: with the straight-line ZARU
+/// 0.456–0.516, mean 0.480 (asserted ≤ 0.5); at the stops only 0.506–0.557, mean 0.526 (the
+/// paper's 24/45 = 0.533; with the filter and the simulation at 20 instead of 200 deg/h, seed
+/// 2024 gives 0.41 instead of 0.51: the gyro bias is what limits this set).
 #[test]
 #[ignore]
 fn icm20602_constraints_over_seeds() {
-    let mut ratios = Vec::new();
+    let mut ratios = [Vec::new(), Vec::new()];
     for seed in 1..=8 {
         let mut cfg = SimulationConfig::icm20602_drive_1800s();
         cfg.seed = seed;
         let dir = tempfile::tempdir().unwrap();
         let sim = simulate(&cfg, dir.path()).unwrap();
         let base = std::fs::read_to_string(&sim.scenario_path).unwrap();
-        let r = run(&base, &sim.scenario_path, &constraints(false));
-        let gnss = r.gnss_alone.clone().unwrap();
-        ratios.push(report(&format!("seed {seed}: NHC + ZUPT + ZARU"), r.navfuse.as_ref().unwrap(), &gnss));
+        for (k, set) in [Set::Stops, Set::Straight].into_iter().enumerate() {
+            let r = run(&base, &sim.scenario_path, &constraints(set));
+            let gnss = r.gnss_alone.clone().unwrap();
+            let label = format!("seed {seed}: {}", ["at stops", "at stops and on straight lines"][k]);
+            ratios[k].push(report(&label, r.navfuse.as_ref().unwrap(), &gnss));
+        }
     }
-    let mean = ratios.iter().sum::<f64>() / ratios.len() as f64;
-    eprintln!("ratios {ratios:.3?}, mean {mean:.3}");
-    assert!(mean <= 24.0 / 45.0, "mean fused / GNSS-alone ratio {mean:.3} > the paper's 24/45");
+    let mean = |r: &[f64]| r.iter().sum::<f64>() / r.len() as f64;
+    let (stops, straight) = (mean(&ratios[0]), mean(&ratios[1]));
+    eprintln!(
+        "at stops: {:.3?}, mean {stops:.3}; and straight: {:.3?}, mean {straight:.3}",
+        ratios[0], ratios[1]
+    );
+    assert!(stops <= 24.0 / 45.0, "mean ratio at stops {stops:.3} > the paper's 24/45");
+    assert!(straight <= 0.5, "mean ratio with the straight-line ZARU {straight:.3} > 0.5");
 }

@@ -309,7 +309,8 @@ impl HeadingZaru {
     /// as [`prepare`](Measurement::prepare) sums them during a run (tests, interactive use).
     pub fn stage(&mut self, mean_raw_rate_z_radps: f64, samples: u32) {
         let dt = f64::from(samples.max(1));
-        self.rt.sum = RateSum { dtheta_z_rad: mean_raw_rate_z_radps * dt, dt_s: dt, n: samples.max(1), used: true };
+        self.rt.sum =
+            RateSum { dtheta_z_rad: mean_raw_rate_z_radps * dt, dt_s: dt, n: samples.max(1), used: true };
     }
 }
 
