@@ -138,7 +138,7 @@ fn constraints_static() -> String {
     format!(
         "  - nhc: {{ std_mps: [{y:?}, {z:?}] }}\n  - zupt: {{ std_mps: {r:?}, gate_probability: 0.999 }}\n\
          \x20 - zaru: {{ std_deg_per_s: {zaru_std:?} }}\n\
-         \x20 - heading_zaru: {{ std_deg_per_s: {zaru_std:?}, interval_s: 0.1, gate_probability: 0.999 }}\n\
+         \x20 - heading_zaru: {{ std_deg_per_s: {zaru_std:?}, yaw_jitter_std_deg_per_s: 0.0, interval_s: 0.1, gate_probability: 0.999 }}\n\
          static_detector: {{ window_s: 1.0, accel_norm_tol_mps2: 0.1, gyro_norm_max_deg_per_s: 0.5, \
          accel_std_max_mps2: 0.3, accel_cov_max_mps2_sq: 0.01, min_duration_s: 0.5, max_ins_speed_mps: 1.0 }}\n"
     )

@@ -59,7 +59,7 @@ fn constraints(set: Set) -> String {
     match set {
         Set::Stops => {}
         Set::Straight => s.push_str(&format!(
-            "  - heading_zaru: {{ std_deg_per_s: {zaru_std:?}, interval_s: 0.1, gate_probability: 0.999 }}\n"
+            "  - heading_zaru: {{ std_deg_per_s: {zaru_std:?}, yaw_jitter_std_deg_per_s: 0.0, interval_s: 0.1, gate_probability: 0.999 }}\n"
         )),
         Set::Odometer => s.push_str("  - odometer: { std_mps: 0.05 }\n"),
     }

@@ -167,6 +167,10 @@ fn default_heading_std() -> f64 {
     0.1
 }
 
+fn default_yaw_jitter() -> f64 {
+    0.1
+}
+
 fn default_max_yaw_rate() -> f64 {
     0.5
 }
@@ -190,6 +194,7 @@ fn default_heading_interval() -> f64 {
 /// use measurements::HeadingZaru;
 /// let m: HeadingZaru = yaml_serde::from_str("max_yaw_rate_deg_per_s: 0.3\nwindow_s: 3.0").unwrap();
 /// assert_eq!((m.max_yaw_rate_deg_per_s, m.window_s, m.min_speed_mps), (0.3, 3.0, 3.0));
+/// assert_eq!(m.yaw_jitter_std_deg_per_s, 0.1);
 /// ```
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -199,9 +204,10 @@ pub struct HeadingZaru {
     /// since the last update, whose white part has this std / √N.
     #[serde(default = "default_heading_std")]
     pub std_deg_per_s: f64,
-    /// 1σ of the vehicle's own yaw rate on a straight road (steering corrections), which does
-    /// not average out over an update interval (deg/s); default 0 (added to R as a variance).
-    #[serde(default)]
+    /// 1σ of the vehicle's own yaw rate on a straight road (steering corrections, lane
+    /// keeping), which does not average out over an update interval (deg/s); added to R as a
+    /// variance. Default 0.1 deg/s, for a real car; 0 for a simulated one that does not turn.
+    #[serde(default = "default_yaw_jitter")]
     pub yaw_jitter_std_deg_per_s: f64,
     /// Straight line: every bin of the window has a mean |yaw rate| below this (deg/s).
     #[serde(default = "default_max_yaw_rate")]
@@ -293,7 +299,7 @@ impl Default for HeadingZaru {
     fn default() -> Self {
         Self {
             std_deg_per_s: default_heading_std(),
-            yaw_jitter_std_deg_per_s: 0.0,
+            yaw_jitter_std_deg_per_s: default_yaw_jitter(),
             max_yaw_rate_deg_per_s: default_max_yaw_rate(),
             min_speed_mps: default_heading_min_speed(),
             window_s: default_window(),
@@ -503,7 +509,7 @@ mod tests {
     #[test]
     fn heading_zaru_averages_the_samples_since_the_last_update() {
         let (layout, mut x) = level_state(Vector3::zeros(), 0.0, Vector3::zeros());
-        let mut m = HeadingZaru { interval_s: 0.1, ..HeadingZaru::default() };
+        let mut m = HeadingZaru { interval_s: 0.1, yaw_jitter_std_deg_per_s: 0.0, ..HeadingZaru::default() };
         m.bind(&layout).unwrap();
         x.pva.vel_n = Vector3::new(10.0, 0.0, 0.0);
         let w_d = -ins_models::earth::WGS84_OMEGA_IE_RADPS * 45f64.to_radians().sin();
