@@ -21,8 +21,8 @@
 //! ZARU and the straight-line heading ZARU with a static detector set from the simulated IMU's
 //! noise; (c) and (d) on a vehicle with a body vibration (lateral/vertical velocity while
 //! driving, idle motion at rest) so that the constraints have a real noise whose NIS can be
-//! tested. The NIS of a gated measurement is over its accepted updates (a 0.999 gate lowers
-//! the mean of χ²(1) by 1.2 %, of χ²(3) by 0.5 %). The attitude error is φ with
+//! tested. The NIS of a gated measurement is over its accepted updates, so its bounds are those
+//! of the truncated χ² (a 0.999 gate lowers the mean of χ²(1) by 1.2 %, of χ²(3) by 0.5 %). The attitude error is φ with
 //! C_true = exp(φ×) Ĉ (the framework's convention), compared with the σ of the `att` block.
 
 use nalgebra::Vector3;
@@ -301,10 +301,30 @@ fn monte_carlo(v: Variant, n: u64) -> Report {
         .map(|(name, (sum, m, d))| {
             let dof = d * m as usize;
             let mf = m as f64;
-            (name, (sum / mf, chi2::quantile(0.025, dof) / mf, chi2::quantile(0.975, dof) / mf, m))
+            let (lo, hi) = match GATED.iter().find(|(n, _)| *n == name) {
+                Some(&(_, p)) => gated_nis_bounds(d, p, mf),
+                None => (chi2::quantile(0.025, dof) / mf, chi2::quantile(0.975, dof) / mf),
+            };
+            (name, (sum / mf, lo, hi, m))
         })
         .collect();
     Report { anees, bounds, nis, within3: within.map(|w| w as f64 / total as f64) }
+}
+
+/// The measurements with a χ² gate in the variants, and its probability: their NIS is over
+/// the accepted updates only, a χ²(d) truncated at its p-quantile.
+const GATED: &[(&str, f64)] = &[("zupt", 0.999), ("heading_zaru", 0.999)];
+
+/// Two-sided 95 % bounds of the mean of M draws of χ²(d) truncated at c = χ²_p(d) (normal
+/// approximation, M is in the thousands): with x f_d(x) = d f_{d+2}(x),
+/// E[x | x < c] = d F_{d+2}(c)/p and E[x² | x < c] = d(d+2) F_{d+4}(c)/p.
+fn gated_nis_bounds(d: usize, p: f64, m: f64) -> (f64, f64) {
+    let c = chi2::quantile(p, d);
+    let df = d as f64;
+    let mean = df * chi2::cdf(c, d + 2) / p;
+    let var = df * (df + 2.0) * chi2::cdf(c, d + 4) / p - mean * mean;
+    let half = 1.959_964 * (var / m).sqrt();
+    (mean - half, mean + half)
 }
 
 fn print(label: &str, r: &Report) {
@@ -362,7 +382,7 @@ fn consistency_with_nhc() {
     assert_consistent(&r);
 }
 
-/// NHC + ZUPT + ZARU with the static detector on the vibrating vehicle: the state (ANEES,
+/// NHC + ZUPT + ZARU + heading ZARU with the static detector on the vibrating vehicle: the state (ANEES,
 /// ±3σ shares) and the NIS of every measurement, the constraints included, inside the same
 /// bounds as the other variants. (Before the simulator had a body vibration the NIS of `nhc`
 /// and `zupt` stayed far below their bounds, 0.016 and 0.10: their residuals had no noise.)
@@ -374,4 +394,21 @@ fn consistency_with_static_constraints() {
         assert!(r.nis.contains_key(name), "no '{name}' update");
     }
     assert_consistent(&r);
+}
+
+/// The longer variant (`--ignored`): 48 runs of each variant, so the bounds are twice as
+/// tight (ANEES [2.35, 3.73] instead of [1.78, 4.54]).
+#[test]
+#[ignore]
+fn consistency_long() {
+    for (label, v) in [
+        ("full GNSS", Variant::FullGnss),
+        ("outages", Variant::Outages),
+        ("NHC", Variant::Constraints),
+        ("NHC + ZUPT + ZARU", Variant::ConstraintsStatic),
+    ] {
+        let r = monte_carlo(v, 48);
+        print(&format!("{label}, 48 runs"), &r);
+        assert_consistent(&r);
+    }
 }

@@ -19,7 +19,7 @@
 //! assumes.
 //!
 //! The body displacement (FRD) blends a moving and a resting set of channels by smooth
-//! weights of the horizontal speed V: m(V) = V²/(V² + V_m²) (V_m = 0.3 m/s) and
+//! weights of the horizontal speed V: m(V) = V²/(V² + V_m²) (V_m = 0.1 m/s: full above the speeds where NHC applies) and
 //! r(V) = V_r²/(V² + V_r²) (V_r = 0.1 m/s):
 //!
 //! D^b(t) = [r σ_r d_x, m σ_y d_y + r σ_r d_y', m σ_z d_z + r σ_r d_z'].
@@ -40,7 +40,7 @@ use super::SimError;
 /// Sinusoids per channel.
 const COMPONENTS: usize = 32;
 /// Speed scale of the moving weight m(V) (m/s).
-const MOVING_SPEED_MPS: f64 = 0.3;
+const MOVING_SPEED_MPS: f64 = 0.1;
 /// Speed scale of the resting weight r(V) (m/s).
 const REST_SPEED_MPS: f64 = 0.1;
 
