@@ -8,7 +8,8 @@
 //! ([`gnss_series`], [`speed_series`]): each plug-in reads it lazily, in step with the filter,
 //! holding one sample of look-ahead. GNSS outage windows are applied as a filter on that
 //! stream. So a run holds O(1) GNSS and speed data whatever its duration; a read error during
-//! the run (the file changed under it) stops the run with an error naming the file and line.
+//! the run (the file changed under it) stops the run with an error naming the file and line,
+//! and so does a file that ends before the number of samples the load pass counted.
 
 use crate::outages::in_outage;
 use crate::readers::{GnssReader, GnssSource, ReadError, ReadWarning, SpeedReader, SpeedSource};
@@ -88,8 +89,57 @@ pub fn gnss_series(src: GnssSource, path: PathBuf, windows: Vec<(f64, f64)>, kep
         let stream = reader
             .filter(move |f| !f.as_ref().is_ok_and(|f| in_outage(&windows, f.t_s)))
             .map(|f| f.map_err(SeriesError::from_display));
-        Ok(Box::new(stream) as SampleStream<GnssFix>)
+        Ok(Box::new(CountChecked::new(stream, kept, &path)) as SampleStream<GnssFix>)
     })
+}
+
+/// Ends a stream with an error when it delivered fewer samples than the load pass counted:
+/// the file was cut short or replaced during the run, and the plug-ins would otherwise just
+/// see the data end. (A cursor that stops before the end — the run ended first — never
+/// reaches the check.)
+struct CountChecked<I> {
+    inner: I,
+    seen: usize,
+    expected: usize,
+    path: PathBuf,
+    done: bool,
+}
+
+impl<I> CountChecked<I> {
+    fn new(inner: I, expected: usize, path: &Path) -> Self {
+        Self { inner, seen: 0, expected, path: path.to_path_buf(), done: false }
+    }
+}
+
+impl<T, I: Iterator<Item = Result<T, SeriesError>>> Iterator for CountChecked<I> {
+    type Item = Result<T, SeriesError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        if self.done {
+            return None;
+        }
+        match self.inner.next() {
+            Some(Ok(x)) => {
+                self.seen += 1;
+                Some(Ok(x))
+            }
+            Some(Err(e)) => {
+                self.done = true;
+                Some(Err(e))
+            }
+            None => {
+                self.done = true;
+                (self.seen < self.expected).then(|| {
+                    Err(SeriesError(format!(
+                        "{}: the file ended after {} samples, {} were read at load (it changed during the run)",
+                        self.path.display(),
+                        self.seen,
+                        self.expected
+                    )))
+                })
+            }
+        }
+    }
 }
 
 /// Reads the speed file `path` described by `src` once, streaming: validates it and counts its
@@ -107,7 +157,8 @@ pub fn scan_speed(src: &SpeedSource, path: &Path) -> Result<usize, ReadError> {
 pub fn speed_series(src: SpeedSource, path: PathBuf, len: usize) -> Series<SpeedSample> {
     Series::streamed(len, move || {
         let reader = SpeedReader::open(&src, &path).map_err(SeriesError::from_display)?;
-        Ok(Box::new(reader.map(|s| s.map_err(SeriesError::from_display))) as SampleStream<SpeedSample>)
+        let stream = reader.map(|s| s.map_err(SeriesError::from_display));
+        Ok(Box::new(CountChecked::new(stream, len, &path)) as SampleStream<SpeedSample>)
     })
 }
 
@@ -178,6 +229,21 @@ mod tests {
         assert_eq!(streamed, all);
         assert!(streamed.iter().all(|f| !in_outage(&windows, f.t_s)));
         assert!(streamed.iter().any(|f| f.t_s == 150.0) && streamed.iter().any(|f| f.t_s == 120.0));
+    }
+
+    #[test]
+    fn a_file_cut_short_during_the_run_is_an_error() {
+        let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+        let p = write_fixes(dir.path(), 10);
+        let series = gnss_series(kfgins_src(), p.clone(), Vec::new(), 10);
+        let text = std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{e}"));
+        let cut: String = text.lines().take(6).map(|l| format!("{l}\n")).collect();
+        std::fs::write(&p, cut).unwrap_or_else(|e| panic!("{e}"));
+        let e = drain(&series).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("g.txt") && e.contains("ended after 6 samples, 10 were read at load"), "{e}");
+        // The whole file: no error.
+        std::fs::write(&p, text).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(drain(&series).map(|f| f.len()), Ok(10));
     }
 
     #[test]
