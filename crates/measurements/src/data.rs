@@ -229,6 +229,14 @@ impl<T: Copy + Timed + Send + Sync + 'static> SeriesCursor<T> {
         self.error.as_ref()
     }
 
+    /// `Err` with the error that ended the stream, as a plug-in reports it (a data error).
+    pub fn check(&self) -> Result<(), estimator_core::MeasurementError> {
+        match &self.error {
+            Some(e) => Err(estimator_core::MeasurementError::Data(e.to_string())),
+            None => Ok(()),
+        }
+    }
+
     /// The next unused sample.
     pub fn peek(&self) -> Option<&T> {
         self.head.as_ref()

@@ -118,9 +118,7 @@ impl Measurement<InsState> for GnssPosition {
     }
 
     fn linearize(&self, x: &InsState, lin: &mut Linearization) -> Result<(), MeasurementError> {
-        if let Some(e) = self.rt.cursor.error() {
-            return Err(MeasurementError::Data(e.to_string()));
-        }
+        self.rt.cursor.check()?;
         let fix = self.rt.staged.ok_or_else(|| MeasurementError::Data("no GNSS fix staged".into()))?;
         let lever_n = x.c_bn() * self.lever();
         let y = ned_difference(&x.pva.pos, &fix.pos) - lever_n;
@@ -161,9 +159,6 @@ impl InsMeasurement for GnssPosition {
             ));
         }
         self.rt.cursor = SeriesCursor::open(&data.gnss);
-        match self.rt.cursor.error() {
-            Some(e) => Err(MeasurementError::Data(e.to_string())),
-            None => Ok(()),
-        }
+        self.rt.cursor.check()
     }
 }

@@ -124,9 +124,7 @@ impl Measurement<InsState> for GnssVelocity {
     }
 
     fn linearize(&self, x: &InsState, lin: &mut Linearization) -> Result<(), MeasurementError> {
-        if let Some(e) = self.rt.cursor.error() {
-            return Err(MeasurementError::Data(e.to_string()));
-        }
+        self.rt.cursor.check()?;
         let (z, std) =
             self.rt.staged.ok_or_else(|| MeasurementError::Data("no GNSS velocity staged".into()))?;
         let c = x.c_bn();
@@ -189,9 +187,7 @@ impl InsMeasurement for GnssVelocity {
 
     fn attach(&mut self, data: &SensorData) -> Result<(), MeasurementError> {
         self.rt.cursor = SeriesCursor::open_where(&data.gnss, |f: &GnssFix| f.vel_n.is_some());
-        if let Some(e) = self.rt.cursor.error() {
-            return Err(MeasurementError::Data(e.to_string()));
-        }
+        self.rt.cursor.check()?;
         if self.rt.cursor.next_time().is_none() {
             return Err(MeasurementError::Config(
                 "gnss_velocity needs a 'gnss' data source with velocities (none of its fixes has one)".into(),

@@ -177,9 +177,7 @@ impl Measurement<InsState> for HeightConstraint {
     }
 
     fn linearize(&self, x: &InsState, lin: &mut Linearization) -> Result<(), MeasurementError> {
-        if let Some(e) = self.rt.gnss.error() {
-            return Err(MeasurementError::Data(e.to_string()));
-        }
+        self.rt.gnss.check()?;
         let (h_ref, std) =
             self.rt.staged.ok_or_else(|| MeasurementError::Data("no reference height staged".into()))?;
         lin.residual[0] = h_ref - x.pva.pos.h_m;
@@ -208,9 +206,7 @@ impl InsMeasurement for HeightConstraint {
             ));
         }
         self.rt.gnss = SeriesCursor::open(&data.gnss);
-        if let Some(e) = self.rt.gnss.error() {
-            return Err(MeasurementError::Data(e.to_string()));
-        }
+        self.rt.gnss.check()?;
         self.rt.last_fix_s = None;
         self.rt.h_ref_m = None;
         Ok(())

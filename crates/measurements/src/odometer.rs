@@ -206,9 +206,7 @@ impl Measurement<InsState> for Odometer {
     }
 
     fn linearize(&self, x: &InsState, lin: &mut Linearization) -> Result<(), MeasurementError> {
-        if let Some(e) = self.rt.cursor.error() {
-            return Err(MeasurementError::Data(e.to_string()));
-        }
+        self.rt.cursor.check()?;
         let z = self.rt.staged.ok_or_else(|| MeasurementError::Data("no speed staged".into()))?;
         let k = self.scale(x)?;
         let vv = self.vehicle_velocity(x);
@@ -241,9 +239,7 @@ impl InsMeasurement for Odometer {
             ));
         }
         self.rt.cursor = SeriesCursor::open(&data.speed);
-        if let Some(e) = self.rt.cursor.error() {
-            return Err(MeasurementError::Data(e.to_string()));
-        }
+        self.rt.cursor.check()?;
         Ok(())
     }
 

@@ -583,14 +583,14 @@ impl Trajectory for SegmentTrajectory {
             // Rates of the smooth nominal motion by central differences (the vibration itself
             // is differentiated analytically).
             let h = VIBRATION_DIFFERENCE_STEP_S;
-            let c = |t: f64| {
-                let m = self.motion(t);
+            let (after, before) = (self.motion(t_s + h), self.motion(t_s - h));
+            let c = |m: &Motion| {
                 euler_to_quaternion(&Vector3::new(0.0, m.grade.atan(), m.yaw))
                     .to_rotation_matrix()
                     .into_inner()
             };
-            let speed_rate = (self.motion(t_s + h).speed - self.motion(t_s - h).speed) / (2.0 * h);
-            let c_rate = (c(t_s + h) - c(t_s - h)) / (2.0 * h);
+            let speed_rate = (after.speed - before.speed) / (2.0 * h);
+            let c_rate = (c(&after) - c(&before)) / (2.0 * h);
             let c_bn = q_bn.to_rotation_matrix().into_inner();
             let (dn, dv) = vib.ned(t_s, m.speed, speed_rate, &c_bn, &c_rate);
             let (rm, rn) = radii(y.x);

@@ -134,11 +134,12 @@ pub struct Vibration {
     rest: [Channel; 3],
 }
 
-/// Blend weights (m, r) of the horizontal speed V.
-fn weights(speed: f64) -> (f64, f64) {
+/// Blend weights m(V), r(V) of the horizontal speed V and their derivatives dm/dV, dr/dV.
+fn weights(speed: f64) -> (f64, f64, f64, f64) {
     let v2 = speed * speed;
     let (m2, r2) = (MOVING_SPEED_MPS * MOVING_SPEED_MPS, REST_SPEED_MPS * REST_SPEED_MPS);
-    (v2 / (v2 + m2), r2 / (v2 + r2))
+    let (dm, dr) = (v2 + m2, v2 + r2);
+    (v2 / dm, r2 / dr, 2.0 * speed * m2 / (dm * dm), -2.0 * speed * r2 / (dr * dr))
 }
 
 impl Vibration {
@@ -155,11 +156,8 @@ impl Vibration {
     /// Body displacement D^b and its rate Ḋ^b at `t`, given the horizontal speed V and its
     /// rate V̇ (the weights' rates are dm/dV·V̇ and dr/dV·V̇).
     pub fn body(&self, t: f64, speed: f64, speed_rate: f64) -> (Vector3<f64>, Vector3<f64>) {
-        let (m, r) = weights(speed);
-        let v2 = speed * speed;
-        let (m2, r2) = (MOVING_SPEED_MPS * MOVING_SPEED_MPS, REST_SPEED_MPS * REST_SPEED_MPS);
-        let dm = 2.0 * speed * m2 / ((v2 + m2) * (v2 + m2)) * speed_rate;
-        let dr = -2.0 * speed * r2 / ((v2 + r2) * (v2 + r2)) * speed_rate;
+        let (m, r, dm_dv, dr_dv) = weights(speed);
+        let (dm, dr) = (dm_dv * speed_rate, dr_dv * speed_rate);
         let [sy, sz] = self.cfg.moving_lateral_vertical_rms_mps;
         let sr = self.cfg.rest_rms_mps;
         let (my, mz) = (self.moving[0].eval(t), self.moving[1].eval(t));
