@@ -20,6 +20,11 @@ const DEFAULT_SCENARIO: &str = "scenarios/kingston/default.yaml";
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
+    /// Folder of the recorded drives that scenarios name with `${NAVFUSE_DATA}` (default: the
+    /// `NAVFUSE_DATA` environment variable, else `shared/data/` beside an ancestor folder, i.e.
+    /// `../shared/data/` beside the repository).
+    #[arg(long, global = true, value_name = "DIR")]
+    data_dir: Option<PathBuf>,
 }
 
 #[derive(Subcommand)]
@@ -104,19 +109,11 @@ fn main() -> ExitCode {
 }
 
 fn dispatch(cli: Cli) -> Result<(), ScenarioError> {
+    if let Some(d) = &cli.data_dir {
+        data_location::set_data_dir(d);
+    }
     match cli.command {
-        None => {
-            let path = Path::new(DEFAULT_SCENARIO);
-            if !path.exists() {
-                return Err(ScenarioError::Other(format!(
-                    "{DEFAULT_SCENARIO} not found: run navfuse from the repository root, or give a command (navfuse --help)"
-                )));
-            }
-            let (loaded, warnings) = load_any(path)?;
-            let summary = run_with_progress(&loaded, None, None, &warnings)?;
-            print_summary(&summary);
-            Ok(())
-        }
+        None => default_run(),
         Some(Command::Run { file, out, gnss_outages }) => {
             let outages = gnss_outages
                 .map(|s| scenarios::outages::OutageSchedule::parse_cli(&s))
@@ -188,6 +185,90 @@ fn dispatch(cli: Cli) -> Result<(), ScenarioError> {
                 k => Err(ScenarioError::Other(format!("batch: {k} of {} runs failed", report.rows.len()))),
             }
         }
+    }
+}
+
+/// Folder of the default run's output when it falls back to the simulated drive.
+const SIMULATED_DEFAULT_OUT: &str = "out/simulated-default";
+
+/// `navfuse` without a command: the Kingston default scenario when the recorded drive is found,
+/// otherwise the built-in simulated drive (generated into a temporary folder), saying which.
+fn default_run() -> Result<(), ScenarioError> {
+    let path = Path::new(DEFAULT_SCENARIO);
+    if !path.exists() {
+        return Err(ScenarioError::Other(format!(
+            "{DEFAULT_SCENARIO} not found: run navfuse from the repository root, or give a command (navfuse --help)"
+        )));
+    }
+    let drive = "kingston2008-navinst";
+    let missing = match data_location::data_dir(&[path]) {
+        Ok(Some((d, _))) if d.join(drive).join("imu_10hz.txt").is_file() => None,
+        Ok(Some((d, by))) => Some(format!("{} not found (data folder from {by})", d.join(drive).display())),
+        Ok(None) => Some(format!("no {} beside the repository", data_location::DEFAULT_RELATIVE)),
+        Err(e) => Some(e.to_string()),
+    };
+    match missing {
+        None => {
+            println!("navfuse: default run: {DEFAULT_SCENARIO} on the recorded Kingston drive");
+            let (loaded, warnings) = load_any(path)?;
+            let summary = run_with_progress(&loaded, None, None, &warnings)?;
+            print_summary(&summary);
+            Ok(())
+        }
+        Some(why) => {
+            println!(
+                "navfuse: default run: the recorded Kingston drive is not here ({why}; set {} or --data-dir); \
+                 running the built-in simulated drive instead",
+                data_location::DATA_ENV
+            );
+            simulated_default_run()
+        }
+    }
+}
+
+/// The built-in simulated drive (`navfuse simulate`'s default), simulated into a temporary
+/// folder that is removed afterwards, run with its scenario into [`SIMULATED_DEFAULT_OUT`].
+fn simulated_default_run() -> Result<(), ScenarioError> {
+    use navfuse::scenarios::simulate::{simulate, SimulationConfig};
+    let tmp = TempDir::new("navfuse-simulated-drive")?;
+    let cfg = SimulationConfig::icm20602_drive_1800s();
+    let o = simulate(&cfg, &tmp.0).map_err(|e| ScenarioError::Other(e.to_string()))?;
+    println!(
+        "navfuse: simulated drive ({:.0} s, {} IMU samples at {} Hz, {} GNSS epochs, seed {}) in {}",
+        o.duration_s,
+        o.imu_samples,
+        cfg.imu.rate_hz,
+        o.gnss_epochs,
+        cfg.seed,
+        tmp.0.display()
+    );
+    let (loaded, warnings) = load_any(&o.scenario_path)?;
+    let summary = run_with_progress(&loaded, Some(PathBuf::from(SIMULATED_DEFAULT_OUT)), None, &warnings)?;
+    print_summary(&summary);
+    Ok(())
+}
+
+/// A temporary folder of this process, removed when dropped.
+struct TempDir(PathBuf);
+
+impl TempDir {
+    fn new(prefix: &str) -> Result<Self, ScenarioError> {
+        let nanos = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.subsec_nanos())
+            .unwrap_or(0);
+        let dir = std::env::temp_dir().join(format!("{prefix}-{}-{nanos}", std::process::id()));
+        std::fs::create_dir(&dir).map_err(|e| ScenarioError::Io {
+            file: dir.clone(),
+            message: format!("cannot create a temporary folder: {e}"),
+        })?;
+        Ok(Self(dir))
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
     }
 }
 

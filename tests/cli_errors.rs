@@ -8,13 +8,16 @@ fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-/// The parity scenario rewritten with absolute data paths, with `edit` applied to its text.
+/// The Kingston drive's folder, or `None` (the test says it is skipped; a failure under CI=true).
+fn kingston() -> Option<PathBuf> {
+    data_location::drive_for_test("kingston2008-navinst")
+}
+
+/// The parity scenario copied into `dir` (data paths through the shared data location), with
+/// `edit` applied to its text.
 fn scenario_in(dir: &Path, edit: impl Fn(String) -> String) -> PathBuf {
     let text = std::fs::read_to_string(repo().join("scenarios/kingston/kfgins-parity.yaml")).unwrap();
-    let data = repo().join("data/kingston2008-navinst");
-    let text = text
-        .replace("../../data/kingston2008-navinst", data.to_str().unwrap())
-        .replace("../../out/kingston-parity", "out");
+    let text = text.replace("../../out/kingston-parity", "out");
     let path = dir.join("scenario.yaml");
     std::fs::write(&path, edit(text)).unwrap();
     path
@@ -28,8 +31,8 @@ fn run(args: &[&str]) -> (bool, String) {
 }
 
 /// A copy of the first `n` lines of the Kingston IMU with line `bad_line` (1-based) replaced.
-fn imu_copy(dir: &Path, n: usize, bad_line: usize, replacement: &str) -> PathBuf {
-    let text = std::fs::read_to_string(repo().join("data/kingston2008-navinst/imu_10hz.txt")).unwrap();
+fn imu_copy(dir: &Path, n: usize, bad_line: usize, replacement: &str) -> Option<PathBuf> {
+    let text = std::fs::read_to_string(kingston()?.join("imu_10hz.txt")).unwrap();
     let lines: Vec<String> = text
         .lines()
         .take(n)
@@ -38,18 +41,17 @@ fn imu_copy(dir: &Path, n: usize, bad_line: usize, replacement: &str) -> PathBuf
         .collect();
     let path = dir.join("imu_bad.txt");
     std::fs::write(&path, lines.join("\n") + "\n").unwrap();
-    path
+    Some(path)
 }
 
 #[test]
 fn corrupted_imu_line_names_file_and_line() {
     let dir = tempfile::tempdir().unwrap();
-    let imu = imu_copy(dir.path(), 3000, 1234, "152266.39 0.0001 abc 0.0002 0.01 0.02 9.8");
+    let Some(imu) = imu_copy(dir.path(), 3000, 1234, "152266.39 0.0001 abc 0.0002 0.01 0.02 9.8") else {
+        return;
+    };
     let sc = scenario_in(dir.path(), |t| {
-        t.replace(
-            &format!("{}/imu_10hz.txt", repo().join("data/kingston2008-navinst").display()),
-            imu.to_str().unwrap(),
-        )
+        t.replace("${NAVFUSE_DATA}/kingston2008-navinst/imu_10hz.txt", imu.to_str().unwrap())
     });
     let (ok, err) = run(&["run", sc.to_str().unwrap(), "--out", dir.path().join("o").to_str().unwrap()]);
     assert!(!ok);
@@ -60,17 +62,15 @@ fn corrupted_imu_line_names_file_and_line() {
 #[test]
 fn nan_and_non_monotonic_time_are_rejected() {
     let dir = tempfile::tempdir().unwrap();
-    let imu = imu_copy(dir.path(), 500, 77, "152150.69 NaN 0 0 0 0 9.8");
+    let Some(imu) = imu_copy(dir.path(), 500, 77, "152150.69 NaN 0 0 0 0 9.8") else { return };
     let sc = scenario_in(dir.path(), |t| {
-        t.replace(
-            &format!("{}/imu_10hz.txt", repo().join("data/kingston2008-navinst").display()),
-            imu.to_str().unwrap(),
-        )
+        t.replace("${NAVFUSE_DATA}/kingston2008-navinst/imu_10hz.txt", imu.to_str().unwrap())
     });
     let (ok, err) = run(&["run", sc.to_str().unwrap(), "--out", dir.path().join("o").to_str().unwrap()]);
     assert!(!ok && err.contains("imu_bad.txt:77"), "{err}");
 
     let imu = imu_copy(dir.path(), 500, 80, "152140.00 0 0 0 0 0 9.8");
+    assert!(imu.is_some());
     let (ok, err) = run(&["run", sc.to_str().unwrap(), "--out", dir.path().join("o").to_str().unwrap()]);
     assert!(!ok && err.contains("imu_bad.txt:80"), "{err}");
     let _ = imu;

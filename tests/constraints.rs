@@ -13,6 +13,7 @@ fn run(path: &str, outages: Option<OutageSchedule>) -> RunSummary {
 
 #[test]
 fn kingston_constraints_full_gnss_and_outages() {
+    let Some(_) = data_location::drive_for_test("kingston2008-navinst") else { return };
     let full = run("scenarios/kingston/constraints.yaml", None);
     // No use of the reference: the state comes from the coarse alignment.
     assert_eq!(full.initialisation.mode, "coarse_alignment");
@@ -52,6 +53,7 @@ fn kingston_constraints_full_gnss_and_outages() {
 
 #[test]
 fn kingston_parity_outage_drift_matches_kfgins() {
+    let Some(_) = data_location::drive_for_test("kingston2008-navinst") else { return };
     let out =
         run("scenarios/kingston/kfgins-parity.yaml", Some(OutageSchedule::periodic(300.0, 300.0, 60.0)));
     let h = out.outages.as_ref().unwrap().max_horizontal_m.unwrap();
@@ -61,6 +63,7 @@ fn kingston_parity_outage_drift_matches_kfgins() {
 
 #[test]
 fn rtklib_constraints_halve_the_outage_drift() {
+    let Some(_) = data_location::drive_for_test("rtklibexplorer-drive0708") else { return };
     let sched = || Some(OutageSchedule::periodic(126.5, 90.0, 30.0));
     let plain = run("scenarios/rtklib-drive0708/gnss-only.yaml", sched());
     let cons = run("scenarios/rtklib-drive0708/constraints.yaml", sched());

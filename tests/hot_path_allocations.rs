@@ -41,6 +41,7 @@ fn allocations_for(path: &str, duration_s: f64) -> (u64, u64) {
 
 #[test]
 fn a_longer_run_does_not_allocate_more() {
+    let Some(_) = data_location::drive_for_test("kingston2008-navinst") else { return };
     for path in ["scenarios/kingston/kfgins-parity.yaml", "scenarios/kingston/default.yaml"] {
         let (short, n_short) = allocations_for(path, 300.0);
         let (long, n_long) = allocations_for(path, 3000.0);

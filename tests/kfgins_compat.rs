@@ -97,6 +97,7 @@ antlever: [ 0.0, 0.0, 0.0 ]
 
 #[test]
 fn kfgins_config_and_files_run_unchanged_with_kfgins_accuracy() {
+    let Some(_) = data_location::drive_for_test("kingston2008-navinst") else { return };
     let dir = tempfile::tempdir().unwrap();
     write_kfgins_dataset(dir.path());
     // Run from the dataset's directory, as KF-GINS users do (paths are relative to it), with

@@ -7,6 +7,7 @@ use std::path::Path;
 
 #[test]
 fn kfgins_parity_scenario_matches_kfgins_accuracy() {
+    let Some(_) = data_location::drive_for_test("kingston2008-navinst") else { return };
     let dir = tempfile::tempdir().unwrap();
     let loaded = scenarios::load_scenario(Path::new("scenarios/kingston/kfgins-parity.yaml")).unwrap();
     let summary = scenarios::run(

@@ -452,9 +452,8 @@ mod tests {
 
     #[test]
     fn kingston_static_start_alignment() {
-        const IMU: &str =
-            concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/kingston2008-navinst/imu_10hz.txt");
-        let rows = read_table(IMU);
+        let Some(drive) = data_location::drive_for_test("kingston2008-navinst") else { return };
+        let rows = read_table(&drive.join("imu_10hz.txt").display().to_string());
         let t0 = rows[0][0];
         // RFU → FRD: (x, y, z)_FRD = (y, x, −z)_RFU for both f and ω.
         let rfu_to_frd = |v: Vector3<f64>| Vector3::new(v.y, v.x, -v.z);

@@ -525,14 +525,11 @@ mod tests {
             .collect()
     }
 
-    const KINGSTON_IMU: &str =
-        concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/kingston2008-navinst/imu_10hz.txt");
-    const KINGSTON_TRUTH: &str =
-        concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/kingston2008-navinst/truth_inspva_1hz.txt");
-    const RTK_IMU: &str =
-        concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/rtklibexplorer-drive0708/imu_gpst_100hz.txt");
-    const RTK_GNSS: &str =
-        concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/rtklibexplorer-drive0708/gnss_rtk_4hz.txt");
+    /// A file of a recorded drive in the shared data folder, or `None` (the test is skipped,
+    /// and says so) when the drive is not there.
+    fn drive_file(drive: &str, file: &str) -> Option<String> {
+        data_location::drive_for_test(drive).map(|d| d.join(file).display().to_string())
+    }
 
     /// Rates (rad/s) and specific force (m/s²) rows to increments with dt from the time steps.
     fn to_increments(rows: &[(f64, Vector3<f64>, Vector3<f64>)], first_dt: f64) -> Vec<ImuIncrement> {
@@ -546,30 +543,34 @@ mod tests {
         out
     }
 
-    fn kingston() -> (Vec<ImuIncrement>, Vec<(f64, bool)>) {
+    fn kingston() -> Option<(Vec<ImuIncrement>, Vec<(f64, bool)>)> {
+        let imu_file = drive_file("kingston2008-navinst", "imu_10hz.txt")?;
+        let truth_file = drive_file("kingston2008-navinst", "truth_inspva_1hz.txt")?;
         // RFU sensor axes fed as they are: the detector is rotation-invariant.
-        let rows: Vec<_> = read_table(KINGSTON_IMU)
+        let rows: Vec<_> = read_table(&imu_file)
             .iter()
             .map(|r| (r[0], Vector3::new(r[1], r[2], r[3]), Vector3::new(r[4], r[5], r[6])))
             .collect();
-        let truth = read_table(KINGSTON_TRUTH)
+        let truth = read_table(&truth_file)
             .iter()
             .map(|r| (r[0], Vector3::new(r[4], r[5], r[6]).norm() < 0.05))
             .collect();
-        (to_increments(&rows, 0.1), truth)
+        Some((to_increments(&rows, 0.1), truth))
     }
 
-    fn rtklib() -> (Vec<ImuIncrement>, Vec<(f64, bool)>) {
+    fn rtklib() -> Option<(Vec<ImuIncrement>, Vec<(f64, bool)>)> {
+        let imu_file = drive_file("rtklibexplorer-drive0708", "imu_gpst_100hz.txt")?;
+        let gnss_file = drive_file("rtklibexplorer-drive0708", "gnss_rtk_4hz.txt")?;
         // IMU time offset −0.075 s (SOURCE.md: best agreement of GNSS course rate and gz).
-        let rows: Vec<_> = read_table(RTK_IMU)
+        let rows: Vec<_> = read_table(&imu_file)
             .iter()
             .map(|r| (r[0] - 0.075, Vector3::new(r[4], r[5], r[6]), Vector3::new(r[1], r[2], r[3])))
             .collect();
-        let truth = read_table(RTK_GNSS)
+        let truth = read_table(&gnss_file)
             .iter()
             .map(|r| (r[1], Vector3::new(r[10], r[11], r[12]).norm() < 0.05))
             .collect();
-        (to_increments(&rows, 0.01), truth)
+        Some((to_increments(&rows, 0.01), truth))
     }
 
     fn run(cfg: StaticDetectorConfig, imu: &[ImuIncrement], g: f64) -> (Vec<(f64, bool)>, StaticStats) {
@@ -633,7 +634,7 @@ mod tests {
 
     #[test]
     fn kingston_precision_recall() {
-        let (imu, truth) = kingston();
+        let Some((imu, truth)) = kingston() else { return };
         let g = crate::earth::gravity(44.2325f64.to_radians(), 40.0);
         let cfg = StaticDetectorConfig::kingston_tactical();
         // The statistics are printed with a 1 s window for the calibration notes.
@@ -655,7 +656,7 @@ mod tests {
 
     #[test]
     fn rtklib_mems_statistics() {
-        let (imu, truth) = rtklib();
+        let Some((imu, truth)) = rtklib() else { return };
         let g = crate::earth::gravity(40.0966f64.to_radians(), 1600.0);
         let cfg = StaticDetectorConfig::mems_100hz();
         print_statistics("rtklib", cfg, &imu, &truth, g);

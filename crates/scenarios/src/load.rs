@@ -90,8 +90,9 @@ pub fn load_scenario(path: &Path) -> Result<LoadedScenario, ScenarioError> {
         message: format!("cannot read scenario: {e}"),
     })?;
     let scenario: Scenario = from_yaml_str(path, &text)?;
-    let loaded = LoadedScenario { scenario, path: path.to_path_buf(), text };
+    let mut loaded = LoadedScenario { scenario, path: path.to_path_buf(), text };
     validate(&loaded)?;
+    expand_data_paths(&mut loaded)?;
     Ok(loaded)
 }
 
@@ -99,9 +100,42 @@ pub fn load_scenario(path: &Path) -> Result<LoadedScenario, ScenarioError> {
 /// messages and anchors relative paths.
 pub fn parse_scenario(path: &Path, text: &str) -> Result<LoadedScenario, ScenarioError> {
     let scenario: Scenario = from_yaml_str(path, text)?;
-    let loaded = LoadedScenario { scenario, path: path.to_path_buf(), text: text.to_string() };
+    let mut loaded = LoadedScenario { scenario, path: path.to_path_buf(), text: text.to_string() };
     validate(&loaded)?;
+    expand_data_paths(&mut loaded)?;
     Ok(loaded)
+}
+
+/// Replaces a leading `${NAVFUSE_DATA}` in the paths of the data sources by the folder of the
+/// recorded drives ([`data_location`]: `--data-dir`, `NAVFUSE_DATA`, or `shared/data` beside an
+/// ancestor of the scenario), so that a scenario reads the drives from outside the repository.
+/// A file that is not there is an error at the source's `path` key, naming the path looked for
+/// and the variable.
+pub fn expand_data_paths(l: &mut LoadedScenario) -> Result<(), ScenarioError> {
+    let base = l.base_dir();
+    let near = [base.as_path()];
+    let d = &mut l.scenario.data;
+    let paths: [(&str, Option<&mut PathBuf>); 4] = [
+        ("data.imu.path", Some(&mut d.imu.path)),
+        ("data.gnss.path", d.gnss.as_mut().map(|g| &mut g.path)),
+        ("data.reference.path", d.reference.as_mut().map(|r| &mut r.path)),
+        ("data.speed.path", d.speed.as_mut().map(|s| &mut s.path)),
+    ];
+    let mut failure = None;
+    for (key, p) in paths {
+        let Some(p) = p else { continue };
+        match data_location::expand(p, &near) {
+            Ok(full) => *p = full,
+            Err(e) => {
+                failure = Some((key, e));
+                break;
+            }
+        }
+    }
+    match failure {
+        Some((key, e)) => Err(l.invalid(key, e.to_string())),
+        None => Ok(()),
+    }
 }
 
 fn check_vec(l: &LoadedScenario, key: &str, v: &[f64; 3], positive: bool) -> Result<(), ScenarioError> {

@@ -5,7 +5,7 @@ gps_week: 1485
 data:
   imu:
     format: text
-    path: ../../../data/kingston2008-navinst/imu_10hz.txt
+    path: ${NAVFUSE_DATA}/kingston2008-navinst/imu_10hz.txt
     rate_hz: 10
     time_column: 0
     gyro_columns: [1, 2, 3]
@@ -15,7 +15,7 @@ data:
     axes: rfu               # x right, y forward, z up (see the data's SOURCE.md)
   gnss:
     format: text
-    path: ../../../data/kingston2008-navinst/gnss_bestgps_1hz.txt
+    path: ${NAVFUSE_DATA}/kingston2008-navinst/gnss_bestgps_1hz.txt
     time_column: 0
     lat_column: 1
     lon_column: 2
@@ -27,12 +27,12 @@ data:
     vel_frame: enu
   speed:
     format: text
-    path: ../../../data/kingston2008-navinst/odo_obd2_1hz.txt
+    path: ${NAVFUSE_DATA}/kingston2008-navinst/odo_obd2_1hz.txt
     time_column: 0
     speed_column: 1
   reference:
     format: text
-    path: ../../../data/kingston2008-navinst/truth_inspva_1hz.txt
+    path: ${NAVFUSE_DATA}/kingston2008-navinst/truth_inspva_1hz.txt
     time_column: 0
     lat_column: 1
     lon_column: 2

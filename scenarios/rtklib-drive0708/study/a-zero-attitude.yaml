@@ -5,7 +5,7 @@ gps_week: 2374
 data:
   imu:
     format: text
-    path: ../../../data/rtklibexplorer-drive0708/imu_gpst_100hz.txt
+    path: ${NAVFUSE_DATA}/rtklibexplorer-drive0708/imu_gpst_100hz.txt
     rate_hz: 100
     time_offset_s: -0.075        # SOURCE.md: best agreement of GNSS course rate and gyro z
     time_column: 0
@@ -20,7 +20,7 @@ data:
       - [-0.11772, -0.01102, -0.99299]
   gnss:
     format: text
-    path: ../../../data/rtklibexplorer-drive0708/gnss_rtk_4hz.txt
+    path: ${NAVFUSE_DATA}/rtklibexplorer-drive0708/gnss_rtk_4hz.txt
     week_column: 0
     time_column: 1
     lat_column: 2
@@ -34,7 +34,7 @@ data:
     vel_std_columns: [13, 14, 15]
   reference:
     format: text
-    path: ../../../data/rtklibexplorer-drive0708/gnss_rtk_4hz.txt
+    path: ${NAVFUSE_DATA}/rtklibexplorer-drive0708/gnss_rtk_4hz.txt
     week_column: 0
     time_column: 1
     lat_column: 2

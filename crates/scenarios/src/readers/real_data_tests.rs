@@ -1,4 +1,6 @@
-//! Tests on the real data files shipped in `data/` (see `data/README.md`).
+//! Tests on the recorded drives of the shared data folder (`../shared/data/` beside the
+//! repository, or `NAVFUSE_DATA`; see `data/README.md`). A test whose drive is missing says it
+//! was skipped, and fails under `CI=true`.
 
 use std::path::PathBuf;
 
@@ -6,8 +8,20 @@ use nalgebra::Vector3;
 
 use super::*;
 
-fn data(rel: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../data").join(rel)
+/// The file `rel` (`drive/file`) of the shared data folder; returns from the test (skipped)
+/// when the drive is not there.
+macro_rules! data {
+    ($rel:expr) => {
+        match drive_file($rel) {
+            Some(p) => p,
+            None => return,
+        }
+    };
+}
+
+fn drive_file(rel: &str) -> Option<PathBuf> {
+    let (drive, file) = rel.split_once('/').expect("drive/file");
+    data_location::drive_for_test(drive).map(|d| d.join(file))
 }
 
 fn yaml<T: serde::de::DeserializeOwned>(text: &str) -> T {
@@ -25,7 +39,7 @@ const KINGSTON_IMU: &str = "format: text\npath: kingston2008-navinst/imu_10hz.tx
 #[test]
 fn readers_real_kingston_imu() {
     let src: ImuSource = yaml(KINGSTON_IMU);
-    let mut r = ok(ImuReader::open(&src, &data("kingston2008-navinst/imu_10hz.txt")));
+    let mut r = ok(ImuReader::open(&src, &data!("kingston2008-navinst/imu_10hz.txt")));
     let mut n = 0usize;
     let mut first = None;
     let mut last = None;
@@ -80,7 +94,7 @@ fn readers_real_rtklib_imu() {
          gyro_unit: rad_per_s\naccel_unit: m_per_s2\nsensor_to_body:\n  - [-0.98866, -0.09259, 0.11823]\n\
          \x20 - [-0.09324, 0.99564, 0.0]\n  - [-0.11772, -0.01102, -0.99299]\n",
     );
-    let (imu, warnings) = ok(load_imu(&src, &data("rtklibexplorer-drive0708/imu_gpst_100hz.txt")));
+    let (imu, warnings) = ok(load_imu(&src, &data!("rtklibexplorer-drive0708/imu_gpst_100hz.txt")));
     assert_eq!(imu.len(), 54_860);
     assert!(warnings.is_empty(), "{warnings:?}");
     assert!((imu[0].t_s - 243_261.854).abs() < 1e-9);
@@ -102,7 +116,7 @@ fn readers_real_kingston_gnss() {
         "format: text\npath: x\nheight: msl\nundulation_m: -34.10\ntime_column: 0\nlat_column: 1\n\
          lon_column: 2\nheight_column: 3\npos_std_columns: [4, 5, 6]\nvel_columns: [7, 8, 9]\nvel_frame: enu\n",
     );
-    let (fixes, warnings) = ok(load_gnss(&src, &data("kingston2008-navinst/gnss_bestgps_1hz.txt")));
+    let (fixes, warnings) = ok(load_gnss(&src, &data!("kingston2008-navinst/gnss_bestgps_1hz.txt")));
     assert_eq!(fixes.len(), 3532);
     let f = fixes[0];
     assert_eq!(f.t_s, 152_142.0);
@@ -124,7 +138,7 @@ fn readers_real_kingston_truth_and_speed() {
         "format: text\npath: x\ntime_column: 0\nlat_column: 1\nlon_column: 2\nheight_column: 3\n\
          vel_columns: [4, 5, 6]\nvel_frame: enu\nrpy_columns: [7, 8, 9]\nyaw_convention: azimuth_0_360\n",
     );
-    let (truth, w) = ok(load_reference(&src, &data("kingston2008-navinst/truth_inspva_1hz.txt")));
+    let (truth, w) = ok(load_reference(&src, &data!("kingston2008-navinst/truth_inspva_1hz.txt")));
     assert!(w.is_empty());
     assert_eq!(truth.len(), 3530);
     let t = truth[0];
@@ -142,7 +156,7 @@ fn readers_real_kingston_truth_and_speed() {
     assert!((p.rpy_rad.unwrap_or_default().z.to_degrees() - 28.324).abs() < 1e-3);
 
     let sp: SpeedSource = yaml("format: text\npath: x\n");
-    let speed = ok(load_speed(&sp, &data("kingston2008-navinst/odo_obd2_1hz.txt")));
+    let speed = ok(load_speed(&sp, &data!("kingston2008-navinst/odo_obd2_1hz.txt")));
     assert_eq!(speed.len(), 3532);
     assert_eq!((speed[0].t_s, speed[0].speed_mps), (152_142.0, 0.0));
     let vmax = speed.iter().map(|s| s.speed_mps).fold(0.0, f64::max);
@@ -151,7 +165,7 @@ fn readers_real_kingston_truth_and_speed() {
 
 #[test]
 fn readers_real_rtklib_pos() {
-    let pos = ok(read_rtklib_pos(&data("rtklibexplorer-drive0708/original/gnss_1934_sf.pos")));
+    let pos = ok(read_rtklib_pos(&data!("rtklibexplorer-drive0708/original/gnss_1934_sf.pos")));
     assert_eq!(pos.time_system, rtklib::RtkTimeSystem::Gpst);
     assert_eq!(pos.first_week, 2374);
     assert_eq!(pos.epochs.len(), 2197);
@@ -171,25 +185,25 @@ fn readers_real_rtklib_pos() {
 
     // As a GNSS source with a Q filter; as a reference.
     let src: GnssSource = yaml("format: rtklib_pos\npath: x\nmax_quality: 1\n");
-    let (fixes, warnings) = ok(load_gnss(&src, &data("rtklibexplorer-drive0708/original/gnss_1934_sf.pos")));
+    let (fixes, warnings) = ok(load_gnss(&src, &data!("rtklibexplorer-drive0708/original/gnss_1934_sf.pos")));
     assert_eq!(fixes.len(), 2189);
     assert!(warnings.iter().any(|w| w.message.starts_with("8 epoch(s) dropped")), "{warnings:?}");
     // sdn 0.0099 < floor 0.01 is raised silently.
     assert_eq!(fixes[0].pos_std_m, Vector3::new(0.01, 0.01, 0.01));
     let rsrc: ReferenceSource = yaml("format: rtklib_pos\npath: x\n");
-    let (refs, _) = ok(load_reference(&rsrc, &data("rtklibexplorer-drive0708/original/gnss_1934_sf.pos")));
+    let (refs, _) = ok(load_reference(&rsrc, &data!("rtklibexplorer-drive0708/original/gnss_1934_sf.pos")));
     assert_eq!(refs.len(), 2197);
 }
 
 #[test]
 fn readers_real_rtklib_txt_matches_pos() {
-    let pos = ok(read_rtklib_pos(&data("rtklibexplorer-drive0708/original/gnss_1934_sf.pos")));
+    let pos = ok(read_rtklib_pos(&data!("rtklibexplorer-drive0708/original/gnss_1934_sf.pos")));
     let src: GnssSource = yaml(
         "format: text\npath: x\nweek_column: 0\ntime_column: 1\nlat_column: 2\nlon_column: 3\nheight_column: 4\n\
          quality_column: 5\npos_std_columns: [7, 8, 9]\nvel_columns: [10, 11, 12]\nvel_frame: enu\n\
          vel_std_columns: [13, 14, 15]\n",
     );
-    let (fixes, warnings) = ok(load_gnss(&src, &data("rtklibexplorer-drive0708/gnss_rtk_4hz.txt")));
+    let (fixes, warnings) = ok(load_gnss(&src, &data!("rtklibexplorer-drive0708/gnss_rtk_4hz.txt")));
     assert!(warnings.is_empty(), "{warnings:?}");
     assert_eq!(fixes.len(), 2197);
     for (f, e) in fixes.iter().zip(&pos.epochs) {
@@ -202,7 +216,7 @@ fn readers_real_rtklib_txt_matches_pos() {
         "format: text\npath: x\nweek_column: 0\ntime_column: 1\nlat_column: 2\nlon_column: 3\nheight_column: 4\n\
          vel_columns: [10, 11, 12]\nvel_frame: enu\n",
     );
-    let (refs, _) = ok(load_reference(&rsrc, &data("rtklibexplorer-drive0708/gnss_rtk_4hz.txt")));
+    let (refs, _) = ok(load_reference(&rsrc, &data!("rtklibexplorer-drive0708/gnss_rtk_4hz.txt")));
     assert_eq!(refs.len(), 2197);
     assert!((refs[0].t_s - 243_258.499).abs() < 1e-9);
     assert_eq!(refs[0].vel_n, Some(Vector3::new(0.01, -0.002, -0.009)));

@@ -221,11 +221,11 @@ fn study_config_is_validated_with_keys() {
 
 /// The Kingston parity scenario, with absolute data paths, a short processing span and no
 /// output directory; `reference_start` switches the initial state to the reference and drops
-/// the scale-factor states (15 states).
-fn kingston_scenario(reference_start: bool) -> String {
+/// the scale-factor states (15 states). `None` (the test is skipped) without the drive.
+fn kingston_scenario(reference_start: bool) -> Option<String> {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
     let text = std::fs::read_to_string(root.join("scenarios/kingston/kfgins-parity.yaml")).unwrap();
-    let data = root.join("data").canonicalize().unwrap();
+    let drive = data_location::drive_for_test("kingston2008-navinst")?;
     let mut out = String::new();
     let mut skip_time_body = false;
     for line in text.lines() {
@@ -243,7 +243,7 @@ fn kingston_scenario(reference_start: bool) -> String {
         if line.trim_start().starts_with("dir:") {
             continue;
         }
-        let mut l = line.replace("../../data/", &format!("{}/", data.display()));
+        let mut l = line.replace("${NAVFUSE_DATA}/kingston2008-navinst", &drive.display().to_string());
         if reference_start && l.trim() == "mode: given" {
             l = l.replace("given", "reference");
         }
@@ -253,15 +253,18 @@ fn kingston_scenario(reference_start: bool) -> String {
         out.push_str(&l);
         out.push('\n');
     }
-    out
+    Some(out)
 }
 
 #[test]
 fn study_kingston_two_solutions() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    std::fs::write(d.join("given.yaml"), kingston_scenario(false)).unwrap();
-    std::fs::write(d.join("from-reference.yaml"), kingston_scenario(true)).unwrap();
+    let (Some(given), Some(from_reference)) = (kingston_scenario(false), kingston_scenario(true)) else {
+        return;
+    };
+    std::fs::write(d.join("given.yaml"), given).unwrap();
+    std::fs::write(d.join("from-reference.yaml"), from_reference).unwrap();
     let study = "name: kingston-short\n\
                  solutions:\n  - { label: \"(c) given attitude\", scenario: given.yaml }\n  \
                  - { label: \"(c) reference start, 15 states\", scenario: from-reference.yaml }\n\
