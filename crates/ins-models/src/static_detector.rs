@@ -79,7 +79,7 @@ pub struct StaticDetectorConfig {
 
 impl StaticDetectorConfig {
     /// Preset for the Kingston 2008 tactical-grade (HG1700-class, wavelet-denoised, 10 Hz)
-    /// IMU of `data/kingston2008-navinst`: 2 s window, `|mean|f| − g| ≤ 0.05 m/s²`,
+    /// IMU of the Kingston drive (`kingston2008-navinst` in the shared data folder): 2 s window, `|mean|f| − g| ≤ 0.05 m/s²`,
     /// `mean|ω| ≤ 0.07 deg/s`, `√λ_max ≤ 0.02 m/s²`, `(λ_max − λ_min)/2 ≤ 2e-4 (m/s²)²`,
     /// 1 s minimum duration.
     ///
@@ -107,7 +107,7 @@ impl StaticDetectorConfig {
     }
 
     /// Preset for a roof-mounted consumer MEMS IMU at 100 Hz with heavy engine vibration while
-    /// parked (the rtklibexplorer drive of `data/rtklibexplorer-drive0708`: static gyro std
+    /// parked (the rtklibexplorer drive, `rtklibexplorer-drive0708` in the shared data folder: static gyro std
     /// ≈ 0.68/2.6/0.06 deg/s, unfiltered): 1 s window, `|mean|f| − g| ≤ 0.25 m/s²`,
     /// `mean|ω| ≤ 3 deg/s`, `√λ_max ≤ 0.4 m/s²`, `(λ_max − λ_min)/2 ≤ 0.015 (m/s²)²`, 1 s
     /// minimum duration.
