@@ -10,7 +10,7 @@ use crate::initialisation::{initialise, GnssPrefix, InitialisationReport};
 use crate::load::LoadedScenario;
 use crate::outages::{OutageEvaluator, OutageReport, OutageSchedule};
 use crate::output::{
-    write_summary_json, BlockColumns, OutputUnit, SolutionRecord, SolutionWriter, StateColumns, WriterOptions,
+    BlockColumns, InputRecord, OutputUnit, SolutionRecord, SolutionWriter, StateColumns, WriterOptions,
 };
 use crate::readers::{load_reference, GnssReader, ImuReader};
 use crate::schema::ImuModelConfig;
@@ -93,6 +93,8 @@ pub struct RunSummary {
     pub output_dir: Option<String>,
     /// Names of the files written in it.
     pub output_files: Vec<String>,
+    /// Every input file: path, size and content hash.
+    pub inputs: Vec<InputRecord>,
     /// Final estimated IMU errors (deg/h, mGal, ppm, ppm).
     pub final_imu_errors: FinalImuErrors,
 }
@@ -257,8 +259,23 @@ fn extra_values_into(x: &InsState, out: &mut Vec<f64>) {
     }
 }
 
-/// Runs a loaded scenario.
-pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, ScenarioError> {
+/// Runs a loaded scenario. Its outputs are staged and moved into the output folder only when
+/// the run completes; the folder is locked meanwhile, and an output that is an input is refused
+/// ([`crate::output::staging`]).
+pub fn run(l: &LoadedScenario, opts: RunOptions) -> Result<RunSummary, ScenarioError> {
+    let out_dir: Option<PathBuf> =
+        opts.out_dir.clone().or_else(|| l.scenario.output.dir.as_ref().map(|d| l.resolve(Path::new(d))));
+    crate::output::staging::staged_run(l, out_dir.clone(), |write_dir| run_into(l, opts, out_dir, write_dir))
+}
+
+/// [`run`] with its output folder `out_dir` (for the summary) and the folder the files are
+/// written into, `write_dir` (the staging folder).
+fn run_into(
+    l: &LoadedScenario,
+    mut opts: RunOptions,
+    out_dir: Option<PathBuf>,
+    write_dir: Option<PathBuf>,
+) -> Result<RunSummary, ScenarioError> {
     let wall = Instant::now();
     let sc = &l.scenario;
     let mut warnings: Vec<String> = Vec::new();
@@ -401,11 +418,9 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
         filter.add_measurement(m)?;
     }
 
-    // Outputs.
-    let out_dir: Option<PathBuf> =
-        opts.out_dir.clone().or_else(|| sc.output.dir.as_ref().map(|d| l.resolve(Path::new(d))));
+    // Outputs (into the staging folder).
     let columns = state_columns(&layout);
-    let mut writer = match &out_dir {
+    let mut writer = match &write_dir {
         Some(d) => {
             std::fs::create_dir_all(d).map_err(|e| ScenarioError::Io {
                 file: d.clone(),
@@ -573,6 +588,7 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
         wall_time_s: wall.elapsed().as_secs_f64(),
         output_dir: out_dir.as_ref().map(|d| d.display().to_string()),
         output_files: Vec::new(),
+        inputs: Vec::new(),
         final_imu_errors: FinalImuErrors {
             gyro_bias_deg_per_h: k(e.gyro_bias_radps, DEG_PER_H),
             accel_bias_mgal: k(e.accel_bias_mps2, MGAL),
@@ -580,7 +596,7 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
             accel_scale_ppm: k(e.accel_scale, PPM),
         },
     };
-    if let (Some(w), Some(d)) = (writer, &out_dir) {
+    if let Some(w) = writer {
         let paths = w.finish()?;
         summary.output_files = [Some(paths.nav), Some(paths.std), paths.imu_err, paths.csv]
             .into_iter()
@@ -588,7 +604,6 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
             .filter_map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
             .chain(std::iter::once(SUMMARY_FILE_NAME.to_string()))
             .collect();
-        write_summary_json(&d.join(SUMMARY_FILE_NAME), &summary)?;
     }
     Ok(summary)
 }

@@ -17,6 +17,8 @@
 
 pub mod columns;
 pub mod format;
+pub mod inputs;
+pub mod staging;
 pub mod summary;
 pub mod writer;
 
@@ -24,6 +26,8 @@ pub mod writer;
 mod tests;
 
 pub use columns::{BlockColumns, OutputUnit, StateColumns, PVA_BLOCK_NAMES};
+pub use inputs::{InputHashing, InputRecord};
+pub use staging::{InputFile, OutputStage, LOCK_FILE_NAME, RUN_OUTPUT_NAMES};
 pub use summary::write_summary_json;
 pub use writer::{
     OutputPaths, SolutionRecord, SolutionWriter, WriterOptions, CSV_FILE_NAME, IMU_ERR_FILE_NAME,
@@ -50,6 +54,46 @@ pub enum OutputError {
         path: PathBuf,
         /// The underlying error.
         source: serde_json::Error,
+    },
+    /// Another run holds the lock of the output folder.
+    #[error(
+        "output folder {} is in use by another navfuse run (it holds {}); wait for that run to end or choose another output folder",
+        dir.display(),
+        lock.display()
+    )]
+    InUse {
+        /// The output folder.
+        dir: PathBuf,
+        /// Its lock file.
+        lock: PathBuf,
+    },
+    /// An output file would replace an input of the run.
+    #[error(
+        "output {} is the run's input {} ({role}): navfuse never writes over an input; choose another output folder or move the input",
+        output.display(),
+        input.display()
+    )]
+    OverwritesInput {
+        /// The output path (in the output folder).
+        output: PathBuf,
+        /// The input as the scenario names it.
+        input: PathBuf,
+        /// Its role (`data.reference`, …).
+        role: String,
+    },
+    /// The run failed after its output folder was prepared; nothing in the folder was changed.
+    #[error("{source}; {}", if *had_outputs {
+        format!("the previous outputs in {} were left untouched", dir.display())
+    } else {
+        format!("nothing was written to {}", dir.display())
+    })]
+    RunFailed {
+        /// The output folder.
+        dir: PathBuf,
+        /// Whether it held outputs of an earlier run.
+        had_outputs: bool,
+        /// Why the run failed.
+        source: Box<crate::error::ScenarioError>,
     },
     /// A record does not match the state layout the writer was created with.
     #[error("solution record: {what} has {got} values, the state layout needs {expected}")]
