@@ -53,6 +53,9 @@ enum Command {
         /// Take the reference source (format, columns) from this scenario's `data.reference`.
         #[arg(long)]
         scenario: Option<PathBuf>,
+        /// Score a solution that stops early instead of failing.
+        #[arg(long)]
+        allow_partial: bool,
     },
     /// Print the navfuse scenario equivalent to a KF-GINS configuration.
     ImportKfgins {
@@ -79,6 +82,9 @@ enum Command {
         /// Override the configuration's random seed.
         #[arg(long)]
         seed: Option<u64>,
+        /// Replace files of an earlier simulation in the output directory.
+        #[arg(long)]
+        force: bool,
     },
     /// List the measurement plug-ins that scenario files can name.
     Measurements,
@@ -124,8 +130,8 @@ fn dispatch(cli: Cli) -> Result<(), ScenarioError> {
             print_summary(&summary);
             Ok(())
         }
-        Some(Command::Eval { solution, reference, scenario }) => {
-            eval(&solution, reference.as_deref(), scenario.as_deref())
+        Some(Command::Eval { solution, reference, scenario, allow_partial }) => {
+            eval(&solution, reference.as_deref(), scenario.as_deref(), allow_partial)
         }
         Some(Command::ImportKfgins { config }) => {
             let (loaded, warnings) = scenarios::import::load_kfgins(&config)?;
@@ -152,7 +158,7 @@ fn dispatch(cli: Cli) -> Result<(), ScenarioError> {
             println!("  report: {}", report.markdown_path.display());
             Ok(())
         }
-        Some(Command::Simulate { config, out, seed }) => {
+        Some(Command::Simulate { config, out, seed, force }) => {
             use navfuse::scenarios::simulate::{simulate, SimulationConfig};
             let mut cfg = match &config {
                 Some(p) => SimulationConfig::from_file(p).map_err(|e| ScenarioError::Other(e.to_string()))?,
@@ -160,6 +166,9 @@ fn dispatch(cli: Cli) -> Result<(), ScenarioError> {
             };
             if let Some(seed) = seed {
                 cfg.seed = seed;
+            }
+            if !force {
+                scenarios::simulate::refuse_overwrite(&cfg, &out).map_err(|e| ScenarioError::Other(e.to_string()))?;
             }
             let o = simulate(&cfg, &out).map_err(|e| ScenarioError::Other(e.to_string()))?;
             println!(
@@ -370,11 +379,19 @@ fn print_summary(s: &RunSummary) {
     }
 }
 
-fn eval(solution: &Path, reference: Option<&Path>, scenario: Option<&Path>) -> Result<(), ScenarioError> {
+fn eval(
+    solution: &Path,
+    reference: Option<&Path>,
+    scenario: Option<&Path>,
+    allow_partial: bool,
+) -> Result<(), ScenarioError> {
     use navfuse::scenarios::readers::{load_reference, ReferenceSource};
+    // The ends of the run that made the solution: its summary.json, the scenario's time.end_s.
+    let mut run_ends: Vec<(f64, String)> = scenarios::evaluation::run_end_beside(solution).into_iter().collect();
     let src: ReferenceSource = match (scenario, reference) {
         (Some(sc), _) => {
             let l = scenarios::load_scenario(sc)?;
+            run_ends.extend(l.scenario.time.end_s.map(|t| (t, format!("time.end_s of {}", sc.display()))));
             let mut r = l
                 .scenario
                 .data
@@ -411,7 +428,11 @@ fn eval(solution: &Path, reference: Option<&Path>, scenario: Option<&Path>) -> R
         .find(|p| p.exists())
         .map(|p| scenarios::evaluation::read_nav_std(&p).map_err(|e| ScenarioError::Other(e.to_string())))
         .transpose()?;
+    let cov = |e: scenarios::evaluation::CoverageError| ScenarioError::Other(e.to_string());
+    scenarios::evaluation::check_coverage(solution, &sol, &reference, &run_ends, allow_partial).map_err(cov)?;
+    let span = scenarios::evaluation::coverage::time_span_s(&reference);
     let metrics = scenarios::evaluation::evaluate_nav(&sol, std.as_deref(), reference);
+    scenarios::evaluation::check_scored(solution, &sol, span, metrics.epochs).map_err(cov)?;
     print!("{}", comparison_table(&[(&solution.display().to_string(), &metrics)]));
     Ok(())
 }

@@ -8,8 +8,10 @@
 //!   metres at the reference point.
 //! - [`comparison_table`]: a text table of several named [`Metrics`].
 //! - [`read_nav_solution`], [`read_nav_std`], [`evaluate_nav`]: `navfuse eval` on files in the
-//!   KF-GINS `.nav` / `_STD` layouts.
+//!   KF-GINS `.nav` / `_STD` layouts; [`check_coverage`]: the solution must not be empty, must
+//!   overlap the reference and must not stop early (else `eval` fails).
 
+pub mod coverage;
 mod evaluator;
 mod metrics;
 mod nav_file;
@@ -18,6 +20,7 @@ mod table;
 #[cfg(test)]
 mod tests;
 
+pub use coverage::{check_coverage, check_scored, run_end_beside, CoverageError};
 pub use evaluator::{evaluate_gnss, Evaluator, DEFAULT_MAX_SOLUTION_GAP_S, MAX_REFERENCE_GAP_S};
 pub use metrics::{Metrics, Ned, Rpy, Within3Sigma};
 pub use nav_file::{evaluate_nav, read_nav_solution, read_nav_std, NavEpoch, NavFileError, NavStdEpoch};

@@ -133,20 +133,26 @@ struct Sink {
     buf: OutputBuffer,
 }
 
-/// Creates `path` for writing as a new file: an existing *regular* file is removed first
-/// rather than truncated (a symbolic link or anything else is opened as `File::create` does).
+/// Creates `path` for writing as a new file: an existing regular file or symbolic link is
+/// removed first rather than truncated or written through (the target of a link is never
+/// touched; anything else is opened as `File::create` does).
 ///
-/// Why: ext4 (default `auto_da_alloc`) flushes a file that was truncated to zero and rewritten
-/// when it is closed, so re-running into an output directory waited for the disk at every
-/// close — 0.3–0.5 s per batch of eight 15 min runs here, which did not shrink with more
-/// threads (batch speed-up on 2 cores 1.66–1.91× overwriting, 1.97–2.02× into fresh files;
-/// BENCHMARKS.md §5). A reader that still has the old file open keeps the old contents.
+/// Why remove a file rather than truncate it: ext4 (default `auto_da_alloc`) flushes a file
+/// that was truncated to zero and rewritten when it is closed, so re-running into an output
+/// directory waited for the disk at every close — 0.3–0.5 s per batch of eight 15 min runs
+/// here, which did not shrink with more threads (batch speed-up on 2 cores 1.66–1.91×
+/// overwriting, 1.97–2.02× into fresh files; BENCHMARKS.md §5). A reader that still has the
+/// old file open keeps the old contents.
 pub(crate) fn create_replacing(path: &Path) -> std::io::Result<File> {
-    if std::fs::symlink_metadata(path).is_ok_and(|m| m.file_type().is_file()) {
+    if std::fs::symlink_metadata(path).is_ok_and(|m| m.file_type().is_file() || m.file_type().is_symlink()) {
         match std::fs::remove_file(path) {
             Ok(()) => {}
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-            // Not removable (a read-only directory, …): truncate as before.
+            // Not removable (a read-only directory, …): a link is an error (never written
+            // through), a regular file is truncated as `File::create` does.
+            Err(e) if std::fs::symlink_metadata(path).is_ok_and(|m| m.file_type().is_symlink()) => {
+                return Err(e)
+            }
             Err(_) => return File::create(path),
         }
     }
@@ -706,7 +712,7 @@ mod replacing_tests {
     use std::io::Write;
 
     #[test]
-    fn replaces_a_regular_file_and_writes_through_a_link() {
+    fn replaces_a_regular_file_and_a_link_without_writing_through_it() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("a.txt");
         std::fs::write(&p, "old contents, longer than the new ones\n").unwrap();
@@ -718,9 +724,10 @@ mod replacing_tests {
             std::fs::write(&target, "old\n").unwrap();
             let link = dir.path().join("link.txt");
             std::os::unix::fs::symlink(&target, &link).unwrap();
-            create_replacing(&link).unwrap().write_all(b"through the link\n").unwrap();
-            assert!(std::fs::symlink_metadata(&link).unwrap().file_type().is_symlink());
-            assert_eq!(std::fs::read_to_string(&target).unwrap(), "through the link\n");
+            create_replacing(&link).unwrap().write_all(b"new file\n").unwrap();
+            assert!(std::fs::symlink_metadata(&link).unwrap().file_type().is_file());
+            assert_eq!(std::fs::read_to_string(&link).unwrap(), "new file\n");
+            assert_eq!(std::fs::read_to_string(&target).unwrap(), "old\n");
         }
         // A file that does not exist yet is created.
         create_replacing(&dir.path().join("new.txt")).unwrap();

@@ -366,6 +366,33 @@ fn arr(v: &Vector3<f64>, k: f64) -> [f64; 3] {
     [v.x * k, v.y * k, v.z * k]
 }
 
+/// The files [`simulate`] writes into `out_dir` for `cfg`, in the order it writes them.
+pub fn output_files(cfg: &SimulationConfig, out_dir: &Path) -> Vec<PathBuf> {
+    let mut names = vec![writer::IMU_FILE, writer::IMU_ERRORS_FILE, writer::TRUTH_FILE];
+    if cfg.gnss.is_some() {
+        names.push(writer::GNSS_FILE);
+    }
+    if cfg.odometer.is_some() {
+        names.push(writer::ODO_FILE);
+    }
+    names.extend([writer::KFGINS_CONFIG_FILE, writer::SCENARIO_FILE]);
+    names.into_iter().map(|n| out_dir.join(n)).collect()
+}
+
+/// Refuses (naming the first one and the flag `--force`) when any file [`simulate`] would
+/// write into `out_dir` already exists (a symbolic link counts, dangling or not).
+pub fn refuse_overwrite(cfg: &SimulationConfig, out_dir: &Path) -> Result<(), SimError> {
+    match output_files(cfg, out_dir).into_iter().find(|p| std::fs::symlink_metadata(p).is_ok()) {
+        Some(path) => Err(SimError::Io {
+            path,
+            message: "already exists: navfuse simulate does not overwrite files; give --force to replace \
+                      them, or choose another --out"
+                .into(),
+        }),
+        None => Ok(()),
+    }
+}
+
 /// Runs the simulation of `cfg` and writes into `out_dir` (created if needed): `imu.txt`,
 /// `gnss.txt`, `truth.nav`, `odo.txt`, `imu_errors.txt`, `kf-gins.yaml` and `scenario.yaml`
 /// (see [`writer`] for the formats).

@@ -55,9 +55,9 @@ pub struct TextWriter {
 }
 
 impl TextWriter {
-    /// Creates (truncates) the file.
+    /// Creates the file (an existing file or symbolic link is replaced, never written through).
     pub fn create(path: &Path) -> Result<Self, SimError> {
-        let f = File::create(path)
+        let f = crate::output::writer::create_replacing(path)
             .map_err(|e| SimError::Io { path: path.to_path_buf(), message: format!("cannot create: {e}") })?;
         Ok(Self {
             path: path.to_path_buf(),
@@ -175,7 +175,8 @@ impl FirstEpoch {
 }
 
 fn write_text(path: &Path, text: &str) -> Result<(), SimError> {
-    std::fs::write(path, text)
+    crate::output::writer::create_replacing(path)
+        .and_then(|mut f| f.write_all(text.as_bytes()))
         .map_err(|e| SimError::Io { path: path.to_path_buf(), message: format!("cannot write: {e}") })
 }
 
