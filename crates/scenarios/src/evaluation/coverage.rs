@@ -125,7 +125,7 @@ pub fn check_coverage(
     }
     let (mut expected_end_s, mut what) = (ref_end_s, "the reference".to_string());
     for (t, w) in run_ends {
-        if t.is_finite() && *t < expected_end_s {
+        if t.is_finite() && sow(*t) <= expected_end_s {
             (expected_end_s, what) = (sow(*t), w.clone());
         }
     }
