@@ -12,6 +12,10 @@
 //! 3. runs the 60 min configuration once more with the simulated truth as reference, to print
 //!    the accuracy (RMSE) that optimisations must keep.
 //!
+//! 4. times the content hash of the 60 min IMU file alone (`scenarios::output::inputs::hash_file`,
+//!    as `summary.json` records it; the run does it on a thread of its own), CPU time and share
+//!    of the run's CPU time.
+//!
 //! Options after `--`: `--runs N` (repetitions of each measurement, default 3, the minimum
 //! CPU time is reported), `--only 60min|15min|ref`.
 
@@ -192,5 +196,21 @@ fn main() {
             field(&l, "v_rmse_m"),
         );
         println!("       {l}");
+        if label == "60min" {
+            let imu = data_dir(data).join("imu.txt");
+            let (mut best, mut bytes) = (f64::INFINITY, 0);
+            for _ in 0..runs.max(1) {
+                let c0 = cpu_time_s();
+                bytes = scenarios::output::inputs::hash_file(&imu).expect("hash the IMU file").0;
+                best = best.min(cpu_time_s() - c0);
+            }
+            println!(
+                "       input hash (xxh3-128) of imu.txt: {:.1} MB in {:.1} ms CPU (min of {}) = {:.2} % of the run's CPU",
+                bytes as f64 / 1e6,
+                best * 1e3,
+                runs.max(1),
+                100.0 * best / field(&l, "cpu_s")
+            );
+        }
     }
 }

@@ -34,6 +34,8 @@ enum Command {
         /// Scenario (.yaml) or KF-GINS configuration file.
         file: PathBuf,
         /// Output directory (default: the scenario's `output.dir`, or KF-GINS's `outputpath`).
+        /// Locked while the run writes; the files are staged and moved in when it completes
+        /// (a failed run leaves the folder as it was); an input there is never overwritten.
         #[arg(long)]
         out: Option<PathBuf>,
         /// Simulated GNSS outages FIRST,PERIOD,DURATION (s, relative to the first IMU epoch),
