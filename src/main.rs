@@ -170,7 +170,8 @@ fn dispatch(cli: Cli) -> Result<(), ScenarioError> {
                 cfg.seed = seed;
             }
             if !force {
-                scenarios::simulate::refuse_overwrite(&cfg, &out).map_err(|e| ScenarioError::Other(e.to_string()))?;
+                scenarios::simulate::refuse_overwrite(&cfg, &out)
+                    .map_err(|e| ScenarioError::Other(e.to_string()))?;
             }
             let o = simulate(&cfg, &out).map_err(|e| ScenarioError::Other(e.to_string()))?;
             println!(
@@ -389,7 +390,8 @@ fn eval(
 ) -> Result<(), ScenarioError> {
     use navfuse::scenarios::readers::{load_reference, ReferenceSource};
     // The ends of the run that made the solution: its summary.json, the scenario's time.end_s.
-    let mut run_ends: Vec<(f64, String)> = scenarios::evaluation::run_end_beside(solution).into_iter().collect();
+    let mut run_ends: Vec<(f64, String)> =
+        scenarios::evaluation::run_end_beside(solution).into_iter().collect();
     let src: ReferenceSource = match (scenario, reference) {
         (Some(sc), _) => {
             let l = scenarios::load_scenario(sc)?;
@@ -431,7 +433,8 @@ fn eval(
         .map(|p| scenarios::evaluation::read_nav_std(&p).map_err(|e| ScenarioError::Other(e.to_string())))
         .transpose()?;
     let cov = |e: scenarios::evaluation::CoverageError| ScenarioError::Other(e.to_string());
-    scenarios::evaluation::check_coverage(solution, &sol, &reference, &run_ends, allow_partial).map_err(cov)?;
+    scenarios::evaluation::check_coverage(solution, &sol, &reference, &run_ends, allow_partial)
+        .map_err(cov)?;
     let span = scenarios::evaluation::coverage::time_span_s(&reference);
     let metrics = scenarios::evaluation::evaluate_nav(&sol, std.as_deref(), reference);
     scenarios::evaluation::check_scored(solution, &sol, span, metrics.epochs).map_err(cov)?;

@@ -42,7 +42,10 @@ fn drive() -> &'static Path {
 fn scenario(dir: &Path, data: &[(&str, &Path)], out: &Path) -> PathBuf {
     let mut text = std::fs::read_to_string(drive().join("scenario.yaml")).unwrap();
     for name in DRIVE_FILES {
-        let path = data.iter().find(|(n, _)| *n == name).map_or_else(|| drive().join(name), |(_, p)| p.to_path_buf());
+        let path = data
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map_or_else(|| drive().join(name), |(_, p)| p.to_path_buf());
         text = text.replace(&format!("path: {name}"), &format!("path: \"{}\"", path.display()));
     }
     text = text.replace("dir: navfuse-output", &format!("dir: \"{}\"", out.display()));
@@ -105,7 +108,8 @@ fn nav_lines(out: &Path) -> (usize, f64) {
 #[test]
 fn an_output_that_is_an_input_is_refused_and_the_input_kept() {
     let before = inputs_snapshot();
-    for (input, output) in [("truth.nav", "solution.nav"), ("imu.txt", "solution.csv"), ("gnss.txt", "solution_std.txt")]
+    for (input, output) in
+        [("truth.nav", "solution.nav"), ("imu.txt", "solution.csv"), ("gnss.txt", "solution_std.txt")]
     {
         let dir = tempfile::tempdir().unwrap();
         let out = dir.path().join("out");
@@ -115,7 +119,10 @@ fn an_output_that_is_an_input_is_refused_and_the_input_kept() {
         let original = std::fs::read(&copy).unwrap();
         let sc = scenario(dir.path(), &[(input, &copy)], &out);
         let err = failure(&navfuse(&["run", sc.to_str().unwrap()]));
-        assert!(err.contains(&copy.display().to_string()) && err.contains("never writes over an input"), "{err}");
+        assert!(
+            err.contains(&copy.display().to_string()) && err.contains("never writes over an input"),
+            "{err}"
+        );
         assert!(std::fs::read(&copy).unwrap() == original, "{input} as {output} changed");
         // Nothing else was written.
         let names: Vec<String> = contents(&out).into_iter().map(|(n, _)| n).collect();
@@ -175,7 +182,10 @@ fn a_second_run_into_a_locked_folder_fails_at_once() {
     let lock = std::fs::File::create(out.join(".navfuse.lock")).unwrap();
     lock.try_lock().unwrap();
     let err = failure(&navfuse(&["run", sc.to_str().unwrap()]));
-    assert!(err.contains("in use by another navfuse run") && err.contains(&out.display().to_string()), "{err}");
+    assert!(
+        err.contains("in use by another navfuse run") && err.contains(&out.display().to_string()),
+        "{err}"
+    );
     drop(lock);
 
     // Two processes: B starts while A writes (A's staging folder exists) and fails at once; A's
@@ -187,7 +197,9 @@ fn a_second_run_into_a_locked_folder_fails_at_once() {
         .spawn()
         .unwrap();
     let staging = || {
-        std::fs::read_dir(&out).unwrap().any(|e| e.unwrap().file_name().to_string_lossy().starts_with(".navfuse-staging-"))
+        std::fs::read_dir(&out)
+            .unwrap()
+            .any(|e| e.unwrap().file_name().to_string_lossy().starts_with(".navfuse-staging-"))
     };
     let t = std::time::Instant::now();
     while !staging() {
@@ -201,7 +213,10 @@ fn a_second_run_into_a_locked_folder_fails_at_once() {
     assert!(a.status.success(), "run A: {}", String::from_utf8_lossy(&a.stderr));
     if a_running {
         let err = failure(&b);
-        assert!(err.contains("in use by another navfuse run") && err.contains(&out.display().to_string()), "{err}");
+        assert!(
+            err.contains("in use by another navfuse run") && err.contains(&out.display().to_string()),
+            "{err}"
+        );
     } else {
         // A ended while B ran (a loaded machine): B may have run after it; still one run's files.
         eprintln!("note: run A ended before run B; B: {}", String::from_utf8_lossy(&b.stderr));
@@ -224,7 +239,11 @@ fn a_failed_run_leaves_the_previous_outputs_byte_identical() {
     let sc = scenario(dir.path(), &[], &out);
     run_ok(&sc);
     let good = contents(&out);
-    assert!(good.iter().any(|(n, _)| n == "summary.json"), "{:?}", good.iter().map(|g| &g.0).collect::<Vec<_>>());
+    assert!(
+        good.iter().any(|(n, _)| n == "summary.json"),
+        "{:?}",
+        good.iter().map(|g| &g.0).collect::<Vec<_>>()
+    );
 
     // The IMU with a bad line near its end: the run fails after writing most of its epochs.
     let text = std::fs::read_to_string(drive().join("imu.txt")).unwrap();
@@ -233,7 +252,15 @@ fn a_failed_run_leaves_the_previous_outputs_byte_identical() {
     let bad: String = text
         .lines()
         .enumerate()
-        .map(|(i, l)| if i + 1 == bad_line { "345999.0 1e-5 abc 0 0 0 0\n".to_string() } else { format!("{l}\n") })
+        .map(
+            |(i, l)| {
+                if i + 1 == bad_line {
+                    "345999.0 1e-5 abc 0 0 0 0\n".to_string()
+                } else {
+                    format!("{l}\n")
+                }
+            },
+        )
         .collect();
     let imu = dir.path().join("imu_bad.txt");
     std::fs::write(&imu, bad).unwrap();
@@ -313,7 +340,8 @@ fn simulate_does_not_overwrite_without_force() {
     for name in ["imu.txt", "truth.nav", "kf-gins.yaml", "scenario.yaml", "odo.txt", "imu_errors.txt"] {
         let d = tempfile::tempdir().unwrap();
         std::fs::write(d.path().join(name), "x\n").unwrap();
-        let err = failure(&navfuse(&["simulate", cfg_path.to_str().unwrap(), "--out", d.path().to_str().unwrap()]));
+        let err =
+            failure(&navfuse(&["simulate", cfg_path.to_str().unwrap(), "--out", d.path().to_str().unwrap()]));
         assert!(err.contains(name) && err.contains("--force"), "{name}: {err}");
         assert_eq!(std::fs::read_to_string(d.path().join(name)).unwrap(), "x\n");
     }
@@ -334,7 +362,9 @@ fn eval_refuses_empty_disjoint_and_truncated_solutions() {
     let out = dir.path().join("out");
     run_ok(&scenario(dir.path(), &[], &out));
     let truth = drive().join("truth.nav");
-    let eval = |solution: &Path| navfuse(&["eval", "--solution", solution.to_str().unwrap(), "--reference", truth.to_str().unwrap()]);
+    let eval = |solution: &Path| {
+        navfuse(&["eval", "--solution", solution.to_str().unwrap(), "--reference", truth.to_str().unwrap()])
+    };
     // The complete solution is scored.
     let ok = eval(&out.join("solution.nav"));
     assert!(ok.status.success(), "{}", String::from_utf8_lossy(&ok.stderr));

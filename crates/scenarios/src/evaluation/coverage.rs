@@ -198,7 +198,10 @@ mod tests {
         let r = reference((1000..=1100).map(f64::from));
         let s = |a: u32, b: u32| sol((a * 10..=b * 10).map(|k| f64::from(k) / 10.0));
         assert!(matches!(check_coverage(p, &[], &r, &[], false), Err(CoverageError::Empty { .. })));
-        assert!(matches!(check_coverage(p, &s(2000, 2100), &r, &[], false), Err(CoverageError::NoOverlap { .. })));
+        assert!(matches!(
+            check_coverage(p, &s(2000, 2100), &r, &[], false),
+            Err(CoverageError::NoOverlap { .. })
+        ));
         // Ends 6 s (6 intervals of 1 s) before the reference: early; 4 s: complete.
         let e = check_coverage(p, &s(1000, 1094), &r, &[], false).unwrap_err();
         assert!(matches!(e, CoverageError::StopsEarly { .. }), "{e}");

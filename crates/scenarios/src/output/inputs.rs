@@ -97,10 +97,12 @@ impl InputHashing {
 
     /// Waits for the records.
     pub fn finish(self) -> Result<Vec<InputRecord>, OutputError> {
-        self.0.join().unwrap_or_else(|_| Err(OutputError::Io {
-            path: Default::default(),
-            source: std::io::Error::other("the input hashing thread panicked"),
-        }))
+        self.0.join().unwrap_or_else(|_| {
+            Err(OutputError::Io {
+                path: Default::default(),
+                source: std::io::Error::other("the input hashing thread panicked"),
+            })
+        })
     }
 }
 
