@@ -2,7 +2,7 @@
 //! result can be traced to the exact data it came from.
 //!
 //! The hash is XXH3-128 (`xxhash-rust`): not cryptographic (it detects a changed or different
-//! file, not a forged one), and fast — 1 MiB reads into one reused buffer; the 1 h / 200 Hz
+//! file, not a forged one), and fast — 128 KiB reads into one reused buffer; the 1 h / 200 Hz
 //! IMU file of the full-job bench (≈ 90 MB) costs about as much as reading it from the page
 //! cache. The hashes are computed on a thread of their own while the run reads and filters
 //! ([`InputHashing`]), so they add CPU time but not wall time when a core is free.
@@ -19,8 +19,9 @@ use xxhash_rust::xxh3::Xxh3;
 /// Prefix of [`InputRecord::hash`]: the hash function.
 pub const HASH_PREFIX: &str = "xxh3-128:";
 
-/// Bytes read at a time when hashing.
-const READ_BYTES: usize = 1 << 20;
+/// Bytes read at a time when hashing (128 KiB: small beside the run's 1 MiB of write buffers; the
+/// 700 reads of a 90 MB file cost nothing measurable).
+const READ_BYTES: usize = 1 << 17;
 
 /// One input file as recorded in `summary.json`.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
