@@ -79,7 +79,10 @@ fn io(path: &Path, source: std::io::Error) -> OutputError {
 }
 
 /// The identity of an existing file: its canonical path and, on Unix, (device, inode).
-fn identity(path: &Path) -> Option<(PathBuf, Option<(u64, u64)>)> {
+type Identity = (PathBuf, Option<(u64, u64)>);
+
+/// The [`Identity`] of the file at `path`, if it exists.
+fn identity(path: &Path) -> Option<Identity> {
     let canonical = std::fs::canonicalize(path).ok()?;
     #[cfg(unix)]
     let id = {
@@ -93,7 +96,7 @@ fn identity(path: &Path) -> Option<(PathBuf, Option<(u64, u64)>)> {
 
 /// Refuses when any of `names` in `dir` is (resolves to, or is a hard link of) one of `inputs`.
 pub fn check_not_inputs(dir: &Path, names: &[&str], inputs: &[InputFile]) -> Result<(), OutputError> {
-    let inputs: Vec<(&InputFile, (PathBuf, Option<(u64, u64)>))> =
+    let inputs: Vec<(&InputFile, Identity)> =
         inputs.iter().filter_map(|i| Some((i, identity(&i.path)?))).collect();
     for name in names {
         let out = dir.join(name);
