@@ -16,8 +16,9 @@
 //!    folder with a `summary.json` always holds the solution files of that same run. A navfuse
 //!    output name that this run did not write (e.g. `solution.csv` after `output.csv: false`) is
 //!    removed, so nothing of an earlier run is left beside the new files. Each old file is
-//!    unlinked before the new one is renamed to its name (a rename over an existing file makes
-//!    ext4 flush the new file at once, the cost `writer::create_replacing` avoids).
+//!    unlinked before the new one is renamed to its name: ext4's `auto_da_alloc` treats a
+//!    rename over an existing file like a truncate-and-rewrite and starts writing the new file
+//!    out at once, the cost `writer::create_replacing` avoids (not measured separately here).
 //! 4. On failure ([`OutputStage::fail`]), or if the stage is dropped, the staging folder is
 //!    removed and `OUT` is exactly as before; the error says so.
 //!
