@@ -25,6 +25,10 @@ struct Cli {
     /// `../shared/data/` beside the repository).
     #[arg(long, global = true, value_name = "DIR")]
     data_dir: Option<PathBuf>,
+    /// Exit 0 even when the integrity monitor finds the solution untrustworthy (`run`, the
+    /// default run, `batch`); `summary.json` says so either way.
+    #[arg(long, global = true)]
+    allow_degraded: bool,
 }
 
 #[derive(Subcommand)]
@@ -113,7 +117,7 @@ fn dispatch(cli: Cli) -> Result<(), ScenarioError> {
         data_location::set_data_dir(d);
     }
     match cli.command {
-        None => default_run(),
+        None => default_run(cli.allow_degraded),
         Some(Command::Run { file, out, gnss_outages }) => {
             let outages = gnss_outages
                 .map(|s| scenarios::outages::OutageSchedule::parse_cli(&s))
@@ -122,7 +126,7 @@ fn dispatch(cli: Cli) -> Result<(), ScenarioError> {
             let (loaded, warnings) = load_any(&file)?;
             let summary = run_with_progress(&loaded, out, outages, &warnings)?;
             print_summary(&summary);
-            Ok(())
+            exit_policy(&summary, cli.allow_degraded)
         }
         Some(Command::Eval { solution, reference, scenario }) => {
             eval(&solution, reference.as_deref(), scenario.as_deref())
@@ -177,7 +181,7 @@ fn dispatch(cli: Cli) -> Result<(), ScenarioError> {
             Ok(())
         }
         Some(Command::Batch { files, out, threads }) => {
-            let report = scenarios::batch::run_batch(&files, &out, threads)?;
+            let report = scenarios::batch::run_batch_with(&files, &out, threads, cli.allow_degraded)?;
             print!("{}", scenarios::batch::summary_table(&report));
             println!("  summary: {}", report.summary_path);
             match report.failures() {
@@ -193,7 +197,7 @@ const SIMULATED_DEFAULT_OUT: &str = "out/simulated-default";
 
 /// `navfuse` without a command: the Kingston default scenario when the recorded drive is found,
 /// otherwise the built-in simulated drive (generated into a temporary folder), saying which.
-fn default_run() -> Result<(), ScenarioError> {
+fn default_run(allow_degraded: bool) -> Result<(), ScenarioError> {
     let path = Path::new(DEFAULT_SCENARIO);
     if !path.exists() {
         return Err(ScenarioError::Other(format!(
@@ -213,7 +217,7 @@ fn default_run() -> Result<(), ScenarioError> {
             let (loaded, warnings) = load_any(path)?;
             let summary = run_with_progress(&loaded, None, None, &warnings)?;
             print_summary(&summary);
-            Ok(())
+            exit_policy(&summary, allow_degraded)
         }
         Some(why) => {
             println!(
@@ -221,14 +225,14 @@ fn default_run() -> Result<(), ScenarioError> {
                  running the built-in simulated drive instead",
                 data_location::DATA_ENV
             );
-            simulated_default_run()
+            simulated_default_run(allow_degraded)
         }
     }
 }
 
 /// The built-in simulated drive (`navfuse simulate`'s default), simulated into a temporary
 /// folder that is removed afterwards, run with its scenario into [`SIMULATED_DEFAULT_OUT`].
-fn simulated_default_run() -> Result<(), ScenarioError> {
+fn simulated_default_run(allow_degraded: bool) -> Result<(), ScenarioError> {
     use navfuse::scenarios::simulate::{simulate, SimulationConfig};
     let tmp = TempDir::new("navfuse-simulated-drive")?;
     let cfg = SimulationConfig::icm20602_drive_1800s();
@@ -245,7 +249,7 @@ fn simulated_default_run() -> Result<(), ScenarioError> {
     let (loaded, warnings) = load_any(&o.scenario_path)?;
     let summary = run_with_progress(&loaded, Some(PathBuf::from(SIMULATED_DEFAULT_OUT)), None, &warnings)?;
     print_summary(&summary);
-    Ok(())
+    exit_policy(&summary, allow_degraded)
 }
 
 /// A temporary folder of this process, removed when dropped.
@@ -275,7 +279,11 @@ impl Drop for TempDir {
 /// Loads a navfuse scenario or a KF-GINS configuration.
 fn load_any(path: &Path) -> Result<(LoadedScenario, Vec<String>), ScenarioError> {
     if scenarios::import::is_kfgins_file(path)? {
-        scenarios::import::load_kfgins(path)
+        let loaded = scenarios::import::load_kfgins(path)?;
+        for note in scenarios::import::kfgins_path_notes(&loaded.0) {
+            eprintln!("navfuse: {note}");
+        }
+        Ok(loaded)
     } else {
         Ok((scenarios::load_scenario(path)?, Vec::new()))
     }
@@ -365,8 +373,20 @@ fn print_summary(s: &RunSummary) {
             }
         }
     }
+    print!("\n{}", s.integrity.table_lines());
     if let Some(d) = &s.output_dir {
         println!("\n  outputs in {d}: {}", s.output_files.join(", "));
+    }
+}
+
+/// A run whose solution cannot be trusted fails with the monitor's one-line cause, unless
+/// `--allow-degraded`.
+fn exit_policy(s: &RunSummary, allow_degraded: bool) -> Result<(), ScenarioError> {
+    match &s.integrity.cause {
+        Some(c) if !allow_degraded => {
+            Err(ScenarioError::Other(format!("{c} (the outputs are written; --allow-degraded to accept)")))
+        }
+        _ => Ok(()),
     }
 }
 

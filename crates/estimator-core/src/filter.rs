@@ -216,6 +216,12 @@ impl<S: ErrorState, P: ProcessModel<S>> Filter<S, P> {
         self.slots.iter().map(|s| s.stats.clone()).collect()
     }
 
+    /// Statistics of every measurement, in the order they were added, without a copy (for
+    /// monitors that look at them every epoch).
+    pub fn stats_iter(&self) -> impl ExactSizeIterator<Item = &MeasurementStats> {
+        self.slots.iter().map(|s| &s.stats)
+    }
+
     /// The recorded updates (empty unless [`FilterOptions::record_updates`]).
     pub fn records(&self) -> &[UpdateRecord] {
         &self.records

@@ -104,7 +104,7 @@ fn output_names(files: &[PathBuf]) -> Vec<String> {
         .collect()
 }
 
-fn run_one(file: &Path, out: &Path) -> BatchRow {
+fn run_one(file: &Path, out: &Path, allow_degraded: bool) -> BatchRow {
     let started = Instant::now();
     // Absolute input paths: relative paths inside KF-GINS configurations given by a relative
     // path are otherwise resolved twice against the configuration's directory.
@@ -129,8 +129,11 @@ fn run_one(file: &Path, out: &Path) -> BatchRow {
     };
     match result {
         Ok((s, mut warnings)) => {
-            let RunSummary { name, imu_epochs, navfuse, gnss_alone, warnings: w, .. } = s;
+            let RunSummary { name, imu_epochs, navfuse, gnss_alone, warnings: w, integrity, .. } = s;
             warnings.extend(w);
+            if !allow_degraded {
+                row.error = integrity.cause;
+            }
             row.name = name;
             row.epochs = imu_epochs;
             row.horizontal_rmse_m = navfuse.as_ref().map(|m| m.horizontal_rmse_m);
@@ -152,6 +155,17 @@ pub fn run_batch(
     out_dir: &Path,
     threads: Option<usize>,
 ) -> Result<BatchReport, ScenarioError> {
+    run_batch_with(files, out_dir, threads, false)
+}
+
+/// [`run_batch`], where a run that the integrity monitor finds untrustworthy counts as failed
+/// (its cause in the row's `error`) unless `allow_degraded`.
+pub fn run_batch_with(
+    files: &[PathBuf],
+    out_dir: &Path,
+    threads: Option<usize>,
+    allow_degraded: bool,
+) -> Result<BatchReport, ScenarioError> {
     if files.is_empty() {
         return Err(ScenarioError::Other("batch: no scenario given".into()));
     }
@@ -170,7 +184,7 @@ pub fn run_batch(
     let started = Instant::now();
     // `collect` on an indexed parallel iterator keeps the input order.
     let rows: Vec<BatchRow> =
-        pool.install(|| files.par_iter().zip(outs.par_iter()).map(|(f, o)| run_one(f, o)).collect());
+        pool.install(|| files.par_iter().zip(outs.par_iter()).map(|(f, o)| run_one(f, o, allow_degraded)).collect());
     let summary_path = out_dir.join(BATCH_SUMMARY_FILE);
     let report = BatchReport {
         threads,

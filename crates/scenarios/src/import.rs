@@ -103,8 +103,44 @@ pub fn load_kfgins(path: &Path) -> Result<(LoadedScenario, Vec<String>), Scenari
     let (cfg, warnings) = KfginsConfig::from_str_named(&text, path)?;
     let scenario = scenario_from_kfgins(&cfg, path);
     let loaded = LoadedScenario { scenario, path: path.to_path_buf(), text };
+    // A relative input path that names two different files (KF-GINS's rule takes the one
+    // relative to the current directory first) is refused rather than guessed.
+    for (key, p) in [("imupath", &cfg.imupath), ("gnsspath", &cfg.gnsspath)] {
+        let c = cfg.candidates(path, p);
+        if c.len() > 1 {
+            let list: Vec<String> = c.iter().map(|c| abs_display(c)).collect();
+            return Err(loaded.invalid(
+                key,
+                format!(
+                    "the relative path \"{p}\" names {} different files: {} (the first, relative to the current directory, is what KF-GINS would read); give an absolute path or run from the folder meant",
+                    c.len(),
+                    list.join(" and ")
+                ),
+            ));
+        }
+    }
     crate::load::validate(&loaded)?;
     Ok((loaded, warnings))
+}
+
+fn abs_display(p: &Path) -> String {
+    std::path::absolute(p).map(|a| crate::load::normalize(&a)).unwrap_or_else(|_| p.to_path_buf()).display().to_string()
+}
+
+/// One line per path of a KF-GINS configuration: the value written and the file it resolved
+/// to (`imupath "./imu.txt" → /data/run1/imu.txt`), for the user to see which file was read.
+pub fn kfgins_path_notes(loaded: &LoadedScenario) -> Vec<String> {
+    let Ok((cfg, _)) = KfginsConfig::from_str_named(&loaded.text, &loaded.path) else { return Vec::new() };
+    let sc = &loaded.scenario;
+    let out = sc.output.dir.clone().unwrap_or_default();
+    [
+        ("imupath", &cfg.imupath, sc.data.imu.path.display().to_string()),
+        ("gnsspath", &cfg.gnsspath, sc.data.gnss.as_ref().map(|g| g.path.display().to_string()).unwrap_or_default()),
+        ("outputpath", &cfg.outputpath, out),
+    ]
+    .into_iter()
+    .map(|(k, written, resolved)| format!("{}: {k} \"{written}\" → {resolved}", loaded.path.display()))
+    .collect()
 }
 
 /// True when the file at `path` is a KF-GINS configuration rather than a navfuse scenario.

@@ -160,6 +160,59 @@ fn fix_velocity(gnss: &[GnssFix], i: usize) -> Option<Vector3<f64>> {
     (dt > 0.0 && dt <= 2.0).then(|| ned_difference(&prev.pos, &gnss[i].pos) / dt)
 }
 
+/// GNSS speed above which a fix counts as moving (m/s).
+const MOVING_SPEED_MPS: f64 = 0.5;
+/// Largest share of moving fixes (or of the detector's non-static decisions) in an alignment
+/// window.
+const MOVING_SHARE_MAX: f64 = 0.3;
+
+/// Refuses an alignment window `[t0_s, t1_s]` in which the vehicle moved: more than
+/// [`MOVING_SHARE_MAX`] of its GNSS fixes faster than [`MOVING_SPEED_MPS`], or of the static
+/// detector's decisions (`votes`: static, all) non-static. Levelling and gyrocompassing assume
+/// that the accelerometers sense gravity only and the gyros the Earth rate only (Shin 2005 §4).
+fn check_static_window(
+    l: &LoadedScenario,
+    gnss: &mut GnssPrefix,
+    t0_s: f64,
+    t1_s: f64,
+    votes: Option<(usize, usize)>,
+) -> Result<(), ScenarioError> {
+    let fixes = gnss.through(t1_s)?;
+    let (mut n, mut moving, mut max_speed) = (0usize, 0usize, 0.0_f64);
+    for k in 0..fixes.len() {
+        if fixes[k].t_s < t0_s || fixes[k].t_s > t1_s {
+            continue;
+        }
+        if let Some(v) = fix_velocity(fixes, k) {
+            let speed = v.xy().norm();
+            n += 1;
+            moving += usize::from(speed > MOVING_SPEED_MPS);
+            max_speed = max_speed.max(speed);
+        }
+    }
+    let advice = "shorten initial.alignment.static_window_s to a stretch at rest, set initial.alignment.wait_for_static with a static_detector, or give the initial attitude";
+    if n > 0 && moving as f64 > MOVING_SHARE_MAX * n as f64 {
+        return Err(l.invalid(
+            "initial.alignment.static_window_s",
+            format!(
+                "the alignment window t = {t0_s:.1}–{t1_s:.1} s is not static: {moving} of its {n} GNSS fixes move (up to {max_speed:.1} m/s); {advice}"
+            ),
+        ));
+    }
+    if let Some((st, all)) = votes {
+        if all >= 10 && ((all - st) as f64) > MOVING_SHARE_MAX * all as f64 {
+            return Err(l.invalid(
+                "initial.alignment.static_window_s",
+                format!(
+                    "the alignment window t = {t0_s:.1}–{t1_s:.1} s is not static: the static detector says moving on {} of its {all} samples; {advice}",
+                    all - st
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// Initialises the state for the scenario `l`, reading the IMU from its start.
 #[allow(clippy::too_many_arguments)]
 pub fn initialise(
@@ -289,11 +342,17 @@ pub fn initialise(
                 }
             }
             samples.push(cur);
+            // The detector's decisions inside the window, once it has warmed up (static, all).
+            let warmup_s = src.detector.as_deref().map(|d| d.config().window_s + d.config().min_duration_s + 0.5);
+            let mut votes = (0usize, 0usize);
             while cur.t_s - samples[0].t_s < window_s {
                 match src.next()? {
                     Some(s) => {
                         if coarse && a.wait_for_static && !src.is_static() {
                             break;
+                        }
+                        if warmup_s.is_some_and(|w| s.t_s - first.t_s > w) {
+                            votes = (votes.0 + usize::from(src.is_static()), votes.1 + 1);
                         }
                         cur = s;
                         samples.push(s);
@@ -301,6 +360,7 @@ pub fn initialise(
                     None => break,
                 }
             }
+            check_static_window(l, gnss, samples[0].t_s, cur.t_s, coarse.then_some(votes))?;
             let lat = position_at(gnss, cur.t_s)?.lat_rad;
             let al = coarse_align(&samples, lat, gyro_bias_std_radps, accel_bias_std_mps2).map_err(|e| {
                 l.invalid(

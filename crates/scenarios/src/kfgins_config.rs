@@ -424,13 +424,29 @@ impl KfginsConfig {
     /// exists, `p` relative to the current directory is returned (as KF-GINS would use it).
     /// Absolute paths are returned unchanged.
     pub fn resolve(&self, config_path: &Path, p: &str) -> PathBuf {
+        self.candidates(config_path, p).into_iter().next().unwrap_or_else(|| PathBuf::from(p))
+    }
+
+    /// The existing files a path of the configuration can mean, in the order of
+    /// [`Self::resolve`] (empty when none exists); more than one distinct file means the
+    /// path is ambiguous.
+    pub fn candidates(&self, config_path: &Path, p: &str) -> Vec<PathBuf> {
         let p = Path::new(p);
-        if p.is_absolute() || p.exists() {
-            return p.to_path_buf();
+        if p.is_absolute() {
+            return vec![p.to_path_buf()];
         }
         let dir = config_path.parent().unwrap_or(Path::new(""));
-        let candidates = [Some(dir.join(p)), dir.parent().map(|d| d.join(p))];
-        candidates.into_iter().flatten().find(|c| c.exists()).unwrap_or_else(|| p.to_path_buf())
+        let mut out: Vec<PathBuf> = Vec::new();
+        let mut seen: Vec<PathBuf> = Vec::new();
+        for c in [Some(p.to_path_buf()), Some(dir.join(p)), dir.parent().map(|d| d.join(p))].into_iter().flatten() {
+            if let Ok(canon) = std::fs::canonicalize(&c) {
+                if !seen.contains(&canon) {
+                    seen.push(canon);
+                    out.push(c);
+                }
+            }
+        }
+        out
     }
 }
 

@@ -7,6 +7,7 @@
 use crate::error::ScenarioError;
 use crate::evaluation::{evaluate_gnss, Evaluator, Metrics};
 use crate::initialisation::{initialise, GnssPrefix, InitialisationReport};
+use crate::integrity::{IntegrityMonitor, IntegrityReport};
 use crate::load::LoadedScenario;
 use crate::outages::{OutageEvaluator, OutageReport, OutageSchedule};
 use crate::output::{
@@ -87,6 +88,9 @@ pub struct RunSummary {
     pub gnss_fixes_removed: usize,
     /// Warnings from the readers.
     pub warnings: Vec<String>,
+    /// The integrity monitor's verdict: rejected shares, NIS, solution–GNSS disagreement,
+    /// covariance health, degraded stretches ([`crate::integrity`]).
+    pub integrity: IntegrityReport,
     /// Wall-clock time of the run (s).
     pub wall_time_s: f64,
     /// Output directory, if outputs were written.
@@ -292,6 +296,8 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
         None => Series::default(),
     };
     let imu_path = l.resolve(&sc.data.imu.path);
+    let gnss_path = gnss_file.as_ref().map(|(_, p)| p.as_path());
+    warnings.extend(crate::plausibility::check_inputs(l, &imu_path, gnss_path, gnss_scan.last_t_s)?);
     let mut imu = ImuReader::open(&sc.data.imu, &imu_path)?;
 
     // The static detector (fed every IMU sample, from the first one).
@@ -400,6 +406,7 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
         m.attach(&data).map_err(|e| l.invalid(&format!("measurements[{k}]"), e.to_string()))?;
         filter.add_measurement(m)?;
     }
+    let mut integrity = IntegrityMonitor::new(t0, filter.stats_iter(), &data.gnss, layout.offset(blocks.pos), layout.dim());
 
     // Outputs.
     let out_dir: Option<PathBuf> =
@@ -502,6 +509,7 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
             }
         }
         filter.step(&sample)?;
+        integrity.observe(sample.t_s, filter.stats_iter(), &filter.state().pva, filter.covariance());
         epochs += 1;
         t_last = sample.t_s;
         emit(&filter, epochs, &mut writer, &mut evaluator)?;
@@ -570,6 +578,7 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
         navfuse,
         gnss_alone,
         warnings,
+        integrity: integrity.finish(t_last, filter.covariance()),
         wall_time_s: wall.elapsed().as_secs_f64(),
         output_dir: out_dir.as_ref().map(|d| d.display().to_string()),
         output_files: Vec::new(),
