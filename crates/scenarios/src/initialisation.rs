@@ -162,13 +162,16 @@ fn fix_velocity(gnss: &[GnssFix], i: usize) -> Option<Vector3<f64>> {
 
 /// GNSS speed above which a fix counts as moving (m/s).
 const MOVING_SPEED_MPS: f64 = 0.5;
+/// GNSS displacement over an alignment window above which the vehicle moved (m), at least.
+const MOVING_DISPLACEMENT_M: f64 = 2.0;
 /// Largest share of moving fixes (or of the detector's non-static decisions) in an alignment
 /// window.
 const MOVING_SHARE_MAX: f64 = 0.3;
 
-/// Refuses an alignment window `[t0_s, t1_s]` in which the vehicle moved: more than
-/// [`MOVING_SHARE_MAX`] of its GNSS fixes faster than [`MOVING_SPEED_MPS`], or of the static
-/// detector's decisions (`votes`: static, all) non-static. Levelling and gyrocompassing assume
+/// Refuses an alignment window `[t0_s, t1_s]` in which the vehicle moved: its GNSS fixes
+/// displaced by more than `max(MOVING_DISPLACEMENT_M, 6σ)`, more than [`MOVING_SHARE_MAX`] of
+/// the fixes' own velocities above `max(MOVING_SPEED_MPS, 3σ)`, or more than that share of the
+/// static detector's decisions (`votes`: static, all) non-static. Levelling and gyrocompassing assume
 /// that the accelerometers sense gravity only and the gyros the Earth rate only (Shin 2005 §4).
 fn check_static_window(
     l: &LoadedScenario,
@@ -178,19 +181,34 @@ fn check_static_window(
     votes: Option<(usize, usize)>,
 ) -> Result<(), ScenarioError> {
     let fixes = gnss.through(t1_s)?;
+    let window: Vec<&GnssFix> = fixes.iter().filter(|f| f.t_s >= t0_s && f.t_s <= t1_s).collect();
+    // The fixes' own velocities, against max(MOVING_SPEED_MPS, 3σ).
     let (mut n, mut moving, mut max_speed) = (0usize, 0usize, 0.0_f64);
-    for k in 0..fixes.len() {
-        if fixes[k].t_s < t0_s || fixes[k].t_s > t1_s {
-            continue;
-        }
-        if let Some(v) = fix_velocity(fixes, k) {
+    for f in &window {
+        if let Some(v) = f.vel_n {
+            let sigma = f.vel_std_mps.map_or(0.0, |s| s.xy().norm());
             let speed = v.xy().norm();
             n += 1;
-            moving += usize::from(speed > MOVING_SPEED_MPS);
+            moving += usize::from(speed > MOVING_SPEED_MPS.max(3.0 * sigma));
             max_speed = max_speed.max(speed);
         }
     }
+    // The displacement from the first fix of the window to the last, against
+    // max(MOVING_DISPLACEMENT_M, 6σ) of the difference.
+    let displacement = window.first().zip(window.last()).and_then(|(a, b)| {
+        let d = ned_difference(&a.pos, &b.pos).xy().norm();
+        let sigma = (a.pos_std_m.xy().norm_squared() + b.pos_std_m.xy().norm_squared()).sqrt();
+        (d > MOVING_DISPLACEMENT_M.max(6.0 * sigma)).then_some((d, b.t_s - a.t_s))
+    });
     let advice = "shorten initial.alignment.static_window_s to a stretch at rest, set initial.alignment.wait_for_static with a static_detector, or give the initial attitude";
+    if let Some((d, dt)) = displacement {
+        return Err(l.invalid(
+            "initial.alignment.static_window_s",
+            format!(
+                "the alignment window t = {t0_s:.1}–{t1_s:.1} s is not static: the GNSS moved {d:.1} m in {dt:.1} s; {advice}"
+            ),
+        ));
+    }
     if n > 0 && moving as f64 > MOVING_SHARE_MAX * n as f64 {
         return Err(l.invalid(
             "initial.alignment.static_window_s",
