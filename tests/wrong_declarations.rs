@@ -23,6 +23,7 @@ fn kingston() -> Option<PathBuf> {
 struct Outcome {
     ok: bool,
     stderr: String,
+    stdout: String,
     /// Horizontal RMSE against the reference (from `summary.json`, else from `solution.nav`
     /// against `truth`).
     rmse_m: Option<f64>,
@@ -30,9 +31,15 @@ struct Outcome {
 
 /// Runs `navfuse run file --out out` (from `cwd`), then scores the solution.
 fn run_in(cwd: &Path, file: &str, out: &Path, truth: Option<&Path>) -> Outcome {
+    run_with(cwd, file, out, truth, &[])
+}
+
+/// [`run_in`] with more arguments.
+fn run_with(cwd: &Path, file: &str, out: &Path, truth: Option<&Path>, more: &[&str]) -> Outcome {
     let o = Command::new(env!("CARGO_BIN_EXE_navfuse"))
         .current_dir(cwd)
         .args(["run", file, "--out", out.to_str().unwrap_or_default()])
+        .args(more)
         .output()
         .unwrap_or_else(|e| panic!("{e}"));
     let stderr = String::from_utf8_lossy(&o.stderr).into_owned();
@@ -49,7 +56,8 @@ fn run_in(cwd: &Path, file: &str, out: &Path, truth: Option<&Path>) -> Outcome {
         let (reference, _) = scenarios::readers::load_reference(&src, truth).ok()?;
         Some(scenarios::evaluation::evaluate_nav(&sol, None, reference).horizontal_rmse_m)
     });
-    Outcome { ok: o.status.success(), stderr, rmse_m }
+    let stdout = String::from_utf8_lossy(&o.stdout).into_owned();
+    Outcome { ok: o.status.success(), stderr, stdout, rmse_m }
 }
 
 /// The rule: either a non-zero exit whose one-line cause names `key`, or exit 0 with the
@@ -93,7 +101,8 @@ fn kingston_clean(drive: &Path) -> f64 {
     })
 }
 
-fn kingston_case(case: &str, key: &str, from: &str, to: &str) {
+/// A Kingston case refused with `key` at `scenario.yaml:line`.
+fn kingston_case(case: &str, key: &str, line: usize, from: &str, to: &str) {
     let Some(drive) = kingston() else { return };
     let clean = kingston_clean(&drive);
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
@@ -104,26 +113,27 @@ fn kingston_case(case: &str, key: &str, from: &str, to: &str) {
     let o = run_in(dir.path(), sc.to_str().unwrap_or_default(), &dir.path().join("out"), None);
     check(case, &o, key, clean);
     assert!(!o.ok, "{case}: expected to be refused: {}", o.stderr);
+    assert!(o.stderr.contains(&format!("scenario.yaml:{line}: key '")), "{case}: file:line expected: {}", o.stderr);
 }
 
 #[test]
 fn accel_unit_g_for_m_per_s2_data_is_refused() {
-    kingston_case("accel_unit g", "accel_unit", "accel_unit: m_per_s2", "accel_unit: g");
+    kingston_case("accel_unit g", "accel_unit", 17, "accel_unit: m_per_s2", "accel_unit: g");
 }
 
 #[test]
 fn gyro_unit_deg_per_s_for_rad_per_s_data_is_refused() {
-    kingston_case("gyro_unit deg_per_s", "gyro_unit", "gyro_unit: rad_per_s", "gyro_unit: deg_per_s");
+    kingston_case("gyro_unit deg_per_s", "gyro_unit", 16, "gyro_unit: rad_per_s", "gyro_unit: deg_per_s");
 }
 
 #[test]
 fn axes_frd_for_rfu_data_is_refused() {
-    kingston_case("axes frd", "axes", "axes: rfu", "axes: frd");
+    kingston_case("axes frd", "axes", 18, "axes: rfu", "axes: frd");
 }
 
 #[test]
 fn a_1_km_lever_arm_is_refused() {
-    kingston_case("1 km lever arm", "lever_arm_m", "lever_arm_m: [0.0, 0.0, 0.0]", "lever_arm_m: [1000.0, 0.0, 0.0]");
+    kingston_case("1 km lever arm", "lever_arm_m", 66, "lever_arm_m: [0.0, 0.0, 0.0]", "lever_arm_m: [1000.0, 0.0, 0.0]");
 }
 
 /// A copy of the Kingston GNSS file with every time shifted by `shift_s`.
@@ -172,6 +182,17 @@ fn a_300_s_gnss_shift_warns_with_both_spans_and_is_honest() {
     );
     // Either the filter copes, or the integrity monitor refuses the result.
     check("GNSS shifted 300 s", &o, "time tags", clean);
+    if !o.ok {
+        // `--allow-degraded` accepts it; summary.json and the table say it is not trusted.
+        let out = dir.path().join("out-degraded");
+        let d = run_with(dir.path(), sc.to_str().unwrap_or_default(), &out, None, &["--allow-degraded"]);
+        assert!(d.ok && d.stdout.contains("integrity: NOT TRUSTED") && d.stdout.contains("degraded t = "), "{}", d.stdout);
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap_or_default())
+                .unwrap_or_default();
+        assert_eq!(summary["integrity"]["trusted"], serde_json::Value::Bool(false), "{summary}");
+        assert!(summary["integrity"]["cause"].as_str().is_some_and(|c| c.contains("rejected")), "{summary}");
+    }
 }
 
 /// A 250 s simulated drive (tactical IMU, antenna 0.9 m from the IMU) in `dir`; `static_s` of
@@ -300,4 +321,29 @@ fn kfgins_relative_paths_print_their_files_and_an_ambiguous_one_is_refused() {
     let o = run_in(&elsewhere, "../project/kf-gins.yaml", &elsewhere.join("out2"), Some(&sim.truth_path));
     check("relative path shadowed by the current folder", &o, "gnsspath", clean);
     assert!(!o.ok && o.stderr.contains("2 different files"), "{}", o.stderr);
+}
+
+#[test]
+fn the_clean_bundled_runs_stay_trusted_without_new_warnings() {
+    let Some(_) = kingston() else { return };
+    if data_location::drive_for_test("rtklibexplorer-drive0708").is_none() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    for sc in [
+        "scenarios/kingston/default.yaml",
+        "scenarios/kingston/constraints.yaml",
+        "scenarios/kingston/kfgins-parity.yaml",
+        "scenarios/rtklib-drive0708/constraints.yaml",
+        "scenarios/rtklib-drive0708/gnss-only.yaml",
+    ] {
+        let out = dir.path().join(sc.replace('/', "-"));
+        let o = run_in(&repo(), sc, &out, None);
+        assert!(o.ok, "{sc}: {}", o.stderr);
+        assert!(o.stdout.contains("integrity: trusted, no degraded stretch"), "{sc}: {}", o.stdout);
+        // The one warning these runs had before (the velocity std of the Kingston GNSS file).
+        let new: Vec<&str> =
+            o.stderr.lines().filter(|l| l.contains("warning") && !l.contains("vel_std_mps left unset")).collect();
+        assert!(new.is_empty(), "{sc}: new warnings {new:?}");
+    }
 }

@@ -413,7 +413,16 @@ fn check_lever_arms(keys: &Keys, warnings: &mut Vec<String>) -> Result<(), Scena
             } else {
                 ScenarioError::Invalid {
                     file: l.path.clone(),
-                    line: crate::load::locate_list_item(&l.text, "measurements", k),
+                    line: crate::load::locate_list_item(&l.text, "measurements", k).map(|item| {
+                        // The key's own line inside the item (block or flow style).
+                        l.text
+                            .lines()
+                            .enumerate()
+                            .skip(item - 1)
+                            .take_while(|(i, t)| *i + 1 == item || !t.trim_start().starts_with("- "))
+                            .find(|(_, t)| t.contains("lever_arm_m"))
+                            .map_or(item, |(i, _)| i + 1)
+                    }),
                     key,
                     message,
                 }
