@@ -371,11 +371,6 @@ impl IntegrityMonitor {
         let mut degraded = Vec::new();
         let mut measurements = Vec::new();
         let mut cause: Option<(f64, String)> = None;
-        let mut blame = |t: f64, why: String| {
-            if cause.as_ref().is_none_or(|(t0, _)| t < *t0) {
-                cause = Some((t, why));
-            }
-        };
         for ch in self.gates.iter_mut().chain([&mut self.disagreement, &mut self.sigma]) {
             ch.close_stretch(true);
             degraded.extend(ch.stretches.iter().cloned());
@@ -390,16 +385,6 @@ impl IntegrityMonitor {
                 worst_window_rejected_share: ch.worst_share,
                 worst_window_mean_nis: ch.worst_mean_nis,
             });
-            if ch.total.tested >= MIN_TESTED_RUN && ch.total.share() > DEGRADED_SHARE {
-                blame(
-                    ch.total.first_fail_t_s.unwrap_or(t_end_s),
-                    format!(
-                        "{:.0} % of the {} {name} updates were rejected over the run; check the IMU units and axes, the lever arms and the time tags",
-                        100.0 * ch.total.share(),
-                        ch.total.tested
-                    ),
-                );
-            }
         }
         for d in &degraded {
             if d.what.starts_with("position sigma") || d.duration_s() < UNTRUSTED_STRETCH_S {
@@ -415,17 +400,36 @@ impl IntegrityMonitor {
                     + " rejected"
             };
             blame(
+                &mut cause,
                 d.start_s,
                 format!(
-                    "diverged from GNSS at t={:.1} s: {what} from t={:.1} s to {}; check the IMU units and axes, the lever arms and the time tags",
+                    "diverged from GNSS at t={:.1} s: {what} since, until {} ({:.0} s); check the IMU units and axes, the lever arms and the time tags",
                     d.start_s,
-                    d.start_s,
-                    if d.open_at_end { "the end".to_string() } else { format!("t={:.1} s", d.end_s) }
+                    if d.open_at_end { "the end".to_string() } else { format!("t={:.1} s", d.end_s) },
+                    d.duration_s()
                 ),
             );
         }
+        // A rejected share over the whole run, when no stretch explains it.
+        for ch in &self.gates {
+            if cause.is_some() {
+                break;
+            }
+            let name = ch.what.trim_end_matches(" rejected");
+            if ch.total.tested >= MIN_TESTED_RUN && ch.total.share() > DEGRADED_SHARE {
+                blame(
+                    &mut cause,
+                    ch.total.first_fail_t_s.unwrap_or(t_end_s),
+                    format!(
+                        "{:.0} % of the {} {name} updates were rejected over the run; check the IMU units and axes, the lever arms and the time tags",
+                        100.0 * ch.total.share(),
+                        ch.total.tested
+                    ),
+                );
+            }
+        }
         if self.gnss_given && self.disagreement.total.tested == 0 {
-            blame(t_end_s, "no GNSS fix fell inside the run: the solution is unaided".to_string());
+            blame(&mut cause, t_end_s, "no GNSS fix fell inside the run: the solution is unaided".to_string());
         }
         degraded.sort_by(|a, b| a.start_s.total_cmp(&b.start_s));
         let dis = &self.disagreement;
@@ -445,6 +449,13 @@ impl IntegrityMonitor {
             max_horizontal_sigma_m: (self.max_sigma_h > 0.0).then_some(self.max_sigma_h),
             degraded,
         }
+    }
+}
+
+/// Keeps the earliest cause.
+fn blame(cause: &mut Option<(f64, String)>, t: f64, why: String) {
+    if cause.as_ref().is_none_or(|(t0, _)| t < *t0) {
+        *cause = Some((t, why));
     }
 }
 
