@@ -65,16 +65,29 @@ fn run_with(cwd: &Path, file: &str, out: &Path, truth: Option<&Path>, more: &[&s
 fn check(case: &str, o: &Outcome, key: &str, clean_m: f64) {
     if o.ok {
         let r = o.rmse_m.unwrap_or_else(|| panic!("{case}: exit 0 without a scored solution\n{}", o.stderr));
-        assert!(r <= 3.0 * clean_m, "{case}: exit 0 with horizontal RMSE {r:.2} m > 3 × {clean_m:.3} m\n{}", o.stderr);
+        assert!(
+            r <= 3.0 * clean_m,
+            "{case}: exit 0 with horizontal RMSE {r:.2} m > 3 × {clean_m:.3} m\n{}",
+            o.stderr
+        );
     } else {
         let last = o.stderr.trim().lines().last().unwrap_or_default();
-        assert!(last.starts_with("navfuse: error:") && last.contains(key), "{case}: the error must name `{key}`: {}", o.stderr);
+        assert!(
+            last.starts_with("navfuse: error:") && last.contains(key),
+            "{case}: the error must name `{key}`: {}",
+            o.stderr
+        );
     }
 }
 
 /// `default.yaml` with the data read from the drive's folder (or `gnss` instead of its GNSS
 /// file), written into `dir` after `edit`.
-fn kingston_scenario(dir: &Path, drive: &Path, gnss: Option<&Path>, edit: impl Fn(String) -> String) -> PathBuf {
+fn kingston_scenario(
+    dir: &Path,
+    drive: &Path,
+    gnss: Option<&Path>,
+    edit: impl Fn(String) -> String,
+) -> PathBuf {
     let text = std::fs::read_to_string(repo().join("scenarios/kingston/default.yaml")).unwrap_or_default();
     let mut text = text.replace("${NAVFUSE_DATA}/kingston2008-navinst", drive.to_str().unwrap_or_default());
     if let Some(g) = gnss {
@@ -96,7 +109,11 @@ fn kingston_clean(drive: &Path) -> f64 {
         let sc = kingston_scenario(dir.path(), drive, None, |t| t);
         let o = run_in(dir.path(), sc.to_str().unwrap_or_default(), &dir.path().join("out"), None);
         assert!(o.ok, "the clean run must pass: {}", o.stderr);
-        assert!(!o.stderr.contains("warning: the GNSS covers") && !o.stderr.contains("lever arm"), "{}", o.stderr);
+        assert!(
+            !o.stderr.contains("warning: the GNSS covers") && !o.stderr.contains("lever arm"),
+            "{}",
+            o.stderr
+        );
         o.rmse_m.unwrap_or(f64::NAN)
     })
 }
@@ -113,7 +130,11 @@ fn kingston_case(case: &str, key: &str, line: usize, from: &str, to: &str) {
     let o = run_in(dir.path(), sc.to_str().unwrap_or_default(), &dir.path().join("out"), None);
     check(case, &o, key, clean);
     assert!(!o.ok, "{case}: expected to be refused: {}", o.stderr);
-    assert!(o.stderr.contains(&format!("scenario.yaml:{line}: key '")), "{case}: file:line expected: {}", o.stderr);
+    assert!(
+        o.stderr.contains(&format!("scenario.yaml:{line}: key '")),
+        "{case}: file:line expected: {}",
+        o.stderr
+    );
 }
 
 #[test]
@@ -133,7 +154,13 @@ fn axes_frd_for_rfu_data_is_refused() {
 
 #[test]
 fn a_1_km_lever_arm_is_refused() {
-    kingston_case("1 km lever arm", "lever_arm_m", 66, "lever_arm_m: [0.0, 0.0, 0.0]", "lever_arm_m: [1000.0, 0.0, 0.0]");
+    kingston_case(
+        "1 km lever arm",
+        "lever_arm_m",
+        66,
+        "lever_arm_m: [0.0, 0.0, 0.0]",
+        "lever_arm_m: [1000.0, 0.0, 0.0]",
+    );
 }
 
 /// A copy of the Kingston GNSS file with every time shifted by `shift_s`.
@@ -163,7 +190,11 @@ fn gnss_times_outside_the_imu_span_are_an_error_with_both_spans() {
         let sc = kingston_scenario(dir.path(), &drive, Some(&g), |t| t);
         let o = run_in(dir.path(), sc.to_str().unwrap_or_default(), &dir.path().join("out"), None);
         check(&format!("GNSS shifted {shift} s"), &o, "time_offset_s", clean);
-        assert!(!o.ok && o.stderr.contains("GNSS ") && o.stderr.contains(", IMU 152143.090–155673.490 s"), "{}", o.stderr);
+        assert!(
+            !o.ok && o.stderr.contains("GNSS ") && o.stderr.contains(", IMU 152143.090–155673.490 s"),
+            "{}",
+            o.stderr
+        );
     }
 }
 
@@ -186,7 +217,11 @@ fn a_300_s_gnss_shift_warns_with_both_spans_and_is_honest() {
         // `--allow-degraded` accepts it; summary.json and the table say it is not trusted.
         let out = dir.path().join("out-degraded");
         let d = run_with(dir.path(), sc.to_str().unwrap_or_default(), &out, None, &["--allow-degraded"]);
-        assert!(d.ok && d.stdout.contains("integrity: NOT TRUSTED") && d.stdout.contains("degraded t = "), "{}", d.stdout);
+        assert!(
+            d.ok && d.stdout.contains("integrity: NOT TRUSTED") && d.stdout.contains("degraded t = "),
+            "{}",
+            d.stdout
+        );
         let summary: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap_or_default())
                 .unwrap_or_default();
@@ -241,7 +276,8 @@ fn set_list(text: &str, key: &str, values: [f64; 3]) -> String {
 /// The clean run of the simulated drive's KF-GINS configuration: its horizontal RMSE.
 fn kfgins_clean(sim: &scenarios::simulate::SimulationOutput) -> f64 {
     let out = sim.dir.join("clean-out");
-    let o = run_in(&sim.dir, sim.kfgins_config_path.to_str().unwrap_or_default(), &out, Some(&sim.truth_path));
+    let o =
+        run_in(&sim.dir, sim.kfgins_config_path.to_str().unwrap_or_default(), &out, Some(&sim.truth_path));
     assert!(o.ok, "the clean KF-GINS run must pass: {}", o.stderr);
     o.rmse_m.unwrap_or(f64::NAN)
 }
@@ -254,7 +290,11 @@ fn kfgins_initpos_in_radians_and_antlever_in_cm_are_refused() {
     assert!(clean < 5.0, "clean {clean}");
     let text = std::fs::read_to_string(&sim.kfgins_config_path).unwrap_or_default();
     let cases: [(&str, &str, String); 3] = [
-        ("initpos in radians", "initpos", set_list(&text, "initpos", [30.527984_f64.to_radians(), 114.355671_f64.to_radians(), 28.0])),
+        (
+            "initpos in radians",
+            "initpos",
+            set_list(&text, "initpos", [30.527984_f64.to_radians(), 114.355671_f64.to_radians(), 28.0]),
+        ),
         ("antlever in cm", "antlever", set_list(&text, "antlever", [20.0, -30.0, -80.0])),
         ("1 km antlever", "antlever", set_list(&text, "antlever", [1000.0, 0.0, 0.0])),
     ];
@@ -262,7 +302,12 @@ fn kfgins_initpos_in_radians_and_antlever_in_cm_are_refused() {
         assert_ne!(edited, text, "{case}: the edit must change the configuration");
         let cfg = sim.dir.join("edited.yaml");
         std::fs::write(&cfg, &edited).unwrap_or_else(|e| panic!("{e}"));
-        let o = run_in(&sim.dir, cfg.to_str().unwrap_or_default(), &sim.dir.join("edited-out"), Some(&sim.truth_path));
+        let o = run_in(
+            &sim.dir,
+            cfg.to_str().unwrap_or_default(),
+            &sim.dir.join("edited-out"),
+            Some(&sim.truth_path),
+        );
         check(case, &o, key, clean);
         assert!(!o.ok, "{case}: expected to be refused: {}", o.stderr);
         assert!(o.stderr.contains("edited.yaml:"), "{case}: file:line expected: {}", o.stderr);
@@ -274,11 +319,15 @@ fn coarse_alignment_over_a_moving_window_is_refused() {
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
     let sim = simulated(dir.path(), 5.0);
     let text = std::fs::read_to_string(&sim.scenario_path).unwrap_or_default();
-    let clean = run_in(&sim.dir, sim.scenario_path.to_str().unwrap_or_default(), &sim.dir.join("clean"), None);
+    let clean =
+        run_in(&sim.dir, sim.scenario_path.to_str().unwrap_or_default(), &sim.dir.join("clean"), None);
     assert!(clean.ok, "{}", clean.stderr);
     let clean_m = clean.rmse_m.unwrap_or(f64::NAN);
     // Coarse alignment over the first 30 s: 5 s at rest, then accelerating and turning.
-    let edited = text.replace("initial:\n", "initial:\n  mode: coarse_alignment\n  alignment: { static_window_s: 30.0 }\n");
+    let edited = text.replace(
+        "initial:\n",
+        "initial:\n  mode: coarse_alignment\n  alignment: { static_window_s: 30.0 }\n",
+    );
     assert_ne!(edited, text);
     let sc = sim.dir.join("moving-alignment.yaml");
     std::fs::write(&sc, edited).unwrap_or_else(|e| panic!("{e}"));
@@ -286,7 +335,8 @@ fn coarse_alignment_over_a_moving_window_is_refused() {
     check("coarse alignment while moving", &o, "static_window_s", clean_m);
     assert!(!o.ok && o.stderr.contains("is not static"), "{}", o.stderr);
     // Over the 5 s at rest, it aligns and runs.
-    let rest = text.replace("initial:\n", "initial:\n  mode: coarse_alignment\n  alignment: { static_window_s: 4.0 }\n");
+    let rest = text
+        .replace("initial:\n", "initial:\n  mode: coarse_alignment\n  alignment: { static_window_s: 4.0 }\n");
     std::fs::write(&sc, rest).unwrap_or_else(|e| panic!("{e}"));
     let o = run_in(&sim.dir, sc.to_str().unwrap_or_default(), &sim.dir.join("rest"), None);
     assert!(!o.stderr.contains("is not static"), "{}", o.stderr);
@@ -304,7 +354,11 @@ fn kfgins_relative_paths_print_their_files_and_an_ambiguous_one_is_refused() {
     let o = run_in(&elsewhere, "../project/kf-gins.yaml", &elsewhere.join("out"), Some(&sim.truth_path));
     check("relative paths", &o, "gnsspath", clean);
     assert!(o.ok, "{}", o.stderr);
-    assert!(o.stderr.contains("gnsspath \"gnss.txt\" → ") && o.stderr.contains("project/gnss.txt"), "{}", o.stderr);
+    assert!(
+        o.stderr.contains("gnsspath \"gnss.txt\" → ") && o.stderr.contains("project/gnss.txt"),
+        "{}",
+        o.stderr
+    );
     // The same from a folder holding its own gnss.txt (offset by 111 m): refused, naming both.
     let text = std::fs::read_to_string(sim.gnss_path.clone().unwrap_or_default()).unwrap_or_default();
     let offset: String = text
@@ -342,8 +396,11 @@ fn the_clean_bundled_runs_stay_trusted_without_new_warnings() {
         assert!(o.ok, "{sc}: {}", o.stderr);
         assert!(o.stdout.contains("integrity: trusted, no degraded stretch"), "{sc}: {}", o.stdout);
         // The one warning these runs had before (the velocity std of the Kingston GNSS file).
-        let new: Vec<&str> =
-            o.stderr.lines().filter(|l| l.contains("warning") && !l.contains("vel_std_mps left unset")).collect();
+        let new: Vec<&str> = o
+            .stderr
+            .lines()
+            .filter(|l| l.contains("warning") && !l.contains("vel_std_mps left unset"))
+            .collect();
         assert!(new.is_empty(), "{sc}: new warnings {new:?}");
     }
 }

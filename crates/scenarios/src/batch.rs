@@ -149,7 +149,8 @@ fn run_one(file: &Path, out: &Path, allow_degraded: bool) -> BatchRow {
 /// Runs every file of `files` (navfuse scenarios or KF-GINS configurations) into
 /// `out_dir/<stem>/` on `threads` worker threads (default: one per core), then writes
 /// `out_dir/batch_summary.json`. Errors are those of the batch itself (the output directory,
-/// the thread pool, the summary); a failing scenario is reported in its row.
+/// the thread pool, the summary); a failing scenario is reported in its row, and so is a run
+/// whose solution the integrity monitor cannot trust ([`run_batch_with`] to accept those).
 pub fn run_batch(
     files: &[PathBuf],
     out_dir: &Path,
@@ -183,8 +184,9 @@ pub fn run_batch_with(
     let outs: Vec<PathBuf> = output_names(files).into_iter().map(|n| out_dir.join(n)).collect();
     let started = Instant::now();
     // `collect` on an indexed parallel iterator keeps the input order.
-    let rows: Vec<BatchRow> =
-        pool.install(|| files.par_iter().zip(outs.par_iter()).map(|(f, o)| run_one(f, o, allow_degraded)).collect());
+    let rows: Vec<BatchRow> = pool.install(|| {
+        files.par_iter().zip(outs.par_iter()).map(|(f, o)| run_one(f, o, allow_degraded)).collect()
+    });
     let summary_path = out_dir.join(BATCH_SUMMARY_FILE);
     let report = BatchReport {
         threads,

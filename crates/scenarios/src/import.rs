@@ -124,7 +124,11 @@ pub fn load_kfgins(path: &Path) -> Result<(LoadedScenario, Vec<String>), Scenari
 }
 
 fn abs_display(p: &Path) -> String {
-    std::path::absolute(p).map(|a| crate::load::normalize(&a)).unwrap_or_else(|_| p.to_path_buf()).display().to_string()
+    std::path::absolute(p)
+        .map(|a| crate::load::normalize(&a))
+        .unwrap_or_else(|_| p.to_path_buf())
+        .display()
+        .to_string()
 }
 
 /// One line per path of a KF-GINS configuration: the value written and the file it resolved
@@ -135,7 +139,11 @@ pub fn kfgins_path_notes(loaded: &LoadedScenario) -> Vec<String> {
     let out = sc.output.dir.clone().unwrap_or_default();
     [
         ("imupath", &cfg.imupath, sc.data.imu.path.display().to_string()),
-        ("gnsspath", &cfg.gnsspath, sc.data.gnss.as_ref().map(|g| g.path.display().to_string()).unwrap_or_default()),
+        (
+            "gnsspath",
+            &cfg.gnsspath,
+            sc.data.gnss.as_ref().map(|g| g.path.display().to_string()).unwrap_or_default(),
+        ),
         ("outputpath", &cfg.outputpath, out),
     ]
     .into_iter()

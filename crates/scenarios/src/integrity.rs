@@ -339,7 +339,7 @@ impl IntegrityMonitor {
             let d_e = d.y + pva.vel_n.y * dt;
             let dist = d_n.hypot(d_e);
             let bound = DISAGREE_MIN_M.max(DISAGREE_SIGMAS * f.pos_std_m.x.hypot(f.pos_std_m.y));
-            let bad = !(dist <= bound);
+            let bad = dist.is_nan() || dist > bound;
             self.disagreement.push(tf, 1, bad as u64, 0.0);
             if dist.is_finite() {
                 self.d2_sum += dist * dist;
@@ -355,7 +355,7 @@ impl IntegrityMonitor {
         let sigma_h = self.sigmas.get(o).zip(self.sigmas.get(o + 1)).map(|(a, b)| a.hypot(*b));
         if let Some(s) = sigma_h {
             self.max_sigma_h = self.max_sigma_h.max(if s.is_finite() { s } else { f64::INFINITY });
-            self.sigma.push(end, 1, !(s <= SIGMA_H_LARGE_M) as u64, 0.0);
+            self.sigma.push(end, 1, u64::from(s.is_nan() || s > SIGMA_H_LARGE_M), 0.0);
         }
         for ch in self.gates.iter_mut().chain([&mut self.disagreement, &mut self.sigma]) {
             ch.close_bucket(end);
@@ -429,7 +429,11 @@ impl IntegrityMonitor {
             }
         }
         if self.gnss_given && self.disagreement.total.tested == 0 {
-            blame(&mut cause, t_end_s, "no GNSS fix fell inside the run: the solution is unaided".to_string());
+            blame(
+                &mut cause,
+                t_end_s,
+                "no GNSS fix fell inside the run: the solution is unaided".to_string(),
+            );
         }
         degraded.sort_by(|a, b| a.start_s.total_cmp(&b.start_s));
         let dis = &self.disagreement;

@@ -438,7 +438,9 @@ impl KfginsConfig {
         let dir = config_path.parent().unwrap_or(Path::new(""));
         let mut out: Vec<PathBuf> = Vec::new();
         let mut seen: Vec<PathBuf> = Vec::new();
-        for c in [Some(p.to_path_buf()), Some(dir.join(p)), dir.parent().map(|d| d.join(p))].into_iter().flatten() {
+        for c in
+            [Some(p.to_path_buf()), Some(dir.join(p)), dir.parent().map(|d| d.join(p))].into_iter().flatten()
+        {
             if let Ok(canon) = std::fs::canonicalize(&c) {
                 if !seen.contains(&canon) {
                     seen.push(canon);

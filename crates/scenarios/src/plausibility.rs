@@ -141,7 +141,7 @@ pub fn check_inputs(
     let mut max_rate = (0.0_f64, 0.0_f64);
     for s in ImuReader::open(&sc.data.imu, imu_path)? {
         let s = s?;
-        if s.t_s < start - 1e-9 || !(s.dt_s > 0.0) {
+        if s.t_s < start - 1e-9 || s.dt_s.is_nan() || s.dt_s <= 0.0 {
             continue;
         }
         let t_first = *imu_first.get_or_insert(s.t_s);
@@ -201,7 +201,11 @@ pub fn check_inputs(
         }
         let up = -q.f_mean.z / norm;
         if up < 0.5 {
-            let key = if sc.data.imu.sensor_to_body.is_some() { "data.imu.sensor_to_body" } else { "data.imu.axes" };
+            let key = if sc.data.imu.sensor_to_body.is_some() {
+                "data.imu.sensor_to_body"
+            } else {
+                "data.imu.axes"
+            };
             let declared = sc.data.imu.axes.as_deref().unwrap_or("none: the data are taken as FRD");
             return Err(keys.error(
                 key,
@@ -311,7 +315,7 @@ fn check_static_gyro(keys: &Keys, windows: &[Window]) -> Result<(), ScenarioErro
     let m = &keys.l.scenario.imu_model;
     let bias_std = m.gyro_bias_std_deg_per_h.iter().fold(0.0_f64, |a, b| a.max(*b)) * DEG_PER_H;
     let omega = WGS84_OMEGA_IE_RADPS;
-    if !(bias_std < omega / 3.0) {
+    if bias_std.is_nan() || bias_std >= omega / 3.0 {
         return Ok(());
     }
     // The longest run of consecutive static windows.

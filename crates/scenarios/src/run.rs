@@ -406,7 +406,8 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
         m.attach(&data).map_err(|e| l.invalid(&format!("measurements[{k}]"), e.to_string()))?;
         filter.add_measurement(m)?;
     }
-    let mut integrity = IntegrityMonitor::new(t0, filter.stats_iter(), &data.gnss, layout.offset(blocks.pos), layout.dim());
+    let mut integrity =
+        IntegrityMonitor::new(t0, filter.stats_iter(), &data.gnss, layout.offset(blocks.pos), layout.dim());
 
     // Outputs.
     let out_dir: Option<PathBuf> =
