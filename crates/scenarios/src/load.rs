@@ -93,6 +93,7 @@ pub fn load_scenario(path: &Path) -> Result<LoadedScenario, ScenarioError> {
     let mut loaded = LoadedScenario { scenario, path: path.to_path_buf(), text };
     validate(&loaded)?;
     expand_data_paths(&mut loaded)?;
+    share_gps_week(&mut loaded.scenario);
     Ok(loaded)
 }
 
@@ -103,7 +104,25 @@ pub fn parse_scenario(path: &Path, text: &str) -> Result<LoadedScenario, Scenari
     let mut loaded = LoadedScenario { scenario, path: path.to_path_buf(), text: text.to_string() };
     validate(&loaded)?;
     expand_data_paths(&mut loaded)?;
+    share_gps_week(&mut loaded.scenario);
     Ok(loaded)
+}
+
+/// Gives every data source the scenario's `gps_week` (0: unknown), the week whose seconds
+/// the absolute time bases are converted to ([`crate::readers::time_base`]).
+pub fn share_gps_week(s: &mut crate::schema::Scenario) {
+    let w = (s.gps_week > 0).then_some(s.gps_week);
+    let d = &mut s.data;
+    d.imu.gps_week = w;
+    if let Some(g) = &mut d.gnss {
+        g.gps_week = w;
+    }
+    if let Some(r) = &mut d.reference {
+        r.gps_week = w;
+    }
+    if let Some(sp) = &mut d.speed {
+        sp.gps_week = w;
+    }
 }
 
 /// Replaces a leading `${NAVFUSE_DATA}` in the paths of the data sources by the folder of the
@@ -259,6 +278,24 @@ pub fn validate(l: &LoadedScenario) -> Result<(), ScenarioError> {
     }
     if let Some(sp) = &s.data.speed {
         sp.validate().map_err(|e| l.invalid("data.speed", e))?;
+    }
+    let bases = [
+        ("data.imu.time_base", Some(s.data.imu.resolved_time_base())),
+        ("data.gnss.time_base", s.data.gnss.as_ref().map(|g| g.resolved_time_base())),
+        ("data.reference.time_base", s.data.reference.as_ref().map(|r| r.resolved_time_base())),
+        ("data.speed.time_base", s.data.speed.as_ref().map(|sp| sp.resolved_time_base())),
+    ];
+    for (key, base) in bases {
+        if let Some(b) = base.filter(|b| b.needs_gps_week() && s.gps_week == 0) {
+            return Err(l.invalid(
+                key,
+                format!(
+                    "'{}' needs the scenario's 'gps_week' (the GPS week of the drive's start, whose \
+                     seconds of week the run counts)",
+                    b.name()
+                ),
+            ));
+        }
     }
     for (k, meas) in s.measurements.iter().enumerate() {
         meas.validate().map_err(|e| {

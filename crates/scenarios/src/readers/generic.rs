@@ -1,24 +1,24 @@
 //! Generic text files with a column map declared in the scenario (GNSS, reference, speed).
 //!
 //! Columns are 0-based. Vector columns are listed by component (north, east, vertical); see
-//! [`super::sources`]. Times: the time column, plus `(week − first week)·604800` when a week
-//! column is given. Lines with fewer columns than the largest index used are errors.
+//! [`super::sources`]. Times: the time column (and the week column) read in the source's
+//! `time_base` ([`super::time_base`]). Lines with fewer columns than the largest index used
+//! are errors.
 
 use ins_models::types::{Geodetic, ReferencePoint, SpeedSample};
 use nalgebra::Vector3;
 
 use super::error::ReadError;
 use super::kfgins::{check_lat_lon, check_std, wrap_deg};
-use super::rtklib::SECONDS_PER_WEEK;
 use super::sources::{AngleUnit, GnssSource, ReferenceSource, SpeedSource, VelFrame, YawConvention};
 use super::text::{LineReader, TimeOrder};
+use super::time_base::TimeColumns;
 use super::RawFix;
 
 /// Shared position/time part of a column map.
 #[derive(Debug)]
 struct PosMap {
-    week: Option<usize>,
-    time: usize,
+    time: TimeColumns,
     lat: usize,
     lon: usize,
     h: usize,
@@ -37,17 +37,9 @@ fn missing(file: &std::path::Path, key: &str) -> ReadError {
 }
 
 impl PosMap {
-    /// Time (with week continuation) and position (deg → rad) of the current line.
-    fn read(&self, l: &LineReader, week0: &mut Option<f64>) -> Result<(f64, Geodetic), ReadError> {
-        let mut t = l.f64(self.time, "time")?;
-        if let Some(w) = self.week {
-            let week = l.f64(w, "week")?;
-            if week < 0.0 || week.fract() != 0.0 {
-                return Err(l.field_error("week", format!("not a GPS week number: \"{}\"", l.token(w))));
-            }
-            let w0 = *week0.get_or_insert(week);
-            t += (week - w0) * SECONDS_PER_WEEK;
-        }
+    /// Run time and position (deg → rad) of the current line.
+    fn read(&mut self, l: &LineReader) -> Result<(f64, Geodetic), ReadError> {
+        let t = self.time.read(l)?;
         let lat = l.f64(self.lat, "lat")? * self.angle_to_deg;
         let lon = l.f64(self.lon, "lon")? * self.angle_to_deg;
         check_lat_lon(l, lat, lon)?;
@@ -56,7 +48,7 @@ impl PosMap {
     }
 
     fn max_col(&self) -> usize {
-        [self.time, self.lat, self.lon, self.h].into_iter().chain(self.week).max().unwrap_or(0)
+        [self.time.max_col(), self.lat, self.lon, self.h].into_iter().max().unwrap_or(0)
     }
 }
 
@@ -87,15 +79,18 @@ pub(crate) struct GnssParser {
     vel_std: Option<[usize; 3]>,
     quality: Option<usize>,
     order: TimeOrder,
-    week0: Option<f64>,
 }
 
 impl GnssParser {
     /// The parser of the column map of `src` (errors name `file`).
     pub(crate) fn new(src: &GnssSource, file: &std::path::Path) -> Result<Self, ReadError> {
         let map = PosMap {
-            week: src.week_column,
-            time: src.time_column.ok_or_else(|| missing(file, "time_column"))?,
+            time: TimeColumns::new(
+                src.resolved_time_base(),
+                src.time_column.ok_or_else(|| missing(file, "time_column"))?,
+                src.week_column,
+                src.gps_week,
+            ),
             lat: src.lat_column.ok_or_else(|| missing(file, "lat_column"))?,
             lon: src.lon_column.ok_or_else(|| missing(file, "lon_column"))?,
             h: src.height_column.ok_or_else(|| missing(file, "height_column"))?,
@@ -120,7 +115,6 @@ impl GnssParser {
             vel_std: src.vel_std_columns,
             quality: src.quality_column,
             order: TimeOrder::default(),
-            week0: None,
         })
     }
 
@@ -130,7 +124,7 @@ impl GnssParser {
             return Ok(None);
         }
         l.require_columns(self.min_cols)?;
-        let (t, pos) = self.map.read(l, &mut self.week0)?;
+        let (t, pos) = self.map.read(l)?;
         self.order.check(l.file(), l.line(), t)?;
         let std = match self.pos_std {
             Some(c) => {
@@ -172,9 +166,13 @@ pub(crate) fn read_reference(
     l: &mut LineReader,
 ) -> Result<Vec<ReferencePoint>, ReadError> {
     let file = l.file().to_path_buf();
-    let map = PosMap {
-        week: src.week_column,
-        time: src.time_column.ok_or_else(|| missing(&file, "time_column"))?,
+    let mut map = PosMap {
+        time: TimeColumns::new(
+            src.resolved_time_base(),
+            src.time_column.ok_or_else(|| missing(&file, "time_column"))?,
+            src.week_column,
+            src.gps_week,
+        ),
         lat: src.lat_column.ok_or_else(|| missing(&file, "lat_column"))?,
         lon: src.lon_column.ok_or_else(|| missing(&file, "lon_column"))?,
         h: src.height_column.ok_or_else(|| missing(&file, "height_column"))?,
@@ -186,10 +184,9 @@ pub(crate) fn read_reference(
         1 + [map.max_col(), max3(src.vel_columns), max3(src.rpy_columns)].into_iter().max().unwrap_or(0);
     let mut out = Vec::new();
     let mut order = TimeOrder::default();
-    let mut week0 = None;
     while l.next_record()? {
         l.require_columns(min_cols)?;
-        let (t, pos) = map.read(l, &mut week0)?;
+        let (t, pos) = map.read(l)?;
         order.check(&file, l.line(), t)?;
         let vel_n = match src.vel_columns {
             Some(c) => Some(to_ned(vec3(l, c, ["vel_n", "vel_e", "vel_vertical"])?, frame)),
@@ -216,7 +213,7 @@ pub(crate) fn read_reference(
 /// Parses the data lines of a speed text file one at a time (time offset applied).
 #[derive(Debug)]
 pub(crate) struct SpeedParser {
-    time: usize,
+    time: TimeColumns,
     speed: usize,
     offset_s: f64,
     min_cols: usize,
@@ -227,10 +224,10 @@ impl SpeedParser {
     /// The parser of the column map of `src`.
     pub(crate) fn new(src: &SpeedSource) -> Self {
         Self {
-            time: src.time_column,
+            time: TimeColumns::new(src.resolved_time_base(), src.time_column, src.week_column, src.gps_week),
             speed: src.speed_column,
             offset_s: src.time_offset_s,
-            min_cols: 1 + src.time_column.max(src.speed_column),
+            min_cols: 1 + src.time_column.max(src.speed_column).max(src.week_column.unwrap_or(0)),
             order: TimeOrder::default(),
         }
     }
@@ -241,7 +238,7 @@ impl SpeedParser {
             return Ok(None);
         }
         l.require_columns(self.min_cols)?;
-        let t = l.f64(self.time, "time")?;
+        let t = self.time.read(l)?;
         self.order.check(l.file(), l.line(), t)?;
         let speed_mps = l.f64(self.speed, "speed")?;
         Ok(Some(SpeedSample { t_s: t + self.offset_s, speed_mps }))

@@ -27,6 +27,7 @@ use super::axes;
 use super::error::{ReadError, ReadWarning, WarningCounter};
 use super::sources::{AccelUnit, GyroUnit, ImuFormat, ImuSource};
 use super::text::LineReader;
+use super::time_base::TimeColumns;
 
 const GYRO_NAMES: [&str; 3] = ["gyro_x", "gyro_y", "gyro_z"];
 const ACCEL_NAMES: [&str; 3] = ["accel_x", "accel_y", "accel_z"];
@@ -46,7 +47,7 @@ struct Raw {
 #[derive(Debug)]
 pub struct ImuReader {
     lines: LineReader,
-    time_col: usize,
+    time: TimeColumns,
     gyro_cols: [usize; 3],
     accel_cols: [usize; 3],
     gyro_names: [&'static str; 3],
@@ -115,10 +116,11 @@ impl ImuReader {
                     ACCEL_NAMES,
                 ),
             };
-        let min_cols = 1 + gyro_cols.iter().chain(accel_cols.iter()).copied().fold(time_col, usize::max);
+        let time = TimeColumns::new(src.resolved_time_base(), time_col, src.week_column, src.gps_week);
+        let min_cols = 1 + gyro_cols.iter().chain(accel_cols.iter()).copied().fold(time.max_col(), usize::max);
         Ok(Self {
             lines,
-            time_col,
+            time,
             gyro_cols,
             accel_cols,
             gyro_names,
@@ -169,7 +171,7 @@ impl ImuReader {
                 l.len()
             )));
         }
-        let t = l.f64(self.time_col, "time")? + self.time_offset_s;
+        let t = self.time.read(l)? + self.time_offset_s;
         let mut gyro = Vector3::zeros();
         let mut accel = Vector3::zeros();
         for i in 0..3 {

@@ -21,7 +21,9 @@ use nalgebra::Vector3;
 
 use super::error::ReadError;
 use super::rtklib::SECONDS_PER_WEEK;
+use super::sources::GnssSource;
 use super::text::{LineReader, TimeOrder};
+use super::time_base::{TimeBase, TimeColumns};
 use super::RawFix;
 
 const GNSS_NAMES: [&str; 13] = [
@@ -30,15 +32,27 @@ const GNSS_NAMES: [&str; 13] = [
 ];
 
 /// Parses the data lines of a KF-GINS GNSS file one at a time (7 or 13 columns; all lines
-/// must have the layout of the first).
-#[derive(Debug, Default)]
+/// must have the layout of the first); the time column is read in the source's time base.
+#[derive(Debug)]
 pub(crate) struct GnssParser {
     order: TimeOrder,
     layout: Option<(usize, usize)>,
     v: [f64; 13],
+    time: TimeColumns,
+}
+
+impl Default for GnssParser {
+    fn default() -> Self {
+        Self { order: TimeOrder::default(), layout: None, v: [0.0; 13], time: TimeColumns::new(TimeBase::GpsSow, 0, None, None) }
+    }
 }
 
 impl GnssParser {
+    /// The parser of a KF-GINS GNSS file described by `src` (its time base and week).
+    pub(crate) fn new(src: &GnssSource) -> Self {
+        Self { time: TimeColumns::new(src.resolved_time_base(), 0, None, src.gps_week), ..Self::default() }
+    }
+
     /// The next fix of `l`, `None` at the end of the file.
     pub(crate) fn next(&mut self, l: &mut LineReader) -> Result<Option<RawFix>, ReadError> {
         if !l.next_record()? {
@@ -55,9 +69,10 @@ impl GnssParser {
         if n != n0 {
             return Err(l.error(format!("{n} columns, but the first data line ({line0}) has {n0}")));
         }
-        for (k, slot) in v.iter_mut().take(n).enumerate() {
+        for (k, slot) in v.iter_mut().take(n).enumerate().skip(1) {
             *slot = l.f64(k, GNSS_NAMES[k])?;
         }
+        v[0] = self.time.read(l)?;
         self.order.check(l.file(), l.line(), v[0])?;
         check_lat_lon(l, v[1], v[2])?;
         let std = Vector3::new(v[4], v[5], v[6]);

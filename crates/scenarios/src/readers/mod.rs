@@ -8,7 +8,9 @@
 //! What the readers guarantee about their output:
 //! - SI units, radians, body FRD (IMU), NED (velocities), ellipsoidal heights
 //!   (`h = h_msl + undulation_m` with `height: msl`).
-//! - Times are GPS seconds (of week, continued across a week rollover), plus the source's
+//! - Times are GPS seconds of the scenario's week (continued across a week rollover),
+//!   converted from the source's `time_base` ([`time_base`]: GPS seconds of week, week and
+//!   seconds, GPS seconds, Unix s/ms/µs/ns with the leap seconds), plus the source's
 //!   `time_offset_s`, strictly increasing (duplicates and backward steps are errors naming
 //!   both lines and times).
 //! - Every value is finite; bad input returns a [`ReadError`] naming the file, the line and the
@@ -29,6 +31,7 @@ pub mod kfgins;
 pub mod rtklib;
 pub mod sources;
 pub mod text;
+pub mod time_base;
 
 #[cfg(test)]
 mod real_data_tests;
@@ -46,6 +49,7 @@ pub use sources::{
     ReferenceFormat, ReferenceSource, SpeedFormat, SpeedSource, VelFrame, YawConvention,
 };
 pub use text::{Delimiter, TextOptions};
+pub use time_base::TimeBase;
 
 use error::WarningCounter;
 use text::{LineReader, TextOptions as Opts};
@@ -215,7 +219,7 @@ impl GnssReader {
         src.validate().map_err(|m| invalid(path, "GNSS", m))?;
         let (lines, parser) = match src.format {
             GnssFormat::Kfgins => {
-                (LineReader::open(path, Opts::default())?, GnssParser::Kfgins(kfgins::GnssParser::default()))
+                (LineReader::open(path, Opts::default())?, GnssParser::Kfgins(kfgins::GnssParser::new(src)))
             }
             GnssFormat::Text => (
                 LineReader::open(path, src.text_options())?,

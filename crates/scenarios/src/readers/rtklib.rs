@@ -4,7 +4,7 @@
 //!   name being the time system (`GPST`, `UTC` or `JST`).
 //! - Time is either `YYYY/MM/DD HH:MM:SS.sss` or `week sow`. Dates are converted to GPS week
 //!   and seconds of week; UTC (and JST = UTC + 9 h) add the GPS−UTC leap seconds from the
-//!   table in [`gps_minus_utc_s`] (1999 to 2035; 18 s since 2017-01-01).
+//!   table in [`gps_minus_utc_s`] (1980 to 2035; 18 s since 2017-01-01).
 //! - Columns are found by name: geodetic `latitude(deg) longitude(deg) height(m) Q ns sdn sde
 //!   sdu sdne sdeu sdun age ratio [vn ve vu sdvn sdve sdvu sdvne sdveu sdvun]`, velocities ENU
 //!   (converted to NED here), or ECEF `x-ecef(m) y-ecef(m) z-ecef(m) Q ns sdx sdy sdz sdxy sdyz
@@ -22,8 +22,8 @@ use nalgebra::{Matrix3, Vector3};
 use super::error::ReadError;
 use super::text::{LineReader, TextOptions, TimeOrder};
 
-/// Seconds in a GPS week.
-pub const SECONDS_PER_WEEK: f64 = 604_800.0;
+pub use super::time_base::SECONDS_PER_WEEK;
+use super::time_base::gps_minus_utc_at_unix_s;
 
 /// Time system of a `.pos` file.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -83,24 +83,12 @@ pub struct RtkPosFile {
     pub epochs: Vec<RtkEpoch>,
 }
 
-/// GPS − UTC (s) at a UTC date, for 1999-01-01 to 2035-12-31 (leap seconds of 1999-01-01,
-/// 2006-01-01, 2009-01-01, 2012-07-01, 2015-07-01, 2017-01-01; none announced since).
+/// GPS − UTC (s) at a UTC date, 1980-01-06 to 2035-12-31 (the table of
+/// [`super::time_base::gps_minus_utc_at_unix_s`]).
 pub fn gps_minus_utc_s(year: i32, month: u32, day: u32) -> Result<f64, String> {
-    if !(1999..=2035).contains(&year) {
-        return Err(format!(
-            "UTC date {year:04}-{month:02}-{day:02} is outside the leap-second table (1999 to 2035)"
-        ));
-    }
-    const TABLE: [((i32, u32, u32), f64); 6] = [
-        ((2017, 1, 1), 18.0),
-        ((2015, 7, 1), 17.0),
-        ((2012, 7, 1), 16.0),
-        ((2009, 1, 1), 15.0),
-        ((2006, 1, 1), 14.0),
-        ((1999, 1, 1), 13.0),
-    ];
-    let d = (year, month, day);
-    Ok(TABLE.iter().find(|(start, _)| d >= *start).map_or(13.0, |(_, s)| *s))
+    let unix_s = days_from_civil(year, month, day) as f64 * 86_400.0;
+    gps_minus_utc_at_unix_s(unix_s)
+        .map_err(|_| format!("UTC date {year:04}-{month:02}-{day:02} is outside the leap-second table (1980 to 2035)"))
 }
 
 /// Days since 1970-01-01 of a proleptic Gregorian date (H. Hinnant's algorithm).
@@ -508,7 +496,8 @@ mod tests {
         assert_eq!(gps_minus_utc_s(2006, 1, 1).ok(), Some(14.0));
         assert_eq!(gps_minus_utc_s(2005, 12, 31).ok(), Some(13.0));
         assert_eq!(gps_minus_utc_s(2030, 6, 1).ok(), Some(18.0));
-        assert!(gps_minus_utc_s(1990, 1, 1).is_err());
+        assert_eq!(gps_minus_utc_s(1990, 1, 1).ok(), Some(6.0));
+        assert!(gps_minus_utc_s(1979, 1, 1).is_err());
     }
 
     const HDR: &str = "% program   : RTKPOST\n\

@@ -15,6 +15,7 @@ use std::path::PathBuf;
 use serde::{Deserialize, Serialize};
 
 use super::text::{Delimiter, TextOptions};
+use super::time_base::TimeBase;
 
 fn default_comment() -> String {
     "#".to_string()
@@ -113,6 +114,15 @@ pub struct ImuSource {
     /// Added to every time of the file (s).
     #[serde(default, skip_serializing_if = "is_default")]
     pub time_offset_s: f64,
+    /// How the time column reads (default `gps_sow`; `gps_week_sow` when only `week_column`
+    /// is given): `gps_sow`, `gps_week_sow`, `gps_seconds`, `unix_s`/`utc_s`,
+    /// `unix_ms`/`utc_ms`, `unix_us`, `unix_ns` — see [`super::time_base`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub time_base: Option<TimeBase>,
+    /// The scenario's `gps_week`, filled at load; the week the run's seconds of week count
+    /// in (`None`: unknown). Library callers building a source in code set it themselves.
+    #[serde(skip)]
+    pub gps_week: Option<u32>,
     /// Text only: column separator.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub delimiter: Option<Delimiter>,
@@ -122,9 +132,12 @@ pub struct ImuSource {
     /// Text only: physical lines skipped at the top (default 0).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub header_lines: Option<usize>,
-    /// Text only: time column (s), default 0.
+    /// Text only: time column, default 0 (read in `time_base`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub time_column: Option<usize>,
+    /// Text only: GPS week column, for `time_base: gps_week_sow`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub week_column: Option<usize>,
     /// Text only: gyro x, y, z columns (sensor axes).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub gyro_columns: Option<[usize; 3]>,
@@ -226,6 +239,16 @@ pub struct GnssSource {
     /// Added to every time of the file (s).
     #[serde(default, skip_serializing_if = "is_default")]
     pub time_offset_s: f64,
+    /// How the time column reads (default `gps_sow`; `gps_week_sow` when only `week_column`
+    /// is given): `gps_sow`, `gps_week_sow`, `gps_seconds`, `unix_s`/`utc_s`,
+    /// `unix_ms`/`utc_ms`, `unix_us`, `unix_ns` — see [`super::time_base`]. Not with `rtklib_pos`, whose
+    /// header names its time system.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub time_base: Option<TimeBase>,
+    /// The scenario's `gps_week`, filled at load; the week the run's seconds of week count
+    /// in (`None`: unknown). Library callers building a source in code set it themselves.
+    #[serde(skip)]
+    pub gps_week: Option<u32>,
     /// Keep only epochs with quality flag ≤ this (RTKLIB Q: 1 fix, 2 float, 5 single, …).
     /// Needs a quality flag (rtklib_pos, or text with `quality_column`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -239,10 +262,12 @@ pub struct GnssSource {
     /// Text only: physical lines skipped at the top.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub header_lines: Option<usize>,
-    /// Text only: GPS week column; when given, t = sow + (week − first week)·604800.
+    /// Text only: GPS week column, for `time_base: gps_week_sow` (implied by this key):
+    /// t = sow + (week − gps_week)·604800, or (week − first week of the file) without a
+    /// scenario week.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub week_column: Option<usize>,
-    /// Text only (required): time column, GPS seconds (of week).
+    /// Text only (required): time column (read in `time_base`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub time_column: Option<usize>,
     /// Text only (required): latitude column.
@@ -316,6 +341,16 @@ pub struct ReferenceSource {
     /// Added to every time of the file (s).
     #[serde(default, skip_serializing_if = "is_default")]
     pub time_offset_s: f64,
+    /// How the time column reads (default `gps_sow`; `gps_week_sow` when only `week_column`
+    /// is given): `gps_sow`, `gps_week_sow`, `gps_seconds`, `unix_s`/`utc_s`,
+    /// `unix_ms`/`utc_ms`, `unix_us`, `unix_ns` — see [`super::time_base`]. Text only (`kfgins_nav` has its
+    /// week and second columns, `rtklib_pos` its header).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub time_base: Option<TimeBase>,
+    /// The scenario's `gps_week`, filled at load; the week the run's seconds of week count
+    /// in (`None`: unknown). Library callers building a source in code set it themselves.
+    #[serde(skip)]
+    pub gps_week: Option<u32>,
     /// Text only: column separator.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub delimiter: Option<Delimiter>,
@@ -325,7 +360,9 @@ pub struct ReferenceSource {
     /// Text only: physical lines skipped at the top.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub header_lines: Option<usize>,
-    /// Text only: GPS week column; when given, t = sow + (week − first week)·604800.
+    /// Text only: GPS week column, for `time_base: gps_week_sow` (implied by this key):
+    /// t = sow + (week − gps_week)·604800, or (week − first week of the file) without a
+    /// scenario week.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub week_column: Option<usize>,
     /// Text only (required): time column.
@@ -373,15 +410,27 @@ pub struct SpeedSource {
     pub format: SpeedFormat,
     /// Path of the file.
     pub path: PathBuf,
-    /// Time column (s), default 0.
+    /// Time column, default 0 (read in `time_base`).
     #[serde(default)]
     pub time_column: usize,
+    /// GPS week column, for `time_base: gps_week_sow`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub week_column: Option<usize>,
     /// Speed column (m/s), default 1.
     #[serde(default = "one")]
     pub speed_column: usize,
     /// Added to every time of the file (s).
     #[serde(default, skip_serializing_if = "is_default")]
     pub time_offset_s: f64,
+    /// How the time column reads (default `gps_sow`; `gps_week_sow` when only `week_column`
+    /// is given): `gps_sow`, `gps_week_sow`, `gps_seconds`, `unix_s`/`utc_s`,
+    /// `unix_ms`/`utc_ms`, `unix_us`, `unix_ns` — see [`super::time_base`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub time_base: Option<TimeBase>,
+    /// The scenario's `gps_week`, filled at load; the week the run's seconds of week count
+    /// in (`None`: unknown). Library callers building a source in code set it themselves.
+    #[serde(skip)]
+    pub gps_week: Option<u32>,
     /// Column separator.
     #[serde(default)]
     pub delimiter: Delimiter,
@@ -454,6 +503,7 @@ impl ImuSource {
             }
         }
         check_offset("time_offset_s", self.time_offset_s)?;
+        TimeBase::resolve(self.time_base, self.week_column)?;
         if self.axes.is_some() && self.sensor_to_body.is_some() {
             return Err("give either 'axes' or 'sensor_to_body', not both".to_string());
         }
@@ -468,6 +518,7 @@ impl ImuSource {
             ("comment_prefix", self.comment_prefix.is_some()),
             ("header_lines", self.header_lines.is_some()),
             ("time_column", self.time_column.is_some()),
+            ("week_column", self.week_column.is_some()),
             ("gyro_columns", self.gyro_columns.is_some()),
             ("accel_columns", self.accel_columns.is_some()),
             ("gyro_unit", self.gyro_unit.is_some()),
@@ -490,7 +541,7 @@ impl ImuSource {
                 self.accel_unit
                     .ok_or("'accel_unit' is required with 'format: text' (m_per_s2, g or m_per_s)")?;
                 let t = self.time_column.unwrap_or(0);
-                check_distinct(&[
+                let mut cols = vec![
                     ("time_column", t),
                     ("gyro_columns[0]", g[0]),
                     ("gyro_columns[1]", g[1]),
@@ -498,7 +549,9 @@ impl ImuSource {
                     ("accel_columns[0]", a[0]),
                     ("accel_columns[1]", a[1]),
                     ("accel_columns[2]", a[2]),
-                ])?;
+                ];
+                cols.extend(self.week_column.map(|w| ("week_column", w)));
+                check_distinct(&cols)?;
             }
         }
         Ok(())
@@ -508,12 +561,22 @@ impl ImuSource {
     pub fn text_options(&self) -> TextOptions {
         text_options(self.delimiter, self.comment_prefix.as_ref(), self.header_lines)
     }
+
+    /// The time base of the time column (validated: `gps_sow` if the keys conflict).
+    pub fn resolved_time_base(&self) -> TimeBase {
+        TimeBase::resolve(self.time_base, self.week_column).unwrap_or_default()
+    }
 }
 
 impl GnssSource {
     /// Check the description; the message names the key.
     pub fn validate(&self) -> Result<(), String> {
         check_offset("time_offset_s", self.time_offset_s)?;
+        TimeBase::resolve(self.time_base, self.week_column)?;
+        if self.format == GnssFormat::RtklibPos && self.time_base.is_some() {
+            return Err("'time_base' does not apply to 'format: rtklib_pos' (its header names the time system)"
+                .to_string());
+        }
         check_height(self.height, self.undulation_m)?;
         if !self.pos_std_floor_m.is_finite() || self.pos_std_floor_m <= 0.0 {
             return Err(format!("'pos_std_floor_m' must be > 0 (got {})", self.pos_std_floor_m));
@@ -597,6 +660,11 @@ impl GnssSource {
         text_options(self.delimiter, self.comment_prefix.as_ref(), self.header_lines)
     }
 
+    /// The time base of the time column (validated: `gps_sow` if the keys conflict).
+    pub fn resolved_time_base(&self) -> TimeBase {
+        TimeBase::resolve(self.time_base, self.week_column).unwrap_or_default()
+    }
+
     /// Add to a height of the file to get the ellipsoidal height.
     pub fn height_correction_m(&self) -> f64 {
         match self.height {
@@ -610,12 +678,14 @@ impl ReferenceSource {
     /// Check the description; the message names the key.
     pub fn validate(&self) -> Result<(), String> {
         check_offset("time_offset_s", self.time_offset_s)?;
+        TimeBase::resolve(self.time_base, self.week_column)?;
         check_height(self.height, self.undulation_m)?;
         let text_keys = present(&[
             ("delimiter", self.delimiter.is_some()),
             ("comment_prefix", self.comment_prefix.is_some()),
             ("header_lines", self.header_lines.is_some()),
             ("week_column", self.week_column.is_some()),
+            ("time_base", self.time_base.is_some()),
             ("time_column", self.time_column.is_some()),
             ("lat_column", self.lat_column.is_some()),
             ("lon_column", self.lon_column.is_some()),
@@ -666,6 +736,11 @@ impl ReferenceSource {
         text_options(self.delimiter, self.comment_prefix.as_ref(), self.header_lines)
     }
 
+    /// The time base of the time column (validated: `gps_sow` if the keys conflict).
+    pub fn resolved_time_base(&self) -> TimeBase {
+        TimeBase::resolve(self.time_base, self.week_column).unwrap_or_default()
+    }
+
     /// Add to a height of the file to get the ellipsoidal height.
     pub fn height_correction_m(&self) -> f64 {
         match self.height {
@@ -679,7 +754,15 @@ impl SpeedSource {
     /// Check the description; the message names the key.
     pub fn validate(&self) -> Result<(), String> {
         check_offset("time_offset_s", self.time_offset_s)?;
-        check_distinct(&[("time_column", self.time_column), ("speed_column", self.speed_column)])
+        TimeBase::resolve(self.time_base, self.week_column)?;
+        let mut cols = vec![("time_column", self.time_column), ("speed_column", self.speed_column)];
+        cols.extend(self.week_column.map(|w| ("week_column", w)));
+        check_distinct(&cols)
+    }
+
+    /// The time base of the time column (validated: `gps_sow` if the keys conflict).
+    pub fn resolved_time_base(&self) -> TimeBase {
+        TimeBase::resolve(self.time_base, self.week_column).unwrap_or_default()
     }
 
     /// Tokenizer options.
