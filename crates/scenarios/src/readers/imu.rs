@@ -117,7 +117,8 @@ impl ImuReader {
                 ),
             };
         let time = TimeColumns::new(src.resolved_time_base(), time_col, src.week_column, src.gps_week);
-        let min_cols = 1 + gyro_cols.iter().chain(accel_cols.iter()).copied().fold(time.max_col(), usize::max);
+        let min_cols =
+            1 + gyro_cols.iter().chain(accel_cols.iter()).copied().fold(time.max_col(), usize::max);
         Ok(Self {
             lines,
             time,

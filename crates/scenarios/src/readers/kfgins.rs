@@ -43,7 +43,12 @@ pub(crate) struct GnssParser {
 
 impl Default for GnssParser {
     fn default() -> Self {
-        Self { order: TimeOrder::default(), layout: None, v: [0.0; 13], time: TimeColumns::new(TimeBase::GpsSow, 0, None, None) }
+        Self {
+            order: TimeOrder::default(),
+            layout: None,
+            v: [0.0; 13],
+            time: TimeColumns::new(TimeBase::GpsSow, 0, None, None),
+        }
     }
 }
 
@@ -209,6 +214,23 @@ mod tests {
         assert!(e.contains("std_e") && e.contains("negative"), "{e}");
         let e = read_gnss(&mut mem("1 30 114 20 1 1 nan\n")).err().map(|e| e.to_string()).unwrap_or_default();
         assert!(e.contains("column 'std_d'"), "{e}");
+    }
+
+    #[test]
+    fn readers_kfgins_gnss_time_base() {
+        let mut src: GnssSource =
+            crate::yaml::from_str("format: kfgins\npath: g.txt\ntime_base: gps_seconds\n")
+                .unwrap_or_else(|e| panic!("{e}"));
+        src.gps_week = Some(2000);
+        let mut p = GnssParser::new(&src);
+        // 2000 · 604800 + 456300.5 GPS seconds.
+        let mut l = mem("1210056300.5 30.44 114.47 20.9 0.005 0.004 0.008\n");
+        let f = p.next(&mut l).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(f.map(|f| f.t), Some(456_300.5));
+        src.gps_week = None;
+        let e = GnssParser::new(&src).next(&mut mem("1210056300.5 30.44 114.47 20.9 0.005 0.004 0.008\n"));
+        let e = e.err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("gnss.txt:1") && e.contains("needs the scenario's 'gps_week'"), "{e}");
     }
 
     #[test]

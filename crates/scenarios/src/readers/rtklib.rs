@@ -22,8 +22,8 @@ use nalgebra::{Matrix3, Vector3};
 use super::error::ReadError;
 use super::text::{LineReader, TextOptions, TimeOrder};
 
-pub use super::time_base::SECONDS_PER_WEEK;
 use super::time_base::gps_minus_utc_at_unix_s;
+pub use super::time_base::SECONDS_PER_WEEK;
 
 /// Time system of a `.pos` file.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -87,8 +87,9 @@ pub struct RtkPosFile {
 /// [`super::time_base::gps_minus_utc_at_unix_s`]).
 pub fn gps_minus_utc_s(year: i32, month: u32, day: u32) -> Result<f64, String> {
     let unix_s = days_from_civil(year, month, day) as f64 * 86_400.0;
-    gps_minus_utc_at_unix_s(unix_s)
-        .map_err(|_| format!("UTC date {year:04}-{month:02}-{day:02} is outside the leap-second table (1980 to 2035)"))
+    gps_minus_utc_at_unix_s(unix_s).map_err(|_| {
+        format!("UTC date {year:04}-{month:02}-{day:02} is outside the leap-second table (1980 to 2035)")
+    })
 }
 
 /// Days since 1970-01-01 of a proleptic Gregorian date (H. Hinnant's algorithm).

@@ -574,8 +574,10 @@ impl GnssSource {
         check_offset("time_offset_s", self.time_offset_s)?;
         TimeBase::resolve(self.time_base, self.week_column)?;
         if self.format == GnssFormat::RtklibPos && self.time_base.is_some() {
-            return Err("'time_base' does not apply to 'format: rtklib_pos' (its header names the time system)"
-                .to_string());
+            return Err(
+                "'time_base' does not apply to 'format: rtklib_pos' (its header names the time system)"
+                    .to_string(),
+            );
         }
         check_height(self.height, self.undulation_m)?;
         if !self.pos_std_floor_m.is_finite() || self.pos_std_floor_m <= 0.0 {
@@ -832,6 +834,35 @@ mod tests {
         let r: GnssSource = crate::yaml::from_str("format: rtklib_pos\npath: a.pos\nmax_quality: 2\n")
             .unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(r.validate(), Ok(()));
+        let mut bad = r;
+        bad.time_base = Some(TimeBase::UnixMs);
+        assert!(bad.validate().err().unwrap_or_default().contains("header names the time system"));
+    }
+
+    #[test]
+    fn readers_sources_time_base_keys() {
+        let imu = |extra: &str| {
+            crate::yaml::from_str::<ImuSource>(&format!(
+                "format: text\npath: i.txt\ngyro_columns: [1, 2, 3]\naccel_columns: [4, 5, 6]\n\
+                 gyro_unit: rad_per_s\naccel_unit: m_per_s2\n{extra}"
+            ))
+            .map_err(|e| e.to_string())
+            .and_then(|s| s.validate().map(|()| s.resolved_time_base()))
+        };
+        assert_eq!(imu(""), Ok(TimeBase::GpsSow));
+        assert_eq!(imu("time_base: unix_ms\n"), Ok(TimeBase::UnixMs));
+        assert_eq!(imu("week_column: 7\n"), Ok(TimeBase::GpsWeekSow));
+        assert!(imu("week_column: 6\n").err().unwrap_or_default().contains("used twice"));
+        assert!(imu("time_base: gps_week_sow\n").err().unwrap_or_default().contains("needs 'week_column'"));
+        assert!(imu("time_base: unix_s\nweek_column: 7\n")
+            .err()
+            .unwrap_or_default()
+            .contains("only applies"));
+        assert!(imu("time_base: sow\n").err().unwrap_or_default().contains("time_base"));
+        let r: ReferenceSource =
+            crate::yaml::from_str("format: kfgins_nav\npath: t.nav\ntime_base: unix_s\n")
+                .unwrap_or_else(|e| panic!("{e}"));
+        assert!(r.validate().err().unwrap_or_default().contains("'time_base' only applies"));
     }
 
     #[test]

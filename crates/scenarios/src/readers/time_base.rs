@@ -141,7 +141,9 @@ impl TimeBase {
         match (base, week_column) {
             (None, None) => Ok(Self::GpsSow),
             (None, Some(_)) | (Some(Self::GpsWeekSow), Some(_)) => Ok(Self::GpsWeekSow),
-            (Some(Self::GpsWeekSow), None) => Err("'time_base: gps_week_sow' needs 'week_column'".to_string()),
+            (Some(Self::GpsWeekSow), None) => {
+                Err("'time_base: gps_week_sow' needs 'week_column'".to_string())
+            }
             (Some(b), Some(_)) => Err(format!(
                 "'week_column' only applies to 'time_base: gps_week_sow' (time_base is {})",
                 b.name()
@@ -207,7 +209,10 @@ pub fn to_run_time(
 }
 
 fn no_week(base: TimeBase) -> String {
-    format!("'time_base: {}' needs the scenario's 'gps_week' (the week the run counts seconds in)", base.name())
+    format!(
+        "'time_base: {}' needs the scenario's 'gps_week' (the week the run counts seconds in)",
+        base.name()
+    )
 }
 
 /// Reads the time column(s) of one source and converts them to the run time.
@@ -322,7 +327,10 @@ mod tests {
         assert!(e.err().unwrap_or_default().contains("not a GPS second of week"));
         assert!(to_run_time(TimeBase::UnixS, 1.0e8, None, Some(1), &mut w0).is_err());
         assert_eq!(TimeBase::resolve(None, Some(0)), Ok(TimeBase::GpsWeekSow));
-        assert!(TimeBase::resolve(Some(TimeBase::GpsWeekSow), None).err().unwrap_or_default().contains("week_column"));
+        assert!(TimeBase::resolve(Some(TimeBase::GpsWeekSow), None)
+            .err()
+            .unwrap_or_default()
+            .contains("week_column"));
         assert!(TimeBase::resolve(Some(TimeBase::UnixMs), Some(0)).is_err());
         let b: TimeBase = crate::yaml::from_str("utc_ms").unwrap_or_default();
         assert_eq!(b, TimeBase::UnixMs);
