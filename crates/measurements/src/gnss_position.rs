@@ -152,6 +152,10 @@ impl InsMeasurement for GnssPosition {
         validate_gate("gate_probability", self.gate_probability)
     }
 
+    fn gnss_lever_arm_m(&self) -> Option<[f64; 3]> {
+        Some(self.lever_arm_m)
+    }
+
     fn attach(&mut self, data: &SensorData) -> Result<(), MeasurementError> {
         if data.gnss.is_empty() {
             return Err(MeasurementError::Config(

@@ -185,6 +185,10 @@ impl InsMeasurement for GnssVelocity {
         validate_gate("gate_probability", self.gate_probability)
     }
 
+    fn gnss_lever_arm_m(&self) -> Option<[f64; 3]> {
+        Some(self.lever_arm_m)
+    }
+
     fn attach(&mut self, data: &SensorData) -> Result<(), MeasurementError> {
         self.rt.cursor = SeriesCursor::open_where(&data.gnss, |f: &GnssFix| f.vel_n.is_some());
         self.rt.cursor.check()?;

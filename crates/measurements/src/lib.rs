@@ -68,6 +68,12 @@ pub trait InsMeasurement: Measurement<InsState> + std::fmt::Debug {
     fn extra_blocks(&self) -> Vec<ExtraBlockSpec> {
         Vec::new()
     }
+
+    /// The GNSS antenna lever arm l^b (body FRD, m) this measurement applies, if it is a GNSS
+    /// measurement; the pipeline uses it to score the GNSS alone at the IMU point.
+    fn gnss_lever_arm_m(&self) -> Option<[f64; 3]> {
+        None
+    }
 }
 
 /// A gate from an optional χ² probability (None: no gating) and the number of consecutive

@@ -2,7 +2,8 @@
 //!
 //! - [`Evaluator`]: the solution streams in epoch by epoch (it is never stored); every
 //!   reference epoch inside the solution span is scored by interpolating the solution to it.
-//! - [`evaluate_gnss`]: GNSS alone, the reference interpolated to each GNSS epoch.
+//! - [`evaluate_gnss`]: GNSS alone, the reference interpolated to each GNSS epoch;
+//!   [`evaluate_gnss_at_imu`] first removes the antenna lever arm ([`gnss_alone`]).
 //! - [`Metrics`]: RMSE per axis N/E/D, horizontal, vertical and 3-D, maxima, velocity and
 //!   attitude RMSE, share of the epochs inside ±3σ; errors are solution − reference in NED
 //!   metres at the reference point.
@@ -11,6 +12,7 @@
 //!   KF-GINS `.nav` / `_STD` layouts.
 
 mod evaluator;
+pub mod gnss_alone;
 mod metrics;
 mod nav_file;
 mod table;
@@ -19,6 +21,7 @@ mod table;
 mod tests;
 
 pub use evaluator::{evaluate_gnss, Evaluator, DEFAULT_MAX_SOLUTION_GAP_S, MAX_REFERENCE_GAP_S};
+pub use gnss_alone::{evaluate_gnss_at_imu, AttitudeTrack, GnssLeverArms};
 pub use metrics::{Metrics, Ned, Rpy, Within3Sigma};
 pub use nav_file::{evaluate_nav, read_nav_solution, read_nav_std, NavEpoch, NavFileError, NavStdEpoch};
 pub use table::comparison_table;

@@ -5,7 +5,7 @@
 //! and the evaluator keeps only the previous epoch.
 
 use crate::error::ScenarioError;
-use crate::evaluation::{evaluate_gnss, Evaluator, Metrics};
+use crate::evaluation::{gnss_alone, Evaluator, Metrics};
 use crate::initialisation::{initialise, GnssPrefix, InitialisationReport};
 use crate::load::LoadedScenario;
 use crate::outages::{OutageEvaluator, OutageReport, OutageSchedule};
@@ -331,6 +331,7 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
     // once), and the state blocks they add.
     let plugins: Vec<Box<dyn measurements::InsMeasurement>> = crate::load::measurements_of(l)?;
     let extra_specs: Vec<ExtraBlockSpec> = plugins.iter().flat_map(|m| m.extra_blocks()).collect();
+    let lever_arms = gnss_alone::lever_arms_of(&plugins);
 
     // State layout, nominal state, process model, filter.
     let mut layout = StateLayout::new();
@@ -423,6 +424,9 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
     let mut evaluator = (!reference.is_empty()).then(|| Evaluator::new(std::mem::take(&mut reference)));
     let reference: Arc<[ReferencePoint]> =
         evaluator.as_ref().map_or_else(|| Arc::from(Vec::new()), Evaluator::reference);
+    // The solution's attitude, to remove the lever arm from the GNSS alone without a reference one.
+    let mut solution_attitude = gnss_alone::needs_solution_attitude(&reference, &lever_arms)
+        .then(|| gnss_alone::AttitudeTrack::recorder(0.05));
 
     // Progress: fraction of the expected span (end time, else the last GNSS/reference epoch).
     let t_last_expected = if end.is_finite() {
@@ -505,6 +509,9 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
         epochs += 1;
         t_last = sample.t_s;
         emit(&filter, epochs, &mut writer, &mut evaluator)?;
+        if let Some(a) = solution_attitude.as_mut() {
+            a.push(sample.t_s, filter.state().pva.q_bn);
+        }
         if let Some(oe) = outage_eval.as_mut() {
             oe.push(sample.t_s, &filter.state().pva.pos, &reference);
         }
@@ -531,7 +538,7 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
     let gnss_alone = (!reference.is_empty() && !gnss_all.is_empty()).then(|| {
         let in_span: Vec<GnssFix> =
             gnss_all.iter().filter(|g| g.t_s >= t0 && g.t_s <= t_last).copied().collect();
-        evaluate_gnss(&in_span, &reference)
+        gnss_alone::evaluate_gnss_at_imu(&in_span, &reference, &lever_arms, solution_attitude.as_ref())
     });
     let static_detection = detector.is_some().then(|| {
         let st = static_stats.finish();

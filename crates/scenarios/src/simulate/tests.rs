@@ -442,3 +442,48 @@ fn simulate_preset_full_run() {
     );
     assert!(h(&summary.navfuse) < h(&summary.gnss_alone));
 }
+
+/// The "GNSS alone" row is scored at the IMU point: with a 1.6 m lever arm and 2 cm GNSS
+/// noise it shows the noise (≈ 0.028 m horizontal), not the lever arm; with the reference's
+/// attitude and, when the reference has none, with the solution's.
+#[test]
+fn simulate_gnss_alone_removes_the_lever_arm() {
+    let dir = ok(tempfile::tempdir());
+    let mut cfg = short_config(7);
+    let lever = [1.0, 0.3, -1.2];
+    if let Some(g) = cfg.gnss.as_mut() {
+        g.pos_std_ned_m = [0.02, 0.02, 0.04];
+        g.lever_arm_m = lever;
+    }
+    let out = ok(simulate(&cfg, dir.path()));
+    let text = ok(std::fs::read_to_string(&out.scenario_path));
+    assert!(text.contains("lever_arm_m: [1.0, 0.3, -1.2]"), "{text}");
+    let hor = |s: &crate::run::RunSummary| s.gnss_alone.as_ref().map_or(f64::NAN, |m| m.horizontal_rmse_m);
+    let summary = ok(crate::run(&ok(crate::load_scenario(&out.scenario_path)), Default::default()));
+    let at_imu = hor(&summary);
+
+    // At the antenna (the fixes as they are) the lever arm dominates.
+    let gnss_path = out.gnss_path.clone().unwrap_or_default();
+    let src: crate::readers::GnssSource = ok(crate::yaml::from_str("format: kfgins\npath: gnss.txt\n"));
+    let (fixes, _) = ok(crate::readers::load_gnss(&src, &gnss_path));
+    let rsrc: crate::readers::ReferenceSource =
+        ok(crate::yaml::from_str("format: kfgins_nav\npath: t.nav\n"));
+    let (reference, _) = ok(crate::readers::load_reference(&rsrc, &out.truth_path));
+    let raw = crate::evaluation::evaluate_gnss(&fixes, &reference).horizontal_rmse_m;
+    println!("GNSS alone horizontal RMSE: {at_imu:.4} m at the IMU, {raw:.3} m at the antenna");
+    assert!(raw > 0.8, "{raw}");
+    assert!((0.015..0.04).contains(&at_imu), "{at_imu}");
+
+    // A reference without attitude (text, no rpy columns): the solution's attitude is used.
+    let text = text.replace(
+        "reference: { format: kfgins_nav, path: truth.nav }",
+        "reference: { format: text, path: truth.nav, week_column: 0, time_column: 1, lat_column: 2, \
+         lon_column: 3, height_column: 4, vel_columns: [5, 6, 7] }",
+    );
+    assert!(text.contains("format: text, path: truth.nav"), "{text}");
+    let loaded = ok(crate::load::parse_scenario(&out.scenario_path, &text));
+    let s = ok(crate::run(&loaded, Default::default()));
+    let with_solution = hor(&s);
+    println!("with the solution's attitude: {with_solution:.4} m");
+    assert!((0.015..0.04).contains(&with_solution), "{with_solution}");
+}
