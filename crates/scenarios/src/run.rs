@@ -166,6 +166,7 @@ pub fn state_columns(layout: &StateLayout) -> StateColumns {
                     names::GYRO_BIAS => OutputUnit::RadPerSecAsDegPerHour,
                     names::ACCEL_BIAS => OutputUnit::MPerS2AsMilliGal,
                     names::GYRO_SCALE | names::ACCEL_SCALE => OutputUnit::UnitlessAsPpm,
+                    measurements::nhc::MOUNT_BLOCK => OutputUnit::RadianAsDeg,
                     _ => OutputUnit::Unitless,
                 };
                 BlockColumns::new(b.name.clone(), b.dim, unit)

@@ -115,7 +115,8 @@ impl BlockColumns {
     }
 
     /// Name of axis `i` in column names: `n/e/d` for `pos`/`vel`, `roll/pitch/yaw` for `att`,
-    /// `x/y/z` for other 3-blocks, nothing for scalars, the index otherwise.
+    /// `pitch/yaw` for the NHC mount misalignment (`nhc_mount`), `x/y/z` for other 3-blocks,
+    /// nothing for scalars, the index otherwise.
     pub fn axis_name(&self, i: usize) -> String {
         const NED: [&str; 3] = ["n", "e", "d"];
         const RPY: [&str; 3] = ["roll", "pitch", "yaw"];
@@ -123,6 +124,7 @@ impl BlockColumns {
         match (self.name.as_str(), self.dim) {
             ("pos" | "vel", 3) => NED[i.min(2)].to_string(),
             ("att", 3) => RPY[i.min(2)].to_string(),
+            (measurements::nhc::MOUNT_BLOCK, 2) => RPY[1 + i.min(1)].to_string(),
             (_, 1) => String::new(),
             (_, 3) => XYZ[i.min(2)].to_string(),
             _ => i.to_string(),

@@ -258,3 +258,47 @@ fn output_summary_json_round_trip() {
     assert_eq!(back["rmse"], 1.5);
     assert!(back["nan"].is_null());
 }
+
+/// The NHC mount misalignment (`nhc_mount`, pitch and yaw) is printed in degrees, its columns
+/// named with the axis and the unit.
+#[test]
+fn output_nhc_mount_columns_in_degrees() {
+    let mut layout = estimator_core::StateLayout::new();
+    for (name, dim) in [("pos", 3), ("vel", 3), ("att", 3), (measurements::nhc::MOUNT_BLOCK, 2)] {
+        layout.add(name, dim).unwrap();
+    }
+    let cols = crate::run::state_columns(&layout);
+    let mount = &cols.blocks[3];
+    assert_eq!(mount.unit, OutputUnit::RadianAsDeg);
+    assert_eq!(mount.column_name("", 0), "nhc_mount_pitch_deg");
+    assert_eq!(mount.column_name("sigma_", 1), "sigma_nhc_mount_yaw_deg");
+
+    let dir = tempfile::tempdir().unwrap();
+    let mut w = SolutionWriter::create(dir.path(), cols).unwrap();
+    let p = pva(0);
+    let mut s = [0.1; 11];
+    s[9] = 2f64.to_radians();
+    s[10] = 0.5f64.to_radians();
+    let rec = SolutionRecord {
+        t_s: 10.0,
+        gps_week: 1485,
+        pva: &p,
+        rpy_rad: Vector3::zeros(),
+        extra_values: &[1f64.to_radians(), -3f64.to_radians()],
+        sigma: &s,
+        is_static: None,
+    };
+    w.write(&rec).unwrap();
+    let paths = w.finish().unwrap();
+    let csv = std::fs::read_to_string(paths.csv.as_ref().unwrap()).unwrap();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let row: Vec<&str> = csv.lines().nth(1).unwrap().split(',').collect();
+    let at = |name: &str| {
+        let k = header.iter().position(|h| *h == name).unwrap_or_else(|| panic!("{name} in {header:?}"));
+        row[k].parse::<f64>().unwrap()
+    };
+    assert!((at("nhc_mount_pitch_deg") - 1.0).abs() < 1e-6);
+    assert!((at("nhc_mount_yaw_deg") + 3.0).abs() < 1e-6);
+    assert!((at("sigma_nhc_mount_pitch_deg") - 2.0).abs() < 1e-6);
+    assert!((at("sigma_nhc_mount_yaw_deg") - 0.5).abs() < 1e-6);
+}
