@@ -73,6 +73,7 @@ fn drive(seed: u64) -> SimulationConfig {
             lever_arm_m: [0.5, 0.0, -1.2],
             outages_start_duration_s: Vec::new(),
             outliers: None,
+            latency_s: 0.0,
         }),
         odometer: None,
         vibration: None,

@@ -5,6 +5,20 @@
 //! h(x̂ ⊕ δx) ≈ h(x̂) + δr − (Ĉ l^b)× φ, so H = [I₃ (pos), −(C_b^n l^b)× (att)].
 //! R = diag(σ_N², σ_E², σ_D²) from the receiver's std (floored by the reader), scaled by
 //! `std_scale`, or fixed by `std_m`.
+//!
+//! # Calibration states (optional)
+//!
+//! - `estimate_lever_arm: true` adds the block `gnss_lever_arm` (dim 3, random constant,
+//!   1σ `lever_arm_std_m`): a correction k to the configured lever arm, l = l₀ + k. With
+//!   k_true = k̂ + δk, h gains Ĉ δk, so H_k = C_b^n. It is observable only through changes of
+//!   the attitude (turns for the horizontal components, pitch/roll changes for the others):
+//!   on a straight drive its σ stays near the initial one, as it should.
+//! - `estimate_time_offset: true` adds the block `gnss_time_offset` (dim 1, random constant,
+//!   1σ `time_offset_std_s`): the fix tagged t was taken at t − τ (τ > 0: the tags are late).
+//!   To first order r_ant(t − τ) = r_ant(t) − v^n τ (the lever arm's rotation rate neglected),
+//!   so h = D_R r + Ĉ l − v̂ τ̂, y = D_R(r_gnss − r̂) − Ĉ l + v̂ τ̂, and H_v = −τ̂ I₃,
+//!   H_τ = −v̂^n. Its information is the speed: at rest it is unobservable (H_τ = 0) and it
+//!   separates from a position bias only when the velocity changes.
 
 use crate::{
     gate_from, validate_gate, validate_positive, validate_vec3, InsMeasurement, SensorData, Series,
@@ -13,7 +27,7 @@ use crate::{
 use estimator_core::{BlockId, Gate, Linearization, Measurement, MeasurementError, StateLayout};
 use ins_models::earth::ned_difference;
 use ins_models::rotation::skew;
-use ins_models::state::{names, InsState};
+use ins_models::state::{names, ExtraBlockSpec, ExtraProcess, InsState};
 use ins_models::GnssFix;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -21,6 +35,20 @@ use serde::{Deserialize, Serialize};
 fn default_scale() -> f64 {
     1.0
 }
+
+fn default_lever_std() -> f64 {
+    0.5
+}
+
+fn default_offset_std() -> f64 {
+    0.2
+}
+
+/// Name of the antenna lever-arm correction block (`estimate_lever_arm`).
+pub const LEVER_ARM_BLOCK: &str = "gnss_lever_arm";
+
+/// Name of the GNSS time-offset block (`estimate_time_offset`).
+pub const TIME_OFFSET_BLOCK: &str = "gnss_time_offset";
 
 /// GNSS antenna position update.
 ///
@@ -48,6 +76,18 @@ pub struct GnssPosition {
     /// after an outage); never when absent.
     #[serde(default)]
     pub gate_reacquire_after: Option<u32>,
+    /// Estimate a correction to `lever_arm_m` in the block `gnss_lever_arm`.
+    #[serde(default)]
+    pub estimate_lever_arm: bool,
+    /// Initial 1σ of that correction, per axis (m).
+    #[serde(default = "default_lever_std")]
+    pub lever_arm_std_m: f64,
+    /// Estimate the offset of the GNSS time tags in the block `gnss_time_offset`.
+    #[serde(default)]
+    pub estimate_time_offset: bool,
+    /// Initial 1σ of the time offset (s).
+    #[serde(default = "default_offset_std")]
+    pub time_offset_std_s: f64,
     #[serde(skip)]
     rt: Runtime,
 }
@@ -57,6 +97,8 @@ struct Runtime {
     cursor: SeriesCursor<GnssFix>,
     staged: Option<GnssFix>,
     blocks: Vec<BlockId>,
+    lever: Option<BlockId>,
+    offset: Option<BlockId>,
 }
 
 impl GnssPosition {
@@ -68,10 +110,26 @@ impl GnssPosition {
             std_m: None,
             gate_probability: None,
             gate_reacquire_after: None,
+            estimate_lever_arm: false,
+            lever_arm_std_m: default_lever_std(),
+            estimate_time_offset: false,
+            time_offset_std_s: default_offset_std(),
             rt: Runtime::default(),
         };
         m.rt.cursor = SeriesCursor::open(&fixes);
         m
+    }
+
+    /// The same with the lever-arm and time-offset states switched on or off.
+    pub fn with_calibration(mut self, lever_arm: bool, time_offset: bool) -> Self {
+        self.estimate_lever_arm = lever_arm;
+        self.estimate_time_offset = time_offset;
+        self
+    }
+
+    /// The nominal value of an extra block of `x`.
+    fn extra<'a>(x: &'a InsState, id: BlockId, name: &str) -> Result<&'a [f64], MeasurementError> {
+        x.extra.value(id).ok_or_else(|| MeasurementError::Data(format!("the state has no '{name}' value")))
     }
 
     /// Stages one fix directly (for tests and interactive use).
@@ -94,7 +152,29 @@ impl Measurement<InsState> for GnssPosition {
     }
 
     fn bind(&mut self, layout: &StateLayout) -> Result<(), MeasurementError> {
-        self.rt.blocks = vec![layout.require(names::POS)?, layout.require(names::ATT)?];
+        // Columns of H: pos, att, [vel, τ] with the offset, [k] with the lever arm.
+        let mut blocks = vec![layout.require(names::POS)?, layout.require(names::ATT)?];
+        let require = |name: &str, dim: usize| {
+            let id = layout.require(name)?;
+            if layout.block(id).dim != dim {
+                return Err(MeasurementError::Config(format!("block '{name}' must have dimension {dim}")));
+            }
+            Ok(id)
+        };
+        self.rt.offset = None;
+        self.rt.lever = None;
+        if self.estimate_time_offset {
+            blocks.push(layout.require(names::VEL)?);
+            let id = require(TIME_OFFSET_BLOCK, 1)?;
+            blocks.push(id);
+            self.rt.offset = Some(id);
+        }
+        if self.estimate_lever_arm {
+            let id = require(LEVER_ARM_BLOCK, 3)?;
+            blocks.push(id);
+            self.rt.lever = Some(id);
+        }
+        self.rt.blocks = blocks;
         Ok(())
     }
 
@@ -120,15 +200,42 @@ impl Measurement<InsState> for GnssPosition {
     fn linearize(&self, x: &InsState, lin: &mut Linearization) -> Result<(), MeasurementError> {
         self.rt.cursor.check()?;
         let fix = self.rt.staged.ok_or_else(|| MeasurementError::Data("no GNSS fix staged".into()))?;
-        let lever_n = x.c_bn() * self.lever();
-        let y = ned_difference(&x.pva.pos, &fix.pos) - lever_n;
+        let mut lever_b = self.lever();
+        if let Some(id) = self.rt.lever {
+            let k = Self::extra(x, id, LEVER_ARM_BLOCK)?;
+            lever_b += Vector3::new(k[0], k[1], k[2]);
+        }
+        let c_bn = x.c_bn();
+        let lever_n = c_bn * lever_b;
+        let mut y = ned_difference(&x.pva.pos, &fix.pos) - lever_n;
         let h_att = -skew(&lever_n);
         for i in 0..3 {
-            lin.residual[i] = y[i];
             for j in 0..3 {
                 lin.h[(i, j)] = if i == j { 1.0 } else { 0.0 };
                 lin.h[(i, 3 + j)] = h_att[(i, j)];
             }
+        }
+        let mut col = 6;
+        if let Some(id) = self.rt.offset {
+            let tau = Self::extra(x, id, TIME_OFFSET_BLOCK)?[0];
+            y += x.pva.vel_n * tau;
+            for i in 0..3 {
+                for j in 0..3 {
+                    lin.h[(i, col + j)] = if i == j { -tau } else { 0.0 };
+                }
+                lin.h[(i, col + 3)] = -x.pva.vel_n[i];
+            }
+            col += 4;
+        }
+        if self.rt.lever.is_some() {
+            for i in 0..3 {
+                for j in 0..3 {
+                    lin.h[(i, col + j)] = c_bn[(i, j)];
+                }
+            }
+        }
+        for i in 0..3 {
+            lin.residual[i] = y[i];
         }
         let sigma = match self.std_m {
             Some(s) => s,
@@ -144,6 +251,8 @@ impl InsMeasurement for GnssPosition {
     fn validate(&self) -> Result<(), String> {
         validate_vec3("lever_arm_m", &self.lever_arm_m)?;
         validate_positive("std_scale", self.std_scale)?;
+        validate_positive("lever_arm_std_m", self.lever_arm_std_m)?;
+        validate_positive("time_offset_std_s", self.time_offset_std_s)?;
         if let Some(s) = self.std_m {
             for v in s {
                 validate_positive("std_m", v)?;
@@ -154,6 +263,27 @@ impl InsMeasurement for GnssPosition {
 
     fn gnss_lever_arm_m(&self) -> Option<[f64; 3]> {
         Some(self.lever_arm_m)
+    }
+
+    fn extra_blocks(&self) -> Vec<ExtraBlockSpec> {
+        let mut specs = Vec::new();
+        if self.estimate_time_offset {
+            specs.push(ExtraBlockSpec {
+                name: TIME_OFFSET_BLOCK.to_string(),
+                initial: vec![0.0],
+                initial_std: vec![self.time_offset_std_s],
+                process: ExtraProcess::RandomConstant,
+            });
+        }
+        if self.estimate_lever_arm {
+            specs.push(ExtraBlockSpec {
+                name: LEVER_ARM_BLOCK.to_string(),
+                initial: vec![0.0; 3],
+                initial_std: vec![self.lever_arm_std_m; 3],
+                process: ExtraProcess::RandomConstant,
+            });
+        }
+        specs
     }
 
     fn attach(&mut self, data: &SensorData) -> Result<(), MeasurementError> {

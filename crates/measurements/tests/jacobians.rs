@@ -106,6 +106,28 @@ proptest! {
     }
 
     #[test]
+    fn gnss_position_calibration_jacobian((layout, x) in state(), lever in v3(), k in v3(),
+                                          tau in -0.3..0.3f64, which in 1..4u8) {
+        let (lever_on, offset_on) = (which & 1 != 0, which & 2 != 0);
+        let mut m = GnssPosition::new((lever * 2.0).into(), vec![].into()).with_calibration(lever_on, offset_on);
+        let (mut layout, mut x) = (layout, x);
+        x.extra = ins_models::state::ExtraStates::add_to(&mut layout, m.extra_blocks()).unwrap();
+        let mut values = Vec::new();
+        if offset_on {
+            values.push(vec![tau]);
+        }
+        if lever_on {
+            values.push(vec![k.x * 0.5, k.y * 0.5, k.z * 0.5]);
+        }
+        x.extra.values = values;
+        m.bind(&layout).unwrap();
+        let mut fix = GnssFix { t_s: 100.0, pos: x.pva.pos, pos_std_m: Vector3::repeat(1.0), vel_n: None, vel_std_mps: None, quality: None };
+        fix.pos.h_m += 3.0;
+        m.stage(fix);
+        check_measurement_jacobian(&m, &layout, &x, &check()).map_err(TestCaseError::fail)?;
+    }
+
+    #[test]
     fn gnss_velocity_jacobian((layout, x) in state(), lever in v3()) {
         let mut m = GnssVelocity::new((lever * 2.0).into());
         m.bind(&layout).unwrap();

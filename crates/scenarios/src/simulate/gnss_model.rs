@@ -31,7 +31,7 @@ pub struct OutlierConfig {
 /// ```
 /// use scenarios::simulate::gnss_model::GnssConfig;
 /// let g = GnssConfig { rate_hz: 1.0, pos_std_ned_m: [0.3, 0.3, 0.6], lever_arm_m: [0.0; 3],
-///     outages_start_duration_s: vec![[100.0, 30.0]], outliers: None };
+///     outages_start_duration_s: vec![[100.0, 30.0]], outliers: None, latency_s: 0.0 };
 /// assert!(g.validate().is_ok());
 /// assert!(g.in_outage(110.0) && !g.in_outage(130.0));
 /// ```
@@ -52,6 +52,14 @@ pub struct GnssConfig {
     /// Outliers (none by default).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub outliers: Option<OutlierConfig>,
+    /// Latency of the time tags (s): the fix tagged t is the antenna at t − latency_s
+    /// (> 0: tags late, < 0: early), as a receiver whose tags are off.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub latency_s: f64,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 impl GnssConfig {
@@ -63,6 +71,9 @@ impl GnssConfig {
         }
         if !self.pos_std_ned_m.iter().all(|s| s.is_finite() && *s > 0.0) {
             return bad("pos_std_ned_m", format!("must be > 0 (got {:?})", self.pos_std_ned_m));
+        }
+        if !(self.latency_s.is_finite() && self.latency_s.abs() <= 1.0) {
+            return bad("latency_s", format!("must be within ±1 s (got {})", self.latency_s));
         }
         if !self.lever_arm_m.iter().all(|s| s.is_finite()) {
             return bad("lever_arm_m", "must be finite".into());

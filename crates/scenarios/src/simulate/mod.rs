@@ -308,6 +308,7 @@ impl SimulationConfig {
                 lever_arm_m: [0.0, 0.0, 0.0],
                 outages_start_duration_s: Vec::new(),
                 outliers: None::<OutlierConfig>,
+                latency_s: 0.0,
             }),
             odometer: Some(OdometerConfig { rate_hz: 10.0, speed_std_mps: 0.05 }),
             vibration: None,
@@ -432,7 +433,8 @@ pub fn simulate(cfg: &SimulationConfig, out_dir: &Path) -> Result<SimulationOutp
             for j in 1..=n {
                 let t = j as f64 / g.rate_hz;
                 // Draw for every epoch so that outages do not shift the noise of the others.
-                let (pos, outlier) = gnss_model::noisy_fix(g, &traj.pva(t), &mut rng);
+                let (pos, outlier) =
+                    gnss_model::noisy_fix(g, &traj.pva((t - g.latency_s).max(0.0)), &mut rng);
                 if g.in_outage(t) {
                     gnss_outage_epochs += 1;
                     continue;
