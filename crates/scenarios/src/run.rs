@@ -5,7 +5,7 @@
 //! and the evaluator keeps only the previous epoch.
 
 use crate::error::ScenarioError;
-use crate::evaluation::{evaluate_gnss, Evaluator, Metrics};
+use crate::evaluation::{gnss_alone, Evaluator, Metrics};
 use crate::initialisation::{initialise, GnssPrefix, InitialisationReport};
 use crate::integrity::{IntegrityMonitor, IntegrityReport};
 use crate::load::LoadedScenario;
@@ -172,6 +172,9 @@ pub fn state_columns(layout: &StateLayout) -> StateColumns {
                     names::GYRO_BIAS => OutputUnit::RadPerSecAsDegPerHour,
                     names::ACCEL_BIAS => OutputUnit::MPerS2AsMilliGal,
                     names::GYRO_SCALE | names::ACCEL_SCALE => OutputUnit::UnitlessAsPpm,
+                    measurements::nhc::MOUNT_BLOCK => OutputUnit::RadianAsDeg,
+                    measurements::gnss_position::TIME_OFFSET_BLOCK => OutputUnit::Second,
+                    measurements::gnss_position::LEVER_ARM_BLOCK => OutputUnit::Metre,
                     _ => OutputUnit::Unitless,
                 };
                 BlockColumns::new(b.name.clone(), b.dim, unit)
@@ -354,6 +357,7 @@ fn run_into(
     // once), and the state blocks they add.
     let plugins: Vec<Box<dyn measurements::InsMeasurement>> = crate::load::measurements_of(l)?;
     let extra_specs: Vec<ExtraBlockSpec> = plugins.iter().flat_map(|m| m.extra_blocks()).collect();
+    let lever_arms = gnss_alone::lever_arms_of(&plugins);
 
     // State layout, nominal state, process model, filter.
     let mut layout = StateLayout::new();
@@ -446,6 +450,9 @@ fn run_into(
     let mut evaluator = (!reference.is_empty()).then(|| Evaluator::new(std::mem::take(&mut reference)));
     let reference: Arc<[ReferencePoint]> =
         evaluator.as_ref().map_or_else(|| Arc::from(Vec::new()), Evaluator::reference);
+    // The solution's attitude, to remove the lever arm from the GNSS alone without a reference one.
+    let mut solution_attitude = gnss_alone::needs_solution_attitude(&reference, &lever_arms)
+        .then(|| gnss_alone::AttitudeTrack::recorder(0.05));
 
     // Progress: fraction of the expected span (end time, else the last GNSS/reference epoch).
     let t_last_expected = if end.is_finite() {
@@ -529,6 +536,9 @@ fn run_into(
         epochs += 1;
         t_last = sample.t_s;
         emit(&filter, epochs, &mut writer, &mut evaluator)?;
+        if let Some(a) = solution_attitude.as_mut() {
+            a.push(sample.t_s, filter.state().pva.q_bn);
+        }
         if let Some(oe) = outage_eval.as_mut() {
             oe.push(sample.t_s, &filter.state().pva.pos, &reference);
         }
@@ -555,7 +565,7 @@ fn run_into(
     let gnss_alone = (!reference.is_empty() && !gnss_all.is_empty()).then(|| {
         let in_span: Vec<GnssFix> =
             gnss_all.iter().filter(|g| g.t_s >= t0 && g.t_s <= t_last).copied().collect();
-        evaluate_gnss(&in_span, &reference)
+        gnss_alone::evaluate_gnss_at_imu(&in_span, &reference, &lever_arms, solution_attitude.as_ref())
     });
     let static_detection = detector.is_some().then(|| {
         let st = static_stats.finish();
