@@ -6,6 +6,7 @@
 
 pub mod alignment;
 pub mod earth;
+pub mod in_motion_alignment;
 pub mod kinematics;
 pub mod mechanization;
 pub mod process;
