@@ -2,12 +2,15 @@
 //! static coarse alignment (levelling + gyrocompassing, Shin 2005 §4) with the heading from the
 //! GNSS velocity when the gyro cannot sense the Earth rate, or levelling + GNSS heading. The IMU
 //! samples used for the alignment are read here; the filter starts at the returned sample.
+//! `auto` (the default) picks between them and the in-motion alignment of [`in_motion`].
+
+mod in_motion;
 
 use crate::error::ScenarioError;
 use crate::load::LoadedScenario;
 use crate::readers::ImuReader;
 use crate::run::{reference_at, DEG};
-use crate::schema::{HeadingSource, InitialMode};
+use crate::schema::{HeadingSource, InitialConfig, InitialMode};
 use ins_models::alignment::{coarse_align, heading_from_velocity, CoarseAlignment};
 use ins_models::earth::{gravity, ned_difference};
 use ins_models::rotation::euler_to_quaternion;
@@ -54,6 +57,70 @@ pub struct Initialisation {
     /// Gyro bias seen during a static window when the gyro cannot sense the Earth rate (rad/s);
     /// the filter starts from it.
     pub gyro_bias_radps: Option<Vector3<f64>>,
+    /// The alignment's own 1σ of the initial state (`auto` mode): the initial covariance takes,
+    /// per axis, the larger of it and the scenario's `initial.std`.
+    pub std: Option<AlignmentStd>,
+}
+
+/// 1σ of an aligned initial state.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct AlignmentStd {
+    /// Position N, E, D (m).
+    pub position_ned_m: [f64; 3],
+    /// Velocity N, E, D (m/s); `None`: the scenario's.
+    pub velocity_ned_mps: Option<[f64; 3]>,
+    /// Attitude error φ about N, E, D (rad).
+    pub attitude_ned_rad: [f64; 3],
+}
+
+/// The mode that is run: `auto` with the position, the velocity and the attitude all given is
+/// `given` (what a scenario without `initial.mode` meant before `auto` existed).
+pub fn effective_mode(i: &InitialConfig) -> InitialMode {
+    let full = i.position_lat_lon_deg_h_m.is_some() && i.velocity_ned_mps.is_some() && i.attitude_rpy_deg.is_some();
+    match i.mode {
+        InitialMode::Auto if full => InitialMode::Given,
+        m => m,
+    }
+}
+
+/// Raises the position, velocity and attitude variances of `p` (blocks at the given offsets)
+/// to the alignment's own, where larger.
+pub fn widen_covariance(
+    p: &mut nalgebra::DMatrix<f64>,
+    std: Option<&AlignmentStd>,
+    pos_offset: usize,
+    vel_offset: usize,
+    att_offset: usize,
+) {
+    let Some(s) = std else { return };
+    let mut raise = |o: usize, v: [f64; 3]| {
+        for (j, x) in v.iter().enumerate() {
+            let var = x * x;
+            if var > p[(o + j, o + j)] {
+                p[(o + j, o + j)] = var;
+            }
+        }
+    };
+    raise(pos_offset, s.position_ned_m);
+    if let Some(v) = s.velocity_ned_mps {
+        raise(vel_offset, v);
+    }
+    raise(att_offset, s.attitude_ned_rad);
+}
+
+/// The lever arm of the scenario's `gnss_position` measurement (antenna in body FRD, m), zero
+/// without one.
+pub(crate) fn gnss_lever_arm(l: &LoadedScenario) -> Vector3<f64> {
+    l.scenario
+        .measurements
+        .iter()
+        .filter_map(|m| serde_json::to_value(m).ok())
+        .find_map(|v| {
+            let arm = v.get("gnss_position")?.get("lever_arm_m")?.as_array()?;
+            let x: Vec<f64> = arm.iter().filter_map(|a| a.as_f64()).collect();
+            (x.len() == 3).then(|| Vector3::new(x[0], x[1], x[2]))
+        })
+        .unwrap_or_else(Vector3::zeros)
 }
 
 /// Reads IMU samples, feeding the static detector; `None` at the end of the file.
@@ -223,7 +290,21 @@ pub fn initialise(
         vel_n: vel,
         q_bn: euler_to_quaternion(rpy),
     };
-    match i.mode {
+    let mode = effective_mode(i);
+    let auto = mode == InitialMode::Auto;
+    // At rest or moving at the start (`auto`): the GNSS speed decides (an IMU alone cannot tell
+    // a smooth cruise from rest).
+    let mut motion_start_s = f64::INFINITY;
+    if auto {
+        match in_motion::motion_start(gnss, first.t_s, i.alignment.max_wait_s)? {
+            Some(t) if t <= first.t_s + in_motion::REST_MARGIN_S => {
+                return in_motion::align(l, &mut src, first, gnss, gyro_bias_std_radps, accel_bias_std_mps2)
+            }
+            Some(t) => motion_start_s = t,
+            None => {}
+        }
+    }
+    match mode {
         InitialMode::Given => {
             let pos = position_at(gnss, first.t_s)?;
             let vel = Vector3::from(i.velocity_ned_mps.unwrap_or_default());
@@ -234,6 +315,7 @@ pub fn initialise(
                 report: report("given", first.t_s, src.read, rpy, "given", None),
                 replay: Vec::new(),
                 gyro_bias_radps: None,
+                std: None,
             })
         }
         InitialMode::Reference => {
@@ -251,6 +333,7 @@ pub fn initialise(
                 report: report("reference", first.t_s, src.read, rpy, "reference", None),
                 replay: Vec::new(),
                 gyro_bias_radps: None,
+                std: None,
             })
         }
         InitialMode::ZeroAttitude => {
@@ -263,11 +346,12 @@ pub fn initialise(
                 report: report("zero_attitude", first.t_s, src.read, rpy, "zero", None),
                 replay: Vec::new(),
                 gyro_bias_radps: None,
+                std: None,
             })
         }
-        InitialMode::CoarseAlignment | InitialMode::GnssHeading => {
+        InitialMode::CoarseAlignment | InitialMode::GnssHeading | InitialMode::Auto => {
             let a = &i.alignment;
-            let coarse = i.mode == InitialMode::CoarseAlignment;
+            let coarse = mode != InitialMode::GnssHeading;
             let window_s = if coarse { a.static_window_s } else { a.static_window_s.min(5.0) };
             // Collect the static window.
             let mut samples: Vec<ImuIncrement> = Vec::new();
@@ -290,6 +374,10 @@ pub fn initialise(
             }
             samples.push(cur);
             while cur.t_s - samples[0].t_s < window_s {
+                // `auto`: the window ends before the GNSS shows the vehicle moving.
+                if cur.t_s >= motion_start_s - in_motion::REST_MARGIN_S && samples.len() > 1 {
+                    break;
+                }
                 match src.next()? {
                     Some(s) => {
                         if coarse && a.wait_for_static && !src.is_static() {
@@ -309,7 +397,7 @@ pub fn initialise(
                 )
             })?;
             let gyro_heading = if coarse { al.yaw_rad } else { None };
-            let want_gnss = match (i.mode, a.heading) {
+            let want_gnss = match (mode, a.heading) {
                 (InitialMode::GnssHeading, _) | (_, HeadingSource::GnssVelocity) => true,
                 (_, HeadingSource::Gyrocompass) => {
                     if gyro_heading.is_none() {
@@ -326,13 +414,24 @@ pub fn initialise(
                 let rpy = Vector3::new(al.roll_rad, al.pitch_rad, gyro_heading.unwrap_or(0.0));
                 let pos = position_at(gnss, cur.t_s)?;
                 let pva = pva_of(pos, Vector3::zeros(), &rpy);
-                let rep = report("coarse_alignment", cur.t_s, src.read, rpy, "gyrocompassing", Some(&al));
+                let mode_name = if auto { "auto: coarse_alignment" } else { "coarse_alignment" };
+                let rep = report(mode_name, cur.t_s, src.read, rpy, "gyrocompassing", Some(&al));
+                let std = auto.then(|| {
+                    let t = al.tilt_std_rad;
+                    AlignmentStd {
+                        position_ned_m: fix_near(&gnss.fixes, cur.t_s)
+                            .map_or([0.0; 3], |f| f.pos_std_m.into()),
+                        velocity_ned_mps: None,
+                        attitude_ned_rad: [t, t, al.yaw_std_rad.unwrap_or(0.0)],
+                    }
+                });
                 return Ok(Initialisation {
                     first: cur,
                     pva,
                     report: rep,
                     replay: Vec::new(),
                     gyro_bias_radps: None,
+                    std,
                 });
             }
             // Heading from the GNSS velocity once moving: wait for a fast enough fix.
@@ -352,6 +451,7 @@ pub fn initialise(
                 }
                 if let Some(v) = fix_velocity(&gnss.fixes, k) {
                     if let Some(yaw_gnss) = heading_from_velocity(&v, a.gnss_min_speed_mps) {
+                        let yaw_gnss_std = in_motion::course_std(&gnss.fixes, k, &v);
                         // The filter starts at the end of the static window; the heading found
                         // when the vehicle moves is carried back to that epoch by integrating
                         // the yaw rate (Euler kinematics, ψ̇ = (ω_y sin φ + ω_z cos φ)/cos θ) of
@@ -382,17 +482,34 @@ pub fn initialise(
                                 .map_or(fix.pos, |f| f.pos),
                         };
                         let pva = pva_of(pos, Vector3::zeros(), &rpy);
-                        let mode = if coarse { "coarse_alignment" } else { "gnss_heading" };
-                        let mut rep = report(mode, static_end.t_s, src.read, rpy, "gnss_velocity", Some(&al));
+                        let mode_name = match (auto, coarse) {
+                            (true, _) => "auto: coarse_alignment",
+                            (false, true) => "coarse_alignment",
+                            (false, false) => "gnss_heading",
+                        };
+                        let mut rep =
+                            report(mode_name, static_end.t_s, src.read, rpy, "gnss_velocity", Some(&al));
                         rep.samples_before_start =
                             rep.samples_before_start.saturating_sub(replay.len() as u64);
                         rep.heading_carried_back_deg = Some(dpsi / DEG);
+                        // σ of the carried-back heading: the course's, plus the gyro bias σ over
+                        // the carrying time.
+                        let carry_s = fix.t_s - static_end.t_s;
+                        let yaw_std = yaw_gnss_std.hypot(gyro_bias_std_radps * carry_s);
+                        let std = auto.then(|| AlignmentStd {
+                            position_ned_m: fix_near(&gnss.fixes, static_end.t_s)
+                                .map_or(fix.pos_std_m, |f| f.pos_std_m)
+                                .into(),
+                            velocity_ned_mps: None,
+                            attitude_ned_rad: [al.tilt_std_rad, al.tilt_std_rad, yaw_std],
+                        });
                         return Ok(Initialisation {
                             first: static_end,
                             pva,
                             report: rep,
                             replay,
                             gyro_bias_radps: Some(bias),
+                            std,
                         });
                     }
                 }

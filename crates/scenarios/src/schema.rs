@@ -161,8 +161,16 @@ pub struct ImuModelConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum InitialMode {
-    /// Position, velocity and attitude given in the scenario.
+    /// The default: `given` when the scenario gives the position, the velocity and the
+    /// attitude; otherwise static coarse alignment (as `coarse_alignment`, the static window
+    /// ended before the vehicle moves) when the GNSS shows the vehicle at rest at the start, and
+    /// in-motion alignment (`ins_models::in_motion_alignment`: heading from the GNSS course,
+    /// pitch from the flight path and the along-track specific force, roll from levelling with
+    /// the centripetal term, position and velocity from the GNSS with the lever arm) when it
+    /// moves. The initial σ are at least the alignment's own.
     #[default]
+    Auto,
+    /// Position, velocity and attitude given in the scenario.
     Given,
     /// Position, velocity and attitude from the reference trajectory at the start epoch.
     Reference,

@@ -286,6 +286,7 @@ pub fn write_scenario(
     l(format!("  accel_scale_std_ppm: {}", seq(floored(p.accel_scale_std_ppm, 1e-3))));
     l(format!("  corr_time_h: {:?}", p.corr_time_h));
     l("initial:".into());
+    l("  mode: given".into());
     l(format!("  position_lat_lon_deg_h_m: {}", seq(first.pos_deg())));
     l(format!("  velocity_ned_mps: {}", seq(first.vel())));
     l(format!("  attitude_rpy_deg: {}", seq(first.rpy_deg())));
