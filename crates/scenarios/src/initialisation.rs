@@ -412,7 +412,10 @@ pub fn initialise(
             };
             if !want_gnss {
                 let rpy = Vector3::new(al.roll_rad, al.pitch_rad, gyro_heading.unwrap_or(0.0));
-                let pos = position_at(gnss, cur.t_s)?;
+                let mut pos = position_at(gnss, cur.t_s)?;
+                if auto && given_pos.is_none() {
+                    pos = in_motion::antenna_to_imu(&pos, &rpy, &gnss_lever_arm(l));
+                }
                 let pva = pva_of(pos, Vector3::zeros(), &rpy);
                 let mode_name = if auto { "auto: coarse_alignment" } else { "coarse_alignment" };
                 let rep = report(mode_name, cur.t_s, src.read, rpy, "gyrocompassing", Some(&al));
@@ -478,8 +481,15 @@ pub fn initialise(
                         let rpy = Vector3::new(al.roll_rad, al.pitch_rad, yaw0);
                         let pos = match given_pos {
                             Some(p) => p,
-                            None => fix_near(gnss.through(static_end.t_s + 5.0)?, static_end.t_s)
-                                .map_or(fix.pos, |f| f.pos),
+                            None => {
+                                let p = fix_near(gnss.through(static_end.t_s + 5.0)?, static_end.t_s)
+                                    .map_or(fix.pos, |f| f.pos);
+                                if auto {
+                                    in_motion::antenna_to_imu(&p, &rpy, &gnss_lever_arm(l))
+                                } else {
+                                    p
+                                }
+                            }
                         };
                         let pva = pva_of(pos, Vector3::zeros(), &rpy);
                         let mode_name = match (auto, coarse) {

@@ -42,6 +42,12 @@ pub(super) const REST_MARGIN_S: f64 = 2.0;
 /// Largest spacing of the fixes used for a velocity difference (s).
 const MAX_GAP_S: f64 = 2.0;
 
+/// The IMU position under an antenna at `antenna` with the attitude `rpy_rad` and the lever
+/// arm `lever_m` (body FRD): `r_imu = r_ant − C_b^n l^b` (Groves 2013 eq. 14.36).
+pub(super) fn antenna_to_imu(antenna: &ins_models::Geodetic, rpy_rad: &Vector3<f64>, lever_m: &Vector3<f64>) -> ins_models::Geodetic {
+    offset_ned(antenna, &(-(euler_to_dcm(rpy_rad) * lever_m)))
+}
+
 /// Velocity of fix `j` and its 1σ per axis: its own, else the central difference of its
 /// neighbours (`None` at the ends or over a gap).
 fn central_velocity(f: &[GnssFix], j: usize) -> Option<(Vector3<f64>, Vector3<f64>)> {
@@ -248,7 +254,7 @@ pub(super) fn align(
             .unwrap_or((0, first));
         let dt = start.t_s - t_a;
         let vel = input.vel_n_mps + u * (input.speed_rate_mps2 * dt);
-        let pos = offset_ned(&offset_ned(&f[2].pos, &(-(c_bn * lever))), &(vel * dt));
+        let pos = offset_ned(&antenna_to_imu(&f[2].pos, &rpy, &lever), &(vel * dt));
         let att_h = al.std_rpy_rad.x.max(al.std_rpy_rad.y);
         let arm = lever.norm();
         let att_max = att_h.max(al.std_rpy_rad.z);
