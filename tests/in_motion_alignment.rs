@@ -112,9 +112,11 @@ struct Run {
 fn run(sim_dir: &Path, text: &str, out: &Path) -> Run {
     let scenario = sim_dir.join("scenario.yaml");
     let loaded = scenarios::parse_scenario(&scenario, text).unwrap();
-    let summary =
-        scenarios::run(&loaded, RunOptions { out_dir: Some(out.to_path_buf()), progress: None, gnss_outages: None })
-            .unwrap();
+    let summary = scenarios::run(
+        &loaded,
+        RunOptions { out_dir: Some(out.to_path_buf()), progress: None, gnss_outages: None },
+    )
+    .unwrap();
     let truth = read_nav_solution(&sim_dir.join("truth.nav")).unwrap();
     let sol = read_nav_solution(&out.join("solution.nav")).unwrap();
     let std = read_nav_std(&out.join("solution_std.txt")).unwrap();
@@ -144,7 +146,8 @@ fn run(sim_dir: &Path, text: &str, out: &Path) -> Run {
 fn after_60s(r: &Run) -> (f64, f64) {
     let late: Vec<&Epoch> = r.epochs.iter().filter(|e| e.t_rel_s >= 60.0).collect();
     assert!(late.len() > 1000, "{} epochs after 60 s", late.len());
-    let rmse = (late.iter().map(|e| e.e[0].x.powi(2) + e.e[0].y.powi(2)).sum::<f64>() / late.len() as f64).sqrt();
+    let rmse =
+        (late.iter().map(|e| e.e[0].x.powi(2) + e.e[0].y.powi(2)).sum::<f64>() / late.len() as f64).sqrt();
     let inside = late
         .iter()
         .flat_map(|e| (0..2).flat_map(move |b| (0..3).map(move |i| e.e[b][i].abs() <= 3.0 * e.s[b][i])))
@@ -259,7 +262,10 @@ fn kingston_constraints_with_auto_alignment() {
     let h = full.navfuse.as_ref().unwrap().horizontal_rmse_m;
     let o = go(Some(OutageSchedule::periodic(300.0, 300.0, 60.0)));
     let d = o.outages.as_ref().unwrap().max_horizontal_m.unwrap();
-    println!("Kingston constraints, auto: horizontal RMSE {h:.3} m, outage drift mean {:.3} m max {:.3} m", d.mean, d.max);
+    println!(
+        "Kingston constraints, auto: horizontal RMSE {h:.3} m, outage drift mean {:.3} m max {:.3} m",
+        d.mean, d.max
+    );
     assert!(h <= 1.34, "horizontal RMSE {h}");
     // Acceptance 3.3 / 5.6 m; with the alignment's own heading σ (≈ 10° from gyrocompassing with
     // the model's 1 deg/h gyro bias, against the scenario's 3°) the largest drift is 5.68 m.

@@ -155,8 +155,9 @@ pub fn align_in_motion(i: &InMotionInput, min_speed_mps: f64) -> Result<InMotion
         ));
     }
     let theta_f = sin_tf.asin();
-    let var_theta_f = (i.speed_rate_std_mps2.powi(2) + i.accel_bias_std_mps2.powi(2) + i.mean_f_std_mps2.powi(2))
-        / (g * theta_f.cos()).powi(2);
+    let var_theta_f =
+        (i.speed_rate_std_mps2.powi(2) + i.accel_bias_std_mps2.powi(2) + i.mean_f_std_mps2.powi(2))
+            / (g * theta_f.cos()).powi(2);
     let w = 1.0 / var_gamma + 1.0 / var_theta_f;
     let pitch = (gamma / var_gamma + theta_f / var_theta_f) / w;
     // Widen by the disagreement of the two (Birge ratio, one degree of freedom).
@@ -197,7 +198,8 @@ mod tests {
         // Body velocity (V, 0, 0), a^b = (V̇, V ψ̇, 0); f^b = a^b − C_n^b g^n.
         let c_bn = euler_to_dcm(&rpy);
         let vel = c_bn * Vector3::new(speed, 0.0, 0.0);
-        let f = Vector3::new(speed_rate, speed * yaw_rate, 0.0) - c_bn.transpose() * Vector3::new(0.0, 0.0, g);
+        let f =
+            Vector3::new(speed_rate, speed * yaw_rate, 0.0) - c_bn.transpose() * Vector3::new(0.0, 0.0, g);
         // ψ̇ = ω_z cos φ / cos θ + …: at ω_x = ω_y = 0, ω_z = ψ̇ cos θ / cos φ.
         let w = Vector3::new(0.0, 0.0, yaw_rate * rpy.y.cos() / rpy.x.cos());
         InMotionInput {
@@ -259,7 +261,11 @@ mod tests {
             i.speed_rate_mps2 += 0.05 * rng.normal();
             i.mean_f_b_mps2 += rng.vec3(0.01);
             let a = align_in_motion(&i, 1.0).unwrap();
-            let e = Vector3::new(a.roll_rad - rpy.x, a.pitch_rad - rpy.y, crate::rotation::wrap_pi(a.yaw_rad - rpy.z));
+            let e = Vector3::new(
+                a.roll_rad - rpy.x,
+                a.pitch_rad - rpy.y,
+                crate::rotation::wrap_pi(a.yaw_rad - rpy.z),
+            );
             z2 += e.component_div(&a.std_rpy_rad).map(|x| x * x);
             n += 1.0;
         }

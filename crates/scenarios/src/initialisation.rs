@@ -76,7 +76,8 @@ pub struct AlignmentStd {
 /// The mode that is run: `auto` with the position, the velocity and the attitude all given is
 /// `given` (what a scenario without `initial.mode` meant before `auto` existed).
 pub fn effective_mode(i: &InitialConfig) -> InitialMode {
-    let full = i.position_lat_lon_deg_h_m.is_some() && i.velocity_ned_mps.is_some() && i.attitude_rpy_deg.is_some();
+    let full =
+        i.position_lat_lon_deg_h_m.is_some() && i.velocity_ned_mps.is_some() && i.attitude_rpy_deg.is_some();
     match i.mode {
         InitialMode::Auto if full => InitialMode::Given,
         m => m,

@@ -358,7 +358,8 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
     let process = InsProcess::with_extra(noise, sc.imu_model.position_method, &layout, &extra)
         .map_err(|e| l.invalid("imu_model", e))?;
     let mut p0 = initial_covariance(l, &layout, &blocks, &extra);
-    let (o_pos, o_vel, o_att) = (layout.offset(blocks.pos), layout.offset(blocks.vel), layout.offset(blocks.att));
+    let (o_pos, o_vel, o_att) =
+        (layout.offset(blocks.pos), layout.offset(blocks.vel), layout.offset(blocks.att));
     crate::initialisation::widen_covariance(&mut p0, init.std.as_ref(), o_pos, o_vel, o_att);
     state.extra = extra;
     let mut filter = Filter::new(

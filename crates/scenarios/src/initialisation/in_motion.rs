@@ -44,7 +44,11 @@ const MAX_GAP_S: f64 = 2.0;
 
 /// The IMU position under an antenna at `antenna` with the attitude `rpy_rad` and the lever
 /// arm `lever_m` (body FRD): `r_imu = r_ant − C_b^n l^b` (Groves 2013 eq. 14.36).
-pub(super) fn antenna_to_imu(antenna: &ins_models::Geodetic, rpy_rad: &Vector3<f64>, lever_m: &Vector3<f64>) -> ins_models::Geodetic {
+pub(super) fn antenna_to_imu(
+    antenna: &ins_models::Geodetic,
+    rpy_rad: &Vector3<f64>,
+    lever_m: &Vector3<f64>,
+) -> ins_models::Geodetic {
     offset_ned(antenna, &(-(euler_to_dcm(rpy_rad) * lever_m)))
 }
 
@@ -60,7 +64,8 @@ fn central_velocity(f: &[GnssFix], j: usize) -> Option<(Vector3<f64>, Vector3<f6
     if !(dt > 0.0 && b.t_s - fix.t_s <= MAX_GAP_S && fix.t_s - a.t_s <= MAX_GAP_S) {
         return None;
     }
-    let std = (a.pos_std_m.component_mul(&a.pos_std_m) + b.pos_std_m.component_mul(&b.pos_std_m)).map(f64::sqrt)
+    let std = (a.pos_std_m.component_mul(&a.pos_std_m) + b.pos_std_m.component_mul(&b.pos_std_m))
+        .map(f64::sqrt)
         / dt;
     Some((ned_difference(&a.pos, &b.pos) / dt, std))
 }
@@ -75,7 +80,11 @@ fn moving(f: &[GnssFix], j: usize) -> bool {
 
 /// Time of the first fix at or after `t0_s − 1 s` (and within `max_wait_s`) where the GNSS shows
 /// the vehicle moving; `None` when it never does (or there is no GNSS).
-pub(super) fn motion_start(gnss: &mut GnssPrefix, t0_s: f64, max_wait_s: f64) -> Result<Option<f64>, ScenarioError> {
+pub(super) fn motion_start(
+    gnss: &mut GnssPrefix,
+    t0_s: f64,
+    max_wait_s: f64,
+) -> Result<Option<f64>, ScenarioError> {
     let mut j = gnss.through(t0_s)?.partition_point(|f| f.t_s < t0_s - 1.0);
     while let Some(fix) = gnss.get(j)? {
         if fix.t_s - t0_s > max_wait_s {
@@ -173,13 +182,18 @@ pub(super) fn align(
         if f[2].t_s - first.t_s > a.max_wait_s {
             return Err(l.invalid(
                 "initial.alignment.max_wait_s",
-                format!("no steady motion for the in-motion alignment within {} s of the start", a.max_wait_s),
+                format!(
+                    "no steady motion for the in-motion alignment within {} s of the start",
+                    a.max_wait_s
+                ),
             ));
         }
         let gaps_ok = f.windows(2).all(|p| p[1].t_s > p[0].t_s && p[1].t_s - p[0].t_s <= MAX_GAP_S);
         let vels: Vec<_> = (1..4).filter_map(|i| central_velocity(&f, i)).collect();
         let fast = vels.len() == 3
-            && vels.iter().all(|(v, _)| heading_from_velocity(v, a.gnss_min_speed_mps.max(REST_SPEED_MPS)).is_some());
+            && vels
+                .iter()
+                .all(|(v, _)| heading_from_velocity(v, a.gnss_min_speed_mps.max(REST_SPEED_MPS)).is_some());
         let (t_lo, t_a, t_hi) = (f[1].t_s, f[2].t_s, f[3].t_s);
         if !(gaps_ok && fast && t_lo >= first.t_s - 1e-9) {
             k += 1;
@@ -236,15 +250,14 @@ pub(super) fn align(
             accel_bias_std_mps2,
             gyro_bias_std_radps,
         };
-        let bad = |e: String| l.invalid("initial.mode", format!("in-motion alignment at t = {t_a:.3} s: {e}"));
+        let bad =
+            |e: String| l.invalid("initial.mode", format!("in-motion alignment at t = {t_a:.3} s: {e}"));
         // Antenna → IMU velocity with the attitude of a first pass.
         let first_pass = align_in_motion(&input, a.gnss_min_speed_mps).map_err(bad)?;
-        let c_bn =
-            euler_to_dcm(&Vector3::new(first_pass.roll_rad, first_pass.pitch_rad, first_pass.yaw_rad));
+        let c_bn = euler_to_dcm(&Vector3::new(first_pass.roll_rad, first_pass.pitch_rad, first_pass.yaw_rad));
         input.vel_n_mps = v0 - c_bn * m.w.cross(&lever);
         let al = align_in_motion(&input, a.gnss_min_speed_mps).map_err(bad)?;
         let rpy = Vector3::new(al.roll_rad, al.pitch_rad, al.yaw_rad);
-        let c_bn = euler_to_dcm(&rpy);
         // The filter starts at the sample nearest t_a; position and velocity moved to it.
         let (i0, start) = buf
             .iter()
@@ -261,7 +274,9 @@ pub(super) fn align(
         let std = AlignmentStd {
             position_ned_m: f[2].pos_std_m.map(|s| s.hypot(arm * att_max)).into(),
             velocity_ned_mps: Some(
-                vel_std.map(|s| s.hypot(m.w.norm() * arm * att_max).hypot(input.speed_rate_std_mps2 * dt)).into(),
+                vel_std
+                    .map(|s| s.hypot(m.w.norm() * arm * att_max).hypot(input.speed_rate_std_mps2 * dt))
+                    .into(),
             ),
             attitude_ned_rad: [att_h, att_h, al.std_rpy_rad.z],
         };

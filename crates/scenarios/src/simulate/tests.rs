@@ -442,3 +442,51 @@ fn simulate_preset_full_run() {
     );
     assert!(h(&summary.navfuse) < h(&summary.gnss_alone));
 }
+
+/// A drive that starts while moving (`initial_speed_mps`): the truth moves from the first
+/// instant, its velocity is the derivative of its position, the exact increments mechanized
+/// from the initial truth follow it, and the generated scenario starts at the moving truth.
+#[test]
+fn simulate_moving_start_is_consistent() {
+    use Segment::*;
+    let mut cfg = short_config(11);
+    cfg.trajectory.initial_speed_mps = 15.0;
+    cfg.trajectory.segments = vec![
+        Turn { duration_s: 20.0, yaw_rate_deg_per_s: 3.0 },
+        Accelerate { duration_s: 10.0, accel_mps2: -0.5 },
+        Climb { duration_s: 20.0, grade: 0.04 },
+        Cruise { duration_s: 10.0 },
+    ];
+    let traj = ok(cfg.trajectory.build());
+    let p0 = traj.pva(0.0);
+    let psi = cfg.trajectory.initial_heading_deg.to_radians();
+    assert!((p0.vel_n - Vector3::new(15.0 * psi.cos(), 15.0 * psi.sin(), 0.0)).norm() < 1e-12);
+    assert!(!traj.is_static(0.0));
+    // Velocity = derivative of the position (central difference over ±5 ms) at the start.
+    let h = 0.005;
+    let d = ned_difference(&traj.pva(0.0).pos, &traj.pva(2.0 * h).pos) / (2.0 * h);
+    assert!((d - traj.pva(h).vel_n).norm() < 1e-6, "{d} vs {}", traj.pva(h).vel_n);
+    // Mechanization of the exact increments from the initial truth.
+    let dt = 0.005;
+    let mut pva = p0;
+    let mut prev = exact_increment(&traj, -dt, 0.0, 1);
+    for k in 1..=(60.0 / dt) as usize {
+        let cur = exact_increment(&traj, (k - 1) as f64 * dt, k as f64 * dt, 1);
+        pva = mechanize(&pva, &prev, &cur, PositionMethod::Quaternion);
+        prev = cur;
+    }
+    let truth = traj.pva(60.0);
+    let err = ned_difference(&truth.pos, &pva.pos).norm();
+    assert!(err < 0.01, "position error after 60 s {err} m");
+    assert!((truth.vel_n - pva.vel_n).norm() < 1e-3);
+    // The written scenario starts at the moving truth of the first IMU epoch.
+    let dir = ok(tempfile::tempdir());
+    let out = ok(simulate(&cfg, dir.path()));
+    let text = ok(std::fs::read_to_string(&out.scenario_path));
+    let line = text.lines().find(|l| l.trim_start().starts_with("velocity_ned_mps:")).unwrap_or("");
+    let v: Vec<f64> = line.split(['[', ']', ',']).filter_map(|x| x.trim().parse().ok()).collect();
+    let first = traj.pva(1.0 / cfg.imu.rate_hz).vel_n;
+    assert_eq!(v.len(), 3, "{line}");
+    assert!((Vector3::new(v[0], v[1], v[2]) - first).norm() < 1e-9, "{line}");
+    assert!(text.contains("  mode: given"));
+}
