@@ -18,6 +18,10 @@ use ins_models::GnssFix;
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
+/// Velocity std (m/s, each axis) used for a fix whose file gives none, when `std_mps` is not
+/// set.
+pub const DEFAULT_STD_MPS: f64 = 0.1;
+
 fn default_scale() -> f64 {
     1.0
 }
@@ -118,7 +122,7 @@ impl Measurement<InsState> for GnssVelocity {
         rt.staged = rt
             .cursor
             .take(t_s, tol_s)
-            .and_then(|f| Some((f.vel_n?, f.vel_std_mps.unwrap_or(Vector3::repeat(0.1)))));
+            .and_then(|f| Some((f.vel_n?, f.vel_std_mps.unwrap_or(Vector3::repeat(DEFAULT_STD_MPS)))));
         // A read error is reported by `linearize`.
         rt.staged.is_some() || rt.cursor.error().is_some()
     }

@@ -2,7 +2,9 @@
 //!
 //! - [`Evaluator`]: the solution streams in epoch by epoch (it is never stored); every
 //!   reference epoch inside the solution span is scored by interpolating the solution to it.
-//! - [`evaluate_gnss`]: GNSS alone, the reference interpolated to each GNSS epoch.
+//! - [`evaluate_gnss`]: GNSS alone, the reference interpolated to each GNSS epoch
+//!   ([`reference_at`], the one reference interpolator, also used by the outage scores and
+//!   the initialisation from the reference).
 //! - [`Metrics`]: RMSE per axis N/E/D, horizontal, vertical and 3-D, maxima, velocity and
 //!   attitude RMSE, share of the epochs inside ±3σ; errors are solution − reference in NED
 //!   metres at the reference point.
@@ -13,6 +15,7 @@
 mod evaluator;
 mod metrics;
 mod nav_file;
+mod reference;
 mod table;
 
 #[cfg(test)]
@@ -21,4 +24,5 @@ mod tests;
 pub use evaluator::{evaluate_gnss, Evaluator, DEFAULT_MAX_SOLUTION_GAP_S, MAX_REFERENCE_GAP_S};
 pub use metrics::{Metrics, Ned, Rpy, Within3Sigma};
 pub use nav_file::{evaluate_nav, read_nav_solution, read_nav_std, NavEpoch, NavFileError, NavStdEpoch};
+pub use reference::reference_at;
 pub use table::comparison_table;

@@ -100,6 +100,12 @@ pub fn load_kfgins(path: &Path) -> Result<(LoadedScenario, Vec<String>), Scenari
         file: path.to_path_buf(),
         message: format!("cannot read configuration: {e}"),
     })?;
+    parse_kfgins(path, text)
+}
+
+/// [`load_kfgins`] on the text of a configuration already read; `path` names it in messages
+/// and anchors its relative paths.
+pub fn parse_kfgins(path: &Path, text: String) -> Result<(LoadedScenario, Vec<String>), ScenarioError> {
     let (cfg, warnings) = KfginsConfig::from_str_named(&text, path)?;
     let scenario = scenario_from_kfgins(&cfg, path);
     let loaded = LoadedScenario { scenario, path: path.to_path_buf(), text };

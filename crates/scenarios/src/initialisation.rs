@@ -6,7 +6,8 @@
 use crate::error::ScenarioError;
 use crate::load::LoadedScenario;
 use crate::readers::ImuReader;
-use crate::run::{reference_at, DEG};
+use crate::evaluation::reference_at;
+use crate::run::DEG;
 use crate::schema::{HeadingSource, InitialMode};
 use ins_models::alignment::{coarse_align, heading_from_velocity, CoarseAlignment};
 use ins_models::earth::{gravity, ned_difference};

@@ -445,11 +445,15 @@ fn line_of_key(text: &str, key: &str) -> Option<usize> {
         .map(|i| i + 1)
 }
 
-/// True when `text` looks like a KF-GINS configuration (a YAML mapping with the keys
-/// `imupath` and `imunoise`).
+/// True when `text` looks like a KF-GINS configuration: a YAML mapping with one of the keys
+/// KF-GINS reads and without navfuse's `data` (the two sets of top-level keys do not meet),
+/// so that a configuration missing a key (`imupath`) is reported as KF-GINS's missing key,
+/// not as a scenario's unknown one.
 pub fn is_kfgins_config(text: &str) -> bool {
     match crate::yaml::from_str::<crate::yaml::Value>(text) {
-        Ok(v) => v.as_mapping().is_some_and(|m| m.contains_key("imupath") && m.contains_key("imunoise")),
+        Ok(v) => v.as_mapping().is_some_and(|m| {
+            !m.contains_key("data") && KNOWN_KEYS.iter().any(|k| m.contains_key(*k))
+        }),
         Err(_) => false,
     }
 }
@@ -547,6 +551,7 @@ antlever:  [ 0.136, -0.301, -0.184 ]
         assert!(is_kfgins_config(EXAMPLE));
         assert!(!is_kfgins_config("imu:\n  format: kfgins\n"));
         assert!(!is_kfgins_config(": : :"));
+        assert!(!is_kfgins_config("data:\n  imu: {}\ninitpos: [1, 2, 3]\n"));
         let (c, w) = parse(EXAMPLE).unwrap_or_else(|e| panic!("{e}"));
         assert!(w.is_empty(), "{w:?}");
         assert_eq!(c.imupath, "./dataset/Leador-A15.txt");
@@ -634,6 +639,17 @@ antlever:  [ 0.136, -0.301, -0.184 ]
         assert!(parse("- 1\n- 2\n").is_err());
         let e = parse("imupath: [\n").err().unwrap_or_else(|| panic!("should fail"));
         assert!(e.line.is_some(), "{e}");
+    }
+
+    #[test]
+    fn kfgins_config_missing_imupath_is_reported_as_missing() {
+        let text = EXAMPLE.replace("imupath: \"./dataset/Leador-A15.txt\"", "");
+        assert!(!text.contains("imupath"), "the example's imupath line changed");
+        assert!(is_kfgins_config(&text), "still a KF-GINS configuration without imupath");
+        let e = parse(&text).err().unwrap_or_else(|| panic!("should fail"));
+        assert_eq!(e.key.as_deref(), Some("imupath"), "{e}");
+        assert!(e.message.contains("missing"), "{e}");
+        assert!(!e.to_string().contains("gnsspath"), "{e}");
     }
 
     #[test]

@@ -361,6 +361,49 @@ pub fn locate_list_item(text: &str, key: &str, index: usize) -> Option<usize> {
     None
 }
 
+/// Finds the 1-based line of a dotted key path with list indices
+/// (`trajectory.segments[2].duration_s`): [`locate_key`] up to the list, its item `index`
+/// (block style, `- ` items), then the rest of the path inside that item (on the item's own
+/// line for flow mappings). Falls back to the deepest part found.
+pub fn locate_path(text: &str, dotted: &str) -> Option<usize> {
+    let Some((list, rest)) = dotted.split_once('[') else { return locate_key(text, dotted) };
+    let list_line = locate_key(text, list)?;
+    let Some((index, field)) = rest.split_once(']').and_then(|(i, f)| Some((i.parse::<usize>().ok()?, f))) else {
+        return Some(list_line);
+    };
+    let field = field.trim_start_matches('.').split(['.', '[']).next().unwrap_or("");
+    let lines: Vec<&str> = text.lines().collect();
+    let list_indent = indent_of(lines.get(list_line - 1)?);
+    // Indentation of the list's items, items seen, and the line index of item `index`.
+    let (mut item_indent, mut items, mut item) = (None, 0, None);
+    for (i, line) in lines.iter().enumerate().skip(list_line) {
+        let t = line.trim_start();
+        if t.is_empty() || t.starts_with('#') {
+            continue;
+        }
+        let ind = indent_of(line);
+        let is_item = t.starts_with("- ") || t == "-";
+        if ind < list_indent || (ind == list_indent && !is_item) {
+            break;
+        }
+        if is_item && *item_indent.get_or_insert(ind) == ind {
+            if item.is_some() {
+                break;
+            }
+            if items == index {
+                if field.is_empty() || line.contains(&format!("{field}:")) {
+                    return Some(i + 1);
+                }
+                item = Some(i);
+            }
+            items += 1;
+        } else if item.is_some() && !field.is_empty() && is_key_line(line, field) {
+            return Some(i + 1);
+        }
+    }
+    item.map(|at| at + 1).or(Some(list_line))
+}
+
 /// Fresh copies of the scenario's measurement plug-ins (a JSON round trip through their
 /// typetag registration, so every run starts from the configuration, not from a used model).
 pub fn measurements_of(
@@ -396,5 +439,14 @@ mod tests {
         assert_eq!(locate_key(text, "initial.std.position_ned_m"), Some(7));
         assert_eq!(locate_list_item(text, "measurements", 1), Some(10));
         assert_eq!(locate_key(text, "time.start_s"), Some(12));
+        assert_eq!(locate_path(text, "measurements[1].gnss_velocity"), Some(10));
+        assert_eq!(locate_path(text, "measurements[1].std_scale"), Some(11));
+        assert_eq!(locate_path(text, "measurements[0]"), Some(9));
+        let sim = "trajectory:\n  ramp_s: 1\n  segments:\n    - static: { duration_s: 20 }\n    - accelerate:\n        duration_s: 10\n        accel_mps2: 1\n    - turn: { duration_s: 0, yaw_rate_deg_per_s: 3 }\nimu: { rate_hz: 100 }\n";
+        assert_eq!(locate_path(sim, "trajectory.segments[2].duration_s"), Some(8));
+        assert_eq!(locate_path(sim, "trajectory.segments[1].accel_mps2"), Some(7));
+        assert_eq!(locate_path(sim, "trajectory.segments[0].static"), Some(4));
+        assert_eq!(locate_path(sim, "imu.rate_hz"), Some(9));
+        assert_eq!(locate_path(sim, "trajectory.ramp_s"), Some(2));
     }
 }

@@ -3,7 +3,7 @@
 //! reference inside each window (maximum and end-of-outage horizontal and vertical error, and
 //! their mean, RMS and maximum over the outages).
 
-use crate::run::reference_at;
+use crate::evaluation::reference_at;
 use ins_models::earth::ned_difference;
 use ins_models::{Geodetic, GnssFix, ReferencePoint};
 use serde::{Deserialize, Serialize};

@@ -15,7 +15,7 @@ use crate::output::{
 use crate::readers::{load_reference, GnssReader, ImuReader};
 use crate::schema::ImuModelConfig;
 use crate::streams::{
-    count_outages, gnss_series, scan_gnss, scan_speed, speed_series, GnssScan, OutageCount,
+    count_outages, gnss_series, gnss_std_use, scan_gnss, scan_speed, speed_series, GnssScan, OutageCount,
 };
 use estimator_core::{Filter, FilterOptions, MeasurementStats, StateLayout};
 use ins_models::earth::gravity;
@@ -23,7 +23,7 @@ use ins_models::process::{ImuNoise, InsProcess};
 use ins_models::rotation::quaternion_to_euler;
 use ins_models::state::{names, ExtraBlockSpec, ExtraStates, ImuErrorBlocks, ImuErrors, InsBlocks, InsState};
 use ins_models::static_detector::{precision_recall, StaticDetector, StaticStatsBuilder};
-use ins_models::{Geodetic, GnssFix, ReferencePoint};
+use ins_models::{GnssFix, ReferencePoint};
 use measurements::{SensorData, Series};
 use nalgebra::{DMatrix, Vector3};
 use serde::Serialize;
@@ -174,37 +174,6 @@ pub fn state_columns(layout: &StateLayout) -> StateColumns {
     )
 }
 
-/// Linear interpolation of a reference trajectory at `t_s` (None outside it or in a gap > 2 s).
-pub fn reference_at(reference: &[ReferencePoint], t_s: f64) -> Option<ReferencePoint> {
-    let i = reference.partition_point(|r| r.t_s < t_s);
-    if i < reference.len() && (reference[i].t_s - t_s).abs() < 1e-9 {
-        return Some(reference[i]);
-    }
-    if i == 0 || i >= reference.len() {
-        return None;
-    }
-    let (a, b) = (&reference[i - 1], &reference[i]);
-    if b.t_s - a.t_s > 2.0 {
-        return None;
-    }
-    let w = (t_s - a.t_s) / (b.t_s - a.t_s);
-    let lerp = |x: f64, y: f64| x + w * (y - x);
-    let ang = |x: f64, y: f64| x + w * ins_models::rotation::wrap_pi(y - x);
-    Some(ReferencePoint {
-        t_s,
-        pos: Geodetic::new(
-            lerp(a.pos.lat_rad, b.pos.lat_rad),
-            lerp(a.pos.lon_rad, b.pos.lon_rad),
-            lerp(a.pos.h_m, b.pos.h_m),
-        ),
-        vel_n: a.vel_n.zip(b.vel_n).map(|(u, v)| u + (v - u) * w),
-        rpy_rad: a
-            .rpy_rad
-            .zip(b.rpy_rad)
-            .map(|(u, v)| Vector3::new(ang(u.x, v.x), ang(u.y, v.y), ang(u.z, v.z))),
-    })
-}
-
 fn initial_covariance(
     l: &LoadedScenario,
     layout: &StateLayout,
@@ -269,7 +238,7 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
     let gnss_file = sc.data.gnss.as_ref().map(|src| (src, l.resolve(&src.path)));
     let gnss_scan = match &gnss_file {
         Some((src, path)) => {
-            let scan = scan_gnss(src, path, sc.data.reference.is_some())?;
+            let scan = scan_gnss(src, path, sc.data.reference.is_some(), gnss_std_use(&sc.measurements))?;
             warnings.extend(scan.warnings.iter().map(|w| w.to_string()));
             scan
         }

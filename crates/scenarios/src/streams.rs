@@ -12,9 +12,9 @@
 //! and so does a file that ends before the number of samples the load pass counted.
 
 use crate::outages::in_outage;
-use crate::readers::{GnssReader, GnssSource, ReadError, ReadWarning, SpeedReader, SpeedSource};
+use crate::readers::{GnssReader, GnssSource, GnssStdUse, ReadError, ReadWarning, SpeedReader, SpeedSource};
 use ins_models::{GnssFix, SpeedSample};
-use measurements::{SampleStream, Series, SeriesError};
+use measurements::{InsMeasurement, SampleStream, Series, SeriesError};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -31,10 +31,25 @@ pub struct GnssScan {
     pub all: Option<Vec<GnssFix>>,
 }
 
+/// Which GNSS std the `measurements` take from the file: the position std when a
+/// `gnss_position` has no fixed `std_m`, the velocity std when a `gnss_velocity` has no fixed
+/// `std_mps` (read from their configuration, the form a scenario file gives them).
+pub fn gnss_std_use(measurements: &[Box<dyn InsMeasurement>]) -> GnssStdUse {
+    let mut u = GnssStdUse { position: false, velocity: false };
+    for m in measurements {
+        let Ok(v) = serde_json::to_value(m) else { return GnssStdUse::default() };
+        let unset = |kind: &str, key: &str| v.get(kind).is_some_and(|c| c.get(key).is_none_or(|s| s.is_null()));
+        u.position |= unset("gnss_position", "std_m");
+        u.velocity |= unset("gnss_velocity", "std_mps");
+    }
+    u
+}
+
 /// Reads the GNSS file `path` described by `src` once, streaming: validates it, counts its
-/// fixes and collects its warnings; keeps the fixes only if `keep` is true.
-pub fn scan_gnss(src: &GnssSource, path: &Path, keep: bool) -> Result<GnssScan, ReadError> {
-    let mut reader = GnssReader::open(src, path)?;
+/// fixes and collects its warnings (about the std in `std_use`, [`gnss_std_use`]); keeps the
+/// fixes only if `keep` is true.
+pub fn scan_gnss(src: &GnssSource, path: &Path, keep: bool, std_use: GnssStdUse) -> Result<GnssScan, ReadError> {
+    let mut reader = GnssReader::open(src, path)?.with_std_use(std_use);
     let mut scan = GnssScan { all: keep.then(Vec::new), ..GnssScan::default() };
     for fix in reader.by_ref() {
         let fix = fix?;
@@ -197,7 +212,7 @@ mod tests {
         let p = write_fixes(dir.path(), 50);
         let src = kfgins_src();
         let (loaded, warnings) = load_gnss(&src, &p).unwrap_or_else(|e| panic!("{e}"));
-        let scan = scan_gnss(&src, &p, false).unwrap_or_else(|e| panic!("{e}"));
+        let scan = scan_gnss(&src, &p, false, GnssStdUse::default()).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!((scan.fixes, scan.last_t_s), (50, Some(149.0)));
         assert_eq!(scan.warnings, warnings);
         assert!(
@@ -256,7 +271,7 @@ mod tests {
         let mut text = std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{e}"));
         text = text.replacen("103 30.0003 114.1 20.3 0 0.4 0.8", "103 30.0003 114.1 20.3 0 nan 0.8", 1);
         std::fs::write(&p, &text).unwrap_or_else(|e| panic!("{e}"));
-        let e = scan_gnss(&src, &p, false).err().map(|e| e.to_string()).unwrap_or_default();
+        let e = scan_gnss(&src, &p, false, GnssStdUse::default()).err().map(|e| e.to_string()).unwrap_or_default();
         assert!(e.contains("g.txt:4") && e.contains("std_e"), "{e}");
         let mut c = SeriesCursor::open(&series);
         assert_eq!(c.take(100.0, 1e-3).map(|f| f.t_s), Some(100.0));
@@ -329,5 +344,42 @@ mod tests {
         std::fs::write(&gnss, &text).unwrap_or_else(|e| panic!("{e}"));
         let summary = crate::run(&loaded, crate::RunOptions::default()).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(summary.gnss_fixes, lines.len());
+    }
+
+    fn measurements(yaml: &str) -> Vec<Box<dyn InsMeasurement>> {
+        crate::yaml::from_str(yaml).unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    #[test]
+    fn gnss_std_warnings_only_for_the_std_in_use() {
+        // The default run: the position std comes from the file, the velocity std is fixed.
+        let default: crate::Scenario =
+            crate::yaml::from_str(include_str!("../../../scenarios/kingston/default.yaml"))
+                .unwrap_or_else(|e| panic!("{e}"));
+        let u = gnss_std_use(&default.measurements);
+        assert_eq!(u, GnssStdUse { position: true, velocity: false });
+        // A file with velocities and neither position nor velocity std.
+        let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+        let p = dir.path().join("g.txt");
+        let text: String = (0..5).map(|k| format!("{} 30.0 114.0 20 0.1 0.2 0.0\n", 100 + k)).collect();
+        std::fs::write(&p, text).unwrap_or_else(|e| panic!("{e}"));
+        let src: GnssSource = crate::yaml::from_str(
+            "format: text\npath: g.txt\ntime_column: 0\nlat_column: 1\nlon_column: 2\nheight_column: 3\nvel_columns: [4, 5, 6]\n",
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+        let warn = |m: &str| -> Vec<String> {
+            let scan = scan_gnss(&src, &p, false, gnss_std_use(&measurements(m))).unwrap_or_else(|e| panic!("{e}"));
+            scan.warnings.iter().map(|w| w.to_string()).collect()
+        };
+        let from_file = warn("- gnss_position: {}\n- gnss_velocity: {}\n");
+        assert_eq!(from_file.len(), 2, "{from_file:?}");
+        assert!(from_file[0].contains("pos_std_floor_m"), "{from_file:?}");
+        assert!(from_file[1].contains("gnss_velocity uses 0.1 m/s"), "{from_file:?}");
+        let fixed = warn("- gnss_position: {std_m: [1, 1, 2]}\n- gnss_velocity: {std_mps: [0.3, 0.3, 0.3]}\n");
+        assert!(fixed.is_empty(), "{fixed:?}");
+        let velocity_fixed = warn("- gnss_position: {}\n- gnss_velocity: {std_mps: [0.3, 0.3, 0.3]}\n");
+        assert_eq!(velocity_fixed.len(), 1, "{velocity_fixed:?}");
+        assert!(velocity_fixed[0].contains("pos_std_floor_m"), "{velocity_fixed:?}");
+        assert!(warn("[]").is_empty());
     }
 }

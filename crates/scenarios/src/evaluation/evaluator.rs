@@ -2,6 +2,7 @@
 //! and [`evaluate_gnss`]: scores GNSS fixes alone.
 
 use super::metrics::{Accumulator, Metrics};
+use super::reference::reference_at;
 use ins_models::earth::ned_difference;
 use ins_models::rotation::wrap_pi;
 use ins_models::types::{Geodetic, GnssFix, ReferencePoint};
@@ -191,17 +192,8 @@ impl Evaluator {
     }
 }
 
-/// Linear interpolation of two geodetic positions (longitude across ±180° handled).
-fn lerp_geodetic(a: &Geodetic, b: &Geodetic, lambda: f64) -> Geodetic {
-    Geodetic::new(
-        a.lat_rad + lambda * (b.lat_rad - a.lat_rad),
-        wrap_pi(a.lon_rad + lambda * wrap_pi(b.lon_rad - a.lon_rad)),
-        a.h_m + lambda * (b.h_m - a.h_m),
-    )
-}
-
 /// Scores GNSS fixes alone against a reference: the reference is interpolated linearly to
-/// each GNSS epoch; fixes outside the reference span, inside a reference gap longer than
+/// each GNSS epoch ([`reference_at`]); fixes outside the reference span, inside a reference gap longer than
 /// [`MAX_REFERENCE_GAP_S`], or with a non-finite time or position are skipped. Position errors
 /// always; velocity errors when the fix and the reference both have velocity. The 3σ shares
 /// use the fix's own std. No attitude.
@@ -220,32 +212,12 @@ pub fn evaluate_gnss(fixes: &[GnssFix], reference: &[ReferencePoint]) -> Metrics
         if !fix.t_s.is_finite() || !fix.pos.is_finite() {
             continue;
         }
-        let Some((pos, vel)) = reference_at(&reference, fix.t_s) else { continue };
-        let err = ned_difference(&pos, &fix.pos);
+        let Some(r) = reference_at(&reference, fix.t_s) else { continue };
+        let err = ned_difference(&r.pos, &fix.pos);
         acc.add_pos(fix.t_s, &err, Some(&fix.pos_std_m));
-        if let (Some(fv), Some(rv)) = (fix.vel_n, vel) {
+        if let (Some(fv), Some(rv)) = (fix.vel_n, r.vel_n) {
             acc.vel.add(&(fv - rv), fix.vel_std_mps.as_ref());
         }
     }
     acc.finish()
-}
-
-/// The reference position and velocity (if both neighbours have one) at time `t_s`.
-fn reference_at(reference: &[ReferencePoint], t_s: f64) -> Option<(Geodetic, Option<Vector3<f64>>)> {
-    let i = reference.partition_point(|r| r.t_s < t_s);
-    let r1 = reference.get(i)?;
-    if r1.t_s == t_s {
-        return Some((r1.pos, r1.vel_n));
-    }
-    let r0 = reference.get(i.checked_sub(1)?)?;
-    let dt = r1.t_s - r0.t_s;
-    if dt > MAX_REFERENCE_GAP_S || dt <= 0.0 {
-        return None;
-    }
-    let lambda = (t_s - r0.t_s) / dt;
-    let vel = match (r0.vel_n, r1.vel_n) {
-        (Some(a), Some(b)) => Some(a + (b - a) * lambda),
-        _ => None,
-    };
-    Some((lerp_geodetic(&r0.pos, &r1.pos, lambda), vel))
 }

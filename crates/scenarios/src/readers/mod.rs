@@ -81,6 +81,24 @@ enum GnssParser {
     Rtklib(Box<rtklib::RtkParser>),
 }
 
+/// Which standard deviations of a GNSS file the measurements take (the GNSS warnings about
+/// missing or floored std are given only for what is used).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct GnssStdUse {
+    /// A position measurement uses the file's position std (no fixed `std_m`), so the floor
+    /// `pos_std_floor_m` matters.
+    pub position: bool,
+    /// A velocity measurement uses the file's velocity std (no fixed `std_mps`).
+    pub velocity: bool,
+}
+
+impl Default for GnssStdUse {
+    /// Not known: every warning.
+    fn default() -> Self {
+        Self { position: true, velocity: true }
+    }
+}
+
 /// Datum, offset, quality filter and floors of the fixes of one file, one fix at a time, and
 /// the counts behind its warnings.
 #[derive(Debug)]
@@ -97,6 +115,7 @@ struct GnssFinisher {
     dropped_q: WarningCounter,
     zero_pos: WarningCounter,
     zero_vel: WarningCounter,
+    std_use: GnssStdUse,
 }
 
 impl GnssFinisher {
@@ -113,6 +132,7 @@ impl GnssFinisher {
             dropped_q: WarningCounter::default(),
             zero_pos: WarningCounter::default(),
             zero_vel: WarningCounter::default(),
+            std_use: GnssStdUse::default(),
         }
     }
 
@@ -155,7 +175,8 @@ impl GnssFinisher {
     /// The warnings, once per kind, about the fixes finished so far.
     fn warnings(&self, path: &Path) -> Vec<ReadWarning> {
         let mut warnings = Vec::new();
-        if self.first.is_some_and(|(std, _, _)| !std) {
+        let GnssStdUse { position, velocity } = self.std_use;
+        if position && self.first.is_some_and(|(std, _, _)| !std) {
             warnings.push(ReadWarning::file(
                 path,
                 format!(
@@ -164,16 +185,29 @@ impl GnssFinisher {
                 ),
             ));
         }
-        if self.first.is_some_and(|(_, vel, vel_std)| vel && !vel_std) {
-            warnings
-                .push(ReadWarning::file(path, "velocity without standard deviation: vel_std_mps left unset"));
+        if velocity && self.first.is_some_and(|(_, vel, vel_std)| vel && !vel_std) {
+            warnings.push(ReadWarning::file(
+                path,
+                format!(
+                    "velocity without standard deviation: gnss_velocity uses {} m/s (set its std_mps)",
+                    measurements::gnss_velocity::DEFAULT_STD_MPS
+                ),
+            ));
         }
-        self.zero_pos.flush(
-            path,
-            None,
-            &format!("epoch(s) with a zero position std, raised to pos_std_floor_m = {} m", self.pos_floor_m),
-            &mut warnings,
-        );
+        if position {
+            self.zero_pos.flush(
+                path,
+                None,
+                &format!(
+                    "epoch(s) with a zero position std, raised to pos_std_floor_m = {} m",
+                    self.pos_floor_m
+                ),
+                &mut warnings,
+            );
+        }
+        if !velocity {
+            return self.last_warnings(path, warnings);
+        }
         self.zero_vel.flush(
             path,
             None,
@@ -183,6 +217,11 @@ impl GnssFinisher {
             ),
             &mut warnings,
         );
+        self.last_warnings(path, warnings)
+    }
+
+    /// `warnings` and those about the epochs dropped or kept.
+    fn last_warnings(&self, path: &Path, mut warnings: Vec<ReadWarning>) -> Vec<ReadWarning> {
         if let Some(max) = self.max_quality {
             self.dropped_q.flush(
                 path,
@@ -195,6 +234,15 @@ impl GnssFinisher {
             warnings.push(ReadWarning::file(path, "no GNSS epoch kept"));
         }
         warnings
+    }
+}
+
+/// The text options of the GNSS file described by `src`.
+fn gnss_text_options(src: &GnssSource) -> Opts {
+    match src.format {
+        GnssFormat::Kfgins => Opts::default(),
+        GnssFormat::Text => src.text_options(),
+        GnssFormat::RtklibPos => rtklib::text_options(),
     }
 }
 
@@ -213,19 +261,32 @@ impl GnssReader {
     /// Open the GNSS file described by `src` at `path` (already resolved).
     pub fn open(src: &GnssSource, path: &Path) -> Result<Self, ReadError> {
         src.validate().map_err(|m| invalid(path, "GNSS", m))?;
-        let (lines, parser) = match src.format {
-            GnssFormat::Kfgins => {
-                (LineReader::open(path, Opts::default())?, GnssParser::Kfgins(kfgins::GnssParser::default()))
-            }
-            GnssFormat::Text => (
-                LineReader::open(path, src.text_options())?,
-                GnssParser::Text(generic::GnssParser::new(src, path)?),
-            ),
-            GnssFormat::RtklibPos => {
-                (LineReader::open(path, rtklib::text_options())?, GnssParser::Rtklib(Box::default()))
-            }
+        Self::with_lines(src, LineReader::open(path, gnss_text_options(src))?)
+    }
+
+    /// Read from any buffered source; `name` is used in messages (tests, fuzzing).
+    pub fn from_reader(
+        src: &GnssSource,
+        name: &Path,
+        reader: Box<dyn std::io::BufRead + Send>,
+    ) -> Result<Self, ReadError> {
+        src.validate().map_err(|m| invalid(name, "GNSS", m))?;
+        Self::with_lines(src, LineReader::from_reader(name, reader, gnss_text_options(src)))
+    }
+
+    fn with_lines(src: &GnssSource, lines: LineReader) -> Result<Self, ReadError> {
+        let parser = match src.format {
+            GnssFormat::Kfgins => GnssParser::Kfgins(kfgins::GnssParser::default()),
+            GnssFormat::Text => GnssParser::Text(generic::GnssParser::new(src, lines.file())?),
+            GnssFormat::RtklibPos => GnssParser::Rtklib(Box::default()),
         };
         Ok(Self { lines, parser, finisher: GnssFinisher::new(src), done: false })
+    }
+
+    /// Say which std the measurements take from the file (the warnings concern only those).
+    pub fn with_std_use(mut self, std_use: GnssStdUse) -> Self {
+        self.finisher.std_use = std_use;
+        self
     }
 
     /// The file read.
@@ -293,12 +354,37 @@ pub fn load_reference(
     path: &Path,
 ) -> Result<(Vec<ReferencePoint>, Vec<ReadWarning>), ReadError> {
     src.validate().map_err(|m| invalid(path, "reference", m))?;
+    reference_from_lines(src, LineReader::open(path, reference_text_options(src))?)
+}
+
+/// [`load_reference`] from any buffered source; `name` is used in messages (tests, fuzzing).
+pub fn load_reference_from(
+    src: &ReferenceSource,
+    name: &Path,
+    reader: Box<dyn std::io::BufRead + Send>,
+) -> Result<(Vec<ReferencePoint>, Vec<ReadWarning>), ReadError> {
+    src.validate().map_err(|m| invalid(name, "reference", m))?;
+    reference_from_lines(src, LineReader::from_reader(name, reader, reference_text_options(src)))
+}
+
+/// The text options of the reference file described by `src`.
+fn reference_text_options(src: &ReferenceSource) -> Opts {
+    match src.format {
+        ReferenceFormat::KfginsNav => Opts::default(),
+        ReferenceFormat::Text => src.text_options(),
+        ReferenceFormat::RtklibPos => rtklib::text_options(),
+    }
+}
+
+fn reference_from_lines(
+    src: &ReferenceSource,
+    mut lines: LineReader,
+) -> Result<(Vec<ReferencePoint>, Vec<ReadWarning>), ReadError> {
+    let file = lines.file().to_path_buf();
     let mut points = match src.format {
-        ReferenceFormat::KfginsNav => kfgins::read_nav(&mut LineReader::open(path, Opts::default())?)?,
-        ReferenceFormat::Text => {
-            generic::read_reference(src, &mut LineReader::open(path, src.text_options())?)?
-        }
-        ReferenceFormat::RtklibPos => read_rtklib_pos(path)?
+        ReferenceFormat::KfginsNav => kfgins::read_nav(&mut lines)?,
+        ReferenceFormat::Text => generic::read_reference(src, &mut lines)?,
+        ReferenceFormat::RtklibPos => rtklib::read_rtklib_pos_from(lines)?
             .epochs
             .iter()
             .map(|e| ReferencePoint { t_s: e.t_s, pos: e.pos, vel_n: e.vel_n, rpy_rad: None })
@@ -311,7 +397,7 @@ pub fn load_reference(
     }
     let mut warnings = Vec::new();
     if points.is_empty() {
-        warnings.push(ReadWarning::file(path, "no reference epoch in the file"));
+        warnings.push(ReadWarning::file(&file, "no reference epoch in the file"));
     }
     Ok((points, warnings))
 }
@@ -330,6 +416,17 @@ impl SpeedReader {
     pub fn open(src: &SpeedSource, path: &Path) -> Result<Self, ReadError> {
         src.validate().map_err(|m| invalid(path, "speed", m))?;
         let lines = LineReader::open(path, src.text_options())?;
+        Ok(Self { lines, parser: generic::SpeedParser::new(src), done: false })
+    }
+
+    /// Read from any buffered source; `name` is used in messages (tests, fuzzing).
+    pub fn from_reader(
+        src: &SpeedSource,
+        name: &Path,
+        reader: Box<dyn std::io::BufRead + Send>,
+    ) -> Result<Self, ReadError> {
+        src.validate().map_err(|m| invalid(name, "speed", m))?;
+        let lines = LineReader::from_reader(name, reader, src.text_options());
         Ok(Self { lines, parser: generic::SpeedParser::new(src), done: false })
     }
 

@@ -4,9 +4,10 @@
 //! line from there in place (no copy per line), and splits each data line into token spans
 //! (also reused), so that streaming a file of millions of lines does not allocate per line.
 //! It skips the first `header_lines` physical lines, blank lines and comment lines (after
-//! leading white space, starting with the comment prefix), tolerates CRLF line endings, and
-//! splits on white space or on commas. With [`Delimiter::Auto`] the choice is made once per
-//! file from the first data line: comma if it contains one, white space otherwise.
+//! leading white space, starting with the comment prefix), tolerates CRLF line endings and a
+//! leading UTF-8 byte-order mark, and splits on white space or on commas. With
+//! [`Delimiter::Auto`] the choice is made once per file from the first data line: comma if it
+//! contains one, white space otherwise.
 //!
 //! Each line is checked to be UTF-8 as it is found: the search for its end (eight bytes at a
 //! time) also tells whether it is all ASCII, which is valid UTF-8; only a line with other
@@ -67,6 +68,8 @@ const SLACK: usize = 64;
 /// Bytes from a token's start that [`fast_decimal`] looks at (as one fixed-size array: no
 /// bounds check per load).
 const TOKEN_WINDOW: usize = 32;
+/// The UTF-8 byte-order mark, skipped at the start of a file.
+const UTF8_BOM: &[u8] = b"\xEF\xBB\xBF";
 /// One in every byte.
 const ONES: u64 = 0x0101_0101_0101_0101;
 /// The high bit of every byte.
@@ -309,8 +312,12 @@ impl LineReader {
             }
             self.refill(&mut scan)?;
         };
-        let start = self.pos;
+        let mut start = self.pos;
         self.pos = nl_end;
+        // A UTF-8 byte-order mark (editors on Windows write one) is not part of the text.
+        if self.line_no == 0 && self.data[start..nl_end].starts_with(UTF8_BOM) {
+            start += UTF8_BOM.len();
+        }
         self.ascii = high & HIGHS == 0 && non_ascii == 0;
         if !self.ascii && std::str::from_utf8(&self.data[start..nl_end]).is_err() {
             return Err(ReadError::line(&self.file, self.line_no + 1, "not valid UTF-8 text"));
@@ -859,6 +866,18 @@ mod tests {
 
     fn reader(text: &str, opts: TextOptions) -> LineReader {
         LineReader::from_reader(Path::new("mem.txt"), Box::new(std::io::Cursor::new(text.to_string())), opts)
+    }
+
+    #[test]
+    fn readers_text_leading_bom_is_skipped() {
+        let mut r = reader("\u{feff}300000.010000 1 2\n\u{feff}4 5 6\n", TextOptions::default());
+        assert!(r.next_record().unwrap_or(false));
+        assert_eq!(r.token(0), "300000.010000");
+        assert_eq!(r.f64(0, "time").ok(), Some(300000.01));
+        // Only at the start of the file: elsewhere it is text (and not a number).
+        assert!(r.next_record().unwrap_or(false));
+        let e = r.f64(0, "gyro_x").err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.starts_with("mem.txt:2:"), "{e}");
     }
 
     #[test]

@@ -62,6 +62,18 @@ pub enum SimError {
         /// What is wrong.
         message: String,
     },
+    /// A value of a configuration file is not valid: the file, the key's line and the key.
+    #[error("{}{}: key '{key}': {message}", file.display(), line.map(|l| format!(":{l}")).unwrap_or_default())]
+    InvalidIn {
+        /// The configuration file.
+        file: PathBuf,
+        /// 1-based line of the key, when found.
+        line: Option<usize>,
+        /// Dotted key.
+        key: String,
+        /// What is wrong.
+        message: String,
+    },
     /// A file could not be written or read.
     #[error("{}: {message}", path.display())]
     Io {
@@ -163,10 +175,19 @@ pub struct SimulationConfig {
 }
 
 impl SimulationConfig {
-    /// Parses a YAML configuration (through [`crate::load::from_yaml_str`]) and validates it.
+    /// Parses a YAML configuration (through [`crate::load::from_yaml_str`]) and validates it;
+    /// an invalid value is reported with `path`, the key's line and the key.
     pub fn from_yaml_str(path: &Path, text: &str) -> Result<Self, SimError> {
         let cfg: SimulationConfig = crate::load::from_yaml_str(path, text)?;
-        cfg.validate()?;
+        cfg.validate().map_err(|e| match e {
+            SimError::Invalid { key, message } => SimError::InvalidIn {
+                file: path.to_path_buf(),
+                line: crate::load::locate_path(text, &key),
+                key,
+                message,
+            },
+            other => other,
+        })?;
         Ok(cfg)
     }
 

@@ -422,6 +422,32 @@ fn simulate_config_yaml_and_preset() {
     assert!(both.validate().is_err());
 }
 
+/// Invalid values of a simulator configuration name the file, the key's line and the key.
+#[test]
+fn simulate_config_errors_name_file_line_and_key() {
+    let yaml = "seed: 1\nstart_sow_s: 10\nimu: { grade: mems }\ntruth_rate_hz: 10\ntrajectory:\n  \
+                start_lat_lon_deg_h_m: [1, 2, 3]\n  initial_heading_deg: 0\n  segments:\n    \
+                - static: { duration_s: 5 }\n    - accelerate:\n        duration_s: 10\n        \
+                accel_mps2: 1\n";
+    ok(SimulationConfig::from_yaml_str(Path::new("sim.yaml"), yaml));
+    for (bad, expected) in [
+        (yaml.replace("truth_rate_hz: 10", "truth_rate_hz: 0"), "sim.yaml:4: key 'truth_rate_hz'"),
+        (yaml.replace("start_sow_s: 10", "start_sow_s: -5"), "sim.yaml:2: key 'start_sow_s'"),
+        (
+            yaml.replace("{ duration_s: 5 }", "{ duration_s: 0 }"),
+            "sim.yaml:9: key 'trajectory.segments[0].duration_s'",
+        ),
+        (
+            yaml.replace("duration_s: 10", "duration_s: -1"),
+            "sim.yaml:11: key 'trajectory.segments[1].duration_s'",
+        ),
+    ] {
+        let e = SimulationConfig::from_yaml_str(Path::new("sim.yaml"), &bad).err().map(|e| e.to_string());
+        let e = e.unwrap_or_else(|| panic!("accepted: {bad}"));
+        assert!(e.starts_with(expected), "{e}\nexpected: {expected}");
+    }
+}
+
 /// The full 1800 s preset (ignored: writes ≈ 50 MB; run with `--ignored`).
 #[test]
 #[ignore]

@@ -30,7 +30,7 @@ use crate::load::LoadedScenario;
 use crate::output::{NAV_FILE_NAME, STD_FILE_NAME};
 use crate::readers::{load_gnss, load_reference};
 use crate::run::{RunOptions, RunSummary};
-use plots::{BarGroup, DriftSeries, ErrorFigure, TrajectoryFigure};
+use plots::{BarGroup, ErrorFigure, TrajectoryFigure};
 use std::path::{Path, PathBuf};
 
 /// The results of one solution.
@@ -146,22 +146,17 @@ pub fn run_study(
     }
 
     // Per-outage drift.
-    let drift: Vec<DriftSeries> = rows
+    let runs: Vec<(&str, f64, &[crate::outages::OutageDrift])> = rows
         .iter()
-        .filter_map(|r| {
-            let o = r.outages.outages.as_ref()?;
-            let t0 = r.outages.time_span_s.0;
-            let points: Vec<(f64, f64)> =
-                o.outages.iter().map(|d| (d.start_s - t0, d.max_horizontal_m)).collect();
-            (!points.is_empty()).then(|| DriftSeries { label: r.label.clone(), points })
-        })
+        .filter_map(|r| Some((r.label.as_str(), r.outages.time_span_s.0, &r.outages.outages.as_ref()?.outages[..])))
         .collect();
+    let (drift_t0_s, drift) = plots::drift_series(&runs);
     if drift.is_empty() {
         notes.push("no outage-drift figure: no outage was scored against a reference".into());
     } else {
         let p = out_dir.join("outage_drift.svg");
         let title = format!("{}: largest horizontal drift in each GNSS outage", cfg.name);
-        plots::plot_outage_drift(&p, &title, &drift)?;
+        plots::plot_outage_drift(&p, &title, drift_t0_s, &drift)?;
         figures.push(p);
     }
 

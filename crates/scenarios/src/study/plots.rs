@@ -404,12 +404,36 @@ pub fn plot_trajectory(path: &Path, fig: &TrajectoryFigure<'_>) -> Result<(), Sc
 pub struct DriftSeries {
     /// Solution label.
     pub label: String,
-    /// (outage start since the first epoch (s), largest horizontal drift (m)).
+    /// (outage start since the common time origin (s), largest horizontal drift (m)).
     pub points: Vec<(f64, f64)>,
 }
 
-/// The largest horizontal drift inside each outage, per solution.
-pub fn plot_outage_drift(path: &Path, title: &str, series: &[DriftSeries]) -> Result<(), ScenarioError> {
+/// The drift series of several solutions, `(label, start time (s), outages)` each, against one
+/// time origin: the earliest start of them all, so that one outage sits at one x whatever
+/// each solution's own start (a solution starting 300 s later is not shifted 300 s left).
+/// Returns the origin (s) and the series with at least one outage.
+pub fn drift_series(runs: &[(&str, f64, &[crate::outages::OutageDrift])]) -> (f64, Vec<DriftSeries>) {
+    let t0 = runs.iter().map(|r| r.1).filter(|t| t.is_finite()).fold(f64::INFINITY, f64::min);
+    let t0 = if t0.is_finite() { t0 } else { 0.0 };
+    let series = runs
+        .iter()
+        .filter(|r| !r.2.is_empty())
+        .map(|(label, _, o)| DriftSeries {
+            label: label.to_string(),
+            points: o.iter().map(|d| (d.start_s - t0, d.max_horizontal_m)).collect(),
+        })
+        .collect();
+    (t0, series)
+}
+
+/// The largest horizontal drift inside each outage, per solution, the outages placed by their
+/// start since `t0_s` (one origin for all the series, [`drift_series`]).
+pub fn plot_outage_drift(
+    path: &Path,
+    title: &str,
+    t0_s: f64,
+    series: &[DriftSeries],
+) -> Result<(), ScenarioError> {
     create_parent(path)?;
     let e = draw_err(path);
     let root = SVGBackend::new(path, (1000, 560)).into_drawing_area();
@@ -428,7 +452,7 @@ pub fn plot_outage_drift(path: &Path, title: &str, series: &[DriftSeries]) -> Re
         .map_err(&e)?;
     chart
         .configure_mesh()
-        .x_desc("outage start, since the first epoch (s)")
+        .x_desc(format!("outage start, since t = {t0_s:.1} s (the earliest solution start)"))
         .y_desc("largest horizontal drift (m)")
         .label_style((FONT, 13))
         .draw()

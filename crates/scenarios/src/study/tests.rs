@@ -94,7 +94,7 @@ fn study_figures_from_synthetic_series() {
         DriftSeries { label: "(a) attitude zero".into(), points: vec![(300.0, 5.0), (600.0, 8.0)] },
         DriftSeries { label: "(b) coarse alignment".into(), points: vec![(300.0, 2.0), (600.0, 3.0)] },
     ];
-    plot_outage_drift(&o, "Synthetic drift", &series).unwrap();
+    plot_outage_drift(&o, "Synthetic drift", 0.0, &series).unwrap();
     let svg = read_svg(&o);
     for label in ["Synthetic drift", "(a) attitude zero", "largest horizontal drift (m)"] {
         assert!(svg.contains(label), "outage_drift.svg lacks {label:?}");
@@ -116,6 +116,35 @@ fn study_figures_from_synthetic_series() {
         },
     )
     .unwrap();
+}
+
+/// One outage, scored in four solutions two of which start 300 s later (alignment with the
+/// reference vs coarse alignment): it sits at one x in every series.
+#[test]
+fn study_outage_drift_has_one_time_origin() {
+    let drift = |start_s: f64, m: f64| crate::outages::OutageDrift {
+        start_s,
+        end_s: start_s + 60.0,
+        max_horizontal_m: m,
+        end_horizontal_m: m,
+        max_vertical_m: 1.0,
+        end_vertical_m: 1.0,
+        epochs: 600,
+    };
+    let o = [drift(153_000.0, 5.0), drift(153_600.0, 9.0)];
+    let runs: Vec<(&str, f64, &[crate::outages::OutageDrift])> = vec![
+        ("(a)", 152_143.0, &o[..]),
+        ("(b)", 152_443.0, &o[..]),
+        ("(c)", 152_143.0, &o[..]),
+        ("(d)", 152_443.0, &o[..]),
+        ("(e) no outage", 152_000.0, &[]),
+    ];
+    let (t0, series) = super::plots::drift_series(&runs);
+    assert_eq!(t0, 152_000.0);
+    assert_eq!(series.len(), 4);
+    for s in &series {
+        assert_eq!(s.points, vec![(1000.0, 5.0), (1600.0, 9.0)], "{}", s.label);
+    }
 }
 
 #[test]
