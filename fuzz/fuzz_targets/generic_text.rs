@@ -10,7 +10,8 @@ fuzz_target!(|data: &[u8]| {
     let (k, bytes) = split(data);
     match k % 4 {
         0 | 1 => {
-            if let Ok(mut r) = GnssReader::from_reader(&gnss_text_source(k % 4), NAME.as_ref(), source(bytes)) {
+            if let Ok(mut r) = GnssReader::from_reader(&gnss_text_source(k % 4), NAME.as_ref(), source(bytes))
+            {
                 for fix in r.by_ref() {
                     if fix.is_err() {
                         break;

@@ -4,6 +4,7 @@
 
 use std::io::{BufRead, Cursor};
 use std::path::Path;
+use std::sync::OnceLock;
 
 use scenarios::readers::{GnssSource, ImuSource, ReferenceSource, SpeedSource};
 
@@ -23,19 +24,33 @@ pub fn source(bytes: &[u8]) -> Box<dyn BufRead + Send> {
     Box::new(Cursor::new(bytes.to_vec()))
 }
 
-/// Description `k` (modulo their count) of `yamls`, parsed as `T`.
-fn pick<T: serde::de::DeserializeOwned>(yamls: &[&str], k: u8) -> T {
-    let text = yamls[usize::from(k) % yamls.len()];
-    match scenarios::load::from_yaml_str(Path::new("fuzz-source.yaml"), text) {
-        Ok(s) => s,
-        Err(e) => panic!("fuzz source description does not parse: {e}"),
-    }
+/// The descriptions `yamls`, parsed as `T` once (`cache`), and description `k` (modulo their
+/// count) of them.
+fn pick<T: serde::de::DeserializeOwned + Clone>(
+    cache: &'static OnceLock<Vec<T>>,
+    yamls: &[&str],
+    k: u8,
+) -> T {
+    let all = cache.get_or_init(|| {
+        yamls
+            .iter()
+            .map(|text| match scenarios::load::from_yaml_str(Path::new("fuzz-source.yaml"), text) {
+                Ok(s) => s,
+                Err(e) => panic!("fuzz source description does not parse: {e}"),
+            })
+            .collect()
+    });
+    all[usize::from(k) % all.len()].clone()
 }
 
 /// IMU descriptions: Kingston (text, RFU axes), rtklib drive (accel first, a rotation),
 /// KF-GINS increments, comma-separated with a header line and increments.
 pub fn imu_source(k: u8) -> ImuSource {
     pick(
+        {
+            static C: OnceLock<Vec<ImuSource>> = OnceLock::new();
+            &C
+        },
         &[
             "{format: text, path: x, rate_hz: 10, time_column: 0, gyro_columns: [1, 2, 3], \
               accel_columns: [4, 5, 6], gyro_unit: rad_per_s, accel_unit: m_per_s2, axes: rfu}",
@@ -53,18 +68,36 @@ pub fn imu_source(k: u8) -> ImuSource {
 
 /// KF-GINS GNSS description.
 pub fn gnss_kfgins_source() -> GnssSource {
-    pick(&["{format: kfgins, path: x}"], 0)
+    pick(
+        {
+            static C: OnceLock<Vec<GnssSource>> = OnceLock::new();
+            &C
+        },
+        &["{format: kfgins, path: x}"],
+        0,
+    )
 }
 
 /// RTKLIB `.pos` GNSS description.
 pub fn gnss_rtklib_source() -> GnssSource {
-    pick(&["{format: rtklib_pos, path: x, max_quality: 2}"], 0)
+    pick(
+        {
+            static C: OnceLock<Vec<GnssSource>> = OnceLock::new();
+            &C
+        },
+        &["{format: rtklib_pos, path: x, max_quality: 2}"],
+        0,
+    )
 }
 
 /// Generic text GNSS descriptions: Kingston (MSL heights, ENU velocity) and the rtklib drive
 /// (week column, quality, velocity std).
 pub fn gnss_text_source(k: u8) -> GnssSource {
     pick(
+        {
+            static C: OnceLock<Vec<GnssSource>> = OnceLock::new();
+            &C
+        },
         &[
             "{format: text, path: x, time_column: 0, lat_column: 1, lon_column: 2, \
               height_column: 3, height: msl, undulation_m: -34.10, pos_std_columns: [4, 5, 6], \
@@ -81,6 +114,10 @@ pub fn gnss_text_source(k: u8) -> GnssSource {
 /// Reference descriptions: KF-GINS `.nav`, RTKLIB `.pos`, Kingston text (azimuth yaw).
 pub fn reference_source(k: u8) -> ReferenceSource {
     pick(
+        {
+            static C: OnceLock<Vec<ReferenceSource>> = OnceLock::new();
+            &C
+        },
         &[
             "{format: kfgins_nav, path: x}",
             "{format: rtklib_pos, path: x}",
@@ -94,5 +131,12 @@ pub fn reference_source(k: u8) -> ReferenceSource {
 
 /// Vehicle-speed description (Kingston OBD-II).
 pub fn speed_source() -> SpeedSource {
-    pick(&["{format: text, path: x, time_column: 0, speed_column: 1}"], 0)
+    pick(
+        {
+            static C: OnceLock<Vec<SpeedSource>> = OnceLock::new();
+            &C
+        },
+        &["{format: text, path: x, time_column: 0, speed_column: 1}"],
+        0,
+    )
 }

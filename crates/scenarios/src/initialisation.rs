@@ -4,9 +4,9 @@
 //! samples used for the alignment are read here; the filter starts at the returned sample.
 
 use crate::error::ScenarioError;
+use crate::evaluation::reference_at;
 use crate::load::LoadedScenario;
 use crate::readers::ImuReader;
-use crate::evaluation::reference_at;
 use crate::run::DEG;
 use crate::schema::{HeadingSource, InitialMode};
 use ins_models::alignment::{coarse_align, heading_from_velocity, CoarseAlignment};

@@ -451,9 +451,9 @@ fn line_of_key(text: &str, key: &str) -> Option<usize> {
 /// not as a scenario's unknown one.
 pub fn is_kfgins_config(text: &str) -> bool {
     match crate::yaml::from_str::<crate::yaml::Value>(text) {
-        Ok(v) => v.as_mapping().is_some_and(|m| {
-            !m.contains_key("data") && KNOWN_KEYS.iter().any(|k| m.contains_key(*k))
-        }),
+        Ok(v) => v
+            .as_mapping()
+            .is_some_and(|m| !m.contains_key("data") && KNOWN_KEYS.iter().any(|k| m.contains_key(*k))),
         Err(_) => false,
     }
 }

@@ -368,7 +368,8 @@ pub fn locate_list_item(text: &str, key: &str, index: usize) -> Option<usize> {
 pub fn locate_path(text: &str, dotted: &str) -> Option<usize> {
     let Some((list, rest)) = dotted.split_once('[') else { return locate_key(text, dotted) };
     let list_line = locate_key(text, list)?;
-    let Some((index, field)) = rest.split_once(']').and_then(|(i, f)| Some((i.parse::<usize>().ok()?, f))) else {
+    let Some((index, field)) = rest.split_once(']').and_then(|(i, f)| Some((i.parse::<usize>().ok()?, f)))
+    else {
         return Some(list_line);
     };
     let field = field.trim_start_matches('.').split(['.', '[']).next().unwrap_or("");

@@ -38,7 +38,8 @@ pub fn gnss_std_use(measurements: &[Box<dyn InsMeasurement>]) -> GnssStdUse {
     let mut u = GnssStdUse { position: false, velocity: false };
     for m in measurements {
         let Ok(v) = serde_json::to_value(m) else { return GnssStdUse::default() };
-        let unset = |kind: &str, key: &str| v.get(kind).is_some_and(|c| c.get(key).is_none_or(|s| s.is_null()));
+        let unset =
+            |kind: &str, key: &str| v.get(kind).is_some_and(|c| c.get(key).is_none_or(|s| s.is_null()));
         u.position |= unset("gnss_position", "std_m");
         u.velocity |= unset("gnss_velocity", "std_mps");
     }
@@ -48,7 +49,12 @@ pub fn gnss_std_use(measurements: &[Box<dyn InsMeasurement>]) -> GnssStdUse {
 /// Reads the GNSS file `path` described by `src` once, streaming: validates it, counts its
 /// fixes and collects its warnings (about the std in `std_use`, [`gnss_std_use`]); keeps the
 /// fixes only if `keep` is true.
-pub fn scan_gnss(src: &GnssSource, path: &Path, keep: bool, std_use: GnssStdUse) -> Result<GnssScan, ReadError> {
+pub fn scan_gnss(
+    src: &GnssSource,
+    path: &Path,
+    keep: bool,
+    std_use: GnssStdUse,
+) -> Result<GnssScan, ReadError> {
     let mut reader = GnssReader::open(src, path)?.with_std_use(std_use);
     let mut scan = GnssScan { all: keep.then(Vec::new), ..GnssScan::default() };
     for fix in reader.by_ref() {
@@ -271,7 +277,10 @@ mod tests {
         let mut text = std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{e}"));
         text = text.replacen("103 30.0003 114.1 20.3 0 0.4 0.8", "103 30.0003 114.1 20.3 0 nan 0.8", 1);
         std::fs::write(&p, &text).unwrap_or_else(|e| panic!("{e}"));
-        let e = scan_gnss(&src, &p, false, GnssStdUse::default()).err().map(|e| e.to_string()).unwrap_or_default();
+        let e = scan_gnss(&src, &p, false, GnssStdUse::default())
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default();
         assert!(e.contains("g.txt:4") && e.contains("std_e"), "{e}");
         let mut c = SeriesCursor::open(&series);
         assert_eq!(c.take(100.0, 1e-3).map(|f| f.t_s), Some(100.0));
@@ -368,14 +377,16 @@ mod tests {
         )
         .unwrap_or_else(|e| panic!("{e}"));
         let warn = |m: &str| -> Vec<String> {
-            let scan = scan_gnss(&src, &p, false, gnss_std_use(&measurements(m))).unwrap_or_else(|e| panic!("{e}"));
+            let scan =
+                scan_gnss(&src, &p, false, gnss_std_use(&measurements(m))).unwrap_or_else(|e| panic!("{e}"));
             scan.warnings.iter().map(|w| w.to_string()).collect()
         };
         let from_file = warn("- gnss_position: {}\n- gnss_velocity: {}\n");
         assert_eq!(from_file.len(), 2, "{from_file:?}");
         assert!(from_file[0].contains("pos_std_floor_m"), "{from_file:?}");
         assert!(from_file[1].contains("gnss_velocity uses 0.1 m/s"), "{from_file:?}");
-        let fixed = warn("- gnss_position: {std_m: [1, 1, 2]}\n- gnss_velocity: {std_mps: [0.3, 0.3, 0.3]}\n");
+        let fixed =
+            warn("- gnss_position: {std_m: [1, 1, 2]}\n- gnss_velocity: {std_mps: [0.3, 0.3, 0.3]}\n");
         assert!(fixed.is_empty(), "{fixed:?}");
         let velocity_fixed = warn("- gnss_position: {}\n- gnss_velocity: {std_mps: [0.3, 0.3, 0.3]}\n");
         assert_eq!(velocity_fixed.len(), 1, "{velocity_fixed:?}");

@@ -128,9 +128,7 @@ fn duplicate_at_its_line(text: &str, mut e: YamlError) -> YamlError {
         }
         let indent = line.len() - body.len();
         seen.retain(|&d| d <= indent);
-        let is_key = body
-            .strip_prefix(key)
-            .is_some_and(|r| r.trim_start().starts_with(':'))
+        let is_key = body.strip_prefix(key).is_some_and(|r| r.trim_start().starts_with(':'))
             || body.strip_prefix(&format!("\"{key}\"")).is_some_and(|r| r.trim_start().starts_with(':'));
         if is_key {
             if seen.contains(&indent) {
@@ -236,12 +234,16 @@ mod tests {
         assert_eq!(e.as_ref().and_then(|e| e.line), Some(6), "{e:?}");
         // A scenario names the file and the duplicate's line.
         let text = include_str!("../../../scenarios/kingston/default.yaml");
-        let dup = text.replace("  corr_time_h: 1.0\n", "  corr_time_h: 1.0\n  arw_deg_per_sqrt_h: [1, 1, 1]\n");
+        let dup =
+            text.replace("  corr_time_h: 1.0\n", "  corr_time_h: 1.0\n  arw_deg_per_sqrt_h: [1, 1, 1]\n");
         let line = dup.lines().position(|l| l == "  arw_deg_per_sqrt_h: [1, 1, 1]").map(|i| i + 1);
         let e = crate::load::from_yaml_str::<crate::Scenario>(Path::new("dup.yaml"), &dup)
             .err()
             .map(|e| e.to_string())
             .unwrap_or_default();
-        assert!(line.is_some_and(|l| e.starts_with(&format!("dup.yaml:{l}:"))), "{e} (duplicate at {line:?})");
+        assert!(
+            line.is_some_and(|l| e.starts_with(&format!("dup.yaml:{l}:"))),
+            "{e} (duplicate at {line:?})"
+        );
     }
 }

@@ -148,7 +148,9 @@ pub fn run_study(
     // Per-outage drift.
     let runs: Vec<(&str, f64, &[crate::outages::OutageDrift])> = rows
         .iter()
-        .filter_map(|r| Some((r.label.as_str(), r.outages.time_span_s.0, &r.outages.outages.as_ref()?.outages[..])))
+        .filter_map(|r| {
+            Some((r.label.as_str(), r.outages.time_span_s.0, &r.outages.outages.as_ref()?.outages[..]))
+        })
         .collect();
     let (drift_t0_s, drift) = plots::drift_series(&runs);
     if drift.is_empty() {
