@@ -7,9 +7,10 @@
 mod in_motion;
 
 use crate::error::ScenarioError;
+use crate::evaluation::reference_at;
 use crate::load::LoadedScenario;
 use crate::readers::ImuReader;
-use crate::run::{reference_at, DEG};
+use crate::run::DEG;
 use crate::schema::{HeadingSource, InitialConfig, InitialMode};
 use ins_models::alignment::{coarse_align, heading_from_velocity, CoarseAlignment};
 use ins_models::earth::{gravity, ned_difference};
