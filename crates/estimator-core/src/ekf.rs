@@ -72,6 +72,23 @@ impl Covariance {
         &mut self.p
     }
 
+    /// Adds `dp` (k × k, PSD) to P over the components of `blocks` in order (k = their total
+    /// dimension), keeping P symmetric.
+    pub fn add_over_blocks(&mut self, layout: &StateLayout, blocks: &[BlockId], dp: &DMatrix<f64>) {
+        self.cols.clear();
+        for b in blocks {
+            self.cols.extend(layout.block(*b).range());
+        }
+        if dp.nrows() != self.cols.len() || dp.ncols() != self.cols.len() {
+            return;
+        }
+        for (a, &i) in self.cols.iter().enumerate() {
+            for (b, &j) in self.cols.iter().enumerate() {
+                self.p[(i, j)] += 0.5 * (dp[(a, b)] + dp[(b, a)]);
+            }
+        }
+    }
+
     /// Dimension n.
     pub fn dim(&self) -> usize {
         self.p.nrows()

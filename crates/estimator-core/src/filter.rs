@@ -3,6 +3,7 @@
 
 use crate::ekf::{gate_threshold, Covariance};
 use crate::measurement::touched_dim;
+use crate::reacquire::{inflation, RejectionTrack, Verdict};
 use crate::{
     ErrorState, FilterError, IntervalInput, Linearization, Measurement, ProcessModel, StateLayout,
     Transition, UpdateOutcome,
@@ -45,9 +46,14 @@ pub struct MeasurementStats {
     pub accepted: u64,
     /// Updates rejected by the gate.
     pub rejected: u64,
-    /// Updates applied although the gate rejected them, after `reacquire_after` consecutive
-    /// rejections (counted in `accepted` too).
+    /// Re-acquisitions: updates applied although the gate rejected them, after
+    /// `reacquire_after` consecutive rejections that agreed among themselves (the filter was
+    /// wrong, its covariance was inflated; counted in `accepted` too). See
+    /// [`crate::reacquire`].
     pub reacquired: u64,
+    /// Updates rejected because a residual exceeded the measurement's absolute bound
+    /// ([`Measurement::max_residual`]; counted in `rejected` too).
+    pub rejected_by_bound: u64,
     /// Sum of the NIS of the accepted updates.
     pub nis_sum_accepted: f64,
     /// Sum of the NIS of all tested updates (accepted and rejected).
@@ -70,12 +76,30 @@ pub struct UpdateRecord {
     pub outcome: UpdateOutcome,
 }
 
+/// A re-acquisition: consecutive rejected data agreed among themselves but not with the
+/// filter, so the covariance of what they observe was inflated and the update applied.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct GateReset {
+    /// Epoch (s).
+    pub t_s: f64,
+    /// Measurement name.
+    pub measurement: String,
+    /// Consecutive rejections before it.
+    pub rejections: u32,
+    /// Norm of the residual applied (the measurement's units, e.g. m).
+    pub residual_norm: f64,
+    /// True when the rejected data had jumped away from the filter and were believed only
+    /// after being held (see [`crate::reacquire::JUMP_HOLD_FACTOR`]).
+    pub after_jump: bool,
+}
+
 struct Slot<S> {
     model: Box<dyn Measurement<S>>,
     lin: Linearization,
     threshold: f64,
-    reacquire_after: u32,
-    consecutive_rejections: u32,
+    max_residual: Option<f64>,
+    track: RejectionTrack,
+    jumped: bool,
     stats: MeasurementStats,
 }
 
@@ -116,6 +140,7 @@ pub struct Filter<S, P: ProcessModel<S>> {
     time_s: f64,
     options: FilterOptions,
     records: Vec<UpdateRecord>,
+    resets: Vec<GateReset>,
 }
 
 impl<S: ErrorState, P: ProcessModel<S>> Filter<S, P> {
@@ -152,6 +177,7 @@ impl<S: ErrorState, P: ProcessModel<S>> Filter<S, P> {
             time_s: t0_s,
             options,
             records: Vec::new(),
+            resets: Vec::new(),
         })
     }
 
@@ -173,8 +199,9 @@ impl<S: ErrorState, P: ProcessModel<S>> Filter<S, P> {
         self.slots.push(Slot {
             lin: Linearization::new(m, k),
             threshold,
-            reacquire_after,
-            consecutive_rejections: 0,
+            max_residual: model.max_residual(),
+            track: RejectionTrack::new(m, reacquire_after),
+            jumped: false,
             stats: MeasurementStats { name, dim: m, ..Default::default() },
             model,
         });
@@ -214,6 +241,29 @@ impl<S: ErrorState, P: ProcessModel<S>> Filter<S, P> {
     /// Statistics of every measurement, in the order they were added.
     pub fn stats(&self) -> Vec<MeasurementStats> {
         self.slots.iter().map(|s| s.stats.clone()).collect()
+    }
+
+    /// Statistics of the measurement added `index`-th (no copy, unlike [`Self::stats`]).
+    pub fn stats_of(&self, index: usize) -> Option<&MeasurementStats> {
+        self.slots.get(index).map(|s| &s.stats)
+    }
+
+    /// The re-acquisitions so far, in time order.
+    pub fn resets(&self) -> &[GateReset] {
+        &self.resets
+    }
+
+    /// Adds `variance` to the diagonal of the covariance over `block` (e.g. the motion left
+    /// unmeasured by an input dropout). The pending accumulated propagation is applied first.
+    pub fn inflate_diagonal(&mut self, block: crate::BlockId, variance: &[f64]) {
+        self.flush_covariance();
+        let range = self.layout.block(block).range();
+        let p = self.cov.matrix_mut();
+        for (i, v) in range.zip(variance) {
+            if v.is_finite() && *v > 0.0 {
+                p[(i, i)] += v;
+            }
+        }
     }
 
     /// The recorded updates (empty unless [`FilterOptions::record_updates`]).
@@ -317,26 +367,38 @@ impl<S: ErrorState, P: ProcessModel<S>> Filter<S, P> {
                     });
                 }
             }
-            // After `reacquire_after` consecutive rejections the gate opens until an innovation passes it.
-            let reacquire = slot.reacquire_after > 0 && slot.consecutive_rejections >= slot.reacquire_after;
-            let threshold = if reacquire { f64::INFINITY } else { slot.threshold };
-            let res = self.cov.update(
-                &self.layout,
-                slot.model.blocks(),
-                &slot.lin,
-                threshold,
-                t,
-                &slot.stats.name,
-            )?;
+            // An absolute bound on the residual rejects whatever the χ² gate says.
+            let over_bound = slot.max_residual.is_some_and(|b| slot.lin.residual.iter().any(|v| v.abs() > b));
+            let threshold = if over_bound { f64::NEG_INFINITY } else { slot.threshold };
+            let blocks = slot.model.blocks();
+            let mut res = self.cov.update(&self.layout, blocks, &slot.lin, threshold, t, &slot.stats.name)?;
             if res.accepted {
-                // The gate stays open until an innovation passes it again.
-                if res.nis > slot.threshold {
-                    slot.stats.reacquired += 1;
-                } else {
-                    slot.consecutive_rejections = 0;
-                }
+                slot.track.accepted(t, &slot.lin.residual, &slot.lin.r);
+                slot.jumped = false;
             } else {
-                slot.consecutive_rejections += 1;
+                slot.stats.rejected_by_bound += u64::from(over_bound);
+                slot.track.rejected(t, &slot.lin.residual, &slot.lin.r);
+                match slot.track.assess(slot.threshold) {
+                    Verdict::KeepRejecting => {}
+                    Verdict::DataJumped => slot.jumped = true,
+                    Verdict::FilterWrong => {
+                        // The filter is wrong: inflate what the data observe, apply the update.
+                        if let Some(dp) = inflation(&slot.lin.h, &slot.lin.residual, &slot.lin.r) {
+                            self.cov.add_over_blocks(&self.layout, blocks, &dp);
+                        }
+                        res = self.cov.update(&self.layout, blocks, &slot.lin, f64::INFINITY, t, &slot.stats.name)?;
+                        slot.stats.reacquired += 1;
+                        self.resets.push(GateReset {
+                            t_s: t,
+                            measurement: slot.stats.name.clone(),
+                            rejections: slot.track.streak(),
+                            residual_norm: slot.lin.residual.norm(),
+                            after_jump: slot.jumped,
+                        });
+                        slot.track.clear();
+                        slot.jumped = false;
+                    }
+                }
             }
             let outcome =
                 UpdateOutcome { t_s: t, nis: res.nis, dof: slot.lin.residual.len(), accepted: res.accepted };

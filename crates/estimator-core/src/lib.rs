@@ -31,13 +31,14 @@ pub mod layout;
 pub mod linalg;
 pub mod measurement;
 pub mod process;
+pub mod reacquire;
 mod sparse_predict;
 pub mod state;
 pub mod testing;
 
 pub use ekf::Covariance;
 pub use error::FilterError;
-pub use filter::{Filter, FilterOptions, MeasurementStats, UpdateRecord};
+pub use filter::{Filter, FilterOptions, GateReset, MeasurementStats, UpdateRecord};
 pub use layout::{Block, BlockId, LayoutError, StateLayout};
 pub use measurement::{Gate, Linearization, Measurement, MeasurementError, UpdateOutcome};
 pub use process::{IntervalInput, ProcessError, ProcessModel, Transition};

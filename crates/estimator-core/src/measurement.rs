@@ -19,9 +19,11 @@ pub enum Gate {
     ChiSquare {
         /// Probability of the χ² quantile used as the threshold.
         probability: f64,
-        /// After this many consecutive rejections the updates are applied anyway until one
-        /// passes the gate again (a filter whose covariance became too small would otherwise
-        /// lock its aiding out for good, e.g. after a GNSS outage); 0 = never.
+        /// After this many consecutive rejections that agree among themselves but not with
+        /// the filter, the filter is taken to be wrong: the covariance of what the
+        /// measurement observes is inflated and the update applied (a filter whose covariance
+        /// became too small would otherwise lock its aiding out for good); see
+        /// [`crate::reacquire`]. 0 = never.
         reacquire_after: u32,
     },
 }
@@ -104,6 +106,13 @@ pub trait Measurement<S>: Send {
     /// Gating policy.
     fn gate(&self) -> Gate {
         Gate::None
+    }
+
+    /// Absolute bound on every residual component (the measurement's units): an update with a
+    /// larger one is rejected whatever the χ² gate says (a gate scaled by a large covariance
+    /// lets a 25 m spike through). None: no bound.
+    fn max_residual(&self) -> Option<f64> {
+        None
     }
 
     /// Time of the next datum this measurement will use, if it is data-driven.

@@ -179,18 +179,46 @@ fn gate_rejects_an_outlier_and_counts_it() {
 }
 
 #[test]
-fn gate_reacquires_after_consecutive_rejections() {
-    // A jump of 50 m at t = 5 that persists: rejected 3 times, then applied until it passes the gate.
+fn gate_reacquires_when_the_rejected_data_agree_and_the_filter_drifted() {
+    // The vehicle speeds up from 1 to 5 m/s at t = 4; the filter (small process noise) keeps
+    // 1 m/s: the residuals grow steadily (4, 8, 12 m), agree with a line and connect to the
+    // last accepted one, so after 3 rejections the filter is taken to be wrong.
     let data: Vec<(f64, f64)> =
-        (1..=10).map(|i| (i as f64, i as f64 + if i >= 5 { 50.0 } else { 0.0 })).collect();
+        (1..=20).map(|i| (i as f64, i as f64 + if i > 4 { 4.0 * (i - 4) as f64 } else { 0.0 })).collect();
+    let end = data[19].1;
     let mut f = make(data, Gate::ChiSquare { probability: 0.999, reacquire_after: 3 });
-    for k in 1..=10 {
+    for k in 1..=20 {
         f.step(&Tick { t0: (k - 1) as f64, t1: k as f64 }).unwrap();
     }
     let s = &f.stats()[0];
     assert!(s.rejected >= 3 && s.reacquired >= 1, "{s:?}");
-    // Without re-acquisition the filter would have stayed near 10 m, locked out.
-    assert!(f.state().x[0] > 40.0, "{}", f.state().x);
+    assert_eq!(f.resets().len() as u64, s.reacquired);
+    assert!(f.resets().iter().all(|r| !r.after_jump && r.rejections == 3), "{:?}", f.resets());
+    // Without re-acquisition the filter would have stayed near 20 m, locked out.
+    assert!((f.state().x[0] - end).abs() < 15.0, "{} vs {end}", f.state().x);
+    // Without it (0), locked out for good.
+    let data: Vec<(f64, f64)> =
+        (1..=20).map(|i| (i as f64, i as f64 + if i > 4 { 4.0 * (i - 4) as f64 } else { 0.0 })).collect();
+    let mut f = make(data, Gate::ChiSquare { probability: 0.999, reacquire_after: 0 });
+    for k in 1..=20 {
+        f.step(&Tick { t0: (k - 1) as f64, t1: k as f64 }).unwrap();
+    }
+    assert!((f.state().x[0] - end).abs() > 50.0 && f.stats()[0].reacquired == 0);
+}
+
+#[test]
+fn a_jumped_block_of_data_is_held_out() {
+    // A 50 m jump at t = 5 that persists: the data moved, not the filter (which cannot move
+    // discontinuously): rejected for the whole block.
+    let data: Vec<(f64, f64)> =
+        (1..=30).map(|i| (i as f64, i as f64 + if i >= 5 { 50.0 } else { 0.0 })).collect();
+    let mut f = make(data, Gate::ChiSquare { probability: 0.999, reacquire_after: 3 });
+    for k in 1..=30 {
+        f.step(&Tick { t0: (k - 1) as f64, t1: k as f64 }).unwrap();
+    }
+    let s = &f.stats()[0];
+    assert_eq!((s.accepted, s.rejected, s.reacquired), (4, 26, 0), "{s:?}");
+    assert!((f.state().x[0] - 30.0).abs() < 1.0, "{}", f.state().x);
 }
 
 #[test]

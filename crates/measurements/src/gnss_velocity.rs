@@ -38,10 +38,17 @@ pub struct GnssVelocity {
     /// χ² gate probability; no gating when absent.
     #[serde(default)]
     pub gate_probability: Option<f64>,
-    /// Apply the update anyway after this many consecutive gate rejections (re-acquisition
-    /// after an outage); never when absent.
+    /// Re-acquire after this many consecutive gate rejections that agree among themselves
+    /// but not with the filter (the filter is then taken to be wrong: the covariance of what
+    /// the fixes observe is inflated and the update applied); default
+    /// [`crate::DEFAULT_REACQUIRE_AFTER`], 0 = never.
     #[serde(default)]
     pub gate_reacquire_after: Option<u32>,
+    /// Absolute bound on each N, E, D residual (m/s): a fix farther from the prediction is
+    /// rejected whatever the χ² gate says (with a large covariance the gate lets a 25 m
+    /// spike through); no bound when absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_residual_mps: Option<f64>,
     #[serde(skip)]
     rt: Runtime,
 }
@@ -65,6 +72,7 @@ impl GnssVelocity {
             std_mps: None,
             gate_probability: None,
             gate_reacquire_after: None,
+            max_residual_mps: None,
             rt: Runtime::default(),
         }
     }
@@ -107,6 +115,10 @@ impl Measurement<InsState> for GnssVelocity {
 
     fn gate(&self) -> Gate {
         gate_from(self.gate_probability, self.gate_reacquire_after)
+    }
+
+    fn max_residual(&self) -> Option<f64> {
+        self.max_residual_mps
     }
 
     fn next_time(&self) -> Option<f64> {
@@ -182,7 +194,8 @@ impl InsMeasurement for GnssVelocity {
                 validate_positive("std_mps", v)?;
             }
         }
-        validate_gate("gate_probability", self.gate_probability)
+        validate_gate("gate_probability", self.gate_probability)?;
+        crate::validate_bound("max_residual_mps", self.max_residual_mps)
     }
 
     fn attach(&mut self, data: &SensorData) -> Result<(), MeasurementError> {

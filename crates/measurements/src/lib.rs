@@ -70,11 +70,19 @@ pub trait InsMeasurement: Measurement<InsState> + std::fmt::Debug {
     }
 }
 
+/// Consecutive rejections after which a gated measurement re-acquires when the rejected data
+/// agree among themselves (`gate_reacquire_after` unset; see [`estimator_core::reacquire`]).
+pub const DEFAULT_REACQUIRE_AFTER: u32 = 5;
+
 /// A gate from an optional χ² probability (None: no gating) and the number of consecutive
-/// rejections after which the next update is applied anyway (None or 0: never).
+/// self-consistent rejections after which the filter is taken to be wrong and re-acquires
+/// (None: [`DEFAULT_REACQUIRE_AFTER`]; 0: never).
 pub fn gate_from(probability: Option<f64>, reacquire_after: Option<u32>) -> Gate {
     match probability {
-        Some(p) => Gate::ChiSquare { probability: p, reacquire_after: reacquire_after.unwrap_or(0) },
+        Some(p) => Gate::ChiSquare {
+            probability: p,
+            reacquire_after: reacquire_after.unwrap_or(DEFAULT_REACQUIRE_AFTER),
+        },
         None => Gate::None,
     }
 }
@@ -84,6 +92,14 @@ pub fn validate_gate(key: &str, p: Option<f64>) -> Result<(), String> {
     match p {
         Some(p) if !(p > 0.0 && p < 1.0) => Err(format!("'{key}' must be in (0, 1), got {p}")),
         _ => Ok(()),
+    }
+}
+
+/// Validates an optional absolute residual bound key (> 0 when given).
+pub fn validate_bound(key: &str, v: Option<f64>) -> Result<(), String> {
+    match v {
+        Some(v) => validate_positive(key, v),
+        None => Ok(()),
     }
 }
 

@@ -91,8 +91,8 @@ pub struct Odometer {
     /// χ² gate probability; no gating when absent.
     #[serde(default)]
     pub gate_probability: Option<f64>,
-    /// Apply the update anyway after this many consecutive gate rejections (re-acquisition
-    /// after an outage); never when absent.
+    /// Re-acquire after this many consecutive gate rejections that agree among themselves
+    /// but not with the filter; default [`crate::DEFAULT_REACQUIRE_AFTER`], 0 = never.
     #[serde(default)]
     pub gate_reacquire_after: Option<u32>,
     #[serde(skip)]

@@ -12,6 +12,7 @@
 pub mod batch;
 pub mod error;
 pub mod evaluation;
+pub mod imu_gaps;
 pub mod import;
 pub mod initialisation;
 pub mod kfgins_config;

@@ -239,6 +239,11 @@ pub fn validate(l: &LoadedScenario) -> Result<(), ScenarioError> {
     if s.time.covariance_every_n_epochs == 0 {
         return Err(l.invalid("time.covariance_every_n_epochs", "must be ≥ 1"));
     }
+    if let Some(g) = s.time.max_imu_gap_s {
+        if !(g.is_finite() && g > 0.0) {
+            return Err(l.invalid("time.max_imu_gap_s", format!("must be > 0 s, got {g}")));
+        }
+    }
     if let (Some(a), Some(b)) = (s.time.start_s, s.time.end_s) {
         if b <= a {
             return Err(l.invalid("time.end_s", format!("must be after time.start_s ({a}), got {b}")));

@@ -85,7 +85,12 @@ pub struct RunSummary {
     pub outages: Option<OutageReport>,
     /// GNSS fixes removed by the outages.
     pub gnss_fixes_removed: usize,
-    /// Warnings from the readers.
+    /// IMU gaps and what was done over each (see [`crate::imu_gaps`]).
+    pub imu_gaps: Vec<crate::imu_gaps::ImuGapRecord>,
+    /// Re-acquisitions of gated measurements (the filter was wrong, see
+    /// [`estimator_core::reacquire`]).
+    pub gate_resets: Vec<estimator_core::GateReset>,
+    /// Warnings from the readers and the run.
     pub warnings: Vec<String>,
     /// Wall-clock time of the run (s).
     pub wall_time_s: f64,
@@ -478,6 +483,8 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
         }
         Ok(())
     };
+    let nominal_dt_s = imu.nominal_dt_s().unwrap_or(first.dt_s);
+    let mut gaps = crate::imu_gaps::GapBridge::new(&filter, nominal_dt_s, sc.time.max_imu_gap_s, sc.time.tolerance_s);
     let replay = std::mem::take(&mut init.replay);
     for sample in replay.into_iter().map(Ok).chain(imu.by_ref()) {
         let sample = sample?;
@@ -501,7 +508,9 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
                 ref_cursor += 1;
             }
         }
+        gaps.bridge(&mut filter, &sample)?;
         filter.step(&sample)?;
+        gaps.after_step(&filter);
         epochs += 1;
         t_last = sample.t_s;
         emit(&filter, epochs, &mut writer, &mut evaluator)?;
@@ -519,6 +528,9 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
         }
     }
     warnings.extend(imu.warnings().iter().map(|w| w.to_string()));
+    let (imu_gaps, gap_warnings) = gaps.finish();
+    warnings.extend(gap_warnings);
+    warnings.extend(filter.resets().iter().map(crate::imu_gaps::reset_warning));
     if epochs == 0 {
         return Err(ScenarioError::Other(format!(
             "{}: no IMU epoch to process after the first",
@@ -569,6 +581,8 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
         gnss_fixes_removed,
         navfuse,
         gnss_alone,
+        imu_gaps,
+        gate_resets: filter.resets().to_vec(),
         warnings,
         wall_time_s: wall.elapsed().as_secs_f64(),
         output_dir: out_dir.as_ref().map(|d| d.display().to_string()),

@@ -106,6 +106,12 @@ pub struct TimeConfig {
     /// in between, always flushed before an update); 1 = every epoch (exact, the default).
     #[serde(default = "default_cov_every")]
     pub covariance_every_n_epochs: u32,
+    /// An IMU gap (time without samples) longer than this is a dropout: the run coasts,
+    /// inflates the covariance for the unmeasured motion and re-anchors on the GNSS (s);
+    /// shorter gaps are bridged on the interpolated rates. Default: 5 × the nominal IMU
+    /// interval (see `imu_gaps`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_imu_gap_s: Option<f64>,
 }
 
 fn default_cov_every() -> u32 {
@@ -118,7 +124,13 @@ fn default_tolerance() -> f64 {
 
 impl Default for TimeConfig {
     fn default() -> Self {
-        Self { start_s: None, end_s: None, tolerance_s: default_tolerance(), covariance_every_n_epochs: 1 }
+        Self {
+            start_s: None,
+            end_s: None,
+            tolerance_s: default_tolerance(),
+            covariance_every_n_epochs: 1,
+            max_imu_gap_s: None,
+        }
     }
 }
 

@@ -9,14 +9,17 @@
 //! 3. rotated to body FRD with the configured sensor→body matrix (`axes` or `sensor_to_body`).
 //!
 //! The first sample's dt is `1 / rate_hz`; without `rate_hz` it is the first interval of the
-//! file (t₁ − t₀, read ahead). Times must be strictly increasing. Intervals longer than 1.5×
-//! the nominal dt are kept with their real dt (so rate inputs integrate over the gap) and
-//! reported by one summary [`ReadWarning`]; [`ImuReader::warnings`] is complete once the
+//! file (t₁ − t₀, read ahead). Times must be strictly increasing. An interval longer than 1.5×
+//! the nominal dt is a gap: the sample after it gets the nominal interval `(t − dt_nom, t]`
+//! (a rate is multiplied by dt_nom, an increment is kept: a rate sample is never held over a
+//! gap, an increment never spread over it), and the time before it is left to the run to
+//! bridge ([`crate::imu_gaps`]); the gaps are reported by one summary [`ReadWarning`].
+//! Shorter irregular intervals keep their real dt. [`ImuReader::warnings`] is complete once the
 //! iterator has returned `None`. After an error the iterator ends.
 //!
 //! KF-GINS layout (`format: kfgins`): `t dθx dθy dθz dvx dvy dvz [more columns ignored]`, in
-//! s, rad and m/s, body FRD. (KF-GINS itself uses the nominal dt for intervals ≥ 0.1 s; here the
-//! real interval is kept and reported.)
+//! s, rad and m/s, body FRD. (KF-GINS itself uses the nominal dt for intervals ≥ 0.1 s and
+//! integrates nothing over the missing time; here the missing time is bridged and reported.)
 
 use std::path::Path;
 
@@ -201,13 +204,14 @@ impl ImuReader {
                         ),
                     ));
                 }
-                if let Some(nom) = self.nominal_dt {
-                    if dt > 1.5 * nom {
+                match self.nominal_dt {
+                    Some(nom) if dt > 1.5 * nom => {
                         self.gaps.hit(raw.line);
                         self.max_gap_s = self.max_gap_s.max(dt);
+                        nom
                     }
+                    _ => dt,
                 }
-                dt
             }
             None => match self.nominal_dt {
                 Some(d) => d,
@@ -266,7 +270,7 @@ impl ImuReader {
         }
         let nom = self.nominal_dt.unwrap_or(0.0);
         let what = format!(
-            "IMU interval(s) longer than 1.5× the nominal {nom} s (largest {:.6} s); kept with their real dt",
+            "IMU interval(s) longer than 1.5× the nominal {nom} s (largest {:.6} s): gaps, bridged by the run (summary.json imu_gaps)",
             self.max_gap_s
         );
         self.gaps.flush(self.lines.file(), None, &what, &mut self.warnings);

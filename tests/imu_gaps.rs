@@ -1,0 +1,137 @@
+//! IMU gaps (issue 12, point 1): samples deleted from copies of the Kingston drive (1 s, 5 s
+//! and 30 s, static and moving) with `default.yaml` and `constraints.yaml`, and a 5 s gap in a
+//! simulated KF-GINS increment file. A gap is bridged on the interpolated rates with the
+//! process noise of its real length; a dropout (> `time.max_imu_gap_s`) coasts with the
+//! covariance inflated for the unmeasured motion and re-anchors on the GNSS.
+
+mod fault_injection;
+
+use fault_injection::{clean, map_lines, run_on_copy, FaultRun, T0_S};
+use navfuse::scenarios::{self, imu_gaps::GapAction, RunOptions};
+
+/// Deletes the IMU samples in (t0, t0 + length].
+fn gap_at(t0: f64, length: f64) -> impl Fn(&str, String) -> String {
+    move |f, text| {
+        if f != "imu_10hz.txt" {
+            return text;
+        }
+        map_lines(&text, |t, l| (!(t > t0 + 1e-6 && t <= t0 + length + 1e-6)).then(|| l.to_string()))
+    }
+}
+
+/// Places in the drive (s after its start) and whether the vehicle moves there.
+const PLACES: [(f64, bool); 4] = [(400.0, false), (800.0, true), (1500.0, true), (2900.0, true)];
+
+fn check(scenario: &str) {
+    let dir = tempfile::tempdir().unwrap();
+    let Some(base) = run_on_copy(dir.path(), scenario, &clean, "") else { return };
+    assert!(base.summary.imu_gaps.is_empty(), "{:?}", base.summary.imu_gaps);
+    let base_rmse = base.rmse(|_| true);
+    for (offset, moving) in PLACES {
+        let t_gap = T0_S + offset;
+        assert_eq!(base.speed_at(t_gap) > 1.0, moving, "speed at {offset} s: {}", base.speed_at(t_gap));
+        for length in [1.0, 5.0, 30.0] {
+            let dir = tempfile::tempdir().unwrap();
+            let run: FaultRun = run_on_copy(dir.path(), scenario, &gap_at(t_gap, length), "").unwrap();
+            let gaps = &run.summary.imu_gaps;
+            assert_eq!(gaps.len(), 1, "{gaps:?}");
+            let g = &gaps[0];
+            assert!((g.start_s - t_gap).abs() < 1e-3 && (g.length_s - length).abs() < 1e-3, "{g:?}");
+            // 0.5 s by default: all of these are dropouts, re-anchored on the next fix.
+            assert_eq!(g.action, GapAction::Dropout, "{g:?}");
+            let re = g.reanchored_at_s.unwrap_or(f64::INFINITY);
+            assert!(re <= t_gap + 1.5, "{g:?}");
+            assert!(run.summary.warnings.iter().any(|w| w.contains("IMU dropout at t=")), "{:?}", run.summary.warnings);
+            let rmse = run.rmse(|_| true);
+            let (max, t_max) = run.max(|_| true);
+            eprintln!(
+                "{scenario} gap {length} s at +{offset} s ({}): RMSE {rmse:.3} m (clean {base_rmse:.3}), max {max:.2} m at +{:.0} s",
+                if moving { "moving" } else { "static" },
+                t_max - T0_S
+            );
+            if length < 30.0 {
+                assert!(rmse <= 1.3 * base_rmse, "gap {length} s at +{offset} s: RMSE {rmse} vs clean {base_rmse}");
+            } else {
+                let outside = |t: f64| t < t_gap - 60.0 || t > t_gap + length + 60.0;
+                let (r, b) = (run.rmse(outside), base.rmse(outside));
+                assert!(r <= 1.3 * b, "gap 30 s at +{offset} s: RMSE outside ±60 s {r} vs clean {b}");
+            }
+        }
+    }
+}
+
+#[test]
+fn kingston_default_survives_imu_gaps() {
+    check("scenarios/kingston/default.yaml");
+}
+
+#[test]
+fn kingston_constraints_survives_imu_gaps() {
+    check("scenarios/kingston/constraints.yaml");
+}
+
+#[test]
+fn the_issue_repro_lines_8001_to_8010_deleted() {
+    // Issue 12: deleting lines 8001–8010 of imu_10hz.txt (a 1.1 s gap) gave 165 km.
+    let dir = tempfile::tempdir().unwrap();
+    let Some(base) = run_on_copy(dir.path(), "scenarios/kingston/default.yaml", &clean, "") else { return };
+    let cut = |f: &str, text: String| -> String {
+        if f != "imu_10hz.txt" {
+            return text;
+        }
+        text.lines()
+            .enumerate()
+            .filter(|(i, _)| !(8000..8010).contains(i))
+            .map(|(_, l)| format!("{l}\n"))
+            .collect()
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let run = run_on_copy(dir.path(), "scenarios/kingston/default.yaml", &cut, "").unwrap();
+    let (r, b) = (run.rmse(|_| true), base.rmse(|_| true));
+    eprintln!("lines 8001–8010 deleted: RMSE {r:.3} m (clean {b:.3}); {:?}", run.summary.imu_gaps);
+    assert!(r <= 1.3 * b, "{r} vs {b}");
+    let gnss = &run.summary.measurements[0];
+    assert!(gnss.rejected < 100, "{gnss:?}");
+    // With a larger dropout threshold the same gap is bridged, and still fine.
+    let dir = tempfile::tempdir().unwrap();
+    let run = run_on_copy(dir.path(), "scenarios/kingston/default.yaml", &cut, "  max_imu_gap_s: 2.0").unwrap();
+    assert_eq!(run.summary.imu_gaps.len(), 1);
+    assert_eq!(run.summary.imu_gaps[0].action, GapAction::Bridged);
+    assert_eq!(run.summary.imu_gaps[0].added_vel_std_mps, [0.0; 3]);
+    let r = run.rmse(|_| true);
+    assert!(r <= 1.3 * b, "bridged: {r} vs {b}");
+}
+
+#[test]
+fn a_5s_gap_in_kfgins_increments_is_bridged() {
+    use scenarios::simulate::{simulate, SimulationConfig};
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = SimulationConfig::icm20602_drive_1800s();
+    cfg.trajectory.segments.truncate(9);
+    let sim = simulate(&cfg, dir.path()).unwrap();
+    let run = |gap: Option<(f64, f64)>| {
+        if let Some((t0, len)) = gap {
+            let text = std::fs::read_to_string(&sim.imu_path).unwrap();
+            let cut = map_lines(&text, |t, l| (!(t > t0 + 1e-6 && t <= t0 + len + 1e-6)).then(|| l.to_string()));
+            std::fs::write(&sim.imu_path, cut).unwrap();
+        }
+        let mut loaded = scenarios::load_scenario(&sim.scenario_path).unwrap();
+        loaded.scenario.output.dir = None;
+        scenarios::run(&loaded, RunOptions::default()).unwrap()
+    };
+    let base = run(None);
+    // In the first cruise at 12 m/s (60 s static, 12 s accelerating).
+    let t_gap = cfg.start_sow_s + 100.0;
+    let cut = run(Some((t_gap, 5.0)));
+    let (b, c) = (base.navfuse.unwrap(), cut.navfuse.unwrap());
+    eprintln!(
+        "KF-GINS increments, 5 s gap: hor {:.3} m (clean {:.3}), vert {:.3} m (clean {:.3}), max vert {:.2} m; {:?}",
+        c.horizontal_rmse_m, b.horizontal_rmse_m, c.vertical_rmse_m, b.vertical_rmse_m, c.vertical_max_m, cut.imu_gaps
+    );
+    assert_eq!(cut.imu_gaps.len(), 1);
+    assert!((cut.imu_gaps[0].length_s - 5.0).abs() < 1e-3, "{:?}", cut.imu_gaps);
+    assert!(c.horizontal_rmse_m <= 1.3 * b.horizontal_rmse_m, "{} vs {}", c.horizontal_rmse_m, b.horizontal_rmse_m);
+    assert!(c.vertical_rmse_m <= 1.3 * b.vertical_rmse_m, "{} vs {}", c.vertical_rmse_m, b.vertical_rmse_m);
+    // Issue 12: 140 m of height error before.
+    assert!(c.vertical_max_m < 5.0, "{}", c.vertical_max_m);
+}
