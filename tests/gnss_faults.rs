@@ -116,7 +116,11 @@ fn a_max_residual_bound_rejects_a_spike_the_gate_lets_through() {
     let bounded_scenario = |dir: &std::path::Path| {
         let repo = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"));
         let text = std::fs::read_to_string(repo.join(SCENARIO)).unwrap();
-        let text = text.replacen("      gate_probability: 0.9999\n", "      gate_probability: 0.9999\n      max_residual_m: 10.0\n", 1);
+        let text = text.replacen(
+            "      gate_probability: 0.9999\n",
+            "      gate_probability: 0.9999\n      max_residual_m: 10.0\n",
+            1,
+        );
         let p = dir.join("bounded.yaml");
         std::fs::write(&p, text).unwrap();
         p
@@ -128,7 +132,9 @@ fn a_max_residual_bound_rejects_a_spike_the_gate_lets_through() {
     let after = |t: f64| t > T0_S + 1000.5 && t < T0_S + 1010.0;
     let (e_open, _) = open.max(after);
     let (e_bounded, _) = bounded.max(after);
-    eprintln!("25 m spike after a 60 s outage: max error next 10 s {e_open:.2} m open, {e_bounded:.2} m bounded");
+    eprintln!(
+        "25 m spike after a 60 s outage: max error next 10 s {e_open:.2} m open, {e_bounded:.2} m bounded"
+    );
     assert!(bounded.summary.measurements[0].rejected_by_bound >= 1, "{:?}", bounded.summary.measurements[0]);
     assert!(e_bounded < e_open, "{e_bounded} vs {e_open}");
 }

@@ -41,7 +41,11 @@ fn check(scenario: &str) {
             assert_eq!(g.action, GapAction::Dropout, "{g:?}");
             let re = g.reanchored_at_s.unwrap_or(f64::INFINITY);
             assert!(re <= t_gap + 1.5, "{g:?}");
-            assert!(run.summary.warnings.iter().any(|w| w.contains("IMU dropout at t=")), "{:?}", run.summary.warnings);
+            assert!(
+                run.summary.warnings.iter().any(|w| w.contains("IMU dropout at t=")),
+                "{:?}",
+                run.summary.warnings
+            );
             let rmse = run.rmse(|_| true);
             let (max, t_max) = run.max(|_| true);
             eprintln!(
@@ -50,7 +54,10 @@ fn check(scenario: &str) {
                 t_max - T0_S
             );
             if length < 30.0 {
-                assert!(rmse <= 1.3 * base_rmse, "gap {length} s at +{offset} s: RMSE {rmse} vs clean {base_rmse}");
+                assert!(
+                    rmse <= 1.3 * base_rmse,
+                    "gap {length} s at +{offset} s: RMSE {rmse} vs clean {base_rmse}"
+                );
             } else {
                 let outside = |t: f64| t < t_gap - 60.0 || t > t_gap + length + 60.0;
                 let (r, b) = (run.rmse(outside), base.rmse(outside));
@@ -94,7 +101,8 @@ fn the_issue_repro_lines_8001_to_8010_deleted() {
     assert!(gnss.rejected < 100, "{gnss:?}");
     // With a larger dropout threshold the same gap is bridged, and still fine.
     let dir = tempfile::tempdir().unwrap();
-    let run = run_on_copy(dir.path(), "scenarios/kingston/default.yaml", &cut, "  max_imu_gap_s: 2.0").unwrap();
+    let run =
+        run_on_copy(dir.path(), "scenarios/kingston/default.yaml", &cut, "  max_imu_gap_s: 2.0").unwrap();
     assert_eq!(run.summary.imu_gaps.len(), 1);
     assert_eq!(run.summary.imu_gaps[0].action, GapAction::Bridged);
     assert_eq!(run.summary.imu_gaps[0].added_vel_std_mps, [0.0; 3]);
@@ -112,7 +120,8 @@ fn a_5s_gap_in_kfgins_increments_is_bridged() {
     let run = |gap: Option<(f64, f64)>| {
         if let Some((t0, len)) = gap {
             let text = std::fs::read_to_string(&sim.imu_path).unwrap();
-            let cut = map_lines(&text, |t, l| (!(t > t0 + 1e-6 && t <= t0 + len + 1e-6)).then(|| l.to_string()));
+            let cut =
+                map_lines(&text, |t, l| (!(t > t0 + 1e-6 && t <= t0 + len + 1e-6)).then(|| l.to_string()));
             std::fs::write(&sim.imu_path, cut).unwrap();
         }
         let mut loaded = scenarios::load_scenario(&sim.scenario_path).unwrap();
@@ -130,7 +139,12 @@ fn a_5s_gap_in_kfgins_increments_is_bridged() {
     );
     assert_eq!(cut.imu_gaps.len(), 1);
     assert!((cut.imu_gaps[0].length_s - 5.0).abs() < 1e-3, "{:?}", cut.imu_gaps);
-    assert!(c.horizontal_rmse_m <= 1.3 * b.horizontal_rmse_m, "{} vs {}", c.horizontal_rmse_m, b.horizontal_rmse_m);
+    assert!(
+        c.horizontal_rmse_m <= 1.3 * b.horizontal_rmse_m,
+        "{} vs {}",
+        c.horizontal_rmse_m,
+        b.horizontal_rmse_m
+    );
     assert!(c.vertical_rmse_m <= 1.3 * b.vertical_rmse_m, "{} vs {}", c.vertical_rmse_m, b.vertical_rmse_m);
     // Issue 12: 140 m of height error before.
     assert!(c.vertical_max_m < 5.0, "{}", c.vertical_max_m);

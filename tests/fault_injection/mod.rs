@@ -9,7 +9,8 @@ use navfuse::scenarios::{self, evaluation, RunOptions, RunSummary};
 use std::path::{Path, PathBuf};
 
 /// The Kingston data files a scenario names.
-pub const FILES: [&str; 4] = ["imu_10hz.txt", "gnss_bestgps_1hz.txt", "truth_inspva_1hz.txt", "odo_obd2_1hz.txt"];
+pub const FILES: [&str; 4] =
+    ["imu_10hz.txt", "gnss_bestgps_1hz.txt", "truth_inspva_1hz.txt", "odo_obd2_1hz.txt"];
 
 /// First IMU epoch of the Kingston drive (s of week).
 pub const T0_S: f64 = 152_143.09;
@@ -33,7 +34,10 @@ impl FaultRun {
 
     /// Largest horizontal error over the epochs `keep` accepts, and its time.
     pub fn max(&self, keep: impl Fn(f64) -> bool) -> (f64, f64) {
-        self.errors.iter().filter(|e| keep(e.0)).fold((0.0, f64::NAN), |a, e| if e.1 > a.0 { (e.1, e.0) } else { a })
+        self.errors
+            .iter()
+            .filter(|e| keep(e.0))
+            .fold((0.0, f64::NAN), |a, e| if e.1 > a.0 { (e.1, e.0) } else { a })
     }
 
     /// Reference speed at `t_s` (nearest reference epoch).
@@ -81,11 +85,16 @@ pub fn run_on_copy(
     let mut speeds = Vec::new();
     for r in &reference {
         speeds.push((r.t_s, r.vel_n.map_or(0.0, |v| v.norm())));
-        let i = sol.partition_point(|e| e.t_s < r.t_s - 0.005);
-        if let Some(e) = sol.get(i).filter(|e| (e.t_s - r.t_s).abs() <= 0.005) {
-            let d = ned_difference(&r.pos, &e.pos);
-            errors.push((r.t_s, d.x.hypot(d.y)));
+        // The solution (at the IMU epochs) interpolated to the reference epoch, when both
+        // neighbours are within one IMU interval.
+        let i = sol.partition_point(|e| e.t_s < r.t_s);
+        if i == 0 || i >= sol.len() || sol[i].t_s - sol[i - 1].t_s > 0.15 {
+            continue;
         }
+        let (a, b) = (&sol[i - 1], &sol[i]);
+        let w = (r.t_s - a.t_s) / (b.t_s - a.t_s);
+        let d = ned_difference(&r.pos, &a.pos) * (1.0 - w) + ned_difference(&r.pos, &b.pos) * w;
+        errors.push((r.t_s, d.x.hypot(d.y)));
     }
     Some(FaultRun { summary, errors, speeds })
 }

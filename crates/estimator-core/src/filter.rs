@@ -386,7 +386,14 @@ impl<S: ErrorState, P: ProcessModel<S>> Filter<S, P> {
                         if let Some(dp) = inflation(&slot.lin.h, &slot.lin.residual, &slot.lin.r) {
                             self.cov.add_over_blocks(&self.layout, blocks, &dp);
                         }
-                        res = self.cov.update(&self.layout, blocks, &slot.lin, f64::INFINITY, t, &slot.stats.name)?;
+                        res = self.cov.update(
+                            &self.layout,
+                            blocks,
+                            &slot.lin,
+                            f64::INFINITY,
+                            t,
+                            &slot.stats.name,
+                        )?;
                         slot.stats.reacquired += 1;
                         self.resets.push(GateReset {
                             t_s: t,

@@ -15,26 +15,27 @@
 //!   continuous), so the data moved: keep rejecting, but only for
 //!   [`JUMP_HOLD_FACTOR`] × `reacquire_after` rejections, after which the data are believed
 //!   (no permanent lock-out);
-//! - **the filter is wrong**: the residuals agree among themselves (a line in time: a constant
-//!   offset or a steady drift) and connect continuously to the last accepted residual. The
+//! - **the filter is wrong**: the residuals agree among themselves (a quadratic in time: a
+//!   constant offset, a velocity error or a constant acceleration error of the filter) and
+//!   connect continuously to the last accepted residual. The
 //!   covariance of what the measurement observes is then inflated by
 //!   ΔP = H⁺ D H⁺ᵀ, H⁺ = Hᵀ(HHᵀ)⁻¹ (the minimum-norm state change that produces a given
 //!   change of the predicted measurement, Moore–Penrose), D = diag(y²) + R, so that
 //!   H ΔP Hᵀ = D: the innovation covariance then covers the offset seen, and the update is
 //!   applied ([`inflation`]).
 //!
-//! "Agree among themselves": a least-squares line per component through the (t_i, y_i) of the
-//! last `reacquire_after` rejections leaves residuals e_i with e_iᵀ R_i⁻¹ e_i below the gate's
-//! threshold for every i. "Jumped": d = y_first − y_accepted has dᵀ(2R)⁻¹d above the gate
+//! "Agree among themselves": a least-squares quadratic per component through the (t_i, y_i) of
+//! the last `reacquire_after` rejections (a line below four) leaves residuals e_i with
+//! e_iᵀ R_i⁻¹ e_i below the gate's threshold for every i. "Jumped": d = y_first − y_accepted has dᵀ(2R)⁻¹d above the gate
 //! threshold and |d| more than three times the largest step between consecutive rejected
 //! residuals.
 
 use crate::ekf::MAX_MEASUREMENT_DIM;
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
 /// A jumped but self-consistent block of data is believed after this many times
 /// `reacquire_after` consecutive rejections.
-pub const JUMP_HOLD_FACTOR: u32 = 60;
+pub const JUMP_HOLD_FACTOR: u32 = 10;
 
 /// What the rejected residuals say (see the module documentation).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -137,20 +138,45 @@ impl RejectionTrack {
         }
         let m = self.dim;
         let entries = || (0..n).map(|k| &self.ring[(self.head + k) % n]);
-        // Least-squares line per component through (t_i, y_i).
+        // Least-squares quadratic (a line below four points) per component through (t_i, y_i).
         let t_mean = entries().map(|e| e.t_s).sum::<f64>() / n as f64;
-        let stt: f64 = entries().map(|e| (e.t_s - t_mean).powi(2)).sum();
-        let mut mean = [0.0; MAX_MEASUREMENT_DIM];
-        let mut slope = [0.0; MAX_MEASUREMENT_DIM];
-        for j in 0..m {
-            mean[j] = entries().map(|e| e.y[j]).sum::<f64>() / n as f64;
-            if stt > 0.0 {
-                slope[j] = entries().map(|e| (e.t_s - t_mean) * (e.y[j] - mean[j])).sum::<f64>() / stt;
+        let order = if n >= 4 { 3 } else { 2 };
+        let basis = |t: f64| {
+            let d = t - t_mean;
+            [1.0, d, d * d]
+        };
+        let mut ata = Matrix3::<f64>::zeros();
+        for e in entries() {
+            let b = basis(e.t_s);
+            for r in 0..order {
+                for c in 0..order {
+                    ata[(r, c)] += b[r] * b[c];
+                }
             }
         }
+        for k in order..3 {
+            ata[(k, k)] = 1.0;
+        }
+        let Some(inv) = ata.try_inverse() else { return Verdict::KeepRejecting };
+        let mut coef = [[0.0; 3]; MAX_MEASUREMENT_DIM];
+        for (j, cj) in coef.iter_mut().enumerate().take(m) {
+            let mut aty = Vector3::<f64>::zeros();
+            for e in entries() {
+                let b = basis(e.t_s);
+                for r in 0..order {
+                    aty[r] += b[r] * e.y[j];
+                }
+            }
+            let c = inv * aty;
+            *cj = [c[0], c[1], c[2]];
+        }
         for e in entries() {
+            let b = basis(e.t_s);
             let d2: f64 = (0..m)
-                .map(|j| ((e.y[j] - mean[j] - slope[j] * (e.t_s - t_mean)) / e.sigma[j].max(1e-12)).powi(2))
+                .map(|j| {
+                    let fit = coef[j][0] * b[0] + coef[j][1] * b[1] + coef[j][2] * b[2];
+                    ((e.y[j] - fit) / e.sigma[j].max(1e-12)).powi(2)
+                })
                 .sum();
             if d2 > threshold {
                 return Verdict::KeepRejecting;
@@ -222,7 +248,8 @@ mod tests {
 
     #[test]
     fn a_steady_drift_means_the_filter_is_wrong() {
-        let ys: Vec<(f64, f64)> = (1..=5).map(|k| (k as f64, 2.0 + 0.8 * k as f64)).collect();
+        // A constant acceleration error of 0.6 m/s² since t = 0.
+        let ys: Vec<(f64, f64)> = (1..=5).map(|k| (k as f64, 1.5 + 0.3 * (k * k) as f64)).collect();
         assert_eq!(track(&ys, Some((0.0, 1.5))).assess(THR), Verdict::FilterWrong);
         // Four rejections are not enough.
         assert_eq!(track(&ys[..4], Some((0.0, 1.5))).assess(THR), Verdict::KeepRejecting);
@@ -240,9 +267,11 @@ mod tests {
         let mut t = track(&ys, Some((0.0, 0.2)));
         assert_eq!(t.assess(THR), Verdict::DataJumped);
         let r = DMatrix::from_element(1, 1, 0.25);
-        for k in 6..=300 {
+        for k in 6..50 {
             t.rejected(k as f64, &DVector::from_element(1, 700.0), &r);
         }
+        assert_eq!(t.assess(THR), Verdict::DataJumped);
+        t.rejected(50.0, &DVector::from_element(1, 700.0), &r);
         assert_eq!(t.assess(THR), Verdict::FilterWrong);
     }
 

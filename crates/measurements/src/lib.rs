@@ -71,8 +71,9 @@ pub trait InsMeasurement: Measurement<InsState> + std::fmt::Debug {
 }
 
 /// Consecutive rejections after which a gated measurement re-acquires when the rejected data
-/// agree among themselves (`gate_reacquire_after` unset; see [`estimator_core::reacquire`]).
-pub const DEFAULT_REACQUIRE_AFTER: u32 = 5;
+/// agree among themselves (30: half a minute of 1 Hz fixes; shorter self-consistent stretches
+/// — a receiver holding its last fix for a few seconds, interpolated fills — stay rejected) (`gate_reacquire_after` unset; see [`estimator_core::reacquire`]).
+pub const DEFAULT_REACQUIRE_AFTER: u32 = 30;
 
 /// A gate from an optional χ² probability (None: no gating) and the number of consecutive
 /// self-consistent rejections after which the filter is taken to be wrong and re-acquires

@@ -191,7 +191,11 @@ impl GapBridge {
 
     /// Propagates the filter over the gap between its time and the start of `next`, if there
     /// is one, then remembers `next` as the last sample (call before `filter.step(next)`).
-    pub fn bridge(&mut self, filter: &mut Filter<InsState, InsProcess>, next: &ImuIncrement) -> Result<(), FilterError> {
+    pub fn bridge(
+        &mut self,
+        filter: &mut Filter<InsState, InsProcess>,
+        next: &ImuIncrement,
+    ) -> Result<(), FilterError> {
         let t_a = filter.time_s();
         let t_b = next.t_s - next.dt_s;
         let gap = t_b - t_a;
@@ -241,7 +245,8 @@ impl GapBridge {
             let f: Vector3<f64> = f_a + (f_b - f_a) * lambda;
             let t1 = if k + 1 == n { t_a + gap } else { t_a + (k + 1) as f64 * h };
             let t0 = t_a + k as f64 * h;
-            let inc = ImuIncrement { t_s: t1, dt_s: t1 - t0, dtheta_rad: w * (t1 - t0), dvel_mps: f * (t1 - t0) };
+            let inc =
+                ImuIncrement { t_s: t1, dt_s: t1 - t0, dtheta_rad: w * (t1 - t0), dvel_mps: f * (t1 - t0) };
             filter.step(&inc)?;
             if dropout {
                 let (e0, e1) = (t0 - t_a, t1 - t_a);

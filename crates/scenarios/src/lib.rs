@@ -12,8 +12,8 @@
 pub mod batch;
 pub mod error;
 pub mod evaluation;
-pub mod imu_gaps;
 pub mod import;
+pub mod imu_gaps;
 pub mod initialisation;
 pub mod kfgins_config;
 pub mod load;

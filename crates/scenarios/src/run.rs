@@ -484,7 +484,8 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
         Ok(())
     };
     let nominal_dt_s = imu.nominal_dt_s().unwrap_or(first.dt_s);
-    let mut gaps = crate::imu_gaps::GapBridge::new(&filter, nominal_dt_s, sc.time.max_imu_gap_s, sc.time.tolerance_s);
+    let mut gaps =
+        crate::imu_gaps::GapBridge::new(&filter, nominal_dt_s, sc.time.max_imu_gap_s, sc.time.tolerance_s);
     let replay = std::mem::take(&mut init.replay);
     for sample in replay.into_iter().map(Ok).chain(imu.by_ref()) {
         let sample = sample?;
