@@ -11,12 +11,16 @@
 //! - the angular rate and specific force of each sub-step are interpolated linearly between
 //!   the mean rates of the last sample before the gap (Δθ/Δt, Δv/Δt) and of the first one
 //!   after it (both measured; at the sub-step's midpoint);
+//! - the motion inside any gap is unmeasured, so the covariance is inflated for it at every
+//!   sub-step (see [`UnmeasuredMotion`]; small for a short gap: +0.1 m/s over 0.1 s);
 //! - a gap longer than `time.max_imu_gap_s` (default [`DEFAULT_MAX_GAP_FACTOR`] × the nominal
-//!   interval) is a **dropout**: the same coasting on the interpolated rates, but the motion in
-//!   between is unmeasured, and the covariance is inflated for it (see [`UnmeasuredMotion`]);
-//!   the static detector is not fed and its flag is cleared (no ZUPT/ZARU on a guess), and
-//!   the GNSS fixes — accepted with the inflated covariance — re-anchor position and velocity
-//!   (the first GNSS position update applied after the gap start is recorded).
+//!   interval) is a **dropout**: the same coasting, and in addition the static detector is
+//!   not fed and its flag is cleared (no ZUPT/ZARU on a guess), the GNSS fixes — accepted with
+//!   the inflated covariance — re-anchor position and velocity (the first GNSS position update
+//!   applied after the gap start is recorded), and, when the vehicle moves faster than
+//!   [`COURSE_MIN_SPEED_MPS`] at the end of the gap, the heading is re-anchored on the course
+//!   over ground of that velocity (a land vehicle moves along its forward axis, the
+//!   non-holonomic assumption; the inflated heading variance is kept).
 //!
 //! Every gap is returned as an [`ImuGapRecord`] (summary.json `imu_gaps`) and a warning. No
 //! solution epoch is written inside a gap.
@@ -31,6 +35,10 @@ use serde::Serialize;
 /// A gap longer than this many nominal intervals is a dropout (when `time.max_imu_gap_s` is
 /// not set).
 pub const DEFAULT_MAX_GAP_FACTOR: f64 = 5.0;
+
+/// Speed above which the heading is re-anchored on the course over ground after a dropout
+/// (m/s).
+pub const COURSE_MIN_SPEED_MPS: f64 = 3.0;
 
 /// The vehicle motion a dropout leaves unmeasured: the deviation of the true acceleration and
 /// angular rate from the interpolated ones, each a first-order Gauss–Markov process per
@@ -97,10 +105,13 @@ pub struct ImuGapRecord {
     pub action: GapAction,
     /// Sub-steps propagated.
     pub sub_steps: usize,
-    /// Velocity σ added for the unmeasured motion, N, E, D (m/s; 0 when bridged).
+    /// Velocity σ added for the unmeasured motion, N, E, D (m/s).
     pub added_vel_std_mps: [f64; 3],
-    /// Attitude σ added for the unmeasured motion, about N, E, D (deg; 0 when bridged).
+    /// Attitude σ added for the unmeasured motion, about N, E, D (deg).
     pub added_att_std_deg: [f64; 3],
+    /// Heading change applied by the re-anchoring on the course over ground (deg; dropouts
+    /// ending faster than [`COURSE_MIN_SPEED_MPS`]).
+    pub heading_reanchor_deg: Option<f64>,
     /// Time of the first GNSS position update applied after the gap start (dropouts).
     pub reanchored_at_s: Option<f64>,
 }
@@ -127,6 +138,24 @@ impl ImuGapRecord {
             ),
         }
     }
+}
+
+/// Re-anchors the heading on the course over ground of the filter's velocity when the
+/// horizontal speed exceeds [`COURSE_MIN_SPEED_MPS`]: C_b^n ← R_z(Δψ) C_b^n with
+/// Δψ = atan2(v_E, v_N) − ψ wrapped to ±π (R_z about the navigation down axis changes the
+/// yaw of the ZYX Euler angles by Δψ and nothing else). Returns Δψ (rad).
+fn heading_from_course(filter: &mut Filter<InsState, InsProcess>) -> Option<f64> {
+    let pva = &filter.state().pva;
+    let v = pva.vel_n;
+    if v.x.hypot(v.y) < COURSE_MIN_SPEED_MPS {
+        return None;
+    }
+    let yaw = ins_models::rotation::quaternion_to_euler(&pva.q_bn).z;
+    let d = ins_models::rotation::wrap_pi(v.y.atan2(v.x) - yaw);
+    let rz = nalgebra::UnitQuaternion::from_axis_angle(&Vector3::z_axis(), d);
+    let q = rz * pva.q_bn;
+    filter.state_mut().pva.q_bn = q;
+    Some(d)
 }
 
 /// The warning printed for a re-acquisition of a gated measurement.
@@ -230,6 +259,7 @@ impl GapBridge {
             sub_steps: n,
             added_vel_std_mps: [0.0; 3],
             added_att_std_deg: [0.0; 3],
+            heading_reanchor_deg: None,
             reanchored_at_s: None,
         });
         if dropout {
@@ -248,7 +278,7 @@ impl GapBridge {
             let inc =
                 ImuIncrement { t_s: t1, dt_s: t1 - t0, dtheta_rad: w * (t1 - t0), dvel_mps: f * (t1 - t0) };
             filter.step(&inc)?;
-            if dropout {
+            {
                 let (e0, e1) = (t0 - t_a, t1 - t_a);
                 let dv = |s: f64| m.integrated_variance(s, e1) - m.integrated_variance(s, e0);
                 let v = m.accel_std_ned_mps2.map(dv);
@@ -262,7 +292,9 @@ impl GapBridge {
             }
             self.after_step(filter);
         }
+        let heading = if dropout { heading_from_course(filter) } else { None };
         if let Some(r) = self.records.get_mut(idx) {
+            r.heading_reanchor_deg = heading.map(f64::to_degrees);
             r.added_vel_std_mps = added_vel.map(f64::sqrt);
             r.added_att_std_deg = added_att.map(|v| v.sqrt().to_degrees());
         }
