@@ -18,7 +18,8 @@
 //!   not fed and its flag is cleared (no ZUPT/ZARU on a guess), the GNSS fixes — accepted with
 //!   the inflated covariance — re-anchor position and velocity (the first GNSS position update
 //!   applied after the gap start is recorded), and, when the vehicle moves faster than
-//!   [`COURSE_MIN_SPEED_MPS`] at the end of the gap, the heading is re-anchored on the course
+//!   [`COURSE_MIN_SPEED_MPS`] at the end of the gap with a velocity that fixes the course to
+//!   [`MAX_COURSE_STD_RAD`], the heading is re-anchored on the course
 //!   over ground of that velocity (a land vehicle moves along its forward axis, the
 //!   non-holonomic assumption; the inflated heading variance is kept).
 //!
@@ -39,6 +40,10 @@ pub const DEFAULT_MAX_GAP_FACTOR: f64 = 5.0;
 /// Speed above which the heading is re-anchored on the course over ground after a dropout
 /// (m/s).
 pub const COURSE_MIN_SPEED_MPS: f64 = 3.0;
+
+/// The heading is re-anchored on the course only when the velocity gives it to better than
+/// this (rad, 3°: σ_v,horizontal / speed).
+pub const MAX_COURSE_STD_RAD: f64 = 3.0 * std::f64::consts::PI / 180.0;
 
 /// The vehicle motion a dropout leaves unmeasured: the deviation of the true acceleration and
 /// angular rate from the interpolated ones, each a first-order Gauss–Markov process per
@@ -147,7 +152,12 @@ impl ImuGapRecord {
 fn heading_from_course(filter: &mut Filter<InsState, InsProcess>) -> Option<f64> {
     let pva = &filter.state().pva;
     let v = pva.vel_n;
-    if v.x.hypot(v.y) < COURSE_MIN_SPEED_MPS {
+    let speed = v.x.hypot(v.y);
+    // The course must be known to better than MAX_COURSE_STD_RAD: σ_course ≈ σ_v,horizontal / speed.
+    let o = filter.layout().block(filter.state().blocks.vel).range().start;
+    let p = filter.covariance().matrix();
+    let sigma_v = (0.5 * (p[(o, o)] + p[(o + 1, o + 1)])).max(0.0).sqrt();
+    if speed < COURSE_MIN_SPEED_MPS || sigma_v / speed > MAX_COURSE_STD_RAD {
         return None;
     }
     let yaw = ins_models::rotation::quaternion_to_euler(&pva.q_bn).z;
