@@ -28,7 +28,7 @@ fn gnss_fault(fault: impl Fn(f64) -> bool, f: impl Fn(&mut Vec<String>)) -> impl
     }
 }
 
-fn shift_north(c: &mut Vec<String>, m: f64) {
+fn shift_north(c: &mut [String], m: f64) {
     let lat: f64 = c[1].parse().unwrap();
     c[1] = format!("{:.10}", lat + m * DEG_PER_M_NORTH);
 }
@@ -88,9 +88,9 @@ fn a_stretch_with_a_10x_understated_std_does_not_pull_the_solution_away() {
     let (a, b) = (T0_S + 1800.0, T0_S + 2100.0);
     let stretch = move |t: f64| t >= a - 0.5 && t < b - 0.5;
     let edit = gnss_fault(stretch, |c| {
-        for k in 4..7 {
-            let s: f64 = c[k].parse().unwrap();
-            c[k] = format!("{:.5}", s / 10.0);
+        for v in c.iter_mut().take(7).skip(4) {
+            let s: f64 = v.parse().unwrap();
+            *v = format!("{:.5}", s / 10.0);
         }
     });
     let dir = tempfile::tempdir().unwrap();
