@@ -72,6 +72,7 @@ fn drive(grade: ImuGrade, v0_mps: f64, stop_and_go: bool, seed: u64) -> Simulati
             lever_arm_m: [0.5, 0.0, -1.2],
             outages_start_duration_s: Vec::new(),
             outliers: None,
+            latency_s: 0.0,
         }),
         odometer: None,
         vibration: None,

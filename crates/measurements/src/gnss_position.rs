@@ -72,8 +72,10 @@ pub struct GnssPosition {
     /// χ² gate probability (e.g. 0.9999); no gating when absent.
     #[serde(default)]
     pub gate_probability: Option<f64>,
-    /// Apply the update anyway after this many consecutive gate rejections (re-acquisition
-    /// after an outage); never when absent.
+    /// Re-acquire after this many consecutive gate rejections that agree among themselves
+    /// but not with the filter (the filter is then taken to be wrong: the covariance of what
+    /// the fixes observe is inflated and the update applied); default
+    /// [`crate::DEFAULT_REACQUIRE_AFTER`], 0 = never.
     #[serde(default)]
     pub gate_reacquire_after: Option<u32>,
     /// Estimate a correction to `lever_arm_m` in the block `gnss_lever_arm`.
@@ -88,6 +90,11 @@ pub struct GnssPosition {
     /// Initial 1σ of the time offset (s).
     #[serde(default = "default_offset_std")]
     pub time_offset_std_s: f64,
+    /// Absolute bound on each N, E, D residual (m): a fix farther from the prediction is
+    /// rejected whatever the χ² gate says (with a large covariance the gate lets a 25 m
+    /// spike through); no bound when absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_residual_m: Option<f64>,
     #[serde(skip)]
     rt: Runtime,
 }
@@ -114,6 +121,7 @@ impl GnssPosition {
             lever_arm_std_m: default_lever_std(),
             estimate_time_offset: false,
             time_offset_std_s: default_offset_std(),
+            max_residual_m: None,
             rt: Runtime::default(),
         };
         m.rt.cursor = SeriesCursor::open(&fixes);
@@ -184,6 +192,10 @@ impl Measurement<InsState> for GnssPosition {
 
     fn gate(&self) -> Gate {
         gate_from(self.gate_probability, self.gate_reacquire_after)
+    }
+
+    fn max_residual(&self) -> Option<f64> {
+        self.max_residual_m
     }
 
     fn next_time(&self) -> Option<f64> {
@@ -258,7 +270,8 @@ impl InsMeasurement for GnssPosition {
                 validate_positive("std_m", v)?;
             }
         }
-        validate_gate("gate_probability", self.gate_probability)
+        validate_gate("gate_probability", self.gate_probability)?;
+        crate::validate_bound("max_residual_m", self.max_residual_m)
     }
 
     fn gnss_lever_arm_m(&self) -> Option<[f64; 3]> {

@@ -13,6 +13,7 @@ pub mod batch;
 pub mod error;
 pub mod evaluation;
 pub mod import;
+pub mod imu_gaps;
 pub mod initialisation;
 pub mod integrity;
 pub mod kfgins_config;

@@ -86,7 +86,12 @@ pub struct RunSummary {
     pub outages: Option<OutageReport>,
     /// GNSS fixes removed by the outages.
     pub gnss_fixes_removed: usize,
-    /// Warnings from the readers.
+    /// IMU gaps and what was done over each (see [`crate::imu_gaps`]).
+    pub imu_gaps: Vec<crate::imu_gaps::ImuGapRecord>,
+    /// Re-acquisitions of gated measurements (the filter was wrong, see
+    /// [`estimator_core::reacquire`]).
+    pub gate_resets: Vec<estimator_core::GateReset>,
+    /// Warnings from the readers and the run.
     pub warnings: Vec<String>,
     /// The integrity monitor's verdict: rejected shares, NIS, solution–GNSS disagreement,
     /// covariance health, degraded stretches ([`crate::integrity`]).
@@ -480,6 +485,9 @@ fn run_into(
         }
         Ok(())
     };
+    let nominal_dt_s = imu.nominal_dt_s().unwrap_or(first.dt_s);
+    let mut gaps =
+        crate::imu_gaps::GapBridge::new(&filter, nominal_dt_s, sc.time.max_imu_gap_s, sc.time.tolerance_s);
     let replay = std::mem::take(&mut init.replay);
     for sample in replay.into_iter().map(Ok).chain(imu.by_ref()) {
         let sample = sample?;
@@ -503,7 +511,9 @@ fn run_into(
                 ref_cursor += 1;
             }
         }
+        gaps.bridge(&mut filter, &sample)?;
         filter.step(&sample)?;
+        gaps.after_step(&filter);
         integrity.observe(sample.t_s, filter.stats_iter(), &filter.state().pva, filter.covariance());
         epochs += 1;
         t_last = sample.t_s;
@@ -525,6 +535,9 @@ fn run_into(
         }
     }
     warnings.extend(imu.warnings().iter().map(|w| w.to_string()));
+    let (imu_gaps, gap_warnings) = gaps.finish();
+    warnings.extend(gap_warnings);
+    warnings.extend(filter.resets().iter().map(crate::imu_gaps::reset_warning));
     if epochs == 0 {
         return Err(ScenarioError::Other(format!(
             "{}: no IMU epoch to process after the first",
@@ -575,6 +588,8 @@ fn run_into(
         gnss_fixes_removed,
         navfuse,
         gnss_alone,
+        imu_gaps,
+        gate_resets: filter.resets().to_vec(),
         warnings,
         integrity: integrity.finish(t_last, filter.covariance()),
         wall_time_s: wall.elapsed().as_secs_f64(),
