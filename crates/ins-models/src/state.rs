@@ -213,6 +213,9 @@ pub struct NavAux {
     pub is_static: Option<bool>,
     /// Time of the last accepted GNSS update (s).
     pub last_gnss_update_s: Option<f64>,
+    /// A lower bound on the ZUPT std (m/s) while the static detector and the filter's speed
+    /// disagree (`None`: the configured std). Set by the run's static gate.
+    pub zupt_min_std_mps: Option<f64>,
 }
 
 /// The nominal INS state: PVA of the IMU centre, the estimated IMU errors, and the latest

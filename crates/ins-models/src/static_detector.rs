@@ -44,6 +44,8 @@
 //! the values were chosen from the distributions of the four statistics on the two recorded
 //! drives of this project against the reference "speed < 0.05 m/s" flag.
 
+pub mod self_configuring;
+
 use crate::types::ImuIncrement;
 use nalgebra::{Matrix3, Vector3};
 

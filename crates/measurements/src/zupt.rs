@@ -11,7 +11,11 @@
 //! # Conditions
 //!
 //! Applied only while the static detector says static (`aux.is_static == Some(true)`; no
-//! detector, no ZUPT), at most once per `interval_s`.
+//! detector, no ZUPT), at most once per `interval_s`. While the detector and the filter's speed
+//! disagree (`aux.zupt_min_std_mps`, set by the run's static gate after the detector has been
+//! static long enough), the std is raised to that bound: the update then weighs the evidence —
+//! strong when the filter's own velocity σ is large (a drifting solution in a GNSS outage), weak
+//! when the filter is sure of its speed.
 
 use crate::nhc::{validate_non_negative, Throttle};
 use crate::{gate_from, validate_gate, validate_positive, InsMeasurement};
@@ -100,7 +104,8 @@ impl Measurement<InsState> for Zupt {
                 lin.h[(i, j)] = if i == j { 1.0 } else { 0.0 };
             }
         }
-        lin.set_r_diagonal(&[self.std_mps; 3]);
+        let std = x.aux.zupt_min_std_mps.map_or(self.std_mps, |m| self.std_mps.max(m));
+        lin.set_r_diagonal(&[std; 3]);
         Ok(())
     }
 }
@@ -130,6 +135,10 @@ mod tests {
         assert_eq!(lin.residual.as_slice(), &[-0.01, 0.02, -0.005]);
         assert_eq!(lin.h, nalgebra::DMatrix::identity(3, 3));
         assert!((lin.r[(2, 2)] - 4e-4).abs() < 1e-15);
+        let mut x = x;
+        x.aux.zupt_min_std_mps = Some(0.5);
+        m.linearize(&x, &mut lin).unwrap();
+        assert!((lin.r[(1, 1)] - 0.25).abs() < 1e-15, "inflated R while the gate resolves a disagreement");
     }
 
     #[test]

@@ -11,7 +11,7 @@ use crate::schema::{HeadingSource, InitialMode};
 use ins_models::alignment::{coarse_align, heading_from_velocity, CoarseAlignment};
 use ins_models::earth::{gravity, ned_difference};
 use ins_models::rotation::euler_to_quaternion;
-use ins_models::static_detector::StaticDetector;
+use ins_models::static_detector::self_configuring::ZeroVelocityDetector;
 use ins_models::{Geodetic, GnssFix, ImuIncrement, Pva, ReferencePoint};
 use nalgebra::Vector3;
 use serde::Serialize;
@@ -59,7 +59,7 @@ pub struct Initialisation {
 /// Reads IMU samples, feeding the static detector; `None` at the end of the file.
 struct Samples<'a> {
     imu: &'a mut ImuReader,
-    detector: Option<&'a mut StaticDetector>,
+    detector: Option<&'a mut ZeroVelocityDetector>,
     read: u64,
     g: f64,
 }
@@ -80,7 +80,7 @@ impl Samples<'_> {
     }
 
     fn is_static(&self) -> bool {
-        self.detector.as_deref().is_some_and(StaticDetector::is_static)
+        self.detector.as_deref().is_some_and(ZeroVelocityDetector::is_static)
     }
 }
 
@@ -168,7 +168,7 @@ pub fn initialise(
     start_s: f64,
     gnss: &mut GnssPrefix,
     reference: &[ReferencePoint],
-    detector: Option<&mut StaticDetector>,
+    detector: Option<&mut ZeroVelocityDetector>,
     gyro_bias_std_radps: f64,
     accel_bias_std_mps2: f64,
 ) -> Result<Initialisation, ScenarioError> {

@@ -22,6 +22,7 @@ pub mod readers;
 pub mod run;
 pub mod schema;
 pub mod simulate;
+pub mod static_gate;
 pub mod streams;
 pub mod study;
 pub mod yaml;

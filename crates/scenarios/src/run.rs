@@ -22,7 +22,8 @@ use ins_models::earth::gravity;
 use ins_models::process::{ImuNoise, InsProcess};
 use ins_models::rotation::quaternion_to_euler;
 use ins_models::state::{names, ExtraBlockSpec, ExtraStates, ImuErrorBlocks, ImuErrors, InsBlocks, InsState};
-use ins_models::static_detector::{precision_recall, StaticDetector, StaticStatsBuilder};
+use ins_models::static_detector::self_configuring::ZeroVelocityDetector;
+use ins_models::static_detector::{precision_recall, StaticStatsBuilder};
 use ins_models::{Geodetic, GnssFix, ReferencePoint};
 use measurements::{SensorData, Series};
 use nalgebra::{DMatrix, Vector3};
@@ -294,18 +295,20 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
     let imu_path = l.resolve(&sc.data.imu.path);
     let mut imu = ImuReader::open(&sc.data.imu, &imu_path)?;
 
-    // The static detector (fed every IMU sample, from the first one).
-    let mut detector = match &sc.static_detector {
-        Some(spec) => Some(
-            StaticDetector::new(spec.resolve().map_err(|e| l.invalid("static_detector", e))?)
-                .map_err(|e| l.invalid("static_detector", e))?,
-        ),
-        None => None,
-    };
-    let max_ins_speed = sc.static_detector.as_ref().map_or(f64::INFINITY, |s| s.max_ins_speed_mps);
+    // The static detector (fed every IMU sample, from the first one) and its gate against the
+    // filter's speed.
+    let noise = imu_noise(&sc.imu_model);
+    let plugins: Vec<Box<dyn measurements::InsMeasurement>> = crate::load::measurements_of(l)?;
+    let needs_detector = plugins.iter().any(|m| matches!(m.name(), "zupt" | "zaru"));
+    let (mut detector, mut static_gate) =
+        match crate::static_gate::build(sc.static_detector.as_ref(), needs_detector, &noise)
+            .map_err(|e| l.invalid("static_detector", e))?
+        {
+            Some((d, g)) => (Some(d), Some(g)),
+            None => (None, None),
+        };
     // Initial state (this reads the alignment samples).
     let start = sc.time.start_s.unwrap_or(f64::NEG_INFINITY);
-    let noise = imu_noise(&sc.imu_model);
     let mut gnss_prefix = match &gnss_file {
         Some((src, path)) => GnssPrefix::new(
             Box::new(GnssReader::open(src, path)?.map(|f| f.map_err(ScenarioError::from))),
@@ -327,9 +330,8 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
     let t0 = first.t_s;
     let end = sc.time.end_s.unwrap_or(f64::INFINITY);
 
-    // The measurement plug-ins, fresh from the configuration (a scenario can be run more than
-    // once), and the state blocks they add.
-    let plugins: Vec<Box<dyn measurements::InsMeasurement>> = crate::load::measurements_of(l)?;
+    // The measurement plug-ins (fresh from the configuration above: a scenario can be run more
+    // than once) and the state blocks they add.
     let extra_specs: Vec<ExtraBlockSpec> = plugins.iter().flat_map(|m| m.extra_blocks()).collect();
 
     // State layout, nominal state, process model, filter.
@@ -354,7 +356,7 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
         accel_scale: Vector3::from(i.accel_scale_ppm) * PPM,
     };
     let mut state = InsState::new(init.pva, errors, blocks, &first);
-    state.aux.is_static = detector.as_ref().map(StaticDetector::is_static);
+    state.aux.is_static = detector.as_ref().map(ZeroVelocityDetector::is_static);
     let process = InsProcess::with_extra(noise, sc.imu_model.position_method, &layout, &extra)
         .map_err(|e| l.invalid("imu_model", e))?;
     let p0 = initial_covariance(l, &layout, &blocks, &extra);
@@ -487,8 +489,15 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
         if let Some(d) = detector.as_mut() {
             let pos = filter.state().pva.pos;
             let imu_static = d.push(&sample, gravity(pos.lat_rad, pos.h_m));
-            let decision = imu_static && filter.state().pva.vel_n.norm() < max_ins_speed;
-            filter.state_mut().aux.is_static = Some(decision);
+            let speed = filter.state().pva.vel_n.norm();
+            let p = filter.covariance().matrix();
+            let o = layout.offset(blocks.vel);
+            let speed_std = (o..o + 3).map(|i| p[(i, i)]).fold(0.0, f64::max).sqrt();
+            let gate = static_gate.as_mut().map(|g| g.decide(sample.t_s, imu_static, speed, speed_std));
+            let decision = gate.is_some_and(|g| g.is_static);
+            let aux = &mut filter.state_mut().aux;
+            aux.is_static = Some(decision);
+            aux.zupt_min_std_mps = gate.and_then(|g| g.zupt_min_std_mps);
             static_stats.push(sample.t_s, decision);
             // The decision at the first IMU epoch after each reference epoch, for scoring.
             while ref_cursor < reference.len() && reference[ref_cursor].t_s <= sample.t_s {
@@ -519,6 +528,14 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
         }
     }
     warnings.extend(imu.warnings().iter().map(|w| w.to_string()));
+    if let Some(g) = &static_gate {
+        warnings.extend(g.resolved.iter().map(|(t, v, sv)| {
+            format!(
+                "static detector: static for {:.1} s while the filter's speed was {v:.2} m/s (σ {sv:.2} m/s) at t = {t:.2} s: ZUPT applied with its std raised to |v|/3",
+                sc.static_detector.as_ref().map_or(3.0, |s| s.resolve_after_s)
+            )
+        }));
+    }
     if epochs == 0 {
         return Err(ScenarioError::Other(format!(
             "{}: no IMU epoch to process after the first",

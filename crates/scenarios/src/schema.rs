@@ -243,12 +243,15 @@ pub enum DetectorPreset {
     Mems100hz,
 }
 
-/// The static detector of a scenario: a preset, any of whose thresholds can be overridden, or
-/// every threshold given.
+/// The static detector of a scenario. Without a preset it configures itself from the
+/// scenario's `imu_model` and the data's quiet stretches
+/// ([`ins_models::static_detector::self_configuring`]); any threshold given overrides the
+/// derived one. With a preset (or `window_s` and every threshold given) the thresholds are
+/// fixed, as calibrated on that data set.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct StaticDetectorSpec {
-    /// Starting point.
+    /// Fixed thresholds calibrated on a data set (optional).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub preset: Option<DetectorPreset>,
     /// Sliding window (s).
@@ -269,57 +272,105 @@ pub struct StaticDetectorSpec {
     /// Continuous static time before a static decision (s).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub min_duration_s: Option<f64>,
-    /// A static decision also needs the filter's own speed below this (m/s): an IMU alone cannot
-    /// tell a smooth cruise from rest, and a false ZUPT is worse than a missed one.
+    /// Sigma multiple of the self-configured tests (default 5).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub k_sigma: Option<f64>,
+    /// A static decision is taken at once when the filter's own speed is below this (m/s) or
+    /// inside 3σ of its uncertainty: an IMU alone cannot tell a smooth cruise from rest.
     #[serde(default = "default_max_ins_speed")]
     pub max_ins_speed_mps: f64,
+    /// When the detector has been static this long (s) and the filter still disagrees, ZUPT
+    /// is applied with the std raised to |v|/3 (see `scenarios::static_gate`).
+    #[serde(default = "default_resolve_after")]
+    pub resolve_after_s: f64,
 }
 
 fn default_max_ins_speed() -> f64 {
     1.0
 }
 
+fn default_resolve_after() -> f64 {
+    3.0
+}
+
+impl Default for StaticDetectorSpec {
+    /// The self-configuring detector with the default gate.
+    fn default() -> Self {
+        Self {
+            preset: None,
+            window_s: None,
+            accel_norm_tol_mps2: None,
+            gyro_norm_max_deg_per_s: None,
+            accel_std_max_mps2: None,
+            accel_cov_max_mps2_sq: None,
+            min_duration_s: None,
+            k_sigma: None,
+            max_ins_speed_mps: default_max_ins_speed(),
+            resolve_after_s: default_resolve_after(),
+        }
+    }
+}
+
+/// A resolved detector configuration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum DetectorChoice {
+    /// Fixed thresholds.
+    Fixed(ins_models::static_detector::StaticDetectorConfig),
+    /// Self-configuring, with the given options.
+    SelfConfiguring(ins_models::static_detector::self_configuring::SelfConfiguringOptions),
+}
+
 impl StaticDetectorSpec {
-    /// The detector configuration (preset, then overrides).
-    pub fn resolve(&self) -> Result<ins_models::static_detector::StaticDetectorConfig, String> {
+    /// The detector configuration: a preset or a full set of thresholds gives fixed thresholds
+    /// (preset, then overrides); otherwise the detector configures itself, with the given
+    /// thresholds as overrides.
+    pub fn resolve(&self) -> Result<DetectorChoice, String> {
+        use ins_models::static_detector::self_configuring::{SelfConfiguringOptions, ThresholdOverrides};
         use ins_models::static_detector::StaticDetectorConfig as C;
+        for (key, v) in [("max_ins_speed_mps", self.max_ins_speed_mps), ("resolve_after_s", self.resolve_after_s)] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("'{key}' must be > 0, got {v}"));
+            }
+        }
         let base = match self.preset {
             Some(DetectorPreset::KingstonTactical) => Some(C::kingston_tactical()),
             Some(DetectorPreset::Mems100hz) => Some(C::mems_100hz()),
             None => None,
         };
-        let pick = |v: Option<f64>, b: Option<f64>, key: &str| {
-            v.or(b).ok_or_else(|| format!("'{key}' is required without a preset"))
-        };
+        let full = self.window_s.is_some()
+            && self.accel_norm_tol_mps2.is_some()
+            && self.gyro_norm_max_deg_per_s.is_some()
+            && self.accel_std_max_mps2.is_some()
+            && self.accel_cov_max_mps2_sq.is_some()
+            && self.min_duration_s.is_some();
+        if base.is_none() && !full {
+            let d = SelfConfiguringOptions::default();
+            let opts = SelfConfiguringOptions {
+                window_s: self.window_s,
+                min_duration_s: self.min_duration_s.unwrap_or(d.min_duration_s),
+                k_sigma: self.k_sigma.unwrap_or(d.k_sigma),
+                overrides: ThresholdOverrides {
+                    accel_norm_tol_mps2: self.accel_norm_tol_mps2,
+                    gyro_norm_max_deg_per_s: self.gyro_norm_max_deg_per_s,
+                    accel_std_max_mps2: self.accel_std_max_mps2,
+                    accel_cov_max_mps2_sq: self.accel_cov_max_mps2_sq,
+                },
+                ..d
+            };
+            opts.validate()?;
+            return Ok(DetectorChoice::SelfConfiguring(opts));
+        }
+        let pick = |v: Option<f64>, b: Option<f64>| v.or(b).unwrap_or(f64::NAN);
         let cfg = C {
-            window_s: pick(self.window_s, base.map(|b| b.window_s), "window_s")?,
-            accel_norm_tol_mps2: pick(
-                self.accel_norm_tol_mps2,
-                base.map(|b| b.accel_norm_tol_mps2),
-                "accel_norm_tol_mps2",
-            )?,
-            gyro_norm_max_deg_per_s: pick(
-                self.gyro_norm_max_deg_per_s,
-                base.map(|b| b.gyro_norm_max_deg_per_s),
-                "gyro_norm_max_deg_per_s",
-            )?,
-            accel_std_max_mps2: pick(
-                self.accel_std_max_mps2,
-                base.map(|b| b.accel_std_max_mps2),
-                "accel_std_max_mps2",
-            )?,
-            accel_cov_max_mps2_sq: pick(
-                self.accel_cov_max_mps2_sq,
-                base.map(|b| b.accel_cov_max_mps2_sq),
-                "accel_cov_max_mps2_sq",
-            )?,
-            min_duration_s: pick(self.min_duration_s, base.map(|b| b.min_duration_s), "min_duration_s")?,
+            window_s: pick(self.window_s, base.map(|b| b.window_s)),
+            accel_norm_tol_mps2: pick(self.accel_norm_tol_mps2, base.map(|b| b.accel_norm_tol_mps2)),
+            gyro_norm_max_deg_per_s: pick(self.gyro_norm_max_deg_per_s, base.map(|b| b.gyro_norm_max_deg_per_s)),
+            accel_std_max_mps2: pick(self.accel_std_max_mps2, base.map(|b| b.accel_std_max_mps2)),
+            accel_cov_max_mps2_sq: pick(self.accel_cov_max_mps2_sq, base.map(|b| b.accel_cov_max_mps2_sq)),
+            min_duration_s: pick(self.min_duration_s, base.map(|b| b.min_duration_s)),
         };
         cfg.validate()?;
-        if !(self.max_ins_speed_mps.is_finite() && self.max_ins_speed_mps > 0.0) {
-            return Err(format!("'max_ins_speed_mps' must be > 0, got {}", self.max_ins_speed_mps));
-        }
-        Ok(cfg)
+        Ok(DetectorChoice::Fixed(cfg))
     }
 }
 

@@ -1,0 +1,589 @@
+//! A static detector that configures itself from the IMU noise model of the scenario and from
+//! the data's own quiet stretches (issue 13, item 1).
+//!
+//! It evaluates the same four rotation-invariant window statistics as the fixed
+//! [`StaticDetector`] (see the parent module), but each threshold is derived instead of given.
+//!
+//! # Thresholds under pure sensor noise (the model part)
+//!
+//! Per axis i, the white noise of one sample of the rate and of the specific force over the
+//! interval dt has the standard deviation (Groves 2013 eq. 4.20; the ARW/VRW definitions of
+//! IEEE Std 952-1997)
+//!
+//! σ_ω,i = ARW_i / √dt,   σ_f,i = VRW_i / √dt.
+//!
+//! With N samples in the window, k = [`SelfConfiguringOptions::k_sigma`] and σ̄ = max_i σ:
+//!
+//! - **Spread** √λ_max(Σ_f): for Gaussian noise the largest eigenvalue of the 3×3 sample
+//!   covariance concentrates below σ̄²(1 + √(3/N))² (the Marchenko–Pastur edge; Johnstone 2001,
+//!   *Ann. Statist.* 29(2), for its fluctuations), and a sample variance has the relative
+//!   standard deviation √(2/N) (so its square root √(1/(2N))): T_std = σ̄ (1 + √(3/N) + k/√(2N)).
+//! - **Inter-axis spread** (λ_max − λ_min)/2 ≤ (T_std² − λ_min,low)/2 with the lowest eigenvalue
+//!   bounded below by σ_min²(1 − √(3/N) − k/√(2N))₊²: the largest spread the noise allows.
+//! - **Rate** mean|ω|: with a constant offset ω₀ (Earth rate and gyro bias),
+//!   E|ω₀ + n| ≤ √(|ω₀|² + Σσ_ω,i²) (Jensen) and std|ω₀ + n| ≤ σ̄_ω, so
+//!   T_ω = √(|ω₀|² + Σσ_ω,i²) + k σ̄_ω / √N. Before any quiet stretch is seen, |ω₀| is bounded by
+//!   the Earth rate plus 3× the norm of the gyro-bias σ of the model.
+//! - **Magnitude** mean|f| − g: its noise is σ̄_f/√N (the radial component of the noise); it is
+//!   centred on the rest value c of the data (below) when known, else on 0 with the allowance of
+//!   3× the accelerometer bias and scale-factor σ of the model; the tolerance is
+//!   k σ̄_f/√N + |σ_ba| (bias drift between stops) + 2 mm/s² (gravity model, height).
+//!
+//! # The data's own quiet stretches (the adaptive part)
+//!
+//! Every full window of non-overlapping blocks (one per window length) is a candidate; the
+//! eight blocks of lowest spread seen so far are kept, and the rest levels are the medians of
+//! their statistics. A real vehicle at rest vibrates (engine, people), which the white-noise
+//! model does not know: each threshold becomes the larger of the model's and the same formula
+//! applied to the measured rest level, the latter capped at [`SelfConfiguringOptions::cap`]
+//! times the model's (so that a drive without stops cannot teach the detector that a smooth
+//! cruise is rest). The magnitude test is centred on the quiet blocks' median of mean|f| − g,
+//! clamped to the model's allowance.
+//!
+//! # Ending a stop quickly (the exit test)
+//!
+//! A window of N samples reacts slowly to the start of motion. While static, the mean of the
+//! last M = round(`exit_window_s`/dt) samples of f and ω is compared with the window's mean:
+//! ZUPT ends as soon as |f̄_M − f̄_N| > T_exit,f (or the same for ω). At rest the deviation of a
+//! mean of M from a mean of N ⊃ M samples has σ²(1/M − 1/N) per axis; for a 3-D vector,
+//! T = k_exit σ̄ √(1/M − 1/N) with k_exit = k + 0.5 (the norm of a 3-D Gaussian vector exceeds
+//! 5.5σ with probability ≈ 10⁻⁶). With vibration the deviations are measured on the quiet
+//! blocks (their RMS norm r, a 3-D RMS, so the threshold is 3.5 r) and the larger is used.
+//!
+//! A decision needs `min_duration_s` of passing windows, like the fixed detector.
+
+use super::{StaticDetector, StaticDetectorConfig, WindowStatistics};
+use crate::process::ImuNoise;
+use crate::types::ImuIncrement;
+use nalgebra::Vector3;
+
+/// Earth rotation rate (rad/s, WGS84).
+const EARTH_RATE_RADPS: f64 = 7.292_115e-5;
+/// Number of quiet blocks kept.
+const QUIET_BLOCKS: usize = 8;
+/// Gravity model and height allowance of the magnitude test (m/s²).
+const GRAVITY_ALLOWANCE_MPS2: f64 = 0.002;
+
+/// Thresholds given explicitly (a preset or the scenario's keys); `None`: self-configured.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ThresholdOverrides {
+    /// `| mean |f| − g |` tolerance (m/s²).
+    pub accel_norm_tol_mps2: Option<f64>,
+    /// Largest mean |ω| (deg/s).
+    pub gyro_norm_max_deg_per_s: Option<f64>,
+    /// Largest √λ_max(Σ_f) (m/s²).
+    pub accel_std_max_mps2: Option<f64>,
+    /// Largest (λ_max − λ_min)/2 ((m/s²)²).
+    pub accel_cov_max_mps2_sq: Option<f64>,
+}
+
+/// Options of the [`SelfConfiguringDetector`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SelfConfiguringOptions {
+    /// Window (s); `None`: max(0.5 s, 20 samples).
+    pub window_s: Option<f64>,
+    /// Continuous static time before a static decision (s).
+    pub min_duration_s: f64,
+    /// Sigma multiple k of every test.
+    pub k_sigma: f64,
+    /// Window of the exit test (s); at least one sample.
+    pub exit_window_s: f64,
+    /// Largest ratio of a data-derived threshold to the model's.
+    pub cap: f64,
+    /// Thresholds fixed by the scenario.
+    pub overrides: ThresholdOverrides,
+}
+
+impl Default for SelfConfiguringOptions {
+    fn default() -> Self {
+        Self {
+            window_s: None,
+            min_duration_s: 0.5,
+            k_sigma: 5.0,
+            exit_window_s: 0.1,
+            cap: 4.0,
+            overrides: ThresholdOverrides::default(),
+        }
+    }
+}
+
+impl SelfConfiguringOptions {
+    /// Finite, positive values; the message names the key.
+    pub fn validate(&self) -> Result<(), String> {
+        let o = &self.overrides;
+        let keys = [
+            ("window_s", self.window_s),
+            ("min_duration_s", Some(self.min_duration_s)),
+            ("k_sigma", Some(self.k_sigma)),
+            ("exit_window_s", Some(self.exit_window_s)),
+            ("cap", Some(self.cap)),
+            ("accel_norm_tol_mps2", o.accel_norm_tol_mps2),
+            ("gyro_norm_max_deg_per_s", o.gyro_norm_max_deg_per_s),
+            ("accel_std_max_mps2", o.accel_std_max_mps2),
+            ("accel_cov_max_mps2_sq", o.accel_cov_max_mps2_sq),
+        ];
+        for (name, v) in keys {
+            if let Some(v) = v {
+                if !v.is_finite() || v <= 0.0 {
+                    return Err(format!("static detector: `{name}` must be finite and > 0, got {v}"));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The thresholds in use (diagnostics; [`SelfConfiguringDetector::thresholds`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Thresholds {
+    /// Centre of the magnitude test (m/s²).
+    pub accel_norm_centre_mps2: f64,
+    /// Tolerance of the magnitude test (m/s²).
+    pub accel_norm_tol_mps2: f64,
+    /// Largest mean |ω| (rad/s).
+    pub gyro_norm_max_radps: f64,
+    /// Largest √λ_max (m/s²).
+    pub accel_std_max_mps2: f64,
+    /// Largest (λ_max − λ_min)/2 ((m/s²)²).
+    pub accel_cov_max_mps2_sq: f64,
+    /// Exit test on f (m/s²).
+    pub exit_accel_mps2: f64,
+    /// Exit test on ω (rad/s).
+    pub exit_gyro_radps: f64,
+}
+
+/// One quiet block: its statistics and the RMS exit deviations.
+#[derive(Debug, Clone, Copy)]
+struct Block {
+    stats: WindowStatistics,
+    exit_f_rms: f64,
+    exit_w_rms: f64,
+}
+
+/// The noise model at the data rate (set on the first sample).
+#[derive(Debug, Clone, Copy)]
+struct Model {
+    n: f64,
+    m: usize,
+    sig_f_max: f64,
+    sig_f_min: f64,
+    sig_w_max: f64,
+    sig_w_sum_sq: f64,
+    gyro_offset_max_radps: f64,
+    accel_allowance_mps2: f64,
+    accel_bias_drift_mps2: f64,
+}
+
+/// The self-configuring multi-test static detector (see the module documentation).
+#[derive(Debug, Clone)]
+pub struct SelfConfiguringDetector {
+    opts: SelfConfiguringOptions,
+    noise: ImuNoise,
+    inner: StaticDetector,
+    model: Option<Model>,
+    ring: Vec<(Vector3<f64>, Vector3<f64>)>,
+    head: usize,
+    len: usize,
+    sum_n: (Vector3<f64>, Vector3<f64>),
+    sum_m: (Vector3<f64>, Vector3<f64>),
+    block_count: usize,
+    block_exit: (f64, f64, usize),
+    quiet: Vec<Block>,
+    thresholds: Option<Thresholds>,
+    run_start_t: Option<f64>,
+    decision: bool,
+    last_t: Option<f64>,
+    nominal_dt: Option<f64>,
+}
+
+impl SelfConfiguringDetector {
+    /// A detector for an IMU with the given noise model (the scenario's `imu_model`).
+    pub fn new(noise: &ImuNoise, opts: SelfConfiguringOptions) -> Result<Self, String> {
+        opts.validate()?;
+        // The inner detector only computes the statistics: every test passes.
+        let inner = StaticDetector::new(StaticDetectorConfig {
+            window_s: opts.window_s.unwrap_or(0.5),
+            accel_norm_tol_mps2: f64::MAX,
+            gyro_norm_max_deg_per_s: f64::MAX,
+            accel_std_max_mps2: f64::MAX,
+            accel_cov_max_mps2_sq: f64::MAX,
+            min_duration_s: opts.min_duration_s,
+        })?;
+        Ok(Self {
+            opts,
+            noise: *noise,
+            inner,
+            model: None,
+            ring: Vec::new(),
+            head: 0,
+            len: 0,
+            sum_n: Default::default(),
+            sum_m: Default::default(),
+            block_count: 0,
+            block_exit: (0.0, 0.0, 0),
+            quiet: Vec::with_capacity(QUIET_BLOCKS + 1),
+            thresholds: None,
+            run_start_t: None,
+            decision: false,
+            last_t: None,
+            nominal_dt: None,
+        })
+    }
+
+    /// The decision of the last [`push`](Self::push).
+    pub fn is_static(&self) -> bool {
+        self.decision
+    }
+
+    /// The thresholds used at the last full window.
+    pub fn thresholds(&self) -> Option<Thresholds> {
+        self.thresholds
+    }
+
+    /// The window statistics of the last push (`None` while the window fills).
+    pub fn last_statistics(&self) -> Option<WindowStatistics> {
+        self.inner.last_statistics()
+    }
+
+    fn init_model(&mut self, dt: f64) {
+        let window_s = self.opts.window_s.unwrap_or((20.0 * dt).max(0.5));
+        let n = (window_s / dt).round().clamp(2.0, 1.0e6);
+        let cfg = StaticDetectorConfig { window_s: n * dt, ..*self.inner.config() };
+        if let Ok(d) = StaticDetector::new(cfg) {
+            self.inner = d;
+        }
+        let m = ((self.opts.exit_window_s / dt).round() as usize).clamp(1, (n as usize / 2).max(1));
+        let sf = self.noise.vrw_mps_per_sqrt_s / dt.sqrt();
+        let sw = self.noise.arw_rad_per_sqrt_s / dt.sqrt();
+        let g = 9.81;
+        self.model = Some(Model {
+            n,
+            m,
+            sig_f_max: sf.max(),
+            sig_f_min: sf.min(),
+            sig_w_max: sw.max(),
+            sig_w_sum_sq: sw.norm_squared(),
+            gyro_offset_max_radps: EARTH_RATE_RADPS + 3.0 * self.noise.gyro_bias_std_radps.norm(),
+            accel_allowance_mps2: 3.0 * (self.noise.accel_bias_std_mps2.norm() + g * self.noise.accel_scale_std.norm()),
+            accel_bias_drift_mps2: self.noise.accel_bias_std_mps2.norm(),
+        });
+        self.ring = vec![(Vector3::zeros(), Vector3::zeros()); n as usize];
+    }
+
+    fn clear(&mut self) {
+        self.head = 0;
+        self.len = 0;
+        self.sum_n = Default::default();
+        self.sum_m = Default::default();
+        self.block_exit = (0.0, 0.0, 0);
+        self.block_count = 0;
+        self.run_start_t = None;
+        self.decision = false;
+        self.last_t = None;
+    }
+
+    /// Feed one raw IMU increment and the local gravity (m/s²); returns the decision.
+    pub fn push(&mut self, s: &ImuIncrement, gravity_mps2: f64) -> bool {
+        let valid = s.dt_s.is_finite()
+            && s.dt_s > 0.0
+            && s.t_s.is_finite()
+            && s.dtheta_rad.iter().all(|v| v.is_finite())
+            && s.dvel_mps.iter().all(|v| v.is_finite());
+        if !valid {
+            self.inner.push(s, gravity_mps2);
+            self.clear();
+            return false;
+        }
+        if self.model.is_none() {
+            self.init_model(s.dt_s);
+            self.nominal_dt = Some(s.dt_s);
+        }
+        let Some(model) = self.model else { return false };
+        if let (Some(tp), Some(dt)) = (self.last_t, self.nominal_dt) {
+            let step = s.t_s - tp;
+            if step <= 0.0 || step > 5.0 * dt {
+                self.clear();
+            }
+        }
+        self.last_t = Some(s.t_s);
+        self.inner.push(s, gravity_mps2);
+        let f = s.dvel_mps / s.dt_s;
+        let w = s.dtheta_rad / s.dt_s;
+        self.push_ring(f, w, model.m);
+        let Some(stats) = self.inner.last_statistics() else {
+            self.run_start_t = None;
+            self.decision = false;
+            return false;
+        };
+        let n = self.len as f64;
+        let mm = model.m.min(self.len) as f64;
+        let exit_f = (self.sum_m.0 / mm - self.sum_n.0 / n).norm();
+        let exit_w = (self.sum_m.1 / mm - self.sum_n.1 / n).norm();
+        self.block_exit.0 += exit_f * exit_f;
+        self.block_exit.1 += exit_w * exit_w;
+        self.block_exit.2 += 1;
+        self.block_count += 1;
+        if self.block_count >= self.len {
+            let c = self.block_exit.2.max(1) as f64;
+            self.add_quiet(Block {
+                stats,
+                exit_f_rms: (self.block_exit.0 / c).sqrt(),
+                exit_w_rms: (self.block_exit.1 / c).sqrt(),
+            });
+            self.block_count = 0;
+            self.block_exit = (0.0, 0.0, 0);
+        }
+        let th = self.compute_thresholds(&model);
+        self.thresholds = Some(th);
+        let window_static = (stats.accel_norm_error_mps2 - th.accel_norm_centre_mps2).abs() <= th.accel_norm_tol_mps2
+            && stats.gyro_norm_mean_radps <= th.gyro_norm_max_radps
+            && stats.accel_std_max_mps2 <= th.accel_std_max_mps2
+            && stats.accel_cov_spread_mps2_sq <= th.accel_cov_max_mps2_sq;
+        let exit = self.decision && (exit_f > th.exit_accel_mps2 || exit_w > th.exit_gyro_radps);
+        if window_static && !exit {
+            let start = *self.run_start_t.get_or_insert(s.t_s);
+            let tol = 0.5 * self.nominal_dt.unwrap_or(s.dt_s);
+            self.decision = s.t_s - start + tol >= self.opts.min_duration_s;
+        } else {
+            self.run_start_t = None;
+            self.decision = false;
+        }
+        self.decision
+    }
+
+    fn push_ring(&mut self, f: Vector3<f64>, w: Vector3<f64>, m: usize) {
+        let cap = self.ring.len();
+        if self.len == cap {
+            let old = self.ring[self.head];
+            self.sum_n.0 -= old.0;
+            self.sum_n.1 -= old.1;
+        } else {
+            self.len += 1;
+        }
+        self.ring[self.head] = (f, w);
+        self.sum_n.0 += f;
+        self.sum_n.1 += w;
+        self.head = (self.head + 1) % cap;
+        if self.head == 0 {
+            // Recompute against accumulated rounding.
+            let (mut a, mut b) = (Vector3::zeros(), Vector3::zeros());
+            for x in self.ring.iter().take(self.len) {
+                a += x.0;
+                b += x.1;
+            }
+            self.sum_n = (a, b);
+        }
+        // The sum of the last min(m, len) samples.
+        let k = m.min(self.len);
+        let (mut a, mut b) = (Vector3::zeros(), Vector3::zeros());
+        for j in 1..=k {
+            let x = self.ring[(self.head + cap - j) % cap];
+            a += x.0;
+            b += x.1;
+        }
+        self.sum_m = (a, b);
+    }
+
+    fn add_quiet(&mut self, b: Block) {
+        let pos = self.quiet.partition_point(|q| q.stats.accel_std_max_mps2 <= b.stats.accel_std_max_mps2);
+        if pos < QUIET_BLOCKS {
+            self.quiet.insert(pos, b);
+            self.quiet.truncate(QUIET_BLOCKS);
+        }
+    }
+
+    /// Median of a statistic over the quiet blocks (`None` until all are seen).
+    fn quiet_median(&self, f: impl Fn(&Block) -> f64) -> Option<f64> {
+        if self.quiet.len() < QUIET_BLOCKS {
+            return None;
+        }
+        let mut v: Vec<f64> = self.quiet.iter().map(f).collect();
+        v.sort_by(|a, b| a.total_cmp(b));
+        let h = v.len() / 2;
+        Some(0.5 * (v[h - 1] + v[h]))
+    }
+
+    fn compute_thresholds(&self, md: &Model) -> Thresholds {
+        let k = self.opts.k_sigma;
+        let cap = self.opts.cap;
+        let n = md.n;
+        let spread = 1.0 + (3.0 / n).sqrt() + k / (2.0 * n).sqrt();
+        let low = (1.0 - (3.0 / n).sqrt() - k / (2.0 * n).sqrt()).max(0.0);
+        // Spread.
+        let std_model = md.sig_f_max * spread;
+        let r_std = self.quiet_median(|b| b.stats.accel_std_max_mps2);
+        let std_t = match r_std {
+            Some(r) => std_model.max((r * spread).min(cap * std_model)),
+            None => std_model,
+        };
+        // Inter-axis spread.
+        let cov_model = 0.5 * (std_model.powi(2) - (md.sig_f_min * low).powi(2));
+        let cov_t = match (r_std, self.quiet_median(|b| b.stats.accel_cov_spread_mps2_sq)) {
+            (Some(rs), Some(rc)) => {
+                cov_model.max((rc + 0.5 * (std_t.powi(2) - rs.powi(2)).max(0.0)).min(cap * cap * cov_model))
+            }
+            _ => cov_model,
+        };
+        // Rate.
+        let noise_mean = md.sig_w_sum_sq.sqrt();
+        let gyro_spread = k * md.sig_w_max / n.sqrt();
+        let gyro_upper = (md.gyro_offset_max_radps.powi(2) + md.sig_w_sum_sq).sqrt() + gyro_spread;
+        let gyro_t = match self.quiet_median(|b| b.stats.gyro_norm_mean_radps) {
+            Some(r) => {
+                // The spread of |ω| is at most σ̄_ω, or 0.42 of its mean (a χ₃ variable) when the
+                // rest level is vibration rather than a constant offset.
+                let s = k * md.sig_w_max.max(0.42 * r) / n.sqrt();
+                (noise_mean + gyro_spread).max((r + s).min(cap * gyro_upper))
+            }
+            None => gyro_upper,
+        };
+        // Magnitude.
+        let sig_f_eff = md.sig_f_max.max(r_std.unwrap_or(0.0).min(cap * md.sig_f_max));
+        let base_tol = k * sig_f_eff / n.sqrt() + GRAVITY_ALLOWANCE_MPS2;
+        let (centre, tol) = match self.quiet_median(|b| b.stats.accel_norm_error_mps2) {
+            Some(c) => (c.clamp(-md.accel_allowance_mps2, md.accel_allowance_mps2), base_tol + md.accel_bias_drift_mps2),
+            None => (0.0, base_tol + md.accel_allowance_mps2),
+        };
+        // Exit test.
+        let m = md.m as f64;
+        let kx = k + 0.5;
+        let dev = (1.0 / m - 1.0 / n).max(0.0).sqrt();
+        let exit_f_model = kx * md.sig_f_max * dev;
+        let exit_w_model = kx * md.sig_w_max * dev;
+        let exit_f = match self.quiet_median(|b| b.exit_f_rms) {
+            Some(r) => exit_f_model.max((3.5 * r).min(cap * exit_f_model)),
+            None => exit_f_model,
+        };
+        let exit_w = match self.quiet_median(|b| b.exit_w_rms) {
+            Some(r) => exit_w_model.max((3.5 * r).min(cap * exit_w_model)),
+            None => exit_w_model,
+        };
+        let o = &self.opts.overrides;
+        Thresholds {
+            accel_norm_centre_mps2: if o.accel_norm_tol_mps2.is_some() { 0.0 } else { centre },
+            accel_norm_tol_mps2: o.accel_norm_tol_mps2.unwrap_or(tol),
+            gyro_norm_max_radps: o.gyro_norm_max_deg_per_s.map_or(gyro_t, f64::to_radians),
+            accel_std_max_mps2: o.accel_std_max_mps2.unwrap_or(std_t),
+            accel_cov_max_mps2_sq: o.accel_cov_max_mps2_sq.unwrap_or(cov_t),
+            exit_accel_mps2: exit_f,
+            exit_gyro_radps: exit_w,
+        }
+    }
+}
+
+/// The detector of a run: fixed thresholds (a preset, or every threshold given) or
+/// self-configuring.
+#[derive(Debug, Clone)]
+pub enum ZeroVelocityDetector {
+    /// Fixed thresholds.
+    Fixed(StaticDetector),
+    /// Self-configuring.
+    SelfConfiguring(Box<SelfConfiguringDetector>),
+}
+
+impl ZeroVelocityDetector {
+    /// Feed one raw IMU increment and the local gravity (m/s²); returns the decision.
+    pub fn push(&mut self, s: &ImuIncrement, gravity_mps2: f64) -> bool {
+        match self {
+            Self::Fixed(d) => d.push(s, gravity_mps2),
+            Self::SelfConfiguring(d) => d.push(s, gravity_mps2),
+        }
+    }
+
+    /// The decision of the last push.
+    pub fn is_static(&self) -> bool {
+        match self {
+            Self::Fixed(d) => d.is_static(),
+            Self::SelfConfiguring(d) => d.is_static(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+
+    fn noise(arw_deg_sqrt_h: f64, vrw: f64) -> ImuNoise {
+        let k = std::f64::consts::PI / 180.0 / 60.0;
+        ImuNoise {
+            arw_rad_per_sqrt_s: Vector3::repeat(arw_deg_sqrt_h * k),
+            vrw_mps_per_sqrt_s: Vector3::repeat(vrw / 60.0),
+            gyro_bias_std_radps: Vector3::repeat(10.0 / 3600.0 * std::f64::consts::PI / 180.0),
+            accel_bias_std_mps2: Vector3::repeat(5e-3),
+            gyro_scale_std: Vector3::repeat(5e-4),
+            accel_scale_std: Vector3::repeat(5e-4),
+            gyro_bias_corr_time_s: 3600.0,
+            accel_bias_corr_time_s: 3600.0,
+            gyro_scale_corr_time_s: 3600.0,
+            accel_scale_corr_time_s: 3600.0,
+        }
+    }
+
+    /// At rest with the model's own noise the detector is static after window + min duration;
+    /// an acceleration of 0.2 m/s² ends the decision within the exit window.
+    #[test]
+    fn rest_is_found_and_a_start_ends_it_quickly() {
+        let nz = noise(0.34, 0.04);
+        let mut det = SelfConfiguringDetector::new(&nz, SelfConfiguringOptions::default()).unwrap();
+        let mut rng = Rng::new(3, 0);
+        let dt = 0.01;
+        let sf = nz.vrw_mps_per_sqrt_s.x / dt.sqrt();
+        let sw = nz.arw_rad_per_sqrt_s.x / dt.sqrt();
+        let mut first_static = None;
+        let mut t = 0.0;
+        let mut false_exits = 0;
+        for k in 1..=6000 {
+            t = k as f64 * dt;
+            let f = Vector3::new(0.0, 0.0, -9.8) + rng.vec3(sf);
+            let w = rng.vec3(sw);
+            let d = det.push(&ImuIncrement { t_s: t, dt_s: dt, dtheta_rad: w * dt, dvel_mps: f * dt }, 9.8);
+            if d && first_static.is_none() {
+                first_static = Some(t);
+            }
+            if first_static.is_some() && !d {
+                false_exits += 1;
+            }
+        }
+        let t0 = first_static.expect("static found");
+        assert!(t0 <= 1.05, "static after {t0} s");
+        assert!(false_exits <= 10, "{false_exits} epochs lost at rest");
+        let mut end = None;
+        for k in 1..=100 {
+            let tt = t + k as f64 * dt;
+            let f = Vector3::new(0.2, 0.0, -9.8) + rng.vec3(sf);
+            let w = rng.vec3(sw);
+            if !det.push(&ImuIncrement { t_s: tt, dt_s: dt, dtheta_rad: w * dt, dvel_mps: f * dt }, 9.8) {
+                end = Some(k as f64 * dt);
+                break;
+            }
+        }
+        let end = end.expect("the decision ends");
+        assert!(end <= 0.1 + 1e-9, "ended after {end} s");
+    }
+
+    /// Overrides replace the derived thresholds, the rest stays derived.
+    #[test]
+    fn overrides_win() {
+        let nz = noise(0.34, 0.04);
+        let opts = SelfConfiguringOptions {
+            overrides: ThresholdOverrides { accel_std_max_mps2: Some(0.123), ..Default::default() },
+            ..Default::default()
+        };
+        let mut det = SelfConfiguringDetector::new(&nz, opts).unwrap();
+        for k in 1..=100 {
+            let s = ImuIncrement {
+                t_s: k as f64 * 0.01,
+                dt_s: 0.01,
+                dtheta_rad: Vector3::zeros(),
+                dvel_mps: Vector3::new(0.0, 0.0, -0.098),
+            };
+            det.push(&s, 9.8);
+        }
+        let th = det.thresholds().unwrap();
+        assert_eq!(th.accel_std_max_mps2, 0.123);
+        assert!(th.gyro_norm_max_radps > 0.0 && th.gyro_norm_max_radps < 1e-2);
+        let bad = SelfConfiguringOptions { k_sigma: -1.0, ..Default::default() };
+        assert!(SelfConfiguringDetector::new(&nz, bad).unwrap_err().contains("k_sigma"));
+    }
+}
