@@ -67,6 +67,20 @@ fn self_configuring_detector_on_stop_and_go_drives() {
             let mut inc = exact_increment(&traj, ta, tb, 1);
             inc.t_s = tb;
             let d = det.push(&model.apply(&inc), g);
+            if std::env::var("DETECTOR_DEBUG").is_ok() && traj.pva(tb).vel_n.norm() < 0.01 && k % 10 == 0 {
+                if let (Some(st), Some(th)) = (det.last_statistics(), det.thresholds()) {
+                    let f = [
+                        ((st.accel_norm_error_mps2 - th.accel_norm_centre_mps2).abs() > th.accel_norm_tol_mps2),
+                        st.gyro_norm_mean_radps > th.gyro_norm_max_radps,
+                        st.accel_std_max_mps2 > th.accel_std_max_mps2,
+                        st.accel_cov_spread_mps2_sq > th.accel_cov_max_mps2_sq,
+                        !d,
+                    ];
+                    if !d {
+                        eprintln!("t {tb:.1} fails {f:?} st {st:?}");
+                    }
+                }
+            }
             if d {
                 max_static_speed = max_static_speed.max(traj.pva(tb).vel_n.norm());
             }
@@ -85,6 +99,9 @@ fn self_configuring_detector_on_stop_and_go_drives() {
             let i = decisions.partition_point(|x| x.0 < t0);
             let end = decisions[i..].iter().find(|x| !x.1).map_or(f64::INFINITY, |x| x.0);
             worst_delay = worst_delay.max(end - t0);
+            if std::env::var("DETECTOR_DEBUG").is_ok() {
+                eprintln!("{grade:?}: start at {t0:.2} s, ZUPT ends after {:.3} s", end - t0);
+            }
         }
         let th = det.thresholds().unwrap();
         eprintln!(

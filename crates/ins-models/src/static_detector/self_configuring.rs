@@ -32,7 +32,7 @@
 //! # The data's own quiet stretches (the adaptive part)
 //!
 //! Every full window of non-overlapping blocks (one per window length) is a candidate; the
-//! eight blocks of lowest spread seen so far are kept, and the rest levels are the medians of
+//! four blocks of lowest spread seen so far are kept, and the rest levels are the medians of
 //! their statistics. A real vehicle at rest vibrates (engine, people), which the white-noise
 //! model does not know: each threshold becomes the larger of the model's and the same formula
 //! applied to the measured rest level, the latter capped at [`SelfConfiguringOptions::cap`]
@@ -40,13 +40,20 @@
 //! cruise is rest). The magnitude test is centred on the quiet blocks' median of mean|f| − g,
 //! clamped to the model's allowance.
 //!
+//! The quietest blocks are a biased sample of rest (they are selected for a low spread, and a
+//! vibrating car's spread comes and goes). Once the detector has declared rest, every block
+//! wholly inside a static decision is an unbiased sample of it: the mean μ and the standard
+//! deviation s of each statistic over those blocks (exponentially forgotten over 64 blocks)
+//! give a second data threshold μ + k s (|x − μ| ≤ k s for the magnitude test), under the same
+//! cap; the larger of the data thresholds is used.
+//!
 //! # Ending a stop quickly (the exit test)
 //!
 //! A window of N samples reacts slowly to the start of motion. While static, the mean of the
-//! last M = round(`exit_window_s`/dt) samples of f and ω is compared with the window's mean:
-//! ZUPT ends as soon as |f̄_M − f̄_N| > T_exit,f (or the same for ω). At rest the deviation of a
-//! mean of M from a mean of N ⊃ M samples has σ²(1/M − 1/N) per axis; for a 3-D vector,
-//! T = k_exit σ̄ √(1/M − 1/N) with k_exit = k + 0.5 (the norm of a 3-D Gaussian vector exceeds
+//! last M = round(`exit_window_s`/dt) samples of f and ω is compared with the mean of the N − M
+//! samples before them: ZUPT ends as soon as |f̄_M − f̄_{N−M}| > T_exit,f (or the same for ω).
+//! At rest the difference of two independent means has the variance σ²(1/M + 1/(N − M)) per
+//! axis; for a 3-D vector, T = k_exit σ̄ √(1/M + 1/(N − M)) with k_exit = k + 0.5 (the norm of a 3-D Gaussian vector exceeds
 //! 5.5σ with probability ≈ 10⁻⁶). With vibration the deviations are measured on the quiet
 //! blocks (their RMS norm r, a 3-D RMS, so the threshold is 3.5 r) and the larger is used.
 //!
@@ -60,7 +67,7 @@ use nalgebra::Vector3;
 /// Earth rotation rate (rad/s, WGS84).
 const EARTH_RATE_RADPS: f64 = 7.292_115e-5;
 /// Number of quiet blocks kept.
-const QUIET_BLOCKS: usize = 8;
+const QUIET_BLOCKS: usize = 4;
 /// Gravity model and height allowance of the magnitude test (m/s²).
 const GRAVITY_ALLOWANCE_MPS2: f64 = 0.002;
 
@@ -98,10 +105,10 @@ impl Default for SelfConfiguringOptions {
     fn default() -> Self {
         Self {
             window_s: None,
-            min_duration_s: 0.5,
+            min_duration_s: 0.3,
             k_sigma: 5.0,
-            exit_window_s: 0.1,
-            cap: 4.0,
+            exit_window_s: 0.15,
+            cap: 10.0,
             overrides: ThresholdOverrides::default(),
         }
     }
@@ -160,6 +167,44 @@ struct Block {
     exit_w_rms: f64,
 }
 
+/// Exponentially forgotten mean and variance of a statistic over the blocks at rest.
+#[derive(Debug, Clone, Copy, Default)]
+struct RestStat {
+    n: f64,
+    mean: f64,
+    var: f64,
+}
+
+impl RestStat {
+    /// Blocks remembered (the forgetting weight is 1/min(n, MEMORY)).
+    const MEMORY: f64 = 64.0;
+
+    fn push(&mut self, x: f64) {
+        self.n += 1.0;
+        let a = 1.0 / self.n.min(Self::MEMORY);
+        let d = x - self.mean;
+        self.mean += a * d;
+        self.var = (1.0 - a) * (self.var + a * d * d);
+    }
+
+    /// μ + k s once 8 blocks are in.
+    fn upper(&self, k: f64) -> Option<f64> {
+        (self.n >= 8.0).then(|| self.mean + k * self.var.sqrt())
+    }
+}
+
+/// The rest statistics of the blocks inside static decisions: the four window statistics and
+/// the block maxima of the exit deviations.
+#[derive(Debug, Clone, Copy, Default)]
+struct RestStats {
+    std: RestStat,
+    cov: RestStat,
+    gyro: RestStat,
+    norm: RestStat,
+    exit_f: RestStat,
+    exit_w: RestStat,
+}
+
 /// The noise model at the data rate (set on the first sample).
 #[derive(Debug, Clone, Copy)]
 struct Model {
@@ -188,6 +233,9 @@ pub struct SelfConfiguringDetector {
     sum_m: (Vector3<f64>, Vector3<f64>),
     block_count: usize,
     block_exit: (f64, f64, usize),
+    block_exit_max: (f64, f64),
+    block_static: bool,
+    rest: RestStats,
     quiet: Vec<Block>,
     thresholds: Option<Thresholds>,
     run_start_t: Option<f64>,
@@ -221,6 +269,9 @@ impl SelfConfiguringDetector {
             sum_m: Default::default(),
             block_count: 0,
             block_exit: (0.0, 0.0, 0),
+            block_exit_max: (0.0, 0.0),
+            block_static: true,
+            rest: RestStats::default(),
             quiet: Vec::with_capacity(QUIET_BLOCKS + 1),
             thresholds: None,
             run_start_t: None,
@@ -276,6 +327,8 @@ impl SelfConfiguringDetector {
         self.sum_n = Default::default();
         self.sum_m = Default::default();
         self.block_exit = (0.0, 0.0, 0);
+        self.block_exit_max = (0.0, 0.0);
+        self.block_static = true;
         self.block_count = 0;
         self.run_start_t = None;
         self.decision = false;
@@ -317,11 +370,16 @@ impl SelfConfiguringDetector {
         };
         let n = self.len as f64;
         let mm = model.m.min(self.len) as f64;
-        let exit_f = (self.sum_m.0 / mm - self.sum_n.0 / n).norm();
-        let exit_w = (self.sum_m.1 / mm - self.sum_n.1 / n).norm();
+        // The last M samples against the N − M before them.
+        let old = (n - mm).max(1.0);
+        let exit_f = (self.sum_m.0 / mm - (self.sum_n.0 - self.sum_m.0) / old).norm();
+        let exit_w = (self.sum_m.1 / mm - (self.sum_n.1 - self.sum_m.1) / old).norm();
         self.block_exit.0 += exit_f * exit_f;
         self.block_exit.1 += exit_w * exit_w;
         self.block_exit.2 += 1;
+        self.block_exit_max.0 = self.block_exit_max.0.max(exit_f);
+        self.block_exit_max.1 = self.block_exit_max.1.max(exit_w);
+        self.block_static &= self.decision;
         self.block_count += 1;
         if self.block_count >= self.len {
             let c = self.block_exit.2.max(1) as f64;
@@ -330,8 +388,19 @@ impl SelfConfiguringDetector {
                 exit_f_rms: (self.block_exit.0 / c).sqrt(),
                 exit_w_rms: (self.block_exit.1 / c).sqrt(),
             });
+            if self.block_static && self.decision {
+                let r = &mut self.rest;
+                r.std.push(stats.accel_std_max_mps2);
+                r.cov.push(stats.accel_cov_spread_mps2_sq);
+                r.gyro.push(stats.gyro_norm_mean_radps);
+                r.norm.push(stats.accel_norm_error_mps2);
+                r.exit_f.push(self.block_exit_max.0);
+                r.exit_w.push(self.block_exit_max.1);
+            }
             self.block_count = 0;
             self.block_exit = (0.0, 0.0, 0);
+            self.block_exit_max = (0.0, 0.0);
+            self.block_static = true;
         }
         let th = self.compute_thresholds(&model);
         self.thresholds = Some(th);
@@ -412,52 +481,51 @@ impl SelfConfiguringDetector {
         // Spread.
         let std_model = md.sig_f_max * spread;
         let r_std = self.quiet_median(|b| b.stats.accel_std_max_mps2);
-        let std_t = match r_std {
-            Some(r) => std_model.max((r * spread).min(cap * std_model)),
-            None => std_model,
+        let rest = &self.rest;
+        let data = |quiet: Option<f64>, at_rest: Option<f64>, upper: f64| -> Option<f64> {
+            quiet.into_iter().chain(at_rest).reduce(f64::max).map(|v| v.min(upper))
         };
+        let std_t = std_model.max(data(r_std.map(|r| r * spread), rest.std.upper(k), cap * std_model).unwrap_or(0.0));
         // Inter-axis spread.
         let cov_model = 0.5 * (std_model.powi(2) - (md.sig_f_min * low).powi(2));
-        let cov_t = match (r_std, self.quiet_median(|b| b.stats.accel_cov_spread_mps2_sq)) {
-            (Some(rs), Some(rc)) => {
-                cov_model.max((rc + 0.5 * (std_t.powi(2) - rs.powi(2)).max(0.0)).min(cap * cap * cov_model))
-            }
-            _ => cov_model,
+        let cov_quiet = match (r_std, self.quiet_median(|b| b.stats.accel_cov_spread_mps2_sq)) {
+            (Some(rs), Some(rc)) => Some(rc + 0.5 * (std_t.powi(2) - rs.powi(2)).max(0.0)),
+            _ => None,
         };
+        let cov_t = cov_model.max(data(cov_quiet, rest.cov.upper(k), cap * cap * cov_model).unwrap_or(0.0));
         // Rate.
         let noise_mean = md.sig_w_sum_sq.sqrt();
         let gyro_spread = k * md.sig_w_max / n.sqrt();
         let gyro_upper = (md.gyro_offset_max_radps.powi(2) + md.sig_w_sum_sq).sqrt() + gyro_spread;
-        let gyro_t = match self.quiet_median(|b| b.stats.gyro_norm_mean_radps) {
-            Some(r) => {
-                // The spread of |ω| is at most σ̄_ω, or 0.42 of its mean (a χ₃ variable) when the
-                // rest level is vibration rather than a constant offset.
-                let s = k * md.sig_w_max.max(0.42 * r) / n.sqrt();
-                (noise_mean + gyro_spread).max((r + s).min(cap * gyro_upper))
-            }
+        // The spread of |ω| is at most σ̄_ω, or 0.42 of its mean (a χ₃ variable) when the rest
+        // level is vibration rather than a constant offset.
+        let gyro_quiet =
+            self.quiet_median(|b| b.stats.gyro_norm_mean_radps).map(|r| r + k * md.sig_w_max.max(0.42 * r) / n.sqrt());
+        let gyro_t = match data(gyro_quiet, rest.gyro.upper(k), cap * gyro_upper) {
+            Some(v) => (noise_mean + gyro_spread).max(v),
             None => gyro_upper,
         };
         // Magnitude.
         let sig_f_eff = md.sig_f_max.max(r_std.unwrap_or(0.0).min(cap * md.sig_f_max));
         let base_tol = k * sig_f_eff / n.sqrt() + GRAVITY_ALLOWANCE_MPS2;
-        let (centre, tol) = match self.quiet_median(|b| b.stats.accel_norm_error_mps2) {
-            Some(c) => (c.clamp(-md.accel_allowance_mps2, md.accel_allowance_mps2), base_tol + md.accel_bias_drift_mps2),
-            None => (0.0, base_tol + md.accel_allowance_mps2),
+        let (centre, tol) = match (rest.norm.upper(0.0), self.quiet_median(|b| b.stats.accel_norm_error_mps2)) {
+            (Some(c), _) => {
+                let tol = (base_tol + md.accel_bias_drift_mps2).max(k * rest.norm.var.sqrt());
+                (c.clamp(-md.accel_allowance_mps2, md.accel_allowance_mps2), tol)
+            }
+            (None, Some(c)) => (c.clamp(-md.accel_allowance_mps2, md.accel_allowance_mps2), base_tol + md.accel_bias_drift_mps2),
+            (None, None) => (0.0, base_tol + md.accel_allowance_mps2),
         };
         // Exit test.
         let m = md.m as f64;
         let kx = k + 0.5;
-        let dev = (1.0 / m - 1.0 / n).max(0.0).sqrt();
+        let dev = (1.0 / m + 1.0 / (n - m).max(1.0)).sqrt();
         let exit_f_model = kx * md.sig_f_max * dev;
         let exit_w_model = kx * md.sig_w_max * dev;
-        let exit_f = match self.quiet_median(|b| b.exit_f_rms) {
-            Some(r) => exit_f_model.max((3.5 * r).min(cap * exit_f_model)),
-            None => exit_f_model,
-        };
-        let exit_w = match self.quiet_median(|b| b.exit_w_rms) {
-            Some(r) => exit_w_model.max((3.5 * r).min(cap * exit_w_model)),
-            None => exit_w_model,
-        };
+        let exit_f = exit_f_model
+            .max(data(self.quiet_median(|b| b.exit_f_rms).map(|r| 3.5 * r), rest.exit_f.upper(3.0), cap * exit_f_model).unwrap_or(0.0));
+        let exit_w = exit_w_model
+            .max(data(self.quiet_median(|b| b.exit_w_rms).map(|r| 3.5 * r), rest.exit_w.upper(3.0), cap * exit_w_model).unwrap_or(0.0));
         let o = &self.opts.overrides;
         Thresholds {
             accel_norm_centre_mps2: if o.accel_norm_tol_mps2.is_some() { 0.0 } else { centre },
