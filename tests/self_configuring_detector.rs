@@ -11,6 +11,7 @@
 //!   ZUPT + ZARU (driven by the detector, through the run pipeline and its static gate) is not
 //!   worse than without them.
 
+use nalgebra::Vector3;
 use navfuse::ins::kinematics::{exact_increment, Trajectory};
 use navfuse::ins::process::ImuNoise;
 use navfuse::ins::static_detector::precision_recall;
@@ -21,9 +22,9 @@ use navfuse::scenarios::simulate::imu_model::{ImuErrorModel, ImuGrade};
 use navfuse::scenarios::simulate::stops_drive::{motion_starts_s, stop_and_go_drive};
 use navfuse::scenarios::simulate::{simulate, SimulationConfig};
 use navfuse::scenarios::{self, RunOptions};
-use nalgebra::Vector3;
 
-const GRADES: [(ImuGrade, f64); 3] = [(ImuGrade::Mems, 100.0), (ImuGrade::Icm20602, 200.0), (ImuGrade::Tactical, 100.0)];
+const GRADES: [(ImuGrade, f64); 3] =
+    [(ImuGrade::Mems, 100.0), (ImuGrade::Icm20602, 200.0), (ImuGrade::Tactical, 100.0)];
 
 /// The noise model the scenario written by the simulator gives the filter (its `imu_model`).
 fn noise_of(cfg: &SimulationConfig) -> ImuNoise {
@@ -56,7 +57,8 @@ fn self_configuring_detector_on_stop_and_go_drives() {
         let traj = cfg.build_trajectory().unwrap();
         let params = cfg.imu.error_params().unwrap();
         let mut model = ImuErrorModel::new(&params, cfg.seed);
-        let mut det = SelfConfiguringDetector::new(&noise_of(&cfg), SelfConfiguringOptions::default()).unwrap();
+        let mut det =
+            SelfConfiguringDetector::new(&noise_of(&cfg), SelfConfiguringOptions::default()).unwrap();
         let g = gravity_at(&traj.pva(0.0).pos);
         let dt = 1.0 / rate;
         let n = (traj.duration_s() * rate).floor() as u64;
@@ -70,7 +72,8 @@ fn self_configuring_detector_on_stop_and_go_drives() {
             if std::env::var("DETECTOR_DEBUG").is_ok() && traj.pva(tb).vel_n.norm() < 0.01 && k % 10 == 0 {
                 if let (Some(st), Some(th)) = (det.last_statistics(), det.thresholds()) {
                     let f = [
-                        ((st.accel_norm_error_mps2 - th.accel_norm_centre_mps2).abs() > th.accel_norm_tol_mps2),
+                        ((st.accel_norm_error_mps2 - th.accel_norm_centre_mps2).abs()
+                            > th.accel_norm_tol_mps2),
                         st.gyro_norm_mean_radps > th.gyro_norm_max_radps,
                         st.accel_std_max_mps2 > th.accel_std_max_mps2,
                         st.accel_cov_spread_mps2_sq > th.accel_cov_max_mps2_sq,
@@ -150,8 +153,11 @@ fn zupt_from_the_self_configuring_detector_never_worsens_outage_drift() {
         let sim = simulate(&cfg, dir.path()).unwrap();
         let base = std::fs::read_to_string(&sim.scenario_path).unwrap();
         let (free, _) = outage_drift(&base, &sim.scenario_path, "");
-        let (zupt, warnings) =
-            outage_drift(&base, &sim.scenario_path, "  - zupt: { std_mps: 0.02 }\n  - zaru: { std_deg_per_s: 0.1 }\n");
+        let (zupt, warnings) = outage_drift(
+            &base,
+            &sim.scenario_path,
+            "  - zupt: { std_mps: 0.02 }\n  - zaru: { std_deg_per_s: 0.1 }\n",
+        );
         eprintln!("{grade:?}: mean per-outage drift {free:.3} m unconstrained, {zupt:.3} m with ZUPT + ZARU; {warnings:?}");
         assert!(zupt <= free, "{grade:?}: {zupt} m with ZUPT/ZARU > {free} m without");
     }

@@ -393,6 +393,7 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
     let mut outage_eval =
         (!windows.is_empty() && !reference.is_empty()).then(|| OutageEvaluator::new(windows.clone()));
     let gnss_last_t_s = outage_count.last_kept_t_s;
+    let has_gnss = gnss_file.is_some();
     let gnss = match gnss_file {
         Some((src, path)) => gnss_series(src.clone(), path, windows.clone(), outage_count.kept),
         None => Series::default(),
@@ -493,7 +494,12 @@ pub fn run(l: &LoadedScenario, mut opts: RunOptions) -> Result<RunSummary, Scena
             let p = filter.covariance().matrix();
             let o = layout.offset(blocks.vel);
             let speed_std = (o..o + 3).map(|i| p[(i, i)]).fold(0.0, f64::max).sqrt();
-            let gate = static_gate.as_mut().map(|g| g.decide(sample.t_s, imu_static, speed, speed_std));
+            // GNSS is there except in the outage windows (then last seen at the window's start).
+            let last_gnss = has_gnss.then(|| {
+                windows.iter().find(|w| (w.0..w.1).contains(&sample.t_s)).map_or(sample.t_s, |w| w.0)
+            });
+            let gate =
+                static_gate.as_mut().map(|g| g.decide(sample.t_s, imu_static, speed, speed_std, last_gnss));
             let decision = gate.is_some_and(|g| g.is_static);
             let aux = &mut filter.state_mut().aux;
             aux.is_static = Some(decision);

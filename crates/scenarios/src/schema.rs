@@ -327,7 +327,9 @@ impl StaticDetectorSpec {
     pub fn resolve(&self) -> Result<DetectorChoice, String> {
         use ins_models::static_detector::self_configuring::{SelfConfiguringOptions, ThresholdOverrides};
         use ins_models::static_detector::StaticDetectorConfig as C;
-        for (key, v) in [("max_ins_speed_mps", self.max_ins_speed_mps), ("resolve_after_s", self.resolve_after_s)] {
+        for (key, v) in
+            [("max_ins_speed_mps", self.max_ins_speed_mps), ("resolve_after_s", self.resolve_after_s)]
+        {
             if !(v.is_finite() && v > 0.0) {
                 return Err(format!("'{key}' must be > 0, got {v}"));
             }
@@ -364,7 +366,10 @@ impl StaticDetectorSpec {
         let cfg = C {
             window_s: pick(self.window_s, base.map(|b| b.window_s)),
             accel_norm_tol_mps2: pick(self.accel_norm_tol_mps2, base.map(|b| b.accel_norm_tol_mps2)),
-            gyro_norm_max_deg_per_s: pick(self.gyro_norm_max_deg_per_s, base.map(|b| b.gyro_norm_max_deg_per_s)),
+            gyro_norm_max_deg_per_s: pick(
+                self.gyro_norm_max_deg_per_s,
+                base.map(|b| b.gyro_norm_max_deg_per_s),
+            ),
             accel_std_max_mps2: pick(self.accel_std_max_mps2, base.map(|b| b.accel_std_max_mps2)),
             accel_cov_max_mps2_sq: pick(self.accel_cov_max_mps2_sq, base.map(|b| b.accel_cov_max_mps2_sq)),
             min_duration_s: pick(self.min_duration_s, base.map(|b| b.min_duration_s)),

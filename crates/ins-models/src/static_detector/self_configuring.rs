@@ -315,7 +315,8 @@ impl SelfConfiguringDetector {
             sig_w_max: sw.max(),
             sig_w_sum_sq: sw.norm_squared(),
             gyro_offset_max_radps: EARTH_RATE_RADPS + 3.0 * self.noise.gyro_bias_std_radps.norm(),
-            accel_allowance_mps2: 3.0 * (self.noise.accel_bias_std_mps2.norm() + g * self.noise.accel_scale_std.norm()),
+            accel_allowance_mps2: 3.0
+                * (self.noise.accel_bias_std_mps2.norm() + g * self.noise.accel_scale_std.norm()),
             accel_bias_drift_mps2: self.noise.accel_bias_std_mps2.norm(),
         });
         self.ring = vec![(Vector3::zeros(), Vector3::zeros()); n as usize];
@@ -404,7 +405,8 @@ impl SelfConfiguringDetector {
         }
         let th = self.compute_thresholds(&model);
         self.thresholds = Some(th);
-        let window_static = (stats.accel_norm_error_mps2 - th.accel_norm_centre_mps2).abs() <= th.accel_norm_tol_mps2
+        let window_static = (stats.accel_norm_error_mps2 - th.accel_norm_centre_mps2).abs()
+            <= th.accel_norm_tol_mps2
             && stats.gyro_norm_mean_radps <= th.gyro_norm_max_radps
             && stats.accel_std_max_mps2 <= th.accel_std_max_mps2
             && stats.accel_cov_spread_mps2_sq <= th.accel_cov_max_mps2_sq;
@@ -485,7 +487,8 @@ impl SelfConfiguringDetector {
         let data = |quiet: Option<f64>, at_rest: Option<f64>, upper: f64| -> Option<f64> {
             quiet.into_iter().chain(at_rest).reduce(f64::max).map(|v| v.min(upper))
         };
-        let std_t = std_model.max(data(r_std.map(|r| r * spread), rest.std.upper(k), cap * std_model).unwrap_or(0.0));
+        let std_t =
+            std_model.max(data(r_std.map(|r| r * spread), rest.std.upper(k), cap * std_model).unwrap_or(0.0));
         // Inter-axis spread.
         let cov_model = 0.5 * (std_model.powi(2) - (md.sig_f_min * low).powi(2));
         let cov_quiet = match (r_std, self.quiet_median(|b| b.stats.accel_cov_spread_mps2_sq)) {
@@ -499,8 +502,9 @@ impl SelfConfiguringDetector {
         let gyro_upper = (md.gyro_offset_max_radps.powi(2) + md.sig_w_sum_sq).sqrt() + gyro_spread;
         // The spread of |ω| is at most σ̄_ω, or 0.42 of its mean (a χ₃ variable) when the rest
         // level is vibration rather than a constant offset.
-        let gyro_quiet =
-            self.quiet_median(|b| b.stats.gyro_norm_mean_radps).map(|r| r + k * md.sig_w_max.max(0.42 * r) / n.sqrt());
+        let gyro_quiet = self
+            .quiet_median(|b| b.stats.gyro_norm_mean_radps)
+            .map(|r| r + k * md.sig_w_max.max(0.42 * r) / n.sqrt());
         let gyro_t = match data(gyro_quiet, rest.gyro.upper(k), cap * gyro_upper) {
             Some(v) => (noise_mean + gyro_spread).max(v),
             None => gyro_upper,
@@ -508,12 +512,16 @@ impl SelfConfiguringDetector {
         // Magnitude.
         let sig_f_eff = md.sig_f_max.max(r_std.unwrap_or(0.0).min(cap * md.sig_f_max));
         let base_tol = k * sig_f_eff / n.sqrt() + GRAVITY_ALLOWANCE_MPS2;
-        let (centre, tol) = match (rest.norm.upper(0.0), self.quiet_median(|b| b.stats.accel_norm_error_mps2)) {
+        let (centre, tol) = match (rest.norm.upper(0.0), self.quiet_median(|b| b.stats.accel_norm_error_mps2))
+        {
             (Some(c), _) => {
                 let tol = (base_tol + md.accel_bias_drift_mps2).max(k * rest.norm.var.sqrt());
                 (c.clamp(-md.accel_allowance_mps2, md.accel_allowance_mps2), tol)
             }
-            (None, Some(c)) => (c.clamp(-md.accel_allowance_mps2, md.accel_allowance_mps2), base_tol + md.accel_bias_drift_mps2),
+            (None, Some(c)) => (
+                c.clamp(-md.accel_allowance_mps2, md.accel_allowance_mps2),
+                base_tol + md.accel_bias_drift_mps2,
+            ),
             (None, None) => (0.0, base_tol + md.accel_allowance_mps2),
         };
         // Exit test.
@@ -522,10 +530,22 @@ impl SelfConfiguringDetector {
         let dev = (1.0 / m + 1.0 / (n - m).max(1.0)).sqrt();
         let exit_f_model = kx * md.sig_f_max * dev;
         let exit_w_model = kx * md.sig_w_max * dev;
-        let exit_f = exit_f_model
-            .max(data(self.quiet_median(|b| b.exit_f_rms).map(|r| 3.5 * r), rest.exit_f.upper(3.0), cap * exit_f_model).unwrap_or(0.0));
-        let exit_w = exit_w_model
-            .max(data(self.quiet_median(|b| b.exit_w_rms).map(|r| 3.5 * r), rest.exit_w.upper(3.0), cap * exit_w_model).unwrap_or(0.0));
+        let exit_f = exit_f_model.max(
+            data(
+                self.quiet_median(|b| b.exit_f_rms).map(|r| 3.5 * r),
+                rest.exit_f.upper(3.0),
+                cap * exit_f_model,
+            )
+            .unwrap_or(0.0),
+        );
+        let exit_w = exit_w_model.max(
+            data(
+                self.quiet_median(|b| b.exit_w_rms).map(|r| 3.5 * r),
+                rest.exit_w.upper(3.0),
+                cap * exit_w_model,
+            )
+            .unwrap_or(0.0),
+        );
         let o = &self.opts.overrides;
         Thresholds {
             accel_norm_centre_mps2: if o.accel_norm_tol_mps2.is_some() { 0.0 } else { centre },

@@ -87,7 +87,9 @@ pub fn motion_starts_s(segments: &[Segment]) -> Vec<f64> {
                 at_rest = false;
                 t += duration_s;
             }
-            Segment::Cruise { duration_s } | Segment::Turn { duration_s, .. } | Segment::Climb { duration_s, .. } => {
+            Segment::Cruise { duration_s }
+            | Segment::Turn { duration_s, .. }
+            | Segment::Climb { duration_s, .. } => {
                 t += duration_s;
             }
         }
