@@ -36,7 +36,7 @@ pub fn build(
     let detector = match spec.resolve()? {
         DetectorChoice::Fixed(cfg) => ZeroVelocityDetector::Fixed(StaticDetector::new(cfg)?),
         DetectorChoice::SelfConfiguring(opts) => {
-            ZeroVelocityDetector::SelfConfiguring(Box::new(SelfConfiguringDetector::new(noise, opts)?))
+            ZeroVelocityDetector::SelfConfiguring(SelfConfiguringDetector::new(noise, opts)?)
         }
     };
     Ok(Some((detector, StaticGate::new(spec.max_ins_speed_mps, spec.resolve_after_s))))

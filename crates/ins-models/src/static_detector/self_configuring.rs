@@ -559,14 +559,16 @@ impl SelfConfiguringDetector {
     }
 }
 
-/// The detector of a run: fixed thresholds (a preset, or every threshold given) or
+/// The detector of a run (one per run, so the size difference of the variants is of no
+/// concern): fixed thresholds (a preset, or every threshold given) or
 /// self-configuring.
 #[derive(Debug, Clone)]
+#[allow(clippy::large_enum_variant)]
 pub enum ZeroVelocityDetector {
     /// Fixed thresholds.
     Fixed(StaticDetector),
     /// Self-configuring.
-    SelfConfiguring(Box<SelfConfiguringDetector>),
+    SelfConfiguring(SelfConfiguringDetector),
 }
 
 impl ZeroVelocityDetector {
@@ -615,7 +617,7 @@ mod tests {
         let nz = noise(0.34, 0.04);
         let mut det = SelfConfiguringDetector::new(&nz, SelfConfiguringOptions::default()).unwrap();
         let mut rng = Rng::new(3, 0);
-        let dt = 0.01;
+        let dt: f64 = 0.01;
         let sf = nz.vrw_mps_per_sqrt_s.x / dt.sqrt();
         let sw = nz.arw_rad_per_sqrt_s.x / dt.sqrt();
         let mut first_static = None;
