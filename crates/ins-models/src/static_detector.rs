@@ -44,6 +44,8 @@
 //! the values were chosen from the distributions of the four statistics on the two recorded
 //! drives of this project against the reference "speed < 0.05 m/s" flag.
 
+pub mod self_configuring;
+
 use crate::types::ImuIncrement;
 use nalgebra::{Matrix3, Vector3};
 
@@ -543,7 +545,10 @@ mod tests {
         out
     }
 
-    fn kingston() -> Option<(Vec<ImuIncrement>, Vec<(f64, bool)>)> {
+    /// IMU increments and the reference's static flags (time, speed < 0.05 m/s).
+    type DriveSamples = (Vec<ImuIncrement>, Vec<(f64, bool)>);
+
+    fn kingston() -> Option<DriveSamples> {
         let imu_file = drive_file("kingston2008-navinst", "imu_10hz.txt")?;
         let truth_file = drive_file("kingston2008-navinst", "truth_inspva_1hz.txt")?;
         // RFU sensor axes fed as they are: the detector is rotation-invariant.
@@ -558,7 +563,7 @@ mod tests {
         Some((to_increments(&rows, 0.1), truth))
     }
 
-    fn rtklib() -> Option<(Vec<ImuIncrement>, Vec<(f64, bool)>)> {
+    fn rtklib() -> Option<DriveSamples> {
         let imu_file = drive_file("rtklibexplorer-drive0708", "imu_gpst_100hz.txt")?;
         let gnss_file = drive_file("rtklibexplorer-drive0708", "gnss_rtk_4hz.txt")?;
         // IMU time offset −0.075 s (SOURCE.md: best agreement of GNSS course rate and gz).

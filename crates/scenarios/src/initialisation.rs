@@ -15,7 +15,7 @@ use crate::schema::{HeadingSource, InitialConfig, InitialMode};
 use ins_models::alignment::{coarse_align, heading_from_velocity, CoarseAlignment};
 use ins_models::earth::{gravity, ned_difference};
 use ins_models::rotation::euler_to_quaternion;
-use ins_models::static_detector::StaticDetector;
+use ins_models::static_detector::self_configuring::ZeroVelocityDetector;
 use ins_models::{Geodetic, GnssFix, ImuIncrement, Pva, ReferencePoint};
 use nalgebra::Vector3;
 use serde::Serialize;
@@ -128,7 +128,7 @@ pub(crate) fn gnss_lever_arm(l: &LoadedScenario) -> Vector3<f64> {
 /// Reads IMU samples, feeding the static detector; `None` at the end of the file.
 struct Samples<'a> {
     imu: &'a mut ImuReader,
-    detector: Option<&'a mut StaticDetector>,
+    detector: Option<&'a mut ZeroVelocityDetector>,
     read: u64,
     g: f64,
 }
@@ -149,7 +149,7 @@ impl Samples<'_> {
     }
 
     fn is_static(&self) -> bool {
-        self.detector.as_deref().is_some_and(StaticDetector::is_static)
+        self.detector.as_deref().is_some_and(ZeroVelocityDetector::is_static)
     }
 }
 
@@ -308,7 +308,7 @@ pub fn initialise(
     start_s: f64,
     gnss: &mut GnssPrefix,
     reference: &[ReferencePoint],
-    detector: Option<&mut StaticDetector>,
+    detector: Option<&mut ZeroVelocityDetector>,
     gyro_bias_std_radps: f64,
     accel_bias_std_mps2: f64,
 ) -> Result<Initialisation, ScenarioError> {
