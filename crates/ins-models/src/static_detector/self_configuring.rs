@@ -587,6 +587,19 @@ impl ZeroVelocityDetector {
             Self::SelfConfiguring(d) => d.is_static(),
         }
     }
+
+    /// Time (s) after the first sample before a decision can be "static": a full window plus
+    /// the minimum duration. The self-configuring detector without a configured window uses
+    /// max(0.5 s, 20 samples) at the rate seen so far (2 s before the second sample).
+    pub fn warmup_s(&self) -> f64 {
+        match self {
+            Self::Fixed(d) => d.config().window_s + d.config().min_duration_s,
+            Self::SelfConfiguring(d) => {
+                let window_s = d.opts.window_s.unwrap_or_else(|| d.nominal_dt.map_or(2.0, |dt| (20.0 * dt).max(0.5)));
+                window_s + d.opts.min_duration_s
+            }
+        }
+    }
 }
 
 #[cfg(test)]

@@ -56,6 +56,7 @@ pub fn stop_and_go_drive(grade: ImuGrade, rate_hz: f64, seed: u64) -> Simulation
             lever_arm_m: [0.0, 0.0, 0.0],
             outages_start_duration_s: Vec::new(),
             outliers: None,
+            latency_s: 0.0,
         }),
         odometer: None,
         vibration: Some(VibrationConfig {
