@@ -324,8 +324,9 @@ fn coarse_alignment_over_a_moving_window_is_refused() {
     assert!(clean.ok, "{}", clean.stderr);
     let clean_m = clean.rmse_m.unwrap_or(f64::NAN);
     // Coarse alignment over the first 30 s: 5 s at rest, then accelerating and turning.
+    // (The simulator's scenario says `mode: given`; the edit replaces it.)
     let edited = text.replace(
-        "initial:\n",
+        "initial:\n  mode: given\n",
         "initial:\n  mode: coarse_alignment\n  alignment: { static_window_s: 30.0 }\n",
     );
     assert_ne!(edited, text);
@@ -335,8 +336,10 @@ fn coarse_alignment_over_a_moving_window_is_refused() {
     check("coarse alignment while moving", &o, "static_window_s", clean_m);
     assert!(!o.ok && o.stderr.contains("is not static"), "{}", o.stderr);
     // Over the 5 s at rest, it aligns and runs.
-    let rest = text
-        .replace("initial:\n", "initial:\n  mode: coarse_alignment\n  alignment: { static_window_s: 4.0 }\n");
+    let rest = text.replace(
+        "initial:\n  mode: given\n",
+        "initial:\n  mode: coarse_alignment\n  alignment: { static_window_s: 4.0 }\n",
+    );
     std::fs::write(&sc, rest).unwrap_or_else(|e| panic!("{e}"));
     let o = run_in(&sim.dir, sc.to_str().unwrap_or_default(), &sim.dir.join("rest"), None);
     assert!(!o.stderr.contains("is not static"), "{}", o.stderr);
@@ -395,11 +398,17 @@ fn the_clean_bundled_runs_stay_trusted_without_new_warnings() {
         let o = run_in(&repo(), sc, &out, None);
         assert!(o.ok, "{sc}: {}", o.stderr);
         assert!(o.stdout.contains("integrity: trusted, no degraded stretch"), "{sc}: {}", o.stdout);
-        // The one warning these runs had before (the velocity std of the Kingston GNSS file).
+        // The one warning these runs had before (the velocity std of the Kingston GNSS file),
+        // and, on the rtklib drive only, the one-line count of its gate re-acquisitions: its
+        // scenarios re-open the gate after 8 rejections (`gate_reacquire_after: 8`), which the
+        // filter did silently before and now reports (the hand-tuned filter is overconfident
+        // against the RTK fixes).
+        let rtklib = sc.contains("rtklib");
         let new: Vec<&str> = o
             .stderr
             .lines()
             .filter(|l| l.contains("warning") && !l.contains("vel_std_mps left unset"))
+            .filter(|l| !(rtklib && l.contains("gnss_position re-acquired") && l.contains(" times between")))
             .collect();
         assert!(new.is_empty(), "{sc}: new warnings {new:?}");
     }

@@ -180,6 +180,32 @@ pub fn reset_warning(r: &estimator_core::GateReset) -> String {
     )
 }
 
+/// The warnings of a run's re-acquisitions: each one when a measurement has at most three,
+/// otherwise one line per measurement with the count and the span (every event is in
+/// `summary.json` `gate_resets` either way).
+pub fn reset_warnings(resets: &[estimator_core::GateReset]) -> Vec<String> {
+    let mut names: Vec<&str> = Vec::new();
+    for r in resets {
+        if !names.contains(&r.measurement.as_str()) {
+            names.push(&r.measurement);
+        }
+    }
+    let mut out = Vec::new();
+    for name in names {
+        let mine: Vec<&estimator_core::GateReset> = resets.iter().filter(|r| r.measurement == name).collect();
+        match mine.as_slice() {
+            [first, .., last] if mine.len() > 3 => out.push(format!(
+                "{name} re-acquired {} times between t={:.3} s and t={:.3} s: runs of consecutive rejected updates agreed with each other but not with the filter, and the covariance of what they observe was inflated each time (listed in summary.json gate_resets); the filter is overconfident for this data: consider larger IMU noise or measurement std",
+                mine.len(),
+                first.t_s,
+                last.t_s
+            )),
+            _ => out.extend(mine.iter().map(|r| reset_warning(r))),
+        }
+    }
+    out
+}
+
 /// Bridges the gaps of one run (see the module documentation).
 #[derive(Debug)]
 pub struct GapBridge {

@@ -447,8 +447,7 @@ pub fn initialise(
             }
             samples.push(cur);
             // The detector's decisions inside the window, once it has warmed up (static, all).
-            let warmup_s =
-                src.detector.as_deref().map(|d| d.warmup_s() + 0.5);
+            let warmup_s = src.detector.as_deref().map(|d| d.warmup_s() + 0.5);
             let mut votes = (0usize, 0usize);
             while cur.t_s - samples[0].t_s < window_s {
                 // `auto`: the window ends before the GNSS shows the vehicle moving.

@@ -552,7 +552,7 @@ fn run_into(
     warnings.extend(imu.warnings().iter().map(|w| w.to_string()));
     let (imu_gaps, gap_warnings) = gaps.finish();
     warnings.extend(gap_warnings);
-    warnings.extend(filter.resets().iter().map(crate::imu_gaps::reset_warning));
+    warnings.extend(crate::imu_gaps::reset_warnings(filter.resets()));
     if let Some(g) = &static_gate {
         warnings.extend(g.resolved.iter().map(|(t, v, sv)| {
             format!(

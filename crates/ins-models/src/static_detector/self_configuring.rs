@@ -595,7 +595,8 @@ impl ZeroVelocityDetector {
         match self {
             Self::Fixed(d) => d.config().window_s + d.config().min_duration_s,
             Self::SelfConfiguring(d) => {
-                let window_s = d.opts.window_s.unwrap_or_else(|| d.nominal_dt.map_or(2.0, |dt| (20.0 * dt).max(0.5)));
+                let window_s =
+                    d.opts.window_s.unwrap_or_else(|| d.nominal_dt.map_or(2.0, |dt| (20.0 * dt).max(0.5)));
                 window_s + d.opts.min_duration_s
             }
         }
