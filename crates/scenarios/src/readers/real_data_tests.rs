@@ -235,7 +235,10 @@ fn readers_imu_kfgins_and_errors() {
     assert_eq!(v.len(), 3);
     assert_eq!(v[0].dt_s, 0.005);
     assert_eq!(v[0].dtheta_rad, Vector3::new(1e-5, 2e-5, 3e-5));
-    assert!((v[2].dt_s - 0.015).abs() < 1e-9);
+    // A 0.015 s interval at 200 Hz is a gap: the sample covers its nominal 0.005 s and the
+    // run bridges the 0.010 s before it (crate::imu_gaps).
+    assert!((v[2].dt_s - 0.005).abs() < 1e-12, "{}", v[2].dt_s);
+    assert_eq!(v[2].t_s, 456300.020);
     assert_eq!(r.warnings().len(), 1);
     assert!(r.warnings()[0].message.starts_with("1 IMU interval"), "{:?}", r.warnings());
     assert_eq!(r.warnings()[0].line, Some(3));

@@ -23,7 +23,7 @@ const STOPS: [(f64, f64, f64, f64); 8] = [
     (11.0, 3.5, 30.0, 1.5),
 ];
 
-/// A stop-and-go drive (≈ 1200 s) for the given IMU grade and rate: a 60 s static start, the
+/// A stop-and-go drive (≈ 870 s) for the given IMU grade and rate: a 60 s static start, the
 /// eight stops of `STOPS` with 60 s of driving (a turn and a cruise) between them, GNSS at 1 Hz
 /// (0.3/0.3/0.6 m), vibration 0.03/0.02 m/s RMS lateral/vertical while driving and
 /// 0.5 mm/s at rest (2–12 Hz).
@@ -116,7 +116,11 @@ mod tests {
             assert!(traj.pva(t - 0.5).vel_n.norm() < 0.01, "{t}");
             assert!(traj.pva(t + 3.0).vel_n.norm() > 1.0, "{t}");
         }
+        // 60 s static, then per stop: the acceleration, a 20 s turn, 40 s cruising, the
+        // braking and the rest (866.6 s in all).
         let d = cfg.duration_s().unwrap();
-        assert!((1100.0..1400.0).contains(&d), "{d}");
+        let planned: f64 =
+            60.0 + STOPS.iter().map(|&(v, brake, rest, acc)| v / acc + 60.0 + brake + rest).sum::<f64>();
+        assert!((d - planned).abs() < 1e-6 && (800.0..1000.0).contains(&d), "{d} vs {planned}");
     }
 }
