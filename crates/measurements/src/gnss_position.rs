@@ -14,12 +14,19 @@
 //!   the attitude (turns for the horizontal components, pitch/roll changes for the others):
 //!   on a straight drive its σ stays near the initial one, as it should.
 //! - `estimate_time_offset: true` adds the block `gnss_time_offset` (dim 1, random constant,
-//!   1σ `time_offset_std_s`): the fix tagged t was taken at t − τ (τ > 0: the tags are late).
-//!   To first order r_ant(t − τ) = r_ant(t) − v^n τ (the lever arm's rotation rate neglected),
-//!   so h = D_R r + Ĉ l − v̂ τ̂, y = D_R(r_gnss − r̂) − Ĉ l + v̂ τ̂, and H_v = −τ̂ I₃,
-//!   H_τ = −v̂^n. Its information is the speed: at rest it is unobservable (H_τ = 0) and it
-//!   separates from a position bias only when the velocity changes.
-
+//!   1σ `time_offset_std_s`): the fix tagged t was taken at t − τ (τ > 0: the tags are late;
+//!   the simulator's `gnss.latency_s` is this τ). To first order
+//!   r_ant(t − τ) = r_ant(t) − v_ant τ with the antenna velocity
+//!   v_ant = v^n + C_b^n (ω_ib^b × l) (the Earth and transport rates, ≈ 10⁻⁴ rad/s, neglected:
+//!   below 10⁻⁵ m for τ = 0.15 s, l = 1 m). Writing a = ω × l:
+//!   h = D_R r + Ĉ l − τ̂ (v̂ + Ĉ a), y = D_R(r_gnss − r̂) − Ĉ l + τ̂ (v̂ + Ĉ a), and with
+//!   C_true a ≈ Ĉ a − (Ĉ a)× φ:
+//!   H_φ = −(Ĉ l)× + τ̂ (Ĉ a)×, H_v = −τ̂ I₃, H_τ = −(v̂ + Ĉ a), and with the lever-arm block
+//!   H_k = Ĉ − τ̂ Ĉ (ω×). ω is the last compensated increment's rate (`InsState::imu_prev`),
+//!   held fixed through the update (its dependence on the gyro-bias estimate, a term
+//!   τ̂ |l| δb_g ≈ 10⁻⁷ m, is neglected). The offset's information is the change of the
+//!   speed: at rest it is unobservable (H_τ = 0), and at a constant velocity τ v is a
+//!   constant position bias; it separates from one only when the velocity changes.
 use crate::{
     gate_from, validate_gate, validate_positive, validate_vec3, InsMeasurement, SensorData, Series,
     SeriesCursor,
@@ -220,29 +227,37 @@ impl Measurement<InsState> for GnssPosition {
         let c_bn = x.c_bn();
         let lever_n = c_bn * lever_b;
         let mut y = ned_difference(&x.pva.pos, &fix.pos) - lever_n;
-        let h_att = -skew(&lever_n);
+        let mut h_att = -skew(&lever_n);
+        let mut h_lever = c_bn;
+        let mut col = 6;
+        if let Some(id) = self.rt.offset {
+            let tau = Self::extra(x, id, TIME_OFFSET_BLOCK)?[0];
+            // The rate of the last interval (none before the first, of zero length).
+            let prev = &x.imu_prev;
+            let omega_b = if prev.dt_s > 0.0 { prev.omega_radps() } else { Vector3::zeros() };
+            let rot_n = c_bn * omega_b.cross(&lever_b);
+            let v_ant = x.pva.vel_n + rot_n;
+            y += v_ant * tau;
+            h_att += skew(&rot_n) * tau;
+            h_lever -= c_bn * skew(&omega_b) * tau;
+            for i in 0..3 {
+                for j in 0..3 {
+                    lin.h[(i, col + j)] = if i == j { -tau } else { 0.0 };
+                }
+                lin.h[(i, col + 3)] = -v_ant[i];
+            }
+            col += 4;
+        }
         for i in 0..3 {
             for j in 0..3 {
                 lin.h[(i, j)] = if i == j { 1.0 } else { 0.0 };
                 lin.h[(i, 3 + j)] = h_att[(i, j)];
             }
         }
-        let mut col = 6;
-        if let Some(id) = self.rt.offset {
-            let tau = Self::extra(x, id, TIME_OFFSET_BLOCK)?[0];
-            y += x.pva.vel_n * tau;
-            for i in 0..3 {
-                for j in 0..3 {
-                    lin.h[(i, col + j)] = if i == j { -tau } else { 0.0 };
-                }
-                lin.h[(i, col + 3)] = -x.pva.vel_n[i];
-            }
-            col += 4;
-        }
         if self.rt.lever.is_some() {
             for i in 0..3 {
                 for j in 0..3 {
-                    lin.h[(i, col + j)] = c_bn[(i, j)];
+                    lin.h[(i, col + j)] = h_lever[(i, j)];
                 }
             }
         }
