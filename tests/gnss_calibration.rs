@@ -134,11 +134,14 @@ fn time_offset_case(grade: ImuGrade, seed: u64) {
         let ignored = run(&cfg, "", LEVER_M).rmse_m;
         let r = run(&cfg, OFFSET, LEVER_M);
         let t0 = r.col(&r.rows[0], "t_s");
-        let (mut worst_after, mut worst_sigmas, mut at_120) = (0.0f64, 0.0f64, f64::NAN);
+        let (mut worst_after, mut worst_sigmas, mut worst_at, mut at_120) = (0.0f64, 0.0f64, 0.0, f64::NAN);
         for row in &r.rows {
             let t = r.col(row, "t_s") - t0;
             let err = r.col(row, "gnss_time_offset_s") - latency;
-            worst_sigmas = worst_sigmas.max(err.abs() / r.col(row, "sigma_gnss_time_offset_s"));
+            let ratio = err.abs() / r.col(row, "sigma_gnss_time_offset_s");
+            if ratio > worst_sigmas {
+                (worst_sigmas, worst_at) = (ratio, t);
+            }
             if t >= STATIC_S + 120.0 {
                 if at_120.is_nan() {
                     at_120 = err;
@@ -149,7 +152,7 @@ fn time_offset_case(grade: ImuGrade, seed: u64) {
         let last = r.rows.last().unwrap();
         println!(
             "{grade:?} seed {seed}, tags {latency:+.2} s: offset error {:+.1} ms after 120 s of driving, \
-             worst {:.1} ms after, {:+.1} ± {:.1} ms at the end, worst |error|/σ {worst_sigmas:.2}; \
+             worst {:.1} ms after, {:+.1} ± {:.1} ms at the end, worst |error|/σ {worst_sigmas:.2} at {worst_at:.1} s; \
              RMSE {:.3} m (no delay {rmse0:.3} m, {:+.1} %; offset not estimated {ignored:.3} m)",
             at_120 * 1e3,
             worst_after * 1e3,
@@ -177,6 +180,40 @@ fn gnss_time_offset_tactical() {
     time_offset_case(ImuGrade::Tactical, 12);
 }
 
+/// First principles: with a navigation-grade IMU and 1 cm GNSS noise (1 Hz) the estimator has
+/// no bias of its own — the offset within 2 ms after the first acceleration, for tags on time
+/// and late by 0.10 s; the lever arm within 1 cm horizontally. (On noisy drives the errors
+/// follow the σ, zero-mean over the seeds.)
+#[test]
+fn gnss_calibration_noise_free_is_unbiased() {
+    for latency in [0.0, 0.10] {
+        let cfg = drive(ImuGrade::Navigation, 21, 1.0, [0.01, 0.01, 0.02], latency);
+        let r = run(&cfg, OFFSET, LEVER_M);
+        let t0 = r.col(&r.rows[0], "t_s");
+        let worst = r
+            .rows
+            .iter()
+            .filter(|row| r.col(row, "t_s") - t0 >= STATIC_S + 30.0)
+            .map(|row| (r.col(row, "gnss_time_offset_s") - latency).abs())
+            .fold(0.0f64, f64::max);
+        println!(
+            "noise-free, tags {latency:+.2} s: worst offset error {:.2} ms after 30 s of driving",
+            worst * 1e3
+        );
+        assert!(worst < 0.002, "{worst}");
+    }
+    let cfg = drive(ImuGrade::Navigation, 21, 1.0, [0.01, 0.01, 0.02], 0.0);
+    let set = [LEVER_M[0] + 0.5, LEVER_M[1], LEVER_M[2]];
+    let r = run(&cfg, "estimate_lever_arm: true, lever_arm_std_m: 1.0, ", set);
+    let last = r.rows.last().unwrap();
+    let e: Vec<f64> = (0..3)
+        .map(|i| set[i] + r.col(last, &format!("gnss_lever_arm_{}_m", ["x", "y", "z"][i])) - LEVER_M[i])
+        .collect();
+    let sz = r.col(last, "sigma_gnss_lever_arm_z_m");
+    println!("noise-free lever arm error {e:+.4?} m, vertical σ {sz:.3} m");
+    assert!(e[0].hypot(e[1]) < 0.01 && e[2].abs() < 3.0 * sz, "{e:?}, σz {sz}");
+}
+
 /// The end of the last turn (s since the start of the drive).
 const TURNS_END_S: f64 = 202.0;
 
@@ -185,8 +222,10 @@ fn lever_arm_case(grade: ImuGrade, seed: u64) {
     let set = [LEVER_M[0] + 0.5, LEVER_M[1], LEVER_M[2]];
     let r = run(&cfg, "estimate_lever_arm: true, lever_arm_std_m: 1.0, ", set);
     let axes = ["x", "y", "z"];
-    let est = |row: &HashMap<String, f64>, i: usize| set[i] + r.col(row, &format!("gnss_lever_arm_{}_m", axes[i]));
-    let sigma = |row: &HashMap<String, f64>, i: usize| r.col(row, &format!("sigma_gnss_lever_arm_{}_m", axes[i]));
+    let est =
+        |row: &HashMap<String, f64>, i: usize| set[i] + r.col(row, &format!("gnss_lever_arm_{}_m", axes[i]));
+    let sigma =
+        |row: &HashMap<String, f64>, i: usize| r.col(row, &format!("sigma_gnss_lever_arm_{}_m", axes[i]));
     let t0 = r.col(&r.rows[0], "t_s");
     let mut worst_sigmas = [0.0f64; 3];
     let mut worst_horizontal_after = 0.0f64;
@@ -208,7 +247,10 @@ fn lever_arm_case(grade: ImuGrade, seed: u64) {
          {worst_horizontal_after:.3} m; worst |error|/σ {worst_sigmas:.2?}; RMSE {:.3} m",
         e[0], e[1], e[2], s[0], s[1], s[2], r.rmse_m
     );
-    assert!(worst_horizontal_after < 0.05, "horizontal lever-arm error {worst_horizontal_after} m after the turns");
+    assert!(
+        worst_horizontal_after < 0.05,
+        "horizontal lever-arm error {worst_horizontal_after} m after the turns"
+    );
     for (i, w) in worst_sigmas.iter().enumerate() {
         assert!(*w < 3.0, "axis {}: error outside 3σ ({w:.2}σ)", axes[i]);
     }
