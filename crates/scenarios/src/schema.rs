@@ -296,7 +296,9 @@ pub struct StaticDetectorSpec {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub k_sigma: Option<f64>,
     /// A static decision is taken at once when the filter's own speed is below this (m/s) or
-    /// inside 3σ of its uncertainty: an IMU alone cannot tell a smooth cruise from rest.
+    /// inside 3σ of its uncertainty: an IMU alone cannot tell a smooth cruise (or a smooth
+    /// start from rest) from rest. Default 0.3 m/s, the highest speed a stop may be declared at
+    /// (issue 13); a faster filter speed is a disagreement (see `scenarios::static_gate`).
     #[serde(default = "default_max_ins_speed")]
     pub max_ins_speed_mps: f64,
     /// When the detector has been static this long (s) and the filter still disagrees, ZUPT
@@ -306,7 +308,7 @@ pub struct StaticDetectorSpec {
 }
 
 fn default_max_ins_speed() -> f64 {
-    1.0
+    0.3
 }
 
 fn default_resolve_after() -> f64 {

@@ -239,6 +239,8 @@ pub struct SelfConfiguringDetector {
     quiet: Vec<Block>,
     thresholds: Option<Thresholds>,
     run_start_t: Option<f64>,
+    /// Time of the last motion onset (the exit test ending a static decision).
+    onset_t: Option<f64>,
     decision: bool,
     last_t: Option<f64>,
     nominal_dt: Option<f64>,
@@ -275,6 +277,7 @@ impl SelfConfiguringDetector {
             quiet: Vec::with_capacity(QUIET_BLOCKS + 1),
             thresholds: None,
             run_start_t: None,
+            onset_t: None,
             decision: false,
             last_t: None,
             nominal_dt: None,
@@ -332,6 +335,7 @@ impl SelfConfiguringDetector {
         self.block_static = true;
         self.block_count = 0;
         self.run_start_t = None;
+        self.onset_t = None;
         self.decision = false;
         self.last_t = None;
     }
@@ -410,8 +414,16 @@ impl SelfConfiguringDetector {
             && stats.gyro_norm_mean_radps <= th.gyro_norm_max_radps
             && stats.accel_std_max_mps2 <= th.accel_std_max_mps2
             && stats.accel_cov_spread_mps2_sq <= th.accel_cov_max_mps2_sq;
-        let exit = self.decision && (exit_f > th.exit_accel_mps2 || exit_w > th.exit_gyro_radps);
-        if window_static && !exit {
+        // The mean-shift test is applied to every window: a change of f or ω inside the window
+        // is motion. Once it has ended a static decision (a motion onset), no window holding
+        // samples from before the onset can be rest again.
+        let exit = exit_f > th.exit_accel_mps2 || exit_w > th.exit_gyro_radps;
+        if exit && self.decision {
+            self.onset_t = Some(s.t_s);
+        }
+        let window_s = model.n * self.nominal_dt.unwrap_or(s.dt_s);
+        let after_onset = self.onset_t.is_none_or(|t| s.t_s - t >= window_s - 1e-9);
+        if window_static && !exit && after_onset {
             let start = *self.run_start_t.get_or_insert(s.t_s);
             let tol = 0.5 * self.nominal_dt.unwrap_or(s.dt_s);
             self.decision = s.t_s - start + tol >= self.opts.min_duration_s;
