@@ -72,7 +72,13 @@ fn rtklib_constraints_halve_the_outage_drift() {
     eprintln!("rtklib outages: GNSS only mean {:.2} m, constraints mean {:.2} m", p.mean, c.mean);
     assert_eq!(cons.outages.as_ref().unwrap().outages.len(), 5);
     assert!(c.mean <= 0.5 * p.mean, "constraints {} vs GNSS only {}", c.mean, p.mean);
-    // KF-GINS, GNSS position only: 43.4 m.
-    assert!(c.mean <= 10.0, "constraints: mean per-outage max drift {}", c.mean);
+    // KF-GINS, GNSS position only: 43.4 m. Issue 13: with `initial.mode: auto` and the
+    // self-configuring detector (no preset) no worse than 6.6 m (6.12 m with the `mems100hz`
+    // preset and `gnss_heading`); measured 5.90 m.
+    assert!(c.mean <= 6.6, "constraints: mean per-outage max drift {}", c.mean);
+    assert_eq!(cons.initialisation.mode, "auto: coarse_alignment");
     assert_eq!(cons.initialisation.heading_from, "gnss_velocity");
+    // The stops against the RTK speed (< 0.05 m/s): precision 0.977 measured.
+    let st = cons.static_detection.as_ref().unwrap();
+    assert!(st.precision_vs_reference.unwrap() >= 0.95, "{st:?}");
 }

@@ -1,6 +1,7 @@
 # rtklibexplorer drive 0708 (MEMS IMU at 100 Hz on a vibrating roof mount, RTK GNSS at 4 Hz)
 # with motion constraints: NHC, ZUPT and ZARU from the static detector, height during GNSS loss;
-# levelling on the static start and heading from the GNSS velocity once moving. The RTK solution is also the reference
+# `initial.mode: auto` (levelling on the static start and heading from the GNSS velocity once
+# moving) and the self-configuring static detector (no preset). The RTK solution is also the reference
 # (there is no independent one), so scores only mean something inside GNSS outages, e.g.
 # `navfuse run scenarios/rtklib-drive0708/constraints.yaml --gnss-outages 126.5,90,30`.
 name: rtklib-drive0708-constraints
@@ -58,7 +59,7 @@ imu_model:
   accel_bias_std_mgal: [50000.0, 50000.0, 50000.0]
   corr_time_h: 1.0
 initial:
-  mode: gnss_heading
+  mode: auto
   alignment:
     static_window_s: 5.0
     gnss_min_speed_mps: 3.0
@@ -87,7 +88,5 @@ measurements:
   - height:
       std_m: 0.3
       grade_std: 0.05        # the first half of the drive climbs a hill
-static_detector:
-  preset: mems100hz
 output:
   dir: ../../out/rtklib-constraints

@@ -678,6 +678,44 @@ mod tests {
         assert!(end <= 0.1 + 1e-9, "ended after {end} s");
     }
 
+    /// A start from rest on a vibrating IMU (noise 0.33 m/s² per sample): a 1 m/s² step ends
+    /// the stop through the mean-shift test, but with that noise the window statistics of the
+    /// constant acceleration that follows look like rest; no window that still holds samples
+    /// from before the onset may be rest again (without that rule the stop came back
+    /// `min_duration_s` after the onset).
+    #[test]
+    fn no_stop_again_within_a_window_of_a_motion_onset() {
+        let nz = noise(0.34, 2.0);
+        let mut det = SelfConfiguringDetector::new(&nz, SelfConfiguringOptions::default()).unwrap();
+        let mut rng = Rng::new(5, 0);
+        let dt: f64 = 0.01;
+        let sf = nz.vrw_mps_per_sqrt_s.x / dt.sqrt();
+        let sw = nz.arw_rad_per_sqrt_s.x / dt.sqrt();
+        let mut push = |det: &mut SelfConfiguringDetector, t: f64, a: f64| {
+            let f = Vector3::new(a, 0.0, -9.8) + rng.vec3(sf);
+            let w = rng.vec3(sw);
+            det.push(&ImuIncrement { t_s: t, dt_s: dt, dtheta_rad: w * dt, dvel_mps: f * dt }, 9.8)
+        };
+        for k in 1..=3000 {
+            push(&mut det, k as f64 * dt, 0.0);
+        }
+        assert!(det.is_static());
+        let window_s = 0.5; // max(0.5 s, 20 samples) at 100 Hz
+        let mut exit = None;
+        for k in 1..=300 {
+            let t = 30.0 + k as f64 * dt;
+            let d = push(&mut det, t, 1.0);
+            match (exit, d) {
+                (None, false) => exit = Some(t),
+                (Some(t_exit), true) => {
+                    assert!(t - t_exit >= window_s, "static again {:.2} s after the onset", t - t_exit)
+                }
+                _ => {}
+            }
+        }
+        assert!(exit.is_some_and(|t| t <= 30.3 + 1e-9), "the start ends the stop within 0.3 s: {exit:?}");
+    }
+
     /// Overrides replace the derived thresholds, the rest stays derived.
     #[test]
     fn overrides_win() {
