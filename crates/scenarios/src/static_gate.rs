@@ -6,8 +6,9 @@
 //! ZUPT/ZARU out for the whole stop. The gate resolves the disagreement from the evidence:
 //!
 //! 1. **Agreement**: the detector says static and the filter's speed |v| is below
-//!    `max_ins_speed_mps` or inside 3σ of its own velocity uncertainty (σ_v = √λ of the
-//!    largest diagonal entry of P_vv) → static, normal ZUPT.
+//!    `max_ins_speed_mps` (default 0.3 m/s, the highest speed a stop may be declared at) or
+//!    inside 3σ of its own velocity uncertainty (σ_v = √λ of the largest diagonal entry of
+//!    P_vv) → static, normal ZUPT.
 //! 2. **Disagreement, short**: the detector has said static for less than `resolve_after_s` →
 //!    not static (a brief false detection during a smooth cruise must not reach the filter).
 //! 3. **Disagreement, long, without GNSS**: the detector has said static for `resolve_after_s`

@@ -57,6 +57,13 @@
 //! 5.5σ with probability ≈ 10⁻⁶). With vibration the deviations are measured on the quiet
 //! blocks (their RMS norm r, a 3-D RMS, so the threshold is 3.5 r) and the larger is used.
 //!
+//! The mean-shift test is applied to every window, not only while static: a shift inside the
+//! window is motion. When it ends a static decision (a motion onset), no window holding
+//! samples from before the onset is rest again (the next decision needs a full window after
+//! it): on a vibrating IMU the window statistics of the smooth acceleration that follows a
+//! start look like rest, and the stop would otherwise come back `min_duration_s` later, at a
+//! growing speed.
+//!
 //! A decision needs `min_duration_s` of passing windows, like the fixed detector.
 
 use super::{StaticDetector, StaticDetectorConfig, WindowStatistics};
