@@ -57,6 +57,13 @@
 //! 5.5σ with probability ≈ 10⁻⁶). With vibration the deviations are measured on the quiet
 //! blocks (their RMS norm r, a 3-D RMS, so the threshold is 3.5 r) and the larger is used.
 //!
+//! The mean-shift test is applied to every window, not only while static: a shift inside the
+//! window is motion. When it ends a static decision (a motion onset), no window holding
+//! samples from before the onset is rest again (the next decision needs a full window after
+//! it): on a vibrating IMU the window statistics of the smooth acceleration that follows a
+//! start look like rest, and the stop would otherwise come back `min_duration_s` later, at a
+//! growing speed.
+//!
 //! A decision needs `min_duration_s` of passing windows, like the fixed detector.
 
 use super::{StaticDetector, StaticDetectorConfig, WindowStatistics};
@@ -239,6 +246,8 @@ pub struct SelfConfiguringDetector {
     quiet: Vec<Block>,
     thresholds: Option<Thresholds>,
     run_start_t: Option<f64>,
+    /// Time of the last motion onset (the exit test ending a static decision).
+    onset_t: Option<f64>,
     decision: bool,
     last_t: Option<f64>,
     nominal_dt: Option<f64>,
@@ -275,6 +284,7 @@ impl SelfConfiguringDetector {
             quiet: Vec::with_capacity(QUIET_BLOCKS + 1),
             thresholds: None,
             run_start_t: None,
+            onset_t: None,
             decision: false,
             last_t: None,
             nominal_dt: None,
@@ -332,6 +342,7 @@ impl SelfConfiguringDetector {
         self.block_static = true;
         self.block_count = 0;
         self.run_start_t = None;
+        self.onset_t = None;
         self.decision = false;
         self.last_t = None;
     }
@@ -410,8 +421,16 @@ impl SelfConfiguringDetector {
             && stats.gyro_norm_mean_radps <= th.gyro_norm_max_radps
             && stats.accel_std_max_mps2 <= th.accel_std_max_mps2
             && stats.accel_cov_spread_mps2_sq <= th.accel_cov_max_mps2_sq;
-        let exit = self.decision && (exit_f > th.exit_accel_mps2 || exit_w > th.exit_gyro_radps);
-        if window_static && !exit {
+        // The mean-shift test is applied to every window: a change of f or ω inside the window
+        // is motion. Once it has ended a static decision (a motion onset), no window holding
+        // samples from before the onset can be rest again.
+        let exit = exit_f > th.exit_accel_mps2 || exit_w > th.exit_gyro_radps;
+        if exit && self.decision {
+            self.onset_t = Some(s.t_s);
+        }
+        let window_s = model.n * self.nominal_dt.unwrap_or(s.dt_s);
+        let after_onset = self.onset_t.is_none_or(|t| s.t_s - t >= window_s - 1e-9);
+        if window_static && !exit && after_onset {
             let start = *self.run_start_t.get_or_insert(s.t_s);
             let tol = 0.5 * self.nominal_dt.unwrap_or(s.dt_s);
             self.decision = s.t_s - start + tol >= self.opts.min_duration_s;
@@ -664,6 +683,44 @@ mod tests {
         }
         let end = end.expect("the decision ends");
         assert!(end <= 0.1 + 1e-9, "ended after {end} s");
+    }
+
+    /// A start from rest on a vibrating IMU (noise 0.33 m/s² per sample): a 1 m/s² step ends
+    /// the stop through the mean-shift test, but with that noise the window statistics of the
+    /// constant acceleration that follows look like rest; no window that still holds samples
+    /// from before the onset may be rest again (without that rule the stop came back
+    /// `min_duration_s` after the onset).
+    #[test]
+    fn no_stop_again_within_a_window_of_a_motion_onset() {
+        let nz = noise(0.34, 2.0);
+        let mut det = SelfConfiguringDetector::new(&nz, SelfConfiguringOptions::default()).unwrap();
+        let mut rng = Rng::new(5, 0);
+        let dt: f64 = 0.01;
+        let sf = nz.vrw_mps_per_sqrt_s.x / dt.sqrt();
+        let sw = nz.arw_rad_per_sqrt_s.x / dt.sqrt();
+        let mut push = |det: &mut SelfConfiguringDetector, t: f64, a: f64| {
+            let f = Vector3::new(a, 0.0, -9.8) + rng.vec3(sf);
+            let w = rng.vec3(sw);
+            det.push(&ImuIncrement { t_s: t, dt_s: dt, dtheta_rad: w * dt, dvel_mps: f * dt }, 9.8)
+        };
+        for k in 1..=3000 {
+            push(&mut det, k as f64 * dt, 0.0);
+        }
+        assert!(det.is_static());
+        let window_s = 0.5; // max(0.5 s, 20 samples) at 100 Hz
+        let mut exit = None;
+        for k in 1..=300 {
+            let t = 30.0 + k as f64 * dt;
+            let d = push(&mut det, t, 1.0);
+            match (exit, d) {
+                (None, false) => exit = Some(t),
+                (Some(t_exit), true) => {
+                    assert!(t - t_exit >= window_s, "static again {:.2} s after the onset", t - t_exit)
+                }
+                _ => {}
+            }
+        }
+        assert!(exit.is_some_and(|t| t <= 30.3 + 1e-9), "the start ends the stop within 0.3 s: {exit:?}");
     }
 
     /// Overrides replace the derived thresholds, the rest stays derived.
