@@ -15,6 +15,10 @@
 //! println!("{:?}", summary.navfuse.map(|m| m.horizontal_rmse_m));
 //! ```
 
+extern crate self as navfuse;
+
+pub mod cli;
+
 pub use estimator_core as core;
 pub use ins_models as ins;
 pub use measurements;
