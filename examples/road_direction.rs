@@ -26,7 +26,7 @@
 //! signs of the tilt terms are those of the core's left-multiplied attitude error; `main`
 //! confirms them numerically through the retraction before it runs anything (it is covered by
 //! the generic Jacobian check with one line:
-//! `check_measurement_jacobian(&m, &layout, &x, &JacobianCheck::default().with_step("att", 1e-6))`),
+//! `navfuse::testing::check_plugin_yaml("road_direction: { segments: [[0.0, 60.0, 30.0]] }")`),
 //! and so does the `#[test]` of this file (`cargo test --release --example road_direction`).
 //! Near θ = ±90° the yaw is undefined; a land vehicle never gets there.
 //!
@@ -42,7 +42,6 @@ use estimator_core::{BlockId, Linearization, Measurement, MeasurementError, Stat
 use navfuse::core as estimator_core;
 use navfuse::ins::rotation::{quaternion_to_euler, wrap_pi};
 use navfuse::ins::state::{names, InsState};
-use navfuse::measurements::InsMeasurement;
 use navfuse::scenarios::{self, RunOptions, RunSummary};
 use serde::{Deserialize, Serialize};
 
@@ -134,55 +133,32 @@ impl Measurement<InsState> for RoadDirection {
     }
 }
 
-#[typetag::serde(name = "road_direction")]
-impl InsMeasurement for RoadDirection {
-    fn validate(&self) -> Result<(), String> {
-        if !(self.std_deg.is_finite() && self.std_deg > 0.0) {
-            return Err(format!("'std_deg' must be > 0, got {}", self.std_deg));
-        }
-        if !(self.interval_s.is_finite() && self.interval_s >= 0.0) {
-            return Err(format!("'interval_s' must be finite and >= 0, got {}", self.interval_s));
-        }
-        for (k, s) in self.segments.iter().enumerate() {
-            if !(s.iter().all(|v| v.is_finite()) && s[1] > s[0]) {
-                return Err(format!("'segments[{k}]' must be finite with t_end_s > t_start_s, got {s:?}"));
+navfuse::register_measurement! {
+    name: "road_direction",
+    example: "road_direction: { segments: [[0.0, 60.0, 30.0]], std_deg: 0.5, interval_s: 1.0 }",
+    impl InsMeasurement for RoadDirection {
+        fn validate(&self) -> Result<(), String> {
+            if !(self.std_deg.is_finite() && self.std_deg > 0.0) {
+                return Err(format!("'std_deg' must be > 0, got {}", self.std_deg));
             }
+            if !(self.interval_s.is_finite() && self.interval_s >= 0.0) {
+                return Err(format!("'interval_s' must be finite and >= 0, got {}", self.interval_s));
+            }
+            for (k, s) in self.segments.iter().enumerate() {
+                if !(s.iter().all(|v| v.is_finite()) && s[1] > s[0]) {
+                    return Err(format!("'segments[{k}]' must be finite with t_end_s > t_start_s, got {s:?}"));
+                }
+            }
+            Ok(())
         }
-        Ok(())
     }
 }
 
-/// The numerical check of H through the retraction, at a pitched and rolled state (the tilt
-/// terms vanish when level).
+/// The numerical check of H through the retraction at random states (pitched and rolled: the
+/// tilt terms vanish when level), from the plug-in's YAML, in one line.
 fn check_jacobian() -> Result<(), String> {
-    use nalgebra::Vector3;
-    use navfuse::core::testing::{check_measurement_jacobian, JacobianCheck};
-    use navfuse::ins::rotation::euler_to_quaternion;
-    use navfuse::ins::state::{ImuErrorBlocks, ImuErrors, InsBlocks};
-    use navfuse::ins::{Geodetic, ImuIncrement, Pva};
-
-    for (roll, pitch, yaw, az) in
-        [(3.0, 8.0, 30.0, 31.0), (-5.0, -12.0, -150.0, -148.0), (2.0, 20.0, 179.0, -179.5)]
-    {
-        let mut layout = StateLayout::new();
-        let blocks = InsBlocks::add_to(&mut layout, ImuErrorBlocks::default()).map_err(|e| e.to_string())?;
-        let rpy = Vector3::new(roll, pitch, yaw).map(f64::to_radians);
-        let pva = Pva {
-            pos: Geodetic::from_deg(30.5, 114.3, 25.0),
-            vel_n: Vector3::new(8.0, 5.0, -0.3),
-            q_bn: euler_to_quaternion(&rpy),
-        };
-        let raw =
-            ImuIncrement { t_s: 10.0, dt_s: 0.01, dtheta_rad: Vector3::zeros(), dvel_mps: Vector3::zeros() };
-        let x = InsState::new(pva, ImuErrors::default(), blocks, &raw);
-        let mut m = RoadDirection::new(vec![[0.0, 100.0, az]], 0.5, 1.0);
-        m.bind(&layout).map_err(|e| e.to_string())?;
-        if !m.prepare(10.0, 1e-3, &x) {
-            return Err("road_direction: not staged inside its stretch".into());
-        }
-        check_measurement_jacobian(&m, &layout, &x, &JacobianCheck::default().with_step("att", 1e-6))?;
-    }
-    Ok(())
+    navfuse::testing::check_plugin_yaml("road_direction: { segments: [[0.0, 60.0, 30.0]], std_deg: 0.5 }")
+        .map(|_| ())
 }
 
 /// The simulated drive: straight stretches between turns (380 s, ICM-20602 at 100 Hz).
@@ -293,6 +269,15 @@ mod tests {
     #[test]
     fn jacobian_matches_the_numerical_one() {
         super::check_jacobian().unwrap();
+    }
+
+    /// The registry check finds this plug-in (registered in this file, listed nowhere) and
+    /// passes it with the built-ins.
+    #[test]
+    fn registry_check_enumerates_this_plugin() {
+        let r = navfuse::testing::check_registry(16, 1, 5);
+        assert!(r.failures.is_empty(), "{:#?}", r.failures);
+        assert!(r.checks.get("road_direction").is_some_and(|n| *n >= 5), "{:?}", r.checks);
     }
 
     #[test]

@@ -93,7 +93,8 @@ enum Command {
         #[arg(long)]
         force: bool,
     },
-    /// List the measurement plug-ins that scenario files can name.
+    /// List the measurement plug-ins that scenario files can name (built-in and linked user
+    /// crates) with the module that registers each and an example `measurements:` entry.
     Measurements,
     /// Run many scenarios or KF-GINS configurations in parallel, each into OUT/<stem>/, then
     /// print a combined table and write OUT/batch_summary.json.
@@ -188,8 +189,8 @@ fn dispatch(cli: Cli) -> Result<(), ScenarioError> {
             Ok(())
         }
         Some(Command::Measurements) => {
-            for name in navfuse::builtin_measurements() {
-                println!("{name}");
+            for r in navfuse::registered_measurements() {
+                println!("{:<16} {:<28} example: {}", r.name, r.module, r.example_yaml);
             }
             Ok(())
         }

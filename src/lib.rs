@@ -24,8 +24,11 @@ pub use ins_models as ins;
 pub use measurements;
 pub use scenarios;
 
-/// Names of the measurement plug-ins built into navfuse. Referencing this from a binary also
-/// makes sure the `measurements` crate — and with it every typetag registration — is linked.
-pub fn builtin_measurements() -> &'static [&'static str] {
-    measurements::BUILTIN
+pub use measurements::register_measurement;
+pub use measurements::testing;
+
+/// The measurement plug-ins linked into this program, sorted by name: the built-ins and those
+/// of every user crate the binary links (`use my_plugins as _;`), each with its example YAML.
+pub fn registered_measurements() -> Vec<&'static measurements::registry::Registration> {
+    measurements::registry::registered()
 }

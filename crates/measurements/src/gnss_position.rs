@@ -20,10 +20,7 @@
 //!   H_τ = −v̂^n. Its information is the speed: at rest it is unobservable (H_τ = 0) and it
 //!   separates from a position bias only when the velocity changes.
 
-use crate::{
-    gate_from, validate_gate, validate_positive, validate_vec3, InsMeasurement, SensorData, Series,
-    SeriesCursor,
-};
+use crate::{gate_from, validate_gate, validate_positive, validate_vec3, SensorData, Series, SeriesCursor};
 use estimator_core::{BlockId, Gate, Linearization, Measurement, MeasurementError, StateLayout};
 use ins_models::earth::ned_difference;
 use ins_models::rotation::skew;
@@ -258,54 +255,57 @@ impl Measurement<InsState> for GnssPosition {
     }
 }
 
-#[typetag::serde(name = "gnss_position")]
-impl InsMeasurement for GnssPosition {
-    fn validate(&self) -> Result<(), String> {
-        validate_vec3("lever_arm_m", &self.lever_arm_m)?;
-        validate_positive("std_scale", self.std_scale)?;
-        validate_positive("lever_arm_std_m", self.lever_arm_std_m)?;
-        validate_positive("time_offset_std_s", self.time_offset_std_s)?;
-        if let Some(s) = self.std_m {
-            for v in s {
-                validate_positive("std_m", v)?;
+crate::register_measurement! {
+    name: "gnss_position",
+    example: "gnss_position: { lever_arm_m: [0.1, -0.2, -0.8], estimate_lever_arm: true, gate_probability: 0.9999 }",
+    impl InsMeasurement for GnssPosition {
+        fn validate(&self) -> Result<(), String> {
+            validate_vec3("lever_arm_m", &self.lever_arm_m)?;
+            validate_positive("std_scale", self.std_scale)?;
+            validate_positive("lever_arm_std_m", self.lever_arm_std_m)?;
+            validate_positive("time_offset_std_s", self.time_offset_std_s)?;
+            if let Some(s) = self.std_m {
+                for v in s {
+                    validate_positive("std_m", v)?;
+                }
             }
+            validate_gate("gate_probability", self.gate_probability)?;
+            crate::validate_bound("max_residual_m", self.max_residual_m)
         }
-        validate_gate("gate_probability", self.gate_probability)?;
-        crate::validate_bound("max_residual_m", self.max_residual_m)
-    }
 
-    fn gnss_lever_arm_m(&self) -> Option<[f64; 3]> {
-        Some(self.lever_arm_m)
-    }
+        fn gnss_lever_arm_m(&self) -> Option<[f64; 3]> {
+            Some(self.lever_arm_m)
+        }
 
-    fn extra_blocks(&self) -> Vec<ExtraBlockSpec> {
-        let mut specs = Vec::new();
-        if self.estimate_time_offset {
-            specs.push(ExtraBlockSpec {
-                name: TIME_OFFSET_BLOCK.to_string(),
-                initial: vec![0.0],
-                initial_std: vec![self.time_offset_std_s],
-                process: ExtraProcess::RandomConstant,
-            });
+        fn extra_blocks(&self) -> Vec<ExtraBlockSpec> {
+            let mut specs = Vec::new();
+            if self.estimate_time_offset {
+                specs.push(ExtraBlockSpec {
+                    name: TIME_OFFSET_BLOCK.to_string(),
+                    initial: vec![0.0],
+                    initial_std: vec![self.time_offset_std_s],
+                    process: ExtraProcess::RandomConstant,
+                });
+            }
+            if self.estimate_lever_arm {
+                specs.push(ExtraBlockSpec {
+                    name: LEVER_ARM_BLOCK.to_string(),
+                    initial: vec![0.0; 3],
+                    initial_std: vec![self.lever_arm_std_m; 3],
+                    process: ExtraProcess::RandomConstant,
+                });
+            }
+            specs
         }
-        if self.estimate_lever_arm {
-            specs.push(ExtraBlockSpec {
-                name: LEVER_ARM_BLOCK.to_string(),
-                initial: vec![0.0; 3],
-                initial_std: vec![self.lever_arm_std_m; 3],
-                process: ExtraProcess::RandomConstant,
-            });
-        }
-        specs
-    }
 
-    fn attach(&mut self, data: &SensorData) -> Result<(), MeasurementError> {
-        if data.gnss.is_empty() {
-            return Err(MeasurementError::Config(
-                "gnss_position needs a 'gnss' data source with at least one fix".into(),
-            ));
+        fn attach(&mut self, data: &SensorData) -> Result<(), MeasurementError> {
+            if data.gnss.is_empty() {
+                return Err(MeasurementError::Config(
+                    "gnss_position needs a 'gnss' data source with at least one fix".into(),
+                ));
+            }
+            self.rt.cursor = SeriesCursor::open(&data.gnss);
+            self.rt.cursor.check()
         }
-        self.rt.cursor = SeriesCursor::open(&data.gnss);
-        self.rt.cursor.check()
     }
 }

@@ -7,9 +7,7 @@
 //! - H_att = −(C(ω×l))× + (ω_in×)(Cl)×  (from C_true = exp(φ×)Ĉ);
 //! - H_bg = C (l×) diag(1/(1+s_g)), H_sg = C (l×) diag(ω_i/(1+s_{g,i}))  (∂ω/∂b = −diag(1/(1+s)));
 
-use crate::{
-    gate_from, validate_gate, validate_positive, validate_vec3, InsMeasurement, SensorData, SeriesCursor,
-};
+use crate::{gate_from, validate_gate, validate_positive, validate_vec3, SensorData, SeriesCursor};
 use estimator_core::{BlockId, Gate, Linearization, Measurement, MeasurementError, StateLayout};
 use ins_models::earth::{d_omega_in_d_pos, d_omega_in_d_vel, omega_en_n, omega_ie_n};
 use ins_models::rotation::skew;
@@ -188,32 +186,35 @@ impl Measurement<InsState> for GnssVelocity {
     }
 }
 
-#[typetag::serde(name = "gnss_velocity")]
-impl InsMeasurement for GnssVelocity {
-    fn validate(&self) -> Result<(), String> {
-        validate_vec3("lever_arm_m", &self.lever_arm_m)?;
-        validate_positive("std_scale", self.std_scale)?;
-        if let Some(s) = self.std_mps {
-            for v in s {
-                validate_positive("std_mps", v)?;
+crate::register_measurement! {
+    name: "gnss_velocity",
+    example: "gnss_velocity: { lever_arm_m: [0.1, -0.2, -0.8], gate_probability: 0.9999 }",
+    impl InsMeasurement for GnssVelocity {
+        fn validate(&self) -> Result<(), String> {
+            validate_vec3("lever_arm_m", &self.lever_arm_m)?;
+            validate_positive("std_scale", self.std_scale)?;
+            if let Some(s) = self.std_mps {
+                for v in s {
+                    validate_positive("std_mps", v)?;
+                }
             }
+            validate_gate("gate_probability", self.gate_probability)?;
+            crate::validate_bound("max_residual_mps", self.max_residual_mps)
         }
-        validate_gate("gate_probability", self.gate_probability)?;
-        crate::validate_bound("max_residual_mps", self.max_residual_mps)
-    }
 
-    fn gnss_lever_arm_m(&self) -> Option<[f64; 3]> {
-        Some(self.lever_arm_m)
-    }
-
-    fn attach(&mut self, data: &SensorData) -> Result<(), MeasurementError> {
-        self.rt.cursor = SeriesCursor::open_where(&data.gnss, |f: &GnssFix| f.vel_n.is_some());
-        self.rt.cursor.check()?;
-        if self.rt.cursor.next_time().is_none() {
-            return Err(MeasurementError::Config(
-                "gnss_velocity needs a 'gnss' data source with velocities (none of its fixes has one)".into(),
-            ));
+        fn gnss_lever_arm_m(&self) -> Option<[f64; 3]> {
+            Some(self.lever_arm_m)
         }
-        Ok(())
+
+        fn attach(&mut self, data: &SensorData) -> Result<(), MeasurementError> {
+            self.rt.cursor = SeriesCursor::open_where(&data.gnss, |f: &GnssFix| f.vel_n.is_some());
+            self.rt.cursor.check()?;
+            if self.rt.cursor.next_time().is_none() {
+                return Err(MeasurementError::Config(
+                    "gnss_velocity needs a 'gnss' data source with velocities (none of its fixes has one)".into(),
+                ));
+            }
+            Ok(())
+        }
     }
 }

@@ -25,7 +25,7 @@
 //! σ = √(std_m² + (grade_std·d)²), d integrated from the filter's horizontal speed.
 
 use crate::nhc::{validate_non_negative, Throttle};
-use crate::{gate_from, validate_gate, validate_positive, InsMeasurement, SensorData, SeriesCursor};
+use crate::{gate_from, validate_gate, validate_positive, SensorData, SeriesCursor};
 use estimator_core::{BlockId, Gate, Linearization, Measurement, MeasurementError, StateLayout};
 use ins_models::state::{names, InsState};
 use ins_models::GnssFix;
@@ -189,27 +189,30 @@ impl Measurement<InsState> for HeightConstraint {
     }
 }
 
-#[typetag::serde(name = "height")]
-impl InsMeasurement for HeightConstraint {
-    fn validate(&self) -> Result<(), String> {
-        validate_positive("std_m", self.std_m)?;
-        validate_non_negative("interval_s", self.interval_s)?;
-        validate_positive("gnss_gap_s", self.gnss_gap_s)?;
-        validate_non_negative("grade_std", self.grade_std)?;
-        validate_gate("gate_probability", self.gate_probability)
-    }
-
-    fn attach(&mut self, data: &SensorData) -> Result<(), MeasurementError> {
-        if data.gnss.is_empty() {
-            return Err(MeasurementError::Config(
-                "height needs a 'gnss' data source (it holds the last height before each GNSS loss)".into(),
-            ));
+crate::register_measurement! {
+    name: "height",
+    example: "height: { std_m: 0.5 }",
+    impl InsMeasurement for HeightConstraint {
+        fn validate(&self) -> Result<(), String> {
+            validate_positive("std_m", self.std_m)?;
+            validate_non_negative("interval_s", self.interval_s)?;
+            validate_positive("gnss_gap_s", self.gnss_gap_s)?;
+            validate_non_negative("grade_std", self.grade_std)?;
+            validate_gate("gate_probability", self.gate_probability)
         }
-        self.rt.gnss = SeriesCursor::open(&data.gnss);
-        self.rt.gnss.check()?;
-        self.rt.last_fix_s = None;
-        self.rt.h_ref_m = None;
-        Ok(())
+
+        fn attach(&mut self, data: &SensorData) -> Result<(), MeasurementError> {
+            if data.gnss.is_empty() {
+                return Err(MeasurementError::Config(
+                    "height needs a 'gnss' data source (it holds the last height before each GNSS loss)".into(),
+                ));
+            }
+            self.rt.gnss = SeriesCursor::open(&data.gnss);
+            self.rt.gnss.check()?;
+            self.rt.last_fix_s = None;
+            self.rt.h_ref_m = None;
+            Ok(())
+        }
     }
 }
 
@@ -217,6 +220,7 @@ impl InsMeasurement for HeightConstraint {
 mod tests {
     use super::*;
     use crate::nhc::tests::level_state;
+    use crate::InsMeasurement;
     use ins_models::Geodetic;
     use nalgebra::Vector3;
 

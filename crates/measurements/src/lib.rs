@@ -1,12 +1,15 @@
 //! # measurements
 //!
 //! Measurement plug-ins for the navfuse INS filter. Each model is one file implementing
-//! [`estimator_core::Measurement`] over [`ins_models::state::InsState`], plus one line that
-//! registers it for scenario files:
+//! [`estimator_core::Measurement`] over [`ins_models::state::InsState`], plus one macro call
+//! that registers it for scenario files and in the [`registry`] with an example configuration:
 //!
 //! ```ignore
-//! #[typetag::serde(name = "my_constraint")]
-//! impl InsMeasurement for MyConstraint {}
+//! measurements::register_measurement! {
+//!     name: "my_constraint",
+//!     example: "my_constraint: { std_m: 0.5 }",
+//!     impl InsMeasurement for MyConstraint {}
+//! }
 //! ```
 //!
 //! Scenario files then name it in their `measurements:` list:
@@ -17,6 +20,10 @@
 //!   - my_constraint: { std_m: 0.5 }
 //! ```
 //!
+//! `navfuse measurements` lists the registered plug-ins with their examples, and
+//! [`testing::check_registry`] checks the Jacobian of every one of them, this crate's and
+//! a user crate's alike; [`testing::check_plugin_yaml`] checks one from its YAML.
+//!
 //! Models here: [`GnssPosition`], [`GnssVelocity`], and the motion constraints [`Nhc`],
 //! [`Zupt`], [`Zaru`], [`HeadingZaru`], [`HeightConstraint`] and the [`Odometer`].
 
@@ -26,14 +33,13 @@ pub mod gnss_velocity;
 pub mod height;
 pub mod nhc;
 pub mod odometer;
+pub mod registry;
+pub mod testing;
 pub mod zaru;
 pub mod zupt;
 
 pub use data::{SampleStream, SensorData, Series, SeriesCursor, SeriesError, Timed};
 
-/// The registered names of the plug-ins of this crate.
-pub const BUILTIN: &[&str] =
-    &["gnss_position", "gnss_velocity", "nhc", "zupt", "zaru", "heading_zaru", "height", "odometer"];
 pub use gnss_position::GnssPosition;
 pub use gnss_velocity::GnssVelocity;
 pub use height::HeightConstraint;

@@ -54,7 +54,7 @@
 //! applies there), nor below `min_speed_mps` of horizontal speed (the heading is poorly
 //! defined and the constraint uninformative), and at most once per `interval_s`.
 
-use crate::{gate_from, validate_gate, validate_positive, validate_vec3, InsMeasurement};
+use crate::{gate_from, validate_gate, validate_positive, validate_vec3};
 use estimator_core::{BlockId, Gate, Linearization, Measurement, MeasurementError, StateLayout};
 use ins_models::earth::{d_omega_in_d_vel, omega_en_n, omega_ie_n};
 use ins_models::rotation::{euler_to_dcm, skew};
@@ -218,30 +218,33 @@ impl Measurement<InsState> for Nhc {
     }
 }
 
-#[typetag::serde(name = "nhc")]
-impl InsMeasurement for Nhc {
-    fn extra_blocks(&self) -> Vec<ExtraBlockSpec> {
-        if !self.estimate_mount {
-            return Vec::new();
+crate::register_measurement! {
+    name: "nhc",
+    example: "nhc: { std_mps: [0.1, 0.1], lever_arm_m: [1.0, 0.0, 0.5], estimate_mount: true }",
+    impl InsMeasurement for Nhc {
+        fn extra_blocks(&self) -> Vec<ExtraBlockSpec> {
+            if !self.estimate_mount {
+                return Vec::new();
+            }
+            let std = self.mount_std_deg.to_radians();
+            vec![ExtraBlockSpec {
+                name: MOUNT_BLOCK.to_string(),
+                initial: vec![0.0, 0.0],
+                initial_std: vec![std, std],
+                process: ExtraProcess::RandomConstant,
+            }]
         }
-        let std = self.mount_std_deg.to_radians();
-        vec![ExtraBlockSpec {
-            name: MOUNT_BLOCK.to_string(),
-            initial: vec![0.0, 0.0],
-            initial_std: vec![std, std],
-            process: ExtraProcess::RandomConstant,
-        }]
-    }
 
-    fn validate(&self) -> Result<(), String> {
-        for s in self.std_mps {
-            validate_positive("std_mps", s)?;
+        fn validate(&self) -> Result<(), String> {
+            for s in self.std_mps {
+                validate_positive("std_mps", s)?;
+            }
+            validate_vec3("mount_rpy_deg", &self.mount_rpy_deg)?;
+            validate_vec3("lever_arm_m", &self.lever_arm_m)?;
+            validate_non_negative("interval_s", self.interval_s)?;
+            validate_non_negative("min_speed_mps", self.min_speed_mps)?;
+            validate_gate("gate_probability", self.gate_probability)
         }
-        validate_vec3("mount_rpy_deg", &self.mount_rpy_deg)?;
-        validate_vec3("lever_arm_m", &self.lever_arm_m)?;
-        validate_non_negative("interval_s", self.interval_s)?;
-        validate_non_negative("min_speed_mps", self.min_speed_mps)?;
-        validate_gate("gate_probability", self.gate_probability)
     }
 }
 
@@ -394,6 +397,7 @@ impl VehicleVelocity {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
+    use crate::InsMeasurement;
     use ins_models::rotation::euler_to_quaternion;
     use ins_models::state::{ImuErrorBlocks, ImuErrors, InsBlocks};
     use ins_models::{Geodetic, ImuIncrement, Pva};

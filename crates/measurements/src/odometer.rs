@@ -27,9 +27,7 @@
 //! (predicted v^v_x < −`min_speed_mps`); otherwise it counts as forward.
 
 use crate::nhc::{mount_dcm, validate_non_negative, GyroBlocks, VehicleVelocity};
-use crate::{
-    gate_from, validate_gate, validate_positive, validate_vec3, InsMeasurement, SensorData, SeriesCursor,
-};
+use crate::{gate_from, validate_gate, validate_positive, validate_vec3, SensorData, SeriesCursor};
 use estimator_core::{BlockId, Gate, Linearization, Measurement, MeasurementError, StateLayout};
 use ins_models::state::{names, ExtraBlockSpec, ExtraProcess, InsState};
 use ins_models::SpeedSample;
@@ -220,39 +218,42 @@ impl Measurement<InsState> for Odometer {
     }
 }
 
-#[typetag::serde(name = "odometer")]
-impl InsMeasurement for Odometer {
-    fn validate(&self) -> Result<(), String> {
-        validate_positive("std_mps", self.std_mps)?;
-        validate_non_negative("min_speed_mps", self.min_speed_mps)?;
-        validate_vec3("lever_arm_m", &self.lever_arm_m)?;
-        validate_vec3("mount_rpy_deg", &self.mount_rpy_deg)?;
-        validate_positive("scale_std", self.scale_std)?;
-        validate_non_negative("scale_random_walk_per_sqrt_s", self.scale_random_walk_per_sqrt_s)?;
-        validate_gate("gate_probability", self.gate_probability)
-    }
-
-    fn attach(&mut self, data: &SensorData) -> Result<(), MeasurementError> {
-        if data.speed.is_empty() {
-            return Err(MeasurementError::Config(
-                "odometer needs a 'speed' data source with at least one sample".into(),
-            ));
+crate::register_measurement! {
+    name: "odometer",
+    example: "odometer: { std_mps: 0.1, estimate_scale: true }",
+    impl InsMeasurement for Odometer {
+        fn validate(&self) -> Result<(), String> {
+            validate_positive("std_mps", self.std_mps)?;
+            validate_non_negative("min_speed_mps", self.min_speed_mps)?;
+            validate_vec3("lever_arm_m", &self.lever_arm_m)?;
+            validate_vec3("mount_rpy_deg", &self.mount_rpy_deg)?;
+            validate_positive("scale_std", self.scale_std)?;
+            validate_non_negative("scale_random_walk_per_sqrt_s", self.scale_random_walk_per_sqrt_s)?;
+            validate_gate("gate_probability", self.gate_probability)
         }
-        self.rt.cursor = SeriesCursor::open(&data.speed);
-        self.rt.cursor.check()?;
-        Ok(())
-    }
 
-    fn extra_blocks(&self) -> Vec<ExtraBlockSpec> {
-        if !self.estimate_scale {
-            return Vec::new();
+        fn attach(&mut self, data: &SensorData) -> Result<(), MeasurementError> {
+            if data.speed.is_empty() {
+                return Err(MeasurementError::Config(
+                    "odometer needs a 'speed' data source with at least one sample".into(),
+                ));
+            }
+            self.rt.cursor = SeriesCursor::open(&data.speed);
+            self.rt.cursor.check()?;
+            Ok(())
         }
-        vec![ExtraBlockSpec {
-            name: ODO_SCALE.to_string(),
-            initial: vec![0.0],
-            initial_std: vec![self.scale_std],
-            process: ExtraProcess::RandomWalk { density_per_sqrt_s: self.scale_random_walk_per_sqrt_s },
-        }]
+
+        fn extra_blocks(&self) -> Vec<ExtraBlockSpec> {
+            if !self.estimate_scale {
+                return Vec::new();
+            }
+            vec![ExtraBlockSpec {
+                name: ODO_SCALE.to_string(),
+                initial: vec![0.0],
+                initial_std: vec![self.scale_std],
+                process: ExtraProcess::RandomWalk { density_per_sqrt_s: self.scale_random_walk_per_sqrt_s },
+            }]
+        }
     }
 }
 
@@ -260,6 +261,7 @@ impl InsMeasurement for Odometer {
 mod tests {
     use super::*;
     use crate::nhc::tests::level_state;
+    use crate::InsMeasurement;
     use ins_models::state::ExtraStates;
 
     #[test]

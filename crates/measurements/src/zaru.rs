@@ -45,7 +45,7 @@
 //! the ring.
 
 use crate::nhc::{gyro_partials, horizontal_speed, put_row, validate_non_negative, GyroBlocks, Throttle};
-use crate::{gate_from, validate_gate, validate_positive, InsMeasurement};
+use crate::{gate_from, validate_gate, validate_positive};
 use estimator_core::{BlockId, Gate, Linearization, Measurement, MeasurementError, StateLayout};
 use ins_models::earth::{d_omega_in_d_vel, omega_en_n, omega_ie_n};
 use ins_models::rotation::skew;
@@ -154,12 +154,15 @@ impl Measurement<InsState> for Zaru {
     }
 }
 
-#[typetag::serde(name = "zaru")]
-impl InsMeasurement for Zaru {
-    fn validate(&self) -> Result<(), String> {
-        validate_positive("std_deg_per_s", self.std_deg_per_s)?;
-        validate_non_negative("interval_s", self.interval_s)?;
-        validate_gate("gate_probability", self.gate_probability)
+crate::register_measurement! {
+    name: "zaru",
+    example: "zaru: { std_deg_per_s: 0.01 }",
+    impl InsMeasurement for Zaru {
+        fn validate(&self) -> Result<(), String> {
+            validate_positive("std_deg_per_s", self.std_deg_per_s)?;
+            validate_non_negative("interval_s", self.interval_s)?;
+            validate_gate("gate_probability", self.gate_probability)
+        }
     }
 }
 
@@ -408,16 +411,19 @@ impl Measurement<InsState> for HeadingZaru {
     }
 }
 
-#[typetag::serde(name = "heading_zaru")]
-impl InsMeasurement for HeadingZaru {
-    fn validate(&self) -> Result<(), String> {
-        validate_positive("std_deg_per_s", self.std_deg_per_s)?;
-        validate_non_negative("yaw_jitter_std_deg_per_s", self.yaw_jitter_std_deg_per_s)?;
-        validate_positive("max_yaw_rate_deg_per_s", self.max_yaw_rate_deg_per_s)?;
-        validate_non_negative("min_speed_mps", self.min_speed_mps)?;
-        validate_positive("window_s", self.window_s)?;
-        validate_non_negative("interval_s", self.interval_s)?;
-        validate_gate("gate_probability", self.gate_probability)
+crate::register_measurement! {
+    name: "heading_zaru",
+    example: "heading_zaru: {}",
+    impl InsMeasurement for HeadingZaru {
+        fn validate(&self) -> Result<(), String> {
+            validate_positive("std_deg_per_s", self.std_deg_per_s)?;
+            validate_non_negative("yaw_jitter_std_deg_per_s", self.yaw_jitter_std_deg_per_s)?;
+            validate_positive("max_yaw_rate_deg_per_s", self.max_yaw_rate_deg_per_s)?;
+            validate_non_negative("min_speed_mps", self.min_speed_mps)?;
+            validate_positive("window_s", self.window_s)?;
+            validate_non_negative("interval_s", self.interval_s)?;
+            validate_gate("gate_probability", self.gate_probability)
+        }
     }
 }
 
@@ -425,6 +431,7 @@ impl InsMeasurement for HeadingZaru {
 mod tests {
     use super::*;
     use crate::nhc::tests::level_state;
+    use crate::InsMeasurement;
     use nalgebra::Vector3;
 
     /// The Earth rate in the body frame, Ĉᵀ ω_ie^n.

@@ -18,7 +18,7 @@
 //! when the filter is sure of its speed.
 
 use crate::nhc::{validate_non_negative, Throttle};
-use crate::{gate_from, validate_gate, validate_positive, InsMeasurement};
+use crate::{gate_from, validate_gate, validate_positive};
 use estimator_core::{BlockId, Gate, Linearization, Measurement, MeasurementError, StateLayout};
 use ins_models::state::{names, InsState};
 use serde::{Deserialize, Serialize};
@@ -110,12 +110,15 @@ impl Measurement<InsState> for Zupt {
     }
 }
 
-#[typetag::serde(name = "zupt")]
-impl InsMeasurement for Zupt {
-    fn validate(&self) -> Result<(), String> {
-        validate_positive("std_mps", self.std_mps)?;
-        validate_non_negative("interval_s", self.interval_s)?;
-        validate_gate("gate_probability", self.gate_probability)
+crate::register_measurement! {
+    name: "zupt",
+    example: "zupt: { std_mps: 0.02 }",
+    impl InsMeasurement for Zupt {
+        fn validate(&self) -> Result<(), String> {
+            validate_positive("std_mps", self.std_mps)?;
+            validate_non_negative("interval_s", self.interval_s)?;
+            validate_gate("gate_probability", self.gate_probability)
+        }
     }
 }
 

@@ -1,0 +1,272 @@
+//! The public test harness of measurement plug-ins: random nominal states, synthetic sensor
+//! data, and one-call Jacobian checks of a plug-in from its YAML ([`check_plugin_yaml`]) and of
+//! every registered plug-in ([`check_registry`]).
+//!
+//! Each check builds the plug-in from YAML exactly as a scenario file does, validates it,
+//! attaches it to synthetic data, appends its extra state blocks and binds it over the INS
+//! layout (biases, with or without scale factors), then walks a minute of 10 Hz epochs at a
+//! random state; at the first epochs where it fires, its analytic H is compared with central
+//! differences through the retraction ([`estimator_core::testing::check_measurement_jacobian`]).
+//!
+//! ```
+//! let checks = measurements::testing::check_plugin_yaml("nhc: { std_mps: [0.1, 0.1] }").unwrap();
+//! assert!(checks > 0);
+//! ```
+
+use crate::registry::{registered, Registration};
+use crate::{InsMeasurement, SensorData};
+use estimator_core::testing::{check_measurement_jacobian, JacobianCheck};
+use estimator_core::StateLayout;
+use ins_models::rng::Rng;
+use ins_models::rotation::euler_to_quaternion;
+use ins_models::state::{ExtraStates, ImuErrorBlocks, ImuErrors, InsBlocks, InsState};
+use ins_models::{Geodetic, GnssFix, ImuIncrement, Pva, SpeedSample};
+use nalgebra::Vector3;
+use std::collections::BTreeMap;
+
+/// Seconds of epochs walked per random state (10 Hz).
+pub const WALK_S: f64 = 60.0;
+
+/// Jacobian checks made per random state at most (the first epochs where the plug-in fires).
+pub const CHECKS_PER_STATE: u32 = 3;
+
+/// A random nominal state of the INS filter and the IMU input at it.
+#[derive(Debug, Clone)]
+pub struct SyntheticCase {
+    /// Position, velocity (up to 40 m/s) and attitude (any).
+    pub pva: Pva,
+    /// IMU biases and scale factors.
+    pub errors: ImuErrors,
+    /// Angular rate (rad/s); almost zero on "straight" cases so straight-line constraints fire.
+    pub w_radps: Vector3<f64>,
+    /// Specific force (m/s²).
+    pub f_mps2: Vector3<f64>,
+    /// The static detector's flag (`None`: no detector).
+    pub is_static: Option<bool>,
+    /// Whether the layout has IMU scale-factor blocks.
+    pub scales: bool,
+}
+
+impl SyntheticCase {
+    /// A random case: anywhere on Earth (|lat| < 89°, −100…3000 m), any attitude (|pitch| < 86°),
+    /// speed uniform in 0…40 m/s in a random direction, random IMU errors, a random static flag,
+    /// and on half the cases an angular rate below 1e-5 rad/s.
+    pub fn random(rng: &mut Rng) -> Self {
+        let mut u = |a: f64, b: f64| a + (b - a) * rng.uniform();
+        let lat = u(-89.0, 89.0);
+        let lon = u(-180.0, 180.0);
+        let h = u(-100.0, 3000.0);
+        let mut v3 = |s: f64| Vector3::new(u(-1.0, 1.0), u(-1.0, 1.0), u(-1.0, 1.0)) * s;
+        let dir = v3(1.0);
+        let dir = if dir.norm() > 1e-6 { dir.normalize() } else { Vector3::x() };
+        let speed = 40.0 * rng.uniform();
+        let rpy = Vector3::new(
+            3.1 * (2.0 * rng.uniform() - 1.0),
+            1.5 * (2.0 * rng.uniform() - 1.0),
+            3.1 * (2.0 * rng.uniform() - 1.0),
+        );
+        let mut v3 = |s: f64| {
+            Vector3::new(2.0 * rng.uniform() - 1.0, 2.0 * rng.uniform() - 1.0, 2.0 * rng.uniform() - 1.0) * s
+        };
+        let (w, f) = (v3(1.0), v3(10.0));
+        let errors = ImuErrors {
+            gyro_bias_radps: v3(1e-3),
+            accel_bias_mps2: v3(0.05),
+            gyro_scale: v3(1e-3),
+            accel_scale: v3(1e-3),
+        };
+        let straight = rng.uniform() < 0.5;
+        let is_static = match (3.0 * rng.uniform()) as u32 {
+            0 => None,
+            1 => Some(false),
+            _ => Some(true),
+        };
+        Self {
+            pva: Pva {
+                pos: Geodetic::from_deg(lat, lon, h),
+                vel_n: dir * speed,
+                q_bn: euler_to_quaternion(&rpy),
+            },
+            errors,
+            w_radps: if straight { w * 1e-5 } else { w * 0.8 },
+            f_mps2: f,
+            is_static,
+            scales: rng.uniform() < 0.5,
+        }
+    }
+
+    /// The INS layout (biases, scale factors when `scales`) with the plug-in's extra blocks, and
+    /// the nominal state at t = 0 (extra block values offset by 0.01 from their initial values).
+    pub fn state(&self, m: &dyn InsMeasurement) -> Result<(StateLayout, InsState), String> {
+        let mut layout = StateLayout::new();
+        let blocks =
+            InsBlocks::add_to(&mut layout, ImuErrorBlocks { biases: true, scale_factors: self.scales })
+                .map_err(|e| e.to_string())?;
+        let mut x = InsState::new(self.pva, self.errors, blocks, &self.imu_at(0.0));
+        x.extra = ExtraStates::add_to(&mut layout, m.extra_blocks()).map_err(|e| e.to_string())?;
+        for v in x.extra.values.iter_mut().flatten() {
+            *v += 0.01;
+        }
+        x.aux.is_static = self.is_static;
+        Ok((layout, x))
+    }
+
+    /// The IMU increment of the 100 Hz input at `t_s`.
+    pub fn imu_at(&self, t_s: f64) -> ImuIncrement {
+        ImuIncrement { t_s, dt_s: 0.01, dtheta_rad: self.w_radps * 0.01, dvel_mps: self.f_mps2 * 0.01 }
+    }
+}
+
+/// The standard synthetic data: GNSS fixes (1 m above the state, with velocity) at 1 Hz for the
+/// first 20 s, then a GNSS loss; vehicle speeds at 10 Hz over [`WALK_S`].
+pub fn synthetic_sensor_data(c: &SyntheticCase) -> SensorData {
+    let gnss: Vec<GnssFix> = (0..=20)
+        .map(|k| GnssFix {
+            t_s: f64::from(k),
+            pos: Geodetic { h_m: c.pva.pos.h_m + 1.0, ..c.pva.pos },
+            pos_std_m: Vector3::repeat(0.5),
+            vel_n: Some(c.pva.vel_n + Vector3::new(0.1, -0.1, 0.05)),
+            vel_std_mps: Some(Vector3::repeat(0.1)),
+            quality: None,
+        })
+        .collect();
+    let speed: Vec<SpeedSample> = (0..=(WALK_S * 10.0) as u32)
+        .map(|k| SpeedSample { t_s: f64::from(k) * 0.1, speed_mps: c.pva.vel_n.norm() + 0.05 })
+        .collect();
+    SensorData { gnss: gnss.into(), speed: speed.into() }
+}
+
+/// The step sizes and tolerances of the INS Jacobian checks (steps per INS block in its units;
+/// extra blocks use 1e-6).
+pub fn ins_jacobian_check() -> JacobianCheck {
+    JacobianCheck::default()
+        .with_step("pos", 1e-3)
+        .with_step("vel", 1e-4)
+        .with_step("att", 1e-6)
+        .with_step("gyro_bias", 1e-7)
+        .with_step("accel_bias", 1e-5)
+        .with_step("gyro_scale", 1e-6)
+        .with_step("accel_scale", 1e-6)
+}
+
+/// Builds a plug-in from one YAML entry of a `measurements:` list (`name: { … }`) and validates it.
+pub fn plugin_from_yaml(yaml: &str) -> Result<Box<dyn InsMeasurement>, String> {
+    let m: Box<dyn InsMeasurement> =
+        yaml_serde::from_str(yaml).map_err(|e| format!("cannot be created from {yaml:?}: {e}"))?;
+    m.validate().map_err(|e| format!("'{}': configuration {yaml:?} invalid: {e}", m.name()))?;
+    Ok(m)
+}
+
+/// Walks a fresh plug-in over [`WALK_S`] of 10 Hz epochs at the case's state, attached to
+/// `data`, and checks its Jacobian at the first [`CHECKS_PER_STATE`] epochs where it fires.
+/// Returns the number of checks (0: it never fired).
+pub fn check_at_case(
+    mut m: Box<dyn InsMeasurement>,
+    case: &SyntheticCase,
+    data: &SensorData,
+) -> Result<u32, String> {
+    let name = m.name().to_string();
+    m.attach(data).map_err(|e| format!("'{name}': attach failed: {e}"))?;
+    let (layout, mut x) = case.state(m.as_ref())?;
+    m.bind(&layout).map_err(|e| format!("'{name}': bind failed: {e}"))?;
+    let check = ins_jacobian_check();
+    let mut checks = 0;
+    for k in 0..=(WALK_S * 10.0) as u32 {
+        let t = f64::from(k) * 0.1;
+        x.t_s = t;
+        x.imu_raw = case.imu_at(t);
+        if m.prepare(t, 1e-3, &x) {
+            check_measurement_jacobian(m.as_ref(), &layout, &x, &check)
+                .map_err(|e| format!("'{name}' at t = {t} s: {e}"))?;
+            checks += 1;
+            if checks >= CHECKS_PER_STATE {
+                break;
+            }
+        }
+    }
+    Ok(checks)
+}
+
+/// Checks a plug-in from its YAML entry at `cases` random states (seeded by `seed`), on the
+/// synthetic data of its registration (or [`synthetic_sensor_data`]). Returns the number of
+/// Jacobian checks made; an error names the plug-in, the epoch and the first entry that differs,
+/// or says that it never fired.
+pub fn check_plugin_yaml_with(yaml: &str, cases: u32, seed: u64) -> Result<u32, String> {
+    let name = plugin_from_yaml(yaml)?.name().to_string();
+    let data = crate::registry::find(&name)
+        .map_or(synthetic_sensor_data as fn(&SyntheticCase) -> SensorData, |r| r.synthetic_data);
+    let mut rng = Rng::new(seed, 0x7e57);
+    let mut checks = 0;
+    for _ in 0..cases {
+        let case = SyntheticCase::random(&mut rng);
+        checks += check_at_case(plugin_from_yaml(yaml)?, &case, &data(&case))?;
+    }
+    if checks == 0 {
+        return Err(format!(
+            "'{name}' ({yaml:?}) never fired at {cases} random states: give it synthetic data"
+        ));
+    }
+    Ok(checks)
+}
+
+/// The one-line check of a plug-in from its YAML: [`check_plugin_yaml_with`] at 32 random states.
+pub fn check_plugin_yaml(yaml: &str) -> Result<u32, String> {
+    check_plugin_yaml_with(yaml, 32, 1)
+}
+
+/// The result of [`check_registry`].
+#[derive(Debug, Default)]
+pub struct RegistryReport {
+    /// Jacobian checks made per registered name (example configuration).
+    pub checks: BTreeMap<String, u32>,
+    /// (name, message) of every plug-in whose example failed to load, validate, attach, bind or
+    /// whose Jacobian differs, or that fired fewer than `min_checks` times.
+    pub failures: Vec<(String, String)>,
+}
+
+impl RegistryReport {
+    /// Whether `name` failed.
+    pub fn failed(&self, name: &str) -> bool {
+        self.failures.iter().any(|(n, _)| n == name)
+    }
+}
+
+/// Checks every registered plug-in ([`registered`]: this crate's and every linked user
+/// crate's) from its example YAML at `cases` random states; a plug-in must fire at least
+/// `min_checks` times.
+pub fn check_registry(cases: u32, seed: u64, min_checks: u32) -> RegistryReport {
+    let mut report = RegistryReport::default();
+    for r in registered() {
+        check_registration(r, cases, seed, min_checks, &mut report);
+    }
+    report
+}
+
+fn check_registration(r: &Registration, cases: u32, seed: u64, min_checks: u32, report: &mut RegistryReport) {
+    let mut rng = Rng::new(seed, 0x7e57);
+    let mut checks = 0;
+    for _ in 0..cases {
+        let case = SyntheticCase::random(&mut rng);
+        let result = plugin_from_yaml(r.example_yaml).and_then(|m| {
+            if m.name() != r.name {
+                return Err(format!("example {:?} builds '{}', not '{}'", r.example_yaml, m.name(), r.name));
+            }
+            check_at_case(m, &case, &(r.synthetic_data)(&case))
+        });
+        match result {
+            Ok(n) => checks += n,
+            Err(e) => {
+                report.checks.insert(r.name.to_string(), checks);
+                report.failures.push((r.name.to_string(), format!("{} ({}): {e}", r.name, r.module)));
+                return;
+            }
+        }
+    }
+    report.checks.insert(r.name.to_string(), checks);
+    if checks < min_checks {
+        report.failures.push((
+            r.name.to_string(),
+            format!("{} ({}): fired only {checks} times at {cases} random states (at least {min_checks} wanted): give it synthetic data", r.name, r.module),
+        ));
+    }
+}
