@@ -299,6 +299,8 @@ pub struct SensorData {
     pub gnss: Series<GnssFix>,
     /// Vehicle speeds in time order.
     pub speed: Series<SpeedSample>,
+    /// The scenario's named sources (`data.sources`), asked for by name and type.
+    pub sources: crate::sources::NamedSources,
 }
 
 #[cfg(test)]

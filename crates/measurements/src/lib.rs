@@ -34,6 +34,7 @@ pub mod height;
 pub mod nhc;
 pub mod odometer;
 pub mod registry;
+pub mod sources;
 pub mod testing;
 pub mod zaru;
 pub mod zupt;

@@ -133,7 +133,7 @@ pub fn synthetic_sensor_data(c: &SyntheticCase) -> SensorData {
     let speed: Vec<SpeedSample> = (0..=(WALK_S * 10.0) as u32)
         .map(|k| SpeedSample { t_s: f64::from(k) * 0.1, speed_mps: c.pva.vel_n.norm() + 0.05 })
         .collect();
-    SensorData { gnss: gnss.into(), speed: speed.into() }
+    SensorData { gnss: gnss.into(), speed: speed.into(), ..SensorData::default() }
 }
 
 /// The step sizes and tolerances of the INS Jacobian checks (steps per INS block in its units;

@@ -45,7 +45,13 @@ pub fn scenario_from_kfgins(cfg: &KfginsConfig, config_path: &Path) -> Scenario 
         name: config_path.file_stem().map(|s| s.to_string_lossy().into_owned()),
         description: Some(format!("imported from the KF-GINS configuration {}", config_path.display())),
         gps_week: 0,
-        data: DataSources { imu, gnss: Some(gnss), reference: None, speed: None },
+        data: DataSources {
+            imu,
+            gnss: Some(gnss),
+            reference: None,
+            speed: None,
+            sources: Default::default(),
+        },
         time: TimeConfig { start_s: Some(cfg.starttime), end_s: cfg.end_time_s(), ..TimeConfig::default() },
         imu_model: ImuModelConfig {
             position_method: PositionMethod::Quaternion,

@@ -18,6 +18,7 @@ pub mod initialisation;
 pub mod integrity;
 pub mod kfgins_config;
 pub mod load;
+pub mod named_sources;
 pub mod outages;
 pub mod output;
 pub mod plausibility;

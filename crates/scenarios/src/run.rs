@@ -402,7 +402,7 @@ fn run_into(
         Some((src, path)) => gnss_series(src.clone(), path, windows.clone(), outage_count.kept),
         None => Series::default(),
     };
-    let data = SensorData { gnss, speed };
+    let data = SensorData { gnss, speed, sources: crate::named_sources::read_named_sources(l)? };
     for (k, mut m) in plugins.into_iter().enumerate() {
         m.attach(&data).map_err(|e| l.invalid(&format!("measurements[{k}]"), e.to_string()))?;
         filter.add_measurement(m)?;

@@ -87,6 +87,20 @@ pub struct DataSources {
     /// Vehicle speed (odometer / OBD-II).
     #[serde(default)]
     pub speed: Option<SpeedSource>,
+    /// Named sources read by registered formats (`measurements::sources`), which measurement
+    /// plug-ins ask for by name (see [`crate::named_sources`]).
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub sources: std::collections::BTreeMap<String, NamedSource>,
+}
+
+/// One named data source: a file and the registered format that reads it.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NamedSource {
+    /// The registered format (e.g. `timed_scalar`; `navfuse measurements` lists them).
+    pub format: String,
+    /// The file (relative to the scenario file; `${NAVFUSE_DATA}` is expanded).
+    pub path: std::path::PathBuf,
 }
 
 /// Processing interval and time alignment.

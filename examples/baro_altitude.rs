@@ -1,0 +1,188 @@
+//! A measurement plug-in of a user crate with its own bias state and its own named data
+//! source: barometric altitude, run by a three-line binary (this file's `main`).
+//!
+//! ```yaml
+//! data:
+//!   sources:
+//!     baro: { format: timed_scalar, path: baro.txt }   # `t_s altitude_m` lines
+//! measurements:
+//!   - baro_altitude: { source: baro, std_m: 0.3 }
+//! ```
+//!
+//! `cargo run --release --example baro_altitude -- run scenario.yaml` runs the stock pipeline
+//! with this plug-in linked; `cargo test --release --example baro_altitude` checks its
+//! Jacobian in one line and runs the registry check, which finds it without any list.
+//!
+//! # Model
+//!
+//! The barometer reads the ellipsoidal height plus a slowly drifting bias b (m), a state of its
+//! own (block `baro_bias`, random walk): z = h + b + n, n ~ N(0, σ²). The residual is
+//! y = z − (ĥ + b̂). With the position error in NED (δh = −δp_D) and b ← b + δb,
+//! H = [0, 0, −1] over `pos` and +1 over `baro_bias`.
+
+use navfuse::core::{BlockId, Gate, Linearization, Measurement, MeasurementError, StateLayout};
+use navfuse::ins::state::{names, ExtraBlockSpec, ExtraProcess, InsState};
+use navfuse::measurements::sources::TimedScalar;
+use navfuse::measurements::testing::{synthetic_sensor_data, SyntheticCase};
+use navfuse::measurements::{gate_from, validate_gate, validate_positive, SensorData, Series, SeriesCursor};
+use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+
+/// The name of the bias block.
+const BIAS_BLOCK: &str = "baro_bias";
+
+fn default_std() -> f64 {
+    0.5
+}
+fn default_bias_std() -> f64 {
+    10.0
+}
+fn default_bias_rw() -> f64 {
+    0.01
+}
+
+/// Barometric altitude with a random-walk bias (YAML `baro_altitude`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BaroAltitude {
+    /// The named source in `data.sources` (a `timed_scalar` series of altitudes, m).
+    pub source: String,
+    /// 1σ of one altitude reading (m).
+    #[serde(default = "default_std")]
+    pub std_m: f64,
+    /// Initial 1σ of the bias (m).
+    #[serde(default = "default_bias_std")]
+    pub bias_std_m: f64,
+    /// Random walk of the bias (m/√s).
+    #[serde(default = "default_bias_rw")]
+    pub bias_random_walk_m_per_sqrt_s: f64,
+    /// χ² gate probability; no gating when absent.
+    #[serde(default)]
+    pub gate_probability: Option<f64>,
+    #[serde(skip)]
+    rt: Runtime,
+}
+
+#[derive(Debug, Clone, Default)]
+struct Runtime {
+    blocks: Vec<BlockId>,
+    bias: Option<BlockId>,
+    cursor: SeriesCursor<TimedScalar>,
+    staged_m: Option<f64>,
+}
+
+impl Measurement<InsState> for BaroAltitude {
+    fn name(&self) -> &str {
+        "baro_altitude"
+    }
+
+    fn dim(&self) -> usize {
+        1
+    }
+
+    fn bind(&mut self, layout: &StateLayout) -> Result<(), MeasurementError> {
+        let bias = layout.require(BIAS_BLOCK)?;
+        self.rt.blocks = vec![layout.require(names::POS)?, bias];
+        self.rt.bias = Some(bias);
+        Ok(())
+    }
+
+    fn blocks(&self) -> &[BlockId] {
+        &self.rt.blocks
+    }
+
+    fn gate(&self) -> Gate {
+        gate_from(self.gate_probability, None)
+    }
+
+    fn prepare(&mut self, t_s: f64, tol_s: f64, _x: &InsState) -> bool {
+        self.rt.staged_m = self.rt.cursor.take(t_s, tol_s).map(|s| s.value);
+        // A read error is reported by `linearize`.
+        self.rt.staged_m.is_some() || self.rt.cursor.error().is_some()
+    }
+
+    fn linearize(&self, x: &InsState, lin: &mut Linearization) -> Result<(), MeasurementError> {
+        self.rt.cursor.check()?;
+        let z = self.rt.staged_m.ok_or_else(|| MeasurementError::Data("no altitude staged".into()))?;
+        let id = self.rt.bias.ok_or_else(|| MeasurementError::Config("baro_altitude is not bound".into()))?;
+        let b =
+            x.extra.value(id).ok_or_else(|| MeasurementError::Data(format!("no '{BIAS_BLOCK}' value")))?[0];
+        lin.residual[0] = z - (x.pva.pos.h_m + b);
+        lin.h[(0, 0)] = 0.0;
+        lin.h[(0, 1)] = 0.0;
+        lin.h[(0, 2)] = -1.0;
+        lin.h[(0, 3)] = 1.0;
+        lin.set_r_diagonal(&[self.std_m]);
+        Ok(())
+    }
+}
+
+/// Synthetic data of the Jacobian check: the standard data plus a 10 Hz `baro` source 2 m above
+/// the state.
+fn synthetic_data(c: &SyntheticCase) -> SensorData {
+    let mut data = synthetic_sensor_data(c);
+    let baro: Series<TimedScalar> = (0..=600)
+        .map(|k| TimedScalar { t_s: f64::from(k) * 0.1, value: c.pva.pos.h_m + 2.0 })
+        .collect::<Vec<_>>()
+        .into();
+    data.sources.insert("baro", "Series<TimedScalar>", Arc::new(baro));
+    data
+}
+
+navfuse::register_measurement! {
+    name: "baro_altitude",
+    example: "baro_altitude: { source: baro, std_m: 0.3 }",
+    synthetic_data: synthetic_data,
+    impl InsMeasurement for BaroAltitude {
+        fn validate(&self) -> Result<(), String> {
+            validate_positive("std_m", self.std_m)?;
+            validate_positive("bias_std_m", self.bias_std_m)?;
+            validate_positive("bias_random_walk_m_per_sqrt_s", self.bias_random_walk_m_per_sqrt_s)?;
+            validate_gate("gate_probability", self.gate_probability)
+        }
+
+        fn attach(&mut self, data: &SensorData) -> Result<(), MeasurementError> {
+            let series = data.sources.get::<Series<TimedScalar>>(&self.source)?;
+            self.rt.cursor = SeriesCursor::open(series);
+            self.rt.cursor.check()
+        }
+
+        fn extra_blocks(&self) -> Vec<ExtraBlockSpec> {
+            vec![ExtraBlockSpec {
+                name: BIAS_BLOCK.to_string(),
+                initial: vec![0.0],
+                initial_std: vec![self.bias_std_m],
+                process: ExtraProcess::RandomWalk { density_per_sqrt_s: self.bias_random_walk_m_per_sqrt_s },
+            }]
+        }
+    }
+}
+
+fn main() -> std::process::ExitCode {
+    navfuse::cli::main()
+}
+
+#[cfg(test)]
+mod tests {
+    /// The Jacobian, in one line, at random states on the registration's synthetic data.
+    #[test]
+    fn jacobian_in_one_line() {
+        navfuse::testing::check_plugin_yaml("baro_altitude: { source: baro }").unwrap();
+    }
+
+    /// The registry check finds this plug-in (listed nowhere) and passes it with the built-ins.
+    #[test]
+    fn registry_check_enumerates_this_plugin() {
+        let r = navfuse::testing::check_registry(16, 1, 5);
+        assert!(r.failures.is_empty(), "{:#?}", r.failures);
+        assert!(r.checks.get("baro_altitude").is_some_and(|n| *n >= 5), "{:?}", r.checks);
+    }
+
+    /// Without its named source the plug-in refuses to attach, naming the source.
+    #[test]
+    fn missing_source_is_named() {
+        let e = navfuse::testing::check_plugin_yaml_with("baro_altitude: { source: altimeter }", 1, 1)
+            .unwrap_err();
+        assert!(e.contains("no data source 'altimeter'"), "{e}");
+    }
+}
