@@ -11,7 +11,9 @@
 //!
 //! `cargo run --release --example baro_altitude -- run scenario.yaml` runs the stock pipeline
 //! with this plug-in linked; `cargo test --release --example baro_altitude` checks its
-//! Jacobian in one line and runs the registry check, which finds it without any list.
+//! Jacobian in one line, runs the registry check (which finds it without any list), and runs
+//! a hilly simulated drive with 60 s GNSS outages with and without it (`-- --nocapture` prints
+//! the per-outage vertical drifts).
 //!
 //! # Model
 //!
@@ -162,8 +164,85 @@ fn main() -> std::process::ExitCode {
     navfuse::cli::main()
 }
 
+/// The demonstration drive: hills (±6 % grades) at 15 m/s, ICM-20602 at 100 Hz, GNSS at 1 Hz.
+#[cfg(test)]
+fn hilly_drive() -> navfuse::scenarios::simulate::SimulationConfig {
+    use navfuse::scenarios::simulate::trajectory::Segment::*;
+    let mut cfg = navfuse::scenarios::simulate::SimulationConfig::icm20602_drive_1800s();
+    cfg.name = Some("baro-altitude-demo".into());
+    cfg.imu.rate_hz = 100.0;
+    cfg.odometer = None;
+    let mut segments = vec![Static { duration_s: 30.0 }, Accelerate { duration_s: 15.0, accel_mps2: 1.0 }];
+    for k in 0..6 {
+        let grade = if k % 2 == 0 { 0.06 } else { -0.06 };
+        segments.push(Climb { duration_s: 60.0, grade });
+        segments.push(Turn { duration_s: 10.0, yaw_rate_deg_per_s: 3.0 });
+        segments.push(Climb { duration_s: 50.0, grade: -grade });
+    }
+    cfg.trajectory.segments = segments;
+    cfg
+}
+
+/// Writes `baro.txt` beside the simulated drive: the true height of `truth.nav` plus a bias that
+/// starts at 3 m and drifts (random walk 0.01 m/√s) and white noise of 0.3 m (seeded).
+#[cfg(test)]
+fn write_baro(truth: &std::path::Path, out: &std::path::Path) {
+    let text = std::fs::read_to_string(truth).expect("truth.nav");
+    let mut rng = navfuse::ins::rng::Rng::new(7, 99);
+    let (mut bias, mut last_t, mut lines) = (3.0, None::<f64>, String::new());
+    for line in text.lines() {
+        let c: Vec<f64> = line.split_whitespace().filter_map(|v| v.parse().ok()).collect();
+        let (t, h) = (c[1], c[4]);
+        if let Some(t0) = last_t {
+            bias += 0.01 * (t - t0).max(0.0).sqrt() * rng.normal();
+        }
+        last_t = Some(t);
+        lines.push_str(&format!("{t:.3} {:.4}\n", h + bias + 0.3 * rng.normal()));
+    }
+    std::fs::write(out, lines).expect("baro.txt");
+}
+
 #[cfg(test)]
 mod tests {
+    /// On the hilly drive with 60 s GNSS outages every 120 s, the barometer (from its named
+    /// source, with its bias state) at least halves the mean per-outage vertical drift.
+    #[test]
+    fn halves_the_vertical_drift_in_outages() {
+        let cfg = super::hilly_drive();
+        let dir = tempfile::tempdir().unwrap();
+        let sim = navfuse::scenarios::simulate::simulate(&cfg, dir.path()).unwrap();
+        super::write_baro(&sim.truth_path, &dir.path().join("baro.txt"));
+        let base = std::fs::read_to_string(&sim.scenario_path).unwrap();
+        let run = |baro: bool| {
+            let mut text = String::new();
+            for line in base.lines() {
+                text.push_str(line);
+                text.push('\n');
+                if baro && line == "data:" {
+                    text.push_str("  sources:\n    baro: { format: timed_scalar, path: baro.txt }\n");
+                }
+                if baro && line.trim_start().starts_with("- gnss_position:") {
+                    text.push_str("  - baro_altitude: { source: baro, std_m: 0.3 }\n");
+                }
+            }
+            text.push_str("gnss_outages: { start_s: 80.0, period_s: 120.0, duration_s: 60.0 }\n");
+            let mut l = navfuse::scenarios::parse_scenario(&sim.scenario_path, &text)
+                .unwrap_or_else(|e| panic!("{e}"));
+            l.scenario.output.dir = None;
+            let s = navfuse::scenarios::run(&l, Default::default()).unwrap_or_else(|e| panic!("{e}"));
+            let o = s.outages.expect("outage report");
+            let per: Vec<f64> = o.outages.iter().map(|d| d.max_vertical_m).collect();
+            (o.max_vertical_m.expect("vertical drift").mean, per, s.measurements)
+        };
+        let (without, per0, _) = run(false);
+        let (with, per1, stats) = run(true);
+        eprintln!("mean per-outage max vertical drift: without baro {without:.3} m {per0:.2?}, with {with:.3} m {per1:.2?}");
+        let baro = stats.iter().find(|m| m.name == "baro_altitude").expect("baro stats");
+        assert!(baro.accepted > 1000, "{} baro updates", baro.accepted);
+        assert!(per0.len() >= 5, "{} outages", per0.len());
+        assert!(with <= 0.5 * without, "with baro {with:.3} m vs without {without:.3} m");
+    }
+
     /// The Jacobian, in one line, at random states on the registration's synthetic data.
     #[test]
     fn jacobian_in_one_line() {
