@@ -27,10 +27,8 @@
 //!   τ̂ |l| δb_g ≈ 10⁻⁷ m, is neglected). The offset's information is the change of the
 //!   speed: at rest it is unobservable (H_τ = 0), and at a constant velocity τ v is a
 //!   constant position bias; it separates from one only when the velocity changes.
-use crate::{
-    gate_from, validate_gate, validate_positive, validate_vec3, InsMeasurement, SensorData, Series,
-    SeriesCursor,
-};
+
+use crate::{gate_from, validate_gate, validate_positive, validate_vec3, SensorData, Series, SeriesCursor};
 use estimator_core::{BlockId, Gate, Linearization, Measurement, MeasurementError, StateLayout};
 use ins_models::earth::ned_difference;
 use ins_models::rotation::skew;
@@ -273,8 +271,10 @@ impl Measurement<InsState> for GnssPosition {
     }
 }
 
-#[typetag::serde(name = "gnss_position")]
-impl InsMeasurement for GnssPosition {
+crate::register_measurement! {
+    name: "gnss_position",
+    example: "gnss_position: { lever_arm_m: [0.1, -0.2, -0.8], estimate_lever_arm: true, gate_probability: 0.9999 }",
+    impl InsMeasurement for GnssPosition {
     fn validate(&self) -> Result<(), String> {
         validate_vec3("lever_arm_m", &self.lever_arm_m)?;
         validate_positive("std_scale", self.std_scale)?;
@@ -322,5 +322,6 @@ impl InsMeasurement for GnssPosition {
         }
         self.rt.cursor = SeriesCursor::open(&data.gnss);
         self.rt.cursor.check()
+    }
     }
 }

@@ -1,0 +1,267 @@
+//! A measurement plug-in of a user crate with its own bias state and its own named data
+//! source: barometric altitude, run by a three-line binary (this file's `main`).
+//!
+//! ```yaml
+//! data:
+//!   sources:
+//!     baro: { format: timed_scalar, path: baro.txt }   # `t_s altitude_m` lines
+//! measurements:
+//!   - baro_altitude: { source: baro, std_m: 0.3 }
+//! ```
+//!
+//! `cargo run --release --example baro_altitude -- run scenario.yaml` runs the stock pipeline
+//! with this plug-in linked; `cargo test --release --example baro_altitude` checks its
+//! Jacobian in one line, runs the registry check (which finds it without any list), and runs
+//! a hilly simulated drive with 60 s GNSS outages with and without it (`-- --nocapture` prints
+//! the per-outage vertical drifts).
+//!
+//! # Model
+//!
+//! The barometer reads the ellipsoidal height plus a slowly drifting bias b (m), a state of its
+//! own (block `baro_bias`, random walk): z = h + b + n, n ~ N(0, σ²). The residual is
+//! y = z − (ĥ + b̂). With the position error in NED (δh = −δp_D) and b ← b + δb,
+//! H = [0, 0, −1] over `pos` and +1 over `baro_bias`.
+
+use navfuse::core::{BlockId, Gate, Linearization, Measurement, MeasurementError, StateLayout};
+use navfuse::ins::state::{names, ExtraBlockSpec, ExtraProcess, InsState};
+use navfuse::measurements::sources::TimedScalar;
+use navfuse::measurements::testing::{synthetic_sensor_data, SyntheticCase};
+use navfuse::measurements::{gate_from, validate_gate, validate_positive, SensorData, Series, SeriesCursor};
+use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+
+/// The name of the bias block.
+const BIAS_BLOCK: &str = "baro_bias";
+
+fn default_std() -> f64 {
+    0.5
+}
+fn default_bias_std() -> f64 {
+    10.0
+}
+fn default_bias_rw() -> f64 {
+    0.01
+}
+
+/// Barometric altitude with a random-walk bias (YAML `baro_altitude`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BaroAltitude {
+    /// The named source in `data.sources` (a `timed_scalar` series of altitudes, m).
+    pub source: String,
+    /// 1σ of one altitude reading (m).
+    #[serde(default = "default_std")]
+    pub std_m: f64,
+    /// Initial 1σ of the bias (m).
+    #[serde(default = "default_bias_std")]
+    pub bias_std_m: f64,
+    /// Random walk of the bias (m/√s).
+    #[serde(default = "default_bias_rw")]
+    pub bias_random_walk_m_per_sqrt_s: f64,
+    /// χ² gate probability; no gating when absent.
+    #[serde(default)]
+    pub gate_probability: Option<f64>,
+    #[serde(skip)]
+    rt: Runtime,
+}
+
+#[derive(Debug, Clone, Default)]
+struct Runtime {
+    blocks: Vec<BlockId>,
+    bias: Option<BlockId>,
+    cursor: SeriesCursor<TimedScalar>,
+    staged_m: Option<f64>,
+}
+
+impl Measurement<InsState> for BaroAltitude {
+    fn name(&self) -> &str {
+        "baro_altitude"
+    }
+
+    fn dim(&self) -> usize {
+        1
+    }
+
+    fn bind(&mut self, layout: &StateLayout) -> Result<(), MeasurementError> {
+        let bias = layout.require(BIAS_BLOCK)?;
+        self.rt.blocks = vec![layout.require(names::POS)?, bias];
+        self.rt.bias = Some(bias);
+        Ok(())
+    }
+
+    fn blocks(&self) -> &[BlockId] {
+        &self.rt.blocks
+    }
+
+    fn gate(&self) -> Gate {
+        gate_from(self.gate_probability, None)
+    }
+
+    fn prepare(&mut self, t_s: f64, tol_s: f64, _x: &InsState) -> bool {
+        self.rt.staged_m = self.rt.cursor.take(t_s, tol_s).map(|s| s.value);
+        // A read error is reported by `linearize`.
+        self.rt.staged_m.is_some() || self.rt.cursor.error().is_some()
+    }
+
+    fn linearize(&self, x: &InsState, lin: &mut Linearization) -> Result<(), MeasurementError> {
+        self.rt.cursor.check()?;
+        let z = self.rt.staged_m.ok_or_else(|| MeasurementError::Data("no altitude staged".into()))?;
+        let id = self.rt.bias.ok_or_else(|| MeasurementError::Config("baro_altitude is not bound".into()))?;
+        let b =
+            x.extra.value(id).ok_or_else(|| MeasurementError::Data(format!("no '{BIAS_BLOCK}' value")))?[0];
+        lin.residual[0] = z - (x.pva.pos.h_m + b);
+        lin.h[(0, 0)] = 0.0;
+        lin.h[(0, 1)] = 0.0;
+        lin.h[(0, 2)] = -1.0;
+        lin.h[(0, 3)] = 1.0;
+        lin.set_r_diagonal(&[self.std_m]);
+        Ok(())
+    }
+}
+
+/// Synthetic data of the Jacobian check: the standard data plus a 10 Hz `baro` source 2 m above
+/// the state.
+fn synthetic_data(c: &SyntheticCase) -> SensorData {
+    let mut data = synthetic_sensor_data(c);
+    let baro: Series<TimedScalar> = (0..=600)
+        .map(|k| TimedScalar { t_s: f64::from(k) * 0.1, value: c.pva.pos.h_m + 2.0 })
+        .collect::<Vec<_>>()
+        .into();
+    data.sources.insert("baro", "Series<TimedScalar>", Arc::new(baro));
+    data
+}
+
+navfuse::register_measurement! {
+    name: "baro_altitude",
+    example: "baro_altitude: { source: baro, std_m: 0.3 }",
+    synthetic_data: synthetic_data,
+    impl InsMeasurement for BaroAltitude {
+        fn validate(&self) -> Result<(), String> {
+            validate_positive("std_m", self.std_m)?;
+            validate_positive("bias_std_m", self.bias_std_m)?;
+            validate_positive("bias_random_walk_m_per_sqrt_s", self.bias_random_walk_m_per_sqrt_s)?;
+            validate_gate("gate_probability", self.gate_probability)
+        }
+
+        fn attach(&mut self, data: &SensorData) -> Result<(), MeasurementError> {
+            let series = data.sources.get::<Series<TimedScalar>>(&self.source)?;
+            self.rt.cursor = SeriesCursor::open(series);
+            self.rt.cursor.check()
+        }
+
+        fn extra_blocks(&self) -> Vec<ExtraBlockSpec> {
+            vec![ExtraBlockSpec {
+                name: BIAS_BLOCK.to_string(),
+                initial: vec![0.0],
+                initial_std: vec![self.bias_std_m],
+                process: ExtraProcess::RandomWalk { density_per_sqrt_s: self.bias_random_walk_m_per_sqrt_s },
+            }]
+        }
+    }
+}
+
+fn main() -> std::process::ExitCode {
+    navfuse::cli::main()
+}
+
+/// The demonstration drive: hills (±6 % grades) at 15 m/s, ICM-20602 at 100 Hz, GNSS at 1 Hz.
+#[cfg(test)]
+fn hilly_drive() -> navfuse::scenarios::simulate::SimulationConfig {
+    use navfuse::scenarios::simulate::trajectory::Segment::*;
+    let mut cfg = navfuse::scenarios::simulate::SimulationConfig::icm20602_drive_1800s();
+    cfg.name = Some("baro-altitude-demo".into());
+    cfg.imu.rate_hz = 100.0;
+    cfg.odometer = None;
+    let mut segments = vec![Static { duration_s: 30.0 }, Accelerate { duration_s: 15.0, accel_mps2: 1.0 }];
+    for k in 0..6 {
+        let grade = if k % 2 == 0 { 0.06 } else { -0.06 };
+        segments.push(Climb { duration_s: 60.0, grade });
+        segments.push(Turn { duration_s: 10.0, yaw_rate_deg_per_s: 3.0 });
+        segments.push(Climb { duration_s: 50.0, grade: -grade });
+    }
+    cfg.trajectory.segments = segments;
+    cfg
+}
+
+/// Writes `baro.txt` beside the simulated drive: the true height of `truth.nav` plus a bias that
+/// starts at 3 m and drifts (random walk 0.01 m/√s) and white noise of 0.3 m (seeded).
+#[cfg(test)]
+fn write_baro(truth: &std::path::Path, out: &std::path::Path) {
+    let text = std::fs::read_to_string(truth).expect("truth.nav");
+    let mut rng = navfuse::ins::rng::Rng::new(7, 99);
+    let (mut bias, mut last_t, mut lines) = (3.0, None::<f64>, String::new());
+    for line in text.lines() {
+        let c: Vec<f64> = line.split_whitespace().filter_map(|v| v.parse().ok()).collect();
+        let (t, h) = (c[1], c[4]);
+        if let Some(t0) = last_t {
+            bias += 0.01 * (t - t0).max(0.0).sqrt() * rng.normal();
+        }
+        last_t = Some(t);
+        lines.push_str(&format!("{t:.3} {:.4}\n", h + bias + 0.3 * rng.normal()));
+    }
+    std::fs::write(out, lines).expect("baro.txt");
+}
+
+#[cfg(test)]
+mod tests {
+    /// On the hilly drive with 60 s GNSS outages every 120 s, the barometer (from its named
+    /// source, with its bias state) at least halves the mean per-outage vertical drift.
+    #[test]
+    fn halves_the_vertical_drift_in_outages() {
+        let cfg = super::hilly_drive();
+        let dir = tempfile::tempdir().unwrap();
+        let sim = navfuse::scenarios::simulate::simulate(&cfg, dir.path()).unwrap();
+        super::write_baro(&sim.truth_path, &dir.path().join("baro.txt"));
+        let base = std::fs::read_to_string(&sim.scenario_path).unwrap();
+        let run = |baro: bool| {
+            let mut text = String::new();
+            for line in base.lines() {
+                text.push_str(line);
+                text.push('\n');
+                if baro && line == "data:" {
+                    text.push_str("  sources:\n    baro: { format: timed_scalar, path: baro.txt }\n");
+                }
+                if baro && line.trim_start().starts_with("- gnss_position:") {
+                    text.push_str("  - baro_altitude: { source: baro, std_m: 0.3 }\n");
+                }
+            }
+            text.push_str("gnss_outages: { start_s: 80.0, period_s: 120.0, duration_s: 60.0 }\n");
+            let mut l = navfuse::scenarios::parse_scenario(&sim.scenario_path, &text)
+                .unwrap_or_else(|e| panic!("{e}"));
+            l.scenario.output.dir = None;
+            let s = navfuse::scenarios::run(&l, Default::default()).unwrap_or_else(|e| panic!("{e}"));
+            let o = s.outages.expect("outage report");
+            let per: Vec<f64> = o.outages.iter().map(|d| d.max_vertical_m).collect();
+            (o.max_vertical_m.expect("vertical drift").mean, per, s.measurements)
+        };
+        let (without, per0, _) = run(false);
+        let (with, per1, stats) = run(true);
+        eprintln!("mean per-outage max vertical drift: without baro {without:.3} m {per0:.2?}, with {with:.3} m {per1:.2?}");
+        let baro = stats.iter().find(|m| m.name == "baro_altitude").expect("baro stats");
+        assert!(baro.accepted > 1000, "{} baro updates", baro.accepted);
+        assert!(per0.len() >= 5, "{} outages", per0.len());
+        assert!(with <= 0.5 * without, "with baro {with:.3} m vs without {without:.3} m");
+    }
+
+    /// The Jacobian, in one line, at random states on the registration's synthetic data.
+    #[test]
+    fn jacobian_in_one_line() {
+        navfuse::testing::check_plugin_yaml("baro_altitude: { source: baro }").unwrap();
+    }
+
+    /// The registry check finds this plug-in (listed nowhere) and passes it with the built-ins.
+    #[test]
+    fn registry_check_enumerates_this_plugin() {
+        let r = navfuse::testing::check_registry(16, 1, 5);
+        assert!(r.failures.is_empty(), "{:#?}", r.failures);
+        assert!(r.checks.get("baro_altitude").is_some_and(|n| *n >= 5), "{:?}", r.checks);
+    }
+
+    /// Without its named source the plug-in refuses to attach, naming the source.
+    #[test]
+    fn missing_source_is_named() {
+        let e = navfuse::testing::check_plugin_yaml_with("baro_altitude: { source: altimeter }", 1, 1)
+            .unwrap_err();
+        assert!(e.contains("no data source 'altimeter'"), "{e}");
+    }
+}
