@@ -1,5 +1,6 @@
-//! GNSS faults (issue 12, point 2) on copies of the Kingston drive with `default.yaml`:
-//! isolated 50 m spikes, a block of 100 consecutive fixes offset by 700 m with their usual std,
+//! GNSS faults (issue 12, point 2) on copies of the Kingston drive with `default.yaml` and
+//! with `constraints.yaml` (coarse alignment, NHC, ZUPT/ZARU, height, odometer): isolated 50 m
+//! spikes, a block of 100 consecutive fixes offset by 700 m with their usual std,
 //! a stretch whose std is understated 10×. Outside the faulty fixes no solution error above
 //! 10 m, and the RMSE over the rest within 1.2× the clean run. And no permanent lock-out: a
 //! filter made wrong re-acquires.
@@ -48,12 +49,12 @@ fn check(run: &FaultRun, base: &FaultRun, faulty: impl Fn(f64) -> bool, what: &s
 }
 
 const SCENARIO: &str = "scenarios/kingston/default.yaml";
+const CONSTRAINTS: &str = "scenarios/kingston/constraints.yaml";
 
-#[test]
-fn isolated_50m_spikes_are_rejected() {
+/// One fix in every 97 s from +600 s (30 spikes, alternately 50 m north and south), checked.
+fn isolated_50m_spikes(scenario: &str) {
     let dir = tempfile::tempdir().unwrap();
-    let Some(base) = run_on_copy(dir.path(), SCENARIO, &clean, "") else { return };
-    // One fix in every 97 s from +600 s: 30 spikes, alternately north and south.
+    let Some(base) = run_on_copy(dir.path(), scenario, &clean, "") else { return };
     let spike = |t: f64| {
         let k = (t - T0_S - 600.0).round() as i64;
         k >= 0 && k % 97 == 0 && k / 97 < 30
@@ -64,27 +65,27 @@ fn isolated_50m_spikes_are_rejected() {
         shift_north(c, 50.0 * sign);
     });
     let dir = tempfile::tempdir().unwrap();
-    let run = run_on_copy(dir.path(), SCENARIO, &edit, "").unwrap();
-    check(&run, &base, spike, "50 m spikes");
+    let run = run_on_copy(dir.path(), scenario, &edit, "").unwrap();
+    check(&run, &base, spike, &format!("{scenario}: 50 m spikes"));
     assert!(run.summary.gate_resets.is_empty(), "{:?}", run.summary.gate_resets);
 }
 
-#[test]
-fn a_block_of_100_fixes_offset_700m_is_held_out() {
+/// The 100 fixes from +1200 s offset 700 m north with their usual std, checked.
+fn block_of_100_fixes_offset_700m(scenario: &str) {
     let dir = tempfile::tempdir().unwrap();
-    let Some(base) = run_on_copy(dir.path(), SCENARIO, &clean, "") else { return };
+    let Some(base) = run_on_copy(dir.path(), scenario, &clean, "") else { return };
     let (a, b) = (T0_S + 1200.0, T0_S + 1300.0);
     let block = move |t: f64| t >= a - 0.5 && t < b - 0.5;
     let dir = tempfile::tempdir().unwrap();
-    let run = run_on_copy(dir.path(), SCENARIO, &gnss_fault(block, |c| shift_north(c, 700.0)), "").unwrap();
-    check(&run, &base, move |t| t >= a - 0.5 && t < b + 0.5, "700 m block");
+    let run = run_on_copy(dir.path(), scenario, &gnss_fault(block, |c| shift_north(c, 700.0)), "").unwrap();
+    check(&run, &base, move |t| t >= a - 0.5 && t < b + 0.5, &format!("{scenario}: 700 m block"));
     assert!(run.summary.gate_resets.is_empty(), "{:?}", run.summary.gate_resets);
 }
 
-#[test]
-fn a_stretch_with_a_10x_understated_std_does_not_pull_the_solution_away() {
+/// The fixes from +1800 s to +2100 s with their position std divided by 10, checked.
+fn stretch_with_std_understated_10x(scenario: &str) {
     let dir = tempfile::tempdir().unwrap();
-    let Some(base) = run_on_copy(dir.path(), SCENARIO, &clean, "") else { return };
+    let Some(base) = run_on_copy(dir.path(), scenario, &clean, "") else { return };
     let (a, b) = (T0_S + 1800.0, T0_S + 2100.0);
     let stretch = move |t: f64| t >= a - 0.5 && t < b - 0.5;
     let edit = gnss_fault(stretch, |c| {
@@ -94,8 +95,38 @@ fn a_stretch_with_a_10x_understated_std_does_not_pull_the_solution_away() {
         }
     });
     let dir = tempfile::tempdir().unwrap();
-    let run = run_on_copy(dir.path(), SCENARIO, &edit, "").unwrap();
-    check(&run, &base, move |t| t >= a - 0.5 && t < b + 0.5, "std understated 10×");
+    let run = run_on_copy(dir.path(), scenario, &edit, "").unwrap();
+    check(&run, &base, move |t| t >= a - 0.5 && t < b + 0.5, &format!("{scenario}: std understated 10×"));
+}
+
+#[test]
+fn isolated_50m_spikes_are_rejected() {
+    isolated_50m_spikes(SCENARIO);
+}
+
+#[test]
+fn a_block_of_100_fixes_offset_700m_is_held_out() {
+    block_of_100_fixes_offset_700m(SCENARIO);
+}
+
+#[test]
+fn a_stretch_with_a_10x_understated_std_does_not_pull_the_solution_away() {
+    stretch_with_std_understated_10x(SCENARIO);
+}
+
+#[test]
+fn constraints_isolated_50m_spikes_are_rejected() {
+    isolated_50m_spikes(CONSTRAINTS);
+}
+
+#[test]
+fn constraints_a_block_of_100_fixes_offset_700m_is_held_out() {
+    block_of_100_fixes_offset_700m(CONSTRAINTS);
+}
+
+#[test]
+fn constraints_a_stretch_with_a_10x_understated_std_does_not_pull_the_solution_away() {
+    stretch_with_std_understated_10x(CONSTRAINTS);
 }
 
 #[test]
