@@ -26,7 +26,7 @@ struct Cli {
     #[arg(long, global = true, value_name = "DIR")]
     data_dir: Option<PathBuf>,
     /// Exit 0 even when the integrity monitor finds the solution untrustworthy (`run`, the
-    /// default run, `batch`); `summary.json` says so either way.
+    /// default run, `batch`, `study`); `summary.json` says so either way.
     #[arg(long, global = true)]
     allow_degraded: bool,
 }
@@ -155,14 +155,15 @@ fn dispatch(cli: Cli) -> Result<(), ScenarioError> {
                 let m = row.full.navfuse.as_ref();
                 let o = row.outages.outages.as_ref().and_then(|o| o.max_horizontal_m);
                 println!(
-                    "  {:<40} horizontal RMSE {}  outage max drift mean {}",
+                    "  {:<40} horizontal RMSE {}  outage max drift mean {}  {}",
                     row.label,
                     m.map(|m| format!("{:7.3} m", m.horizontal_rmse_m)).unwrap_or_else(|| "      -".into()),
                     o.map(|o| format!("{:7.3} m", o.mean)).unwrap_or_else(|| "      -".into()),
+                    row.integrity_label(),
                 );
             }
             println!("  report: {}", report.markdown_path.display());
-            Ok(())
+            refuse_untrusted(report.untrusted_cause(), cli.allow_degraded)
         }
         Some(Command::Simulate { config, out, seed, force }) => {
             use navfuse::scenarios::simulate::{simulate, SimulationConfig};
@@ -394,7 +395,12 @@ fn print_summary(s: &RunSummary) {
 /// A run whose solution cannot be trusted fails with the monitor's one-line cause, unless
 /// `--allow-degraded`.
 fn exit_policy(s: &RunSummary, allow_degraded: bool) -> Result<(), ScenarioError> {
-    match &s.integrity.cause {
+    refuse_untrusted(s.integrity.cause.clone(), allow_degraded)
+}
+
+/// [`exit_policy`] on a one-line cause (a run's, or a study's over its runs).
+fn refuse_untrusted(cause: Option<String>, allow_degraded: bool) -> Result<(), ScenarioError> {
+    match &cause {
         Some(c) if !allow_degraded => {
             Err(ScenarioError::Other(format!("{c} (the outputs are written; --allow-degraded to accept)")))
         }

@@ -46,6 +46,31 @@ pub struct StudyRow {
     pub outages: RunSummary,
 }
 
+/// The names of a study row's two runs, as the table and the exit cause give them.
+pub const RUN_VARIANTS: [&str; 2] = ["full GNSS", "GNSS outages"];
+
+impl StudyRow {
+    /// The runs of this solution that the integrity monitor cannot trust: (variant, one-line
+    /// cause), the variant one of [`RUN_VARIANTS`].
+    pub fn untrusted(&self) -> Vec<(&'static str, &str)> {
+        [&self.full, &self.outages]
+            .into_iter()
+            .zip(RUN_VARIANTS)
+            .filter_map(|(s, v)| s.integrity.cause.as_deref().map(|c| (v, c)))
+            .collect()
+    }
+
+    /// `trusted`, or `NOT TRUSTED (<variants>)` naming the untrusted runs.
+    pub fn integrity_label(&self) -> String {
+        let bad = self.untrusted();
+        if bad.is_empty() {
+            "trusted".to_string()
+        } else {
+            format!("NOT TRUSTED ({})", bad.iter().map(|b| b.0).collect::<Vec<_>>().join(", "))
+        }
+    }
+}
+
 /// What a study produced.
 #[derive(Debug, Clone)]
 pub struct StudyReport {
@@ -61,6 +86,24 @@ pub struct StudyReport {
     pub figures: Vec<PathBuf>,
     /// What was skipped and why.
     pub notes: Vec<String>,
+}
+
+impl StudyReport {
+    /// One line when some run of the study cannot be trusted (the `navfuse run` exit policy,
+    /// applied to the study): how many, and the first one's solution, variant and cause.
+    pub fn untrusted_cause(&self) -> Option<String> {
+        let bad: Vec<(&str, &str, &str)> = self
+            .rows
+            .iter()
+            .flat_map(|r| r.untrusted().into_iter().map(move |(v, c)| (r.label.as_str(), v, c)))
+            .collect();
+        let (label, variant, cause) = bad.first()?;
+        Some(format!(
+            "study: {} of {} runs not trusted; first {label} ({variant}): {cause}",
+            bad.len(),
+            2 * self.rows.len()
+        ))
+    }
 }
 
 fn nav_err(e: crate::evaluation::NavFileError) -> ScenarioError {

@@ -115,21 +115,27 @@ pub fn markdown(input: &ReportInput<'_>) -> String {
         input.rows.len(),
         describe_schedule(&cfg.outages)
     );
-    let _ = writeln!(s, "| solution | scenario | processed span (s) | IMU epochs | output |");
-    let _ = writeln!(s, "|---|---|---|---|---|");
+    let _ = writeln!(s, "| solution | scenario | processed span (s) | IMU epochs | output | integrity |");
+    let _ = writeln!(s, "|---|---|---|---|---|---|");
     for r in input.rows {
         let (a, b) = r.full.time_span_s;
         let _ = writeln!(
             s,
-            "| {} | `{}` | {:.2} – {:.2} ({:.0} s) | {} | `{}` |",
+            "| {} | `{}` | {:.2} – {:.2} ({:.0} s) | {} | `{}` | {} |",
             cell(&r.label),
             r.full.scenario,
             a,
             b,
             b - a,
             r.full.imu_epochs,
-            rel(&input.out_dir.join(&r.slug), input.out_dir)
+            rel(&input.out_dir.join(&r.slug), input.out_dir),
+            cell(&r.integrity_label())
         );
+    }
+    for r in input.rows {
+        for (variant, cause) in r.untrusted() {
+            let _ = writeln!(s, "\n**{} ({variant}) is not trusted**: {}", cell(&r.label), cell(cause));
+        }
     }
 
     let _ = writeln!(s, "\n## Accuracy with full GNSS (Figure 4)\n");
