@@ -98,14 +98,24 @@ enum Command {
     /// print a combined table and write OUT/batch_summary.json.
     Batch {
         /// Scenario (.yaml) or KF-GINS configuration files.
-        #[arg(required = true)]
+        #[arg(required_unless_present_any = ["list", "merge"], conflicts_with_all = ["list", "merge"])]
         files: Vec<PathBuf>,
         /// Output directory of the batch.
-        #[arg(long)]
-        out: PathBuf,
+        #[arg(long, required_unless_present = "merge", conflicts_with = "merge")]
+        out: Option<PathBuf>,
         /// Worker threads (default: one per core).
         #[arg(long)]
         threads: Option<usize>,
+        /// A job list: one scenario path a line, relative to the list file, `#` comments.
+        #[arg(long, value_name = "FILE")]
+        list: Option<PathBuf>,
+        /// Run only job N of the list (0-based) and write OUT/parts/part-N.json (default: from
+        /// SLURM_ARRAY_TASK_ID, JOB_COMPLETION_INDEX or AWS_BATCH_JOB_ARRAY_INDEX; none: all jobs).
+        #[arg(long, value_name = "N", requires = "list")]
+        index: Option<usize>,
+        /// Build the table and batch_summary.json of DIR from its job parts (DIR/parts/).
+        #[arg(long, value_name = "DIR", conflicts_with = "list")]
+        merge: Option<PathBuf>,
     },
 }
 
@@ -193,8 +203,25 @@ fn dispatch(cli: Cli) -> Result<(), ScenarioError> {
             }
             Ok(())
         }
-        Some(Command::Batch { files, out, threads }) => {
-            let report = scenarios::batch::run_batch_with(&files, &out, threads, cli.allow_degraded)?;
+        Some(Command::Batch { files, out, threads, list, index, merge }) => {
+            use scenarios::job_array::{merge_parts, run_list, ListRun};
+            let out = out.or_else(|| merge.clone()).unwrap_or_default();
+            let report = match (&merge, &list) {
+                (Some(dir), _) => merge_parts(dir)?,
+                (None, Some(l)) => match run_list(l, index, &out, threads, cli.allow_degraded)? {
+                    ListRun::All(report) => report,
+                    ListRun::Job(part, from) => {
+                        println!(
+                            "navfuse batch: job {} of {} ({from}): {}",
+                            part.index, part.jobs, part.row.input
+                        );
+                        let path = scenarios::job_array::part_path(&out, part.index);
+                        println!("  part: {}", path.display());
+                        return part.row.error.map_or(Ok(()), |e| Err(ScenarioError::Other(e)));
+                    }
+                },
+                (None, None) => scenarios::batch::run_batch_with(&files, &out, threads, cli.allow_degraded)?,
+            };
             print!("{}", scenarios::batch::summary_table(&report));
             println!("  summary: {}", report.summary_path);
             match report.failures() {

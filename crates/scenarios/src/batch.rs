@@ -20,7 +20,7 @@ use crate::output::write_summary_json;
 use crate::run::{run, RunOptions, RunSummary};
 use crate::LoadedScenario;
 use rayon::prelude::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -29,7 +29,7 @@ use std::time::Instant;
 pub const BATCH_SUMMARY_FILE: &str = "batch_summary.json";
 
 /// One scenario of a batch.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct BatchRow {
     /// Name of the run (the scenario's name, else the file stem).
     pub name: String,
@@ -54,7 +54,7 @@ pub struct BatchRow {
 }
 
 /// What [`run_batch`] did, in the order of the inputs.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct BatchReport {
     /// Worker threads used.
     pub threads: usize,
@@ -83,7 +83,7 @@ fn load_any(path: &Path) -> Result<(LoadedScenario, Vec<String>), ScenarioError>
 }
 
 /// Output directory names `<stem>`, made unique in input order (`name`, `name-2`, …).
-fn output_names(files: &[PathBuf]) -> Vec<String> {
+pub(crate) fn output_names(files: &[PathBuf]) -> Vec<String> {
     let mut seen: HashMap<String, usize> = HashMap::new();
     files
         .iter()
@@ -104,7 +104,9 @@ fn output_names(files: &[PathBuf]) -> Vec<String> {
         .collect()
 }
 
-fn run_one(file: &Path, out: &Path, allow_degraded: bool) -> BatchRow {
+/// Runs one input into `out`; a failure (or an untrusted run, unless `allow_degraded`) goes
+/// into the row.
+pub(crate) fn run_one(file: &Path, out: &Path, allow_degraded: bool) -> BatchRow {
     let started = Instant::now();
     // Absolute input paths: relative paths inside KF-GINS configurations given by a relative
     // path are otherwise resolved twice against the configuration's directory.

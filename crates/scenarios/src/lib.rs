@@ -16,6 +16,7 @@ pub mod import;
 pub mod imu_gaps;
 pub mod initialisation;
 pub mod integrity;
+pub mod job_array;
 pub mod kfgins_config;
 pub mod load;
 pub mod outages;
