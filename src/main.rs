@@ -274,9 +274,14 @@ fn default_run(allow_degraded: bool) -> Result<(), ScenarioError> {
 /// folder that is removed afterwards, run with its scenario into [`SIMULATED_DEFAULT_OUT`].
 fn simulated_default_run(allow_degraded: bool) -> Result<(), ScenarioError> {
     use navfuse::scenarios::simulate::{simulate, SimulationConfig};
-    let tmp = TempDir::new("navfuse-simulated-drive")?;
+    let tmp = tempfile::Builder::new().prefix("navfuse-simulated-drive-").tempdir().map_err(|e| {
+        ScenarioError::Io {
+            file: std::env::temp_dir(),
+            message: format!("cannot create a temporary folder: {e}"),
+        }
+    })?;
     let cfg = SimulationConfig::icm20602_drive_1800s();
-    let o = simulate(&cfg, &tmp.0).map_err(|e| ScenarioError::Other(e.to_string()))?;
+    let o = simulate(&cfg, tmp.path()).map_err(|e| ScenarioError::Other(e.to_string()))?;
     println!(
         "navfuse: simulated drive ({:.0} s, {} IMU samples at {} Hz, {} GNSS epochs, seed {}) in {}",
         o.duration_s,
@@ -284,36 +289,12 @@ fn simulated_default_run(allow_degraded: bool) -> Result<(), ScenarioError> {
         cfg.imu.rate_hz,
         o.gnss_epochs,
         cfg.seed,
-        tmp.0.display()
+        tmp.path().display()
     );
     let (loaded, warnings) = load_any(&o.scenario_path)?;
     let summary = run_with_progress(&loaded, Some(PathBuf::from(SIMULATED_DEFAULT_OUT)), None, &warnings)?;
     print_summary(&summary);
     exit_policy(&summary, allow_degraded)
-}
-
-/// A temporary folder of this process, removed when dropped.
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(prefix: &str) -> Result<Self, ScenarioError> {
-        let nanos = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map(|d| d.subsec_nanos())
-            .unwrap_or(0);
-        let dir = std::env::temp_dir().join(format!("{prefix}-{}-{nanos}", std::process::id()));
-        std::fs::create_dir(&dir).map_err(|e| ScenarioError::Io {
-            file: dir.clone(),
-            message: format!("cannot create a temporary folder: {e}"),
-        })?;
-        Ok(Self(dir))
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
 }
 
 /// Loads a navfuse scenario or a KF-GINS configuration.
