@@ -44,7 +44,7 @@ fn setup() -> Setup {
     let blocks =
         InsBlocks::add_to(&mut layout, ImuErrorBlocks { biases: true, scale_factors: true }).unwrap();
     let noise = ImuNoise {
-        arw_rad_per_sqrt_s: Vector3::repeat(0.2 * std::f64::consts::PI / 180.0 / 60.0),
+        arw_rad_per_sqrt_s: Vector3::repeat(0.2 * ins_models::units::DEG_PER_SQRT_H),
         vrw_mps_per_sqrt_s: Vector3::repeat(0.2 / 60.0),
         gyro_bias_std_radps: Vector3::repeat(50.0 * std::f64::consts::PI / 180.0 / 3600.0),
         accel_bias_std_mps2: Vector3::repeat(5e-3),

@@ -10,7 +10,7 @@ mod fault_injection;
 use fault_injection::{clean, map_lines, run_on_copy, FaultRun, T0_S};
 
 /// Metres north → degrees of latitude at Kingston (R_M ≈ 6 363 km at 44.2°).
-const DEG_PER_M_NORTH: f64 = 180.0 / std::f64::consts::PI / 6_363_000.0;
+const DEG_PER_M_NORTH: f64 = navfuse::ins::units::DEG_PER_RAD / 6_363_000.0;
 
 /// Rewrites the GNSS lines for which `fault(t)` is true through `f(columns)`.
 fn gnss_fault(fault: impl Fn(f64) -> bool, f: impl Fn(&mut Vec<String>)) -> impl Fn(&str, String) -> String {

@@ -44,7 +44,7 @@ fn write_kfgins_dataset(dir: &Path) {
     let (reference, _) = scenarios::readers::load_reference(r, &loaded.resolve(&r.path)).unwrap();
     let mut text = String::new();
     for p in &reference {
-        let (v, a) = (p.vel_n.unwrap(), p.rpy_rad.unwrap() * (180.0 / std::f64::consts::PI));
+        let (v, a) = (p.vel_n.unwrap(), p.rpy_rad.unwrap() * navfuse::ins::units::DEG_PER_RAD);
         writeln!(
             text,
             "1485 {:.3} {:.10} {:.10} {:.4} {:.4} {:.4} {:.4} {:.6} {:.6} {:.6}",

@@ -29,7 +29,7 @@ const GRADES: [(ImuGrade, f64); 3] =
 /// The noise model the scenario written by the simulator gives the filter (its `imu_model`).
 fn noise_of(cfg: &SimulationConfig) -> ImuNoise {
     let p = cfg.imu.error_params().unwrap();
-    let deg = std::f64::consts::PI / 180.0;
+    let deg = navfuse::ins::units::DEG;
     let v = |a: [f64; 3], k: f64| Vector3::from(a) * k;
     let tau = p.corr_time_h * 3600.0;
     ImuNoise {

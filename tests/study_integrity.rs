@@ -12,7 +12,7 @@ use std::path::Path;
 use std::process::Command;
 
 /// Metres north → degrees of latitude (R_M ≈ 6 335 km at 30.5°, the simulator's start).
-const DEG_PER_M_NORTH: f64 = 180.0 / std::f64::consts::PI / 6_335_000.0;
+const DEG_PER_M_NORTH: f64 = navfuse::ins::units::DEG_PER_RAD / 6_335_000.0;
 
 /// The study in `dir`: the drive, the clean and the faulty scenario, `study.yaml`.
 fn write_study(dir: &Path) -> std::path::PathBuf {

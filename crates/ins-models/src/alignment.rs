@@ -318,7 +318,7 @@ mod tests {
 
     #[test]
     fn exact_static_data_recovers_the_attitude() {
-        let deg = std::f64::consts::PI / 180.0;
+        let deg = crate::units::DEG;
         for lat_deg in [-60.0, -30.0, 0.0, 20.0, 44.23, 70.0] {
             for rpy_deg in [
                 [0.0, 0.0, 0.0],

@@ -29,21 +29,22 @@
 //! Navigation Systems*, 2nd ed., §5.6 (alignment; levelling eq. 5.101; heading from the
 //! trajectory §5.6.3); Shin, E.-H. (2005), PhD thesis, University of Calgary, §4.1.
 
+use crate::units::DEG;
 use nalgebra::Vector3;
 
 /// Difference between the course over ground and the vehicle's heading (side slip, yaw
 /// mounting) assumed by the heading's σ (rad): 0.5°.
-pub const COURSE_HEADING_STD_RAD: f64 = 0.5 * std::f64::consts::PI / 180.0;
+pub const COURSE_HEADING_STD_RAD: f64 = 0.5 * DEG;
 
 /// Difference between the flight-path angle and the IMU's pitch (pitch mounting, suspension
 /// pitch) assumed by the σ of the velocity pitch (rad): 0.5°.
-pub const PATH_PITCH_STD_RAD: f64 = 0.5 * std::f64::consts::PI / 180.0;
+pub const PATH_PITCH_STD_RAD: f64 = 0.5 * DEG;
 
 /// Floor of the roll σ (rad): 0.2° of unmodelled body roll even when driving straight.
-pub const ROLL_FLOOR_STD_RAD: f64 = 0.2 * std::f64::consts::PI / 180.0;
+pub const ROLL_FLOOR_STD_RAD: f64 = 0.2 * DEG;
 
 /// Body roll on the suspension per g of lateral acceleration assumed by the roll σ (rad/g): 5°.
-pub const SUSPENSION_ROLL_RAD_PER_G: f64 = 5.0 * std::f64::consts::PI / 180.0;
+pub const SUSPENSION_ROLL_RAD_PER_G: f64 = 5.0 * DEG;
 
 /// What [`align_in_motion`] needs, at one epoch of steady driving.
 #[derive(Debug, Clone, Copy, PartialEq)]

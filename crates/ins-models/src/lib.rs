@@ -2,7 +2,7 @@
 //!
 //! Navigation models for the navfuse framework: the WGS84 Earth model ([`earth`]), rotation
 //! utilities ([`rotation`]), the strapdown mechanization ([`mechanization`]) and the shared
-//! navigation data types ([`types`]).
+//! navigation data types ([`types`]), the unit factors ([`units`]).
 
 pub mod alignment;
 pub mod earth;
@@ -15,5 +15,6 @@ pub mod rotation;
 pub mod state;
 pub mod static_detector;
 pub mod types;
+pub mod units;
 
 pub use types::{Geodetic, GnssFix, ImuIncrement, Pva, ReferencePoint, SpeedSample};

@@ -106,9 +106,9 @@ impl ProcessModel<Ins> for Process {
 }
 
 fn noise() -> ImuNoise {
-    let deg_h = std::f64::consts::PI / 180.0 / 3600.0;
+    let deg_h = ins_models::units::DEG_PER_H;
     ImuNoise {
-        arw_rad_per_sqrt_s: Vector3::repeat(0.2 * std::f64::consts::PI / 180.0 / 60.0),
+        arw_rad_per_sqrt_s: Vector3::repeat(0.2 * ins_models::units::DEG_PER_SQRT_H),
         vrw_mps_per_sqrt_s: Vector3::repeat(0.2 / 60.0),
         gyro_bias_std_radps: Vector3::repeat(200.0 * deg_h),
         accel_bias_std_mps2: Vector3::repeat(1e-2),

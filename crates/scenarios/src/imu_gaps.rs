@@ -30,6 +30,7 @@ use estimator_core::{BlockId, Filter, FilterError};
 use ins_models::process::InsProcess;
 use ins_models::state::InsState;
 use ins_models::types::ImuIncrement;
+use ins_models::units::DEG;
 use nalgebra::Vector3;
 use serde::Serialize;
 
@@ -43,7 +44,7 @@ pub const COURSE_MIN_SPEED_MPS: f64 = 3.0;
 
 /// The heading is re-anchored on the course only when the velocity gives it to better than
 /// this (rad, 3°: σ_v,horizontal / speed).
-pub const MAX_COURSE_STD_RAD: f64 = 3.0 * std::f64::consts::PI / 180.0;
+pub const MAX_COURSE_STD_RAD: f64 = 3.0 * DEG;
 
 /// The vehicle motion a dropout leaves unmeasured: the deviation of the true acceleration and
 /// angular rate from the interpolated ones, each a first-order Gauss–Markov process per
@@ -73,11 +74,7 @@ impl UnmeasuredMotion {
     /// rate, 5 deg/s of yaw rate; τ = 5 s (a manoeuvre).
     pub const ROAD_VEHICLE: Self = Self {
         accel_std_ned_mps2: [1.0, 1.0, 0.3],
-        rate_std_ned_radps: [
-            0.3 * std::f64::consts::PI / 180.0,
-            0.3 * std::f64::consts::PI / 180.0,
-            5.0 * std::f64::consts::PI / 180.0,
-        ],
+        rate_std_ned_radps: [0.3 * DEG, 0.3 * DEG, 5.0 * DEG],
         corr_time_s: 5.0,
     };
 

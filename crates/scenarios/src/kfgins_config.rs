@@ -16,7 +16,7 @@ use ins_models::types::Geodetic;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
-const DEG: f64 = std::f64::consts::PI / 180.0;
+use ins_models::units::{DEG, DEG_PER_H, DEG_PER_SQRT_H};
 
 /// IMU noise block `imunoise` (KF-GINS units).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -376,7 +376,7 @@ impl KfginsConfig {
 
     /// Angular random walk (rad/√s): arw·(π/180)/60.
     pub fn arw_rad_per_sqrt_s(&self) -> Vector3<f64> {
-        Vector3::from(self.imunoise.arw) * (DEG / 60.0)
+        Vector3::from(self.imunoise.arw) * DEG_PER_SQRT_H
     }
 
     /// Velocity random walk (m/s/√s): vrw/60.
@@ -453,7 +453,7 @@ impl KfginsConfig {
 }
 
 fn deg_per_h_to_radps() -> f64 {
-    DEG / 3600.0
+    DEG_PER_H
 }
 
 /// 1-based line of the first top-level or nested `key:` in `text` (best effort).
@@ -581,9 +581,9 @@ antlever:  [ 0.136, -0.301, -0.184 ]
         assert_eq!(c.antlever, [0.136, -0.301, -0.184]);
         assert!(c.initbgstd.is_none());
         let eps = 1e-15;
-        assert!((c.arw_rad_per_sqrt_s().x - 0.003 * DEG / 60.0).abs() < eps);
+        assert!((c.arw_rad_per_sqrt_s().x - 0.003 * DEG_PER_SQRT_H).abs() < eps);
         assert!((c.vrw_mps_per_sqrt_s().y - 0.0005).abs() < eps);
-        assert!((c.gyr_bias_std_radps().z - 0.027 * DEG / 3600.0).abs() < eps);
+        assert!((c.gyr_bias_std_radps().z - 0.027 * DEG_PER_H).abs() < eps);
         assert!((c.acc_bias_std_mps2().x - 15.0e-5).abs() < eps);
         assert!((c.gyr_scale_std().x - 300e-6).abs() < eps);
         assert_eq!(c.corr_time_s(), 4.0 * 3600.0);
@@ -597,7 +597,7 @@ antlever:  [ 0.136, -0.301, -0.184 ]
         let with = EXAMPLE.replace("#initbgstd: [ 1, 1, 1 ]", "initbgstd: [ 1, 2, 3 ]");
         let (c, _) = parse(&with).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(c.initbgstd, Some([1.0, 2.0, 3.0]));
-        assert!((c.init_gyr_bias_std_radps().y - 2.0 * DEG / 3600.0).abs() < eps);
+        assert!((c.init_gyr_bias_std_radps().y - 2.0 * DEG_PER_H).abs() < eps);
     }
 
     /// KF-GINS reads `imudatarate` as an integer: a written configuration must say `200`, not

@@ -33,18 +33,9 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
-/// Degrees → radians.
-pub const DEG: f64 = std::f64::consts::PI / 180.0;
-/// deg/√h → rad/√s.
-pub const DEG_PER_SQRT_H: f64 = DEG / 60.0;
-/// m/s/√h → m/s/√s.
-pub const MPS_PER_SQRT_H: f64 = 1.0 / 60.0;
-/// deg/h → rad/s.
-pub const DEG_PER_H: f64 = DEG / 3600.0;
-/// mGal → m/s².
-pub const MGAL: f64 = 1e-5;
-/// ppm → 1.
-pub const PPM: f64 = 1e-6;
+/// The unit factors (degrees, deg/√h, m/s/√h, deg/h, mGal, ppm → SI), defined once in
+/// [`ins_models::units`].
+pub use ins_models::units::{DEG, DEG_PER_H, DEG_PER_SQRT_H, MGAL, MPS_PER_SQRT_H, PPM};
 
 /// Options of one run.
 #[derive(Default)]

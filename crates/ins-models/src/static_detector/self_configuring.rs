@@ -609,11 +609,11 @@ mod tests {
     use crate::rng::Rng;
 
     fn noise(arw_deg_sqrt_h: f64, vrw: f64) -> ImuNoise {
-        let k = std::f64::consts::PI / 180.0 / 60.0;
+        let k = crate::units::DEG_PER_SQRT_H;
         ImuNoise {
             arw_rad_per_sqrt_s: Vector3::repeat(arw_deg_sqrt_h * k),
             vrw_mps_per_sqrt_s: Vector3::repeat(vrw / 60.0),
-            gyro_bias_std_radps: Vector3::repeat(10.0 / 3600.0 * std::f64::consts::PI / 180.0),
+            gyro_bias_std_radps: Vector3::repeat(10.0 * crate::units::DEG_PER_H),
             accel_bias_std_mps2: Vector3::repeat(5e-3),
             gyro_scale_std: Vector3::repeat(5e-4),
             accel_scale_std: Vector3::repeat(5e-4),

@@ -55,8 +55,8 @@ impl OutputUnit {
     pub fn scale(self) -> f64 {
         match self {
             OutputUnit::Metre | OutputUnit::MetrePerSecond | OutputUnit::Second | OutputUnit::Unitless => 1.0,
-            OutputUnit::RadianAsDeg => 180.0 / std::f64::consts::PI,
-            OutputUnit::RadPerSecAsDegPerHour => 180.0 / std::f64::consts::PI * 3600.0,
+            OutputUnit::RadianAsDeg => ins_models::units::DEG_PER_RAD,
+            OutputUnit::RadPerSecAsDegPerHour => ins_models::units::DEG_PER_RAD * 3600.0,
             OutputUnit::MPerS2AsMilliGal => 1e5,
             OutputUnit::UnitlessAsPpm => 1e6,
         }

@@ -5,7 +5,7 @@ use ins_models::types::{Geodetic, Pva};
 use nalgebra::{UnitQuaternion, Vector3};
 use std::f64::consts::PI;
 
-const DEG_PER_H: f64 = PI / 180.0 / 3600.0;
+use ins_models::units::DEG_PER_H;
 
 fn pva(i: usize) -> Pva {
     let k = i as f64;

@@ -28,7 +28,7 @@ struct PosMap {
 fn angle_to_deg(u: Option<AngleUnit>) -> f64 {
     match u.unwrap_or_default() {
         AngleUnit::Deg => 1.0,
-        AngleUnit::Rad => 180.0 / std::f64::consts::PI,
+        AngleUnit::Rad => ins_models::units::DEG_PER_RAD,
     }
 }
 

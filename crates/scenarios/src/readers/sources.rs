@@ -60,7 +60,7 @@ impl GyroUnit {
     pub fn to_si(self) -> f64 {
         match self {
             Self::RadPerS | Self::Rad => 1.0,
-            Self::DegPerS | Self::Deg => std::f64::consts::PI / 180.0,
+            Self::DegPerS | Self::Deg => ins_models::units::DEG,
         }
     }
     /// True for rate units.
@@ -198,7 +198,7 @@ impl AngleUnit {
     /// Multiplier to radians.
     pub fn to_rad(self) -> f64 {
         match self {
-            Self::Deg => std::f64::consts::PI / 180.0,
+            Self::Deg => ins_models::units::DEG,
             Self::Rad => 1.0,
         }
     }

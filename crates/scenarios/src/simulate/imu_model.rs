@@ -18,7 +18,7 @@ use serde::{Deserialize, Serialize};
 use super::rng::Rng;
 use super::SimError;
 
-const DEG: f64 = std::f64::consts::PI / 180.0;
+use ins_models::units::{DEG_PER_H, DEG_PER_SQRT_H, MGAL, MPS_PER_SQRT_H};
 
 /// IMU error parameters, in the units of the key names (those of the scenario `imu_model`
 /// and of KF-GINS `imunoise`).
@@ -217,10 +217,10 @@ impl ImuErrorModel {
     pub fn new(p: &ImuErrorParams, seed: u64) -> Self {
         let v = |a: [f64; 3], k: f64| Vector3::from(a) * k;
         let si = Si {
-            arw: v(p.arw_deg_per_sqrt_h, DEG / 60.0),
-            vrw: v(p.vrw_m_per_s_per_sqrt_h, 1.0 / 60.0),
-            gb: v(p.gyro_bias_std_deg_per_h, DEG / 3600.0),
-            ab: v(p.accel_bias_std_mgal, 1e-5),
+            arw: v(p.arw_deg_per_sqrt_h, DEG_PER_SQRT_H),
+            vrw: v(p.vrw_m_per_s_per_sqrt_h, MPS_PER_SQRT_H),
+            gb: v(p.gyro_bias_std_deg_per_h, DEG_PER_H),
+            ab: v(p.accel_bias_std_mgal, MGAL),
             tau_s: p.corr_time_h * 3600.0,
         };
         let mut rng = Rng::new(seed, 1);

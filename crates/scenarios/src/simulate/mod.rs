@@ -523,7 +523,7 @@ pub fn simulate(cfg: &SimulationConfig, out_dir: &Path) -> Result<SimulationOutp
     let kfgins_config_path = writer::write_kfgins_config(cfg, &params, &first, out_dir)?;
     let scenario_path = writer::write_scenario(cfg, &params, &first, out_dir)?;
 
-    const DEG_PER_H: f64 = std::f64::consts::PI / 180.0 / 3600.0;
+    use ins_models::units::DEG_PER_H;
     Ok(SimulationOutput {
         dir: out_dir.to_path_buf(),
         imu_path,

@@ -44,7 +44,7 @@ pub const NAVFUSE_OUTPUT_DIR: &str = "navfuse-output";
 pub const IMU_ERRORS_HEADER: &str =
     "# t_sow bg_x bg_y bg_z [deg/h] ba_x ba_y ba_z [mGal] sg_x sg_y sg_z [ppm] sa_x sa_y sa_z [ppm]";
 
-const DEG_PER_H: f64 = std::f64::consts::PI / 180.0 / 3600.0;
+use ins_models::units::DEG_PER_H;
 
 /// A buffered text file with a reused line buffer and errors naming the file.
 #[derive(Debug)]
