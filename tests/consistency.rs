@@ -31,10 +31,9 @@ use navfuse::ins::earth::ned_difference;
 use navfuse::ins::rotation::{euler_to_quaternion, quaternion_to_rotvec};
 use navfuse::scenarios::evaluation::{read_nav_solution, read_nav_std, NavEpoch};
 use navfuse::scenarios::outages::OutageSchedule;
-use navfuse::scenarios::simulate::gnss_model::GnssConfig;
-use navfuse::scenarios::simulate::imu_model::{ImuConfig, ImuGrade};
 use navfuse::scenarios::simulate::rng::Rng;
-use navfuse::scenarios::simulate::trajectory::{Segment, TrajectoryConfig};
+use navfuse::scenarios::simulate::test_drives::TestDrive;
+use navfuse::scenarios::simulate::trajectory::Segment;
 use navfuse::scenarios::simulate::vibration::VibrationConfig;
 use navfuse::scenarios::simulate::{simulate, InitialStdConfig, SimulationConfig};
 use navfuse::scenarios::{self, RunOptions, RunSummary};
@@ -43,47 +42,25 @@ use std::path::Path;
 
 fn drive(seed: u64) -> SimulationConfig {
     use Segment::*;
-    SimulationConfig {
-        name: Some(format!("consistency-{seed}")),
-        seed,
-        gps_week: 2300,
-        start_sow_s: 345_600.0,
-        trajectory: TrajectoryConfig {
-            start_lat_lon_deg_h_m: [30.527_984, 114.355_671, 28.0],
-            initial_heading_deg: 30.0,
-            initial_speed_mps: 0.0,
-            ramp_s: 1.0,
-            segments: vec![
-                Static { duration_s: 20.0 },
-                Accelerate { duration_s: 12.0, accel_mps2: 1.0 },
-                Cruise { duration_s: 25.0 },
-                Turn { duration_s: 30.0, yaw_rate_deg_per_s: 3.0 },
-                Cruise { duration_s: 20.0 },
-                Stop { duration_s: 20.0, brake_s: Some(6.0) },
-                Accelerate { duration_s: 10.0, accel_mps2: 1.0 },
-                Turn { duration_s: 30.0, yaw_rate_deg_per_s: -3.0 },
-                Climb { duration_s: 20.0, grade: 0.04 },
-                Stop { duration_s: 18.0, brake_s: Some(6.0) },
-            ],
-        },
-        imu: ImuConfig { rate_hz: 100.0, grade: Some(ImuGrade::Icm20602), params: None },
-        gnss: Some(GnssConfig {
-            rate_hz: 1.0,
-            pos_std_ned_m: [0.3, 0.3, 0.6],
-            lever_arm_m: [0.5, 0.0, -1.2],
-            outages_start_duration_s: Vec::new(),
-            outliers: None,
-            latency_s: 0.0,
-        }),
-        odometer: None,
-        vibration: None,
-        truth_rate_hz: 10.0,
-        initial_std: InitialStdConfig {
+    let segments = vec![
+        Static { duration_s: 20.0 },
+        Accelerate { duration_s: 12.0, accel_mps2: 1.0 },
+        Cruise { duration_s: 25.0 },
+        Turn { duration_s: 30.0, yaw_rate_deg_per_s: 3.0 },
+        Cruise { duration_s: 20.0 },
+        Stop { duration_s: 20.0, brake_s: Some(6.0) },
+        Accelerate { duration_s: 10.0, accel_mps2: 1.0 },
+        Turn { duration_s: 30.0, yaw_rate_deg_per_s: -3.0 },
+        Climb { duration_s: 20.0, grade: 0.04 },
+        Stop { duration_s: 18.0, brake_s: Some(6.0) },
+    ];
+    TestDrive::new(format!("consistency-{seed}"), seed, segments)
+        .initial_std(InitialStdConfig {
             position_ned_m: [0.3, 0.3, 0.6],
             velocity_ned_mps: [0.05; 3],
             attitude_rpy_deg: [0.2, 0.2, 1.0],
-        },
-    }
+        })
+        .build()
 }
 
 #[derive(Clone, Copy, PartialEq)]

@@ -128,10 +128,9 @@ fn the_issue_repro_lines_8001_to_8010_deleted() {
 
 #[test]
 fn a_5s_gap_in_kfgins_increments_is_bridged() {
-    use scenarios::simulate::{simulate, SimulationConfig};
+    use scenarios::simulate::{simulate, test_drives::builtin_cut};
     let dir = tempfile::tempdir().unwrap();
-    let mut cfg = SimulationConfig::icm20602_drive_1800s();
-    cfg.trajectory.segments.truncate(9);
+    let cfg = builtin_cut(9, &[]);
     let sim = simulate(&cfg, dir.path()).unwrap();
     let run = |gap: Option<(f64, f64)>| {
         if let Some((t0, len)) = gap {

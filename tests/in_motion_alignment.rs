@@ -20,10 +20,10 @@ use navfuse::core::chi2;
 use navfuse::ins::earth::ned_difference;
 use navfuse::ins::rotation::{euler_to_quaternion, quaternion_to_rotvec};
 use navfuse::scenarios::evaluation::{read_nav_solution, read_nav_std, NavEpoch, NavStdEpoch};
-use navfuse::scenarios::simulate::gnss_model::GnssConfig;
-use navfuse::scenarios::simulate::imu_model::{ImuConfig, ImuGrade};
-use navfuse::scenarios::simulate::trajectory::{Segment, TrajectoryConfig};
-use navfuse::scenarios::simulate::{simulate, InitialStdConfig, SimulationConfig};
+use navfuse::scenarios::simulate::imu_model::ImuGrade;
+use navfuse::scenarios::simulate::test_drives::TestDrive;
+use navfuse::scenarios::simulate::trajectory::Segment;
+use navfuse::scenarios::simulate::{simulate, SimulationConfig};
 use navfuse::scenarios::{self, RunOptions};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -53,32 +53,11 @@ fn drive(grade: ImuGrade, v0_mps: f64, stop_and_go: bool, seed: u64) -> Simulati
         Accelerate { duration_s: 10.0, accel_mps2: -0.3 },
         Cruise { duration_s: 45.0 },
     ]);
-    SimulationConfig {
-        name: Some(format!("in-motion-{grade:?}-{v0_mps}")),
-        seed,
-        gps_week: 2300,
-        start_sow_s: 345_600.0,
-        trajectory: TrajectoryConfig {
-            start_lat_lon_deg_h_m: [30.527_984, 114.355_671, 28.0],
-            initial_heading_deg: 120.0,
-            initial_speed_mps: v0_mps,
-            ramp_s: 1.0,
-            segments,
-        },
-        imu: ImuConfig { rate_hz: 100.0, grade: Some(grade), params: None },
-        gnss: Some(GnssConfig {
-            rate_hz: 1.0,
-            pos_std_ned_m: [0.3, 0.3, 0.6],
-            lever_arm_m: [0.5, 0.0, -1.2],
-            outages_start_duration_s: Vec::new(),
-            outliers: None,
-            latency_s: 0.0,
-        }),
-        odometer: None,
-        vibration: None,
-        truth_rate_hz: 10.0,
-        initial_std: InitialStdConfig::default(),
-    }
+    TestDrive::new(format!("in-motion-{grade:?}-{v0_mps}"), seed, segments)
+        .imu(grade, 100.0)
+        .heading_deg(120.0)
+        .initial_speed_mps(v0_mps)
+        .build()
 }
 
 /// The simulator's scenario with `initial.mode: auto`, no initial state and no reference.

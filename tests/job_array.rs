@@ -4,8 +4,9 @@
 //! same table and `batch_summary.json` rows as `navfuse batch` on the 8 at once (wall times
 //! aside). Short drives (140 s), so that it runs in CI without the recorded data.
 
+use navfuse::scenarios::simulate::simulate;
+use navfuse::scenarios::simulate::test_drives::builtin_cut;
 use navfuse::scenarios::simulate::trajectory::Segment;
-use navfuse::scenarios::simulate::{simulate, SimulationConfig};
 use std::path::Path;
 use std::process::Command;
 
@@ -35,11 +36,9 @@ fn drives(dir: &Path) -> Vec<String> {
     let mut list = String::from("# eight simulated drives\n\n");
     let mut files = Vec::new();
     for k in 0..JOBS {
-        let mut cfg = SimulationConfig::icm20602_drive_1800s();
-        cfg.seed = 100 + k as u64;
         // 60 s static, 12 s accelerating, 60 s cruise, a stop (140 s).
-        cfg.trajectory.segments.truncate(3);
-        cfg.trajectory.segments.push(Segment::Stop { duration_s: 8.0, brake_s: Some(6.0) });
+        let mut cfg = builtin_cut(3, &[Segment::Stop { duration_s: 8.0, brake_s: Some(6.0) }]);
+        cfg.seed = 100 + k as u64;
         let sub = dir.join(format!("drive-{k}"));
         let sim = simulate(&cfg, &sub).unwrap_or_else(|e| panic!("{e}"));
         assert!(sim.scenario_path.ends_with("scenario.yaml"));

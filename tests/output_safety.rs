@@ -6,6 +6,7 @@
 //! Every case checks that no input changed.
 
 use navfuse::scenarios;
+use scenarios::simulate::test_drives::builtin_cut;
 use scenarios::simulate::trajectory::Segment;
 use scenarios::simulate::{simulate, SimulationConfig};
 use std::path::{Path, PathBuf};
@@ -18,10 +19,7 @@ const DRIVE_FILES: [&str; 4] = ["imu.txt", "gnss.txt", "truth.nav", "odo.txt"];
 /// The built-in drive cut after `keep` segments (the first one is the 60 s static alignment,
 /// the tenth a stop), then 5 s at rest.
 fn drive_config(keep: usize) -> SimulationConfig {
-    let mut cfg = SimulationConfig::icm20602_drive_1800s();
-    cfg.trajectory.segments.truncate(keep);
-    cfg.trajectory.segments.push(Segment::Static { duration_s: 5.0 });
-    cfg
+    builtin_cut(keep, &[Segment::Static { duration_s: 5.0 }])
 }
 
 /// A simulated drive of about 400 s at 200 Hz (≈ 80 000 IMU epochs), made once per test

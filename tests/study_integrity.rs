@@ -6,8 +6,9 @@
 //! On a short simulated drive: solution (a) is its clean scenario, (b) the same scenario with a
 //! copy of the GNSS file whose fixes alternate ±1 km north from +100 s (gated, so rejected).
 
+use navfuse::scenarios::simulate::simulate;
+use navfuse::scenarios::simulate::test_drives::builtin_cut;
 use navfuse::scenarios::simulate::trajectory::Segment;
-use navfuse::scenarios::simulate::{simulate, SimulationConfig};
 use std::path::Path;
 use std::process::Command;
 
@@ -16,10 +17,8 @@ const DEG_PER_M_NORTH: f64 = navfuse::ins::units::DEG_PER_RAD / 6_335_000.0;
 
 /// The study in `dir`: the drive, the clean and the faulty scenario, `study.yaml`.
 fn write_study(dir: &Path) -> std::path::PathBuf {
-    let mut cfg = SimulationConfig::icm20602_drive_1800s();
     // 60 s static, 12 s accelerating, 60 s cruise, 30 s turn, 90 s cruise, a stop: 260 s.
-    cfg.trajectory.segments.truncate(5);
-    cfg.trajectory.segments.push(Segment::Stop { duration_s: 8.0, brake_s: Some(6.0) });
+    let cfg = builtin_cut(5, &[Segment::Stop { duration_s: 8.0, brake_s: Some(6.0) }]);
     let sim = simulate(&cfg, dir).unwrap_or_else(|e| panic!("{e}"));
     let t0 = cfg.start_sow_s;
     let gnss = std::fs::read_to_string(dir.join("gnss.txt")).unwrap_or_else(|e| panic!("{e}"));

@@ -31,6 +31,7 @@ pub mod imu_model;
 /// The seeded noise generator (shared with the tests of `ins_models`).
 pub use ins_models::rng;
 pub mod stops_drive;
+pub mod test_drives;
 pub mod trajectory;
 pub mod vibration;
 pub mod writer;

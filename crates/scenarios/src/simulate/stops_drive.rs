@@ -3,11 +3,11 @@
 //! 0.6–1.5 m/s², turns between the stops, and the body vibration of a real car (idle shake at
 //! rest, road vibration while driving), so that a smooth cruise is not rest for the IMU.
 
-use super::gnss_model::GnssConfig;
-use super::imu_model::{ImuConfig, ImuGrade};
-use super::trajectory::{Segment, TrajectoryConfig};
+use super::imu_model::ImuGrade;
+use super::test_drives::TestDrive;
+use super::trajectory::Segment;
 use super::vibration::VibrationConfig;
-use super::{InitialStdConfig, SimulationConfig};
+use super::SimulationConfig;
 
 /// One stop of [`stop_and_go_drive`]: the speed before it, the braking time and the time at
 /// rest, then the acceleration of the start.
@@ -37,36 +37,16 @@ pub fn stop_and_go_drive(grade: ImuGrade, rate_hz: f64, seed: u64) -> Simulation
         segments.push(Segment::Cruise { duration_s: 40.0 });
         segments.push(Segment::Stop { duration_s: brake + rest, brake_s: Some(brake) });
     }
-    SimulationConfig {
-        name: Some(format!("sim-stop-and-go-{grade:?}").to_lowercase()),
-        seed,
-        gps_week: 2300,
-        start_sow_s: 345_600.0,
-        trajectory: TrajectoryConfig {
-            start_lat_lon_deg_h_m: [30.527_984, 114.355_671, 28.0],
-            initial_heading_deg: 30.0,
-            initial_speed_mps: 0.0,
-            ramp_s: 1.0,
-            segments,
-        },
-        imu: ImuConfig { rate_hz, grade: Some(grade), params: None },
-        gnss: Some(GnssConfig {
-            rate_hz: 1.0,
-            pos_std_ned_m: [0.3, 0.3, 0.6],
-            lever_arm_m: [0.0, 0.0, 0.0],
-            outages_start_duration_s: Vec::new(),
-            outliers: None,
-            latency_s: 0.0,
-        }),
-        odometer: None,
-        vibration: Some(VibrationConfig {
-            moving_lateral_vertical_rms_mps: [0.03, 0.02],
-            rest_rms_mps: 0.0005,
-            band_hz: [2.0, 12.0],
-        }),
-        truth_rate_hz: 10.0,
-        initial_std: InitialStdConfig::default(),
-    }
+    let mut cfg = TestDrive::new(format!("sim-stop-and-go-{grade:?}").to_lowercase(), seed, segments)
+        .imu(grade, rate_hz)
+        .lever_arm_m([0.0; 3])
+        .build();
+    cfg.vibration = Some(VibrationConfig {
+        moving_lateral_vertical_rms_mps: [0.03, 0.02],
+        rest_rms_mps: 0.0005,
+        band_hz: [2.0, 12.0],
+    });
+    cfg
 }
 
 /// The times (s from the start of the trajectory) at which the vehicle starts to move again

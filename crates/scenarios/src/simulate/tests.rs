@@ -1,8 +1,9 @@
 //! Tests of the simulator: exactness against the mechanization, determinism, noise
 //! statistics, outages, and the generated scenario end to end.
 
-use super::gnss_model::{antenna_position, GnssConfig, OdometerConfig, OutlierConfig};
-use super::imu_model::{ImuConfig, ImuGrade};
+use super::gnss_model::{antenna_position, OutlierConfig};
+use super::imu_model::ImuGrade;
+use super::test_drives::TestDrive;
 use super::trajectory::{Segment, TrajectoryConfig};
 use super::*;
 use ins_models::earth::{ned_difference, radii};
@@ -46,44 +47,25 @@ fn drive_600s() -> TrajectoryConfig {
 
 fn short_config(seed: u64) -> SimulationConfig {
     use Segment::*;
-    SimulationConfig {
-        name: Some("sim-test".into()),
-        seed,
-        gps_week: 2300,
-        start_sow_s: 100_000.0,
-        trajectory: TrajectoryConfig {
-            start_lat_lon_deg_h_m: [30.5, 114.3, 20.0],
-            initial_heading_deg: -30.0,
-            initial_speed_mps: 0.0,
-            ramp_s: 1.0,
-            segments: vec![
-                Static { duration_s: 30.0 },
-                Accelerate { duration_s: 10.0, accel_mps2: 1.2 },
-                Cruise { duration_s: 30.0 },
-                Turn { duration_s: 30.0, yaw_rate_deg_per_s: 3.0 },
-                Cruise { duration_s: 40.0 },
-                Climb { duration_s: 30.0, grade: 0.05 },
-                Turn { duration_s: 45.0, yaw_rate_deg_per_s: -2.0 },
-                Stop { duration_s: 20.0, brake_s: Some(6.0) },
-                Accelerate { duration_s: 10.0, accel_mps2: 1.0 },
-                Turn { duration_s: 20.0, yaw_rate_deg_per_s: 4.5 },
-                Cruise { duration_s: 35.0 },
-            ],
-        },
-        imu: ImuConfig { rate_hz: 100.0, grade: Some(ImuGrade::Icm20602), params: None },
-        gnss: Some(GnssConfig {
-            rate_hz: 1.0,
-            pos_std_ned_m: [0.3, 0.3, 0.6],
-            lever_arm_m: [0.0, 0.0, -1.0],
-            outages_start_duration_s: vec![],
-            outliers: None,
-            latency_s: 0.0,
-        }),
-        odometer: Some(OdometerConfig { rate_hz: 10.0, speed_std_mps: 0.05 }),
-        vibration: None,
-        truth_rate_hz: 10.0,
-        initial_std: InitialStdConfig::default(),
-    }
+    let segments = vec![
+        Static { duration_s: 30.0 },
+        Accelerate { duration_s: 10.0, accel_mps2: 1.2 },
+        Cruise { duration_s: 30.0 },
+        Turn { duration_s: 30.0, yaw_rate_deg_per_s: 3.0 },
+        Cruise { duration_s: 40.0 },
+        Climb { duration_s: 30.0, grade: 0.05 },
+        Turn { duration_s: 45.0, yaw_rate_deg_per_s: -2.0 },
+        Stop { duration_s: 20.0, brake_s: Some(6.0) },
+        Accelerate { duration_s: 10.0, accel_mps2: 1.0 },
+        Turn { duration_s: 20.0, yaw_rate_deg_per_s: 4.5 },
+        Cruise { duration_s: 35.0 },
+    ];
+    TestDrive::new("sim-test", seed, segments)
+        .start([30.5, 114.3, 20.0], 100_000.0)
+        .heading_deg(-30.0)
+        .lever_arm_m([0.0, 0.0, -1.0])
+        .odometer(10.0, 0.05)
+        .build()
 }
 
 fn read_columns(path: &Path) -> Vec<Vec<f64>> {
