@@ -66,7 +66,6 @@ fn rows(dir: &Path, out: &str) -> Vec<serde_json::Value> {
     let path = dir.join(out).join("batch_summary.json");
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{e}"));
     let v: serde_json::Value = serde_json::from_str(&text).unwrap_or_else(|e| panic!("{e}"));
-    let prefix = out;
     v["rows"]
         .as_array()
         .unwrap_or_else(|| panic!("no rows: {v}"))
@@ -74,7 +73,7 @@ fn rows(dir: &Path, out: &str) -> Vec<serde_json::Value> {
         .map(|r| {
             let mut r = r.clone();
             r["wall_time_s"] = serde_json::Value::Null;
-            let d = r["output_dir"].as_str().unwrap_or_default().replacen(&prefix, "OUT", 1);
+            let d = r["output_dir"].as_str().unwrap_or_default().replacen(out, "OUT", 1);
             r["output_dir"] = d.into();
             r
         })
