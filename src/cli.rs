@@ -27,7 +27,7 @@ struct Cli {
     #[arg(long, global = true, value_name = "DIR")]
     data_dir: Option<PathBuf>,
     /// Exit 0 even when the integrity monitor finds the solution untrustworthy (`run`, the
-    /// default run, `batch`); `summary.json` says so either way.
+    /// default run, `batch`, `study`); `summary.json` says so either way.
     #[arg(long, global = true)]
     allow_degraded: bool,
 }
@@ -100,14 +100,24 @@ enum Command {
     /// print a combined table and write OUT/batch_summary.json.
     Batch {
         /// Scenario (.yaml) or KF-GINS configuration files.
-        #[arg(required = true)]
+        #[arg(required_unless_present_any = ["list", "merge"], conflicts_with_all = ["list", "merge"])]
         files: Vec<PathBuf>,
         /// Output directory of the batch.
-        #[arg(long)]
-        out: PathBuf,
+        #[arg(long, required_unless_present = "merge", conflicts_with = "merge")]
+        out: Option<PathBuf>,
         /// Worker threads (default: one per core).
         #[arg(long)]
         threads: Option<usize>,
+        /// A job list: one scenario path a line, relative to the list file, `#` comments.
+        #[arg(long, value_name = "FILE")]
+        list: Option<PathBuf>,
+        /// Run only job N of the list (0-based) and write OUT/parts/part-N.json (default: from
+        /// SLURM_ARRAY_TASK_ID, JOB_COMPLETION_INDEX or AWS_BATCH_JOB_ARRAY_INDEX; none: all jobs).
+        #[arg(long, value_name = "N", requires = "list")]
+        index: Option<usize>,
+        /// Build the table and batch_summary.json of DIR from its job parts (DIR/parts/).
+        #[arg(long, value_name = "DIR", conflicts_with = "list")]
+        merge: Option<PathBuf>,
     },
 }
 
@@ -157,14 +167,15 @@ fn dispatch(cli: Cli) -> Result<(), ScenarioError> {
                 let m = row.full.navfuse.as_ref();
                 let o = row.outages.outages.as_ref().and_then(|o| o.max_horizontal_m);
                 println!(
-                    "  {:<40} horizontal RMSE {}  outage max drift mean {}",
+                    "  {:<40} horizontal RMSE {}  outage max drift mean {}  {}",
                     row.label,
                     m.map(|m| format!("{:7.3} m", m.horizontal_rmse_m)).unwrap_or_else(|| "      -".into()),
                     o.map(|o| format!("{:7.3} m", o.mean)).unwrap_or_else(|| "      -".into()),
+                    row.integrity_label(),
                 );
             }
             println!("  report: {}", report.markdown_path.display());
-            Ok(())
+            refuse_untrusted(report.untrusted_cause(), cli.allow_degraded)
         }
         Some(Command::Simulate { config, out, seed, force }) => {
             use navfuse::scenarios::simulate::{simulate, SimulationConfig};
@@ -194,8 +205,25 @@ fn dispatch(cli: Cli) -> Result<(), ScenarioError> {
             }
             Ok(())
         }
-        Some(Command::Batch { files, out, threads }) => {
-            let report = scenarios::batch::run_batch_with(&files, &out, threads, cli.allow_degraded)?;
+        Some(Command::Batch { files, out, threads, list, index, merge }) => {
+            use scenarios::job_array::{merge_parts, run_list, ListRun};
+            let out = out.or_else(|| merge.clone()).unwrap_or_default();
+            let report = match (&merge, &list) {
+                (Some(dir), _) => merge_parts(dir)?,
+                (None, Some(l)) => match run_list(l, index, &out, threads, cli.allow_degraded)? {
+                    ListRun::All(report) => report,
+                    ListRun::Job(part, from) => {
+                        println!(
+                            "navfuse batch: job {} of {} ({from}): {}",
+                            part.index, part.jobs, part.row.input
+                        );
+                        let path = scenarios::job_array::part_path(&out, part.index);
+                        println!("  part: {}", path.display());
+                        return part.row.error.map_or(Ok(()), |e| Err(ScenarioError::Other(e)));
+                    }
+                },
+                (None, None) => scenarios::batch::run_batch_with(&files, &out, threads, cli.allow_degraded)?,
+            };
             print!("{}", scenarios::batch::summary_table(&report));
             println!("  summary: {}", report.summary_path);
             match report.failures() {
@@ -248,9 +276,14 @@ fn default_run(allow_degraded: bool) -> Result<(), ScenarioError> {
 /// folder that is removed afterwards, run with its scenario into [`SIMULATED_DEFAULT_OUT`].
 fn simulated_default_run(allow_degraded: bool) -> Result<(), ScenarioError> {
     use navfuse::scenarios::simulate::{simulate, SimulationConfig};
-    let tmp = TempDir::new("navfuse-simulated-drive")?;
+    let tmp = tempfile::Builder::new().prefix("navfuse-simulated-drive-").tempdir().map_err(|e| {
+        ScenarioError::Io {
+            file: std::env::temp_dir(),
+            message: format!("cannot create a temporary folder: {e}"),
+        }
+    })?;
     let cfg = SimulationConfig::icm20602_drive_1800s();
-    let o = simulate(&cfg, &tmp.0).map_err(|e| ScenarioError::Other(e.to_string()))?;
+    let o = simulate(&cfg, tmp.path()).map_err(|e| ScenarioError::Other(e.to_string()))?;
     println!(
         "navfuse: simulated drive ({:.0} s, {} IMU samples at {} Hz, {} GNSS epochs, seed {}) in {}",
         o.duration_s,
@@ -258,36 +291,12 @@ fn simulated_default_run(allow_degraded: bool) -> Result<(), ScenarioError> {
         cfg.imu.rate_hz,
         o.gnss_epochs,
         cfg.seed,
-        tmp.0.display()
+        tmp.path().display()
     );
     let (loaded, warnings) = load_any(&o.scenario_path)?;
     let summary = run_with_progress(&loaded, Some(PathBuf::from(SIMULATED_DEFAULT_OUT)), None, &warnings)?;
     print_summary(&summary);
     exit_policy(&summary, allow_degraded)
-}
-
-/// A temporary folder of this process, removed when dropped.
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(prefix: &str) -> Result<Self, ScenarioError> {
-        let nanos = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map(|d| d.subsec_nanos())
-            .unwrap_or(0);
-        let dir = std::env::temp_dir().join(format!("{prefix}-{}-{nanos}", std::process::id()));
-        std::fs::create_dir(&dir).map_err(|e| ScenarioError::Io {
-            file: dir.clone(),
-            message: format!("cannot create a temporary folder: {e}"),
-        })?;
-        Ok(Self(dir))
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
 }
 
 /// Loads a navfuse scenario or a KF-GINS configuration.
@@ -396,7 +405,12 @@ fn print_summary(s: &RunSummary) {
 /// A run whose solution cannot be trusted fails with the monitor's one-line cause, unless
 /// `--allow-degraded`.
 fn exit_policy(s: &RunSummary, allow_degraded: bool) -> Result<(), ScenarioError> {
-    match &s.integrity.cause {
+    refuse_untrusted(s.integrity.cause.clone(), allow_degraded)
+}
+
+/// [`exit_policy`] on a one-line cause (a run's, or a study's over its runs).
+fn refuse_untrusted(cause: Option<String>, allow_degraded: bool) -> Result<(), ScenarioError> {
+    match &cause {
         Some(c) if !allow_degraded => {
             Err(ScenarioError::Other(format!("{c} (the outputs are written; --allow-degraded to accept)")))
         }
