@@ -272,6 +272,27 @@ impl<S: ErrorState, P: ProcessModel<S>> Filter<S, P> {
         }
     }
 
+    /// Re-anchors state components: for each `(index, variance)` the row and column `index` of
+    /// the covariance are zeroed (the component no longer correlates with anything) and its
+    /// variance set to `variance` (e.g. a position re-initialised from a GNSS fix after an input
+    /// dropout). The pending accumulated propagation is applied first; a non-finite or negative
+    /// variance leaves the component untouched.
+    pub fn reset_components(&mut self, components: &[(usize, f64)]) {
+        self.flush_covariance();
+        let n = self.layout.dim();
+        let p = self.cov.matrix_mut();
+        for &(i, v) in components {
+            if i >= n || !v.is_finite() || v < 0.0 {
+                continue;
+            }
+            for j in 0..n {
+                p[(i, j)] = 0.0;
+                p[(j, i)] = 0.0;
+            }
+            p[(i, i)] = v;
+        }
+    }
+
     /// The recorded updates (empty unless [`FilterOptions::record_updates`]).
     pub fn records(&self) -> &[UpdateRecord] {
         &self.records

@@ -87,6 +87,18 @@ pub struct InMotionAlignment {
     pub pitch_from_accel_rad: f64,
 }
 
+/// The heading of a land vehicle from its velocity `v` (NED, m/s, 1σ `s` per axis): the course
+/// over ground ψ = atan2(v_E, v_N) (Groves 2013 §5.6.3) and its 1σ, first order,
+/// σ_ψ² = ((σ_N sin ψ)² + (σ_E cos ψ)²)/V² + [`COURSE_HEADING_STD_RAD`]² (∂ψ/∂v_N = −v_E/V²,
+/// ∂ψ/∂v_E = v_N/V², V the horizontal speed; infinite at V = 0).
+pub fn heading_from_course(v: &Vector3<f64>, s: &Vector3<f64>) -> (f64, f64) {
+    let vh = v.x.hypot(v.y);
+    let yaw = v.y.atan2(v.x);
+    let (sy, cy) = yaw.sin_cos();
+    let var = ((s.x * sy).powi(2) + (s.y * cy).powi(2)) / (vh * vh) + COURSE_HEADING_STD_RAD.powi(2);
+    (yaw, if vh > 0.0 { var.sqrt() } else { f64::INFINITY })
+}
+
 /// In-motion alignment of a land vehicle (module documentation for the equations).
 ///
 /// Errors: a non-finite input, a horizontal speed below `min_speed_mps`, or a specific force
@@ -137,10 +149,9 @@ pub fn align_in_motion(i: &InMotionInput, min_speed_mps: f64) -> Result<InMotion
     }
     let g = i.gravity_mps2;
     let s = &i.vel_std_mps;
-    // Heading: ∂ψ/∂v_N = −v_E/V², ∂ψ/∂v_E = v_N/V².
-    let yaw = v.y.atan2(v.x);
+    let (yaw, std_yaw) = heading_from_course(v, s);
+    let var_yaw = std_yaw * std_yaw;
     let (sy, cy) = yaw.sin_cos();
-    let var_yaw = ((s.x * sy).powi(2) + (s.y * cy).powi(2)) / (vh * vh) + COURSE_HEADING_STD_RAD.powi(2);
     // Flight-path angle: ∂γ/∂v_D = −V_h/|v|², ∂γ/∂V_h = v_D/|v|² (|v|² = V_h² + v_D²).
     let gamma = (-v.z).atan2(vh);
     let v2 = vh * vh + v.z * v.z;

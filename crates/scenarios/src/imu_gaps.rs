@@ -8,23 +8,25 @@
 //! - the gap is cut into n = ⌈gap / dt_nom⌉ equal sub-steps, each propagated by the filter with
 //!   the process noise of its real length (so the noise of the whole elapsed time is applied,
 //!   and measurements inside the gap are applied at their epochs);
-//! - the angular rate and specific force of each sub-step are interpolated linearly between
-//!   the mean rates of the last sample before the gap (Δθ/Δt, Δv/Δt) and of the first one
-//!   after it (both measured; at the sub-step's midpoint);
+//! - the angular rate and specific force of each sub-step of a short gap are interpolated
+//!   linearly between the mean rates of the last sample before the gap (Δθ/Δt, Δv/Δt) and of
+//!   the first one after it (both measured; at the sub-step's midpoint);
 //! - the motion inside any gap is unmeasured, so the covariance is inflated for it at every
 //!   sub-step (see [`UnmeasuredMotion`]; small for a short gap: +0.1 m/s over 0.1 s);
 //! - a gap longer than `time.max_imu_gap_s` (default [`DEFAULT_MAX_GAP_FACTOR`] × the nominal
 //!   interval) is a **dropout**: the same coasting, and in addition the static detector is
-//!   not fed and its flag is cleared (no ZUPT/ZARU on a guess), the GNSS fixes — accepted with
-//!   the inflated covariance — re-anchor position and velocity (the first GNSS position update
-//!   applied after the gap start is recorded), and, when the vehicle moves faster than
-//!   [`COURSE_MIN_SPEED_MPS`] at the end of the gap with a velocity that fixes the course to
-//!   [`MAX_COURSE_STD_RAD`], the heading is re-anchored on the course
-//!   over ground of that velocity (a land vehicle moves along its forward axis, the
-//!   non-holonomic assumption; the inflated heading variance is kept).
+//!   not fed and its flag is cleared (no ZUPT/ZARU on a guess), the rates are not interpolated
+//!   between two single samples but predicted from the motion before the dropout
+//!   ([`prediction`]), and, when the heading is no longer trusted (or the first fixes are
+//!   rejected), position, velocity and heading are re-anchored on the next GNSS fixes
+//!   ([`reanchor`], `time.reanchor_after_dropout`); the first GNSS position update applied
+//!   after the gap start is recorded either way.
 //!
 //! Every gap is returned as an [`ImuGapRecord`] (summary.json `imu_gaps`) and a warning. No
 //! solution epoch is written inside a gap.
+
+pub mod prediction;
+pub mod reanchor;
 
 use estimator_core::{BlockId, Filter, FilterError};
 use ins_models::process::InsProcess;
@@ -37,8 +39,8 @@ use serde::Serialize;
 /// not set).
 pub const DEFAULT_MAX_GAP_FACTOR: f64 = 5.0;
 
-/// Speed above which the heading is re-anchored on the course over ground after a dropout
-/// (m/s).
+/// Speed above which the heading can be re-anchored on the course over ground after a
+/// dropout (m/s).
 pub const COURSE_MIN_SPEED_MPS: f64 = 3.0;
 
 /// The heading is re-anchored on the course only when the velocity gives it to better than
@@ -94,9 +96,12 @@ impl UnmeasuredMotion {
 pub enum GapAction {
     /// Propagated over sub-steps on the interpolated rates.
     Bridged,
-    /// A dropout: coasted over sub-steps on the interpolated rates, the covariance inflated for
-    /// the unmeasured motion, re-anchored on the GNSS.
+    /// A dropout: coasted over sub-steps on the predicted motion, the covariance inflated for
+    /// the unmeasured motion; the GNSS updates brought it back.
     Dropout,
+    /// A dropout after which position, velocity (and heading, when the speed allowed it) were
+    /// re-initialised from the GNSS fixes ([`reanchor`]; details in `reanchor`).
+    Reanchored,
 }
 
 /// One IMU gap, as written to summary.json.
@@ -114,11 +119,12 @@ pub struct ImuGapRecord {
     pub added_vel_std_mps: [f64; 3],
     /// Attitude σ added for the unmeasured motion, about N, E, D (deg).
     pub added_att_std_deg: [f64; 3],
-    /// Heading change applied by the re-anchoring on the course over ground (deg; dropouts
-    /// ending faster than [`COURSE_MIN_SPEED_MPS`]).
+    /// Heading change applied by the (first) re-anchoring on the course over ground (deg).
     pub heading_reanchor_deg: Option<f64>,
     /// Time of the first GNSS position update applied after the gap start (dropouts).
     pub reanchored_at_s: Option<f64>,
+    /// The re-anchoring on the GNSS, when one was done ([`GapAction::Reanchored`]).
+    pub reanchor: Option<reanchor::Reanchoring>,
 }
 
 impl ImuGapRecord {
@@ -129,43 +135,24 @@ impl ImuGapRecord {
                 "IMU gap at t={:.3} s: {:.3} s without samples; bridged over {} sub-steps on the interpolated rates",
                 self.start_s, self.length_s, self.sub_steps
             ),
-            GapAction::Dropout => format!(
-                "IMU dropout at t={:.3} s: {:.3} s without samples (> time.max_imu_gap_s {max_gap_s} s); coasted over {} sub-steps on the interpolated rates, covariance inflated for the unmeasured motion (+{:.2} m/s, +{:.1} deg of heading); {}",
+            GapAction::Dropout | GapAction::Reanchored => format!(
+                "IMU dropout at t={:.3} s: {:.3} s without samples (> time.max_imu_gap_s {max_gap_s} s); coasted over {} sub-steps on the predicted motion, covariance inflated for the unmeasured motion (+{:.2} m/s, +{:.1} deg of heading); {}{}",
                 self.start_s,
                 self.length_s,
                 self.sub_steps,
                 self.added_vel_std_mps[0],
                 self.added_att_std_deg[2],
                 match self.reanchored_at_s {
-                    Some(t) => format!("re-anchored on GNSS at t={t:.3} s"),
-                    None => "no GNSS position fix applied since: not re-anchored".to_string(),
+                    Some(t) => format!("first GNSS position update applied at t={t:.3} s"),
+                    None => "no GNSS position fix applied since".to_string(),
+                },
+                match &self.reanchor {
+                    Some(r) => format!("; {}", r.describe()),
+                    None => String::new(),
                 }
             ),
         }
     }
-}
-
-/// Re-anchors the heading on the course over ground of the filter's velocity when the
-/// horizontal speed exceeds [`COURSE_MIN_SPEED_MPS`]: C_b^n ← R_z(Δψ) C_b^n with
-/// Δψ = atan2(v_E, v_N) − ψ wrapped to ±π (R_z about the navigation down axis changes the
-/// yaw of the ZYX Euler angles by Δψ and nothing else). Returns Δψ (rad).
-fn heading_from_course(filter: &mut Filter<InsState, InsProcess>) -> Option<f64> {
-    let pva = &filter.state().pva;
-    let v = pva.vel_n;
-    let speed = v.x.hypot(v.y);
-    // The course must be known to better than MAX_COURSE_STD_RAD: σ_course ≈ σ_v,horizontal / speed.
-    let o = filter.layout().block(filter.state().blocks.vel).range().start;
-    let p = filter.covariance().matrix();
-    let sigma_v = (0.5 * (p[(o, o)] + p[(o + 1, o + 1)])).max(0.0).sqrt();
-    if speed < COURSE_MIN_SPEED_MPS || sigma_v / speed > MAX_COURSE_STD_RAD {
-        return None;
-    }
-    let yaw = ins_models::rotation::quaternion_to_euler(&pva.q_bn).z;
-    let d = ins_models::rotation::wrap_pi(v.y.atan2(v.x) - yaw);
-    let rz = nalgebra::UnitQuaternion::from_axis_angle(&Vector3::z_axis(), d);
-    let q = rz * pva.q_bn;
-    filter.state_mut().pva.q_bn = q;
-    Some(d)
 }
 
 /// The warning printed for a re-acquisition of a gated measurement.
@@ -207,7 +194,6 @@ pub fn reset_warnings(resets: &[estimator_core::GateReset]) -> Vec<String> {
 }
 
 /// Bridges the gaps of one run (see the module documentation).
-#[derive(Debug)]
 pub struct GapBridge {
     nominal_dt_s: f64,
     max_gap_s: f64,
@@ -215,9 +201,13 @@ pub struct GapBridge {
     motion: UnmeasuredMotion,
     vel: BlockId,
     att: BlockId,
+    offsets: reanchor::Offsets,
     /// Index of the `gnss_position` measurement in the filter, if any.
     gnss_position: Option<usize>,
     prev: Option<ImuIncrement>,
+    recent: prediction::RecentRates,
+    /// None: re-anchoring disabled, or no GNSS.
+    reanchor: Option<reanchor::Reanchor>,
     /// A dropout waiting for its re-anchoring: record index, accepted count at its start.
     pending: Option<(usize, u64)>,
     records: Vec<ImuGapRecord>,
@@ -226,15 +216,21 @@ pub struct GapBridge {
 impl GapBridge {
     /// A bridge for samples of nominal interval `nominal_dt_s`; gaps above `max_gap_s` (None:
     /// [`DEFAULT_MAX_GAP_FACTOR`] × nominal) are dropouts; `tolerance_s` is the filter's time
-    /// tolerance.
+    /// tolerance; dropouts re-anchor on `gnss` (antenna lever arm `lever_arm_b_m`) when
+    /// `reanchor` (see [`reanchor`]).
     pub fn new(
         filter: &Filter<InsState, InsProcess>,
         nominal_dt_s: f64,
         max_gap_s: Option<f64>,
         tolerance_s: f64,
+        gnss: &measurements::Series<ins_models::GnssFix>,
+        lever_arm_b_m: Vector3<f64>,
+        reanchor: bool,
     ) -> Self {
         let b = &filter.state().blocks;
-        let gnss_position = filter.stats().iter().position(|s| s.name == "gnss_position");
+        let gnss_position = filter.stats_iter().position(|s| s.name == "gnss_position");
+        let l = filter.layout();
+        let offsets = reanchor::Offsets { pos: l.offset(b.pos), vel: l.offset(b.vel), att: l.offset(b.att) };
         Self {
             nominal_dt_s,
             max_gap_s: max_gap_s.unwrap_or(DEFAULT_MAX_GAP_FACTOR * nominal_dt_s),
@@ -242,8 +238,11 @@ impl GapBridge {
             motion: UnmeasuredMotion::ROAD_VEHICLE,
             vel: b.vel,
             att: b.att,
+            offsets,
             gnss_position,
             prev: None,
+            recent: prediction::RecentRates::new(nominal_dt_s),
+            reanchor: (reanchor && !gnss.is_empty()).then(|| reanchor::Reanchor::new(gnss, lever_arm_b_m)),
             pending: None,
             records: Vec::new(),
         }
@@ -268,6 +267,7 @@ impl GapBridge {
             self.fill(filter, next, t_a, gap)?;
         }
         self.prev = Some(*next);
+        self.recent.push(next);
         Ok(())
     }
 
@@ -297,20 +297,30 @@ impl GapBridge {
             added_att_std_deg: [0.0; 3],
             heading_reanchor_deg: None,
             reanchored_at_s: None,
+            reanchor: None,
         });
+        let mut predicted = None;
         if dropout {
             if filter.state().aux.is_static.is_some() {
                 filter.state_mut().aux.is_static = Some(false);
             }
             let accepted = self.gnss_accepted(filter);
             self.pending = accepted.map(|a| (idx, a));
+            predicted = Some(prediction::DropoutPrediction::new(self.recent.mean(), next, filter.state(), &m));
+            self.recent.clear();
+            let rejected = self.gnss_rejected(filter);
+            if let Some(r) = self.reanchor.as_mut() {
+                r.start(idx, t_a, t_a + gap, rejected);
+            }
         }
         for k in 0..n {
             let lambda = (k as f64 + 0.5) / n as f64;
-            let w: Vector3<f64> = w_a + (w_b - w_a) * lambda;
-            let f: Vector3<f64> = f_a + (f_b - f_a) * lambda;
             let t1 = if k + 1 == n { t_a + gap } else { t_a + (k + 1) as f64 * h };
             let t0 = t_a + k as f64 * h;
+            let (w, f): (Vector3<f64>, Vector3<f64>) = match &predicted {
+                Some(p) => p.rates_at(filter.state(), 0.5 * (t0 + t1) - t_a),
+                None => (w_a + (w_b - w_a) * lambda, f_a + (f_b - f_a) * lambda),
+            };
             let inc =
                 ImuIncrement { t_s: t1, dt_s: t1 - t0, dtheta_rad: w * (t1 - t0), dvel_mps: f * (t1 - t0) };
             filter.step(&inc)?;
@@ -328,9 +338,7 @@ impl GapBridge {
             }
             self.after_step(filter);
         }
-        let heading = if dropout { heading_from_course(filter) } else { None };
         if let Some(r) = self.records.get_mut(idx) {
-            r.heading_reanchor_deg = heading.map(f64::to_degrees);
             r.added_vel_std_mps = added_vel.map(f64::sqrt);
             r.added_att_std_deg = added_att.map(|v| v.sqrt().to_degrees());
         }
@@ -341,13 +349,28 @@ impl GapBridge {
         self.gnss_position.and_then(|i| filter.stats_of(i)).map(|s| s.accepted)
     }
 
-    /// Records the re-anchoring of a pending dropout (call after every filter step).
-    pub fn after_step(&mut self, filter: &Filter<InsState, InsProcess>) {
-        let Some((idx, before)) = self.pending else { return };
-        if self.gnss_accepted(filter).is_some_and(|a| a > before) {
-            self.pending = None;
-            if let Some(r) = self.records.get_mut(idx) {
-                r.reanchored_at_s = Some(filter.time_s());
+    fn gnss_rejected(&self, filter: &Filter<InsState, InsProcess>) -> u64 {
+        self.gnss_position.and_then(|i| filter.stats_of(i)).map_or(0, |s| s.rejected)
+    }
+
+    /// Records the first GNSS position update of a pending dropout and re-anchors it when
+    /// needed ([`reanchor`]); call after every filter step.
+    pub fn after_step(&mut self, filter: &mut Filter<InsState, InsProcess>) {
+        if let Some((idx, before)) = self.pending {
+            if self.gnss_accepted(filter).is_some_and(|a| a > before) {
+                self.pending = None;
+                if let Some(r) = self.records.get_mut(idx) {
+                    r.reanchored_at_s = Some(filter.time_s());
+                }
+            }
+        }
+        let Some(ra) = self.reanchor.as_mut() else { return };
+        let Some(idx) = ra.record() else { return };
+        let rejected = self.gnss_position.and_then(|i| filter.stats_of(i)).map_or(0, |s| s.rejected);
+        if let Some(rec) = self.records.get_mut(idx) {
+            if ra.after_step(filter, self.offsets, rejected, &mut rec.reanchor).is_some() {
+                rec.action = GapAction::Reanchored;
+                rec.heading_reanchor_deg = rec.reanchor.as_ref().and_then(|r| r.heading_change_deg);
             }
         }
     }

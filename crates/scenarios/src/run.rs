@@ -489,8 +489,15 @@ fn run_into(
         Ok(())
     };
     let nominal_dt_s = imu.nominal_dt_s().unwrap_or(first.dt_s);
-    let mut gaps =
-        crate::imu_gaps::GapBridge::new(&filter, nominal_dt_s, sc.time.max_imu_gap_s, sc.time.tolerance_s);
+    let mut gaps = crate::imu_gaps::GapBridge::new(
+        &filter,
+        nominal_dt_s,
+        sc.time.max_imu_gap_s,
+        sc.time.tolerance_s,
+        &data.gnss,
+        lever_arms.position_m,
+        sc.time.reanchor_after_dropout,
+    );
     let replay = std::mem::take(&mut init.replay);
     for sample in replay.into_iter().map(Ok).chain(imu.by_ref()) {
         let sample = sample?;
@@ -528,7 +535,7 @@ fn run_into(
         }
         gaps.bridge(&mut filter, &sample)?;
         filter.step(&sample)?;
-        gaps.after_step(&filter);
+        gaps.after_step(&mut filter);
         integrity.observe(sample.t_s, filter.stats_iter(), &filter.state().pva, filter.covariance());
         epochs += 1;
         t_last = sample.t_s;

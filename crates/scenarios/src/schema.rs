@@ -112,6 +112,11 @@ pub struct TimeConfig {
     /// interval (see `imu_gaps`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max_imu_gap_s: Option<f64>,
+    /// After a dropout that leaves the heading untrustworthy (or whose first GNSS fix is
+    /// rejected), re-initialise position, velocity and heading from the next GNSS fixes
+    /// (`imu_gaps::reanchor`). Default true; false only to study the coasting alone.
+    #[serde(default = "default_true")]
+    pub reanchor_after_dropout: bool,
 }
 
 fn default_cov_every() -> u32 {
@@ -130,6 +135,7 @@ impl Default for TimeConfig {
             tolerance_s: default_tolerance(),
             covariance_every_n_epochs: 1,
             max_imu_gap_s: None,
+            reanchor_after_dropout: true,
         }
     }
 }
