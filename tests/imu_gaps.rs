@@ -1,8 +1,10 @@
 //! IMU gaps (issue 12, point 1): samples deleted from copies of the Kingston drive (1 s, 5 s
 //! and 30 s, static and moving) with `default.yaml` and `constraints.yaml`, and a 5 s gap in a
-//! simulated KF-GINS increment file. A gap is bridged on the interpolated rates with the
-//! process noise of its real length; a dropout (> `time.max_imu_gap_s`) coasts with the
-//! covariance inflated for the unmeasured motion and re-anchors on the GNSS.
+//! simulated KF-GINS increment file, and a 30 s dropout in a turn of a simulated drive. A gap is
+//! bridged on the interpolated rates with the process noise of its real length; a dropout
+//! (> `time.max_imu_gap_s`) coasts on the motion predicted from the last second, with the
+//! covariance inflated for the unmeasured motion, and re-anchors position, velocity and heading
+//! on the GNSS when the heading is no longer trusted.
 
 mod fault_injection;
 
@@ -38,8 +40,21 @@ fn check(scenario: &str, places: &[(f64, bool)], lengths: &[f64]) {
             assert_eq!(gaps.len(), 1, "{gaps:?}");
             let g = &gaps[0];
             assert!((g.start_s - t_gap).abs() < 1e-3 && (g.length_s - length).abs() < 1e-3, "{g:?}");
-            // 0.5 s by default: all of these are dropouts, re-anchored on the next fix.
-            assert_eq!(g.action, GapAction::Dropout, "{g:?}");
+            // 0.5 s by default: all of these are dropouts. Re-anchored on the GNSS when the
+            // heading σ passed 5° at a fix (5 deg/s of unmeasured yaw rate; the NHC and the
+            // fixes inside the gap may keep it below): always after 30 s.
+            assert!(matches!(g.action, GapAction::Dropout | GapAction::Reanchored), "{g:?}");
+            if let Some(r) = &g.reanchor {
+                assert_eq!(g.action, GapAction::Reanchored, "{g:?}");
+                assert!(r.t_s >= t_gap && r.t_s <= t_gap + length + 2.0, "{r:?}");
+            }
+            if length >= 30.0 {
+                assert_eq!(g.action, GapAction::Reanchored, "{g:?}");
+                let r = g.reanchor.as_ref().unwrap();
+                if moving {
+                    assert!(r.heading_at_s.is_some() && r.heading_std_deg.unwrap() < 3.0, "{r:?}");
+                }
+            }
             let re = g.reanchored_at_s.unwrap_or(f64::INFINITY);
             assert!(re <= t_gap + 1.5, "{g:?}");
             assert!(
@@ -50,9 +65,10 @@ fn check(scenario: &str, places: &[(f64, bool)], lengths: &[f64]) {
             let rmse = run.rmse(|_| true);
             let (max, t_max) = run.max(|_| true);
             eprintln!(
-                "{scenario} gap {length} s at +{offset} s ({}): RMSE {rmse:.3} m (clean {base_rmse:.3}), max {max:.2} m at +{:.0} s",
+                "{scenario} gap {length} s at +{offset} s ({}): RMSE {rmse:.3} m (clean {base_rmse:.3}), max {max:.2} m at +{:.0} s; {:?}",
                 if moving { "moving" } else { "static" },
-                t_max - T0_S
+                t_max - T0_S,
+                g.action
             );
             if length < 30.0 {
                 assert!(
@@ -70,27 +86,12 @@ fn check(scenario: &str, places: &[(f64, bool)], lengths: &[f64]) {
 
 #[test]
 fn kingston_default_survives_imu_gaps() {
-    check("scenarios/kingston/default.yaml", &PLACES, &[1.0]);
-    check("scenarios/kingston/default.yaml", &PLACES[..2], &[5.0]);
-    check("scenarios/kingston/default.yaml", &PLACES[..1], &[30.0]);
+    check("scenarios/kingston/default.yaml", &PLACES, &[1.0, 5.0, 30.0]);
 }
 
 #[test]
 fn kingston_constraints_survives_imu_gaps() {
-    check("scenarios/kingston/constraints.yaml", &PLACES, &[1.0, 5.0]);
-    check("scenarios/kingston/constraints.yaml", &PLACES[..1], &[30.0]);
-}
-
-/// NOT MET yet (issue 12): a 30 s dropout while moving diverges (Kingston +800 s: 99 km with
-/// default.yaml, 1.3 km with constraints.yaml), and so does a 5 s one at +1500 s with
-/// default.yaml (no NHC: 96 m RMSE, 1.3 km max), although the heading is re-anchored on the
-/// course over ground; the coasting/inflation needs work. Run with `--ignored`.
-#[test]
-#[ignore]
-fn kingston_dropouts_not_met_yet() {
-    check("scenarios/kingston/default.yaml", &PLACES[2..], &[5.0]);
-    check("scenarios/kingston/default.yaml", &PLACES[1..], &[30.0]);
-    check("scenarios/kingston/constraints.yaml", &PLACES[1..], &[30.0]);
+    check("scenarios/kingston/constraints.yaml", &PLACES, &[1.0, 5.0, 30.0]);
 }
 
 #[test]
@@ -164,4 +165,87 @@ fn a_5s_gap_in_kfgins_increments_is_bridged() {
     assert!(c.vertical_rmse_m <= 1.3 * b.vertical_rmse_m, "{} vs {}", c.vertical_rmse_m, b.vertical_rmse_m);
     // Issue 12: 140 m of height error before.
     assert!(c.vertical_max_m < 5.0, "{}", c.vertical_max_m);
+}
+
+/// Horizontal errors of `solution.nav` in `out` against the simulator's `truth.nav`, at the
+/// truth epochs.
+fn sim_errors(out: &std::path::Path, truth: &std::path::Path) -> Vec<(f64, f64)> {
+    use navfuse::ins::earth::ned_difference;
+    let sol = scenarios::evaluation::read_nav_solution(&out.join("solution.nav")).unwrap();
+    let truth = scenarios::evaluation::read_nav_solution(truth).unwrap();
+    let mut e = Vec::new();
+    for r in &truth {
+        let i = sol.partition_point(|s| s.t_s < r.t_s - 1e-4);
+        if let Some(s) = sol.get(i).filter(|s| (s.t_s - r.t_s).abs() < 1e-4) {
+            let d = ned_difference(&r.pos, &s.pos);
+            e.push((r.t_s, d.x.hypot(d.y)));
+        }
+    }
+    e
+}
+
+fn rms(e: &[(f64, f64)], keep: impl Fn(f64) -> bool) -> f64 {
+    let v: Vec<f64> = e.iter().filter(|x| keep(x.0)).map(|x| x.1 * x.1).collect();
+    (v.iter().sum::<f64>() / v.len().max(1) as f64).sqrt()
+}
+
+/// A 30 s IMU dropout over the whole of a 90° turn of a simulated drive (200 Hz increments,
+/// GNSS positions only, no GNSS velocity), with the GNSS also out over the dropout: the
+/// heading turns by 90° unseen. The run re-anchors position and velocity (from two fixes) and
+/// the heading (course over ground) after it, and the error outside the dropout ± 60 s stays
+/// within 1.3× the clean run's; not Kingston-specific.
+#[test]
+fn a_30s_dropout_in_a_simulated_turn_is_reanchored() {
+    use scenarios::simulate::{simulate, SimulationConfig};
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = SimulationConfig::icm20602_drive_1800s();
+    cfg.trajectory.segments.truncate(9);
+    let sim = simulate(&cfg, dir.path()).unwrap();
+    // Static 60 s, 12 s accelerating, 60 s cruising, then the 30 s turn at 3 deg/s.
+    let t_gap = cfg.start_sow_s + 132.0;
+    let len = 30.0;
+    let cut = |path: &std::path::Path, a: f64, b: f64| {
+        let text = std::fs::read_to_string(path).unwrap();
+        let out = map_lines(&text, |t, l| (!(t > a + 1e-6 && t <= b + 1e-6)).then(|| l.to_string()));
+        std::fs::write(path, out).unwrap();
+    };
+    // `reanchor`: the `time.reanchor_after_dropout` key (the simulator writes `time: { … }`).
+    let run = |name: &str, reanchor: bool| {
+        let text = std::fs::read_to_string(&sim.scenario_path).unwrap();
+        assert!(text.contains("time: {"), "{text}");
+        let text = text.replacen("time: {", &format!("time: {{ reanchor_after_dropout: {reanchor},"), 1);
+        let sc = dir.path().join(format!("{name}.yaml"));
+        std::fs::write(&sc, text).unwrap();
+        let mut loaded = scenarios::load_scenario(&sc).unwrap();
+        loaded.scenario.output.dir = None;
+        let out = dir.path().join(name);
+        let summary = scenarios::run(&loaded, RunOptions { out_dir: Some(out.clone()), ..RunOptions::default() })
+            .unwrap();
+        (summary, sim_errors(&out, &sim.truth_path))
+    };
+    let (_, clean) = run("clean", true);
+    cut(&sim.imu_path, t_gap, t_gap + len);
+    cut(sim.gnss_path.as_ref().unwrap(), t_gap, t_gap + len);
+    let (s, e) = run("dropout", true);
+    let outside = |t: f64| t < t_gap - 60.0 || t > t_gap + len + 60.0;
+    let (r, b) = (rms(&e, outside), rms(&clean, outside));
+    let g = &s.imu_gaps;
+    eprintln!("simulated 30 s dropout in a turn: RMSE outside ±60 s {r:.3} m (clean {b:.3}), overall {:.3} m (clean {:.3}); {g:?}", rms(&e, |_| true), rms(&clean, |_| true));
+    assert_eq!(g.len(), 1, "{g:?}");
+    assert_eq!(g[0].action, GapAction::Reanchored, "{g:?}");
+    let re = g[0].reanchor.as_ref().unwrap();
+    assert!(!re.velocity_from_fix && re.heading_at_s.is_some(), "{re:?}");
+    // The turn is 90° and was not seen: the heading change applied is most of it.
+    assert!(g[0].heading_reanchor_deg.unwrap().abs() > 20.0, "{g:?}");
+    assert!(r <= 1.3 * b, "outside ±60 s: {r} vs clean {b}");
+    assert!(s.integrity.trusted, "{:?}", s.integrity);
+    // Without the re-anchoring the same run ends worse (printed for the record).
+    let (s2, e2) = run("no-reanchor", false);
+    eprintln!(
+        "without re-anchoring: RMSE outside ±60 s {:.3} m, overall {:.3} m, trusted {}",
+        rms(&e2, outside),
+        rms(&e2, |_| true),
+        s2.integrity.trusted
+    );
+    assert_eq!(s2.imu_gaps[0].action, GapAction::Dropout);
 }
