@@ -53,7 +53,8 @@ fn wrong_horizontal_axes_diverge_and_exit_non_zero_unless_allowed() {
         // One line, naming where it diverged and what to check.
         assert_eq!(error.len(), 1, "{}", o.stderr);
         assert!(
-            error[0].contains("diverged from GNSS at t=") && error[0].contains("check the IMU units and axes"),
+            error[0].contains("diverged from GNSS at t=")
+                && error[0].contains("check the IMU units and axes"),
             "{}",
             error[0]
         );

@@ -219,8 +219,9 @@ fn a_30s_dropout_in_a_simulated_turn_is_reanchored() {
         let mut loaded = scenarios::load_scenario(&sc).unwrap();
         loaded.scenario.output.dir = None;
         let out = dir.path().join(name);
-        let summary = scenarios::run(&loaded, RunOptions { out_dir: Some(out.clone()), ..RunOptions::default() })
-            .unwrap();
+        let summary =
+            scenarios::run(&loaded, RunOptions { out_dir: Some(out.clone()), ..RunOptions::default() })
+                .unwrap();
         (summary, sim_errors(&out, &sim.truth_path))
     };
     let (_, clean) = run("clean", true);
@@ -239,7 +240,8 @@ fn a_30s_dropout_in_a_simulated_turn_is_reanchored() {
     assert!(g[0].heading_reanchor_deg.unwrap().abs() > 20.0, "{g:?}");
     assert!(r <= 1.3 * b, "outside ±60 s: {r} vs clean {b}");
     assert!(s.integrity.trusted, "{:?}", s.integrity);
-    // Without the re-anchoring the same run ends worse (printed for the record).
+    // Without the re-anchoring the same run is worse (0.87 m against 0.32 m outside ±60 s: the
+    // filter has to pull a 90° heading error in through its small-angle linearisation).
     let (s2, e2) = run("no-reanchor", false);
     eprintln!(
         "without re-anchoring: RMSE outside ±60 s {:.3} m, overall {:.3} m, trusted {}",
@@ -248,4 +250,5 @@ fn a_30s_dropout_in_a_simulated_turn_is_reanchored() {
         s2.integrity.trusted
     );
     assert_eq!(s2.imu_gaps[0].action, GapAction::Dropout);
+    assert!(rms(&e2, outside) > r, "{} vs {r}", rms(&e2, outside));
 }

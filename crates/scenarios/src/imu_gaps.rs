@@ -306,7 +306,8 @@ impl GapBridge {
             }
             let accepted = self.gnss_accepted(filter);
             self.pending = accepted.map(|a| (idx, a));
-            predicted = Some(prediction::DropoutPrediction::new(self.recent.mean(), next, filter.state(), &m));
+            predicted =
+                Some(prediction::DropoutPrediction::new(self.recent.mean(), next, filter.state(), &m));
             self.recent.clear();
             let rejected = self.gnss_rejected(filter);
             if let Some(r) = self.reanchor.as_mut() {

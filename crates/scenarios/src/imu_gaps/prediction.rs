@@ -83,7 +83,8 @@ impl RecentRates {
             return None;
         }
         let n = self.len as f64;
-        let items = || (0..self.len).map(|k| &self.ring[(self.head + self.ring.len() - 1 - k) % self.ring.len()]);
+        let items =
+            || (0..self.len).map(|k| &self.ring[(self.head + self.ring.len() - 1 - k) % self.ring.len()]);
         let (mut mw, mut mf) = (Vector3::zeros(), Vector3::zeros());
         for (w, f) in items() {
             mw += w;
@@ -170,7 +171,12 @@ mod tests {
         for k in 0..10 {
             let vib = if k % 2 == 0 { 3.0 } else { -2.0 };
             let w = Vector3::new(vib, 0.0, 10.0).map(f64::to_radians);
-            r.push(&ImuIncrement { t_s: k as f64 * dt, dt_s: dt, dtheta_rad: w * dt, dvel_mps: Vector3::zeros() });
+            r.push(&ImuIncrement {
+                t_s: k as f64 * dt,
+                dt_s: dt,
+                dtheta_rad: w * dt,
+                dvel_mps: Vector3::zeros(),
+            });
         }
         let m = r.mean().unwrap_or_else(|| panic!("no mean"));
         assert!((m.w_radps.0.x.to_degrees() - 0.5).abs() < 1e-9);
