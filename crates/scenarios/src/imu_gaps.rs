@@ -365,9 +365,12 @@ impl GapBridge {
                 }
             }
         }
+        if self.reanchor.as_ref().and_then(reanchor::Reanchor::record).is_none() {
+            return;
+        }
+        let rejected = self.gnss_rejected(filter);
         let Some(ra) = self.reanchor.as_mut() else { return };
         let Some(idx) = ra.record() else { return };
-        let rejected = self.gnss_position.and_then(|i| filter.stats_of(i)).map_or(0, |s| s.rejected);
         if let Some(rec) = self.records.get_mut(idx) {
             if ra.after_step(filter, self.offsets, rejected, &mut rec.reanchor).is_some() {
                 rec.action = GapAction::Reanchored;

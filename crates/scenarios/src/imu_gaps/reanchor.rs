@@ -57,8 +57,8 @@ pub const MAX_FIX_AGE_S: f64 = 0.5;
 pub struct Reanchoring {
     /// Time of the fix the position and velocity were re-anchored on (s).
     pub t_s: f64,
-    /// Why: the heading σ (deg) at the fix, and whether the fixes since the dropout were
-    /// rejected by the gate.
+    /// The heading σ at that fix, before the re-anchoring (deg): above
+    /// [`REANCHOR_YAW_STD_RAD`] is why it was done, unless the gate was bypassed.
     pub heading_std_before_deg: f64,
     /// The χ² gate had rejected a fix since the dropout: the re-anchoring overrode it.
     pub gate_bypassed: bool,
@@ -112,8 +112,10 @@ struct Pending {
 
 /// The re-anchoring of a run's dropouts (module documentation).
 pub struct Reanchor {
-    /// The GNSS fixes (a stream cursor; not `Debug`, hence neither is this).
-    gnss: SeriesCursor<GnssFix>,
+    series: Series<GnssFix>,
+    /// The GNSS fixes, opened at the first dropout (a stream cursor; not `Debug`, hence
+    /// neither is this).
+    gnss: Option<SeriesCursor<GnssFix>>,
     lever_arm_b_m: Vector3<f64>,
     pending: Option<Pending>,
     prev_fix: Option<GnssFix>,
@@ -134,14 +136,15 @@ impl Reanchor {
     /// Over the GNSS stream `gnss` (the fixes left after the outages), antenna lever arm
     /// `lever_arm_b_m` (body FRD).
     pub fn new(gnss: &Series<GnssFix>, lever_arm_b_m: Vector3<f64>) -> Self {
-        Self { gnss: SeriesCursor::open(gnss), lever_arm_b_m, pending: None, prev_fix: None }
+        Self { series: gnss.clone(), gnss: None, lever_arm_b_m, pending: None, prev_fix: None }
     }
 
     /// A dropout started (record `record`) ending at `gap_end_s`; `rejected` is the
     /// `gnss_position` rejected count now. Skips the fixes before the filter time `t_s`.
     pub fn start(&mut self, record: usize, t_s: f64, gap_end_s: f64, rejected: u64) {
-        while self.gnss.next_time().is_some_and(|t| t < t_s - MAX_FIX_AGE_S) {
-            self.prev_fix = self.gnss.pop();
+        let gnss = self.gnss.get_or_insert_with(|| SeriesCursor::open(&self.series));
+        while gnss.next_time().is_some_and(|t| t < t_s - MAX_FIX_AGE_S) {
+            self.prev_fix = gnss.pop();
         }
         let posvel_done = false;
         self.pending = Some(Pending { record, gap_end_s, rejected_seen: rejected, posvel_done });
@@ -164,11 +167,12 @@ impl Reanchor {
         let mut p = self.pending?;
         let t = filter.time_s();
         let mut touched = None;
-        while let Some(tf) = self.gnss.next_time() {
+        let gnss = self.gnss.as_mut()?;
+        while let Some(tf) = gnss.next_time() {
             if tf > t + 1e-9 {
                 break;
             }
-            let Some(fix) = self.gnss.pop() else { break };
+            let Some(fix) = gnss.pop() else { break };
             let prev = self.prev_fix.replace(fix);
             if t - fix.t_s > MAX_FIX_AGE_S {
                 continue;
@@ -180,7 +184,7 @@ impl Reanchor {
             let vel = fix_velocity(&fix, prev.as_ref());
             if need_posvel {
                 if let Some((v_ant, v_std, from_fix)) = vel {
-                    let (dr, dv) = self.posvel(filter, o, &fix, v_ant, v_std);
+                    let (dr, dv) = posvel(filter, o, &fix, v_ant, v_std, self.lever_arm_b_m);
                     p.posvel_done = true;
                     let r = into.get_or_insert(Reanchoring {
                         t_s: fix.t_s,
@@ -228,41 +232,42 @@ impl Reanchor {
         self.pending = Some(p);
         touched
     }
+}
 
-    /// Re-sets position and velocity on `fix`; returns the horizontal position and the
-    /// velocity changes.
-    fn posvel(
-        &self,
-        filter: &mut Filter<InsState, InsProcess>,
-        o: Offsets,
-        fix: &GnssFix,
-        v_ant: Vector3<f64>,
-        v_std: Vector3<f64>,
-    ) -> (f64, f64) {
-        let t = filter.time_s();
-        let att_std = {
-            let p = filter.covariance().matrix();
-            (0..3).map(|i| p[(o.att + i, o.att + i)]).fold(0.0, f64::max).max(0.0).sqrt()
-        };
-        let x = filter.state_mut();
-        let c_bn = x.c_bn();
-        let l = self.lever_arm_b_m;
-        let w = x.omega_ib_b();
-        let v = v_ant - c_bn * w.cross(&l);
-        let r_imu = offset_ned(&fix.pos, &(-(c_bn * l) + v * (t - fix.t_s)));
-        let dr = ned_difference(&x.pva.pos, &r_imu);
-        let dv = (v - x.pva.vel_n).norm();
-        x.pva.pos = r_imu;
-        x.pva.vel_n = v;
-        let lever = l.norm() * att_std.min(1.0);
-        let mut comps = [(0, 0.0); 6];
-        for i in 0..3 {
-            comps[i] = (o.pos + i, fix.pos_std_m[i].powi(2) + lever * lever);
-            comps[3 + i] = (o.vel + i, v_std[i].powi(2) + (w.norm() * lever).powi(2));
+/// Re-sets position and velocity on `fix` (antenna lever arm `l`, body); returns the horizontal position and the
+/// velocity changes.
+fn posvel(
+    filter: &mut Filter<InsState, InsProcess>,
+    o: Offsets,
+    fix: &GnssFix,
+    v_ant: Vector3<f64>,
+    v_std: Vector3<f64>,
+    l: Vector3<f64>,
+) -> (f64, f64) {
+    let t = filter.time_s();
+    let att_std = {
+        let p = filter.covariance().matrix();
+        (0..3).map(|i| p[(o.att + i, o.att + i)]).fold(0.0, f64::max).max(0.0).sqrt()
+    };
+    let x = filter.state_mut();
+    let c_bn = x.c_bn();
+    let w = x.omega_ib_b();
+    let v = v_ant - c_bn * w.cross(&l);
+    let r_imu = offset_ned(&fix.pos, &(-(c_bn * l) + v * (t - fix.t_s)));
+    let dr = ned_difference(&x.pva.pos, &r_imu);
+    let dv = (v - x.pva.vel_n).norm();
+    x.pva.pos = r_imu;
+    x.pva.vel_n = v;
+    let lever = l.norm() * att_std.min(1.0);
+    let comps: [(usize, f64); 6] = std::array::from_fn(|k| {
+        if k < 3 {
+            (o.pos + k, fix.pos_std_m[k].powi(2) + lever * lever)
+        } else {
+            (o.vel + k - 3, v_std[k - 3].powi(2) + (w.norm() * lever).powi(2))
         }
-        filter.reset_components(&comps);
-        (dr.x.hypot(dr.y), dv)
-    }
+    });
+    filter.reset_components(&comps);
+    (dr.x.hypot(dr.y), dv)
 }
 
 /// σ of the heading (the down component of the attitude error, rad).
