@@ -7,6 +7,14 @@
 //! missing term or an undeclared block that the residual depends on all fail, with a message
 //! naming the measurement, the block and the entry.
 //!
+//! The check also rejects what a plain comparison lets through: a non-finite residual, H or R
+//! (`|a − ν| > tol` is false for NaN), a declared block over which the analytic H is zero
+//! everywhere (a `linearize` that writes nothing agrees with a numerical zero), and an R that
+//! is not symmetric positive definite or, when [`JacobianCheck::expected_sigma`] is given, is
+//! not diag(σ²) of the configured σ. [`check_truth_perturbation`] pins the sign convention
+//! independently of H: staged with z = h(truth) computed by hand, the residual must vanish at
+//! the truth and be ≈ −H·δx at truth ⊕ δx.
+//!
 //! [`check_process_jacobian`] does the same for a [`ProcessModel`]'s Φ: the nominal state and
 //! its ±ε perturbations are propagated over one short interval with the same input, the results
 //! are differenced through [`ErrorStateDifference`] (the inverse of the retraction) and the
@@ -27,11 +35,25 @@ pub struct JacobianCheck {
     pub rtol: f64,
     /// Absolute tolerance.
     pub atol: f64,
+    /// Declared blocks over which H may legitimately be zero at the checked state (e.g. a
+    /// lever-arm term with a zero lever arm); every other declared block must have a nonzero
+    /// analytic H entry.
+    pub zero_blocks_allowed: Vec<String>,
+    /// The configured measurement standard deviations: R must then equal diag(σ²) (relative
+    /// tolerance 1e-12). None: R is only required to be symmetric positive definite.
+    pub expected_sigma: Option<Vec<f64>>,
 }
 
 impl Default for JacobianCheck {
     fn default() -> Self {
-        Self { steps: Vec::new(), default_step: 1e-6, rtol: 1e-4, atol: 1e-6 }
+        Self {
+            steps: Vec::new(),
+            default_step: 1e-6,
+            rtol: 1e-4,
+            atol: 1e-6,
+            zero_blocks_allowed: Vec::new(),
+            expected_sigma: None,
+        }
     }
 }
 
@@ -42,9 +64,73 @@ impl JacobianCheck {
         self
     }
 
+    /// Allows H to be zero over `block`.
+    pub fn allowing_zero_block(mut self, block: &str) -> Self {
+        self.zero_blocks_allowed.push(block.to_string());
+        self
+    }
+
+    /// Requires R = diag(σ²) for the given σ.
+    pub fn with_expected_sigma(mut self, sigma: &[f64]) -> Self {
+        self.expected_sigma = Some(sigma.to_vec());
+        self
+    }
+
     fn step_for(&self, block: &str) -> f64 {
         self.steps.iter().find(|(b, _)| b == block).map(|(_, s)| *s).unwrap_or(self.default_step)
     }
+}
+
+/// Checks that a linearisation is finite, that R is symmetric positive definite (and, when
+/// `expected_sigma` is given, diag(σ²)), naming the measurement and the entry on failure.
+pub fn check_linearization_values(
+    name: &str,
+    lin: &Linearization,
+    expected_sigma: Option<&[f64]>,
+) -> Result<(), String> {
+    if let Some(i) = lin.residual.iter().position(|v| !v.is_finite()) {
+        return Err(format!("measurement '{name}': residual[{i}] = {} is not finite", lin.residual[i]));
+    }
+    if let Some(k) = lin.h.iter().position(|v| !v.is_finite()) {
+        let (i, j) = (k % lin.h.nrows(), k / lin.h.nrows());
+        return Err(format!("measurement '{name}': H[({i}, {j})] = {} is not finite", lin.h[(i, j)]));
+    }
+    let r = &lin.r;
+    if let Some(k) = r.iter().position(|v| !v.is_finite()) {
+        let (i, j) = (k % r.nrows(), k / r.nrows());
+        return Err(format!("measurement '{name}': R[({i}, {j})] = {} is not finite", r[(i, j)]));
+    }
+    for i in 0..r.nrows() {
+        for j in 0..i {
+            if (r[(i, j)] - r[(j, i)]).abs() > 1e-12 * (r[(i, i)] * r[(j, j)]).sqrt() {
+                return Err(format!("measurement '{name}': R is not symmetric at ({i}, {j})"));
+            }
+        }
+    }
+    if r.clone().cholesky().is_none() {
+        return Err(format!("measurement '{name}': R is not positive definite: {r}"));
+    }
+    if let Some(sigma) = expected_sigma {
+        if sigma.len() != r.nrows() {
+            return Err(format!(
+                "measurement '{name}': {} expected σ for an R of dimension {}",
+                sigma.len(),
+                r.nrows()
+            ));
+        }
+        for i in 0..r.nrows() {
+            for j in 0..r.ncols() {
+                let want = if i == j { sigma[i] * sigma[i] } else { 0.0 };
+                if (r[(i, j)] - want).abs() > 1e-12 * want.abs().max(f64::MIN_POSITIVE) {
+                    return Err(format!(
+                        "measurement '{name}': R[({i}, {j})] = {:.6e}, the configured σ give {want:.6e}",
+                        r[(i, j)]
+                    ));
+                }
+            }
+        }
+    }
+    Ok(())
 }
 
 /// `x ⊕ (+ε e_j)` and `x ⊕ (−ε e_j)`; `dx` is a zeroed scratch vector of the layout's dimension
@@ -93,7 +179,21 @@ pub fn check_measurement_jacobian<S: ErrorState + Clone>(
     let k: usize = m.blocks().iter().map(|b| layout.block(*b).dim).sum();
     let mut lin = Linearization::new(dim, k);
     m.linearize(x, &mut lin).map_err(|e| format!("measurement '{}': linearize failed: {e}", m.name()))?;
+    check_linearization_values(m.name(), &lin, check.expected_sigma.as_deref())?;
     let h_an = full_jacobian(m, layout, &lin);
+    for b in m.blocks() {
+        let block = layout.block(*b);
+        if check.zero_blocks_allowed.iter().any(|z| *z == block.name) {
+            continue;
+        }
+        if block.range().all(|c| (0..dim).all(|i| h_an[(i, c)] == 0.0)) {
+            return Err(format!(
+                "measurement '{}': H is zero over the declared block '{}' (a linearisation that writes nothing agrees with a numerical zero)",
+                m.name(),
+                block.name
+            ));
+        }
+    }
     let n = layout.dim();
     let mut h_num = DMatrix::zeros(dim, n);
     let mut dx = vec![0.0; n];
@@ -105,6 +205,13 @@ pub fn check_measurement_jacobian<S: ErrorState + Clone>(
         let (xp, xm) = perturbed(x, layout, &mut dx, j, eps);
         m.linearize(&xp, &mut lin_p).map_err(|e| format!("linearize at +ε failed: {e}"))?;
         m.linearize(&xm, &mut lin_m).map_err(|e| format!("linearize at −ε failed: {e}"))?;
+        if lin_p.residual.iter().chain(lin_m.residual.iter()).any(|v| !v.is_finite()) {
+            return Err(format!(
+                "measurement '{}': the residual is not finite at ±ε in block '{}'",
+                m.name(),
+                block.name
+            ));
+        }
         for i in 0..dim {
             h_num[(i, j)] = -(lin_p.residual[i] - lin_m.residual[i]) / (2.0 * eps);
         }
@@ -115,7 +222,7 @@ pub fn check_measurement_jacobian<S: ErrorState + Clone>(
         for i in 0..dim {
             let (a, nu) = (h_an[(i, j)], h_num[(i, j)]);
             let tol = check.atol + check.rtol * a.abs().max(nu.abs());
-            if (a - nu).abs() > tol {
+            if (a - nu).abs().partial_cmp(&tol).is_none_or(|o| o == std::cmp::Ordering::Greater) {
                 let what = if declared {
                     "analytic and numerical Jacobians differ"
                 } else {
@@ -130,6 +237,55 @@ pub fn check_measurement_jacobian<S: ErrorState + Clone>(
         }
     }
     Ok(h_num)
+}
+
+/// Checks the sign convention of a staged measurement independently of H: `m` must be staged
+/// with a datum computed by hand as z = h(`truth`); then the residual at the truth must be
+/// below `atol` (each component) and, at x̂ = truth ⊕ δx, equal −H(truth)·δx to within
+/// `rtol`·|H·δx| + `atol` (first order: x_true = x̂ ⊕ (−δx)). A residual with the wrong sign of
+/// a term (say the lever arm), even when H has the same wrong sign, fails the first check; an
+/// H whose sign disagrees with the residual fails the second. Returns the residual at truth ⊕
+/// δx.
+pub fn check_truth_perturbation<S: ErrorState + Clone>(
+    m: &dyn Measurement<S>,
+    layout: &StateLayout,
+    truth: &S,
+    dx: &[f64],
+    rtol: f64,
+    atol: f64,
+) -> Result<nalgebra::DVector<f64>, String> {
+    let dim = m.dim();
+    let k: usize = m.blocks().iter().map(|b| layout.block(*b).dim).sum();
+    let mut lin = Linearization::new(dim, k);
+    m.linearize(truth, &mut lin).map_err(|e| format!("measurement '{}': linearize failed: {e}", m.name()))?;
+    check_linearization_values(m.name(), &lin, None)?;
+    for i in 0..dim {
+        let r = lin.residual[i];
+        if r.abs().partial_cmp(&atol).is_none_or(|o| o == std::cmp::Ordering::Greater) {
+            return Err(format!(
+                "measurement '{}': residual[{i}] = {r:.6e} at the truth (z = h(truth) staged), not 0",
+                m.name()
+            ));
+        }
+    }
+    let h = full_jacobian(m, layout, &lin);
+    let mut x = truth.clone();
+    x.inject(layout, dx);
+    let mut lin_x = Linearization::new(dim, k);
+    m.linearize(&x, &mut lin_x).map_err(|e| format!("measurement '{}': linearize failed: {e}", m.name()))?;
+    let predicted = -(&h * nalgebra::DVector::from_column_slice(dx));
+    let scale = predicted.norm();
+    for i in 0..dim {
+        let (got, want) = (lin_x.residual[i], predicted[i]);
+        let tol = atol + rtol * scale;
+        if (got - want).abs().partial_cmp(&tol).is_none_or(|o| o == std::cmp::Ordering::Greater) {
+            return Err(format!(
+                "measurement '{}': at truth ⊕ δx residual[{i}] = {got:.6e}, −H·δx = {want:.6e} (tolerance {tol:.1e})",
+                m.name()
+            ));
+        }
+    }
+    Ok(lin_x.residual)
 }
 
 /// The inverse of the retraction, for the process-model check: `a.difference(layout, b, out)`

@@ -89,6 +89,7 @@ fn check() -> JacobianCheck {
         default_step: 1e-6,
         rtol: 1e-4,
         atol: 1e-6,
+        ..JacobianCheck::default()
     }
 }
 
@@ -273,4 +274,90 @@ fn a_wrong_sign_is_caught_and_named() {
     });
     let err = check_measurement_jacobian(&m, &layout, &x, &check()).unwrap_err();
     assert!(err.contains("wrong_gnss_position") && err.contains("block 'att'"), "{err}");
+}
+
+/// A GNSS velocity model whose `linearize` post-processes its linearisation with `edit`.
+struct Edited(GnssVelocity, fn(&mut estimator_core::Linearization));
+
+impl Measurement<InsState> for Edited {
+    fn name(&self) -> &str {
+        "edited_gnss_velocity"
+    }
+    fn dim(&self) -> usize {
+        3
+    }
+    fn bind(&mut self, l: &StateLayout) -> Result<(), estimator_core::MeasurementError> {
+        self.0.bind(l)
+    }
+    fn blocks(&self) -> &[estimator_core::BlockId] {
+        self.0.blocks()
+    }
+    fn prepare(&mut self, t: f64, tol: f64, x: &InsState) -> bool {
+        self.0.prepare(t, tol, x)
+    }
+    fn linearize(
+        &self,
+        x: &InsState,
+        lin: &mut estimator_core::Linearization,
+    ) -> Result<(), estimator_core::MeasurementError> {
+        self.0.linearize(x, lin)?;
+        (self.1)(lin);
+        Ok(())
+    }
+}
+
+fn edited_check(edit: fn(&mut estimator_core::Linearization)) -> Result<(), String> {
+    let mut layout = StateLayout::new();
+    let blocks = InsBlocks::add_to(&mut layout, ImuErrorBlocks::default()).unwrap();
+    let pva = Pva {
+        pos: Geodetic::from_deg(44.0, -76.0, 50.0),
+        vel_n: Vector3::new(5.0, 1.0, 0.0),
+        q_bn: euler_to_quaternion(&Vector3::new(0.1, 0.2, 1.0)),
+    };
+    let raw = ImuIncrement {
+        t_s: 1.0,
+        dt_s: 0.01,
+        dtheta_rad: Vector3::new(1e-3, -2e-3, 3e-3),
+        dvel_mps: Vector3::zeros(),
+    };
+    let mut x = InsState::new(pva, ImuErrors::default(), blocks, &raw);
+    x.imu_raw = raw;
+    let mut m = Edited(GnssVelocity::new([0.5, 0.3, -1.0]), edit);
+    m.bind(&layout).unwrap();
+    m.0.stage(x.pva.vel_n + Vector3::new(0.1, -0.2, 0.05), Vector3::repeat(0.1));
+    check_measurement_jacobian(&m, &layout, &x, &check()).map(|_| ())
+}
+
+/// The unedited model passes, so the failures below are the edits'.
+#[test]
+fn the_edited_model_passes_unedited() {
+    edited_check(|_| {}).unwrap();
+}
+
+/// A `linearize` that writes nothing (an all-zero H agrees with the numerical zero of an
+/// unwritten residual) is caught.
+#[test]
+fn a_linearize_that_writes_nothing_is_caught() {
+    let err = edited_check(|lin| {
+        lin.residual.fill(0.0);
+        lin.h.fill(0.0);
+    })
+    .unwrap_err();
+    assert!(err.contains("H is zero over the declared block 'vel'"), "{err}");
+}
+
+/// A NaN residual (`|a − ν| > tol` is false for NaN) is caught.
+#[test]
+fn a_nan_residual_is_caught() {
+    let err = edited_check(|lin| lin.residual[1] = f64::NAN).unwrap_err();
+    assert!(err.contains("not finite"), "{err}");
+}
+
+/// An R that is not positive definite, or not the configured σ², is caught.
+#[test]
+fn a_wrong_r_is_caught() {
+    let err = edited_check(|lin| lin.r[(2, 2)] = -lin.r[(2, 2)]).unwrap_err();
+    assert!(err.contains("not positive definite"), "{err}");
+    let err = edited_check(|lin| lin.r[(0, 1)] = 1e-3).unwrap_err();
+    assert!(err.contains("not symmetric"), "{err}");
 }

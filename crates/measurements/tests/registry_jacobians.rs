@@ -86,6 +86,7 @@ fn check() -> JacobianCheck {
         default_step: 1e-6,
         rtol: 1e-4,
         atol: 1e-6,
+        ..JacobianCheck::default()
     }
 }
 
@@ -114,7 +115,12 @@ fn exercise(name: &str, c: &Case) -> Result<u32, String> {
         x.t_s = t;
         x.imu_raw = ImuIncrement { t_s: t, ..raw0 };
         if m.prepare(t, 1e-3, &x) {
-            check_measurement_jacobian(m.as_ref(), &layout, &x, &check())
+            // Default configurations (zero lever arm and mount) and shrunk states (zero rates)
+            // make some declared blocks' H legitimately zero here; `jacobians.rs` checks them
+            // nonzero at random lever arms.
+            let mut chk = check();
+            chk.zero_blocks_allowed = layout.names().iter().map(|n| n.to_string()).collect();
+            check_measurement_jacobian(m.as_ref(), &layout, &x, &chk)
                 .map_err(|e| format!("'{name}' at t = {t} s: {e}"))?;
             checks += 1;
             if checks >= 3 {
