@@ -328,6 +328,11 @@ pub struct ProcessCheck {
     /// Gauss–Markov block whose nominal value the process model holds constant (the error
     /// model's decay is a statistical model, not a derivative of the nominal propagation).
     pub skip: Vec<(String, String)>,
+    /// Gauss–Markov blocks and their correlation times τ (s): the nominal propagation holds
+    /// such a block constant, so its numerical F is zero, and the (block, block) entries of
+    /// the analytic F are compared with −I/τ instead (the decay is a statistical model, not
+    /// a derivative of the nominal propagation; a wrong sign or factor of the decay fails).
+    pub decay: Vec<(String, f64)>,
 }
 
 impl Default for ProcessCheck {
@@ -341,6 +346,7 @@ impl Default for ProcessCheck {
             rtol: 1e-4,
             atol: 1e-9,
             skip: Vec::new(),
+            decay: Vec::new(),
         }
     }
 }
@@ -362,6 +368,20 @@ impl ProcessCheck {
     pub fn skipping(mut self, row_block: &str, col_block: &str) -> Self {
         self.skip.push((row_block.to_string(), col_block.to_string()));
         self
+    }
+
+    /// Declares `block` a Gauss–Markov block of correlation time `tau_s`: its diagonal block
+    /// of F must be −I/τ.
+    pub fn with_decay(mut self, block: &str, tau_s: f64) -> Self {
+        self.decay.push((block.to_string(), tau_s));
+        self
+    }
+
+    fn decay_of(&self, row: &str, col: &str) -> Option<f64> {
+        if row != col {
+            return None;
+        }
+        self.decay.iter().find(|(b, _)| b == row).map(|(_, t)| *t)
     }
 
     fn step_for(&self, block: &str) -> f64 {
@@ -458,7 +478,10 @@ where
             if check.skipped(&rb.name, &cb.name) {
                 continue;
             }
-            let (a, nu) = (f_an[(i, j)], f_num[(i, j)]);
+            let (a, mut nu) = (f_an[(i, j)], f_num[(i, j)]);
+            if let Some(tau) = check.decay_of(&rb.name, &cb.name) {
+                nu = if rc == cc { -1.0 / tau } else { 0.0 };
+            }
             // Round-off floor: the half interval's difference, amplified ×2 by the extrapolation
             // and ×2 by its shorter interval, dominates.
             let floor = 6.0 * check.resolution_for(&rb.name) / (eps * dt);

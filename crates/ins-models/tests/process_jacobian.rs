@@ -122,8 +122,8 @@ fn noise() -> ImuNoise {
 }
 
 /// The check used for the INS: steps per block, round-off resolutions (a latitude/longitude
-/// in f64 resolves ≈ 2e-9 m), and the Gauss–Markov diagonals that the nominal propagation
-/// holds constant.
+/// in f64 resolves ≈ 2e-9 m), and the Gauss–Markov diagonals (held constant by the nominal
+/// propagation) compared with −1/τ.
 ///
 /// The relative tolerance is 1e-4 plus the largest scale-factor error: F's IMU-error columns
 /// use the compensated rates, −C_b^n and −C_b^n diag(f^b), where the exact derivative of the
@@ -149,14 +149,23 @@ fn check(x: &InsState, extra_gm: Option<&str>) -> ProcessCheck {
     .with_resolution("pos", 3e-9)
     .with_resolution("vel", 2e-14)
     .with_resolution("att", 1e-15);
-    for b in ["gyro_bias", "accel_bias", "gyro_scale", "accel_scale"] {
-        c = c.skipping(b, b);
+    let n = noise();
+    for (b, tau) in [
+        ("gyro_bias", n.gyro_bias_corr_time_s),
+        ("accel_bias", n.accel_bias_corr_time_s),
+        ("gyro_scale", n.gyro_scale_corr_time_s),
+        ("accel_scale", n.accel_scale_corr_time_s),
+    ] {
+        c = c.with_decay(b, tau);
     }
     if let Some(b) = extra_gm {
-        c = c.skipping(b, b);
+        c = c.with_decay(b, EXTRA_GM_TAU_S);
     }
     c
 }
+
+/// Correlation time of the Gauss–Markov plug-in block of the random cases (s).
+const EXTRA_GM_TAU_S: f64 = 100.0;
 
 fn v3() -> impl Strategy<Value = Vector3<f64>> {
     (-1.0..1.0f64, -1.0..1.0f64, -1.0..1.0f64).prop_map(|(a, b, c)| Vector3::new(a, b, c))
@@ -211,7 +220,7 @@ prop_compose! {
             let process = match kind {
                 0 => ExtraProcess::RandomConstant,
                 1 => ExtraProcess::RandomWalk { density_per_sqrt_s: 1e-4 },
-                _ => ExtraProcess::GaussMarkov { std: 0.01, corr_time_s: 100.0 },
+                _ => ExtraProcess::GaussMarkov { std: 0.01, corr_time_s: EXTRA_GM_TAU_S },
             };
             let spec = ExtraBlockSpec { name: "plugin".into(), initial: vec![value; dim], initial_std: vec![0.1; dim], process };
             x.extra = ExtraStates::add_to(&mut layout, vec![spec]).unwrap();

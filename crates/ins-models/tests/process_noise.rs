@@ -1,0 +1,220 @@
+//! The INS process noise checked directly, not only through the filter's results:
+//!
+//! - Q against G Q_c Gᵀ dt written out here (white noise on δv and φ through C_b^n, the
+//!   Gauss–Markov drivers 2σ²/τ on the IMU-error blocks, zero elsewhere);
+//! - the Gauss–Markov diagonals of Φ against the exact discrete decay e^(−dt/τ), to first order;
+//! - a Monte Carlo of the unaided error processes: a stationary IMU whose samples carry white
+//!   angle and velocity noise (ARW, VRW) and Gauss–Markov biases is mechanized over many
+//!   independent runs, and the sample covariance of the error against the noise-free
+//!   mechanization is compared with the covariance P that the filter's prediction
+//!   (`estimator_core::Covariance::predict` with this model's Φ and Q) gives, within the
+//!   χ² band of a sample variance.
+
+use estimator_core::{Covariance, ProcessModel, StateLayout, Transition};
+use ins_models::earth::{gravity, ned_difference, omega_ie_n};
+use ins_models::mechanization::PositionMethod;
+use ins_models::process::{ImuNoise, InsProcess};
+use ins_models::rng::Rng;
+use ins_models::rotation::{euler_to_quaternion, quaternion_to_rotvec};
+use ins_models::state::{ImuErrorBlocks, ImuErrors, InsBlocks, InsState};
+use ins_models::{Geodetic, ImuIncrement, Pva};
+use nalgebra::{DMatrix, Matrix3, Vector3};
+
+fn noise() -> ImuNoise {
+    ImuNoise {
+        arw_rad_per_sqrt_s: Vector3::new(1e-3, 1.5e-3, 2e-3),
+        vrw_mps_per_sqrt_s: Vector3::new(0.02, 0.03, 0.04),
+        gyro_bias_std_radps: Vector3::new(1e-4, 2e-4, 1.5e-4),
+        accel_bias_std_mps2: Vector3::new(0.01, 0.02, 0.03),
+        gyro_scale_std: Vector3::new(1e-3, 2e-3, 3e-3),
+        accel_scale_std: Vector3::new(4e-3, 5e-3, 6e-3),
+        gyro_bias_corr_time_s: 5.0,
+        accel_bias_corr_time_s: 8.0,
+        gyro_scale_corr_time_s: 300.0,
+        accel_scale_corr_time_s: 400.0,
+    }
+}
+
+/// A stationary state at 45° N heading 30°, slightly tilted, with its exact (noise-free) IMU
+/// sample: ω_ib^b = C_n^b ω_ie^n, f^b = −C_n^b g^n.
+fn stationary(scales: bool, dt: f64) -> (StateLayout, InsState, ImuIncrement) {
+    let mut layout = StateLayout::new();
+    let blocks =
+        InsBlocks::add_to(&mut layout, ImuErrorBlocks { biases: true, scale_factors: scales }).unwrap();
+    let pos = Geodetic::from_deg(45.0, 7.0, 200.0);
+    let q_bn = euler_to_quaternion(&Vector3::new(0.02, -0.01, 30f64.to_radians()));
+    let c_nb = q_bn.to_rotation_matrix().into_inner().transpose();
+    let w = c_nb * omega_ie_n(pos.lat_rad);
+    let f = c_nb * Vector3::new(0.0, 0.0, -gravity(pos.lat_rad, pos.h_m));
+    let raw = ImuIncrement { t_s: 0.0, dt_s: dt, dtheta_rad: w * dt, dvel_mps: f * dt };
+    let x = InsState::new(Pva { pos, vel_n: Vector3::zeros(), q_bn }, ImuErrors::default(), blocks, &raw);
+    (layout, x, raw)
+}
+
+#[test]
+fn q_is_g_qc_gt_dt() {
+    let dt = 0.01;
+    for scales in [false, true] {
+        let (layout, mut x, raw) = stationary(scales, dt);
+        let c = x.c_bn();
+        let n = noise();
+        let mut p = InsProcess::new(n, PositionMethod::Quaternion, &layout).unwrap();
+        let mut tr = Transition::new(layout.dim());
+        p.propagate(&mut x, &ImuIncrement { t_s: dt, ..raw }, &mut tr).unwrap();
+        let mut want = DMatrix::zeros(layout.dim(), layout.dim());
+        let mut put = |name: &str, m: Matrix3<f64>| {
+            let o = layout.offset(layout.find(name).unwrap());
+            want.view_mut((o, o), (3, 3)).copy_from(&m);
+        };
+        let sq = |v: Vector3<f64>| Matrix3::from_diagonal(&v.component_mul(&v));
+        put("vel", c * sq(n.vrw_mps_per_sqrt_s) * c.transpose() * dt);
+        put("att", c * sq(n.arw_rad_per_sqrt_s) * c.transpose() * dt);
+        put("gyro_bias", sq(n.gyro_bias_std_radps) * (2.0 / n.gyro_bias_corr_time_s * dt));
+        put("accel_bias", sq(n.accel_bias_std_mps2) * (2.0 / n.accel_bias_corr_time_s * dt));
+        if scales {
+            put("gyro_scale", sq(n.gyro_scale_std) * (2.0 / n.gyro_scale_corr_time_s * dt));
+            put("accel_scale", sq(n.accel_scale_std) * (2.0 / n.accel_scale_corr_time_s * dt));
+        }
+        for i in 0..layout.dim() {
+            for j in 0..layout.dim() {
+                let (a, b) = (tr.q[(i, j)], want[(i, j)]);
+                assert!(
+                    (a - b).abs() <= 1e-12 * b.abs() + 1e-300,
+                    "Q[({i}, {j})] = {a:e}, G Q_c Gᵀ dt = {b:e} (scale blocks: {scales})"
+                );
+            }
+        }
+        assert_eq!(tr.dt_s, dt);
+    }
+}
+
+#[test]
+fn gauss_markov_diagonals_decay_as_exp_minus_dt_over_tau() {
+    for dt in [0.005, 0.01, 0.1] {
+        let (layout, mut x, raw) = stationary(true, dt);
+        let n = noise();
+        let mut p = InsProcess::new(n, PositionMethod::Quaternion, &layout).unwrap();
+        let mut tr = Transition::new(layout.dim());
+        p.propagate(&mut x, &ImuIncrement { t_s: dt, ..raw }, &mut tr).unwrap();
+        for (name, tau) in [
+            ("gyro_bias", n.gyro_bias_corr_time_s),
+            ("accel_bias", n.accel_bias_corr_time_s),
+            ("gyro_scale", n.gyro_scale_corr_time_s),
+            ("accel_scale", n.accel_scale_corr_time_s),
+        ] {
+            let o = layout.offset(layout.find(name).unwrap());
+            let exact = (-dt / tau).exp();
+            for k in 0..3 {
+                let phi = tr.phi[(o + k, o + k)];
+                // First order: the error is (dt/τ)²/2 and below; a wrong sign or factor is
+                // O(dt/τ).
+                let tol = 0.6 * (dt / tau).powi(2) + 1e-15;
+                assert!(
+                    (phi - exact).abs() <= tol,
+                    "Φ[{name}] {k}: {phi:.12}, e^(−dt/τ) = {exact:.12} (dt = {dt})"
+                );
+                for j in 0..layout.dim() {
+                    if j != o + k {
+                        assert_eq!(tr.phi[(o + k, j)], 0.0, "Φ row of {name} {k} couples to state {j}");
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Sample second moments of the error (runs × states), zero mean by construction.
+struct Moments {
+    sum_sq: Vec<f64>,
+    runs: usize,
+}
+
+/// Mechanizes `runs` noisy copies of the stationary IMU for `steps` samples and returns the
+/// sample variances of the error against the noise-free mechanization, and P of the filter
+/// (P₀: the steady-state bias variances, zero elsewhere).
+fn monte_carlo(runs: usize, steps: usize, dt: f64, seed: u64) -> (Moments, DMatrix<f64>, StateLayout) {
+    let (layout, x0, raw) = stationary(false, dt);
+    let n = noise();
+    let dim = layout.dim();
+    let bg = layout.offset(layout.find("gyro_bias").unwrap());
+    let ba = layout.offset(layout.find("accel_bias").unwrap());
+    let mut p0 = DMatrix::zeros(dim, dim);
+    for k in 0..3 {
+        p0[(bg + k, bg + k)] = n.gyro_bias_std_radps[k].powi(2);
+        p0[(ba + k, ba + k)] = n.accel_bias_std_mps2[k].powi(2);
+    }
+    // The reference: the noise-free mechanization, and P propagated along it.
+    let mut cov = Covariance::new(p0).unwrap();
+    let mut process = InsProcess::new(n, PositionMethod::Quaternion, &layout).unwrap();
+    let mut tr = Transition::new(dim);
+    let mut reference = x0.clone();
+    for k in 1..=steps {
+        let s = ImuIncrement { t_s: k as f64 * dt, ..raw };
+        process.propagate(&mut reference, &s, &mut tr).unwrap();
+        cov.predict(&tr);
+    }
+    let (decay_g, decay_a) = ((-dt / n.gyro_bias_corr_time_s).exp(), (-dt / n.accel_bias_corr_time_s).exp());
+    let drive_g = n.gyro_bias_std_radps * (1.0 - decay_g * decay_g).sqrt();
+    let drive_a = n.accel_bias_std_mps2 * (1.0 - decay_a * decay_a).sqrt();
+    let mut m = Moments { sum_sq: vec![0.0; dim], runs };
+    let mut rng = Rng::new(seed, 7);
+    let mut err = vec![0.0; dim];
+    for _ in 0..runs {
+        // True biases: stationary Gauss–Markov (exact discretisation); the filter's nominal
+        // biases stay zero, so the bias error is the true bias.
+        let mut b_g = rng.normal3(&n.gyro_bias_std_radps);
+        let mut b_a = rng.normal3(&n.accel_bias_std_mps2);
+        let mut x = x0.clone();
+        for k in 1..=steps {
+            b_g = b_g * decay_g + rng.normal3(&drive_g);
+            b_a = b_a * decay_a + rng.normal3(&drive_a);
+            let s = ImuIncrement {
+                t_s: k as f64 * dt,
+                dt_s: dt,
+                dtheta_rad: raw.dtheta_rad + b_g * dt + rng.normal3(&(n.arw_rad_per_sqrt_s * dt.sqrt())),
+                dvel_mps: raw.dvel_mps + b_a * dt + rng.normal3(&(n.vrw_mps_per_sqrt_s * dt.sqrt())),
+            };
+            process.propagate(&mut x, &s, &mut tr).unwrap();
+        }
+        // x_true = x̂ ⊕ δx with the true trajectory the reference: δx = reference ⊖ x.
+        let put = |err: &mut Vec<f64>, name: &str, v: Vector3<f64>| {
+            let o = layout.offset(layout.find(name).unwrap());
+            err[o..o + 3].copy_from_slice(v.as_slice());
+        };
+        put(&mut err, "pos", ned_difference(&x.pva.pos, &reference.pva.pos));
+        put(&mut err, "vel", reference.pva.vel_n - x.pva.vel_n);
+        put(&mut err, "att", quaternion_to_rotvec(&(reference.pva.q_bn * x.pva.q_bn.inverse())));
+        put(&mut err, "gyro_bias", b_g);
+        put(&mut err, "accel_bias", b_a);
+        for (s, e) in m.sum_sq.iter_mut().zip(&err) {
+            *s += e * e;
+        }
+    }
+    (m, cov.matrix().clone(), layout)
+}
+
+/// 400 runs of 20 s at 100 Hz: each sample variance of a zero-mean Gaussian error is
+/// P·χ²₄₀₀/400, relative standard deviation √(2/400) = 7 %; the band is ±4.5 of those
+/// (a false failure below 1e-5 per entry). Removing ARW from Q (the attitude and horizontal
+/// velocity variances drop by more than half), flipping the sign of the bias decay
+/// (P of the biases grows as e^(2t/τ) over four correlation times) or dropping VRW (the
+/// vertical velocity) fails it.
+#[test]
+fn unaided_error_covariance_matches_a_monte_carlo() {
+    let (runs, steps, dt) = (400, 2000, 0.01);
+    let (m, p, layout) = monte_carlo(runs, steps, dt, 20261216);
+    let band = 4.5 * (2.0 / runs as f64).sqrt();
+    let mut report = String::new();
+    let mut worst: f64 = 0.0;
+    for name in ["pos", "vel", "att", "gyro_bias", "accel_bias"] {
+        let o = layout.offset(layout.find(name).unwrap());
+        for k in 0..3 {
+            let sample = m.sum_sq[o + k] / m.runs as f64;
+            let ratio = sample / p[(o + k, o + k)];
+            report += &format!("{name}[{k}]: sample/P = {ratio:.3}\n");
+            worst = worst.max((ratio - 1.0).abs());
+        }
+    }
+    eprintln!("{report}");
+    assert!(worst <= band, "a sample variance is outside 1 ± {band:.3} of P:\n{report}");
+}
