@@ -1,9 +1,23 @@
 //! The Kingston KF-GINS parity scenario end to end: the solution written to `solution.nav`,
-//! scored against the SPAN reference at its 1 Hz epochs, is at least as accurate as KF-GINS on
-//! the same inputs (2.20 m horizontal, 1.62 m vertical; acceptance bounds 2.20 m / 1.70 m).
+//! scored against the SPAN reference at its 1 Hz epochs, is as accurate as KF-GINS on the same
+//! inputs (2.20 m horizontal, 1.62 m vertical). The bounds are two-sided bands around the
+//! measured anchors (horizontal 2.196 ± 0.02 m, vertical [`VERT_ANCHOR_M`] ± 0.02 m): a change
+//! that moves the result by more than that, better or worse, must explain itself (removing the
+//! attitude random walk from Q, for one, gives 1.994 m, "better" for the wrong reason).
 
 use navfuse::scenarios::{self, evaluation, RunOptions};
 use std::path::Path;
+
+/// Horizontal RMSE anchor (m) and the band around it.
+const HOR_ANCHOR_M: f64 = 2.196;
+/// Vertical RMSE anchor (m).
+const VERT_ANCHOR_M: f64 = 1.620;
+/// Half-width of the bands (m).
+const BAND_M: f64 = 0.02;
+
+fn assert_in_band(what: &str, got: f64, anchor: f64) {
+    assert!((got - anchor).abs() <= BAND_M, "{what} RMSE {got:.4} m outside {anchor} ± {BAND_M} m");
+}
 
 #[test]
 fn kfgins_parity_scenario_matches_kfgins_accuracy() {
@@ -21,8 +35,8 @@ fn kfgins_parity_scenario_matches_kfgins_accuracy() {
         "navfuse: hor {:.3} vert {:.3}; GNSS: hor {:.3}",
         m.horizontal_rmse_m, m.vertical_rmse_m, g.horizontal_rmse_m
     );
-    assert!(m.horizontal_rmse_m <= 2.20, "horizontal RMSE {}", m.horizontal_rmse_m);
-    assert!(m.vertical_rmse_m <= 1.70, "vertical RMSE {}", m.vertical_rmse_m);
+    assert_in_band("horizontal", m.horizontal_rmse_m, HOR_ANCHOR_M);
+    assert_in_band("vertical", m.vertical_rmse_m, VERT_ANCHOR_M);
     assert!((g.horizontal_rmse_m - 4.85).abs() < 0.05, "GNSS alone {}", g.horizontal_rmse_m);
     assert_eq!(summary.measurements[0].accepted, 3530);
     assert_eq!(summary.imu_epochs, 35304);
@@ -35,7 +49,8 @@ fn kfgins_parity_scenario_matches_kfgins_accuracy() {
     let (reference, _) = scenarios::readers::load_reference(&src, &loaded.resolve(&src.path)).unwrap();
     let from_file = evaluation::evaluate_nav(&sol, Some(&std), reference);
     assert!((from_file.horizontal_rmse_m - m.horizontal_rmse_m).abs() < 1e-3);
-    assert!(from_file.horizontal_rmse_m <= 2.20 && from_file.vertical_rmse_m <= 1.70);
+    assert_in_band("horizontal (from the files)", from_file.horizontal_rmse_m, HOR_ANCHOR_M);
+    assert_in_band("vertical (from the files)", from_file.vertical_rmse_m, VERT_ANCHOR_M);
     let summary_json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary_json["measurements"][0]["accepted"], 3530);
