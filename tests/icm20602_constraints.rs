@@ -11,9 +11,12 @@
 //! is the along-track error, driven by the 200 deg/h Gauss–Markov gyro bias wandering between
 //! the stops); the same with the paper's straight-line ZARU (`heading_zaru`, the mean yaw rate
 //! of every straight-line sample) 0.203 m (**0.477**, asserted ≤ 0.5); NHC + ZUPT + ZARU + the
-//! drive's odometer 0.134 m (0.32, asserted ≤ 0.5). The stops-only set is held to the paper's
-//! own ratio 24/45. Over eight other seeds (`--ignored`): 0.456–0.516, mean 0.480, with the
-//! straight-line ZARU; 0.506–0.557, mean 0.526, at the stops only.
+//! drive's odometer 0.134 m (0.32, asserted ≤ 0.5). A single seed's ratio is a sample, so
+//! the two sets without the odometer are asserted on the mean over seeds 2024, 1 and 2:
+//! 0.478 (0.477, 0.469, 0.488) with the straight-line ZARU (≤ 0.5) and 0.521 (0.509, 0.515,
+//! 0.538) at the stops only (≤ the paper's own ratio 24/45 = 0.533). Over eight seeds
+//! (`--ignored`): 0.456–0.516, mean 0.480, with the straight-line ZARU; 0.506–0.557, mean
+//! 0.526, at the stops only.
 //!
 //! The constraint settings follow from the simulation, not from tuning on it:
 //!
@@ -130,28 +133,22 @@ fn icm20602_constraints_halve_the_gnss_alone_rmse() {
     let ratio = report("NHC + ZUPT + ZARU + odometer", with_odo.navfuse.as_ref().unwrap(), &gnss);
     assert!(ratio <= 0.5, "fused / GNSS-alone horizontal RMSE {ratio:.3} > 0.5");
 
-    let straight = run(&base, &sim.scenario_path, &constraints(Set::Straight));
-    let m = straight.measurements.iter().find(|m| m.name == "heading_zaru").unwrap();
-    assert!(m.accepted > 1000, "{} heading ZARU updates", m.accepted);
-    let ratio =
-        report("NHC + ZUPT + ZARU at stops and on straight lines", straight.navfuse.as_ref().unwrap(), &gnss);
-    assert!(ratio <= 0.5, "fused / GNSS-alone horizontal RMSE {ratio:.3} > 0.5");
+    let m = with_odo.measurements.iter().find(|m| m.name == "odometer").unwrap();
+    assert!(m.accepted > 1000, "{} odometer updates", m.accepted);
 
-    let stops = run(&base, &sim.scenario_path, &constraints(Set::Stops));
-    let ratio = report("NHC + ZUPT + ZARU at stops", stops.navfuse.as_ref().unwrap(), &gnss);
-    assert!(ratio <= 24.0 / 45.0, "fused / GNSS-alone horizontal RMSE {ratio:.3} > the paper's 24/45");
+    // The two sets without the odometer sit close to their bounds: a single seed's ratio is a
+    // sample, so the bounds hold for the mean over three seeds (the drive of seed 2024 above
+    // and two others), the eight-seed distribution being in the ignored test below.
+    let (stops, straight) = seed_means(&[2024, 1, 2]);
+    assert!(stops <= 24.0 / 45.0, "mean ratio at stops {stops:.3} > the paper's 24/45");
+    assert!(straight <= 0.5, "mean ratio with the straight-line ZARU {straight:.3} > 0.5");
 }
 
-/// The same drive over eight noise seeds (the longer variant, `--ignored`): the ratio of one
-/// seed is a sample, this is its distribution. Measured: with the straight-line ZARU
-/// 0.456–0.516, mean 0.480 (asserted ≤ 0.5); at the stops only 0.506–0.557, mean 0.526 (the
-/// paper's 24/45 = 0.533; with the filter and the simulation at 20 instead of 200 deg/h, seed
-/// 2024 gives 0.41 instead of 0.51: the gyro bias is what limits this set).
-#[test]
-#[ignore]
-fn icm20602_constraints_over_seeds() {
+/// Mean fused / GNSS-alone horizontal RMSE ratios over `seeds`, at the stops only and with the
+/// straight-line heading ZARU (each run also asserts its ±3σ shares).
+fn seed_means(seeds: &[u64]) -> (f64, f64) {
     let mut ratios = [Vec::new(), Vec::new()];
-    for seed in 1..=8 {
+    for &seed in seeds {
         let mut cfg = SimulationConfig::icm20602_drive_1800s();
         cfg.seed = seed;
         let dir = tempfile::tempdir().unwrap();
@@ -159,6 +156,10 @@ fn icm20602_constraints_over_seeds() {
         let base = std::fs::read_to_string(&sim.scenario_path).unwrap();
         for (k, set) in [Set::Stops, Set::Straight].into_iter().enumerate() {
             let r = run(&base, &sim.scenario_path, &constraints(set));
+            if set == Set::Straight {
+                let m = r.measurements.iter().find(|m| m.name == "heading_zaru").unwrap();
+                assert!(m.accepted > 1000, "seed {seed}: {} heading ZARU updates", m.accepted);
+            }
             let gnss = r.gnss_alone.clone().unwrap();
             let label = format!("seed {seed}: {}", ["at stops", "at stops and on straight lines"][k]);
             ratios[k].push(report(&label, r.navfuse.as_ref().unwrap(), &gnss));
@@ -170,6 +171,18 @@ fn icm20602_constraints_over_seeds() {
         "at stops: {:.3?}, mean {stops:.3}; and straight: {:.3?}, mean {straight:.3}",
         ratios[0], ratios[1]
     );
+    (stops, straight)
+}
+
+/// The same drive over eight noise seeds (the longer variant, `--ignored`): the ratio of one
+/// seed is a sample, this is its distribution. Measured: with the straight-line ZARU
+/// 0.456–0.516, mean 0.480 (asserted ≤ 0.5); at the stops only 0.506–0.557, mean 0.526 (the
+/// paper's 24/45 = 0.533; with the filter and the simulation at 20 instead of 200 deg/h, seed
+/// 2024 gives 0.41 instead of 0.51: the gyro bias is what limits this set).
+#[test]
+#[ignore]
+fn icm20602_constraints_over_seeds() {
+    let (stops, straight) = seed_means(&(1..=8).collect::<Vec<u64>>());
     assert!(stops <= 24.0 / 45.0, "mean ratio at stops {stops:.3} > the paper's 24/45");
     assert!(straight <= 0.5, "mean ratio with the straight-line ZARU {straight:.3} > 0.5");
 }
