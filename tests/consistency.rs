@@ -11,8 +11,14 @@
 //!   σ (no covariances), so the NEES uses the diagonal: Σ (e_i/σ_i)². Correlations between the
 //!   axes (e.g. N/E position during turns) are ignored, a known limitation; a diagonal NEES
 //!   still has mean 3 for a consistent filter, only its spread differs from χ²(3).
-//! - ANEES: the NEES averaged over the N runs, against the two-sided 95 % bounds
-//!   χ²_{0.025, 3N}/N, χ²_{0.975, 3N}/N; the share of epochs inside them and its mean.
+//! - ANEES: the NEES averaged over the N runs. Its time mean is compared with 3 through the
+//!   spread of the N runs' own time means (independent runs; the epochs of one run are not),
+//!   a Student-t 99 % band; the share of epochs whose ANEES is inside the per-epoch 95 %
+//!   bounds χ²_{0.025, 3N}/N, χ²_{0.975, 3N}/N is asserted (≥ 80 %).
+//! - Share of |e_i| ≤ σ_i (two-sided: 60–76 % around 68.3 %, so σ that are too large fail as
+//!   well as σ that are too small), and inside ±3σ per axis, attitude included.
+//! - The full-GNSS variant also shows that the state checks can fail: its runs with every σ
+//!   scaled by 0.8 and by 1.25 are rejected.
 //! - Mean NIS per measurement type over all updates of all runs, against the two-sided 95 %
 //!   bounds of χ²(d·M)/M.
 //! - Share of epochs inside ±3σ per axis.
@@ -240,13 +246,100 @@ fn nees(e: &Vector3<f64>, s: &Vector3<f64>) -> f64 {
 
 #[derive(Debug)]
 struct Report {
-    /// (time-mean ANEES, share of epochs inside the 95 % bounds) for pos, vel, att.
-    anees: [(f64, f64); 3],
-    bounds: (f64, f64),
+    /// The state statistics with the filter's σ.
+    state: StateStats,
     /// name → (mean NIS, lower, upper, updates).
     nis: BTreeMap<String, (f64, f64, f64, u64)>,
+    /// The per-run errors, for [`state_stats`] with scaled σ.
+    errs: Vec<BTreeMap<i64, Errors>>,
+}
+
+/// State-consistency statistics of N runs at their common truth epochs, for pos, vel, att.
+#[derive(Debug)]
+struct StateStats {
+    /// (time-mean ANEES, share of epochs inside the per-epoch 95 % bounds).
+    anees: [(f64, f64); 3],
+    /// Per-epoch 95 % ANEES bounds χ²_{0.025, 3N}/N, χ²_{0.975, 3N}/N.
+    bounds: (f64, f64),
+    /// 99 % bounds of the time-mean ANEES that account for the correlation over time: the N
+    /// runs' own time-mean NEES are independent, so their mean is compared with 3 through
+    /// their sample spread (Student t, N − 1 dof); a per-epoch χ² bound applied to a mean
+    /// over a thousand correlated epochs is far too wide (σ off by ±25 % passes it).
+    time_mean_bounds: [(f64, f64); 3],
+    /// Share of |e_i| ≤ σ_i over all axes, epochs and runs (68.3 % for a consistent filter):
+    /// a σ that is too large shows here as a share that is too high.
+    within1: [f64; 3],
     /// Share inside ±3σ per axis: pos N E D, vel N E D, att.
     within3: [f64; 9],
+}
+
+/// The p-quantile of Student's t with ν dof (Cornish–Fisher expansion in the normal
+/// quantile; 0.3 % low at ν = 11, p = 0.995).
+fn student_t_quantile(p: f64, nu: f64) -> f64 {
+    // Normal quantile by bisection of the χ²(1) cdf: P(|Z| ≤ z) = F_χ²₁(z²).
+    let z = chi2::quantile(2.0 * p - 1.0, 1).sqrt();
+    let (z3, z5) = (z.powi(3), z.powi(5));
+    z + (z3 + z) / (4.0 * nu) + (5.0 * z5 + 16.0 * z3 + 3.0 * z) / (96.0 * nu * nu)
+}
+
+/// The state statistics of the runs' errors with every σ multiplied by `k`. Multiplying every
+/// σ of a filter (P₀, Q and R) by k multiplies P by k² and leaves its gains and estimates
+/// unchanged, so these are exactly the statistics of the same runs with all σ of the
+/// configuration scaled by k (without gating; the full-GNSS variant has none).
+fn state_stats(errs: &[BTreeMap<i64, Errors>], k: f64) -> StateStats {
+    let n = errs.len();
+    let nf = n as f64;
+    let bounds = (chi2::quantile(0.025, 3 * n) / nf, chi2::quantile(0.975, 3 * n) / nf);
+    let epochs: Vec<i64> =
+        errs[0].keys().copied().filter(|t| errs.iter().all(|e| e.contains_key(t))).collect();
+    assert!(epochs.len() > 1000, "{} common epochs", epochs.len());
+    let ne = epochs.len() as f64;
+    let mut anees = [(0.0, 0.0); 3];
+    let mut run_means = vec![[0.0; 3]; n];
+    let mut within1 = [0u64; 3];
+    let mut within = [0u64; 9];
+    let mut total = 0u64;
+    for t in &epochs {
+        let mut sums = [0.0; 3];
+        for (r, e) in errs.iter().enumerate() {
+            let (ep, sp, ev, sv, ea, sa) = e[t];
+            let (sp, sv, sa) = (sp * k, sv * k, sa * k);
+            let v = [nees(&ep, &sp), nees(&ev, &sv), nees(&ea, &sa)];
+            for b in 0..3 {
+                sums[b] += v[b];
+                run_means[r][b] += v[b] / ne;
+            }
+            for i in 0..3 {
+                within[i] += u64::from(ep[i].abs() <= 3.0 * sp[i]);
+                within[3 + i] += u64::from(ev[i].abs() <= 3.0 * sv[i]);
+                within[6 + i] += u64::from(ea[i].abs() <= 3.0 * sa[i]);
+                within1[0] += u64::from(ep[i].abs() <= sp[i]);
+                within1[1] += u64::from(ev[i].abs() <= sv[i]);
+                within1[2] += u64::from(ea[i].abs() <= sa[i]);
+            }
+            total += 1;
+        }
+        for b in 0..3 {
+            let a = sums[b] / nf;
+            anees[b].0 += a / ne;
+            anees[b].1 += f64::from(u8::from(a >= bounds.0 && a <= bounds.1)) / ne;
+        }
+    }
+    let t = student_t_quantile(0.995, nf - 1.0);
+    let time_mean_bounds = std::array::from_fn(|b| {
+        let mean = run_means.iter().map(|m| m[b]).sum::<f64>() / nf;
+        let var = run_means.iter().map(|m| (m[b] - mean).powi(2)).sum::<f64>() / (nf - 1.0);
+        let half = t * (var / nf).sqrt();
+        // The mean of the run means is the time-mean ANEES; the band is around 3.
+        (3.0 - half, 3.0 + half)
+    });
+    StateStats {
+        anees,
+        bounds,
+        time_mean_bounds,
+        within1: within1.map(|w| w as f64 / (3 * total) as f64),
+        within3: within.map(|w| w as f64 / total as f64),
+    }
 }
 
 fn monte_carlo(v: Variant, n: u64) -> Report {
@@ -260,34 +353,7 @@ fn monte_carlo(v: Variant, n: u64) -> Report {
         })
         .collect();
     let errs: Vec<BTreeMap<i64, Errors>> = runs.iter().map(errors).collect();
-    let nf = n as f64;
-    let bounds = (chi2::quantile(0.025, 3 * n as usize) / nf, chi2::quantile(0.975, 3 * n as usize) / nf);
-    let mut anees = [(0.0, 0.0); 3];
-    let mut within = [0u64; 9];
-    let mut total = 0u64;
-    let epochs: Vec<i64> =
-        errs[0].keys().copied().filter(|k| errs.iter().all(|e| e.contains_key(k))).collect();
-    assert!(epochs.len() > 1000, "{} common epochs", epochs.len());
-    for k in &epochs {
-        let mut sums = [0.0; 3];
-        for e in &errs {
-            let (ep, sp, ev, sv, ea, sa) = e[k];
-            sums[0] += nees(&ep, &sp);
-            sums[1] += nees(&ev, &sv);
-            sums[2] += nees(&ea, &sa);
-            for i in 0..3 {
-                within[i] += u64::from(ep[i].abs() <= 3.0 * sp[i]);
-                within[3 + i] += u64::from(ev[i].abs() <= 3.0 * sv[i]);
-                within[6 + i] += u64::from(ea[i].abs() <= 3.0 * sa[i]);
-            }
-            total += 1;
-        }
-        for b in 0..3 {
-            let a = sums[b] / nf;
-            anees[b].0 += a / epochs.len() as f64;
-            anees[b].1 += f64::from(u8::from(a >= bounds.0 && a <= bounds.1)) / epochs.len() as f64;
-        }
-    }
+    let state = state_stats(&errs, 1.0);
     let mut nis: BTreeMap<String, (f64, u64, usize)> = BTreeMap::new();
     for r in &runs {
         for s in &r.summary.measurements {
@@ -309,7 +375,7 @@ fn monte_carlo(v: Variant, n: u64) -> Report {
             (name, (sum / mf, lo, hi, m))
         })
         .collect();
-    Report { anees, bounds, nis, within3: within.map(|w| w as f64 / total as f64) }
+    Report { state, nis, errs }
 }
 
 /// The measurements with a χ² gate in the variants, and its probability: their NIS is over
@@ -329,35 +395,92 @@ fn gated_nis_bounds(d: usize, p: f64, m: f64) -> (f64, f64) {
 }
 
 fn print(label: &str, r: &Report) {
-    eprintln!("{label}: ANEES bounds [{:.3}, {:.3}] (3 dof)", r.bounds.0, r.bounds.1);
-    for (b, name) in ["pos", "vel", "att"].iter().enumerate() {
-        eprintln!(
-            "  {name}: time-mean ANEES {:.3}, epochs inside the bounds {:.1} %",
-            r.anees[b].0,
-            100.0 * r.anees[b].1
-        );
-    }
+    print_state(label, &r.state);
     for (name, (mean, lo, hi, m)) in &r.nis {
         eprintln!("  NIS {name}: mean {mean:.3} over {m} updates, bounds [{lo:.3}, {hi:.3}]");
     }
+}
+
+fn print_state(label: &str, s: &StateStats) {
+    eprintln!("{label}: per-epoch ANEES bounds [{:.3}, {:.3}] (3 dof)", s.bounds.0, s.bounds.1);
+    for (b, name) in ["pos", "vel", "att"].iter().enumerate() {
+        eprintln!(
+            "  {name}: time-mean ANEES {:.3} (bounds [{:.3}, {:.3}]), epochs inside the per-epoch bounds {:.1} %, inside ±1σ {:.1} %",
+            s.anees[b].0,
+            s.time_mean_bounds[b].0,
+            s.time_mean_bounds[b].1,
+            100.0 * s.anees[b].1,
+            100.0 * s.within1[b]
+        );
+    }
     eprintln!(
         "  inside ±3σ (%): pos {:.2?} vel {:.2?} att {:.2?}",
-        &r.within3[0..3].iter().map(|x| x * 100.0).collect::<Vec<_>>(),
-        &r.within3[3..6].iter().map(|x| x * 100.0).collect::<Vec<_>>(),
-        &r.within3[6..9].iter().map(|x| x * 100.0).collect::<Vec<_>>()
+        &s.within3[0..3].iter().map(|x| x * 100.0).collect::<Vec<_>>(),
+        &s.within3[3..6].iter().map(|x| x * 100.0).collect::<Vec<_>>(),
+        &s.within3[6..9].iter().map(|x| x * 100.0).collect::<Vec<_>>()
     );
 }
 
-fn assert_consistent(r: &Report) {
+// The thresholds below and the measured values of the 12-run variants (full GNSS, outages,
+// NHC, NHC + ZUPT + ZARU): share of epochs inside the per-epoch bounds 84.6–98.6 % (95 %
+// expected; the lowest is the full-GNSS attitude, whose heading is weakly observed between
+// turns); inside ±1σ 63.7–70.4 % (68.3 %); attitude inside ±3σ 99.02–99.96 % (99.73 %). With
+// σ × 0.8 (full GNSS): time-mean ANEES 4.5–5.6, ±1σ 54–59 %, epoch share 18–52 %; with σ × 1.25:
+// time-mean ANEES 1.8–2.3, ±1σ 74–80 %, epoch share 55–85 %.
+
+/// Minimum share of the epochs whose ANEES is inside the per-epoch 95 % bounds.
+const MIN_EPOCH_SHARE: f64 = 0.80;
+/// Band of the ±1σ share around 68.3 % (two-sided: σ too large and too small both fail).
+const WITHIN1_BAND: (f64, f64) = (0.60, 0.76);
+/// Minimum share inside ±3σ per axis, position/velocity and attitude.
+const MIN_WITHIN3: (f64, f64) = (0.99, 0.985);
+
+/// The state-consistency checks; the first failure, or None.
+fn state_failure(s: &StateStats) -> Option<String> {
     for (b, name) in ["pos", "vel", "att"].iter().enumerate() {
-        let a = r.anees[b].0;
-        assert!(a >= r.bounds.0 && a <= r.bounds.1, "{name}: time-mean ANEES {a} outside {:?}", r.bounds);
+        let (a, (lo, hi)) = (s.anees[b].0, s.time_mean_bounds[b]);
+        if !(a >= lo && a <= hi) {
+            return Some(format!("{name}: time-mean ANEES {a:.3} outside [{lo:.3}, {hi:.3}]"));
+        }
+        if s.anees[b].1 < MIN_EPOCH_SHARE {
+            return Some(format!(
+                "{name}: {:.1} % of the epochs inside the per-epoch ANEES bounds",
+                100.0 * s.anees[b].1
+            ));
+        }
+        let w = s.within1[b];
+        if !(w >= WITHIN1_BAND.0 && w <= WITHIN1_BAND.1) {
+            return Some(format!("{name}: {:.1} % inside ±1σ, outside {:?}", 100.0 * w, WITHIN1_BAND));
+        }
+    }
+    for (i, w) in s.within3.iter().enumerate() {
+        let min = if i < 6 { MIN_WITHIN3.0 } else { MIN_WITHIN3.1 };
+        if *w < min {
+            return Some(format!("axis {i} (pos N E D, vel N E D, att): {:.2} % inside ±3σ", w * 100.0));
+        }
+    }
+    None
+}
+
+fn assert_consistent(r: &Report) {
+    if let Some(f) = state_failure(&r.state) {
+        panic!("{f}");
     }
     for (name, (mean, lo, hi, _)) in &r.nis {
         assert!(mean >= lo && mean <= hi, "NIS {name}: mean {mean} outside [{lo}, {hi}]");
     }
-    for (i, w) in r.within3[0..6].iter().enumerate() {
-        assert!(*w >= 0.99, "pos/vel axis {i}: {:.2} % inside ±3σ", w * 100.0);
+}
+
+/// The state checks can fail: the same runs with every σ of the configuration scaled by 0.8
+/// (over-confident) and by 1.25 (under-confident) are rejected (see [`state_stats`] for why
+/// scaling the reported σ is scaling the configuration).
+fn assert_scaled_sigma_rejected(r: &Report) {
+    for k in [0.8, 1.25] {
+        let s = state_stats(&r.errs, k);
+        print_state(&format!("  σ × {k}"), &s);
+        let f = state_failure(&s);
+        assert!(f.is_some(), "σ × {k} passes the state-consistency checks");
+        eprintln!("  σ × {k} rejected: {}", f.unwrap_or_default());
     }
 }
 
@@ -366,6 +489,7 @@ fn consistency_full_gnss() {
     let r = monte_carlo(Variant::FullGnss, 12);
     print("full GNSS", &r);
     assert_consistent(&r);
+    assert_scaled_sigma_rejected(&r);
 }
 
 #[test]
