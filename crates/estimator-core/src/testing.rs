@@ -183,7 +183,7 @@ pub fn check_measurement_jacobian<S: ErrorState + Clone>(
     let h_an = full_jacobian(m, layout, &lin);
     for b in m.blocks() {
         let block = layout.block(*b);
-        if check.zero_blocks_allowed.iter().any(|z| *z == block.name) {
+        if check.zero_blocks_allowed.contains(&block.name) {
             continue;
         }
         if block.range().all(|c| (0..dim).all(|i| h_an[(i, c)] == 0.0)) {
