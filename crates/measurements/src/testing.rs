@@ -169,7 +169,11 @@ pub fn check_at_case(
     m.attach(data).map_err(|e| format!("'{name}': attach failed: {e}"))?;
     let (layout, mut x) = case.state(m.as_ref())?;
     m.bind(&layout).map_err(|e| format!("'{name}': bind failed: {e}"))?;
-    let check = ins_jacobian_check();
+    // Example configurations (a zero lever arm or mount) and random states (zero rates) can
+    // make some declared blocks' H legitimately zero here; `tests/jacobians.rs` checks the
+    // built-ins strictly, at nonzero lever arms.
+    let mut check = ins_jacobian_check();
+    check.zero_blocks_allowed = layout.names().iter().map(|n| n.to_string()).collect();
     let mut checks = 0;
     for k in 0..=(WALK_S * 10.0) as u32 {
         let t = f64::from(k) * 0.1;
