@@ -4,8 +4,8 @@
 
 use crate::linalg::{backward_substitute, cholesky_in_place, forward_substitute};
 use crate::sparse_predict::PhiPattern;
-use crate::{chi2, BlockId, FilterError, Gate, Linearization, StateLayout, Transition};
-use nalgebra::{DMatrix, DVector};
+use crate::{chi2, BlockId, Discretisation, FilterError, Gate, Linearization, StateLayout, Transition};
+use nalgebra::{DMatrix, DMatrixView, DVector};
 
 /// Largest measurement dimension the update buffers are sized for.
 pub const MAX_MEASUREMENT_DIM: usize = 12;
@@ -25,6 +25,8 @@ pub struct Covariance {
     w: Vec<f64>,
     // Nonzero pattern of Φ, checked at every prediction and rebuilt when it changes.
     phi_pattern: PhiPattern,
+    // A zero n × n matrix for the discrete-Q prediction (allocated at its first use).
+    zero_q: Option<DMatrix<f64>>,
 }
 
 /// Result of [`Covariance::update`] before injection.
@@ -59,6 +61,7 @@ impl Covariance {
             dx: DVector::zeros(n),
             w: vec![0.0; m],
             phi_pattern: PhiPattern::with_dim(n),
+            zero_q: None,
         })
     }
 
@@ -99,8 +102,24 @@ impl Covariance {
         &self.dx
     }
 
-    /// Prediction with the trapezoid process noise (paper eq. 6–7):
-    /// P ← Φ (P + ½Q) Φᵀ + ½Q ( = Φ P Φᵀ + ½(Φ Q Φᵀ + Q) ).
+    /// S = H P⁻ Hᵀ + R of the last [`update`](Self::update) (m × m, symmetrised), whether it
+    /// was accepted or rejected.
+    pub fn innovation_covariance(&self, m: usize) -> DMatrixView<'_, f64> {
+        self.s.view((0, 0), (m, m))
+    }
+
+    /// The state index of each column of H in the last [`update`](Self::update) (or
+    /// [`add_over_blocks`](Self::add_over_blocks)).
+    pub fn touched_columns(&self) -> &[usize] {
+        &self.cols
+    }
+
+    /// Prediction as the transition's [`Discretisation`] says:
+    ///
+    /// - [`Discretisation::ContinuousAccumulated`], the trapezoid process noise (paper eq.
+    ///   6–7): P ← Φ (P + ½Q) Φᵀ + ½Q ( = Φ P Φᵀ + ½(Φ Q Φᵀ + Q) );
+    /// - [`Discretisation::Discrete`]: P ← Φ P Φᵀ + Q_d (the same products with a zero Q, then
+    ///   Q_d added, symmetrised).
     ///
     /// The nonzero pattern of Φ is read at every call (n² comparisons; the rows are rebuilt
     /// only when it changes). A sparse Φ (the INS one has about a fifth of its entries
@@ -108,18 +127,32 @@ impl Covariance {
     /// dense one through two dense products; both give the same P to rounding, exactly
     /// symmetric.
     pub fn predict(&mut self, tr: &Transition) {
-        if !self.phi_pattern.predict(tr.phi.as_slice(), tr.q.as_slice(), self.p.as_mut_slice()) {
-            self.predict_dense(tr);
+        match tr.discretisation {
+            Discretisation::ContinuousAccumulated => {
+                if !self.phi_pattern.predict(tr.phi.as_slice(), tr.q.as_slice(), self.p.as_mut_slice()) {
+                    self.predict_dense(&tr.phi, &tr.q);
+                }
+            }
+            Discretisation::Discrete => {
+                let n = self.dim();
+                let zero = self.zero_q.take().unwrap_or_else(|| DMatrix::zeros(n, n));
+                if !self.phi_pattern.predict(tr.phi.as_slice(), zero.as_slice(), self.p.as_mut_slice()) {
+                    self.predict_dense(&tr.phi, &zero);
+                }
+                self.zero_q = Some(zero);
+                add_scaled(self.p.as_mut_slice(), tr.q.as_slice(), 1.0);
+                self.symmetrise();
+            }
         }
     }
 
     /// P ← Φ M Φᵀ + ½Q with M = P + ½Q, by two dense products.
-    fn predict_dense(&mut self, tr: &Transition) {
-        add_scaled(self.p.as_mut_slice(), tr.q.as_slice(), 0.5);
-        tr.phi.transpose_to(&mut self.phi_t);
-        self.tmp.gemm(1.0, &tr.phi, &self.p, 0.0);
+    fn predict_dense(&mut self, phi: &DMatrix<f64>, q: &DMatrix<f64>) {
+        add_scaled(self.p.as_mut_slice(), q.as_slice(), 0.5);
+        phi.transpose_to(&mut self.phi_t);
+        self.tmp.gemm(1.0, phi, &self.p, 0.0);
         self.p.gemm(1.0, &self.tmp, &self.phi_t, 0.0);
-        add_scaled(self.p.as_mut_slice(), tr.q.as_slice(), 0.5);
+        add_scaled(self.p.as_mut_slice(), q.as_slice(), 0.5);
         self.symmetrise();
     }
 
@@ -207,6 +240,7 @@ impl Covariance {
         forward_substitute(&self.s, w);
         let nis: f64 = w.iter().map(|v| v * v).sum();
         if nis > threshold {
+            self.restore_s(m, &s_diag);
             return Ok(UpdateResult { nis, accepted: false });
         }
         // K = PHᵀ S⁻¹: for each row r, solve S k_rᵀ = (PHᵀ)_rᵀ.
@@ -228,13 +262,7 @@ impl Covariance {
             }
             self.dx[r] = acc;
         }
-        // Restore S (upper triangle kept the off-diagonal entries, s_diag the diagonal).
-        for i in 0..m {
-            self.s[(i, i)] = s_diag[i];
-            for l in 0..i {
-                self.s[(i, l)] = self.s[(l, i)];
-            }
-        }
+        self.restore_s(m, &s_diag);
         // Joseph form, expanded: P ← P − K PHᵀᵀ − PHᵀ Kᵀ + K S Kᵀ (only the lower triangle is
         // computed, then mirrored).
         for c in 0..n {
@@ -262,6 +290,17 @@ impl Covariance {
             }
         }
         Ok(UpdateResult { nis, accepted: true })
+    }
+
+    /// Restores S over its lower triangle after the Cholesky factorisation (the upper
+    /// triangle kept the off-diagonal entries, `s_diag` the diagonal).
+    fn restore_s(&mut self, m: usize, s_diag: &[f64; MAX_MEASUREMENT_DIM]) {
+        for i in 0..m {
+            self.s[(i, i)] = s_diag[i];
+            for l in 0..i {
+                self.s[(i, l)] = self.s[(l, i)];
+            }
+        }
     }
 
     /// P ← ½(P + Pᵀ).
@@ -446,6 +485,30 @@ mod tests {
         let expect = &phi * DMatrix::<f64>::identity(2, 2) * phi.transpose()
             + (&phi * &q * phi.transpose() + &q) * 0.5;
         assert!((cov.matrix() - expect).amax() < 1e-15);
+    }
+
+    /// A discrete Q_d is added once, not through the trapezoid, for a sparse and a dense Φ.
+    #[test]
+    fn predict_applies_discrete_noise() {
+        for dense in [false, true] {
+            let p0 = DMatrix::from_row_slice(2, 2, &[2.0, 0.3, 0.3, 1.0]);
+            let mut cov = Covariance::new(p0.clone()).unwrap();
+            let mut tr = Transition::new(2);
+            tr.discretisation = Discretisation::Discrete;
+            tr.phi[(0, 1)] = 0.5;
+            if dense {
+                tr.phi[(1, 0)] = -0.2;
+            }
+            tr.q = DMatrix::from_row_slice(2, 2, &[0.01, 0.02, 0.02, 0.04]);
+            cov.predict(&tr);
+            let expect = &tr.phi * &p0 * tr.phi.transpose() + &tr.q;
+            assert!((cov.matrix() - &expect).amax() < 1e-15, "dense {dense}: {} vs {expect}", cov.matrix());
+            // The trapezoid differs by ½(ΦQΦᵀ − Q) ≠ 0 here: the declaration matters.
+            let mut trap = Covariance::new(p0.clone()).unwrap();
+            tr.discretisation = Discretisation::ContinuousAccumulated;
+            trap.predict(&tr);
+            assert!((trap.matrix() - &expect).amax() > 1e-3);
+        }
     }
 
     /// The sparse prediction (and the dense fallback) against the textbook formula, for

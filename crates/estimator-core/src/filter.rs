@@ -2,17 +2,27 @@
 //! data-driven measurements, runs every measurement's update and injects the corrections.
 
 use crate::ekf::{gate_threshold, Covariance};
-use crate::measurement::touched_dim;
+use crate::measurement::{touched_dim, Innovation};
+use crate::observer::{notify, DeferredPrediction, GateDecision, Inflation, Propagation, StepEnd, Update};
 use crate::reacquire::{inflation, RejectionTrack, Verdict};
 use crate::{
-    ErrorState, FilterError, IntervalInput, Linearization, Measurement, ProcessModel, StateLayout,
-    Transition, UpdateOutcome,
+    ErrorState, FilterError, FilterObserver, Gate, IntervalInput, Linearization, Measurement, ProcessModel,
+    StateLayout, Transition, UpdateOutcome,
 };
 use nalgebra::DMatrix;
 
+/// The attached observers.
+type Observers<S> = Vec<Box<dyn FilterObserver<S>>>;
+
 /// Predicts with the accumulated transition Φ = I + Σ(Φ_k − I) (= Σ Φ_k − (count − 1)·I),
 /// Q = Σ Q_k and resets the accumulator (nothing when `count` is 0).
-fn apply_accumulated(cov: &mut Covariance, acc: &mut Transition, count: &mut u32) {
+fn apply_accumulated<S: 'static>(
+    cov: &mut Covariance,
+    acc: &mut Transition,
+    count: &mut u32,
+    t_s: f64,
+    observers: &mut Observers<S>,
+) {
     if *count == 0 {
         return;
     }
@@ -22,6 +32,10 @@ fn apply_accumulated(cov: &mut Covariance, acc: &mut Transition, count: &mut u32
         acc.phi[(i, i)] -= k - 1.0;
     }
     cov.predict(acc);
+    if !observers.is_empty() {
+        let d = DeferredPrediction { t_s, transition: acc, intervals: *count, covariance: cov.matrix() };
+        notify(observers, |o| o.on_deferred_prediction(&d));
+    }
     acc.phi.fill(0.0);
     acc.q.fill(0.0);
     acc.dt_s = 0.0;
@@ -96,6 +110,8 @@ pub struct GateReset {
 struct Slot<S> {
     model: Box<dyn Measurement<S>>,
     lin: Linearization,
+    /// The gate the threshold and the track were set for (re-read at every update).
+    gate: Gate,
     threshold: f64,
     max_residual: Option<f64>,
     track: RejectionTrack,
@@ -141,9 +157,10 @@ pub struct Filter<S, P: ProcessModel<S>> {
     options: FilterOptions,
     records: Vec<UpdateRecord>,
     resets: Vec<GateReset>,
+    observers: Observers<S>,
 }
 
-impl<S: ErrorState, P: ProcessModel<S>> Filter<S, P> {
+impl<S: ErrorState + 'static, P: ProcessModel<S>> Filter<S, P> {
     /// A filter at time `t0_s` with the nominal state `state` and the initial covariance `p0`
     /// over `layout`.
     pub fn new(
@@ -178,6 +195,7 @@ impl<S: ErrorState, P: ProcessModel<S>> Filter<S, P> {
             options,
             records: Vec::new(),
             resets: Vec::new(),
+            observers: Vec::new(),
         })
     }
 
@@ -191,21 +209,53 @@ impl<S: ErrorState, P: ProcessModel<S>> Filter<S, P> {
         })?;
         let m = model.dim();
         let k = touched_dim(&self.layout, model.blocks());
-        let threshold = gate_threshold(model.gate(), m);
-        let reacquire_after = match model.gate() {
-            crate::Gate::ChiSquare { reacquire_after, .. } => reacquire_after,
-            crate::Gate::None => 0,
-        };
+        let gate = model.gate();
         self.slots.push(Slot {
             lin: Linearization::new(m, k),
-            threshold,
+            gate,
+            threshold: gate_threshold(gate, m),
             max_residual: model.max_residual(),
-            track: RejectionTrack::new(m, reacquire_after),
+            track: RejectionTrack::new(m, reacquire_after(gate)),
             jumped: false,
             stats: MeasurementStats { name, dim: m, ..Default::default() },
             model,
         });
         Ok(())
+    }
+
+    /// Attaches an observer (see [`crate::observer`]); observers are called in the order they
+    /// were added.
+    pub fn add_observer(&mut self, observer: Box<dyn FilterObserver<S>>) {
+        self.observers.push(observer);
+    }
+
+    /// The attached observers.
+    pub fn observers(&self) -> &[Box<dyn FilterObserver<S>>] {
+        &self.observers
+    }
+
+    /// The first attached observer of type `T`.
+    pub fn observer<T: FilterObserver<S>>(&self) -> Option<&T> {
+        self.observers.iter().find_map(|o| {
+            let any: &dyn std::any::Any = o.as_ref();
+            any.downcast_ref::<T>()
+        })
+    }
+
+    /// Detaches and returns every observer.
+    pub fn take_observers(&mut self) -> Vec<Box<dyn FilterObserver<S>>> {
+        std::mem::take(&mut self.observers)
+    }
+
+    /// The measurement plug-ins, in the order they were added.
+    pub fn measurements(&self) -> impl ExactSizeIterator<Item = &dyn Measurement<S>> {
+        self.slots.iter().map(|s| s.model.as_ref())
+    }
+
+    /// The [`Measurement::report`] of every plug-in that gives one: (name, report), in the
+    /// order they were added.
+    pub fn reports(&self) -> Vec<(String, serde_json::Value)> {
+        self.slots.iter().filter_map(|s| s.model.report().map(|r| (s.stats.name.clone(), r))).collect()
     }
 
     /// The state layout.
@@ -264,11 +314,16 @@ impl<S: ErrorState, P: ProcessModel<S>> Filter<S, P> {
     pub fn inflate_diagonal(&mut self, block: crate::BlockId, variance: &[f64]) {
         self.flush_covariance();
         let range = self.layout.block(block).range();
+        let offset = range.start;
         let p = self.cov.matrix_mut();
         for (i, v) in range.zip(variance) {
             if v.is_finite() && *v > 0.0 {
                 p[(i, i)] += v;
             }
+        }
+        if !self.observers.is_empty() {
+            let e = Inflation { t_s: self.time_s, block, offset, variance, covariance: self.cov.matrix() };
+            notify(&mut self.observers, |o| o.on_inflation(&e));
         }
     }
 
@@ -305,6 +360,16 @@ impl<S: ErrorState, P: ProcessModel<S>> Filter<S, P> {
                 None => {
                     self.propagate(&rest)?;
                     self.update_all()?;
+                    if !self.observers.is_empty() {
+                        let e = StepEnd {
+                            layout: &self.layout,
+                            t_s: self.time_s,
+                            state: &self.state,
+                            covariance: self.cov.matrix(),
+                            covariance_pending: self.accumulated_count > 0,
+                        };
+                        notify(&mut self.observers, |o| o.on_step_end(&e));
+                    }
                     return Ok(());
                 }
             }
@@ -313,10 +378,12 @@ impl<S: ErrorState, P: ProcessModel<S>> Filter<S, P> {
 
     fn propagate(&mut self, input: &P::Input) -> Result<(), FilterError> {
         let epoch_s = input.end_time();
+        let t0_s = input.start_time();
         self.process
             .propagate(&mut self.state, input, &mut self.transition)
             .map_err(|source| FilterError::Process { epoch_s, source })?;
         self.time_s = epoch_s;
+        let mut propagated = true;
         if self.options.covariance_every <= 1 {
             self.cov.predict(&self.transition);
         } else {
@@ -329,10 +396,23 @@ impl<S: ErrorState, P: ProcessModel<S>> Filter<S, P> {
                 *a += q;
             }
             acc.dt_s += tr.dt_s;
+            acc.discretisation = tr.discretisation;
             self.accumulated_count += 1;
+            propagated = false;
             if self.accumulated_count >= self.options.covariance_every {
                 self.flush_covariance();
             }
+        }
+        if !self.observers.is_empty() {
+            let e = Propagation {
+                layout: &self.layout,
+                t0_s,
+                t1_s: epoch_s,
+                transition: &self.transition,
+                state: &self.state,
+                covariance: propagated.then(|| self.cov.matrix()),
+            };
+            notify(&mut self.observers, |o| o.on_propagate(&e));
         }
         self.check(epoch_s)
     }
@@ -340,7 +420,13 @@ impl<S: ErrorState, P: ProcessModel<S>> Filter<S, P> {
     /// Applies the accumulated covariance propagation now (a no-op when nothing is pending,
     /// always the case with `covariance_every` = 1).
     pub fn flush_covariance(&mut self) {
-        apply_accumulated(&mut self.cov, &mut self.accumulated, &mut self.accumulated_count);
+        apply_accumulated(
+            &mut self.cov,
+            &mut self.accumulated,
+            &mut self.accumulated_count,
+            self.time_s,
+            &mut self.observers,
+        );
     }
 
     /// Runs every measurement's update at the current time.
@@ -354,7 +440,13 @@ impl<S: ErrorState, P: ProcessModel<S>> Filter<S, P> {
             }
             // The update needs the propagated covariance (the slot borrow is still alive, hence
             // the free function over the disjoint fields).
-            apply_accumulated(&mut self.cov, &mut self.accumulated, &mut self.accumulated_count);
+            apply_accumulated(
+                &mut self.cov,
+                &mut self.accumulated,
+                &mut self.accumulated_count,
+                t,
+                &mut self.observers,
+            );
             slot.model.linearize(&self.state, &mut slot.lin).map_err(|source| FilterError::Measurement {
                 epoch_s: t,
                 measurement: slot.stats.name.clone(),
@@ -373,11 +465,24 @@ impl<S: ErrorState, P: ProcessModel<S>> Filter<S, P> {
                     });
                 }
             }
+            // The gate and the bound may change between updates (a measurement that adapts them).
+            let gate = slot.model.gate();
+            if gate != slot.gate {
+                let m = slot.lin.residual.len();
+                slot.threshold = gate_threshold(gate, m);
+                if reacquire_after(gate) != reacquire_after(slot.gate) {
+                    slot.track = RejectionTrack::new(m, reacquire_after(gate));
+                }
+                slot.gate = gate;
+            }
+            slot.max_residual = slot.model.max_residual();
             // An absolute bound on the residual rejects whatever the χ² gate says.
             let over_bound = slot.max_residual.is_some_and(|b| slot.lin.residual.iter().any(|v| v.abs() > b));
             let threshold = if over_bound { f64::NEG_INFINITY } else { slot.threshold };
             let blocks = slot.model.blocks();
             let mut res = self.cov.update(&self.layout, blocks, &slot.lin, threshold, t, &slot.stats.name)?;
+            let mut inflated: Option<DMatrix<f64>> = None;
+            let mut reacquired = false;
             if res.accepted {
                 slot.track.accepted(t, &slot.lin.residual, &slot.lin.r);
                 slot.jumped = false;
@@ -391,7 +496,9 @@ impl<S: ErrorState, P: ProcessModel<S>> Filter<S, P> {
                         // The filter is wrong: inflate what the data observe, apply the update.
                         if let Some(dp) = inflation(&slot.lin.h, &slot.lin.residual, &slot.lin.r) {
                             self.cov.add_over_blocks(&self.layout, blocks, &dp);
+                            inflated = Some(dp);
                         }
+                        reacquired = true;
                         res = self.cov.update(
                             &self.layout,
                             blocks,
@@ -423,9 +530,37 @@ impl<S: ErrorState, P: ProcessModel<S>> Filter<S, P> {
             } else {
                 slot.stats.rejected += 1;
             }
+            slot.model.innovation(&Innovation {
+                outcome,
+                residual: &slot.lin.residual,
+                s: self.cov.innovation_covariance(outcome.dof),
+                h: &slot.lin.h,
+                r: &slot.lin.r,
+                columns: self.cov.touched_columns(),
+            });
             slot.model.finish(&outcome);
             if self.options.record_updates {
                 self.records.push(UpdateRecord { measurement: idx, outcome });
+            }
+            if !self.observers.is_empty() {
+                let e = Update {
+                    layout: &self.layout,
+                    t_s: t,
+                    index: idx,
+                    name: &slot.stats.name,
+                    blocks: slot.model.blocks(),
+                    columns: self.cov.touched_columns(),
+                    innovation: &slot.lin.residual,
+                    s: self.cov.innovation_covariance(outcome.dof),
+                    h: &slot.lin.h,
+                    r: &slot.lin.r,
+                    gate: GateDecision { nis: res.nis, threshold, over_bound, reacquired, accepted: res.accepted },
+                    inflation: inflated.as_ref(),
+                    correction: res.accepted.then(|| self.cov.last_correction()),
+                    covariance: self.cov.matrix(),
+                    state: &self.state,
+                };
+                notify(&mut self.observers, |o| o.on_update(&e));
             }
             if res.accepted {
                 self.check(t)?;
@@ -443,5 +578,13 @@ impl<S: ErrorState, P: ProcessModel<S>> Filter<S, P> {
     pub fn into_parts(self) -> (S, P, DMatrix<f64>) {
         let p = self.cov.matrix().clone();
         (self.state, self.process, p)
+    }
+}
+
+/// The re-acquisition count of a gate (0: never).
+fn reacquire_after(gate: Gate) -> u32 {
+    match gate {
+        Gate::ChiSquare { reacquire_after, .. } => reacquire_after,
+        Gate::None => 0,
     }
 }

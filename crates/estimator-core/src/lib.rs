@@ -7,6 +7,8 @@
 //!   framework, see [`state`]);
 //! - [`ProcessModel`]: propagation of the nominal state, Φ and Q per interval;
 //! - [`Measurement`]: a measurement plug-in (touched blocks, residual, sparse H, R, gating);
+//! - [`FilterObserver`]: read-only views of every propagation (Φ, Q, x⁻, P⁻), update (ν, S,
+//!   H, R, gate, δx, P⁺) and step, for smoothers, adaptive noise and tests ([`observer`]);
 //! - [`Filter`]: the driver (interval splitting at measurement epochs, predict, update with a
 //!   Cholesky solve and the Joseph form, χ² gating, injection and reset, health checks);
 //! - [`testing`]: numerical Jacobian checks usable on any measurement.
@@ -30,6 +32,7 @@ pub mod filter;
 pub mod layout;
 pub mod linalg;
 pub mod measurement;
+pub mod observer;
 pub mod process;
 pub mod reacquire;
 mod sparse_predict;
@@ -40,6 +43,7 @@ pub use ekf::Covariance;
 pub use error::FilterError;
 pub use filter::{Filter, FilterOptions, GateReset, MeasurementStats, UpdateRecord};
 pub use layout::{Block, BlockId, LayoutError, StateLayout};
-pub use measurement::{Gate, Linearization, Measurement, MeasurementError, UpdateOutcome};
-pub use process::{IntervalInput, ProcessError, ProcessModel, Transition};
+pub use measurement::{Gate, Innovation, Linearization, Measurement, MeasurementError, UpdateOutcome};
+pub use observer::FilterObserver;
+pub use process::{Discretisation, IntervalInput, ProcessError, ProcessModel, Transition};
 pub use state::ErrorState;

@@ -6,7 +6,7 @@
 //! type never edits the filter.
 
 use crate::{BlockId, StateLayout};
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{DMatrix, DMatrixView, DVector};
 
 /// Innovation gating policy.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -82,6 +82,25 @@ pub struct UpdateOutcome {
     pub accepted: bool,
 }
 
+/// The detail of one tested update, given to the measurement itself
+/// ([`Measurement::innovation`]) before [`Measurement::finish`]: what an adaptive noise
+/// estimate or a robust weight needs (H P⁻ Hᵀ = S − R).
+#[derive(Debug, Clone, Copy)]
+pub struct Innovation<'a> {
+    /// The outcome (epoch, NIS, dof, accepted).
+    pub outcome: UpdateOutcome,
+    /// Innovation ν = z − h(x̂⁻).
+    pub residual: &'a DVector<f64>,
+    /// S = H P⁻ Hᵀ + R (m × m) of the update tested (after the inflation of a re-acquisition).
+    pub s: DMatrixView<'a, f64>,
+    /// H over the touched blocks (m × k).
+    pub h: &'a DMatrix<f64>,
+    /// R (m × m).
+    pub r: &'a DMatrix<f64>,
+    /// The state index of each column of H.
+    pub columns: &'a [usize],
+}
+
 /// A measurement model plug-in over the nominal state type `S`.
 ///
 /// Life cycle: [`bind`](Self::bind) once to resolve block handles; then, at every filter epoch
@@ -103,14 +122,15 @@ pub trait Measurement<S>: Send {
     /// The touched blocks, in the column order of H. Valid after [`bind`](Self::bind).
     fn blocks(&self) -> &[BlockId];
 
-    /// Gating policy.
+    /// Gating policy. Read again before every update: a measurement may change it between
+    /// updates (the threshold is recomputed only when it changed).
     fn gate(&self) -> Gate {
         Gate::None
     }
 
     /// Absolute bound on every residual component (the measurement's units): an update with a
     /// larger one is rejected whatever the χ² gate says (a gate scaled by a large covariance
-    /// lets a 25 m spike through). None: no bound.
+    /// lets a 25 m spike through). None: no bound. Read again before every update.
     fn max_residual(&self) -> Option<f64> {
         None
     }
@@ -128,8 +148,18 @@ pub trait Measurement<S>: Send {
     /// [`blocks`](Self::blocks), R.
     fn linearize(&self, x: &S, lin: &mut Linearization) -> Result<(), MeasurementError>;
 
+    /// Called after each tested update, before [`finish`](Self::finish), with the innovation,
+    /// S, H and R (e.g. for an adaptive R or a robust weight).
+    fn innovation(&mut self, _detail: &Innovation<'_>) {}
+
     /// Called after the update with its outcome.
     fn finish(&mut self, _outcome: &UpdateOutcome) {}
+
+    /// What the plug-in has to say at the end of a run (e.g. the adapted noise scale, counts of
+    /// its own decisions), collected into the run summary under its name. None: nothing.
+    fn report(&self) -> Option<serde_json::Value> {
+        None
+    }
 }
 
 /// Sum of the dimensions of the touched blocks.

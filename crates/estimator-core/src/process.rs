@@ -8,18 +8,37 @@ use nalgebra::DMatrix;
 pub struct Transition {
     /// State transition matrix Φ ≈ I + F·dt (paper eq. 6), n × n.
     pub phi: DMatrix<f64>,
-    /// Process noise accumulated over the interval, Q = G Q_c Gᵀ dt, n × n. The filter applies
-    /// the trapezoid rule (paper eq. 7), Q_d = ½(Φ Q Φᵀ + Q), as
-    /// P ← Φ (P + ½Q) Φᵀ + ½Q, which is algebraically the same and costs one product.
+    /// Process noise of the interval, n × n, read as [`Self::discretisation`] says.
     pub q: DMatrix<f64>,
     /// Interval length (s).
     pub dt_s: f64,
+    /// What `q` is, and so how the filter propagates P with it.
+    pub discretisation: Discretisation,
+}
+
+/// How the process noise of a [`Transition`] is discretised, declared by the process model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Discretisation {
+    /// `q` is the continuous-time noise accumulated over the interval, Q = G Q_c Gᵀ dt; the
+    /// filter applies the trapezoid rule (paper eq. 7), Q_d = ½(Φ Q Φᵀ + Q), as
+    /// P ← Φ (P + ½Q) Φᵀ + ½Q, which is algebraically the same and costs one product.
+    #[default]
+    ContinuousAccumulated,
+    /// `q` is already the discrete-time noise Q_d of the interval (e.g. the textbook
+    /// Q_d = ∫ Φ(τ) G Q_c Gᵀ Φ(τ)ᵀ dτ of a constant-velocity model, Bar-Shalom et al. 2001
+    /// §6.2); the filter applies P ← Φ P Φᵀ + Q_d.
+    Discrete,
 }
 
 impl Transition {
-    /// Buffers for an n-dimensional error state (Φ = I, Q = 0).
+    /// Buffers for an n-dimensional error state (Φ = I, Q = 0, continuous-time Q).
     pub fn new(n: usize) -> Self {
-        Self { phi: DMatrix::identity(n, n), q: DMatrix::zeros(n, n), dt_s: 0.0 }
+        Self {
+            phi: DMatrix::identity(n, n),
+            q: DMatrix::zeros(n, n),
+            dt_s: 0.0,
+            discretisation: Discretisation::ContinuousAccumulated,
+        }
     }
 }
 
@@ -47,7 +66,8 @@ pub trait ProcessModel<S> {
     type Input: IntervalInput;
 
     /// Propagates the nominal state over the input's interval and writes Φ and Q of the error
-    /// state for that interval into `out` (which the filter allocated for the layout).
+    /// state for that interval into `out` (which the filter allocated for the layout), and
+    /// `out.discretisation` if its Q is not the default continuous-time accumulated one.
     fn propagate(&mut self, x: &mut S, input: &Self::Input, out: &mut Transition)
         -> Result<(), ProcessError>;
 }

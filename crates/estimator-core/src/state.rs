@@ -10,7 +10,9 @@
 //! attitude as C_b^n ← exp(φ×) C_b^n, biases added, …). Measurement Jacobians are
 //! H = ∂h(x̂ ⊕ δx)/∂δx at δx = 0 and the process model's Φ propagates the same δx; the generic
 //! Jacobian checks ([`crate::testing`]) differentiate through [`ErrorState::inject`] and so
-//! enforce that one convention everywhere. After each update the estimated δx is injected and
+//! enforce that one convention everywhere. Its inverse, x ⊖ y ([`ErrorState::difference`]),
+//! is the δx with y ⊕ δx = x: the process-model check differences propagated states with it,
+//! and a smoother differences smoothed and predicted nominal states with it. After each update the estimated δx is injected and
 //! the error state is reset to zero (the reset Jacobian is taken as identity, which is exact to
 //! first order).
 
@@ -20,6 +22,11 @@ use crate::StateLayout;
 pub trait ErrorState {
     /// Applies x ← x ⊕ δx, with `dx` over the whole layout (length `layout.dim()`).
     fn inject(&mut self, layout: &StateLayout, dx: &[f64]);
+
+    /// The inverse retraction: writes δx = `self` ⊖ `other` over the whole layout into `out`
+    /// (length `layout.dim()`), such that `other` ⊕ δx = `self` (exactly where the retraction is
+    /// invertible, e.g. an attitude error below π through the rotation log).
+    fn difference(&self, layout: &StateLayout, other: &Self, out: &mut [f64]);
 
     /// Checks that every part of the nominal state is finite; on failure returns the name of
     /// the first offending block.

@@ -9,7 +9,7 @@
 //!
 //! [`check_process_jacobian`] does the same for a [`ProcessModel`]'s Φ: the nominal state and
 //! its ±ε perturbations are propagated over one short interval with the same input, the results
-//! are differenced through [`ErrorStateDifference`] (the inverse of the retraction) and the
+//! are differenced through [`ErrorState::difference`] (the inverse of the retraction, x ⊖ y) and the
 //! numerical F is compared block by block with the model's (Φ − I)/dt.
 
 use crate::{ErrorState, IntervalInput, Linearization, Measurement, ProcessModel, StateLayout, Transition};
@@ -132,15 +132,6 @@ pub fn check_measurement_jacobian<S: ErrorState + Clone>(
     Ok(h_num)
 }
 
-/// The inverse of the retraction, for the process-model check: `a.difference(layout, b, out)`
-/// writes δx = a ⊖ b such that b ⊕ δx = a (to first order at least, exactly where the
-/// retraction is invertible). It is a separate trait so that [`ErrorState`] stays unchanged;
-/// only the verification needs it.
-pub trait ErrorStateDifference: ErrorState {
-    /// Writes `self ⊖ other` over the whole layout into `out` (length `layout.dim()`).
-    fn difference(&self, layout: &StateLayout, other: &Self, out: &mut [f64]);
-}
-
 /// Step sizes, interval and tolerances of a process-model Jacobian check
 /// ([`check_process_jacobian`]).
 ///
@@ -231,7 +222,7 @@ fn numerical_f<S, P>(
     check: &ProcessCheck,
 ) -> Result<(DMatrix<f64>, DMatrix<f64>, f64), String>
 where
-    S: ErrorStateDifference + Clone,
+    S: ErrorState + Clone,
     P: ProcessModel<S> + Clone,
 {
     let n = layout.dim();
@@ -281,7 +272,7 @@ pub fn check_process_jacobian<S, P>(
     check: &ProcessCheck,
 ) -> Result<DMatrix<f64>, String>
 where
-    S: ErrorStateDifference + Clone,
+    S: ErrorState + Clone,
     P: ProcessModel<S> + Clone,
 {
     let (t0, t1) = (input.start_time(), input.end_time());

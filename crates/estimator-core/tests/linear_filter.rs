@@ -13,6 +13,10 @@ impl ErrorState for Cv {
     fn inject(&mut self, _l: &StateLayout, dx: &[f64]) {
         self.x += Vector2::new(dx[0], dx[1]);
     }
+    fn difference(&self, _l: &StateLayout, other: &Self, out: &mut [f64]) {
+        out[0] = self.x[0] - other.x[0];
+        out[1] = self.x[1] - other.x[1];
+    }
     fn check_finite(&self) -> Result<(), String> {
         if self.x.iter().all(|v| v.is_finite()) {
             Ok(())
@@ -264,4 +268,81 @@ fn low_rate_covariance_propagation_stays_close_and_flushes_before_updates() {
     // Φ of a constant-velocity model accumulates exactly; only Q is first order.
     assert!((x1 - x4).amax() < 1e-3, "{x1} vs {x4}");
     assert!((&p1 - &p4).amax() < 0.02 * p1.amax(), "{p1} vs {p4}");
+}
+
+/// A measurement that tightens its gate after its first update: the filter re-reads the gate
+/// before every update, and tells the measurement the innovation detail first.
+struct Tightening {
+    inner: PosMeas,
+    updates: usize,
+    s_seen: Vec<f64>,
+}
+
+impl Measurement<Cv> for Tightening {
+    fn name(&self) -> &str {
+        "tightening"
+    }
+    fn dim(&self) -> usize {
+        1
+    }
+    fn bind(&mut self, l: &StateLayout) -> Result<(), MeasurementError> {
+        self.inner.bind(l)
+    }
+    fn blocks(&self) -> &[BlockId] {
+        self.inner.blocks()
+    }
+    fn gate(&self) -> Gate {
+        if self.updates == 0 {
+            Gate::None
+        } else {
+            // χ²(1) quantile of 0.5 ≈ 0.455.
+            Gate::ChiSquare { probability: 0.5, reacquire_after: 0 }
+        }
+    }
+    fn next_time(&self) -> Option<f64> {
+        self.inner.next_time()
+    }
+    fn prepare(&mut self, t: f64, tol: f64, x: &Cv) -> bool {
+        self.inner.prepare(t, tol, x)
+    }
+    fn linearize(&self, x: &Cv, lin: &mut Linearization) -> Result<(), MeasurementError> {
+        self.inner.linearize(x, lin)
+    }
+    fn innovation(&mut self, d: &Innovation<'_>) {
+        assert_eq!(d.columns, &[0, 1]);
+        self.s_seen.push(d.s[(0, 0)]);
+    }
+    fn finish(&mut self, _o: &UpdateOutcome) {
+        self.updates += 1;
+    }
+    fn report(&self) -> Option<serde_json::Value> {
+        Some(serde_json::json!({ "updates": self.updates }))
+    }
+}
+
+#[test]
+fn a_measurement_may_change_its_gate_between_updates() {
+    let mut layout = StateLayout::new();
+    layout.add("pv", 2).unwrap();
+    let mut f = Filter::new(
+        layout,
+        Cv { x: Vector2::new(0.0, 1.0) },
+        CvProcess { q: 0.01 },
+        DMatrix::identity(2, 2),
+        0.0,
+        FilterOptions::default(),
+    )
+    .unwrap();
+    // The first datum passes (no gate yet), the second (7 m off) meets the tightened gate.
+    let data = vec![(1.0, 4.0), (2.0, 12.0)];
+    let inner = PosMeas { data, next: 0, staged: 0.0, blocks: vec![], gate: Gate::None };
+    f.add_measurement(Box::new(Tightening { inner, updates: 0, s_seen: Vec::new() })).unwrap();
+    for k in 1..=2 {
+        f.step(&Tick { t0: (k - 1) as f64, t1: k as f64 }).unwrap();
+    }
+    let s = &f.stats()[0];
+    assert_eq!((s.accepted, s.rejected), (1, 1), "{s:?}");
+    let reports = f.reports();
+    assert_eq!(reports.len(), 1);
+    assert_eq!(reports[0].1["updates"], 2);
 }
