@@ -16,7 +16,7 @@
 //! block at all). The sensor model is ω̃ = (1 + s_g) ω + b_g (per axis), so the compensation is
 //! ω = (ω̃ − b_g)/(1 + s_g), the same for the accelerometers (SPEC §2 step 1).
 
-use crate::rotation::rotvec_to_quaternion;
+use crate::rotation::{quaternion_to_rotvec, rotvec_to_quaternion};
 use crate::types::{ImuIncrement, Pva};
 use estimator_core::{BlockId, ErrorState, LayoutError, StateLayout};
 use nalgebra::Vector3;
@@ -305,6 +305,38 @@ impl ErrorState for InsState {
             let o = layout.offset(*id);
             for (k, v) in values.iter_mut().enumerate() {
                 *v += dx[o + k];
+            }
+        }
+    }
+
+    /// x ⊖ y, the inverse of [`inject`](Self::inject): δr = `earth::ned_difference(y, x)` (the
+    /// exact inverse of `earth::offset_ned`), δv = v_x − v_y, φ = log(q_x ⊗ q_y⁻¹) as a rotation
+    /// vector (the inverse of q ← exp(φ) ⊗ q), the IMU errors and the plug-in blocks
+    /// subtracted. The IMU error blocks are those of `self`'s layout.
+    fn difference(&self, layout: &StateLayout, other: &Self, out: &mut [f64]) {
+        fn put(out: &mut [f64], o: usize, v: &Vector3<f64>) {
+            out[o..o + 3].copy_from_slice(v.as_slice());
+        }
+        let (a, b) = (self, other);
+        let k = a.blocks;
+        put(out, layout.offset(k.pos), &crate::earth::ned_difference(&b.pva.pos, &a.pva.pos));
+        put(out, layout.offset(k.vel), &(a.pva.vel_n - b.pva.vel_n));
+        put(out, layout.offset(k.att), &quaternion_to_rotvec(&(a.pva.q_bn * b.pva.q_bn.inverse())));
+        let (ea, eb) = (&a.imu_errors, &b.imu_errors);
+        for (id, va, vb) in [
+            (k.gyro_bias, ea.gyro_bias_radps, eb.gyro_bias_radps),
+            (k.accel_bias, ea.accel_bias_mps2, eb.accel_bias_mps2),
+            (k.gyro_scale, ea.gyro_scale, eb.gyro_scale),
+            (k.accel_scale, ea.accel_scale, eb.accel_scale),
+        ] {
+            if let Some(id) = id {
+                put(out, layout.offset(id), &(va - vb));
+            }
+        }
+        for ((id, va), vb) in a.extra.ids.iter().zip(&a.extra.values).zip(&b.extra.values) {
+            let o = layout.offset(*id);
+            for (c, (x, y)) in va.iter().zip(vb).enumerate() {
+                out[o + c] = x - y;
             }
         }
     }

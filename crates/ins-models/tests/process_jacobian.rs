@@ -4,17 +4,16 @@
 //! attitude, velocities up to 40 m/s, random IMU errors and motion, 15 and 21 states, both
 //! position methods, with or without a plug-in block.
 //!
-//! `ErrorStateDifference` (x_a ⊖ x_b) is implemented here on a newtype of `InsState`: δr by
-//! `earth::ned_difference` (the exact inverse of `earth::offset_ned`), δv subtracted,
-//! φ = rotvec(q_a ⊗ q_b⁻¹) (the inverse of q ← q(φ) ⊗ q), IMU errors and extra blocks
-//! subtracted.
+//! x_a ⊖ x_b is `InsState`'s own `ErrorState::difference` (δr by `earth::ned_difference`, δv
+//! subtracted, φ = rotvec(q_a ⊗ q_b⁻¹), IMU errors and extra blocks subtracted); the newtype
+//! here only carries the gravity-gradient process model below.
 
-use estimator_core::testing::{check_process_jacobian, ErrorStateDifference, ProcessCheck};
+use estimator_core::testing::{check_process_jacobian, ProcessCheck};
 use estimator_core::{ErrorState, ProcessError, ProcessModel, StateLayout, Transition};
-use ins_models::earth::{gravity, ned_difference, radii};
+use ins_models::earth::{gravity, radii};
 use ins_models::mechanization::PositionMethod;
 use ins_models::process::{ImuNoise, InsProcess};
-use ins_models::rotation::{euler_to_quaternion, quaternion_to_rotvec};
+use ins_models::rotation::euler_to_quaternion;
 use ins_models::state::{
     ExtraBlockSpec, ExtraProcess, ExtraStates, ImuErrorBlocks, ImuErrors, InsBlocks, InsState,
 };
@@ -30,39 +29,11 @@ impl ErrorState for Ins {
     fn inject(&mut self, layout: &StateLayout, dx: &[f64]) {
         self.0.inject(layout, dx)
     }
+    fn difference(&self, layout: &StateLayout, other: &Self, out: &mut [f64]) {
+        self.0.difference(layout, &other.0, out)
+    }
     fn check_finite(&self) -> Result<(), String> {
         self.0.check_finite()
-    }
-}
-
-fn put(out: &mut [f64], o: usize, v: &Vector3<f64>) {
-    out[o..o + 3].copy_from_slice(v.as_slice());
-}
-
-impl ErrorStateDifference for Ins {
-    fn difference(&self, layout: &StateLayout, other: &Self, out: &mut [f64]) {
-        let (a, b) = (&self.0, &other.0);
-        let k = a.blocks;
-        put(out, layout.offset(k.pos), &ned_difference(&b.pva.pos, &a.pva.pos));
-        put(out, layout.offset(k.vel), &(a.pva.vel_n - b.pva.vel_n));
-        put(out, layout.offset(k.att), &quaternion_to_rotvec(&(a.pva.q_bn * b.pva.q_bn.inverse())));
-        let (ea, eb) = (&a.imu_errors, &b.imu_errors);
-        for (id, va, vb) in [
-            (k.gyro_bias, ea.gyro_bias_radps, eb.gyro_bias_radps),
-            (k.accel_bias, ea.accel_bias_mps2, eb.accel_bias_mps2),
-            (k.gyro_scale, ea.gyro_scale, eb.gyro_scale),
-            (k.accel_scale, ea.accel_scale, eb.accel_scale),
-        ] {
-            if let Some(id) = id {
-                put(out, layout.offset(id), &(va - vb));
-            }
-        }
-        for ((id, va), vb) in a.extra.ids.iter().zip(&a.extra.values).zip(&b.extra.values) {
-            let o = layout.offset(*id);
-            for (c, (x, y)) in va.iter().zip(vb).enumerate() {
-                out[o + c] = x - y;
-            }
-        }
     }
 }
 

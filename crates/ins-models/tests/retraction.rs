@@ -1,0 +1,84 @@
+//! The INS retraction and its inverse: (x ⊕ δ) ⊖ x = δ for any state anywhere on Earth (high
+//! latitudes and the antimeridian included), any attitude, attitude errors up to 3 rad, position
+//! errors up to 100 km, IMU errors, 15 and 21 states, with or without a plug-in block; and
+//! x ⊖ x = 0.
+
+use estimator_core::{ErrorState, StateLayout};
+use ins_models::rotation::euler_to_quaternion;
+use ins_models::state::{ExtraBlockSpec, ExtraProcess, ExtraStates, ImuErrorBlocks, ImuErrors, InsBlocks, InsState};
+use ins_models::{Geodetic, ImuIncrement, Pva};
+use nalgebra::Vector3;
+use proptest::prelude::*;
+
+fn v3() -> impl Strategy<Value = Vector3<f64>> {
+    (-1.0..1.0f64, -1.0..1.0f64, -1.0..1.0f64).prop_map(|(a, b, c)| Vector3::new(a, b, c))
+}
+
+fn state(
+    lat: f64,
+    lon: f64,
+    rpy: Vector3<f64>,
+    scales: bool,
+    plugin: bool,
+) -> (StateLayout, InsState) {
+    let mut layout = StateLayout::new();
+    let blocks = InsBlocks::add_to(&mut layout, ImuErrorBlocks { biases: true, scale_factors: scales }).unwrap();
+    let pva = Pva {
+        pos: Geodetic::from_deg(lat, lon, 250.0),
+        vel_n: Vector3::new(12.0, -3.0, 0.4),
+        q_bn: euler_to_quaternion(&Vector3::new(rpy.x * 3.1, rpy.y * 1.55, rpy.z * 3.1)),
+    };
+    let errors = ImuErrors {
+        gyro_bias_radps: Vector3::new(1e-4, -2e-4, 3e-5),
+        accel_bias_mps2: Vector3::new(0.01, -0.02, 0.005),
+        gyro_scale: Vector3::new(1e-4, 2e-4, -3e-4),
+        accel_scale: Vector3::new(-1e-4, 5e-4, 2e-4),
+    };
+    let first = ImuIncrement { t_s: 0.0, dt_s: 0.01, dtheta_rad: Vector3::zeros(), dvel_mps: Vector3::zeros() };
+    let mut x = InsState::new(pva, errors, blocks, &first);
+    if plugin {
+        let spec = ExtraBlockSpec {
+            name: "plugin".into(),
+            initial: vec![0.3, -1.2],
+            initial_std: vec![0.1; 2],
+            process: ExtraProcess::RandomConstant,
+        };
+        x.extra = ExtraStates::add_to(&mut layout, vec![spec]).unwrap();
+    }
+    (layout, x)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 1024, failure_persistence: None, ..ProptestConfig::default() })]
+
+    #[test]
+    fn difference_inverts_inject(
+        lat in -89.5..89.5f64, lon in -180.0..180.0f64, rpy in v3(),
+        dr in v3(), dv in v3(), phi_dir in v3(), phi_norm in 0.0..3.0f64, de in v3(),
+        scales in any::<bool>(), plugin in any::<bool>(),
+    ) {
+        let (layout, x) = state(lat, lon, rpy, scales, plugin);
+        let n = layout.dim();
+        let b = x.blocks;
+        // δ over the whole layout: 100 km, 10 m/s, |φ| < 3 rad, IMU errors, plug-in values.
+        let mut dx: Vec<f64> = (0..n).map(|i| de[i % 3] * 1e-3 * (1.0 + i as f64)).collect();
+        let put = |dx: &mut Vec<f64>, o: usize, v: Vector3<f64>| dx[o..o + 3].copy_from_slice(v.as_slice());
+        put(&mut dx, layout.offset(b.pos), dr * 1e5);
+        put(&mut dx, layout.offset(b.vel), dv * 10.0);
+        let phi = if phi_dir.norm() > 1e-3 { phi_dir.normalize() * phi_norm } else { Vector3::zeros() };
+        put(&mut dx, layout.offset(b.att), phi);
+        let mut y = x.clone();
+        y.inject(&layout, &dx);
+        let mut back = vec![f64::NAN; n];
+        y.difference(&layout, &x, &mut back);
+        for i in 0..n {
+            let (name, comp) = layout.locate(i).map(|(bl, c)| (bl.name.clone(), c)).unwrap();
+            // Position: metres through radians (ulp of a latitude ≈ 1e-9 m, ×1e5 m of offset);
+            // attitude: the rotation log near π.
+            let tol = 1e-9 * (1.0 + dx[i].abs()) + if name == "pos" { 1e-6 } else { 0.0 };
+            prop_assert!((back[i] - dx[i]).abs() <= tol, "{name}[{comp}]: δ {} back {}", dx[i], back[i]);
+        }
+        x.difference(&layout, &x, &mut back);
+        prop_assert!(back.iter().all(|v| *v == 0.0), "x ⊖ x = {back:?}");
+    }
+}
