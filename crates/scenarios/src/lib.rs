@@ -32,5 +32,5 @@ pub mod yaml;
 
 pub use error::ScenarioError;
 pub use load::{load_scenario, parse_scenario, LoadedScenario};
-pub use run::{run, RunOptions, RunSummary};
+pub use run::{run, run_observed, RunObservers, RunOptions, RunSummary};
 pub use schema::Scenario;

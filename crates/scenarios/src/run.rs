@@ -18,7 +18,7 @@ use crate::schema::ImuModelConfig;
 use crate::streams::{
     count_outages, gnss_series, gnss_std_use, scan_gnss, scan_speed, speed_series, GnssScan, OutageCount,
 };
-use estimator_core::{Filter, FilterOptions, MeasurementStats, StateLayout};
+use estimator_core::{Filter, FilterObserver, FilterOptions, MeasurementStats, StateLayout};
 use ins_models::earth::gravity;
 use ins_models::process::{ImuNoise, InsProcess};
 use ins_models::rotation::quaternion_to_euler;
@@ -107,7 +107,24 @@ pub struct RunSummary {
     pub inputs: Vec<InputRecord>,
     /// Final estimated IMU errors (deg/h, mGal, ppm, ppm).
     pub final_imu_errors: FinalImuErrors,
+    /// What the measurement plug-ins report at the end of the run
+    /// ([`estimator_core::Measurement::report`]), in the order of `measurements` (absent from
+    /// `summary.json` when no plug-in reports anything).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub plugin_reports: Vec<PluginReport>,
 }
+
+/// One plug-in's end-of-run report.
+#[derive(Debug, Clone, Serialize)]
+pub struct PluginReport {
+    /// Measurement name.
+    pub measurement: String,
+    /// What it reported.
+    pub report: serde_json::Value,
+}
+
+/// Observers attached to a run's filter ([`run_observed`]).
+pub type RunObservers = Vec<Box<dyn FilterObserver<InsState>>>;
 
 /// File name of the run summary written in the output directory.
 pub const SUMMARY_FILE_NAME: &str = "summary.json";
@@ -245,9 +262,24 @@ fn extra_values_into(x: &InsState, out: &mut Vec<f64>) {
 /// the run completes; the folder is locked meanwhile, and an output that is an input is refused
 /// ([`crate::output::staging`]).
 pub fn run(l: &LoadedScenario, opts: RunOptions) -> Result<RunSummary, ScenarioError> {
+    run_observed(l, opts, Vec::new()).map(|(summary, _)| summary)
+}
+
+/// [`run`] with `observers` attached to the filter (they see every propagation, update and
+/// step, see [`estimator_core::observer`]); returns them with the summary, for
+/// [`Filter::observer`]-style downcasts (`&*o as &dyn std::any::Any`).
+pub fn run_observed(
+    l: &LoadedScenario,
+    opts: RunOptions,
+    observers: RunObservers,
+) -> Result<(RunSummary, RunObservers), ScenarioError> {
     let out_dir: Option<PathBuf> =
         opts.out_dir.clone().or_else(|| l.scenario.output.dir.as_ref().map(|d| l.resolve(Path::new(d))));
-    crate::output::staging::staged_run(l, out_dir.clone(), |write_dir| run_into(l, opts, out_dir, write_dir))
+    let mut back = Vec::new();
+    let summary = crate::output::staging::staged_run(l, out_dir.clone(), |write_dir| {
+        run_into(l, opts, out_dir, write_dir, (observers, &mut back))
+    })?;
+    Ok((summary, back))
 }
 
 /// [`run`] with its output folder `out_dir` (for the summary) and the folder the files are
@@ -257,6 +289,7 @@ fn run_into(
     mut opts: RunOptions,
     out_dir: Option<PathBuf>,
     write_dir: Option<PathBuf>,
+    (observers, observers_back): (RunObservers, &mut RunObservers),
 ) -> Result<RunSummary, ScenarioError> {
     let wall = Instant::now();
     let sc = &l.scenario;
@@ -377,6 +410,7 @@ fn run_into(
             covariance_every: sc.time.covariance_every_n_epochs,
         },
     )?;
+    observers.into_iter().for_each(|o| filter.add_observer(o));
     drop(gnss_prefix);
     // GNSS outages: the fixes inside the windows are filtered out of the stream before any
     // measurement sees them. All the fixes are kept only to score the GNSS alone against a
@@ -625,7 +659,13 @@ fn run_into(
             gyro_scale_ppm: k(e.gyro_scale, PPM),
             accel_scale_ppm: k(e.accel_scale, PPM),
         },
+        plugin_reports: filter
+            .reports()
+            .into_iter()
+            .map(|(measurement, report)| PluginReport { measurement, report })
+            .collect(),
     };
+    *observers_back = filter.take_observers();
     if let Some(w) = writer {
         let paths = w.finish()?;
         summary.output_files = [Some(paths.nav), Some(paths.std), paths.imu_err, paths.csv]
