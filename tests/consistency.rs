@@ -4,13 +4,14 @@
 //! noise, turns and two stops), each with its own noise seed and an initial state perturbed by
 //! a draw of the initial std (the simulator writes the exact truth as the initial state, which
 //! would make the first epochs' NEES meaningless), through `scenarios::run` with the outputs in
-//! a temporary directory. From `solution.nav`, `solution_std.txt` and the simulator's
-//! `truth.nav`, at every truth epoch (10 Hz):
+//! a temporary directory. A filter observer (`NeesObserver`, attached with
+//! `scenarios::run_observed`) compares the filter's own state and covariance with the
+//! simulator's `truth.nav` at the end of every step that falls on a truth epoch (10 Hz):
 //!
-//! - NEES of position, velocity and attitude (3 dof each). `solution_std.txt` holds only the
-//!   σ (no covariances), so the NEES uses the diagonal: Σ (e_i/σ_i)². Correlations between the
-//!   axes (e.g. N/E position during turns) are ignored, a known limitation; a diagonal NEES
-//!   still has mean 3 for a consistent filter, only its spread differs from χ²(3).
+//! - NEES of position, velocity and attitude (3 dof each) with the full 3 × 3 blocks of P:
+//!   ẽᵀ P_bb⁻¹ ẽ, ẽ = x_true ⊖ x̂ (`ErrorState::difference`, the framework's one inverse
+//!   retraction), correlations between the axes included (the σ files, which hold only the
+//!   diagonal, are no longer read).
 //! - ANEES: the NEES averaged over the N runs, against the two-sided 95 % bounds
 //!   χ²_{0.025, 3N}/N, χ²_{0.975, 3N}/N; the share of epochs inside them and its mean.
 //! - Mean NIS per measurement type over all updates of all runs, against the two-sided 95 %
@@ -25,11 +26,12 @@
 //! of the truncated χ² (a 0.999 gate lowers the mean of χ²(1) by 1.2 %, of χ²(3) by 0.5 %). The attitude error is φ with
 //! C_true = exp(φ×) Ĉ (the framework's convention), compared with the σ of the `att` block.
 
-use nalgebra::Vector3;
-use navfuse::core::chi2;
-use navfuse::ins::earth::ned_difference;
-use navfuse::ins::rotation::{euler_to_quaternion, quaternion_to_rotvec};
-use navfuse::scenarios::evaluation::{read_nav_solution, read_nav_std, NavEpoch};
+use nalgebra::{Matrix3, Vector3};
+use navfuse::core::observer::StepEnd;
+use navfuse::core::{chi2, ErrorState, FilterObserver};
+use navfuse::ins::rotation::euler_to_quaternion;
+use navfuse::ins::state::InsState;
+use navfuse::scenarios::evaluation::{read_nav_solution, NavEpoch};
 use navfuse::scenarios::outages::OutageSchedule;
 use navfuse::scenarios::simulate::gnss_model::GnssConfig;
 use navfuse::scenarios::simulate::imu_model::{ImuConfig, ImuGrade};
@@ -164,12 +166,52 @@ fn scenario_text(sim_dir: &Path, v: Variant) -> String {
     out
 }
 
-/// One run: simulate, perturb the initial state by the initial std, run, read back.
+/// One run: simulate, perturb the initial state by the initial std, run with the observer.
 struct Run {
     summary: RunSummary,
-    truth: Vec<NavEpoch>,
-    sol: Vec<NavEpoch>,
-    std: Vec<navfuse::scenarios::evaluation::NavStdEpoch>,
+    errors: BTreeMap<i64, Errors>,
+}
+
+fn key(t: f64) -> i64 {
+    (t * 1000.0).round() as i64
+}
+
+/// Per truth epoch: ẽ = x_true ⊖ x̂ and the 3 × 3 blocks of P, for pos, vel, att.
+#[derive(Debug, Clone, Copy)]
+struct Errors {
+    e: [Vector3<f64>; 3],
+    p: [Matrix3<f64>; 3],
+}
+
+/// At the end of each step on a truth epoch: the truth made a state (x̂ with the truth's
+/// position, velocity and attitude), differenced with x̂ through `ErrorState::difference`, and
+/// the pos/vel/att blocks of P.
+struct NeesObserver {
+    truth: BTreeMap<i64, NavEpoch>,
+    errors: BTreeMap<i64, Errors>,
+    dx: Vec<f64>,
+}
+
+impl FilterObserver<InsState> for NeesObserver {
+    fn on_step_end(&mut self, e: &StepEnd<'_, InsState>) {
+        let Some(t) = self.truth.get(&key(e.t_s)) else { return };
+        if (t.t_s - e.t_s).abs() > 1e-4 {
+            return;
+        }
+        let mut x_true = e.state.clone();
+        x_true.pva.pos = t.pos;
+        x_true.pva.vel_n = t.vel_n;
+        x_true.pva.q_bn = euler_to_quaternion(&t.rpy_rad);
+        self.dx.resize(e.layout.dim(), 0.0);
+        x_true.difference(e.layout, e.state, &mut self.dx);
+        let b = e.state.blocks;
+        let offsets = [e.layout.offset(b.pos), e.layout.offset(b.vel), e.layout.offset(b.att)];
+        let err = Errors {
+            e: offsets.map(|o| Vector3::new(self.dx[o], self.dx[o + 1], self.dx[o + 2])),
+            p: offsets.map(|o| e.covariance.fixed_view::<3, 3>(o, o).into_owned()),
+        };
+        self.errors.insert(key(e.t_s), err);
+    }
 }
 
 fn run_one(cfg: &SimulationConfig, v: Variant, perturb: bool) -> Run {
@@ -194,48 +236,22 @@ fn run_one(cfg: &SimulationConfig, v: Variant, perturb: bool) -> Run {
     }
     let outages = (v == Variant::Outages).then(|| OutageSchedule::periodic(40.0, 70.0, 30.0));
     let out = dir.path().join("out");
-    let summary = scenarios::run(
+    let truth = read_nav_solution(&sim.truth_path).unwrap().into_iter().map(|e| (key(e.t_s), e)).collect();
+    let observer = NeesObserver { truth, errors: BTreeMap::new(), dx: Vec::new() };
+    let (summary, observers) = scenarios::run_observed(
         &loaded,
         RunOptions { out_dir: Some(out.clone()), progress: None, gnss_outages: outages },
+        vec![Box::new(observer)],
     )
     .unwrap();
-    Run {
-        summary,
-        truth: read_nav_solution(&sim.truth_path).unwrap(),
-        sol: read_nav_solution(&out.join("solution.nav")).unwrap(),
-        std: read_nav_std(&out.join("solution_std.txt")).unwrap(),
-    }
+    let any: Box<dyn std::any::Any> = observers.into_iter().next().unwrap();
+    let errors = any.downcast::<NeesObserver>().unwrap().errors;
+    Run { summary, errors }
 }
 
-/// Per truth epoch: (e_pos, σ_pos, e_vel, σ_vel, φ, σ_att), matched by time.
-type Errors = (Vector3<f64>, Vector3<f64>, Vector3<f64>, Vector3<f64>, Vector3<f64>, Vector3<f64>);
-
-fn errors(r: &Run) -> BTreeMap<i64, Errors> {
-    let key = |t: f64| (t * 1000.0).round() as i64;
-    let truth: BTreeMap<i64, &NavEpoch> = r.truth.iter().map(|e| (key(e.t_s), e)).collect();
-    let mut out = BTreeMap::new();
-    for (s, sd) in r.sol.iter().zip(&r.std) {
-        assert!((s.t_s - sd.t_s).abs() < 1e-6);
-        let Some(t) = truth.get(&key(s.t_s)) else { continue };
-        if (t.t_s - s.t_s).abs() > 1e-4 {
-            continue;
-        }
-        let e_pos = ned_difference(&t.pos, &s.pos);
-        let e_vel = s.vel_n - t.vel_n;
-        // x_true = x̂ ⊕ φ: C_true = exp(φ×) Ĉ.
-        let phi = quaternion_to_rotvec(
-            &(euler_to_quaternion(&t.rpy_rad) * euler_to_quaternion(&s.rpy_rad).inverse()),
-        );
-        out.insert(
-            key(s.t_s),
-            (e_pos, sd.sigma_pos_ned_m, e_vel, sd.sigma_vel_ned_mps, phi, sd.sigma_att_rad),
-        );
-    }
-    out
-}
-
-fn nees(e: &Vector3<f64>, s: &Vector3<f64>) -> f64 {
-    e.component_div(s).norm_squared()
+/// ẽᵀ P⁻¹ ẽ by Cholesky (NaN when P is not positive definite, which fails the bounds).
+fn nees(e: &Vector3<f64>, p: &Matrix3<f64>) -> f64 {
+    p.cholesky().map_or(f64::NAN, |c| e.dot(&c.solve(e)))
 }
 
 #[derive(Debug)]
@@ -259,7 +275,7 @@ fn monte_carlo(v: Variant, n: u64) -> Report {
             run_one(&cfg, v, true)
         })
         .collect();
-    let errs: Vec<BTreeMap<i64, Errors>> = runs.iter().map(errors).collect();
+    let errs: Vec<&BTreeMap<i64, Errors>> = runs.iter().map(|r| &r.errors).collect();
     let nf = n as f64;
     let bounds = (chi2::quantile(0.025, 3 * n as usize) / nf, chi2::quantile(0.975, 3 * n as usize) / nf);
     let mut anees = [(0.0, 0.0); 3];
@@ -271,14 +287,12 @@ fn monte_carlo(v: Variant, n: u64) -> Report {
     for k in &epochs {
         let mut sums = [0.0; 3];
         for e in &errs {
-            let (ep, sp, ev, sv, ea, sa) = e[k];
-            sums[0] += nees(&ep, &sp);
-            sums[1] += nees(&ev, &sv);
-            sums[2] += nees(&ea, &sa);
-            for i in 0..3 {
-                within[i] += u64::from(ep[i].abs() <= 3.0 * sp[i]);
-                within[3 + i] += u64::from(ev[i].abs() <= 3.0 * sv[i]);
-                within[6 + i] += u64::from(ea[i].abs() <= 3.0 * sa[i]);
+            let x = e[k];
+            for b in 0..3 {
+                sums[b] += nees(&x.e[b], &x.p[b]);
+                for i in 0..3 {
+                    within[3 * b + i] += u64::from(x.e[b][i].abs() <= 3.0 * x.p[b][(i, i)].max(0.0).sqrt());
+                }
             }
             total += 1;
         }
