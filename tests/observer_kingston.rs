@@ -68,7 +68,8 @@ fn observer_records_every_update_of_a_kingston_run() {
     let dir = tempfile::tempdir().unwrap();
     let loaded = scenarios::load_scenario(Path::new("scenarios/kingston/default.yaml")).unwrap();
     let opts = RunOptions { out_dir: Some(dir.path().to_path_buf()), ..RunOptions::default() };
-    let (summary, observers) = scenarios::run_observed(&loaded, opts, vec![Box::new(Recorder::default())]).unwrap();
+    let (summary, observers) =
+        scenarios::run_observed(&loaded, opts, vec![Box::new(Recorder::default())]).unwrap();
     let any: &dyn Any = observers[0].as_ref();
     let rec = any.downcast_ref::<Recorder>().unwrap();
 
@@ -85,7 +86,8 @@ fn observer_records_every_update_of_a_kingston_run() {
             let m = r.innovation.len();
             assert_eq!((r.s.nrows(), r.s.ncols()), (m, m));
             assert!((&r.s - r.s.transpose()).amax() <= 1e-12 * r.s.amax(), "{}: S not symmetric", r.name);
-            let chol = r.s.clone().cholesky().unwrap_or_else(|| panic!("{}: S not positive definite", r.name));
+            let chol =
+                r.s.clone().cholesky().unwrap_or_else(|| panic!("{}: S not positive definite", r.name));
             let nu = nalgebra::DVector::from_column_slice(&r.innovation);
             let nis = nu.dot(&chol.solve(&nu));
             assert!((nis - r.nis).abs() <= 1e-9 * (1.0 + r.nis), "{}: NIS {nis} vs gate {}", r.name, r.nis);

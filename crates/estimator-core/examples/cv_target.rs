@@ -230,11 +230,15 @@ pub fn run_once(seed: u64, discretisation: Discretisation) -> (Vec<f64>, usize) 
     let l = cwna_q(T_S, Q_TILDE).cholesky().map(|c| c.l()).unwrap_or_else(Matrix2::zeros);
     let mut truth = Vector4::new(3000.0, 1500.0, -8.0, 12.0);
     let p0 = DMatrix::from_diagonal(&nalgebra::DVector::from_row_slice(&[400.0, 400.0, 4.0, 4.0]));
-    let x0 = Target(truth + Vector4::new(20.0 * rng.normal(), 20.0 * rng.normal(), 2.0 * rng.normal(), 2.0 * rng.normal()));
+    let x0 = Target(
+        truth
+            + Vector4::new(20.0 * rng.normal(), 20.0 * rng.normal(), 2.0 * rng.normal(), 2.0 * rng.normal()),
+    );
     let mut states = Vec::with_capacity(STEPS);
     let mut data = Vec::with_capacity(STEPS);
     for k in 1..=STEPS {
-        let (wx, wy) = (l * Vector2::new(rng.normal(), rng.normal()), l * Vector2::new(rng.normal(), rng.normal()));
+        let (wx, wy) =
+            (l * Vector2::new(rng.normal(), rng.normal()), l * Vector2::new(rng.normal(), rng.normal()));
         truth = Vector4::new(
             truth[0] + T_S * truth[2] + wx[0],
             truth[1] + T_S * truth[3] + wy[0],

@@ -170,7 +170,10 @@ pub trait FilterObserver<S>: Any {
 
 /// Calls `f` on every observer (nothing when there is none).
 #[inline]
-pub(crate) fn notify<S: 'static>(observers: &mut [Box<dyn FilterObserver<S>>], mut f: impl FnMut(&mut dyn FilterObserver<S>)) {
+pub(crate) fn notify<S: 'static>(
+    observers: &mut [Box<dyn FilterObserver<S>>],
+    mut f: impl FnMut(&mut dyn FilterObserver<S>),
+) {
     for o in observers.iter_mut() {
         f(o.as_mut());
     }

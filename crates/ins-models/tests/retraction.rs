@@ -5,7 +5,9 @@
 
 use estimator_core::{ErrorState, StateLayout};
 use ins_models::rotation::euler_to_quaternion;
-use ins_models::state::{ExtraBlockSpec, ExtraProcess, ExtraStates, ImuErrorBlocks, ImuErrors, InsBlocks, InsState};
+use ins_models::state::{
+    ExtraBlockSpec, ExtraProcess, ExtraStates, ImuErrorBlocks, ImuErrors, InsBlocks, InsState,
+};
 use ins_models::{Geodetic, ImuIncrement, Pva};
 use nalgebra::Vector3;
 use proptest::prelude::*;
@@ -14,15 +16,10 @@ fn v3() -> impl Strategy<Value = Vector3<f64>> {
     (-1.0..1.0f64, -1.0..1.0f64, -1.0..1.0f64).prop_map(|(a, b, c)| Vector3::new(a, b, c))
 }
 
-fn state(
-    lat: f64,
-    lon: f64,
-    rpy: Vector3<f64>,
-    scales: bool,
-    plugin: bool,
-) -> (StateLayout, InsState) {
+fn state(lat: f64, lon: f64, rpy: Vector3<f64>, scales: bool, plugin: bool) -> (StateLayout, InsState) {
     let mut layout = StateLayout::new();
-    let blocks = InsBlocks::add_to(&mut layout, ImuErrorBlocks { biases: true, scale_factors: scales }).unwrap();
+    let blocks =
+        InsBlocks::add_to(&mut layout, ImuErrorBlocks { biases: true, scale_factors: scales }).unwrap();
     let pva = Pva {
         pos: Geodetic::from_deg(lat, lon, 250.0),
         vel_n: Vector3::new(12.0, -3.0, 0.4),
@@ -34,7 +31,8 @@ fn state(
         gyro_scale: Vector3::new(1e-4, 2e-4, -3e-4),
         accel_scale: Vector3::new(-1e-4, 5e-4, 2e-4),
     };
-    let first = ImuIncrement { t_s: 0.0, dt_s: 0.01, dtheta_rad: Vector3::zeros(), dvel_mps: Vector3::zeros() };
+    let first =
+        ImuIncrement { t_s: 0.0, dt_s: 0.01, dtheta_rad: Vector3::zeros(), dvel_mps: Vector3::zeros() };
     let mut x = InsState::new(pva, errors, blocks, &first);
     if plugin {
         let spec = ExtraBlockSpec {
