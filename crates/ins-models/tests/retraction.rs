@@ -1,7 +1,7 @@
 //! The INS retraction and its inverse: (x ⊕ δ) ⊖ x = δ for any state anywhere on Earth (high
 //! latitudes and the antimeridian included), any attitude, attitude errors up to 3 rad, position
 //! errors up to 100 km, IMU errors, 15 and 21 states, with or without a plug-in block; and
-//! x ⊖ x = 0.
+//! x ⊖ x = 0 (to rounding).
 
 use estimator_core::{ErrorState, StateLayout};
 use ins_models::rotation::euler_to_quaternion;
@@ -77,6 +77,7 @@ proptest! {
             prop_assert!((back[i] - dx[i]).abs() <= tol, "{name}[{comp}]: δ {} back {}", dx[i], back[i]);
         }
         x.difference(&layout, &x, &mut back);
-        prop_assert!(back.iter().all(|v| *v == 0.0), "x ⊖ x = {back:?}");
+        // q ⊗ q⁻¹ is the identity to rounding.
+        prop_assert!(back.iter().all(|v| v.abs() <= 1e-15), "x ⊖ x = {back:?}");
     }
 }
