@@ -91,7 +91,7 @@ impl ProcessModel<Target> for ConstantVelocity {
     type Input = Tick;
     fn propagate(&mut self, x: &mut Target, u: &Tick, out: &mut Transition) -> Result<(), ProcessError> {
         let dt = u.t1_s - u.t0_s;
-        if !(dt > 0.0) {
+        if dt.is_nan() || dt <= 0.0 {
             return Err(ProcessError::Input(format!("non-positive interval {dt} s")));
         }
         x.0[0] += x.0[2] * dt;
