@@ -33,5 +33,5 @@ for f in "${FILES[@]}"; do
   args+=(--file "$f")
 done
 
-exec nice -n 19 cargo mutants --in-place --profile mutants --jobs 1 --no-shuffle \
+exec nice -n 19 cargo mutants --workspace --in-place --profile mutants --no-shuffle \
   "${args[@]}" -- --tests
