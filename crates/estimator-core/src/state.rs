@@ -1,6 +1,6 @@
 //! The error-state convention owned by the core.
 //!
-//! The filter estimates an error state δx over the [`StateLayout`](crate::StateLayout) such
+//! The filter estimates an error state δx over the [`StateLayout`] such
 //! that the true state is the nominal state *retracted* by δx:
 //!
 //! > x_true = x̂ ⊕ δx

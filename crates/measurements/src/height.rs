@@ -4,7 +4,7 @@
 //!
 //! # GNSS availability and the reference height
 //!
-//! [`attach`](InsMeasurement::attach) takes the scenario's GNSS fixes (outages already
+//! [`attach`](crate::InsMeasurement::attach) takes the scenario's GNSS fixes (outages already
 //! removed). At time t GNSS is *available* when a fix lies in [t − `gnss_gap_s`, t] and *lost*
 //! otherwise. [`prepare`](Measurement::prepare) sees the state at every filter epoch: while
 //! GNSS is available it records the filter height as h_ref (so h_ref ends as the filter height

@@ -42,9 +42,9 @@
 //! With `estimate_mount: true` the plug-in adds a state block `nhc_mount` (dim 2): small
 //! misalignment angles e = (e_θ, e_ψ) of the vehicle frame about its y (pitch) and z (yaw)
 //! axes, a random constant with 1σ `mount_std_deg`. The vehicle velocity becomes
-//! v^v = (I − [e]×) v^v₀ (first order in e; a 2° misalignment errs by 0.06 %), so
+//! v^v = (I − \[e\]×) v^v₀ (first order in e; a 2° misalignment errs by 0.06 %), so
 //! ∂v^v/∂e = (v^v₀×) restricted to the e_y, e_z columns, and every other partial is
-//! premultiplied by (I − [e]×). An unknown pitch mount biases the vertical velocity (0.5° at
+//! premultiplied by (I − \[e\]×). An unknown pitch mount biases the vertical velocity (0.5° at
 //! 10 m/s is 0.09 m/s) and an unknown yaw mount the course; estimating them lets the
 //! constraint stay tight.
 //!

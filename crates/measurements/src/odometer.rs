@@ -10,7 +10,7 @@
 //! > h(x) = (1 + k) v^v_x,   y = z − h(x̂).
 //!
 //! k is the nominal value of the extra block `odo_scale` (dim 1, added through
-//! [`extra_blocks`](InsMeasurement::extra_blocks), additive retraction, random walk) when
+//! [`extra_blocks`](crate::InsMeasurement::extra_blocks), additive retraction, random walk) when
 //! `estimate_scale: true`, and 0 otherwise.
 //!
 //! # Jacobian

@@ -2,7 +2,7 @@
 //! static coarse alignment (levelling + gyrocompassing, Shin 2005 §4) with the heading from the
 //! GNSS velocity when the gyro cannot sense the Earth rate, or levelling + GNSS heading. The IMU
 //! samples used for the alignment are read here; the filter starts at the returned sample.
-//! `auto` (the default) picks between them and the in-motion alignment of [`in_motion`].
+//! `auto` (the default) picks between them and the in-motion alignment of `in_motion`.
 
 mod in_motion;
 
@@ -162,7 +162,7 @@ pub type FixStream = Box<dyn Iterator<Item = Result<GnssFix, ScenarioError>>>;
 const PREFIX_MARGIN_S: f64 = 3.5;
 
 /// The GNSS fixes the initialisation looks at, read on demand from a stream: a bounded prefix
-/// of the file (fixes more than [`PREFIX_MARGIN_S`] before the start time are dropped as they
+/// of the file (fixes more than `PREFIX_MARGIN_S` before the start time are dropped as they
 /// are read, and reading stops at the first fix after the last time asked for, at most the
 /// alignment's `max_wait_s` after the start plus a few seconds).
 pub struct GnssPrefix {

@@ -5,7 +5,7 @@
 //! - [`schema`]: what a YAML scenario holds; [`load`]: parsing and validation;
 //! - [`readers`]: KF-GINS, RTKLIB and generic text readers; [`kfgins_config`]: KF-GINS YAML
 //!   configurations as they are, and [`import`] to convert them into scenarios;
-//! - [`run`]: the pipeline from the readers through the filter to the outputs; [`streams`]:
+//! - [`run`](mod@run): the pipeline from the readers through the filter to the outputs; [`streams`]:
 //!   the GNSS and speed files streamed to the measurement plug-ins;
 //! - [`output`]: solution files and the summary; [`evaluation`]: accuracy against a reference.
 
