@@ -118,6 +118,18 @@ pub struct GnssFix {
     pub quality: Option<u8>,
 }
 
+impl GnssFix {
+    /// The mean antenna velocity from `earlier` to this fix, NED (m/s), and its 1σ per axis
+    /// √(σ_a² + σ_b²)/Δt from the two position σ (errors taken as independent). Δt = t − t_earlier
+    /// must be > 0; the caller bounds it.
+    pub fn velocity_since(&self, earlier: &GnssFix) -> (Vector3<f64>, Vector3<f64>) {
+        let dt = self.t_s - earlier.t_s;
+        let var = earlier.pos_std_m.component_mul(&earlier.pos_std_m)
+            + self.pos_std_m.component_mul(&self.pos_std_m);
+        (crate::earth::ned_difference(&earlier.pos, &self.pos) / dt, var.map(f64::sqrt) / dt)
+    }
+}
+
 /// One epoch of a reference trajectory (truth), IMU centre unless the source says otherwise.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ReferencePoint {

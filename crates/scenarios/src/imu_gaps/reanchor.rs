@@ -287,7 +287,6 @@ fn fix_velocity(fix: &GnssFix, prev: Option<&GnssFix>) -> Option<(Vector3<f64>, 
     if !(dt > 0.0 && dt <= 2.0) {
         return None;
     }
-    let v = ned_difference(&p.pos, &fix.pos) / dt;
-    let s = Vector3::from_fn(|i, _| (p.pos_std_m[i].powi(2) + fix.pos_std_m[i].powi(2)).sqrt() / dt);
+    let (v, s) = fix.velocity_since(p);
     Some((v, s, false))
 }

@@ -25,7 +25,7 @@ use crate::error::ScenarioError;
 use crate::load::LoadedScenario;
 use crate::run::DEG;
 use ins_models::alignment::heading_from_velocity;
-use ins_models::earth::{gravity, ned_difference, offset_ned};
+use ins_models::earth::{gravity, offset_ned};
 use ins_models::in_motion_alignment::{align_in_motion, InMotionInput, COURSE_HEADING_STD_RAD};
 use ins_models::rotation::{euler_to_dcm, euler_to_quaternion};
 use ins_models::{GnssFix, ImuIncrement, Pva};
@@ -64,10 +64,7 @@ fn central_velocity(f: &[GnssFix], j: usize) -> Option<(Vector3<f64>, Vector3<f6
     if !(dt > 0.0 && b.t_s - fix.t_s <= MAX_GAP_S && fix.t_s - a.t_s <= MAX_GAP_S) {
         return None;
     }
-    let std = (a.pos_std_m.component_mul(&a.pos_std_m) + b.pos_std_m.component_mul(&b.pos_std_m))
-        .map(f64::sqrt)
-        / dt;
-    Some((ned_difference(&a.pos, &b.pos) / dt, std))
+    Some(b.velocity_since(a))
 }
 
 /// Is the vehicle moving at fix `j`: horizontal speed above [`REST_SPEED_MPS`] and 4σ?
