@@ -15,8 +15,8 @@
 //! count.
 
 use scenarios::batch::{run_batch, summary_table, BatchReport};
-use scenarios::simulate::trajectory::Segment;
-use scenarios::simulate::{simulate, SimulationConfig};
+use navfuse::simulator::trajectory::Segment;
+use navfuse::simulator::{simulate, SimulationConfig};
 use std::path::{Path, PathBuf};
 
 /// The first 900 s of the built-in drive: its segments up to the last stop that fits, then a

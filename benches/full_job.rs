@@ -19,8 +19,8 @@
 //! Options after `--`: `--runs N` (repetitions of each measurement, default 3, the minimum
 //! CPU time is reported), `--only 60min|15min|ref`.
 
-use scenarios::simulate::trajectory::Segment;
-use scenarios::simulate::{simulate, SimulationConfig};
+use navfuse::simulator::trajectory::Segment;
+use navfuse::simulator::{simulate, SimulationConfig};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 

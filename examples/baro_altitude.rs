@@ -166,9 +166,9 @@ fn main() -> std::process::ExitCode {
 
 /// The demonstration drive: hills (±6 % grades) at 15 m/s, ICM-20602 at 100 Hz, GNSS at 1 Hz.
 #[cfg(test)]
-fn hilly_drive() -> navfuse::scenarios::simulate::SimulationConfig {
-    use navfuse::scenarios::simulate::trajectory::Segment::*;
-    let mut cfg = navfuse::scenarios::simulate::SimulationConfig::icm20602_drive_1800s();
+fn hilly_drive() -> navfuse::simulator::SimulationConfig {
+    use navfuse::simulator::trajectory::Segment::*;
+    let mut cfg = navfuse::simulator::SimulationConfig::icm20602_drive_1800s();
     cfg.name = Some("baro-altitude-demo".into());
     cfg.imu.rate_hz = 100.0;
     cfg.odometer = None;
@@ -210,7 +210,7 @@ mod tests {
     fn halves_the_vertical_drift_in_outages() {
         let cfg = super::hilly_drive();
         let dir = tempfile::tempdir().unwrap();
-        let sim = navfuse::scenarios::simulate::simulate(&cfg, dir.path()).unwrap();
+        let sim = navfuse::simulator::simulate(&cfg, dir.path()).unwrap();
         super::write_baro(&sim.truth_path, &dir.path().join("baro.txt"));
         let base = std::fs::read_to_string(&sim.scenario_path).unwrap();
         let run = |baro: bool| {

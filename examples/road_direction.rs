@@ -162,9 +162,9 @@ fn check_jacobian() -> Result<(), String> {
 }
 
 /// The simulated drive: straight stretches between turns (380 s, ICM-20602 at 100 Hz).
-fn drive() -> navfuse::scenarios::simulate::SimulationConfig {
-    use navfuse::scenarios::simulate::trajectory::Segment::*;
-    let mut cfg = navfuse::scenarios::simulate::SimulationConfig::icm20602_drive_1800s();
+fn drive() -> navfuse::simulator::SimulationConfig {
+    use navfuse::simulator::trajectory::Segment::*;
+    let mut cfg = navfuse::simulator::SimulationConfig::icm20602_drive_1800s();
     cfg.name = Some("road-direction-demo".into());
     cfg.imu.rate_hz = 100.0;
     cfg.odometer = None;
@@ -184,8 +184,8 @@ fn drive() -> navfuse::scenarios::simulate::SimulationConfig {
 
 /// The "map": `[t_start, t_end, azimuth_deg]` of the straight segments (cruise, accelerate),
 /// from the trajectory configuration (turns change the heading by rate × duration exactly).
-fn straight_stretches(cfg: &navfuse::scenarios::simulate::SimulationConfig) -> Vec<[f64; 3]> {
-    use navfuse::scenarios::simulate::trajectory::Segment;
+fn straight_stretches(cfg: &navfuse::simulator::SimulationConfig) -> Vec<[f64; 3]> {
+    use navfuse::simulator::trajectory::Segment;
     let (mut t, mut heading) = (cfg.start_sow_s, cfg.trajectory.initial_heading_deg);
     let mut out = Vec::new();
     for s in &cfg.trajectory.segments {
@@ -232,7 +232,7 @@ fn main() {
 
     let cfg = drive();
     let dir = tempfile::tempdir().expect("temporary directory");
-    let sim = navfuse::scenarios::simulate::simulate(&cfg, dir.path()).unwrap_or_else(|e| panic!("{e}"));
+    let sim = navfuse::simulator::simulate(&cfg, dir.path()).unwrap_or_else(|e| panic!("{e}"));
     let base = std::fs::read_to_string(&sim.scenario_path).expect("scenario.yaml");
     let stretches = straight_stretches(&cfg);
     let list: Vec<String> =

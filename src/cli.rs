@@ -161,7 +161,7 @@ fn dispatch(cli: Cli) -> Result<(), ScenarioError> {
         }
         Some(Command::Study { file, out }) => {
             let mut progress = |step: &str| eprintln!("navfuse study: {step}");
-            let report = scenarios::study::run_study(&file, &out, Some(&mut progress))?;
+            let report = navfuse::study::run_study(&file, &out, Some(&mut progress))?;
             println!("navfuse study — {}: {} solutions", report.name, report.rows.len());
             for row in &report.rows {
                 let m = row.full.navfuse.as_ref();
@@ -178,7 +178,7 @@ fn dispatch(cli: Cli) -> Result<(), ScenarioError> {
             refuse_untrusted(report.untrusted_cause(), cli.allow_degraded)
         }
         Some(Command::Simulate { config, out, seed, force }) => {
-            use navfuse::scenarios::simulate::{simulate, SimulationConfig};
+            use navfuse::simulator::{simulate, SimulationConfig};
             let mut cfg = match &config {
                 Some(p) => SimulationConfig::from_file(p).map_err(|e| ScenarioError::Other(e.to_string()))?,
                 None => SimulationConfig::icm20602_drive_1800s(),
@@ -187,7 +187,7 @@ fn dispatch(cli: Cli) -> Result<(), ScenarioError> {
                 cfg.seed = seed;
             }
             if !force {
-                scenarios::simulate::refuse_overwrite(&cfg, &out)
+                navfuse::simulator::refuse_overwrite(&cfg, &out)
                     .map_err(|e| ScenarioError::Other(e.to_string()))?;
             }
             let o = simulate(&cfg, &out).map_err(|e| ScenarioError::Other(e.to_string()))?;
@@ -275,7 +275,7 @@ fn default_run(allow_degraded: bool) -> Result<(), ScenarioError> {
 /// The built-in simulated drive (`navfuse simulate`'s default), simulated into a temporary
 /// folder that is removed afterwards, run with its scenario into [`SIMULATED_DEFAULT_OUT`].
 fn simulated_default_run(allow_degraded: bool) -> Result<(), ScenarioError> {
-    use navfuse::scenarios::simulate::{simulate, SimulationConfig};
+    use navfuse::simulator::{simulate, SimulationConfig};
     let tmp = tempfile::Builder::new().prefix("navfuse-simulated-drive-").tempdir().map_err(|e| {
         ScenarioError::Io {
             file: std::env::temp_dir(),

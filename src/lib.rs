@@ -7,7 +7,9 @@
 //! - [`core`] (`estimator-core`): state layout, process/measurement traits, the filter;
 //! - [`ins`] (`ins-models`): WGS84, rotations, mechanization, the INS process model;
 //! - [`measurements`]: GNSS position/velocity and the constraint plug-ins;
-//! - [`scenarios`]: scenario files, readers, the run pipeline, outputs, evaluation.
+//! - [`scenarios`]: scenario files, the run pipeline, outputs, evaluation (with the readers of
+//!   `nav-formats` re-exported as `scenarios::readers`);
+//! - [`simulator`]: simulated drives with truth; [`study`]: the paper's study with its figures.
 //!
 //! ```no_run
 //! let loaded = navfuse::scenarios::load_scenario(std::path::Path::new("scenarios/kingston/default.yaml")).unwrap();
@@ -23,6 +25,8 @@ pub use estimator_core as core;
 pub use ins_models as ins;
 pub use measurements;
 pub use scenarios;
+pub use simulator;
+pub use study;
 
 pub use measurements::register_measurement;
 pub use measurements::testing;

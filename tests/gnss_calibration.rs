@@ -22,10 +22,10 @@
 //! constraints the offset's σ after 120 s of driving is ~15 ms (ICM-20602): the offset is then
 //! not determined to 10 ms, which the σ reports (see the report of the branch).
 
-use navfuse::scenarios::simulate::gnss_model::{GnssConfig, OdometerConfig};
-use navfuse::scenarios::simulate::imu_model::{ImuConfig, ImuGrade};
-use navfuse::scenarios::simulate::trajectory::{Segment, TrajectoryConfig};
-use navfuse::scenarios::simulate::{simulate, InitialStdConfig, SimulationConfig};
+use navfuse::simulator::gnss_model::{GnssConfig, OdometerConfig};
+use navfuse::simulator::imu_model::{ImuConfig, ImuGrade};
+use navfuse::simulator::trajectory::{Segment, TrajectoryConfig};
+use navfuse::simulator::{simulate, InitialStdConfig, SimulationConfig};
 use navfuse::scenarios::{self, RunOptions};
 use std::collections::HashMap;
 

@@ -37,7 +37,7 @@
 //!   updates (0.2 % of them) must not pass.
 
 use navfuse::scenarios::evaluation::Metrics;
-use navfuse::scenarios::simulate::{simulate, SimulationConfig};
+use navfuse::simulator::{simulate, SimulationConfig};
 use navfuse::scenarios::{self, RunOptions, RunSummary};
 
 const RATE_HZ: f64 = 200.0;

@@ -129,7 +129,7 @@ fn the_issue_repro_lines_8001_to_8010_deleted() {
 
 #[test]
 fn a_5s_gap_in_kfgins_increments_is_bridged() {
-    use scenarios::simulate::{simulate, test_drives::builtin_cut};
+    use navfuse::simulator::{simulate, test_drives::builtin_cut};
     let dir = tempfile::tempdir().unwrap();
     let cfg = builtin_cut(9, &[]);
     let sim = simulate(&cfg, dir.path()).unwrap();
@@ -195,7 +195,7 @@ fn rms(e: &[(f64, f64)], keep: impl Fn(f64) -> bool) -> f64 {
 /// within 1.3× the clean run's; not Kingston-specific.
 #[test]
 fn a_30s_dropout_in_a_simulated_turn_is_reanchored() {
-    use scenarios::simulate::{simulate, SimulationConfig};
+    use navfuse::simulator::{simulate, SimulationConfig};
     let dir = tempfile::tempdir().unwrap();
     let mut cfg = SimulationConfig::icm20602_drive_1800s();
     cfg.trajectory.segments.truncate(9);

@@ -4,9 +4,9 @@
 //! same table and `batch_summary.json` rows as `navfuse batch` on the 8 at once (wall times
 //! aside). Short drives (140 s), so that it runs in CI without the recorded data.
 
-use navfuse::scenarios::simulate::simulate;
-use navfuse::scenarios::simulate::test_drives::builtin_cut;
-use navfuse::scenarios::simulate::trajectory::Segment;
+use navfuse::simulator::simulate;
+use navfuse::simulator::test_drives::builtin_cut;
+use navfuse::simulator::trajectory::Segment;
 use std::path::Path;
 use std::process::Command;
 

@@ -6,9 +6,9 @@
 //! Every case checks that no input changed.
 
 use navfuse::scenarios;
-use scenarios::simulate::test_drives::builtin_cut;
-use scenarios::simulate::trajectory::Segment;
-use scenarios::simulate::{simulate, SimulationConfig};
+use navfuse::simulator::test_drives::builtin_cut;
+use navfuse::simulator::trajectory::Segment;
+use navfuse::simulator::{simulate, SimulationConfig};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::OnceLock;

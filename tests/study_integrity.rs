@@ -6,9 +6,9 @@
 //! On a short simulated drive: solution (a) is its clean scenario, (b) the same scenario with a
 //! copy of the GNSS file whose fixes alternate ±1 km north from +100 s (gated, so rejected).
 
-use navfuse::scenarios::simulate::simulate;
-use navfuse::scenarios::simulate::test_drives::builtin_cut;
-use navfuse::scenarios::simulate::trajectory::Segment;
+use navfuse::simulator::simulate;
+use navfuse::simulator::test_drives::builtin_cut;
+use navfuse::simulator::trajectory::Segment;
 use std::path::Path;
 use std::process::Command;
 

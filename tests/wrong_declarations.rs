@@ -232,10 +232,10 @@ fn a_300_s_gnss_shift_warns_with_both_spans_and_is_honest() {
 
 /// A 250 s simulated drive (tactical IMU, antenna 0.9 m from the IMU) in `dir`; `static_s` of
 /// rest first.
-fn simulated(dir: &Path, static_s: f64) -> scenarios::simulate::SimulationOutput {
-    use scenarios::simulate::imu_model::{ImuConfig, ImuGrade};
-    use scenarios::simulate::trajectory::Segment;
-    use scenarios::simulate::{simulate, SimulationConfig};
+fn simulated(dir: &Path, static_s: f64) -> navfuse::simulator::SimulationOutput {
+    use navfuse::simulator::imu_model::{ImuConfig, ImuGrade};
+    use navfuse::simulator::trajectory::Segment;
+    use navfuse::simulator::{simulate, SimulationConfig};
     let mut cfg = SimulationConfig::icm20602_drive_1800s();
     cfg.trajectory.segments = vec![
         Segment::Static { duration_s: static_s },
@@ -274,7 +274,7 @@ fn set_list(text: &str, key: &str, values: [f64; 3]) -> String {
 }
 
 /// The clean run of the simulated drive's KF-GINS configuration: its horizontal RMSE.
-fn kfgins_clean(sim: &scenarios::simulate::SimulationOutput) -> f64 {
+fn kfgins_clean(sim: &navfuse::simulator::SimulationOutput) -> f64 {
     let out = sim.dir.join("clean-out");
     let o =
         run_in(&sim.dir, sim.kfgins_config_path.to_str().unwrap_or_default(), &out, Some(&sim.truth_path));

@@ -160,21 +160,12 @@ pub fn to_string<T: serde::Serialize>(value: &T) -> Result<String, YamlError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::path::Path;
 
     #[test]
-    fn yaml_deep_nesting_is_rejected_at_once_with_file_and_line() {
-        // 100,000 nested `[` in 200 KB (the parser alone took 118 s to reject it).
-        let text = format!("name: x\ndata: {}\n", "[ ".repeat(100_000));
-        assert!(text.len() > 200_000);
-        let t = std::time::Instant::now();
-        let e = crate::load::from_yaml_str::<crate::Scenario>(Path::new("deep.yaml"), &text)
-            .err()
-            .map(|e| e.to_string())
-            .unwrap_or_default();
-        let elapsed = t.elapsed().as_secs_f64();
-        assert!(elapsed < 1.0, "rejected after {elapsed} s");
-        assert!(e.starts_with("deep.yaml:2: nesting deeper than 128 levels"), "{e}");
+    fn yaml_deep_nesting_is_rejected_at_its_line() {
+        // 100,000 nested `[` in a scenario: `scenarios/tests/yaml_scenario_errors.rs`.
+        let e = from_str::<Value>(&format!("name: x\ndata: {}\n", "[ ".repeat(100_000))).err();
+        assert_eq!(e.as_ref().and_then(|e| e.line), Some(2), "{e:?}");
         // Block sequences on one line, flow mappings.
         let e = from_str::<Value>(&format!("a:\n  {}x\n", "- ".repeat(50_000))).err();
         assert_eq!(e.as_ref().and_then(|e| e.line), Some(2), "{e:?}");
@@ -232,18 +223,6 @@ mod tests {
         // Same key in two different mappings is no duplicate; in a Value, the entry's key.
         let e = from_str::<Value>("a:\n  k: 1\nb:\n  k: 2\n  j: 0\n  k: 3\n").err();
         assert_eq!(e.as_ref().and_then(|e| e.line), Some(6), "{e:?}");
-        // A scenario names the file and the duplicate's line.
-        let text = include_str!("../../../scenarios/kingston/default.yaml");
-        let dup =
-            text.replace("  corr_time_h: 1.0\n", "  corr_time_h: 1.0\n  arw_deg_per_sqrt_h: [1, 1, 1]\n");
-        let line = dup.lines().position(|l| l == "  arw_deg_per_sqrt_h: [1, 1, 1]").map(|i| i + 1);
-        let e = crate::load::from_yaml_str::<crate::Scenario>(Path::new("dup.yaml"), &dup)
-            .err()
-            .map(|e| e.to_string())
-            .unwrap_or_default();
-        assert!(
-            line.is_some_and(|l| e.starts_with(&format!("dup.yaml:{l}:"))),
-            "{e} (duplicate at {line:?})"
-        );
+        // In a scenario: `scenarios/tests/yaml_scenario_errors.rs`.
     }
 }

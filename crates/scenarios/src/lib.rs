@@ -1,13 +1,17 @@
 //! # scenarios
 //!
-//! Scenario files, data readers, the run pipeline, outputs and evaluation for navfuse:
+//! Scenario files, the run pipeline, outputs and evaluation for navfuse:
 //!
 //! - [`schema`]: what a YAML scenario holds; [`load`]: parsing and validation;
-//! - [`readers`]: KF-GINS, RTKLIB and generic text readers; [`kfgins_config`]: KF-GINS YAML
+//! - [`readers`] and [`yaml`] (re-exported from the `nav-formats` crate): KF-GINS, RTKLIB and
+//!   generic text readers, time bases, YAML access; [`kfgins_config`]: KF-GINS YAML
 //!   configurations as they are, and [`import`] to convert them into scenarios;
 //! - [`run`](mod@run): the pipeline from the readers through the filter to the outputs; [`streams`]:
 //!   the GNSS and speed files streamed to the measurement plug-ins;
 //! - [`output`]: solution files and the summary; [`evaluation`]: accuracy against a reference.
+//!
+//! The simulator (crate `simulator`) and the study with its plots (crate `study`) build on this
+//! crate; it depends on neither, so running a filter compiles neither plotters nor the simulator.
 
 pub mod batch;
 pub mod error;
@@ -23,14 +27,12 @@ pub mod named_sources;
 pub mod outages;
 pub mod output;
 pub mod plausibility;
-pub mod readers;
 pub mod run;
 pub mod schema;
-pub mod simulate;
 pub mod static_gate;
 pub mod streams;
-pub mod study;
-pub mod yaml;
+
+pub use nav_formats::{readers, yaml};
 
 pub use error::ScenarioError;
 pub use load::{load_scenario, parse_scenario, LoadedScenario};

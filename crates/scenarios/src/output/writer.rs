@@ -143,7 +143,7 @@ struct Sink {
 /// here, which did not shrink with more threads (batch speed-up on 2 cores 1.66–1.91×
 /// overwriting, 1.97–2.02× into fresh files; BENCHMARKS.md §5). A reader that still has the
 /// old file open keeps the old contents.
-pub(crate) fn create_replacing(path: &Path) -> std::io::Result<File> {
+pub fn create_replacing(path: &Path) -> std::io::Result<File> {
     if std::fs::symlink_metadata(path).is_ok_and(|m| m.file_type().is_file() || m.file_type().is_symlink()) {
         match std::fs::remove_file(path) {
             Ok(()) => {}

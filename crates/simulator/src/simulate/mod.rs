@@ -86,7 +86,7 @@ pub enum SimError {
     },
     /// The configuration file could not be parsed.
     #[error(transparent)]
-    Parse(#[from] crate::error::ScenarioError),
+    Parse(#[from] scenarios::error::ScenarioError),
 }
 
 fn default_truth_rate() -> f64 {
@@ -177,14 +177,14 @@ pub struct SimulationConfig {
 }
 
 impl SimulationConfig {
-    /// Parses a YAML configuration (through [`crate::load::from_yaml_str`]) and validates it;
+    /// Parses a YAML configuration (through [`scenarios::load::from_yaml_str`]) and validates it;
     /// an invalid value is reported with `path`, the key's line and the key.
     pub fn from_yaml_str(path: &Path, text: &str) -> Result<Self, SimError> {
-        let cfg: SimulationConfig = crate::load::from_yaml_str(path, text)?;
+        let cfg: SimulationConfig = scenarios::load::from_yaml_str(path, text)?;
         cfg.validate().map_err(|e| match e {
             SimError::Invalid { key, message } => SimError::InvalidIn {
                 file: path.to_path_buf(),
-                line: crate::load::locate_path(text, &key),
+                line: scenarios::load::locate_path(text, &key),
                 key,
                 message,
             },

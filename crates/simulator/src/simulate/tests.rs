@@ -322,8 +322,8 @@ fn simulate_scenario_runs_and_beats_gnss() {
     let cfg = short_config(42);
     let out = ok(simulate(&cfg, dir.path()));
     assert_eq!(out.duration_s, 300.0);
-    let loaded = ok(crate::load_scenario(&out.scenario_path));
-    let summary = ok(crate::run(&loaded, Default::default()));
+    let loaded = ok(scenarios::load_scenario(&out.scenario_path));
+    let summary = ok(scenarios::run(&loaded, Default::default()));
     let fused = summary.navfuse.as_ref().map(|m| m.horizontal_rmse_m).unwrap_or(f64::NAN);
     let gnss = summary.gnss_alone.as_ref().map(|m| m.horizontal_rmse_m).unwrap_or(f64::NAN);
     let fused_v = summary.navfuse.as_ref().map(|m| m.vertical_rmse_m).unwrap_or(f64::NAN);
@@ -336,14 +336,14 @@ fn simulate_scenario_runs_and_beats_gnss() {
     assert!(fused < gnss, "fused {fused} vs GNSS {gnss}");
     assert_eq!(summary.gnss_fixes as u64, out.gnss_epochs);
     // The KF-GINS configuration describes the same run.
-    let (k, warnings) = ok(crate::kfgins_config::load(&out.kfgins_config_path));
+    let (k, warnings) = ok(scenarios::kfgins_config::load(&out.kfgins_config_path));
     assert!(warnings.is_empty(), "{warnings:?}");
     assert_eq!(k.imudatarate, 100.0);
     assert_eq!(k.starttime, out.first_imu_sow_s);
     assert_eq!(k.imunoise.gbstd, [200.0; 3]);
     assert_eq!(k.antlever, [0.0, 0.0, -1.0]);
-    let (imported, _) = ok(crate::import::load_kfgins(&out.kfgins_config_path));
-    assert!(crate::import::kfgins_output_dir(&imported).is_some());
+    let (imported, _) = ok(scenarios::import::load_kfgins(&out.kfgins_config_path));
+    assert!(scenarios::import::kfgins_output_dir(&imported).is_some());
     // The odometer file has the forward speed.
     let odo = read_columns(out.odometer_path.as_deref().unwrap_or(Path::new("missing")));
     assert_eq!(odo.len(), 3000);
@@ -376,7 +376,7 @@ fn simulate_config_yaml_and_preset() {
     assert!(stops.len() >= 4 && stops.iter().all(|s| (9.5..=20.5).contains(s)), "{stops:?}");
     assert!((14.9..=15.1).contains(&vmax));
     // YAML round trip through the project's YAML entry point; unknown keys are rejected.
-    let text = ok(crate::load::to_yaml_string(&cfg));
+    let text = ok(scenarios::load::to_yaml_string(&cfg));
     let back = ok(SimulationConfig::from_yaml_str(Path::new("sim.yaml"), &text));
     assert_eq!(back, cfg);
     let bad = text.replace("seed:", "sead:");
@@ -439,10 +439,10 @@ fn simulate_preset_full_run() {
     let t = std::time::Instant::now();
     let out = ok(simulate(&SimulationConfig::icm20602_drive_1800s(), dir.path()));
     let sim_s = t.elapsed().as_secs_f64();
-    let loaded = ok(crate::load_scenario(&out.scenario_path));
-    let summary = ok(crate::run(&loaded, Default::default()));
+    let loaded = ok(scenarios::load_scenario(&out.scenario_path));
+    let summary = ok(scenarios::run(&loaded, Default::default()));
     let h =
-        |m: &Option<crate::evaluation::Metrics>| m.as_ref().map(|m| m.horizontal_rmse_m).unwrap_or(f64::NAN);
+        |m: &Option<scenarios::evaluation::Metrics>| m.as_ref().map(|m| m.horizontal_rmse_m).unwrap_or(f64::NAN);
     println!(
         "preset: {} IMU samples simulated in {sim_s:.1} s; fused horizontal RMSE {:.3} m, GNSS alone {:.3} m",
         out.imu_samples,
@@ -467,18 +467,18 @@ fn simulate_gnss_alone_removes_the_lever_arm() {
     let out = ok(simulate(&cfg, dir.path()));
     let text = ok(std::fs::read_to_string(&out.scenario_path));
     assert!(text.contains("lever_arm_m: [1.0, 0.3, -1.2]"), "{text}");
-    let hor = |s: &crate::run::RunSummary| s.gnss_alone.as_ref().map_or(f64::NAN, |m| m.horizontal_rmse_m);
-    let summary = ok(crate::run(&ok(crate::load_scenario(&out.scenario_path)), Default::default()));
+    let hor = |s: &scenarios::run::RunSummary| s.gnss_alone.as_ref().map_or(f64::NAN, |m| m.horizontal_rmse_m);
+    let summary = ok(scenarios::run(&ok(scenarios::load_scenario(&out.scenario_path)), Default::default()));
     let at_imu = hor(&summary);
 
     // At the antenna (the fixes as they are) the lever arm dominates.
     let gnss_path = out.gnss_path.clone().unwrap_or_default();
-    let src: crate::readers::GnssSource = ok(crate::yaml::from_str("format: kfgins\npath: gnss.txt\n"));
-    let (fixes, _) = ok(crate::readers::load_gnss(&src, &gnss_path));
-    let rsrc: crate::readers::ReferenceSource =
-        ok(crate::yaml::from_str("format: kfgins_nav\npath: t.nav\n"));
-    let (reference, _) = ok(crate::readers::load_reference(&rsrc, &out.truth_path));
-    let raw = crate::evaluation::evaluate_gnss(&fixes, &reference).horizontal_rmse_m;
+    let src: scenarios::readers::GnssSource = ok(scenarios::yaml::from_str("format: kfgins\npath: gnss.txt\n"));
+    let (fixes, _) = ok(scenarios::readers::load_gnss(&src, &gnss_path));
+    let rsrc: scenarios::readers::ReferenceSource =
+        ok(scenarios::yaml::from_str("format: kfgins_nav\npath: t.nav\n"));
+    let (reference, _) = ok(scenarios::readers::load_reference(&rsrc, &out.truth_path));
+    let raw = scenarios::evaluation::evaluate_gnss(&fixes, &reference).horizontal_rmse_m;
     println!("GNSS alone horizontal RMSE: {at_imu:.4} m at the IMU, {raw:.3} m at the antenna");
     assert!(raw > 0.8, "{raw}");
     assert!((0.015..0.04).contains(&at_imu), "{at_imu}");
@@ -490,8 +490,8 @@ fn simulate_gnss_alone_removes_the_lever_arm() {
          lon_column: 3, height_column: 4, vel_columns: [5, 6, 7] }",
     );
     assert!(text.contains("format: text, path: truth.nav"), "{text}");
-    let loaded = ok(crate::load::parse_scenario(&out.scenario_path, &text));
-    let s = ok(crate::run(&loaded, Default::default()));
+    let loaded = ok(scenarios::load::parse_scenario(&out.scenario_path, &text));
+    let s = ok(scenarios::run(&loaded, Default::default()));
     let with_solution = hor(&s);
     println!("with the solution's attitude: {with_solution:.4} m");
     assert!((0.015..0.04).contains(&with_solution), "{with_solution}");
@@ -502,14 +502,14 @@ fn simulate_gnss_alone_removes_the_lever_arm() {
 fn run_sim(
     cfg: &SimulationConfig,
     edit: impl Fn(String) -> String,
-) -> (crate::run::RunSummary, Vec<std::collections::HashMap<String, f64>>) {
+) -> (scenarios::run::RunSummary, Vec<std::collections::HashMap<String, f64>>) {
     let dir = ok(tempfile::tempdir());
     let out = ok(simulate(cfg, dir.path()));
     let text = edit(ok(std::fs::read_to_string(&out.scenario_path)));
-    let loaded = ok(crate::load::parse_scenario(&out.scenario_path, &text));
+    let loaded = ok(scenarios::load::parse_scenario(&out.scenario_path, &text));
     let o = dir.path().join("out");
     let s =
-        ok(crate::run(&loaded, crate::run::RunOptions { out_dir: Some(o.clone()), ..Default::default() }));
+        ok(scenarios::run(&loaded, scenarios::run::RunOptions { out_dir: Some(o.clone()), ..Default::default() }));
     let csv = ok(std::fs::read_to_string(o.join("solution.csv")));
     let mut lines = csv.lines();
     let header: Vec<String> = lines.next().unwrap_or_default().split(',').map(str::to_string).collect();
@@ -521,7 +521,7 @@ fn run_sim(
     (s, rows)
 }
 
-fn hor_rmse(s: &crate::run::RunSummary) -> f64 {
+fn hor_rmse(s: &scenarios::run::RunSummary) -> f64 {
     s.navfuse.as_ref().map_or(f64::NAN, |m| m.horizontal_rmse_m)
 }
 

@@ -20,7 +20,7 @@ use ins_models::types::{Geodetic, ImuIncrement, Pva};
 
 use super::imu_model::{ImuErrorModel, ImuErrorParams};
 use super::{SimError, SimulationConfig};
-use crate::kfgins_config::{KfginsConfig, KfginsImuNoise};
+use scenarios::kfgins_config::{KfginsConfig, KfginsImuNoise};
 
 /// IMU file name.
 pub const IMU_FILE: &str = "imu.txt";
@@ -57,7 +57,7 @@ pub struct TextWriter {
 impl TextWriter {
     /// Creates the file (an existing file or symbolic link is replaced, never written through).
     pub fn create(path: &Path) -> Result<Self, SimError> {
-        let f = crate::output::writer::create_replacing(path)
+        let f = scenarios::output::writer::create_replacing(path)
             .map_err(|e| SimError::Io { path: path.to_path_buf(), message: format!("cannot create: {e}") })?;
         Ok(Self {
             path: path.to_path_buf(),
@@ -175,7 +175,7 @@ impl FirstEpoch {
 }
 
 fn write_text(path: &Path, text: &str) -> Result<(), SimError> {
-    crate::output::writer::create_replacing(path)
+    scenarios::output::writer::create_replacing(path)
         .and_then(|mut f| f.write_all(text.as_bytes()))
         .map_err(|e| SimError::Io { path: path.to_path_buf(), message: format!("cannot write: {e}") })
 }
@@ -224,7 +224,7 @@ pub fn write_kfgins_config(
         },
         antlever: cfg.gnss.as_ref().map(|g| g.lever_arm_m).unwrap_or([0.0; 3]),
     };
-    let yaml = crate::load::to_yaml_string(&k)?;
+    let yaml = scenarios::load::to_yaml_string(&k)?;
     let text = format!(
         "# KF-GINS configuration written by the navfuse trajectory simulator (seed {}).\n\
          # Initial state: the truth at the first IMU epoch; imunoise: the simulated IMU.\n{yaml}",

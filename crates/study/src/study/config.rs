@@ -11,9 +11,9 @@
 //!
 //! Scenario paths are relative to the study file.
 
-use crate::error::ScenarioError;
-use crate::load::{from_yaml_str, locate_key, locate_list_item};
-use crate::outages::OutageSchedule;
+use scenarios::error::ScenarioError;
+use scenarios::load::{from_yaml_str, locate_key, locate_list_item};
+use scenarios::outages::OutageSchedule;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 

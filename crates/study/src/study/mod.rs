@@ -24,12 +24,12 @@ mod tests;
 pub use config::{load_study, parse_study, LoadedStudy, StudyConfig, StudySolution};
 pub use series::{error_series, ErrorSeries};
 
-use crate::error::ScenarioError;
-use crate::evaluation::{read_nav_solution, read_nav_std, Metrics, NavEpoch};
-use crate::load::LoadedScenario;
-use crate::output::{NAV_FILE_NAME, STD_FILE_NAME};
-use crate::readers::{load_gnss, load_reference};
-use crate::run::{RunOptions, RunSummary};
+use scenarios::error::ScenarioError;
+use scenarios::evaluation::{read_nav_solution, read_nav_std, Metrics, NavEpoch};
+use scenarios::load::LoadedScenario;
+use scenarios::output::{NAV_FILE_NAME, STD_FILE_NAME};
+use scenarios::readers::{load_gnss, load_reference};
+use scenarios::run::{RunOptions, RunSummary};
 use plots::{BarGroup, ErrorFigure, TrajectoryFigure};
 use std::path::{Path, PathBuf};
 
@@ -106,7 +106,7 @@ impl StudyReport {
     }
 }
 
-fn nav_err(e: crate::evaluation::NavFileError) -> ScenarioError {
+fn nav_err(e: scenarios::evaluation::NavFileError) -> ScenarioError {
     ScenarioError::Other(e.to_string())
 }
 
@@ -135,7 +135,7 @@ pub fn run_study(
     for (i, sol) in cfg.solutions.iter().enumerate() {
         let path = study.scenario_path(i).unwrap_or_else(|| sol.scenario.clone());
         let slug = study.slugs.get(i).cloned().unwrap_or_else(|| format!("solution-{}", i + 1));
-        let mut l = crate::load_scenario(&path)?;
+        let mut l = scenarios::load_scenario(&path)?;
         if l.scenario.gnss_outages.take().is_some() {
             notes.push(format!(
                 "{}: the scenario's own gnss_outages are ignored (full GNSS, then the study's outages)",
@@ -143,12 +143,12 @@ pub fn run_study(
             ));
         }
         say(&format!("{}: full GNSS", sol.label));
-        let full = crate::run(
+        let full = scenarios::run(
             &l,
             RunOptions { out_dir: Some(out_dir.join(&slug).join("full")), ..Default::default() },
         )?;
         say(&format!("{}: GNSS outages", sol.label));
-        let outages = crate::run(
+        let outages = scenarios::run(
             &l,
             RunOptions {
                 out_dir: Some(out_dir.join(&slug).join("outages")),
@@ -189,7 +189,7 @@ pub fn run_study(
     }
 
     // Per-outage drift.
-    let runs: Vec<(&str, f64, &[crate::outages::OutageDrift])> = rows
+    let runs: Vec<(&str, f64, &[scenarios::outages::OutageDrift])> = rows
         .iter()
         .filter_map(|r| {
             Some((r.label.as_str(), r.outages.time_span_s.0, &r.outages.outages.as_ref()?.outages[..]))

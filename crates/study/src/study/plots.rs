@@ -2,7 +2,7 @@
 //! rendered by the SVG viewer): RMSE bars (the paper's Figure 4), error panels with their ±3σ
 //! envelope (Figures 5–7), the trajectory map and the per-outage drift.
 
-use crate::error::ScenarioError;
+use scenarios::error::ScenarioError;
 use plotters::coord::ranged1d::{DefaultFormatting, KeyPointHint, Ranged};
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
@@ -412,7 +412,7 @@ pub struct DriftSeries {
 /// time origin: the earliest start of them all, so that one outage sits at one x whatever
 /// each solution's own start (a solution starting 300 s later is not shifted 300 s left).
 /// Returns the origin (s) and the series with at least one outage.
-pub fn drift_series(runs: &[(&str, f64, &[crate::outages::OutageDrift])]) -> (f64, Vec<DriftSeries>) {
+pub fn drift_series(runs: &[(&str, f64, &[scenarios::outages::OutageDrift])]) -> (f64, Vec<DriftSeries>) {
     let t0 = runs.iter().map(|r| r.1).filter(|t| t.is_finite()).fold(f64::INFINITY, f64::min);
     let t0 = if t0.is_finite() { t0 } else { 0.0 };
     let series = runs

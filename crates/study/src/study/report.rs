@@ -2,8 +2,8 @@
 
 use super::config::LoadedStudy;
 use super::StudyRow;
-use crate::evaluation::Metrics;
-use crate::outages::{OutageSchedule, Spread};
+use scenarios::evaluation::Metrics;
+use scenarios::outages::{OutageSchedule, Spread};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 

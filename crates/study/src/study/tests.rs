@@ -4,8 +4,8 @@ use super::plots::{
     TrajectoryFigure,
 };
 use super::series::{decimate, error_series};
-use crate::evaluation::{NavEpoch, NavStdEpoch};
-use crate::ScenarioError;
+use scenarios::evaluation::{NavEpoch, NavStdEpoch};
+use scenarios::ScenarioError;
 use ins_models::types::{Geodetic, ReferencePoint};
 use nalgebra::Vector3;
 use std::path::{Path, PathBuf};
@@ -122,7 +122,7 @@ fn study_figures_from_synthetic_series() {
 /// reference vs coarse alignment): it sits at one x in every series.
 #[test]
 fn study_outage_drift_has_one_time_origin() {
-    let drift = |start_s: f64, m: f64| crate::outages::OutageDrift {
+    let drift = |start_s: f64, m: f64| scenarios::outages::OutageDrift {
         start_s,
         end_s: start_s + 60.0,
         max_horizontal_m: m,
@@ -132,7 +132,7 @@ fn study_outage_drift_has_one_time_origin() {
         epochs: 600,
     };
     let o = [drift(153_000.0, 5.0), drift(153_600.0, 9.0)];
-    let runs: Vec<(&str, f64, &[crate::outages::OutageDrift])> = vec![
+    let runs: Vec<(&str, f64, &[scenarios::outages::OutageDrift])> = vec![
         ("(a)", 152_143.0, &o[..]),
         ("(b)", 152_443.0, &o[..]),
         ("(c)", 152_143.0, &o[..]),
