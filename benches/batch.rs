@@ -14,9 +14,9 @@
 //! batch, the speed-up of each round, and checks that the results do not depend on the thread
 //! count.
 
-use scenarios::batch::{run_batch, summary_table, BatchReport};
 use navfuse::simulator::trajectory::Segment;
 use navfuse::simulator::{simulate, SimulationConfig};
+use scenarios::batch::{run_batch, summary_table, BatchReport};
 use std::path::{Path, PathBuf};
 
 /// The first 900 s of the built-in drive: its segments up to the last stop that fits, then a

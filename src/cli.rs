@@ -426,8 +426,7 @@ fn eval(
 ) -> Result<(), ScenarioError> {
     use navfuse::scenarios::readers::{load_reference, ReferenceSource};
     // The ends of the run that made the solution: its summary.json, the scenario's time.end_s.
-    let mut run_ends: Vec<(f64, String)> =
-        scenarios::evaluation::run_end_beside(solution).into_iter().collect();
+    let mut run_ends: Vec<(f64, String)> = scenarios::output::run_end_beside(solution).into_iter().collect();
     let src: ReferenceSource = match (scenario, reference) {
         (Some(sc), _) => {
             let l = scenarios::load_scenario(sc)?;

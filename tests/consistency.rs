@@ -37,12 +37,12 @@ use navfuse::ins::earth::ned_difference;
 use navfuse::ins::rotation::{euler_to_quaternion, quaternion_to_rotvec};
 use navfuse::scenarios::evaluation::{read_nav_solution, read_nav_std, NavEpoch};
 use navfuse::scenarios::outages::OutageSchedule;
+use navfuse::scenarios::{self, RunOptions, RunSummary};
 use navfuse::simulator::rng::Rng;
 use navfuse::simulator::test_drives::TestDrive;
 use navfuse::simulator::trajectory::Segment;
 use navfuse::simulator::vibration::VibrationConfig;
 use navfuse::simulator::{simulate, InitialStdConfig, SimulationConfig};
-use navfuse::scenarios::{self, RunOptions, RunSummary};
 use std::collections::BTreeMap;
 use std::path::Path;
 

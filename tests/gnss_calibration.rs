@@ -22,11 +22,11 @@
 //! constraints the offset's σ after 120 s of driving is ~15 ms (ICM-20602): the offset is then
 //! not determined to 10 ms, which the σ reports (see the report of the branch).
 
+use navfuse::scenarios::{self, RunOptions};
 use navfuse::simulator::gnss_model::{GnssConfig, OdometerConfig};
 use navfuse::simulator::imu_model::{ImuConfig, ImuGrade};
 use navfuse::simulator::trajectory::{Segment, TrajectoryConfig};
 use navfuse::simulator::{simulate, InitialStdConfig, SimulationConfig};
-use navfuse::scenarios::{self, RunOptions};
 use std::collections::HashMap;
 
 /// Seconds at rest before the drive starts.

@@ -37,8 +37,8 @@
 //!   updates (0.2 % of them) must not pass.
 
 use navfuse::scenarios::evaluation::Metrics;
-use navfuse::simulator::{simulate, SimulationConfig};
 use navfuse::scenarios::{self, RunOptions, RunSummary};
+use navfuse::simulator::{simulate, SimulationConfig};
 
 const RATE_HZ: f64 = 200.0;
 const ARW_DEG_PER_SQRT_H: f64 = 0.2;

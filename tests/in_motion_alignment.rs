@@ -20,11 +20,11 @@ use navfuse::core::chi2;
 use navfuse::ins::earth::ned_difference;
 use navfuse::ins::rotation::{euler_to_quaternion, quaternion_to_rotvec};
 use navfuse::scenarios::evaluation::{read_nav_solution, read_nav_std, NavEpoch, NavStdEpoch};
+use navfuse::scenarios::{self, RunOptions};
 use navfuse::simulator::imu_model::ImuGrade;
 use navfuse::simulator::test_drives::TestDrive;
 use navfuse::simulator::trajectory::Segment;
 use navfuse::simulator::{simulate, SimulationConfig};
-use navfuse::scenarios::{self, RunOptions};
 use std::collections::BTreeMap;
 use std::path::Path;
 

@@ -18,10 +18,10 @@ use navfuse::ins::static_detector::precision_recall;
 use navfuse::ins::static_detector::self_configuring::{SelfConfiguringDetector, SelfConfiguringOptions};
 use navfuse::ins::Geodetic;
 use navfuse::scenarios::outages::OutageSchedule;
+use navfuse::scenarios::{self, RunOptions};
 use navfuse::simulator::imu_model::{ImuErrorModel, ImuGrade};
 use navfuse::simulator::stops_drive::{motion_starts_s, stop_and_go_drive};
 use navfuse::simulator::{simulate, SimulationConfig};
-use navfuse::scenarios::{self, RunOptions};
 
 const GRADES: [(ImuGrade, f64); 3] =
     [(ImuGrade::Mems, 100.0), (ImuGrade::Icm20602, 200.0), (ImuGrade::Tactical, 100.0)];

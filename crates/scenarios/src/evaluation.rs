@@ -25,7 +25,8 @@ mod table;
 #[cfg(test)]
 mod tests;
 
-pub use coverage::{check_coverage, check_scored, run_end_beside, CoverageError};
+pub(crate) use coverage::sow;
+pub use coverage::{check_coverage, check_scored, CoverageError};
 pub use evaluator::{evaluate_gnss, Evaluator, DEFAULT_MAX_SOLUTION_GAP_S, MAX_REFERENCE_GAP_S};
 pub use gnss_alone::{evaluate_gnss_at_imu, AttitudeTrack, GnssLeverArms};
 pub use metrics::{Metrics, Ned, Rpy, Within3Sigma};

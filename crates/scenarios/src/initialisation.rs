@@ -10,8 +10,11 @@ use crate::error::ScenarioError;
 use crate::evaluation::reference_at;
 use crate::load::LoadedScenario;
 use crate::readers::ImuReader;
-use crate::run::DEG;
-use crate::schema::{HeadingSource, InitialConfig, InitialMode};
+use crate::schema::{HeadingSource, InitialMode};
+use ins_models::units::DEG;
+
+/// The mode an `initial:` block resolves to (defined beside the schema, used by the loader).
+pub use crate::schema::effective_mode;
 use ins_models::alignment::{coarse_align, heading_from_velocity, CoarseAlignment};
 use ins_models::earth::{gravity, ned_difference};
 use ins_models::rotation::euler_to_quaternion;
@@ -72,17 +75,6 @@ pub struct AlignmentStd {
     pub velocity_ned_mps: Option<[f64; 3]>,
     /// Attitude error φ about N, E, D (rad).
     pub attitude_ned_rad: [f64; 3],
-}
-
-/// The mode that is run: `auto` with the position, the velocity and the attitude all given is
-/// `given` (what a scenario without `initial.mode` meant before `auto` existed).
-pub fn effective_mode(i: &InitialConfig) -> InitialMode {
-    let full =
-        i.position_lat_lon_deg_h_m.is_some() && i.velocity_ned_mps.is_some() && i.attitude_rpy_deg.is_some();
-    match i.mode {
-        InitialMode::Auto if full => InitialMode::Given,
-        m => m,
-    }
 }
 
 /// Raises the position, velocity and attitude variances of `p` (blocks at the given offsets)

@@ -200,7 +200,7 @@ pub fn validate(l: &LoadedScenario) -> Result<(), ScenarioError> {
             check_vec(l, key, &v, true)?;
         }
     }
-    match crate::initialisation::effective_mode(i) {
+    match crate::schema::effective_mode(i) {
         crate::schema::InitialMode::Given => {
             let pos = i.position_lat_lon_deg_h_m.ok_or_else(|| {
                 l.invalid("initial.position_lat_lon_deg_h_m", "required when initial.mode is 'given'")

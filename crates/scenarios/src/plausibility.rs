@@ -27,9 +27,9 @@
 use crate::error::ScenarioError;
 use crate::load::LoadedScenario;
 use crate::readers::{GnssReader, ImuReader, ImuSource};
-use crate::run::DEG_PER_H;
 use crate::schema::InitialMode;
 use ins_models::earth::{geodetic_to_ecef, gravity, ned_difference, WGS84_OMEGA_IE_RADPS};
+use ins_models::units::DEG_PER_H;
 use ins_models::{Geodetic, GnssFix};
 use nalgebra::Vector3;
 use std::path::Path;

@@ -105,6 +105,15 @@ pub struct RunSummary {
     pub plugin_reports: Vec<PluginReport>,
 }
 
+impl crate::output::staging::StagedSummary for RunSummary {
+    fn output_files(&self) -> &[String] {
+        &self.output_files
+    }
+    fn set_inputs(&mut self, inputs: Vec<InputRecord>) {
+        self.inputs = inputs;
+    }
+}
+
 /// One plug-in's end-of-run report.
 #[derive(Debug, Clone, Serialize)]
 pub struct PluginReport {
@@ -117,8 +126,9 @@ pub struct PluginReport {
 /// Observers attached to a run's filter ([`run_observed`]).
 pub type RunObservers = Vec<Box<dyn FilterObserver<InsState>>>;
 
-/// File name of the run summary written in the output directory.
-pub const SUMMARY_FILE_NAME: &str = "summary.json";
+/// File name of the run summary written in the output directory (defined with the other output
+/// file names in [`crate::output`]).
+pub use crate::output::SUMMARY_FILE_NAME;
 
 /// Reference speed below which an epoch counts as static when scoring the detector (m/s).
 pub const STATIC_SPEED_MPS: f64 = 0.05;

@@ -45,7 +45,9 @@ fn production_code(file: &Path, text: &str) -> String {
     let mut code = String::new();
     for (i, line) in lines.iter().enumerate() {
         let t = line.trim_start();
-        if t.starts_with("#[cfg(test)]") && lines.get(i + 1).is_some_and(|n| n.trim_start().starts_with("mod ")) {
+        if t.starts_with("#[cfg(test)]")
+            && lines.get(i + 1).is_some_and(|n| n.trim_start().starts_with("mod "))
+        {
             break;
         }
         let without_comment = t.find("//").map_or(t, |k| &t[..k]);
@@ -168,9 +170,13 @@ fn scenarios_modules_import_no_circle() {
 
 #[test]
 fn the_circle_finder_finds_a_circle_and_reads_grouped_imports() {
-    let refs = crate_refs("use crate::{load::LoadedScenario, run};\nlet x = crate::schema::Scenario::default();");
+    let refs =
+        crate_refs("use crate::{load::LoadedScenario, run};\nlet x = crate::schema::Scenario::default();");
     assert_eq!(refs.into_iter().collect::<Vec<_>>(), ["load", "run", "schema"]);
-    let code = production_code(Path::new("a.rs"), "use crate::a; // crate::b\n#[cfg(test)]\nmod tests {\n use crate::c;\n}\n");
+    let code = production_code(
+        Path::new("a.rs"),
+        "use crate::a; // crate::b\n#[cfg(test)]\nmod tests {\n use crate::c;\n}\n",
+    );
     assert_eq!(crate_refs(&code).into_iter().collect::<Vec<_>>(), ["a"]);
     let g = |edges: &[(&str, &str)]| {
         let mut g = Graph::new();

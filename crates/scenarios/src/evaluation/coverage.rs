@@ -67,7 +67,7 @@ pub enum CoverageError {
 }
 
 /// A time as seconds of week (the `.nav` time column).
-fn sow(t_s: f64) -> f64 {
+pub(crate) fn sow(t_s: f64) -> f64 {
     if t_s >= SECONDS_PER_WEEK {
         t_s.rem_euclid(SECONDS_PER_WEEK)
     } else {
@@ -84,17 +84,6 @@ fn median_interval_s(times: impl Iterator<Item = f64>) -> f64 {
     }
     d.sort_by(f64::total_cmp);
     d[d.len() / 2]
-}
-
-/// The end of the run that wrote `solution`, from the `summary.json` beside it (when that
-/// summary lists the solution's file name), as (time, what).
-pub fn run_end_beside(solution: &Path) -> Option<(f64, String)> {
-    let summary = solution.with_file_name(crate::run::SUMMARY_FILE_NAME);
-    let name = solution.file_name()?.to_str()?;
-    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&summary).ok()?).ok()?;
-    let lists_it = v.get("output_files")?.as_array()?.iter().any(|f| f.as_str() == Some(name));
-    let end = v.get("time_span_s")?.get(1)?.as_f64()?;
-    lists_it.then(|| (sow(end), format!("the run ({})", summary.display())))
 }
 
 /// Checks that `solution` (read from `path`) is not empty, overlaps `reference`, and does not

@@ -23,11 +23,11 @@ use std::collections::VecDeque;
 use super::{gnss_lever_arm, AlignmentStd, GnssPrefix, Initialisation, InitialisationReport, Samples};
 use crate::error::ScenarioError;
 use crate::load::LoadedScenario;
-use crate::run::DEG;
 use ins_models::alignment::heading_from_velocity;
 use ins_models::earth::{gravity, offset_ned};
 use ins_models::in_motion_alignment::{align_in_motion, InMotionInput, COURSE_HEADING_STD_RAD};
 use ins_models::rotation::{euler_to_dcm, euler_to_quaternion};
+use ins_models::units::DEG;
 use ins_models::{GnssFix, ImuIncrement, Pva};
 use nalgebra::Vector3;
 

@@ -31,10 +31,10 @@
 //! new file while a second still holds the old one); it is empty.
 
 use super::inputs::InputHashing;
+use super::{InputRecord, SUMMARY_FILE_NAME};
 use super::{OutputError, CSV_FILE_NAME, IMU_ERR_FILE_NAME, NAV_FILE_NAME, STD_FILE_NAME};
 use crate::error::ScenarioError;
 use crate::load::LoadedScenario;
-use crate::run::{RunSummary, SUMMARY_FILE_NAME};
 use std::fs::{File, OpenOptions};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -176,7 +176,7 @@ impl OutputStage {
     /// Writes `summary.json` into the staging folder and moves the run's files (the names of
     /// `summary.output_files`) into the output folder, removing navfuse outputs of an earlier
     /// run that this one did not write (module docs, step 3).
-    pub fn commit(mut self, summary: &RunSummary) -> Result<(), OutputError> {
+    pub fn commit(mut self, summary: &impl StagedSummary) -> Result<(), OutputError> {
         super::write_summary_json(&self.staging.join(SUMMARY_FILE_NAME), summary)?;
         let remove_old = |name: &str| -> Result<(), OutputError> {
             let p = self.dir.join(name);
@@ -196,7 +196,7 @@ impl OutputStage {
         };
         remove_old(SUMMARY_FILE_NAME)?;
         for name in RUN_OUTPUT_NAMES.iter().filter(|n| **n != SUMMARY_FILE_NAME) {
-            if summary.output_files.iter().any(|f| f == name) {
+            if summary.output_files().iter().any(|f| f == name) {
                 move_in(name)?;
             } else {
                 remove_old(name)?;
@@ -226,6 +226,16 @@ impl OutputStage {
     }
 }
 
+/// What the staging needs of a run's summary (the run's `RunSummary` implements it; a trait so
+/// that the output layer does not depend on the run pipeline): it is written as
+/// `summary.json`, names the files the run wrote, and receives the inputs' records.
+pub trait StagedSummary: serde::Serialize {
+    /// Names of the files the run wrote in its (staging) folder.
+    fn output_files(&self) -> &[String];
+    /// Stores every input file's path, size and content hash.
+    fn set_inputs(&mut self, inputs: Vec<InputRecord>);
+}
+
 impl Drop for OutputStage {
     fn drop(&mut self) {
         self.remove_staging();
@@ -234,18 +244,18 @@ impl Drop for OutputStage {
 
 /// Runs `body` (a run writing into the folder it is given) with the output folder `out_dir`
 /// staged: the inputs of `l` checked against the outputs and hashed on a thread of their own
-/// (into [`RunSummary::inputs`]), the folder locked, the files committed when `body`
+/// (into [`RunSummary::inputs`](crate::RunSummary::inputs)), the folder locked, the files committed when `body`
 /// succeeds, the staging folder removed when it fails (module docs).
-pub fn staged_run(
+pub fn staged_run<S: StagedSummary>(
     l: &LoadedScenario,
     out_dir: Option<PathBuf>,
-    body: impl FnOnce(Option<PathBuf>) -> Result<RunSummary, ScenarioError>,
-) -> Result<RunSummary, ScenarioError> {
+    body: impl FnOnce(Option<PathBuf>) -> Result<S, ScenarioError>,
+) -> Result<S, ScenarioError> {
     let inputs = super::inputs::run_inputs(l);
     let stage = out_dir.as_deref().map(|d| OutputStage::begin(d, &inputs)).transpose()?;
     let hashing = InputHashing::start(inputs);
     let result = body(stage.as_ref().map(|s| s.staging_dir().to_path_buf())).and_then(|mut summary| {
-        summary.inputs = hashing.finish()?;
+        summary.set_inputs(hashing.finish()?);
         Ok(summary)
     });
     match (result, stage) {

@@ -18,6 +18,8 @@ pub const STD_FILE_NAME: &str = "solution_std.txt";
 pub const CSV_FILE_NAME: &str = "solution.csv";
 /// File name of the KF-GINS-layout IMU error file.
 pub const IMU_ERR_FILE_NAME: &str = "solution_imu_err.txt";
+/// File name of the run summary written in the output directory.
+pub const SUMMARY_FILE_NAME: &str = "summary.json";
 
 /// Which files a [`SolutionWriter`] writes besides `solution.nav` and `solution_std.txt`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -441,8 +441,9 @@ fn simulate_preset_full_run() {
     let sim_s = t.elapsed().as_secs_f64();
     let loaded = ok(scenarios::load_scenario(&out.scenario_path));
     let summary = ok(scenarios::run(&loaded, Default::default()));
-    let h =
-        |m: &Option<scenarios::evaluation::Metrics>| m.as_ref().map(|m| m.horizontal_rmse_m).unwrap_or(f64::NAN);
+    let h = |m: &Option<scenarios::evaluation::Metrics>| {
+        m.as_ref().map(|m| m.horizontal_rmse_m).unwrap_or(f64::NAN)
+    };
     println!(
         "preset: {} IMU samples simulated in {sim_s:.1} s; fused horizontal RMSE {:.3} m, GNSS alone {:.3} m",
         out.imu_samples,
@@ -467,13 +468,15 @@ fn simulate_gnss_alone_removes_the_lever_arm() {
     let out = ok(simulate(&cfg, dir.path()));
     let text = ok(std::fs::read_to_string(&out.scenario_path));
     assert!(text.contains("lever_arm_m: [1.0, 0.3, -1.2]"), "{text}");
-    let hor = |s: &scenarios::run::RunSummary| s.gnss_alone.as_ref().map_or(f64::NAN, |m| m.horizontal_rmse_m);
+    let hor =
+        |s: &scenarios::run::RunSummary| s.gnss_alone.as_ref().map_or(f64::NAN, |m| m.horizontal_rmse_m);
     let summary = ok(scenarios::run(&ok(scenarios::load_scenario(&out.scenario_path)), Default::default()));
     let at_imu = hor(&summary);
 
     // At the antenna (the fixes as they are) the lever arm dominates.
     let gnss_path = out.gnss_path.clone().unwrap_or_default();
-    let src: scenarios::readers::GnssSource = ok(scenarios::yaml::from_str("format: kfgins\npath: gnss.txt\n"));
+    let src: scenarios::readers::GnssSource =
+        ok(scenarios::yaml::from_str("format: kfgins\npath: gnss.txt\n"));
     let (fixes, _) = ok(scenarios::readers::load_gnss(&src, &gnss_path));
     let rsrc: scenarios::readers::ReferenceSource =
         ok(scenarios::yaml::from_str("format: kfgins_nav\npath: t.nav\n"));
@@ -508,8 +511,10 @@ fn run_sim(
     let text = edit(ok(std::fs::read_to_string(&out.scenario_path)));
     let loaded = ok(scenarios::load::parse_scenario(&out.scenario_path, &text));
     let o = dir.path().join("out");
-    let s =
-        ok(scenarios::run(&loaded, scenarios::run::RunOptions { out_dir: Some(o.clone()), ..Default::default() }));
+    let s = ok(scenarios::run(
+        &loaded,
+        scenarios::run::RunOptions { out_dir: Some(o.clone()), ..Default::default() },
+    ));
     let csv = ok(std::fs::read_to_string(o.join("solution.csv")));
     let mut lines = csv.lines();
     let header: Vec<String> = lines.next().unwrap_or_default().split(',').map(str::to_string).collect();

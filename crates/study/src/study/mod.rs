@@ -24,13 +24,13 @@ mod tests;
 pub use config::{load_study, parse_study, LoadedStudy, StudyConfig, StudySolution};
 pub use series::{error_series, ErrorSeries};
 
+use plots::{BarGroup, ErrorFigure, TrajectoryFigure};
 use scenarios::error::ScenarioError;
 use scenarios::evaluation::{read_nav_solution, read_nav_std, Metrics, NavEpoch};
 use scenarios::load::LoadedScenario;
 use scenarios::output::{NAV_FILE_NAME, STD_FILE_NAME};
 use scenarios::readers::{load_gnss, load_reference};
 use scenarios::run::{RunOptions, RunSummary};
-use plots::{BarGroup, ErrorFigure, TrajectoryFigure};
 use std::path::{Path, PathBuf};
 
 /// The results of one solution.

@@ -2,10 +2,10 @@
 //! rendered by the SVG viewer): RMSE bars (the paper's Figure 4), error panels with their ±3σ
 //! envelope (Figures 5–7), the trajectory map and the per-outage drift.
 
-use scenarios::error::ScenarioError;
 use plotters::coord::ranged1d::{DefaultFormatting, KeyPointHint, Ranged};
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
+use scenarios::error::ScenarioError;
 use std::ops::Range;
 use std::path::Path;
 

@@ -1,10 +1,10 @@
 //! Error series of a solution against its reference, for the error figures: the solution (read
 //! back from `solution.nav` and `solution_std.txt`) interpolated to each reference epoch.
 
-use scenarios::evaluation::{NavEpoch, NavStdEpoch, DEFAULT_MAX_SOLUTION_GAP_S};
 use ins_models::earth::ned_difference;
 use ins_models::rotation::wrap_pi;
 use ins_models::types::{Geodetic, ReferencePoint};
+use scenarios::evaluation::{NavEpoch, NavStdEpoch, DEFAULT_MAX_SOLUTION_GAP_S};
 
 /// Errors (solution − reference) and their 1σ at the reference epochs inside the solution
 /// span. Missing values (no reference velocity or attitude, no σ) are NaN.

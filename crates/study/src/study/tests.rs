@@ -4,10 +4,10 @@ use super::plots::{
     TrajectoryFigure,
 };
 use super::series::{decimate, error_series};
-use scenarios::evaluation::{NavEpoch, NavStdEpoch};
-use scenarios::ScenarioError;
 use ins_models::types::{Geodetic, ReferencePoint};
 use nalgebra::Vector3;
+use scenarios::evaluation::{NavEpoch, NavStdEpoch};
+use scenarios::ScenarioError;
 use std::path::{Path, PathBuf};
 
 fn read_svg(path: &Path) -> String {
