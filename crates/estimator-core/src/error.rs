@@ -72,6 +72,16 @@ pub enum FilterError {
         /// Input end time (s).
         input_s: f64,
     },
+    /// A block could not be added or removed at run time (the filter is unchanged).
+    #[error("state block '{block}' at t = {epoch_s:.3} s: {reason}")]
+    StateBlock {
+        /// Epoch (s).
+        epoch_s: f64,
+        /// Name of the block (or the stale handle).
+        block: String,
+        /// Why.
+        reason: String,
+    },
     /// Wrong matrix sizes at construction.
     #[error("{0}")]
     Dimension(String),

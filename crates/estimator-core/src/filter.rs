@@ -11,6 +11,9 @@ use crate::{
 };
 use nalgebra::DMatrix;
 
+mod dynamic;
+pub use dynamic::{BlockCovariance, NewBlock, RunTimeBlock};
+
 /// The attached observers.
 type Observers<S> = Vec<Box<dyn FilterObserver<S>>>;
 
@@ -158,6 +161,11 @@ pub struct Filter<S, P: ProcessModel<S>> {
     records: Vec<UpdateRecord>,
     resets: Vec<GateReset>,
     observers: Observers<S>,
+    /// The blocks added at run time (after the process model's blocks), see [`dynamic`].
+    dynamic: Vec<RunTimeBlock>,
+    /// The full transition (process model's blocks and run-time blocks) while run-time blocks
+    /// exist; `None` with the layout of [`Filter::new`].
+    full: Option<Transition>,
 }
 
 impl<S: ErrorState + 'static, P: ProcessModel<S>> Filter<S, P> {
@@ -196,6 +204,8 @@ impl<S: ErrorState + 'static, P: ProcessModel<S>> Filter<S, P> {
             records: Vec::new(),
             resets: Vec::new(),
             observers: Vec::new(),
+            dynamic: Vec::new(),
+            full: None,
         })
     }
 
@@ -404,11 +414,19 @@ impl<S: ErrorState + 'static, P: ProcessModel<S>> Filter<S, P> {
             .propagate(&mut self.state, input, &mut self.transition)
             .map_err(|source| FilterError::Process { epoch_s, source })?;
         self.time_s = epoch_s;
+        // The process model's transition, or the full one with the run-time blocks.
+        let tr: &Transition = match self.full.as_mut() {
+            None => &self.transition,
+            Some(full) => {
+                dynamic::compose(full, &self.transition, &self.layout, &self.dynamic);
+                full
+            }
+        };
         let mut propagated = true;
         if self.options.covariance_every <= 1 {
-            self.cov.predict(&self.transition);
+            self.cov.predict(tr);
         } else {
-            let (acc, tr) = (&mut self.accumulated, &self.transition);
+            let acc = &mut self.accumulated;
             // Σ Φ_k over the slices (vectorised), the identities are taken out at the flush.
             for (a, p) in acc.phi.as_mut_slice().iter_mut().zip(tr.phi.as_slice()) {
                 *a += p;
@@ -421,7 +439,13 @@ impl<S: ErrorState + 'static, P: ProcessModel<S>> Filter<S, P> {
             self.accumulated_count += 1;
             propagated = false;
             if self.accumulated_count >= self.options.covariance_every {
-                self.flush_covariance();
+                apply_accumulated(
+                    &mut self.cov,
+                    &mut self.accumulated,
+                    &mut self.accumulated_count,
+                    self.time_s,
+                    &mut self.observers,
+                );
             }
         }
         if !self.observers.is_empty() {
@@ -429,7 +453,7 @@ impl<S: ErrorState + 'static, P: ProcessModel<S>> Filter<S, P> {
                 layout: &self.layout,
                 t0_s,
                 t1_s: epoch_s,
-                transition: &self.transition,
+                transition: tr,
                 state: &self.state,
                 covariance: propagated.then(|| self.cov.matrix()),
             };

@@ -2,15 +2,26 @@
 //! the covariance, built at run time from the scenario (OpenVINS-style "each block knows its
 //! offset"). Measurements and process models refer to blocks by typed [`BlockId`] handles,
 //! never by magic offsets.
+//!
+//! Blocks may be added and removed during a run ([`crate::Filter::add_block`],
+//! [`crate::Filter::remove_block`]). A handle is a key that is never reused in its layout: the
+//! handles of the blocks that remain stay valid across a removal (their offsets change, their
+//! handles do not), and the handle of a removed block is *stale* — [`StateLayout::get`] returns
+//! [`LayoutError::StaleBlock`] for it, and [`StateLayout::block`] panics naming it, never
+//! answering with another block's offset.
 
 use std::fmt;
+
+/// Position value of a removed block in [`StateLayout`]'s handle table.
+const REMOVED: usize = usize::MAX;
 
 /// A handle to one block of a [`StateLayout`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct BlockId(usize);
 
 impl BlockId {
-    /// Index of the block in its layout (0-based, in insertion order).
+    /// The block's key: its rank of addition to its layout (0-based), never reused. For a
+    /// layout whose blocks were never removed it is also the block's position.
     pub fn index(self) -> usize {
         self.0
     }
@@ -34,7 +45,7 @@ impl Block {
     }
 }
 
-/// Errors building a layout.
+/// Errors building or changing a layout.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum LayoutError {
     /// Two blocks with the same name.
@@ -46,6 +57,9 @@ pub enum LayoutError {
     /// A block that a model needs is not in the layout.
     #[error("state block '{0}' is not in the state layout (blocks: {1})")]
     MissingBlock(String, String),
+    /// A handle of a block that was removed (or of another layout).
+    #[error("stale state block handle #{0}: the block was removed from the layout ({1})")]
+    StaleBlock(usize, String),
 }
 
 /// The ordered list of error-state blocks.
@@ -58,11 +72,21 @@ pub enum LayoutError {
 /// assert_eq!(layout.dim(), 6);
 /// assert_eq!(layout.block(bias).offset, 3);
 /// assert_eq!(layout.find("pos"), Some(pos));
+/// // Removing a block shifts the offsets of the blocks after it; their handles stay valid.
+/// layout.remove(pos).unwrap();
+/// assert_eq!(layout.block(bias).offset, 0);
+/// assert!(layout.get(pos).is_err());
 /// ```
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct StateLayout {
     blocks: Vec<Block>,
+    /// The handle of each block of `blocks`, parallel to it.
+    ids: Vec<BlockId>,
+    /// Position in `blocks` of every handle ever issued (`REMOVED` once removed).
+    positions: Vec<usize>,
     dim: usize,
+    /// Incremented at every change (add or remove).
+    revision: u64,
 }
 
 impl StateLayout {
@@ -79,9 +103,37 @@ impl StateLayout {
         if self.find(name).is_some() {
             return Err(LayoutError::DuplicateBlock(name.to_string()));
         }
+        let id = BlockId(self.positions.len());
+        self.positions.push(self.blocks.len());
         self.blocks.push(Block { name: name.to_string(), dim, offset: self.dim });
+        self.ids.push(id);
         self.dim += dim;
-        Ok(BlockId(self.blocks.len() - 1))
+        self.revision += 1;
+        Ok(id)
+    }
+
+    /// Removes a block: the blocks after it move down by its dimension (their handles stay
+    /// valid), its handle becomes stale. Returns the block as it was (with its old offset).
+    pub fn remove(&mut self, id: BlockId) -> Result<Block, LayoutError> {
+        let pos = self.position(id)?;
+        let removed = self.blocks.remove(pos);
+        self.ids.remove(pos);
+        self.positions[id.0] = REMOVED;
+        for (b, bid) in self.blocks[pos..].iter_mut().zip(&self.ids[pos..]) {
+            b.offset -= removed.dim;
+            self.positions[bid.0] -= 1;
+        }
+        self.dim -= removed.dim;
+        self.revision += 1;
+        Ok(removed)
+    }
+
+    /// Position of a live handle in `blocks`.
+    fn position(&self, id: BlockId) -> Result<usize, LayoutError> {
+        match self.positions.get(id.0) {
+            Some(&p) if p != REMOVED => Ok(p),
+            _ => Err(LayoutError::StaleBlock(id.0, self.to_string())),
+        }
     }
 
     /// Total dimension of the error state.
@@ -99,19 +151,43 @@ impl StateLayout {
         self.blocks.is_empty()
     }
 
-    /// The block behind a handle.
-    pub fn block(&self, id: BlockId) -> &Block {
-        &self.blocks[id.0]
+    /// How many times the layout changed (blocks added or removed); a cache of offsets is
+    /// valid while this is unchanged.
+    pub fn revision(&self) -> u64 {
+        self.revision
     }
 
-    /// Offset of a block.
+    /// Whether `id` is a live handle of this layout.
+    pub fn contains(&self, id: BlockId) -> bool {
+        matches!(self.positions.get(id.0), Some(&p) if p != REMOVED)
+    }
+
+    /// The block behind a handle, or [`LayoutError::StaleBlock`] when it was removed.
+    pub fn get(&self, id: BlockId) -> Result<&Block, LayoutError> {
+        self.position(id).map(|p| &self.blocks[p])
+    }
+
+    /// The block behind a handle.
+    ///
+    /// # Panics
+    ///
+    /// On a stale handle (a removed block), with the message of [`LayoutError::StaleBlock`];
+    /// use [`get`](Self::get) where a handle may be stale.
+    pub fn block(&self, id: BlockId) -> &Block {
+        match self.position(id) {
+            Ok(p) => &self.blocks[p],
+            Err(e) => panic!("{e}"),
+        }
+    }
+
+    /// Offset of a block (panics on a stale handle, as [`block`](Self::block)).
     pub fn offset(&self, id: BlockId) -> usize {
-        self.blocks[id.0].offset
+        self.block(id).offset
     }
 
     /// Looks a block up by name.
     pub fn find(&self, name: &str) -> Option<BlockId> {
-        self.blocks.iter().position(|b| b.name == name).map(BlockId)
+        self.blocks.iter().position(|b| b.name == name).map(|p| self.ids[p])
     }
 
     /// Looks a block up by name, with an error listing the available blocks.
@@ -122,6 +198,11 @@ impl StateLayout {
     /// All blocks in order.
     pub fn blocks(&self) -> &[Block] {
         &self.blocks
+    }
+
+    /// The handles of all blocks, in the order of [`blocks`](Self::blocks).
+    pub fn ids(&self) -> &[BlockId] {
+        &self.ids
     }
 
     /// Block names in order.
@@ -161,5 +242,31 @@ mod tests {
         let (blk, i) = l.locate(4).unwrap();
         assert_eq!((blk.name.as_str(), i), ("vel", 1));
         assert!(l.require("att").unwrap_err().to_string().contains("pos, vel, odo_scale"));
+    }
+
+    /// A removal shifts the later offsets, keeps the other handles, makes its own stale, and a
+    /// block added afterwards gets a new handle (never the stale one).
+    #[test]
+    fn removal_keeps_the_other_handles_and_stales_its_own() {
+        let mut l = StateLayout::new();
+        let a = l.add("a", 2).unwrap();
+        let b = l.add("b", 3).unwrap();
+        let c = l.add("c", 1).unwrap();
+        let r0 = l.revision();
+        let removed = l.remove(b).unwrap();
+        assert_eq!((removed.name.as_str(), removed.offset, removed.dim), ("b", 2, 3));
+        assert_eq!((l.offset(a), l.offset(c), l.dim(), l.len()), (0, 2, 3, 2));
+        assert_eq!(l.revision(), r0 + 1);
+        assert!(matches!(l.get(b), Err(LayoutError::StaleBlock(1, _))), "{:?}", l.get(b));
+        assert!(!l.contains(b) && l.contains(c));
+        assert!(matches!(l.remove(b), Err(LayoutError::StaleBlock(..))));
+        let d = l.add("b", 2).unwrap();
+        assert_ne!(d, b);
+        assert!(l.get(b).is_err());
+        assert_eq!((l.offset(d), l.find("b"), l.find("c")), (3, Some(d), Some(c)));
+        assert_eq!(l.ids(), &[a, c, d]);
+        let p = std::panic::catch_unwind(|| l.block(b).offset).unwrap_err();
+        let msg = p.downcast_ref::<String>().cloned().unwrap_or_default();
+        assert!(msg.contains("stale state block handle #1"), "{msg}");
     }
 }

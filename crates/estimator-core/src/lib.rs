@@ -9,6 +9,9 @@
 //! - [`Measurement`]: a measurement plug-in (touched blocks, residual, sparse H, R, gating);
 //! - [`FilterObserver`]: read-only views of every propagation (Φ, Q, x⁻, P⁻), update (ν, S,
 //!   H, R, gate, δx, P⁺) and step, for smoothers, adaptive noise and tests ([`observer`]);
+//! - dynamic state blocks: [`Filter::add_block`] (independent, a stochastic clone, or a given
+//!   cross-covariance) and [`Filter::remove_block`] (marginalisation) during a run, with stable
+//!   handles and a declared [`BlockProcess`];
 //! - [`Filter`]: the driver (interval splitting at measurement epochs, predict, update with a
 //!   Cholesky solve and the Joseph form, χ² gating, injection and reset, health checks);
 //! - [`testing`]: numerical Jacobian checks usable on any measurement.
@@ -41,9 +44,11 @@ pub mod testing;
 
 pub use ekf::Covariance;
 pub use error::FilterError;
-pub use filter::{Filter, FilterOptions, GateReset, MeasurementStats, UpdateRecord};
+pub use filter::{
+    BlockCovariance, Filter, FilterOptions, GateReset, MeasurementStats, NewBlock, RunTimeBlock, UpdateRecord,
+};
 pub use layout::{Block, BlockId, LayoutError, StateLayout};
 pub use measurement::{Gate, Innovation, Linearization, Measurement, MeasurementError, UpdateOutcome};
-pub use observer::FilterObserver;
-pub use process::{Discretisation, IntervalInput, ProcessError, ProcessModel, Transition};
-pub use state::ErrorState;
+pub use observer::{FilterObserver, LayoutChange, LayoutChangeKind};
+pub use process::{BlockProcess, Discretisation, IntervalInput, ProcessError, ProcessModel, Transition};
+pub use state::{BlockValue, ErrorState};

@@ -19,6 +19,11 @@
 //! 5. [`on_step_end`](FilterObserver::on_step_end) at the end of each
 //!    [`Filter::step`](crate::Filter::step).
 //!
+//! Between steps, [`on_layout_change`](FilterObserver::on_layout_change) reports a block added
+//! or removed at run time ([`Filter::add_block`](crate::Filter::add_block),
+//! [`Filter::remove_block`](crate::Filter::remove_block)): the views of later calls are over
+//! the new layout.
+//!
 //! Every method has a no-op default. The views borrow the filter's buffers, which are
 //! rewritten at the next call: an observer copies what it keeps. Without an observer the filter
 //! builds none of these views (one emptiness test per interval and per update), so its
@@ -29,7 +34,7 @@
 //! and P⁺ at the epochs from `on_propagate` and `on_update`; the nominal states from the same
 //! views, differenced with [`ErrorState::difference`](crate::ErrorState::difference).
 
-use crate::{BlockId, StateLayout, Transition};
+use crate::{Block, BlockId, StateLayout, Transition};
 use nalgebra::{DMatrix, DMatrixView, DVector};
 use std::any::Any;
 
@@ -151,6 +156,35 @@ pub struct StepEnd<'a, S> {
     pub covariance_pending: bool,
 }
 
+/// What a [`LayoutChange`] did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LayoutChangeKind {
+    /// The block was added (at the end of the layout).
+    Added,
+    /// The block was removed (marginalised: its rows and columns of P deleted).
+    Removed,
+}
+
+/// A block added or removed at run time ([`FilterObserver::on_layout_change`]).
+#[derive(Debug, Clone, Copy)]
+pub struct LayoutChange<'a, S> {
+    /// Filter time (s).
+    pub t_s: f64,
+    /// Added or removed.
+    pub kind: LayoutChangeKind,
+    /// The block's handle (stale after a removal).
+    pub id: BlockId,
+    /// The block, with its offset in the layout that held it (the new layout for an addition,
+    /// the old one for a removal).
+    pub block: &'a Block,
+    /// The layout after the change.
+    pub layout: &'a StateLayout,
+    /// P after the change (over `layout`).
+    pub covariance: &'a DMatrix<f64>,
+    /// The nominal state after the change.
+    pub state: &'a S,
+}
+
 /// Sees what the filter does, without changing it. Every method defaults to a no-op.
 ///
 /// The `Any` supertrait lets the owner get the concrete observer back from the filter
@@ -166,6 +200,8 @@ pub trait FilterObserver<S>: Any {
     fn on_inflation(&mut self, _i: &Inflation<'_>) {}
     /// At the end of each step.
     fn on_step_end(&mut self, _e: &StepEnd<'_, S>) {}
+    /// When a block is added or removed at run time.
+    fn on_layout_change(&mut self, _c: &LayoutChange<'_, S>) {}
 }
 
 /// Calls `f` on every observer (nothing when there is none).

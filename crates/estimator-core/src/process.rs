@@ -71,3 +71,63 @@ pub trait ProcessModel<S> {
     fn propagate(&mut self, x: &mut S, input: &Self::Input, out: &mut Transition)
         -> Result<(), ProcessError>;
 }
+
+/// How a state block evolves between epochs when its process is not the process model's own
+/// business: a block added at run time ([`crate::Filter::add_block`]), or a plug-in owned
+/// block of a process model that delegates it (the INS `ExtraProcess` is this type). The block
+/// is uncoupled from the other blocks in Φ and Q; per component k over an interval dt:
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum BlockProcess {
+    /// Constant (a stochastic clone, a calibration constant): Φ_kk = 1, Q_kk = 0.
+    RandomConstant,
+    /// Random walk with the given noise density (block units per √s): Φ_kk = 1,
+    /// Q_kk = density² · dt.
+    RandomWalk {
+        /// Noise density (units/√s).
+        density_per_sqrt_s: f64,
+    },
+    /// First-order Gauss–Markov with steady-state std σ and correlation time τ, to first order:
+    /// Φ_kk = 1 − dt/τ, Q_kk = 2σ²/τ · dt.
+    GaussMarkov {
+        /// Steady-state 1σ (block units).
+        std: f64,
+        /// Correlation time (s).
+        corr_time_s: f64,
+    },
+}
+
+impl BlockProcess {
+    /// Checks the parameters (finite, non-negative densities and σ, positive τ).
+    pub fn validate(&self) -> Result<(), String> {
+        match *self {
+            BlockProcess::RandomConstant => Ok(()),
+            BlockProcess::RandomWalk { density_per_sqrt_s } if density_per_sqrt_s.is_finite() && density_per_sqrt_s >= 0.0 => Ok(()),
+            BlockProcess::GaussMarkov { std, corr_time_s }
+                if std.is_finite() && std >= 0.0 && corr_time_s.is_finite() && corr_time_s > 0.0 =>
+            {
+                Ok(())
+            }
+            other => Err(format!("invalid process {other:?}")),
+        }
+    }
+
+    /// Writes Φ_kk and Q_kk of the components `range` for an interval of `dt_s` (the entries
+    /// the process leaves alone — Φ_kk = 1, Q_kk = 0 of a random constant — are not written:
+    /// the buffers hold them from [`Transition::new`]).
+    #[inline]
+    pub fn write(&self, phi: &mut DMatrix<f64>, q: &mut DMatrix<f64>, range: std::ops::Range<usize>, dt_s: f64) {
+        for k in range {
+            match *self {
+                BlockProcess::RandomConstant => {}
+                BlockProcess::RandomWalk { density_per_sqrt_s } => {
+                    q[(k, k)] = density_per_sqrt_s * density_per_sqrt_s * dt_s
+                }
+                BlockProcess::GaussMarkov { std, corr_time_s } => {
+                    phi[(k, k)] = 1.0 - dt_s / corr_time_s;
+                    q[(k, k)] = 2.0 * std * std / corr_time_s * dt_s;
+                }
+            }
+        }
+    }
+}

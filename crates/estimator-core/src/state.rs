@@ -16,7 +16,17 @@
 //! the error state is reset to zero (the reset Jacobian is taken as identity, which is exact to
 //! first order).
 
-use crate::StateLayout;
+use crate::{BlockId, StateLayout};
+
+/// The nominal value of a block added at run time ([`ErrorState::add_block`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum BlockValue<'a> {
+    /// The given values, one per component (an additive block).
+    Values(&'a [f64]),
+    /// A copy of the nominal value of an existing block of the same dimension (a stochastic
+    /// clone), whose retraction the new block then shares.
+    CloneOf(BlockId),
+}
 
 /// A nominal state that the filter corrects with an error-state vector.
 pub trait ErrorState {
@@ -31,4 +41,18 @@ pub trait ErrorState {
     /// Checks that every part of the nominal state is finite; on failure returns the name of
     /// the first offending block.
     fn check_finite(&self) -> Result<(), String>;
+
+    /// Adds the nominal value of block `id`, just added to `layout` (the layout after the
+    /// addition), for [`crate::Filter::add_block`]. On an error the filter adds nothing. The
+    /// default refuses: a state supports run-time blocks only if it says how to hold them.
+    fn add_block(&mut self, layout: &StateLayout, id: BlockId, value: BlockValue<'_>) -> Result<(), String> {
+        let _ = value;
+        Err(format!("this state cannot hold run-time blocks (adding '{}')", layout.block(id).name))
+    }
+
+    /// Drops the nominal value of block `id` (still in `layout`, the layout before the
+    /// removal), for [`crate::Filter::remove_block`]. On an error the filter removes nothing.
+    fn remove_block(&mut self, layout: &StateLayout, id: BlockId) -> Result<(), String> {
+        Err(format!("this state cannot hold run-time blocks (removing '{}')", layout.block(id).name))
+    }
 }
