@@ -180,38 +180,28 @@ fn hilly_drive() -> navfuse::scenarios::simulate::SimulationConfig {
         segments.push(Climb { duration_s: 50.0, grade: -grade });
     }
     cfg.trajectory.segments = segments;
+    // The simulator's barometer (`baro.txt`): the true height plus a bias that starts at 3 m
+    // and drifts (random walk 0.01 m/√s), white noise 0.3 m, 10 Hz.
+    cfg.baro = Some(navfuse::scenarios::simulate::baro::BaroConfig {
+        rate_hz: 10.0,
+        noise_std_m: 0.3,
+        initial_bias_m: 3.0,
+        bias_random_walk_m_per_sqrt_s: 0.01,
+    });
     cfg
-}
-
-/// Writes `baro.txt` beside the simulated drive: the true height of `truth.nav` plus a bias that
-/// starts at 3 m and drifts (random walk 0.01 m/√s) and white noise of 0.3 m (seeded).
-#[cfg(test)]
-fn write_baro(truth: &std::path::Path, out: &std::path::Path) {
-    let text = std::fs::read_to_string(truth).expect("truth.nav");
-    let mut rng = navfuse::ins::rng::Rng::new(7, 99);
-    let (mut bias, mut last_t, mut lines) = (3.0, None::<f64>, String::new());
-    for line in text.lines() {
-        let c: Vec<f64> = line.split_whitespace().filter_map(|v| v.parse().ok()).collect();
-        let (t, h) = (c[1], c[4]);
-        if let Some(t0) = last_t {
-            bias += 0.01 * (t - t0).max(0.0).sqrt() * rng.normal();
-        }
-        last_t = Some(t);
-        lines.push_str(&format!("{t:.3} {:.4}\n", h + bias + 0.3 * rng.normal()));
-    }
-    std::fs::write(out, lines).expect("baro.txt");
 }
 
 #[cfg(test)]
 mod tests {
-    /// On the hilly drive with 60 s GNSS outages every 120 s, the barometer (from its named
-    /// source, with its bias state) at least halves the mean per-outage vertical drift.
+    /// On the hilly drive with 60 s GNSS outages every 120 s, the simulator's barometer (from
+    /// its named source, with its bias state) at least halves the mean per-outage vertical
+    /// drift.
     #[test]
     fn halves_the_vertical_drift_in_outages() {
         let cfg = super::hilly_drive();
         let dir = tempfile::tempdir().unwrap();
         let sim = navfuse::scenarios::simulate::simulate(&cfg, dir.path()).unwrap();
-        super::write_baro(&sim.truth_path, &dir.path().join("baro.txt"));
+        assert_eq!(sim.baro_path.as_deref(), Some(dir.path().join("baro.txt").as_path()));
         let base = std::fs::read_to_string(&sim.scenario_path).unwrap();
         let run = |baro: bool| {
             let mut text = String::new();

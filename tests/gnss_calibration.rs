@@ -79,6 +79,7 @@ fn drive(grade: ImuGrade, seed: u64, rate_hz: f64, std_m: [f64; 3], latency_s: f
         }),
         odometer: Some(OdometerConfig { rate_hz: 10.0, speed_std_mps: 0.05 }),
         vibration: None,
+        baro: None,
         truth_rate_hz: 10.0,
         initial_std: InitialStdConfig::default(),
     }

@@ -122,14 +122,7 @@ impl InsProcess {
     ) -> Result<Self, String> {
         let mut p = Self::new(noise, method, layout)?;
         for (spec, id) in extra.specs.iter().zip(&extra.ids) {
-            match spec.process {
-                ExtraProcess::RandomConstant => {}
-                ExtraProcess::RandomWalk { density_per_sqrt_s }
-                    if density_per_sqrt_s.is_finite() && density_per_sqrt_s >= 0.0 => {}
-                ExtraProcess::GaussMarkov { std, corr_time_s }
-                    if std.is_finite() && std >= 0.0 && corr_time_s > 0.0 => {}
-                other => return Err(format!("state block '{}': invalid process {other:?}", spec.name)),
-            }
+            spec.process.validate().map_err(|e| format!("state block '{}': {e}", spec.name))?;
             p.extra.push((layout.offset(*id), layout.block(*id).dim, spec.process));
         }
         Ok(p)
@@ -247,20 +240,8 @@ impl InsProcess {
             dt,
         };
         write_blocks(o, &self.noise, &jac, out);
-        let (phi, q) = (&mut out.phi, &mut out.q);
         for &(o, dim, process) in &self.extra {
-            for k in o..o + dim {
-                match process {
-                    ExtraProcess::RandomConstant => {}
-                    ExtraProcess::RandomWalk { density_per_sqrt_s } => {
-                        q[(k, k)] = density_per_sqrt_s * density_per_sqrt_s * dt
-                    }
-                    ExtraProcess::GaussMarkov { std, corr_time_s } => {
-                        phi[(k, k)] = 1.0 - dt / corr_time_s;
-                        q[(k, k)] = 2.0 * std * std / corr_time_s * dt;
-                    }
-                }
-            }
+            process.write(&mut out.phi, &mut out.q, o..o + dim, dt);
         }
         out.dt_s = dt;
     }

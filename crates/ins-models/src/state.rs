@@ -18,7 +18,7 @@
 
 use crate::rotation::{quaternion_to_rotvec, rotvec_to_quaternion};
 use crate::types::{ImuIncrement, Pva};
-use estimator_core::{BlockId, ErrorState, LayoutError, StateLayout};
+use estimator_core::{BlockId, BlockValue, ErrorState, LayoutError, StateLayout};
 use nalgebra::Vector3;
 
 /// Which optional IMU error blocks the filter estimates.
@@ -143,25 +143,10 @@ impl ImuErrors {
     }
 }
 
-/// How an extra (plug-in owned) state block evolves between epochs.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "snake_case", deny_unknown_fields)]
-pub enum ExtraProcess {
-    /// Constant: Φ = I, no process noise.
-    RandomConstant,
-    /// Random walk with the given noise density (block units per √s).
-    RandomWalk {
-        /// Noise density (units/√s).
-        density_per_sqrt_s: f64,
-    },
-    /// First-order Gauss–Markov with steady-state std and correlation time.
-    GaussMarkov {
-        /// Steady-state 1σ (block units).
-        std: f64,
-        /// Correlation time (s).
-        corr_time_s: f64,
-    },
-}
+/// How an extra (plug-in owned) state block evolves between epochs: the core's
+/// [`estimator_core::BlockProcess`] (random constant, random walk, Gauss–Markov), the one copy
+/// of those transitions for the INS process model and for blocks added at run time.
+pub use estimator_core::BlockProcess as ExtraProcess;
 
 /// A state block that a measurement plug-in adds to the filter (an odometer scale factor, a
 /// lever arm, a mount angle, a time offset …). Its retraction is additive (x ← x + δx) and its
@@ -260,6 +245,28 @@ impl InsState {
         }
     }
 
+    /// The nominal value of an additive block (velocity, an IMU error block or a plug-in
+    /// block), `None` for position, attitude and unknown handles.
+    pub fn additive_value(&self, id: BlockId) -> Option<Vec<f64>> {
+        let b = self.blocks;
+        let e = &self.imu_errors;
+        let v3 = |v: &Vector3<f64>| Some(v.as_slice().to_vec());
+        if id == b.vel {
+            return v3(&self.pva.vel_n);
+        }
+        for (bid, v) in [
+            (b.gyro_bias, &e.gyro_bias_radps),
+            (b.accel_bias, &e.accel_bias_mps2),
+            (b.gyro_scale, &e.gyro_scale),
+            (b.accel_scale, &e.accel_scale),
+        ] {
+            if bid == Some(id) {
+                return v3(v);
+            }
+        }
+        self.extra.value(id).map(<[f64]>::to_vec)
+    }
+
     /// Compensated angular rate ω_ib^b of the last interval (rad/s).
     pub fn omega_ib_b(&self) -> Vector3<f64> {
         self.imu_errors.compensate(&self.imu_raw).omega_radps()
@@ -339,6 +346,45 @@ impl ErrorState for InsState {
                 out[o + c] = x - y;
             }
         }
+    }
+
+    /// A block added at run time is an additive plug-in block (kept in [`InsState::extra`],
+    /// with an empty `initial_std` and `RandomConstant` in its spec: its covariance and its
+    /// process are the filter's). A clone copies an additive block: velocity, an IMU error
+    /// block or a plug-in block; position and attitude, whose retractions are not additive,
+    /// are refused.
+    fn add_block(&mut self, layout: &StateLayout, id: BlockId, value: BlockValue<'_>) -> Result<(), String> {
+        let name = layout.get(id).map_err(|e| e.to_string())?.name.clone();
+        let initial = match value {
+            BlockValue::Values(v) => v.to_vec(),
+            BlockValue::CloneOf(src) => self.additive_value(src).ok_or_else(|| {
+                let src_name = layout.get(src).map(|b| b.name.clone()).unwrap_or_else(|e| e.to_string());
+                format!("block '{src_name}' is not additive and cannot be cloned into the INS state")
+            })?,
+        };
+        if initial.len() != layout.block(id).dim {
+            return Err(format!("{} values for a block of dimension {}", initial.len(), layout.block(id).dim));
+        }
+        self.extra.specs.push(ExtraBlockSpec {
+            name,
+            initial: initial.clone(),
+            initial_std: Vec::new(),
+            process: ExtraProcess::RandomConstant,
+        });
+        self.extra.ids.push(id);
+        self.extra.values.push(initial);
+        Ok(())
+    }
+
+    fn remove_block(&mut self, layout: &StateLayout, id: BlockId) -> Result<(), String> {
+        let i = self.extra.ids.iter().position(|b| *b == id).ok_or_else(|| {
+            let name = layout.get(id).map(|b| b.name.clone()).unwrap_or_else(|e| e.to_string());
+            format!("'{name}' is not a plug-in block of the INS state")
+        })?;
+        self.extra.specs.remove(i);
+        self.extra.ids.remove(i);
+        self.extra.values.remove(i);
+        Ok(())
     }
 
     fn check_finite(&self) -> Result<(), String> {

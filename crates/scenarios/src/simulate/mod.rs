@@ -26,6 +26,7 @@
 //! println!("{} IMU samples, {} GNSS fixes", out.imu_samples, out.gnss_epochs);
 //! ```
 
+pub mod baro;
 pub mod gnss_model;
 pub mod imu_model;
 /// The seeded noise generator (shared with the tests of `ins_models`).
@@ -138,9 +139,11 @@ impl Default for InitialStdConfig {
 /// gnss: { rate_hz: 1, pos_std_ned_m: [0.3, 0.3, 0.6], outages_start_duration_s: [[40, 10]] }
 /// odometer: { rate_hz: 10, speed_std_mps: 0.05 }
 /// vibration: { moving_lateral_vertical_rms_mps: [0.05, 0.03], rest_rms_mps: 0.002 }
+/// baro: { rate_hz: 10, noise_std_m: 0.3, initial_bias_m: 3.0, bias_random_walk_m_per_sqrt_s: 0.01 }
 /// "#;
 /// let cfg = SimulationConfig::from_yaml_str(std::path::Path::new("sim.yaml"), yaml).unwrap();
 /// assert_eq!(cfg.duration_s().unwrap(), 95.0);
+/// assert_eq!(cfg.baro.unwrap().noise_std_m, 0.3);
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -168,6 +171,9 @@ pub struct SimulationConfig {
     /// The vehicle's body vibration (none: NHC and ZUPT hold exactly).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub vibration: Option<VibrationConfig>,
+    /// A barometric altimeter (`baro.txt`, see [`baro`]); none when absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub baro: Option<baro::BaroConfig>,
     /// Rate of `truth.nav` (Hz); default 10.
     #[serde(default = "default_truth_rate")]
     pub truth_rate_hz: f64,
@@ -226,6 +232,9 @@ impl SimulationConfig {
         }
         if let Some(v) = &self.vibration {
             v.validate()?;
+        }
+        if let Some(b) = &self.baro {
+            b.validate()?;
         }
         if !(self.truth_rate_hz.is_finite() && self.truth_rate_hz > 0.0 && self.truth_rate_hz <= 1000.0) {
             return Err(SimError::Invalid {
@@ -335,6 +344,7 @@ impl SimulationConfig {
             }),
             odometer: Some(OdometerConfig { rate_hz: 10.0, speed_std_mps: 0.05 }),
             vibration: None,
+            baro: None,
             truth_rate_hz: 10.0,
             initial_std: InitialStdConfig::default(),
         }
@@ -354,6 +364,8 @@ pub struct SimulationOutput {
     pub truth_path: PathBuf,
     /// `odo.txt`, if an odometer is configured.
     pub odometer_path: Option<PathBuf>,
+    /// The barometer file, when the configuration has a `baro:`.
+    pub baro_path: Option<PathBuf>,
     /// `imu_errors.txt` (true IMU errors about every second).
     pub imu_errors_path: PathBuf,
     /// `kf-gins.yaml`.
@@ -398,6 +410,9 @@ pub fn output_files(cfg: &SimulationConfig, out_dir: &Path) -> Vec<PathBuf> {
     }
     if cfg.odometer.is_some() {
         names.push(writer::ODO_FILE);
+    }
+    if cfg.baro.is_some() {
+        names.push(baro::BARO_FILE);
     }
     names.extend([writer::KFGINS_CONFIG_FILE, writer::SCENARIO_FILE]);
     names.into_iter().map(|n| out_dir.join(n)).collect()
@@ -519,6 +534,15 @@ pub fn simulate(cfg: &SimulationConfig, out_dir: &Path) -> Result<SimulationOutp
         None => None,
     };
 
+    let baro_path = match &cfg.baro {
+        Some(b) => {
+            let path = out_dir.join(baro::BARO_FILE);
+            baro::write_baro(b, cfg.seed, t0, duration, |t| traj.pva(t).pos.h_m, &path)?;
+            Some(path)
+        }
+        None => None,
+    };
+
     // Configurations, initialised with the truth at the first IMU epoch.
     let first = writer::FirstEpoch { sow_s: t0 + dt, pva: traj.pva(dt) };
     let kfgins_config_path = writer::write_kfgins_config(cfg, &params, &first, out_dir)?;
@@ -531,6 +555,7 @@ pub fn simulate(cfg: &SimulationConfig, out_dir: &Path) -> Result<SimulationOutp
         gnss_path,
         truth_path,
         odometer_path,
+        baro_path,
         imu_errors_path: errors_path,
         kfgins_config_path,
         scenario_path,

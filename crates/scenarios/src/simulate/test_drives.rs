@@ -76,6 +76,7 @@ impl TestDrive {
             gnss: Some(gnss_1hz([0.5, 0.0, -1.2])),
             odometer: None,
             vibration: None,
+            baro: None,
             truth_rate_hz: 10.0,
             initial_std: InitialStdConfig::default(),
         })
