@@ -342,6 +342,7 @@ fn delayed_measurement_through_a_clone_matches_the_batch_answer() {
     let (x, p, clone_at_t2) = run(true);
     let dx = (x[0] - mean[0]).abs().max((x[1] - mean[1]).abs());
     let dp = (&p - cov.view((0, 0), (2, 2))).amax();
+    eprintln!("clone vs batch: |Δx| {dx:.2e}, |ΔP| {dp:.2e}");
     assert!(dx < 1e-9 && dp < 1e-9, "clone vs batch: x {x:?} vs {mean}, |ΔP| {dp:e}\n{p}\n{cov}");
     // The clone itself at its removal (t = 2.5 s) is the smoothed p(t₁) given the data to 2.5 s;
     // the batch at 3 s has one more fix, so it is only close, not equal.
@@ -349,6 +350,7 @@ fn delayed_measurement_through_a_clone_matches_the_batch_answer() {
     assert!((c_mean - mean[2]).abs() < 0.2 && c_var > cov[(2, 2)] * 0.9, "{c_mean} {c_var} vs {} {}", mean[2], cov[(2, 2)]);
     let (xw, pw, _) = run(false);
     let wrong = (xw[0] - mean[0]).abs().max((pw[(0, 0)] - cov[(0, 0)]).abs());
+    eprintln!("naive update vs batch: {wrong:.3e}");
     assert!(wrong > 1e-3, "the naive update is indistinguishable from the exact one ({wrong:e})");
 }
 

@@ -27,6 +27,7 @@
 //! Models here: [`GnssPosition`], [`GnssVelocity`], and the motion constraints [`Nhc`],
 //! [`Zupt`], [`Zaru`], [`HeadingZaru`], [`HeightConstraint`] and the [`Odometer`].
 
+pub mod attach;
 mod data;
 pub mod gnss_position;
 pub mod gnss_velocity;
@@ -39,6 +40,7 @@ pub mod testing;
 pub mod zaru;
 pub mod zupt;
 
+pub use attach::{AttachContext, TimeBase};
 pub use data::{SampleStream, SensorData, Series, SeriesCursor, SeriesError, Timed};
 
 pub use gnss_position::GnssPosition;
@@ -68,6 +70,14 @@ pub trait InsMeasurement: Measurement<InsState> + std::fmt::Debug {
     /// returned).
     fn attach(&mut self, _data: &SensorData) -> Result<(), MeasurementError> {
         Ok(())
+    }
+
+    /// Connects the measurement to a run with its [`AttachContext`] (the data, path
+    /// resolution against the scenario file, the time base, a warnings sink reaching the
+    /// run's output and `summary.json`). This is what the pipeline calls; the default calls
+    /// [`attach`](Self::attach) with the data, so a plug-in overrides one or the other.
+    fn attach_in(&mut self, ctx: &mut AttachContext<'_>) -> Result<(), MeasurementError> {
+        self.attach(ctx.data)
     }
 
     /// State blocks this measurement adds to the filter (e.g. an odometer scale factor). The
