@@ -26,7 +26,9 @@ use navfuse::core::{BlockId, Gate, Linearization, Measurement, MeasurementError,
 use navfuse::ins::state::{names, ExtraBlockSpec, ExtraProcess, InsState};
 use navfuse::measurements::sources::TimedScalar;
 use navfuse::measurements::testing::{synthetic_sensor_data, SyntheticCase};
-use navfuse::measurements::{gate_from, validate_gate, validate_positive, SensorData, Series, SeriesCursor};
+use navfuse::measurements::{
+    gate_from, validate_gate, validate_positive, AttachContext, SensorData, Series, SeriesCursor, TimeBase,
+};
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
@@ -119,6 +121,28 @@ impl Measurement<InsState> for BaroAltitude {
     }
 }
 
+/// How the altitudes fail to cover the run (more than 1 s missing at its start or, when the
+/// run's end is known, at its end), in the run's time base; `None` when they cover it.
+fn coverage_gap(series: &Series<TimedScalar>, time: TimeBase) -> Option<String> {
+    let samples = series.as_slice()?;
+    let (Some(first), Some(last)) = (samples.first(), samples.last()) else {
+        return Some("is empty".into());
+    };
+    if first.t_s > time.start_s + 1.0 {
+        return Some(format!(
+            "starts at {:.1} s, {:.1} s after the run",
+            first.t_s,
+            first.t_s - time.start_s
+        ));
+    }
+    match time.end_s {
+        Some(end) if last.t_s < end - 1.0 => {
+            Some(format!("ends at {:.1} s, {:.1} s before the run", last.t_s, end - last.t_s))
+        }
+        _ => None,
+    }
+}
+
 /// Synthetic data of the Jacobian check: the standard data plus a 10 Hz `baro` source 2 m above
 /// the state.
 fn synthetic_data(c: &SyntheticCase) -> SensorData {
@@ -143,8 +167,11 @@ navfuse::register_measurement! {
             validate_gate("gate_probability", self.gate_probability)
         }
 
-        fn attach(&mut self, data: &SensorData) -> Result<(), MeasurementError> {
-            let series = data.sources.get::<Series<TimedScalar>>(&self.source)?;
+        fn attach_in(&mut self, ctx: &mut AttachContext<'_>) -> Result<(), MeasurementError> {
+            let series = ctx.data.sources.get::<Series<TimedScalar>>(&self.source)?;
+            if let Some(gap) = coverage_gap(series, ctx.time()) {
+                ctx.warn("baro_altitude", format!("source '{}' {gap}", self.source));
+            }
             self.rt.cursor = SeriesCursor::open(series);
             self.rt.cursor.check()
         }
@@ -203,13 +230,14 @@ mod tests {
         let sim = navfuse::scenarios::simulate::simulate(&cfg, dir.path()).unwrap();
         assert_eq!(sim.baro_path.as_deref(), Some(dir.path().join("baro.txt").as_path()));
         let base = std::fs::read_to_string(&sim.scenario_path).unwrap();
-        let run = |baro: bool| {
+        let run = |baro_file: Option<&str>| {
+            let baro = baro_file.is_some();
             let mut text = String::new();
             for line in base.lines() {
                 text.push_str(line);
                 text.push('\n');
-                if baro && line == "data:" {
-                    text.push_str("  sources:\n    baro: { format: timed_scalar, path: baro.txt }\n");
+                if let (Some(f), "data:") = (baro_file, line) {
+                    text.push_str(&format!("  sources:\n    baro: {{ format: timed_scalar, path: {f} }}\n"));
                 }
                 if baro && line.trim_start().starts_with("- gnss_position:") {
                     text.push_str("  - baro_altitude: { source: baro, std_m: 0.3 }\n");
@@ -222,15 +250,24 @@ mod tests {
             let s = navfuse::scenarios::run(&l, Default::default()).unwrap_or_else(|e| panic!("{e}"));
             let o = s.outages.expect("outage report");
             let per: Vec<f64> = o.outages.iter().map(|d| d.max_vertical_m).collect();
-            (o.max_vertical_m.expect("vertical drift").mean, per, s.measurements)
+            (o.max_vertical_m.expect("vertical drift").mean, per, s.measurements, s.warnings)
         };
-        let (without, per0, _) = run(false);
-        let (with, per1, stats) = run(true);
+        let (without, per0, _, _) = run(None);
+        let (with, per1, stats, warnings) = run(Some("baro.txt"));
+        assert!(!warnings.iter().any(|w| w.starts_with("baro_altitude")), "{warnings:?}");
         eprintln!("mean per-outage max vertical drift: without baro {without:.3} m {per0:.2?}, with {with:.3} m {per1:.2?}");
         let baro = stats.iter().find(|m| m.name == "baro_altitude").expect("baro stats");
         assert!(baro.accepted > 1000, "{} baro updates", baro.accepted);
         assert!(per0.len() >= 5, "{} outages", per0.len());
         assert!(with <= 0.5 * without, "with baro {with:.3} m vs without {without:.3} m");
+        // A barometer file that starts late: the plug-in's warning (through its attach context)
+        // reaches the run's warnings (printed and in summary.json).
+        let full = std::fs::read_to_string(dir.path().join("baro.txt")).unwrap();
+        let late: String = full.lines().skip(300).map(|l| format!("{l}\n")).collect();
+        std::fs::write(dir.path().join("baro_late.txt"), late).unwrap();
+        let (_, _, _, warnings) = run(Some("baro_late.txt"));
+        let w = warnings.iter().find(|w| w.starts_with("baro_altitude: source 'baro' starts at"));
+        assert!(w.is_some_and(|w| w.contains("s after the run")), "{warnings:?}");
     }
 
     /// The Jacobian, in one line, at random states on the registration's synthetic data.

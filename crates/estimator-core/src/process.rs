@@ -102,7 +102,11 @@ impl BlockProcess {
     pub fn validate(&self) -> Result<(), String> {
         match *self {
             BlockProcess::RandomConstant => Ok(()),
-            BlockProcess::RandomWalk { density_per_sqrt_s } if density_per_sqrt_s.is_finite() && density_per_sqrt_s >= 0.0 => Ok(()),
+            BlockProcess::RandomWalk { density_per_sqrt_s }
+                if density_per_sqrt_s.is_finite() && density_per_sqrt_s >= 0.0 =>
+            {
+                Ok(())
+            }
             BlockProcess::GaussMarkov { std, corr_time_s }
                 if std.is_finite() && std >= 0.0 && corr_time_s.is_finite() && corr_time_s > 0.0 =>
             {
@@ -116,7 +120,13 @@ impl BlockProcess {
     /// the process leaves alone — Φ_kk = 1, Q_kk = 0 of a random constant — are not written:
     /// the buffers hold them from [`Transition::new`]).
     #[inline]
-    pub fn write(&self, phi: &mut DMatrix<f64>, q: &mut DMatrix<f64>, range: std::ops::Range<usize>, dt_s: f64) {
+    pub fn write(
+        &self,
+        phi: &mut DMatrix<f64>,
+        q: &mut DMatrix<f64>,
+        range: std::ops::Range<usize>,
+        dt_s: f64,
+    ) {
         for k in range {
             match *self {
                 BlockProcess::RandomConstant => {}

@@ -10,6 +10,45 @@ use estimator_core::observer::{LayoutChange, LayoutChangeKind};
 use estimator_core::testing::{check_measurement_jacobian, JacobianCheck};
 use estimator_core::*;
 use nalgebra::{DMatrix, DVector};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+
+/// Counts the allocations of the current thread (tests run on their own threads).
+struct Counting;
+
+thread_local! {
+    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
+}
+
+fn count() {
+    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
+}
+
+fn allocations() -> u64 {
+    ALLOCATIONS.with(Cell::get)
+}
+
+// SAFETY: every call is forwarded to the system allocator unchanged.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        count();
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        count();
+        unsafe { System.alloc_zeroed(layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        count();
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static ALLOCATOR: Counting = Counting;
 
 /// An additive state over any layout: one vector per block.
 #[derive(Clone, Debug, Default)]
@@ -98,9 +137,10 @@ impl ProcessModel<Vectors> for Cv {
         let dt = u.t1 - u.t0;
         let pv = x.blocks.iter_mut().find(|b| b.0 == self.pv).expect("pv");
         pv.1[0] += pv.1[1] * dt;
-        let (phi, q) = cv(dt);
-        out.phi.copy_from(&phi);
-        out.q.copy_from(&q);
+        // In place (no allocation per step, see `no_allocation_per_step`): the entries of cv(dt).
+        out.phi[(0, 1)] = dt;
+        let q = [dt.powi(3) / 3.0, dt * dt / 2.0, dt * dt / 2.0, dt];
+        out.q.as_mut_slice().iter_mut().zip(q).for_each(|(o, v)| *o = v * QA);
         out.dt_s = dt;
         out.discretisation = Discretisation::Discrete;
         Ok(())
@@ -215,7 +255,10 @@ fn add_then_remove_leaves_the_other_blocks_unchanged() {
         match k {
             7 => {
                 let rw = BlockProcess::RandomWalk { density_per_sqrt_s: 0.5 };
-                seg = Some(b.add_block(NewBlock::independent("seg", &[1.0, 2.0, 3.0], &[0.4, 0.5, 0.6], rw)).unwrap());
+                seg = Some(
+                    b.add_block(NewBlock::independent("seg", &[1.0, 2.0, 3.0], &[0.4, 0.5, 0.6], rw))
+                        .unwrap(),
+                );
             }
             10 => clone = Some(b.add_block(NewBlock::clone_of("clone", pv)).unwrap()),
             15 => b.remove_block(seg.unwrap()).unwrap(),
@@ -245,7 +288,8 @@ fn add_then_remove_leaves_the_other_blocks_unchanged() {
     }
     let changes = &b.observer::<Changes>().unwrap().0;
     use LayoutChangeKind::*;
-    let expect = [(Added, "seg", 2, 5), (Added, "clone", 5, 7), (Removed, "seg", 2, 4), (Removed, "clone", 2, 2)];
+    let expect =
+        [(Added, "seg", 2, 5), (Added, "clone", 5, 7), (Removed, "seg", 2, 4), (Removed, "clone", 2, 2)];
     let got: Vec<_> = changes.iter().map(|(k, n, o, d)| (*k, n.as_str(), *o, *d)).collect();
     assert_eq!(got, expect);
     let m = b.remove_measurement("fix").unwrap();
@@ -275,7 +319,8 @@ fn batch(times: &[f64], fixes: &[(f64, f64)], t1: f64, delayed: (f64, f64)) -> (
         a.push(ak);
     }
     let at = |t: f64| times.iter().position(|&s| (s - t).abs() < 1e-9).expect("time on the grid");
-    let mut rows: Vec<(DMatrix<f64>, f64)> = fixes.iter().map(|&(t, z)| (a[at(t)].rows(0, 1).into_owned(), z)).collect();
+    let mut rows: Vec<(DMatrix<f64>, f64)> =
+        fixes.iter().map(|&(t, z)| (a[at(t)].rows(0, 1).into_owned(), z)).collect();
     rows.push((a[at(t1)].rows(0, 1).into_owned(), delayed.1));
     let m = rows.len();
     let mut c = DMatrix::zeros(m, n_xi);
@@ -315,7 +360,10 @@ fn delayed_measurement_through_a_clone_matches_the_batch_answer() {
                     let c = f.add_block(NewBlock::clone_of("pos_t1", pv)).unwrap();
                     // P_cc = P_pp, P_cp = P_pp, P_cv = P_pv at the cloning.
                     let p = f.covariance().matrix();
-                    assert_eq!((p[(2, 2)], p[(2, 0)], p[(2, 1)], p[(3, 3)]), (p[(0, 0)], p[(0, 0)], p[(0, 1)], p[(1, 1)]));
+                    assert_eq!(
+                        (p[(2, 2)], p[(2, 0)], p[(2, 1)], p[(3, 3)]),
+                        (p[(0, 0)], p[(0, 0)], p[(0, 1)], p[(1, 1)])
+                    );
                     f.add_measurement(Box::new(Scalar::new("delayed", "pos_t1", vec![delayed]))).unwrap();
                     clone = Some(c);
                 } else {
@@ -347,7 +395,12 @@ fn delayed_measurement_through_a_clone_matches_the_batch_answer() {
     // The clone itself at its removal (t = 2.5 s) is the smoothed p(t₁) given the data to 2.5 s;
     // the batch at 3 s has one more fix, so it is only close, not equal.
     let (c_mean, c_var) = clone_at_t2.unwrap();
-    assert!((c_mean - mean[2]).abs() < 0.2 && c_var > cov[(2, 2)] * 0.9, "{c_mean} {c_var} vs {} {}", mean[2], cov[(2, 2)]);
+    assert!(
+        (c_mean - mean[2]).abs() < 0.2 && c_var > cov[(2, 2)] * 0.9,
+        "{c_mean} {c_var} vs {} {}",
+        mean[2],
+        cov[(2, 2)]
+    );
     let (xw, pw, _) = run(false);
     let wrong = (xw[0] - mean[0]).abs().max((pw[(0, 0)] - cov[(0, 0)]).abs());
     eprintln!("naive update vs batch: {wrong:.3e}");
@@ -389,10 +442,13 @@ fn forbidden_changes_are_errors_and_change_nothing() {
     assert!(err(f.remove_block(pv).unwrap_err()).contains("belongs to the process model"));
     assert!(err(f.remove_block(c).unwrap_err()).contains("measurement 'delayed' uses it"));
     let rc = BlockProcess::RandomConstant;
-    assert!(err(f.add_block(NewBlock::independent("pos_t1", &[0.0], &[1.0], rc)).unwrap_err()).contains("declared twice"));
-    assert!(err(f.add_block(NewBlock::independent("z", &[0.0, 1.0], &[1.0], rc)).unwrap_err()).contains("needs 2 finite positive"));
+    assert!(err(f.add_block(NewBlock::independent("pos_t1", &[0.0], &[1.0], rc)).unwrap_err())
+        .contains("declared twice"));
+    assert!(err(f.add_block(NewBlock::independent("z", &[0.0, 1.0], &[1.0], rc)).unwrap_err())
+        .contains("needs 2 finite positive"));
     let bad = BlockProcess::GaussMarkov { std: 1.0, corr_time_s: 0.0 };
-    assert!(err(f.add_block(NewBlock::independent("z", &[0.0], &[1.0], bad)).unwrap_err()).contains("invalid process"));
+    assert!(err(f.add_block(NewBlock::independent("z", &[0.0], &[1.0], bad)).unwrap_err())
+        .contains("invalid process"));
     assert_eq!(f.covariance().matrix(), &p);
     assert_eq!(f.layout().dim(), 4);
     f.remove_measurement("delayed").unwrap();
@@ -412,4 +468,34 @@ fn forbidden_changes_are_errors_and_change_nothing() {
     };
     assert!(err(f.add_block(given).unwrap_err()).contains("P_cx[0,0]"));
     assert_eq!(f.layout().dim(), 2);
+}
+
+/// The steps between two layout changes allocate nothing, with the layout of `Filter::new`
+/// (the process model's buffers used as they are) and with run-time blocks (the composed
+/// transition sized at the change); the change itself allocates.
+#[test]
+fn no_allocation_per_step() {
+    let (mut f, pv) = filter();
+    let fixes: Vec<(f64, f64)> = (1..=60).map(|k| (0.1 * f64::from(k), 0.1 * f64::from(k))).collect();
+    f.add_measurement(Box::new(Scalar::new("fix", "pv", fixes))).unwrap();
+    let steps = |f: &mut Filter<Vectors, Cv>, ks: std::ops::RangeInclusive<u32>| {
+        let before = allocations();
+        for k in ks {
+            f.step(&tick(k)).unwrap();
+        }
+        allocations() - before
+    };
+    steps(&mut f, 1..=2); // first use of the buffers
+    assert_eq!(steps(&mut f, 3..=20), 0, "fixed layout");
+    let before = allocations();
+    let c = f.add_block(NewBlock::clone_of("clone", pv)).unwrap();
+    let rw = BlockProcess::RandomWalk { density_per_sqrt_s: 0.1 };
+    f.add_block(NewBlock::independent("seg", &[0.0], &[1.0], rw)).unwrap();
+    assert!(allocations() > before, "a layout change allocates");
+    steps(&mut f, 21..=22);
+    assert_eq!(steps(&mut f, 23..=40), 0, "with run-time blocks");
+    f.remove_block(c).unwrap();
+    steps(&mut f, 41..=42);
+    assert_eq!(steps(&mut f, 43..=60), 0, "after a removal");
+    assert_eq!(f.stats()[0].accepted, 60);
 }

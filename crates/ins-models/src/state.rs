@@ -363,7 +363,11 @@ impl ErrorState for InsState {
             })?,
         };
         if initial.len() != layout.block(id).dim {
-            return Err(format!("{} values for a block of dimension {}", initial.len(), layout.block(id).dim));
+            return Err(format!(
+                "{} values for a block of dimension {}",
+                initial.len(),
+                layout.block(id).dim
+            ));
         }
         self.extra.specs.push(ExtraBlockSpec {
             name,

@@ -166,7 +166,8 @@ pub fn check_at_case(
     data: &SensorData,
 ) -> Result<u32, String> {
     let name = m.name().to_string();
-    m.attach(data).map_err(|e| format!("'{name}': attach failed: {e}"))?;
+    let mut ctx = crate::AttachContext::new(data, ".", crate::TimeBase { start_s: 0.0, end_s: Some(WALK_S) });
+    m.attach_in(&mut ctx).map_err(|e| format!("'{name}': attach failed: {e}"))?;
     let (layout, mut x) = case.state(m.as_ref())?;
     m.bind(&layout).map_err(|e| format!("'{name}': bind failed: {e}"))?;
     // Example configurations (a zero lever arm or mount) and random states (zero rates) can

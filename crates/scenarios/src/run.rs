@@ -428,10 +428,13 @@ fn run_into(
         None => Series::default(),
     };
     let data = SensorData { gnss, speed, sources: crate::named_sources::read_named_sources(l)? };
+    let time_base = measurements::TimeBase { start_s: t0, end_s: end.is_finite().then_some(end) };
+    let mut attach_ctx = measurements::AttachContext::new(&data, l.base_dir(), time_base);
     for (k, mut m) in plugins.into_iter().enumerate() {
-        m.attach(&data).map_err(|e| l.invalid(&format!("measurements[{k}]"), e.to_string()))?;
+        m.attach_in(&mut attach_ctx).map_err(|e| l.invalid(&format!("measurements[{k}]"), e.to_string()))?;
         filter.add_measurement(m)?;
     }
+    warnings.extend(attach_ctx.into_warnings());
     let mut integrity =
         IntegrityMonitor::new(t0, filter.stats_iter(), &data.gnss, layout.offset(blocks.pos), layout.dim());
 

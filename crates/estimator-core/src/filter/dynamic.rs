@@ -111,7 +111,12 @@ fn marginalised(p: &DMatrix<f64>, range: std::ops::Range<usize>) -> DMatrix<f64>
 /// Copies the base transition (n0 × n0) into the top-left corner of `full` and writes the
 /// run-time blocks' Φ and Q for the interval (the other entries of `full` never change from
 /// the identity and zero they were created with).
-pub(super) fn compose(full: &mut Transition, base: &Transition, layout: &StateLayout, blocks: &[RunTimeBlock]) {
+pub(super) fn compose(
+    full: &mut Transition,
+    base: &Transition,
+    layout: &StateLayout,
+    blocks: &[RunTimeBlock],
+) {
     let (n, n0) = (full.phi.nrows(), base.phi.nrows());
     for (dst, src) in [(&mut full.phi, &base.phi), (&mut full.q, &base.q)] {
         let (d, s) = (dst.as_mut_slice(), src.as_slice());
@@ -164,12 +169,22 @@ impl<S: ErrorState + 'static, P: ProcessModel<S>> Filter<S, P> {
                         format!("needs {d} finite positive initial σ, got {std:?}"),
                     ));
                 }
-                (DMatrix::from_diagonal(&nalgebra::DVector::from_iterator(d, std.iter().map(|s| s * s))), DMatrix::zeros(d, n))
+                (
+                    DMatrix::from_diagonal(&nalgebra::DVector::from_iterator(d, std.iter().map(|s| s * s))),
+                    DMatrix::zeros(d, n),
+                )
             }
             BlockCovariance::CloneOf(id) => {
-                let r = self.layout.get(id).map_err(|e| self.block_error(spec.name, format!("the block to clone: {e}")))?.range();
+                let r = self
+                    .layout
+                    .get(id)
+                    .map_err(|e| self.block_error(spec.name, format!("the block to clone: {e}")))?
+                    .range();
                 if r.len() != d {
-                    return Err(self.block_error(spec.name, format!("its value has {d} components, the cloned block {}", r.len())));
+                    return Err(self.block_error(
+                        spec.name,
+                        format!("its value has {d} components, the cloned block {}", r.len()),
+                    ));
                 }
                 (p.view((r.start, r.start), (d, d)).into_owned(), p.view((r.start, 0), (d, n)).into_owned())
             }
@@ -204,7 +219,10 @@ impl<S: ErrorState + 'static, P: ProcessModel<S>> Filter<S, P> {
             Err(e) => return Err(self.block_error(&format!("#{}", id.index()), e.to_string())),
         };
         if !self.dynamic.iter().any(|b| b.id == id) {
-            return Err(self.block_error(&block.name, "only blocks added at run time can be removed (this one belongs to the process model)"));
+            return Err(self.block_error(
+                &block.name,
+                "only blocks added at run time can be removed (this one belongs to the process model)",
+            ));
         }
         if let Some(s) = self.slots.iter().find(|s| s.model.blocks().contains(&id)) {
             return Err(self.block_error(

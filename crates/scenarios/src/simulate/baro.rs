@@ -96,8 +96,12 @@ mod tests {
     fn readings_are_height_plus_bias_plus_noise() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join(BARO_FILE);
-        let cfg =
-            BaroConfig { rate_hz: 10.0, noise_std_m: 0.3, initial_bias_m: 3.0, bias_random_walk_m_per_sqrt_s: 0.0 };
+        let cfg = BaroConfig {
+            rate_hz: 10.0,
+            noise_std_m: 0.3,
+            initial_bias_m: 3.0,
+            bias_random_walk_m_per_sqrt_s: 0.0,
+        };
         let n = write_baro(&cfg, 7, 1000.0, 100.0, |t| 20.0 + 0.5 * t, &path).unwrap();
         assert_eq!(n, 1000);
         let text = std::fs::read_to_string(&path).unwrap();
@@ -125,6 +129,10 @@ mod tests {
         let inc_std = (inc.iter().map(|v| v * v).sum::<f64>() / inc.len() as f64).sqrt();
         let expect = 0.5 * 0.1f64.sqrt();
         assert!((inc_std - expect).abs() < 0.1 * expect, "bias increments {inc_std} vs {expect}");
-        assert!(BaroConfig { noise_std_m: -1.0, ..cfg }.validate().unwrap_err().to_string().contains("baro.noise_std_m"));
+        assert!(BaroConfig { noise_std_m: -1.0, ..cfg }
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("baro.noise_std_m"));
     }
 }
