@@ -103,7 +103,7 @@ pub struct Innovation<'a> {
 
 /// A measurement model plug-in over the nominal state type `S`.
 ///
-/// Life cycle: [`bind`](Self::bind) once to resolve block handles; then, at every filter epoch
+/// Life cycle: [`bind`](Self::bind) to resolve block handles (again after a layout change); then, at every filter epoch
 /// (each IMU epoch and each split time), [`prepare`](Self::prepare) decides whether there is
 /// something to apply and stages it, [`linearize`](Self::linearize) (a pure function of the
 /// staged datum and the state) fills the residual, H and R, and [`finish`](Self::finish) is told
@@ -116,7 +116,11 @@ pub trait Measurement<S>: Send {
     /// Measurement dimension m.
     fn dim(&self) -> usize;
 
-    /// Resolves the state blocks this measurement touches in `layout`.
+    /// Resolves the state blocks this measurement touches in `layout`. Called when the
+    /// measurement is added and again after every run-time change of the layout
+    /// ([`crate::Filter::add_block`], [`crate::Filter::remove_block`]), so it must be
+    /// idempotent; a measurement may then start or stop using a block that appeared or
+    /// vanished (the filter resizes its buffers when [`blocks`](Self::blocks) changes size).
     fn bind(&mut self, layout: &StateLayout) -> Result<(), MeasurementError>;
 
     /// The touched blocks, in the column order of H. Valid after [`bind`](Self::bind).
