@@ -81,3 +81,41 @@ proptest! {
         prop_assert!(back.iter().all(|v| v.abs() <= 1e-15), "x ⊖ x = {back:?}");
     }
 }
+
+/// Blocks added at run time (`ErrorState::add_block`): a clone of the velocity and a plug-in
+/// value join the retraction additively at their offsets, (x ⊕ δ) ⊖ x = δ still holds over the
+/// grown layout, and removing the clone leaves the other blocks where the layout puts them;
+/// position and attitude, whose retractions are not additive, cannot be cloned.
+#[test]
+fn run_time_blocks_join_the_retraction() {
+    use estimator_core::BlockValue;
+    let (mut layout, mut x) = state(30.0, 114.0, Vector3::new(0.1, 0.2, 0.3), false, true);
+    let vel = x.blocks.vel;
+    let c = layout.add("vel_clone", 3).unwrap();
+    x.add_block(&layout, c, BlockValue::CloneOf(vel)).unwrap();
+    assert_eq!(x.extra.value(c).unwrap(), x.pva.vel_n.as_slice());
+    let s = layout.add("seg", 1).unwrap();
+    x.add_block(&layout, s, BlockValue::Values(&[4.0])).unwrap();
+    let n = layout.dim();
+    let dx: Vec<f64> = (0..n).map(|i| 1e-3 * (1.0 + i as f64)).collect();
+    let mut y = x.clone();
+    y.inject(&layout, &dx);
+    let mut back = vec![f64::NAN; n];
+    y.difference(&layout, &x, &mut back);
+    for i in 0..n {
+        let tol = 1e-9 * (1.0 + dx[i].abs()) + 1e-6;
+        assert!((back[i] - dx[i]).abs() <= tol, "component {i}: δ {} back {}", dx[i], back[i]);
+    }
+    let o = layout.offset(c);
+    assert!((y.extra.value(c).unwrap()[2] - (x.pva.vel_n.z + dx[o + 2])).abs() < 1e-15);
+    x.remove_block(&layout, c).unwrap();
+    layout.remove(c).unwrap();
+    assert_eq!(x.extra.value(c), None);
+    assert_eq!(layout.offset(s), o);
+    assert_eq!(x.extra.value(s).unwrap(), &[4.0]);
+    let p = layout.add("pos_clone", 3).unwrap();
+    let e = x.add_block(&layout, p, BlockValue::CloneOf(x.blocks.pos)).unwrap_err();
+    assert!(e.contains("'pos' is not additive"), "{e}");
+    let e = x.remove_block(&layout, x.blocks.att).unwrap_err();
+    assert!(e.contains("'att' is not a plug-in block"), "{e}");
+}
