@@ -74,8 +74,8 @@ impl ErrorState for Vectors {
     fn difference(&self, l: &StateLayout, other: &Self, out: &mut [f64]) {
         for ((id, a), (_, b)) in self.blocks.iter().zip(&other.blocks) {
             let o = l.offset(*id);
-            for k in 0..a.len() {
-                out[o + k] = a[k] - b[k];
+            for (k, (x, y)) in a.iter().zip(b).enumerate() {
+                out[o + k] = x - y;
             }
         }
     }

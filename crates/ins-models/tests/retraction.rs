@@ -102,9 +102,9 @@ fn run_time_blocks_join_the_retraction() {
     y.inject(&layout, &dx);
     let mut back = vec![f64::NAN; n];
     y.difference(&layout, &x, &mut back);
-    for i in 0..n {
-        let tol = 1e-9 * (1.0 + dx[i].abs()) + 1e-6;
-        assert!((back[i] - dx[i]).abs() <= tol, "component {i}: δ {} back {}", dx[i], back[i]);
+    for (i, (b, d)) in back.iter().zip(&dx).enumerate() {
+        let tol = 1e-9 * (1.0 + d.abs()) + 1e-6;
+        assert!((b - d).abs() <= tol, "component {i}: δ {d} back {b}");
     }
     let o = layout.offset(c);
     assert!((y.extra.value(c).unwrap()[2] - (x.pva.vel_n.z + dx[o + 2])).abs() < 1e-15);
