@@ -29,7 +29,7 @@ pub struct OutlierConfig {
 /// The simulated GNSS receiver (position solutions).
 ///
 /// ```
-/// use scenarios::simulate::gnss_model::GnssConfig;
+/// use simulator::simulate::gnss_model::GnssConfig;
 /// let g = GnssConfig { rate_hz: 1.0, pos_std_ned_m: [0.3, 0.3, 0.6], lever_arm_m: [0.0; 3],
 ///     outages_start_duration_s: vec![[100.0, 30.0]], outliers: None, latency_s: 0.0 };
 /// assert!(g.validate().is_ok());

@@ -24,7 +24,7 @@ use ins_models::units::{DEG_PER_H, DEG_PER_SQRT_H, MGAL, MPS_PER_SQRT_H};
 /// and of KF-GINS `imunoise`).
 ///
 /// ```
-/// use scenarios::simulate::imu_model::{ImuErrorParams, ImuGrade};
+/// use simulator::simulate::imu_model::{ImuErrorParams, ImuGrade};
 /// let p = ImuGrade::Icm20602.params();
 /// assert_eq!(p.arw_deg_per_sqrt_h, [0.2; 3]);
 /// assert_eq!(p.corr_time_h, 1.0);
@@ -191,7 +191,7 @@ struct Si {
 /// The state of the simulated IMU errors: the bias processes and the drawn scale factors.
 ///
 /// ```
-/// use scenarios::simulate::imu_model::{ImuErrorModel, ImuGrade};
+/// use simulator::simulate::imu_model::{ImuErrorModel, ImuGrade};
 /// use ins_models::ImuIncrement;
 /// use nalgebra::Vector3;
 /// let mut m = ImuErrorModel::new(&ImuGrade::Ideal.params(), 1);

@@ -3,8 +3,8 @@
 //! so that a test states only what it changes.
 //!
 //! ```
-//! use scenarios::simulate::test_drives::{builtin_cut, TestDrive};
-//! use scenarios::simulate::trajectory::Segment::*;
+//! use simulator::simulate::test_drives::{builtin_cut, TestDrive};
+//! use simulator::simulate::trajectory::Segment::*;
 //! let cfg = TestDrive::new("example", 7, vec![Static { duration_s: 20.0 }, Cruise { duration_s: 10.0 }])
 //!     .heading_deg(120.0)
 //!     .build();
@@ -76,6 +76,7 @@ impl TestDrive {
             gnss: Some(gnss_1hz([0.5, 0.0, -1.2])),
             odometer: None,
             vibration: None,
+            baro: None,
             truth_rate_hz: 10.0,
             initial_std: InitialStdConfig::default(),
         })

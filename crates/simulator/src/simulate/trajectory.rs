@@ -225,7 +225,7 @@ impl Segment {
 /// The trajectory: start, initial heading and speed, and the segments.
 ///
 /// ```
-/// use scenarios::simulate::trajectory::{Segment, TrajectoryConfig};
+/// use simulator::simulate::trajectory::{Segment, TrajectoryConfig};
 /// let cfg = TrajectoryConfig {
 ///     start_lat_lon_deg_h_m: [30.5, 114.3, 20.0],
 ///     initial_heading_deg: 90.0,

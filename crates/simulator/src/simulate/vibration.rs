@@ -51,7 +51,7 @@ fn default_band() -> [f64; 2] {
 /// The vibration of the simulated vehicle (YAML `vibration:`; none by default).
 ///
 /// ```
-/// use scenarios::simulate::vibration::VibrationConfig;
+/// use simulator::simulate::vibration::VibrationConfig;
 /// let v: VibrationConfig =
 ///     yaml_serde::from_str("moving_lateral_vertical_rms_mps: [0.05, 0.03]\nrest_rms_mps: 0.002").unwrap();
 /// assert_eq!(v.band_hz, [2.0, 12.0]);
