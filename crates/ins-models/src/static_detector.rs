@@ -44,6 +44,7 @@
 //! the values were chosen from the distributions of the four statistics on the two recorded
 //! drives of this project against the reference "speed < 0.05 m/s" flag.
 
+mod exit_scale;
 pub mod self_configuring;
 
 use crate::types::ImuIncrement;

@@ -52,10 +52,15 @@
 //! A window of N samples reacts slowly to the start of motion. While static, the mean of the
 //! last M = round(`exit_window_s`/dt) samples of f and ω is compared with the mean of the N − M
 //! samples before them: ZUPT ends as soon as |f̄_M − f̄_{N−M}| > T_exit,f (or the same for ω).
-//! At rest the difference of two independent means has the variance σ²(1/M + 1/(N − M)) per
-//! axis; for a 3-D vector, T = k_exit σ̄ √(1/M + 1/(N − M)) with k_exit = k + 0.5 (the norm of a 3-D Gaussian vector exceeds
-//! 5.5σ with probability ≈ 10⁻⁶). With vibration the deviations are measured on the quiet
-//! blocks (their RMS norm r, a 3-D RMS, so the threshold is 3.5 r) and the larger is used.
+//! At rest the shift d = f̄_M − f̄_{N−M} has, for white noise, the variance
+//! σ_i²(1/M + 1/(N − M)) on axis i. Real IMUs are often not white (filtered, denoised or
+//! resampled data, vibration) and their axes differ, so the per-axis variance of d is also
+//! measured on the data (the quiet blocks' RMS of d_i, and the mean of d_i² over the samples
+//! of the static decisions, see `exit_scale`): the scale s_i is the larger of the white-noise
+//! and the measured σ (the latter capped at `cap` times the former), and the test fires when
+//! z = √Σ(d_i/s_i)² > k_exit λ with k_exit = k + 0.5 (z is χ₃ at rest for Gaussian noise:
+//! P(z > 5.5) ≈ 1.5 · 10⁻⁶) and λ ≥ 1 the stretch of that tail measured at rest (heavy tails:
+//! a car rocked by its occupants, a brake released).
 //!
 //! The mean-shift test is applied to every window, not only while static: a shift inside the
 //! window is motion. When it ends a static decision (a motion onset), no window holding
@@ -66,6 +71,7 @@
 //!
 //! A decision needs `min_duration_s` of passing windows, like the fixed detector.
 
+use super::exit_scale::{normalised_norm, AxisVariance, TailScale};
 use super::{StaticDetector, StaticDetectorConfig, WindowStatistics};
 use crate::process::ImuNoise;
 use crate::types::ImuIncrement;
@@ -75,6 +81,9 @@ use nalgebra::Vector3;
 const EARTH_RATE_RADPS: f64 = 7.292_115e-5;
 /// Number of quiet blocks kept.
 const QUIET_BLOCKS: usize = 4;
+/// Rise of the tail stretch λ per exceedance (`exit_scale::TailScale`): from 1 to 1.3 in about
+/// 500 samples at rest when the tail is four times the Gaussian one.
+const TAIL_STEP: f64 = 0.02;
 /// Gravity model and height allowance of the magnitude test (m/s²).
 const GRAVITY_ALLOWANCE_MPS2: f64 = 0.002;
 
@@ -160,18 +169,24 @@ pub struct Thresholds {
     pub accel_std_max_mps2: f64,
     /// Largest (λ_max − λ_min)/2 ((m/s²)²).
     pub accel_cov_max_mps2_sq: f64,
-    /// Exit test on f (m/s²).
-    pub exit_accel_mps2: f64,
-    /// Exit test on ω (rad/s).
-    pub exit_gyro_radps: f64,
+    /// Scale s_i of the exit test's mean shift of f per axis (m/s²): the larger of the
+    /// white-noise σ and the one measured at rest.
+    pub exit_accel_std_mps2: Vector3<f64>,
+    /// The same for ω (rad/s).
+    pub exit_gyro_std_radps: Vector3<f64>,
+    /// The exit test on f fires when √Σ(d_i/s_i)² exceeds this: (k + 0.5) λ_f, with λ_f ≥ 1
+    /// the stretch of the χ₃ tail measured at rest.
+    pub exit_k_accel: f64,
+    /// The same for ω.
+    pub exit_k_gyro: f64,
 }
 
 /// One quiet block: its statistics and the RMS exit deviations.
 #[derive(Debug, Clone, Copy)]
 struct Block {
     stats: WindowStatistics,
-    exit_f_rms: f64,
-    exit_w_rms: f64,
+    exit_f_rms: Vector3<f64>,
+    exit_w_rms: Vector3<f64>,
 }
 
 /// Exponentially forgotten mean and variance of a statistic over the blocks at rest.
@@ -200,16 +215,42 @@ impl RestStat {
     }
 }
 
-/// The rest statistics of the blocks inside static decisions: the four window statistics and
-/// the block maxima of the exit deviations.
-#[derive(Debug, Clone, Copy, Default)]
+/// The rest statistics of the blocks inside static decisions (the four window statistics)
+/// and of the samples inside them (the exit test's mean shifts, per axis).
+#[derive(Debug, Clone, Copy)]
 struct RestStats {
     std: RestStat,
     cov: RestStat,
     gyro: RestStat,
     norm: RestStat,
-    exit_f: RestStat,
-    exit_w: RestStat,
+    exit_f: AxisVariance,
+    exit_w: AxisVariance,
+    tail_f: TailScale,
+    tail_w: TailScale,
+}
+
+impl Default for RestStats {
+    fn default() -> Self {
+        // Memory and minimum in windows of the default length at the rate (set at the first
+        // sample, see `init_model`).
+        Self::with_window(20.0)
+    }
+}
+
+impl RestStats {
+    fn with_window(n: f64) -> Self {
+        let v = AxisVariance::new(RestStat::MEMORY * n, 8.0 * n);
+        Self {
+            std: RestStat::default(),
+            cov: RestStat::default(),
+            gyro: RestStat::default(),
+            norm: RestStat::default(),
+            exit_f: v,
+            exit_w: v,
+            tail_f: TailScale::new(TAIL_STEP),
+            tail_w: TailScale::new(TAIL_STEP),
+        }
+    }
 }
 
 /// The noise model at the data rate (set on the first sample).
@@ -217,6 +258,8 @@ struct RestStats {
 struct Model {
     n: f64,
     m: usize,
+    sig_f: Vector3<f64>,
+    sig_w: Vector3<f64>,
     sig_f_max: f64,
     sig_f_min: f64,
     sig_w_max: f64,
@@ -239,8 +282,7 @@ pub struct SelfConfiguringDetector {
     sum_n: (Vector3<f64>, Vector3<f64>),
     sum_m: (Vector3<f64>, Vector3<f64>),
     block_count: usize,
-    block_exit: (f64, f64, usize),
-    block_exit_max: (f64, f64),
+    block_exit: (Vector3<f64>, Vector3<f64>, usize),
     block_static: bool,
     rest: RestStats,
     quiet: Vec<Block>,
@@ -251,6 +293,7 @@ pub struct SelfConfiguringDetector {
     decision: bool,
     last_t: Option<f64>,
     nominal_dt: Option<f64>,
+    last_exit: Option<(f64, f64)>,
 }
 
 impl SelfConfiguringDetector {
@@ -277,8 +320,7 @@ impl SelfConfiguringDetector {
             sum_n: Default::default(),
             sum_m: Default::default(),
             block_count: 0,
-            block_exit: (0.0, 0.0, 0),
-            block_exit_max: (0.0, 0.0),
+            block_exit: (Vector3::zeros(), Vector3::zeros(), 0),
             block_static: true,
             rest: RestStats::default(),
             quiet: Vec::with_capacity(QUIET_BLOCKS + 1),
@@ -288,6 +330,7 @@ impl SelfConfiguringDetector {
             decision: false,
             last_t: None,
             nominal_dt: None,
+            last_exit: None,
         })
     }
 
@@ -306,6 +349,13 @@ impl SelfConfiguringDetector {
         self.inner.last_statistics()
     }
 
+    /// The exit-test statistics of the last push, the normalised mean shifts
+    /// z = √Σ(d_i/s_i)² of f and of ω (compared with [`Thresholds::exit_k_accel`] and [`Thresholds::exit_k_gyro`]); `None` while the
+    /// window fills.
+    pub fn last_exit_statistics(&self) -> Option<(f64, f64)> {
+        self.inner.last_statistics().and(self.last_exit)
+    }
+
     fn init_model(&mut self, dt: f64) {
         let window_s = self.opts.window_s.unwrap_or((20.0 * dt).max(0.5));
         let n = (window_s / dt).round().clamp(2.0, 1.0e6);
@@ -317,9 +367,12 @@ impl SelfConfiguringDetector {
         let sf = self.noise.vrw_mps_per_sqrt_s / dt.sqrt();
         let sw = self.noise.arw_rad_per_sqrt_s / dt.sqrt();
         let g = 9.81;
+        self.rest = RestStats::with_window(n);
         self.model = Some(Model {
             n,
             m,
+            sig_f: sf,
+            sig_w: sw,
             sig_f_max: sf.max(),
             sig_f_min: sf.min(),
             sig_w_max: sw.max(),
@@ -337,8 +390,7 @@ impl SelfConfiguringDetector {
         self.len = 0;
         self.sum_n = Default::default();
         self.sum_m = Default::default();
-        self.block_exit = (0.0, 0.0, 0);
-        self.block_exit_max = (0.0, 0.0);
+        self.block_exit = (Vector3::zeros(), Vector3::zeros(), 0);
         self.block_static = true;
         self.block_count = 0;
         self.run_start_t = None;
@@ -384,21 +436,19 @@ impl SelfConfiguringDetector {
         let mm = model.m.min(self.len) as f64;
         // The last M samples against the N − M before them.
         let old = (n - mm).max(1.0);
-        let exit_f = (self.sum_m.0 / mm - (self.sum_n.0 - self.sum_m.0) / old).norm();
-        let exit_w = (self.sum_m.1 / mm - (self.sum_n.1 - self.sum_m.1) / old).norm();
-        self.block_exit.0 += exit_f * exit_f;
-        self.block_exit.1 += exit_w * exit_w;
+        let d_f = self.sum_m.0 / mm - (self.sum_n.0 - self.sum_m.0) / old;
+        let d_w = self.sum_m.1 / mm - (self.sum_n.1 - self.sum_m.1) / old;
+        self.block_exit.0 += d_f.component_mul(&d_f);
+        self.block_exit.1 += d_w.component_mul(&d_w);
         self.block_exit.2 += 1;
-        self.block_exit_max.0 = self.block_exit_max.0.max(exit_f);
-        self.block_exit_max.1 = self.block_exit_max.1.max(exit_w);
         self.block_static &= self.decision;
         self.block_count += 1;
         if self.block_count >= self.len {
             let c = self.block_exit.2.max(1) as f64;
             self.add_quiet(Block {
                 stats,
-                exit_f_rms: (self.block_exit.0 / c).sqrt(),
-                exit_w_rms: (self.block_exit.1 / c).sqrt(),
+                exit_f_rms: (self.block_exit.0 / c).map(f64::sqrt),
+                exit_w_rms: (self.block_exit.1 / c).map(f64::sqrt),
             });
             if self.block_static && self.decision {
                 let r = &mut self.rest;
@@ -406,12 +456,9 @@ impl SelfConfiguringDetector {
                 r.cov.push(stats.accel_cov_spread_mps2_sq);
                 r.gyro.push(stats.gyro_norm_mean_radps);
                 r.norm.push(stats.accel_norm_error_mps2);
-                r.exit_f.push(self.block_exit_max.0);
-                r.exit_w.push(self.block_exit_max.1);
             }
             self.block_count = 0;
-            self.block_exit = (0.0, 0.0, 0);
-            self.block_exit_max = (0.0, 0.0);
+            self.block_exit = (Vector3::zeros(), Vector3::zeros(), 0);
             self.block_static = true;
         }
         let th = self.compute_thresholds(&model);
@@ -424,7 +471,20 @@ impl SelfConfiguringDetector {
         // The mean-shift test is applied to every window: a change of f or ω inside the window
         // is motion. Once it has ended a static decision (a motion onset), no window holding
         // samples from before the onset can be rest again.
-        let exit = exit_f > th.exit_accel_mps2 || exit_w > th.exit_gyro_radps;
+        let z_f = normalised_norm(&d_f, &th.exit_accel_std_mps2);
+        let z_w = normalised_norm(&d_w, &th.exit_gyro_std_radps);
+        self.last_exit = Some((z_f, z_w));
+        let exit = z_f > th.exit_k_accel || z_w > th.exit_k_gyro;
+        if self.decision {
+            // A sample of rest: its tail, and its variance when its shift did not end the
+            // decision.
+            self.rest.tail_f.push(z_f);
+            self.rest.tail_w.push(z_w);
+            if !exit {
+                self.rest.exit_f.push(&d_f);
+                self.rest.exit_w.push(&d_w);
+            }
+        }
         if exit && self.decision {
             self.onset_t = Some(s.t_s);
         }
@@ -493,6 +553,12 @@ impl SelfConfiguringDetector {
         Some(0.5 * (v[h - 1] + v[h]))
     }
 
+    /// Per-axis median of a vector over the quiet blocks (`None` until all are seen).
+    fn quiet_median_axes(&self, f: impl Fn(&Block) -> Vector3<f64>) -> Option<Vector3<f64>> {
+        let axis = |i: usize| self.quiet_median(|b| f(b)[i]);
+        Some(Vector3::new(axis(0)?, axis(1)?, axis(2)?))
+    }
+
     fn compute_thresholds(&self, md: &Model) -> Thresholds {
         let k = self.opts.k_sigma;
         let cap = self.opts.cap;
@@ -543,28 +609,19 @@ impl SelfConfiguringDetector {
             ),
             (None, None) => (0.0, base_tol + md.accel_allowance_mps2),
         };
-        // Exit test.
+        // Exit test (`exit_scale`): per axis, the larger of the white-noise σ of the mean
+        // shift and the one measured at rest (quiet blocks, samples of static decisions), the
+        // latter capped at `cap` times the former.
         let m = md.m as f64;
-        let kx = k + 0.5;
         let dev = (1.0 / m + 1.0 / (n - m).max(1.0)).sqrt();
-        let exit_f_model = kx * md.sig_f_max * dev;
-        let exit_w_model = kx * md.sig_w_max * dev;
-        let exit_f = exit_f_model.max(
-            data(
-                self.quiet_median(|b| b.exit_f_rms).map(|r| 3.5 * r),
-                rest.exit_f.upper(3.0),
-                cap * exit_f_model,
-            )
-            .unwrap_or(0.0),
-        );
-        let exit_w = exit_w_model.max(
-            data(
-                self.quiet_median(|b| b.exit_w_rms).map(|r| 3.5 * r),
-                rest.exit_w.upper(3.0),
-                cap * exit_w_model,
-            )
-            .unwrap_or(0.0),
-        );
+        let scale = |model: Vector3<f64>, quiet: Option<Vector3<f64>>, at_rest: Option<Vector3<f64>>| {
+            Vector3::from_fn(|i, _| {
+                let white = model[i] * dev;
+                white.max(data(quiet.map(|q| q[i]), at_rest.map(|r| r[i]), cap * white).unwrap_or(0.0))
+            })
+        };
+        let exit_f = scale(md.sig_f, self.quiet_median_axes(|b| b.exit_f_rms), rest.exit_f.rms());
+        let exit_w = scale(md.sig_w, self.quiet_median_axes(|b| b.exit_w_rms), rest.exit_w.rms());
         let o = &self.opts.overrides;
         Thresholds {
             accel_norm_centre_mps2: if o.accel_norm_tol_mps2.is_some() { 0.0 } else { centre },
@@ -572,8 +629,10 @@ impl SelfConfiguringDetector {
             gyro_norm_max_radps: o.gyro_norm_max_deg_per_s.map_or(gyro_t, f64::to_radians),
             accel_std_max_mps2: o.accel_std_max_mps2.unwrap_or(std_t),
             accel_cov_max_mps2_sq: o.accel_cov_max_mps2_sq.unwrap_or(cov_t),
-            exit_accel_mps2: exit_f,
-            exit_gyro_radps: exit_w,
+            exit_accel_std_mps2: exit_f,
+            exit_gyro_std_radps: exit_w,
+            exit_k_accel: (k + 0.5) * rest.tail_f.lambda(),
+            exit_k_gyro: (k + 0.5) * rest.tail_w.lambda(),
         }
     }
 }
