@@ -82,8 +82,8 @@ const EARTH_RATE_RADPS: f64 = 7.292_115e-5;
 /// Number of quiet blocks kept.
 const QUIET_BLOCKS: usize = 4;
 /// Rise of the tail stretch λ per exceedance (`exit_scale::TailScale`): from 1 to 1.3 in about
-/// 500 samples at rest when the tail is four times the Gaussian one.
-const TAIL_STEP: f64 = 0.02;
+/// 1000 samples at rest when the tail is four times the Gaussian one.
+const TAIL_STEP: f64 = 0.01;
 /// Gravity model and height allowance of the magnitude test (m/s²).
 const GRAVITY_ALLOWANCE_MPS2: f64 = 0.002;
 
