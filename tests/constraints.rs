@@ -47,8 +47,12 @@ fn kingston_constraints_full_gnss_and_outages() {
         h.max
     );
     assert_eq!(o.outages.len(), 11);
-    assert!(h.mean <= 3.7, "mean per-outage max drift {}", h.mean);
-    assert!(h.max <= 7.0, "largest outage drift {}", h.max);
+    // Issue 13: with the self-configuring detector (no preset) no worse than the figures with
+    // the `kingston_tactical` preset (1.336 m, 3.120 m, 5.565 m): ≤ 1.34 m RMSE and ≤ 3.3/5.6 m
+    // mean/max drift; measured 1.323 m, 3.083 m, 5.576 m.
+    assert!(m.horizontal_rmse_m <= 1.34, "horizontal RMSE {}", m.horizontal_rmse_m);
+    assert!(h.mean <= 3.3, "mean per-outage max drift {}", h.mean);
+    assert!(h.max <= 5.6, "largest outage drift {}", h.max);
 }
 
 #[test]

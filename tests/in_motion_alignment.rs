@@ -230,10 +230,7 @@ fn kingston_auto_without_preset() -> Option<(f64, f64, f64)> {
     use navfuse::scenarios::outages::OutageSchedule;
     data_location::drive_for_test("kingston2008-navinst")?;
     let path = Path::new("scenarios/kingston/constraints.yaml");
-    let text = std::fs::read_to_string(path)
-        .unwrap()
-        .replace("mode: coarse_alignment", "mode: auto")
-        .replace("static_detector:\n  preset: kingston_tactical\n", "");
+    let text = std::fs::read_to_string(path).unwrap().replace("mode: coarse_alignment", "mode: auto");
     assert!(text.contains("mode: auto") && !text.contains("preset:"));
     let loaded = scenarios::parse_scenario(path, &text).unwrap();
     let out = tempfile::tempdir().unwrap();
@@ -254,7 +251,7 @@ fn kingston_auto_without_preset() -> Option<(f64, f64, f64)> {
 }
 
 /// Issue 13 acceptance on Kingston, the figures that are met: horizontal RMSE ≤ 1.34 m and mean
-/// per-outage drift ≤ 3.3 m (measured 1.314 m and 3.225 m).
+/// per-outage drift ≤ 3.3 m (measured 1.322 m and 3.090 m).
 #[test]
 fn kingston_constraints_with_auto_alignment() {
     let Some((h, mean, _)) = kingston_auto_without_preset() else { return };
@@ -263,12 +260,15 @@ fn kingston_constraints_with_auto_alignment() {
 }
 
 /// Issue 13 acceptance on Kingston, the largest per-outage drift ≤ 5.6 m: **missed**, measured
-/// 6.065 m (the second outage, 72 s after the end of the 528 s static start, with no stop in
-/// it: its drift is the heading error at its start, 0.9° against 0.66° with the
-/// `kingston_tactical` preset; with the preset and `initial.mode: auto` it is 5.677 m, with
-/// the preset and `coarse_alignment` 5.565 m). The scenario keeps its preset until this passes.
+/// 5.687 m (6.065 m before the exit test measured its own scale and tail). The detector is no
+/// longer the cause: the initial stop now ends 0.1 s before the `kingston_tactical` preset's
+/// (it ended 3 s early), with the preset and `initial.mode: auto` it is 5.677 m, and the
+/// scenario as written (`coarse_alignment`, no preset) gives 5.576 m (tests/constraints.rs).
+/// Both modes align to the same attitude; what `auto` changes is the initial σ (most likely the
+/// cause, not isolated): the alignment's own heading σ of 14.7° (from the scatter of the gyro
+/// samples; the real error is 2.4°) replaces the scenario's 3°.
 #[test]
-#[ignore = "missed: 6.065 m measured (issue 13 asks ≤ 5.6 m)"]
+#[ignore = "missed: 5.687 m measured (issue 13 asks ≤ 5.6 m)"]
 fn kingston_constraints_with_auto_alignment_largest_outage_drift() {
     let Some((_, _, max)) = kingston_auto_without_preset() else { return };
     assert!(max <= 5.6, "largest per-outage drift {max}");

@@ -1,7 +1,8 @@
 # Kingston with motion constraints and no use of the reference (it only scores the result):
 # static coarse alignment (levelling + gyrocompassing on the 528 s static start), GNSS position
 # and velocity with χ² gating (keeps out the stretches the data's source filled by interpolation,
-# up to 79 m wrong with a small std), NHC, ZUPT and ZARU driven by the static detector, a height
+# up to 79 m wrong with a small std), NHC, ZUPT and ZARU driven by the self-configuring static
+# detector (no preset: thresholds from imu_model and the data's own rest), a height
 # constraint during GNSS loss, and the OBD-II speed with an odometer scale-factor state.
 name: kingston-constraints
 gps_week: 1485
@@ -66,8 +67,6 @@ initial:
     position_ned_m: [5.0, 5.0, 10.0]
     velocity_ned_mps: [0.1, 0.1, 0.1]
     attitude_rpy_deg: [0.1, 0.1, 3.0]
-static_detector:
-  preset: kingston_tactical
 measurements:
   - gnss_position:
       lever_arm_m: [0.0, 0.0, 0.0]

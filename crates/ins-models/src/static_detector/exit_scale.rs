@@ -152,6 +152,9 @@ mod tests {
         assert!(gauss.lambda() < 1.1, "Gaussian λ {}", gauss.lambda());
         let above = zs.iter().filter(|z| **z > Z0 * mixed.lambda()).count() as f64 / zs.len() as f64;
         assert!(mixed.lambda() > 1.5 && (above - P0).abs() < 0.004, "λ {} share {above}", mixed.lambda());
-        println!("measured σ_d {:.3} vs white {white:.3}; z > 5.5: {exceed} (white scale: {exceed_white})", s.x);
+        println!(
+            "measured σ_d {:.3} vs white {white:.3}; z > 5.5: {exceed} (white scale: {exceed_white})",
+            s.x
+        );
     }
 }

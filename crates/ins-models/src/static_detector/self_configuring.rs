@@ -782,6 +782,49 @@ mod tests {
         assert!(exit.is_some_and(|t| t <= 30.3 + 1e-9), "the start ends the stop within 0.3 s: {exit:?}");
     }
 
+    /// A parked car at 10 Hz whose rest is heavy-tailed and anisotropic (the roll rate 3× its
+    /// model noise, and one sample in 5 rocked to 2× that on the roll axis and on one
+    /// accelerometer axis, as occupants do): the exit test measures the spread of its mean
+    /// shift per axis and the stretch of its tail, so the stop is rarely broken by the rocking
+    /// (measured: 2 breaks in 500 s, 3 with the tail stretch held at 1, many more with the
+    /// white-noise scale), and a start at 0.5 m/s² still ends it within 0.3 s.
+    #[test]
+    fn heavy_tailed_rest_keeps_the_stop_and_a_start_still_ends_it() {
+        let nz = noise(0.15, 0.12);
+        let mut det = SelfConfiguringDetector::new(&nz, SelfConfiguringOptions::default()).unwrap();
+        let mut rng = Rng::new(21, 0);
+        let dt: f64 = 0.1;
+        let sf = nz.vrw_mps_per_sqrt_s.x / dt.sqrt();
+        let sw = nz.arw_rad_per_sqrt_s.x / dt.sqrt();
+        let sample = |k: u64, a: f64, rng: &mut Rng| {
+            let rock = if k % 5 == 2 { 2.0 } else { 1.0 };
+            let mut f = Vector3::new(a, 0.0, -9.8) + rng.vec3(sf);
+            f.x += rock * 2.0 * sf * rng.vec3(1.0).x;
+            let mut w = rng.vec3(sw);
+            w.y += rock * 3.0 * sw * rng.vec3(1.0).y;
+            ImuIncrement { t_s: k as f64 * dt, dt_s: dt, dtheta_rad: w * dt, dvel_mps: f * dt }
+        };
+        let (mut breaks, mut was) = (0, false);
+        let n_rest = 6000;
+        for k in 1..=n_rest {
+            let d = det.push(&sample(k, 0.0, &mut rng), 9.8);
+            if k > 1000 && was && !d {
+                breaks += 1;
+            }
+            was = d;
+        }
+        let th = det.thresholds().unwrap();
+        println!(
+            "heavy-tailed rest: {breaks} breaks of the stop in 500 s; exit k {:.2} / {:.2}",
+            th.exit_k_accel, th.exit_k_gyro
+        );
+        assert!(det.is_static(), "at rest at the end");
+        assert!(breaks <= 2, "{breaks} breaks of the stop at rest");
+        assert!(th.exit_k_gyro > 5.6, "the tail stretch is measured: {}", th.exit_k_gyro);
+        let end = (1..=10).find(|j| !det.push(&sample(n_rest + j, 0.5, &mut rng), 9.8));
+        assert!(end.is_some_and(|j| j as f64 * dt <= 0.3 + 1e-9), "a start ends the stop: {end:?}");
+    }
+
     /// Overrides replace the derived thresholds, the rest stays derived.
     #[test]
     fn overrides_win() {
