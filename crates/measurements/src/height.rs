@@ -277,7 +277,8 @@ mod tests {
 
     #[test]
     fn std_grows_with_the_distance_on_hilly_roads() {
-        let (layout, mut x) = level_state(Vector3::new(10.0, 0.0, 0.0), 0.0, Vector3::zeros());
+        // Horizontal speed 10 m/s (north 6, east 8); the vertical 0.5 m/s does not count.
+        let (layout, mut x) = level_state(Vector3::new(6.0, 8.0, 0.5), 0.0, Vector3::zeros());
         let mut m: HeightConstraint =
             yaml_serde::from_str("std_m: 0.5\ngrade_std: 0.02\ninterval_s: 0.0").unwrap();
         m.bind(&layout).unwrap();
@@ -295,6 +296,19 @@ mod tests {
         let (t, std) = last.unwrap();
         let d = 10.0 * (t - 11.5);
         assert!((std - (0.25f64 + (0.02 * d).powi(2)).sqrt()).abs() < 0.05, "{t} {std} {d}");
+        assert!((m.rt.distance_m - 185.0).abs() < 1e-6, "distance {}", m.rt.distance_m);
+    }
+
+    #[test]
+    fn a_fix_at_the_epoch_or_within_the_tolerance_after_it_counts() {
+        let (layout, x) = level_state(Vector3::zeros(), 0.0, Vector3::zeros());
+        for (t_s, tol_s) in [(10.0, 0.0), (9.9995, 1e-3)] {
+            let mut m = HeightConstraint::default();
+            m.bind(&layout).unwrap();
+            m.attach(&SensorData { gnss: vec![fix(10.0)].into(), ..Default::default() }).unwrap();
+            assert!(!m.prepare(t_s, tol_s, &x), "GNSS available at {t_s}");
+            assert_eq!(m.reference_height_m(), Some(x.pva.pos.h_m), "epoch {t_s}, tolerance {tol_s}");
+        }
     }
 
     #[test]

@@ -309,6 +309,26 @@ mod tests {
     }
 
     #[test]
+    fn default_scale_block_and_min_speed() {
+        let spec = &Odometer::new([0.0; 3], [0.0; 3], true).extra_blocks()[0];
+        assert_eq!((spec.initial.as_slice(), spec.initial_std.as_slice()), (&[0.0][..], &[0.01][..]));
+        assert_eq!(spec.process, ExtraProcess::RandomWalk { density_per_sqrt_s: 1e-5 });
+        // 0.5 m/s is above the default 0.3 m/s floor; the sign follows the predicted forward
+        // speed only below −0.3 m/s (standing: forward; exactly −0.3: forward; −0.31: reversing).
+        let (layout, mut x) = level_state(Vector3::zeros(), 0.0, Vector3::zeros());
+        let mut m = Odometer::default();
+        m.bind(&layout).unwrap();
+        let speed: Vec<SpeedSample> =
+            (1..=3).map(|t| SpeedSample { t_s: f64::from(t), speed_mps: 0.5 }).collect();
+        m.attach(&SensorData { speed: speed.into(), ..Default::default() }).unwrap();
+        for (t, v_n, want) in [(1.0, 0.0, 0.5), (2.0, -0.3, 0.5), (3.0, -0.31, -0.5)] {
+            x.pva.vel_n = Vector3::new(v_n, 0.0, 0.0);
+            assert!(m.prepare(t, 1e-3, &x), "{t}");
+            assert_eq!(m.rt.staged, Some(want), "predicted forward speed {v_n}");
+        }
+    }
+
+    #[test]
     fn needs_speed_data_scale_block_and_valid_keys() {
         let (layout, _) = level_state(Vector3::zeros(), 0.0, Vector3::zeros());
         let mut m = Odometer::new([0.0; 3], [0.0; 3], true);
