@@ -134,3 +134,36 @@ pub fn validate_positive(key: &str, v: f64) -> Result<(), String> {
         Err(format!("'{key}' must be > 0, got {v}"))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn validators_accept_their_range_and_name_the_key() {
+        assert!(validate_gate("g", None).is_ok());
+        assert!(validate_gate("g", Some(0.5)).is_ok());
+        for p in [0.0, 1.0, -0.1, 1.5, f64::NAN] {
+            assert!(validate_gate("g", Some(p)).unwrap_err().contains("'g'"), "gate {p}");
+        }
+        assert!(validate_bound("b", None).is_ok());
+        assert!(validate_bound("b", Some(2.0)).is_ok());
+        assert!(validate_positive("s", 1e-9).is_ok());
+        for v in [0.0, -1.0, f64::INFINITY, f64::NAN] {
+            assert!(validate_bound("b", Some(v)).unwrap_err().contains("'b'"), "bound {v}");
+            assert!(validate_positive("s", v).unwrap_err().contains("'s'"), "positive {v}");
+        }
+        assert!(validate_vec3("l", &[1.0, -2.0, 0.0]).is_ok());
+        for bad in [[f64::NAN, 0.0, 0.0], [0.0, f64::INFINITY, 0.0], [0.0, 0.0, f64::NEG_INFINITY]] {
+            assert!(validate_vec3("l", &bad).unwrap_err().contains("'l'"), "{bad:?}");
+        }
+    }
+
+    #[test]
+    fn gate_from_probability_and_reacquisition() {
+        assert_eq!(gate_from(None, Some(3)), Gate::None);
+        let default = Gate::ChiSquare { probability: 0.99, reacquire_after: DEFAULT_REACQUIRE_AFTER };
+        assert_eq!(gate_from(Some(0.99), None), default);
+        assert_eq!(gate_from(Some(0.99), Some(0)), Gate::ChiSquare { probability: 0.99, reacquire_after: 0 });
+    }
+}

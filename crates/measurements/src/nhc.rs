@@ -469,6 +469,29 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn throttle_fires_again_when_time_goes_back_but_not_twice_at_one_epoch() {
+        let mut t = Throttle::default();
+        assert!(t.fire(1.0, 0.1, 1e-3));
+        assert!(!t.fire(1.0, 0.1, 1e-3), "the same epoch again");
+        assert!(t.fire(0.5, 0.1, 1e-3), "a replay from an earlier time");
+        assert!(!t.fire(0.55, 0.1, 1e-3), "rate limited from the replayed time on");
+    }
+
+    #[test]
+    fn default_mount_block_and_non_negative_keys() {
+        let m: Nhc = yaml_serde::from_str("estimate_mount: true").unwrap();
+        let spec = &m.extra_blocks()[0];
+        let s = 2f64.to_radians();
+        assert_eq!((spec.name.as_str(), spec.initial_std.as_slice()), (MOUNT_BLOCK, &[s, s][..]));
+        assert_eq!(spec.process, ExtraProcess::RandomConstant);
+        assert!(Nhc::default().extra_blocks().is_empty());
+        assert!(validate_non_negative("k", 0.0).is_ok());
+        for bad in [-1e-9, f64::INFINITY, f64::NAN] {
+            assert!(validate_non_negative("k", bad).unwrap_err().contains("'k'"), "{bad}");
+        }
+    }
+
+    #[test]
     fn yaml_keys_are_checked() {
         assert!(yaml_serde::from_str::<Nhc>("std_m: [0.1, 0.1]").is_err());
         let bad: Nhc = yaml_serde::from_str("std_mps: [0.1, 0.0]").unwrap();

@@ -4,6 +4,7 @@
 //! random states: each time it fires (at most three times per state) its Jacobian is checked
 //! numerically through the retraction. Every plug-in must fire at least 5 times.
 
+use estimator_core::Measurement;
 use measurements::registry::registered;
 use measurements::testing::{check_plugin_yaml, check_registry};
 use measurements::InsMeasurement;
@@ -36,4 +37,14 @@ fn every_registered_default_configuration() {
 fn unknown_names_are_rejected() {
     assert!(yaml_serde::from_str::<Box<dyn InsMeasurement>>("no_such_measurement: {}\n").is_err());
     assert!(check_plugin_yaml("no_such_measurement: {}\n").is_err());
+}
+
+/// Each plug-in created from its example answers to its registered name (the name the
+/// filter's statistics and rejection reports carry).
+#[test]
+fn every_registered_plugin_answers_to_its_name() {
+    for r in registered() {
+        let m: Box<dyn InsMeasurement> = yaml_serde::from_str(r.example_yaml).unwrap();
+        assert_eq!(m.name(), r.name, "{}", r.example_yaml);
+    }
 }
