@@ -150,6 +150,62 @@ mod tests {
     }
 
     #[test]
+    fn ln_gamma_at_known_values() {
+        // ln Γ(x): Γ(1) = Γ(2) = 1, Γ(5) = 24, Γ(1/2) = √π; Γ(1/4), Γ(0.1) (reflection branch),
+        // Γ(10.5) and Γ(100.5) from the published values (Python math.lgamma).
+        let table = [
+            (1.0, 0.0),
+            (2.0, 0.0),
+            (5.0, 24f64.ln()),
+            (0.5, 0.5 * std::f64::consts::PI.ln()),
+            (0.25, 1.288_022_524_698_077_2),
+            (0.1, 2.252_712_651_734_205_5),
+            (10.5, 13.940_625_219_403_763),
+            (100.5, 361.435_540_467_767_7),
+        ];
+        for (x, want) in table {
+            let got = ln_gamma(x);
+            assert!((got - want).abs() < 1e-13 * want.abs().max(1.0), "ln Γ({x}) = {got}, expected {want}");
+        }
+    }
+
+    #[test]
+    fn cdf_with_two_dof_is_one_minus_exp_and_keeps_its_tails() {
+        // χ²₂: F(x) = 1 − e^(−x/2), exact. Small x (series branch) to 1e-12 relative (a
+        // computation as 1 − Q would lose it), large x (continued fraction) to 1e-14.
+        for x in [1e-9, 1e-6, 1e-3, 0.5, 1.9, 2.1, 3.0, 10.0, 40.0] {
+            let want = -(-x / 2.0f64).exp_m1();
+            let got = cdf(x, 2);
+            assert!((got - want).abs() < 1e-12 * want, "F({x}) = {got:e}, expected {want:e}");
+        }
+        // χ²₄: F(x) = 1 − e^(−x/2)(1 + x/2).
+        for x in [0.7, 3.0, 8.0, 25.0] {
+            let want = 1.0 - (-x / 2.0f64).exp() * (1.0 + x / 2.0);
+            assert!((cdf(x, 4) - want).abs() < 1e-14, "χ²₄ F({x})");
+        }
+        // Far in the upper tail the CDF is 1 (the series alone would overflow there).
+        assert_eq!(cdf(2000.0, 1), 1.0);
+        assert_eq!(cdf(1e4, 7), 1.0);
+        assert_eq!((cdf(0.0, 3), cdf(-1.0, 3)), (0.0, 0.0));
+    }
+
+    #[test]
+    fn quantile_edges_and_a_bracket_that_must_grow() {
+        assert_eq!(quantile(0.0, 3), 0.0);
+        assert_eq!(quantile(-0.5, 3), 0.0);
+        assert_eq!(quantile(0.5, 0), 0.0);
+        assert_eq!(quantile(1.0, 3), f64::INFINITY);
+        // 1 − ε lies beyond the initial bracket k + 10√(2k) + 50 = 65.1 for one dof (the tail
+        // probability there is 6e-16): the bracket has to be doubled. The exact quantile is
+        // 67.4; the CDF resolves 1 − ε only to a few ulps (66.96 here).
+        let q = quantile(1.0 - f64::EPSILON, 1);
+        assert!(q > 66.5 && q < 68.0, "quantile(1 − ε, 1) = {q}");
+        // The median of χ²₅₀ (49.335), where k − 10√(2k) + 50 would be no bracket at all.
+        let q = quantile(0.5, 50);
+        assert!((cdf(q, 50) - 0.5).abs() < 1e-12 && (q - 49.335).abs() < 1e-3, "median {q}");
+    }
+
+    #[test]
     fn cdf_is_monotone_and_bounded() {
         let mut prev = 0.0;
         for i in 0..200 {
