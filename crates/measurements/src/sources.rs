@@ -197,4 +197,30 @@ mod tests {
         assert!(e.contains("no data source 'altimeter'") && e.contains("baro"), "{e}");
         assert_eq!(format_names(), ["timed_scalar"]);
     }
+
+    #[test]
+    fn a_source_file_is_read_by_its_registered_format() {
+        assert_eq!(find_format("timed_scalar").map(|f| f.name), Some("timed_scalar"));
+        assert!(find_format("no_such_format").is_none());
+        let path = std::env::temp_dir().join(format!("navfuse-sources-test-{}.txt", std::process::id()));
+        std::fs::write(&path, "10.0 1.5\n10.5 1.25\n").unwrap();
+        let data = read_source("timed_scalar", &path);
+        let e = read_source("baro_csv", &path).unwrap_err();
+        std::fs::remove_file(&path).unwrap();
+        let series = data.unwrap();
+        let series = series.downcast_ref::<Series<TimedScalar>>().unwrap();
+        let samples = series.as_slice().unwrap();
+        let times: Vec<f64> = samples.iter().map(Timed::t_s).collect();
+        assert_eq!(times, [10.0, 10.5]);
+        assert_eq!(samples[1].value, 1.25);
+        assert_eq!(e, "unknown source format 'baro_csv' (registered: timed_scalar)");
+        let mut s = NamedSources::default();
+        assert!(s.is_empty());
+        s.insert("baro", TIMED_SCALAR.produces, Arc::new(0u8));
+        assert!(!s.is_empty());
+        assert_eq!(format!("{s:?}"), "{\"baro\": \"Series<TimedScalar>\"}");
+        assert!(parse_timed_scalar(Path::new("b.txt"), "1 inf\n")
+            .unwrap_err()
+            .contains("value: not a finite"));
+    }
 }

@@ -351,3 +351,47 @@ fn height_truth_perturbation_and_r() {
     m.gate_probability = Some(0.99);
     assert_eq!(m.gate(), Gate::ChiSquare { probability: 0.99, reacquire_after: DEFAULT_REACQUIRE_AFTER });
 }
+
+#[test]
+fn gnss_position_time_offset_with_a_rotating_vehicle() {
+    // East at 10 m/s, yawing right at 0.2 rad/s, antenna at LEVER_M, time offset τ = 0.1 s,
+    // the fix exactly at the antenna. ω × l = (0, 0, 0.2) × (1, 0.5, −1.5) = (−0.1, 0.2, 0),
+    // C_b^n (ω × l) = (−0.2, −0.1, 0): the antenna moves at v_ant = (−0.2, 9.9, 0) and the
+    // residual is v_ant τ = (−0.02, 0.99, 0) (the Earth rate in the gyro adds < 2e-5 m).
+    let (mut layout, mut x) = known_state(Vector3::new(0.0, 10.0, 0.0), Vector3::new(0.0, 0.0, 0.2));
+    let mut m = GnssPosition::new(LEVER_M, vec![].into()).with_calibration(false, true);
+    x.extra = ExtraStates::add_to(&mut layout, m.extra_blocks()).unwrap();
+    x.extra.values[0][0] = 0.1;
+    m.bind(&layout).unwrap();
+    let antenna = offset_ned(&x.pva.pos, &Vector3::new(-0.5, 1.0, -1.5));
+    m.stage(fix_at(10.0, antenna, Vector3::repeat(1.0), None));
+    let lin = linearize(&m, &layout, &x);
+    // Columns: pos 0..3, att 3..6, vel 6..9, τ 9.
+    for (i, (y, h_tau)) in [(-0.02, 0.2), (0.99, -9.9), (0.0, 0.0)].into_iter().enumerate() {
+        assert_close(lin.residual[i], y, 1e-4, "residual v_ant τ");
+        assert_close(lin.h[(i, 9)], h_tau, 1e-3, "∂y/∂τ = −v_ant");
+    }
+    // Before the first interval (of zero length) there is no rate: v_ant = v, and no NaN.
+    x.imu_prev.dt_s = 0.0;
+    x.imu_prev.dtheta_rad = Vector3::zeros();
+    let lin = linearize(&m, &layout, &x);
+    for (i, y) in [0.0, 1.0, 0.0].into_iter().enumerate() {
+        assert_close(lin.residual[i], y, 1e-6, "residual without a rate");
+    }
+}
+
+#[test]
+fn gnss_calibration_block_defaults_and_residual_bounds() {
+    let m: GnssPosition =
+        yaml_serde::from_str("estimate_time_offset: true\nestimate_lever_arm: true").unwrap();
+    let specs = m.extra_blocks();
+    assert_eq!((specs[0].name.as_str(), specs[0].initial_std.as_slice()), ("gnss_time_offset", &[0.2][..]));
+    assert_eq!(specs[1].initial_std, [0.5; 3]);
+    assert_eq!(m.max_residual(), None);
+    let m: GnssPosition = yaml_serde::from_str("max_residual_m: 5.0").unwrap();
+    assert_eq!(m.max_residual(), Some(5.0));
+    let v: GnssVelocity = yaml_serde::from_str("max_residual_mps: 2.5").unwrap();
+    assert_eq!(v.max_residual(), Some(2.5));
+    let v: GnssVelocity = yaml_serde::from_str("{}").unwrap();
+    assert_eq!(v.max_residual(), None);
+}

@@ -4,7 +4,6 @@
 //! random states: each time it fires (at most three times per state) its Jacobian is checked
 //! numerically through the retraction. Every plug-in must fire at least 5 times.
 
-use estimator_core::Measurement;
 use measurements::registry::registered;
 use measurements::testing::{check_plugin_yaml, check_registry};
 use measurements::InsMeasurement;
@@ -46,5 +45,6 @@ fn every_registered_plugin_answers_to_its_name() {
     for r in registered() {
         let m: Box<dyn InsMeasurement> = yaml_serde::from_str(r.example_yaml).unwrap();
         assert_eq!(m.name(), r.name, "{}", r.example_yaml);
+        assert_eq!(measurements::registry::find(r.name).map(|f| f.name), Some(r.name));
     }
 }
