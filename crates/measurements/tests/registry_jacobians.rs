@@ -37,3 +37,14 @@ fn unknown_names_are_rejected() {
     assert!(yaml_serde::from_str::<Box<dyn InsMeasurement>>("no_such_measurement: {}\n").is_err());
     assert!(check_plugin_yaml("no_such_measurement: {}\n").is_err());
 }
+
+/// Each plug-in created from its example answers to its registered name (the name the
+/// filter's statistics and rejection reports carry).
+#[test]
+fn every_registered_plugin_answers_to_its_name() {
+    for r in registered() {
+        let m: Box<dyn InsMeasurement> = yaml_serde::from_str(r.example_yaml).unwrap();
+        assert_eq!(m.name(), r.name, "{}", r.example_yaml);
+        assert_eq!(measurements::registry::find(r.name).map(|f| f.name), Some(r.name));
+    }
+}
