@@ -500,8 +500,20 @@ impl<S: ErrorState + 'static, P: ProcessModel<S>> Filter<S, P> {
             // An absolute bound on the residual rejects whatever the χ² gate says.
             let over_bound = slot.max_residual.is_some_and(|b| slot.lin.residual.iter().any(|v| v.abs() > b));
             let threshold = if over_bound { f64::NEG_INFINITY } else { slot.threshold };
+            // A measurement that rewrites R after the gate (robust weights, adaptive R): the
+            // gate is tested alone first (P untouched), then the update applies the new R.
+            let mut apply_threshold = threshold;
+            if !over_bound && slot.model.reweights() {
+                let test =
+                    self.cov.update(&self.layout, slot.model.blocks(), &slot.lin, f64::NEG_INFINITY, t, &slot.stats.name)?;
+                if test.nis <= threshold {
+                    let s = self.cov.innovation_covariance(slot.lin.residual.len());
+                    slot.model.reweight(&slot.lin.residual, s, &mut slot.lin.r);
+                    apply_threshold = f64::INFINITY;
+                }
+            }
             let blocks = slot.model.blocks();
-            let mut res = self.cov.update(&self.layout, blocks, &slot.lin, threshold, t, &slot.stats.name)?;
+            let mut res = self.cov.update(&self.layout, blocks, &slot.lin, apply_threshold, t, &slot.stats.name)?;
             let mut inflated: Option<DMatrix<f64>> = None;
             let mut reacquired = false;
             if res.accepted {

@@ -148,6 +148,21 @@ pub trait Measurement<S>: Send {
     /// [`blocks`](Self::blocks), R.
     fn linearize(&self, x: &S, lin: &mut Linearization) -> Result<(), MeasurementError>;
 
+    /// True when the measurement rewrites its R after the gate and before the update
+    /// ([`reweight`](Self::reweight)). Read again before every update; false (the default)
+    /// costs nothing.
+    fn reweights(&self) -> bool {
+        false
+    }
+
+    /// Called only when [`reweights`](Self::reweights) is true and the gate (and the residual
+    /// bound) accepted the update, before it is applied: `residual` is ν, `s` the S = H P⁻ Hᵀ + R
+    /// the gate tested, `r` the R it was tested with, which the measurement may rewrite (a robust
+    /// down-weighting, an adaptive R of this epoch); the update then applies the rewritten R
+    /// without a second gate. The rewritten R must stay symmetric positive definite. Reject
+    /// first, then reweight: a datum the gate refused never comes here.
+    fn reweight(&mut self, _residual: &DVector<f64>, _s: DMatrixView<'_, f64>, _r: &mut DMatrix<f64>) {}
+
     /// Called after each tested update, before [`finish`](Self::finish), with the innovation,
     /// S, H and R (e.g. for an adaptive R or a robust weight).
     fn innovation(&mut self, _detail: &Innovation<'_>) {}

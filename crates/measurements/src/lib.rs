@@ -28,6 +28,7 @@
 //! [`Zupt`], [`Zaru`], [`HeadingZaru`], [`HeightConstraint`] and the [`Odometer`].
 
 mod data;
+pub mod decorators;
 pub mod gnss_position;
 pub mod gnss_velocity;
 pub mod height;
@@ -80,6 +81,25 @@ pub trait InsMeasurement: Measurement<InsState> + std::fmt::Debug {
     /// measurement; the pipeline uses it to score the GNSS alone at the IMU point.
     fn gnss_lever_arm_m(&self) -> Option<[f64; 3]> {
         None
+    }
+
+    /// The record of the adapted noise of a decorated measurement ([`decorators::Decorated`]):
+    /// asking for it turns the recording on. None for a plain plug-in.
+    fn noise_log(&self) -> Option<decorators::NoiseLog> {
+        None
+    }
+
+    /// The plug-in a decorator wraps (None for a plain plug-in); see [`undecorated`].
+    fn decorated_inner(&self) -> Option<&dyn InsMeasurement> {
+        None
+    }
+}
+
+/// The plug-in under its decorators (`m` itself for a plain plug-in).
+pub fn undecorated(m: &dyn InsMeasurement) -> &dyn InsMeasurement {
+    match m.decorated_inner() {
+        Some(inner) => undecorated(inner),
+        None => m,
     }
 }
 

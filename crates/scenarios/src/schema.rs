@@ -58,8 +58,9 @@ pub struct Scenario {
     pub imu_model: ImuModelConfig,
     /// Initial state and its uncertainty.
     pub initial: InitialConfig,
-    /// Measurement plug-ins, by registered name.
-    #[serde(default)]
+    /// Measurement plug-ins, by registered name, each optionally with `robust:` and
+    /// `adaptive:` beside its name (`measurements::decorators`).
+    #[serde(default, deserialize_with = "measurements::decorators::deserialize_list")]
     pub measurements: Vec<Box<dyn InsMeasurement>>,
     /// Static detector driving ZUPT/ZARU (its decisions go to the outputs and the summary).
     #[serde(default, skip_serializing_if = "Option::is_none")]

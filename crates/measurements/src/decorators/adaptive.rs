@@ -1,0 +1,314 @@
+//! Adaptive measurement noise (the `adaptive:` key of a measurement entry): a bounded scale
+//! sᵢ of each diagonal entry of the measurement's own R₀, applied as R = D R₀ D with
+//! D = diag(√sᵢ) (so that R₀'s correlations are kept and R stays symmetric positive definite
+//! whatever the estimate: every sᵢ is clamped into `bounds` ⊂ (0, ∞)).
+//!
+//! Every estimator is fed only with innovations the χ² gate accepted (reject first, then
+//! adapt) and never with a component a robust weight rejected. With the innovation ν, the
+//! predicted covariance of the measured quantity P_y = H P⁻ Hᵀ = S − R and the nominal
+//! variance r₀ᵢ = (R₀)ᵢᵢ, one epoch gives the unbiased sample of the scale
+//! qᵢ = (νᵢ² − (P_y)ᵢᵢ) / r₀ᵢ (E[ννᵀ] = H P⁻ Hᵀ + R for a consistent filter).
+
+use nalgebra::{DMatrix, DMatrixView, DVector};
+use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
+
+/// The estimator of the R scale.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AdaptiveMethod {
+    /// Innovation-based adaptive estimation, Mohamed & Schwarz (1999) eq. 30–31 with the
+    /// windowed innovation covariance Ĉ_ν = (1/N) Σⱼ νⱼνⱼᵀ and R̂ = Ĉ_ν − H P⁻ Hᵀ: here
+    /// sᵢ = clamp((1/N) Σⱼ qᵢ,ⱼ) over the last N = `window` accepted epochs.
+    Iae,
+    /// Sage–Husa (1969) with the fading factor b: R̂ₖ = (1 − dₖ) R̂ₖ₋₁ + dₖ (νₖνₖᵀ − H P⁻ Hᵀ),
+    /// dₖ = (1 − b)/(1 − bᵏ⁺¹); here sᵢ,ₖ = clamp((1 − dₖ) sᵢ,ₖ₋₁ + dₖ qᵢ,ₖ) — the clamp is what
+    /// keeps R positive definite (the unbounded recursion goes indefinite), b = `forgetting`.
+    SageHusa,
+    /// Variational Bayes, Särkkä & Nummenmaa (2009) (VB-AKF), one inverse-gamma IG(αᵢ, βᵢ)
+    /// per scale: prediction αᵢ ← ρ αᵢ, βᵢ ← ρ βᵢ (ρ = `forgetting`, eq. 20), then the fixed
+    /// point of this epoch (eq. 26–29) iterated [`VB_ITERATIONS`] times in measurement space:
+    /// R = D R₀ D with sᵢ = βᵢ/αᵢ, S = P_y + R, posterior residual e = R S⁻¹ ν, posterior
+    /// H P⁺ Hᵀ = P_y − P_y S⁻¹ P_y, αᵢ = αᵢ⁻ + ½, βᵢ = βᵢ⁻ + ½ (eᵢ² + (H P⁺ Hᵀ)ᵢᵢ)/r₀ᵢ. The
+    /// update of this epoch uses the R of the fixed point.
+    Vb,
+}
+
+/// Fixed-point iterations of the VB update per epoch (Särkkä & Nummenmaa use 2–5).
+pub const VB_ITERATIONS: usize = 5;
+
+/// Default IAE window (accepted epochs).
+pub const DEFAULT_WINDOW: usize = 60;
+
+/// Default fading / forgetting factor of Sage–Husa and VB (a memory of ≈ 1/(1 − b) = 50
+/// epochs).
+pub const DEFAULT_FORGETTING: f64 = 0.98;
+
+/// Default bounds of the scale: PSINS bounds its Sage–Husa R and Q to 0.01–100 × nominal.
+pub const DEFAULT_BOUNDS: [f64; 2] = [0.01, 100.0];
+
+/// The `adaptive:` configuration of a measurement entry.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AdaptiveSpec {
+    /// The estimator.
+    pub method: AdaptiveMethod,
+    /// IAE: the number of accepted epochs averaged (default [`DEFAULT_WINDOW`]).
+    #[serde(default)]
+    pub window: Option<usize>,
+    /// Sage–Husa and VB: the fading factor in (0, 1) (default [`DEFAULT_FORGETTING`]).
+    #[serde(default)]
+    pub forgetting: Option<f64>,
+    /// Lower and upper bound of the scale of each R entry (default [`DEFAULT_BOUNDS`]).
+    #[serde(default)]
+    pub bounds: Option<[f64; 2]>,
+}
+
+impl AdaptiveSpec {
+    /// The bounds with their default.
+    pub fn bounds(&self) -> [f64; 2] {
+        self.bounds.unwrap_or(DEFAULT_BOUNDS)
+    }
+
+    /// Checks the keys (the message names the key).
+    pub fn validate(&self) -> Result<(), String> {
+        let [lo, hi] = self.bounds();
+        if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && lo <= 1.0 && hi >= 1.0) {
+            return Err(format!("adaptive.bounds must be [lo, hi] with 0 < lo ≤ 1 ≤ hi, got [{lo}, {hi}]"));
+        }
+        match self.method {
+            AdaptiveMethod::Iae => {
+                if self.forgetting.is_some() {
+                    return Err("adaptive.forgetting is not used by method iae (it has a window)".into());
+                }
+                if let Some(w) = self.window {
+                    if w < 2 {
+                        return Err(format!("adaptive.window must be ≥ 2, got {w}"));
+                    }
+                }
+            }
+            AdaptiveMethod::SageHusa | AdaptiveMethod::Vb => {
+                if self.window.is_some() {
+                    return Err("adaptive.window is used by method iae only (use forgetting)".into());
+                }
+                if let Some(b) = self.forgetting {
+                    if !(b > 0.0 && b < 1.0) {
+                        return Err(format!("adaptive.forgetting must be in (0, 1), got {b}"));
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The running estimate of the R scale of one measurement (one scale per component).
+#[derive(Debug, Clone)]
+pub struct ScaleEstimator {
+    spec: AdaptiveSpec,
+    scale: Vec<f64>,
+    /// IAE: the last samples of each component, and their sums.
+    window: Vec<VecDeque<f64>>,
+    sums: Vec<f64>,
+    /// Sage–Husa: the number of samples so far per component.
+    count: Vec<u64>,
+    /// VB: the inverse-gamma parameters.
+    alpha: Vec<f64>,
+    beta: Vec<f64>,
+}
+
+impl ScaleEstimator {
+    /// An estimator for a measurement of dimension `m`, every scale at 1.
+    pub fn new(spec: AdaptiveSpec, m: usize) -> Self {
+        Self {
+            spec,
+            scale: vec![1.0; m],
+            window: vec![VecDeque::new(); m],
+            sums: vec![0.0; m],
+            count: vec![0; m],
+            // A weak prior at the nominal R (one pseudo-observation).
+            alpha: vec![1.0; m],
+            beta: vec![1.0; m],
+        }
+    }
+
+    /// The scales applied to R₀'s diagonal now.
+    pub fn scale(&self) -> &[f64] {
+        &self.scale
+    }
+
+    fn clamp(&self, s: f64) -> f64 {
+        let [lo, hi] = self.spec.bounds();
+        if s.is_nan() {
+            return 1.0;
+        }
+        s.clamp(lo, hi)
+    }
+
+    /// Learns from one accepted epoch. `nu`: the innovation; `p_y`: H P⁻ Hᵀ; `r0`: the nominal
+    /// R₀ (not scaled); `use_component[i]`: false for a component a robust weight rejected.
+    /// IAE and Sage–Husa change the scale for the next epoch; VB sets the scale of this one.
+    pub fn observe(&mut self, nu: &DVector<f64>, p_y: &DMatrix<f64>, r0: &DMatrix<f64>, use_component: &[bool]) {
+        let m = self.scale.len();
+        match self.spec.method {
+            AdaptiveMethod::Iae => {
+                let n = self.spec.window.unwrap_or(DEFAULT_WINDOW);
+                for i in 0..m {
+                    if !use_component[i] {
+                        continue;
+                    }
+                    let q = (nu[i] * nu[i] - p_y[(i, i)]) / r0[(i, i)];
+                    let w = &mut self.window[i];
+                    w.push_back(q);
+                    self.sums[i] += q;
+                    if w.len() > n {
+                        self.sums[i] -= w.pop_front().unwrap_or(0.0);
+                    }
+                    // The estimate is used once a quarter of the window (at least 3) is in.
+                    if w.len() >= (n / 4).max(3) {
+                        // Recomputed from the samples now and then against rounding drift.
+                        if self.count[i] % 1024 == 0 {
+                            self.sums[i] = w.iter().sum();
+                        }
+                        self.count[i] += 1;
+                        let mean = self.sums[i] / w.len() as f64;
+                        self.scale[i] = self.clamp(mean);
+                    }
+                }
+            }
+            AdaptiveMethod::SageHusa => {
+                let b = self.spec.forgetting.unwrap_or(DEFAULT_FORGETTING);
+                for i in 0..m {
+                    if !use_component[i] {
+                        continue;
+                    }
+                    let q = (nu[i] * nu[i] - p_y[(i, i)]) / r0[(i, i)];
+                    let k = self.count[i];
+                    // dₖ = (1 − b)/(1 − bᵏ⁺¹) (d₀ = 1); bᵏ⁺¹ underflows to 0 for large k.
+                    let d = (1.0 - b) / (1.0 - b.powi(i32::try_from(k + 1).unwrap_or(i32::MAX)));
+                    self.scale[i] = self.clamp((1.0 - d) * self.scale[i] + d * q);
+                    self.count[i] = k.saturating_add(1);
+                }
+            }
+            AdaptiveMethod::Vb => self.vb_update(nu, p_y, r0, use_component),
+        }
+    }
+
+    /// The VB-AKF update of this epoch (see [`AdaptiveMethod::Vb`]).
+    fn vb_update(&mut self, nu: &DVector<f64>, p_y: &DMatrix<f64>, r0: &DMatrix<f64>, use_component: &[bool]) {
+        let rho = self.spec.forgetting.unwrap_or(DEFAULT_FORGETTING);
+        let m = self.scale.len();
+        let alpha_prior: Vec<f64> = self.alpha.iter().map(|a| rho * a).collect();
+        let beta_prior: Vec<f64> = self.beta.iter().map(|b| rho * b).collect();
+        let mut alpha = alpha_prior.clone();
+        let mut beta = beta_prior.clone();
+        for i in 0..m {
+            if use_component[i] {
+                alpha[i] += 0.5;
+            }
+        }
+        let mut s = self.scale.clone();
+        let mut r = DMatrix::zeros(m, m);
+        for _ in 0..VB_ITERATIONS {
+            scaled_r_into(r0, &s, &[], &mut r);
+            let s_mat = p_y + &r;
+            let Some(s_inv) = s_mat.try_inverse() else { return };
+            let e = &r * (&s_inv * nu);
+            let p_post = p_y - p_y * &s_inv * p_y;
+            for i in 0..m {
+                if !use_component[i] {
+                    continue;
+                }
+                beta[i] = beta_prior[i] + 0.5 * (e[i] * e[i] + p_post[(i, i)].max(0.0)) / r0[(i, i)];
+                s[i] = self.clamp(beta[i] / alpha[i]);
+                beta[i] = s[i] * alpha[i];
+            }
+        }
+        self.alpha = alpha;
+        self.beta = beta;
+        self.scale = s;
+    }
+}
+
+/// R = W D R₀ D W with D = diag(√sᵢ) and W = diag(1/√wᵢ) (robust weights, none when `weights`
+/// is empty): every entry (i, j) of R₀ multiplied by √(sᵢ sⱼ / (wᵢ wⱼ)), which keeps R₀'s
+/// symmetry and positive definiteness (a congruence by a positive diagonal matrix).
+pub fn scaled_r_into(r0: &DMatrix<f64>, scale: &[f64], weights: &[f64], r: &mut DMatrix<f64>) {
+    let m = r0.nrows();
+    let f = |i: usize| {
+        let w = weights.get(i).copied().unwrap_or(1.0).max(super::robust::MIN_WEIGHT);
+        (scale[i] / w).sqrt()
+    };
+    for i in 0..m {
+        for j in 0..m {
+            r[(i, j)] = r0[(i, j)] * f(i) * f(j);
+        }
+    }
+}
+
+/// P_y = S − R (the predicted covariance of the measured quantity, H P⁻ Hᵀ), symmetrised.
+pub fn predicted_covariance(s: DMatrixView<'_, f64>, r: &DMatrix<f64>) -> DMatrix<f64> {
+    let d = s - r;
+    (&d + d.transpose()) * 0.5
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec(method: AdaptiveMethod) -> AdaptiveSpec {
+        AdaptiveSpec { method, window: None, forgetting: None, bounds: None }
+    }
+
+    /// Feeds N(0, true_var) innovations with P_y = 0 and R₀ = 1: every estimator converges to
+    /// the true variance ratio.
+    fn converges(method: AdaptiveMethod, true_var: f64) -> f64 {
+        let mut e = ScaleEstimator::new(spec(method), 1);
+        let mut rng = ins_models::rng::Rng::new(7, 0);
+        let p_y = DMatrix::zeros(1, 1);
+        let r0 = DMatrix::identity(1, 1);
+        let mut acc = 0.0;
+        for k in 0..4000 {
+            let nu = DVector::from_element(1, true_var.sqrt() * rng.normal());
+            e.observe(&nu, &p_y, &r0, &[true]);
+            assert!((0.01..=100.0).contains(&e.scale()[0]), "{method:?}: scale {} out of bounds", e.scale()[0]);
+            if k >= 2000 {
+                acc += e.scale()[0];
+            }
+        }
+        acc / 2000.0
+    }
+
+    #[test]
+    fn every_estimator_finds_the_variance_ratio() {
+        for method in [AdaptiveMethod::Iae, AdaptiveMethod::SageHusa, AdaptiveMethod::Vb] {
+            for v in [0.04, 1.0, 25.0] {
+                let s = converges(method, v);
+                assert!((s / v - 1.0).abs() < 0.15, "{method:?}: scale {s} for a variance ratio {v}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_scale_stays_inside_the_bounds() {
+        for method in [AdaptiveMethod::Iae, AdaptiveMethod::SageHusa, AdaptiveMethod::Vb] {
+            let hi = converges(method, 1e6);
+            assert!(hi > 90.0, "{method:?}: {hi}");
+            let lo = converges(method, 1e-6);
+            assert!(lo < 0.011, "{method:?}: {lo}");
+        }
+    }
+
+    #[test]
+    fn validation_names_the_key() {
+        let mut s = spec(AdaptiveMethod::Iae);
+        s.forgetting = Some(0.9);
+        assert!(s.validate().unwrap_err().contains("adaptive.forgetting"));
+        let mut s = spec(AdaptiveMethod::Vb);
+        s.bounds = Some([2.0, 100.0]);
+        assert!(s.validate().unwrap_err().contains("adaptive.bounds"));
+        let mut s = spec(AdaptiveMethod::SageHusa);
+        s.forgetting = Some(1.0);
+        assert!(s.validate().unwrap_err().contains("adaptive.forgetting"));
+    }
+}

@@ -1,0 +1,359 @@
+//! Decorators of any measurement plug-in, built-in or a user's: robust weights and an adaptive
+//! R, named in a scenario beside the measurement they decorate, with no edit to it:
+//!
+//! ```yaml
+//! measurements:
+//!   - gnss_position: { gate_probability: 0.9999 }
+//!     robust: { method: igg3, k0: 2.0, k1: 6.0 }
+//!     adaptive: { method: sage_husa, forgetting: 0.98, bounds: [0.01, 100] }
+//! ```
+//!
+//! An entry with `robust:` or `adaptive:` becomes a [`Decorated`] holding the inner plug-in and
+//! implementing the same traits (its name, blocks, gate, data and Jacobian are the inner
+//! one's). Order of one update ([`estimator_core::Measurement::reweight`], the core's seam):
+//! the inner plug-in's R₀ scaled by the adapted scale s (R = D R₀ D, D = diag(√s)) → the χ²
+//! gate and the residual bound on that R (a rejected datum stops here: reject first) → robust
+//! weights wᵢ from the standardised residual |νᵢ|/√Sᵢᵢ of the gated S → the adaptation learns
+//! from ν and H P⁻ Hᵀ = S − R, skipping components of weight 0 → the update applies
+//! R = W D R₀ D W (W = diag(1/√wᵢ)). Without decorators nothing changes (the entry is the
+//! plug-in itself). The adapted scale over time is written to `adaptive_noise.csv` (see
+//! [`NoiseLog`]) and summarised in the run summary's `plugin_reports`.
+
+pub mod adaptive;
+mod entry;
+pub mod robust;
+
+pub use adaptive::{AdaptiveMethod, AdaptiveSpec, ScaleEstimator};
+pub use entry::deserialize_list;
+pub use robust::{RobustMethod, RobustSpec};
+
+use crate::{InsMeasurement, SensorData};
+use estimator_core::{BlockId, Gate, Innovation, Linearization, Measurement, MeasurementError, StateLayout, UpdateOutcome};
+use ins_models::state::{ExtraBlockSpec, InsState};
+use nalgebra::{DMatrix, DMatrixView, DVector};
+use serde::{Deserialize, Serialize};
+use std::sync::{Arc, Mutex};
+
+/// One tested update of a decorated measurement.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NoiseRow {
+    /// Epoch (s).
+    pub t_s: f64,
+    /// True when the update was applied.
+    pub accepted: bool,
+    /// NIS of the update (with the R applied).
+    pub nis: f64,
+    /// The R scale of each component applied at this epoch.
+    pub scale: Vec<f64>,
+    /// The robust weight of each component (1 without `robust:` or when rejected).
+    pub weight: Vec<f64>,
+}
+
+/// What a decorated measurement recorded: its name, dimension and one row per tested update.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct NoiseLogData {
+    /// The measurement's name.
+    pub measurement: String,
+    /// Its dimension.
+    pub dim: usize,
+    /// The rows, in time order.
+    pub rows: Vec<NoiseRow>,
+}
+
+/// A shared handle on the record of a decorated measurement (see
+/// [`InsMeasurement::noise_log`]): nothing is recorded until someone asks for the handle.
+#[derive(Debug, Clone, Default)]
+pub struct NoiseLog {
+    data: Arc<Mutex<NoiseLogData>>,
+    enabled: Arc<std::sync::atomic::AtomicBool>,
+}
+
+impl NoiseLog {
+    /// A copy of what was recorded so far.
+    pub fn snapshot(&self) -> NoiseLogData {
+        self.data.lock().map(|d| d.clone()).unwrap_or_default()
+    }
+
+    fn enabled(&self) -> bool {
+        self.enabled.load(std::sync::atomic::Ordering::Relaxed)
+    }
+
+    fn push(&self, name: &str, row: NoiseRow) {
+        if let Ok(mut d) = self.data.lock() {
+            if d.measurement.is_empty() {
+                d.measurement = name.to_string();
+                d.dim = row.scale.len();
+            }
+            d.rows.push(row);
+        }
+    }
+}
+
+/// Counts and running statistics of a decorated measurement.
+#[derive(Debug, Clone, Default)]
+struct Runtime {
+    estimator: Option<ScaleEstimator>,
+    /// The robust weights of the current update.
+    weights: Vec<f64>,
+    /// The scale applied at the current update.
+    applied_scale: Vec<f64>,
+    t_s: f64,
+    updates: u64,
+    downweighted: u64,
+    rejected_components: u64,
+    scale_sum: Vec<f64>,
+    scale_min: Vec<f64>,
+    scale_max: Vec<f64>,
+    at_bound: u64,
+    log: NoiseLog,
+}
+
+/// A measurement plug-in with robust weights and/or an adaptive R (see the module
+/// documentation). In YAML either the flat form of an entry (`- gnss_position: {…}` with
+/// `robust:`/`adaptive:` beside it) or `- decorated: { inner: { gnss_position: {…} }, … }`.
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Decorated {
+    /// The decorated plug-in.
+    pub inner: Box<dyn InsMeasurement>,
+    /// Robust weights of the innovation components.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub robust: Option<RobustSpec>,
+    /// Adaptive R.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub adaptive: Option<AdaptiveSpec>,
+    #[serde(skip)]
+    rt: Runtime,
+}
+
+impl Decorated {
+    /// `inner` with the given decorators.
+    pub fn new(inner: Box<dyn InsMeasurement>, robust: Option<RobustSpec>, adaptive: Option<AdaptiveSpec>) -> Self {
+        Self { inner, robust, adaptive, rt: Runtime::default() }
+    }
+
+    /// The R scale of each component now (1 without `adaptive:`).
+    pub fn scale(&self) -> Vec<f64> {
+        match &self.rt.estimator {
+            Some(e) => e.scale().to_vec(),
+            None => vec![1.0; self.inner.dim()],
+        }
+    }
+
+    fn reset_runtime(&mut self) {
+        let m = self.inner.dim();
+        let log = std::mem::take(&mut self.rt.log);
+        self.rt = Runtime {
+            estimator: self.adaptive.map(|a| ScaleEstimator::new(a, m)),
+            weights: vec![1.0; m],
+            applied_scale: vec![1.0; m],
+            scale_sum: vec![0.0; m],
+            scale_min: vec![f64::INFINITY; m],
+            scale_max: vec![0.0; m],
+            log,
+            ..Runtime::default()
+        };
+    }
+}
+
+impl Measurement<InsState> for Decorated {
+    fn name(&self) -> &str {
+        self.inner.name()
+    }
+
+    fn dim(&self) -> usize {
+        self.inner.dim()
+    }
+
+    fn bind(&mut self, layout: &StateLayout) -> Result<(), MeasurementError> {
+        self.inner.bind(layout)?;
+        self.reset_runtime();
+        Ok(())
+    }
+
+    fn blocks(&self) -> &[BlockId] {
+        self.inner.blocks()
+    }
+
+    fn gate(&self) -> Gate {
+        self.inner.gate()
+    }
+
+    fn max_residual(&self) -> Option<f64> {
+        self.inner.max_residual()
+    }
+
+    fn next_time(&self) -> Option<f64> {
+        self.inner.next_time()
+    }
+
+    fn prepare(&mut self, t_s: f64, tol_s: f64, x: &InsState) -> bool {
+        self.rt.t_s = t_s;
+        self.inner.prepare(t_s, tol_s, x)
+    }
+
+    /// The inner linearisation with R = D R₀ D (the current adapted scale).
+    fn linearize(&self, x: &InsState, lin: &mut Linearization) -> Result<(), MeasurementError> {
+        self.inner.linearize(x, lin)?;
+        if let Some(e) = &self.rt.estimator {
+            let s = e.scale();
+            let m = lin.r.nrows().min(s.len());
+            for i in 0..m {
+                for j in 0..m {
+                    lin.r[(i, j)] *= (s[i] * s[j]).sqrt();
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn reweights(&self) -> bool {
+        true
+    }
+
+    fn reweight(&mut self, residual: &DVector<f64>, s: DMatrixView<'_, f64>, r: &mut DMatrix<f64>) {
+        let m = residual.len();
+        let scale_gated = self.scale();
+        // R₀ from the gated R (= D R₀ D).
+        let mut r0 = r.clone();
+        for i in 0..m {
+            for j in 0..m {
+                r0[(i, j)] /= (scale_gated[i] * scale_gated[j]).sqrt();
+            }
+        }
+        let p_y = adaptive::predicted_covariance(s, r);
+        let mut weights = vec![1.0; m];
+        if let Some(spec) = &self.robust {
+            for (i, w) in weights.iter_mut().enumerate() {
+                let v = residual[i].abs() / s[(i, i)].max(f64::MIN_POSITIVE).sqrt();
+                *w = spec.weight(v);
+            }
+        }
+        let use_component: Vec<bool> = weights.iter().map(|w| *w > 0.0).collect();
+        self.rt.downweighted += u64::from(weights.iter().any(|w| *w < 1.0));
+        self.rt.rejected_components += use_component.iter().filter(|u| !**u).count() as u64;
+        let mut applied = scale_gated;
+        if let Some(e) = self.rt.estimator.as_mut() {
+            e.observe(residual, &p_y, &r0, &use_component);
+            if self.adaptive.is_some_and(|a| a.method == AdaptiveMethod::Vb) {
+                // VB sets the scale of this very epoch.
+                applied = e.scale().to_vec();
+            }
+        }
+        adaptive::scaled_r_into(&r0, &applied, &weights, r);
+        self.rt.weights = weights;
+        self.rt.applied_scale = applied;
+    }
+
+    fn innovation(&mut self, detail: &Innovation<'_>) {
+        self.inner.innovation(detail);
+    }
+
+    fn finish(&mut self, outcome: &UpdateOutcome) {
+        let m = self.inner.dim();
+        if !outcome.accepted {
+            // The gate refused it: nothing was reweighted; the scale it was gated with.
+            self.rt.weights = vec![1.0; m];
+            self.rt.applied_scale = self.scale();
+        }
+        self.rt.updates += 1;
+        let bounds = self.adaptive.map(|a| a.bounds());
+        for i in 0..m.min(self.rt.applied_scale.len()) {
+            let s = self.rt.applied_scale[i];
+            self.rt.scale_sum[i] += s;
+            self.rt.scale_min[i] = self.rt.scale_min[i].min(s);
+            self.rt.scale_max[i] = self.rt.scale_max[i].max(s);
+        }
+        if let Some([lo, hi]) = bounds {
+            self.rt.at_bound += u64::from(self.rt.applied_scale.iter().any(|s| *s <= lo || *s >= hi));
+        }
+        if self.rt.log.enabled() {
+            let row = NoiseRow {
+                t_s: outcome.t_s,
+                accepted: outcome.accepted,
+                nis: outcome.nis,
+                scale: self.rt.applied_scale.clone(),
+                weight: self.rt.weights.clone(),
+            };
+            self.rt.log.push(self.inner.name(), row);
+        }
+        self.rt.weights.iter_mut().for_each(|w| *w = 1.0);
+        self.inner.finish(outcome);
+    }
+
+    /// `{ inner: <the inner report>, robust: { method, k0, k1, downweighted_updates,
+    /// rejected_components }, adaptive: { method, bounds, final_scale, mean_scale, min_scale,
+    /// max_scale, share_at_bound } }`.
+    fn report(&self) -> Option<serde_json::Value> {
+        let rt = &self.rt;
+        let n = rt.updates.max(1) as f64;
+        let mut out = serde_json::Map::new();
+        if let Some(inner) = self.inner.report() {
+            out.insert("inner".into(), inner);
+        }
+        if let Some(r) = &self.robust {
+            out.insert(
+                "robust".into(),
+                serde_json::json!({
+                    "method": r.method,
+                    "k0": r.k0(),
+                    "k1": matches!(r.method, RobustMethod::Igg3).then(|| r.k1()),
+                    "downweighted_updates": rt.downweighted,
+                    "rejected_components": rt.rejected_components,
+                }),
+            );
+        }
+        if let Some(a) = &self.adaptive {
+            let finite = |v: &[f64]| v.iter().map(|x| if x.is_finite() { *x } else { 1.0 }).collect::<Vec<_>>();
+            out.insert(
+                "adaptive".into(),
+                serde_json::json!({
+                    "method": a.method,
+                    "bounds": a.bounds(),
+                    "updates": rt.updates,
+                    "final_scale": self.scale(),
+                    "mean_scale": rt.scale_sum.iter().map(|s| s / n).collect::<Vec<_>>(),
+                    "min_scale": finite(&rt.scale_min),
+                    "max_scale": rt.scale_max,
+                    "share_at_bound": rt.at_bound as f64 / n,
+                }),
+            );
+        }
+        Some(serde_json::Value::Object(out))
+    }
+}
+
+#[typetag::serde(name = "decorated")]
+impl InsMeasurement for Decorated {
+    fn validate(&self) -> Result<(), String> {
+        self.inner.validate()?;
+        if let Some(r) = &self.robust {
+            r.validate()?;
+        }
+        if let Some(a) = &self.adaptive {
+            a.validate()?;
+        }
+        Ok(())
+    }
+
+    fn attach(&mut self, data: &SensorData) -> Result<(), MeasurementError> {
+        self.inner.attach(data)
+    }
+
+    fn extra_blocks(&self) -> Vec<ExtraBlockSpec> {
+        self.inner.extra_blocks()
+    }
+
+    fn gnss_lever_arm_m(&self) -> Option<[f64; 3]> {
+        self.inner.gnss_lever_arm_m()
+    }
+
+    fn noise_log(&self) -> Option<NoiseLog> {
+        self.rt.log.enabled.store(true, std::sync::atomic::Ordering::Relaxed);
+        Some(self.rt.log.clone())
+    }
+
+    fn decorated_inner(&self) -> Option<&dyn InsMeasurement> {
+        Some(self.inner.as_ref())
+    }
+}
