@@ -9,6 +9,7 @@
 //!   the GNSS and speed files streamed to the measurement plug-ins;
 //! - [`output`]: solution files and the summary; [`evaluation`]: accuracy against a reference.
 
+pub mod adaptive_noise;
 pub mod batch;
 pub mod error;
 pub mod evaluation;

@@ -428,6 +428,7 @@ fn run_into(
         None => Series::default(),
     };
     let data = SensorData { gnss, speed, sources: crate::named_sources::read_named_sources(l)? };
+    let noise_logs = crate::adaptive_noise::logs_of(&plugins);
     for (k, mut m) in plugins.into_iter().enumerate() {
         m.attach(&data).map_err(|e| l.invalid(&format!("measurements[{k}]"), e.to_string()))?;
         filter.add_measurement(m)?;
@@ -672,6 +673,11 @@ fn run_into(
             .filter_map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
             .chain(std::iter::once(SUMMARY_FILE_NAME.to_string()))
             .collect();
+    }
+    if let Some(d) = &write_dir {
+        if crate::adaptive_noise::write(d, &noise_logs)?.is_some() {
+            summary.output_files.push(crate::adaptive_noise::FILE_NAME.to_string());
+        }
     }
     Ok(summary)
 }

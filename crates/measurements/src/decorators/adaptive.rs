@@ -34,6 +34,10 @@ pub enum AdaptiveMethod {
     Vb,
 }
 
+/// Sage–Husa: the weight of the nominal scale 1 in samples (the recursion starts at k = 10,
+/// d = (1 − b)/(1 − b¹¹) ≈ 0.10 for b = 0.98, instead of d₀ = 1).
+pub const PRIOR_SAMPLES: u64 = 10;
+
 /// Fixed-point iterations of the VB update per epoch (Särkkä & Nummenmaa use 2–5).
 pub const VB_ITERATIONS: usize = 5;
 
@@ -145,6 +149,19 @@ impl ScaleEstimator {
         s.clamp(lo, hi)
     }
 
+    /// The lock-out guard: multiplies every scale by `factor` (bounded), after a run of
+    /// consecutive gate rejections (an R understated so much that the gate refuses every datum
+    /// would otherwise never be corrected: rejected data never feed [`observe`](Self::observe)).
+    /// The IAE window restarts (its old samples are what made R too small).
+    pub fn inflate(&mut self, factor: f64) {
+        for i in 0..self.scale.len() {
+            self.scale[i] = self.clamp(self.scale[i] * factor);
+            self.beta[i] = self.scale[i] * self.alpha[i];
+            self.window[i].clear();
+            self.sums[i] = 0.0;
+        }
+    }
+
     /// Learns from one accepted epoch. `nu`: the innovation; `p_y`: H P⁻ Hᵀ; `r0`: the nominal
     /// R₀ (not scaled); `use_component[i]`: false for a component a robust weight rejected.
     /// IAE and Sage–Husa change the scale for the next epoch; VB sets the scale of this one.
@@ -183,8 +200,10 @@ impl ScaleEstimator {
                         continue;
                     }
                     let q = (nu[i] * nu[i] - p_y[(i, i)]) / r0[(i, i)];
-                    let k = self.count[i];
-                    // dₖ = (1 − b)/(1 − bᵏ⁺¹) (d₀ = 1); bᵏ⁺¹ underflows to 0 for large k.
+                    // The nominal scale 1 counts as PRIOR_SAMPLES samples (d₀ = 1 would let the
+                    // first, noisiest sample replace it).
+                    let k = self.count[i] + PRIOR_SAMPLES;
+                    // dₖ = (1 − b)/(1 − bᵏ⁺¹); bᵏ⁺¹ underflows to 0 for large k.
                     let d = (1.0 - b) / (1.0 - b.powi(i32::try_from(k + 1).unwrap_or(i32::MAX)));
                     self.scale[i] = self.clamp((1.0 - d) * self.scale[i] + d * q);
                     self.count[i] = k.saturating_add(1);

@@ -89,6 +89,15 @@ impl NoiseLog {
     }
 }
 
+/// Consecutive gate rejections after which every further rejection inflates the adapted R
+/// scale by [`LOCK_GROWTH`] (the lock-out guard, [`ScaleEstimator::inflate`]): three in a row
+/// happen by chance once in 10⁹ updates at a 0.999 9 gate, and only once in 8 000 epochs for
+/// 5 % of isolated outliers.
+pub const LOCK_STREAK: u32 = 3;
+
+/// The factor of the lock-out guard per rejection (×100, the default upper bound, in 7).
+pub const LOCK_GROWTH: f64 = 2.0;
+
 /// Counts and running statistics of a decorated measurement.
 #[derive(Debug, Clone, Default)]
 struct Runtime {
@@ -105,6 +114,8 @@ struct Runtime {
     scale_min: Vec<f64>,
     scale_max: Vec<f64>,
     at_bound: u64,
+    reject_streak: u32,
+    lock_inflations: u64,
     log: NoiseLog,
 }
 
@@ -246,6 +257,17 @@ impl Measurement<InsState> for Decorated {
     }
 
     fn innovation(&mut self, detail: &Innovation<'_>) {
+        if detail.outcome.accepted {
+            self.rt.reject_streak = 0;
+        } else {
+            self.rt.reject_streak += 1;
+            if self.rt.reject_streak >= LOCK_STREAK {
+                if let Some(e) = self.rt.estimator.as_mut() {
+                    e.inflate(LOCK_GROWTH);
+                    self.rt.lock_inflations += 1;
+                }
+            }
+        }
         self.inner.innovation(detail);
     }
 
@@ -316,6 +338,7 @@ impl Measurement<InsState> for Decorated {
                     "min_scale": finite(&rt.scale_min),
                     "max_scale": rt.scale_max,
                     "share_at_bound": rt.at_bound as f64 / n,
+                    "lock_inflations": rt.lock_inflations,
                 }),
             );
         }
