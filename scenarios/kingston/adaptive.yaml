@@ -12,7 +12,9 @@
 #     (OBD-II speed quantisation 1 km/h = 0.28 m/s): sensor-level figures, adapted where they
 #     have a real noise (NHC, odometer).
 # GNSS position and velocity: χ² gate, then IGG-III weights (Yang 2001, k0 = 2, k1 = 6), then a
-# Sage-Husa R scale bounded to 0.01-100 × the nominal (PSINS bounds).
+# Sage-Husa R scale bounded to 0.1-100 × the nominal (the PSINS lower bound 0.01 lets R follow
+# the time-correlated GNSS error of the 528 s static start down to 1/100 and the gate then locks
+# the fixes out for 250 s once moving).
 name: kingston-adaptive
 gps_week: 1485
 data:
@@ -83,13 +85,13 @@ measurements:
       lever_arm_m: [0.0, 0.0, 0.0]
       gate_probability: 0.9999
     robust: { method: igg3, k0: 2.0, k1: 6.0 }
-    adaptive: { method: sage_husa, forgetting: 0.98, bounds: [0.01, 100] }
+    adaptive: { method: sage_husa, forgetting: 0.98, bounds: [0.1, 100] }
   - gnss_velocity:
       lever_arm_m: [0.0, 0.0, 0.0]
       std_mps: [0.1, 0.1, 0.1]
       gate_probability: 0.9999
     robust: { method: igg3, k0: 2.0, k1: 6.0 }
-    adaptive: { method: sage_husa, forgetting: 0.98, bounds: [0.01, 100] }
+    adaptive: { method: sage_husa, forgetting: 0.98, bounds: [0.1, 100] }
   - nhc:
       # The IMU-to-vehicle pitch and yaw misalignment is unknown here (0.5° of pitch at 10 m/s
       # is 0.09 m/s of vertical velocity): it is estimated (state block nhc_mount).

@@ -380,3 +380,99 @@ impl InsMeasurement for Decorated {
         Some(self.inner.as_ref())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// `- <entry>` with both decorators, in the flat form and in the `decorated:` form.
+    const DECORATORS: &str = "robust: { method: igg3, k0: 2.0, k1: 6.0 }, adaptive: { method: vb, forgetting: 0.95 }";
+
+    #[derive(serde::Deserialize)]
+    struct List {
+        #[serde(deserialize_with = "deserialize_list")]
+        measurements: Vec<Box<dyn InsMeasurement>>,
+    }
+
+    #[test]
+    fn the_flat_entry_decorates_and_a_plain_entry_stays_the_plugin() {
+        let text = "measurements:\n  - gnss_position: { gate_probability: 0.999 }\n    robust: { method: huber }\n  - nhc: { std_mps: [0.1, 0.1] }\n";
+        let l: List = yaml_serde::from_str(text).unwrap();
+        assert!(l.measurements[0].decorated_inner().is_some());
+        assert_eq!(l.measurements[0].name(), "gnss_position");
+        assert!(l.measurements[1].decorated_inner().is_none());
+        // The serialised form round-trips (the pipeline clones plug-ins through JSON).
+        let v = serde_json::to_value(&l.measurements[0]).unwrap();
+        let back: Box<dyn InsMeasurement> = serde_json::from_value(v).unwrap();
+        assert_eq!(back.name(), "gnss_position");
+        assert!(back.decorated_inner().is_some());
+    }
+
+    #[test]
+    fn a_bad_decorator_key_is_an_error_at_its_line() {
+        let text = "measurements:\n  - gnss_position: { gate_probability: 0.999 }\n    robust: { method: igg3, k2: 1 }\n";
+        let e = yaml_serde::from_str::<List>(text).err().unwrap();
+        assert!(e.to_string().contains("k2"), "{e}");
+        assert_eq!(e.location().map(|l| l.line()), Some(3), "{e}");
+        let text = "measurements:\n  - gnss_position: { gate_probability: 0.999 }\n    nhc: {}\n";
+        let e = yaml_serde::from_str::<List>(text).err().unwrap();
+        assert!(e.to_string().contains("one measurement"), "{e}");
+        // An error inside the plug-in's own value keeps its line.
+        let text = "measurements:\n  - gnss_position:\n      gate_probability: 0.999\n      bogus: 1\n    robust: { method: igg3 }\n";
+        let e = yaml_serde::from_str::<List>(text).err().unwrap();
+        assert_eq!(e.location().map(|l| l.line()), Some(4), "{e}");
+    }
+
+    /// The Jacobian check of every registered plug-in, decorated: unchanged (the decorators
+    /// leave H and the residual alone and, at scale 1, R too).
+    #[test]
+    fn every_registered_plugin_keeps_its_jacobian_check_when_decorated() {
+        for r in crate::registry::registered() {
+            let yaml = format!("decorated: {{ inner: {{ {} }}, {DECORATORS} }}", r.example_yaml);
+            crate::testing::check_plugin_yaml_with(&yaml, 4, 3).unwrap_or_else(|e| panic!("{}: {e}", r.name));
+        }
+    }
+
+    fn decorated(method: AdaptiveMethod, m: usize) -> Decorated {
+        let mut d = Decorated::new(
+            Box::new(crate::Zupt::default()),
+            Some(RobustSpec { method: RobustMethod::Igg3, k0: None, k1: None }),
+            Some(AdaptiveSpec { method, window: Some(8).filter(|_| method == AdaptiveMethod::Iae), forgetting: None, bounds: None }),
+        );
+        d.reset_runtime();
+        assert_eq!(d.dim(), m);
+        d
+    }
+
+    proptest! {
+        /// Whatever the innovations, R stays symmetric positive definite and every scale in
+        /// its bounds (Sage–Husa, IAE and VB, with IGG-III weights), over a long sequence.
+        #[test]
+        fn reweighted_r_stays_positive_definite(
+            seed in 0u64..1000,
+            method in prop::sample::select(vec![AdaptiveMethod::SageHusa, AdaptiveMethod::Iae, AdaptiveMethod::Vb]),
+        ) {
+            let mut d = decorated(method, 3);
+            let mut rng = ins_models::rng::Rng::new(seed, 1);
+            for k in 0..400 {
+                // A random SPD R₀ (with correlations), a random SPD H P Hᵀ, a heavy-tailed ν.
+                let a = DMatrix::from_fn(3, 3, |_, _| rng.normal());
+                let r0 = &a * a.transpose() * 10f64.powf(3.0 * rng.uniform() - 2.0) + DMatrix::identity(3, 3) * 1e-6;
+                let b = DMatrix::from_fn(3, 3, |_, _| rng.normal());
+                let p_y = &b * b.transpose() * 10f64.powf(4.0 * rng.uniform() - 3.0);
+                let scale = d.scale();
+                let mut r = r0.clone();
+                for i in 0..3 { for j in 0..3 { r[(i, j)] *= (scale[i] * scale[j]).sqrt(); } }
+                let s = &p_y + &r;
+                let tail = if rng.uniform() < 0.1 { 30.0 } else { 1.0 };
+                let nu = DVector::from_fn(3, |_, _| tail * rng.normal() * s[(0, 0)].sqrt());
+                d.reweight(&nu, s.view((0, 0), (3, 3)), &mut r);
+                d.finish(&UpdateOutcome { t_s: k as f64, nis: 0.0, dof: 3, accepted: true });
+                prop_assert!((&r - r.transpose()).abs().max() <= 1e-9 * r.abs().max());
+                prop_assert!(r.clone().cholesky().is_some(), "R not positive definite at {}: {}", k, r);
+                prop_assert!(d.scale().iter().all(|s| (0.01..=100.0).contains(s)));
+            }
+        }
+    }
+}
