@@ -33,15 +33,18 @@ fn run(sim: &SimulationOutput, entry: &str, out: &Path) -> RunSummary {
     let line = text.lines().find(|l| l.trim_start().starts_with("- gnss_position:")).unwrap();
     let text = text.replace(line, entry);
     let loaded = scenarios::parse_scenario(&sim.scenario_path, &text).unwrap();
-    scenarios::run(&loaded, RunOptions { out_dir: Some(out.to_path_buf()), progress: None, gnss_outages: None })
-        .unwrap()
+    scenarios::run(
+        &loaded,
+        RunOptions { out_dir: Some(out.to_path_buf()), progress: None, gnss_outages: None },
+    )
+    .unwrap()
 }
 
 /// (horizontal RMSE m, smaller of the north and east shares inside 3σ %).
 fn score(s: &RunSummary) -> (f64, f64) {
     let m = s.navfuse.as_ref().unwrap();
-    let w = m.within_3sigma_pct.as_ref().unwrap();
-    (m.horizontal_rmse_m, w.pos.n.min(w.pos.e))
+    let p = m.within_3sigma_pct.as_ref().and_then(|w| w.pos.as_ref()).unwrap();
+    (m.horizontal_rmse_m, p.n.min(p.e))
 }
 
 const GATE: &str = "  - gnss_position: { lever_arm_m: [0.5, 0.0, -1.2], gate_probability: 0.9999";
@@ -95,14 +98,22 @@ fn igg3_beats_the_chi2_gate_on_heavy_tailed_gnss() {
             c[2] += 20.0 * c[5] * rng.normal() * DEG_PER_M_EAST;
             c[3] += 20.0 * c[6] * rng.normal();
         }
-        let s: Vec<String> = c.iter().enumerate().map(|(i, v)| if i == 1 || i == 2 { format!("{v:.11}") } else { format!("{v:.4}") }).collect();
+        let s: Vec<String> = c
+            .iter()
+            .enumerate()
+            .map(|(i, v)| if i == 1 || i == 2 { format!("{v:.11}") } else { format!("{v:.4}") })
+            .collect();
         out.push_str(&s.join(" "));
         out.push('\n');
     }
     std::fs::write(sim.gnss_path.as_ref().unwrap(), out).unwrap();
     assert!(outliers > 5);
     let gated = run(&sim, &format!("{GATE} }}"), &dir.path().join("gated"));
-    let igg3 = run(&sim, &format!("{GATE} }}\n    robust: {{ method: igg3, k0: 2.0, k1: 6.0 }}"), &dir.path().join("igg3"));
+    let igg3 = run(
+        &sim,
+        &format!("{GATE} }}\n    robust: {{ method: igg3, k0: 2.0, k1: 6.0 }}"),
+        &dir.path().join("igg3"),
+    );
     let ((g, _), (r, _)) = (score(&gated), score(&igg3));
     eprintln!("heavy-tailed GNSS ({outliers} outliers): χ² gate {g:.3} m, IGG-III {r:.3} m ({:.2}×)", r / g);
     assert!(r < g, "IGG-III {r} vs gate {g}");

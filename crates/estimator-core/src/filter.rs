@@ -504,8 +504,14 @@ impl<S: ErrorState + 'static, P: ProcessModel<S>> Filter<S, P> {
             // gate is tested alone first (P untouched), then the update applies the new R.
             let mut apply_threshold = threshold;
             if !over_bound && slot.model.reweights() {
-                let test =
-                    self.cov.update(&self.layout, slot.model.blocks(), &slot.lin, f64::NEG_INFINITY, t, &slot.stats.name)?;
+                let test = self.cov.update(
+                    &self.layout,
+                    slot.model.blocks(),
+                    &slot.lin,
+                    f64::NEG_INFINITY,
+                    t,
+                    &slot.stats.name,
+                )?;
                 if test.nis <= threshold {
                     let s = self.cov.innovation_covariance(slot.lin.residual.len());
                     slot.model.reweight(&slot.lin.residual, s, &mut slot.lin.r);
@@ -513,7 +519,8 @@ impl<S: ErrorState + 'static, P: ProcessModel<S>> Filter<S, P> {
                 }
             }
             let blocks = slot.model.blocks();
-            let mut res = self.cov.update(&self.layout, blocks, &slot.lin, apply_threshold, t, &slot.stats.name)?;
+            let mut res =
+                self.cov.update(&self.layout, blocks, &slot.lin, apply_threshold, t, &slot.stats.name)?;
             let mut inflated: Option<DMatrix<f64>> = None;
             let mut reacquired = false;
             if res.accepted {

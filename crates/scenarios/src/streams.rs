@@ -37,7 +37,9 @@ pub struct GnssScan {
 pub fn gnss_std_use(measurements: &[Box<dyn InsMeasurement>]) -> GnssStdUse {
     let mut u = GnssStdUse { position: false, velocity: false };
     for m in measurements {
-        let Ok(v) = serde_json::to_value(measurements::undecorated(m.as_ref())) else { return GnssStdUse::default() };
+        let Ok(v) = serde_json::to_value(measurements::undecorated(m.as_ref())) else {
+            return GnssStdUse::default();
+        };
         let unset =
             |kind: &str, key: &str| v.get(kind).is_some_and(|c| c.get(key).is_none_or(|s| s.is_null()));
         u.position |= unset("gnss_position", "std_m");

@@ -165,7 +165,13 @@ impl ScaleEstimator {
     /// Learns from one accepted epoch. `nu`: the innovation; `p_y`: H P⁻ Hᵀ; `r0`: the nominal
     /// R₀ (not scaled); `use_component[i]`: false for a component a robust weight rejected.
     /// IAE and Sage–Husa change the scale for the next epoch; VB sets the scale of this one.
-    pub fn observe(&mut self, nu: &DVector<f64>, p_y: &DMatrix<f64>, r0: &DMatrix<f64>, use_component: &[bool]) {
+    pub fn observe(
+        &mut self,
+        nu: &DVector<f64>,
+        p_y: &DMatrix<f64>,
+        r0: &DMatrix<f64>,
+        use_component: &[bool],
+    ) {
         let m = self.scale.len();
         match self.spec.method {
             AdaptiveMethod::Iae => {
@@ -214,7 +220,13 @@ impl ScaleEstimator {
     }
 
     /// The VB-AKF update of this epoch (see [`AdaptiveMethod::Vb`]).
-    fn vb_update(&mut self, nu: &DVector<f64>, p_y: &DMatrix<f64>, r0: &DMatrix<f64>, use_component: &[bool]) {
+    fn vb_update(
+        &mut self,
+        nu: &DVector<f64>,
+        p_y: &DMatrix<f64>,
+        r0: &DMatrix<f64>,
+        use_component: &[bool],
+    ) {
         let rho = self.spec.forgetting.unwrap_or(DEFAULT_FORGETTING);
         let m = self.scale.len();
         let alpha_prior: Vec<f64> = self.alpha.iter().map(|a| rho * a).collect();
@@ -290,7 +302,11 @@ mod tests {
         for k in 0..4000 {
             let nu = DVector::from_element(1, true_var.sqrt() * rng.normal());
             e.observe(&nu, &p_y, &r0, &[true]);
-            assert!((0.01..=100.0).contains(&e.scale()[0]), "{method:?}: scale {} out of bounds", e.scale()[0]);
+            assert!(
+                (0.01..=100.0).contains(&e.scale()[0]),
+                "{method:?}: scale {} out of bounds",
+                e.scale()[0]
+            );
             if k >= 2000 {
                 acc += e.scale()[0];
             }

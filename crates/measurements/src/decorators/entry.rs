@@ -60,7 +60,13 @@ impl<'de> Visitor<'de> for EntryVisitor {
             match key.as_str() {
                 "robust" if robust.is_none() => robust = Some(map.next_value()?),
                 "adaptive" if adaptive.is_none() => adaptive = Some(map.next_value()?),
-                "robust" | "adaptive" => return Err(de::Error::duplicate_field(if key == "robust" { "robust" } else { "adaptive" })),
+                "robust" | "adaptive" => {
+                    return Err(de::Error::duplicate_field(if key == "robust" {
+                        "robust"
+                    } else {
+                        "adaptive"
+                    }))
+                }
                 _ => {
                     if let Some(first) = &inner {
                         return Err(de::Error::custom(format!(
@@ -73,7 +79,9 @@ impl<'de> Visitor<'de> for EntryVisitor {
             }
         }
         let inner = inner.ok_or_else(|| {
-            de::Error::custom("a measurement entry with 'robust'/'adaptive' but no measurement name to decorate")
+            de::Error::custom(
+                "a measurement entry with 'robust'/'adaptive' but no measurement name to decorate",
+            )
         })?;
         Ok(match (robust, adaptive) {
             (None, None) => inner,
@@ -93,7 +101,10 @@ impl<'de> DeserializeSeed<'de> for Named {
     type Value = Box<dyn InsMeasurement>;
 
     fn deserialize<D: Deserializer<'de>>(self, d: D) -> Result<Self::Value, D::Error> {
-        <Box<dyn InsMeasurement> as serde::Deserialize>::deserialize(OneEntry { key: Some(self.key), value: Some(d) })
+        <Box<dyn InsMeasurement> as serde::Deserialize>::deserialize(OneEntry {
+            key: Some(self.key),
+            value: Some(d),
+        })
     }
 }
 

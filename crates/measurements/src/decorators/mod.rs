@@ -28,7 +28,9 @@ pub use entry::deserialize_list;
 pub use robust::{RobustMethod, RobustSpec};
 
 use crate::{InsMeasurement, SensorData};
-use estimator_core::{BlockId, Gate, Innovation, Linearization, Measurement, MeasurementError, StateLayout, UpdateOutcome};
+use estimator_core::{
+    BlockId, Gate, Innovation, Linearization, Measurement, MeasurementError, StateLayout, UpdateOutcome,
+};
 use ins_models::state::{ExtraBlockSpec, InsState};
 use nalgebra::{DMatrix, DMatrixView, DVector};
 use serde::{Deserialize, Serialize};
@@ -139,7 +141,11 @@ pub struct Decorated {
 
 impl Decorated {
     /// `inner` with the given decorators.
-    pub fn new(inner: Box<dyn InsMeasurement>, robust: Option<RobustSpec>, adaptive: Option<AdaptiveSpec>) -> Self {
+    pub fn new(
+        inner: Box<dyn InsMeasurement>,
+        robust: Option<RobustSpec>,
+        adaptive: Option<AdaptiveSpec>,
+    ) -> Self {
         Self { inner, robust, adaptive, rt: Runtime::default() }
     }
 
@@ -326,7 +332,8 @@ impl Measurement<InsState> for Decorated {
             );
         }
         if let Some(a) = &self.adaptive {
-            let finite = |v: &[f64]| v.iter().map(|x| if x.is_finite() { *x } else { 1.0 }).collect::<Vec<_>>();
+            let finite =
+                |v: &[f64]| v.iter().map(|x| if x.is_finite() { *x } else { 1.0 }).collect::<Vec<_>>();
             out.insert(
                 "adaptive".into(),
                 serde_json::json!({
@@ -387,7 +394,8 @@ mod tests {
     use proptest::prelude::*;
 
     /// `- <entry>` with both decorators, in the flat form and in the `decorated:` form.
-    const DECORATORS: &str = "robust: { method: igg3, k0: 2.0, k1: 6.0 }, adaptive: { method: vb, forgetting: 0.95 }";
+    const DECORATORS: &str =
+        "robust: { method: igg3, k0: 2.0, k1: 6.0 }, adaptive: { method: vb, forgetting: 0.95 }";
 
     #[derive(serde::Deserialize)]
     struct List {
@@ -438,7 +446,12 @@ mod tests {
         let mut d = Decorated::new(
             Box::new(crate::Zupt::default()),
             Some(RobustSpec { method: RobustMethod::Igg3, k0: None, k1: None }),
-            Some(AdaptiveSpec { method, window: Some(8).filter(|_| method == AdaptiveMethod::Iae), forgetting: None, bounds: None }),
+            Some(AdaptiveSpec {
+                method,
+                window: Some(8).filter(|_| method == AdaptiveMethod::Iae),
+                forgetting: None,
+                bounds: None,
+            }),
         );
         d.reset_runtime();
         assert_eq!(d.dim(), m);
