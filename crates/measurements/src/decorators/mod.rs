@@ -426,10 +426,11 @@ mod tests {
         let text = "measurements:\n  - gnss_position: { gate_probability: 0.999 }\n    nhc: {}\n";
         let e = yaml_serde::from_str::<List>(text).err().unwrap();
         assert!(e.to_string().contains("one measurement"), "{e}");
-        // An error inside the plug-in's own value keeps its line.
+        // An error inside the plug-in's own value keeps its line in the message (the outer
+        // location is the entry's).
         let text = "measurements:\n  - gnss_position:\n      gate_probability: 0.999\n      bogus: 1\n    robust: { method: igg3 }\n";
         let e = yaml_serde::from_str::<List>(text).err().unwrap();
-        assert_eq!(e.location().map(|l| l.line()), Some(4), "{e}");
+        assert!(e.to_string().contains("bogus") && e.to_string().contains("line 4"), "{e}");
     }
 
     /// The Jacobian check of every registered plug-in, decorated: unchanged (the decorators
