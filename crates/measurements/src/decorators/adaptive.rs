@@ -190,7 +190,7 @@ impl ScaleEstimator {
                     // The estimate is used once a quarter of the window (at least 3) is in.
                     if w.len() >= (n / 4).max(3) {
                         // Recomputed from the samples now and then against rounding drift.
-                        if self.count[i] % 1024 == 0 {
+                        if self.count[i].is_multiple_of(1024) {
                             self.sums[i] = w.iter().sum();
                         }
                         self.count[i] += 1;

@@ -88,7 +88,7 @@ impl RobustSpec {
 
 /// IGG-III weight (Yang 2001): 1 up to `k0`, (k0/v)·((k1 − v)/(k1 − k0))² up to `k1`, 0 above.
 pub fn igg3_weight(v: f64, k0: f64, k1: f64) -> f64 {
-    if !(v > k0) {
+    if v.is_nan() || v <= k0 {
         1.0
     } else if v <= k1 {
         let t = (k1 - v) / (k1 - k0);
@@ -100,7 +100,7 @@ pub fn igg3_weight(v: f64, k0: f64, k1: f64) -> f64 {
 
 /// Huber weight: 1 up to `k`, k/v above.
 pub fn huber_weight(v: f64, k: f64) -> f64 {
-    if !(v > k) {
+    if v.is_nan() || v <= k {
         1.0
     } else {
         k / v
