@@ -440,6 +440,7 @@ fn run_into(
     let data = SensorData { gnss, speed, sources: crate::named_sources::read_named_sources(l)? };
     let time_base = measurements::TimeBase { start_s: t0, end_s: end.is_finite().then_some(end) };
     let mut attach_ctx = measurements::AttachContext::new(&data, l.base_dir(), time_base);
+    let noise_logs = crate::adaptive_noise::logs_of(&plugins);
     for (k, mut m) in plugins.into_iter().enumerate() {
         m.attach_in(&mut attach_ctx).map_err(|e| l.invalid(&format!("measurements[{k}]"), e.to_string()))?;
         filter.add_measurement(m)?;
@@ -685,6 +686,11 @@ fn run_into(
             .filter_map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
             .chain(std::iter::once(SUMMARY_FILE_NAME.to_string()))
             .collect();
+    }
+    if let Some(d) = &write_dir {
+        if crate::adaptive_noise::write(d, &noise_logs)?.is_some() {
+            summary.output_files.push(crate::adaptive_noise::FILE_NAME.to_string());
+        }
     }
     Ok(summary)
 }
