@@ -1,0 +1,320 @@
+//! [`RtsRecorder`]: the forward pass's observer. It keeps what the backward pass of
+//! [`crate::rts`] needs, at the filter's *update epochs* only (the epochs where at least one
+//! measurement update was applied), and the forward full-rate solution for the smoothed outputs
+//! between them.
+//!
+//! ## What happens between two update epochs, as the observer sees it
+//!
+//! Within one [`Filter::step`](estimator_core::Filter::step) the filter propagates over one or
+//! more intervals (`on_propagate`: Φ_i, x⁻ and P⁻ after the interval) and, at an interval's end,
+//! runs the updates of every measurement there (`on_update`: x⁺, P⁺ after each). Several
+//! updates at one epoch (GNSS position and velocity, NHC, odometer …) form one update epoch:
+//! x⁻/P⁻ are those before its first applied update, x⁺/P⁺ those after its last. The epoch is
+//! closed by the next propagation or inflation. Between two epochs k and k+1:
+//!
+//! - Φ_{k+1,k} = Φ_m ⋯ Φ_1, the product of the intervals' Φ (the true linearised transition of
+//!   δx, not the first-order sum the filter uses for P with `covariance_every` > 1);
+//! - P⁻_{k+1} is the last covariance the filter reported before the first update of k+1: after
+//!   the last propagation, after a deferred prediction, or after an inflation
+//!   (`on_inflation`, e.g. the variance of an IMU dropout). An inflation or a re-acquisition's
+//!   ΔP is extra process noise: it is in P⁻_{k+1} and so in the gain C_k. The process noise Q
+//!   itself is never needed: RTS uses only P⁺_k, Φ and P⁻_{k+1} = Φ P⁺_k Φᵀ + Q_{k+1,k}.
+//! - The injection x⁺ = x⁻ ⊕ δx and the reset δx ← 0 after each update (reset Jacobian taken as
+//!   identity by the filter) need no modelling here: the backward pass differences nominal
+//!   states (x_s ⊖ x⁻), see [`crate::rts`].
+//! - Not seen: [`Filter::reset_components`](estimator_core::Filter::reset_components) (a
+//!   re-anchoring after an IMU dropout) does not notify observers. Its effect reaches P⁻ at the
+//!   next propagation, but Φ does not express it; the gain then assumes a wrong cross
+//!   covariance, which the disagreement check of [`crate::rts`] catches.
+//!
+//! ## Storage
+//!
+//! A nominal state `S` is not stored in the records: the recorder keeps an *anchor* state
+//! (a clone of x⁻, renewed every [`SmootherOptions::anchor_every`] epochs, at a propagation)
+//! and stores each state as its difference from the current anchor, d = x ⊖ a, an n-vector;
+//! a ⊕ d restores it (exactly, up to rounding, where the retraction is invertible, e.g. an
+//! attitude difference below π). One epoch record is then
+//! `[t, anchor, x⁻ ⊖ a, x⁺ ⊖ a, Φ_{k,k−1}, P⁻_k packed, P⁺_k packed]`, 2 + 2n + n² + n(n+1) values
+//! (9.8 KB for n = 24), and one full-rate record `[t, anchor, k, at_epoch, x ⊖ a, σ]`. Both go
+//! to [`RecordStore`]s that keep [`SmootherOptions::memory_bytes`] in memory and spill the
+//! rest to a temporary file, so memory stays bounded whatever the drive's length.
+
+use crate::store::{RecordStore, DEFAULT_MEMORY_BYTES};
+use crate::{pack, packed_len, ErrorState, SmootherError};
+use estimator_core::observer::{DeferredPrediction, Inflation, Propagation, StepEnd, Update};
+use estimator_core::{FilterObserver, StateLayout};
+use nalgebra::DMatrix;
+
+/// Options of the smoother.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SmootherOptions {
+    /// Record the forward solution at every step end, for full-rate smoothed outputs.
+    pub full_rate: bool,
+    /// Memory kept by each record store before it spills to a temporary file (bytes).
+    pub memory_bytes: usize,
+    /// A new anchor state every this many update epochs.
+    pub anchor_every: usize,
+    /// An epoch whose smoothed correction exceeds this many forward σ on any component falls
+    /// back to the forward solution ([`crate::rts`]).
+    pub disagreement_sigma: f64,
+}
+
+impl Default for SmootherOptions {
+    fn default() -> Self {
+        Self {
+            full_rate: true,
+            memory_bytes: DEFAULT_MEMORY_BYTES,
+            anchor_every: 64,
+            disagreement_sigma: 8.0,
+        }
+    }
+}
+
+/// Offsets in one epoch record.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct EpochLayout {
+    pub n: usize,
+}
+
+impl EpochLayout {
+    pub fn len(self) -> usize {
+        2 + 2 * self.n + self.n * self.n + 2 * packed_len(self.n)
+    }
+    pub fn dminus(self) -> std::ops::Range<usize> {
+        2..2 + self.n
+    }
+    pub fn dplus(self) -> std::ops::Range<usize> {
+        2 + self.n..2 + 2 * self.n
+    }
+    pub fn phi(self) -> std::ops::Range<usize> {
+        let s = 2 + 2 * self.n;
+        s..s + self.n * self.n
+    }
+    pub fn pminus(self) -> std::ops::Range<usize> {
+        let s = 2 + 2 * self.n + self.n * self.n;
+        s..s + packed_len(self.n)
+    }
+    pub fn pplus(self) -> std::ops::Range<usize> {
+        let s = 2 + 2 * self.n + self.n * self.n + packed_len(self.n);
+        s..s + packed_len(self.n)
+    }
+    /// Full-rate record length: t, anchor, k, at_epoch, d (n), σ (n).
+    pub fn full_len(self) -> usize {
+        4 + 2 * self.n
+    }
+}
+
+/// The forward pass's observer (module docs).
+pub struct RtsRecorder<S> {
+    pub(crate) layout: StateLayout,
+    pub(crate) el: EpochLayout,
+    pub(crate) options: SmootherOptions,
+    pub(crate) anchors: Vec<S>,
+    pub(crate) epochs: RecordStore,
+    pub(crate) full: RecordStore,
+    /// Φ product since the last closed epoch, and a product buffer.
+    phi_acc: DMatrix<f64>,
+    phi_tmp: DMatrix<f64>,
+    /// The last covariance reported by the filter.
+    last_cov: DMatrix<f64>,
+    /// x⁻ ⊖ anchor after the last propagation.
+    dminus_last: Vec<f64>,
+    /// The epoch being built (open between its first applied update and the next propagation).
+    open: bool,
+    record: Vec<f64>,
+    full_record: Vec<f64>,
+    epochs_since_anchor: usize,
+    pub(crate) error: Option<SmootherError>,
+    /// Updates applied that the recorder could not represent exactly (a re-acquisition's ΔP
+    /// after an earlier update of the same epoch).
+    pub(crate) unmodelled_inflations: u64,
+}
+
+impl<S: ErrorState + Clone + 'static> RtsRecorder<S> {
+    /// A recorder for a filter over `layout` starting at `t0_s` with state `x0` and covariance
+    /// `p0` (the initial epoch is the first smoothed epoch).
+    pub fn new(layout: &StateLayout, x0: &S, p0: &DMatrix<f64>, t0_s: f64, options: SmootherOptions) -> Self {
+        let n = layout.dim();
+        let el = EpochLayout { n };
+        let mut r = Self {
+            layout: layout.clone(),
+            el,
+            options,
+            anchors: vec![x0.clone()],
+            epochs: RecordStore::new(el.len(), options.memory_bytes),
+            full: RecordStore::new(el.full_len(), options.memory_bytes),
+            phi_acc: DMatrix::identity(n, n),
+            phi_tmp: DMatrix::zeros(n, n),
+            last_cov: p0.clone(),
+            dminus_last: vec![0.0; n],
+            open: false,
+            record: vec![0.0; el.len()],
+            full_record: vec![0.0; el.full_len()],
+            epochs_since_anchor: 0,
+            error: None,
+            unmodelled_inflations: 0,
+        };
+        // The initial epoch: x⁻ = x⁺ = x0, P⁻ = P⁺ = P0, Φ = I.
+        r.open_epoch(t0_s);
+        r.close_epoch();
+        r
+    }
+
+    /// Update epochs recorded so far (the initial epoch included).
+    pub fn epochs(&self) -> usize {
+        self.epochs.len() + usize::from(self.open)
+    }
+
+    /// Full-rate samples recorded so far.
+    pub fn samples(&self) -> usize {
+        self.full.len()
+    }
+
+    fn anchor_index(&self) -> f64 {
+        (self.anchors.len() - 1) as f64
+    }
+
+    /// Starts the epoch record at `t_s` from the state before its first update.
+    fn open_epoch(&mut self, t_s: f64) {
+        let el = self.el;
+        self.record[0] = t_s;
+        self.record[1] = self.anchor_index();
+        self.record[el.dminus()].copy_from_slice(&self.dminus_last);
+        self.record[el.dplus()].copy_from_slice(&self.dminus_last);
+        self.record[el.phi()].copy_from_slice(self.phi_acc.as_slice());
+        pack(&self.last_cov, &mut self.record[el.pminus()]);
+        self.open = true;
+    }
+
+    /// Completes the open epoch with P⁺ (the last covariance) and stores it.
+    fn close_epoch(&mut self) {
+        if !self.open {
+            return;
+        }
+        let el = self.el;
+        pack(&self.last_cov, &mut self.record[el.pplus()]);
+        if let Err(e) = self.epochs.push(&self.record) {
+            self.error.get_or_insert(e);
+        }
+        self.open = false;
+        self.phi_acc.fill_with_identity();
+        self.epochs_since_anchor += 1;
+    }
+}
+
+impl<S: ErrorState + Clone + 'static> FilterObserver<S> for RtsRecorder<S> {
+    fn on_propagate(&mut self, p: &Propagation<'_, S>) {
+        self.close_epoch();
+        if self.epochs_since_anchor >= self.options.anchor_every {
+            self.anchors.push(p.state.clone());
+            self.epochs_since_anchor = 0;
+        }
+        self.phi_tmp.gemm(1.0, &p.transition.phi, &self.phi_acc, 0.0);
+        std::mem::swap(&mut self.phi_tmp, &mut self.phi_acc);
+        if let Some(c) = p.covariance {
+            self.last_cov.copy_from(c);
+        }
+        if let Some(a) = self.anchors.last() {
+            p.state.difference(&self.layout, a, &mut self.dminus_last);
+        }
+    }
+
+    fn on_deferred_prediction(&mut self, d: &DeferredPrediction<'_>) {
+        self.last_cov.copy_from(d.covariance);
+    }
+
+    fn on_update(&mut self, u: &Update<'_, S>) {
+        if !u.gate.accepted {
+            return;
+        }
+        if !self.open {
+            self.open_epoch(u.t_s);
+            if let Some(dp) = u.inflation {
+                // The re-acquisition's ΔP is part of P⁻ (extra process noise).
+                let mut pm = self.last_cov.clone();
+                for (a, &ia) in u.columns.iter().enumerate() {
+                    for (b, &ib) in u.columns.iter().enumerate() {
+                        pm[(ia, ib)] += dp[(a, b)];
+                    }
+                }
+                let el = self.el;
+                pack(&pm, &mut self.record[el.pminus()]);
+            }
+        } else if u.inflation.is_some() {
+            self.unmodelled_inflations += 1;
+        }
+        self.last_cov.copy_from(u.covariance);
+        let el = self.el;
+        if let Some(a) = self.anchors.last() {
+            u.state.difference(&self.layout, a, &mut self.record[el.dplus()]);
+        }
+    }
+
+    fn on_inflation(&mut self, i: &Inflation<'_>) {
+        self.close_epoch();
+        self.last_cov.copy_from(i.covariance);
+    }
+
+    fn on_step_end(&mut self, e: &StepEnd<'_, S>) {
+        if !self.options.full_rate {
+            return;
+        }
+        let n = self.el.n;
+        let f = &mut self.full_record;
+        f[0] = e.t_s;
+        f[1] = (self.anchors.len() - 1) as f64;
+        // The epoch at or before this sample: the open one (its index is the next record's).
+        f[2] = if self.open { self.epochs.len() as f64 } else { (self.epochs.len() - 1) as f64 };
+        f[3] = if self.open { 1.0 } else { 0.0 };
+        if let Some(a) = self.anchors.last() {
+            e.state.difference(&self.layout, a, &mut f[4..4 + n]);
+        }
+        for i in 0..n {
+            f[4 + n + i] = e.covariance[(i, i)].max(0.0).sqrt();
+        }
+        if let Err(err) = self.full.push(&self.full_record) {
+            self.error.get_or_insert(err);
+        }
+    }
+}
+
+/// Takes the first [`RtsRecorder<S>`] out of `observers` (as the filter's
+/// `take_observers` gives them back) and returns it with the others.
+pub fn take_recorder<S: ErrorState + Clone + 'static>(
+    observers: Vec<Box<dyn FilterObserver<S>>>,
+) -> (Option<RtsRecorder<S>>, Vec<Box<dyn FilterObserver<S>>>) {
+    let mut found = None;
+    let mut rest = Vec::with_capacity(observers.len());
+    for o in observers {
+        let is_recorder = {
+            let any: &dyn std::any::Any = o.as_ref();
+            any.is::<RtsRecorder<S>>()
+        };
+        if is_recorder && found.is_none() {
+            let any: Box<dyn std::any::Any> = o;
+            if let Ok(r) = any.downcast::<RtsRecorder<S>>() {
+                found = Some(*r);
+            }
+        } else {
+            rest.push(o);
+        }
+    }
+    (found, rest)
+}
+
+impl<S> RtsRecorder<S> {
+    /// Closes the last open epoch and flushes the stores (called by [`crate::rts`]).
+    pub(crate) fn finish_recording(&mut self) -> Result<(), SmootherError> {
+        if self.open {
+            let el = self.el;
+            pack(&self.last_cov, &mut self.record[el.pplus()]);
+            self.epochs.push(&self.record)?;
+            self.open = false;
+        }
+        if let Some(e) = self.error.take() {
+            return Err(e);
+        }
+        self.epochs.flush()?;
+        self.full.flush()
+    }
+}

@@ -1,0 +1,332 @@
+//! The smoother on a linear model through estimator-core: a 1-D constant-velocity target
+//! (state [p, v], textbook discrete Q_d, Bar-Shalom et al. 2001 §6.2.2) with a position fix
+//! every 10 ticks of 0.1 s and a 20 s outage. Checks (1) the update epochs against a textbook
+//! dense RTS run on the same data, (2) a Monte Carlo of the smoothed NEES at the update epochs
+//! inside its two-sided 95 % χ² bounds, and (3) the full-rate outputs (interpolated corrections)
+//! against the truth: RMS below the forward one and ≥ 99 % inside 3σ.
+
+use estimator_core::observer::StepEnd;
+use estimator_core::{
+    chi2, BlockId, Discretisation, ErrorState, Filter, FilterObserver, FilterOptions, IntervalInput,
+    Linearization, Measurement, MeasurementError, ProcessError, ProcessModel, StateLayout, Transition,
+};
+use nalgebra::{DMatrix, DVector, Matrix2, Vector2};
+use smoother::{take_recorder, RtsRecorder, SmootherOptions};
+
+const DT_S: f64 = 0.1;
+const Q_TILDE: f64 = 0.05;
+const SIGMA_POS_M: f64 = 1.0;
+const TICKS: usize = 600;
+const FIX_EVERY: usize = 10;
+/// No fix for ticks in this range (20 s).
+const OUTAGE: std::ops::Range<usize> = 250..450;
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Cv(Vector2<f64>);
+
+impl ErrorState for Cv {
+    fn inject(&mut self, _l: &StateLayout, dx: &[f64]) {
+        self.0 += Vector2::from_column_slice(dx);
+    }
+    fn difference(&self, _l: &StateLayout, other: &Self, out: &mut [f64]) {
+        out.copy_from_slice((self.0 - other.0).as_slice());
+    }
+    fn check_finite(&self) -> Result<(), String> {
+        self.0.iter().all(|v| v.is_finite()).then_some(()).ok_or_else(|| "cv".into())
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Tick(f64, f64);
+
+impl IntervalInput for Tick {
+    fn end_time(&self) -> f64 {
+        self.1
+    }
+    fn start_time(&self) -> f64 {
+        self.0
+    }
+    fn split_at(&self, t: f64) -> (Self, Self) {
+        (Tick(self.0, t), Tick(t, self.1))
+    }
+}
+
+fn phi(dt: f64) -> Matrix2<f64> {
+    Matrix2::new(1.0, dt, 0.0, 1.0)
+}
+
+fn qd(dt: f64) -> Matrix2<f64> {
+    Q_TILDE * Matrix2::new(dt.powi(3) / 3.0, dt * dt / 2.0, dt * dt / 2.0, dt)
+}
+
+struct Process;
+
+impl ProcessModel<Cv> for Process {
+    type Input = Tick;
+    fn propagate(&mut self, x: &mut Cv, u: &Tick, out: &mut Transition) -> Result<(), ProcessError> {
+        let dt = u.1 - u.0;
+        x.0 = phi(dt) * x.0;
+        out.phi.copy_from(&phi(dt));
+        out.q.copy_from(&qd(dt));
+        out.dt_s = dt;
+        out.discretisation = Discretisation::Discrete;
+        Ok(())
+    }
+}
+
+struct Fix {
+    data: Vec<(f64, f64)>,
+    next: usize,
+    z: f64,
+    blocks: Vec<BlockId>,
+}
+
+impl Measurement<Cv> for Fix {
+    fn name(&self) -> &str {
+        "fix"
+    }
+    fn dim(&self) -> usize {
+        1
+    }
+    fn bind(&mut self, layout: &StateLayout) -> Result<(), MeasurementError> {
+        self.blocks = vec![layout.require("cv")?];
+        Ok(())
+    }
+    fn blocks(&self) -> &[BlockId] {
+        &self.blocks
+    }
+    fn next_time(&self) -> Option<f64> {
+        self.data.get(self.next).map(|d| d.0)
+    }
+    fn prepare(&mut self, t: f64, tol: f64, _x: &Cv) -> bool {
+        match self.data.get(self.next) {
+            Some(&(td, z)) if (td - t).abs() <= tol => {
+                self.z = z;
+                self.next += 1;
+                true
+            }
+            _ => false,
+        }
+    }
+    fn linearize(&self, x: &Cv, lin: &mut Linearization) -> Result<(), MeasurementError> {
+        lin.residual[0] = self.z - x.0[0];
+        lin.h.fill(0.0);
+        lin.h[(0, 0)] = 1.0;
+        lin.set_r_diagonal(&[SIGMA_POS_M]);
+        Ok(())
+    }
+}
+
+/// Forward state and P at every step end (for the forward score).
+#[derive(Default)]
+struct Forward(Vec<(Vector2<f64>, f64)>);
+
+impl FilterObserver<Cv> for Forward {
+    fn on_step_end(&mut self, e: &StepEnd<'_, Cv>) {
+        self.0.push((e.state.0, e.covariance[(0, 0)].sqrt()));
+    }
+}
+
+struct Rng(u64);
+
+impl Rng {
+    fn uniform(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^= z >> 31;
+        ((z >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+    }
+    fn normal(&mut self) -> f64 {
+        let (u, v) = (self.uniform(), self.uniform());
+        (-2.0 * u.ln()).sqrt() * (2.0 * std::f64::consts::PI * v).cos()
+    }
+}
+
+struct Drive {
+    truth: Vec<Vector2<f64>>, // at tick k = 0..=TICKS
+    fixes: Vec<(f64, f64)>,
+    x0: Vector2<f64>,
+    p0: Matrix2<f64>,
+}
+
+fn simulate(seed: u64) -> Drive {
+    let mut rng = Rng(seed.wrapping_mul(0x2545_F491_4F6C_DD1D) ^ 0xabcdef);
+    let l = qd(DT_S).cholesky().map(|c| c.l()).unwrap_or_else(Matrix2::zeros);
+    let p0 = Matrix2::new(25.0, 0.0, 0.0, 1.0);
+    let mut x = Vector2::new(0.0, 10.0);
+    let x0 = x + Vector2::new(5.0 * rng.normal(), rng.normal());
+    let mut truth = vec![x];
+    let mut fixes = Vec::new();
+    for k in 1..=TICKS {
+        x = phi(DT_S) * x + l * Vector2::new(rng.normal(), rng.normal());
+        truth.push(x);
+        if k % FIX_EVERY == 0 && !OUTAGE.contains(&k) {
+            fixes.push((k as f64 * DT_S, x[0] + SIGMA_POS_M * rng.normal()));
+        }
+    }
+    Drive { truth, fixes, x0, p0 }
+}
+
+struct Smoothed {
+    /// (tick, x_s, P_s) at the update epochs, in time order.
+    epochs: Vec<(usize, Vector2<f64>, Matrix2<f64>)>,
+    /// Full-rate smoothed (x, σ_p) per step end, and forward.
+    full: Vec<(Vector2<f64>, f64)>,
+    forward: Vec<(Vector2<f64>, f64)>,
+    fallbacks: usize,
+}
+
+fn run(d: &Drive, memory_bytes: usize) -> Smoothed {
+    let mut layout = StateLayout::new();
+    layout.add("cv", 2).unwrap();
+    let p0 = DMatrix::from_column_slice(2, 2, d.p0.as_slice());
+    let x0 = Cv(d.x0);
+    let mut f = Filter::new(layout.clone(), x0, Process, p0.clone(), 0.0, FilterOptions::default()).unwrap();
+    f.add_measurement(Box::new(Fix { data: d.fixes.clone(), next: 0, z: 0.0, blocks: Vec::new() })).unwrap();
+    let opts = SmootherOptions { memory_bytes, ..SmootherOptions::default() };
+    f.add_observer(Box::new(RtsRecorder::new(&layout, &x0, &p0, 0.0, opts)));
+    f.add_observer(Box::new(Forward::default()));
+    for k in 1..=TICKS {
+        f.step(&Tick((k - 1) as f64 * DT_S, k as f64 * DT_S)).unwrap();
+    }
+    let forward = f.observer::<Forward>().unwrap().0.clone();
+    let (rec, _) = take_recorder::<Cv>(f.take_observers());
+    let mut epochs = Vec::new();
+    let mut run = rec
+        .unwrap()
+        .smooth(|e| {
+            let tick = (e.t_s / DT_S).round() as usize;
+            epochs.push((tick, e.state.0, Matrix2::from_column_slice(e.covariance.as_slice())));
+        })
+        .unwrap();
+    epochs.reverse();
+    let mut full = Vec::new();
+    run.for_each_output(|s| {
+        full.push((s.state.0, s.sigma[0]));
+        Ok::<(), String>(())
+    })
+    .unwrap();
+    Smoothed {
+        epochs,
+        full,
+        forward,
+        fallbacks: run.report.disagreement_fallbacks + run.report.covariance_fallbacks,
+    }
+}
+
+/// Textbook KF + RTS at every tick (Särkkä 2013, Theorem 8.2), dense.
+fn textbook(d: &Drive) -> Vec<(Vector2<f64>, Matrix2<f64>)> {
+    let (f, q) = (phi(DT_S), qd(DT_S));
+    let h = nalgebra::RowVector2::new(1.0, 0.0);
+    let mut x = d.x0;
+    let mut p = d.p0;
+    let mut pred = vec![(x, p)];
+    let mut filt = vec![(x, p)];
+    let mut fi = 0;
+    for k in 1..=TICKS {
+        x = f * x;
+        p = f * p * f.transpose() + q;
+        pred.push((x, p));
+        if fi < d.fixes.len() && ((d.fixes[fi].0 / DT_S).round() as usize) == k {
+            let s = (h * p * h.transpose())[0] + SIGMA_POS_M * SIGMA_POS_M;
+            let kk = p * h.transpose() / s;
+            x += kk * (d.fixes[fi].1 - (h * x)[0]);
+            p = (Matrix2::identity() - kk * h) * p;
+            fi += 1;
+        }
+        filt.push((x, p));
+    }
+    let mut out = vec![(Vector2::zeros(), Matrix2::zeros()); TICKS + 1];
+    out[TICKS] = filt[TICKS];
+    for k in (0..TICKS).rev() {
+        let c = filt[k].1 * f.transpose() * pred[k + 1].1.try_inverse().unwrap();
+        let xs = filt[k].0 + c * (out[k + 1].0 - pred[k + 1].0);
+        let ps = filt[k].1 + c * (out[k + 1].1 - pred[k + 1].1) * c.transpose();
+        out[k] = (xs, ps);
+    }
+    out
+}
+
+#[test]
+fn update_epochs_equal_the_textbook_rts_in_memory_and_spilled() {
+    let d = simulate(7);
+    let tb = textbook(&d);
+    // 4 KiB of memory: the epoch and full-rate records spill to the temporary file.
+    for memory in [8 << 20, 4096] {
+        let s = run(&d, memory);
+        assert_eq!(s.epochs.len(), d.fixes.len() + 1, "the initial epoch and one per fix");
+        assert_eq!(s.fallbacks, 0);
+        for (tick, xs, ps) in &s.epochs {
+            let (x, p) = &tb[*tick];
+            assert!((xs - x).norm() < 1e-8 * (1.0 + x.norm()), "tick {tick}: {xs} vs {x}");
+            assert!((ps - p).norm() < 1e-8 * p.norm(), "tick {tick}: {ps} vs {p}");
+        }
+        // Full rate: exact at the epochs; between them the interpolated correction is off the
+        // exact RTS by the curvature of the error growth (module docs of `smoother::rts`):
+        // small over one fix interval (1 s), up to about one σ inside the 20 s outage.
+        assert_eq!(s.full.len(), TICKS);
+        let (mut worst_fix, mut worst_outage): (f64, f64) = (0.0, 0.0);
+        for k in 1..=TICKS {
+            let (xs, _) = s.full[k - 1];
+            let (x, p) = tb[k];
+            let off = (xs[0] - x[0]).abs() / p[(0, 0)].sqrt();
+            if k % FIX_EVERY == 0 && !OUTAGE.contains(&k) {
+                assert!(off < 1e-6, "tick {k} is an epoch: {off} σ");
+            }
+            if (OUTAGE.start - FIX_EVERY..OUTAGE.end + FIX_EVERY).contains(&k) {
+                worst_outage = worst_outage.max(off);
+            } else {
+                worst_fix = worst_fix.max(off);
+            }
+        }
+        println!("interpolation off the exact RTS: {worst_fix:.3} σ between fixes, {worst_outage:.3} σ in the outage");
+        assert!(worst_fix < 0.1, "between fixes: {worst_fix:.3} σ");
+        assert!(worst_outage < 1.5, "in the outage: {worst_outage:.3} σ");
+    }
+}
+
+#[test]
+fn monte_carlo_smoothed_nees_is_inside_its_chi2_bounds() {
+    const RUNS: usize = 100;
+    let mut nees_sum = 0.0;
+    let mut count = 0usize;
+    let (mut inside, mut total) = (0usize, 0usize);
+    let (mut se_s, mut se_f) = (0.0, 0.0);
+    for seed in 0..RUNS as u64 {
+        let d = simulate(seed + 100);
+        let s = run(&d, 8 << 20);
+        for (tick, xs, ps) in &s.epochs {
+            let e = d.truth[*tick] - xs;
+            let ed = DVector::from_column_slice(e.as_slice());
+            let pd = DMatrix::from_column_slice(2, 2, ps.as_slice());
+            let nees = pd.cholesky().map(|c| ed.dot(&c.solve(&ed))).unwrap();
+            nees_sum += nees;
+            count += 1;
+        }
+        for k in 1..=TICKS {
+            let (xs, sig) = s.full[k - 1];
+            let (xf, _) = s.forward[k - 1];
+            let t = d.truth[k];
+            inside += usize::from((xs[0] - t[0]).abs() <= 3.0 * sig);
+            total += 1;
+            se_s += (xs[0] - t[0]).powi(2);
+            se_f += (xf[0] - t[0]).powi(2);
+        }
+    }
+    // ANEES over `count` epochs of 2 dof: two-sided 95 % bounds of χ²_{2·count}/count.
+    let anees = nees_sum / count as f64;
+    let lo = chi2::quantile(0.025, 2 * count) / count as f64;
+    let hi = chi2::quantile(0.975, 2 * count) / count as f64;
+    println!("smoothed ANEES {anees:.3} in [{lo:.3}, {hi:.3}] over {count} epochs");
+    assert!(anees > lo && anees < hi, "ANEES {anees:.3} outside [{lo:.3}, {hi:.3}]");
+    let share = inside as f64 / total as f64;
+    let (rms_s, rms_f) = ((se_s / total as f64).sqrt(), (se_f / total as f64).sqrt());
+    println!(
+        "full rate: {:.2} % inside 3σ, RMS smoothed {rms_s:.3} m vs forward {rms_f:.3} m",
+        100.0 * share
+    );
+    assert!(share >= 0.99, "{:.2} % inside 3σ", 100.0 * share);
+    assert!(rms_s < 0.7 * rms_f, "smoothed RMS {rms_s:.3} m vs forward {rms_f:.3} m");
+}
