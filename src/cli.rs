@@ -47,6 +47,10 @@ enum Command {
         /// overriding the scenario's `gnss_outages`.
         #[arg(long, value_name = "FIRST,PERIOD,DURATION")]
         gnss_outages: Option<String>,
+        /// Smooth the run (RTS, as `smoother: { method: rts }` in the scenario): writes
+        /// solution_smoothed.nav and solution_smoothed_std.txt and scores them.
+        #[arg(long)]
+        smooth: bool,
     },
     /// Score a solution (KF-GINS .nav layout) against a reference trajectory.
     Eval {
@@ -138,12 +142,16 @@ fn dispatch(cli: Cli) -> Result<(), ScenarioError> {
     }
     match cli.command {
         None => default_run(cli.allow_degraded),
-        Some(Command::Run { file, out, gnss_outages }) => {
+        Some(Command::Run { file, out, gnss_outages, smooth }) => {
             let outages = gnss_outages
                 .map(|s| scenarios::outages::OutageSchedule::parse_cli(&s))
                 .transpose()
                 .map_err(ScenarioError::Other)?;
-            let (loaded, warnings) = load_any(&file)?;
+            let (mut loaded, warnings) = load_any(&file)?;
+            if smooth {
+                loaded.scenario.smoother =
+                    Some(scenarios::schema::SmootherConfig { method: scenarios::schema::SmootherMethod::Rts });
+            }
             let summary = run_with_progress(&loaded, out, outages, &warnings)?;
             print_summary(&summary);
             exit_policy(&summary, cli.allow_degraded)
@@ -377,6 +385,9 @@ fn print_summary(s: &RunSummary) {
     if let Some(n) = &s.navfuse {
         rows.push(("navfuse", n));
     }
+    if let Some(n) = s.smoothed.as_ref().and_then(|m| m.navfuse.as_ref()) {
+        rows.push(("navfuse smoothed", n));
+    }
     if !rows.is_empty() {
         println!();
         print!("{}", comparison_table(&rows));
@@ -395,6 +406,9 @@ fn print_summary(s: &RunSummary) {
                 );
             }
         }
+    }
+    if let Some(sm) = &s.smoothed {
+        print!("{}", navfuse::scenarios::smoothing::table_lines(sm));
     }
     print!("\n{}", s.integrity.table_lines());
     if let Some(d) = &s.output_dir {

@@ -96,6 +96,7 @@ pub fn scenario_from_kfgins(cfg: &KfginsConfig, config_path: &Path) -> Scenario 
             csv: false,
             imu_errors: true,
         },
+        smoother: None,
     }
 }
 

@@ -27,6 +27,7 @@ pub mod readers;
 pub mod run;
 pub mod schema;
 pub mod simulate;
+pub mod smoothing;
 pub mod static_gate;
 pub mod streams;
 pub mod study;

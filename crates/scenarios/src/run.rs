@@ -103,6 +103,9 @@ pub struct RunSummary {
     /// `summary.json` when no plug-in reports anything).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub plugin_reports: Vec<PluginReport>,
+    /// The smoothed solution's scores, when smoothing is on ([`crate::smoothing`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub smoothed: Option<crate::smoothing::SmoothedSummary>,
 }
 
 /// One plug-in's end-of-run report.
@@ -230,7 +233,7 @@ fn initial_covariance(
     p
 }
 
-fn extra_values_into(x: &InsState, out: &mut Vec<f64>) {
+pub(crate) fn extra_values_into(x: &InsState, out: &mut Vec<f64>) {
     out.clear();
     let e = &x.imu_errors;
     let b = &x.blocks;
@@ -402,6 +405,9 @@ fn run_into(
         },
     )?;
     observers.into_iter().for_each(|o| filter.add_observer(o));
+    if crate::smoothing::wanted(sc) {
+        filter.add_observer(crate::smoothing::recorder(&filter));
+    }
     drop(gnss_prefix);
     // GNSS outages: the fixes inside the windows are filtered out of the stream before any
     // measurement sees them. All the fixes are kept only to score the GNSS alone against a
@@ -662,14 +668,27 @@ fn run_into(
             .into_iter()
             .map(|(measurement, report)| PluginReport { measurement, report })
             .collect(),
+        smoothed: None,
     };
-    *observers_back = filter.take_observers();
+    let smooth_ctx = crate::smoothing::SmoothContext {
+        layout: &layout,
+        blocks: &blocks,
+        columns: state_columns(&layout),
+        write_dir: write_dir.as_deref(),
+        gps_week: sc.gps_week,
+        reference: &reference,
+        windows: &windows,
+        every,
+    };
+    let (smoothed, back, smoothed_files) = crate::smoothing::finish(filter.take_observers(), smooth_ctx)?;
+    (*observers_back, summary.smoothed) = (back, smoothed);
     if let Some(w) = writer {
         let paths = w.finish()?;
         summary.output_files = [Some(paths.nav), Some(paths.std), paths.imu_err, paths.csv]
             .into_iter()
             .flatten()
             .filter_map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
+            .chain(smoothed_files)
             .chain(std::iter::once(SUMMARY_FILE_NAME.to_string()))
             .collect();
     }

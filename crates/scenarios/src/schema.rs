@@ -70,6 +70,26 @@ pub struct Scenario {
     /// Outputs.
     #[serde(default)]
     pub output: OutputConfig,
+    /// Post-processing by a smoother (`smoother: { method: rts }`; `navfuse run --smooth`),
+    /// see [`crate::smoothing`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub smoother: Option<SmootherConfig>,
+}
+
+/// The smoother of a scenario.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SmootherConfig {
+    /// The method.
+    pub method: SmootherMethod,
+}
+
+/// Smoothing methods.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SmootherMethod {
+    /// Rauch–Tung–Striebel on the error-state filter (the `smoother` crate).
+    Rts,
 }
 
 /// The data sources of a scenario.

@@ -40,8 +40,15 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 
 /// Every file name a run may write in its output folder (the summary last).
-pub const RUN_OUTPUT_NAMES: [&str; 5] =
-    [NAV_FILE_NAME, STD_FILE_NAME, CSV_FILE_NAME, IMU_ERR_FILE_NAME, SUMMARY_FILE_NAME];
+pub const RUN_OUTPUT_NAMES: [&str; 7] = [
+    NAV_FILE_NAME,
+    STD_FILE_NAME,
+    CSV_FILE_NAME,
+    IMU_ERR_FILE_NAME,
+    crate::smoothing::SMOOTHED_NAV_FILE_NAME,
+    crate::smoothing::SMOOTHED_STD_FILE_NAME,
+    SUMMARY_FILE_NAME,
+];
 
 /// Name of the lock file in an output folder.
 pub const LOCK_FILE_NAME: &str = ".navfuse.lock";
