@@ -57,6 +57,11 @@ pub struct SmootherOptions {
     /// An epoch whose smoothed correction exceeds this many forward σ on any component falls
     /// back to the forward solution ([`crate::rts`]).
     pub disagreement_sigma: f64,
+    /// Longest stretch without an epoch record (s): a step end this long after the last
+    /// update epoch is recorded as an epoch without update (x⁺ = x⁻, P⁺ = P⁻), an exact RTS
+    /// step, so that the full-rate outputs interpolate the correction over at most this span
+    /// (a GNSS outage has no update for a minute; the chord over it would be far off).
+    pub max_epoch_interval_s: f64,
 }
 
 impl Default for SmootherOptions {
@@ -66,6 +71,7 @@ impl Default for SmootherOptions {
             memory_bytes: DEFAULT_MEMORY_BYTES,
             anchor_every: 64,
             disagreement_sigma: 8.0,
+            max_epoch_interval_s: 1.0,
         }
     }
 }
@@ -124,6 +130,7 @@ pub struct RtsRecorder<S> {
     record: Vec<f64>,
     full_record: Vec<f64>,
     epochs_since_anchor: usize,
+    last_epoch_t_s: f64,
     pub(crate) error: Option<SmootherError>,
     /// Updates applied that the recorder could not represent exactly (a re-acquisition's ΔP
     /// after an earlier update of the same epoch).
@@ -151,6 +158,7 @@ impl<S: ErrorState + Clone + 'static> RtsRecorder<S> {
             record: vec![0.0; el.len()],
             full_record: vec![0.0; el.full_len()],
             epochs_since_anchor: 0,
+            last_epoch_t_s: t0_s,
             error: None,
             unmodelled_inflations: 0,
         };
@@ -184,6 +192,7 @@ impl<S: ErrorState + Clone + 'static> RtsRecorder<S> {
         self.record[el.phi()].copy_from_slice(self.phi_acc.as_slice());
         pack(&self.last_cov, &mut self.record[el.pminus()]);
         self.open = true;
+        self.last_epoch_t_s = t_s;
     }
 
     /// Completes the open epoch with P⁺ (the last covariance) and stores it.
@@ -256,6 +265,14 @@ impl<S: ErrorState + Clone + 'static> FilterObserver<S> for RtsRecorder<S> {
     }
 
     fn on_step_end(&mut self, e: &StepEnd<'_, S>) {
+        if !self.open
+            && !e.covariance_pending
+            && e.t_s - self.last_epoch_t_s >= self.options.max_epoch_interval_s - 1e-9
+        {
+            // An epoch without update (closed by the next propagation, P⁺ = P⁻).
+            self.last_cov.copy_from(e.covariance);
+            self.open_epoch(e.t_s);
+        }
         if !self.options.full_rate {
             return;
         }
