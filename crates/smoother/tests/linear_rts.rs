@@ -178,14 +178,14 @@ struct Smoothed {
     fallbacks: usize,
 }
 
-fn run(d: &Drive, memory_bytes: usize) -> Smoothed {
+fn run(d: &Drive, memory_bytes: usize, max_epoch_interval_s: f64) -> Smoothed {
     let mut layout = StateLayout::new();
     layout.add("cv", 2).unwrap();
     let p0 = DMatrix::from_column_slice(2, 2, d.p0.as_slice());
     let x0 = Cv(d.x0);
     let mut f = Filter::new(layout.clone(), x0, Process, p0.clone(), 0.0, FilterOptions::default()).unwrap();
     f.add_measurement(Box::new(Fix { data: d.fixes.clone(), next: 0, z: 0.0, blocks: Vec::new() })).unwrap();
-    let opts = SmootherOptions { memory_bytes, ..SmootherOptions::default() };
+    let opts = SmootherOptions { memory_bytes, max_epoch_interval_s, ..SmootherOptions::default() };
     f.add_observer(Box::new(RtsRecorder::new(&layout, &x0, &p0, 0.0, opts)));
     f.add_observer(Box::new(Forward::default()));
     for k in 1..=TICKS {
@@ -254,9 +254,12 @@ fn update_epochs_equal_the_textbook_rts_in_memory_and_spilled() {
     let d = simulate(7);
     let tb = textbook(&d);
     // 4 KiB of memory: the epoch and full-rate records spill to the temporary file.
-    for memory in [8 << 20, 4096] {
-        let s = run(&d, memory);
-        assert_eq!(s.epochs.len(), d.fixes.len() + 1, "the initial epoch and one per fix");
+    // Without epochs between the updates, and with one at least every second (the default):
+    // within one σ of the exact RTS inside the outage with the chord over 20 s, 0.1 σ with it.
+    for (memory, max_interval, outage_bound) in [(8 << 20, f64::INFINITY, 1.5), (4096, 1.0, 0.1)] {
+        let s = run(&d, memory, max_interval);
+        let expected = if max_interval.is_finite() { TICKS / FIX_EVERY + 1 } else { d.fixes.len() + 1 };
+        assert_eq!(s.epochs.len(), expected, "the initial epoch, one per fix (and per second)");
         assert_eq!(s.fallbacks, 0);
         for (tick, xs, ps) in &s.epochs {
             let (x, p) = &tb[*tick];
@@ -283,7 +286,7 @@ fn update_epochs_equal_the_textbook_rts_in_memory_and_spilled() {
         }
         println!("interpolation off the exact RTS: {worst_fix:.3} σ between fixes, {worst_outage:.3} σ in the outage");
         assert!(worst_fix < 0.1, "between fixes: {worst_fix:.3} σ");
-        assert!(worst_outage < 1.5, "in the outage: {worst_outage:.3} σ");
+        assert!(worst_outage < outage_bound, "in the outage: {worst_outage:.3} σ");
     }
 }
 
@@ -296,7 +299,7 @@ fn monte_carlo_smoothed_nees_is_inside_its_chi2_bounds() {
     let (mut se_s, mut se_f) = (0.0, 0.0);
     for seed in 0..RUNS as u64 {
         let d = simulate(seed + 100);
-        let s = run(&d, 8 << 20);
+        let s = run(&d, 8 << 20, 1.0);
         for (tick, xs, ps) in &s.epochs {
             let e = d.truth[*tick] - xs;
             let ed = DVector::from_column_slice(e.as_slice());
