@@ -1,0 +1,67 @@
+//! The RTS smoother end to end on the project's simulator: the built-in ICM-20602 drive, cut
+//! to its first 600 s and resampled at 50 Hz (a short test; the full 1800 s / 200 Hz figures
+//! are in the smoother's report), GNSS position only, 60 s outages every 180 s. Asserts the
+//! issue's acceptance on it (smoothed mean per-outage drift ≤ 35 % of the forward one, ≥ 99 %
+//! of epochs inside the smoothed 3σ on every position and velocity axis, smoothed RMSE below
+//! the forward one) and that smoothing leaves the forward outputs byte-identical.
+
+use scenarios::outages::OutageSchedule;
+use scenarios::simulate::{simulate, SimulationConfig};
+use scenarios::{load_scenario, RunOptions};
+
+#[test]
+fn smoothed_outage_drift_and_consistency_on_the_simulator() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = SimulationConfig::icm20602_drive_1800s();
+    cfg.imu.rate_hz = 50.0;
+    let out = simulate(&cfg, &dir.path().join("sim")).unwrap();
+    let mut loaded = load_scenario(&out.scenario_path).unwrap();
+    loaded.scenario.time.end_s = Some(cfg.start_sow_s + 600.0);
+    let outages = || Some(OutageSchedule::periodic(120.0, 180.0, 60.0));
+    let forward_dir = dir.path().join("forward");
+    let forward = scenarios::run(
+        &loaded,
+        RunOptions { out_dir: Some(forward_dir.clone()), gnss_outages: outages(), ..Default::default() },
+    )
+    .unwrap();
+    assert!(forward.smoothed.is_none());
+    let text = std::fs::read_to_string(forward_dir.join("summary.json")).unwrap();
+    assert!(!text.contains("\"smoothed\""), "no smoothed key without smoothing");
+    assert!(!forward_dir.join("solution_smoothed.nav").exists());
+
+    loaded.scenario.smoother =
+        Some(scenarios::schema::SmootherConfig { method: scenarios::schema::SmootherMethod::Rts });
+    let smoothed_dir = dir.path().join("smoothed");
+    let s = scenarios::run(
+        &loaded,
+        RunOptions { out_dir: Some(smoothed_dir.clone()), gnss_outages: outages(), ..Default::default() },
+    )
+    .unwrap();
+    // The forward outputs are those of the run without smoothing.
+    for f in ["solution.nav", "solution_std.txt"] {
+        assert_eq!(
+            std::fs::read(forward_dir.join(f)).unwrap(),
+            std::fs::read(smoothed_dir.join(f)).unwrap(),
+            "{f} changed by smoothing"
+        );
+    }
+    let lines = |f: &str| std::fs::read_to_string(smoothed_dir.join(f)).unwrap().lines().count();
+    assert_eq!(lines("solution_smoothed.nav"), lines("solution.nav"));
+    assert_eq!(lines("solution_smoothed_std.txt"), lines("solution_std.txt"));
+
+    let sm = s.smoothed.as_ref().unwrap();
+    assert_eq!(sm.smoother.disagreement_fallbacks + sm.smoother.covariance_fallbacks, 0);
+    let drift_f = s.outages.as_ref().unwrap().max_horizontal_m.unwrap().mean;
+    let drift_s = sm.outages.as_ref().unwrap().max_horizontal_m.unwrap().mean;
+    let (rmse_f, rmse_s) = (s.navfuse.as_ref().unwrap().horizontal_rmse_m, sm.navfuse.as_ref().unwrap().horizontal_rmse_m);
+    println!("mean per-outage drift: forward {drift_f:.3} m, smoothed {drift_s:.3} m; hor. RMSE {rmse_f:.3} → {rmse_s:.3} m");
+    assert!(drift_s <= 0.35 * drift_f, "smoothed drift {drift_s:.3} m vs forward {drift_f:.3} m");
+    assert!(rmse_s < rmse_f);
+    let w = sm.navfuse.as_ref().unwrap().within_3sigma_pct.as_ref().unwrap();
+    for (what, ned) in [("pos", w.pos.unwrap()), ("vel", w.vel.unwrap())] {
+        for (axis, v) in [("n", ned.n), ("e", ned.e), ("d", ned.d)] {
+            println!("{what} {axis}: {v:.2} % inside the smoothed 3σ");
+            assert!(v >= 99.0, "{what} {axis}: {v:.2} % inside 3σ");
+        }
+    }
+}
