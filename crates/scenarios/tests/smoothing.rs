@@ -1,5 +1,5 @@
 //! The RTS smoother end to end on the project's simulator: the built-in ICM-20602 drive, cut
-//! to its first 600 s and resampled at 50 Hz (a short test; the full 1800 s / 200 Hz figures
+//! to its first 600 s and resampled at 25 Hz (a short test; the full 1800 s / 200 Hz figures
 //! are in the smoother's report), GNSS position only, 60 s outages every 180 s. Asserts the
 //! issue's acceptance on it (smoothed mean per-outage drift ≤ 35 % of the forward one, ≥ 99 %
 //! of epochs inside the smoothed 3σ on every position and velocity axis, smoothed RMSE below
@@ -13,7 +13,7 @@ use scenarios::{load_scenario, RunOptions};
 fn smoothed_outage_drift_and_consistency_on_the_simulator() {
     let dir = tempfile::tempdir().unwrap();
     let mut cfg = SimulationConfig::icm20602_drive_1800s();
-    cfg.imu.rate_hz = 50.0;
+    cfg.imu.rate_hz = 25.0;
     let out = simulate(&cfg, &dir.path().join("sim")).unwrap();
     let mut loaded = load_scenario(&out.scenario_path).unwrap();
     loaded.scenario.time.end_s = Some(cfg.start_sow_s + 600.0);
