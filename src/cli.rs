@@ -149,8 +149,9 @@ fn dispatch(cli: Cli) -> Result<(), ScenarioError> {
                 .map_err(ScenarioError::Other)?;
             let (mut loaded, warnings) = load_any(&file)?;
             if smooth {
-                loaded.scenario.smoother =
-                    Some(scenarios::schema::SmootherConfig { method: scenarios::schema::SmootherMethod::Rts });
+                loaded.scenario.smoother = Some(scenarios::schema::SmootherConfig {
+                    method: scenarios::schema::SmootherMethod::Rts,
+                });
             }
             let summary = run_with_progress(&loaded, out, outages, &warnings)?;
             print_summary(&summary);

@@ -10,7 +10,9 @@
 use crate::error::ScenarioError;
 use crate::evaluation::{Evaluator, Metrics};
 use crate::outages::{OutageEvaluator, OutageReport};
-use crate::output::{SolutionRecord, SolutionWriter, StateColumns, WriterOptions, NAV_FILE_NAME, STD_FILE_NAME};
+use crate::output::{
+    SolutionRecord, SolutionWriter, StateColumns, WriterOptions, NAV_FILE_NAME, STD_FILE_NAME,
+};
 use crate::run::RunObservers;
 use crate::schema::{Scenario, SmootherMethod};
 use estimator_core::{Filter, FilterObserver, StateLayout};
@@ -102,8 +104,11 @@ pub fn finish(
         )?),
         None => None,
     };
-    let (po, vo, ao) =
-        (ctx.layout.offset(ctx.blocks.pos), ctx.layout.offset(ctx.blocks.vel), ctx.layout.offset(ctx.blocks.att));
+    let (po, vo, ao) = (
+        ctx.layout.offset(ctx.blocks.pos),
+        ctx.layout.offset(ctx.blocks.vel),
+        ctx.layout.offset(ctx.blocks.att),
+    );
     let mut extra = Vec::new();
     let mut i: u64 = 0;
     run.for_each_output(|s| -> Result<(), ScenarioError> {

@@ -53,7 +53,8 @@ fn smoothed_outage_drift_and_consistency_on_the_simulator() {
     assert_eq!(sm.smoother.disagreement_fallbacks + sm.smoother.covariance_fallbacks, 0);
     let drift_f = s.outages.as_ref().unwrap().max_horizontal_m.unwrap().mean;
     let drift_s = sm.outages.as_ref().unwrap().max_horizontal_m.unwrap().mean;
-    let (rmse_f, rmse_s) = (s.navfuse.as_ref().unwrap().horizontal_rmse_m, sm.navfuse.as_ref().unwrap().horizontal_rmse_m);
+    let (rmse_f, rmse_s) =
+        (s.navfuse.as_ref().unwrap().horizontal_rmse_m, sm.navfuse.as_ref().unwrap().horizontal_rmse_m);
     println!("mean per-outage drift: forward {drift_f:.3} m, smoothed {drift_s:.3} m; hor. RMSE {rmse_f:.3} → {rmse_s:.3} m");
     assert!(drift_s <= 0.35 * drift_f, "smoothed drift {drift_s:.3} m vs forward {drift_f:.3} m");
     assert!(rmse_s < rmse_f);

@@ -295,11 +295,14 @@ impl<S: ErrorState + Clone + 'static> FilterObserver<S> for RtsRecorder<S> {
     }
 }
 
+/// Observers as a filter holds them.
+pub type Observers<S> = Vec<Box<dyn FilterObserver<S>>>;
+
 /// Takes the first [`RtsRecorder<S>`] out of `observers` (as the filter's
 /// `take_observers` gives them back) and returns it with the others.
 pub fn take_recorder<S: ErrorState + Clone + 'static>(
-    observers: Vec<Box<dyn FilterObserver<S>>>,
-) -> (Option<RtsRecorder<S>>, Vec<Box<dyn FilterObserver<S>>>) {
+    observers: Observers<S>,
+) -> (Option<RtsRecorder<S>>, Observers<S>) {
     let mut found = None;
     let mut rest = Vec::with_capacity(observers.len());
     for o in observers {

@@ -16,7 +16,7 @@ pub const DEFAULT_MEMORY_BYTES: usize = 8 << 20;
 
 /// Append-only store of fixed-length `f64` records.
 pub struct RecordStore {
-    len: usize,
+    record_len: usize,
     memory_records: usize,
     mem: Vec<f64>,
     file: Option<BufWriter<File>>,
@@ -28,12 +28,12 @@ impl RecordStore {
     /// A store of records of `len` values keeping at most `memory_bytes` in memory.
     pub fn new(len: usize, memory_bytes: usize) -> Self {
         let memory_records = (memory_bytes / (8 * len.max(1))).max(1);
-        Self { len, memory_records, mem: Vec::new(), file: None, count: 0, bytes: Vec::new() }
+        Self { record_len: len, memory_records, mem: Vec::new(), file: None, count: 0, bytes: Vec::new() }
     }
 
     /// Record length (values).
     pub fn record_len(&self) -> usize {
-        self.len
+        self.record_len
     }
 
     /// Number of records kept in memory before spilling.
@@ -58,7 +58,7 @@ impl RecordStore {
 
     /// Appends one record (`values.len()` must be the record length).
     pub fn push(&mut self, values: &[f64]) -> Result<(), SmootherError> {
-        debug_assert_eq!(values.len(), self.len);
+        debug_assert_eq!(values.len(), self.record_len);
         if self.count < self.memory_records {
             self.mem.extend_from_slice(values);
         } else {
@@ -92,10 +92,10 @@ impl RecordStore {
             return Err(SmootherError::Spill(format!("record {index} of {}", self.count)));
         }
         if index < self.memory_records {
-            out.copy_from_slice(&self.mem[index * self.len..(index + 1) * self.len]);
+            out.copy_from_slice(&self.mem[index * self.record_len..(index + 1) * self.record_len]);
             return Ok(());
         }
-        let len = self.len;
+        let len = self.record_len;
         let w = self.file.as_mut().ok_or_else(|| SmootherError::Spill("no spill file".into()))?;
         let f = w.get_mut();
         let offset = ((index - self.memory_records) * len * 8) as u64;

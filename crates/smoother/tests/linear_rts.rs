@@ -5,6 +5,8 @@
 //! inside its two-sided 95 % χ² bounds, and (3) the full-rate outputs (interpolated corrections)
 //! against the truth: RMS below the forward one and ≥ 99 % inside 3σ.
 
+#![allow(clippy::needless_range_loop)]
+
 use estimator_core::observer::StepEnd;
 use estimator_core::{
     chi2, BlockId, Discretisation, ErrorState, Filter, FilterObserver, FilterOptions, IntervalInput,
