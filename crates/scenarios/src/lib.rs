@@ -30,6 +30,7 @@ pub mod output;
 pub mod plausibility;
 pub mod run;
 pub mod schema;
+pub mod smoothing;
 pub mod static_gate;
 pub mod streams;
 
