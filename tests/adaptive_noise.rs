@@ -4,10 +4,10 @@
 //! `adaptive_noise.csv` is written only when a measurement is decorated.
 
 use navfuse::ins::rng::Rng;
-use navfuse::scenarios::simulate::imu_model::ImuGrade;
-use navfuse::scenarios::simulate::test_drives::TestDrive;
-use navfuse::scenarios::simulate::trajectory::Segment::*;
-use navfuse::scenarios::simulate::{simulate, SimulationOutput};
+use navfuse::simulator::simulate::imu_model::ImuGrade;
+use navfuse::simulator::simulate::test_drives::TestDrive;
+use navfuse::simulator::simulate::trajectory::Segment::*;
+use navfuse::simulator::simulate::{simulate, SimulationOutput};
 use navfuse::scenarios::{self, RunOptions, RunSummary};
 use std::path::Path;
 
