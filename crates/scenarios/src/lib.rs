@@ -21,6 +21,7 @@ pub mod kfgins_config;
 pub mod load;
 pub mod named_sources;
 pub mod outages;
+pub mod pipeline;
 pub mod output;
 pub mod plausibility;
 pub mod readers;

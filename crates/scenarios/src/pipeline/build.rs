@@ -1,0 +1,322 @@
+//! Stage 1 of a run: the inputs read and validated, the initial state, the filter with its
+//! measurement plug-ins, and the epoch observers ([`super`]).
+
+use super::accuracy::AccuracyObserver;
+use super::gnss_alone::GnssAloneObserver;
+use super::integrity::IntegrityObserver;
+use super::outage::OutageObserver;
+use super::progress::ProgressObserver;
+use super::solution::SolutionObserver;
+use super::static_stage::StaticStage;
+use super::{EpochObservers, InsFilter};
+use crate::error::ScenarioError;
+use crate::evaluation::{gnss_alone, Evaluator};
+use crate::imu_gaps::GapBridge;
+use crate::initialisation::{initialise, GnssPrefix, InitialisationReport};
+use crate::integrity::IntegrityMonitor;
+use crate::load::LoadedScenario;
+use crate::output::{SolutionWriter, WriterOptions};
+use crate::readers::{load_reference, GnssReader, ImuReader};
+use crate::run::{imu_noise, state_columns, RunObservers, RunOptions, DEG, DEG_PER_H, MGAL, PPM};
+use crate::streams::{
+    count_outages, gnss_series, gnss_std_use, scan_gnss, scan_speed, speed_series, GnssScan, OutageCount,
+};
+use estimator_core::{Filter, FilterOptions, StateLayout};
+use ins_models::process::InsProcess;
+use ins_models::state::{ExtraBlockSpec, ExtraStates, ImuErrorBlocks, ImuErrors, InsBlocks, InsState};
+use ins_models::static_detector::self_configuring::ZeroVelocityDetector;
+use ins_models::{ImuIncrement, ReferencePoint};
+use measurements::{SensorData, Series};
+use nalgebra::{DMatrix, Vector3};
+use std::path::PathBuf;
+use std::sync::Arc;
+
+/// A run ready for its forward pass.
+pub struct Built {
+    /// The filter, its plug-ins attached.
+    pub filter: InsFilter,
+    /// The IMU reader, positioned after the initialisation's samples.
+    pub imu: ImuReader,
+    /// The IMU file.
+    pub imu_path: PathBuf,
+    /// Samples read by the initialisation that the filter processes first.
+    pub replay: Vec<ImuIncrement>,
+    /// How the state was initialised.
+    pub init_report: InitialisationReport,
+    /// Time of the filter's first epoch (s).
+    pub t0_s: f64,
+    /// The scenario's end time (s; ∞ without one).
+    pub end_s: f64,
+    /// The static detector and its gate, when the run has one.
+    pub static_stage: Option<StaticStage>,
+    /// The IMU gap bridge.
+    pub gaps: GapBridge,
+    /// The epoch observers, in call order.
+    pub observers: EpochObservers,
+    /// Warnings of the readers and the initialisation so far.
+    pub warnings: Vec<String>,
+    /// GNSS fixes read.
+    pub gnss_fixes: usize,
+    /// GNSS fixes removed by the outages.
+    pub gnss_fixes_removed: usize,
+}
+
+/// Builds a run of `l`: `write_dir` is the folder the outputs are written into (none: no
+/// output), `filter_observers` are attached to the filter.
+pub fn build(
+    l: &LoadedScenario,
+    opts: RunOptions,
+    write_dir: Option<PathBuf>,
+    filter_observers: RunObservers,
+) -> Result<Built, ScenarioError> {
+    let sc = &l.scenario;
+    let mut warnings: Vec<String> = Vec::new();
+
+    // Readers. The GNSS and speed files are read once here, streaming (validation: their errors
+    // and warnings come before the run starts), and re-read lazily by the plug-ins
+    // (`crate::streams`); only with a reference are all the fixes kept, to score the GNSS alone.
+    let gnss_file = sc.data.gnss.as_ref().map(|src| (src, l.resolve(&src.path)));
+    let gnss_scan = match &gnss_file {
+        Some((src, path)) => {
+            let scan = scan_gnss(src, path, sc.data.reference.is_some(), gnss_std_use(&sc.measurements))?;
+            warnings.extend(scan.warnings.iter().map(|w| w.to_string()));
+            scan
+        }
+        None => GnssScan::default(),
+    };
+    let mut reference: Vec<ReferencePoint> = match &sc.data.reference {
+        Some(src) => {
+            let (r, w) = load_reference(src, &l.resolve(&src.path))?;
+            warnings.extend(w.iter().map(|w| w.to_string()));
+            r
+        }
+        None => Vec::new(),
+    };
+    let speed = match &sc.data.speed {
+        Some(src) => {
+            let path = l.resolve(&src.path);
+            let n = scan_speed(src, &path)?;
+            speed_series(src.clone(), path, n)
+        }
+        None => Series::default(),
+    };
+    let imu_path = l.resolve(&sc.data.imu.path);
+    let gnss_path = gnss_file.as_ref().map(|(_, p)| p.as_path());
+    warnings.extend(crate::plausibility::check_inputs(l, &imu_path, gnss_path, gnss_scan.last_t_s)?);
+    let mut imu = ImuReader::open(&sc.data.imu, &imu_path)?;
+
+    // The static detector (fed every IMU sample, from the first one) and its gate against the
+    // filter's speed.
+    let noise = imu_noise(&sc.imu_model);
+    let plugins: Vec<Box<dyn measurements::InsMeasurement>> = crate::load::measurements_of(l)?;
+    let needs_detector = plugins.iter().any(|m| matches!(m.name(), "zupt" | "zaru"));
+    let mut detector = crate::static_gate::build(sc.static_detector.as_ref(), needs_detector, &noise)
+        .map_err(|e| l.invalid("static_detector", e))?;
+    // Initial state (this reads the alignment samples).
+    let start = sc.time.start_s.unwrap_or(f64::NEG_INFINITY);
+    let mut gnss_prefix = match &gnss_file {
+        Some((src, path)) => GnssPrefix::new(
+            Box::new(GnssReader::open(src, path)?.map(|f| f.map_err(ScenarioError::from))),
+            start,
+        ),
+        None => GnssPrefix::empty(),
+    };
+    let mut init = initialise(
+        l,
+        &mut imu,
+        start,
+        &mut gnss_prefix,
+        &reference,
+        detector.as_mut().map(|(d, _)| d),
+        noise.gyro_bias_std_radps.max(),
+        noise.accel_bias_std_mps2.max(),
+    )?;
+    let first = init.first;
+    let t0 = first.t_s;
+    let end = sc.time.end_s.unwrap_or(f64::INFINITY);
+
+    // The measurement plug-ins (fresh from the configuration above: a scenario can be run more
+    // than once) and the state blocks they add.
+    let extra_specs: Vec<ExtraBlockSpec> = plugins.iter().flat_map(|m| m.extra_blocks()).collect();
+    let lever_arms = gnss_alone::lever_arms_of(&plugins);
+
+    // State layout, nominal state, process model, filter.
+    let mut layout = StateLayout::new();
+    let blocks = InsBlocks::add_to(
+        &mut layout,
+        ImuErrorBlocks {
+            biases: sc.imu_model.estimate_biases,
+            scale_factors: sc.imu_model.estimate_scale_factors,
+        },
+    )
+    .map_err(|e| ScenarioError::Other(e.to_string()))?;
+    let extra = ExtraStates::add_to(&mut layout, extra_specs)
+        .map_err(|e| l.invalid("measurements", e.to_string()))?;
+    let i = &sc.initial;
+    let errors = ImuErrors {
+        gyro_bias_radps: init
+            .gyro_bias_radps
+            .unwrap_or_else(|| Vector3::from(i.gyro_bias_deg_per_h) * DEG_PER_H),
+        accel_bias_mps2: Vector3::from(i.accel_bias_mgal) * MGAL,
+        gyro_scale: Vector3::from(i.gyro_scale_ppm) * PPM,
+        accel_scale: Vector3::from(i.accel_scale_ppm) * PPM,
+    };
+    let mut state = InsState::new(init.pva, errors, blocks, &first);
+    state.aux.is_static = detector.as_ref().map(|(d, _)| ZeroVelocityDetector::is_static(d));
+    let process = InsProcess::with_extra(noise, sc.imu_model.position_method, &layout, &extra)
+        .map_err(|e| l.invalid("imu_model", e))?;
+    let mut p0 = initial_covariance(l, &layout, &blocks, &extra);
+    let (o_pos, o_vel, o_att) =
+        (layout.offset(blocks.pos), layout.offset(blocks.vel), layout.offset(blocks.att));
+    crate::initialisation::widen_covariance(&mut p0, init.std.as_ref(), o_pos, o_vel, o_att);
+    state.extra = extra;
+    let mut filter = Filter::new(
+        layout.clone(),
+        state,
+        process,
+        p0,
+        t0,
+        FilterOptions {
+            time_tolerance_s: sc.time.tolerance_s,
+            record_updates: false,
+            covariance_every: sc.time.covariance_every_n_epochs,
+        },
+    )?;
+    filter_observers.into_iter().for_each(|o| filter.add_observer(o));
+    drop(gnss_prefix);
+    // GNSS outages: the fixes inside the windows are filtered out of the stream before any
+    // measurement sees them. All the fixes are kept only to score the GNSS alone against a
+    // reference (memory: a run without reference holds no fix, only the plug-ins' look-ahead).
+    let gnss_fixes = gnss_scan.fixes;
+    let gnss_all = if reference.is_empty() { Vec::new() } else { gnss_scan.all.unwrap_or_default() };
+    let schedule = opts.gnss_outages.clone().or_else(|| sc.gnss_outages.clone());
+    let t_data_end = gnss_scan.last_t_s.unwrap_or(t0).max(if end.is_finite() { end } else { t0 });
+    // Outage times are relative to the first IMU epoch of the data (not to the end of an
+    // alignment window).
+    let t_origin = init.report.first_imu_t_s;
+    let windows = schedule.as_ref().map(|s| s.windows(t_origin, t_data_end)).unwrap_or_default();
+    let outage_count = match &gnss_file {
+        Some((src, path)) if !windows.is_empty() => count_outages(src, path, &windows)?,
+        _ => OutageCount { removed: 0, kept: gnss_fixes, last_kept_t_s: gnss_scan.last_t_s },
+    };
+    let has_gnss = gnss_file.is_some();
+    let gnss = match gnss_file {
+        Some((src, path)) => gnss_series(src.clone(), path, windows.clone(), outage_count.kept),
+        None => Series::default(),
+    };
+    let data = SensorData { gnss, speed, sources: crate::named_sources::read_named_sources(l)? };
+    for (k, mut m) in plugins.into_iter().enumerate() {
+        m.attach(&data).map_err(|e| l.invalid(&format!("measurements[{k}]"), e.to_string()))?;
+        filter.add_measurement(m)?;
+    }
+
+    // The epoch observers: integrity, accuracy, outputs (into the staging folder), GNSS alone,
+    // outages, progress.
+    let mut observers: EpochObservers = vec![Box::new(IntegrityObserver(IntegrityMonitor::new(
+        t0,
+        filter.stats_iter(),
+        &data.gnss,
+        o_pos,
+        layout.dim(),
+    )))];
+    let has_reference = !reference.is_empty();
+    // The evaluator keeps the reference (sorted, finite epochs) and shares it back: one copy.
+    let evaluator = has_reference.then(|| Evaluator::new(std::mem::take(&mut reference)));
+    let reference: Arc<[ReferencePoint]> =
+        evaluator.as_ref().map_or_else(|| Arc::from(Vec::new()), Evaluator::reference);
+    if let Some(ev) = evaluator {
+        observers.push(Box::new(AccuracyObserver::new(ev, [o_pos, o_vel, o_att])));
+    }
+    if let Some(d) = &write_dir {
+        std::fs::create_dir_all(d).map_err(|e| ScenarioError::Io {
+            file: d.clone(),
+            message: format!("cannot create output directory: {e}"),
+        })?;
+        let w = SolutionWriter::create_with(
+            d,
+            state_columns(&layout),
+            WriterOptions { csv: sc.output.csv, imu_errors: sc.output.imu_errors },
+        )?;
+        observers.push(Box::new(SolutionObserver::new(w, sc.output.every_n_epochs as u64, sc.gps_week, layout.dim())));
+    }
+    if !reference.is_empty() && !gnss_all.is_empty() {
+        observers.push(Box::new(GnssAloneObserver::new(gnss_all, reference.clone(), lever_arms)));
+    }
+    if !windows.is_empty() && has_reference {
+        observers.push(Box::new(OutageObserver::new(windows.clone(), reference.clone())));
+    }
+    if let Some(cb) = opts.progress {
+        // Fraction of the expected span (end time, else the last GNSS/reference epoch).
+        let t_last_expected = if end.is_finite() {
+            end
+        } else {
+            outage_count.last_kept_t_s.into_iter().chain(reference.last().map(|r| r.t_s)).fold(f64::NAN, f64::max)
+        };
+        observers.push(Box::new(ProgressObserver::new(cb, t0, t_last_expected)));
+    }
+
+    let static_stage = detector.map(|(d, g)| {
+        let resolve_after_s = sc.static_detector.as_ref().map_or(3.0, |s| s.resolve_after_s);
+        StaticStage::new(d, g, o_vel, has_gnss, windows, resolve_after_s, reference, t0)
+    });
+    let nominal_dt_s = imu.nominal_dt_s().unwrap_or(first.dt_s);
+    let gaps = GapBridge::new(
+        &filter,
+        nominal_dt_s,
+        sc.time.max_imu_gap_s,
+        sc.time.tolerance_s,
+        &data.gnss,
+        lever_arms.position_m,
+        sc.time.reanchor_after_dropout,
+    );
+    Ok(Built {
+        filter,
+        imu,
+        imu_path,
+        replay: std::mem::take(&mut init.replay),
+        init_report: init.report,
+        t0_s: t0,
+        end_s: end,
+        static_stage,
+        gaps,
+        observers,
+        warnings,
+        gnss_fixes,
+        gnss_fixes_removed: outage_count.removed,
+    })
+}
+
+/// The initial covariance P₀: the scenario's `initial.std` (the IMU model's std for the IMU
+/// errors it leaves out) and the extra blocks' initial std, on the diagonal.
+fn initial_covariance(
+    l: &LoadedScenario,
+    layout: &StateLayout,
+    blocks: &InsBlocks,
+    extra: &ExtraStates,
+) -> DMatrix<f64> {
+    let s = &l.scenario.initial.std;
+    let m = &l.scenario.imu_model;
+    let mut p = DMatrix::zeros(layout.dim(), layout.dim());
+    let mut set = |id: Option<estimator_core::BlockId>, std: [f64; 3], k: f64| {
+        if let Some(id) = id {
+            let o = layout.offset(id);
+            for (j, v) in std.iter().enumerate() {
+                p[(o + j, o + j)] = (v * k) * (v * k);
+            }
+        }
+    };
+    set(Some(blocks.pos), s.position_ned_m, 1.0);
+    set(Some(blocks.vel), s.velocity_ned_mps, 1.0);
+    set(Some(blocks.att), s.attitude_rpy_deg, DEG);
+    set(blocks.gyro_bias, s.gyro_bias_deg_per_h.unwrap_or(m.gyro_bias_std_deg_per_h), DEG_PER_H);
+    set(blocks.accel_bias, s.accel_bias_mgal.unwrap_or(m.accel_bias_std_mgal), MGAL);
+    set(blocks.gyro_scale, s.gyro_scale_ppm.unwrap_or(m.gyro_scale_std_ppm), PPM);
+    set(blocks.accel_scale, s.accel_scale_ppm.unwrap_or(m.accel_scale_std_ppm), PPM);
+    for (spec, id) in extra.specs.iter().zip(&extra.ids) {
+        let o = layout.offset(*id);
+        for (j, v) in spec.initial_std.iter().enumerate() {
+            p[(o + j, o + j)] = v * v;
+        }
+    }
+    p
+}

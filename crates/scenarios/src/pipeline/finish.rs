@@ -1,0 +1,99 @@
+//! Stage 3 of a run: the epoch observers' findings and the filter's statistics assembled into
+//! the [`RunSummary`] ([`super`]).
+
+use super::build::Built;
+use super::forward::Pass;
+use super::{Findings, PassEnd};
+use crate::error::ScenarioError;
+use crate::load::LoadedScenario;
+use crate::run::{FinalImuErrors, PluginReport, RunObservers, RunSummary, DEG_PER_H, MGAL, PPM};
+use nalgebra::Vector3;
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// The summary of the run `b` after its forward pass `pass`, and the observers detached from
+/// the filter; `out_dir` is the output folder named in the summary, `wall` the start of the run.
+pub fn finish(
+    l: &LoadedScenario,
+    b: Built,
+    pass: Pass,
+    out_dir: Option<PathBuf>,
+    wall: Instant,
+) -> Result<(RunSummary, RunObservers), ScenarioError> {
+    let Built {
+        mut filter,
+        imu,
+        imu_path,
+        init_report,
+        t0_s,
+        static_stage,
+        gaps,
+        observers,
+        mut warnings,
+        gnss_fixes,
+        gnss_fixes_removed,
+        ..
+    } = b;
+    warnings.extend(imu.warnings().iter().map(|w| w.to_string()));
+    let (imu_gaps, gap_warnings) = gaps.finish();
+    warnings.extend(gap_warnings);
+    warnings.extend(crate::imu_gaps::reset_warnings(filter.resets()));
+    let static_detection = static_stage.map(|s| {
+        let (detection, w) = s.finish();
+        warnings.extend(w);
+        detection
+    });
+    if pass.epochs == 0 {
+        return Err(ScenarioError::Other(format!(
+            "{}: no IMU epoch to process after the first",
+            imu_path.display()
+        )));
+    }
+    let mut found = Findings::default();
+    let end = PassEnd { filter: &filter, t0_s, t_last_s: pass.t_last_s };
+    for o in observers {
+        o.finish(&end, &mut found)?;
+    }
+    let integrity = found.integrity.ok_or_else(|| ScenarioError::Other("no integrity monitor".into()))?;
+    let sc = &l.scenario;
+    let x = filter.state();
+    let e = &x.imu_errors;
+    let k = |v: Vector3<f64>, s: f64| [v.x / s, v.y / s, v.z / s];
+    let summary = RunSummary {
+        name: sc.name.clone().unwrap_or_else(|| {
+            l.path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()
+        }),
+        scenario: l.path.display().to_string(),
+        time_span_s: (t0_s, pass.t_last_s),
+        imu_epochs: pass.epochs,
+        layout: filter.layout().to_string(),
+        measurements: filter.stats(),
+        gnss_fixes,
+        initialisation: init_report,
+        static_detection,
+        outages: found.outages,
+        gnss_fixes_removed,
+        navfuse: found.navfuse,
+        gnss_alone: found.gnss_alone,
+        imu_gaps,
+        gate_resets: filter.resets().to_vec(),
+        warnings,
+        integrity,
+        wall_time_s: wall.elapsed().as_secs_f64(),
+        output_dir: out_dir.as_ref().map(|d| d.display().to_string()),
+        output_files: found.output_files,
+        inputs: Vec::new(),
+        final_imu_errors: FinalImuErrors {
+            gyro_bias_deg_per_h: k(e.gyro_bias_radps, DEG_PER_H),
+            accel_bias_mgal: k(e.accel_bias_mps2, MGAL),
+            gyro_scale_ppm: k(e.gyro_scale, PPM),
+            accel_scale_ppm: k(e.accel_scale, PPM),
+        },
+        plugin_reports: filter
+            .reports()
+            .into_iter()
+            .map(|(measurement, report)| PluginReport { measurement, report })
+            .collect(),
+    };
+    Ok((summary, filter.take_observers()))
+}

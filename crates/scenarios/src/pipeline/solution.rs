@@ -1,0 +1,78 @@
+//! The solution writers as an epoch observer: every `output.every_n_epochs`-th epoch into the
+//! `.nav`, `_STD`, `IMU_ERR` and CSV files ([`crate::output::SolutionWriter`]).
+
+use super::{Epoch, EpochObserver, Findings, PassEnd};
+use crate::error::ScenarioError;
+use crate::output::{SolutionRecord, SolutionWriter};
+use crate::run::SUMMARY_FILE_NAME;
+use ins_models::state::InsState;
+
+/// Writes the solution records.
+pub struct SolutionObserver {
+    writer: SolutionWriter,
+    /// Write every this many epochs.
+    every: u64,
+    /// GPS week written in the records.
+    gps_week: u32,
+    /// The estimated IMU errors and extra states of the record (reused buffer).
+    extra: Vec<f64>,
+}
+
+impl SolutionObserver {
+    /// The writer, writing every `every`-th epoch with `gps_week`.
+    pub fn new(writer: SolutionWriter, every: u64, gps_week: u32, dim: usize) -> Self {
+        Self { writer, every, gps_week, extra: Vec::with_capacity(dim) }
+    }
+}
+
+impl EpochObserver for SolutionObserver {
+    fn on_epoch(&mut self, e: &Epoch<'_>) -> Result<(), ScenarioError> {
+        if !e.count.is_multiple_of(self.every) {
+            return Ok(());
+        }
+        let x = e.filter.state();
+        extra_values_into(x, &mut self.extra);
+        self.writer.write(&SolutionRecord {
+            t_s: x.t_s,
+            gps_week: self.gps_week,
+            pva: &x.pva,
+            rpy_rad: *e.rpy_rad,
+            extra_values: &self.extra,
+            sigma: e.sigma,
+            is_static: x.aux.is_static,
+        })?;
+        Ok(())
+    }
+
+    fn finish(self: Box<Self>, _end: &PassEnd<'_>, findings: &mut Findings) -> Result<(), ScenarioError> {
+        let paths = self.writer.finish()?;
+        findings.output_files = [Some(paths.nav), Some(paths.std), paths.imu_err, paths.csv]
+            .into_iter()
+            .flatten()
+            .filter_map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
+            .chain(std::iter::once(SUMMARY_FILE_NAME.to_string()))
+            .collect();
+        Ok(())
+    }
+}
+
+/// The estimated IMU errors (of the blocks present) and the extra states' values, in layout
+/// order.
+fn extra_values_into(x: &InsState, out: &mut Vec<f64>) {
+    out.clear();
+    let e = &x.imu_errors;
+    let b = &x.blocks;
+    for (present, v) in [
+        (b.gyro_bias.is_some(), e.gyro_bias_radps),
+        (b.accel_bias.is_some(), e.accel_bias_mps2),
+        (b.gyro_scale.is_some(), e.gyro_scale),
+        (b.accel_scale.is_some(), e.accel_scale),
+    ] {
+        if present {
+            out.extend_from_slice(v.as_slice());
+        }
+    }
+    for v in &x.extra.values {
+        out.extend_from_slice(v);
+    }
+}
