@@ -3,19 +3,19 @@
 //! N runs of a ~3 min simulated drive (ICM-20602 grade at 100 Hz, GNSS 1 Hz with 0.3/0.3/0.6 m
 //! noise, turns and two stops), each with its own noise seed and an initial state perturbed by
 //! a draw of the initial std (the simulator writes the exact truth as the initial state, which
-//! would make the first epochs' NEES meaningless), through `scenarios::run` with the outputs in
-//! a temporary directory. From `solution.nav`, `solution_std.txt` and the simulator's
-//! `truth.nav`, at every truth epoch (10 Hz):
+//! would make the first epochs' NEES meaningless), through `scenarios::run_observed` with no
+//! output files. A test observer ([`TruthNees`], a `FilterObserver`) records, at the end of
+//! every filter step at a truth epoch of the simulator's `truth.nav` (10 Hz), the nominal state
+//! x⁺ and the position, velocity and attitude blocks of P⁺:
 //!
-//! - NEES of position, velocity and attitude (3 dof each). `solution_std.txt` holds only the
-//!   σ (no covariances), so the NEES uses the diagonal: Σ (e_i/σ_i)². Correlations between the
-//!   axes (e.g. N/E position during turns) are ignored, a known limitation; a diagonal NEES
-//!   still has mean 3 for a consistent filter, only its spread differs from χ²(3).
+//! - NEES of position, velocity and attitude (3 dof each) with the full 3 × 3 block of P:
+//!   eᵀ P_b⁻¹ e, so the correlations between the axes (e.g. N/E position during turns) count,
+//!   which the σ of `solution_std.txt` (the diagonal only) cannot show.
 //! - ANEES: the NEES averaged over the N runs. Its time mean is compared with 3 through the
 //!   spread of the N runs' own time means (independent runs; the epochs of one run are not),
 //!   a Student-t 99 % band; the share of epochs whose ANEES is inside the per-epoch 95 %
 //!   bounds χ²_{0.025, 3N}/N, χ²_{0.975, 3N}/N is asserted (≥ 80 %).
-//! - Share of |e_i| ≤ σ_i (two-sided: 60–76 % around 68.3 %, so σ that are too large fail as
+//! - Share of |e_i| ≤ σ_i, σ_i = √P_ii (two-sided: 60–76 % around 68.3 %, so σ that are too large fail as
 //!   well as σ that are too small), and inside ±3σ per axis, attitude included.
 //! - The full-GNSS variant also shows that the state checks can fail: its runs with every σ
 //!   scaled by 0.8 and by 1.25 are rejected.
@@ -31,11 +31,14 @@
 //! of the truncated χ² (a 0.999 gate lowers the mean of χ²(1) by 1.2 %, of χ²(3) by 0.5 %). The attitude error is φ with
 //! C_true = exp(φ×) Ĉ (the framework's convention), compared with the σ of the `att` block.
 
-use nalgebra::Vector3;
-use navfuse::core::chi2;
+use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+use navfuse::core::observer::StepEnd;
+use navfuse::core::{chi2, FilterObserver};
 use navfuse::ins::earth::ned_difference;
 use navfuse::ins::rotation::{euler_to_quaternion, quaternion_to_rotvec};
-use navfuse::scenarios::evaluation::{read_nav_solution, read_nav_std, NavEpoch};
+use navfuse::ins::state::InsState;
+use navfuse::ins::Geodetic;
+use navfuse::scenarios::evaluation::{read_nav_solution, NavEpoch};
 use navfuse::scenarios::outages::OutageSchedule;
 use navfuse::scenarios::simulate::rng::Rng;
 use navfuse::scenarios::simulate::test_drives::TestDrive;
@@ -43,7 +46,7 @@ use navfuse::scenarios::simulate::trajectory::Segment;
 use navfuse::scenarios::simulate::vibration::VibrationConfig;
 use navfuse::scenarios::simulate::{simulate, InitialStdConfig, SimulationConfig};
 use navfuse::scenarios::{self, RunOptions, RunSummary};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashSet};
 use std::path::Path;
 
 fn drive(seed: u64) -> SimulationConfig {
@@ -147,12 +150,54 @@ fn scenario_text(sim_dir: &Path, v: Variant) -> String {
     out
 }
 
-/// One run: simulate, perturb the initial state by the initial std, run, read back.
+/// The key of an epoch: its time in ms.
+fn key(t_s: f64) -> i64 {
+    (t_s * 1000.0).round() as i64
+}
+
+/// The filter at one truth epoch: x⁺ (position, velocity, attitude) and the position, velocity
+/// and attitude blocks of P⁺.
+struct FilterEpoch {
+    t_s: f64,
+    pos: Geodetic,
+    vel_n: Vector3<f64>,
+    q_bn: UnitQuaternion<f64>,
+    p: [Matrix3<f64>; 3],
+}
+
+/// A test observer: at the end of each filter step whose time is a truth epoch, records x⁺ and
+/// the 3 × 3 blocks of P⁺ of `pos`, `vel`, `att`.
+struct TruthNees {
+    truth_keys: HashSet<i64>,
+    epochs: Vec<FilterEpoch>,
+}
+
+impl FilterObserver<InsState> for TruthNees {
+    fn on_step_end(&mut self, e: &StepEnd<'_, InsState>) {
+        if e.covariance_pending || !self.truth_keys.contains(&key(e.t_s)) {
+            return;
+        }
+        let b = &e.state.blocks;
+        let block = |id| {
+            let o = e.layout.offset(id);
+            e.covariance.fixed_view::<3, 3>(o, o).into_owned()
+        };
+        let x = &e.state.pva;
+        self.epochs.push(FilterEpoch {
+            t_s: e.t_s,
+            pos: x.pos,
+            vel_n: x.vel_n,
+            q_bn: x.q_bn,
+            p: [block(b.pos), block(b.vel), block(b.att)],
+        });
+    }
+}
+
+/// One run: simulate, perturb the initial state by the initial std, run with the observer.
 struct Run {
     summary: RunSummary,
     truth: Vec<NavEpoch>,
-    sol: Vec<NavEpoch>,
-    std: Vec<navfuse::scenarios::evaluation::NavStdEpoch>,
+    epochs: Vec<FilterEpoch>,
 }
 
 fn run_one(cfg: &SimulationConfig, v: Variant, perturb: bool) -> Run {
@@ -160,6 +205,8 @@ fn run_one(cfg: &SimulationConfig, v: Variant, perturb: bool) -> Run {
     let sim = simulate(cfg, &dir.path().join("sim")).unwrap();
     let text = scenario_text(&sim.dir, v);
     let mut loaded = scenarios::parse_scenario(&sim.scenario_path, &text).unwrap();
+    // No output files: the observer sees the filter.
+    loaded.scenario.output.dir = None;
     if perturb {
         let i = &mut loaded.scenario.initial;
         let s = cfg.initial_std;
@@ -176,29 +223,27 @@ fn run_one(cfg: &SimulationConfig, v: Variant, perturb: bool) -> Run {
         i.attitude_rpy_deg = Some([a[0] + da.x, a[1] + da.y, a[2] + da.z]);
     }
     let outages = (v == Variant::Outages).then(|| OutageSchedule::periodic(40.0, 70.0, 30.0));
-    let out = dir.path().join("out");
-    let summary = scenarios::run(
+    let truth = read_nav_solution(&sim.truth_path).unwrap();
+    let observer = TruthNees { truth_keys: truth.iter().map(|t| key(t.t_s)).collect(), epochs: Vec::new() };
+    let (summary, mut observers) = scenarios::run_observed(
         &loaded,
-        RunOptions { out_dir: Some(out.clone()), progress: None, gnss_outages: outages },
+        RunOptions { out_dir: None, progress: None, gnss_outages: outages },
+        vec![Box::new(observer)],
     )
     .unwrap();
-    Run {
-        summary,
-        truth: read_nav_solution(&sim.truth_path).unwrap(),
-        sol: read_nav_solution(&out.join("solution.nav")).unwrap(),
-        std: read_nav_std(&out.join("solution_std.txt")).unwrap(),
-    }
+    assert!(summary.output_files.is_empty(), "{:?}", summary.output_files);
+    let any: Box<dyn std::any::Any> = observers.pop().unwrap();
+    let epochs = any.downcast::<TruthNees>().unwrap().epochs;
+    Run { summary, truth, epochs }
 }
 
-/// Per truth epoch: (e_pos, σ_pos, e_vel, σ_vel, φ, σ_att), matched by time.
-type Errors = (Vector3<f64>, Vector3<f64>, Vector3<f64>, Vector3<f64>, Vector3<f64>, Vector3<f64>);
+/// Per truth epoch: (e_pos, P_pos, e_vel, P_vel, φ, P_att), matched by time.
+type Errors = (Vector3<f64>, Matrix3<f64>, Vector3<f64>, Matrix3<f64>, Vector3<f64>, Matrix3<f64>);
 
 fn errors(r: &Run) -> BTreeMap<i64, Errors> {
-    let key = |t: f64| (t * 1000.0).round() as i64;
     let truth: BTreeMap<i64, &NavEpoch> = r.truth.iter().map(|e| (key(e.t_s), e)).collect();
     let mut out = BTreeMap::new();
-    for (s, sd) in r.sol.iter().zip(&r.std) {
-        assert!((s.t_s - sd.t_s).abs() < 1e-6);
+    for s in &r.epochs {
         let Some(t) = truth.get(&key(s.t_s)) else { continue };
         if (t.t_s - s.t_s).abs() > 1e-4 {
             continue;
@@ -206,19 +251,22 @@ fn errors(r: &Run) -> BTreeMap<i64, Errors> {
         let e_pos = ned_difference(&t.pos, &s.pos);
         let e_vel = s.vel_n - t.vel_n;
         // x_true = x̂ ⊕ φ: C_true = exp(φ×) Ĉ.
-        let phi = quaternion_to_rotvec(
-            &(euler_to_quaternion(&t.rpy_rad) * euler_to_quaternion(&s.rpy_rad).inverse()),
-        );
-        out.insert(
-            key(s.t_s),
-            (e_pos, sd.sigma_pos_ned_m, e_vel, sd.sigma_vel_ned_mps, phi, sd.sigma_att_rad),
-        );
+        let phi = quaternion_to_rotvec(&(euler_to_quaternion(&t.rpy_rad) * s.q_bn.inverse()));
+        let [pp, pv, pa] = s.p;
+        out.insert(key(s.t_s), (e_pos, pp, e_vel, pv, phi, pa));
     }
     out
 }
 
-fn nees(e: &Vector3<f64>, s: &Vector3<f64>) -> f64 {
-    e.component_div(s).norm_squared()
+/// The NEES eᵀ P⁻¹ e of a 3-dof block.
+fn nees(e: &Vector3<f64>, p: &Matrix3<f64>) -> f64 {
+    let l = p.cholesky().expect("a block of P is not positive definite");
+    l.solve(e).dot(e)
+}
+
+/// The 1σ of each axis of a block, √P_ii.
+fn sigmas(p: &Matrix3<f64>) -> Vector3<f64> {
+    p.diagonal().map(f64::sqrt)
 }
 
 #[derive(Debug)]
@@ -279,9 +327,11 @@ fn state_stats(errs: &[BTreeMap<i64, Errors>], k: f64) -> StateStats {
     for t in &epochs {
         let mut sums = [0.0; 3];
         for (r, e) in errs.iter().enumerate() {
-            let (ep, sp, ev, sv, ea, sa) = e[t];
-            let (sp, sv, sa) = (sp * k, sv * k, sa * k);
-            let v = [nees(&ep, &sp), nees(&ev, &sv), nees(&ea, &sa)];
+            let (ep, pp, ev, pv, ea, pa) = e[t];
+            // σ × k is P × k².
+            let (pp, pv, pa) = (pp * (k * k), pv * (k * k), pa * (k * k));
+            let v = [nees(&ep, &pp), nees(&ev, &pv), nees(&ea, &pa)];
+            let (sp, sv, sa) = (sigmas(&pp), sigmas(&pv), sigmas(&pa));
             for b in 0..3 {
                 sums[b] += v[b];
                 run_means[r][b] += v[b] / ne;
@@ -399,11 +449,12 @@ fn print_state(label: &str, s: &StateStats) {
 }
 
 // The thresholds below and the measured values of the 12-run variants (full GNSS, outages,
-// NHC, NHC + ZUPT + ZARU): share of epochs inside the per-epoch bounds 84.6–98.6 % (95 %
-// expected; the lowest is the full-GNSS attitude, whose heading is weakly observed between
-// turns); inside ±1σ 63.7–70.4 % (68.3 %); attitude inside ±3σ 99.02–99.96 % (99.73 %). With
-// σ × 0.8 (full GNSS): time-mean ANEES 4.5–5.6, ±1σ 54–59 %, epoch share 18–52 %; with σ × 1.25:
-// time-mean ANEES 1.8–2.3, ±1σ 74–80 %, epoch share 55–85 %.
+// NHC, NHC + ZUPT + ZARU) with the full 3 × 3 blocks of P: share of epochs inside the
+// per-epoch bounds 89.4–98.6 % (95 % expected; the lowest is the full-GNSS attitude, whose
+// heading is weakly observed between turns; with the diagonal of P only it was 84.6–98.6 %);
+// inside ±1σ 63.7–70.4 % (68.3 %); attitude inside ±3σ 99.02–99.96 % (99.73 %). With σ × 0.8
+// (full GNSS): time-mean ANEES 4.5–5.7, ±1σ 54–59 %, epoch share 12–54 %; with σ × 1.25:
+// time-mean ANEES 1.8–2.4, ±1σ 74–80 %, epoch share 53–91 %.
 
 /// Minimum share of the epochs whose ANEES is inside the per-epoch 95 % bounds.
 const MIN_EPOCH_SHARE: f64 = 0.80;

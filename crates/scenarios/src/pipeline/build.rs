@@ -237,7 +237,12 @@ pub fn build(
             state_columns(&layout),
             WriterOptions { csv: sc.output.csv, imu_errors: sc.output.imu_errors },
         )?;
-        observers.push(Box::new(SolutionObserver::new(w, sc.output.every_n_epochs as u64, sc.gps_week, layout.dim())));
+        observers.push(Box::new(SolutionObserver::new(
+            w,
+            sc.output.every_n_epochs as u64,
+            sc.gps_week,
+            layout.dim(),
+        )));
     }
     if !reference.is_empty() && !gnss_all.is_empty() {
         observers.push(Box::new(GnssAloneObserver::new(gnss_all, reference.clone(), lever_arms)));
@@ -250,7 +255,11 @@ pub fn build(
         let t_last_expected = if end.is_finite() {
             end
         } else {
-            outage_count.last_kept_t_s.into_iter().chain(reference.last().map(|r| r.t_s)).fold(f64::NAN, f64::max)
+            outage_count
+                .last_kept_t_s
+                .into_iter()
+                .chain(reference.last().map(|r| r.t_s))
+                .fold(f64::NAN, f64::max)
         };
         observers.push(Box::new(ProgressObserver::new(cb, t0, t_last_expected)));
     }

@@ -35,7 +35,13 @@ pub fn forward(b: &mut Built) -> Result<Pass, ScenarioError> {
         pass.t_last_s = sample.t_s;
         b.filter.covariance().sigmas_into(&mut sigma);
         let rpy_rad = quaternion_to_euler(&b.filter.state().pva.q_bn);
-        let e = Epoch { filter: &b.filter, count: pass.epochs, t_s: sample.t_s, sigma: &sigma, rpy_rad: &rpy_rad };
+        let e = Epoch {
+            filter: &b.filter,
+            count: pass.epochs,
+            t_s: sample.t_s,
+            sigma: &sigma,
+            rpy_rad: &rpy_rad,
+        };
         for o in b.observers.iter_mut() {
             o.on_epoch(&e)?;
         }

@@ -7,9 +7,9 @@ use super::InsFilter;
 use crate::run::{StaticDetection, STATIC_SPEED_MPS};
 use crate::static_gate::StaticGate;
 use ins_models::earth::gravity;
-use ins_models::ImuIncrement;
 use ins_models::static_detector::self_configuring::ZeroVelocityDetector;
 use ins_models::static_detector::{precision_recall, StaticStatsBuilder};
+use ins_models::ImuIncrement;
 use ins_models::ReferencePoint;
 use std::sync::Arc;
 
