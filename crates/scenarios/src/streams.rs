@@ -87,8 +87,16 @@ pub fn count_outages(
     path: &Path,
     windows: &[(f64, f64)],
 ) -> Result<OutageCount, ReadError> {
+    count_outages_in(GnssReader::open(src, path)?, windows)
+}
+
+/// Counts the `fixes` inside the outage `windows` (the first error ends the count).
+pub fn count_outages_in(
+    fixes: impl IntoIterator<Item = Result<GnssFix, ReadError>>,
+    windows: &[(f64, f64)],
+) -> Result<OutageCount, ReadError> {
     let mut c = OutageCount::default();
-    for fix in GnssReader::open(src, path)? {
+    for fix in fixes {
         let fix = fix?;
         if in_outage(windows, fix.t_s) {
             c.removed += 1;
@@ -301,6 +309,9 @@ mod tests {
         assert_eq!(c.take(2.0, 1e-3).map(|s| s.speed_mps), Some(2.5));
     }
 
+    /// A small GNSS file is read once into memory ([`crate::pipeline::inputs`]): a change
+    /// during the run is not seen. Streamed, it is re-read during the run and the change stops
+    /// the run with file and line.
     #[test]
     fn a_read_error_during_the_run_stops_it_with_file_and_line() {
         use crate::simulate::{simulate, SimulationConfig};
@@ -336,18 +347,28 @@ mod tests {
                 }
             })
             .collect();
-        let mut done = false;
-        let path = gnss.clone();
-        let opts = crate::RunOptions {
-            progress: Some(Box::new(move |_| {
-                if !done {
-                    std::fs::write(&path, &changed).unwrap_or_else(|e| panic!("{e}"));
-                    done = true;
-                }
-            })),
-            ..Default::default()
+        // Changes the file once the run has started (at the first progress call).
+        let changing = || {
+            let mut done = false;
+            let (path, changed) = (gnss.clone(), changed.clone());
+            crate::RunOptions {
+                progress: Some(Box::new(move |_| {
+                    if !done {
+                        std::fs::write(&path, &changed).unwrap_or_else(|e| panic!("{e}"));
+                        done = true;
+                    }
+                })),
+                ..Default::default()
+            }
         };
-        let e = crate::run(&loaded, opts).err().map(|e| e.to_string()).unwrap_or_default();
+        // Read once into memory (the default for a small file): the change is not seen.
+        let summary = crate::run(&loaded, changing()).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(summary.gnss_fixes, lines.len());
+        std::fs::write(&gnss, &text).unwrap_or_else(|e| panic!("{e}"));
+        // Streamed (every file above 0 bytes): the change stops the run with file and line.
+        let before = crate::pipeline::inputs::set_stream_above_bytes(0);
+        let e = crate::run(&loaded, changing()).err().map(|e| e.to_string()).unwrap_or_default();
+        crate::pipeline::inputs::set_stream_above_bytes(before);
         assert!(e.contains(&format!("gnss.txt:{bad_line}")) && e.contains("lat"), "{e}");
         // The unchanged file runs.
         std::fs::write(&gnss, &text).unwrap_or_else(|e| panic!("{e}"));

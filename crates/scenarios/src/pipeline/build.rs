@@ -3,6 +3,7 @@
 
 use super::accuracy::AccuracyObserver;
 use super::gnss_alone::GnssAloneObserver;
+use super::inputs::{load_speed, GnssInput};
 use super::integrity::IntegrityObserver;
 use super::outage::OutageObserver;
 use super::progress::ProgressObserver;
@@ -16,11 +17,9 @@ use crate::initialisation::{initialise, GnssPrefix, InitialisationReport};
 use crate::integrity::IntegrityMonitor;
 use crate::load::LoadedScenario;
 use crate::output::{SolutionWriter, WriterOptions};
-use crate::readers::{load_reference, GnssReader, ImuReader};
+use crate::readers::{load_reference, ImuReader};
 use crate::run::{imu_noise, state_columns, RunObservers, RunOptions, DEG, DEG_PER_H, MGAL, PPM};
-use crate::streams::{
-    count_outages, gnss_series, gnss_std_use, scan_gnss, scan_speed, speed_series, GnssScan, OutageCount,
-};
+use crate::streams::{gnss_std_use, OutageCount};
 use estimator_core::{Filter, FilterOptions, StateLayout};
 use ins_models::process::InsProcess;
 use ins_models::state::{ExtraBlockSpec, ExtraStates, ImuErrorBlocks, ImuErrors, InsBlocks, InsState};
@@ -72,18 +71,19 @@ pub fn build(
     let sc = &l.scenario;
     let mut warnings: Vec<String> = Vec::new();
 
-    // Readers. The GNSS and speed files are read once here, streaming (validation: their errors
-    // and warnings come before the run starts), and re-read lazily by the plug-ins
-    // (`crate::streams`); only with a reference are all the fixes kept, to score the GNSS alone.
-    let gnss_file = sc.data.gnss.as_ref().map(|src| (src, l.resolve(&src.path)));
-    let gnss_scan = match &gnss_file {
-        Some((src, path)) => {
-            let scan = scan_gnss(src, path, sc.data.reference.is_some(), gnss_std_use(&sc.measurements))?;
-            warnings.extend(scan.warnings.iter().map(|w| w.to_string()));
-            scan
+    // Readers. The GNSS and speed files are read and validated once here (their errors and
+    // warnings come before the run starts), into memory unless they are large, then re-read
+    // lazily by each user (`super::inputs`, `crate::streams`).
+    let gnss_file = match &sc.data.gnss {
+        Some(src) => {
+            let keep_all = sc.data.reference.is_some();
+            let input = GnssInput::load(src, l.resolve(&src.path), gnss_std_use(&sc.measurements), keep_all)?;
+            warnings.extend(input.scan.warnings.iter().map(|w| w.to_string()));
+            Some(input)
         }
-        None => GnssScan::default(),
+        None => None,
     };
+    let gnss_last_t_s = gnss_file.as_ref().and_then(|g| g.scan.last_t_s);
     let mut reference: Vec<ReferencePoint> = match &sc.data.reference {
         Some(src) => {
             let (r, w) = load_reference(src, &l.resolve(&src.path))?;
@@ -93,16 +93,12 @@ pub fn build(
         None => Vec::new(),
     };
     let speed = match &sc.data.speed {
-        Some(src) => {
-            let path = l.resolve(&src.path);
-            let n = scan_speed(src, &path)?;
-            speed_series(src.clone(), path, n)
-        }
+        Some(src) => load_speed(src, l.resolve(&src.path))?,
         None => Series::default(),
     };
     let imu_path = l.resolve(&sc.data.imu.path);
-    let gnss_path = gnss_file.as_ref().map(|(_, p)| p.as_path());
-    warnings.extend(crate::plausibility::check_inputs(l, &imu_path, gnss_path, gnss_scan.last_t_s)?);
+    let gnss_path = gnss_file.as_ref().map(GnssInput::path);
+    warnings.extend(crate::plausibility::check_inputs(l, &imu_path, gnss_path, gnss_last_t_s)?);
     let mut imu = ImuReader::open(&sc.data.imu, &imu_path)?;
 
     // The static detector (fed every IMU sample, from the first one) and its gate against the
@@ -115,10 +111,7 @@ pub fn build(
     // Initial state (this reads the alignment samples).
     let start = sc.time.start_s.unwrap_or(f64::NEG_INFINITY);
     let mut gnss_prefix = match &gnss_file {
-        Some((src, path)) => GnssPrefix::new(
-            Box::new(GnssReader::open(src, path)?.map(|f| f.map_err(ScenarioError::from))),
-            start,
-        ),
+        Some(g) => GnssPrefix::new(Box::new(g.stream()?.map(|f| f.map_err(ScenarioError::from))), start),
         None => GnssPrefix::empty(),
     };
     let mut init = initialise(
@@ -187,23 +180,24 @@ pub fn build(
     // GNSS outages: the fixes inside the windows are filtered out of the stream before any
     // measurement sees them. All the fixes are kept only to score the GNSS alone against a
     // reference (memory: a run without reference holds no fix, only the plug-ins' look-ahead).
-    let gnss_fixes = gnss_scan.fixes;
-    let gnss_all = if reference.is_empty() { Vec::new() } else { gnss_scan.all.unwrap_or_default() };
+    let gnss_fixes = gnss_file.as_ref().map_or(0, |g| g.scan.fixes);
+    let gnss_all = if reference.is_empty() { None } else { gnss_file.as_ref().and_then(GnssInput::all) };
     let schedule = opts.gnss_outages.clone().or_else(|| sc.gnss_outages.clone());
-    let t_data_end = gnss_scan.last_t_s.unwrap_or(t0).max(if end.is_finite() { end } else { t0 });
+    let t_data_end = gnss_last_t_s.unwrap_or(t0).max(if end.is_finite() { end } else { t0 });
     // Outage times are relative to the first IMU epoch of the data (not to the end of an
     // alignment window).
     let t_origin = init.report.first_imu_t_s;
     let windows = schedule.as_ref().map(|s| s.windows(t_origin, t_data_end)).unwrap_or_default();
     let outage_count = match &gnss_file {
-        Some((src, path)) if !windows.is_empty() => count_outages(src, path, &windows)?,
-        _ => OutageCount { removed: 0, kept: gnss_fixes, last_kept_t_s: gnss_scan.last_t_s },
+        Some(g) if !windows.is_empty() => g.count_outages(&windows)?,
+        _ => OutageCount { removed: 0, kept: gnss_fixes, last_kept_t_s: gnss_last_t_s },
     };
     let has_gnss = gnss_file.is_some();
-    let gnss = match gnss_file {
-        Some((src, path)) => gnss_series(src.clone(), path, windows.clone(), outage_count.kept),
+    let gnss = match &gnss_file {
+        Some(g) => g.series(windows.clone(), outage_count.kept),
         None => Series::default(),
     };
+    drop(gnss_file);
     let data = SensorData { gnss, speed, sources: crate::named_sources::read_named_sources(l)? };
     for (k, mut m) in plugins.into_iter().enumerate() {
         m.attach(&data).map_err(|e| l.invalid(&format!("measurements[{k}]"), e.to_string()))?;
@@ -244,8 +238,8 @@ pub fn build(
             layout.dim(),
         )));
     }
-    if !reference.is_empty() && !gnss_all.is_empty() {
-        observers.push(Box::new(GnssAloneObserver::new(gnss_all, reference.clone(), lever_arms)));
+    if let Some(all) = gnss_all.filter(|a| !reference.is_empty() && !a.is_empty()) {
+        observers.push(Box::new(GnssAloneObserver::new(all, reference.clone(), lever_arms)));
     }
     if !windows.is_empty() && has_reference {
         observers.push(Box::new(OutageObserver::new(windows.clone(), reference.clone())));

@@ -11,7 +11,7 @@ use std::sync::Arc;
 /// Scores every GNSS fix (outages are a test of the filter, not of the GNSS) inside the
 /// processed span.
 pub struct GnssAloneObserver {
-    fixes: Vec<GnssFix>,
+    fixes: Arc<[GnssFix]>,
     reference: Arc<[ReferencePoint]>,
     lever_arms: GnssLeverArms,
     /// The solution's attitude, to remove the lever arm without a reference attitude.
@@ -20,7 +20,7 @@ pub struct GnssAloneObserver {
 
 impl GnssAloneObserver {
     /// All the GNSS fixes, the reference and the GNSS lever arms of the plug-ins.
-    pub fn new(fixes: Vec<GnssFix>, reference: Arc<[ReferencePoint]>, lever_arms: GnssLeverArms) -> Self {
+    pub fn new(fixes: Arc<[GnssFix]>, reference: Arc<[ReferencePoint]>, lever_arms: GnssLeverArms) -> Self {
         let attitude = gnss_alone::needs_solution_attitude(&reference, &lever_arms)
             .then(|| AttitudeTrack::recorder(0.05));
         Self { fixes, reference, lever_arms, attitude }

@@ -1,7 +1,8 @@
 //! The run pipeline in three stages, wired by [`crate::run`]:
 //!
-//! 1. **build** ([`build`]): the inputs read and validated, the initial state, the filter with
-//!    its measurement plug-ins, and the epoch observers of the run;
+//! 1. **build** ([`build`]): the inputs read and validated (the GNSS and speed files once, into
+//!    shared memory unless large, [`inputs`]), the initial state, the filter with its
+//!    measurement plug-ins, and the epoch observers of the run;
 //! 2. **forward pass** ([`forward`]): every IMU epoch through the static gate (before the step),
 //!    the IMU gap bridge and the filter, then every [`EpochObserver`];
 //! 3. **finish** ([`finish`]): the observers' findings and the filter's statistics assembled
@@ -21,6 +22,7 @@ pub mod build;
 pub mod finish;
 pub mod forward;
 pub mod gnss_alone;
+pub mod inputs;
 pub mod integrity;
 pub mod outage;
 pub mod progress;
