@@ -1,8 +1,10 @@
-//! The run pipeline: readers (the IMU, GNSS and speed files streamed, see [`crate::streams`]) →
-//! filter (mechanization, propagation, measurement plug-ins) → writers and evaluation. One IMU
-//! epoch is processed without heap allocation: the IMU, GNSS and speed readers reuse their line
-//! buffers, the filter works on preallocated matrices, the writers format into reused buffers
-//! and the evaluator keeps only the previous epoch.
+//! The run pipeline: readers (the IMU file streamed, the GNSS and speed files read once, see
+//! [`crate::pipeline::inputs`]) → filter (mechanization, propagation, measurement plug-ins) →
+//! writers and evaluation, as build → forward pass → finish ([`crate::pipeline`]), the
+//! evaluators, the writers and the progress bar as epoch observers. One IMU epoch is processed
+//! without heap allocation: the IMU reader reuses its line buffer, the filter works on
+//! preallocated matrices, the writers format into reused buffers and the evaluator keeps only
+//! the previous epoch.
 
 use crate::error::ScenarioError;
 use crate::evaluation::Metrics;

@@ -1,4 +1,6 @@
-//! The GNSS and speed data of a run, streamed from their files.
+//! The GNSS and speed data of a run, streamed from their files: for files larger than
+//! [`crate::pipeline::inputs::stream_above_bytes`] (64 MiB); smaller ones are read once into
+//! shared memory ([`crate::pipeline::inputs`]).
 //!
 //! A run reads each GNSS or speed file once at load ([`scan_gnss`], [`scan_speed`]): a
 //! streaming pass that validates every line (so that malformed lines, NaN, non-monotonic times
@@ -365,7 +367,9 @@ mod tests {
         let summary = crate::run(&loaded, changing()).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(summary.gnss_fixes, lines.len());
         std::fs::write(&gnss, &text).unwrap_or_else(|e| panic!("{e}"));
-        // Streamed (every file above 0 bytes): the change stops the run with file and line.
+        // Streamed (every file above 0 bytes, and no reference: with one all the fixes are kept
+        // in memory): the change stops the run with file and line.
+        loaded.scenario.data.reference = None;
         let before = crate::pipeline::inputs::set_stream_above_bytes(0);
         let e = crate::run(&loaded, changing()).err().map(|e| e.to_string()).unwrap_or_default();
         crate::pipeline::inputs::set_stream_above_bytes(before);
