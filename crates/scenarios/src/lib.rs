@@ -27,6 +27,7 @@ pub mod load;
 pub mod named_sources;
 pub mod outages;
 pub mod output;
+pub mod pipeline;
 pub mod plausibility;
 pub mod run;
 pub mod schema;

@@ -124,7 +124,7 @@ pub fn finish(
         }
         if let Some(w) = writer.as_mut() {
             if i.is_multiple_of(ctx.every) {
-                crate::run::extra_values_into(x, &mut extra);
+                crate::pipeline::solution::extra_values_into(x, &mut extra);
                 w.write(&SolutionRecord {
                     t_s: s.t_s,
                     gps_week: ctx.gps_week,

@@ -1,4 +1,6 @@
-//! The GNSS and speed data of a run, streamed from their files.
+//! The GNSS and speed data of a run, streamed from their files: for files larger than
+//! [`crate::pipeline::inputs::stream_above_bytes`] (64 MiB); smaller ones are read once into
+//! shared memory ([`crate::pipeline::inputs`]).
 //!
 //! A run reads each GNSS or speed file once at load ([`scan_gnss`], [`scan_speed`]): a
 //! streaming pass that validates every line (so that malformed lines, NaN, non-monotonic times
@@ -89,8 +91,16 @@ pub fn count_outages(
     path: &Path,
     windows: &[(f64, f64)],
 ) -> Result<OutageCount, ReadError> {
+    count_outages_in(GnssReader::open(src, path)?, windows)
+}
+
+/// Counts the `fixes` inside the outage `windows` (the first error ends the count).
+pub fn count_outages_in(
+    fixes: impl IntoIterator<Item = Result<GnssFix, ReadError>>,
+    windows: &[(f64, f64)],
+) -> Result<OutageCount, ReadError> {
     let mut c = OutageCount::default();
-    for fix in GnssReader::open(src, path)? {
+    for fix in fixes {
         let fix = fix?;
         if in_outage(windows, fix.t_s) {
             c.removed += 1;

@@ -1,9 +1,13 @@
-//! A GNSS file that turns bad while the run streams it stops the run with its file and line
-//! (`scenarios::streams`: the GNSS file is read in blocks during the run, not only at attach).
-//! Here rather than in `scenarios` because it needs a simulated drive.
+//! A GNSS file that changes while a run reads it (`scenarios::pipeline::inputs`): a small file
+//! is read once into memory, so the change is not seen; a streamed one is re-read during the
+//! run and the change stops it with its file and line. Here rather than in `scenarios` because
+//! it needs a simulated drive.
 
 use simulator::{simulate, SimulationConfig};
 
+/// A small GNSS file is read once into memory ((`scenarios::pipeline::inputs`)): a change
+/// during the run is not seen. Streamed, it is re-read during the run and the change stops
+/// the run with file and line.
 #[test]
 fn a_read_error_during_the_run_stops_it_with_file_and_line() {
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
@@ -38,18 +42,30 @@ fn a_read_error_during_the_run_stops_it_with_file_and_line() {
             }
         })
         .collect();
-    let mut done = false;
-    let path = gnss.clone();
-    let opts = scenarios::RunOptions {
-        progress: Some(Box::new(move |_| {
-            if !done {
-                std::fs::write(&path, &changed).unwrap_or_else(|e| panic!("{e}"));
-                done = true;
-            }
-        })),
-        ..Default::default()
+    // Changes the file once the run has started (at the first progress call).
+    let changing = || {
+        let mut done = false;
+        let (path, changed) = (gnss.clone(), changed.clone());
+        scenarios::RunOptions {
+            progress: Some(Box::new(move |_| {
+                if !done {
+                    std::fs::write(&path, &changed).unwrap_or_else(|e| panic!("{e}"));
+                    done = true;
+                }
+            })),
+            ..Default::default()
+        }
     };
-    let e = scenarios::run(&loaded, opts).err().map(|e| e.to_string()).unwrap_or_default();
+    // Read once into memory (the default for a small file): the change is not seen.
+    let summary = scenarios::run(&loaded, changing()).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(summary.gnss_fixes, lines.len());
+    std::fs::write(&gnss, &text).unwrap_or_else(|e| panic!("{e}"));
+    // Streamed (every file above 0 bytes, and no reference: with one all the fixes are kept
+    // in memory): the change stops the run with file and line.
+    loaded.scenario.data.reference = None;
+    let before = scenarios::pipeline::inputs::set_stream_above_bytes(0);
+    let e = scenarios::run(&loaded, changing()).err().map(|e| e.to_string()).unwrap_or_default();
+    scenarios::pipeline::inputs::set_stream_above_bytes(before);
     assert!(e.contains(&format!("gnss.txt:{bad_line}")) && e.contains("lat"), "{e}");
     // The unchanged file runs.
     std::fs::write(&gnss, &text).unwrap_or_else(|e| panic!("{e}"));
