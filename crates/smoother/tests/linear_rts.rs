@@ -3,7 +3,9 @@
 //! every 10 ticks of 0.1 s and a 20 s outage. Checks (1) the update epochs against a textbook
 //! dense RTS run on the same data, (2) a Monte Carlo of the smoothed NEES at the update epochs
 //! inside its two-sided 95 % χ² bounds, and (3) the full-rate outputs (interpolated corrections)
-//! against the truth: RMS below the forward one and ≥ 99 % inside 3σ.
+//! against the truth: RMS below the forward one and ≥ 99 % inside 3σ, and (4) the update epochs
+//! against the textbook with two updates per epoch (position and velocity fixes) and two
+//! covariance inflations (one right after an update epoch, one between epochs).
 
 #![allow(clippy::needless_range_loop)]
 
@@ -76,11 +78,20 @@ impl ProcessModel<Cv> for Process {
     }
 }
 
+/// A fix of one component of the state (0: position, 1: velocity) with std `sigma`.
 struct Fix {
     data: Vec<(f64, f64)>,
     next: usize,
     z: f64,
     blocks: Vec<BlockId>,
+    component: usize,
+    sigma: f64,
+}
+
+impl Fix {
+    fn position(data: Vec<(f64, f64)>) -> Self {
+        Self { data, next: 0, z: 0.0, blocks: Vec::new(), component: 0, sigma: SIGMA_POS_M }
+    }
 }
 
 impl Measurement<Cv> for Fix {
@@ -111,10 +122,10 @@ impl Measurement<Cv> for Fix {
         }
     }
     fn linearize(&self, x: &Cv, lin: &mut Linearization) -> Result<(), MeasurementError> {
-        lin.residual[0] = self.z - x.0[0];
+        lin.residual[0] = self.z - x.0[self.component];
         lin.h.fill(0.0);
-        lin.h[(0, 0)] = 1.0;
-        lin.set_r_diagonal(&[SIGMA_POS_M]);
+        lin.h[(0, self.component)] = 1.0;
+        lin.set_r_diagonal(&[self.sigma]);
         Ok(())
     }
 }
@@ -186,7 +197,7 @@ fn run(d: &Drive, memory_bytes: usize, max_epoch_interval_s: f64) -> Smoothed {
     let p0 = DMatrix::from_column_slice(2, 2, d.p0.as_slice());
     let x0 = Cv(d.x0);
     let mut f = Filter::new(layout.clone(), x0, Process, p0.clone(), 0.0, FilterOptions::default()).unwrap();
-    f.add_measurement(Box::new(Fix { data: d.fixes.clone(), next: 0, z: 0.0, blocks: Vec::new() })).unwrap();
+    f.add_measurement(Box::new(Fix::position(d.fixes.clone()))).unwrap();
     let opts = SmootherOptions { memory_bytes, max_epoch_interval_s, ..SmootherOptions::default() };
     f.add_observer(Box::new(RtsRecorder::new(&layout, &x0, &p0, 0.0, opts)));
     f.add_observer(Box::new(Forward::default()));
@@ -334,4 +345,105 @@ fn monte_carlo_smoothed_nees_is_inside_its_chi2_bounds() {
     );
     assert!(share >= 0.99, "{:.2} % inside 3σ", 100.0 * share);
     assert!(rms_s < 0.7 * rms_f, "smoothed RMS {rms_s:.3} m vs forward {rms_f:.3} m");
+}
+
+/// Std of the velocity fixes of [`two_updates_per_epoch_and_inflations_equal_the_textbook_rts`] (m/s).
+const SIGMA_VEL_MPS: f64 = 0.5;
+/// Ticks after which that test inflates the covariance by [`INFLATION`]: one right after an
+/// update epoch (the epoch is open), one inside the outage (between two epochs).
+const INFLATE_AFTER: [usize; 2] = [150, 305];
+const INFLATION: [f64; 2] = [4.0, 0.25];
+
+/// Several updates at one epoch (a position and a velocity fix, applied one after the other:
+/// P⁻ of the second is P⁺ of the first, Φ between them I) and covariance inflations outside
+/// the process model (`Filter::inflate_diagonal`, extra process noise of the interval they
+/// fall in): the update epochs must still equal a textbook dense KF + RTS that applies both
+/// fixes at the epoch and adds the inflations to the predicted covariance.
+#[test]
+fn two_updates_per_epoch_and_inflations_equal_the_textbook_rts() {
+    let d = simulate(11);
+    let mut rng = Rng(0x5eed);
+    let vel_fixes: Vec<(f64, f64)> = d
+        .fixes
+        .iter()
+        .map(|&(t, _)| (t, d.truth[(t / DT_S).round() as usize][1] + SIGMA_VEL_MPS * rng.normal()))
+        .collect();
+    // The textbook: both fixes at each epoch, the inflation added after the tick's updates.
+    let (fm, q) = (phi(DT_S), qd(DT_S));
+    let (mut x, mut p) = (d.x0, d.p0);
+    let mut pred = vec![(x, p)];
+    let mut filt = vec![(x, p)];
+    let mut fi = 0;
+    for k in 1..=TICKS {
+        x = fm * x;
+        p = fm * p * fm.transpose() + q;
+        pred.push((x, p));
+        if fi < d.fixes.len() && ((d.fixes[fi].0 / DT_S).round() as usize) == k {
+            for (c, z, sigma) in [(0, d.fixes[fi].1, SIGMA_POS_M), (1, vel_fixes[fi].1, SIGMA_VEL_MPS)] {
+                let mut h = nalgebra::RowVector2::zeros();
+                h[c] = 1.0;
+                let s = (h * p * h.transpose())[0] + sigma * sigma;
+                let kk = p * h.transpose() / s;
+                x += kk * (z - x[c]);
+                p = (Matrix2::identity() - kk * h) * p;
+            }
+            fi += 1;
+        }
+        filt.push((x, p));
+        if INFLATE_AFTER.contains(&k) {
+            // P of the tick's end (after its updates) + D: the next prediction starts from it,
+            // while the smoothed epoch k keeps P⁺ = filt[k].
+            p += Matrix2::from_diagonal(&Vector2::from(INFLATION));
+        }
+    }
+    // The textbook RTS with P⁻_{k+1} = F (P⁺_k + D_k) Fᵀ + Q as the prediction above made it.
+    let mut tb = vec![(Vector2::zeros(), Matrix2::zeros()); TICKS + 1];
+    tb[TICKS] = filt[TICKS];
+    for k in (0..TICKS).rev() {
+        let c = filt[k].1 * fm.transpose() * pred[k + 1].1.try_inverse().unwrap();
+        tb[k] = (
+            filt[k].0 + c * (tb[k + 1].0 - pred[k + 1].0),
+            filt[k].1 + c * (tb[k + 1].1 - pred[k + 1].1) * c.transpose(),
+        );
+    }
+
+    let mut layout = StateLayout::new();
+    let block = layout.add("cv", 2).unwrap();
+    let p0 = DMatrix::from_column_slice(2, 2, d.p0.as_slice());
+    let x0 = Cv(d.x0);
+    let mut f = Filter::new(layout.clone(), x0, Process, p0.clone(), 0.0, FilterOptions::default()).unwrap();
+    f.add_measurement(Box::new(Fix::position(d.fixes.clone()))).unwrap();
+    let vel = Fix { component: 1, sigma: SIGMA_VEL_MPS, ..Fix::position(vel_fixes) };
+    f.add_measurement(Box::new(vel)).unwrap();
+    f.add_observer(Box::new(RtsRecorder::new(&layout, &x0, &p0, 0.0, SmootherOptions::default())));
+    for k in 1..=TICKS {
+        f.step(&Tick((k - 1) as f64 * DT_S, k as f64 * DT_S)).unwrap();
+        if INFLATE_AFTER.contains(&k) {
+            f.inflate_diagonal(block, &INFLATION);
+        }
+    }
+    // The forward filter itself is the textbook's.
+    let (xf, pf) = filt[TICKS];
+    assert!((f.state().0 - xf).norm() < 1e-8 * (1.0 + xf.norm()));
+    assert!((Matrix2::from_column_slice(f.covariance().matrix().as_slice()) - pf).norm() < 1e-8 * pf.norm());
+    let (rec, _) = take_recorder::<Cv>(f.take_observers());
+    let mut epochs = Vec::new();
+    let run = rec
+        .unwrap()
+        .smooth(|e| {
+            let tick = (e.t_s / DT_S).round() as usize;
+            epochs.push((tick, e.state.0, Matrix2::from_column_slice(e.covariance.as_slice())));
+        })
+        .unwrap();
+    assert_eq!(
+        run.report.disagreement_fallbacks + run.report.covariance_fallbacks + run.report.gain_fallbacks,
+        0
+    );
+    // The initial epoch, one per fix tick, and one per second inside the outage.
+    assert_eq!(epochs.len(), TICKS / FIX_EVERY + 1);
+    for (tick, xs, ps) in &epochs {
+        let (x, p) = &tb[*tick];
+        assert!((xs - x).norm() < 1e-8 * (1.0 + x.norm()), "tick {tick}: {xs} vs {x}");
+        assert!((ps - p).norm() < 1e-8 * p.norm(), "tick {tick}: {ps} vs {p}");
+    }
 }
