@@ -424,6 +424,23 @@ fn eval(
     scenario: Option<&Path>,
     allow_partial: bool,
 ) -> Result<(), ScenarioError> {
+    let (metrics, warnings) = evaluate_solution(solution, reference, scenario, allow_partial)?;
+    for w in warnings {
+        eprintln!("navfuse: warning: {w}");
+    }
+    print!("{}", comparison_table(&[(&solution.display().to_string(), &metrics)]));
+    Ok(())
+}
+
+/// `navfuse eval` without printing: the metrics of `solution` against the reference (a file, or
+/// the scenario's reference source), with the reader's warnings; the same coverage checks and
+/// errors as the command (used by the Python package too).
+pub fn evaluate_solution(
+    solution: &Path,
+    reference: Option<&Path>,
+    scenario: Option<&Path>,
+    allow_partial: bool,
+) -> Result<(Metrics, Vec<String>), ScenarioError> {
     use navfuse::scenarios::readers::{load_reference, ReferenceSource};
     // The ends of the run that made the solution: its summary.json, the scenario's time.end_s.
     let mut run_ends: Vec<(f64, String)> =
@@ -455,9 +472,7 @@ fn eval(
         (None, None) => return Err(ScenarioError::Other("eval needs --reference or --scenario".into())),
     };
     let (reference, warnings) = load_reference(&src, &src.path)?;
-    for w in warnings {
-        eprintln!("navfuse: warning: {w}");
-    }
+    let warnings = warnings.iter().map(|w| w.to_string()).collect();
     let sol = scenarios::evaluation::read_nav_solution(solution)
         .map_err(|e| ScenarioError::Other(e.to_string()))?;
     // The σ file next to the solution, if there is one (navfuse's or KF-GINS's name).
@@ -474,6 +489,5 @@ fn eval(
     let span = scenarios::evaluation::coverage::time_span_s(&reference);
     let metrics = scenarios::evaluation::evaluate_nav(&sol, std.as_deref(), reference);
     scenarios::evaluation::check_scored(solution, &sol, span, metrics.epochs).map_err(cov)?;
-    print!("{}", comparison_table(&[(&solution.display().to_string(), &metrics)]));
-    Ok(())
+    Ok((metrics, warnings))
 }
