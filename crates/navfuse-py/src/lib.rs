@@ -43,6 +43,13 @@ fn check(py: Python<'_>, text: String, anchor: PathBuf, overrides_json: Option<S
     .map_err(err)
 }
 
+/// Scenario text as JSON (the YAML's structure), for `Scenario.to_dict`.
+#[pyfunction]
+fn to_json(text: String, anchor: PathBuf) -> PyResult<String> {
+    let tree: serde_json::Value = scenarios::load::from_yaml_str(&anchor, &text).map_err(err)?;
+    Ok(tree.to_string())
+}
+
 /// Sets the folder of the recorded drives (`--data-dir`) for this process.
 #[pyfunction]
 fn set_data_dir(dir: PathBuf) {
@@ -200,6 +207,7 @@ fn _navfuse(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(load_text, m)?)?;
     m.add_function(wrap_pyfunction!(check, m)?)?;
     m.add_function(wrap_pyfunction!(set_data_dir, m)?)?;
+    m.add_function(wrap_pyfunction!(to_json, m)?)?;
     m.add_function(wrap_pyfunction!(run, m)?)?;
     m.add_function(wrap_pyfunction!(read_csv, m)?)?;
     m.add_function(wrap_pyfunction!(write_text, m)?)?;

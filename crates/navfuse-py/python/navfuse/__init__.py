@@ -121,6 +121,10 @@ class Scenario:
         """A dict of the YAML's structure."""
         return cls(d, base_dir=base_dir, **overrides)
 
+    def to_dict(self) -> Dict[str, Any]:
+        """The scenario as a dict (the YAML's structure), e.g. to edit and give back."""
+        return json.loads(_navfuse.to_json(self.text, self.anchor))
+
     def with_overrides(self, **overrides: Any) -> "Scenario":
         """A copy with values replaced by dotted key (``imu_model__corr_time_h=2``)."""
         return Scenario(self, **overrides)

@@ -38,12 +38,14 @@ pub struct InputRecord {
 }
 
 /// The input files of a loaded scenario, in the order scenario, IMU, GNSS, reference, speed.
+/// A scenario given as text (not a file: `parse_scenario`, the Python package) is not recorded.
 pub fn run_inputs(l: &LoadedScenario) -> Vec<InputFile> {
     let d = &l.scenario.data;
-    let mut v = vec![
-        InputFile { role: "scenario".into(), path: l.path.clone() },
-        InputFile { role: "data.imu".into(), path: l.resolve(&d.imu.path) },
-    ];
+    let mut v = Vec::with_capacity(5);
+    if l.path.is_file() {
+        v.push(InputFile { role: "scenario".into(), path: l.path.clone() });
+    }
+    v.push(InputFile { role: "data.imu".into(), path: l.resolve(&d.imu.path) });
     let mut push = |role: &str, p: Option<&Path>| {
         if let Some(p) = p {
             v.push(InputFile { role: role.into(), path: l.resolve(p) });
