@@ -56,7 +56,7 @@ pub fn read_csv(path: &Path) -> Result<Columns, String> {
 /// Writes a row-major `rows × cols` table as text, one row a line, values separated by one
 /// space, each in Rust's shortest round-trip form.
 pub fn write_text(path: &Path, data: &[f64], cols: usize) -> Result<(), String> {
-    if cols == 0 || data.len() % cols != 0 {
+    if cols == 0 || !data.len().is_multiple_of(cols) {
         return Err(format!("{}: {} values do not make rows of {cols} columns", path.display(), data.len()));
     }
     let mut out = String::with_capacity(data.len() * 14);
@@ -81,7 +81,7 @@ pub fn as_bytes(v: &[f64]) -> &[u8] {
 
 /// `f64` values from native-order bytes (what `ndarray.tobytes()` gives for float64).
 pub fn from_bytes(b: &[u8]) -> Result<Vec<f64>, String> {
-    if b.len() % 8 != 0 {
+    if !b.len().is_multiple_of(8) {
         return Err(format!("{} bytes is not a whole number of float64 values", b.len()));
     }
     Ok(b.chunks_exact(8)

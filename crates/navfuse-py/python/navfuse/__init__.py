@@ -237,7 +237,7 @@ def run(scenario: ScenarioLike, *, out_dir: Union[str, "os.PathLike[str]", None]
     :class:`Result`.
 
     ``out_dir``: where the files go (default: a temporary folder, removed with the result);
-    ``gnss_outages``: as ``navfuse run --gnss-outages`` (``"every:120,duration:30"``);
+    ``gnss_outages``: as ``navfuse run --gnss-outages`` (``"FIRST,PERIOD,DURATION"`` in seconds);
     ``updates``: record the per-update statistics; ``allow_degraded``: as the CLI's flag (an
     untrusted run raises otherwise, with the CLI's message, the result in ``err.result``);
     other keywords override scenario values by dotted key, ``__`` for the dots

@@ -1,0 +1,157 @@
+"""Monte Carlo on Dask: N simulated drives × M filter variants, one table of RMSE and drift.
+
+    python examples/python/monte_carlo_dask.py                      # LocalCluster, 2 workers
+    python examples/python/monte_carlo_dask.py --scheduler tcp://host:8786
+    python examples/python/monte_carlo_dask.py --drives 4 --variants 2 --workers 2 --compare-workers 1
+
+Each job (drive seed, variant) is self-contained: it simulates its drive into a temporary
+folder of the worker (deterministic from the seed, so nothing has to be shared between
+machines), runs the variant with GNSS outages and returns one row: horizontal and vertical
+RMSE against the truth, and the mean of the maximum horizontal drift inside the outages.
+The GIL is released while navfuse runs, but the workers are processes (one thread each) so
+that the runs do not share an interpreter.
+
+`--check-serial` runs the same jobs one after the other in this process and checks that the
+table is identical (same numbers, bit for bit). `--compare-workers K` times the same jobs on
+a LocalCluster of K workers too and prints the speed-up.
+
+Requires `pip install "dask[distributed]"` beside navfuse.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+import time
+from typing import Any, Dict, List, Tuple
+
+import pandas as pd
+
+import navfuse
+
+#: Filter variants: scenario overrides by dotted key (see navfuse.run).
+VARIANTS: Dict[str, Dict[str, Any]] = {
+    "baseline": {},
+    "no-scale-factors": {"imu_model.estimate_scale_factors": False},
+    "gnss-gate-0.999": {"measurements.0.gnss_position.gate_probability": 0.999},
+    "bias-std-x2": {"imu_model.corr_time_h": 0.5},
+}
+
+#: GNSS outages of every run: FIRST,PERIOD,DURATION (s), as `navfuse run --gnss-outages`.
+OUTAGES = "100,150,30"
+
+
+def drive_config(duration_s: float, rate_hz: float) -> Dict[str, Any]:
+    """The built-in simulated drive, its segments repeated or cut to `duration_s`."""
+    cfg = navfuse.default_simulation()
+    segs = cfg["trajectory"]["segments"]
+    out, t = [segs[0]], _duration(segs[0])
+    while t < duration_s:
+        for s in segs[1:]:
+            if t + _duration(s) > duration_s:
+                break
+            out.append(s)
+            t += _duration(s)
+        else:
+            continue
+        break
+    if t < duration_s:
+        out.append({"static": {"duration_s": duration_s - t}})
+    cfg["trajectory"]["segments"] = out
+    cfg["imu"]["rate_hz"] = rate_hz
+    cfg["name"] = f"mc-{duration_s:.0f}s-{rate_hz:.0f}hz"
+    return cfg
+
+
+def _duration(seg: Dict[str, Any]) -> float:
+    (body,) = seg.values()
+    return float(body["duration_s"])
+
+
+def job(seed: int, variant: str, duration_s: float, rate_hz: float) -> Dict[str, Any]:
+    """One drive × one variant → one row of the table."""
+    with tempfile.TemporaryDirectory(prefix=f"navfuse-mc-{seed}-") as d:
+        sim = navfuse.simulate(d, drive_config(duration_s, rate_hz), seed=seed)
+        overrides = {k.replace(".", "__"): v for k, v in VARIANTS[variant].items()}
+        r = navfuse.run(sim["scenario_path"], gnss_outages=OUTAGES, updates=False, allow_degraded=True,
+                        **overrides)
+        m, o = r.summary["navfuse"], r.summary.get("outages") or {}
+        return {
+            "seed": seed,
+            "variant": variant,
+            "epochs": r.summary["imu_epochs"],
+            "h_rmse_m": m["horizontal_rmse_m"],
+            "v_rmse_m": m["vertical_rmse_m"],
+            "outage_max_drift_mean_m": (o.get("max_horizontal_m") or {}).get("mean", float("nan")),
+            "trusted": r.summary["integrity"]["trusted"],
+        }
+
+
+def jobs(drives: int, variants: int) -> List[Tuple[int, str]]:
+    names = list(VARIANTS)[:variants]
+    return [(seed, v) for seed in range(1, drives + 1) for v in names]
+
+
+def table(rows: List[Dict[str, Any]]) -> pd.DataFrame:
+    return pd.DataFrame(rows).sort_values(["variant", "seed"], kind="stable").reset_index(drop=True)
+
+
+def run_dask(client: Any, todo: List[Tuple[int, str]], duration_s: float, rate_hz: float) -> Tuple[pd.DataFrame, float]:
+    t = time.perf_counter()
+    futures = [client.submit(job, s, v, duration_s, rate_hz, pure=False) for s, v in todo]
+    rows = client.gather(futures)
+    return table(rows), time.perf_counter() - t
+
+
+def local_client(workers: int) -> Any:
+    from dask.distributed import Client, LocalCluster
+
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+    return Client(cluster)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--drives", type=int, default=4, help="simulated drives (seeds 1..N)")
+    ap.add_argument("--variants", type=int, default=2, help=f"filter variants (first M of {list(VARIANTS)})")
+    ap.add_argument("--duration", type=float, default=600.0, help="drive duration (s)")
+    ap.add_argument("--rate", type=float, default=100.0, help="IMU rate (Hz)")
+    ap.add_argument("--scheduler", help="address of a running dask scheduler (default: a LocalCluster)")
+    ap.add_argument("--workers", type=int, default=2, help="LocalCluster workers")
+    ap.add_argument("--compare-workers", type=int, help="also time a LocalCluster of K workers")
+    ap.add_argument("--check-serial", action="store_true", help="check against a serial run in this process")
+    args = ap.parse_args()
+    from dask.distributed import Client
+
+    todo = jobs(args.drives, args.variants)
+    print(f"{len(todo)} jobs: {args.drives} drives × {args.variants} variants, "
+          f"{args.duration:.0f} s at {args.rate:.0f} Hz, outages {OUTAGES}")
+    timings = {}
+    client = Client(args.scheduler) if args.scheduler else local_client(args.workers)
+    with client:
+        client.submit(job, 99, "baseline", 30.0, args.rate, pure=False).result()  # warm the workers
+        result, timings[args.workers] = run_dask(client, todo, args.duration, args.rate)
+    if args.compare_workers and not args.scheduler:
+        with local_client(args.compare_workers) as c:
+            c.submit(job, 99, "baseline", 30.0, args.rate, pure=False).result()
+            other, timings[args.compare_workers] = run_dask(c, todo, args.duration, args.rate)
+        pd.testing.assert_frame_equal(result, other, check_exact=True)
+    with pd.option_context("display.width", 120, "display.precision", 4):
+        print(result.to_string(index=False))
+        print(result.groupby("variant")[["h_rmse_m", "v_rmse_m", "outage_max_drift_mean_m"]].mean())
+    for w, t in sorted(timings.items()):
+        print(f"{w} worker(s): {t:.2f} s for {len(todo)} jobs")
+    if len(timings) == 2:
+        (w1, t1), (w2, t2) = sorted(timings.items())
+        print(f"speed-up {w2} vs {w1} worker(s): {t1 / t2:.2f}×")
+    if args.check_serial:
+        t = time.perf_counter()
+        serial = table([job(s, v, args.duration, args.rate) for s, v in todo])
+        pd.testing.assert_frame_equal(result, serial, check_exact=True)
+        print(f"serial run in this process: identical table ({time.perf_counter() - t:.2f} s)")
+
+
+if __name__ == "__main__":
+    os.environ.setdefault("PYTHONHASHSEED", "0")
+    main()
