@@ -43,21 +43,25 @@ OUTAGES = "100,150,30"
 
 
 def drive_config(duration_s: float, rate_hz: float) -> Dict[str, Any]:
-    """The built-in simulated drive, its segments repeated or cut to `duration_s`."""
+    """The built-in simulated drive, its segments repeated up to `duration_s`, cut at the last
+    stop and completed by a static period (as benches/full_job.rs)."""
     cfg = navfuse.default_simulation()
     segs = cfg["trajectory"]["segments"]
     out, t = [segs[0]], _duration(segs[0])
-    while t < duration_s:
+    at_rest = (1, t)
+    full = False
+    while not full:
         for s in segs[1:]:
             if t + _duration(s) > duration_s:
+                full = True
                 break
-            out.append(s)
             t += _duration(s)
-        else:
-            continue
-        break
-    if t < duration_s:
-        out.append({"static": {"duration_s": duration_s - t}})
+            out.append(s)
+            if next(iter(s)) in ("stop", "static"):
+                at_rest = (len(out), t)
+    out = out[: at_rest[0]]
+    if duration_s > at_rest[1]:
+        out.append({"static": {"duration_s": duration_s - at_rest[1]}})
     cfg["trajectory"]["segments"] = out
     cfg["imu"]["rate_hz"] = rate_hz
     cfg["name"] = f"mc-{duration_s:.0f}s-{rate_hz:.0f}hz"
