@@ -4,11 +4,11 @@
 //! `adaptive_noise.csv` is written only when a measurement is decorated.
 
 use navfuse::ins::rng::Rng;
+use navfuse::scenarios::{self, RunOptions, RunSummary};
 use navfuse::simulator::simulate::imu_model::ImuGrade;
 use navfuse::simulator::simulate::test_drives::TestDrive;
 use navfuse::simulator::simulate::trajectory::Segment::*;
 use navfuse::simulator::simulate::{simulate, SimulationOutput};
-use navfuse::scenarios::{self, RunOptions, RunSummary};
 use std::path::Path;
 
 /// A 290 s drive (60 s static, then straights and turns), ICM20602 at 50 Hz, 1 Hz GNSS of

@@ -231,7 +231,7 @@ fn kingston_auto_without_preset() -> Option<(f64, f64, f64)> {
     data_location::drive_for_test("kingston2008-navinst")?;
     let path = Path::new("scenarios/kingston/constraints.yaml");
     let text = std::fs::read_to_string(path).unwrap().replace("mode: coarse_alignment", "mode: auto");
-    assert!(text.contains("mode: auto") && !text.contains("preset:"));
+    assert!(text.contains("mode: auto") && !text.lines().any(|l| l.trim_start().starts_with("preset:")));
     let loaded = scenarios::parse_scenario(path, &text).unwrap();
     let out = tempfile::tempdir().unwrap();
     let go = |outages: Option<OutageSchedule>| {

@@ -30,8 +30,8 @@ pub mod output;
 pub mod pipeline;
 pub mod plausibility;
 pub mod run;
+pub use pipeline::smoothing;
 pub mod schema;
-pub mod smoothing;
 pub mod static_gate;
 pub mod streams;
 

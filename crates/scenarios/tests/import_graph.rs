@@ -162,7 +162,12 @@ fn scenarios_modules_import_no_circle() {
     for m in ["run", "initialisation", "load", "outages", "schema", "streams"] {
         assert!(graph.contains_key(m), "module {m} not found in {}", src.display());
     }
-    assert!(graph["run"].contains("load") && graph["run"].contains("streams"), "{:?}", graph["run"]);
+    assert!(graph["run"].contains("load") && graph["run"].contains("pipeline"), "{:?}", graph["run"]);
+    assert!(
+        graph["pipeline"].contains("streams") && graph["pipeline"].contains("initialisation"),
+        "{:?}",
+        graph["pipeline"]
+    );
     if let Some(c) = find_cycle(&graph) {
         panic!("import circle among the modules of scenarios: {}", c.join(" → "));
     }

@@ -6,8 +6,8 @@
 //! the forward one) and that smoothing leaves the forward outputs byte-identical.
 
 use scenarios::outages::OutageSchedule;
-use simulator::{simulate, SimulationConfig};
 use scenarios::{load_scenario, RunOptions};
+use simulator::{simulate, SimulationConfig};
 
 #[test]
 fn smoothed_outage_drift_and_consistency_on_the_simulator() {

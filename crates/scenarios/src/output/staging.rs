@@ -46,8 +46,8 @@ pub const RUN_OUTPUT_NAMES: [&str; 8] = [
     CSV_FILE_NAME,
     IMU_ERR_FILE_NAME,
     crate::adaptive_noise::FILE_NAME,
-    crate::smoothing::SMOOTHED_NAV_FILE_NAME,
-    crate::smoothing::SMOOTHED_STD_FILE_NAME,
+    super::writer::SMOOTHED_NAV_FILE_NAME,
+    super::writer::SMOOTHED_STD_FILE_NAME,
     SUMMARY_FILE_NAME,
 ];
 

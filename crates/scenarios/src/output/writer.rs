@@ -20,6 +20,10 @@ pub const CSV_FILE_NAME: &str = "solution.csv";
 pub const IMU_ERR_FILE_NAME: &str = "solution_imu_err.txt";
 /// File name of the run summary written in the output directory.
 pub const SUMMARY_FILE_NAME: &str = "summary.json";
+/// File name of the smoothed solution (KF-GINS `.nav` layout; [`crate::smoothing`]).
+pub const SMOOTHED_NAV_FILE_NAME: &str = "solution_smoothed.nav";
+/// File name of the smoothed σ (KF-GINS `_STD` layout).
+pub const SMOOTHED_STD_FILE_NAME: &str = "solution_smoothed_std.txt";
 
 /// Which files a [`SolutionWriter`] writes besides `solution.nav` and `solution_std.txt`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

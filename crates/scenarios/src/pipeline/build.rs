@@ -17,8 +17,10 @@ use crate::initialisation::{initialise, GnssPrefix, InitialisationReport};
 use crate::integrity::IntegrityMonitor;
 use crate::load::LoadedScenario;
 use crate::output::{SolutionWriter, WriterOptions};
+use crate::pipeline::summary::{
+    imu_noise, state_columns, RunObservers, RunOptions, DEG, DEG_PER_H, MGAL, PPM,
+};
 use crate::readers::{load_reference, ImuReader};
-use crate::run::{imu_noise, state_columns, RunObservers, RunOptions, DEG, DEG_PER_H, MGAL, PPM};
 use crate::streams::{gnss_std_use, OutageCount};
 use estimator_core::{Filter, FilterOptions, StateLayout};
 use ins_models::process::InsProcess;
@@ -64,7 +66,7 @@ pub struct Built {
     pub noise_logs: Vec<measurements::decorators::NoiseLog>,
 }
 
-/// What [`crate::smoothing::finish`] needs after the forward pass.
+/// What [`crate::pipeline::smoothing::finish`] needs after the forward pass.
 pub struct SmoothingInputs {
     /// Handles of the INS blocks.
     pub blocks: InsBlocks,
@@ -192,8 +194,8 @@ pub fn build(
         },
     )?;
     filter_observers.into_iter().for_each(|o| filter.add_observer(o));
-    if crate::smoothing::wanted(sc) {
-        filter.add_observer(crate::smoothing::recorder(&filter));
+    if crate::pipeline::smoothing::wanted(sc) {
+        filter.add_observer(crate::pipeline::smoothing::recorder(&filter));
     }
     drop(gnss_prefix);
     // GNSS outages: the fixes inside the windows are filtered out of the stream before any
@@ -281,8 +283,12 @@ pub fn build(
         observers.push(Box::new(ProgressObserver::new(cb, t0, t_last_expected)));
     }
 
-    let smoothing =
-        SmoothingInputs { blocks, write_dir: write_dir.clone(), reference: reference.clone(), windows: windows.clone() };
+    let smoothing = SmoothingInputs {
+        blocks,
+        write_dir: write_dir.clone(),
+        reference: reference.clone(),
+        windows: windows.clone(),
+    };
     let static_stage = detector.map(|(d, g)| {
         let resolve_after_s = sc.static_detector.as_ref().map_or(3.0, |s| s.resolve_after_s);
         StaticStage::new(d, g, o_vel, has_gnss, windows, resolve_after_s, reference, t0)

@@ -6,7 +6,9 @@ use super::forward::Pass;
 use super::{Findings, PassEnd};
 use crate::error::ScenarioError;
 use crate::load::LoadedScenario;
-use crate::run::{FinalImuErrors, PluginReport, RunObservers, RunSummary, DEG_PER_H, MGAL, PPM};
+use crate::pipeline::summary::{
+    FinalImuErrors, PluginReport, RunObservers, RunSummary, DEG_PER_H, MGAL, PPM,
+};
 use nalgebra::Vector3;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -99,17 +101,18 @@ pub fn finish(
         smoothed: None,
     };
     let layout = filter.layout().clone();
-    let smooth_ctx = crate::smoothing::SmoothContext {
+    let smooth_ctx = crate::pipeline::smoothing::SmoothContext {
         layout: &layout,
         blocks: &smoothing.blocks,
-        columns: crate::run::state_columns(&layout),
+        columns: crate::pipeline::summary::state_columns(&layout),
         write_dir: smoothing.write_dir.as_deref(),
         gps_week: sc.gps_week,
         reference: &smoothing.reference,
         windows: &smoothing.windows,
         every: sc.output.every_n_epochs as u64,
     };
-    let (smoothed, back, smoothed_files) = crate::smoothing::finish(filter.take_observers(), smooth_ctx)?;
+    let (smoothed, back, smoothed_files) =
+        crate::pipeline::smoothing::finish(filter.take_observers(), smooth_ctx)?;
     summary.smoothed = smoothed;
     if !smoothed_files.is_empty() {
         // Before the summary, which the writer lists last.

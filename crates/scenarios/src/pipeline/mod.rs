@@ -26,8 +26,10 @@ pub mod inputs;
 pub mod integrity;
 pub mod outage;
 pub mod progress;
+pub mod smoothing;
 pub mod solution;
 pub mod static_stage;
+pub mod summary;
 
 use crate::error::ScenarioError;
 use crate::evaluation::Metrics;

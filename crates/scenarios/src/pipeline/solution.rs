@@ -4,7 +4,7 @@
 use super::{Epoch, EpochObserver, Findings, PassEnd};
 use crate::error::ScenarioError;
 use crate::output::{SolutionRecord, SolutionWriter};
-use crate::run::SUMMARY_FILE_NAME;
+use crate::pipeline::summary::SUMMARY_FILE_NAME;
 use ins_models::state::InsState;
 
 /// Writes the solution records.

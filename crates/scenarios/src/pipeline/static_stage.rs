@@ -4,7 +4,7 @@
 //! at the end.
 
 use super::InsFilter;
-use crate::run::{StaticDetection, STATIC_SPEED_MPS};
+use crate::pipeline::summary::{StaticDetection, STATIC_SPEED_MPS};
 use crate::static_gate::StaticGate;
 use ins_models::earth::gravity;
 use ins_models::static_detector::self_configuring::ZeroVelocityDetector;

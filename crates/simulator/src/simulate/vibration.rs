@@ -53,7 +53,7 @@ fn default_band() -> [f64; 2] {
 /// ```
 /// use simulator::simulate::vibration::VibrationConfig;
 /// let v: VibrationConfig =
-///     yaml_serde::from_str("moving_lateral_vertical_rms_mps: [0.05, 0.03]\nrest_rms_mps: 0.002").unwrap();
+///     scenarios::yaml::from_str("moving_lateral_vertical_rms_mps: [0.05, 0.03]\nrest_rms_mps: 0.002").unwrap();
 /// assert_eq!(v.band_hz, [2.0, 12.0]);
 /// assert!(v.validate().is_ok());
 /// ```

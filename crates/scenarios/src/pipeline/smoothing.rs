@@ -13,7 +13,7 @@ use crate::outages::{OutageEvaluator, OutageReport};
 use crate::output::{
     SolutionRecord, SolutionWriter, StateColumns, WriterOptions, NAV_FILE_NAME, STD_FILE_NAME,
 };
-use crate::run::RunObservers;
+use crate::pipeline::summary::RunObservers;
 use crate::schema::{Scenario, SmootherMethod};
 use estimator_core::{Filter, FilterObserver, StateLayout};
 use ins_models::process::InsProcess;
@@ -25,10 +25,7 @@ use serde::Serialize;
 use smoother::{take_recorder, RtsRecorder, SmootherOptions, SmootherReport};
 use std::path::Path;
 
-/// File name of the smoothed solution (KF-GINS `.nav` layout).
-pub const SMOOTHED_NAV_FILE_NAME: &str = "solution_smoothed.nav";
-/// File name of the smoothed σ (KF-GINS `_STD` layout).
-pub const SMOOTHED_STD_FILE_NAME: &str = "solution_smoothed_std.txt";
+pub use crate::output::writer::{SMOOTHED_NAV_FILE_NAME, SMOOTHED_STD_FILE_NAME};
 
 /// What the smoother did and how the smoothed solution scores (`summary.json` `smoothed`).
 #[derive(Debug, Clone, Serialize)]
