@@ -23,7 +23,7 @@ pub fn run(l: &LoadedScenario, opts: RunOptions) -> Result<RunSummary, ScenarioE
 
 /// [`run`] with `observers` attached to the filter (they see every propagation, update and
 /// step, see [`estimator_core::observer`]); returns them with the summary, for
-/// [`Filter::observer`]-style downcasts (`&*o as &dyn std::any::Any`).
+/// [`estimator_core::Filter::observer`]-style downcasts (`&*o as &dyn std::any::Any`).
 pub fn run_observed(
     l: &LoadedScenario,
     opts: RunOptions,

@@ -141,7 +141,7 @@ impl<S: ErrorState + 'static, P: ProcessModel<S>> Filter<S, P> {
         &self.dynamic
     }
 
-    /// Adds a block at run time (see [`dynamic`](self)): the pending covariance propagation is
+    /// Adds a block at run time (see the `filter::dynamic` module): the pending covariance propagation is
     /// applied first, the block is appended to the layout with its nominal value
     /// ([`ErrorState::add_block`]), its covariance and cross-covariances, and its process;
     /// every measurement is bound again and the observers are told. On an error nothing

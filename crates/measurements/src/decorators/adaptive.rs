@@ -7,7 +7,7 @@
 //! adapt) and never with a component a robust weight rejected. With the innovation ν, the
 //! predicted covariance of the measured quantity P_y = H P⁻ Hᵀ = S − R and the nominal
 //! variance r₀ᵢ = (R₀)ᵢᵢ, one epoch gives the unbiased sample of the scale
-//! qᵢ = (νᵢ² − (P_y)ᵢᵢ) / r₀ᵢ (E[ννᵀ] = H P⁻ Hᵀ + R for a consistent filter).
+//! qᵢ = (νᵢ² − (P_y)ᵢᵢ) / r₀ᵢ (E\[ννᵀ\] = H P⁻ Hᵀ + R for a consistent filter).
 
 use nalgebra::{DMatrix, DMatrixView, DVector};
 use serde::{Deserialize, Serialize};

@@ -13,7 +13,7 @@
 //! the nominal dt is a gap: the sample after it gets the nominal interval `(t − dt_nom, t]`
 //! (a rate is multiplied by dt_nom, an increment is kept: a rate sample is never held over a
 //! gap, an increment never spread over it), and the time before it is left to the run to
-//! bridge ([`crate::imu_gaps`]); the gaps are reported by one summary [`ReadWarning`].
+//! bridge (`scenarios::imu_gaps`); the gaps are reported by one summary [`ReadWarning`].
 //! Shorter irregular intervals keep their real dt. [`ImuReader::warnings`] is complete once the
 //! iterator has returned `None`. After an error the iterator ends.
 //!

@@ -88,7 +88,7 @@ fn median_interval_s(times: impl Iterator<Item = f64>) -> f64 {
 
 /// Checks that `solution` (read from `path`) is not empty, overlaps `reference`, and does not
 /// stop early (module docs); `run_ends` are the ends of the run that made it, if known (time,
-/// what: e.g. [`run_end_beside`], the scenario's `time.end_s`). `allow_partial` skips the
+/// what: e.g. [`crate::output::run_end_beside`], the scenario's `time.end_s`). `allow_partial` skips the
 /// early-stop rule.
 pub fn check_coverage(
     path: &Path,

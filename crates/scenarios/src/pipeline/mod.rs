@@ -1,4 +1,4 @@
-//! The run pipeline in three stages, wired by [`crate::run`]:
+//! The run pipeline in three stages, wired by [`crate::run`](mod@crate::run):
 //!
 //! 1. **build** ([`build`]): the inputs read and validated (the GNSS and speed files once, into
 //!    shared memory unless large, [`inputs`]), the initial state, the filter with its

@@ -2,7 +2,7 @@
 //! its parts, the observers handed in and back ([`RunObservers`]), the IMU noise of the
 //! scenario's model and the state columns of the outputs. Below the stages
 //! ([`super::build`], [`super::forward`], [`super::finish`]) and re-exported by
-//! [`crate::run`], so that no module of the crate imports round in a circle.
+//! [`crate::run`](mod@crate::run), so that no module of the crate imports round in a circle.
 
 use crate::evaluation::Metrics;
 use crate::initialisation::InitialisationReport;
@@ -110,7 +110,7 @@ pub struct PluginReport {
     pub report: serde_json::Value,
 }
 
-/// Observers attached to a run's filter ([`run_observed`]).
+/// Observers attached to a run's filter ([`crate::run_observed`]).
 pub type RunObservers = Vec<Box<dyn FilterObserver<InsState>>>;
 
 /// File name of the run summary written in the output directory (defined with the other output
