@@ -536,7 +536,7 @@ fn hor_rmse(s: &scenarios::run::RunSummary) -> f64 {
 /// offset weakly: its σ is ~27 ms after 120 s of driving and ~14 ms at the end, and the +20 ms
 /// of this seed (the same with and without latency: one noise realisation) is inside it — not a
 /// bias: seeds 1–5 end at −15…+14 ms, and a noise-free drive ends within 1 ms. Issue 13's
-/// 10 ms / 10 % are asserted on a drive that observes the offset, `tests/gnss_calibration.rs`.
+/// 10 ms / 10 % are asserted on a drive that observes the offset, `tests/integration/gnss_calibration.rs`.
 #[test]
 fn simulate_gnss_latency_is_estimated() {
     let base = short_config(11);

@@ -1,7 +1,7 @@
 //! A UTF-8 byte-order mark (issue 12, "slow or unclear"): a Kingston run whose IMU and GNSS
 //! files (copies) start with a BOM gives the same solution, byte for byte, as without.
 
-mod fault_injection;
+use crate::fault_injection;
 
 use fault_injection::{clean, run_on_copy};
 

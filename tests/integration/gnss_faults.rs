@@ -5,7 +5,7 @@
 //! 10 m, and the RMSE over the rest within 1.2× the clean run. And no permanent lock-out: a
 //! filter made wrong re-acquires.
 
-mod fault_injection;
+use crate::fault_injection;
 
 use fault_injection::{clean, map_lines, run_on_copy, FaultRun, T0_S};
 

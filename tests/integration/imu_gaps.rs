@@ -6,7 +6,7 @@
 //! covariance inflated for the unmeasured motion, and re-anchors position, velocity and heading
 //! on the GNSS when the heading is no longer trusted.
 
-mod fault_injection;
+use crate::fault_injection;
 
 use fault_injection::{clean, map_lines, run_on_copy, FaultRun, T0_S};
 use navfuse::scenarios::{self, imu_gaps::GapAction, RunOptions};

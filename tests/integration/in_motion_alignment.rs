@@ -263,7 +263,7 @@ fn kingston_constraints_with_auto_alignment() {
 /// 5.687 m (6.065 m before the exit test measured its own scale and tail). The detector is no
 /// longer the cause: the initial stop now ends 0.1 s before the `kingston_tactical` preset's
 /// (it ended 3 s early), with the preset and `initial.mode: auto` it is 5.677 m, and the
-/// scenario as written (`coarse_alignment`, no preset) gives 5.576 m (tests/constraints.rs).
+/// scenario as written (`coarse_alignment`, no preset) gives 5.576 m (tests/integration/constraints.rs).
 /// Both modes align to the same attitude; what `auto` changes is the initial σ (most likely the
 /// cause, not isolated): the alignment's own heading σ of 14.7° (from the scatter of the gyro
 /// samples; the real error is 2.4°) replaces the scenario's 3°.
