@@ -12,7 +12,8 @@
 //! every variant, measured alone as `epoch/copy_p_only`), so that repeated propagation does
 //! not drift.
 //!
-//! Run: `cargo bench --bench kernels` (add `-- --quick` for a short run).
+//! Run: `cargo bench --bench kernels --features bench` (add `-- --quick` for a short run; the
+//! feature brings criterion and faer, which `cargo test` does not compile).
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use estimator_core::{Covariance, Linearization, ProcessModel, StateLayout, Transition};

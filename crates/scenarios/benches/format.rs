@@ -17,7 +17,8 @@
 //!
 //! Every variant is checked to produce the same bytes before timing.
 //!
-//! Run: `cargo bench -p scenarios --bench format` (add `-- --quick` for a short run).
+//! Run: `cargo bench -p scenarios --bench format --features bench` (add `-- --quick` for a
+//! short run; the feature brings criterion, which `cargo test` does not compile).
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use scenarios::output::format::{
