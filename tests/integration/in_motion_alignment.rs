@@ -204,21 +204,32 @@ fn check(cases: &[Case]) {
     }
 }
 
+/// [`case`] for every `(grade, v0_mps, stop_and_go, seed)`, each in its own thread (the drives
+/// are independent); the cases in the given order (a panic in a thread fails the test).
+fn cases_in_parallel(specs: &[(ImuGrade, f64, bool, u64)]) -> Vec<Case> {
+    std::thread::scope(|s| {
+        let handles: Vec<_> =
+            specs.iter().map(|&(g, v0, sg, seed)| s.spawn(move || case(g, v0, sg, seed))).collect();
+        handles.into_iter().map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e))).collect()
+    })
+}
+
 #[test]
 fn auto_alignment_matches_truth_initialisation_on_every_grade_and_start_speed() {
-    let mut cases = Vec::new();
+    let mut specs = Vec::new();
     for (g, grade) in [ImuGrade::Mems, ImuGrade::Icm20602, ImuGrade::Tactical].into_iter().enumerate() {
         for (s, v0) in [0.0, 5.0, 15.0, 30.0].into_iter().enumerate() {
-            cases.push(case(grade, v0, false, 500 + 10 * g as u64 + s as u64));
+            specs.push((grade, v0, false, 500 + 10 * g as u64 + s as u64));
         }
     }
+    let cases = cases_in_parallel(&specs);
+    assert_eq!(cases.len(), 12);
     check(&cases);
 }
 
 #[test]
 fn auto_alignment_waits_for_steady_motion_after_a_stop() {
-    let cases: Vec<Case> =
-        [ImuGrade::Mems, ImuGrade::Icm20602].into_iter().map(|g| case(g, 5.0, true, 777)).collect();
+    let cases = cases_in_parallel(&[(ImuGrade::Mems, 5.0, true, 777), (ImuGrade::Icm20602, 5.0, true, 777)]);
     check(&cases);
 }
 
@@ -226,7 +237,13 @@ fn auto_alignment_waits_for_steady_motion_after_a_stop() {
 /// static coarse alignment) and no detector preset (the self-configuring detector), full GNSS
 /// and with 60 s outages every 300 s from 300 s: (horizontal RMSE, mean and max per-outage
 /// drift).
+/// Run once and shared by the two Kingston tests.
 fn kingston_auto_without_preset() -> Option<(f64, f64, f64)> {
+    static FIGURES: std::sync::OnceLock<Option<(f64, f64, f64)>> = std::sync::OnceLock::new();
+    *FIGURES.get_or_init(kingston_auto_without_preset_run)
+}
+
+fn kingston_auto_without_preset_run() -> Option<(f64, f64, f64)> {
     use navfuse::scenarios::outages::OutageSchedule;
     data_location::drive_for_test("kingston2008-navinst")?;
     let path = Path::new("scenarios/kingston/constraints.yaml");
@@ -260,13 +277,19 @@ fn kingston_constraints_with_auto_alignment() {
 }
 
 /// Issue 13 acceptance on Kingston, the largest per-outage drift ≤ 5.6 m: **missed**, measured
-/// 5.687 m (6.065 m before the exit test measured its own scale and tail). The detector is no
-/// longer the cause: the initial stop now ends 0.1 s before the `kingston_tactical` preset's
-/// (it ended 3 s early), with the preset and `initial.mode: auto` it is 5.677 m, and the
-/// scenario as written (`coarse_alignment`, no preset) gives 5.576 m (tests/integration/constraints.rs).
-/// Both modes align to the same attitude; what `auto` changes is the initial σ (most likely the
-/// cause, not isolated): the alignment's own heading σ of 14.7° (from the scatter of the gyro
-/// samples; the real error is 2.4°) replaces the scenario's 3°.
+/// 5.687 m (6.065 m before the exit test measured its own scale and tail). The cause, isolated
+/// by measurement: the worst outage (from 152743 s) starts 18 s after one OBD-II speed sample,
+/// 152725 s, that reads 2.50 m/s while the reference says 1.85 m/s (the vehicle accelerates at
+/// ≈ 1.2 m/s²; the OBD-II speed leads the reference by ≈ 0.5 s there, by 0.2 s in the best fit
+/// over the drive; 3.2σ of its 0.2 m/s).
+/// The 0.9999 χ² gate rejects it when the initial heading σ is ≤ 3.2° and accepts it from 3.4°
+/// on (scenario as written, only the yaw σ changed: 5.576 m at 2.4°, 3.0° and 3.2°; 5.686 m at
+/// 3.4°, 5.683–5.687 m from 3.5° to 14.7°). `auto` takes the alignment's own heading σ
+/// (14.7°); the scenario's 3° is below what its own gyro bias σ allows for gyrocompassing
+/// (1°/h / (Ω cos L) = 5.3° at Kingston), so no honest σ gets under 3.4°. With that one sample
+/// removed from the speed file, `auto` gives 5.575 m. Attitude, window and heading source are
+/// the same in both modes (heading error +2.4° at the start, +0.66° at the start of the worst
+/// outage in both).
 #[test]
 #[ignore = "missed: 5.687 m measured (issue 13 asks ≤ 5.6 m)"]
 fn kingston_constraints_with_auto_alignment_largest_outage_drift() {

@@ -1,15 +1,17 @@
 //! Acceptance of issue 13 item 1 on the project's simulator: the self-configuring static
 //! detector, with no preset and no threshold given, on stop-and-go drives
 //! (`simulate::stops_drive::stop_and_go_drive`: a 60 s static start, eight stops after braking of
-//! 1–5 m/s², 12–40 s at rest, starts of 0.6–1.5 m/s², vibration while driving and at rest) for
-//! the MEMS (100 Hz), ICM-20602 (200 Hz) and tactical (100 Hz) grades.
+//! 1–5 m/s², 12–40 s at rest, starts of 0.6–1.5 m/s², vibration while driving and at rest; ≈ 870
+//! s) for the MEMS (100 Hz), ICM-20602 (200 Hz) and tactical (100 Hz) grades, each grade in its
+//! own thread.
 //!
 //! - Stop decisions against the truth (speed < 0.05 m/s, 10 Hz): precision ≥ 0.99, recall
 //!   ≥ 0.95; no static decision while the true speed is above 0.3 m/s; every static decision
 //!   ends within 0.3 s of the start of the acceleration that ends a stop.
 //! - With 60 s GNSS outages every 180 s, the mean per-outage maximum horizontal drift with
 //!   ZUPT + ZARU (driven by the detector, through the run pipeline and its static gate) is not
-//!   worse than without them.
+//!   worse than without them, on the same stops with a 10 s turn and a 10 s cruise between them
+//!   (≈ 550 s, three outages; the two runs of a grade in parallel).
 
 use nalgebra::Vector3;
 use navfuse::ins::kinematics::{exact_increment, Trajectory};
@@ -20,11 +22,31 @@ use navfuse::ins::Geodetic;
 use navfuse::scenarios::outages::OutageSchedule;
 use navfuse::scenarios::{self, RunOptions};
 use navfuse::simulator::imu_model::{ImuErrorModel, ImuGrade};
-use navfuse::simulator::stops_drive::{motion_starts_s, stop_and_go_drive};
+use navfuse::simulator::stops_drive::{
+    motion_starts_s, stop_and_go_drive, stop_and_go_drive_with_legs, StopAndGoLegs,
+};
 use navfuse::simulator::{simulate, SimulationConfig};
 
 const GRADES: [(ImuGrade, f64); 3] =
     [(ImuGrade::Mems, 100.0), (ImuGrade::Icm20602, 200.0), (ImuGrade::Tactical, 100.0)];
+
+/// The drive of the outage test for one grade: every stop of the stop-and-go drive, shorter
+/// legs between them (the long cruises add run time, not events). The detector test keeps the
+/// full drive: on this one the ICM-20602's ZUPT ends 0.320 s after a start (0.293 s on the full
+/// drive), the 0.3 s bound has little margin.
+fn short_drive(grade: ImuGrade, rate_hz: f64) -> SimulationConfig {
+    stop_and_go_drive_with_legs(grade, rate_hz, 13, StopAndGoLegs { turn_s: 10.0, cruise_s: 10.0 })
+}
+
+/// `f` for every grade of [`GRADES`], each in its own thread; the results in the order of
+/// [`GRADES`] (a panic in a thread fails the test with its message).
+fn per_grade<T: Send>(f: impl Fn(ImuGrade, f64) -> T + Sync) -> Vec<T> {
+    std::thread::scope(|s| {
+        let f = &f;
+        let handles: Vec<_> = GRADES.iter().map(|&(g, r)| s.spawn(move || f(g, r))).collect();
+        handles.into_iter().map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e))).collect()
+    })
+}
 
 /// The noise model the scenario written by the simulator gives the filter (its `imu_model`).
 fn noise_of(cfg: &SimulationConfig) -> ImuNoise {
@@ -52,7 +74,7 @@ fn gravity_at(p: &Geodetic) -> f64 {
 
 #[test]
 fn self_configuring_detector_on_stop_and_go_drives() {
-    for (grade, rate) in GRADES {
+    per_grade(|grade, rate| {
         let cfg = stop_and_go_drive(grade, rate, 13);
         let traj = cfg.build_trajectory().unwrap();
         let params = cfg.imu.error_params().unwrap();
@@ -115,7 +137,7 @@ fn self_configuring_detector_on_stop_and_go_drives() {
         assert!(r >= 0.95, "{grade:?}: recall {r}");
         assert!(max_static_speed <= 0.3, "{grade:?}: static at {max_static_speed} m/s");
         assert!(worst_delay <= 0.3, "{grade:?}: ZUPT still on {worst_delay} s after a start");
-    }
+    });
 }
 
 /// Runs the simulator's scenario with the given measurements appended after `gnss_position`
@@ -147,18 +169,22 @@ fn outage_drift(base: &str, path: &std::path::Path, extra: &str) -> (f64, Vec<St
 
 #[test]
 fn zupt_from_the_self_configuring_detector_never_worsens_outage_drift() {
-    for (grade, rate) in GRADES {
-        let cfg = stop_and_go_drive(grade, rate, 13);
+    per_grade(|grade, rate| {
+        let cfg = short_drive(grade, rate);
         let dir = tempfile::tempdir().unwrap();
         let sim = simulate(&cfg, dir.path()).unwrap();
         let base = std::fs::read_to_string(&sim.scenario_path).unwrap();
-        let (free, _) = outage_drift(&base, &sim.scenario_path, "");
-        let (zupt, warnings) = outage_drift(
-            &base,
-            &sim.scenario_path,
-            "  - zupt: { std_mps: 0.02 }\n  - zaru: { std_deg_per_s: 0.1 }\n",
-        );
+        // The two runs in parallel.
+        let ((free, _), (zupt, warnings)) = std::thread::scope(|s| {
+            let free = s.spawn(|| outage_drift(&base, &sim.scenario_path, ""));
+            let zupt = outage_drift(
+                &base,
+                &sim.scenario_path,
+                "  - zupt: { std_mps: 0.02 }\n  - zaru: { std_deg_per_s: 0.1 }\n",
+            );
+            (free.join().unwrap_or_else(|e| std::panic::resume_unwind(e)), zupt)
+        });
         eprintln!("{grade:?}: mean per-outage drift {free:.3} m unconstrained, {zupt:.3} m with ZUPT + ZARU; {warnings:?}");
         assert!(zupt <= free, "{grade:?}: {zupt} m with ZUPT/ZARU > {free} m without");
-    }
+    });
 }

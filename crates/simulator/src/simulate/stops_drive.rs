@@ -23,18 +23,56 @@ const STOPS: [(f64, f64, f64, f64); 8] = [
     (11.0, 3.5, 30.0, 1.5),
 ];
 
+/// The driving between two stops of a stop-and-go drive: a turn (alternating ±3 °/s), then a
+/// cruise, after the start's acceleration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StopAndGoLegs {
+    /// Duration of the turn (s).
+    pub turn_s: f64,
+    /// Duration of the cruise after it (s).
+    pub cruise_s: f64,
+}
+
+impl Default for StopAndGoLegs {
+    /// A 20 s turn and a 40 s cruise (the ≈ 870 s drive of [`stop_and_go_drive`]).
+    fn default() -> Self {
+        Self { turn_s: 20.0, cruise_s: 40.0 }
+    }
+}
+
 /// A stop-and-go drive (≈ 870 s) for the given IMU grade and rate: a 60 s static start, the
 /// eight stops of `STOPS` with 60 s of driving (a turn and a cruise) between them, GNSS at 1 Hz
 /// (0.3/0.3/0.6 m), vibration 0.03/0.02 m/s RMS lateral/vertical while driving and
 /// 0.5 mm/s at rest (2–12 Hz).
 pub fn stop_and_go_drive(grade: ImuGrade, rate_hz: f64, seed: u64) -> SimulationConfig {
+    stop_and_go_drive_with_legs(grade, rate_hz, seed, StopAndGoLegs::default())
+}
+
+/// [`stop_and_go_drive`] with other turns and cruises between the stops: the same static
+/// start, stops, braking, rests and starts (shorter legs make a cheaper test drive with the
+/// same events).
+///
+/// ```
+/// use simulator::simulate::imu_model::ImuGrade;
+/// use simulator::simulate::stops_drive::{stop_and_go_drive, stop_and_go_drive_with_legs, StopAndGoLegs};
+/// let full = stop_and_go_drive(ImuGrade::Mems, 100.0, 1).duration_s().unwrap();
+/// let legs = StopAndGoLegs { turn_s: 10.0, cruise_s: 10.0 };
+/// let short = stop_and_go_drive_with_legs(ImuGrade::Mems, 100.0, 1, legs).duration_s().unwrap();
+/// assert!((full - short - 8.0 * 40.0).abs() < 1e-6);
+/// ```
+pub fn stop_and_go_drive_with_legs(
+    grade: ImuGrade,
+    rate_hz: f64,
+    seed: u64,
+    legs: StopAndGoLegs,
+) -> SimulationConfig {
     let mut segments = vec![Segment::Static { duration_s: 60.0 }];
     for (k, &(speed, brake, rest, accel)) in STOPS.iter().enumerate() {
         let t_acc = speed / accel;
         segments.push(Segment::Accelerate { duration_s: t_acc, accel_mps2: accel });
         let turn = if k % 2 == 0 { 3.0 } else { -3.0 };
-        segments.push(Segment::Turn { duration_s: 20.0, yaw_rate_deg_per_s: turn });
-        segments.push(Segment::Cruise { duration_s: 40.0 });
+        segments.push(Segment::Turn { duration_s: legs.turn_s, yaw_rate_deg_per_s: turn });
+        segments.push(Segment::Cruise { duration_s: legs.cruise_s });
         segments.push(Segment::Stop { duration_s: brake + rest, brake_s: Some(brake) });
     }
     let mut cfg = TestDrive::new(format!("sim-stop-and-go-{grade:?}").to_lowercase(), seed, segments)
