@@ -329,6 +329,24 @@ mod tests {
     }
 
     #[test]
+    fn a_speed_at_the_floor_counts_and_an_infinite_one_does_not() {
+        let (layout, x) = level_state(Vector3::new(0.3, 0.0, 0.0), 0.0, Vector3::zeros());
+        let mut m = Odometer::default();
+        m.bind(&layout).unwrap();
+        let speed: Vec<SpeedSample> = [(1.0, 0.3), (2.0, f64::INFINITY), (3.0, -0.3)]
+            .iter()
+            .map(|&(t_s, speed_mps)| SpeedSample { t_s, speed_mps })
+            .collect();
+        m.attach(&SensorData { speed: speed.into(), ..Default::default() }).unwrap();
+        assert!(m.prepare(1.0, 1e-3, &x), "exactly min_speed_mps counts");
+        assert_eq!(m.rt.staged, Some(0.3));
+        assert!(!m.prepare(2.0, 1e-3, &x), "an infinite speed is skipped");
+        assert_eq!(m.rt.staged, None);
+        assert!(m.prepare(3.0, 1e-3, &x), "|−0.3| counts, unsigned");
+        assert_eq!(m.rt.staged, Some(0.3), "takes the sign of the forward prediction");
+    }
+
+    #[test]
     fn needs_speed_data_scale_block_and_valid_keys() {
         let (layout, _) = level_state(Vector3::zeros(), 0.0, Vector3::zeros());
         let mut m = Odometer::new([0.0; 3], [0.0; 3], true);

@@ -48,3 +48,22 @@ fn every_registered_plugin_answers_to_its_name() {
         assert_eq!(measurements::registry::find(r.name).map(|f| f.name), Some(r.name));
     }
 }
+
+/// Each plug-in gates as configured: no gate without `gate_probability`, a χ² gate at the
+/// configured probability with it (a plug-in whose `gate` returned the default would let every
+/// outlier through while its scenario asks for a gate).
+#[test]
+fn every_registered_plugin_gates_at_its_configured_probability() {
+    use estimator_core::{Gate, Measurement};
+    for r in registered() {
+        let off: Box<dyn InsMeasurement> = yaml_serde::from_str(&format!("{}: {{}}\n", r.name)).unwrap();
+        assert_eq!(Measurement::gate(&*off), Gate::None, "'{}' gates without a probability", r.name);
+        let yaml = format!("{}: {{ gate_probability: 0.995 }}\n", r.name);
+        let on: Box<dyn InsMeasurement> =
+            yaml_serde::from_str(&yaml).unwrap_or_else(|e| panic!("{yaml}: {e}"));
+        match Measurement::gate(&*on) {
+            Gate::ChiSquare { probability, .. } => assert_eq!(probability, 0.995, "'{}'", r.name),
+            g => panic!("'{}' with gate_probability 0.995 gates as {g:?}", r.name),
+        }
+    }
+}
