@@ -81,7 +81,11 @@ mod tests {
         assert_eq!(c.resolve("baro.txt"), Path::new("/data/run1/baro.txt"));
         assert_eq!(c.resolve("/abs/baro.txt"), Path::new("/abs/baro.txt"));
         assert_eq!(c.time().start_s, 10.0);
+        assert_eq!(c.base_dir(), Path::new("/data/run1"));
+        assert_eq!(c.time(), TimeBase { start_s: 10.0, end_s: None });
+        assert!(c.warnings().is_empty());
         c.warn("baro_altitude", "source 'baro' starts 3.0 s late");
+        assert_eq!(c.warnings(), ["baro_altitude: source 'baro' starts 3.0 s late".to_string()]);
         assert_eq!(c.into_warnings(), vec!["baro_altitude: source 'baro' starts 3.0 s late".to_string()]);
     }
 }

@@ -189,6 +189,25 @@ mod tests {
         }
     }
 
+    /// A plain plug-in keeps the trait's defaults: no extra block, no GNSS lever arm, no
+    /// noise log, nothing under it; `attach_in` hands the context's data to `attach` (an
+    /// odometer without speeds refuses it).
+    #[test]
+    fn a_plain_plugin_keeps_the_trait_defaults_and_attach_in_calls_attach() {
+        let z = Zupt::default();
+        assert!(z.extra_blocks().is_empty());
+        assert_eq!(z.gnss_lever_arm_m(), None);
+        assert!(z.noise_log().is_none());
+        assert!(z.decorated_inner().is_none());
+        assert_eq!(undecorated(&z).name(), "zupt");
+        let data = SensorData::default();
+        let time = attach::TimeBase { start_s: 0.0, end_s: None };
+        let mut ctx = AttachContext::new(&data, "/tmp", time);
+        let err = Odometer::default().attach_in(&mut ctx).unwrap_err().to_string();
+        assert!(err.contains("speed"), "{err}");
+        assert!(Zupt::default().attach_in(&mut ctx).is_ok());
+    }
+
     #[test]
     fn gate_from_probability_and_reacquisition() {
         assert_eq!(gate_from(None, Some(3)), Gate::None);

@@ -395,3 +395,31 @@ fn gnss_calibration_block_defaults_and_residual_bounds() {
     let v: GnssVelocity = yaml_serde::from_str("{}").unwrap();
     assert_eq!(v.max_residual(), None);
 }
+
+/// With gyro scale-factor errors of several percent (the random states of the Jacobian tests
+/// keep them near 1e-3, where 1/(1 + s) and 1 − s cannot be told apart at their tolerance), the
+/// gyro-bias and gyro-scale columns of the GNSS velocity H match the numerical derivative
+/// through the compensation Δθ = (Δθ̃ − b_g dt)/(1 + s_g).
+#[test]
+fn gnss_velocity_jacobian_with_large_gyro_scale_factors() {
+    let mut layout = StateLayout::new();
+    let blocks =
+        InsBlocks::add_to(&mut layout, ImuErrorBlocks { biases: true, scale_factors: true }).unwrap();
+    let pos = Geodetic::from_deg(45.0, 7.0, 200.0);
+    let vel_n = Vector3::new(3.0, 10.0, -0.5);
+    let q_bn = euler_to_quaternion(&Vector3::new(0.1, -0.05, 90f64.to_radians()));
+    let w_ib = Vector3::new(0.3, -0.2, 0.5);
+    let raw = ImuIncrement { t_s: 10.0, dt_s: DT_S, dtheta_rad: w_ib * DT_S, dvel_mps: Vector3::zeros() };
+    let errors = ImuErrors { gyro_scale: Vector3::new(0.1, -0.2, 0.05), ..ImuErrors::default() };
+    let mut x = InsState::new(Pva { pos, vel_n, q_bn }, errors, blocks, &raw);
+    x.imu_raw = raw;
+    let mut m = GnssVelocity::new(LEVER_M);
+    m.bind(&layout).unwrap();
+    m.stage(vel_n, Vector3::repeat(0.1));
+    let check = JacobianCheck::default()
+        .with_step("pos", 1e-3)
+        .with_step("vel", 1e-4)
+        .with_step("gyro_bias", 1e-7)
+        .with_step("gyro_scale", 1e-6);
+    check_measurement_jacobian(&m, &layout, &x, &check).unwrap();
+}
