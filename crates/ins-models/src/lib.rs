@@ -4,6 +4,7 @@
 //! utilities ([`rotation`]), the strapdown mechanization ([`mechanization`]) and the shared
 //! navigation data types ([`types`]), the unit factors ([`units`]).
 
+pub mod adaptive_q;
 pub mod alignment;
 pub mod earth;
 pub mod in_motion_alignment;

@@ -14,6 +14,7 @@
 //! - F_φφ = −(ω_in^n ×), F_φ,bg = −C_b^n, F_φ,sg = −C_b^n diag(ω_ib^b);
 //! - Gauss–Markov blocks: −I/τ.
 
+use crate::adaptive_q::{QBlock, QScale};
 use crate::earth::WGS84_OMEGA_IE_RADPS;
 use crate::mechanization::{mechanize_at, EarthAt, PositionMethod};
 use crate::rotation::skew;
@@ -98,6 +99,8 @@ pub struct InsProcess {
     pub method: PositionMethod,
     offsets: Offsets,
     extra: Vec<(usize, usize, ExtraProcess)>,
+    /// Adapted scales of Q's noise blocks (`imu_model.adaptive_q`), None: Q as `noise` gives it.
+    q_scale: Option<QScale>,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -146,7 +149,51 @@ impl InsProcess {
                 sa: b.accel_scale.map(off),
             },
             extra: Vec::new(),
+            q_scale: None,
         })
+    }
+
+    /// The model with each noise block of Q multiplied by its scale in `scale`, read at every
+    /// propagation (written by [`crate::adaptive_q::AdaptiveQ`]): Q = Σ_b s_b Q_b, the
+    /// variance of each white or Gauss–Markov driver times s_b (σ_b → √s_b σ_b). With
+    /// positive scales Q stays positive semi-definite.
+    ///
+    /// ```
+    /// # use ins_models::{adaptive_q::{QBlock, QScale}, mechanization::PositionMethod, process::InsProcess};
+    /// # use ins_models::state::{ImuErrorBlocks, InsBlocks};
+    /// # let mut layout = estimator_core::StateLayout::new();
+    /// # InsBlocks::add_to(&mut layout, ImuErrorBlocks { biases: true, scale_factors: false }).unwrap();
+    /// # use nalgebra::Vector3;
+    /// # let v = Vector3::repeat(1e-3);
+    /// # let noise = ins_models::process::ImuNoise {
+    /// #     arw_rad_per_sqrt_s: v, vrw_mps_per_sqrt_s: v, gyro_bias_std_radps: v, accel_bias_std_mps2: v,
+    /// #     gyro_scale_std: v, accel_scale_std: v, gyro_bias_corr_time_s: 3600.0,
+    /// #     accel_bias_corr_time_s: 3600.0, gyro_scale_corr_time_s: 3600.0, accel_scale_corr_time_s: 3600.0,
+    /// # };
+    /// let scale = QScale::default();
+    /// let p = InsProcess::new(noise, PositionMethod::Quaternion, &layout).unwrap().with_q_scale(scale.clone());
+    /// scale.set(QBlock::GyroBias, 4.0);
+    /// assert_eq!(p.scaled_noise().gyro_bias_std_radps, noise.gyro_bias_std_radps * 2.0);
+    /// ```
+    pub fn with_q_scale(mut self, scale: QScale) -> Self {
+        self.q_scale = Some(scale);
+        self
+    }
+
+    /// The noise the next propagation uses: `noise` with the adapted Q scales applied.
+    pub fn scaled_noise(&self) -> ImuNoise {
+        let Some(s) = &self.q_scale else { return self.noise };
+        let f = |b: QBlock| s.get(b).sqrt();
+        let n = self.noise;
+        ImuNoise {
+            arw_rad_per_sqrt_s: n.arw_rad_per_sqrt_s * f(QBlock::Attitude),
+            vrw_mps_per_sqrt_s: n.vrw_mps_per_sqrt_s * f(QBlock::Velocity),
+            gyro_bias_std_radps: n.gyro_bias_std_radps * f(QBlock::GyroBias),
+            accel_bias_std_mps2: n.accel_bias_std_mps2 * f(QBlock::AccelBias),
+            gyro_scale_std: n.gyro_scale_std * f(QBlock::GyroScale),
+            accel_scale_std: n.accel_scale_std * f(QBlock::AccelScale),
+            ..n
+        }
     }
 
     /// Writes the continuous-time F (without the identity) scaled by dt into Φ = I + F dt, and
@@ -239,7 +286,10 @@ impl InsProcess {
             f_b: *f_b,
             dt,
         };
-        write_blocks(o, &self.noise, &jac, out);
+        match &self.q_scale {
+            None => write_blocks(o, &self.noise, &jac, out),
+            Some(_) => write_blocks(o, &self.scaled_noise(), &jac, out),
+        }
         for &(o, dim, process) in &self.extra {
             process.write(&mut out.phi, &mut out.q, o..o + dim, dt);
         }

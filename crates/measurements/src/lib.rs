@@ -99,6 +99,12 @@ pub trait InsMeasurement: Measurement<InsState> + std::fmt::Debug {
         None
     }
 
+    /// True when the entry adapts its R (`adaptive:`, [`decorators::Decorated`]); the Q/R
+    /// guard of `imu_model.adaptive_q` reads it.
+    fn adapts_r(&self) -> bool {
+        false
+    }
+
     /// The plug-in a decorator wraps (None for a plain plug-in); see [`undecorated`].
     fn decorated_inner(&self) -> Option<&dyn InsMeasurement> {
         None

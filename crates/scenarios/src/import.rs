@@ -64,6 +64,7 @@ pub fn scenario_from_kfgins(cfg: &KfginsConfig, config_path: &Path) -> Scenario 
             gyro_scale_std_ppm: n.gsstd,
             accel_scale_std_ppm: n.asstd,
             corr_time_h: n.corrtime,
+            adaptive_q: None,
         },
         initial: InitialConfig {
             mode: InitialMode::Given,

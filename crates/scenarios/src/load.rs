@@ -302,6 +302,30 @@ pub fn validate(l: &LoadedScenario) -> Result<(), ScenarioError> {
             ));
         }
     }
+    if let Some(q) = &s.imu_model.adaptive_q {
+        q.validate().map_err(|e| l.invalid("imu_model.adaptive_q", format!("imu_model.{e}")))?;
+        use ins_models::adaptive_q::QBlock;
+        for b in q.blocks.iter().flatten() {
+            let (missing, flag) = match b {
+                QBlock::GyroBias | QBlock::AccelBias => (!s.imu_model.estimate_biases, "estimate_biases"),
+                QBlock::GyroScale | QBlock::AccelScale => {
+                    (!s.imu_model.estimate_scale_factors, "estimate_scale_factors")
+                }
+                QBlock::Velocity | QBlock::Attitude => (false, ""),
+            };
+            if missing {
+                return Err(l.invalid(
+                    "imu_model.adaptive_q",
+                    format!("imu_model.adaptive_q.blocks names '{}' but imu_model.{flag} is false", b.name()),
+                ));
+            }
+        }
+        // The Q/R guard (ins_models::adaptive_q): never both free on the same observable.
+        for (k, meas) in s.measurements.iter().enumerate().filter(|(_, m)| m.adapts_r()) {
+            let key = format!("measurements[{k}].{}", meas.name());
+            ins_models::adaptive_q::check_guard(q, &key).map_err(|e| l.invalid("imu_model.adaptive_q", e))?;
+        }
+    }
     for (k, meas) in s.measurements.iter().enumerate() {
         meas.validate().map_err(|e| {
             let key = format!("measurements[{k}].{}", meas.name());

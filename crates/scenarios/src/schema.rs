@@ -208,6 +208,12 @@ pub struct ImuModelConfig {
     pub accel_scale_std_ppm: [f64; 3],
     /// Correlation time of all Gauss–Markov processes (h).
     pub corr_time_h: f64,
+    /// Adaptive process noise: bounded scales of Q's noise blocks
+    /// (`ins_models::adaptive_q`; `{ method: sage_husa | iae, window, forgetting, bounds,
+    /// blocks: [velocity, attitude, gyro_bias, accel_bias, gyro_scale, accel_scale] }`). Never
+    /// with `velocity`/`attitude` beside an `adaptive:` measurement (the Q/R guard).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub adaptive_q: Option<ins_models::adaptive_q::AdaptiveQSpec>,
 }
 
 /// How the initial state is set (SPEC §5).

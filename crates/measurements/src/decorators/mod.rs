@@ -387,6 +387,10 @@ impl InsMeasurement for Decorated {
         Some(self.rt.log.clone())
     }
 
+    fn adapts_r(&self) -> bool {
+        self.adaptive.is_some()
+    }
+
     fn decorated_inner(&self) -> Option<&dyn InsMeasurement> {
         Some(self.inner.as_ref())
     }

@@ -23,6 +23,7 @@ use crate::pipeline::summary::{
 use crate::readers::{load_reference, ImuReader};
 use crate::streams::{gnss_std_use, OutageCount};
 use estimator_core::{Filter, FilterOptions, StateLayout};
+use ins_models::adaptive_q::{AdaptiveQ, QScale};
 use ins_models::process::InsProcess;
 use ins_models::state::{ExtraBlockSpec, ExtraStates, ImuErrorBlocks, ImuErrors, InsBlocks, InsState};
 use ins_models::static_detector::self_configuring::ZeroVelocityDetector;
@@ -174,8 +175,21 @@ pub fn build(
     };
     let mut state = InsState::new(init.pva, errors, blocks, &first);
     state.aux.is_static = detector.as_ref().map(|(d, _)| ZeroVelocityDetector::is_static(d));
-    let process = InsProcess::with_extra(noise, sc.imu_model.position_method, &layout, &extra)
+    let mut process = InsProcess::with_extra(noise, sc.imu_model.position_method, &layout, &extra)
         .map_err(|e| l.invalid("imu_model", e))?;
+    // Adaptive process noise: the estimator (an observer) and the process model share the
+    // scales of Q's blocks.
+    let adaptive_q = match &sc.imu_model.adaptive_q {
+        Some(spec) => {
+            let scale = QScale::default();
+            process = process.with_q_scale(scale.clone());
+            Some(
+                AdaptiveQ::new(spec.clone(), scale, &layout)
+                    .map_err(|e| l.invalid("imu_model.adaptive_q", e))?,
+            )
+        }
+        None => None,
+    };
     let mut p0 = initial_covariance(l, &layout, &blocks, &extra);
     let (o_pos, o_vel, o_att) =
         (layout.offset(blocks.pos), layout.offset(blocks.vel), layout.offset(blocks.att));
@@ -194,6 +208,9 @@ pub fn build(
         },
     )?;
     filter_observers.into_iter().for_each(|o| filter.add_observer(o));
+    if let Some(a) = adaptive_q {
+        filter.add_observer(Box::new(a));
+    }
     if crate::pipeline::smoothing::wanted(sc) {
         filter.add_observer(crate::pipeline::smoothing::recorder(&filter));
     }

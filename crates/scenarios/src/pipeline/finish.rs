@@ -9,6 +9,7 @@ use crate::load::LoadedScenario;
 use crate::pipeline::summary::{
     FinalImuErrors, PluginReport, RunObservers, RunSummary, DEG_PER_H, MGAL, PPM,
 };
+use ins_models::adaptive_q::AdaptiveQ;
 use nalgebra::Vector3;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -100,6 +101,14 @@ pub fn finish(
             .collect(),
         smoothed: None,
     };
+    // The adaptive process noise: its report beside the plug-ins' and its samples for
+    // adaptive_noise.csv (the observer is the run's own, not given back).
+    let q_log = filter.observer::<AdaptiveQ>().map(|a| {
+        summary
+            .plugin_reports
+            .push(PluginReport { measurement: crate::adaptive_noise::Q_NAME.into(), report: a.report() });
+        (a.blocks(), a.history().to_vec())
+    });
     let layout = filter.layout().clone();
     let smooth_ctx = crate::pipeline::smoothing::SmoothContext {
         layout: &layout,
@@ -111,8 +120,12 @@ pub fn finish(
         windows: &smoothing.windows,
         every: sc.output.every_n_epochs as u64,
     };
-    let (smoothed, back, smoothed_files) =
-        crate::pipeline::smoothing::finish(filter.take_observers(), smooth_ctx)?;
+    let observers: RunObservers = filter
+        .take_observers()
+        .into_iter()
+        .filter(|o| !(o.as_ref() as &dyn std::any::Any).is::<AdaptiveQ>())
+        .collect();
+    let (smoothed, back, smoothed_files) = crate::pipeline::smoothing::finish(observers, smooth_ctx)?;
     summary.smoothed = smoothed;
     if !smoothed_files.is_empty() {
         // Before the summary, which the writer lists last.
@@ -120,7 +133,7 @@ pub fn finish(
         summary.output_files.splice(at..at, smoothed_files);
     }
     if let Some(d) = &smoothing.write_dir {
-        if crate::adaptive_noise::write(d, &noise_logs)?.is_some() {
+        if crate::adaptive_noise::write(d, &noise_logs, q_log.as_ref())?.is_some() {
             summary.output_files.push(crate::adaptive_noise::FILE_NAME.to_string());
         }
     }

@@ -1,0 +1,507 @@
+//! Adaptive process noise (the `imu_model.adaptive_q` key): a bounded scale s_b of each noise
+//! block b of the INS process model's Q (velocity random walk, angular random walk, the
+//! Gauss–Markov drivers of the biases and scale factors), Q = Σ_b s_b Q_b with every s_b
+//! clamped into `bounds` ⊂ (0, ∞) — a positive scaling of the nominal blocks, so Q stays
+//! positive semi-definite whatever the innovations (a raw Sage–Husa Q̂ would not: its sample
+//! has the indefinite term P⁺ − Φ P⁺ Φᵀ).
+//!
+//! The estimate is learned on the core's observer seam ([`AdaptiveQ`] is a
+//! [`FilterObserver`]) and applied by [`crate::process::InsProcess`] through a shared
+//! [`QScale`]. Between two samples (the ends of the steps in which at least one update was
+//! applied) it accumulates, per block b (traces over the block's 3 states):
+//! the nominal process noise Q_b,acc = Σ tr_b(Q)/s_b of the intervals, and the discrepancy
+//! Δ_b = Σ_updates tr_b(δx δxᵀ + P⁺ − P⁻). Sage–Husa's Q sample (Sage & Husa 1969; PSINS) is
+//! Q̂ = K ν νᵀ Kᵀ + P⁺ − Φ P⁺₋ Φᵀ = Q_used + δx δxᵀ + P⁺ − P⁻ (P⁻ = Φ P⁺₋ Φᵀ + Q_used), so the
+//! sample of the scale is
+//!
+//! q_b = s_b + Δ_b / Q_b,acc,
+//!
+//! unbiased (E\[δx δxᵀ\] = K S Kᵀ = P⁻ − P⁺ for a consistent filter, and then E\[q_b\] = s_b).
+//! `sage_husa`: s_b ← clamp((1 − d) s_b + d q_b), d = (1 − b)/(1 − bᵏ⁺¹) with the nominal scale
+//! counted as [`PRIOR_SAMPLES`] samples; `iae` (Mohamed & Schwarz 1999 eq. 37, windowed):
+//! s_b = clamp(mean of the last N samples).
+//!
+//! **The Q/R guard.** The velocity and attitude noise drive position, velocity and attitude
+//! within one interval, and every INS measurement's innovation sees those states: an adaptive
+//! R on any measurement and an adaptive Q on `velocity` or `attitude` would explain the same
+//! innovation scale twice (Q and R are not separately identifiable from one innovation
+//! sequence; the pair drifts to one bound each). [`check_guard`] refuses that combination at
+//! load time. The bias and scale-factor blocks act on the innovations only through their
+//! integration over many epochs (time scales of 10²–10⁴ s against the R's 1–50 s) and may
+//! adapt beside an adaptive R.
+
+use crate::state::InsBlocks;
+use estimator_core::observer::{DeferredPrediction, Inflation, LayoutChange, Propagation, StepEnd, Update};
+use estimator_core::{FilterObserver, StateLayout};
+use nalgebra::DMatrix;
+use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+
+/// One noise block of the INS process model's Q.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum QBlock {
+    /// Velocity random walk (the velocity block).
+    Velocity,
+    /// Angular random walk (the attitude block).
+    Attitude,
+    /// Gyro bias Gauss–Markov driver.
+    GyroBias,
+    /// Accelerometer bias Gauss–Markov driver.
+    AccelBias,
+    /// Gyro scale-factor Gauss–Markov driver.
+    GyroScale,
+    /// Accelerometer scale-factor Gauss–Markov driver.
+    AccelScale,
+}
+
+impl QBlock {
+    /// Every block, in the order of [`QScale`].
+    pub const ALL: [QBlock; 6] = [
+        QBlock::Velocity,
+        QBlock::Attitude,
+        QBlock::GyroBias,
+        QBlock::AccelBias,
+        QBlock::GyroScale,
+        QBlock::AccelScale,
+    ];
+
+    /// The index in [`QBlock::ALL`].
+    pub fn index(self) -> usize {
+        self as usize
+    }
+
+    /// The YAML name.
+    pub fn name(self) -> &'static str {
+        ["velocity", "attitude", "gyro_bias", "accel_bias", "gyro_scale", "accel_scale"][self.index()]
+    }
+
+    /// True for the blocks whose noise drives the navigation states within one interval (the
+    /// ones the Q/R guard refuses beside an adaptive R).
+    pub fn is_navigation(self) -> bool {
+        matches!(self, QBlock::Velocity | QBlock::Attitude)
+    }
+}
+
+/// The estimator of the Q scales.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AdaptiveQMethod {
+    /// Sage–Husa with a fading factor (see the module documentation).
+    SageHusa,
+    /// Innovation-based adaptive estimation over a window of samples.
+    Iae,
+}
+
+/// Sage–Husa: the weight of the nominal scale 1, in samples.
+pub const PRIOR_SAMPLES: u64 = 10;
+
+/// Default IAE window (samples).
+pub const DEFAULT_WINDOW: usize = 60;
+
+/// Default fading factor of Sage–Husa (a memory of ≈ 1/(1 − b) = 50 samples).
+pub const DEFAULT_FORGETTING: f64 = 0.98;
+
+/// Default bounds of each scale (PSINS bounds its Sage–Husa Q to 0.01–100 × nominal).
+pub const DEFAULT_BOUNDS: [f64; 2] = [0.01, 100.0];
+
+/// The `imu_model.adaptive_q` configuration.
+///
+/// ```
+/// use ins_models::adaptive_q::{AdaptiveQMethod, AdaptiveQSpec, QBlock};
+/// let s: AdaptiveQSpec =
+///     serde_json::from_str(r#"{"method": "sage_husa", "blocks": ["gyro_bias", "accel_bias"]}"#).unwrap();
+/// assert_eq!(s.method, AdaptiveQMethod::SageHusa);
+/// assert_eq!(s.blocks(), vec![QBlock::GyroBias, QBlock::AccelBias]);
+/// assert!(s.validate().is_ok());
+/// ```
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AdaptiveQSpec {
+    /// The estimator.
+    pub method: AdaptiveQMethod,
+    /// IAE: the number of samples averaged (default [`DEFAULT_WINDOW`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub window: Option<usize>,
+    /// Sage–Husa: the fading factor in (0, 1) (default [`DEFAULT_FORGETTING`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub forgetting: Option<f64>,
+    /// Lower and upper bound of every scale (default [`DEFAULT_BOUNDS`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bounds: Option<[f64; 2]>,
+    /// The blocks adapted (default: all six; a block the model does not estimate is skipped).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub blocks: Option<Vec<QBlock>>,
+}
+
+impl AdaptiveQSpec {
+    /// The bounds with their default.
+    pub fn bounds(&self) -> [f64; 2] {
+        self.bounds.unwrap_or(DEFAULT_BOUNDS)
+    }
+
+    /// The adapted blocks with their default.
+    pub fn blocks(&self) -> Vec<QBlock> {
+        self.blocks.clone().unwrap_or_else(|| QBlock::ALL.to_vec())
+    }
+
+    /// Checks the keys (the message names the key, relative to `imu_model.adaptive_q`).
+    pub fn validate(&self) -> Result<(), String> {
+        let [lo, hi] = self.bounds();
+        if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && lo <= 1.0 && hi >= 1.0) {
+            return Err(format!("adaptive_q.bounds must be [lo, hi] with 0 < lo ≤ 1 ≤ hi, got [{lo}, {hi}]"));
+        }
+        match self.method {
+            AdaptiveQMethod::Iae => {
+                if self.forgetting.is_some() {
+                    return Err("adaptive_q.forgetting is not used by method iae (it has a window)".into());
+                }
+                if let Some(w) = self.window.filter(|w| *w < 2) {
+                    return Err(format!("adaptive_q.window must be ≥ 2, got {w}"));
+                }
+            }
+            AdaptiveQMethod::SageHusa => {
+                if self.window.is_some() {
+                    return Err("adaptive_q.window is used by method iae only (use forgetting)".into());
+                }
+                if let Some(b) = self.forgetting.filter(|b| !(*b > 0.0 && *b < 1.0)) {
+                    return Err(format!("adaptive_q.forgetting must be in (0, 1), got {b}"));
+                }
+            }
+        }
+        if let Some(b) = &self.blocks {
+            if b.is_empty() {
+                return Err("adaptive_q.blocks is empty (omit it to adapt every block)".into());
+            }
+            for (i, x) in b.iter().enumerate() {
+                if b[..i].contains(x) {
+                    return Err(format!("adaptive_q.blocks names '{}' twice", x.name()));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The Q/R guard (see the module documentation): an error naming both keys when `spec` adapts
+/// a navigation block while the measurement `measurement` (a key such as
+/// `measurements[0].gnss_position`) has an adaptive R.
+///
+/// ```
+/// use ins_models::adaptive_q::{check_guard, AdaptiveQSpec};
+/// let q: AdaptiveQSpec = serde_json::from_str(r#"{"method": "sage_husa"}"#).unwrap();
+/// let e = check_guard(&q, "measurements[0].gnss_position").unwrap_err();
+/// assert!(e.contains("imu_model.adaptive_q.blocks") && e.contains("measurements[0].gnss_position.adaptive"));
+/// let q: AdaptiveQSpec = serde_json::from_str(r#"{"method": "iae", "blocks": ["accel_bias"]}"#).unwrap();
+/// assert!(check_guard(&q, "measurements[0].gnss_position").is_ok());
+/// ```
+pub fn check_guard(spec: &AdaptiveQSpec, measurement: &str) -> Result<(), String> {
+    let nav: Vec<&str> = spec.blocks().into_iter().filter(|b| b.is_navigation()).map(QBlock::name).collect();
+    if nav.is_empty() {
+        return Ok(());
+    }
+    Err(format!(
+        "imu_model.adaptive_q.blocks adapts [{}] and {measurement}.adaptive adapts R: both would \
+         explain the same innovations (Q and R are not free together on one observable); keep \
+         only bias/scale blocks in imu_model.adaptive_q.blocks (e.g. [gyro_bias, accel_bias]) or \
+         remove {measurement}.adaptive",
+        nav.join(", ")
+    ))
+}
+
+/// The Q scales shared by the estimator ([`AdaptiveQ`]) and the process model that applies
+/// them ([`crate::process::InsProcess::with_q_scale`]); lock-free, every scale 1 at first.
+#[derive(Debug, Clone)]
+pub struct QScale(Arc<[AtomicU64; 6]>);
+
+impl Default for QScale {
+    fn default() -> Self {
+        Self(Arc::new(std::array::from_fn(|_| AtomicU64::new(1f64.to_bits()))))
+    }
+}
+
+impl QScale {
+    /// The scale of `b`.
+    #[inline]
+    pub fn get(&self, b: QBlock) -> f64 {
+        f64::from_bits(self.0[b.index()].load(Ordering::Relaxed))
+    }
+
+    /// Sets the scale of `b`.
+    pub fn set(&self, b: QBlock, s: f64) {
+        self.0[b.index()].store(s.to_bits(), Ordering::Relaxed);
+    }
+
+    /// Every scale, in the order of [`QBlock::ALL`].
+    pub fn all(&self) -> [f64; 6] {
+        QBlock::ALL.map(|b| self.get(b))
+    }
+}
+
+/// One sample of the adapted Q scales (telemetry).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct QSample {
+    /// Epoch (s).
+    pub t_s: f64,
+    /// The scale of each block after the sample, in the order of [`QBlock::ALL`] (1 for a
+    /// block not adapted).
+    pub scale: [f64; 6],
+}
+
+/// One adapted block: its state offset and its running estimator.
+#[derive(Debug, Clone)]
+struct Adapted {
+    block: QBlock,
+    offset: usize,
+    q_nom_acc: f64,
+    discrepancy: f64,
+    count: u64,
+    window: VecDeque<f64>,
+    min: f64,
+    max: f64,
+    sum: f64,
+}
+
+/// The process-noise estimator (a [`FilterObserver`]; see the module documentation).
+#[derive(Debug, Clone)]
+pub struct AdaptiveQ {
+    spec: AdaptiveQSpec,
+    scale: QScale,
+    adapted: Vec<Adapted>,
+    /// tr_b(P) of each adapted block before the next update.
+    p_trace: Vec<f64>,
+    updates: u32,
+    samples: u64,
+    history: Vec<QSample>,
+}
+
+fn block_trace(p: &DMatrix<f64>, o: usize) -> f64 {
+    (o..o + 3).map(|i| p[(i, i)]).sum()
+}
+
+impl AdaptiveQ {
+    /// The estimator for the INS blocks of `layout`, writing into `scale` (give the same handle
+    /// to [`crate::process::InsProcess::with_q_scale`]). Blocks of `spec` the layout does not
+    /// hold (biases or scale factors not estimated) are skipped.
+    pub fn new(spec: AdaptiveQSpec, scale: QScale, layout: &StateLayout) -> Result<Self, String> {
+        spec.validate()?;
+        let b = InsBlocks::find(layout).map_err(|e| e.to_string())?;
+        let adapted: Vec<Adapted> = spec
+            .blocks()
+            .into_iter()
+            .filter_map(|block| {
+                let id = match block {
+                    QBlock::Velocity => Some(b.vel),
+                    QBlock::Attitude => Some(b.att),
+                    QBlock::GyroBias => b.gyro_bias,
+                    QBlock::AccelBias => b.accel_bias,
+                    QBlock::GyroScale => b.gyro_scale,
+                    QBlock::AccelScale => b.accel_scale,
+                }?;
+                Some(Adapted {
+                    block,
+                    offset: layout.offset(id),
+                    q_nom_acc: 0.0,
+                    discrepancy: 0.0,
+                    count: 0,
+                    window: VecDeque::new(),
+                    min: 1.0,
+                    max: 1.0,
+                    sum: 0.0,
+                })
+            })
+            .collect();
+        let n = adapted.len();
+        Ok(Self { spec, scale, adapted, p_trace: vec![0.0; n], updates: 0, samples: 0, history: Vec::new() })
+    }
+
+    /// The shared scales.
+    pub fn scale(&self) -> &QScale {
+        &self.scale
+    }
+
+    /// The blocks adapted (those of the spec the layout holds).
+    pub fn blocks(&self) -> Vec<QBlock> {
+        self.adapted.iter().map(|a| a.block).collect()
+    }
+
+    /// Every sample so far (one per step with an applied update).
+    pub fn history(&self) -> &[QSample] {
+        &self.history
+    }
+
+    /// `{ method, bounds, samples, blocks: { <name>: { final_scale, mean_scale, min_scale,
+    /// max_scale } } }`.
+    pub fn report(&self) -> serde_json::Value {
+        let n = self.samples.max(1) as f64;
+        let blocks: serde_json::Map<String, serde_json::Value> = self
+            .adapted
+            .iter()
+            .map(|a| {
+                (
+                    a.block.name().to_string(),
+                    serde_json::json!({
+                        "final_scale": self.scale.get(a.block),
+                        "mean_scale": if self.samples == 0 { 1.0 } else { a.sum / n },
+                        "min_scale": a.min,
+                        "max_scale": a.max,
+                    }),
+                )
+            })
+            .collect();
+        serde_json::json!({
+            "method": self.spec.method,
+            "bounds": self.spec.bounds(),
+            "samples": self.samples,
+            "blocks": blocks,
+        })
+    }
+
+    fn refresh(&mut self, p: &DMatrix<f64>) {
+        for (t, a) in self.p_trace.iter_mut().zip(&self.adapted) {
+            *t = block_trace(p, a.offset);
+        }
+    }
+
+    fn clamp(&self, s: f64) -> f64 {
+        let [lo, hi] = self.spec.bounds();
+        if s.is_nan() {
+            return 1.0;
+        }
+        s.clamp(lo, hi)
+    }
+
+    /// One sample of every adapted block from what was accumulated since the last one.
+    fn sample(&mut self, t_s: f64) {
+        let b = self.spec.forgetting.unwrap_or(DEFAULT_FORGETTING);
+        let window = self.spec.window.unwrap_or(DEFAULT_WINDOW);
+        for i in 0..self.adapted.len() {
+            let a = &self.adapted[i];
+            if !(a.q_nom_acc > 0.0 && a.q_nom_acc.is_finite() && a.discrepancy.is_finite()) {
+                continue;
+            }
+            let s = self.scale.get(a.block);
+            let q = s + a.discrepancy / a.q_nom_acc;
+            let new = match self.spec.method {
+                AdaptiveQMethod::SageHusa => {
+                    let k = a.count + PRIOR_SAMPLES;
+                    let d = (1.0 - b) / (1.0 - b.powi(i32::try_from(k + 1).unwrap_or(i32::MAX)));
+                    self.clamp((1.0 - d) * s + d * q)
+                }
+                AdaptiveQMethod::Iae => {
+                    let w = &mut self.adapted[i].window;
+                    w.push_back(q);
+                    if w.len() > window {
+                        w.pop_front();
+                    }
+                    if w.len() >= (window / 4).max(3) {
+                        let mean = w.iter().sum::<f64>() / w.len() as f64;
+                        self.clamp(mean)
+                    } else {
+                        s
+                    }
+                }
+            };
+            self.scale.set(self.adapted[i].block, new);
+            let a = &mut self.adapted[i];
+            a.count = a.count.saturating_add(1);
+            a.min = a.min.min(new);
+            a.max = a.max.max(new);
+            a.sum += new;
+        }
+        for a in &mut self.adapted {
+            a.q_nom_acc = 0.0;
+            a.discrepancy = 0.0;
+        }
+        self.samples += 1;
+        self.history.push(QSample { t_s, scale: self.scale.all() });
+    }
+}
+
+impl<S: 'static> FilterObserver<S> for AdaptiveQ {
+    fn on_propagate(&mut self, p: &Propagation<'_, S>) {
+        let q = &p.transition.q;
+        for a in &mut self.adapted {
+            let s = self.scale.get(a.block);
+            a.q_nom_acc += block_trace(q, a.offset) / s;
+        }
+        if let Some(c) = p.covariance {
+            self.refresh(c);
+        }
+    }
+
+    fn on_deferred_prediction(&mut self, d: &DeferredPrediction<'_>) {
+        self.refresh(d.covariance);
+    }
+
+    fn on_update(&mut self, u: &Update<'_, S>) {
+        if let (true, Some(dx), None) = (u.gate.accepted, u.correction, u.inflation) {
+            if dx.len() == u.covariance.nrows() {
+                for (t, a) in self.p_trace.iter().zip(&mut self.adapted) {
+                    let dx2: f64 = (a.offset..a.offset + 3).map(|i| dx[i] * dx[i]).sum();
+                    a.discrepancy += dx2 + block_trace(u.covariance, a.offset) - t;
+                }
+                self.updates += 1;
+            }
+        }
+        self.refresh(u.covariance);
+    }
+
+    fn on_inflation(&mut self, i: &Inflation<'_>) {
+        self.refresh(i.covariance);
+    }
+
+    fn on_layout_change(&mut self, c: &LayoutChange<'_, S>) {
+        // Run-time blocks are appended after the INS blocks: the offsets stay.
+        self.refresh(c.covariance);
+    }
+
+    fn on_step_end(&mut self, e: &StepEnd<'_, S>) {
+        if self.updates > 0 && !e.covariance_pending {
+            self.sample(e.t_s);
+            self.updates = 0;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec(text: &str) -> AdaptiveQSpec {
+        serde_json::from_str(text).unwrap()
+    }
+
+    #[test]
+    fn validation_names_the_key() {
+        let e = spec(r#"{"method": "iae", "forgetting": 0.9}"#).validate().unwrap_err();
+        assert!(e.contains("adaptive_q.forgetting"), "{e}");
+        let e = spec(r#"{"method": "sage_husa", "bounds": [0.5, 0.9]}"#).validate().unwrap_err();
+        assert!(e.contains("adaptive_q.bounds"), "{e}");
+        let e =
+            spec(r#"{"method": "sage_husa", "blocks": ["velocity", "velocity"]}"#).validate().unwrap_err();
+        assert!(e.contains("twice"), "{e}");
+        let e = spec(r#"{"method": "sage_husa", "blocks": []}"#).validate().unwrap_err();
+        assert!(e.contains("empty"), "{e}");
+        assert!(serde_json::from_str::<AdaptiveQSpec>(r#"{"method": "sage_husa", "blocks": ["position"]}"#)
+            .is_err());
+    }
+
+    #[test]
+    fn the_guard_refuses_navigation_blocks_only() {
+        let e = check_guard(&spec(r#"{"method": "sage_husa", "blocks": ["attitude", "gyro_bias"]}"#), "m")
+            .unwrap_err();
+        assert!(e.contains("[attitude]"), "{e}");
+        assert!(check_guard(&spec(r#"{"method": "sage_husa", "blocks": ["gyro_scale"]}"#), "m").is_ok());
+    }
+
+    #[test]
+    fn the_shared_scale_round_trips() {
+        let s = QScale::default();
+        assert_eq!(s.all(), [1.0; 6]);
+        s.set(QBlock::AccelBias, 3.5);
+        assert_eq!(s.clone().get(QBlock::AccelBias), 3.5);
+    }
+}
