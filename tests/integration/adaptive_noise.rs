@@ -123,3 +123,182 @@ fn igg3_beats_the_chi2_gate_on_heavy_tailed_gnss() {
     // ones; IGG-III must not make it worse (the 0.7× is not met).
     assert!(r <= 1.1 * g, "IGG-III {r} vs gate {g}");
 }
+
+/// `imu_model.adaptive_q` inserted into a simulated scenario's text.
+fn with_adaptive_q(text: &str, spec: &str) -> String {
+    text.replacen("imu_model:\n", &format!("imu_model:\n  adaptive_q: {spec}\n"), 1)
+}
+
+#[test]
+fn adaptive_q_beside_an_adaptive_r_on_the_same_observable_is_a_load_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg =
+        TestDrive::new("guard", 1, vec![Static { duration_s: 5.0 }]).imu(ImuGrade::Icm20602, 10.0).build();
+    let sim = simulate(&cfg, &dir.path().join("sim")).unwrap();
+    let text = std::fs::read_to_string(&sim.scenario_path).unwrap();
+    let line = text.lines().find(|l| l.trim_start().starts_with("- gnss_position:")).unwrap();
+    let adaptive_r = text.replace(line, &format!("{line}\n    adaptive: {{ method: sage_husa }}"));
+    // Every block by default: velocity and attitude are among them.
+    let text = with_adaptive_q(&adaptive_r, "{ method: sage_husa }");
+    let e =
+        scenarios::parse_scenario(&sim.scenario_path, &text).err().expect("the guard refuses it").to_string();
+    assert!(
+        e.contains("imu_model.adaptive_q") && e.contains("measurements[0].gnss_position.adaptive"),
+        "{e}"
+    );
+    assert!(e.contains("[velocity, attitude]"), "{e}");
+    // The bias and scale-factor blocks may adapt beside it.
+    let text = with_adaptive_q(&adaptive_r, "{ method: iae, blocks: [gyro_bias, accel_bias] }");
+    scenarios::parse_scenario(&sim.scenario_path, &text).unwrap();
+    // And the navigation blocks without an adaptive R.
+    let plain = std::fs::read_to_string(&sim.scenario_path).unwrap();
+    scenarios::parse_scenario(&sim.scenario_path, &with_adaptive_q(&plain, "{ method: sage_husa }")).unwrap();
+    // A bad key names itself.
+    let e = scenarios::parse_scenario(
+        &sim.scenario_path,
+        &with_adaptive_q(&plain, "{ method: iae, forgetting: 0.9 }"),
+    )
+    .err()
+    .unwrap()
+    .to_string();
+    assert!(e.contains("imu_model.adaptive_q.forgetting"), "{e}");
+}
+
+/// At every update: R positive definite and the last interval's Q positive semi-definite
+/// (smallest eigenvalue ≥ −1e-12 × the largest).
+#[derive(Default)]
+struct PsdCheck {
+    q: nalgebra::DMatrix<f64>,
+    updates: u64,
+    failures: Vec<String>,
+}
+
+impl navfuse::core::FilterObserver<navfuse::ins::state::InsState> for PsdCheck {
+    fn on_propagate(&mut self, p: &navfuse::core::observer::Propagation<'_, navfuse::ins::state::InsState>) {
+        self.q.clone_from(&p.transition.q);
+    }
+
+    fn on_update(&mut self, u: &navfuse::core::observer::Update<'_, navfuse::ins::state::InsState>) {
+        self.updates += 1;
+        if u.r.clone().cholesky().is_none() {
+            self.failures.push(format!("{} at {:.1} s: R not positive definite: {}", u.name, u.t_s, u.r));
+        }
+        let q = (&self.q + self.q.transpose()) * 0.5;
+        let e = q.symmetric_eigenvalues();
+        let (lo, hi) = (e.min(), e.max());
+        if lo < -1e-12 * hi.max(f64::MIN_POSITIVE) {
+            self.failures.push(format!("{:.1} s: Q has the eigenvalue {lo:e} (largest {hi:e})", u.t_s));
+        }
+    }
+}
+
+/// Runs `text` (a scenario beside `sim`) with the PSD check, no output files.
+fn run_checked(sim: &SimulationOutput, text: &str) -> (RunSummary, PsdCheck) {
+    let mut loaded = scenarios::parse_scenario(&sim.scenario_path, text).unwrap();
+    loaded.scenario.output.dir = None;
+    let (summary, mut observers) = scenarios::run_observed(
+        &loaded,
+        RunOptions { out_dir: None, progress: None, gnss_outages: None },
+        vec![Box::new(PsdCheck::default())],
+    )
+    .unwrap();
+    let any: Box<dyn std::any::Any> = observers.pop().unwrap();
+    (summary, *any.downcast::<PsdCheck>().unwrap())
+}
+
+/// The smallest and largest scale a report's entry (`adaptive` of a decorated measurement, or
+/// a block of `imu_model.adaptive_q`) saw over the run.
+fn scale_range(v: &serde_json::Value) -> (f64, f64) {
+    let f = |k: &str| match &v[k] {
+        serde_json::Value::Array(a) => a.iter().filter_map(|x| x.as_f64()).collect::<Vec<_>>(),
+        x => x.as_f64().into_iter().collect(),
+    };
+    let lo = f("min_scale").into_iter().fold(f64::INFINITY, f64::min);
+    let hi = f("max_scale").into_iter().fold(f64::NEG_INFINITY, f64::max);
+    (lo, hi)
+}
+
+/// A drive of `laps` rectangles (300 s sides, 90° turns, 1280 s a lap) with a Sage–Husa R on
+/// the GNSS position and a Sage–Husa Q on the bias and scale-factor blocks (the Q/R guard
+/// allows these): R positive definite and Q positive semi-definite at every update, every
+/// scale inside [0.01, 100] over the run. The IMU at 10 Hz and the truth at 1 Hz keep it cheap.
+fn sage_husa_r_and_q_stay_psd_and_bounded(laps: usize, span_s: f64) {
+    let dir = tempfile::tempdir().unwrap();
+    let mut segments = vec![Static { duration_s: 60.0 }, Accelerate { duration_s: 10.0, accel_mps2: 1.0 }];
+    for _ in 0..laps {
+        for _ in 0..4 {
+            segments.push(Cruise { duration_s: 300.0 });
+            segments.push(Turn { duration_s: 20.0, yaw_rate_deg_per_s: 4.5 });
+        }
+    }
+    let mut cfg = TestDrive::new("day", 2, segments).imu(ImuGrade::Icm20602, 10.0).build();
+    cfg.truth_rate_hz = 1.0;
+    let sim = simulate(&cfg, &dir.path().join("sim")).unwrap();
+    let text = std::fs::read_to_string(&sim.scenario_path).unwrap();
+    let line = text.lines().find(|l| l.trim_start().starts_with("- gnss_position:")).unwrap();
+    let text =
+        text.replace(line, &format!("{line}\n    adaptive: {{ method: sage_husa, bounds: [0.01, 100] }}"));
+    let text = with_adaptive_q(
+        &text,
+        "{ method: sage_husa, bounds: [0.01, 100], blocks: [gyro_bias, accel_bias, gyro_scale, accel_scale] }",
+    );
+    let (summary, check) = run_checked(&sim, &text);
+    let span = summary.time_span_s.1 - summary.time_span_s.0;
+    assert!(span >= span_s, "{span} s");
+    assert!(check.updates as f64 >= span_s, "{} updates", check.updates);
+    assert!(check.failures.is_empty(), "{} failures, first: {}", check.failures.len(), check.failures[0]);
+    let report = |name: &str| {
+        summary.plugin_reports.iter().find(|r| r.measurement == name).map(|r| r.report.clone()).unwrap()
+    };
+    let r = report("gnss_position");
+    let (lo, hi) = scale_range(&r["adaptive"]);
+    eprintln!("24 h: R scale in [{lo:.3}, {hi:.3}], final {}", r["adaptive"]["final_scale"]);
+    assert!((0.01..=100.0).contains(&lo) && (0.01..=100.0).contains(&hi), "R scale [{lo}, {hi}]");
+    let q = report("imu_model.adaptive_q");
+    let blocks = q["blocks"].as_object().unwrap();
+    assert_eq!(blocks.len(), 4, "{q}");
+    for (name, b) in blocks {
+        let (lo, hi) = scale_range(b);
+        eprintln!("24 h: Q scale of {name} in [{lo:.3}, {hi:.3}], final {}", b["final_scale"]);
+        assert!((0.01..=100.0).contains(&lo) && (0.01..=100.0).contains(&hi), "{name}: [{lo}, {hi}]");
+    }
+    assert!(q["samples"].as_u64().unwrap() as f64 >= span_s, "{q}");
+    let m = summary.navfuse.as_ref().unwrap();
+    eprintln!("24 h: horizontal RMSE {:.3} m", m.horizontal_rmse_m);
+    assert!(m.horizontal_rmse_m < 1.0, "{} m", m.horizontal_rmse_m);
+}
+
+/// The CI variant: 2 h (6 laps).
+#[test]
+fn sage_husa_r_and_q_stay_psd_and_bounded_over_2_h() {
+    sage_husa_r_and_q_stay_psd_and_bounded(6, 7_200.0);
+}
+
+/// The acceptance run: 24 h (68 laps, 87 100 s); ≈ 45 s wall on a loaded 2-core machine, so
+/// run on demand (`--ignored`).
+#[test]
+#[ignore = "24 h drive, ≈ 45 s: cargo test --release --test integration adaptive_noise:: -- --ignored"]
+fn sage_husa_r_and_q_stay_psd_and_bounded_over_24_h() {
+    sage_husa_r_and_q_stay_psd_and_bounded(68, 86_400.0);
+}
+
+/// Probe (not an acceptance test): the GNSS std understated 10×, every method, printed.
+#[test]
+#[ignore = "probe: prints the ×0.1 runs"]
+fn probe_understated_gnss_std() {
+    let dir = tempfile::tempdir().unwrap();
+    let sim = drive(dir.path(), 3);
+    let truth = run(&sim, &format!("{GATE} }}"), &dir.path().join("true"));
+    let plain = run(&sim, &format!("{GATE}, std_scale: 0.1 }}"), &dir.path().join("plain"));
+    eprintln!("true {:?}, x0.1 plain {:?}", score(&truth), score(&plain));
+    for method in ["sage_husa", "vb", "iae"] {
+        let out = dir.path().join(method);
+        let s = run(&sim, &format!("{GATE}, std_scale: 0.1 }}\n    adaptive: {{ method: {method} }}"), &out);
+        let st = &s.measurements[0];
+        eprintln!("{method}: {:?} stats {:?}", score(&s), st);
+        let csv = std::fs::read_to_string(out.join("adaptive_noise.csv")).unwrap();
+        for l in csv.lines().take(40) {
+            eprintln!("  {l}");
+        }
+    }
+}
