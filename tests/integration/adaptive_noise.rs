@@ -140,8 +140,10 @@ fn adaptive_q_beside_an_adaptive_r_on_the_same_observable_is_a_load_error() {
     let adaptive_r = text.replace(line, &format!("{line}\n    adaptive: {{ method: sage_husa }}"));
     // Every block by default: velocity and attitude are among them.
     let text = with_adaptive_q(&adaptive_r, "{ method: sage_husa }");
-    let e =
-        scenarios::parse_scenario(&sim.scenario_path, &text).err().expect("the guard refuses it").to_string();
+    let e = match scenarios::parse_scenario(&sim.scenario_path, &text) {
+        Ok(_) => panic!("the guard refuses adaptive R on gnss_position with adaptive Q on velocity/attitude"),
+        Err(e) => e.to_string(),
+    };
     assert!(
         e.contains("imu_model.adaptive_q") && e.contains("measurements[0].gnss_position.adaptive"),
         "{e}"
@@ -282,23 +284,28 @@ fn sage_husa_r_and_q_stay_psd_and_bounded_over_24_h() {
     sage_husa_r_and_q_stay_psd_and_bounded(68, 86_400.0);
 }
 
-/// Probe (not an acceptance test): the GNSS std understated 10×, every method, printed.
+/// The issue's acceptance for the GNSS std understated 10×: every method's horizontal RMSE
+/// within 10 % of the run with the true std and ≥ 99 % inside 3σ. Not met today (seed 3, with
+/// the censored rejections: Sage–Husa 0.321 m and 97.8 % against 0.298 m / 99.3 %; VB and IAE
+/// diverge), hence ignored; run it with `--ignored` to see where it stands.
 #[test]
-#[ignore = "probe: prints the ×0.1 runs"]
-fn probe_understated_gnss_std() {
+#[ignore = "issue 17 acceptance for x0.1 not met yet (VB and IAE diverge): see the CHANGELOG"]
+fn adaptive_r_recovers_a_10x_understated_gnss_std() {
     let dir = tempfile::tempdir().unwrap();
     let sim = drive(dir.path(), 3);
-    let truth = run(&sim, &format!("{GATE} }}"), &dir.path().join("true"));
-    let plain = run(&sim, &format!("{GATE}, std_scale: 0.1 }}"), &dir.path().join("plain"));
-    eprintln!("true {:?}, x0.1 plain {:?}", score(&truth), score(&plain));
+    let (rmse_true, _) = score(&run(&sim, &format!("{GATE} }}"), &dir.path().join("true")));
+    let mut missed = Vec::new();
     for method in ["sage_husa", "vb", "iae"] {
         let out = dir.path().join(method);
         let s = run(&sim, &format!("{GATE}, std_scale: 0.1 }}\n    adaptive: {{ method: {method} }}"), &out);
-        let st = &s.measurements[0];
-        eprintln!("{method}: {:?} stats {:?}", score(&s), st);
-        let csv = std::fs::read_to_string(out.join("adaptive_noise.csv")).unwrap();
-        for l in csv.lines().take(40) {
-            eprintln!("  {l}");
+        let (rmse, in3) = score(&s);
+        eprintln!(
+            "x0.1 {method}: RMSE {rmse:.3} m ({:.2} of the true std run), {in3:.1} % in 3 sigma",
+            rmse / rmse_true
+        );
+        if rmse > 1.1 * rmse_true || in3 < 99.0 {
+            missed.push(format!("{method}: {rmse:.3} m vs {rmse_true:.3} m, {in3:.1} %"));
         }
     }
+    assert!(missed.is_empty(), "{missed:?}");
 }

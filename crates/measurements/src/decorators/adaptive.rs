@@ -3,8 +3,11 @@
 //! D = diag(√sᵢ) (so that R₀'s correlations are kept and R stays symmetric positive definite
 //! whatever the estimate: every sᵢ is clamped into `bounds` ⊂ (0, ∞)).
 //!
-//! Every estimator is fed only with innovations the χ² gate accepted (reject first, then
-//! adapt) and never with a component a robust weight rejected. With the innovation ν, the
+//! Every estimator is fed with innovations the χ² gate accepted (reject first, then adapt),
+//! never with a component a robust weight rejected, and, from the second of consecutive
+//! rejections on, with the rejected innovation censored at the gate's edge
+//! (`Decorated::observe_censored`: otherwise the sample is truncated by the gate and an
+//! understated R cannot grow). With the innovation ν, the
 //! predicted covariance of the measured quantity P_y = H P⁻ Hᵀ = S − R and the nominal
 //! variance r₀ᵢ = (R₀)ᵢᵢ, one epoch gives the unbiased sample of the scale
 //! qᵢ = (νᵢ² − (P_y)ᵢᵢ) / r₀ᵢ (E\[ννᵀ\] = H P⁻ Hᵀ + R for a consistent filter).

@@ -14,7 +14,8 @@
 //! the inner plug-in's R₀ scaled by the adapted scale s (R = D R₀ D, D = diag(√s)) → the χ²
 //! gate and the residual bound on that R (a rejected datum stops here: reject first) → robust
 //! weights wᵢ from the standardised residual |νᵢ|/√Sᵢᵢ of the gated S → the adaptation learns
-//! from ν and H P⁻ Hᵀ = S − R, skipping components of weight 0 → the update applies
+//! from ν and H P⁻ Hᵀ = S − R, skipping components of weight 0 (and, from the second of
+//! consecutive rejections on, from the rejected ν censored at the gate's edge) → the update applies
 //! R = W D R₀ D W (W = diag(1/√wᵢ)). Without decorators nothing changes (the entry is the
 //! plug-in itself). The adapted scale over time is written to `adaptive_noise.csv` (see
 //! [`NoiseLog`]) and summarised in the run summary's `plugin_reports`.
@@ -100,6 +101,12 @@ pub const LOCK_STREAK: u32 = 3;
 /// The factor of the lock-out guard per rejection (×100, the default upper bound, in 7).
 pub const LOCK_GROWTH: f64 = 2.0;
 
+/// Consecutive gate rejections from which each further rejected innovation is shown to the
+/// adaptation censored at the gate's edge ([`Decorated::observe_censored`]): an isolated
+/// rejection is taken for an outlier (5 % of isolated outliers give two in a row once in 400
+/// epochs), a run of them for an R that is too small.
+pub const CENSOR_STREAK: u32 = 2;
+
 /// Counts and running statistics of a decorated measurement.
 #[derive(Debug, Clone, Default)]
 struct Runtime {
@@ -118,6 +125,7 @@ struct Runtime {
     at_bound: u64,
     reject_streak: u32,
     lock_inflations: u64,
+    censored: u64,
     log: NoiseLog,
 }
 
@@ -155,6 +163,34 @@ impl Decorated {
             Some(e) => e.scale().to_vec(),
             None => vec![1.0; self.inner.dim()],
         }
+    }
+
+    /// Shows a rejected innovation to the adaptation, censored at the gate: with the NIS
+    /// d² = νᵀ S⁻¹ ν above the threshold γ of the χ² gate, ν_c = ν √(γ / d²) (the scale the
+    /// gate would still accept, so one datum moves R at most as far as an accepted one could).
+    /// Without it the adaptation sees only the accepted innovations — a sample truncated at the
+    /// gate, biased low — and an understated R cannot grow (a GNSS std understated 10× rejects
+    /// about half the fixes in no long run: the lock-out guard alone never fires).
+    fn observe_censored(&mut self, detail: &Innovation<'_>) {
+        let Gate::ChiSquare { probability, .. } = self.inner.gate() else { return };
+        let Some(e) = self.rt.estimator.as_mut() else { return };
+        let m = detail.residual.len();
+        let d2 = detail.outcome.nis;
+        let gamma = estimator_core::chi2::quantile(probability, detail.outcome.dof.max(1));
+        if !(d2.is_finite() && gamma.is_finite() && d2 > gamma && gamma > 0.0) || detail.r.nrows() != m {
+            return;
+        }
+        let nu = detail.residual * (gamma / d2).sqrt();
+        let scale = e.scale().to_vec();
+        let mut r0 = detail.r.clone();
+        for i in 0..m {
+            for j in 0..m {
+                r0[(i, j)] /= (scale[i] * scale[j]).sqrt();
+            }
+        }
+        let p_y = adaptive::predicted_covariance(detail.s, detail.r);
+        e.observe(&nu, &p_y, &r0, &vec![true; m]);
+        self.rt.censored += 1;
     }
 
     fn reset_runtime(&mut self) {
@@ -267,6 +303,9 @@ impl Measurement<InsState> for Decorated {
             self.rt.reject_streak = 0;
         } else {
             self.rt.reject_streak += 1;
+            if self.rt.reject_streak >= CENSOR_STREAK {
+                self.observe_censored(detail);
+            }
             if self.rt.reject_streak >= LOCK_STREAK {
                 if let Some(e) = self.rt.estimator.as_mut() {
                     e.inflate(LOCK_GROWTH);
@@ -346,6 +385,7 @@ impl Measurement<InsState> for Decorated {
                     "max_scale": rt.scale_max,
                     "share_at_bound": rt.at_bound as f64 / n,
                     "lock_inflations": rt.lock_inflations,
+                    "censored_rejections": rt.censored,
                 }),
             );
         }
