@@ -3,7 +3,9 @@
 
 use crate::ekf::{gate_threshold, Covariance};
 use crate::measurement::{touched_dim, Innovation};
-use crate::observer::{notify, DeferredPrediction, GateDecision, Inflation, Propagation, StepEnd, Update};
+use crate::observer::{
+    notify, DeferredPrediction, GateDecision, Inflation, Propagation, Reset, StepEnd, Update,
+};
 use crate::reacquire::{inflation, RejectionTrack, Verdict};
 use crate::{
     ErrorState, FilterError, FilterObserver, Gate, IntervalInput, Linearization, Measurement, ProcessModel,
@@ -341,7 +343,8 @@ impl<S: ErrorState + 'static, P: ProcessModel<S>> Filter<S, P> {
     /// the covariance are zeroed (the component no longer correlates with anything) and its
     /// variance set to `variance` (e.g. a position re-initialised from a GNSS fix after an input
     /// dropout). The pending accumulated propagation is applied first; a non-finite or negative
-    /// variance leaves the component untouched.
+    /// variance leaves the component untouched. Observers see the reset
+    /// ([`FilterObserver::on_reset`](crate::FilterObserver::on_reset)).
     pub fn reset_components(&mut self, components: &[(usize, f64)]) {
         self.flush_covariance();
         let n = self.layout.dim();
@@ -355,6 +358,12 @@ impl<S: ErrorState + 'static, P: ProcessModel<S>> Filter<S, P> {
                 p[(j, i)] = 0.0;
             }
             p[(i, i)] = v;
+        }
+        if !self.observers.is_empty() {
+            let applied: Vec<(usize, f64)> =
+                components.iter().copied().filter(|&(i, v)| i < n && v.is_finite() && v >= 0.0).collect();
+            let e = Reset { t_s: self.time_s, components: &applied, covariance: self.cov.matrix() };
+            notify(&mut self.observers, |o| o.on_reset(&e));
         }
     }
 

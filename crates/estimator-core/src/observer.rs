@@ -19,6 +19,11 @@
 //! 5. [`on_step_end`](FilterObserver::on_step_end) at the end of each
 //!    [`Filter::step`](crate::Filter::step).
 //!
+//! Between steps, [`on_reset`](FilterObserver::on_reset) reports components re-anchored by
+//! [`Filter::reset_components`](crate::Filter::reset_components) (their rows and columns of P
+//! zeroed, a new variance set): for a smoother this is a transition δx ← J δx + w with J the
+//! identity with those diagonal entries zeroed and w of the new variances.
+//!
 //! Between steps, [`on_layout_change`](FilterObserver::on_layout_change) reports a block added
 //! or removed at run time ([`Filter::add_block`](crate::Filter::add_block),
 //! [`Filter::remove_block`](crate::Filter::remove_block)): the views of later calls are over
@@ -141,6 +146,19 @@ pub struct Inflation<'a> {
     pub covariance: &'a DMatrix<f64>,
 }
 
+/// Components re-anchored ([`FilterObserver::on_reset`]): P ← J P Jᵀ + V, with J the identity
+/// with the components' diagonal entries zeroed and V their new variances on the diagonal.
+#[derive(Debug, Clone, Copy)]
+pub struct Reset<'a> {
+    /// Filter time (s).
+    pub t_s: f64,
+    /// The components reset: (state index, new variance); only those applied (index inside
+    /// the layout, finite non-negative variance).
+    pub components: &'a [(usize, f64)],
+    /// P after the reset.
+    pub covariance: &'a DMatrix<f64>,
+}
+
 /// The end of one [`Filter::step`](crate::Filter::step) ([`FilterObserver::on_step_end`]).
 #[derive(Debug, Clone, Copy)]
 pub struct StepEnd<'a, S> {
@@ -200,6 +218,8 @@ pub trait FilterObserver<S>: Any {
     fn on_inflation(&mut self, _i: &Inflation<'_>) {}
     /// At the end of each step.
     fn on_step_end(&mut self, _e: &StepEnd<'_, S>) {}
+    /// When state components are re-anchored (their cross-covariances cleared).
+    fn on_reset(&mut self, _r: &Reset<'_>) {}
     /// When a block is added or removed at run time.
     fn on_layout_change(&mut self, _c: &LayoutChange<'_, S>) {}
 }

@@ -22,10 +22,14 @@
 //! - The injection x⁺ = x⁻ ⊕ δx and the reset δx ← 0 after each update (reset Jacobian taken as
 //!   identity by the filter) need no modelling here: the backward pass differences nominal
 //!   states (x_s ⊖ x⁻), see [`crate::rts`].
-//! - Not seen: [`Filter::reset_components`](estimator_core::Filter::reset_components) (a
-//!   re-anchoring after an IMU dropout) does not notify observers. Its effect reaches P⁻ at the
-//!   next propagation, but Φ does not express it; the gain then assumes a wrong cross
-//!   covariance, which the disagreement check of [`crate::rts`] catches.
+//! - A re-anchoring ([`Filter::reset_components`](estimator_core::Filter::reset_components),
+//!   after an IMU dropout; `on_reset`) closes the open epoch like an inflation and is a
+//!   transition of its own: P ← J P Jᵀ + V with J the identity whose reset diagonal entries
+//!   are zeroed, so δx ← J δx + w, w ~ N(0, V). The recorder multiplies the Φ product by J
+//!   (Φ_{k+1,k} = Φ_m ⋯ J ⋯ Φ_1) and takes P after the reset as the last covariance. Then
+//!   C_k = P⁺_k Φᵀ (P⁻_{k+1})⁻¹ has zero columns for the reset components (their P⁻ rows are
+//!   decoupled) and nothing of the re-anchored components flows back across the reset: the
+//!   exact RTS of the model with the reset, not a stale cross-covariance.
 //!
 //! ## Storage
 //!
@@ -41,7 +45,7 @@
 
 use crate::store::{RecordStore, DEFAULT_MEMORY_BYTES};
 use crate::{pack, packed_len, ErrorState, SmootherError};
-use estimator_core::observer::{DeferredPrediction, Inflation, Propagation, StepEnd, Update};
+use estimator_core::observer::{DeferredPrediction, Inflation, Propagation, Reset, StepEnd, Update};
 use estimator_core::{FilterObserver, StateLayout};
 use nalgebra::DMatrix;
 
@@ -135,6 +139,8 @@ pub struct RtsRecorder<S> {
     /// Updates applied that the recorder could not represent exactly (a re-acquisition's ΔP
     /// after an earlier update of the same epoch).
     pub(crate) unmodelled_inflations: u64,
+    /// Re-anchorings seen (`on_reset`), each a transition J of the Φ product.
+    pub(crate) resets: u64,
 }
 
 impl<S: ErrorState + Clone + 'static> RtsRecorder<S> {
@@ -161,6 +167,7 @@ impl<S: ErrorState + Clone + 'static> RtsRecorder<S> {
             last_epoch_t_s: t0_s,
             error: None,
             unmodelled_inflations: 0,
+            resets: 0,
         };
         // The initial epoch: x⁻ = x⁺ = x0, P⁻ = P⁺ = P0, Φ = I.
         r.open_epoch(t0_s);
@@ -262,6 +269,21 @@ impl<S: ErrorState + Clone + 'static> FilterObserver<S> for RtsRecorder<S> {
     fn on_inflation(&mut self, i: &Inflation<'_>) {
         self.close_epoch();
         self.last_cov.copy_from(i.covariance);
+    }
+
+    fn on_reset(&mut self, r: &Reset<'_>) {
+        self.close_epoch();
+        // Φ ← J Φ: the reset components' rows zeroed.
+        let n = self.el.n;
+        for &(i, _) in r.components {
+            if i < n {
+                for j in 0..n {
+                    self.phi_acc[(i, j)] = 0.0;
+                }
+            }
+        }
+        self.last_cov.copy_from(r.covariance);
+        self.resets += 1;
     }
 
     fn on_step_end(&mut self, e: &StepEnd<'_, S>) {

@@ -32,7 +32,7 @@
 //! Numerics:
 //! - C_k is never formed through an inverse: C_kᵀ = (P⁻_{k+1})⁻¹ Φ P⁺_k solves one Cholesky
 //!   factorisation of P⁻_{k+1} for n right-hand sides. When P⁻_{k+1} is not positive definite
-//!   (a state re-anchored without the observer seeing it) the gain is set to 0: x_s(k) = x⁺_k,
+//!   the gain is set to 0: x_s(k) = x⁺_k,
 //!   P_s(k) = P⁺_k (a *gain fallback*, counted).
 //! - P_s(k) is symmetrised and checked positive semi-definite by a Cholesky factorisation of
 //!   P_s + ε·diag(P⁺) (ε = 1e-12); if it fails, P_s(k) = P⁺_k, the forward covariance, which is
@@ -81,6 +81,8 @@ pub struct SmootherReport {
     pub gain_fallbacks: usize,
     /// Re-acquisition inflations after an earlier update of the same epoch (not in P⁻).
     pub unmodelled_inflations: u64,
+    /// Re-anchorings of state components seen by the recorder (each a transition J in Φ).
+    pub resets: u64,
     /// The disagreement threshold (forward σ).
     pub disagreement_sigma: f64,
     /// Bytes spilled to the temporary files.
@@ -182,6 +184,7 @@ impl<S: ErrorState + Clone + 'static> RtsRecorder<S> {
             epochs: count,
             samples: self.full.len(),
             unmodelled_inflations: self.unmodelled_inflations,
+            resets: self.resets,
             disagreement_sigma: self.options.disagreement_sigma,
             anchors: self.anchors.len(),
             ..Default::default()

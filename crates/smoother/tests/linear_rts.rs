@@ -447,3 +447,97 @@ fn two_updates_per_epoch_and_inflations_equal_the_textbook_rts() {
         assert!((ps - p).norm() < 1e-8 * p.norm(), "tick {tick}: {ps} vs {p}");
     }
 }
+
+/// Re-anchorings (`Filter::reset_components` with the nominal state set anew, as the IMU gap
+/// bridge does after a dropout): after tick 150 (an update epoch, still open) the velocity is
+/// set from a "fix" with variance 0.09; after tick 305 (inside the outage, between epochs) the
+/// position, variance 4. The filter's covariance is then P ← J P Jᵀ + V (J: the identity with
+/// the reset diagonal entries zeroed). The update epochs must equal a textbook dense KF + RTS
+/// whose transition across the reset is F J, and differ from the one that ignores J (the stale
+/// cross-covariance the smoother used before it saw resets).
+#[test]
+fn resets_are_transitions_of_the_backward_pass() {
+    const RESETS: [(usize, usize, f64); 2] = [(150, 1, 0.09), (305, 0, 4.0)];
+    let d = simulate(5);
+    let (fm, q) = (phi(DT_S), qd(DT_S));
+    let textbook_with = |model_reset: bool| {
+        let (mut x, mut p) = (d.x0, d.p0);
+        let mut pred = vec![(x, p)];
+        let mut filt = vec![(x, p)];
+        let mut trans = vec![fm; TICKS + 1];
+        let mut fi = 0;
+        for k in 1..=TICKS {
+            x = fm * x;
+            p = fm * p * fm.transpose() + q;
+            pred.push((x, p));
+            if fi < d.fixes.len() && ((d.fixes[fi].0 / DT_S).round() as usize) == k {
+                let s = p[(0, 0)] + SIGMA_POS_M * SIGMA_POS_M;
+                let kk = p.column(0) / s;
+                x += kk * (d.fixes[fi].1 - x[0]);
+                p -= kk * p.row(0);
+                fi += 1;
+            }
+            filt.push((x, p));
+            if let Some(&(_, i, v)) = RESETS.iter().find(|r| r.0 == k) {
+                x[i] = d.truth[k][i] + 0.1;
+                let mut j = Matrix2::identity();
+                j[(i, i)] = 0.0;
+                p = j * p * j.transpose();
+                p[(i, i)] = v;
+                if model_reset {
+                    trans[k] = fm * j;
+                }
+            }
+        }
+        let mut tb = vec![(Vector2::zeros(), Matrix2::zeros()); TICKS + 1];
+        tb[TICKS] = filt[TICKS];
+        for k in (0..TICKS).rev() {
+            let c = filt[k].1 * trans[k].transpose() * pred[k + 1].1.try_inverse().unwrap();
+            tb[k] = (
+                filt[k].0 + c * (tb[k + 1].0 - pred[k + 1].0),
+                filt[k].1 + c * (tb[k + 1].1 - pred[k + 1].1) * c.transpose(),
+            );
+        }
+        tb
+    };
+    let tb = textbook_with(true);
+    let stale = textbook_with(false);
+
+    let mut layout = StateLayout::new();
+    layout.add("cv", 2).unwrap();
+    let p0 = DMatrix::from_column_slice(2, 2, d.p0.as_slice());
+    let x0 = Cv(d.x0);
+    let mut f = Filter::new(layout.clone(), x0, Process, p0.clone(), 0.0, FilterOptions::default()).unwrap();
+    f.add_measurement(Box::new(Fix::position(d.fixes.clone()))).unwrap();
+    f.add_observer(Box::new(RtsRecorder::new(&layout, &x0, &p0, 0.0, SmootherOptions::default())));
+    for k in 1..=TICKS {
+        f.step(&Tick((k - 1) as f64 * DT_S, k as f64 * DT_S)).unwrap();
+        if let Some(&(_, i, v)) = RESETS.iter().find(|r| r.0 == k) {
+            f.state_mut().0[i] = d.truth[k][i] + 0.1;
+            f.reset_components(&[(i, v)]);
+        }
+    }
+    let (rec, _) = take_recorder::<Cv>(f.take_observers());
+    let mut epochs = Vec::new();
+    let run = rec
+        .unwrap()
+        .smooth(|e| {
+            let tick = (e.t_s / DT_S).round() as usize;
+            epochs.push((tick, e.state.0, Matrix2::from_column_slice(e.covariance.as_slice())));
+        })
+        .unwrap();
+    assert_eq!(run.report.resets, 2);
+    assert_eq!(
+        run.report.disagreement_fallbacks + run.report.covariance_fallbacks + run.report.gain_fallbacks,
+        0
+    );
+    let mut stale_gap: f64 = 0.0;
+    for (tick, xs, ps) in &epochs {
+        let (x, p) = &tb[*tick];
+        assert!((xs - x).norm() < 1e-8 * (1.0 + x.norm()), "tick {tick}: {xs} vs {x}");
+        assert!((ps - p).norm() < 1e-8 * p.norm(), "tick {tick}: {ps} vs {p}");
+        stale_gap = stale_gap.max((xs - stale[*tick].0).norm());
+    }
+    // The test can fail: the stale-cross-covariance answer is far from the smoother's.
+    assert!(stale_gap > 1e-3, "the reset made no difference ({stale_gap})");
+}
