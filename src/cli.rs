@@ -148,9 +148,10 @@ fn dispatch(cli: Cli) -> Result<(), ScenarioError> {
                 .transpose()
                 .map_err(ScenarioError::Other)?;
             let (mut loaded, warnings) = load_any(&file)?;
-            if smooth {
+            if smooth && loaded.scenario.smoother.is_none() {
                 loaded.scenario.smoother = Some(scenarios::schema::SmootherConfig {
                     method: scenarios::schema::SmootherMethod::Rts,
+                    disagreement_sigma: None,
                 });
             }
             let summary = run_with_progress(&loaded, out, outages, &warnings)?;

@@ -83,6 +83,12 @@ pub struct Scenario {
 pub struct SmootherConfig {
     /// The method.
     pub method: SmootherMethod,
+    /// An update epoch whose smoothed correction exceeds this many forward σ on a component
+    /// falls back to the forward solution (default 8; `smoother::SmootherOptions`). Too many
+    /// fallbacks make the smoothed solution untrusted
+    /// ([`crate::pipeline::smoothing::MAX_FALLBACK_SHARE`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub disagreement_sigma: Option<f64>,
 }
 
 /// Smoothing methods.

@@ -29,8 +29,10 @@ fn smoothed_outage_drift_and_consistency_on_the_simulator() {
     assert!(!text.contains("\"smoothed\""), "no smoothed key without smoothing");
     assert!(!forward_dir.join("solution_smoothed.nav").exists());
 
-    loaded.scenario.smoother =
-        Some(scenarios::schema::SmootherConfig { method: scenarios::schema::SmootherMethod::Rts });
+    loaded.scenario.smoother = Some(scenarios::schema::SmootherConfig {
+        method: scenarios::schema::SmootherMethod::Rts,
+        disagreement_sigma: None,
+    });
     let smoothed_dir = dir.path().join("smoothed");
     let s = scenarios::run(
         &loaded,

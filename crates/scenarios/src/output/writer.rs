@@ -33,11 +33,15 @@ pub struct WriterOptions {
     /// `solution_imu_err.txt` (KF-GINS `IMU_ERR` layout: sow, then the nominal values of the
     /// non-PVA blocks — gyro bias deg/h, accel bias mGal, scale factors ppm, …).
     pub imu_errors: bool,
+    /// The CSV has the smoothed columns after the forward ones (`smoothed_lat_deg` …
+    /// `smoothed_yaw_deg`, then `smoothed_sigma_*` in the order of the `sigma_*` columns),
+    /// filled by [`SolutionWriter::write_smoothed`].
+    pub smoothed_csv: bool,
 }
 
 impl Default for WriterOptions {
     fn default() -> Self {
-        Self { csv: true, imu_errors: true }
+        Self { csv: true, imu_errors: true, smoothed_csv: false }
     }
 }
 
@@ -233,6 +237,8 @@ pub struct SolutionWriter {
     columns: StateColumns,
     total_dim: usize,
     extra_dim: usize,
+    /// The CSV has the smoothed columns ([`WriterOptions::smoothed_csv`]).
+    smoothed_csv: bool,
     /// σ column runs in print order (PVA blocks first).
     sigma_cols: Vec<Columns>,
     /// Nominal-value column runs of the non-PVA blocks, layout order.
@@ -270,7 +276,7 @@ impl SolutionWriter {
         let columns_extra_dim = columns.extra_dim();
         let csv = if opts.csv {
             let mut csv = Sink::create(out_dir.join(CSV_FILE_NAME))?;
-            csv.buf.extend_from_slice(csv_header(&columns, &sigma_order).as_bytes());
+            csv.buf.extend_from_slice(csv_header(&columns, &sigma_order, opts.smoothed_csv).as_bytes());
             Some(csv)
         } else {
             None
@@ -286,6 +292,7 @@ impl SolutionWriter {
             imu_err,
             total_dim: columns.total_dim(),
             extra_dim: columns.extra_dim(),
+            smoothed_csv: opts.smoothed_csv,
             columns,
             sigma_specs: sigma_cols.iter().map(Columns::spec).collect(),
             extra_specs: extra_cols.iter().map(Columns::spec).collect(),
@@ -307,8 +314,32 @@ impl SolutionWriter {
         self.records
     }
 
-    /// Appends one epoch to the three files.
+    /// Appends one epoch to the files.
     pub fn write(&mut self, rec: &SolutionRecord) -> Result<(), OutputError> {
+        self.write_kf_gins(rec)?;
+        self.write_csv(rec, None)?;
+        self.records += 1;
+        Ok(())
+    }
+
+    /// Appends one smoothed epoch: the `.nav`, `_std` and `_imu_err` lines of `smoothed`, and
+    /// the CSV line of `forward` (the forward solution of the same epoch) followed by the
+    /// smoothed columns of `smoothed` (with [`WriterOptions::smoothed_csv`]; without it the
+    /// CSV line is that of `forward` alone).
+    pub fn write_smoothed(
+        &mut self,
+        smoothed: &SolutionRecord,
+        forward: &SolutionRecord,
+    ) -> Result<(), OutputError> {
+        self.check(forward)?;
+        self.write_kf_gins(smoothed)?;
+        self.write_csv(forward, Some(smoothed))?;
+        self.records += 1;
+        Ok(())
+    }
+
+    /// The record's lengths against the layout.
+    fn check(&self, rec: &SolutionRecord) -> Result<(), OutputError> {
         if rec.sigma.len() != self.total_dim {
             return Err(OutputError::Layout {
                 what: "sigma",
@@ -323,6 +354,12 @@ impl SolutionWriter {
                 got: rec.extra_values.len(),
             });
         }
+        Ok(())
+    }
+
+    /// The `.nav`, `_std` and `_imu_err` lines of `rec`.
+    fn write_kf_gins(&mut self, rec: &SolutionRecord) -> Result<(), OutputError> {
+        self.check(rec)?;
         let sow = rec.t_s.rem_euclid(SECONDS_PER_WEEK);
         let rpy_deg = rec.rpy_rad.map(|a| wrap_pi(a).to_degrees());
         let pos = &rec.pva.pos;
@@ -354,11 +391,24 @@ impl SolutionWriter {
             })?;
         }
 
+        Ok(())
+    }
+
+    /// The CSV line of `rec`, then the smoothed columns of `smoothed` when the writer has them
+    /// (empty fields without a smoothed record).
+    fn write_csv(
+        &mut self,
+        rec: &SolutionRecord,
+        smoothed: Option<&SolutionRecord>,
+    ) -> Result<(), OutputError> {
         let sigma_cols = &self.sigma_cols;
         let extra_cols = &self.extra_cols;
-
-        // .csv
+        let with_smoothed = self.smoothed_csv;
+        let total_dim = self.total_dim;
+        let pos = &rec.pva.pos;
+        let vel = &rec.pva.vel_n;
         if let Some(csv) = self.csv.as_mut() {
+            let rpy_deg = rec.rpy_rad.map(|a| wrap_pi(a).to_degrees());
             csv.line(|line| {
                 line.fixed_run::<TIME_DECIMALS, 0>(&[rec.t_s], 1.0);
                 line.u64::<b','>(u64::from(rec.gps_week));
@@ -375,10 +425,21 @@ impl SolutionWriter {
                     Some(false) => line.push(b'0'),
                     None => {}
                 }
+                if with_smoothed {
+                    match smoothed {
+                        Some(s) => {
+                            let rpy_s = s.rpy_rad.map(|a| wrap_pi(a).to_degrees());
+                            let p = &s.pva.pos;
+                            push_pva::<b','>(line, p.lat_rad, p.lon_rad, p.h_m, &s.pva.vel_n, &rpy_s);
+                            for c in sigma_cols {
+                                (c.comma)(line, c.of(s.sigma), c.scale);
+                            }
+                        }
+                        None => (0..9 + total_dim).for_each(|_| line.push(b',')),
+                    }
+                }
             })?;
         }
-
-        self.records += 1;
         Ok(())
     }
 
@@ -482,7 +543,7 @@ fn plan(columns: &StateColumns) -> (Vec<usize>, Vec<Columns>, Vec<Columns>) {
 }
 
 /// The CSV header line (with its newline).
-fn csv_header(columns: &StateColumns, sigma_order: &[usize]) -> String {
+fn csv_header(columns: &StateColumns, sigma_order: &[usize], smoothed: bool) -> String {
     let mut names: Vec<String> = [
         "t_s",
         "gps_week",
@@ -507,6 +568,14 @@ fn csv_header(columns: &StateColumns, sigma_order: &[usize]) -> String {
         names.extend((0..b.dim).map(|k| b.column_name("sigma_", k)));
     }
     names.push("static".to_string());
+    if smoothed {
+        let pva = names[2..11].iter().map(|n| format!("smoothed_{n}")).collect::<Vec<_>>();
+        names.extend(pva);
+        for &i in sigma_order {
+            let b = &columns.blocks[i];
+            names.extend((0..b.dim).map(|k| b.column_name("smoothed_sigma_", k)));
+        }
+    }
     let mut s = names.join(",");
     s.push('\n');
     s

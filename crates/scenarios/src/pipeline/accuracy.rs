@@ -22,10 +22,10 @@ impl AccuracyObserver {
 
 impl EpochObserver for AccuracyObserver {
     fn on_epoch(&mut self, e: &Epoch<'_>) -> Result<(), ScenarioError> {
-        let x = e.filter.state();
+        let x = e.state;
         let s3 = |o: usize| Vector3::new(e.sigma[o], e.sigma[o + 1], e.sigma[o + 2]);
         let [p, v, a] = self.offsets;
-        self.evaluator.push(x.t_s, &x.pva.pos, &x.pva.vel_n, e.rpy_rad, &s3(p), &s3(v), &s3(a));
+        self.evaluator.push(e.t_s, &x.pva.pos, &x.pva.vel_n, e.rpy_rad, &s3(p), &s3(v), &s3(a));
         Ok(())
     }
 

@@ -195,7 +195,14 @@ pub fn build(
     )?;
     filter_observers.into_iter().for_each(|o| filter.add_observer(o));
     if crate::pipeline::smoothing::wanted(sc) {
-        filter.add_observer(crate::pipeline::smoothing::recorder(&filter));
+        let o = crate::pipeline::smoothing::options(sc);
+        if !(o.disagreement_sigma.is_finite() && o.disagreement_sigma > 0.0) {
+            return Err(l.invalid(
+                "smoother.disagreement_sigma",
+                format!("{} must be a positive number of σ", o.disagreement_sigma),
+            ));
+        }
+        filter.add_observer(crate::pipeline::smoothing::recorder(&filter, o));
     }
     drop(gnss_prefix);
     // GNSS outages: the fixes inside the windows are filtered out of the stream before any
@@ -254,7 +261,13 @@ pub fn build(
         let w = SolutionWriter::create_with(
             d,
             state_columns(&layout),
-            WriterOptions { csv: sc.output.csv, imu_errors: sc.output.imu_errors },
+            // With smoothing, the CSV (forward and smoothed columns) is written by the smoothed
+            // pass (`super::smoothing`).
+            WriterOptions {
+                csv: sc.output.csv && !crate::pipeline::smoothing::wanted(sc),
+                imu_errors: sc.output.imu_errors,
+                smoothed_csv: false,
+            },
         )?;
         observers.push(Box::new(SolutionObserver::new(
             w,

@@ -100,19 +100,27 @@ pub fn finish(
             .collect(),
         smoothed: None,
     };
-    let layout = filter.layout().clone();
+    let filter_observers = filter.take_observers();
     let smooth_ctx = crate::pipeline::smoothing::SmoothContext {
-        layout: &layout,
+        filter: &filter,
         blocks: &smoothing.blocks,
-        columns: crate::pipeline::summary::state_columns(&layout),
+        columns: crate::pipeline::summary::state_columns(filter.layout()),
         write_dir: smoothing.write_dir.as_deref(),
+        csv: sc.output.csv,
         gps_week: sc.gps_week,
         reference: &smoothing.reference,
         windows: &smoothing.windows,
         every: sc.output.every_n_epochs as u64,
+        span_s: (t0_s, pass.t_last_s),
     };
-    let (smoothed, back, smoothed_files) =
-        crate::pipeline::smoothing::finish(filter.take_observers(), smooth_ctx)?;
+    let (smoothed, back, smoothed_files) = crate::pipeline::smoothing::finish(filter_observers, smooth_ctx)?;
+    // The smoothed solution's trust folds into the run's integrity verdict (exit code).
+    if let Some(c) = smoothed.as_ref().and_then(|s| s.cause.clone()) {
+        if summary.integrity.cause.is_none() {
+            summary.integrity.trusted = false;
+            summary.integrity.cause = Some(c);
+        }
+    }
     summary.smoothed = smoothed;
     if !smoothed_files.is_empty() {
         // Before the summary, which the writer lists last.

@@ -36,11 +36,13 @@ pub fn forward(b: &mut Built) -> Result<Pass, ScenarioError> {
         b.filter.covariance().sigmas_into(&mut sigma);
         let rpy_rad = quaternion_to_euler(&b.filter.state().pva.q_bn);
         let e = Epoch {
-            filter: &b.filter,
+            filter: Some(&b.filter),
+            state: b.filter.state(),
             count: pass.epochs,
             t_s: sample.t_s,
             sigma: &sigma,
             rpy_rad: &rpy_rad,
+            forward: None,
         };
         for o in b.observers.iter_mut() {
             o.on_epoch(&e)?;

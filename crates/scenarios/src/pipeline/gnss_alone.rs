@@ -30,7 +30,7 @@ impl GnssAloneObserver {
 impl EpochObserver for GnssAloneObserver {
     fn on_epoch(&mut self, e: &Epoch<'_>) -> Result<(), ScenarioError> {
         if let Some(a) = self.attitude.as_mut() {
-            a.push(e.t_s, e.filter.state().pva.q_bn);
+            a.push(e.t_s, e.state.pva.q_bn);
         }
         Ok(())
     }

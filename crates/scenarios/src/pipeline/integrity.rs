@@ -10,8 +10,9 @@ pub struct IntegrityObserver(pub IntegrityMonitor);
 
 impl EpochObserver for IntegrityObserver {
     fn on_epoch(&mut self, e: &Epoch<'_>) -> Result<(), ScenarioError> {
-        let f = e.filter;
-        self.0.observe(e.t_s, f.stats_iter(), &f.state().pva, f.covariance());
+        if let Some(f) = e.filter {
+            self.0.observe(e.t_s, f.stats_iter(), &f.state().pva, f.covariance());
+        }
         Ok(())
     }
 

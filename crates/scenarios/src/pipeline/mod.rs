@@ -12,6 +12,10 @@
 //! ([`gnss_alone`]), the outage scorer ([`outage`]), the integrity monitor ([`integrity`]), the
 //! solution writers ([`solution`]) and the progress bar ([`progress`]).
 //!
+//! With smoothing ([`smoothing`]), the accuracy, outage and solution observers are built a
+//! second time and driven by the smoothed full-rate epochs after the backward pass (one code
+//! path scores and writes both solutions).
+//!
 //! An [`EpochObserver`] sees the filter at the end of each IMU epoch, after the filter step and
 //! the IMU gap bridge's re-anchoring (what the solution file holds), and may fail (a writer's
 //! I/O error ends the run). The filter's own seam ([`estimator_core::FilterObserver`], attached
@@ -43,23 +47,41 @@ use nalgebra::Vector3;
 /// The run's filter.
 pub type InsFilter = Filter<InsState, InsProcess>;
 
-/// The end of one IMU epoch of the forward pass.
+/// The end of one IMU epoch of the forward pass, or one full-rate epoch of the smoothed pass
+/// ([`smoothing`]: the same observers see the smoothed solution).
 pub struct Epoch<'a> {
-    /// The filter after the step (and after the IMU gap bridge's re-anchoring).
-    pub filter: &'a InsFilter,
+    /// The filter after the step (and after the IMU gap bridge's re-anchoring); `None` in the
+    /// smoothed pass (no filter statistics belong to a smoothed epoch).
+    pub filter: Option<&'a InsFilter>,
+    /// The solution of this epoch: the filter's state, or the smoothed state.
+    pub state: &'a InsState,
     /// Epochs processed so far, this one included (1 for the first).
     pub count: u64,
     /// Time of the IMU sample (s).
     pub t_s: f64,
-    /// 1σ of every error-state component, √P_ii.
+    /// 1σ of every error-state component of `state`, √P_ii.
     pub sigma: &'a [f64],
-    /// Roll, pitch, yaw of the nominal attitude (rad).
+    /// Roll, pitch, yaw of the nominal attitude of `state` (rad).
+    pub rpy_rad: &'a Vector3<f64>,
+    /// In the smoothed pass, the forward solution of the same epoch (`None` in the forward
+    /// pass, where `state` is the forward solution).
+    pub forward: Option<ForwardSolution<'a>>,
+}
+
+/// The forward solution beside a smoothed epoch ([`Epoch::forward`]).
+#[derive(Clone, Copy)]
+pub struct ForwardSolution<'a> {
+    /// The forward state.
+    pub state: &'a InsState,
+    /// Its 1σ, √P_ii.
+    pub sigma: &'a [f64],
+    /// Roll, pitch, yaw of its attitude (rad).
     pub rpy_rad: &'a Vector3<f64>,
 }
 
-/// The end of the forward pass, for [`EpochObserver::finish`].
+/// The end of a pass (forward or smoothed), for [`EpochObserver::finish`].
 pub struct PassEnd<'a> {
-    /// The filter after the last epoch.
+    /// The filter after the last epoch of the forward pass.
     pub filter: &'a InsFilter,
     /// First IMU epoch of the filter (s).
     pub t0_s: f64,

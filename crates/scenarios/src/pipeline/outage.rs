@@ -22,7 +22,7 @@ impl OutageObserver {
 
 impl EpochObserver for OutageObserver {
     fn on_epoch(&mut self, e: &Epoch<'_>) -> Result<(), ScenarioError> {
-        self.evaluator.push(e.t_s, &e.filter.state().pva.pos, &self.reference);
+        self.evaluator.push(e.t_s, &e.state.pva.pos, &self.reference);
         Ok(())
     }
 

@@ -1,5 +1,12 @@
 //! The solution writers as an epoch observer: every `output.every_n_epochs`-th epoch into the
 //! `.nav`, `_STD`, `IMU_ERR` and CSV files ([`crate::output::SolutionWriter`]).
+//!
+//! In the smoothed pass ([`super::smoothing`]) the same observer writes the smoothed epochs
+//! ([`Epoch::forward`] set): the `.nav` and `_STD` lines of the smoothed solution, and the CSV
+//! line of the forward solution with the smoothed columns beside it
+//! ([`SolutionWriter::write_smoothed`]). The forward state of a smoothed epoch is restored
+//! from the smoother's records, which do not keep the static detector's flag: the `static`
+//! column of a smoothed run's CSV is empty.
 
 use super::{Epoch, EpochObserver, Findings, PassEnd};
 use crate::error::ScenarioError;
@@ -16,12 +23,20 @@ pub struct SolutionObserver {
     gps_week: u32,
     /// The estimated IMU errors and extra states of the record (reused buffer).
     extra: Vec<f64>,
+    /// The forward solution's, in the smoothed pass.
+    extra_forward: Vec<f64>,
 }
 
 impl SolutionObserver {
     /// The writer, writing every `every`-th epoch with `gps_week`.
     pub fn new(writer: SolutionWriter, every: u64, gps_week: u32, dim: usize) -> Self {
-        Self { writer, every, gps_week, extra: Vec::with_capacity(dim) }
+        Self {
+            writer,
+            every,
+            gps_week,
+            extra: Vec::with_capacity(dim),
+            extra_forward: Vec::with_capacity(dim),
+        }
     }
 }
 
@@ -30,17 +45,32 @@ impl EpochObserver for SolutionObserver {
         if !e.count.is_multiple_of(self.every) {
             return Ok(());
         }
-        let x = e.filter.state();
+        let x = e.state;
         extra_values_into(x, &mut self.extra);
-        self.writer.write(&SolutionRecord {
-            t_s: x.t_s,
+        let rec = SolutionRecord {
+            t_s: e.t_s,
             gps_week: self.gps_week,
             pva: &x.pva,
             rpy_rad: *e.rpy_rad,
             extra_values: &self.extra,
             sigma: e.sigma,
             is_static: x.aux.is_static,
-        })?;
+        };
+        match &e.forward {
+            None => self.writer.write(&rec)?,
+            Some(f) => {
+                extra_values_into(f.state, &mut self.extra_forward);
+                let forward = SolutionRecord {
+                    pva: &f.state.pva,
+                    rpy_rad: *f.rpy_rad,
+                    extra_values: &self.extra_forward,
+                    sigma: f.sigma,
+                    is_static: None,
+                    ..rec
+                };
+                self.writer.write_smoothed(&SolutionRecord { is_static: None, ..rec }, &forward)?;
+            }
+        }
         Ok(())
     }
 
