@@ -7,6 +7,7 @@
 //!   - { label: "(b) coarse alignment", scenario: b-coarse.yaml }
 //! outages: { start_s: 300, period_s: 300, duration_s: 60 }
 //! detail_solution: "(b) coarse alignment"
+//! smoother: { method: rts }   # optional: every run also smoothed (tables and figures)
 //! ```
 //!
 //! Scenario paths are relative to the study file.
@@ -31,6 +32,11 @@ pub struct StudyConfig {
     /// Label of the solution whose error curves and trajectory are plotted (default: the last).
     #[serde(default)]
     pub detail_solution: Option<String>,
+    /// Smooth every run (`smoother: { method: rts }`, unless the scenario has its own
+    /// `smoother`): the smoothed solutions get rows of their own in the tables, bars in the
+    /// RMSE figure and series in the outage-drift figure.
+    #[serde(default)]
+    pub smoother: Option<scenarios::schema::SmootherConfig>,
 }
 
 /// One solution of a study.

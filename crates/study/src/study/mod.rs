@@ -106,6 +106,11 @@ impl StudyReport {
     }
 }
 
+/// The label of a solution's smoothed variant in the tables and figures.
+pub fn smoothed_label(label: &str) -> String {
+    format!("{label} (smoothed)")
+}
+
 fn nav_err(e: scenarios::evaluation::NavFileError) -> ScenarioError {
     ScenarioError::Other(e.to_string())
 }
@@ -136,6 +141,9 @@ pub fn run_study(
         let path = study.scenario_path(i).unwrap_or_else(|| sol.scenario.clone());
         let slug = study.slugs.get(i).cloned().unwrap_or_else(|| format!("solution-{}", i + 1));
         let mut l = scenarios::load_scenario(&path)?;
+        if l.scenario.smoother.is_none() {
+            l.scenario.smoother = cfg.smoother;
+        }
         if l.scenario.gnss_outages.take().is_some() {
             notes.push(format!(
                 "{}: the scenario's own gnss_outages are ignored (full GNSS, then the study's outages)",
@@ -174,6 +182,9 @@ pub fn run_study(
         if let Some(m) = &r.full.navfuse {
             groups.push(BarGroup { label: r.label.clone(), values: bars(m) });
         }
+        if let Some(m) = r.full.smoothed.as_ref().and_then(|s| s.navfuse.as_ref()) {
+            groups.push(BarGroup { label: smoothed_label(&r.label), values: bars(m) });
+        }
     }
     if groups.is_empty() {
         notes.push("no RMSE figure: no solution has a reference".into());
@@ -189,10 +200,20 @@ pub fn run_study(
     }
 
     // Per-outage drift.
+    let smoothed_labels: Vec<String> = rows.iter().map(|r| smoothed_label(&r.label)).collect();
     let runs: Vec<(&str, f64, &[scenarios::outages::OutageDrift])> = rows
         .iter()
-        .filter_map(|r| {
-            Some((r.label.as_str(), r.outages.time_span_s.0, &r.outages.outages.as_ref()?.outages[..]))
+        .zip(&smoothed_labels)
+        .flat_map(|(r, sl)| {
+            let t0 = r.outages.time_span_s.0;
+            let forward = r.outages.outages.as_ref().map(|o| (r.label.as_str(), t0, &o.outages[..]));
+            let smoothed = r
+                .outages
+                .smoothed
+                .as_ref()
+                .and_then(|s| s.outages.as_ref())
+                .map(|o| (sl.as_str(), t0, &o.outages[..]));
+            forward.into_iter().chain(smoothed)
         })
         .collect();
     let (drift_t0_s, drift) = plots::drift_series(&runs);

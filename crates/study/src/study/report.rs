@@ -156,6 +156,9 @@ pub fn markdown(input: &ReportInput<'_>) -> String {
                 let _ = writeln!(s, "| {} | no reference: not scored |||||||||||", cell(&r.label));
             }
         }
+        if let Some(m) = r.full.smoothed.as_ref().and_then(|sm| sm.navfuse.as_ref()) {
+            let _ = writeln!(s, "{}", metrics_row(&super::smoothed_label(&r.label), m));
+        }
     }
     let _ = writeln!(
         s,
@@ -186,6 +189,19 @@ pub fn markdown(input: &ReportInput<'_>) -> String {
             spread_cells(o.and_then(|o| o.max_vertical_m)),
             num(r.outages.navfuse.as_ref().map(|m| m.horizontal_rmse_m), 3)
         );
+        if let Some(sm) = &r.outages.smoothed {
+            let o = sm.outages.as_ref();
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | {} | {} | {} |",
+                cell(&super::smoothed_label(&r.label)),
+                o.map(|o| o.outages.len().to_string()).unwrap_or_else(|| "-".into()),
+                r.outages.gnss_fixes_removed,
+                spread_cells(o.and_then(|o| o.max_horizontal_m)),
+                spread_cells(o.and_then(|o| o.max_vertical_m)),
+                num(sm.navfuse.as_ref().map(|m| m.horizontal_rmse_m), 3)
+            );
+        }
     }
     let _ = writeln!(
         s,
