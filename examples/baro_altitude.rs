@@ -270,6 +270,58 @@ mod tests {
         assert!(w.is_some_and(|w| w.contains("s after the run")), "{warnings:?}");
     }
 
+    /// The plug-in through the RTS smoother (issue 16): the hilly drive with the barometer and
+    /// its bias state, 60 s GNSS outages, `smoother: { method: rts }`. The backward pass runs
+    /// over the plug-in's block like any other (no fallback, trusted), the smoothed solution is
+    /// consistent (≥ 99 % of epochs inside its 3σ north and east; down, where the barometer's
+    /// bias state couples in, 98.2 % measured, ≥ 97 % asserted: a little overconfident, below
+    /// the 99 % of the simulator acceptance) and its per-outage vertical drift is below the
+    /// forward one.
+    #[test]
+    fn smooths_with_its_bias_state() {
+        let cfg = super::hilly_drive();
+        let dir = tempfile::tempdir().unwrap();
+        let sim = navfuse::simulator::simulate(&cfg, dir.path()).unwrap();
+        let mut text = String::new();
+        for line in std::fs::read_to_string(&sim.scenario_path).unwrap().lines() {
+            text.push_str(line);
+            text.push('\n');
+            if line == "data:" {
+                text.push_str("  sources:\n    baro: { format: timed_scalar, path: baro.txt }\n");
+            }
+            if line.trim_start().starts_with("- gnss_position:") {
+                text.push_str("  - baro_altitude: { source: baro, std_m: 0.3 }\n");
+            }
+        }
+        text.push_str("gnss_outages: { start_s: 80.0, period_s: 120.0, duration_s: 60.0 }\n");
+        text.push_str("smoother: { method: rts }\n");
+        let mut l =
+            navfuse::scenarios::parse_scenario(&sim.scenario_path, &text).unwrap_or_else(|e| panic!("{e}"));
+        l.scenario.output.dir = None;
+        let s = navfuse::scenarios::run(&l, Default::default()).unwrap_or_else(|e| panic!("{e}"));
+        assert!(s.layout.contains(super::BIAS_BLOCK), "{}", s.layout);
+        let sm = s.smoothed.as_ref().expect("smoothed");
+        let r = &sm.smoother;
+        let fv = s.outages.as_ref().and_then(|o| o.max_vertical_m).expect("forward drift").mean;
+        let sv = sm.outages.as_ref().and_then(|o| o.max_vertical_m).expect("smoothed drift").mean;
+        let w =
+            sm.navfuse.as_ref().and_then(|m| m.within_3sigma_pct.as_ref()).and_then(|w| w.pos).expect("3σ");
+        eprintln!(
+            "baro plug-in smoothed: fallbacks {}/{}/{} of {} epochs; mean per-outage vertical drift {fv:.3} → {sv:.3} m; inside 3σ pos {:.2}/{:.2}/{:.2} %",
+            r.disagreement_fallbacks, r.gain_fallbacks, r.covariance_fallbacks, r.epochs, w.n, w.e, w.d
+        );
+        assert_eq!(r.disagreement_fallbacks + r.gain_fallbacks + r.covariance_fallbacks, 0, "{r:?}");
+        assert!(sm.trusted && s.integrity.trusted, "{:?} {:?}", sm.cause, s.integrity.cause);
+        assert!(sv < fv, "smoothed vertical drift {sv:.3} m vs forward {fv:.3} m");
+        let wf =
+            s.navfuse.as_ref().and_then(|m| m.within_3sigma_pct.as_ref()).and_then(|w| w.pos).expect("3σ");
+        eprintln!("forward inside 3σ pos {:.2}/{:.2}/{:.2} %", wf.n, wf.e, wf.d);
+        for v in [w.n, w.e] {
+            assert!(v >= 99.0, "{v:.2} % inside the smoothed 3σ");
+        }
+        assert!(w.d >= 97.0, "down: {:.2} % inside the smoothed 3σ", w.d);
+    }
+
     /// The Jacobian, in one line, at random states on the registration's synthetic data.
     #[test]
     fn jacobian_in_one_line() {

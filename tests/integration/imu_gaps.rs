@@ -251,3 +251,52 @@ fn a_30s_dropout_in_a_simulated_turn_is_reanchored() {
     assert_eq!(s2.imu_gaps[0].action, GapAction::Dropout);
     assert!(rms(&e2, outside) > r, "{} vs {r}", rms(&e2, outside));
 }
+
+/// The same 30 s dropout in a turn, re-anchored, smoothed (issue 16): the smoother sees the
+/// re-anchoring (`FilterObserver::on_reset`, a transition J that zeroes the reset components'
+/// rows of Φ), so it does not carry the position, velocity and heading corrections back across
+/// the reset with the cross-covariances the reset cleared. The smoothed solution stays
+/// consistent (no fallback, trusted, ≥ 99 % of epochs inside its 3σ on every position axis)
+/// and beats the forward one.
+#[test]
+fn a_smoothed_run_across_a_reanchored_dropout_stays_consistent() {
+    use navfuse::simulator::{simulate, SimulationConfig};
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = SimulationConfig::icm20602_drive_1800s();
+    cfg.trajectory.segments.truncate(9);
+    cfg.imu.rate_hz = 50.0;
+    let sim = simulate(&cfg, dir.path()).unwrap();
+    let t_gap = cfg.start_sow_s + 132.0;
+    for path in [sim.imu_path.clone(), sim.gnss_path.clone().unwrap()] {
+        let text = std::fs::read_to_string(&path).unwrap();
+        let out =
+            map_lines(&text, |t, l| (!(t > t_gap + 1e-6 && t <= t_gap + 30.0 + 1e-6)).then(|| l.to_string()));
+        std::fs::write(&path, out).unwrap();
+    }
+    let mut loaded = scenarios::load_scenario(&sim.scenario_path).unwrap();
+    loaded.scenario.output.dir = None;
+    loaded.scenario.time.reanchor_after_dropout = true;
+    loaded.scenario.smoother = Some(scenarios::schema::SmootherConfig {
+        method: scenarios::schema::SmootherMethod::Rts,
+        disagreement_sigma: None,
+    });
+    let s = scenarios::run(&loaded, RunOptions::default()).unwrap();
+    assert_eq!(s.imu_gaps.len(), 1, "{:?}", s.imu_gaps);
+    assert_eq!(s.imu_gaps[0].action, GapAction::Reanchored, "{:?}", s.imu_gaps);
+    let sm = s.smoothed.as_ref().unwrap();
+    let r = &sm.smoother;
+    let (f, m) = (s.navfuse.as_ref().unwrap(), sm.navfuse.as_ref().unwrap());
+    let w = m.within_3sigma_pct.as_ref().unwrap().pos.unwrap();
+    eprintln!(
+        "smoothed across a re-anchored dropout: {} resets, fallbacks {}/{}/{} of {} epochs; hor. RMSE {:.3} → {:.3} m; inside 3σ pos {:.2}/{:.2}/{:.2} %",
+        r.resets, r.disagreement_fallbacks, r.gain_fallbacks, r.covariance_fallbacks, r.epochs,
+        f.horizontal_rmse_m, m.horizontal_rmse_m, w.n, w.e, w.d
+    );
+    assert!(r.resets >= 1, "{r:?}");
+    assert_eq!(r.disagreement_fallbacks + r.gain_fallbacks + r.covariance_fallbacks, 0, "{r:?}");
+    assert!(sm.trusted && s.integrity.trusted, "{:?} {:?}", sm.cause, s.integrity.cause);
+    assert!(m.horizontal_rmse_m < f.horizontal_rmse_m);
+    for v in [w.n, w.e, w.d] {
+        assert!(v >= 99.0, "{v:.2} % inside the smoothed 3σ");
+    }
+}

@@ -23,6 +23,7 @@ mod kingston_parity;
 mod observer_kingston;
 mod output_safety;
 mod self_configuring_detector;
+mod smoothing;
 mod study_integrity;
 mod utf8_bom;
 mod wrong_declarations;

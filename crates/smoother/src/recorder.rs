@@ -114,6 +114,38 @@ impl EpochLayout {
     }
 }
 
+/// Φ_acc ← Φ Φ_acc through the sparsity of Φ − I (an INS transition is the identity plus a
+/// few blocks): Φ Φ_acc = Φ_acc + (Φ − I) Φ_acc, row i of the second term Σ_k (Φ − I)_ik
+/// Φ_acc[k, :] over the non-zero (Φ − I)_ik only. The same product as the dense one up to the
+/// order of the additions, at n² + nnz·n multiply-adds instead of n³ (n = 21: 441 + ~60·21
+/// against 9 261 per IMU interval).
+fn accumulate_phi(
+    phi: &DMatrix<f64>,
+    acc: &mut DMatrix<f64>,
+    tmp: &mut DMatrix<f64>,
+    nonzeros: &mut Vec<(usize, usize, f64)>,
+) {
+    let n = acc.nrows();
+    nonzeros.clear();
+    for k in 0..n {
+        for i in 0..n {
+            let v = if i == k { phi[(i, k)] - 1.0 } else { phi[(i, k)] };
+            if v != 0.0 {
+                nonzeros.push((i, k, v));
+            }
+        }
+    }
+    tmp.copy_from(acc);
+    for j in 0..n {
+        let src = acc.column(j);
+        let mut dst = tmp.column_mut(j);
+        for &(i, k, v) in nonzeros.iter() {
+            dst[i] += v * src[k];
+        }
+    }
+    std::mem::swap(tmp, acc);
+}
+
 /// The forward pass's observer (module docs).
 pub struct RtsRecorder<S> {
     pub(crate) layout: StateLayout,
@@ -125,6 +157,8 @@ pub struct RtsRecorder<S> {
     /// Φ product since the last closed epoch, and a product buffer.
     phi_acc: DMatrix<f64>,
     phi_tmp: DMatrix<f64>,
+    /// The non-zero entries of Φ − I of the last interval (reused buffer).
+    nonzeros: Vec<(usize, usize, f64)>,
     /// The last covariance reported by the filter.
     last_cov: DMatrix<f64>,
     /// x⁻ ⊖ anchor after the last propagation.
@@ -158,6 +192,7 @@ impl<S: ErrorState + Clone + 'static> RtsRecorder<S> {
             full: RecordStore::new(el.full_len(), options.memory_bytes),
             phi_acc: DMatrix::identity(n, n),
             phi_tmp: DMatrix::zeros(n, n),
+            nonzeros: Vec::with_capacity(n * n),
             last_cov: p0.clone(),
             dminus_last: vec![0.0; n],
             open: false,
@@ -225,8 +260,7 @@ impl<S: ErrorState + Clone + 'static> FilterObserver<S> for RtsRecorder<S> {
             self.anchors.push(p.state.clone());
             self.epochs_since_anchor = 0;
         }
-        self.phi_tmp.gemm(1.0, &p.transition.phi, &self.phi_acc, 0.0);
-        std::mem::swap(&mut self.phi_tmp, &mut self.phi_acc);
+        accumulate_phi(&p.transition.phi, &mut self.phi_acc, &mut self.phi_tmp, &mut self.nonzeros);
         if let Some(c) = p.covariance {
             self.last_cov.copy_from(c);
         }

@@ -4,8 +4,11 @@
 //! A record is `len` little-endian `f64`s. The first [`RecordStore::memory_records`] records
 //! stay in a `Vec<f64>`; the later ones go through a 256 KiB write buffer into a file made by
 //! [`tempfile::tempfile`] (deleted by the operating system when the store is dropped) and are
-//! read back with one seek and one `read_exact` each. Peak memory is the budget plus the
-//! buffer, whatever the number of records.
+//! read back a block of 256 KiB at a time (one seek and one `read_exact` per block, the block
+//! ending at the record asked for when the reads go backwards, starting at it otherwise), so
+//! that the backward pass and the full-rate outputs cost a few system calls per block rather
+//! than three per record. Peak memory is the budget plus the two buffers, whatever the number
+//! of records.
 
 use crate::SmootherError;
 use std::fs::File;
@@ -13,6 +16,9 @@ use std::io::{BufWriter, Read, Seek, SeekFrom, Write};
 
 /// Default memory budget of one store (bytes) before it spills to a file.
 pub const DEFAULT_MEMORY_BYTES: usize = 8 << 20;
+
+/// Size of the block of spilled records read back at once (bytes).
+const READ_BLOCK_BYTES: usize = 256 << 10;
 
 /// Append-only store of fixed-length `f64` records.
 pub struct RecordStore {
@@ -22,13 +28,30 @@ pub struct RecordStore {
     file: Option<BufWriter<File>>,
     count: usize,
     bytes: Vec<u8>,
+    /// Spilled records read back: `cache_count` records from index `cache_first`.
+    cache: Vec<f64>,
+    cache_first: usize,
+    cache_count: usize,
+    /// The last index read (the direction of the reads).
+    last_read: Option<usize>,
 }
 
 impl RecordStore {
     /// A store of records of `len` values keeping at most `memory_bytes` in memory.
     pub fn new(len: usize, memory_bytes: usize) -> Self {
         let memory_records = (memory_bytes / (8 * len.max(1))).max(1);
-        Self { record_len: len, memory_records, mem: Vec::new(), file: None, count: 0, bytes: Vec::new() }
+        Self {
+            record_len: len,
+            memory_records,
+            mem: Vec::new(),
+            file: None,
+            count: 0,
+            bytes: Vec::new(),
+            cache: Vec::new(),
+            cache_first: 0,
+            cache_count: 0,
+            last_read: None,
+        }
     }
 
     /// Record length (values).
@@ -96,17 +119,38 @@ impl RecordStore {
             return Ok(());
         }
         let len = self.record_len;
+        let backwards = self.last_read.is_some_and(|l| index < l);
+        self.last_read = Some(index);
+        if !(self.cache_first..self.cache_first + self.cache_count).contains(&index) {
+            self.load_block(index, backwards)?;
+        }
+        let at = (index - self.cache_first) * len;
+        out.copy_from_slice(&self.cache[at..at + len]);
+        Ok(())
+    }
+
+    /// Reads the block of spilled records around `index` into the cache: ending at it when
+    /// `backwards`, else starting at it.
+    fn load_block(&mut self, index: usize, backwards: bool) -> Result<(), SmootherError> {
+        let len = self.record_len;
+        let block = (READ_BLOCK_BYTES / (8 * len)).max(1);
+        let first =
+            if backwards { (index + 1).saturating_sub(block).max(self.memory_records) } else { index };
+        let last = (first + block).min(self.count);
         let w = self.file.as_mut().ok_or_else(|| SmootherError::Spill("no spill file".into()))?;
         let f = w.get_mut();
-        let offset = ((index - self.memory_records) * len * 8) as u64;
+        let offset = ((first - self.memory_records) * len * 8) as u64;
         f.seek(SeekFrom::Start(offset)).map_err(|e| SmootherError::Spill(e.to_string()))?;
-        self.bytes.resize(len * 8, 0);
+        self.bytes.resize((last - first) * len * 8, 0);
         f.read_exact(&mut self.bytes).map_err(|e| SmootherError::Spill(e.to_string()))?;
-        for (o, c) in out.iter_mut().zip(self.bytes.chunks_exact(8)) {
+        self.cache.clear();
+        self.cache.extend(self.bytes.chunks_exact(8).map(|c| {
             let mut b = [0u8; 8];
             b.copy_from_slice(c);
-            *o = f64::from_le_bytes(b);
-        }
+            f64::from_le_bytes(b)
+        }));
+        self.cache_first = first;
+        self.cache_count = last - first;
         // Leave the cursor at the end for any later push.
         f.seek(SeekFrom::End(0)).map_err(|e| SmootherError::Spill(e.to_string()))?;
         Ok(())
@@ -135,5 +179,19 @@ mod tests {
             assert_eq!(out, [v, -v, v * 0.5]);
         }
         assert!(s.read(10, &mut out).is_err());
+        // Forwards, backwards and jumping, with blocks of 2 records (records of 16 Ki values,
+        // 128 KiB each, in a 256 KiB block).
+        let len = 16 << 10;
+        let mut s = RecordStore::new(len, 8 * len);
+        let rec = |i: usize| vec![i as f64; len];
+        for i in 0..9 {
+            s.push(&rec(i)).unwrap();
+        }
+        s.flush().unwrap();
+        let mut out = vec![0.0; len];
+        for i in (0..9).chain((0..9).rev()).chain([4, 8, 1, 7, 2]) {
+            s.read(i, &mut out).unwrap();
+            assert_eq!(out, rec(i), "record {i}");
+        }
     }
 }

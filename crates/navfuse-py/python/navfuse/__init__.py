@@ -156,7 +156,7 @@ class Result:
 
     - ``summary``: ``summary.json`` as a dict;
     - ``solution``: ``solution.csv`` as a DataFrame (the same numbers and column names; read
-      on first use);
+      on first use; with smoothing also the ``smoothed_*`` columns beside the forward ones);
     - ``imu_errors``: the time and the IMU error columns of the solution, with their σ;
     - ``updates``: one row per measurement update (time, measurement, dimension, NIS, gate
       threshold, accepted, re-acquired, over the residual bound);
@@ -178,7 +178,8 @@ class Result:
 
     @property
     def solution(self) -> pd.DataFrame:
-        """``solution.csv`` as a DataFrame (t_s, gps_week, lat_deg, …, sigma_*, static)."""
+        """``solution.csv`` as a DataFrame (t_s, gps_week, lat_deg, …, sigma_*, static, and with
+        smoothing smoothed_lat_deg, …, smoothed_sigma_*)."""
         if self._solution is None:
             if self.output_dir is None:
                 raise NavfuseError("the solution was not kept (the result was pickled without it)")
