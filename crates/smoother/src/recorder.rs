@@ -22,10 +22,14 @@
 //! - The injection x⁺ = x⁻ ⊕ δx and the reset δx ← 0 after each update (reset Jacobian taken as
 //!   identity by the filter) need no modelling here: the backward pass differences nominal
 //!   states (x_s ⊖ x⁻), see [`crate::rts`].
-//! - Not seen: [`Filter::reset_components`](estimator_core::Filter::reset_components) (a
-//!   re-anchoring after an IMU dropout) does not notify observers. Its effect reaches P⁻ at the
-//!   next propagation, but Φ does not express it; the gain then assumes a wrong cross
-//!   covariance, which the disagreement check of [`crate::rts`] catches.
+//! - A re-anchoring ([`Filter::reset_components`](estimator_core::Filter::reset_components),
+//!   after an IMU dropout; `on_reset`) closes the open epoch like an inflation and is a
+//!   transition of its own: P ← J P Jᵀ + V with J the identity whose reset diagonal entries
+//!   are zeroed, so δx ← J δx + w, w ~ N(0, V). The recorder multiplies the Φ product by J
+//!   (Φ_{k+1,k} = Φ_m ⋯ J ⋯ Φ_1) and takes P after the reset as the last covariance. Then
+//!   C_k = P⁺_k Φᵀ (P⁻_{k+1})⁻¹ has zero columns for the reset components (their P⁻ rows are
+//!   decoupled) and nothing of the re-anchored components flows back across the reset: the
+//!   exact RTS of the model with the reset, not a stale cross-covariance.
 //!
 //! ## Storage
 //!
@@ -41,7 +45,7 @@
 
 use crate::store::{RecordStore, DEFAULT_MEMORY_BYTES};
 use crate::{pack, packed_len, ErrorState, SmootherError};
-use estimator_core::observer::{DeferredPrediction, Inflation, Propagation, StepEnd, Update};
+use estimator_core::observer::{DeferredPrediction, Inflation, Propagation, Reset, StepEnd, Update};
 use estimator_core::{FilterObserver, StateLayout};
 use nalgebra::DMatrix;
 
@@ -110,6 +114,38 @@ impl EpochLayout {
     }
 }
 
+/// Φ_acc ← Φ Φ_acc through the sparsity of Φ − I (an INS transition is the identity plus a
+/// few blocks): Φ Φ_acc = Φ_acc + (Φ − I) Φ_acc, row i of the second term Σ_k (Φ − I)_ik
+/// Φ_acc[k, :] over the non-zero (Φ − I)_ik only. The same product as the dense one up to the
+/// order of the additions, at n² + nnz·n multiply-adds instead of n³ (n = 21: 441 + ~60·21
+/// against 9 261 per IMU interval).
+fn accumulate_phi(
+    phi: &DMatrix<f64>,
+    acc: &mut DMatrix<f64>,
+    tmp: &mut DMatrix<f64>,
+    nonzeros: &mut Vec<(usize, usize, f64)>,
+) {
+    let n = acc.nrows();
+    nonzeros.clear();
+    for k in 0..n {
+        for i in 0..n {
+            let v = if i == k { phi[(i, k)] - 1.0 } else { phi[(i, k)] };
+            if v != 0.0 {
+                nonzeros.push((i, k, v));
+            }
+        }
+    }
+    tmp.copy_from(acc);
+    for j in 0..n {
+        let src = acc.column(j);
+        let mut dst = tmp.column_mut(j);
+        for &(i, k, v) in nonzeros.iter() {
+            dst[i] += v * src[k];
+        }
+    }
+    std::mem::swap(tmp, acc);
+}
+
 /// The forward pass's observer (module docs).
 pub struct RtsRecorder<S> {
     pub(crate) layout: StateLayout,
@@ -121,6 +157,8 @@ pub struct RtsRecorder<S> {
     /// Φ product since the last closed epoch, and a product buffer.
     phi_acc: DMatrix<f64>,
     phi_tmp: DMatrix<f64>,
+    /// The non-zero entries of Φ − I of the last interval (reused buffer).
+    nonzeros: Vec<(usize, usize, f64)>,
     /// The last covariance reported by the filter.
     last_cov: DMatrix<f64>,
     /// x⁻ ⊖ anchor after the last propagation.
@@ -135,6 +173,8 @@ pub struct RtsRecorder<S> {
     /// Updates applied that the recorder could not represent exactly (a re-acquisition's ΔP
     /// after an earlier update of the same epoch).
     pub(crate) unmodelled_inflations: u64,
+    /// Re-anchorings seen (`on_reset`), each a transition J of the Φ product.
+    pub(crate) resets: u64,
 }
 
 impl<S: ErrorState + Clone + 'static> RtsRecorder<S> {
@@ -152,6 +192,7 @@ impl<S: ErrorState + Clone + 'static> RtsRecorder<S> {
             full: RecordStore::new(el.full_len(), options.memory_bytes),
             phi_acc: DMatrix::identity(n, n),
             phi_tmp: DMatrix::zeros(n, n),
+            nonzeros: Vec::with_capacity(n * n),
             last_cov: p0.clone(),
             dminus_last: vec![0.0; n],
             open: false,
@@ -161,6 +202,7 @@ impl<S: ErrorState + Clone + 'static> RtsRecorder<S> {
             last_epoch_t_s: t0_s,
             error: None,
             unmodelled_inflations: 0,
+            resets: 0,
         };
         // The initial epoch: x⁻ = x⁺ = x0, P⁻ = P⁺ = P0, Φ = I.
         r.open_epoch(t0_s);
@@ -218,8 +260,7 @@ impl<S: ErrorState + Clone + 'static> FilterObserver<S> for RtsRecorder<S> {
             self.anchors.push(p.state.clone());
             self.epochs_since_anchor = 0;
         }
-        self.phi_tmp.gemm(1.0, &p.transition.phi, &self.phi_acc, 0.0);
-        std::mem::swap(&mut self.phi_tmp, &mut self.phi_acc);
+        accumulate_phi(&p.transition.phi, &mut self.phi_acc, &mut self.phi_tmp, &mut self.nonzeros);
         if let Some(c) = p.covariance {
             self.last_cov.copy_from(c);
         }
@@ -262,6 +303,21 @@ impl<S: ErrorState + Clone + 'static> FilterObserver<S> for RtsRecorder<S> {
     fn on_inflation(&mut self, i: &Inflation<'_>) {
         self.close_epoch();
         self.last_cov.copy_from(i.covariance);
+    }
+
+    fn on_reset(&mut self, r: &Reset<'_>) {
+        self.close_epoch();
+        // Φ ← J Φ: the reset components' rows zeroed.
+        let n = self.el.n;
+        for &(i, _) in r.components {
+            if i < n {
+                for j in 0..n {
+                    self.phi_acc[(i, j)] = 0.0;
+                }
+            }
+        }
+        self.last_cov.copy_from(r.covariance);
+        self.resets += 1;
     }
 
     fn on_step_end(&mut self, e: &StepEnd<'_, S>) {
