@@ -6,14 +6,16 @@
 
 Each job (drive seed, variant) is self-contained: it simulates its drive into a temporary
 folder of the worker (deterministic from the seed, so nothing has to be shared between
-machines), runs the variant with GNSS outages and returns one row: horizontal and vertical
-RMSE against the truth, and the mean of the maximum horizontal drift inside the outages.
-The GIL is released while navfuse runs, but the workers are processes (one thread each) so
-that the runs do not share an interpreter.
+machines), runs the variant with GNSS outages (in memory: the run writes no file) and returns
+one row: horizontal and vertical RMSE against the truth, and the mean of the maximum
+horizontal drift inside the outages. The GIL is released while navfuse runs, but the workers
+are processes (one thread each) so that the runs do not share an interpreter.
 
-`--check-serial` runs the same jobs one after the other in this process and checks that the
-table is identical (same numbers, bit for bit). `--compare-workers K` times the same jobs on
-a LocalCluster of K workers too and prints the speed-up.
+By default (8 jobs: 4 drives × 2 variants) the same jobs are then run one after the other in
+this process and the table is checked identical (same numbers, bit for bit;
+`--no-check-serial` to skip). `--compare-workers K` times the same jobs on a LocalCluster of
+K workers too and prints the speed-up (`bench_dask.py` is the benchmark).
+`crates/navfuse-py/tests/test_dask_example.py` runs this check (skipped without dask).
 
 Requires `pip install "dask[distributed]"` beside navfuse.
 """
@@ -115,6 +117,22 @@ def local_client(workers: int) -> Any:
     return Client(cluster)
 
 
+def warm(client: Any, rate_hz: float) -> None:
+    """One short job on every worker (imports, first run) before anything is timed."""
+    n = len(client.scheduler_info()["workers"])
+    client.gather([client.submit(job, 99, "baseline", 30.0, rate_hz, pure=False) for _ in range(n)])
+
+
+def serial(todo: List[Tuple[int, str]], duration_s: float, rate_hz: float) -> pd.DataFrame:
+    """The same jobs one after the other in this process."""
+    return table([job(s, v, duration_s, rate_hz) for s, v in todo])
+
+
+def check_identical(a: pd.DataFrame, b: pd.DataFrame) -> None:
+    """The two tables hold the same rows and numbers, bit for bit (AssertionError otherwise)."""
+    pd.testing.assert_frame_equal(a, b, check_exact=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--drives", type=int, default=4, help="simulated drives (seeds 1..N)")
@@ -124,7 +142,8 @@ def main() -> None:
     ap.add_argument("--scheduler", help="address of a running dask scheduler (default: a LocalCluster)")
     ap.add_argument("--workers", type=int, default=2, help="LocalCluster workers")
     ap.add_argument("--compare-workers", type=int, help="also time a LocalCluster of K workers")
-    ap.add_argument("--check-serial", action="store_true", help="check against a serial run in this process")
+    ap.add_argument("--check-serial", action=argparse.BooleanOptionalAction, default=True,
+                    help="check against a serial run in this process (default: on)")
     args = ap.parse_args()
     from dask.distributed import Client
 
@@ -134,13 +153,13 @@ def main() -> None:
     timings = {}
     client = Client(args.scheduler) if args.scheduler else local_client(args.workers)
     with client:
-        client.submit(job, 99, "baseline", 30.0, args.rate, pure=False).result()  # warm the workers
+        warm(client, args.rate)
         result, timings[args.workers] = run_dask(client, todo, args.duration, args.rate)
     if args.compare_workers and not args.scheduler:
         with local_client(args.compare_workers) as c:
-            c.submit(job, 99, "baseline", 30.0, args.rate, pure=False).result()
+            warm(c, args.rate)
             other, timings[args.compare_workers] = run_dask(c, todo, args.duration, args.rate)
-        pd.testing.assert_frame_equal(result, other, check_exact=True)
+        check_identical(result, other)
     with pd.option_context("display.width", 120, "display.precision", 4):
         print(result.to_string(index=False))
         print(result.groupby("variant")[["h_rmse_m", "v_rmse_m", "outage_max_drift_mean_m"]].mean())
@@ -151,8 +170,7 @@ def main() -> None:
         print(f"speed-up {w2} vs {w1} worker(s): {t1 / t2:.2f}×")
     if args.check_serial:
         t = time.perf_counter()
-        serial = table([job(s, v, args.duration, args.rate) for s, v in todo])
-        pd.testing.assert_frame_equal(result, serial, check_exact=True)
+        check_identical(result, serial(todo, args.duration, args.rate))
         print(f"serial run in this process: identical table ({time.perf_counter() - t:.2f} s)")
 
 

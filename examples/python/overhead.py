@@ -1,13 +1,23 @@
-"""The Python package's overhead against the CLI on the 1 h / 200 Hz KF-GINS-style job.
+"""The Python package's overhead per run against the CLI on the 1 h / 200 Hz KF-GINS job.
 
     python examples/python/overhead.py [--rounds 3] [--data DIR]
 
-Simulates (once, into DIR, default target/py-bench/60min) the built-in ICM-20602 drive
-repeated to 3600 s at 200 Hz with its KF-GINS configuration (as benches/full_job.rs), then
-alternates, each round: `navfuse run kf-gins.yaml --out A` (wall time of the process) and
-`navfuse.run(kf-gins.yaml, out_dir=B)` in this process (wall time of the call; the same
-outputs are written), and the time to load `Result.solution` (720 000 × 45 values) as a
-DataFrame. Prints the minimum over the rounds and the overhead.
+The job is that of BENCHMARKS.md §2 ("full job"): the built-in ICM-20602 drive stretched to
+3600 s at 200 Hz, GNSS at 1 Hz, run from its KF-GINS configuration with outputs at every IMU
+epoch (719 999 epochs). Its dataset is `target/full-job/60min/` — the one `cargo bench
+--bench full_job` simulates; when it is not there this script simulates it there, with the
+same configuration (`drive_config(3600, 200)`, the built-in seed), so that either command
+makes it and both reuse it.
+
+Each round, back to back:
+- `navfuse run kf-gins.yaml --out A` (the CLI: wall time of the process);
+- `navfuse.run(kf-gins.yaml, out_dir=B)` in this process (wall time of the call; the same
+  files are written, so the difference is the Python overhead per run);
+- `navfuse.run(kf-gins.yaml)` with no out_dir: nothing written, the solution kept in memory
+  and returned as a DataFrame (the time includes building it);
+- the time to load `Result.solution` of the run with files (719 999 × 45 values).
+
+Prints the minimum over the rounds and the overheads against the CLI (target ≤ 5 %).
 """
 
 import argparse
@@ -24,19 +34,31 @@ from monte_carlo_dask import drive_config  # noqa: E402
 REPO = Path(__file__).resolve().parents[2]
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--rounds", type=int, default=3)
-    ap.add_argument("--data", default=str(REPO / "target" / "py-bench" / "60min"))
-    ap.add_argument("--cli", default=str(REPO / "target" / "release" / "navfuse"))
-    args = ap.parse_args()
-    data = Path(args.data)
+def dataset(data: Path) -> Path:
+    """The KF-GINS configuration of the 1 h job, simulated into `data` when missing (as
+    benches/full_job.rs does: same drive, same name, the built-in seed)."""
     cfg = data / "kf-gins.yaml"
     if not cfg.exists():
-        sim = navfuse.simulate(data, drive_config(3600.0, 200.0), seed=1)
-        print(f"simulated {sim['imu_samples']} IMU samples into {data}")
-    out = data.parent / "out"
-    cli_t, py_t, py_upd_t, load_t = [], [], [], []
+        c = drive_config(3600.0, 200.0)
+        c["name"] = "sim-icm20602-drive-3600s"
+        t = time.perf_counter()
+        sim = navfuse.simulate(data, c)
+        print(f"simulated {sim['imu_samples']} IMU samples into {data} in {time.perf_counter() - t:.1f} s",
+              flush=True)
+    return cfg
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--data", default=str(REPO / "target" / "full-job" / "60min"))
+    ap.add_argument("--out", default=str(REPO / "target" / "py-bench" / "out"), help="output folders")
+    ap.add_argument("--cli", default=str(REPO / "target" / "release" / "navfuse"))
+    args = ap.parse_args()
+    cfg = dataset(Path(args.data))
+    out = Path(args.out)
+    cli_t, py_t, mem_t, load_t = [], [], [], []
+    n_mem = 0
     for k in range(args.rounds):
         t = time.perf_counter()
         subprocess.run([args.cli, "run", str(cfg), "--out", str(out / "cli")], check=True,
@@ -46,16 +68,20 @@ def main() -> None:
         r = navfuse.run(cfg, out_dir=out / "py", updates=False, allow_degraded=True)
         py_t.append(time.perf_counter() - t)
         t = time.perf_counter()
-        navfuse.run(cfg, out_dir=out / "py-upd", updates=True, allow_degraded=True)
-        py_upd_t.append(time.perf_counter() - t)
+        m = navfuse.run(cfg, updates=False, allow_degraded=True)
+        n_mem = len(m.solution)
+        mem_t.append(time.perf_counter() - t)
+        del m
         t = time.perf_counter()
         n = len(r.solution)
         load_t.append(time.perf_counter() - t)
-        print(f"round {k}: CLI {cli_t[-1]:.3f} s, navfuse.run {py_t[-1]:.3f} s, with updates "
-              f"{py_upd_t[-1]:.3f} s, solution DataFrame ({n} rows) {load_t[-1]:.3f} s", flush=True)
-    c, p, u = min(cli_t), min(py_t), min(py_upd_t)
-    print(f"min: CLI {c:.3f} s, navfuse.run {p:.3f} s ({100 * (p - c) / c:+.1f} %), with per-update "
-          f"records {u:.3f} s ({100 * (u - c) / c:+.1f} %), loading the solution {min(load_t):.3f} s")
+        print(f"round {k}: CLI {cli_t[-1]:.3f} s, navfuse.run(out_dir) {py_t[-1]:.3f} s, in memory "
+              f"{mem_t[-1]:.3f} s ({n_mem} rows), loading the solution file ({n} rows) {load_t[-1]:.3f} s",
+              flush=True)
+    c, p, m = min(cli_t), min(py_t), min(mem_t)
+    print(f"min over {args.rounds} rounds: CLI {c:.3f} s, navfuse.run(out_dir) {p:.3f} s "
+          f"(overhead {100 * (p - c) / c:+.1f} %, target ≤ 5 %), in memory {m:.3f} s ({100 * (m - c) / c:+.1f} %), "
+          f"loading solution.csv {min(load_t):.3f} s")
     print(f"load average {os.getloadavg()[0]:.1f}")
 
 

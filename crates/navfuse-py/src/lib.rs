@@ -15,6 +15,8 @@ use pyo3::exceptions::PyException;
 use pyo3::prelude::*;
 use pyo3::types::PyBytes;
 use scenarios::error::ScenarioError;
+use scenarios::pipeline::inputs::{MemoryInputs, MemoryRun};
+use scenarios::readers::array::ArrayTable;
 use std::path::{Path, PathBuf};
 
 pyo3::create_exception!(_navfuse, NavfuseError, PyException, "A navfuse error: the CLI's one-line message.");
@@ -66,41 +68,64 @@ fn py_columns<'py>(py: Python<'py>, names: Vec<String>, values: &[Vec<f64>]) -> 
 /// The per-update records: `(names, columns)` with `measurement` an index into `names`.
 type PyUpdates<'py> = (Vec<String>, PyColumns<'py>);
 
-/// Runs scenario text (anchored at `anchor`) into `out_dir`; returns the text of
-/// `summary.json` and, when `record_updates`, the per-update records.
+/// In-memory tables handed in by Python: `(source, float64 bytes, columns)` with `source` one of
+/// `imu`, `gnss`, `reference`, `speed`.
+type PyTables = Vec<(String, Vec<u8>, usize)>;
+
+/// The tables as the pipeline's in-memory inputs.
+fn memory_inputs(tables: PyTables) -> Result<MemoryInputs, String> {
+    let mut m = MemoryInputs::default();
+    for (name, bytes, cols) in tables {
+        let values = columns::from_bytes(&bytes).map_err(|e| format!("{name} array: {e}"))?;
+        let t = Some(ArrayTable::new(&name, values, cols)?);
+        match name.as_str() {
+            "imu" => m.imu = t,
+            "gnss" => m.gnss = t,
+            "reference" => m.reference = t,
+            "speed" => m.speed = t,
+            _ => return Err(format!("{name} array: not a data source (imu, gnss, reference, speed)")),
+        }
+    }
+    Ok(m)
+}
+
+/// Runs scenario text (anchored at `anchor`) on its files or on the in-memory `tables` that
+/// replace some of them; writes into `out_dir` only (nothing at all without it: the solution
+/// is then kept in memory). Returns the summary as JSON (what `summary.json` holds), the
+/// per-update records when `record_updates`, and the solution's columns when no `out_dir`.
 #[pyfunction]
-#[pyo3(signature = (text, anchor, out_dir, gnss_outages=None, record_updates=true))]
+#[pyo3(signature = (text, anchor, out_dir=None, gnss_outages=None, record_updates=true, tables=None))]
 fn run<'py>(
     py: Python<'py>,
     text: String,
     anchor: PathBuf,
-    out_dir: PathBuf,
+    out_dir: Option<PathBuf>,
     gnss_outages: Option<String>,
     record_updates: bool,
-) -> PyResult<(String, Option<PyUpdates<'py>>)> {
-    let (summary, recorder) = py
+    tables: Option<PyTables>,
+) -> PyResult<(String, Option<PyUpdates<'py>>, Option<PyColumns<'py>>)> {
+    let (summary, solution, recorder) = py
         .detach(|| {
             let loaded = scenario_text::parse(&anchor, &text)?;
             let outages = gnss_outages
                 .map(|s| scenarios::outages::OutageSchedule::parse_cli(&s))
                 .transpose()
                 .map_err(ScenarioError::Other)?;
-            let opts = scenarios::RunOptions {
-                out_dir: Some(out_dir.clone()),
-                progress: None,
-                gnss_outages: outages,
+            let memory = MemoryRun {
+                inputs: memory_inputs(tables.unwrap_or_default()).map_err(ScenarioError::Other)?,
+                keep_solution: out_dir.is_none(),
             };
+            let opts = scenarios::RunOptions { out_dir, progress: None, gnss_outages: outages };
             let observers: scenarios::RunObservers =
                 if record_updates { vec![Box::new(updates::UpdateRecorder::default())] } else { Vec::new() };
-            let (_, mut back) = scenarios::run_observed(&loaded, opts, observers)?;
+            let (mut summary, mut back) = scenarios::run::run_in_memory(&loaded, opts, observers, &memory)?;
             let recorder = back.pop().and_then(|o| {
                 let any: Box<dyn std::any::Any> = o;
                 any.downcast::<updates::UpdateRecorder>().ok()
             });
-            let path = out_dir.join(scenarios::run::SUMMARY_FILE_NAME);
-            let summary = std::fs::read_to_string(&path)
-                .map_err(|e| ScenarioError::Io { file: path, message: format!("cannot read: {e}") })?;
-            Ok::<_, ScenarioError>((summary, recorder))
+            let solution = summary.solution.take();
+            let json = serde_json::to_string(&summary).map_err(|e| ScenarioError::Other(e.to_string()))?;
+            Ok::<_, ScenarioError>((json, solution, recorder))
         })
         .map_err(err)?;
     let updates = recorder.map(|r| {
@@ -119,7 +144,8 @@ fn run<'py>(
         let names = ["t_s", "measurement", "dim", "nis", "threshold", "accepted", "reacquired", "over_bound"];
         (r.names.clone(), py_columns(py, names.iter().map(|s| s.to_string()).collect(), &cols))
     });
-    Ok((summary, updates))
+    let solution = solution.map(|t| py_columns(py, t.names, &t.values));
+    Ok((summary, updates, solution))
 }
 
 /// Reads a CSV file with a header (`solution.csv`) into `[(name, float64 bytes), …]`.
@@ -127,12 +153,6 @@ fn run<'py>(
 fn read_csv<'py>(py: Python<'py>, path: PathBuf) -> PyResult<PyColumns<'py>> {
     let c = py.detach(|| columns::read_csv(&path)).map_err(err)?;
     Ok(py_columns(py, c.names, &c.values))
-}
-
-/// Writes a row-major float64 table (`bytes`, `cols` columns) as a text file for the readers.
-#[pyfunction]
-fn write_text(py: Python<'_>, path: PathBuf, data: Vec<u8>, cols: usize) -> PyResult<()> {
-    py.detach(|| columns::write_text(&path, &columns::from_bytes(&data)?, cols)).map_err(err)
 }
 
 /// The built-in simulation configuration (`navfuse simulate` without a file) as JSON.
@@ -210,7 +230,6 @@ fn _navfuse(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(to_json, m)?)?;
     m.add_function(wrap_pyfunction!(run, m)?)?;
     m.add_function(wrap_pyfunction!(read_csv, m)?)?;
-    m.add_function(wrap_pyfunction!(write_text, m)?)?;
     m.add_function(wrap_pyfunction!(default_simulation, m)?)?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(eval, m)?)?;

@@ -4,10 +4,12 @@ Short simulated drives (95 s at 100 Hz) and one recorded Kingston comparison (sk
 without the drive, a failure under CI=true).
 """
 
+import hashlib
 import json
 import os
 import pickle
 import subprocess
+import sys
 import threading
 from pathlib import Path
 
@@ -59,7 +61,7 @@ def read_text_table(path):
 
 
 def test_run_equals_files_and_cli(drive, tmp_path):
-    r = navfuse.run(drive["scenario_path"])
+    r = navfuse.run(drive["scenario_path"], out_dir=tmp_path / "py")
     out = Path(r.output_dir)
     # The DataFrame is solution.csv, number for number, with its column names.
     pd.testing.assert_frame_equal(r.solution, pd.read_csv(out / "solution.csv"))
@@ -69,12 +71,84 @@ def test_run_equals_files_and_cli(drive, tmp_path):
     # The CLI on the same scenario gives the same figures.
     if not CLI.is_file():
         pytest.skip(f"{CLI} not built")
-    subprocess.run([str(CLI), "run", drive["scenario_path"], "--out", str(tmp_path)], check=True,
+    subprocess.run([str(CLI), "run", drive["scenario_path"], "--out", str(tmp_path / "cli")], check=True,
                    capture_output=True)
-    cli = json.loads((tmp_path / "summary.json").read_text())
+    cli = json.loads((tmp_path / "cli" / "summary.json").read_text())
     assert cli["navfuse"] == r.summary["navfuse"]
     assert cli["final_imu_errors"] == r.summary["final_imu_errors"]
-    pd.testing.assert_frame_equal(pd.read_csv(tmp_path / "solution.csv"), r.solution)
+    pd.testing.assert_frame_equal(pd.read_csv(tmp_path / "cli" / "solution.csv"), r.solution)
+
+
+# Runs `navfuse.run` and `navfuse.run_arrays` with no out_dir in a fresh interpreter whose
+# current folder and TMPDIR are empty folders, and prints a digest of each solution.
+NO_FILES_SCRIPT = """
+import hashlib, json, sys
+import numpy as np, pandas as pd
+import navfuse
+scenario, imu, gnss = sys.argv[1:4]
+table = lambda p: pd.read_csv(p, sep=r"\\s+", comment="#", header=None).to_numpy()
+digest = lambda df: [list(df.columns), len(df), hashlib.sha256(np.ascontiguousarray(df.to_numpy(np.float64)).tobytes()).hexdigest()]
+a = navfuse.run(scenario, updates=False)
+b = navfuse.run_arrays(scenario, imu=table(imu), gnss=table(gnss), updates=False)
+print(json.dumps({"run": digest(a.solution), "arrays": digest(b.solution), "dirs": [a.output_dir, b.output_dir]}))
+"""
+
+
+def tree(d):
+    return sorted((str(p.relative_to(d)), p.stat().st_size, p.stat().st_mtime_ns) for p in Path(d).rglob("*"))
+
+
+def test_no_out_dir_writes_nothing_and_equals_the_file_run(drive, tmp_path):
+    work, tmp = tmp_path / "cwd", tmp_path / "tmp"
+    work.mkdir()
+    tmp.mkdir()
+    drive_dir = Path(drive["scenario_path"]).parent
+    before = tree(drive_dir)
+    env = {**os.environ, "TMPDIR": str(tmp), "TEMP": str(tmp), "TMP": str(tmp)}
+    p = subprocess.run([sys.executable, "-c", NO_FILES_SCRIPT, drive["scenario_path"], drive["imu_path"],
+                        drive["gnss_path"]], cwd=work, env=env, capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    got = json.loads(p.stdout.strip().splitlines()[-1])
+    # Nothing written: not in the current folder, not in TMPDIR, not beside the data.
+    assert list(work.iterdir()) == [] and list(tmp.iterdir()) == []
+    assert tree(drive_dir) == before
+    assert got["dirs"] == [None, None]
+    # The in-memory solutions (from the files, from the arrays) are solution.csv to the last digit.
+    files = navfuse.run(drive["scenario_path"], out_dir=tmp_path / "out", updates=False).solution
+    want = [list(files.columns), len(files),
+            hashlib.sha256(np.ascontiguousarray(files.to_numpy(np.float64)).tobytes()).hexdigest()]
+    assert got["run"] == want and got["arrays"] == want
+
+
+def test_run_arrays_errors_name_the_array_and_row(drive):
+    imu = read_text_table(drive["imu_path"])
+    gnss = read_text_table(drive["gnss_path"])
+    sc = drive["scenario_path"]
+
+    def message(**arrays):
+        with pytest.raises(navfuse.NavfuseError) as e:
+            navfuse.run_arrays(sc, **{"imu": imu, "gnss": gnss, **arrays}, updates=False)
+        msg = str(e.value)
+        assert "\n" not in msg
+        return msg
+
+    bad = imu.copy()
+    bad[11, 2] = np.nan
+    m = message(imu=bad)
+    assert m.startswith("imu array row 11: column 'dtheta_y'") and "finite" in m, m
+    back = imu.copy()
+    back[20, 0] = back[18, 0]
+    m = message(imu=back)
+    assert m.startswith("imu array row 20:") and "backwards" in m, m
+    g = gnss.copy()
+    g[3, 1] = np.inf
+    assert message(gnss=g).startswith("gnss array row 3:"), message(gnss=g)
+    assert "too few columns" in message(imu=imu[:, :4])
+    assert message(imu=imu[:, 0]) == "imu array: a 2-D array (rows × the file's columns) is needed, not 1-D"
+    assert message(imu=[["a", "b"]]).startswith("imu array: not numbers")
+    # Units: rates declared as increments are caught as for a file (the specific force check).
+    m = message(imu=np.column_stack([imu[:, 0], imu[:, 1:] * 100.0]))
+    assert "accel" in m or "rate" in m, m
 
 
 def test_updates_and_imu_errors(drive):
@@ -189,8 +263,8 @@ def test_gil_is_released_during_a_run(drive):
     assert during > 1000
 
 
-def test_simulate_and_eval(drive):
-    r = navfuse.run(drive["scenario_path"])
+def test_simulate_and_eval(drive, tmp_path):
+    r = navfuse.run(drive["scenario_path"], out_dir=tmp_path)
     m = navfuse.eval(Path(r.output_dir) / "solution.nav", drive["truth_path"])
     # solution.nav holds rounded values: the same figures within its rounding.
     assert m["epochs"] > 0

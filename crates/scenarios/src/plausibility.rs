@@ -26,7 +26,8 @@
 
 use crate::error::ScenarioError;
 use crate::load::LoadedScenario;
-use crate::readers::{GnssReader, ImuReader, ImuSource};
+use crate::pipeline::inputs::{GnssInput, ImuInput};
+use crate::readers::{ImuReader, ImuSource};
 use crate::schema::InitialMode;
 use ins_models::earth::{geodetic_to_ecef, gravity, ned_difference, WGS84_OMEGA_IE_RADPS};
 use ins_models::units::DEG_PER_H;
@@ -123,8 +124,8 @@ impl Keys<'_> {
 /// `gnss_last_t_s` is the last fix time of the load scan.
 pub fn check_inputs(
     l: &LoadedScenario,
-    imu_path: &Path,
-    gnss_path: Option<&Path>,
+    imu: &ImuInput,
+    gnss: Option<&GnssInput>,
     gnss_last_t_s: Option<f64>,
 ) -> Result<Vec<String>, ScenarioError> {
     let sc = &l.scenario;
@@ -139,7 +140,7 @@ pub fn check_inputs(
     let mut acc = Acc::default();
     let mut imu_first: Option<f64> = None;
     let mut max_rate = (0.0_f64, 0.0_f64);
-    for s in ImuReader::open(&sc.data.imu, imu_path)? {
+    for s in imu.open(&sc.data.imu)? {
         let s = s?;
         if s.t_s < start - 1e-9 || s.dt_s.is_nan() || s.dt_s <= 0.0 {
             continue;
@@ -169,8 +170,8 @@ pub fn check_inputs(
 
     // The first fixes (up to the first one after the IMU start).
     let gnss_src = sc.data.gnss.as_ref();
-    let (gnss_first, fix_at_start) = match (gnss_src, gnss_path) {
-        (Some(src), Some(p)) => first_fixes(src, p, imu_first)?,
+    let (gnss_first, fix_at_start) = match (gnss_src, gnss) {
+        (Some(_), Some(g)) => first_fixes(g, imu_first)?,
         _ => (None, None),
     };
 
@@ -238,7 +239,11 @@ pub fn check_inputs(
 
     // Time overlap of the GNSS with the IMU span.
     if let (Some(g0), Some(g1)) = (gnss_first.map(|f| f.t_s), gnss_last_t_s) {
-        let imu_last = imu_last_time(&sc.data.imu, imu_path).unwrap_or(f64::INFINITY);
+        let imu_last = match imu {
+            ImuInput::File(p) => imu_last_time(&sc.data.imu, p),
+            ImuInput::Memory(_) => imu.table_last_time(&sc.data.imu),
+        }
+        .unwrap_or(f64::INFINITY);
         let (r0, r1) = (imu_first, imu_last.min(end));
         let spans = format!(
             "GNSS {g0:.3}–{g1:.3} s, IMU {imu_first:.3}–{} s",
@@ -362,13 +367,9 @@ fn check_static_gyro(keys: &Keys, windows: &[Window]) -> Result<(), ScenarioErro
 }
 
 /// The first fix of the GNSS file and the first one at or after `t_s − 1 s`.
-fn first_fixes(
-    src: &crate::readers::GnssSource,
-    path: &Path,
-    t_s: f64,
-) -> Result<(Option<GnssFix>, Option<GnssFix>), ScenarioError> {
+fn first_fixes(gnss: &GnssInput, t_s: f64) -> Result<(Option<GnssFix>, Option<GnssFix>), ScenarioError> {
     let mut first = None;
-    for f in GnssReader::open(src, path)? {
+    for f in gnss.stream()? {
         let f = f?;
         first.get_or_insert(f);
         if f.t_s >= t_s - 1.0 {

@@ -59,7 +59,12 @@ pub fn scan_gnss(
     keep: bool,
     std_use: GnssStdUse,
 ) -> Result<GnssScan, ReadError> {
-    let mut reader = GnssReader::open(src, path)?.with_std_use(std_use);
+    scan_gnss_reader(GnssReader::open(src, path)?, keep, std_use)
+}
+
+/// [`scan_gnss`] of an opened reader (a file or an in-memory table).
+pub fn scan_gnss_reader(reader: GnssReader, keep: bool, std_use: GnssStdUse) -> Result<GnssScan, ReadError> {
+    let mut reader = reader.with_std_use(std_use);
     let mut scan = GnssScan { all: keep.then(Vec::new), ..GnssScan::default() };
     for fix in reader.by_ref() {
         let fix = fix?;

@@ -7,7 +7,8 @@
 use std::fmt;
 use std::path::{Path, PathBuf};
 
-/// Writes `file[:line][: column 'field']: message`.
+/// Writes `file[:line][: column 'field']: message` (`name array[ row N]` for an in-memory table,
+/// [`super::array`]).
 fn write_located(
     f: &mut fmt::Formatter<'_>,
     file: &Path,
@@ -15,9 +16,20 @@ fn write_located(
     field: Option<&str>,
     message: &str,
 ) -> fmt::Result {
-    write!(f, "{}", file.display())?;
-    if let Some(line) = line {
-        write!(f, ":{line}")?;
+    match super::array::array_of(file) {
+        // An in-memory table: its 0-based row (its text has one line a row, no header).
+        Some(array) => {
+            write!(f, "{array} array")?;
+            if let Some(line) = line {
+                write!(f, " row {}", line.saturating_sub(1))?;
+            }
+        }
+        None => {
+            write!(f, "{}", file.display())?;
+            if let Some(line) = line {
+                write!(f, ":{line}")?;
+            }
+        }
     }
     if let Some(field) = field {
         write!(f, ": column '{field}'")?;

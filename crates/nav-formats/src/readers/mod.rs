@@ -23,6 +23,7 @@
 //! line at a time into reused buffers); [`load_gnss`] and [`load_speed`] collect them. The
 //! reference trajectory is loaded whole ([`load_reference`]: it is only there for evaluation).
 
+pub mod array;
 pub mod axes;
 pub mod error;
 pub mod generic;

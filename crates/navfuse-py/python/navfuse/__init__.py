@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from pathlib import Path
 from typing import Any, Dict, List, Mapping, Optional, Union
 
@@ -161,20 +160,19 @@ class Result:
     - ``updates``: one row per measurement update (time, measurement, dimension, NIS, gate
       threshold, accepted, re-acquired, over the residual bound);
     - ``measurements``: the per-measurement statistics of the summary;
-    - ``output_dir``: where the files are (a temporary folder removed with the result unless
-      ``out_dir`` was given).
+    - ``output_dir``: where the files are, when ``out_dir`` was given (``None`` otherwise:
+      nothing was written, the solution came back in memory).
 
     Picklable: pickling reads the solution, so the copy holds the data, not the folder.
     """
 
-    def __init__(self, summary: Dict[str, Any], output_dir: str, updates: Optional[pd.DataFrame],
-                 tmp: Optional[tempfile.TemporaryDirectory] = None, warnings: Optional[List[str]] = None) -> None:
+    def __init__(self, summary: Dict[str, Any], output_dir: Optional[str], updates: Optional[pd.DataFrame],
+                 solution: Optional[pd.DataFrame] = None, warnings: Optional[List[str]] = None) -> None:
         self.summary: Dict[str, Any] = summary
         self.output_dir: Optional[str] = output_dir
         self.updates: Optional[pd.DataFrame] = updates
         self.warnings: List[str] = list(warnings or []) + list(summary.get("warnings", []))
-        self._tmp = tmp
-        self._solution: Optional[pd.DataFrame] = None
+        self._solution: Optional[pd.DataFrame] = solution
 
     @property
     def solution(self) -> pd.DataFrame:
@@ -210,7 +208,7 @@ class Result:
     def __setstate__(self, state: Dict[str, Any]) -> None:
         self.summary, self._solution = state["summary"], state["solution"]
         self.updates, self.warnings = state["updates"], state["warnings"]
-        self.output_dir, self._tmp = None, None
+        self.output_dir = None
 
     def __repr__(self) -> str:
         m = self.metrics
@@ -236,7 +234,8 @@ def run(scenario: ScenarioLike, *, out_dir: Union[str, "os.PathLike[str]", None]
     """Runs a scenario (path, YAML text, dict or :class:`Scenario`) and returns its
     :class:`Result`.
 
-    ``out_dir``: where the files go (default: a temporary folder, removed with the result);
+    ``out_dir``: where the files go (default: none, nothing is written — not even the
+    scenario's ``output.dir`` — and the solution comes back in memory);
     ``gnss_outages``: as ``navfuse run --gnss-outages`` (``"FIRST,PERIOD,DURATION"`` in seconds);
     ``updates``: record the per-update statistics; ``allow_degraded``: as the CLI's flag (an
     untrusted run raises otherwise, with the CLI's message, the result in ``err.result``);
@@ -245,14 +244,15 @@ def run(scenario: ScenarioLike, *, out_dir: Union[str, "os.PathLike[str]", None]
     """
     sc = scenario.with_overrides(**overrides) if isinstance(scenario, Scenario) and overrides else (
         scenario if isinstance(scenario, Scenario) else Scenario(scenario, **overrides))
-    tmp = None
-    if out_dir is None:
-        tmp = tempfile.TemporaryDirectory(prefix="navfuse-run-")
-        out = tmp.name
-    else:
-        out = os.fspath(out_dir)
-    summary_text, upd = _navfuse.run(sc.text, sc.anchor, out, gnss_outages, updates)
-    result = Result(json.loads(summary_text), out, _updates_frame(upd), tmp, sc.warnings)
+    return _run(sc, None, out_dir, gnss_outages, updates, allow_degraded)
+
+
+def _run(sc: "Scenario", tables: Optional[List[Any]], out_dir: Union[str, "os.PathLike[str]", None],
+         gnss_outages: Optional[str], updates: bool, allow_degraded: bool) -> Result:
+    out = None if out_dir is None else os.fspath(out_dir)
+    summary_text, upd, sol = _navfuse.run(sc.text, sc.anchor, out, gnss_outages, updates, tables)
+    solution = None if sol is None else _frame(sol)
+    result = Result(json.loads(summary_text), out, _updates_frame(upd), solution, sc.warnings)
     cause = (result.summary.get("integrity") or {}).get("cause")
     if cause and not allow_degraded:
         e = NavfuseError(f"{cause} (the outputs are written; --allow-degraded to accept)")
@@ -261,15 +261,23 @@ def run(scenario: ScenarioLike, *, out_dir: Union[str, "os.PathLike[str]", None]
     return result
 
 
-def _table(a: Any, name: str) -> bytes:
-    a = np.ascontiguousarray(np.asarray(a, dtype=np.float64))
-    if a.ndim != 2:
-        raise NavfuseError(f"{name}: a 2-D array (rows × the file's columns) is needed, not {a.ndim}-D")
-    return a
+def _table(a: Any, name: str) -> Any:
+    """``a`` as a C-contiguous float64 2-D array, or :class:`NavfuseError` naming the array."""
+    try:
+        t = np.ascontiguousarray(np.asarray(a, dtype=np.float64))
+    except (TypeError, ValueError) as e:
+        raise NavfuseError(f"{name} array: not numbers ({e})") from None
+    if t.ndim != 2:
+        raise NavfuseError(f"{name} array: a 2-D array (rows × the file's columns) is needed, not {t.ndim}-D")
+    if t.shape[1] == 0:
+        raise NavfuseError(f"{name} array: no column")
+    return t
 
 
 def run_arrays(scenario: ScenarioLike, imu: Any, gnss: Any = None, reference: Any = None,
-               speed: Any = None, **kwargs: Any) -> Result:
+               speed: Any = None, *, out_dir: Union[str, "os.PathLike[str]", None] = None,
+               gnss_outages: Optional[str] = None, updates: bool = True, allow_degraded: bool = False,
+               **overrides: Any) -> Result:
     """Runs ``scenario`` on in-memory arrays instead of the files its ``data`` sources name.
 
     Each array (numpy, or a DataFrame's ``.to_numpy()``) holds the rows of the source with the
@@ -278,22 +286,20 @@ def run_arrays(scenario: ScenarioLike, imu: Any, gnss: Any = None, reference: An
     The sources whose array is ``None`` keep their file. The other keywords are those of
     :func:`run`.
 
-    The arrays are handed to the readers as text in the shortest round-trip form (each float64
-    reads back bit-identical), in a private temporary folder removed afterwards: the solution
-    equals the run from files holding the same numbers.
+    No file is written or read for the arrays: they go straight into the pipeline's in-memory
+    inputs, through the same readers as a file (every float64 is taken as it is), so the
+    solution equals the run from files holding the same numbers, and a bad value, a time going
+    backwards or a wrong unit gives the file's one-line message naming the array and its
+    0-based row (``imu array row 11: column 'gyro_x': not a finite number: "NaN"``).
     """
-    sc = Scenario(scenario)
-    arrays = {"imu": imu, "gnss": gnss, "reference": reference, "speed": speed}
-    with tempfile.TemporaryDirectory(prefix="navfuse-arrays-") as d:
-        paths = {}
-        for key, a in arrays.items():
-            if a is None:
-                continue
-            t = _table(a, key)
-            p = os.path.join(d, f"{key}.txt")
-            _navfuse.write_text(p, t.tobytes(), t.shape[1])
-            paths[f"data__{key}__path"] = p
-        return run(sc.with_overrides(**paths), **kwargs)
+    sc = Scenario(scenario, **overrides)
+    tables = []
+    for key, a in (("imu", imu), ("gnss", gnss), ("reference", reference), ("speed", speed)):
+        if a is None:
+            continue
+        t = _table(a, key)
+        tables.append((key, t.tobytes(), t.shape[1]))
+    return _run(sc, tables, out_dir, gnss_outages, updates, allow_degraded)
 
 
 def default_simulation() -> Dict[str, Any]:

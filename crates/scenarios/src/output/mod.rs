@@ -9,6 +9,9 @@
 //!   the nominal values of the non-PVA blocks and the static-detector flag;
 //! - a JSON summary ([`write_summary_json`]).
 //!
+//! A run that writes nothing can keep its solution in memory instead ([`SolutionWriter::in_memory`]:
+//! the CSV's columns as a [`SolutionTable`], the other files not formatted).
+//!
 //! [`SolutionWriter::write`] is called at every IMU epoch: each record is formatted straight
 //! into its file's buffer (256 KiB, written out when full, at `finish` and on drop) by an
 //! integer-based fixed-point formatter ([`mod@format`]: eight digits at a time, one formatter
@@ -20,6 +23,7 @@ pub mod format;
 pub mod inputs;
 pub mod staging;
 pub mod summary;
+pub mod table;
 pub mod writer;
 
 #[cfg(test)]
@@ -32,6 +36,7 @@ pub use columns::{BlockColumns, OutputUnit, StateColumns, PVA_BLOCK_NAMES};
 pub use inputs::{InputHashing, InputRecord};
 pub use staging::{InputFile, OutputStage, LOCK_FILE_NAME, RUN_OUTPUT_NAMES};
 pub use summary::{run_end_beside, write_summary_json};
+pub use table::SolutionTable;
 pub use writer::{
     OutputPaths, SolutionRecord, SolutionWriter, WriterOptions, CSV_FILE_NAME, IMU_ERR_FILE_NAME,
     NAV_FILE_NAME, STD_FILE_NAME, SUMMARY_FILE_NAME,

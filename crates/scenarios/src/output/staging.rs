@@ -259,7 +259,19 @@ pub fn staged_run<S: StagedSummary>(
     out_dir: Option<PathBuf>,
     body: impl FnOnce(Option<PathBuf>) -> Result<S, ScenarioError>,
 ) -> Result<S, ScenarioError> {
-    let inputs = super::inputs::run_inputs(l);
+    staged_run_except(l, out_dir, &[], body)
+}
+
+/// [`staged_run`] with the inputs of the roles `in_memory` (`data.imu`, …) left out: they are
+/// tables in memory, not the scenario's files ([`crate::pipeline::inputs::MemoryInputs`]).
+pub fn staged_run_except<S: StagedSummary>(
+    l: &LoadedScenario,
+    out_dir: Option<PathBuf>,
+    in_memory: &[&str],
+    body: impl FnOnce(Option<PathBuf>) -> Result<S, ScenarioError>,
+) -> Result<S, ScenarioError> {
+    let mut inputs = super::inputs::run_inputs(l);
+    inputs.retain(|i| !in_memory.contains(&i.role.as_str()));
     let stage = out_dir.as_deref().map(|d| OutputStage::begin(d, &inputs)).transpose()?;
     let hashing = InputHashing::start(inputs);
     let result = body(stage.as_ref().map(|s| s.staging_dir().to_path_buf())).and_then(|mut summary| {

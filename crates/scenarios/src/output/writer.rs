@@ -2,6 +2,7 @@
 
 use super::columns::{BlockColumns, StateColumns, PVA_BLOCK_NAMES};
 use super::format::{run_formatter, Line, MemoText, OutputBuffer, RunFormatter, RunSpec, Separator};
+use super::table::SolutionTable;
 use super::OutputError;
 use ins_models::rotation::wrap_pi;
 use ins_models::types::Pva;
@@ -135,8 +136,16 @@ impl Columns {
 /// `BufWriter`, ignoring errors then).
 struct Sink {
     path: PathBuf,
-    file: File,
+    target: Target,
     buf: OutputBuffer,
+}
+
+/// Where a [`Sink`]'s lines go.
+enum Target {
+    /// Its file.
+    File(File),
+    /// Parsed into columns (the CSV of an in-memory writer).
+    Table(SolutionTable),
 }
 
 /// Creates `path` for writing as a new file: an existing regular file or symbolic link is
@@ -168,7 +177,11 @@ pub fn create_replacing(path: &Path) -> std::io::Result<File> {
 impl Sink {
     fn create(path: PathBuf) -> Result<Self, OutputError> {
         match create_replacing(&path) {
-            Ok(file) => Ok(Self { file, path, buf: OutputBuffer::with_capacity(BUFFER_BYTES + LINE_SLACK) }),
+            Ok(file) => Ok(Self {
+                target: Target::File(file),
+                path,
+                buf: OutputBuffer::with_capacity(BUFFER_BYTES + LINE_SLACK),
+            }),
             Err(source) => Err(OutputError::Io { path, source }),
         }
     }
@@ -192,10 +205,25 @@ impl Sink {
         Ok(())
     }
 
-    /// Writes the buffer to the file and empties it (also on error: the bytes are lost with
-    /// the error reported).
+    /// A sink whose lines (whole lines of CSV, the header first) are parsed into a table.
+    fn table(name: &str) -> Self {
+        Self {
+            path: PathBuf::from(name),
+            target: Target::Table(SolutionTable::default()),
+            buf: OutputBuffer::with_capacity(BUFFER_BYTES + LINE_SLACK),
+        }
+    }
+
+    /// Writes the buffer to the file (or parses it into the table: it always ends with a whole
+    /// line) and empties it (also on error: the bytes are lost with the error reported).
     fn write_out(&mut self) -> Result<(), OutputError> {
-        let r = self.file.write_all(self.buf.as_bytes());
+        let r = match &mut self.target {
+            Target::File(f) => f.write_all(self.buf.as_bytes()),
+            Target::Table(t) => std::str::from_utf8(self.buf.as_bytes())
+                .map_err(|e| e.to_string())
+                .and_then(|text| t.push_csv(&self.path.display().to_string(), text))
+                .map_err(std::io::Error::other),
+        };
         self.buf.clear();
         r.map_err(|source| OutputError::Io { path: self.path.clone(), source })
     }
@@ -203,6 +231,15 @@ impl Sink {
     fn finish(mut self) -> Result<PathBuf, OutputError> {
         self.write_out()?;
         Ok(std::mem::take(&mut self.path))
+    }
+
+    /// The table of a [`Sink::table`] (empty for a file).
+    fn into_table(mut self) -> Result<SolutionTable, OutputError> {
+        self.write_out()?;
+        Ok(match &mut self.target {
+            Target::Table(t) => std::mem::take(t),
+            Target::File(_) => SolutionTable::default(),
+        })
     }
 }
 
@@ -226,8 +263,9 @@ impl Drop for Sink {
 ///   values of the other blocks, every σ (same order as the `_std` file) and the static flag
 ///   (`1`, `0` or empty).
 pub struct SolutionWriter {
-    nav: Sink,
-    std: Sink,
+    /// `None`: an in-memory writer ([`SolutionWriter::in_memory`]), the CSV only.
+    nav: Option<Sink>,
+    std: Option<Sink>,
     csv: Option<Sink>,
     imu_err: Option<Sink>,
     columns: StateColumns,
@@ -266,8 +304,7 @@ impl SolutionWriter {
         std::fs::create_dir_all(out_dir)
             .map_err(|source| OutputError::Io { path: out_dir.to_path_buf(), source })?;
 
-        let (sigma_order, sigma_cols, extra_cols) = plan(&columns);
-        let columns_extra_dim = columns.extra_dim();
+        let (sigma_order, _, _) = plan(&columns);
         let csv = if opts.csv {
             let mut csv = Sink::create(out_dir.join(CSV_FILE_NAME))?;
             csv.buf.extend_from_slice(csv_header(&columns, &sigma_order).as_bytes());
@@ -279,7 +316,32 @@ impl SolutionWriter {
             if opts.imu_errors { Some(Sink::create(out_dir.join(IMU_ERR_FILE_NAME))?) } else { None };
         let nav = Sink::create(out_dir.join(NAV_FILE_NAME))?;
         let std = Sink::create(out_dir.join(STD_FILE_NAME))?;
-        Ok(Self {
+        Ok(Self::with_sinks(columns, [Some(nav), Some(std), csv, imu_err]))
+    }
+
+    /// A writer that writes no file: the CSV's lines (the same text as `solution.csv`) are
+    /// parsed into a [`SolutionTable`] ([`finish_table`](Self::finish_table)); the `.nav`,
+    /// `_std` and `_imu_err` lines are not formatted.
+    ///
+    /// ```
+    /// use scenarios::output::{SolutionWriter, StateColumns};
+    /// let w = SolutionWriter::in_memory(StateColumns::pva());
+    /// let t = w.finish_table().unwrap();
+    /// assert_eq!(t.names[0], "t_s");
+    /// assert_eq!(t.rows(), 0);
+    /// ```
+    pub fn in_memory(columns: StateColumns) -> Self {
+        let (sigma_order, _, _) = plan(&columns);
+        let mut csv = Sink::table(CSV_FILE_NAME);
+        csv.buf.extend_from_slice(csv_header(&columns, &sigma_order).as_bytes());
+        Self::with_sinks(columns, [None, None, Some(csv), None])
+    }
+
+    /// The writer of `columns` into `[nav, std, csv, imu_err]`.
+    fn with_sinks(columns: StateColumns, [nav, std, csv, imu_err]: [Option<Sink>; 4]) -> Self {
+        let (_, sigma_cols, extra_cols) = plan(&columns);
+        let columns_extra_dim = columns.extra_dim();
+        Self {
             nav,
             std,
             csv,
@@ -294,7 +356,12 @@ impl SolutionWriter {
             sow_memo: MemoText::default(),
             extra_memo: vec![MemoText::default(); columns_extra_dim],
             records: 0,
-        })
+        }
+    }
+
+    /// Whether the writer keeps its lines in memory ([`in_memory`](Self::in_memory)).
+    pub fn is_in_memory(&self) -> bool {
+        self.nav.is_none()
     }
 
     /// The state description the writer was created with.
@@ -330,19 +397,23 @@ impl SolutionWriter {
 
         // .nav (the time is formatted here and reused by the `_std` and `_imu_err` lines)
         let sow_memo = &mut self.sow_memo;
-        self.nav.line(|line| {
-            line.u64::<0>(u64::from(rec.gps_week));
-            line.push(b' ');
-            line.fixed_memo::<TIME_DECIMALS, 0>(sow, sow_memo);
-            push_pva::<b' '>(line, pos.lat_rad, pos.lon_rad, pos.h_m, vel, &rpy_deg);
-        })?;
+        if let Some(nav) = self.nav.as_mut() {
+            nav.line(|line| {
+                line.u64::<0>(u64::from(rec.gps_week));
+                line.push(b' ');
+                line.fixed_memo::<TIME_DECIMALS, 0>(sow, sow_memo);
+                push_pva::<b' '>(line, pos.lat_rad, pos.lon_rad, pos.h_m, vel, &rpy_deg);
+            })?;
+        }
 
         // _std
         let sigma_specs = &self.sigma_specs;
-        self.std.line(|line| {
-            line.fixed_memo::<TIME_DECIMALS, 0>(sow, sow_memo);
-            line.fixed_runs::<b' '>(rec.sigma, sigma_specs);
-        })?;
+        if let Some(std) = self.std.as_mut() {
+            std.line(|line| {
+                line.fixed_memo::<TIME_DECIMALS, 0>(sow, sow_memo);
+                line.fixed_runs::<b' '>(rec.sigma, sigma_specs);
+            })?;
+        }
 
         // _imu_err
         let extra_specs = &self.extra_specs;
@@ -382,14 +453,24 @@ impl SolutionWriter {
         Ok(())
     }
 
-    /// Flushes the files and reports their paths.
+    /// Flushes the files and reports their paths (empty paths for an in-memory writer: see
+    /// [`finish_table`](Self::finish_table)).
     pub fn finish(self) -> Result<OutputPaths, OutputError> {
         let records = self.records;
-        let nav = self.nav.finish()?;
-        let std = self.std.finish()?;
+        let nav = self.nav.map(Sink::finish).transpose()?.unwrap_or_default();
+        let std = self.std.map(Sink::finish).transpose()?.unwrap_or_default();
         let csv = self.csv.map(Sink::finish).transpose()?;
         let imu_err = self.imu_err.map(Sink::finish).transpose()?;
         Ok(OutputPaths { nav, std, csv, imu_err, records })
+    }
+
+    /// The solution's columns of an in-memory writer (those of `solution.csv`; a file writer's
+    /// files are flushed and its table is empty).
+    pub fn finish_table(self) -> Result<SolutionTable, OutputError> {
+        for s in [self.nav, self.std, self.imu_err].into_iter().flatten() {
+            s.finish()?;
+        }
+        self.csv.map(Sink::into_table).transpose().map(Option::unwrap_or_default)
     }
 }
 

@@ -3,7 +3,7 @@
 
 use super::accuracy::AccuracyObserver;
 use super::gnss_alone::GnssAloneObserver;
-use super::inputs::{load_speed, GnssInput};
+use super::inputs::{load_reference_input, load_speed_input, GnssInput, ImuInput, MemoryRun};
 use super::integrity::IntegrityObserver;
 use super::outage::OutageObserver;
 use super::progress::ProgressObserver;
@@ -20,7 +20,7 @@ use crate::output::{SolutionWriter, WriterOptions};
 use crate::pipeline::summary::{
     imu_noise, state_columns, RunObservers, RunOptions, DEG, DEG_PER_H, MGAL, PPM,
 };
-use crate::readers::{load_reference, ImuReader};
+use crate::readers::ImuReader;
 use crate::streams::{gnss_std_use, OutageCount};
 use estimator_core::{Filter, FilterOptions, StateLayout};
 use ins_models::process::InsProcess;
@@ -79,13 +79,16 @@ pub struct SmoothingInputs {
 }
 
 /// Builds a run of `l`: `write_dir` is the folder the outputs are written into (none: no
-/// output), `filter_observers` are attached to the filter.
+/// output, or the solution kept in memory when `memory.keep_solution`), `filter_observers` are
+/// attached to the filter, `memory` gives the inputs held in memory instead of files.
 pub fn build(
     l: &LoadedScenario,
     opts: RunOptions,
     write_dir: Option<PathBuf>,
     filter_observers: RunObservers,
+    memory: &MemoryRun,
 ) -> Result<Built, ScenarioError> {
+    let tables = &memory.inputs;
     let sc = &l.scenario;
     let mut warnings: Vec<String> = Vec::new();
 
@@ -95,7 +98,11 @@ pub fn build(
     let gnss_file = match &sc.data.gnss {
         Some(src) => {
             let keep_all = sc.data.reference.is_some();
-            let input = GnssInput::load(src, l.resolve(&src.path), gnss_std_use(&sc.measurements), keep_all)?;
+            let std_use = gnss_std_use(&sc.measurements);
+            let input = match &tables.gnss {
+                Some(t) => GnssInput::load_table(src, t, std_use)?,
+                None => GnssInput::load(src, l.resolve(&src.path), std_use, keep_all)?,
+            };
             warnings.extend(input.scan.warnings.iter().map(|w| w.to_string()));
             Some(input)
         }
@@ -104,20 +111,20 @@ pub fn build(
     let gnss_last_t_s = gnss_file.as_ref().and_then(|g| g.scan.last_t_s);
     let mut reference: Vec<ReferencePoint> = match &sc.data.reference {
         Some(src) => {
-            let (r, w) = load_reference(src, &l.resolve(&src.path))?;
+            let (r, w) = load_reference_input(src, &l.resolve(&src.path), tables.reference.as_ref())?;
             warnings.extend(w.iter().map(|w| w.to_string()));
             r
         }
         None => Vec::new(),
     };
     let speed = match &sc.data.speed {
-        Some(src) => load_speed(src, l.resolve(&src.path))?,
+        Some(src) => load_speed_input(src, l.resolve(&src.path), tables.speed.as_ref())?,
         None => Series::default(),
     };
-    let imu_path = l.resolve(&sc.data.imu.path);
-    let gnss_path = gnss_file.as_ref().map(GnssInput::path);
-    warnings.extend(crate::plausibility::check_inputs(l, &imu_path, gnss_path, gnss_last_t_s)?);
-    let mut imu = ImuReader::open(&sc.data.imu, &imu_path)?;
+    let imu_input = ImuInput::new(l.resolve(&sc.data.imu.path), tables.imu.as_ref());
+    let imu_path = imu_input.path();
+    warnings.extend(crate::plausibility::check_inputs(l, &imu_input, gnss_file.as_ref(), gnss_last_t_s)?);
+    let mut imu = imu_input.open(&sc.data.imu)?;
 
     // The static detector (fed every IMU sample, from the first one) and its gate against the
     // filter's speed.
@@ -256,6 +263,14 @@ pub fn build(
             state_columns(&layout),
             WriterOptions { csv: sc.output.csv, imu_errors: sc.output.imu_errors },
         )?;
+        observers.push(Box::new(SolutionObserver::new(
+            w,
+            sc.output.every_n_epochs as u64,
+            sc.gps_week,
+            layout.dim(),
+        )));
+    } else if memory.keep_solution {
+        let w = SolutionWriter::in_memory(state_columns(&layout));
         observers.push(Box::new(SolutionObserver::new(
             w,
             sc.output.every_n_epochs as u64,

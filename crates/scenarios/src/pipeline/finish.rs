@@ -99,6 +99,7 @@ pub fn finish(
             .map(|(measurement, report)| PluginReport { measurement, report })
             .collect(),
         smoothed: None,
+        solution: found.solution,
     };
     let layout = filter.layout().clone();
     let smooth_ctx = crate::pipeline::smoothing::SmoothContext {

@@ -3,13 +3,23 @@
 //! initialisation, the outage count, the plug-ins and the GNSS-alone scorer all use that one
 //! copy; a larger file is streamed as [`crate::streams`] describes (validated by a first pass,
 //! then re-read lazily by each user, O(1) memory).
+//!
+//! Any of the IMU, GNSS, reference and speed files can be replaced by an in-memory table
+//! ([`MemoryInputs`], the Python package's `run_arrays`): the same rows and columns, read by the
+//! same reader through [`crate::readers::array`] (so the same records, checks and messages,
+//! naming the table and its row), with no file opened or written.
 
 use crate::outages::in_outage;
-use crate::readers::{GnssReader, GnssSource, GnssStdUse, ReadError, SpeedReader, SpeedSource};
-use crate::streams::{
-    count_outages, count_outages_in, gnss_series, scan_gnss, scan_speed, speed_series, GnssScan, OutageCount,
+use crate::readers::array::ArrayTable;
+use crate::readers::{
+    load_reference, load_reference_from, Delimiter, GnssFormat, GnssReader, GnssSource, GnssStdUse,
+    ImuReader, ImuSource, ReadError, ReadWarning, ReferenceFormat, ReferenceSource, SpeedReader, SpeedSource,
 };
-use ins_models::{GnssFix, SpeedSample};
+use crate::streams::{
+    count_outages, count_outages_in, gnss_series, scan_gnss, scan_gnss_reader, scan_speed, speed_series,
+    GnssScan, OutageCount,
+};
+use ins_models::{GnssFix, ReferencePoint, SpeedSample};
 use measurements::Series;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -62,7 +72,25 @@ impl GnssInput {
         Ok(Self { src: src.clone(), path, memory, scan })
     }
 
-    /// The file.
+    /// Reads and validates an in-memory table of the file's rows ([`MemoryInputs`]); its fixes
+    /// are kept in memory.
+    pub fn load_table(src: &GnssSource, table: &ArrayTable, std_use: GnssStdUse) -> Result<Self, ReadError> {
+        let path = table.reader_name();
+        if src.format == GnssFormat::RtklibPos {
+            return Err(ReadError::file(
+                &path,
+                "format rtklib_pos cannot come from an array (kfgins or text)",
+            ));
+        }
+        let mut src = src.clone();
+        (src.delimiter, src.comment_prefix, src.header_lines) = (None, None, None);
+        let reader = GnssReader::from_reader(&src, &path, Box::new(table.text(0)))?;
+        let mut scan = scan_gnss_reader(reader, true, std_use)?;
+        let memory = Some(Arc::from(scan.all.take().unwrap_or_default()));
+        Ok(Self { src, path, memory, scan })
+    }
+
+    /// The file (or the name of the in-memory table, `<gnss array>`).
     pub fn path(&self) -> &Path {
         &self.path
     }
@@ -111,4 +139,128 @@ pub fn load_speed(src: &SpeedSource, path: PathBuf) -> Result<Series<SpeedSample
     }
     let n = scan_speed(src, &path)?;
     Ok(speed_series(src.clone(), path, n))
+}
+
+/// In-memory tables in place of a run's data files (the Python package's `run_arrays`): each
+/// holds the rows and columns of the file of its `data` source, in the source's units (rates
+/// or increments as `gyro_unit` says, …); `None` keeps the file. The source's `delimiter`,
+/// `comment_prefix` and `header_lines` do not apply to a table.
+#[derive(Debug, Clone, Default)]
+pub struct MemoryInputs {
+    /// Replaces `data.imu`.
+    pub imu: Option<ArrayTable>,
+    /// Replaces `data.gnss`.
+    pub gnss: Option<ArrayTable>,
+    /// Replaces `data.reference`.
+    pub reference: Option<ArrayTable>,
+    /// Replaces `data.speed`.
+    pub speed: Option<ArrayTable>,
+}
+
+impl MemoryInputs {
+    /// The input roles (`data.imu`, …) given as tables: not files, so not hashed into
+    /// `summary.json`'s inputs.
+    pub fn roles(&self) -> Vec<&'static str> {
+        [
+            ("data.imu", self.imu.is_some()),
+            ("data.gnss", self.gnss.is_some()),
+            ("data.reference", self.reference.is_some()),
+            ("data.speed", self.speed.is_some()),
+        ]
+        .into_iter()
+        .filter_map(|(r, given)| given.then_some(r))
+        .collect()
+    }
+}
+
+/// A run in memory ([`crate::run::run_in_memory`]): the tables in place of files, and whether
+/// the solution is kept in memory ([`crate::RunSummary::solution`]).
+#[derive(Debug, Clone, Default)]
+pub struct MemoryRun {
+    /// The tables.
+    pub inputs: MemoryInputs,
+    /// Keep the solution (the columns of `solution.csv`) in the summary when nothing is written.
+    pub keep_solution: bool,
+}
+
+/// The IMU of a run: its file or an in-memory table.
+#[derive(Debug, Clone)]
+pub enum ImuInput {
+    /// The file (resolved).
+    File(PathBuf),
+    /// The table.
+    Memory(ArrayTable),
+}
+
+impl ImuInput {
+    /// The IMU of `src` at `path`, or `table` when given.
+    pub fn new(path: PathBuf, table: Option<&ArrayTable>) -> Self {
+        table.map_or(Self::File(path), |t| Self::Memory(t.clone()))
+    }
+
+    /// The file, or the table's name in messages (`<imu array>`).
+    pub fn path(&self) -> PathBuf {
+        match self {
+            Self::File(p) => p.clone(),
+            Self::Memory(t) => t.reader_name(),
+        }
+    }
+
+    /// A reader of the samples from the first.
+    pub fn open(&self, src: &ImuSource) -> Result<ImuReader, ReadError> {
+        self.open_from(src, 0)
+    }
+
+    /// A reader of a table's samples from `first_row` (a file: from the first).
+    fn open_from(&self, src: &ImuSource, first_row: usize) -> Result<ImuReader, ReadError> {
+        match self {
+            Self::File(p) => ImuReader::open(src, p),
+            Self::Memory(t) => {
+                let mut src = src.clone();
+                (src.delimiter, src.comment_prefix, src.header_lines) = (None, None, None);
+                ImuReader::from_reader(&src, &t.reader_name(), Box::new(t.text(first_row)))
+            }
+        }
+    }
+
+    /// The time of the last sample of a table (`None` for a file, whose tail the caller reads,
+    /// or when the last rows do not read).
+    pub fn table_last_time(&self, src: &ImuSource) -> Option<f64> {
+        let Self::Memory(t) = self else { return None };
+        let reader = self.open_from(src, t.rows().saturating_sub(64)).ok()?;
+        reader.map_while(Result::ok).map(|s| s.t_s).last()
+    }
+}
+
+/// The reference of a run: its file, or `table` when given.
+pub fn load_reference_input(
+    src: &ReferenceSource,
+    path: &Path,
+    table: Option<&ArrayTable>,
+) -> Result<(Vec<ReferencePoint>, Vec<ReadWarning>), ReadError> {
+    let Some(t) = table else { return load_reference(src, path) };
+    let name = t.reader_name();
+    if src.format == ReferenceFormat::RtklibPos {
+        return Err(ReadError::file(
+            &name,
+            "format rtklib_pos cannot come from an array (kfgins_nav or text)",
+        ));
+    }
+    let mut src = src.clone();
+    (src.delimiter, src.comment_prefix, src.header_lines) = (None, None, None);
+    load_reference_from(&src, &name, Box::new(t.text(0)))
+}
+
+/// The speed series of a run: [`load_speed`] of its file, or `table` read into memory.
+pub fn load_speed_input(
+    src: &SpeedSource,
+    path: PathBuf,
+    table: Option<&ArrayTable>,
+) -> Result<Series<SpeedSample>, ReadError> {
+    let Some(t) = table else { return load_speed(src, path) };
+    let mut src = src.clone();
+    (src.delimiter, src.comment_prefix, src.header_lines) = (Delimiter::Whitespace, "#".to_string(), 0);
+    let samples = SpeedReader::from_reader(&src, &t.reader_name(), Box::new(t.text(0)))?
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(Series::from(samples))
 }

@@ -80,6 +80,8 @@ pub struct Findings {
     pub integrity: Option<IntegrityReport>,
     /// Names of the files written in the output folder (the summary excepted).
     pub output_files: Vec<String>,
+    /// The solution's columns, when the run keeps them in memory.
+    pub solution: Option<crate::output::SolutionTable>,
 }
 
 /// Sees the filter at the end of every IMU epoch of a run, then reports once.

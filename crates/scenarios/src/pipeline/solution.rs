@@ -1,5 +1,6 @@
 //! The solution writers as an epoch observer: every `output.every_n_epochs`-th epoch into the
-//! `.nav`, `_STD`, `IMU_ERR` and CSV files ([`crate::output::SolutionWriter`]).
+//! `.nav`, `_STD`, `IMU_ERR` and CSV files ([`crate::output::SolutionWriter`]), or into the
+//! solution's columns in memory ([`crate::output::SolutionWriter::in_memory`]).
 
 use super::{Epoch, EpochObserver, Findings, PassEnd};
 use crate::error::ScenarioError;
@@ -45,6 +46,10 @@ impl EpochObserver for SolutionObserver {
     }
 
     fn finish(self: Box<Self>, _end: &PassEnd<'_>, findings: &mut Findings) -> Result<(), ScenarioError> {
+        if self.writer.is_in_memory() {
+            findings.solution = Some(self.writer.finish_table()?);
+            return Ok(());
+        }
         let paths = self.writer.finish()?;
         findings.output_files = [Some(paths.nav), Some(paths.std), paths.imu_err, paths.csv]
             .into_iter()

@@ -90,6 +90,10 @@ pub struct RunSummary {
     /// The smoothed solution's scores, when smoothing is on ([`crate::smoothing`]).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub smoothed: Option<crate::pipeline::smoothing::SmoothedSummary>,
+    /// The solution's columns (those of `solution.csv`, to the last digit) when the run kept
+    /// them in memory ([`crate::run::run_in_memory`]); not part of `summary.json`.
+    #[serde(skip)]
+    pub solution: Option<crate::output::SolutionTable>,
 }
 
 impl crate::output::staging::StagedSummary for RunSummary {
