@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-import monte_carlo_dask as mc  # noqa: E402
+import monte_carlo_dask as mc  # noqa: E402  (its local_client uploads it to the workers)
 
 
 def main() -> None:
@@ -33,9 +33,6 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=600.0, help="drive duration (s)")
     ap.add_argument("--rate", type=float, default=100.0, help="IMU rate (Hz)")
     args = ap.parse_args()
-    import cloudpickle
-
-    cloudpickle.register_pickle_by_value(mc)
     todo = mc.jobs(args.drives, args.variants)
     print(f"{len(todo)} jobs: {args.drives} drives × {args.variants} variants, {args.duration:.0f} s at "
           f"{args.rate:.0f} Hz; load average {os.getloadavg()[0]:.1f}", flush=True)

@@ -114,7 +114,11 @@ def local_client(workers: int) -> Any:
     from dask.distributed import Client, LocalCluster
 
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
-    return Client(cluster)
+    client = Client(cluster)
+    if __name__ != "__main__":
+        # Imported (bench_dask.py, the test): the workers import the jobs' module by name.
+        client.upload_file(__file__)
+    return client
 
 
 def warm(client: Any, rate_hz: float) -> None:

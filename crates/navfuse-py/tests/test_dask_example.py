@@ -19,21 +19,19 @@ distributed = pytest.importorskip(
 REPO = Path(__file__).resolve().parents[3]
 
 
-def example():
-    path = REPO / "examples" / "python" / "monte_carlo_dask.py"
-    spec = importlib.util.spec_from_file_location("monte_carlo_dask", path)
-    mc = importlib.util.module_from_spec(spec)
-    sys.modules["monte_carlo_dask"] = mc
-    spec.loader.exec_module(mc)
-    # The workers cannot import the example's module: its functions travel by value.
-    import cloudpickle
+EXAMPLES = REPO / "examples" / "python"
 
-    cloudpickle.register_pickle_by_value(mc)
+
+def example(monkeypatch):
+    spec = importlib.util.spec_from_file_location("monte_carlo_dask", EXAMPLES / "monte_carlo_dask.py")
+    mc = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, "monte_carlo_dask", mc)
+    spec.loader.exec_module(mc)
     return mc
 
 
-def test_dask_8_jobs_on_2_workers_equal_a_serial_run():
-    mc = example()
+def test_dask_8_jobs_on_2_workers_equal_a_serial_run(monkeypatch):
+    mc = example(monkeypatch)
     todo = mc.jobs(4, 2)
     assert len(todo) == 8
     duration_s, rate_hz = 120.0, 50.0
