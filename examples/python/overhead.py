@@ -15,7 +15,8 @@ Each round, back to back:
   files are written, so the difference is the Python overhead per run);
 - `navfuse.run(kf-gins.yaml)` with no out_dir: nothing written, the solution kept in memory
   and returned as a DataFrame (the time includes building it);
-- the time to load `Result.solution` of the run with files (719 999 × 45 values).
+- the time to load `Result.solution` of the run with files (719 999 rows; 0 when the
+  configuration writes no `solution.csv`).
 
 Prints the minimum over the rounds and the overheads against the CLI (target ≤ 5 %).
 """
@@ -73,7 +74,8 @@ def main() -> None:
         mem_t.append(time.perf_counter() - t)
         del m
         t = time.perf_counter()
-        n = len(r.solution)
+        # The KF-GINS configuration may write no solution.csv (output.csv: false).
+        n = len(r.solution) if (out / "py" / "solution.csv").exists() else 0
         load_t.append(time.perf_counter() - t)
         print(f"round {k}: CLI {cli_t[-1]:.3f} s, navfuse.run(out_dir) {py_t[-1]:.3f} s, in memory "
               f"{mem_t[-1]:.3f} s ({n_mem} rows), loading the solution file ({n} rows) {load_t[-1]:.3f} s",
