@@ -100,6 +100,7 @@ pub fn finish(
             .map(|(measurement, report)| PluginReport { measurement, report })
             .collect(),
         smoothed: None,
+        solution: found.solution,
     };
     // The adaptive process noise: its report beside the plug-ins' and its samples for
     // adaptive_noise.csv (the observer is the run's own, not given back).

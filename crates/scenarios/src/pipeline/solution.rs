@@ -1,5 +1,6 @@
 //! The solution writers as an epoch observer: every `output.every_n_epochs`-th epoch into the
-//! `.nav`, `_STD`, `IMU_ERR` and CSV files ([`crate::output::SolutionWriter`]).
+//! `.nav`, `_STD`, `IMU_ERR` and CSV files ([`crate::output::SolutionWriter`]), or into the
+//! solution's columns in memory ([`crate::output::SolutionWriter::in_memory`]).
 //!
 //! In the smoothed pass ([`super::smoothing`]) the same observer writes the smoothed epochs
 //! ([`Epoch::forward`] set): the `.nav` and `_STD` lines of the smoothed solution, and the CSV
@@ -75,6 +76,10 @@ impl EpochObserver for SolutionObserver {
     }
 
     fn finish(self: Box<Self>, _end: &PassEnd<'_>, findings: &mut Findings) -> Result<(), ScenarioError> {
+        if self.writer.is_in_memory() {
+            findings.solution = Some(self.writer.finish_table()?);
+            return Ok(());
+        }
         let paths = self.writer.finish()?;
         findings.output_files = [Some(paths.nav), Some(paths.std), paths.imu_err, paths.csv]
             .into_iter()
