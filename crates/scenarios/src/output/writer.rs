@@ -322,7 +322,7 @@ impl SolutionWriter {
             if opts.imu_errors { Some(Sink::create(out_dir.join(IMU_ERR_FILE_NAME))?) } else { None };
         let nav = Sink::create(out_dir.join(NAV_FILE_NAME))?;
         let std = Sink::create(out_dir.join(STD_FILE_NAME))?;
-        Ok(Self::with_sinks(columns, [Some(nav), Some(std), csv, imu_err]))
+        Ok(Self::with_sinks(columns, [Some(nav), Some(std), csv, imu_err], opts.smoothed_csv))
     }
 
     /// A writer that writes no file: the CSV's lines (the same text as `solution.csv`) are
@@ -339,12 +339,17 @@ impl SolutionWriter {
     pub fn in_memory(columns: StateColumns) -> Self {
         let (sigma_order, _, _) = plan(&columns);
         let mut csv = Sink::table(CSV_FILE_NAME);
-        csv.buf.extend_from_slice(csv_header(&columns, &sigma_order).as_bytes());
-        Self::with_sinks(columns, [None, None, Some(csv), None])
+        csv.buf.extend_from_slice(csv_header(&columns, &sigma_order, false).as_bytes());
+        Self::with_sinks(columns, [None, None, Some(csv), None], false)
     }
 
-    /// The writer of `columns` into `[nav, std, csv, imu_err]`.
-    fn with_sinks(columns: StateColumns, [nav, std, csv, imu_err]: [Option<Sink>; 4]) -> Self {
+    /// The writer of `columns` into `[nav, std, csv, imu_err]`, the CSV with the smoothed
+    /// columns when `smoothed_csv`.
+    fn with_sinks(
+        columns: StateColumns,
+        [nav, std, csv, imu_err]: [Option<Sink>; 4],
+        smoothed_csv: bool,
+    ) -> Self {
         let (_, sigma_cols, extra_cols) = plan(&columns);
         let columns_extra_dim = columns.extra_dim();
         Self {
@@ -354,7 +359,7 @@ impl SolutionWriter {
             imu_err,
             total_dim: columns.total_dim(),
             extra_dim: columns.extra_dim(),
-            smoothed_csv: opts.smoothed_csv,
+            smoothed_csv,
             columns,
             sigma_specs: sigma_cols.iter().map(Columns::spec).collect(),
             extra_specs: extra_cols.iter().map(Columns::spec).collect(),
