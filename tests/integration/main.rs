@@ -15,6 +15,7 @@ mod divergence_exit;
 mod gnss_calibration;
 mod gnss_faults;
 mod icm20602_constraints;
+mod import_graph;
 mod imu_gaps;
 mod in_motion_alignment;
 mod job_array;

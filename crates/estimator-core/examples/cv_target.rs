@@ -18,8 +18,8 @@
 
 use estimator_core::observer::StepEnd;
 use estimator_core::{
-    chi2, BlockId, Discretisation, ErrorState, Filter, FilterObserver, FilterOptions, IntervalInput,
-    Linearization, Measurement, MeasurementError, ProcessError, ProcessModel, StateLayout, Transition,
+    chi2, BlockId, Discretisation, ErrorState, Filter, FilterObserver, FilterOptions, Linearization,
+    Measurement, MeasurementError, ProcessError, ProcessModel, StateLayout, TimeSpan, Transition,
 };
 use nalgebra::{DMatrix, Matrix2, Vector2, Vector4};
 
@@ -53,27 +53,6 @@ impl ErrorState for Target {
     }
 }
 
-/// A time tick t0 → t1.
-#[derive(Debug, Clone, Copy)]
-pub struct Tick {
-    /// Start (s).
-    pub t0_s: f64,
-    /// End (s).
-    pub t1_s: f64,
-}
-
-impl IntervalInput for Tick {
-    fn end_time(&self) -> f64 {
-        self.t1_s
-    }
-    fn start_time(&self) -> f64 {
-        self.t0_s
-    }
-    fn split_at(&self, t_s: f64) -> (Self, Self) {
-        (Tick { t0_s: self.t0_s, t1_s: t_s }, Tick { t0_s: t_s, t1_s: self.t1_s })
-    }
-}
-
 /// The per-axis Q_d of the continuous white-noise acceleration model over `dt` (Bar-Shalom
 /// eq. 6.2.2-12).
 pub fn cwna_q(dt: f64, q_tilde: f64) -> Matrix2<f64> {
@@ -88,9 +67,9 @@ pub struct ConstantVelocity {
 }
 
 impl ProcessModel<Target> for ConstantVelocity {
-    type Input = Tick;
-    fn propagate(&mut self, x: &mut Target, u: &Tick, out: &mut Transition) -> Result<(), ProcessError> {
-        let dt = u.t1_s - u.t0_s;
+    type Input = TimeSpan;
+    fn propagate(&mut self, x: &mut Target, u: &TimeSpan, out: &mut Transition) -> Result<(), ProcessError> {
+        let dt = u.dt_s();
         if dt.is_nan() || dt <= 0.0 {
             return Err(ProcessError::Input(format!("non-positive interval {dt} s")));
         }
@@ -265,7 +244,7 @@ pub fn run_once(seed: u64, discretisation: Discretisation) -> (Vec<f64>, usize) 
     }
     filter.add_observer(Box::new(observer));
     for k in 1..=STEPS {
-        if filter.step(&Tick { t0_s: (k - 1) as f64 * T_S, t1_s: k as f64 * T_S }).is_err() {
+        if filter.step(&TimeSpan::new((k - 1) as f64 * T_S, k as f64 * T_S)).is_err() {
             break;
         }
     }

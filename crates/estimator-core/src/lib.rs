@@ -5,7 +5,8 @@
 //! - [`StateLayout`]: named error-state blocks with their offsets, built at run time;
 //! - [`ErrorState`]: the nominal state and its retraction x ⊕ δx (the one convention of the
 //!   framework, see [`state`]);
-//! - [`ProcessModel`]: propagation of the nominal state, Φ and Q per interval;
+//! - [`ProcessModel`]: propagation of the nominal state, Φ and Q per interval; [`TimeSpan`],
+//!   the ready input of a model driven by time alone;
 //! - [`Measurement`]: a measurement plug-in (touched blocks, residual, sparse H, R, gating);
 //! - [`FilterObserver`]: read-only views of every propagation (Φ, Q, x⁻, P⁻), update (ν, S,
 //!   H, R, gate, δx, P⁺) and step, for smoothers, adaptive noise and tests ([`observer`]);
@@ -14,6 +15,8 @@
 //!   handles and a declared [`BlockProcess`];
 //! - [`Filter`]: the driver (interval splitting at measurement epochs, predict, update with a
 //!   Cholesky solve and the Joseph form, χ² gating, injection and reset, health checks);
+//! - [`Series`] and [`SeriesCursor`]: time-ordered data (in memory or streamed) and the cursor
+//!   that walks it in step with the filter ([`series`]);
 //! - [`testing`]: numerical Jacobian checks usable on any measurement.
 //!
 //! ```
@@ -38,9 +41,11 @@ pub mod measurement;
 pub mod observer;
 pub mod process;
 pub mod reacquire;
+pub mod series;
 mod sparse_predict;
 pub mod state;
 pub mod testing;
+pub mod time_span;
 
 pub use ekf::Covariance;
 pub use error::FilterError;
@@ -51,4 +56,6 @@ pub use layout::{Block, BlockId, LayoutError, StateLayout};
 pub use measurement::{Gate, Innovation, Linearization, Measurement, MeasurementError, UpdateOutcome};
 pub use observer::{FilterObserver, LayoutChange, LayoutChangeKind};
 pub use process::{BlockProcess, Discretisation, IntervalInput, ProcessError, ProcessModel, Transition};
+pub use series::{SampleStream, Series, SeriesCursor, SeriesError, Timed};
 pub use state::{BlockValue, ErrorState};
+pub use time_span::TimeSpan;

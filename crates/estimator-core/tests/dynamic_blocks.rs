@@ -97,24 +97,6 @@ impl ErrorState for Vectors {
     }
 }
 
-#[derive(Clone, Copy, Debug)]
-struct Tick {
-    t0: f64,
-    t1: f64,
-}
-
-impl IntervalInput for Tick {
-    fn end_time(&self) -> f64 {
-        self.t1
-    }
-    fn start_time(&self) -> f64 {
-        self.t0
-    }
-    fn split_at(&self, t: f64) -> (Self, Self) {
-        (Tick { t0: self.t0, t1: t }, Tick { t0: t, t1: self.t1 })
-    }
-}
-
 /// Acceleration noise density (m²/s³).
 const QA: f64 = 0.04;
 
@@ -132,9 +114,9 @@ struct Cv {
 }
 
 impl ProcessModel<Vectors> for Cv {
-    type Input = Tick;
-    fn propagate(&mut self, x: &mut Vectors, u: &Tick, out: &mut Transition) -> Result<(), ProcessError> {
-        let dt = u.t1 - u.t0;
+    type Input = TimeSpan;
+    fn propagate(&mut self, x: &mut Vectors, u: &TimeSpan, out: &mut Transition) -> Result<(), ProcessError> {
+        let dt = u.dt_s();
         let pv = x.blocks.iter_mut().find(|b| b.0 == self.pv).expect("pv");
         pv.1[0] += pv.1[1] * dt;
         // In place (no allocation per step, see `no_allocation_per_step`): the entries of cv(dt).
@@ -234,8 +216,8 @@ fn fixes() -> Vec<(f64, f64)> {
 
 const DT: f64 = 0.1;
 
-fn tick(k: u32) -> Tick {
-    Tick { t0: DT * f64::from(k - 1), t1: DT * f64::from(k) }
+fn tick(k: u32) -> TimeSpan {
+    TimeSpan::new(DT * f64::from(k - 1), DT * f64::from(k))
 }
 
 /// A block added mid-run and removed again (a random-walk block and a clone, the first removed

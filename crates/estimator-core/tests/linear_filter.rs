@@ -26,32 +26,14 @@ impl ErrorState for Cv {
     }
 }
 
-#[derive(Clone, Copy, Debug)]
-struct Tick {
-    t0: f64,
-    t1: f64,
-}
-
-impl IntervalInput for Tick {
-    fn end_time(&self) -> f64 {
-        self.t1
-    }
-    fn start_time(&self) -> f64 {
-        self.t0
-    }
-    fn split_at(&self, t: f64) -> (Self, Self) {
-        (Tick { t0: self.t0, t1: t }, Tick { t0: t, t1: self.t1 })
-    }
-}
-
 struct CvProcess {
     q: f64,
 }
 
 impl ProcessModel<Cv> for CvProcess {
-    type Input = Tick;
-    fn propagate(&mut self, x: &mut Cv, u: &Tick, out: &mut Transition) -> Result<(), ProcessError> {
-        let dt = u.t1 - u.t0;
+    type Input = TimeSpan;
+    fn propagate(&mut self, x: &mut Cv, u: &TimeSpan, out: &mut Transition) -> Result<(), ProcessError> {
+        let dt = u.dt_s();
         x.x[0] += x.x[1] * dt;
         out.phi = DMatrix::from_row_slice(2, 2, &[1.0, dt, 0.0, 1.0]);
         out.q = DMatrix::from_row_slice(2, 2, &[0.0, 0.0, 0.0, self.q * dt]);
@@ -133,7 +115,7 @@ fn matches_textbook_kalman_filter_with_split_intervals() {
         (0..10).map(|i| (0.35 + 0.65 * i as f64, 1.1 * (0.35 + 0.65 * i as f64))).collect();
     let mut f = make(data.clone(), Gate::None);
     for k in 1..=14 {
-        f.step(&Tick { t0: 0.5 * (k - 1) as f64, t1: 0.5 * k as f64 }).unwrap();
+        f.step(&TimeSpan::new(0.5 * (k - 1) as f64, 0.5 * k as f64)).unwrap();
     }
     // Textbook filter over the same event times.
     let mut times: Vec<f64> = (1..=14).map(|k| 0.5 * k as f64).collect();
@@ -174,7 +156,7 @@ fn gate_rejects_an_outlier_and_counts_it() {
     data[5].1 += 50.0;
     let mut f = make(data, Gate::ChiSquare { probability: 0.999, reacquire_after: 0 });
     for k in 1..=10 {
-        f.step(&Tick { t0: (k - 1) as f64, t1: k as f64 }).unwrap();
+        f.step(&TimeSpan::new((k - 1) as f64, k as f64)).unwrap();
     }
     let s = &f.stats()[0];
     assert_eq!((s.accepted, s.rejected), (9, 1));
@@ -192,7 +174,7 @@ fn gate_reacquires_when_the_rejected_data_agree_and_the_filter_drifted() {
     let end = data[19].1;
     let mut f = make(data, Gate::ChiSquare { probability: 0.999, reacquire_after: 3 });
     for k in 1..=20 {
-        f.step(&Tick { t0: (k - 1) as f64, t1: k as f64 }).unwrap();
+        f.step(&TimeSpan::new((k - 1) as f64, k as f64)).unwrap();
     }
     let s = &f.stats()[0];
     assert!(s.rejected >= 3 && s.reacquired >= 1, "{s:?}");
@@ -205,7 +187,7 @@ fn gate_reacquires_when_the_rejected_data_agree_and_the_filter_drifted() {
         (1..=20).map(|i| (i as f64, i as f64 + if i > 4 { 4.0 * (i - 4) as f64 } else { 0.0 })).collect();
     let mut f = make(data, Gate::ChiSquare { probability: 0.999, reacquire_after: 0 });
     for k in 1..=20 {
-        f.step(&Tick { t0: (k - 1) as f64, t1: k as f64 }).unwrap();
+        f.step(&TimeSpan::new((k - 1) as f64, k as f64)).unwrap();
     }
     assert!((f.state().x[0] - end).abs() > 50.0 && f.stats()[0].reacquired == 0);
 }
@@ -218,7 +200,7 @@ fn a_jumped_block_of_data_is_held_out() {
         (1..=30).map(|i| (i as f64, i as f64 + if i >= 5 { 50.0 } else { 0.0 })).collect();
     let mut f = make(data, Gate::ChiSquare { probability: 0.999, reacquire_after: 3 });
     for k in 1..=30 {
-        f.step(&Tick { t0: (k - 1) as f64, t1: k as f64 }).unwrap();
+        f.step(&TimeSpan::new((k - 1) as f64, k as f64)).unwrap();
     }
     let s = &f.stats()[0];
     assert_eq!((s.accepted, s.rejected, s.reacquired), (4, 26, 0), "{s:?}");
@@ -228,8 +210,8 @@ fn a_jumped_block_of_data_is_held_out() {
 #[test]
 fn time_going_backwards_is_an_error() {
     let mut f = make(vec![], Gate::None);
-    f.step(&Tick { t0: 0.0, t1: 1.0 }).unwrap();
-    let e = f.step(&Tick { t0: 1.0, t1: 0.5 }).unwrap_err();
+    f.step(&TimeSpan::new(0.0, 1.0)).unwrap();
+    let e = f.step(&TimeSpan::new(1.0, 0.5)).unwrap_err();
     assert!(matches!(e, FilterError::NonMonotonicTime { .. }));
 }
 
@@ -257,7 +239,7 @@ fn low_rate_covariance_propagation_stays_close_and_flushes_before_updates() {
         }))
         .unwrap();
         for k in 1..=200 {
-            f.step(&Tick { t0: 0.1 * (k - 1) as f64, t1: 0.1 * k as f64 }).unwrap();
+            f.step(&TimeSpan::new(0.1 * (k - 1) as f64, 0.1 * k as f64)).unwrap();
         }
         f.flush_covariance();
         (f.state().x, f.covariance().matrix().clone(), f.stats()[0].accepted)
@@ -338,7 +320,7 @@ fn a_measurement_may_change_its_gate_between_updates() {
     let inner = PosMeas { data, next: 0, staged: 0.0, blocks: vec![], gate: Gate::None };
     f.add_measurement(Box::new(Tightening { inner, updates: 0, s_seen: Vec::new() })).unwrap();
     for k in 1..=2 {
-        f.step(&Tick { t0: (k - 1) as f64, t1: k as f64 }).unwrap();
+        f.step(&TimeSpan::new((k - 1) as f64, k as f64)).unwrap();
     }
     let s = &f.stats()[0];
     assert_eq!((s.accepted, s.rejected), (1, 1), "{s:?}");

@@ -72,7 +72,7 @@ pub fn level(mean_f_b: &Vector3<f64>) -> (f64, f64) {
 /// use ins_models::alignment::gyrocompass;
 /// use nalgebra::Vector3;
 /// let lat = 45f64.to_radians();
-/// let we = 7.292115e-5;
+/// let we = ins_models::earth::WGS84_OMEGA_IE_RADPS;
 /// // Level, heading east (ψ = 90°): ω^b = C_n^b ω_ie^n = Ω (0, −cos L, −sin L).
 /// let w = Vector3::new(0.0, -we * lat.cos(), -we * lat.sin());
 /// let yaw = gyrocompass(&w, 0.0, 0.0, lat, 1e-6).unwrap();
@@ -477,7 +477,13 @@ mod tests {
                 })
                 .collect();
             // HG1700-class: gyro bias ≈ 1 deg/h, accelerometer bias ≈ 1 mg.
-            let a = coarse_align(&samples, lat, 1.0f64.to_radians() / 3600.0, 1e-3 * 9.80665).expect("align");
+            let a = coarse_align(
+                &samples,
+                lat,
+                1.0f64.to_radians() / 3600.0,
+                1e-3 * crate::units::STANDARD_GRAVITY_MPS2,
+            )
+            .expect("align");
             let yaw_deg = a.yaw_rad.expect("tactical gyro gyrocompasses").to_degrees();
             let d_yaw = wrap_pi((yaw_deg - ref_az).to_radians()).to_degrees();
             println!(

@@ -4,7 +4,7 @@
 //! References: NIMA TR8350.2 (WGS84 constants, Somigliana normal gravity); Groves (2013)
 //! §2.4 (radii, eq. 2.105–2.106), §2.4.7 (normal gravity with height); paper eq. (2), (19).
 
-use crate::types::Geodetic;
+use crate::types::{Geodetic, GnssFix};
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
 /// Semi-major axis a (m).
@@ -298,6 +298,19 @@ pub fn lat_lon_from_q_ne(q: &UnitQuaternion<f64>) -> (f64, f64) {
     // Second column is "east": [−sλ, cλ, 0].
     let lon = (-m[(0, 1)]).atan2(m[(1, 1)]);
     (lat, lon)
+}
+
+/// GNSS fixes differenced on the ellipsoid (kept here, beside [`ned_difference`]).
+impl GnssFix {
+    /// The mean antenna velocity from `earlier` to this fix, NED (m/s), and its 1σ per axis
+    /// √(σ_a² + σ_b²)/Δt from the two position σ (errors taken as independent). Δt = t − t_earlier
+    /// must be > 0; the caller bounds it.
+    pub fn velocity_since(&self, earlier: &GnssFix) -> (Vector3<f64>, Vector3<f64>) {
+        let dt = self.t_s - earlier.t_s;
+        let var = earlier.pos_std_m.component_mul(&earlier.pos_std_m)
+            + self.pos_std_m.component_mul(&self.pos_std_m);
+        (ned_difference(&earlier.pos, &self.pos) / dt, var.map(f64::sqrt) / dt)
+    }
 }
 
 #[cfg(test)]

@@ -12,14 +12,20 @@
 //! | `gyro_scale` | 3 | s_g ← s_g + δs_g |
 //! | `accel_scale` | 3 | s_a ← s_a + δs_a |
 //!
+//! Blocks added at run time ([`ErrorState::add_block`]): additive plug-in blocks and clones of
+//! additive blocks in [`InsState::extra`]; stochastic clones of the pose in
+//! [`InsState::clones`], which keep the retraction of the block they copy: a clone of `pos` a
+//! geodetic position with the NED retraction r ← r + D_R⁻¹ δr, a clone of `att` a quaternion
+//! with q ← q(φ) ⊗ q (and the same inverse retractions in [`ErrorState::difference`]).
+//!
 //! The IMU error blocks are optional (15 states without the scale factors, 9 with no IMU error
 //! block at all). The sensor model is ω̃ = (1 + s_g) ω + b_g (per axis), so the compensation is
 //! ω = (ω̃ − b_g)/(1 + s_g), the same for the accelerometers (SPEC §2 step 1).
 
 use crate::rotation::{quaternion_to_rotvec, rotvec_to_quaternion};
-use crate::types::{ImuIncrement, Pva};
+use crate::types::{Geodetic, ImuIncrement, Pva};
 use estimator_core::{BlockId, BlockValue, ErrorState, LayoutError, StateLayout};
-use nalgebra::Vector3;
+use nalgebra::{UnitQuaternion, Vector3};
 
 /// Which optional IMU error blocks the filter estimates.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -191,6 +197,59 @@ impl ExtraStates {
     }
 }
 
+/// A stochastic clone of a pose block: its handle, its name and its nominal value.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PoseClone<V> {
+    /// Layout handle.
+    pub id: BlockId,
+    /// Block name (for the finiteness check's error).
+    pub name: String,
+    /// Nominal value: a [`Geodetic`] position or the attitude q_b^n.
+    pub value: V,
+}
+
+/// Stochastic clones of the position and the attitude added at run time (OpenVINS-style
+/// clones for delayed measurements): each keeps the retraction of the block it copies.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct PoseClones {
+    /// Clones of `pos`: r ← r + D_R⁻¹ δr ([`crate::earth::offset_ned`]).
+    pub pos: Vec<PoseClone<Geodetic>>,
+    /// Clones of `att`: q_b^n ← q(φ) ⊗ q_b^n.
+    pub att: Vec<PoseClone<UnitQuaternion<f64>>>,
+}
+
+impl PoseClones {
+    /// The position held by the clone `id`, if it is a position clone.
+    pub fn pos(&self, id: BlockId) -> Option<&Geodetic> {
+        self.pos.iter().find(|c| c.id == id).map(|c| &c.value)
+    }
+
+    /// The attitude q_b^n held by the clone `id`, if it is an attitude clone.
+    pub fn att(&self, id: BlockId) -> Option<&UnitQuaternion<f64>> {
+        self.att.iter().find(|c| c.id == id).map(|c| &c.value)
+    }
+
+    /// True when there is no clone.
+    pub fn is_empty(&self) -> bool {
+        self.pos.is_empty() && self.att.is_empty()
+    }
+
+    /// The name of the first clone with a non-finite value, if any.
+    fn first_non_finite(&self) -> Option<&str> {
+        let pos = self.pos.iter().find(|c| !c.value.is_finite());
+        let att = self.att.iter().find(|c| !c.value.coords.iter().all(|v| v.is_finite()));
+        pos.map(|c| c.name.as_str()).or_else(|| att.map(|c| c.name.as_str()))
+    }
+
+    /// Removes the clone `id`; false when it is not a clone.
+    fn remove(&mut self, id: BlockId) -> bool {
+        let (np, na) = (self.pos.len(), self.att.len());
+        self.pos.retain(|c| c.id != id);
+        self.att.retain(|c| c.id != id);
+        self.pos.len() != np || self.att.len() != na
+    }
+}
+
 /// Auxiliary information of the current epoch that measurement plug-ins may use.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct NavAux {
@@ -226,6 +285,8 @@ pub struct InsState {
     pub aux: NavAux,
     /// Plug-in owned state blocks.
     pub extra: ExtraStates,
+    /// Clones of the position and the attitude added at run time.
+    pub clones: PoseClones,
 }
 
 impl InsState {
@@ -242,6 +303,7 @@ impl InsState {
             imu_raw: *first_raw,
             aux: NavAux::default(),
             extra: ExtraStates::default(),
+            clones: PoseClones::default(),
         }
     }
 
@@ -314,12 +376,19 @@ impl ErrorState for InsState {
                 *v += dx[o + k];
             }
         }
+        for c in &mut self.clones.pos {
+            c.value = crate::earth::offset_ned(&c.value, &v3(dx, layout.offset(c.id)));
+        }
+        for c in &mut self.clones.att {
+            c.value = rotvec_to_quaternion(&v3(dx, layout.offset(c.id))) * c.value;
+        }
     }
 
     /// x ⊖ y, the inverse of [`inject`](Self::inject): δr = `earth::ned_difference(y, x)` (the
     /// exact inverse of `earth::offset_ned`), δv = v_x − v_y, φ = log(q_x ⊗ q_y⁻¹) as a rotation
     /// vector (the inverse of q ← exp(φ) ⊗ q), the IMU errors and the plug-in blocks
-    /// subtracted. The IMU error blocks are those of `self`'s layout.
+    /// subtracted; the pose clones as the position and the attitude. The IMU error blocks and
+    /// the clones are those of `self`'s layout (`other` holds the same ones).
     fn difference(&self, layout: &StateLayout, other: &Self, out: &mut [f64]) {
         fn put(out: &mut [f64], o: usize, v: &Vector3<f64>) {
             out[o..o + 3].copy_from_slice(v.as_slice());
@@ -346,20 +415,42 @@ impl ErrorState for InsState {
                 out[o + c] = x - y;
             }
         }
+        for (ca, cb) in a.clones.pos.iter().zip(&b.clones.pos) {
+            put(out, layout.offset(ca.id), &crate::earth::ned_difference(&cb.value, &ca.value));
+        }
+        for (ca, cb) in a.clones.att.iter().zip(&b.clones.att) {
+            put(out, layout.offset(ca.id), &quaternion_to_rotvec(&(ca.value * cb.value.inverse())));
+        }
     }
 
     /// A block added at run time is an additive plug-in block (kept in [`InsState::extra`],
     /// with an empty `initial_std` and `RandomConstant` in its spec: its covariance and its
-    /// process are the filter's). A clone copies an additive block: velocity, an IMU error
-    /// block or a plug-in block; position and attitude, whose retractions are not additive,
-    /// are refused.
+    /// process are the filter's). A clone of an additive block (velocity, an IMU error block
+    /// or a plug-in block) is such a block; a clone of the position or the attitude (or of one
+    /// of their clones) is a pose clone ([`InsState::clones`]) with the same retraction.
     fn add_block(&mut self, layout: &StateLayout, id: BlockId, value: BlockValue<'_>) -> Result<(), String> {
         let name = layout.get(id).map_err(|e| e.to_string())?.name.clone();
+        if let BlockValue::CloneOf(src) = value {
+            let pos = if src == self.blocks.pos { Some(self.pva.pos) } else { self.clones.pos(src).copied() };
+            let att =
+                if src == self.blocks.att { Some(self.pva.q_bn) } else { self.clones.att(src).copied() };
+            if pos.is_some() || att.is_some() {
+                if layout.block(id).dim != 3 {
+                    return Err(format!("a pose clone has 3 components, not {}", layout.block(id).dim));
+                }
+                match (pos, att) {
+                    (Some(value), _) => self.clones.pos.push(PoseClone { id, name, value }),
+                    (None, Some(value)) => self.clones.att.push(PoseClone { id, name, value }),
+                    (None, None) => {}
+                }
+                return Ok(());
+            }
+        }
         let initial = match value {
             BlockValue::Values(v) => v.to_vec(),
             BlockValue::CloneOf(src) => self.additive_value(src).ok_or_else(|| {
                 let src_name = layout.get(src).map(|b| b.name.clone()).unwrap_or_else(|e| e.to_string());
-                format!("block '{src_name}' is not additive and cannot be cloned into the INS state")
+                format!("block '{src_name}' is not a block of the INS state that can be cloned")
             })?,
         };
         if initial.len() != layout.block(id).dim {
@@ -381,9 +472,12 @@ impl ErrorState for InsState {
     }
 
     fn remove_block(&mut self, layout: &StateLayout, id: BlockId) -> Result<(), String> {
+        if self.clones.remove(id) {
+            return Ok(());
+        }
         let i = self.extra.ids.iter().position(|b| *b == id).ok_or_else(|| {
             let name = layout.get(id).map(|b| b.name.clone()).unwrap_or_else(|e| e.to_string());
-            format!("'{name}' is not a plug-in block of the INS state")
+            format!("'{name}' is not a plug-in block or a clone of the INS state")
         })?;
         self.extra.specs.remove(i);
         self.extra.ids.remove(i);
@@ -412,7 +506,11 @@ impl ErrorState for InsState {
             }
         }
         let ins_finite = (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]) == 0.0;
-        if ins_finite && self.extra.values.iter().all(|values| values.iter().all(|v| v.is_finite())) {
+        let clones_finite = self.clones.is_empty() || self.clones.first_non_finite().is_none();
+        if ins_finite
+            && clones_finite
+            && self.extra.values.iter().all(|values| values.iter().all(|v| v.is_finite()))
+        {
             return Ok(());
         }
         let checks: [(&str, bool); 7] = [
@@ -431,6 +529,9 @@ impl ErrorState for InsState {
             if values.iter().any(|v| !v.is_finite()) {
                 return Err(spec.name.clone());
             }
+        }
+        if let Some(name) = self.clones.first_non_finite() {
+            return Err(name.to_string());
         }
         Ok(())
     }

@@ -3,6 +3,7 @@
 //! Units are SI inside: radians, metres, seconds, m/s. Angles in degrees only appear at the
 //! edges (readers, writers) and are converted there.
 
+use estimator_core::Timed;
 use nalgebra::{UnitQuaternion, Vector3};
 
 /// Geodetic position on the WGS84 ellipsoid.
@@ -118,15 +119,9 @@ pub struct GnssFix {
     pub quality: Option<u8>,
 }
 
-impl GnssFix {
-    /// The mean antenna velocity from `earlier` to this fix, NED (m/s), and its 1σ per axis
-    /// √(σ_a² + σ_b²)/Δt from the two position σ (errors taken as independent). Δt = t − t_earlier
-    /// must be > 0; the caller bounds it.
-    pub fn velocity_since(&self, earlier: &GnssFix) -> (Vector3<f64>, Vector3<f64>) {
-        let dt = self.t_s - earlier.t_s;
-        let var = earlier.pos_std_m.component_mul(&earlier.pos_std_m)
-            + self.pos_std_m.component_mul(&self.pos_std_m);
-        (crate::earth::ned_difference(&earlier.pos, &self.pos) / dt, var.map(f64::sqrt) / dt)
+impl Timed for GnssFix {
+    fn t_s(&self) -> f64 {
+        self.t_s
     }
 }
 
@@ -150,4 +145,10 @@ pub struct SpeedSample {
     pub t_s: f64,
     /// Forward speed (m/s).
     pub speed_mps: f64,
+}
+
+impl Timed for SpeedSample {
+    fn t_s(&self) -> f64 {
+        self.t_s
+    }
 }

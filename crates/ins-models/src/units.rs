@@ -1,5 +1,7 @@
 //! Units: factors from the units of configuration files and data sheets to SI (rad, s, m/s²),
-//! the one definition used by every crate (`x_deg * DEG` is radians, `x_rad / DEG` degrees).
+//! the one definition used by every crate (`x_deg * DEG` is radians, `x_rad / DEG` degrees),
+//! with the other shared constants of units (standard gravity, the GPS week). The WGS84 Earth
+//! constants (Earth rate, radii) are in [`crate::earth`].
 
 /// Degrees → radians (π/180).
 pub const DEG: f64 = std::f64::consts::PI / 180.0;
@@ -15,6 +17,11 @@ pub const DEG_PER_H: f64 = DEG / 3600.0;
 pub const MGAL: f64 = 1e-5;
 /// ppm → 1 (scale factors).
 pub const PPM: f64 = 1e-6;
+/// Standard gravity g₀ (m/s², CGPM 1901): the `g` unit of accelerometer data and the gravity
+/// assumed where no position is known.
+pub const STANDARD_GRAVITY_MPS2: f64 = 9.80665;
+/// Seconds in a GPS week (7 × 86 400 s): GPS week and second-of-week time stamps.
+pub const SECONDS_PER_WEEK: f64 = 604_800.0;
 
 #[cfg(test)]
 mod tests {

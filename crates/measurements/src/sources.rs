@@ -15,7 +15,7 @@
 //! A format registers itself with [`inventory::submit!`] of a [`SourceFormat`]; the built-in
 //! [`TIMED_SCALAR`] reads `t_s value` lines into a [`Series`] of [`TimedScalar`].
 
-use crate::{Series, Timed};
+use estimator_core::series::{Series, Timed};
 use estimator_core::MeasurementError;
 use std::any::Any;
 use std::collections::BTreeMap;

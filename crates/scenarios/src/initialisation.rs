@@ -11,7 +11,7 @@ use crate::evaluation::reference_at;
 use crate::load::LoadedScenario;
 use crate::readers::ImuReader;
 use crate::schema::{HeadingSource, InitialMode};
-use ins_models::units::DEG;
+use ins_models::units::{DEG, STANDARD_GRAVITY_MPS2};
 
 /// The mode an `initial:` block resolves to (defined beside the schema, used by the loader).
 pub use crate::schema::effective_mode;
@@ -310,7 +310,7 @@ pub fn initialise(
         imu,
         detector,
         read: 0,
-        g: given_pos.map(|p| gravity(p.lat_rad, p.h_m)).unwrap_or(9.80665),
+        g: given_pos.map(|p| gravity(p.lat_rad, p.h_m)).unwrap_or(STANDARD_GRAVITY_MPS2),
     };
     let imu_name = || l.resolve(&l.scenario.data.imu.path).display().to_string();
     let first = loop {

@@ -29,7 +29,7 @@ use crate::load::LoadedScenario;
 use crate::readers::{GnssReader, ImuReader, ImuSource};
 use crate::schema::InitialMode;
 use ins_models::earth::{geodetic_to_ecef, gravity, ned_difference, WGS84_OMEGA_IE_RADPS};
-use ins_models::units::DEG_PER_H;
+use ins_models::units::{DEG_PER_H, STANDARD_GRAVITY_MPS2};
 use ins_models::{Geodetic, GnssFix};
 use nalgebra::Vector3;
 use std::path::Path;
@@ -177,7 +177,7 @@ pub fn check_inputs(
     // Gravity where the drive starts.
     let given = sc.initial.position_lat_lon_deg_h_m.map(|p| Geodetic::from_deg(p[0], p[1], p[2]));
     let here = fix_at_start.map(|f| f.pos).or(given);
-    let g = here.map_or(9.80665, |p| gravity(p.lat_rad, p.h_m));
+    let g = here.map_or(STANDARD_GRAVITY_MPS2, |p| gravity(p.lat_rad, p.h_m));
 
     if let Some(q) = windows.iter().min_by(|a, b| a.f_var_sum.total_cmp(&b.f_var_sum)) {
         let norm = q.f_mean.norm();

@@ -11,8 +11,8 @@
 
 use estimator_core::observer::StepEnd;
 use estimator_core::{
-    chi2, BlockId, Discretisation, ErrorState, Filter, FilterObserver, FilterOptions, IntervalInput,
-    Linearization, Measurement, MeasurementError, ProcessError, ProcessModel, StateLayout, Transition,
+    chi2, BlockId, Discretisation, ErrorState, Filter, FilterObserver, FilterOptions, Linearization,
+    Measurement, MeasurementError, ProcessError, ProcessModel, StateLayout, TimeSpan, Transition,
 };
 use nalgebra::{DMatrix, DVector, Matrix2, Vector2};
 use smoother::{take_recorder, RtsRecorder, SmootherOptions};
@@ -40,21 +40,6 @@ impl ErrorState for Cv {
     }
 }
 
-#[derive(Debug, Clone, Copy)]
-struct Tick(f64, f64);
-
-impl IntervalInput for Tick {
-    fn end_time(&self) -> f64 {
-        self.1
-    }
-    fn start_time(&self) -> f64 {
-        self.0
-    }
-    fn split_at(&self, t: f64) -> (Self, Self) {
-        (Tick(self.0, t), Tick(t, self.1))
-    }
-}
-
 fn phi(dt: f64) -> Matrix2<f64> {
     Matrix2::new(1.0, dt, 0.0, 1.0)
 }
@@ -66,9 +51,9 @@ fn qd(dt: f64) -> Matrix2<f64> {
 struct Process;
 
 impl ProcessModel<Cv> for Process {
-    type Input = Tick;
-    fn propagate(&mut self, x: &mut Cv, u: &Tick, out: &mut Transition) -> Result<(), ProcessError> {
-        let dt = u.1 - u.0;
+    type Input = TimeSpan;
+    fn propagate(&mut self, x: &mut Cv, u: &TimeSpan, out: &mut Transition) -> Result<(), ProcessError> {
+        let dt = u.dt_s();
         x.0 = phi(dt) * x.0;
         out.phi.copy_from(&phi(dt));
         out.q.copy_from(&qd(dt));
@@ -202,7 +187,7 @@ fn run(d: &Drive, memory_bytes: usize, max_epoch_interval_s: f64) -> Smoothed {
     f.add_observer(Box::new(RtsRecorder::new(&layout, &x0, &p0, 0.0, opts)));
     f.add_observer(Box::new(Forward::default()));
     for k in 1..=TICKS {
-        f.step(&Tick((k - 1) as f64 * DT_S, k as f64 * DT_S)).unwrap();
+        f.step(&TimeSpan::new((k - 1) as f64 * DT_S, k as f64 * DT_S)).unwrap();
     }
     let forward = f.observer::<Forward>().unwrap().0.clone();
     let (rec, _) = take_recorder::<Cv>(f.take_observers());
@@ -417,7 +402,7 @@ fn two_updates_per_epoch_and_inflations_equal_the_textbook_rts() {
     f.add_measurement(Box::new(vel)).unwrap();
     f.add_observer(Box::new(RtsRecorder::new(&layout, &x0, &p0, 0.0, SmootherOptions::default())));
     for k in 1..=TICKS {
-        f.step(&Tick((k - 1) as f64 * DT_S, k as f64 * DT_S)).unwrap();
+        f.step(&TimeSpan::new((k - 1) as f64 * DT_S, k as f64 * DT_S)).unwrap();
         if INFLATE_AFTER.contains(&k) {
             f.inflate_diagonal(block, &INFLATION);
         }

@@ -77,8 +77,6 @@ use crate::process::ImuNoise;
 use crate::types::ImuIncrement;
 use nalgebra::Vector3;
 
-/// Earth rotation rate (rad/s, WGS84).
-const EARTH_RATE_RADPS: f64 = 7.292_115e-5;
 /// Number of quiet blocks kept.
 const QUIET_BLOCKS: usize = 4;
 /// Rise of the tail stretch λ per exceedance (`exit_scale::TailScale`): from 1 to 1.3 in about
@@ -377,7 +375,8 @@ impl SelfConfiguringDetector {
             sig_f_min: sf.min(),
             sig_w_max: sw.max(),
             sig_w_sum_sq: sw.norm_squared(),
-            gyro_offset_max_radps: EARTH_RATE_RADPS + 3.0 * self.noise.gyro_bias_std_radps.norm(),
+            gyro_offset_max_radps: crate::earth::WGS84_OMEGA_IE_RADPS
+                + 3.0 * self.noise.gyro_bias_std_radps.norm(),
             accel_allowance_mps2: 3.0
                 * (self.noise.accel_bias_std_mps2.norm() + g * self.noise.accel_scale_std.norm()),
             accel_bias_drift_mps2: self.noise.accel_bias_std_mps2.norm(),

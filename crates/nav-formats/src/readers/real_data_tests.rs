@@ -4,6 +4,7 @@
 
 use std::path::PathBuf;
 
+use ins_models::units::STANDARD_GRAVITY_MPS2;
 use nalgebra::Vector3;
 
 use super::*;
@@ -104,7 +105,7 @@ fn readers_real_rtklib_imu() {
     // Static start (about 36 s): f_body ≈ (0.000, 0.020, −1.013) g.
     let stat: Vec<_> = imu.iter().filter(|s| s.t_s < imu[0].t_s + 30.0).collect();
     let f = stat.iter().fold(Vector3::zeros(), |a, s| a + s.specific_force_mps2()) / stat.len() as f64;
-    let f_g = f / 9.80665;
+    let f_g = f / STANDARD_GRAVITY_MPS2;
     assert!(f_g.x.abs() < 0.01, "{f_g:?}");
     assert!((f_g.y - 0.020).abs() < 0.01, "{f_g:?}");
     assert!((f_g.z + 1.013).abs() < 0.01, "{f_g:?}");
@@ -279,7 +280,7 @@ fn readers_imu_kfgins_and_errors() {
     assert_eq!(v.len(), 2);
     // flu: z up → body down negated; 90 deg/s over 0.01 s about up = −π/2·0.01 about down.
     assert!((v[1].dtheta_rad.z + std::f64::consts::FRAC_PI_2 * 0.01).abs() < 1e-12);
-    assert!((v[1].dvel_mps.z + 9.80665 * 0.01).abs() < 1e-12);
+    assert!((v[1].dvel_mps.z + STANDARD_GRAVITY_MPS2 * 0.01).abs() < 1e-12);
 }
 
 #[test]

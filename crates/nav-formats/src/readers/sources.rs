@@ -69,8 +69,8 @@ impl GyroUnit {
     }
 }
 
-/// Standard gravity used by the `g` unit (m/s²).
-pub const STANDARD_GRAVITY_MPS2: f64 = 9.80665;
+/// Standard gravity used by the `g` unit (m/s²; the one definition: `ins_models::units`).
+pub use ins_models::units::STANDARD_GRAVITY_MPS2;
 
 /// Unit of the accelerometer columns of a generic IMU file.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

@@ -34,8 +34,8 @@ use serde::{Deserialize, Serialize};
 use super::error::ReadError;
 use super::text::LineReader;
 
-/// Seconds in a GPS week.
-pub const SECONDS_PER_WEEK: f64 = 604_800.0;
+/// Seconds in a GPS week (the one definition: `ins_models::units`).
+pub use ins_models::units::SECONDS_PER_WEEK;
 
 /// The GPS epoch, 1980-01-06T00:00:00 UTC, in POSIX seconds.
 pub const GPS_EPOCH_UNIX_S: i64 = 315_964_800;

@@ -18,7 +18,7 @@ use std::path::{Path, PathBuf};
 pub const EARLY_END_INTERVALS: f64 = 5.0;
 
 /// Seconds in a GPS week (the `.nav` layout prints seconds of week).
-const SECONDS_PER_WEEK: f64 = 604_800.0;
+use ins_models::units::SECONDS_PER_WEEK;
 
 /// Why a solution cannot be scored.
 #[derive(Debug, thiserror::Error)]

@@ -44,7 +44,7 @@ use nalgebra::{UnitQuaternion, Vector3};
 use serde::Serialize;
 
 /// Heading σ above which the heading is not trusted after a dropout (rad, 5°).
-pub const REANCHOR_YAW_STD_RAD: f64 = 5.0 * std::f64::consts::PI / 180.0;
+pub const REANCHOR_YAW_STD_RAD: f64 = 5.0 * ins_models::units::DEG;
 
 /// Velocity σ of a re-anchoring on a GNSS velocity that has none (m/s).
 pub const DEFAULT_VEL_STD_MPS: f64 = 0.3;

@@ -51,8 +51,7 @@ const BUFFER_BYTES: usize = 1 << 18;
 /// line makes the buffer grow).
 const LINE_SLACK: usize = 16 << 10;
 
-/// Seconds in a GPS week.
-const SECONDS_PER_WEEK: f64 = 604_800.0;
+use ins_models::units::SECONDS_PER_WEEK;
 
 /// Decimals of the time columns (µs: enough for 200 Hz epochs and GNSS splits).
 const TIME_DECIMALS: usize = 6;
@@ -654,7 +653,7 @@ mod tests {
                     _ => {}
                 }
                 extra_prev.clone_from(&extra);
-                let t_s = 604_800.0 * 2300.0 + 345_600.0 + 0.005 * i as f64;
+                let t_s = SECONDS_PER_WEEK * 2300.0 + 345_600.0 + 0.005 * i as f64;
                 let rec = SolutionRecord {
                     // A time left to the fallback (twice: it is not memoised).
                     t_s: if i == 8 || i == 9 { f64::NAN } else { t_s },

@@ -51,8 +51,7 @@ use imu_model::{ImuConfig, ImuErrorModel, ImuGrade};
 use trajectory::{Segment, TrajectoryConfig};
 use vibration::VibrationConfig;
 
-/// Seconds in a GPS week.
-const SECONDS_PER_WEEK: f64 = 604_800.0;
+use ins_models::units::SECONDS_PER_WEEK;
 
 /// An error of the simulator.
 #[derive(Debug, thiserror::Error)]

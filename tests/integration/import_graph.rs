@@ -1,11 +1,12 @@
-//! The modules of `scenarios` import each other without a circle.
+//! No import circle in the workspace: within every crate (`crates/*/src` and the root
+//! package's `src/`), the top-level modules import each other without a circle.
 //!
-//! A module is a top-level file or folder of `crates/scenarios/src` (`load.rs`,
-//! `initialisation.rs` with `initialisation/`, …). Module `a` imports `b` when `a`'s code outside
-//! its test modules names `crate::b` (in a `use` line or inline) or an item that `lib.rs`
-//! re-exports from `b` (`crate::load_scenario` is `load`). Test modules may use anything (a test
-//! of `streams` runs the whole pipeline); production code may not go round in a circle: shared
-//! types live below the modules that use them.
+//! A module is a top-level file or folder of a crate's `src` (`load.rs`, `initialisation.rs`
+//! with `initialisation/`, …). Module `a` imports `b` when `a`'s code outside its test modules
+//! names `crate::b` (in a `use` line or inline) or an item that `lib.rs` re-exports from `b`
+//! (`crate::load_scenario` is `load`). Test modules may use anything (a test of `streams` runs
+//! the whole pipeline); production code may not go round in a circle: shared types live below
+//! the modules that use them. The crates themselves cannot form a circle (cargo refuses one).
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -154,23 +155,41 @@ fn find_cycle(graph: &Graph) -> Option<Vec<String>> {
     graph.keys().find_map(|n| visit(n, graph, &mut state, &mut Vec::new()))
 }
 
+/// The source folders of the workspace: `src/` of the root package and `crates/*/src`.
+fn crate_sources(root: &Path) -> Vec<PathBuf> {
+    let mut dirs = vec![root.join("src")];
+    let crates = std::fs::read_dir(root.join("crates")).unwrap_or_else(|e| panic!("crates/: {e}"));
+    dirs.extend(crates.flatten().map(|e| e.path().join("src")).filter(|p| p.is_dir()));
+    dirs.sort();
+    dirs
+}
+
 #[test]
-fn scenarios_modules_import_no_circle() {
-    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
-    let graph = graph_of(&src);
-    // The pipeline's modules are all there, and the graph sees their real imports.
+fn no_crate_of_the_workspace_has_an_import_circle() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let dirs = crate_sources(root);
+    // Every crate is there, and the graph sees real imports.
+    for c in ["estimator-core", "ins-models", "measurements", "scenarios", "smoother", "study"] {
+        assert!(dirs.contains(&root.join("crates").join(c).join("src")), "crate {c} not found: {dirs:?}");
+    }
+    let scenarios = graph_of(&root.join("crates/scenarios/src"));
     for m in ["run", "initialisation", "load", "outages", "schema", "streams"] {
-        assert!(graph.contains_key(m), "module {m} not found in {}", src.display());
+        assert!(scenarios.contains_key(m), "module {m} not found in scenarios");
     }
-    assert!(graph["run"].contains("load") && graph["run"].contains("pipeline"), "{:?}", graph["run"]);
     assert!(
-        graph["pipeline"].contains("streams") && graph["pipeline"].contains("initialisation"),
+        scenarios["run"].contains("load") && scenarios["run"].contains("pipeline"),
         "{:?}",
-        graph["pipeline"]
+        scenarios["run"]
     );
-    if let Some(c) = find_cycle(&graph) {
-        panic!("import circle among the modules of scenarios: {}", c.join(" → "));
+    let core = graph_of(&root.join("crates/estimator-core/src"));
+    assert!(core["filter"].contains("layout"), "{:?}", core["filter"]);
+    let mut circles = Vec::new();
+    for src in &dirs {
+        if let Some(c) = find_cycle(&graph_of(src)) {
+            circles.push(format!("{}: {}", src.strip_prefix(root).unwrap_or(src).display(), c.join(" → ")));
+        }
     }
+    assert!(circles.is_empty(), "import circles:\n{}", circles.join("\n"));
 }
 
 #[test]
