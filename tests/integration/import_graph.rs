@@ -64,8 +64,8 @@ fn crate_refs(code: &str) -> BTreeSet<String> {
     let ident = |s: &str| s.chars().take_while(|c| c.is_alphanumeric() || *c == '_').collect::<String>();
     let mut refs = BTreeSet::new();
     for (k, _) in code.match_indices("crate::") {
-        if k > 0 && code[..k].ends_with(|c: char| c.is_alphanumeric() || c == '_') {
-            continue; // `scenarios_crate::`, not ours
+        if k > 0 && code[..k].ends_with(|c: char| c.is_alphanumeric() || c == '_' || c == '$') {
+            continue; // `scenarios_crate::`, not ours; `$crate::` resolves where a macro expands
         }
         let rest = &code[k + "crate::".len()..];
         if let Some(group) = rest.strip_prefix('{') {

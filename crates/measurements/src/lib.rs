@@ -37,6 +37,7 @@ pub mod nhc;
 pub mod odometer;
 pub mod registry;
 pub mod sources;
+pub mod synthetic;
 pub mod testing;
 pub mod zaru;
 pub mod zupt;

@@ -9,7 +9,7 @@
 //! them. (A crate that nothing references is not linked: a user binary names its plug-in crates
 //! with `use my_plugins as _;`.)
 
-use crate::testing::SyntheticCase;
+use crate::synthetic::SyntheticCase;
 use crate::SensorData;
 
 /// One registered measurement plug-in (created by [`register_measurement!`](crate::register_measurement)).
