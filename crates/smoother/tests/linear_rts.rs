@@ -496,7 +496,7 @@ fn resets_are_transitions_of_the_backward_pass() {
     f.add_measurement(Box::new(Fix::position(d.fixes.clone()))).unwrap();
     f.add_observer(Box::new(RtsRecorder::new(&layout, &x0, &p0, 0.0, SmootherOptions::default())));
     for k in 1..=TICKS {
-        f.step(&Tick((k - 1) as f64 * DT_S, k as f64 * DT_S)).unwrap();
+        f.step(&TimeSpan::new((k - 1) as f64 * DT_S, k as f64 * DT_S)).unwrap();
         if let Some(&(_, i, v)) = RESETS.iter().find(|r| r.0 == k) {
             f.state_mut().0[i] = d.truth[k][i] + 0.1;
             f.reset_components(&[(i, v)]);

@@ -124,7 +124,7 @@ pub fn build(
     };
     let imu_input = ImuInput::new(l.resolve(&sc.data.imu.path), tables.imu.as_ref());
     let imu_path = imu_input.path();
-    warnings.extend(crate::plausibility::check_inputs(l, &imu_input, gnss_file.as_ref(), gnss_last_t_s)?);
+    warnings.extend(super::plausibility::check_inputs(l, &imu_input, gnss_file.as_ref(), gnss_last_t_s)?);
     let mut imu = imu_input.open(&sc.data.imu)?;
 
     // The static detector (fed every IMU sample, from the first one) and its gate against the

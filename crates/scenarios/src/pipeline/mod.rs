@@ -29,6 +29,7 @@ pub mod gnss_alone;
 pub mod inputs;
 pub mod integrity;
 pub mod outage;
+pub mod plausibility;
 pub mod progress;
 pub mod smoothing;
 pub mod solution;

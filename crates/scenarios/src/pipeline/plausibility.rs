@@ -24,9 +24,9 @@
 //! - Every `lever_arm_m` of the measurements (KF-GINS: `antlever`): a warning beyond
 //!   [`LEVER_WARN_M`], an error beyond [`LEVER_ERROR_M`].
 
+use super::inputs::{GnssInput, ImuInput};
 use crate::error::ScenarioError;
 use crate::load::LoadedScenario;
-use crate::pipeline::inputs::{GnssInput, ImuInput};
 use crate::readers::{ImuReader, ImuSource};
 use crate::schema::InitialMode;
 use ins_models::earth::{geodetic_to_ecef, gravity, ned_difference, WGS84_OMEGA_IE_RADPS};
