@@ -286,10 +286,16 @@ impl InsProcess {
             f_b: *f_b,
             dt,
         };
-        match &self.q_scale {
-            None => write_blocks(o, &self.noise, &jac, out),
-            Some(_) => write_blocks(o, &self.scaled_noise(), &jac, out),
-        }
+        // One call site of `write_blocks` (it is inlined): the adapted noise only when asked.
+        let scaled;
+        let noise = match &self.q_scale {
+            None => &self.noise,
+            Some(_) => {
+                scaled = self.scaled_noise();
+                &scaled
+            }
+        };
+        write_blocks(o, noise, &jac, out);
         for &(o, dim, process) in &self.extra {
             process.write(&mut out.phi, &mut out.q, o..o + dim, dt);
         }
