@@ -344,7 +344,7 @@ impl<S: ErrorState + 'static, P: ProcessModel<S>> Filter<S, P> {
     /// variance set to `variance` (e.g. a position re-initialised from a GNSS fix after an input
     /// dropout). The pending accumulated propagation is applied first; a non-finite or negative
     /// variance leaves the component untouched. Observers see the reset
-    /// ([`FilterObserver::on_reset`](crate::FilterObserver::on_reset)).
+    /// ([`FilterObserver::on_reset`]).
     pub fn reset_components(&mut self, components: &[(usize, f64)]) {
         self.flush_covariance();
         let n = self.layout.dim();

@@ -102,7 +102,7 @@ pub const LOCK_STREAK: u32 = 3;
 pub const LOCK_GROWTH: f64 = 2.0;
 
 /// Consecutive gate rejections from which each further rejected innovation is shown to the
-/// adaptation censored at the gate's edge ([`Decorated::observe_censored`]): an isolated
+/// adaptation censored at the gate's edge (`Decorated::observe_censored`): an isolated
 /// rejection is taken for an outlier (5 % of isolated outliers give two in a row once in 400
 /// epochs), a run of them for an R that is too small.
 pub const CENSOR_STREAK: u32 = 2;

@@ -167,8 +167,8 @@ fn observers(ctx: &SmoothContext<'_>, sub: Option<&Path>) -> Result<EpochObserve
 }
 
 /// Takes the recorder out of `observers` (if there is one), runs the backward pass and drives
-/// the smoothed pass's epoch observers ([`observers`]) with the full-rate smoothed epochs;
-/// returns the smoothed summary, the other observers and the names of the files written.
+/// the smoothed pass's epoch observers (built like the forward ones) with the full-rate
+/// smoothed epochs; returns the smoothed summary, the other observers and the names of the files written.
 pub fn finish(
     observers: RunObservers,
     ctx: SmoothContext<'_>,
