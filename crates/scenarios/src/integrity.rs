@@ -334,17 +334,29 @@ impl IntegrityMonitor {
             if dt > 1.0 {
                 continue;
             }
-            let d = ned_difference(&pva.pos, &f.pos);
-            let d_n = d.x + pva.vel_n.x * dt;
-            let d_e = d.y + pva.vel_n.y * dt;
-            let dist = d_n.hypot(d_e);
-            let bound = DISAGREE_MIN_M.max(DISAGREE_SIGMAS * f.pos_std_m.x.hypot(f.pos_std_m.y));
-            let bad = dist.is_nan() || dist > bound;
-            self.disagreement.push(tf, 1, bad as u64, 0.0);
-            if dist.is_finite() {
-                self.d2_sum += dist * dist;
-                self.d_max = self.d_max.max(dist);
-            }
+            self.score_fix(&f, dt, pva);
+        }
+    }
+
+    /// The horizontal distance between the solution, carried back by `dt_s` along its velocity,
+    /// and a GNSS fix of `dt_s` before it; pushed to the disagreement channel.
+    ///
+    /// Not inlined on purpose: inlined into [`Self::observe`]'s loop, the compiler hoisted the
+    /// sine and cosine of the solution's latitude (the radii of `ned_difference`) out of it and
+    /// evaluated them at every IMU epoch instead of at the GNSS epochs only (≈ 110 instructions
+    /// per epoch).
+    #[inline(never)]
+    fn score_fix(&mut self, f: &GnssFix, dt_s: f64, pva: &Pva) {
+        let d = ned_difference(&pva.pos, &f.pos);
+        let d_n = d.x + pva.vel_n.x * dt_s;
+        let d_e = d.y + pva.vel_n.y * dt_s;
+        let dist = d_n.hypot(d_e);
+        let bound = DISAGREE_MIN_M.max(DISAGREE_SIGMAS * f.pos_std_m.x.hypot(f.pos_std_m.y));
+        let bad = dist.is_nan() || dist > bound;
+        self.disagreement.push(f.t_s, 1, bad as u64, 0.0);
+        if dist.is_finite() {
+            self.d2_sum += dist * dist;
+            self.d_max = self.d_max.max(dist);
         }
     }
 
