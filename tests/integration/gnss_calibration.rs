@@ -30,13 +30,19 @@ use navfuse::simulator::{simulate, InitialStdConfig, SimulationConfig};
 use std::collections::HashMap;
 
 /// Seconds at rest before the drive starts.
-const STATIC_S: f64 = 30.0;
+pub(crate) const STATIC_S: f64 = 30.0;
 /// The true lever arm of the simulated antenna (FRD, m).
-const LEVER_M: [f64; 3] = [1.0, 0.3, -1.2];
+pub(crate) const LEVER_M: [f64; 3] = [1.0, 0.3, -1.2];
 
 /// The drive with turns, hills and speed changes; GNSS at `rate_hz` with `std_m` white noise,
 /// tags late by `latency_s`.
-fn drive(grade: ImuGrade, seed: u64, rate_hz: f64, std_m: [f64; 3], latency_s: f64) -> SimulationConfig {
+pub(crate) fn drive(
+    grade: ImuGrade,
+    seed: u64,
+    rate_hz: f64,
+    std_m: [f64; 3],
+    latency_s: f64,
+) -> SimulationConfig {
     use Segment::*;
     SimulationConfig {
         name: Some(format!("gnss-calibration-{grade:?}-{seed}")),
@@ -77,7 +83,7 @@ fn drive(grade: ImuGrade, seed: u64, rate_hz: f64, std_m: [f64; 3], latency_s: f
             outliers: None,
             latency_s,
         }),
-        odometer: Some(OdometerConfig { rate_hz: 10.0, speed_std_mps: 0.05 }),
+        odometer: Some(OdometerConfig { rate_hz: 10.0, speed_std_mps: 0.05, latency_s: 0.0 }),
         vibration: None,
         baro: None,
         truth_rate_hz: 10.0,

@@ -290,6 +290,25 @@ fn kingston_constraints_with_auto_alignment() {
 /// removed from the speed file, `auto` gives 5.575 m. Attitude, window and heading source are
 /// the same in both modes (heading error +2.4° at the start, +0.66° at the start of the worst
 /// outage in both).
+///
+/// Stop 23, the speed-source latency state (`odometer: { estimate_time_offset: true }`) does
+/// not reach it either. The OBD-II tags are not off by a constant: a fit of the speed to the
+/// reference in 300 s windows gives −0.46, −0.48, −0.36, −0.32, −0.24, −0.24, −0.12, −0.10,
+/// −0.06, +0.04 s from 300 s on (the logger's clock drifting by ≈ 180 ppm), and the state
+/// finds that (random walk 0.002 s/√s: −0.457 ± 0.050 s at 300 s, −0.463 ± 0.033 s at
+/// 600 s, −0.255 ± 0.026 s at 1500 s, −0.003 ± 0.031 s at the end). With it the figures get
+/// worse: max 7.092 m, mean 3.186 m, RMSE 1.345 m (random constant: 7.085 m, 3.346 m,
+/// 1.377 m; its −0.194 ± 0.007 s at the end does not cover the drift). Shifting the speed tags
+/// by a constant instead, without the state, gives 5.787 m at +0.2 s (the best constant fit)
+/// and 6.986 m at +0.47 s (the local fit at the worst outage). Aligning the speed in time
+/// lowers other outages (the third: 2.87 → 1.40 m) but raises this one (5.69 → 7.08 m). In
+/// this outage the state does what it should: at the stop (152791–152794 s) the error is
+/// 2.4 m instead of 5.5 m (the along-track −5.4 m of the run without it, where its 5.69 m
+/// peak is). But 3 s later the car turns left by 73° at ≈ 20°/s from rest, and both runs
+/// take a 5–6 m error step there (the reference is self-consistent: its position steps match
+/// its velocities within 0.3 m); without the state that step partly cancels the along-track
+/// error of the stop, with it it adds (7.03 m at 152798 s). So the 5.687 m was helped by a
+/// cancellation, and it stays missed; the bundled scenario keeps the state off.
 #[test]
 #[ignore = "missed: 5.687 m measured (issue 13 asks ≤ 5.6 m)"]
 fn kingston_constraints_with_auto_alignment_largest_outage_drift() {

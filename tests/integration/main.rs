@@ -22,6 +22,7 @@ mod job_array;
 mod kfgins_compat;
 mod kingston_parity;
 mod observer_kingston;
+mod odometer_latency;
 mod output_safety;
 mod self_configuring_detector;
 mod smoothing;

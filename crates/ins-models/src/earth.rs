@@ -178,13 +178,34 @@ pub fn gravity(lat_rad: f64, h_m: f64) -> f64 {
 /// [`gravity`] from the latitude's sine and cosine (NIMA TR8350.2 eq. 4-1, 4-3).
 #[inline]
 pub fn gravity_trig(t: &LatTrig, h_m: f64) -> f64 {
+    let (g0, c) = somigliana_terms(t);
+    let a = WGS84_A_M;
+    g0 * (1.0 - 2.0 * c * h_m / a + 3.0 * h_m * h_m / (a * a))
+}
+
+/// γ₀ and the free-air coefficient 1 + f + m − 2f sin²φ of [`gravity`].
+#[inline]
+fn somigliana_terms(t: &LatTrig) -> (f64, f64) {
     let (s, c) = (t.sin, t.cos);
     let (s2, c2) = (s * s, c * c);
     let a = WGS84_A_M;
     let b = WGS84_B_M;
     let g0 = (a * WGS84_GAMMA_E_MPS2 * c2 + b * WGS84_GAMMA_P_MPS2 * s2) / (a * a * c2 + b * b * s2).sqrt();
     let m = WGS84_OMEGA_IE_RADPS * WGS84_OMEGA_IE_RADPS * a * a * b / WGS84_GM_M3PS2;
-    g0 * (1.0 - 2.0 * (1.0 + WGS84_F + m - 2.0 * WGS84_F * s2) * h_m / a + 3.0 * h_m * h_m / (a * a))
+    (g0, 1.0 + WGS84_F + m - 2.0 * WGS84_F * s2)
+}
+
+/// ∂γ/∂h of [`gravity`] (s⁻²): γ₀ [−2(1 + f + m − 2f sin²φ)/a + 6h/a²], ≈ −3.1·10⁻⁶ s⁻².
+///
+/// ```
+/// let (g, d) = (ins_models::earth::gravity, ins_models::earth::gravity_height_derivative);
+/// let numerical = (g(0.7, 101.0) - g(0.7, 99.0)) / 2.0;
+/// assert!((d(0.7, 100.0) - numerical).abs() < 1e-12);
+/// ```
+pub fn gravity_height_derivative(lat_rad: f64, h_m: f64) -> f64 {
+    let (g0, c) = somigliana_terms(&LatTrig::new(lat_rad));
+    let a = WGS84_A_M;
+    g0 * (-2.0 * c / a + 6.0 * h_m / (a * a))
 }
 
 /// Gravity vector in NED, g^n = [0, 0, γ]ᵀ (the deflection of the vertical is neglected).

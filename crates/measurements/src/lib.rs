@@ -28,6 +28,7 @@
 //! [`Zupt`], [`Zaru`], [`HeadingZaru`], [`HeightConstraint`] and the [`Odometer`].
 
 pub mod attach;
+mod body_acceleration;
 mod data;
 pub mod decorators;
 pub mod gnss_position;

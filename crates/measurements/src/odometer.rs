@@ -18,6 +18,28 @@
 //! H = (1 + k) · row x of [∂v^v/∂δv, ∂v^v/∂φ, ∂v^v/∂δb_g, ∂v^v/∂δs_g] (the NHC partials, see
 //! `crate::nhc`) and ∂h/∂δk = v^v_x.
 //!
+//! # Time offset (latency) state (optional)
+//!
+//! `estimate_time_offset: true` adds the block `odo_time_offset` (dim 1, 1σ
+//! `time_offset_std_s`; a random constant, or a random walk of density
+//! `time_offset_random_walk_s_per_sqrt_s` when that is > 0), the analogue of the GNSS
+//! `gnss_time_offset` (`crate::gnss_position`). Same sign convention: the speed tagged t was
+//! measured at t − τ (τ > 0: the tags are late, the speed lags; τ < 0: it leads; the
+//! simulator's `odometer.latency_s` is this τ). To first order in τ,
+//!
+//! > z(t) = v^v_x(t − τ) ≈ v^v_x(t) − τ a^v_x(t),  h(x, τ) = (1 + k)(v^v_x − τ a^v_x),
+//!
+//! with a^v = C_b^v a^b and a^b = d(C_n^b v^n)/dt from the compensated specific force, gravity
+//! and the nominal state (`crate::body_acceleration`, from the mechanization's velocity
+//! equation, SPEC §2); the lever-arm term d(ω_nb × l)/dt = ω̇_nb × l is neglected (it needs a
+//! differentiated gyro; 0.05 m/s at τ = 0.5 s, l = 1 m, ω̇ = 0.1 rad/s²). Then
+//! ∂h/∂τ = −(1 + k) a^v_x, ∂h/∂δk = v^v_x − τ a^v_x, and every other block gets
+//! (1 + k)(∂v^v_x − τ ∂a^v_x), the acceleration's partials adding the accelerometer bias and
+//! scale blocks and the position (gravity's height dependence; `crate::body_acceleration`). The offset is observable only while the
+//! speed changes (H_τ = 0 at a constant speed), so its σ stays at the prior on a steady drive.
+//! The first-order model holds while |τ| is small against the time scale of the speed changes
+//! (≈ 1 s for a car): keep |τ| ≲ 0.5 s.
+//!
 //! # Data
 //!
 //! The speeds (`SensorData.speed`) are time-stamped; [`next_time`](Measurement::next_time)
@@ -26,7 +48,8 @@
 //! takes the sign of the predicted forward speed when the vehicle is clearly reversing
 //! (predicted v^v_x < −`min_speed_mps`); otherwise it counts as forward.
 
-use crate::nhc::{mount_dcm, validate_non_negative, GyroBlocks, VehicleVelocity};
+use crate::body_acceleration::BodyAcceleration;
+use crate::nhc::{mount_dcm, put_row, validate_non_negative, GyroBlocks, VehicleVelocity};
 use crate::{gate_from, validate_gate, validate_positive, validate_vec3, SensorData, SeriesCursor};
 use estimator_core::{BlockId, Gate, Linearization, Measurement, MeasurementError, StateLayout};
 use ins_models::state::{names, ExtraBlockSpec, ExtraProcess, InsState};
@@ -36,6 +59,13 @@ use serde::{Deserialize, Serialize};
 
 /// Name of the odometer scale-factor block.
 pub const ODO_SCALE: &str = "odo_scale";
+
+/// Name of the odometer time-offset block (`estimate_time_offset`).
+pub const TIME_OFFSET_BLOCK: &str = "odo_time_offset";
+
+fn default_offset_std() -> f64 {
+    0.5
+}
 
 fn default_std() -> f64 {
     0.1
@@ -86,6 +116,15 @@ pub struct Odometer {
     /// Random-walk density of the scale-factor error (1/√s).
     #[serde(default = "default_scale_rw")]
     pub scale_random_walk_per_sqrt_s: f64,
+    /// Estimate the offset of the speed time tags in the block `odo_time_offset` (module docs).
+    #[serde(default)]
+    pub estimate_time_offset: bool,
+    /// Initial 1σ of the time offset (s).
+    #[serde(default = "default_offset_std")]
+    pub time_offset_std_s: f64,
+    /// Random-walk density of the time offset (s/√s); 0 (the default): a random constant.
+    #[serde(default)]
+    pub time_offset_random_walk_s_per_sqrt_s: f64,
     /// χ² gate probability; no gating when absent.
     #[serde(default)]
     pub gate_probability: Option<f64>,
@@ -105,6 +144,18 @@ struct Runtime {
     blocks: Vec<BlockId>,
     gyro: GyroBlocks,
     scale: Option<BlockId>,
+    /// The time-offset block with the accelerometer error blocks its H needs.
+    offset: Option<OffsetBlocks>,
+}
+
+/// The blocks of the time-offset state's columns: accelerometer bias and scale (when the
+/// layout has them), the position (gravity's height dependence) and the offset itself, in that
+/// order after the others.
+#[derive(Debug, Clone, Copy)]
+struct OffsetBlocks {
+    id: BlockId,
+    accel_bias: bool,
+    accel_scale: bool,
 }
 
 impl Default for Odometer {
@@ -117,6 +168,9 @@ impl Default for Odometer {
             estimate_scale: false,
             scale_std: default_scale_std(),
             scale_random_walk_per_sqrt_s: default_scale_rw(),
+            estimate_time_offset: false,
+            time_offset_std_s: default_offset_std(),
+            time_offset_random_walk_s_per_sqrt_s: 0.0,
             gate_probability: None,
             gate_reacquire_after: None,
             rt: Runtime::default(),
@@ -131,6 +185,12 @@ impl Odometer {
         Self { lever_arm_m, mount_rpy_deg, estimate_scale, ..Self::default() }
     }
 
+    /// The same with the time-offset state switched on or off.
+    pub fn with_time_offset(mut self, estimate: bool) -> Self {
+        self.estimate_time_offset = estimate;
+        self
+    }
+
     /// Stages a signed forward speed directly (tests, interactive use).
     pub fn stage(&mut self, speed_mps: f64) {
         self.rt.staged = Some(speed_mps);
@@ -143,12 +203,16 @@ impl Odometer {
     fn scale(&self, x: &InsState) -> Result<f64, MeasurementError> {
         match self.rt.scale {
             None => Ok(0.0),
-            Some(id) => x
-                .extra
-                .value(id)
-                .and_then(|v| v.first().copied())
-                .ok_or_else(|| MeasurementError::Data(format!("the state has no '{ODO_SCALE}' value"))),
+            Some(id) => Self::scalar(x, id, ODO_SCALE),
         }
+    }
+
+    /// The nominal value of a one-dimensional extra block.
+    fn scalar(x: &InsState, id: BlockId, name: &str) -> Result<f64, MeasurementError> {
+        x.extra
+            .value(id)
+            .and_then(|v| v.first().copied())
+            .ok_or_else(|| MeasurementError::Data(format!("the state has no '{name}' value")))
     }
 }
 
@@ -164,14 +228,27 @@ impl Measurement<InsState> for Odometer {
     fn bind(&mut self, layout: &StateLayout) -> Result<(), MeasurementError> {
         let mut blocks = vec![layout.require(names::VEL)?, layout.require(names::ATT)?];
         self.rt.gyro = GyroBlocks::bind(layout, &mut blocks);
+        let scalar = |name: &str| {
+            let id = layout.require(name)?;
+            if layout.block(id).dim != 1 {
+                return Err(MeasurementError::Config(format!("block '{name}' must have dimension 1")));
+            }
+            Ok(id)
+        };
         self.rt.scale = None;
         if self.estimate_scale {
-            let id = layout.require(ODO_SCALE)?;
-            if layout.block(id).dim != 1 {
-                return Err(MeasurementError::Config(format!("block '{ODO_SCALE}' must have dimension 1")));
-            }
+            let id = scalar(ODO_SCALE)?;
             blocks.push(id);
             self.rt.scale = Some(id);
+        }
+        self.rt.offset = None;
+        if self.estimate_time_offset {
+            let mut push = |name: &str| layout.find(name).map(|b| blocks.push(b)).is_some();
+            let (accel_bias, accel_scale) = (push(names::ACCEL_BIAS), push(names::ACCEL_SCALE));
+            blocks.push(layout.require(names::POS)?);
+            let id = scalar(TIME_OFFSET_BLOCK)?;
+            blocks.push(id);
+            self.rt.offset = Some(OffsetBlocks { id, accel_bias, accel_scale });
         }
         self.rt.blocks = blocks;
         Ok(())
@@ -208,11 +285,44 @@ impl Measurement<InsState> for Odometer {
         let z = self.rt.staged.ok_or_else(|| MeasurementError::Data("no speed staged".into()))?;
         let k = self.scale(x)?;
         let vv = self.vehicle_velocity(x);
-        lin.residual[0] = z - (1.0 + k) * vv.v.x;
-        vv.write_row(&self.rt.gyro, 0, 1.0 + k, &mut lin.h, 0);
-        if self.rt.scale.is_some() {
-            lin.h[(0, 6 + self.rt.gyro.cols())] = vv.v.x;
+        let Some(off) = self.rt.offset else {
+            lin.residual[0] = z - (1.0 + k) * vv.v.x;
+            vv.write_row(&self.rt.gyro, 0, 1.0 + k, &mut lin.h, 0);
+            if self.rt.scale.is_some() {
+                lin.h[(0, 6 + self.rt.gyro.cols())] = vv.v.x;
+            }
+            lin.set_r_diagonal(&[self.std_mps]);
+            return Ok(());
+        };
+        // h = (1 + k)(v^v_x − τ a^v_x) (module docs).
+        let tau = Self::scalar(x, off.id, TIME_OFFSET_BLOCK)?;
+        let acc = BodyAcceleration::at(x, &mount_dcm(&self.mount_rpy_deg));
+        let speed = vv.v.x - tau * acc.a.x;
+        lin.residual[0] = z - (1.0 + k) * speed;
+        let s = 1.0 + k;
+        put_row(&mut lin.h, 0, 0, &((vv.d_vel.row(0) - acc.d_vel.row(0) * tau) * s));
+        put_row(&mut lin.h, 0, 3, &((vv.d_att.row(0) - acc.d_att.row(0) * tau) * s));
+        let mut col = 6;
+        for (on, d_v, d_a) in
+            [(self.rt.gyro.bias, &vv.d_bg, &acc.d_bg), (self.rt.gyro.scale, &vv.d_sg, &acc.d_sg)]
+        {
+            if on {
+                put_row(&mut lin.h, 0, col, &((d_v.row(0) - d_a.row(0) * tau) * s));
+                col += 3;
+            }
         }
+        if self.rt.scale.is_some() {
+            lin.h[(0, col)] = speed;
+            col += 1;
+        }
+        for (on, d_a) in [(off.accel_bias, &acc.d_ba), (off.accel_scale, &acc.d_sa)] {
+            if on {
+                put_row(&mut lin.h, 0, col, &(d_a.row(0) * (-tau * s)));
+                col += 3;
+            }
+        }
+        put_row(&mut lin.h, 0, col, &(acc.d_pos.row(0) * (-tau * s)));
+        lin.h[(0, col + 3)] = -s * acc.a.x;
         lin.set_r_diagonal(&[self.std_mps]);
         Ok(())
     }
@@ -220,7 +330,7 @@ impl Measurement<InsState> for Odometer {
 
 crate::register_measurement! {
     name: "odometer",
-    example: "odometer: { std_mps: 0.1, estimate_scale: true }",
+    example: "odometer: { std_mps: 0.1, estimate_scale: true, estimate_time_offset: true, time_offset_std_s: 0.3 }",
     impl InsMeasurement for Odometer {
         fn validate(&self) -> Result<(), String> {
             validate_positive("std_mps", self.std_mps)?;
@@ -229,6 +339,11 @@ crate::register_measurement! {
             validate_vec3("mount_rpy_deg", &self.mount_rpy_deg)?;
             validate_positive("scale_std", self.scale_std)?;
             validate_non_negative("scale_random_walk_per_sqrt_s", self.scale_random_walk_per_sqrt_s)?;
+            validate_positive("time_offset_std_s", self.time_offset_std_s)?;
+            validate_non_negative(
+                "time_offset_random_walk_s_per_sqrt_s",
+                self.time_offset_random_walk_s_per_sqrt_s,
+            )?;
             validate_gate("gate_probability", self.gate_probability)
         }
 
@@ -244,15 +359,29 @@ crate::register_measurement! {
         }
 
         fn extra_blocks(&self) -> Vec<ExtraBlockSpec> {
-            if !self.estimate_scale {
-                return Vec::new();
+            let mut specs = Vec::new();
+            if self.estimate_scale {
+                specs.push(ExtraBlockSpec {
+                    name: ODO_SCALE.to_string(),
+                    initial: vec![0.0],
+                    initial_std: vec![self.scale_std],
+                    process: ExtraProcess::RandomWalk { density_per_sqrt_s: self.scale_random_walk_per_sqrt_s },
+                });
             }
-            vec![ExtraBlockSpec {
-                name: ODO_SCALE.to_string(),
-                initial: vec![0.0],
-                initial_std: vec![self.scale_std],
-                process: ExtraProcess::RandomWalk { density_per_sqrt_s: self.scale_random_walk_per_sqrt_s },
-            }]
+            if self.estimate_time_offset {
+                let rw = self.time_offset_random_walk_s_per_sqrt_s;
+                specs.push(ExtraBlockSpec {
+                    name: TIME_OFFSET_BLOCK.to_string(),
+                    initial: vec![0.0],
+                    initial_std: vec![self.time_offset_std_s],
+                    process: if rw > 0.0 {
+                        ExtraProcess::RandomWalk { density_per_sqrt_s: rw }
+                    } else {
+                        ExtraProcess::RandomConstant
+                    },
+                });
+            }
+            specs
         }
     }
 }
@@ -282,6 +411,58 @@ mod tests {
         assert!((lin.residual[0] - expected).abs() < 1e-4, "{} vs {expected}", lin.residual[0]);
         assert!((lin.h[(0, 12)] - 9.9).abs() < 1e-4, "∂h/∂k = v_x");
         assert!((lin.r[(0, 0)] - 0.01).abs() < 1e-15);
+    }
+
+    #[test]
+    fn time_offset_predicts_the_speed_tau_earlier() {
+        // Level, north at 10 m/s, accelerating at 1.2 m/s² forward; speed tags early by 0.5 s
+        // (τ = −0.5): the sample tagged t reads v(t + 0.5) = 10.6 m/s, h = 10 − τ·1.2.
+        let (mut layout, mut x) = level_state(Vector3::new(10.0, 0.0, 0.0), 0.0, Vector3::zeros());
+        let g = ins_models::earth::gravity(x.pva.pos.lat_rad, x.pva.pos.h_m);
+        x.imu_raw.dvel_mps = Vector3::new(1.2, 0.0, -g) * x.imu_raw.dt_s;
+        let m0 = Odometer::default().with_time_offset(true);
+        x.extra = ExtraStates::add_to(&mut layout, m0.extra_blocks()).unwrap();
+        x.extra.values[0][0] = -0.5;
+        let mut m = m0;
+        m.bind(&layout).unwrap();
+        m.stage(10.6);
+        let n = layout.dim();
+        let mut lin = Linearization::new(1, n);
+        m.linearize(&x, &mut lin).unwrap();
+        // Coriolis and transport rate: ≈ 10⁻³ m/s² at 10 m/s.
+        assert!(lin.residual[0].abs() < 2e-3, "{}", lin.residual[0]);
+        let cols: usize = m.blocks().iter().map(|b| layout.block(*b).dim).sum();
+        assert!((lin.h[(0, cols - 1)] + 1.2).abs() < 2e-3, "∂h/∂τ = −a_x: {}", lin.h[(0, cols - 1)]);
+        // The offset alone changes nothing at a constant speed.
+        x.imu_raw.dvel_mps = Vector3::new(0.0, 0.0, -g) * x.imu_raw.dt_s;
+        m.stage(10.0);
+        m.linearize(&x, &mut lin).unwrap();
+        assert!(lin.residual[0].abs() < 2e-3 && lin.h[(0, cols - 1)].abs() < 2e-3);
+    }
+
+    #[test]
+    fn time_offset_block_is_a_random_constant_or_a_random_walk() {
+        let m: Odometer = yaml_serde::from_str("estimate_time_offset: true").unwrap();
+        let spec = &m.extra_blocks()[0];
+        assert_eq!((spec.name.as_str(), spec.initial_std.as_slice()), (TIME_OFFSET_BLOCK, &[0.5][..]));
+        assert_eq!(spec.process, ExtraProcess::RandomConstant);
+        let m: Odometer = yaml_serde::from_str(
+            "estimate_scale: true\nestimate_time_offset: true\ntime_offset_std_s: 0.2\n\
+             time_offset_random_walk_s_per_sqrt_s: 0.002",
+        )
+        .unwrap();
+        let specs = m.extra_blocks();
+        assert_eq!(specs.iter().map(|s| s.name.as_str()).collect::<Vec<_>>(), [ODO_SCALE, TIME_OFFSET_BLOCK]);
+        assert_eq!(specs[1].initial_std, [0.2]);
+        assert_eq!(specs[1].process, ExtraProcess::RandomWalk { density_per_sqrt_s: 0.002 });
+        for bad in ["time_offset_std_s: 0.0", "time_offset_random_walk_s_per_sqrt_s: -1.0"] {
+            let m: Odometer = yaml_serde::from_str(bad).unwrap();
+            let key = bad.split(':').next().unwrap_or_default();
+            assert!(m.validate().unwrap_err().contains(key), "{bad}");
+        }
+        let (layout, _) = level_state(Vector3::zeros(), 0.0, Vector3::zeros());
+        let mut m = Odometer::default().with_time_offset(true);
+        assert!(m.bind(&layout).is_err(), "no odo_time_offset block in the layout");
     }
 
     #[test]

@@ -219,6 +219,27 @@ proptest! {
         m.stage(speed);
         check_measurement_jacobian(&m, &layout, &x, &check()).map_err(TestCaseError::fail)?;
     }
+
+    /// The odometer's time-offset state (`odo_time_offset`, with or without `odo_scale`), at
+    /// offsets of ±0.5 s: its H reaches the accelerometer blocks through the acceleration.
+    #[test]
+    fn odometer_time_offset_jacobian((layout, x) in state(), has_scale in any::<bool>(), tau in -0.5..0.5f64,
+                                     k in -0.05..0.05f64, lever in v3(), mount in v3(), speed in -30.0..30.0f64) {
+        let (mut layout, mut x) = (layout, x);
+        let mut m = Odometer::new((lever * 2.0).into(), mount_deg(mount), has_scale).with_time_offset(true);
+        x.extra = ins_models::state::ExtraStates::add_to(&mut layout, m.extra_blocks()).unwrap();
+        let n = x.extra.values.len();
+        if has_scale {
+            x.extra.values[0][0] = k;
+        }
+        x.extra.values[n - 1][0] = tau;
+        m.bind(&layout).unwrap();
+        let accel = usize::from(layout.find("accel_bias").is_some()) + usize::from(layout.find("accel_scale").is_some());
+        let gyro = usize::from(layout.find("gyro_bias").is_some()) + usize::from(layout.find("gyro_scale").is_some());
+        prop_assert_eq!(m.blocks().len(), 4 + gyro + accel + usize::from(has_scale));
+        m.stage(speed);
+        check_measurement_jacobian(&m, &layout, &x, &check()).map_err(TestCaseError::fail)?;
+    }
 }
 
 /// The check is not vacuous: a GNSS position model whose attitude Jacobian has the wrong sign

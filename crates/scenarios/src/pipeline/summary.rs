@@ -189,6 +189,7 @@ pub fn state_columns(layout: &StateLayout) -> StateColumns {
                     names::GYRO_SCALE | names::ACCEL_SCALE => OutputUnit::UnitlessAsPpm,
                     measurements::nhc::MOUNT_BLOCK => OutputUnit::RadianAsDeg,
                     measurements::gnss_position::TIME_OFFSET_BLOCK => OutputUnit::Second,
+                    measurements::odometer::TIME_OFFSET_BLOCK => OutputUnit::Second,
                     measurements::gnss_position::LEVER_ARM_BLOCK => OutputUnit::Metre,
                     _ => OutputUnit::Unitless,
                 };

@@ -6,7 +6,8 @@
 //! error of `outliers.magnitude_m` in a uniformly random 3-D direction is added. The file
 //! reports the configured σ (what a receiver would claim; outliers are not flagged).
 //!
-//! Odometer: the speed along the body's forward axis plus white noise, at its own rate.
+//! Odometer: the speed along the body's forward axis at t − `latency_s` plus white noise, at its
+//! own rate.
 
 use ins_models::earth::{c_ne, ecef_to_geodetic, geodetic_to_ecef, offset_ned};
 use ins_models::types::{Geodetic, Pva};
@@ -111,6 +112,11 @@ pub struct OdometerConfig {
     pub rate_hz: f64,
     /// White noise std of the speed (m/s).
     pub speed_std_mps: f64,
+    /// Latency of the time tags (s): the speed tagged t is the vehicle's at t − latency_s
+    /// (> 0: late, the speed lags; < 0: early, it leads; the odometer's `odo_time_offset`
+    /// estimates this). Default 0.
+    #[serde(default)]
+    pub latency_s: f64,
 }
 
 impl OdometerConfig {
@@ -126,6 +132,12 @@ impl OdometerConfig {
             return Err(SimError::Invalid {
                 key: "odometer.speed_std_mps".into(),
                 message: format!("must be ≥ 0 (got {})", self.speed_std_mps),
+            });
+        }
+        if !(self.latency_s.is_finite() && self.latency_s.abs() <= 1.0) {
+            return Err(SimError::Invalid {
+                key: "odometer.latency_s".into(),
+                message: format!("must be within ±1 s (got {})", self.latency_s),
             });
         }
         Ok(())

@@ -341,7 +341,7 @@ impl SimulationConfig {
                 outliers: None::<OutlierConfig>,
                 latency_s: 0.0,
             }),
-            odometer: Some(OdometerConfig { rate_hz: 10.0, speed_std_mps: 0.05 }),
+            odometer: Some(OdometerConfig { rate_hz: 10.0, speed_std_mps: 0.05, latency_s: 0.0 }),
             vibration: None,
             baro: None,
             truth_rate_hz: 10.0,
@@ -523,7 +523,7 @@ pub fn simulate(cfg: &SimulationConfig, out_dir: &Path) -> Result<SimulationOutp
             let n = (duration * o.rate_hz + 1e-6).floor() as u64;
             for j in 1..=n {
                 let t = j as f64 / o.rate_hz;
-                let v = traj.forward_speed_mps(t) + o.speed_std_mps * rng.normal();
+                let v = traj.forward_speed_mps((t - o.latency_s).max(0.0)) + o.speed_std_mps * rng.normal();
                 writer::write_odo(&mut w, t0 + t, v)?;
                 odometer_samples += 1;
             }
