@@ -58,8 +58,11 @@ fn adaptive_r_recovers_a_10x_overstated_gnss_std() {
     let (rmse_true, in3_true) = score(&truth);
     let overstated = run(&sim, &format!("{GATE}, std_scale: 10 }}"), &dir.path().join("x10"));
     let (rmse_plain, _) = score(&overstated);
-    for method in ["sage_husa", "vb", "iae"] {
-        let out = dir.path().join(method);
+    for (k, method) in ["sage_husa", "vb", "iae", "sage_husa, sample: residual", "iae, sample: residual"]
+        .into_iter()
+        .enumerate()
+    {
+        let out = dir.path().join(format!("v{k}"));
         let s = run(&sim, &format!("{GATE}, std_scale: 10 }}\n    adaptive: {{ method: {method} }}"), &out);
         let (rmse, in3) = score(&s);
         eprintln!(
@@ -284,23 +287,66 @@ fn sage_husa_r_and_q_stay_psd_and_bounded_over_24_h() {
     sage_husa_r_and_q_stay_psd_and_bounded(68, 86_400.0);
 }
 
+/// The epochs (s) where the north or east error of the run in `out` is outside its ±3σ,
+/// merged into runs (consecutive solution epochs 0.1 s apart) and given since the first epoch.
+fn miss_runs(sim: &SimulationOutput, out: &Path) -> Vec<(f64, f64)> {
+    use navfuse::scenarios::evaluation::{read_nav_solution, read_nav_std};
+    let truth = read_nav_solution(&sim.truth_path).unwrap();
+    let sol = read_nav_solution(&out.join("solution.nav")).unwrap();
+    let std = read_nav_std(&out.join("solution_std.txt")).unwrap();
+    let t0 = sol.first().map(|e| e.t_s).unwrap_or(0.0);
+    let mut runs: Vec<(f64, f64)> = Vec::new();
+    for (s, sd) in sol.iter().zip(&std) {
+        let i = truth.partition_point(|t| t.t_s < s.t_s - 1e-6);
+        let Some(t) = truth.get(i).filter(|t| (t.t_s - s.t_s).abs() < 1e-3) else { continue };
+        let d = navfuse::ins::earth::ned_difference(&t.pos, &s.pos);
+        let sigma = sd.sigma_pos_ned_m;
+        if d.x.abs() > 3.0 * sigma.x || d.y.abs() > 3.0 * sigma.y {
+            match runs.last_mut() {
+                Some(r) if s.t_s - t0 - r.1 < 0.15 => r.1 = s.t_s - t0,
+                _ => runs.push((s.t_s - t0, s.t_s - t0)),
+            }
+        }
+    }
+    runs
+}
+
 /// The issue's acceptance for the GNSS std understated 10×: every method's horizontal RMSE
-/// within 10 % of the run with the true std and ≥ 99 % inside 3σ. Not met today (seed 3, with
-/// the censored rejections: Sage–Husa 0.321 m and 97.8 % against 0.298 m / 99.3 %; VB and IAE
-/// diverge), hence ignored; run it with `--ignored` to see where it stands.
+/// within 10 % of the run with the true std and ≥ 99 % inside 3σ. Not met (seed 3, true std
+/// 0.298 m / 99.3 %, whose misses are 2 runs of 1 s):
+/// - Sage–Husa 0.321 m (1.08×), 97.8 %: misses 0.9–6.1 s, then 5 runs of ≤ 1 s. The first fix
+///   (0.9 s) passes the gate at scale 1 (the initial P is large) and collapses P to the
+///   understated R; the scale reaches 55 at 3.9 s and 100 at 6.9 s (censoring, lock-out guard).
+///   The steady state is biased low by the clamp: the true scale is the upper bound 100 (mean
+///   scale 83–88, 27 % of the updates at the bound; with `bounds: [0.01, 1000]` 98.1 %).
+/// - VB 27.5 km, IAE 19.2 km: not the clamp or the window but the gate. Fixes accepted while the
+///   scale is still low (VB 2.2, 12.8, 51 at 0.9, 3.9, 8.9 s) leave P overconfident and the state
+///   wrong; from 8.9 s the fixes are refused even at the true scale 100 (NIS 58 → 22 against
+///   γ = 21.1), and the core's re-acquisition takes them back only after 143 rejections (VB,
+///   reset at 152 s; IAE at 126 and 172 s).
+/// - `sample: residual`: IAE 17.2 m and 87.9 %, Sage–Husa 14.2 m and 88.3 % (both refused
+///   8.9–42.8 s: the residual sample is a slow fixed point while P_y ≫ R).
+///
+/// Hence ignored; run it with `--ignored --nocapture` to see where it stands (miss runs printed).
 #[test]
-#[ignore = "issue 17 acceptance for x0.1 not met yet (VB and IAE diverge): see the CHANGELOG"]
+#[ignore = "issue 17 acceptance for x0.1 not met (start-up transient; VB and IAE locked out by the gate): see the doc"]
 fn adaptive_r_recovers_a_10x_understated_gnss_std() {
     let dir = tempfile::tempdir().unwrap();
     let sim = drive(dir.path(), 3);
     let (rmse_true, _) = score(&run(&sim, &format!("{GATE} }}"), &dir.path().join("true")));
     let mut missed = Vec::new();
-    for method in ["sage_husa", "vb", "iae"] {
-        let out = dir.path().join(method);
+    for (k, method) in ["sage_husa", "vb", "iae", "sage_husa, sample: residual", "iae, sample: residual"]
+        .into_iter()
+        .enumerate()
+    {
+        let out = dir.path().join(format!("v{k}"));
         let s = run(&sim, &format!("{GATE}, std_scale: 0.1 }}\n    adaptive: {{ method: {method} }}"), &out);
         let (rmse, in3) = score(&s);
+        let runs: Vec<String> =
+            miss_runs(&sim, &out).iter().map(|r| format!("{:.1}-{:.1}", r.0, r.1)).collect();
         eprintln!(
-            "x0.1 {method}: RMSE {rmse:.3} m ({:.2} of the true std run), {in3:.1} % in 3 sigma",
+            "x0.1 {method}: RMSE {rmse:.3} m ({:.2} of the true std run), {in3:.1} % in 3 sigma; \
+             misses (s since start) {runs:?}",
             rmse / rmse_true
         );
         if rmse > 1.1 * rmse_true || in3 < 99.0 {

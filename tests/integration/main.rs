@@ -25,6 +25,7 @@ mod observer_kingston;
 mod output_safety;
 mod self_configuring_detector;
 mod smoothing;
+mod study_adaptive;
 mod study_integrity;
 mod utf8_bom;
 mod wrong_declarations;

@@ -11,6 +11,18 @@
 //! predicted covariance of the measured quantity P_y = H P⁻ Hᵀ = S − R and the nominal
 //! variance r₀ᵢ = (R₀)ᵢᵢ, one epoch gives the unbiased sample of the scale
 //! qᵢ = (νᵢ² − (P_y)ᵢᵢ) / r₀ᵢ (E\[ννᵀ\] = H P⁻ Hᵀ + R for a consistent filter).
+//!
+//! `sample: residual` ([`SampleKind::Residual`]) takes the residual-based sample instead
+//! (Mohamed & Schwarz 1999, residual-based adaptive estimation; Akhlaghi, Zhou & Huang 2017):
+//! with the gain K = P⁻Hᵀ S⁻¹ and S = P_y + R (R the one this update applies), the post-fit
+//! residual is r⁺ = z − h(x̂⁺) ≈ ν − H K ν = (I − P_y S⁻¹) ν = R S⁻¹ ν, and
+//! H P⁺ Hᵀ = P_y − P_y S⁻¹ P_y = R − R S⁻¹ R (P_y = S − R). For a consistent filter
+//! E\[r⁺r⁺ᵀ\] = R S⁻¹ E\[ννᵀ\] S⁻¹ R = R S⁻¹ R, hence the unbiased sample
+//! R̂ = r⁺r⁺ᵀ + H P⁺ Hᵀ and qᵢ = ((r⁺ᵢ)² + (H P⁺ Hᵀ)ᵢᵢ) / r₀ᵢ, which is ≥ 0 by construction
+//! (a square plus the diagonal of a PSD matrix), so the lower clamp never has to turn a negative
+//! sample into a bias. It is a fixed-point iteration, not an independent measurement of R: for
+//! a scalar with the true variance t and the applied r, E\[R̂\]/r = 1 + r (t − r)/(P_y + r)², so
+//! it converges fast when P_y ≲ r and slowly when P_y ≫ r (the start, an outage's end).
 
 use nalgebra::{DMatrix, DMatrixView, DVector};
 use serde::{Deserialize, Serialize};
@@ -35,6 +47,18 @@ pub enum AdaptiveMethod {
     /// H P⁺ Hᵀ = P_y − P_y S⁻¹ P_y, αᵢ = αᵢ⁻ + ½, βᵢ = βᵢ⁻ + ½ (eᵢ² + (H P⁺ Hᵀ)ᵢᵢ)/r₀ᵢ. The
     /// update of this epoch uses the R of the fixed point.
     Vb,
+}
+
+/// Which one-epoch sample of the scale IAE and Sage–Husa average (see the module
+/// documentation); VB always uses the residual-based statistic (it is its own E-step).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SampleKind {
+    /// qᵢ = (νᵢ² − (H P⁻ Hᵀ)ᵢᵢ)/r₀ᵢ (the default).
+    #[default]
+    Innovation,
+    /// qᵢ = ((r⁺ᵢ)² + (H P⁺ Hᵀ)ᵢᵢ)/r₀ᵢ with r⁺ = R S⁻¹ ν.
+    Residual,
 }
 
 /// Sage–Husa: the weight of the nominal scale 1 in samples (the recursion starts at k = 10,
@@ -69,6 +93,10 @@ pub struct AdaptiveSpec {
     /// Lower and upper bound of the scale of each R entry (default [`DEFAULT_BOUNDS`]).
     #[serde(default)]
     pub bounds: Option<[f64; 2]>,
+    /// IAE and Sage–Husa: the one-epoch sample averaged (default
+    /// [`SampleKind::Innovation`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sample: Option<SampleKind>,
 }
 
 impl AdaptiveSpec {
@@ -95,6 +123,12 @@ impl AdaptiveSpec {
                 }
             }
             AdaptiveMethod::SageHusa | AdaptiveMethod::Vb => {
+                if self.method == AdaptiveMethod::Vb && self.sample.is_some() {
+                    return Err(
+                        "adaptive.sample is not used by method vb (its statistic is the residual-based one)"
+                            .into(),
+                    );
+                }
                 if self.window.is_some() {
                     return Err("adaptive.window is used by method iae only (use forgetting)".into());
                 }
@@ -176,14 +210,19 @@ impl ScaleEstimator {
         use_component: &[bool],
     ) {
         let m = self.scale.len();
+        let post = match self.spec.sample.unwrap_or_default() {
+            SampleKind::Innovation => None,
+            SampleKind::Residual => residual_statistics(nu, p_y, r0, &self.scale),
+        };
+        let sample = |i: usize| match &post {
+            Some((e, p_post)) => (e[i] * e[i] + p_post[(i, i)].max(0.0)) / r0[(i, i)],
+            None => (nu[i] * nu[i] - p_y[(i, i)]) / r0[(i, i)],
+        };
         match self.spec.method {
             AdaptiveMethod::Iae => {
                 let n = self.spec.window.unwrap_or(DEFAULT_WINDOW);
-                for i in 0..m {
-                    if !use_component[i] {
-                        continue;
-                    }
-                    let q = (nu[i] * nu[i] - p_y[(i, i)]) / r0[(i, i)];
+                for i in (0..m).filter(|&i| use_component[i]) {
+                    let q = sample(i);
                     let w = &mut self.window[i];
                     w.push_back(q);
                     self.sums[i] += q;
@@ -204,11 +243,8 @@ impl ScaleEstimator {
             }
             AdaptiveMethod::SageHusa => {
                 let b = self.spec.forgetting.unwrap_or(DEFAULT_FORGETTING);
-                for i in 0..m {
-                    if !use_component[i] {
-                        continue;
-                    }
-                    let q = (nu[i] * nu[i] - p_y[(i, i)]) / r0[(i, i)];
+                for i in (0..m).filter(|&i| use_component[i]) {
+                    let q = sample(i);
                     // The nominal scale 1 counts as PRIOR_SAMPLES samples (d₀ = 1 would let the
                     // first, noisiest sample replace it).
                     let k = self.count[i] + PRIOR_SAMPLES;
@@ -242,13 +278,8 @@ impl ScaleEstimator {
             }
         }
         let mut s = self.scale.clone();
-        let mut r = DMatrix::zeros(m, m);
         for _ in 0..VB_ITERATIONS {
-            scaled_r_into(r0, &s, &[], &mut r);
-            let s_mat = p_y + &r;
-            let Some(s_inv) = s_mat.try_inverse() else { return };
-            let e = &r * (&s_inv * nu);
-            let p_post = p_y - p_y * &s_inv * p_y;
+            let Some((e, p_post)) = residual_statistics(nu, p_y, r0, &s) else { return };
             for i in 0..m {
                 if !use_component[i] {
                     continue;
@@ -262,6 +293,24 @@ impl ScaleEstimator {
         self.beta = beta;
         self.scale = s;
     }
+}
+
+/// The post-fit residual r⁺ = R S⁻¹ ν and H P⁺ Hᵀ = P_y − P_y S⁻¹ P_y of an update with
+/// R = D R₀ D (D = diag(√`scale`ᵢ)) and S = P_y + R (see the module documentation); None when
+/// S is singular.
+fn residual_statistics(
+    nu: &DVector<f64>,
+    p_y: &DMatrix<f64>,
+    r0: &DMatrix<f64>,
+    scale: &[f64],
+) -> Option<(DVector<f64>, DMatrix<f64>)> {
+    let m = nu.len();
+    let mut r = DMatrix::zeros(m, m);
+    scaled_r_into(r0, scale, &[], &mut r);
+    let s_inv = (p_y + &r).try_inverse()?;
+    let e = &r * (&s_inv * nu);
+    let p_post = p_y - p_y * &s_inv * p_y;
+    Some((e, p_post))
 }
 
 /// R = W D R₀ D W with D = diag(√sᵢ) and W = diag(1/√wᵢ) (robust weights, none when `weights`
@@ -291,13 +340,18 @@ mod tests {
     use super::*;
 
     fn spec(method: AdaptiveMethod) -> AdaptiveSpec {
-        AdaptiveSpec { method, window: None, forgetting: None, bounds: None }
+        AdaptiveSpec { method, window: None, forgetting: None, bounds: None, sample: None }
     }
 
     /// Feeds N(0, true_var) innovations with P_y = 0 and R₀ = 1: every estimator converges to
     /// the true variance ratio.
     fn converges(method: AdaptiveMethod, true_var: f64) -> f64 {
-        let mut e = ScaleEstimator::new(spec(method), 1);
+        converges_with(spec(method), true_var)
+    }
+
+    fn converges_with(spec: AdaptiveSpec, true_var: f64) -> f64 {
+        let method = spec.method;
+        let mut e = ScaleEstimator::new(spec, 1);
         let mut rng = ins_models::rng::Rng::new(7, 0);
         let p_y = DMatrix::zeros(1, 1);
         let r0 = DMatrix::identity(1, 1);
@@ -327,6 +381,45 @@ mod tests {
         }
     }
 
+    /// The residual-based sample with P_y = 0.1 R₀ (a filter whose prediction is better than a
+    /// datum, as between GNSS fixes): IAE and Sage–Husa find the variance ratio from far below
+    /// and far above (it is a fixed-point iteration: far slower when P_y ≫ R, see the module
+    /// documentation).
+    #[test]
+    fn the_residual_sample_finds_the_variance_ratio() {
+        for method in [AdaptiveMethod::Iae, AdaptiveMethod::SageHusa] {
+            for v in [0.25_f64, 1.0, 25.0] {
+                let mut e = ScaleEstimator::new(
+                    AdaptiveSpec { sample: Some(SampleKind::Residual), ..spec(method) },
+                    1,
+                );
+                let mut rng = ins_models::rng::Rng::new(7, 0);
+                let r0 = DMatrix::identity(1, 1);
+                let p_y = DMatrix::from_element(1, 1, 0.1);
+                let mut acc = 0.0;
+                for k in 0..4000 {
+                    // ν ~ N(0, P_y + true R).
+                    let nu = DVector::from_element(1, (0.1 + v).sqrt() * rng.normal());
+                    e.observe(&nu, &p_y, &r0, &[true]);
+                    if k >= 2000 {
+                        acc += e.scale()[0];
+                    }
+                }
+                let s = acc / 2000.0;
+                assert!((s / v - 1.0).abs() < 0.15, "{method:?}: scale {s} for a variance ratio {v}");
+            }
+        }
+        let (e, p_post) = residual_statistics(
+            &DVector::from_element(1, 3.0),
+            &DMatrix::from_element(1, 1, 4.0),
+            &DMatrix::identity(1, 1),
+            &[1.0],
+        )
+        .unwrap();
+        // r⁺ = R S⁻¹ ν = 3/5, H P⁺ Hᵀ = 4 − 16/5 = 4/5 (= R − R S⁻¹ R = 1 − 1/5).
+        assert!((e[0] - 0.6).abs() < 1e-12 && (p_post[(0, 0)] - 0.8).abs() < 1e-12);
+    }
+
     #[test]
     fn the_scale_stays_inside_the_bounds() {
         for method in [AdaptiveMethod::Iae, AdaptiveMethod::SageHusa, AdaptiveMethod::Vb] {
@@ -348,5 +441,8 @@ mod tests {
         let mut s = spec(AdaptiveMethod::SageHusa);
         s.forgetting = Some(1.0);
         assert!(s.validate().unwrap_err().contains("adaptive.forgetting"));
+        let mut s = spec(AdaptiveMethod::Vb);
+        s.sample = Some(SampleKind::Residual);
+        assert!(s.validate().unwrap_err().contains("adaptive.sample"));
     }
 }

@@ -24,7 +24,7 @@ pub mod adaptive;
 mod entry;
 pub mod robust;
 
-pub use adaptive::{AdaptiveMethod, AdaptiveSpec, ScaleEstimator};
+pub use adaptive::{AdaptiveMethod, AdaptiveSpec, SampleKind, ScaleEstimator};
 pub use entry::deserialize_list;
 pub use robust::{RobustMethod, RobustSpec};
 
@@ -500,6 +500,7 @@ mod tests {
                 window: Some(8).filter(|_| method == AdaptiveMethod::Iae),
                 forgetting: None,
                 bounds: None,
+                sample: None,
             }),
         );
         d.reset_runtime();

@@ -4,18 +4,22 @@
 //!
 //! - [`config`]: the study file ([`StudyConfig`]);
 //! - [`series`]: the error series of a solution against its reference;
-//! - [`plots`]: the figures (RMSE bars, error panels with ±3σ, trajectory, outage drift);
+//! - [`plots`]: the figures (RMSE bars, error panels with ±3σ, trajectory, outage drift,
+//!   adapted noise scales);
+//! - [`scales`]: the adapted noise scales of a run (its `adaptive_noise.csv`);
 //! - [`report`]: the Markdown report;
 //! - [`run_study`]: all of it.
 //!
 //! Outputs in the output directory: `<slug>/full/` and `<slug>/outages/` (the runs' own
 //! outputs, `summary.json` included), `study.md`, `rmse_bars.svg`, `errors_position.svg`,
-//! `errors_velocity.svg`, `errors_attitude.svg`, `trajectory.svg`, `outage_drift.svg` (the
-//! figures whose data exist).
+//! `errors_velocity.svg`, `errors_attitude.svg`, `trajectory.svg`, `outage_drift.svg` and, for
+//! each solution that adapts its noise (`adaptive:` on a measurement, `imu_model.adaptive_q`),
+//! `adaptive_scales_<slug>.svg` (the figures whose data exist).
 
 pub mod config;
 pub mod plots;
 pub mod report;
+pub mod scales;
 pub mod series;
 
 #[cfg(test)]
@@ -104,6 +108,11 @@ impl StudyReport {
             2 * self.rows.len()
         ))
     }
+}
+
+/// The file name of the adapted-noise-scale figure of the solution `slug`.
+pub fn scales_figure_name(slug: &str) -> String {
+    format!("adaptive_scales_{slug}.svg")
 }
 
 /// The label of a solution's smoothed variant in the tables and figures.
@@ -223,6 +232,26 @@ pub fn run_study(
         let p = out_dir.join("outage_drift.svg");
         let title = format!("{}: largest horizontal drift in each GNSS outage", cfg.name);
         plots::plot_outage_drift(&p, &title, drift_t0_s, &drift)?;
+        figures.push(p);
+    }
+
+    // The adapted noise scales of each solution that adapts (its full-GNSS run).
+    for r in &rows {
+        let run_dir = out_dir.join(&r.slug).join("full");
+        let Some(panels) = scales::read_run_scales(&run_dir, &r.full)? else { continue };
+        if panels.is_empty() {
+            notes.push(format!("{}: adaptive_noise.csv has no row: no adaptive-scale figure", r.label));
+            continue;
+        }
+        let t0 = r.full.time_span_s.0;
+        let p = out_dir.join(scales_figure_name(&r.slug));
+        let fig = plots::ScaleFigure {
+            title: &format!("{}: adapted noise scales (full GNSS)", r.label),
+            time_label: &format!("time since {t0:.1} s GPS (s)"),
+            t0_s: t0,
+            panels: &panels,
+        };
+        plots::plot_adaptive_scales(&p, &fig)?;
         figures.push(p);
     }
 

@@ -470,3 +470,124 @@ pub fn plot_outage_drift(
     root.present().map_err(&e)?;
     Ok(())
 }
+
+// ---------------------------------------------------------------------------------------------
+// Adaptive noise scales.
+
+/// The adapted noise scales of one run (issue 17): one panel per adapted measurement (its R
+/// scale per component) and one for `imu_model.adaptive_q` (its Q scale per block), against
+/// time on a log₁₀ axis, with the adaptation's bounds dashed and the gate's rejections marked.
+#[derive(Debug, Clone, Copy)]
+pub struct ScaleFigure<'a> {
+    /// Figure title.
+    pub title: &'a str,
+    /// Label of the time axis, e.g. "time since 152143.1 s GPS (s)".
+    pub time_label: &'a str,
+    /// The time origin subtracted from every epoch (s).
+    pub t0_s: f64,
+    /// The panels, top to bottom.
+    pub panels: &'a [super::scales::ScalePanel],
+}
+
+/// Draws a [`ScaleFigure`] (nothing to draw is an error: the caller skips runs without
+/// adaptation).
+pub fn plot_adaptive_scales(path: &Path, fig: &ScaleFigure<'_>) -> Result<(), ScenarioError> {
+    if fig.panels.is_empty() {
+        return Err(ScenarioError::Io {
+            file: path.to_path_buf(),
+            message: "no adapted scale to draw".into(),
+        });
+    }
+    create_parent(path)?;
+    let e = draw_err(path);
+    let n = fig.panels.len();
+    let height = (320 * n as u32 + 60).min(3000);
+    let root = SVGBackend::new(path, (1100, height)).into_drawing_area();
+    root.fill(&WHITE).map_err(&e)?;
+    let root = root.titled(fig.title, (FONT, 22)).map_err(&e)?;
+    let areas = root.split_evenly((n, 1));
+    let points = |p: &super::scales::ScalePanel| {
+        p.tracks.iter().flat_map(|t| t.points.iter().map(|&(t, s)| (t - fig.t0_s, s))).collect::<Vec<_>>()
+    };
+    let all: Vec<(f64, f64)> = fig.panels.iter().flat_map(points).collect();
+    let (x0, x1) = span(all.iter().map(|p| p.0));
+    for (k, (panel, area)) in fig.panels.iter().zip(&areas).enumerate() {
+        // The y range (log): the scales and the bounds, one decade padded at each end.
+        let ys = panel
+            .tracks
+            .iter()
+            .flat_map(|t| t.points.iter().map(|p| p.1))
+            .chain(panel.bounds.into_iter().flatten())
+            .filter(|v| v.is_finite() && *v > 0.0);
+        let (lo, hi) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+        let (lo, hi) = if lo.is_finite() { (lo / 2.0, hi * 2.0) } else { (0.1, 10.0) };
+        let mut chart = ChartBuilder::on(area)
+            .margin(10)
+            .x_label_area_size(if k + 1 == n { 40 } else { 25 })
+            .y_label_area_size(80)
+            .caption(
+                if panel.is_process_noise() {
+                    format!("{}: Q scale per block", panel.measurement)
+                } else {
+                    format!("{}: R scale per component", panel.measurement)
+                },
+                (FONT, 15),
+            )
+            .build_cartesian_2d(x0..x1, (lo..hi).log_scale())
+            .map_err(&e)?;
+        let mut mesh = chart.configure_mesh();
+        mesh.y_desc("scale (× nominal)").y_label_formatter(&|v| format!("{v:.3}")).label_style((FONT, 13));
+        if k + 1 == n {
+            mesh.x_desc(fig.time_label);
+        }
+        mesh.draw().map_err(&e)?;
+        if let Some([b_lo, b_hi]) = panel.bounds {
+            let grey = RGBColor(90, 90, 90);
+            for (b, first) in [(b_lo, true), (b_hi, false)] {
+                let ann = chart
+                    .draw_series(DashedLineSeries::new([(x0, b), (x1, b)], 6, 4, grey.stroke_width(1)))
+                    .map_err(&e)?;
+                if first {
+                    ann.label("bounds").legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 20, y)], grey.stroke_width(1))
+                    });
+                }
+            }
+        }
+        for (c, track) in panel.tracks.iter().enumerate() {
+            let col = colour(c);
+            let pts: Vec<(f64, f64)> = track.points.iter().map(|&(t, s)| (t - fig.t0_s, s)).collect();
+            let label = if panel.is_process_noise() {
+                track.component.clone()
+            } else {
+                format!("component {}", track.component)
+            };
+            chart
+                .draw_series(LineSeries::new(
+                    super::series::decimate(&pts, MAX_POINTS_PER_LINE).into_iter().filter(|p| p.1 > 0.0),
+                    col.stroke_width(1),
+                ))
+                .map_err(&e)?
+                .label(label)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2)));
+        }
+        // The gate's rejections, once per epoch, on the panel's floor.
+        let mut rejected: Vec<f64> =
+            panel.tracks.iter().flat_map(|t| t.rejected_t_s.iter().copied()).collect();
+        rejected.sort_by(f64::total_cmp);
+        rejected.dedup();
+        if !rejected.is_empty() {
+            let red = RGBColor(213, 94, 0);
+            let y = lo * 1.25;
+            let marks = super::series::decimate(&rejected, MAX_POINTS_PER_LINE);
+            chart
+                .draw_series(marks.into_iter().map(|t| Cross::new((t - fig.t0_s, y), 3, red.stroke_width(1))))
+                .map_err(&e)?
+                .label(format!("rejected by the gate ({})", rejected.len()))
+                .legend(move |(x, y)| Cross::new((x + 10, y), 3, red.stroke_width(1)));
+        }
+        draw_legend(&mut chart, SeriesLabelPosition::UpperRight, 12).map_err(&e)?;
+    }
+    root.present().map_err(&e)?;
+    Ok(())
+}

@@ -83,6 +83,78 @@ fn rel(path: &Path, base: &Path) -> String {
     path.strip_prefix(base).unwrap_or(path).display().to_string()
 }
 
+/// `[a, b, …]` of a JSON array of numbers with 3 significant digits, `-` when absent.
+fn scales_cell(v: &serde_json::Value) -> String {
+    match v.as_array() {
+        Some(a) => {
+            let items: Vec<String> = a.iter().map(|x| num(x.as_f64(), 3)).collect();
+            items.join(" / ")
+        }
+        None => num(v.as_f64(), 3),
+    }
+}
+
+/// The section on the adapted noise (issue 17): per solution that adapts, the summary of each
+/// adaptation from its full-GNSS run (`plugin_reports`) and its scale figure.
+fn adaptive_section(s: &mut String, rows: &[StudyRow], has: &dyn Fn(&str) -> bool) {
+    let mut lines: Vec<String> = Vec::new();
+    for r in rows {
+        for p in &r.full.plugin_reports {
+            let (method, bounds, entries): (
+                &serde_json::Value,
+                &serde_json::Value,
+                Vec<(String, &serde_json::Value)>,
+            ) = if p.measurement == scenarios::adaptive_noise::Q_NAME {
+                let blocks = p.report["blocks"].as_object();
+                let entries =
+                    blocks.map(|b| b.iter().map(|(k, v)| (k.clone(), v)).collect()).unwrap_or_default();
+                (&p.report["method"], &p.report["bounds"], entries)
+            } else {
+                let a = &p.report["adaptive"];
+                if a.is_null() {
+                    continue;
+                }
+                (&a["method"], &a["bounds"], vec![("R".to_string(), a)])
+            };
+            for (what, v) in entries {
+                lines.push(format!(
+                    "| {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                    cell(&r.label),
+                    cell(&p.measurement),
+                    cell(&what),
+                    method.as_str().unwrap_or("-"),
+                    scales_cell(bounds),
+                    scales_cell(&v["final_scale"]),
+                    scales_cell(&v["mean_scale"]),
+                    scales_cell(&v["min_scale"]),
+                    scales_cell(&v["max_scale"]),
+                ));
+            }
+        }
+    }
+    if lines.is_empty() {
+        return;
+    }
+    let _ = writeln!(s, "## Adapted noise (full GNSS)\n");
+    let _ =
+        writeln!(s, "| solution | measurement | scaled | method | bounds | final scale | mean | min | max |");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
+    for l in lines {
+        let _ = writeln!(s, "{l}");
+    }
+    let _ = writeln!(
+        s,
+        "\nThe scale multiplies the nominal variance: of R per component (`R`, components in the \
+         measurement's order) or of Q per block; the mean is over the tested updates (Q: samples).\n"
+    );
+    for r in rows {
+        let file = super::scales_figure_name(&r.slug);
+        if has(&file) {
+            let _ = writeln!(s, "![{}: adapted noise scales over time]({file})\n", cell(&r.label));
+        }
+    }
+}
+
 /// What the report is made of.
 pub struct ReportInput<'a> {
     /// The study.
@@ -227,6 +299,7 @@ pub fn markdown(input: &ReportInput<'_>) -> String {
     if !any {
         let _ = writeln!(s, "No error figure (see the notes).\n");
     }
+    adaptive_section(&mut s, input.rows, &has);
     if has("trajectory.svg") {
         let _ = writeln!(s, "## Trajectory\n");
         let _ = writeln!(s, "![Reference, GNSS fixes and {}](trajectory.svg)\n", input.detail_label);
