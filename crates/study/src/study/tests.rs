@@ -379,3 +379,56 @@ fn study_missing_scenario_is_an_error_naming_the_file() {
     let e = super::run_study(&p, &dir.path().join("out"), None).unwrap_err();
     assert!(e.to_string().contains("missing.yaml"), "{e}");
 }
+
+#[test]
+fn study_adaptive_scales_figure_from_synthetic_panels() {
+    use super::plots::{plot_adaptive_scales, ScaleFigure};
+    use super::scales::{ScalePanel, ScaleTrack};
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("adaptive_scales_x.svg");
+    let fig = |panels: &[ScalePanel]| {
+        plot_adaptive_scales(
+            &p,
+            &ScaleFigure {
+                title: "Synthetic scales",
+                time_label: "time since 0.0 s GPS (s)",
+                t0_s: 100.0,
+                panels,
+            },
+        )
+    };
+    // Nothing to draw is an error naming the file.
+    let e = fig(&[]).unwrap_err();
+    assert!(e.to_string().contains("adaptive_scales_x.svg"), "{e}");
+    // 20 000 updates (decimated), a Q panel without bounds.
+    let track = |c: &str, f: f64| ScaleTrack {
+        component: c.into(),
+        points: (0..20_000).map(|i| (100.0 + i as f64, f * (1.0 + 0.5 * (i as f64 * 1e-3).sin()))).collect(),
+        rejected_t_s: vec![150.0, 160.0],
+    };
+    let panels = vec![
+        ScalePanel {
+            measurement: "gnss_position".into(),
+            tracks: vec![track("0", 0.05), track("1", 0.08)],
+            bounds: Some([0.01, 100.0]),
+        },
+        ScalePanel {
+            measurement: "imu_model.adaptive_q".into(),
+            tracks: vec![ScaleTrack { rejected_t_s: Vec::new(), ..track("gyro_bias", 3.0) }],
+            bounds: None,
+        },
+    ];
+    fig(&panels).unwrap();
+    let svg = read_svg(&p);
+    for label in [
+        "Synthetic scales",
+        "gnss_position: R scale per component",
+        "component 1",
+        "imu_model.adaptive_q: Q scale per block",
+        "gyro_bias",
+        "rejected by the gate (2)",
+        "bounds",
+    ] {
+        assert!(svg.contains(label), "the scale figure lacks {label:?}");
+    }
+}
