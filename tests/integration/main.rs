@@ -26,6 +26,7 @@ mod odometer_latency;
 mod output_safety;
 mod self_configuring_detector;
 mod smoothing;
+mod study_adaptive;
 mod study_integrity;
 mod utf8_bom;
 mod wrong_declarations;
