@@ -47,10 +47,15 @@ enum Command {
         /// overriding the scenario's `gnss_outages`.
         #[arg(long, value_name = "FIRST,PERIOD,DURATION")]
         gnss_outages: Option<String>,
-        /// Smooth the run (RTS, as `smoother: { method: rts }` in the scenario): writes
-        /// solution_smoothed.nav and solution_smoothed_std.txt and scores them.
+        /// Smooth the run with the scenario's `smoother.method` (RTS when it has none, as
+        /// `smoother: { method: rts }`): writes solution_smoothed.nav and
+        /// solution_smoothed_std.txt and scores them.
         #[arg(long)]
         smooth: bool,
+        /// Smooth the run with this method (`rts` or `two_filter`), overriding the
+        /// scenario's `smoother.method` (implies --smooth).
+        #[arg(long, value_name = "METHOD")]
+        smooth_method: Option<String>,
     },
     /// Score a solution (KF-GINS .nav layout) against a reference trajectory.
     Eval {
@@ -142,7 +147,7 @@ fn dispatch(cli: Cli) -> Result<(), ScenarioError> {
     }
     match cli.command {
         None => default_run(cli.allow_degraded),
-        Some(Command::Run { file, out, gnss_outages, smooth }) => {
+        Some(Command::Run { file, out, gnss_outages, smooth, smooth_method }) => {
             let outages = gnss_outages
                 .map(|s| scenarios::outages::OutageSchedule::parse_cli(&s))
                 .transpose()
@@ -153,6 +158,20 @@ fn dispatch(cli: Cli) -> Result<(), ScenarioError> {
                     method: scenarios::schema::SmootherMethod::Rts,
                     disagreement_sigma: None,
                 });
+            }
+            if let Some(m) = smooth_method {
+                let method = match m.as_str() {
+                    "rts" => scenarios::schema::SmootherMethod::Rts,
+                    "two_filter" => scenarios::schema::SmootherMethod::TwoFilter,
+                    other => {
+                        return Err(ScenarioError::Other(format!(
+                            "--smooth-method: unknown method '{other}' (rts or two_filter)"
+                        )))
+                    }
+                };
+                let disagreement_sigma = loaded.scenario.smoother.and_then(|s| s.disagreement_sigma);
+                loaded.scenario.smoother =
+                    Some(scenarios::schema::SmootherConfig { method, disagreement_sigma });
             }
             let summary = run_with_progress(&loaded, out, outages, &warnings)?;
             print_summary(&summary);

@@ -107,7 +107,15 @@ pub fn omega_ie_n(lat_rad: f64) -> Vector3<f64> {
 /// [`omega_ie_n`] from the latitude's sine and cosine (paper eq. 19).
 #[inline]
 pub fn omega_ie_n_trig(t: &LatTrig) -> Vector3<f64> {
-    Vector3::new(WGS84_OMEGA_IE_RADPS * t.cos, 0.0, -WGS84_OMEGA_IE_RADPS * t.sin)
+    omega_ie_n_rate(t, WGS84_OMEGA_IE_RADPS)
+}
+
+/// ω_ie^n = ω [cos φ, 0, −sin φ]ᵀ (paper eq. 19) for an Earth rate `we_radps`: the WGS-84
+/// rate, or its negative for a mechanization run in reverse time
+/// ([`crate::state::InsState::earth_rate_radps`]).
+#[inline]
+pub fn omega_ie_n_rate(t: &LatTrig, we_radps: f64) -> Vector3<f64> {
+    Vector3::new(we_radps * t.cos, 0.0, -we_radps * t.sin)
 }
 
 /// Transport rate ω_en^n = [v_E/(R_N+h), −v_N/(R_M+h), −v_E tan φ/(R_N+h)]ᵀ (paper eq. 19).

@@ -20,8 +20,8 @@
 //! Everything works on fixed-size stack types; [`mechanize`] never allocates.
 
 use crate::earth::{
-    gravity_trig, lat_lon_from_q_ne, offset_ned_with, omega_en_n_tan, omega_ie_n_trig, q_ne, radii_sin,
-    LatTrig,
+    gravity_trig, lat_lon_from_q_ne, offset_ned_with, omega_en_n_tan, omega_ie_n_rate, q_ne, radii_sin,
+    LatTrig, WGS84_OMEGA_IE_RADPS,
 };
 use crate::rotation::{rotvec_to_quaternion, skew, wrap_pi};
 use crate::types::{Geodetic, ImuIncrement, Pva};
@@ -93,6 +93,9 @@ pub(crate) struct EarthAt {
     pub(crate) rn: f64,
     /// Normal gravity γ(φ, h) (m/s²).
     pub(crate) g: f64,
+    /// Earth rate ω_ie (rad/s): the WGS-84 rate, negative in reverse time
+    /// ([`crate::state::InsState::earth_rate_radps`]).
+    pub(crate) we: f64,
 }
 
 impl EarthAt {
@@ -101,7 +104,14 @@ impl EarthAt {
     pub(crate) fn new(pos: &Geodetic) -> Self {
         let trig = LatTrig::new(pos.lat_rad);
         let (rm, rn) = radii_sin(trig.sin);
-        Self { trig, rm, rn, g: gravity_trig(&trig, pos.h_m) }
+        Self { trig, rm, rn, g: gravity_trig(&trig, pos.h_m), we: WGS84_OMEGA_IE_RADPS }
+    }
+
+    /// This Earth model with the Earth rate `we_radps` (negative in reverse time).
+    #[inline]
+    pub(crate) fn with_earth_rate(mut self, we_radps: f64) -> Self {
+        self.we = we_radps;
+        self
     }
 }
 
@@ -116,7 +126,7 @@ pub(crate) fn mechanize_at(
     method: PositionMethod,
 ) -> Pva {
     let dt = imu_cur.dt_s;
-    let at0 = Local { pos: prev.pos, trig: e0.trig, rm: e0.rm, rn: e0.rn };
+    let at0 = Local { pos: prev.pos, trig: e0.trig, rm: e0.rm, rn: e0.rn, we: e0.we };
     let vel_n = velocity_update(prev, &at0, e0.g, c_bn, imu_prev, imu_cur);
     let pos = match method {
         PositionMethod::Simple => position_update_simple(prev, &at0, &vel_n, dt),
@@ -133,19 +143,21 @@ struct Local {
     trig: LatTrig,
     rm: f64,
     rn: f64,
+    /// Earth rate (rad/s, [`EarthAt::we`]).
+    we: f64,
 }
 
 impl Local {
     #[inline]
-    fn new(pos: &Geodetic, trig: LatTrig) -> Self {
+    fn new(pos: &Geodetic, trig: LatTrig, we: f64) -> Self {
         let (rm, rn) = radii_sin(trig.sin);
-        Self { pos: *pos, trig, rm, rn }
+        Self { pos: *pos, trig, rm, rn, we }
     }
 
     /// `pos`, near this position: its trigonometry from this one's ([`LatTrig::near`]).
     #[inline]
     fn near(&self, pos: &Geodetic) -> Self {
-        Self::new(pos, self.trig.near(pos.lat_rad))
+        Self::new(pos, self.trig.near(pos.lat_rad), self.we)
     }
 
     /// r ⊕ δr = r + D_R⁻¹ δr ([`crate::earth::offset_ned`]) as a [`Local`].
@@ -157,7 +169,7 @@ impl Local {
     /// Earth rate plus transport rate, ω_in^n = ω_ie^n + ω_en^n (paper eq. 19), here for `vel_n`.
     #[inline]
     fn omega_in_n(&self, vel_n: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
-        (omega_ie_n_trig(&self.trig), omega_en_n_tan(self.pos.h_m, self.trig.tan(), vel_n, self.rm, self.rn))
+        (omega_ie_n_rate(&self.trig, self.we), omega_en_n_tan(self.pos.h_m, self.trig.tan(), vel_n, self.rm, self.rn))
     }
 
     /// Normal gravity γ(φ, h) ([`crate::earth::gravity`]).
@@ -191,7 +203,7 @@ impl Local {
 #[inline]
 fn propagate_lat_lon(at0: &Local, zeta: &Vector3<f64>, dt: f64) -> (f64, f64) {
     let pos = &at0.pos;
-    let dq = rotvec_to_quaternion(&(-omega_ie_n_trig(&at0.trig) * dt)) * rotvec_to_quaternion(zeta);
+    let dq = rotvec_to_quaternion(&(-omega_ie_n_rate(&at0.trig, at0.we) * dt)) * rotvec_to_quaternion(zeta);
     let (w, v) = (dq.w, dq.imag());
     // u = z + 2w (v × z) + 2 v × (v × z), north and east components.
     let u_n = 2.0 * (w * v.y + v.x * v.z);

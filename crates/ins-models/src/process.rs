@@ -15,7 +15,6 @@
 //! - Gauss–Markov blocks: −I/τ.
 
 use crate::adaptive_q::{QBlock, QScale};
-use crate::earth::WGS84_OMEGA_IE_RADPS;
 use crate::mechanization::{mechanize_at, EarthAt, PositionMethod};
 use crate::rotation::skew;
 use crate::state::{ExtraProcess, ExtraStates, InsState};
@@ -219,7 +218,7 @@ impl InsProcess {
         let (rmh, rnh) = (rm + pos.h_m, rn + pos.h_m);
         let (sl, cl) = (e0.trig.sin, e0.trig.cos);
         let tl = sl / cl;
-        let we = WGS84_OMEGA_IE_RADPS;
+        let we = e0.we;
         let g = e0.g;
         let (vn, ve, vd) = (v.x, v.y, v.z);
         // The reciprocals of R_M + h, R_N + h and cos²φ, once (F only enters the covariance;
@@ -313,7 +312,7 @@ impl InsProcess {
     ) -> DMatrix<f64> {
         let mut tr = Transition::new(n);
         let c_bn = x.pva.q_bn.to_rotation_matrix().into_inner();
-        self.linearize(x, &EarthAt::new(&x.pva.pos), &c_bn, omega_b, f_b, 1.0, &mut tr);
+        self.linearize(x, &EarthAt::new(&x.pva.pos).with_earth_rate(x.earth_rate_radps), &c_bn, omega_b, f_b, 1.0, &mut tr);
         tr.phi - DMatrix::identity(n, n)
     }
 }
@@ -510,7 +509,7 @@ impl ProcessModel<InsState> for InsProcess {
         let f_b = cur.specific_force_mps2();
         // The Earth model (sin φ, cos φ, R_M, R_N, γ) and C_b^n once for both (the same state
         // at t_{k−1}).
-        let e0 = EarthAt::new(&x.pva.pos);
+        let e0 = EarthAt::new(&x.pva.pos).with_earth_rate(x.earth_rate_radps);
         let c_bn = x.pva.q_bn.to_rotation_matrix().into_inner();
         self.linearize(x, &e0, &c_bn, &omega_b, &f_b, dt, out);
         x.pva = mechanize_at(&x.pva, &e0, &c_bn, &x.imu_prev, &cur, self.method);

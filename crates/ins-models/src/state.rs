@@ -287,6 +287,11 @@ pub struct InsState {
     pub extra: ExtraStates,
     /// Clones of the position and the attitude added at run time.
     pub clones: PoseClones,
+    /// The Earth rate ω_ie the mechanization, its linearisation and the measurement models
+    /// use (rad/s): [`WGS84_OMEGA_IE_RADPS`](crate::earth::WGS84_OMEGA_IE_RADPS), or its
+    /// negative for the backward filter of a two-filter smoother, which runs the INS in
+    /// reverse time ([`InsState::reversed_time`]).
+    pub earth_rate_radps: f64,
 }
 
 impl InsState {
@@ -304,7 +309,45 @@ impl InsState {
             aux: NavAux::default(),
             extra: ExtraStates::default(),
             clones: PoseClones::default(),
+            earth_rate_radps: crate::earth::WGS84_OMEGA_IE_RADPS,
         }
+    }
+
+    /// This state in the other direction of time, for a filter run in reverse time (the
+    /// backward filter of a two-filter smoother; an involution). With τ = S − t and the INS
+    /// run on the time-reversed IMU signal, the mechanization equations (SPEC §2) keep their
+    /// form when v ↦ −v, ω_ib ↦ −ω_ib (Δθ ↦ −Δθ, Δv unchanged) and ω_ie ↦ −ω_ie: the
+    /// transport rate ω_en is linear in v and changes sign by itself. The gyro model
+    /// ω̃ = (1 + s_g) ω + b_g then reads −ω̃ = (1 + s_g)(−ω) − b_g: the gyro bias changes sign,
+    /// the scale factors, the accelerometer errors and the plug-in blocks (mount angles,
+    /// odometer scale, lever arms) do not. The error-state components that change sign are
+    /// [`InsState::reversal_signs`].
+    pub fn reversed_time(&self) -> Self {
+        let mut x = self.clone();
+        x.pva.vel_n = -x.pva.vel_n;
+        x.imu_errors.gyro_bias_radps = -x.imu_errors.gyro_bias_radps;
+        x.imu_prev.dtheta_rad = -x.imu_prev.dtheta_rad;
+        x.imu_raw.dtheta_rad = -x.imu_raw.dtheta_rad;
+        x.earth_rate_radps = -x.earth_rate_radps;
+        x
+    }
+
+    /// The sign of each error-state component of `layout` under [`InsState::reversed_time`]:
+    /// −1 for the velocity and the gyro bias, +1 elsewhere (P_reversed = D P Dᵀ, D = diag).
+    pub fn reversal_signs(&self, layout: &StateLayout) -> Vec<f64> {
+        let mut d = vec![1.0; layout.dim()];
+        for id in [Some(self.blocks.vel), self.blocks.gyro_bias].into_iter().flatten() {
+            let o = layout.offset(id);
+            d[o..o + 3].iter_mut().for_each(|v| *v = -1.0);
+        }
+        d
+    }
+
+    /// Earth rate in the navigation frame at this state's latitude, with this state's
+    /// [`earth_rate_radps`](Self::earth_rate_radps) (paper eq. 19).
+    #[inline]
+    pub fn omega_ie_n(&self) -> Vector3<f64> {
+        crate::earth::omega_ie_n_rate(&crate::earth::LatTrig::new(self.pva.pos.lat_rad), self.earth_rate_radps)
     }
 
     /// The nominal value of an additive block (velocity, an IMU error block or a plug-in

@@ -9,7 +9,7 @@
 
 use crate::{gate_from, validate_gate, validate_positive, validate_vec3, SensorData, SeriesCursor};
 use estimator_core::{BlockId, Gate, Linearization, Measurement, MeasurementError, StateLayout};
-use ins_models::earth::{d_omega_in_d_pos, d_omega_in_d_vel, omega_en_n, omega_ie_n};
+use ins_models::earth::{d_omega_in_d_pos, d_omega_in_d_vel, omega_en_n};
 use ins_models::rotation::skew;
 use ins_models::state::{names, InsState};
 use ins_models::GnssFix;
@@ -144,7 +144,7 @@ impl Measurement<InsState> for GnssVelocity {
         let c = x.c_bn();
         let l = Vector3::from(self.lever_arm_m);
         let w_ib = x.omega_ib_b();
-        let w_in = omega_ie_n(x.pva.pos.lat_rad) + omega_en_n(&x.pva.pos, &x.pva.vel_n);
+        let w_in = x.omega_ie_n() + omega_en_n(&x.pva.pos, &x.pva.vel_n);
         let cl = c * l;
         let c_wl = c * w_ib.cross(&l);
         let v_ant = x.pva.vel_n + c_wl - w_in.cross(&cl);

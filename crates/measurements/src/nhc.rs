@@ -56,7 +56,7 @@
 
 use crate::{gate_from, validate_gate, validate_positive, validate_vec3};
 use estimator_core::{BlockId, Gate, Linearization, Measurement, MeasurementError, StateLayout};
-use ins_models::earth::{d_omega_in_d_vel, omega_en_n, omega_ie_n};
+use ins_models::earth::{d_omega_in_d_vel, omega_en_n};
 use ins_models::rotation::{euler_to_dcm, skew};
 use ins_models::state::{names, ExtraBlockSpec, ExtraProcess, InsState};
 use nalgebra::{DMatrix, Matrix3, RowVector3, Vector3};
@@ -358,7 +358,7 @@ impl VehicleVelocity {
     pub(crate) fn at(x: &InsState, c_bv: &Matrix3<f64>, l: &Vector3<f64>) -> Self {
         let c_nb = x.c_bn().transpose();
         let v_n = x.pva.vel_n;
-        let w_in = omega_ie_n(x.pva.pos.lat_rad) + omega_en_n(&x.pva.pos, &v_n);
+        let w_in = x.omega_ie_n() + omega_en_n(&x.pva.pos, &v_n);
         let w_nb = x.omega_ib_b() - c_nb * w_in;
         let u = c_nb * v_n + w_nb.cross(l);
         let lx = skew(l);

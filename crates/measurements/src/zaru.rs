@@ -47,7 +47,7 @@
 use crate::nhc::{gyro_partials, horizontal_speed, put_row, validate_non_negative, GyroBlocks, Throttle};
 use crate::{gate_from, validate_gate, validate_positive};
 use estimator_core::{BlockId, Gate, Linearization, Measurement, MeasurementError, StateLayout};
-use ins_models::earth::{d_omega_in_d_vel, omega_en_n, omega_ie_n};
+use ins_models::earth::{d_omega_in_d_vel, omega_en_n};
 use ins_models::rotation::skew;
 use ins_models::state::{names, InsState};
 use nalgebra::{Matrix3, RowVector3};
@@ -132,7 +132,7 @@ impl Measurement<InsState> for Zaru {
 
     fn linearize(&self, x: &InsState, lin: &mut Linearization) -> Result<(), MeasurementError> {
         let c_nb = x.c_bn().transpose();
-        let w_ie = omega_ie_n(x.pva.pos.lat_rad);
+        let w_ie = x.omega_ie_n();
         let h = x.omega_ib_b() - c_nb * w_ie;
         let h_att = -c_nb * skew(&w_ie);
         let (db, ds) = gyro_partials(x);
@@ -327,7 +327,7 @@ impl HeadingZaru {
 /// and its rows over vel and att.
 fn heading_model(x: &InsState, omega_z: f64) -> (f64, RowVector3<f64>, RowVector3<f64>) {
     let c_nb = x.c_bn().transpose();
-    let w_in = omega_ie_n(x.pva.pos.lat_rad) + omega_en_n(&x.pva.pos, &x.pva.vel_n);
+    let w_in = x.omega_ie_n() + omega_en_n(&x.pva.pos, &x.pva.vel_n);
     let h = omega_z - (c_nb * w_in).z;
     let h_vel = -(c_nb * d_omega_in_d_vel(&x.pva.pos)).row(2).into_owned();
     let h_att = -(c_nb * skew(&w_in)).row(2).into_owned();
@@ -436,7 +436,7 @@ mod tests {
 
     /// The Earth rate in the body frame, Ĉᵀ ω_ie^n.
     fn earth_rate_b(x: &InsState) -> Vector3<f64> {
-        x.c_bn().transpose() * omega_ie_n(x.pva.pos.lat_rad)
+        x.c_bn().transpose() * x.omega_ie_n()
     }
 
     #[test]

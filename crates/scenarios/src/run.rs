@@ -83,7 +83,7 @@ fn run_into(
     let wall = Instant::now();
     let mut built = pipeline::build::build(l, opts, write_dir, observers, memory)?;
     let pass = pipeline::forward::forward(&mut built)?;
-    let (summary, back) = pipeline::finish::finish(l, built, pass, out_dir, wall)?;
+    let (summary, back) = pipeline::finish::finish(l, built, pass, out_dir, wall, memory)?;
     *observers_back = back;
     Ok(summary)
 }

@@ -97,6 +97,10 @@ pub struct SmootherConfig {
 pub enum SmootherMethod {
     /// Rauch–Tung–Striebel on the error-state filter (the `smoother` crate).
     Rts,
+    /// Forward/backward combination: a second filter run in reverse time
+    /// ([`crate::pipeline::backward`]), combined with the forward one by their covariances
+    /// (`smoother::two_filter`).
+    TwoFilter,
 }
 
 /// The data sources of a scenario.

@@ -68,3 +68,57 @@ fn smoothed_outage_drift_and_consistency_on_the_simulator() {
         }
     }
 }
+
+/// The two-filter smoother (`method: two_filter`: a backward filter in reverse time combined
+/// with the forward one) on the same drive: the acceptance (smoothed mean per-outage
+/// drift ≤ 35 % of the forward one, ≥ 99 % of epochs inside the smoothed 3σ on every position
+/// and velocity axis), its full-rate outputs beside the forward ones, no fallback.
+#[test]
+fn two_filter_outage_drift_and_consistency_on_the_simulator() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = SimulationConfig::icm20602_drive_1800s();
+    cfg.imu.rate_hz = 25.0;
+    let out = simulate(&cfg, &dir.path().join("sim")).unwrap();
+    let mut loaded = load_scenario(&out.scenario_path).unwrap();
+    loaded.scenario.time.end_s = Some(cfg.start_sow_s + 600.0);
+    loaded.scenario.smoother = Some(scenarios::schema::SmootherConfig {
+        method: scenarios::schema::SmootherMethod::TwoFilter,
+        disagreement_sigma: None,
+    });
+    let smoothed_dir = dir.path().join("two_filter");
+    let s = scenarios::run(
+        &loaded,
+        RunOptions {
+            out_dir: Some(smoothed_dir.clone()),
+            gnss_outages: Some(OutageSchedule::periodic(120.0, 180.0, 60.0)),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let lines = |f: &str| std::fs::read_to_string(smoothed_dir.join(f)).unwrap().lines().count();
+    assert_eq!(lines("solution_smoothed.nav"), lines("solution.nav"));
+    assert_eq!(lines("solution_smoothed_std.txt"), lines("solution_std.txt"));
+    let sm = s.smoothed.as_ref().unwrap();
+    let r = &sm.smoother;
+    println!(
+        "two_filter: {} epochs, fallbacks {} disagreement, {} covariance, {} gain ({} unmatched)",
+        r.epochs, r.disagreement_fallbacks, r.covariance_fallbacks, r.gain_fallbacks, r.unmatched_epochs
+    );
+    assert_eq!(r.method, "two_filter");
+    assert!(sm.trusted, "{:?}", sm.cause);
+    assert!(r.unmatched_epochs <= r.epochs / 1000, "{} of {} epochs unmatched", r.unmatched_epochs, r.epochs);
+    let drift_f = s.outages.as_ref().unwrap().max_horizontal_m.unwrap().mean;
+    let drift_s = sm.outages.as_ref().unwrap().max_horizontal_m.unwrap().mean;
+    let (rmse_f, rmse_s) =
+        (s.navfuse.as_ref().unwrap().horizontal_rmse_m, sm.navfuse.as_ref().unwrap().horizontal_rmse_m);
+    println!("two_filter mean per-outage drift: forward {drift_f:.3} m, smoothed {drift_s:.3} m; hor. RMSE {rmse_f:.3} → {rmse_s:.3} m");
+    assert!(drift_s <= 0.35 * drift_f, "smoothed drift {drift_s:.3} m vs forward {drift_f:.3} m");
+    assert!(rmse_s < rmse_f);
+    let w = sm.navfuse.as_ref().unwrap().within_3sigma_pct.as_ref().unwrap();
+    for (what, ned) in [("pos", w.pos.unwrap()), ("vel", w.vel.unwrap())] {
+        for (axis, v) in [("n", ned.n), ("e", ned.e), ("d", ned.d)] {
+            println!("two_filter {what} {axis}: {v:.2} % inside the smoothed 3σ");
+            assert!(v >= 99.0, "{what} {axis}: {v:.2} % inside 3σ");
+        }
+    }
+}

@@ -10,7 +10,10 @@
 //!   product of the Φ of the intervals between two epochs) and, optionally, the forward
 //!   full-rate solution, in [`store::RecordStore`]s that spill to a temporary file;
 //! - [`rts`]: the backward pass (the derivation is in its documentation) and the full-rate
-//!   smoothed outputs by interpolating the smoothed correction onto the forward solution.
+//!   smoothed outputs by interpolating the smoothed correction onto the forward solution;
+//! - [`two_filter`]: the forward/backward combination (`method: two_filter`): a
+//!   [`BackwardRecorder`] on a second filter run in reverse time, combined with the forward
+//!   recording by the covariances of the two, into the same full-rate outputs.
 //!
 //! ```ignore
 //! let mut filter = Filter::new(layout.clone(), x0.clone(), process, p0.clone(), t0, opts)?;
@@ -26,9 +29,11 @@
 pub mod recorder;
 pub mod rts;
 pub mod store;
+pub mod two_filter;
 
 pub use recorder::{take_recorder, RtsRecorder, SmootherOptions};
 pub use rts::{OutputSample, SmoothedEpoch, SmoothedRun, SmootherReport};
+pub use two_filter::{backward_prior, combine, take_backward, BackwardRecorder};
 
 /// Errors of the smoother.
 #[derive(Debug, thiserror::Error)]

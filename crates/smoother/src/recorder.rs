@@ -379,6 +379,19 @@ pub fn take_recorder<S: ErrorState + Clone + 'static>(
 }
 
 impl<S> RtsRecorder<S> {
+    /// The times of the recorded epochs in time order (s), after closing the last open epoch:
+    /// the instants at which [`crate::two_filter`] needs the backward filter's estimate.
+    pub fn epoch_times(&mut self) -> Result<Vec<f64>, SmootherError> {
+        self.finish_recording()?;
+        let mut buf = vec![0.0; self.el.len()];
+        let mut t = Vec::with_capacity(self.epochs.len());
+        for k in 0..self.epochs.len() {
+            self.epochs.read(k, &mut buf)?;
+            t.push(buf[0]);
+        }
+        Ok(t)
+    }
+
     /// Closes the last open epoch and flushes the stores (called by [`crate::rts`]).
     pub(crate) fn finish_recording(&mut self) -> Result<(), SmootherError> {
         if self.open {

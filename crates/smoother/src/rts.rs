@@ -66,7 +66,7 @@ use nalgebra::{DMatrix, DVector};
 /// Counts of the backward pass, for a run summary.
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
 pub struct SmootherReport {
-    /// The method (`rts`).
+    /// The method (`rts` or `two_filter`).
     pub method: String,
     /// Update epochs smoothed (the initial epoch included).
     pub epochs: usize,
@@ -89,6 +89,9 @@ pub struct SmootherReport {
     pub spilled_bytes: u64,
     /// Anchor states kept in memory.
     pub anchors: usize,
+    /// `two_filter`: forward epochs without a backward estimate at their time (the forward
+    /// solution kept, counted among the gain fallbacks too); 0 for `rts`.
+    pub unmatched_epochs: usize,
 }
 
 /// One smoothed update epoch, as the backward pass visits it (from the last to the first).
@@ -125,26 +128,41 @@ pub struct OutputSample<'a, S> {
 
 /// The result of the backward pass: per-epoch corrections, ready for the full-rate outputs.
 pub struct SmoothedRun<S> {
-    recorder: RtsRecorder<S>,
+    pub(crate) recorder: RtsRecorder<S>,
     /// Per epoch (forward index k at record N−1−k): t, e⁺ (n), e⁻ (n), r⁺ (n), r⁻ (n).
-    results: RecordStore,
+    pub(crate) results: RecordStore,
     /// What the backward pass did.
     pub report: SmootherReport,
 }
 
 /// Forward and backward records of the pass.
-struct Epoch {
-    t_s: f64,
-    anchor: usize,
-    dminus: Vec<f64>,
-    dplus: Vec<f64>,
-    phi: DMatrix<f64>,
-    pminus: DMatrix<f64>,
-    pplus: DMatrix<f64>,
+pub(crate) struct Epoch {
+    pub(crate) t_s: f64,
+    pub(crate) anchor: usize,
+    pub(crate) dminus: Vec<f64>,
+    pub(crate) dplus: Vec<f64>,
+    pub(crate) phi: DMatrix<f64>,
+    pub(crate) pminus: DMatrix<f64>,
+    pub(crate) pplus: DMatrix<f64>,
+}
+
+impl Epoch {
+    /// An empty epoch record of dimension `n`.
+    pub(crate) fn zeros(n: usize) -> Self {
+        Self {
+            t_s: 0.0,
+            anchor: 0,
+            dminus: vec![0.0; n],
+            dplus: vec![0.0; n],
+            phi: DMatrix::zeros(n, n),
+            pminus: DMatrix::zeros(n, n),
+            pplus: DMatrix::zeros(n, n),
+        }
+    }
 }
 
 impl<S: ErrorState + Clone + 'static> RtsRecorder<S> {
-    fn read_epoch(&mut self, k: usize, buf: &mut [f64], e: &mut Epoch) -> Result<(), SmootherError> {
+    pub(crate) fn read_epoch(&mut self, k: usize, buf: &mut [f64], e: &mut Epoch) -> Result<(), SmootherError> {
         self.epochs.read(k, buf)?;
         let el = self.el;
         e.t_s = buf[0];
@@ -157,7 +175,7 @@ impl<S: ErrorState + Clone + 'static> RtsRecorder<S> {
         Ok(())
     }
 
-    fn restore(&self, anchor: usize, d: &[f64]) -> Result<S, SmootherError> {
+    pub(crate) fn restore(&self, anchor: usize, d: &[f64]) -> Result<S, SmootherError> {
         let a = self
             .anchors
             .get(anchor)
@@ -191,15 +209,7 @@ impl<S: ErrorState + Clone + 'static> RtsRecorder<S> {
         };
         let mut results = RecordStore::new(1 + 4 * n, self.options.memory_bytes);
         let mut buf = vec![0.0; self.el.len()];
-        let new_epoch = || Epoch {
-            t_s: 0.0,
-            anchor: 0,
-            dminus: vec![0.0; n],
-            dplus: vec![0.0; n],
-            phi: DMatrix::zeros(n, n),
-            pminus: DMatrix::zeros(n, n),
-            pplus: DMatrix::zeros(n, n),
-        };
+        let new_epoch = || Epoch::zeros(n);
         let (mut next, mut cur) = (new_epoch(), new_epoch());
         let mut row = vec![0.0; 1 + 4 * n];
         let mut e_minus = vec![0.0; n];
@@ -309,7 +319,7 @@ impl<S: ErrorState + Clone + 'static> RtsRecorder<S> {
     }
 }
 
-fn write_row(row: &mut [f64], t: f64, e_plus: &[f64], e_minus: &[f64], r_plus: &[f64], r_minus: &[f64]) {
+pub(crate) fn write_row(row: &mut [f64], t: f64, e_plus: &[f64], e_minus: &[f64], r_plus: &[f64], r_minus: &[f64]) {
     let n = e_plus.len();
     row[0] = t;
     row[1..1 + n].copy_from_slice(e_plus);
@@ -319,7 +329,7 @@ fn write_row(row: &mut [f64], t: f64, e_plus: &[f64], e_minus: &[f64], r_plus: &
 }
 
 /// diag(P_s) / diag(P_f), 1 where P_f has no variance.
-fn ratio(ps: &DMatrix<f64>, pf: &DMatrix<f64>) -> Vec<f64> {
+pub(crate) fn ratio(ps: &DMatrix<f64>, pf: &DMatrix<f64>) -> Vec<f64> {
     (0..ps.nrows())
         .map(|i| {
             let f = pf[(i, i)];
@@ -332,7 +342,7 @@ fn ratio(ps: &DMatrix<f64>, pf: &DMatrix<f64>) -> Vec<f64> {
         .collect()
 }
 
-fn symmetrise(p: &mut DMatrix<f64>) {
+pub(crate) fn symmetrise(p: &mut DMatrix<f64>) {
     let n = p.nrows();
     for i in 0..n {
         for j in i + 1..n {
@@ -346,7 +356,7 @@ fn symmetrise(p: &mut DMatrix<f64>) {
 /// Positive semi-definite test: finite, non-negative diagonal, and a Cholesky factorisation
 /// of P + 1e-12·diag(P_ref) (the jitter admits the exactly singular directions of unobserved
 /// or constant states).
-fn psd(p: &DMatrix<f64>, p_ref: &DMatrix<f64>) -> bool {
+pub(crate) fn psd(p: &DMatrix<f64>, p_ref: &DMatrix<f64>) -> bool {
     let n = p.nrows();
     if p.iter().any(|v| !v.is_finite()) || (0..n).any(|i| p[(i, i)] < 0.0) {
         return false;

@@ -22,6 +22,7 @@ pub fn finish(
     pass: Pass,
     out_dir: Option<PathBuf>,
     wall: Instant,
+    memory: &crate::pipeline::inputs::MemoryRun,
 ) -> Result<(RunSummary, RunObservers), ScenarioError> {
     let Built {
         mut filter,
@@ -126,6 +127,8 @@ pub fn finish(
         windows: &smoothing.windows,
         every: sc.output.every_n_epochs as u64,
         span_s: (t0_s, pass.t_last_s),
+        l,
+        memory,
     };
     let (smoothed, back, smoothed_files) = crate::pipeline::smoothing::finish(filter_observers, smooth_ctx)?;
     // The smoothed solution's trust folds into the run's integrity verdict (exit code).

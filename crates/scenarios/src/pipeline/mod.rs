@@ -22,6 +22,7 @@
 //! with [`crate::run_observed`]) sees each propagation and update inside a step.
 
 pub mod accuracy;
+pub mod backward;
 pub mod build;
 pub mod finish;
 pub mod forward;

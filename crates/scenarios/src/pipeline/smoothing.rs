@@ -90,7 +90,12 @@ pub struct SmoothedSummary {
 
 /// Whether the scenario asks for smoothing.
 pub fn wanted(sc: &Scenario) -> bool {
-    matches!(sc.smoother.as_ref().map(|s| s.method), Some(SmootherMethod::Rts))
+    matches!(sc.smoother.as_ref().map(|s| s.method), Some(SmootherMethod::Rts | SmootherMethod::TwoFilter))
+}
+
+/// The scenario's smoothing method, if any.
+pub fn method(sc: &Scenario) -> Option<SmootherMethod> {
+    sc.smoother.as_ref().map(|s| s.method)
 }
 
 /// The smoother's options for the scenario (`smoother.disagreement_sigma`; the rest default).
@@ -139,6 +144,10 @@ pub struct SmoothContext<'a> {
     pub every: u64,
     /// First IMU epoch and last processed epoch of the forward pass (s).
     pub span_s: (f64, f64),
+    /// The scenario (its method; `two_filter` runs its inputs again, in reverse time).
+    pub l: &'a crate::load::LoadedScenario,
+    /// The run's in-memory inputs (none: the files).
+    pub memory: &'a crate::pipeline::inputs::MemoryRun,
 }
 
 /// The epoch observers of the smoothed pass: the accuracy evaluator and the outage scorer
@@ -177,7 +186,24 @@ pub fn finish(
     let Some(rec) = rec else { return Ok((None, rest, Vec::new())) };
     let wall = std::time::Instant::now();
     let err = |e: smoother::SmootherError| ScenarioError::Other(e.to_string());
-    let mut run = rec.smooth(|_| {}).map_err(err)?;
+    let mut run = match method(&ctx.l.scenario) {
+        Some(SmootherMethod::TwoFilter) => {
+            let mut rec = rec;
+            let times = rec.epoch_times().map_err(err)?;
+            let bctx = crate::pipeline::backward::BackwardContext {
+                l: ctx.l,
+                memory: ctx.memory,
+                filter: ctx.filter,
+                windows: ctx.windows,
+                span_s: ctx.span_s,
+                options: options(&ctx.l.scenario),
+            };
+            let back = crate::pipeline::backward::run(&bctx, &times)?;
+            let signs = ctx.filter.state().reversal_signs(ctx.filter.layout());
+            smoother::combine(rec, back, InsState::reversed_time, &signs).map_err(err)?
+        }
+        _ => rec.smooth(|_| {}).map_err(err)?,
+    };
     // The smoothed files are written by a SolutionWriter in a folder of their own, then renamed.
     let sub = ctx.write_dir.map(|d| d.join(".smoothed"));
     let mut obs = self::observers(&ctx, sub.as_deref())?;
@@ -247,7 +273,8 @@ pub fn table_lines(s: &SmoothedSummary) -> String {
     let mut out = String::new();
     let _ = writeln!(
         out,
-        "\n  RTS smoother: {} epochs, {} samples in {:.2} s; fallbacks: {} disagreement (> {} σ), {} covariance, {} gain; {:.1} MB spilled",
+        "\n  {} smoother: {} epochs, {} samples in {:.2} s; fallbacks: {} disagreement (> {} σ), {} covariance, {} gain; {:.1} MB spilled",
+        if r.method == "two_filter" { "Two-filter" } else { "RTS" },
         r.epochs,
         r.samples,
         s.wall_time_s,
