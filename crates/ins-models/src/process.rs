@@ -525,6 +525,65 @@ mod tests {
     use super::*;
     use crate::rotation::euler_to_dcm;
 
+    /// The INS run in reverse time (`InsState::reversed_time`, the increments reversed with
+    /// Δθ ↦ −Δθ) retraces a one-minute turning drive from its end back to its start; with the
+    /// Earth rate left positive it does not (the negative control).
+    #[test]
+    fn reverse_time_mechanization_retraces_the_drive() {
+        use crate::earth::ned_difference;
+        use crate::kinematics::{exact_increment, ConstantTurn, Trajectory};
+        use crate::state::{ImuErrorBlocks, ImuErrors, InsBlocks, InsState};
+        use crate::types::Geodetic;
+        use estimator_core::ProcessModel;
+        let traj = ConstantTurn::level(Geodetic::from_deg(44.2, -76.5, 90.0), 15.0, 0.05, 0.3);
+        let (dt, steps) = (0.01, 6000);
+        let inc: Vec<_> = (1..=steps)
+            .map(|k| exact_increment(&traj, f64::from(k - 1) * dt, f64::from(k) * dt, 2))
+            .collect();
+        let mut layout = estimator_core::StateLayout::new();
+        let blocks = InsBlocks::add_to(&mut layout, ImuErrorBlocks { biases: true, scale_factors: false }).unwrap();
+        let v = Vector3::repeat(1e-3);
+        let noise = ImuNoise {
+            arw_rad_per_sqrt_s: v,
+            vrw_mps_per_sqrt_s: v,
+            gyro_bias_std_radps: v,
+            accel_bias_std_mps2: v,
+            gyro_scale_std: v,
+            accel_scale_std: v,
+            gyro_bias_corr_time_s: 3600.0,
+            accel_bias_corr_time_s: 3600.0,
+            gyro_scale_corr_time_s: 3600.0,
+            accel_scale_corr_time_s: 3600.0,
+        };
+        let mut process = InsProcess::new(noise, PositionMethod::Quaternion, &layout).unwrap();
+        let mut tr = Transition::new(layout.dim());
+        let t_end = f64::from(steps) * dt;
+        // τ = T − t: sample k of (t_{k−1}, t_k] ends at τ = T − t_{k−1}, Δθ negated.
+        let reversed: Vec<ImuIncrement> = inc
+            .iter()
+            .rev()
+            .map(|i| ImuIncrement { t_s: t_end - (i.t_s - i.dt_s), dtheta_rad: -i.dtheta_rad, ..*i })
+            .collect();
+        let back = |earth_rate_negated: bool, process: &mut InsProcess, tr: &mut Transition| {
+            let first = ImuIncrement { t_s: 0.0, ..reversed[0] };
+            let mut x = InsState::new(traj.pva(t_end), ImuErrors::default(), blocks, &first).reversed_time();
+            x.imu_prev = first;
+            if !earth_rate_negated {
+                x.earth_rate_radps = -x.earth_rate_radps;
+            }
+            for r in &reversed {
+                process.propagate(&mut x, r, tr).unwrap();
+            }
+            let start = traj.pva(0.0);
+            (ned_difference(&start.pos, &x.pva.pos).norm(), (start.vel_n + x.pva.vel_n).norm())
+        };
+        let (dp, dv) = back(true, &mut process, &mut tr);
+        let (dp_wrong, dv_wrong) = back(false, &mut process, &mut tr);
+        println!("reverse time: {dp:.2e} m, {dv:.2e} m/s; Earth rate not negated: {dp_wrong:.2e} m, {dv_wrong:.2e} m/s");
+        assert!(dp < 0.01 && dv < 1e-3, "{dp} m, {dv} m/s");
+        assert!(dp_wrong > 100.0 * dp.max(1e-4), "{dp_wrong} m");
+    }
+
     #[test]
     fn block_products_match_the_matrix_products_bit_for_bit() {
         let c = euler_to_dcm(&Vector3::new(0.3, -0.7, 2.9));
