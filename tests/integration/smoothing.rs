@@ -1,4 +1,4 @@
-//! The RTS smoother through the CLI (issue 16) on a short simulated drive (ICM-20602 at
+//! The smoothers through the CLI (issue 16) on a short simulated drive (ICM-20602 at
 //! 25 Hz, the first six segments, GNSS position only, 60 s outages): the exit code follows the
 //! smoothed solution's trust policy (`scenarios::pipeline::smoothing::MAX_FALLBACK_SHARE`), and
 //! `solution.csv` carries the smoothed columns beside the forward ones.
@@ -143,4 +143,52 @@ fn a_study_asking_for_smoothing_reports_the_smoothed_solutions() {
         assert!(svg.contains("sim (smoothed)"), "{fig} has no smoothed series");
     }
     assert!(d.join("study/sim/full/solution_smoothed.nav").exists());
+}
+
+/// `smoother: { method: two_filter }` from the scenario (with `--smooth`), from the command
+/// line (`--smooth-method two_filter`, an unknown method refused in one line) and from a study:
+/// the backward filter in reverse time combined with the forward one, the same outputs as RTS.
+#[test]
+fn two_filter_from_the_scenario_the_command_line_and_a_study() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let sc = scenario(d, "two-filter", "smoother: { method: two_filter }");
+    let (ok, out, err) = navfuse(d, &["run", sc.to_str().unwrap(), "--out", "tf", "--smooth"]);
+    assert!(ok, "{err}");
+    assert!(out.contains("Two-filter smoother:"), "{out}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("tf/summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["smoothed"]["smoother"]["method"], "two_filter", "{}", summary["smoothed"]);
+    assert_eq!(summary["smoothed"]["trusted"], serde_json::Value::Bool(true));
+    assert!(d.join("tf/solution_smoothed.nav").exists() && d.join("tf/solution_smoothed_std.txt").exists());
+    let (header, _) = csv(&d.join("tf/solution.csv"));
+    assert!(header.iter().any(|h| h.starts_with("smoothed_")), "{header:?}");
+
+    let plain = scenario(d, "plain", "");
+    let (ok, out, err) =
+        navfuse(d, &["run", plain.to_str().unwrap(), "--out", "tf-cli", "--smooth-method", "two_filter"]);
+    assert!(ok, "{err}");
+    assert!(out.contains("Two-filter smoother:"), "{out}");
+    let (ok, _, err) =
+        navfuse(d, &["run", plain.to_str().unwrap(), "--out", "x", "--smooth-method", "kalman"]);
+    assert!(!ok);
+    assert!(err.contains("--smooth-method: unknown method 'kalman'"), "{err}");
+
+    let study = d.join("study.yaml");
+    std::fs::write(
+        &study,
+        format!(
+            "name: tf-study\nsolutions:\n  - {{ label: sim, scenario: {} }}\noutages: {{ start_s: 100, period_s: 150, duration_s: 60 }}\nsmoother: {{ method: two_filter }}\n",
+            plain.display()
+        ),
+    )
+    .unwrap();
+    let (ok, out, err) = navfuse(d, &["study", study.to_str().unwrap(), "--out", "study"]);
+    assert!(ok, "{out}\n{err}");
+    let md = std::fs::read_to_string(d.join("study/study.md")).unwrap();
+    assert_eq!(md.matches("| sim (smoothed) |").count(), 2, "{md}");
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("study/sim/full/summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(s["smoothed"]["smoother"]["method"], "two_filter");
 }

@@ -169,7 +169,10 @@ impl Local {
     /// Earth rate plus transport rate, ω_in^n = ω_ie^n + ω_en^n (paper eq. 19), here for `vel_n`.
     #[inline]
     fn omega_in_n(&self, vel_n: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
-        (omega_ie_n_rate(&self.trig, self.we), omega_en_n_tan(self.pos.h_m, self.trig.tan(), vel_n, self.rm, self.rn))
+        (
+            omega_ie_n_rate(&self.trig, self.we),
+            omega_en_n_tan(self.pos.h_m, self.trig.tan(), vel_n, self.rm, self.rn),
+        )
     }
 
     /// Normal gravity γ(φ, h) ([`crate::earth::gravity`]).

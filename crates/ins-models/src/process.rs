@@ -312,7 +312,15 @@ impl InsProcess {
     ) -> DMatrix<f64> {
         let mut tr = Transition::new(n);
         let c_bn = x.pva.q_bn.to_rotation_matrix().into_inner();
-        self.linearize(x, &EarthAt::new(&x.pva.pos).with_earth_rate(x.earth_rate_radps), &c_bn, omega_b, f_b, 1.0, &mut tr);
+        self.linearize(
+            x,
+            &EarthAt::new(&x.pva.pos).with_earth_rate(x.earth_rate_radps),
+            &c_bn,
+            omega_b,
+            f_b,
+            1.0,
+            &mut tr,
+        );
         tr.phi - DMatrix::identity(n, n)
     }
 }
@@ -541,7 +549,8 @@ mod tests {
             .map(|k| exact_increment(&traj, f64::from(k - 1) * dt, f64::from(k) * dt, 2))
             .collect();
         let mut layout = estimator_core::StateLayout::new();
-        let blocks = InsBlocks::add_to(&mut layout, ImuErrorBlocks { biases: true, scale_factors: false }).unwrap();
+        let blocks =
+            InsBlocks::add_to(&mut layout, ImuErrorBlocks { biases: true, scale_factors: false }).unwrap();
         let v = Vector3::repeat(1e-3);
         let noise = ImuNoise {
             arw_rad_per_sqrt_s: v,

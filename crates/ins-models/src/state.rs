@@ -347,7 +347,10 @@ impl InsState {
     /// [`earth_rate_radps`](Self::earth_rate_radps) (paper eq. 19).
     #[inline]
     pub fn omega_ie_n(&self) -> Vector3<f64> {
-        crate::earth::omega_ie_n_rate(&crate::earth::LatTrig::new(self.pva.pos.lat_rad), self.earth_rate_radps)
+        crate::earth::omega_ie_n_rate(
+            &crate::earth::LatTrig::new(self.pva.pos.lat_rad),
+            self.earth_rate_radps,
+        )
     }
 
     /// The nominal value of an additive block (velocity, an IMU error block or a plug-in

@@ -71,7 +71,8 @@ pub struct Scenario {
     /// Outputs.
     #[serde(default)]
     pub output: OutputConfig,
-    /// Post-processing by a smoother (`smoother: { method: rts }`; `navfuse run --smooth`),
+    /// Post-processing by a smoother (`smoother: { method: rts }` or `{ method: two_filter }`;
+    /// `navfuse run --smooth`),
     /// see [`crate::smoothing`].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub smoother: Option<SmootherConfig>,

@@ -162,7 +162,12 @@ impl Epoch {
 }
 
 impl<S: ErrorState + Clone + 'static> RtsRecorder<S> {
-    pub(crate) fn read_epoch(&mut self, k: usize, buf: &mut [f64], e: &mut Epoch) -> Result<(), SmootherError> {
+    pub(crate) fn read_epoch(
+        &mut self,
+        k: usize,
+        buf: &mut [f64],
+        e: &mut Epoch,
+    ) -> Result<(), SmootherError> {
         self.epochs.read(k, buf)?;
         let el = self.el;
         e.t_s = buf[0];
@@ -319,7 +324,14 @@ impl<S: ErrorState + Clone + 'static> RtsRecorder<S> {
     }
 }
 
-pub(crate) fn write_row(row: &mut [f64], t: f64, e_plus: &[f64], e_minus: &[f64], r_plus: &[f64], r_minus: &[f64]) {
+pub(crate) fn write_row(
+    row: &mut [f64],
+    t: f64,
+    e_plus: &[f64],
+    e_minus: &[f64],
+    r_plus: &[f64],
+    r_minus: &[f64],
+) {
     let n = e_plus.len();
     row[0] = t;
     row[1..1 + n].copy_from_slice(e_plus);

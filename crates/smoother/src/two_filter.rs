@@ -59,6 +59,26 @@
 //! The results have the layout of the RTS pass, so the full-rate outputs
 //! ([`SmoothedRun::for_each_output`]) interpolate the correction between the epochs the same
 //! way.
+//!
+//! The disagreement test is the natural one of the combination (the two estimates are
+//! independent: d ~ N(0, P_f + P_b)), not RTS's test of the correction against √P⁺_f; the two
+//! differ where a filter is overconfident. Tried on both drives: RTS's test kept 323 Kingston
+//! epochs (60 s outages every 300 s) at the forward solution and scored 2.53 / 5.96 m of mean
+//! / max outage drift, this one 288 epochs and 2.52 / 5.80 m. On the rtklibexplorer drive
+//! they flag 11.9 % and 17.7 % of the epochs (position differences of 0.3–0.8 m while both
+//! filters claim σ ≈ 2 cm with RTK: the forward filter also re-acquires the RTK 21 times,
+//! it is overconfident on this drive): that run's smoothed solution is reported untrusted.
+//!
+//! ```ignore
+//! // After the forward pass (its RtsRecorder `rec`), run the backward filter with:
+//! let times = rec.epoch_times()?;                       // forward epochs, ascending t
+//! let targets = times.iter().rev().map(|t| s - t).collect();
+//! back_filter.add_observer(Box::new(BackwardRecorder::new(&layout, &xb0, &pb0, s - t_last, targets, opts)));
+//! /* … back_filter.step(…) over the reversed inputs … */
+//! let back = take_backward::<S>(back_filter.take_observers()).unwrap();
+//! let mut run = combine(rec, back, |xb| to_forward(xb), &signs)?;
+//! run.for_each_output(|s| { /* full-rate smoothed state and σ */ Ok(()) })?;
+//! ```
 
 use crate::recorder::RtsRecorder;
 use crate::rts::{psd, ratio, symmetrise, write_row, Epoch};
@@ -237,6 +257,12 @@ pub fn take_backward<S: ErrorState + Clone + 'static>(
 
 /// The backward filter's prior covariance from the forward filter's last covariance `p_f`
 /// (module docs): diag(p_f) × [`PRIOR_INFLATION`], the correlations dropped.
+///
+/// ```
+/// let p_f = nalgebra::DMatrix::from_row_slice(2, 2, &[4.0, 1.0, 1.0, 9.0]);
+/// let p_b = smoother::backward_prior(&p_f);
+/// assert_eq!(p_b, nalgebra::DMatrix::from_row_slice(2, 2, &[400.0, 0.0, 0.0, 900.0]));
+/// ```
 pub fn backward_prior(p_f: &DMatrix<f64>) -> DMatrix<f64> {
     DMatrix::from_diagonal(&DVector::from_iterator(
         p_f.nrows(),
@@ -332,14 +358,7 @@ pub fn combine<S: ErrorState + Clone + 'static>(
         };
         xs.difference(&forward.layout, &xplus, &mut e_plus);
         xs.difference(&forward.layout, &xminus, &mut e_minus);
-        write_row(
-            &mut row,
-            cur.t_s,
-            &e_plus,
-            &e_minus,
-            &ratio(&ps, &cur.pplus),
-            &ratio(&ps, &cur.pminus),
-        );
+        write_row(&mut row, cur.t_s, &e_plus, &e_minus, &ratio(&ps, &cur.pplus), &ratio(&ps, &cur.pminus));
         results.push(&row)?;
     }
     results.flush()?;

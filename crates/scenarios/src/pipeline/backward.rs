@@ -34,8 +34,12 @@
 //!   prior covariance `smoother::backward_prior` (the forward final variances × 100,
 //!   uncorrelated: nearly uninformative, see `smoother::two_filter`).
 //!
-//! Every plug-in of the scenario is built afresh and attached to these series; the static
-//! detector and the IMU gap bridge run as in the forward pass. Named data sources
+//! Every plug-in of the scenario is built afresh and attached to these series; the IMU gap
+//! bridge runs as in the forward pass, and the static detector continues from the forward
+//! pass's (a self-configuring detector keeps the thresholds it learnt on the drive: started
+//! afresh at the drive's end it configured itself on other samples, and on the rtklibexplorer
+//! drive declared 45 % more static epochs, ZUPTs while moving that made the backward filter
+//! diverge). Named data sources
 //! (`data.sources`) have no known time reversal and make `two_filter` refuse the scenario, as
 //! does `imu_model.adaptive_q` (its scales are adapted to the forward pass).
 
@@ -72,6 +76,10 @@ pub struct BackwardContext<'a> {
     pub span_s: (f64, f64),
     /// The smoother's options (memory budget, anchors).
     pub options: SmootherOptions,
+    /// The forward pass's static detector after its last sample: the backward filter's
+    /// detector continues from it (its thresholds, self-configured on the drive; its window
+    /// holds the last samples, the backward pass's first).
+    pub detector: Option<ZeroVelocityDetector>,
 }
 
 /// Mirrors a time: τ = S − t.
@@ -81,12 +89,17 @@ fn mirror(s: f64, t: f64) -> f64 {
 
 /// Runs the backward filter over the forward pass's span and returns its recorder, holding
 /// its posterior at each of the forward epochs `forward_times_s` (ascending forward times).
-pub fn run(ctx: &BackwardContext<'_>, forward_times_s: &[f64]) -> Result<BackwardRecorder<InsState>, ScenarioError> {
+pub fn run(
+    ctx: &BackwardContext<'_>,
+    forward_times_s: &[f64],
+) -> Result<BackwardRecorder<InsState>, ScenarioError> {
     let l = ctx.l;
     let sc = &l.scenario;
     let refuse = |why: &str| ScenarioError::Other(format!("smoother.method two_filter: {why}"));
     if !sc.data.sources.is_empty() {
-        return Err(refuse("named data sources (data.sources) cannot be run in reverse time; use method: rts"));
+        return Err(refuse(
+            "named data sources (data.sources) cannot be run in reverse time; use method: rts",
+        ));
     }
     if sc.imu_model.adaptive_q.is_some() {
         return Err(refuse("imu_model.adaptive_q is not supported by the backward filter; use method: rts"));
@@ -97,29 +110,33 @@ pub fn run(ctx: &BackwardContext<'_>, forward_times_s: &[f64]) -> Result<Backwar
 
     // The IMU samples of the forward span, in reverse.
     let imu_input = ImuInput::new(l.resolve(&sc.data.imu.path), ctx.memory.inputs.imu.as_ref());
-    let mut forward_imu: Vec<ImuIncrement> = Vec::new();
+    let mut reversed: Vec<ImuIncrement> = Vec::new();
     for sample in imu_input.open(&sc.data.imu)? {
         let sample = sample?;
         if sample.t_s > t_last + tol {
             break;
         }
         if sample.t_s >= t_first - tol {
-            forward_imu.push(sample);
+            reversed.push(sample);
         }
     }
-    if forward_imu.len() < 2 {
+    if reversed.len() < 2 {
         return Err(refuse("fewer than two IMU samples in the forward span"));
     }
-    let reversed: Vec<ImuIncrement> = forward_imu
-        .windows(2)
-        .rev()
-        .map(|w| ImuIncrement {
-            t_s: mirror(s, w[0].t_s),
-            dt_s: w[1].t_s - w[0].t_s,
-            dtheta_rad: -w[1].dtheta_rad,
-            dvel_mps: w[1].dvel_mps,
-        })
-        .collect();
+    // In place (one copy of the samples): entry i ← the increment of (t_i, t_{i+1}] ending at
+    // τ = S − t_i, Δθ negated; then the order reversed.
+    for i in 0..reversed.len() - 1 {
+        let (cur, next) = (reversed[i], reversed[i + 1]);
+        reversed[i] = ImuIncrement {
+            t_s: mirror(s, cur.t_s),
+            dt_s: next.t_s - cur.t_s,
+            dtheta_rad: -next.dtheta_rad,
+            dvel_mps: next.dvel_mps,
+        };
+    }
+    reversed.pop();
+    reversed.reverse();
+    reversed.shrink_to_fit();
     let nominal_dt_s = {
         let mut dts: Vec<f64> = reversed.iter().map(|r| r.dt_s).take(1000).collect();
         dts.sort_by(f64::total_cmp);
@@ -127,7 +144,6 @@ pub fn run(ctx: &BackwardContext<'_>, forward_times_s: &[f64]) -> Result<Backwar
     };
     let tau0 = mirror(s, t_last);
     let first = ImuIncrement { t_s: tau0, ..reversed[0] };
-    drop(forward_imu);
 
     // GNSS: the fixes the forward pass used, mirrored.
     let gnss: Series<GnssFix> = match &sc.data.gnss {
@@ -182,7 +198,8 @@ pub fn run(ctx: &BackwardContext<'_>, forward_times_s: &[f64]) -> Result<Backwar
     let plugins: Vec<Box<dyn measurements::InsMeasurement>> = crate::load::measurements_of(l)?;
     let needs_detector = plugins.iter().any(|m| matches!(m.name(), "zupt" | "zaru"));
     let detector = crate::static_gate::build(sc.static_detector.as_ref(), needs_detector, &noise)
-        .map_err(|e| l.invalid("static_detector", e))?;
+        .map_err(|e| l.invalid("static_detector", e))?
+        .map(|(fresh, gate)| (ctx.detector.clone().unwrap_or(fresh), gate));
     x0.aux.is_static = detector.as_ref().map(|(d, _)| ZeroVelocityDetector::is_static(d));
     let lever_arms = gnss_alone::lever_arms_of(&plugins);
     let mut filter = Filter::new(
@@ -215,10 +232,20 @@ pub fn run(ctx: &BackwardContext<'_>, forward_times_s: &[f64]) -> Result<Backwar
     }
     drop(attach_ctx);
     let o_vel = layout.offset(filter.state().blocks.vel);
-    let windows: Vec<(f64, f64)> = ctx.windows.iter().map(|&(a, b)| (mirror(s, b), mirror(s, a))).rev().collect();
+    let windows: Vec<(f64, f64)> =
+        ctx.windows.iter().map(|&(a, b)| (mirror(s, b), mirror(s, a))).rev().collect();
     let mut static_stage = detector.map(|(d, g)| {
         let resolve_after_s = sc.static_detector.as_ref().map_or(3.0, |s| s.resolve_after_s);
-        StaticStage::new(d, g, o_vel, sc.data.gnss.is_some(), windows, resolve_after_s, Arc::from(Vec::new()), tau0)
+        StaticStage::new(
+            d,
+            g,
+            o_vel,
+            sc.data.gnss.is_some(),
+            windows,
+            resolve_after_s,
+            Arc::from(Vec::new()),
+            tau0,
+        )
     });
     let mut gaps = GapBridge::new(
         &filter,

@@ -44,6 +44,9 @@ pub fn finish(
     let (imu_gaps, gap_warnings) = gaps.finish();
     warnings.extend(gap_warnings);
     warnings.extend(crate::imu_gaps::reset_warnings(filter.resets()));
+    // The two-filter smoother's backward filter continues with the forward detector's
+    // configuration (a self-configuring detector learnt its thresholds on this drive).
+    let forward_detector = static_stage.as_ref().map(|s| s.detector().clone());
     let static_detection = static_stage.map(|s| {
         let (detection, w) = s.finish();
         warnings.extend(w);
@@ -129,6 +132,7 @@ pub fn finish(
         span_s: (t0_s, pass.t_last_s),
         l,
         memory,
+        detector: forward_detector,
     };
     let (smoothed, back, smoothed_files) = crate::pipeline::smoothing::finish(filter_observers, smooth_ctx)?;
     // The smoothed solution's trust folds into the run's integrity verdict (exit code).

@@ -1,6 +1,9 @@
-//! Post-processing of a run by the RTS smoother of the `smoother` crate (`smoother: { method:
-//! rts }` in the scenario, or `navfuse run --smooth`): the recorder attached to the run's
-//! filter ([`recorder`]), and after the forward pass ([`finish`]) the backward pass, then the
+//! Post-processing of a run by a smoother of the `smoother` crate (`smoother: { method:
+//! rts }` or `{ method: two_filter }` in the scenario, or `navfuse run --smooth` with the
+//! scenario's method, `--smooth-method` to choose it): the recorder attached to the run's
+//! filter ([`recorder`]), and after the forward pass ([`finish`]) the backward pass (RTS), or
+//! the backward filter in reverse time ([`crate::pipeline::backward`]) and the combination
+//! (`two_filter`), then the
 //! *smoothed pass*: every full-rate smoothed epoch through the same epoch observers as the
 //! forward pass (accuracy, outage drift, solution writer; one copy of each), built a second
 //! time for it. They write `solution_smoothed.nav` and `solution_smoothed_std.txt` (the
@@ -148,6 +151,8 @@ pub struct SmoothContext<'a> {
     pub l: &'a crate::load::LoadedScenario,
     /// The run's in-memory inputs (none: the files).
     pub memory: &'a crate::pipeline::inputs::MemoryRun,
+    /// The forward pass's static detector after its last sample, if the run has one.
+    pub detector: Option<ins_models::static_detector::self_configuring::ZeroVelocityDetector>,
 }
 
 /// The epoch observers of the smoothed pass: the accuracy evaluator and the outage scorer
@@ -197,6 +202,7 @@ pub fn finish(
                 windows: ctx.windows,
                 span_s: ctx.span_s,
                 options: options(&ctx.l.scenario),
+                detector: ctx.detector.clone(),
             };
             let back = crate::pipeline::backward::run(&bctx, &times)?;
             let signs = ctx.filter.state().reversal_signs(ctx.filter.layout());

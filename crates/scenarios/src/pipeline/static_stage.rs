@@ -60,6 +60,12 @@ impl StaticStage {
         }
     }
 
+    /// The detector (configured by the samples seen so far; the two-filter smoother's
+    /// backward filter starts from a clone, [`crate::pipeline::backward`]).
+    pub fn detector(&self) -> &ZeroVelocityDetector {
+        &self.detector
+    }
+
     /// Decides whether `sample` is static and sets the filter's `aux` flags for its step.
     pub fn before_step(&mut self, filter: &mut InsFilter, sample: &ImuIncrement) {
         let pos = filter.state().pva.pos;

@@ -7,7 +7,7 @@
 //!   - { label: "(b) coarse alignment", scenario: b-coarse.yaml }
 //! outages: { start_s: 300, period_s: 300, duration_s: 60 }
 //! detail_solution: "(b) coarse alignment"
-//! smoother: { method: rts }   # optional: every run also smoothed (tables and figures)
+//! smoother: { method: rts }   # optional (rts or two_filter): every run also smoothed (tables and figures)
 //! ```
 //!
 //! Scenario paths are relative to the study file.
