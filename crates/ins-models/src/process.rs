@@ -15,7 +15,6 @@
 //! - Gauss–Markov blocks: −I/τ.
 
 use crate::adaptive_q::{QBlock, QScale};
-use crate::earth::WGS84_OMEGA_IE_RADPS;
 use crate::mechanization::{mechanize_at, EarthAt, PositionMethod};
 use crate::rotation::skew;
 use crate::state::{ExtraProcess, ExtraStates, InsState};
@@ -219,7 +218,7 @@ impl InsProcess {
         let (rmh, rnh) = (rm + pos.h_m, rn + pos.h_m);
         let (sl, cl) = (e0.trig.sin, e0.trig.cos);
         let tl = sl / cl;
-        let we = WGS84_OMEGA_IE_RADPS;
+        let we = e0.we;
         let g = e0.g;
         let (vn, ve, vd) = (v.x, v.y, v.z);
         // The reciprocals of R_M + h, R_N + h and cos²φ, once (F only enters the covariance;
@@ -313,7 +312,15 @@ impl InsProcess {
     ) -> DMatrix<f64> {
         let mut tr = Transition::new(n);
         let c_bn = x.pva.q_bn.to_rotation_matrix().into_inner();
-        self.linearize(x, &EarthAt::new(&x.pva.pos), &c_bn, omega_b, f_b, 1.0, &mut tr);
+        self.linearize(
+            x,
+            &EarthAt::new(&x.pva.pos).with_earth_rate(x.earth_rate_radps),
+            &c_bn,
+            omega_b,
+            f_b,
+            1.0,
+            &mut tr,
+        );
         tr.phi - DMatrix::identity(n, n)
     }
 }
@@ -510,7 +517,7 @@ impl ProcessModel<InsState> for InsProcess {
         let f_b = cur.specific_force_mps2();
         // The Earth model (sin φ, cos φ, R_M, R_N, γ) and C_b^n once for both (the same state
         // at t_{k−1}).
-        let e0 = EarthAt::new(&x.pva.pos);
+        let e0 = EarthAt::new(&x.pva.pos).with_earth_rate(x.earth_rate_radps);
         let c_bn = x.pva.q_bn.to_rotation_matrix().into_inner();
         self.linearize(x, &e0, &c_bn, &omega_b, &f_b, dt, out);
         x.pva = mechanize_at(&x.pva, &e0, &c_bn, &x.imu_prev, &cur, self.method);
@@ -525,6 +532,66 @@ impl ProcessModel<InsState> for InsProcess {
 mod tests {
     use super::*;
     use crate::rotation::euler_to_dcm;
+
+    /// The INS run in reverse time (`InsState::reversed_time`, the increments reversed with
+    /// Δθ ↦ −Δθ) retraces a one-minute turning drive from its end back to its start; with the
+    /// Earth rate left positive it does not (the negative control).
+    #[test]
+    fn reverse_time_mechanization_retraces_the_drive() {
+        use crate::earth::ned_difference;
+        use crate::kinematics::{exact_increment, ConstantTurn, Trajectory};
+        use crate::state::{ImuErrorBlocks, ImuErrors, InsBlocks, InsState};
+        use crate::types::Geodetic;
+        use estimator_core::ProcessModel;
+        let traj = ConstantTurn::level(Geodetic::from_deg(44.2, -76.5, 90.0), 15.0, 0.05, 0.3);
+        let (dt, steps) = (0.01, 6000);
+        let inc: Vec<_> = (1..=steps)
+            .map(|k| exact_increment(&traj, f64::from(k - 1) * dt, f64::from(k) * dt, 2))
+            .collect();
+        let mut layout = estimator_core::StateLayout::new();
+        let blocks =
+            InsBlocks::add_to(&mut layout, ImuErrorBlocks { biases: true, scale_factors: false }).unwrap();
+        let v = Vector3::repeat(1e-3);
+        let noise = ImuNoise {
+            arw_rad_per_sqrt_s: v,
+            vrw_mps_per_sqrt_s: v,
+            gyro_bias_std_radps: v,
+            accel_bias_std_mps2: v,
+            gyro_scale_std: v,
+            accel_scale_std: v,
+            gyro_bias_corr_time_s: 3600.0,
+            accel_bias_corr_time_s: 3600.0,
+            gyro_scale_corr_time_s: 3600.0,
+            accel_scale_corr_time_s: 3600.0,
+        };
+        let mut process = InsProcess::new(noise, PositionMethod::Quaternion, &layout).unwrap();
+        let mut tr = Transition::new(layout.dim());
+        let t_end = f64::from(steps) * dt;
+        // τ = T − t: sample k of (t_{k−1}, t_k] ends at τ = T − t_{k−1}, Δθ negated.
+        let reversed: Vec<ImuIncrement> = inc
+            .iter()
+            .rev()
+            .map(|i| ImuIncrement { t_s: t_end - (i.t_s - i.dt_s), dtheta_rad: -i.dtheta_rad, ..*i })
+            .collect();
+        let back = |earth_rate_negated: bool, process: &mut InsProcess, tr: &mut Transition| {
+            let first = ImuIncrement { t_s: 0.0, ..reversed[0] };
+            let mut x = InsState::new(traj.pva(t_end), ImuErrors::default(), blocks, &first).reversed_time();
+            x.imu_prev = first;
+            if !earth_rate_negated {
+                x.earth_rate_radps = -x.earth_rate_radps;
+            }
+            for r in &reversed {
+                process.propagate(&mut x, r, tr).unwrap();
+            }
+            let start = traj.pva(0.0);
+            (ned_difference(&start.pos, &x.pva.pos).norm(), (start.vel_n + x.pva.vel_n).norm())
+        };
+        let (dp, dv) = back(true, &mut process, &mut tr);
+        let (dp_wrong, dv_wrong) = back(false, &mut process, &mut tr);
+        println!("reverse time: {dp:.2e} m, {dv:.2e} m/s; Earth rate not negated: {dp_wrong:.2e} m, {dv_wrong:.2e} m/s");
+        assert!(dp < 0.01 && dv < 1e-3, "{dp} m, {dv} m/s");
+        assert!(dp_wrong > 100.0 * dp.max(1e-4), "{dp_wrong} m");
+    }
 
     #[test]
     fn block_products_match_the_matrix_products_bit_for_bit() {

@@ -71,7 +71,8 @@ pub struct Scenario {
     /// Outputs.
     #[serde(default)]
     pub output: OutputConfig,
-    /// Post-processing by a smoother (`smoother: { method: rts }`; `navfuse run --smooth`),
+    /// Post-processing by a smoother (`smoother: { method: rts }` or `{ method: two_filter }`;
+    /// `navfuse run --smooth`),
     /// see [`crate::smoothing`].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub smoother: Option<SmootherConfig>,
@@ -97,6 +98,10 @@ pub struct SmootherConfig {
 pub enum SmootherMethod {
     /// Rauch–Tung–Striebel on the error-state filter (the `smoother` crate).
     Rts,
+    /// Forward/backward combination: a second filter run in reverse time
+    /// ([`crate::pipeline::backward`]), combined with the forward one by their covariances
+    /// (`smoother::two_filter`).
+    TwoFilter,
 }
 
 /// The data sources of a scenario.
