@@ -828,6 +828,60 @@ pub fn push_fixed(buf: &mut Vec<u8>, x: f64, decimals: usize) {
     }
 }
 
+/// The number [`push_fixed`]`(x, decimals)` prints, as `str::parse::<f64>` reads it back, without
+/// the text: the value of a CSV cell for a table kept in memory
+/// ([`crate::output::SolutionWriter::in_memory`]).
+///
+/// On the fast path of the formatters (`|x|·10^d < 2⁵²`, `d = decimals` clamped to
+/// [`MAX_DECIMALS`]) the text is the decimal `±m / 10^d` with `m` from [`round_scaled`] (the
+/// same rounding). `m ≤ 2⁵²` and `10^d ≤ 10¹⁵` are exact f64, so the division `m / 10^d`,
+/// correctly rounded, is the f64 nearest to that decimal — the value a correctly rounded parser
+/// gives (Clinger's fast path). A value printed as zero has no minus sign and reads as `+0`.
+/// The other values (non-finite, `|x|·10^d ≥ 2⁵²`) are printed by [`fixed_cold`] and parsed.
+///
+/// ```
+/// use scenarios::output::format::{fixed_value, push_fixed};
+/// for (x, d) in [(30.527_984_123_456_7, 10), (-0.000_04, 4), (0.125, 2), (f64::NAN, 3)] {
+///     let mut text = Vec::new();
+///     push_fixed(&mut text, x, d);
+///     let parsed: f64 = std::str::from_utf8(&text).unwrap().parse().unwrap();
+///     assert_eq!(fixed_value(x, d).to_bits(), parsed.to_bits());
+/// }
+/// ```
+#[allow(clippy::neg_cmp_op_on_partial_ord)]
+#[inline]
+pub fn fixed_value(x: f64, decimals: usize) -> f64 {
+    let d = decimals.min(MAX_DECIMALS);
+    let p10 = POW10[d];
+    let ax = x.abs();
+    let prod = ax * p10;
+    // `!(prod < 2⁵²)`: also true for nan, as in `fixed_into`.
+    if !(prod < TWO_POW_52) {
+        return fixed_value_cold(x, d);
+    }
+    let m = round_scaled(ax, p10, prod);
+    if m == 0 {
+        return 0.0;
+    }
+    // `m ≤ 2⁵²`: exact as f64.
+    let v = m as f64 / p10;
+    if x.is_sign_negative() {
+        -v
+    } else {
+        v
+    }
+}
+
+/// The values [`fixed_value`] leaves to the text: printed by [`fixed_cold`], then parsed.
+#[cold]
+#[inline(never)]
+fn fixed_value_cold(x: f64, decimals: usize) -> f64 {
+    let mut text = Vec::new();
+    fixed_cold(&mut text, 0, x, decimals);
+    // `fixed_cold` prints `nan`, `inf`, `-inf` or core's decimal text, which all parse.
+    std::str::from_utf8(&text).ok().and_then(|t| t.parse().ok()).unwrap_or(f64::NAN)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1080,6 +1134,62 @@ mod tests {
                     std::str::from_utf8(memoised.as_bytes()).unwrap(),
                     std::str::from_utf8(plain.as_bytes()).unwrap(),
                     "{d} decimals, {values:?}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn output_format_fixed_value_is_the_parsed_text() {
+        // Every decimals count, on values over many magnitudes, exact ties and values just
+        // beside a rounding boundary, zeros of both signs, the fallbacks: the number kept in
+        // memory has the bits of the printed text read back.
+        let mut s: u64 = 0x6A09_E667_F3BC_C908;
+        let mut next = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            s
+        };
+        let mut values = vec![
+            0.0,
+            -0.0,
+            -0.000_04,
+            0.5,
+            -2.5,
+            0.125,
+            9.999_96,
+            4_503_599_627_370_495.5,
+            4_503_599_627_370_496.0,
+            1e300,
+            -1e300,
+            f64::MIN_POSITIVE,
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ];
+        for _ in 0..20_000 {
+            let mant = (next() >> 11) as f64 / (1u64 << 53) as f64;
+            let exp = (next() % 24) as i32 - 10;
+            let sign = if next() % 2 == 0 { 1.0 } else { -1.0 };
+            values.push(sign * mant * 10f64.powi(exp));
+            values.push(sign * (next() % 1_000_000) as f64 / f64::from(1u32 << (next() % 16)));
+            let k = (next() % 1_000_000) as f64 + 0.5;
+            let d = next() % 12;
+            values.push(sign * k / 10f64.powi(d as i32) * (1.0 - f64::EPSILON));
+            values.push(sign * k / 10f64.powi(d as i32) * (1.0 + f64::EPSILON));
+        }
+        let mut text = Vec::new();
+        for d in 0..=MAX_DECIMALS + 1 {
+            for &x in &values {
+                text.clear();
+                push_fixed(&mut text, x, d);
+                let t = std::str::from_utf8(&text).unwrap();
+                let parsed: f64 = t.parse().unwrap();
+                let got = fixed_value(x, d);
+                assert!(
+                    got.to_bits() == parsed.to_bits() || (got.is_nan() && parsed.is_nan()),
+                    "{x:e} with {d} decimals: {t} reads {parsed:e}, fixed_value {got:e}"
                 );
             }
         }

@@ -1,6 +1,7 @@
-//! The solution as columns of numbers: `solution.csv` parsed (from its file, or from the
-//! writer's buffers when the run keeps its solution in memory, [`crate::run::run_in_memory`]).
-//! Each value is the file's text read by `str::parse::<f64>` (correctly rounded), so the columns
+//! The solution as columns of numbers: `solution.csv` parsed from its file, or filled by the
+//! writer when the run keeps its solution in memory ([`crate::run::run_in_memory`]). Each value
+//! is the file's text read by `str::parse::<f64>` (correctly rounded), or, in memory, the same
+//! number computed without the text ([`crate::output::format::fixed_value`]), so the columns
 //! equal the file to the last digit whichever way they were made.
 //!
 //! ```
@@ -24,6 +25,18 @@ pub struct SolutionTable {
 }
 
 impl SolutionTable {
+    /// An empty table of the columns `names`.
+    ///
+    /// ```
+    /// use scenarios::output::SolutionTable;
+    /// let t = SolutionTable::new(vec!["t_s".into(), "h_m".into()]);
+    /// assert_eq!((t.values.len(), t.rows()), (2, 0));
+    /// ```
+    pub fn new(names: Vec<String>) -> Self {
+        let values = names.iter().map(|_| Vec::new()).collect();
+        Self { names, values, lines: 1 }
+    }
+
     /// The table of the whole CSV text `text` of `file` (named in messages).
     pub fn from_csv(file: &str, text: &str) -> Result<Self, String> {
         let mut t = Self::default();

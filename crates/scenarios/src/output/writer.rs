@@ -1,7 +1,9 @@
 //! [`SolutionWriter`]: the per-epoch solution files of a run (`.nav`, `_std`, `.csv`).
 
 use super::columns::{BlockColumns, StateColumns, PVA_BLOCK_NAMES};
-use super::format::{run_formatter, Line, MemoText, OutputBuffer, RunFormatter, RunSpec, Separator};
+use super::format::{
+    fixed_value, run_formatter, Line, MemoText, OutputBuffer, RunFormatter, RunSpec, Separator,
+};
 use super::table::SolutionTable;
 use super::OutputError;
 use ins_models::rotation::wrap_pi;
@@ -139,16 +141,8 @@ impl Columns {
 /// `BufWriter`, ignoring errors then).
 struct Sink {
     path: PathBuf,
-    target: Target,
+    file: File,
     buf: OutputBuffer,
-}
-
-/// Where a [`Sink`]'s lines go.
-enum Target {
-    /// Its file.
-    File(File),
-    /// Parsed into columns (the CSV of an in-memory writer).
-    Table(SolutionTable),
 }
 
 /// Creates `path` for writing as a new file: an existing regular file or symbolic link is
@@ -180,11 +174,7 @@ pub fn create_replacing(path: &Path) -> std::io::Result<File> {
 impl Sink {
     fn create(path: PathBuf) -> Result<Self, OutputError> {
         match create_replacing(&path) {
-            Ok(file) => Ok(Self {
-                target: Target::File(file),
-                path,
-                buf: OutputBuffer::with_capacity(BUFFER_BYTES + LINE_SLACK),
-            }),
+            Ok(file) => Ok(Self { file, path, buf: OutputBuffer::with_capacity(BUFFER_BYTES + LINE_SLACK) }),
             Err(source) => Err(OutputError::Io { path, source }),
         }
     }
@@ -208,25 +198,10 @@ impl Sink {
         Ok(())
     }
 
-    /// A sink whose lines (whole lines of CSV, the header first) are parsed into a table.
-    fn table(name: &str) -> Self {
-        Self {
-            path: PathBuf::from(name),
-            target: Target::Table(SolutionTable::default()),
-            buf: OutputBuffer::with_capacity(BUFFER_BYTES + LINE_SLACK),
-        }
-    }
-
-    /// Writes the buffer to the file (or parses it into the table: it always ends with a whole
-    /// line) and empties it (also on error: the bytes are lost with the error reported).
+    /// Writes the buffer to the file and empties it (also on error: the bytes are lost with the
+    /// error reported).
     fn write_out(&mut self) -> Result<(), OutputError> {
-        let r = match &mut self.target {
-            Target::File(f) => f.write_all(self.buf.as_bytes()),
-            Target::Table(t) => std::str::from_utf8(self.buf.as_bytes())
-                .map_err(|e| e.to_string())
-                .and_then(|text| t.push_csv(&self.path.display().to_string(), text))
-                .map_err(std::io::Error::other),
-        };
+        let r = self.file.write_all(self.buf.as_bytes());
         self.buf.clear();
         r.map_err(|source| OutputError::Io { path: self.path.clone(), source })
     }
@@ -234,15 +209,6 @@ impl Sink {
     fn finish(mut self) -> Result<PathBuf, OutputError> {
         self.write_out()?;
         Ok(std::mem::take(&mut self.path))
-    }
-
-    /// The table of a [`Sink::table`] (empty for a file).
-    fn into_table(mut self) -> Result<SolutionTable, OutputError> {
-        self.write_out()?;
-        Ok(match &mut self.target {
-            Target::Table(t) => std::mem::take(t),
-            Target::File(_) => SolutionTable::default(),
-        })
     }
 }
 
@@ -266,11 +232,13 @@ impl Drop for Sink {
 ///   values of the other blocks, every σ (same order as the `_std` file) and the static flag
 ///   (`1`, `0` or empty).
 pub struct SolutionWriter {
-    /// `None`: an in-memory writer ([`SolutionWriter::in_memory`]), the CSV only.
+    /// `None`: an in-memory writer ([`SolutionWriter::in_memory`]), no file.
     nav: Option<Sink>,
     std: Option<Sink>,
     csv: Option<Sink>,
     imu_err: Option<Sink>,
+    /// The CSV's columns of an in-memory writer.
+    table: Option<SolutionTable>,
     columns: StateColumns,
     total_dim: usize,
     extra_dim: usize,
@@ -321,12 +289,13 @@ impl SolutionWriter {
             if opts.imu_errors { Some(Sink::create(out_dir.join(IMU_ERR_FILE_NAME))?) } else { None };
         let nav = Sink::create(out_dir.join(NAV_FILE_NAME))?;
         let std = Sink::create(out_dir.join(STD_FILE_NAME))?;
-        Ok(Self::with_sinks(columns, [Some(nav), Some(std), csv, imu_err], opts.smoothed_csv))
+        Ok(Self::with_sinks(columns, [Some(nav), Some(std), csv, imu_err], None, opts.smoothed_csv))
     }
 
-    /// A writer that writes no file: the CSV's lines (the same text as `solution.csv`) are
-    /// parsed into a [`SolutionTable`] ([`finish_table`](Self::finish_table)); the `.nav`,
-    /// `_std` and `_imu_err` lines are not formatted.
+    /// A writer that writes no file: the CSV's columns are kept in a [`SolutionTable`]
+    /// ([`finish_table`](Self::finish_table)), each value the number its `solution.csv` cell
+    /// reads as (rounded to the column's decimals by [`fixed_value`]: no text is formatted or
+    /// parsed); the `.nav`, `_std` and `_imu_err` lines are not formatted.
     ///
     /// ```
     /// use scenarios::output::{SolutionWriter, StateColumns};
@@ -337,16 +306,16 @@ impl SolutionWriter {
     /// ```
     pub fn in_memory(columns: StateColumns) -> Self {
         let (sigma_order, _, _) = plan(&columns);
-        let mut csv = Sink::table(CSV_FILE_NAME);
-        csv.buf.extend_from_slice(csv_header(&columns, &sigma_order, false).as_bytes());
-        Self::with_sinks(columns, [None, None, Some(csv), None], false)
+        let table = SolutionTable::new(csv_names(&columns, &sigma_order, false));
+        Self::with_sinks(columns, [None, None, None, None], Some(table), false)
     }
 
-    /// The writer of `columns` into `[nav, std, csv, imu_err]`, the CSV with the smoothed
-    /// columns when `smoothed_csv`.
+    /// The writer of `columns` into `[nav, std, csv, imu_err]` (and the in-memory `table`),
+    /// the CSV with the smoothed columns when `smoothed_csv`.
     fn with_sinks(
         columns: StateColumns,
         [nav, std, csv, imu_err]: [Option<Sink>; 4],
+        table: Option<SolutionTable>,
         smoothed_csv: bool,
     ) -> Self {
         let (_, sigma_cols, extra_cols) = plan(&columns);
@@ -356,6 +325,7 @@ impl SolutionWriter {
             std,
             csv,
             imu_err,
+            table,
             total_dim: columns.total_dim(),
             extra_dim: columns.extra_dim(),
             smoothed_csv,
@@ -482,6 +452,9 @@ impl SolutionWriter {
         let total_dim = self.total_dim;
         let pos = &rec.pva.pos;
         let vel = &rec.pva.vel_n;
+        if let Some(table) = self.table.as_mut() {
+            push_table_row(table, rec, extra_cols, sigma_cols);
+        }
         if let Some(csv) = self.csv.as_mut() {
             let rpy_deg = rec.rpy_rad.map(|a| wrap_pi(a).to_degrees());
             csv.line(|line| {
@@ -532,10 +505,10 @@ impl SolutionWriter {
     /// The solution's columns of an in-memory writer (those of `solution.csv`; a file writer's
     /// files are flushed and its table is empty).
     pub fn finish_table(self) -> Result<SolutionTable, OutputError> {
-        for s in [self.nav, self.std, self.imu_err].into_iter().flatten() {
+        for s in [self.nav, self.std, self.csv, self.imu_err].into_iter().flatten() {
             s.finish()?;
         }
-        self.csv.map(Sink::into_table).transpose().map(Option::unwrap_or_default)
+        Ok(self.table.unwrap_or_default())
     }
 }
 
@@ -558,18 +531,49 @@ fn push_pva<const SEP: u8>(
     vel: &Vector3<f64>,
     rpy_deg: &Vector3<f64>,
 ) {
-    let values = [
-        lat_rad.to_degrees(),
-        lon_rad.to_degrees(),
-        h_m,
-        vel.x,
-        vel.y,
-        vel.z,
-        rpy_deg.x,
-        rpy_deg.y,
-        rpy_deg.z,
-    ];
-    line.fixed_runs::<SEP>(&values, &PVA_RUNS);
+    line.fixed_runs::<SEP>(&pva_values(lat_rad, lon_rad, h_m, vel, rpy_deg), &PVA_RUNS);
+}
+
+/// The printed PVA values before rounding (deg, m, m/s, deg), in the order of [`PVA_RUNS`].
+#[inline(always)]
+fn pva_values(lat_rad: f64, lon_rad: f64, h_m: f64, vel: &Vector3<f64>, rpy_deg: &Vector3<f64>) -> [f64; 9] {
+    [lat_rad.to_degrees(), lon_rad.to_degrees(), h_m, vel.x, vel.y, vel.z, rpy_deg.x, rpy_deg.y, rpy_deg.z]
+}
+
+/// Appends `rec` to the in-memory `table` as one row of `solution.csv` read back: the CSV's
+/// columns in its order, each value rounded as its cell is printed ([`fixed_value`] of the
+/// same scaled value and decimals), the week as an integer, the static flag 1, 0 or NaN (an
+/// empty cell).
+fn push_table_row(
+    table: &mut SolutionTable,
+    rec: &SolutionRecord,
+    extra_cols: &[Columns],
+    sigma_cols: &[Columns],
+) {
+    let rpy_deg = rec.rpy_rad.map(|a| wrap_pi(a).to_degrees());
+    let p = &rec.pva;
+    let pva = pva_values(p.pos.lat_rad, p.pos.lon_rad, p.pos.h_m, &p.vel_n, &rpy_deg);
+    let mut cols = table.values.iter_mut();
+    let mut put = |x: f64| {
+        if let Some(c) = cols.next() {
+            c.push(x);
+        }
+    };
+    put(fixed_value(rec.t_s, TIME_DECIMALS));
+    put(f64::from(rec.gps_week));
+    for r in &PVA_RUNS {
+        pva[r.start..r.start + r.len].iter().for_each(|&v| put(fixed_value(v * r.scale, r.decimals)));
+    }
+    for (c, all) in
+        extra_cols.iter().map(|c| (c, rec.extra_values)).chain(sigma_cols.iter().map(|c| (c, rec.sigma)))
+    {
+        c.of(all).iter().for_each(|&v| put(fixed_value(v * c.scale, c.decimals)));
+    }
+    put(match rec.is_static {
+        Some(true) => 1.0,
+        Some(false) => 0.0,
+        None => f64::NAN,
+    });
 }
 
 /// The block print order (PVA blocks first, in pos, vel, att order, then the others in layout
@@ -629,6 +633,13 @@ fn plan(columns: &StateColumns) -> (Vec<usize>, Vec<Columns>, Vec<Columns>) {
 
 /// The CSV header line (with its newline).
 fn csv_header(columns: &StateColumns, sigma_order: &[usize], smoothed: bool) -> String {
+    let mut s = csv_names(columns, sigma_order, smoothed).join(",");
+    s.push('\n');
+    s
+}
+
+/// The CSV's column names.
+fn csv_names(columns: &StateColumns, sigma_order: &[usize], smoothed: bool) -> Vec<String> {
     let mut names: Vec<String> = [
         "t_s",
         "gps_week",
@@ -661,9 +672,7 @@ fn csv_header(columns: &StateColumns, sigma_order: &[usize], smoothed: bool) -> 
             names.extend((0..b.dim).map(|k| b.column_name("smoothed_sigma_", k)));
         }
     }
-    let mut s = names.join(",");
-    s.push('\n');
-    s
+    names
 }
 
 #[cfg(test)]
@@ -773,6 +782,7 @@ mod tests {
         for columns in [StateColumns::kf_gins_21(), StateColumns::pva(), odd] {
             let dir = tempfile::tempdir().unwrap();
             let mut w = SolutionWriter::create(dir.path(), columns.clone()).unwrap();
+            let mut memory = SolutionWriter::in_memory(columns.clone());
             let mut expected: [Vec<u8>; 4] = Default::default();
             let mut s: u64 = 0x9E37_79B9_7F4A_7C15;
             let mut u = move || {
@@ -820,6 +830,7 @@ mod tests {
                     is_static: [Some(true), Some(false), None][i % 3],
                 };
                 w.write(&rec).unwrap();
+                memory.write(&rec).unwrap();
                 for (e, line) in expected.iter_mut().zip(reference_lines(&columns, &rec)) {
                     e.extend_from_slice(&line);
                 }
@@ -834,6 +845,19 @@ mod tests {
                     got
                 };
                 assert!(got == *e, "{}", path.as_ref().unwrap().display());
+            }
+            // The in-memory writer's columns are those of the CSV file read back, bit for bit
+            // (NaN cells as NaN).
+            let csv = std::fs::read_to_string(files[3].as_ref().unwrap()).unwrap();
+            let file = SolutionTable::from_csv("solution.csv", &csv).unwrap();
+            let table = memory.finish_table().unwrap();
+            assert_eq!(table.names, file.names);
+            assert_eq!(table.rows(), 200);
+            for ((name, got), want) in table.names.iter().zip(&table.values).zip(&file.values) {
+                let bits = |v: &[f64]| {
+                    v.iter().map(|x| if x.is_nan() { u64::MAX } else { x.to_bits() }).collect::<Vec<_>>()
+                };
+                assert!(bits(got) == bits(want), "column {name}");
             }
         }
     }
