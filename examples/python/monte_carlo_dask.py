@@ -4,12 +4,22 @@
     python examples/python/monte_carlo_dask.py --scheduler tcp://host:8786
     python examples/python/monte_carlo_dask.py --drives 4 --variants 2 --workers 2 --compare-workers 1
 
-Each job (drive seed, variant) is self-contained: it simulates its drive into a temporary
-folder of the worker (deterministic from the seed, so nothing has to be shared between
-machines), runs the variant with GNSS outages (in memory: the run writes no file) and returns
-one row: horizontal and vertical RMSE against the truth, and the mean of the maximum
-horizontal drift inside the outages. The GIL is released while navfuse runs, but the workers
-are processes (one thread each) so that the runs do not share an interpreter.
+Two kinds of tasks:
+- `drive(seed)`: simulates one drive (deterministic from the seed) into a temporary folder of
+  the worker and returns it in memory — the scenario and the arrays of its sources (IMU, GNSS,
+  reference, speed), the files read back number for number;
+- `job(drive, variant)`: runs one variant on those arrays (`navfuse.run_arrays`, GNSS outages,
+  nothing written, no solution kept) and returns one row: horizontal and vertical RMSE
+  against the truth, and the mean of the maximum horizontal drift inside the outages.
+
+So each drive is simulated once, not once per variant (the simulation costs about twice a run
+at 600 s / 100 Hz), and the jobs of a drive run where Dask has its arrays (or Dask moves them:
+about 4 MB). A run on the arrays equals the run on the files. The GIL is released while navfuse
+runs, but the workers are processes (one thread each) so that the runs do not share an
+interpreter; the LocalCluster's workers run without Dask's statistical profiler (a thread that
+samples every task's stack every 10 ms: CPU taken from the runs on a machine with as many
+cores as workers — set `DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False` on the workers of a
+real cluster for the same).
 
 By default (8 jobs: 4 drives × 2 variants) the same jobs are then run one after the other in
 this process and the table is checked identical (same numbers, bit for bit;
@@ -28,6 +38,7 @@ import tempfile
 import time
 from typing import Any, Dict, List, Tuple
 
+import numpy as np
 import pandas as pd
 
 import navfuse
@@ -75,23 +86,43 @@ def _duration(seg: Dict[str, Any]) -> float:
     return float(body["duration_s"])
 
 
-def job(seed: int, variant: str, duration_s: float, rate_hz: float) -> Dict[str, Any]:
-    """One drive × one variant → one row of the table."""
+#: The data sources of a simulated drive's scenario that `drive` reads into arrays.
+SOURCES = ("imu", "gnss", "reference", "speed")
+
+
+def read_table(path: str) -> np.ndarray:
+    """A whitespace-separated text file of numbers (a simulated drive's file) as a 2-D float64
+    array: each number correctly rounded (`numpy.loadtxt`), as the pipeline reads the file, so
+    the run on the arrays equals the run on the file."""
+    return np.loadtxt(path, dtype=np.float64, comments="#", ndmin=2)
+
+
+def drive(seed: int, duration_s: float, rate_hz: float) -> Dict[str, Any]:
+    """Simulates drive `seed` and returns it in memory: `{"seed", "scenario", "arrays"}`, the
+    scenario (a `navfuse.Scenario`) and the arrays of its data sources (nothing stays on disk)."""
     with tempfile.TemporaryDirectory(prefix=f"navfuse-mc-{seed}-") as d:
         sim = navfuse.simulate(d, drive_config(duration_s, rate_hz), seed=seed)
-        overrides = {k.replace(".", "__"): v for k, v in VARIANTS[variant].items()}
-        r = navfuse.run(sim["scenario_path"], gnss_outages=OUTAGES, updates=False, allow_degraded=True,
-                        **overrides)
-        m, o = r.summary["navfuse"], r.summary.get("outages") or {}
-        return {
-            "seed": seed,
-            "variant": variant,
-            "epochs": r.summary["imu_epochs"],
-            "h_rmse_m": m["horizontal_rmse_m"],
-            "v_rmse_m": m["vertical_rmse_m"],
-            "outage_max_drift_mean_m": (o.get("max_horizontal_m") or {}).get("mean", float("nan")),
-            "trusted": r.summary["integrity"]["trusted"],
-        }
+        scenario = navfuse.Scenario.load(sim["scenario_path"])
+        data = scenario.to_dict()["data"]
+        arrays = {k: read_table(os.path.join(d, data[k]["path"])) for k in SOURCES if data.get(k)}
+    return {"seed": seed, "scenario": scenario, "arrays": arrays}
+
+
+def job(d: Dict[str, Any], variant: str) -> Dict[str, Any]:
+    """One drive (from `drive`) × one variant → one row of the table."""
+    overrides = {k.replace(".", "__"): v for k, v in VARIANTS[variant].items()}
+    r = navfuse.run_arrays(d["scenario"], **d["arrays"], gnss_outages=OUTAGES, updates=False,
+                           allow_degraded=True, solution=False, **overrides)
+    m, o = r.summary["navfuse"], r.summary.get("outages") or {}
+    return {
+        "seed": d["seed"],
+        "variant": variant,
+        "epochs": r.summary["imu_epochs"],
+        "h_rmse_m": m["horizontal_rmse_m"],
+        "v_rmse_m": m["vertical_rmse_m"],
+        "outage_max_drift_mean_m": (o.get("max_horizontal_m") or {}).get("mean", float("nan")),
+        "trusted": r.summary["integrity"]["trusted"],
+    }
 
 
 def jobs(drives: int, variants: int) -> List[Tuple[int, str]]:
@@ -104,16 +135,22 @@ def table(rows: List[Dict[str, Any]]) -> pd.DataFrame:
 
 
 def run_dask(client: Any, todo: List[Tuple[int, str]], duration_s: float, rate_hz: float) -> Tuple[pd.DataFrame, float]:
+    """The jobs on `client`: one `drive` task per seed, one `job` task per (seed, variant) on
+    its drive's future; returns the table and the wall time."""
     t = time.perf_counter()
-    futures = [client.submit(job, s, v, duration_s, rate_hz, pure=False) for s, v in todo]
+    drives = {s: client.submit(drive, s, duration_s, rate_hz, pure=False) for s in dict.fromkeys(s for s, _ in todo)}
+    futures = [client.submit(job, drives[s], v, pure=False) for s, v in todo]
     rows = client.gather(futures)
     return table(rows), time.perf_counter() - t
 
 
 def local_client(workers: int) -> Any:
+    import dask
     from dask.distributed import Client, LocalCluster
 
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+    # The workers take the configuration in force when they are started.
+    with dask.config.set({"distributed.worker.profile.enabled": False}):
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
     client = Client(cluster)
     if __name__ != "__main__":
         # Imported (bench_dask.py, the test): the workers import the jobs' module by name.
@@ -121,15 +158,21 @@ def local_client(workers: int) -> Any:
     return client
 
 
+def warm_here(rate_hz: float) -> int:
+    """A short drive and job here (imports, first run)."""
+    job(drive(99, 30.0, rate_hz), "baseline")
+    return os.getpid()
+
+
 def warm(client: Any, rate_hz: float) -> None:
-    """One short job on every worker (imports, first run) before anything is timed."""
-    n = len(client.scheduler_info()["workers"])
-    client.gather([client.submit(job, 99, "baseline", 30.0, rate_hz, pure=False) for _ in range(n)])
+    """A short drive and job on every worker (imports, first run) before anything is timed."""
+    client.run(warm_here, rate_hz)
 
 
 def serial(todo: List[Tuple[int, str]], duration_s: float, rate_hz: float) -> pd.DataFrame:
-    """The same jobs one after the other in this process."""
-    return table([job(s, v, duration_s, rate_hz) for s, v in todo])
+    """The same jobs one after the other in this process (each drive simulated once)."""
+    drives = {s: drive(s, duration_s, rate_hz) for s in dict.fromkeys(s for s, _ in todo)}
+    return table([job(drives[s], v) for s, v in todo])
 
 
 def check_identical(a: pd.DataFrame, b: pd.DataFrame) -> None:

@@ -1,5 +1,5 @@
-"""The Monte Carlo of monte_carlo_dask.py on Ray: the same jobs (N simulated drives × M filter
-variants), the same table.
+"""The Monte Carlo of monte_carlo_dask.py on Ray: the same tasks (N simulated drives, each
+simulated once, × M filter variants run on its arrays), the same table.
 
     python examples/python/monte_carlo_ray.py                     # a local Ray, 2 CPUs
     python examples/python/monte_carlo_ray.py --address auto      # a running Ray cluster
@@ -17,7 +17,7 @@ import pandas as pd
 import ray
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from monte_carlo_dask import OUTAGES, job, jobs, table  # noqa: E402
+from monte_carlo_dask import OUTAGES, drive, job, jobs, serial, table  # noqa: E402
 
 
 def main() -> None:
@@ -34,20 +34,22 @@ def main() -> None:
         ray.init(address=args.address)
     else:
         ray.init(num_cpus=args.cpus, include_dashboard=False, log_to_driver=False)
+    remote_drive = ray.remote(num_cpus=1)(drive)
     remote_job = ray.remote(num_cpus=1)(job)
     todo = jobs(args.drives, args.variants)
     print(f"{len(todo)} jobs on Ray: {args.drives} drives × {args.variants} variants, "
           f"{args.duration:.0f} s at {args.rate:.0f} Hz, outages {OUTAGES}")
-    ray.get([remote_job.remote(99, "baseline", 30.0, args.rate) for _ in range(args.cpus)])  # warm up
+    warm = remote_drive.remote(99, 30.0, args.rate)
+    ray.get([remote_job.remote(warm, "baseline") for _ in range(args.cpus)])  # warm up
     t = time.perf_counter()
-    result = table(ray.get([remote_job.remote(s, v, args.duration, args.rate) for s, v in todo]))
+    drives = {s: remote_drive.remote(s, args.duration, args.rate) for s in dict.fromkeys(s for s, _ in todo)}
+    result = table(ray.get([remote_job.remote(drives[s], v) for s, v in todo]))
     elapsed = time.perf_counter() - t
     with pd.option_context("display.width", 120, "display.precision", 4):
         print(result.to_string(index=False))
     print(f"Ray: {elapsed:.2f} s for {len(todo)} jobs")
     if args.check_serial:
-        serial = table([job(s, v, args.duration, args.rate) for s, v in todo])
-        pd.testing.assert_frame_equal(result, serial, check_exact=True)
+        pd.testing.assert_frame_equal(result, serial(todo, args.duration, args.rate), check_exact=True)
         print("serial run in this process: identical table")
     ray.shutdown()
 

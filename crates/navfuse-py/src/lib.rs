@@ -91,10 +91,12 @@ fn memory_inputs(tables: PyTables) -> Result<MemoryInputs, String> {
 
 /// Runs scenario text (anchored at `anchor`) on its files or on the in-memory `tables` that
 /// replace some of them; writes into `out_dir` only (nothing at all without it: the solution
-/// is then kept in memory). Returns the summary as JSON (what `summary.json` holds), the
-/// per-update records when `record_updates`, and the solution's columns when no `out_dir`.
+/// is then kept in memory when `keep_solution`). Returns the summary as JSON (what
+/// `summary.json` holds), the per-update records when `record_updates`, and the solution's
+/// columns when no `out_dir` and `keep_solution`.
 #[pyfunction]
-#[pyo3(signature = (text, anchor, out_dir=None, gnss_outages=None, record_updates=true, tables=None))]
+#[pyo3(signature = (text, anchor, out_dir=None, gnss_outages=None, record_updates=true, tables=None, keep_solution=true))]
+#[allow(clippy::too_many_arguments)]
 fn run<'py>(
     py: Python<'py>,
     text: String,
@@ -103,6 +105,7 @@ fn run<'py>(
     gnss_outages: Option<String>,
     record_updates: bool,
     tables: Option<PyTables>,
+    keep_solution: bool,
 ) -> PyResult<(String, Option<PyUpdates<'py>>, Option<PyColumns<'py>>)> {
     let (summary, solution, recorder) = py
         .detach(|| {
@@ -113,7 +116,7 @@ fn run<'py>(
                 .map_err(ScenarioError::Other)?;
             let memory = MemoryRun {
                 inputs: memory_inputs(tables.unwrap_or_default()).map_err(ScenarioError::Other)?,
-                keep_solution: out_dir.is_none(),
+                keep_solution: keep_solution && out_dir.is_none(),
             };
             let opts = scenarios::RunOptions { out_dir, progress: None, gnss_outages: outages };
             let observers: scenarios::RunObservers =

@@ -1,6 +1,7 @@
 """The Dask example as a checked example: 8 jobs (4 simulated drives × 2 filter variants) on a
 LocalCluster of 2 workers give the same table, bit for bit, as the same jobs run one after
-the other in this process.
+the other in this process; and a job on a drive's arrays gives the figures of the run on the
+drive's files.
 
 Skipped when dask[distributed] is not installed: CI installs only maturin, numpy, pandas and
 pytest (`pip install "dask[distributed]"` to run it). Short drives (120 s at 50 Hz) keep it to
@@ -9,6 +10,7 @@ seconds.
 
 import importlib.util
 import sys
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -42,3 +44,20 @@ def test_dask_8_jobs_on_2_workers_equal_a_serial_run(monkeypatch):
     mc.check_identical(result, mc.serial(todo, duration_s, rate_hz))
     # Not a table of copies: the drives and the variants differ.
     assert result["h_rmse_m"].nunique() == 8
+
+
+def test_job_on_the_drive_arrays_equals_the_run_on_its_files(monkeypatch):
+    import navfuse
+
+    mc = example(monkeypatch)
+    duration_s, rate_hz = 120.0, 50.0
+    d = mc.drive(3, duration_s, rate_hz)
+    assert set(d["arrays"]) == set(mc.SOURCES)
+    row = mc.job(d, "no-scale-factors")
+    with tempfile.TemporaryDirectory() as tmp:
+        sim = navfuse.simulate(tmp, mc.drive_config(duration_s, rate_hz), seed=3)
+        r = navfuse.run(sim["scenario_path"], gnss_outages=mc.OUTAGES, updates=False, allow_degraded=True,
+                        imu_model__estimate_scale_factors=False)
+    m = r.summary["navfuse"]
+    assert (row["epochs"], row["h_rmse_m"], row["v_rmse_m"]) == (r.summary["imu_epochs"], m["horizontal_rmse_m"],
+                                                                  m["vertical_rmse_m"])

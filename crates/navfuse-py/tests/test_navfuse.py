@@ -216,6 +216,20 @@ def test_dict_scenario(drive):
     pd.testing.assert_frame_equal(a.solution, b.solution)
 
 
+def test_solution_false_keeps_the_figures_only(drive):
+    full = navfuse.run(drive["scenario_path"], updates=False)
+    r = navfuse.run(drive["scenario_path"], updates=False, solution=False)
+    # The same run: the same summary (but its wall time), without the solution's columns.
+    same = lambda s: {k: v for k, v in s.items() if k != "wall_time_s"}  # noqa: E731
+    assert same(r.summary) == same(full.summary) and r.output_dir is None
+    with pytest.raises(navfuse.NavfuseError, match="solution=False"):
+        r.solution
+    r2 = pickle.loads(pickle.dumps(r))
+    assert r2.summary == r.summary
+    with pytest.raises(navfuse.NavfuseError, match="not kept"):
+        r2.solution
+
+
 def test_result_pickles(drive):
     r = navfuse.run(drive["scenario_path"])
     r2 = pickle.loads(pickle.dumps(r))

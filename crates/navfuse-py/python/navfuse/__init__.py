@@ -167,12 +167,14 @@ class Result:
     """
 
     def __init__(self, summary: Dict[str, Any], output_dir: Optional[str], updates: Optional[pd.DataFrame],
-                 solution: Optional[pd.DataFrame] = None, warnings: Optional[List[str]] = None) -> None:
+                 solution: Optional[pd.DataFrame] = None, warnings: Optional[List[str]] = None,
+                 solution_kept: bool = True) -> None:
         self.summary: Dict[str, Any] = summary
         self.output_dir: Optional[str] = output_dir
         self.updates: Optional[pd.DataFrame] = updates
         self.warnings: List[str] = list(warnings or []) + list(summary.get("warnings", []))
         self._solution: Optional[pd.DataFrame] = solution
+        self._solution_kept: bool = solution_kept
 
     @property
     def solution(self) -> pd.DataFrame:
@@ -180,7 +182,9 @@ class Result:
         smoothing smoothed_lat_deg, …, smoothed_sigma_*)."""
         if self._solution is None:
             if self.output_dir is None:
-                raise NavfuseError("the solution was not kept (the result was pickled without it)")
+                why = "the run was given solution=False" if not self._solution_kept else \
+                    "the result was pickled without it"
+                raise NavfuseError(f"the solution was not kept ({why})")
             self._solution = _frame(_navfuse.read_csv(os.path.join(self.output_dir, "solution.csv")))
         return self._solution
 
@@ -203,12 +207,14 @@ class Result:
         return self.summary.get("navfuse")
 
     def __getstate__(self) -> Dict[str, Any]:
-        return {"summary": self.summary, "solution": self.solution, "updates": self.updates,
-                "warnings": self.warnings}
+        solution = self.solution if self._solution_kept or self.output_dir is not None else None
+        return {"summary": self.summary, "solution": solution, "updates": self.updates,
+                "warnings": self.warnings, "solution_kept": solution is not None}
 
     def __setstate__(self, state: Dict[str, Any]) -> None:
         self.summary, self._solution = state["summary"], state["solution"]
         self.updates, self.warnings = state["updates"], state["warnings"]
+        self._solution_kept = state.get("solution_kept", True)
         self.output_dir = None
 
     def __repr__(self) -> str:
@@ -231,7 +237,7 @@ def _updates_frame(u: Any) -> Optional[pd.DataFrame]:
 
 def run(scenario: ScenarioLike, *, out_dir: Union[str, "os.PathLike[str]", None] = None,
         gnss_outages: Optional[str] = None, updates: bool = True, allow_degraded: bool = False,
-        **overrides: Any) -> Result:
+        solution: bool = True, **overrides: Any) -> Result:
     """Runs a scenario (path, YAML text, dict or :class:`Scenario`) and returns its
     :class:`Result`.
 
@@ -240,20 +246,23 @@ def run(scenario: ScenarioLike, *, out_dir: Union[str, "os.PathLike[str]", None]
     ``gnss_outages``: as ``navfuse run --gnss-outages`` (``"FIRST,PERIOD,DURATION"`` in seconds);
     ``updates``: record the per-update statistics; ``allow_degraded``: as the CLI's flag (an
     untrusted run raises otherwise, with the CLI's message, the result in ``err.result``);
-    other keywords override scenario values by dotted key, ``__`` for the dots
+    ``solution``: without ``out_dir``, keep the solution in memory (``False``: the summary
+    and the updates only, for runs that need the figures alone — a Monte Carlo job; reading
+    ``Result.solution`` then raises :class:`NavfuseError`); other keywords override scenario values by dotted key, ``__`` for the dots
     (``time__end_s=152500``).
     """
     sc = scenario.with_overrides(**overrides) if isinstance(scenario, Scenario) and overrides else (
         scenario if isinstance(scenario, Scenario) else Scenario(scenario, **overrides))
-    return _run(sc, None, out_dir, gnss_outages, updates, allow_degraded)
+    return _run(sc, None, out_dir, gnss_outages, updates, allow_degraded, solution)
 
 
 def _run(sc: "Scenario", tables: Optional[List[Any]], out_dir: Union[str, "os.PathLike[str]", None],
-         gnss_outages: Optional[str], updates: bool, allow_degraded: bool) -> Result:
+         gnss_outages: Optional[str], updates: bool, allow_degraded: bool, keep_solution: bool) -> Result:
     out = None if out_dir is None else os.fspath(out_dir)
-    summary_text, upd, sol = _navfuse.run(sc.text, sc.anchor, out, gnss_outages, updates, tables)
+    summary_text, upd, sol = _navfuse.run(sc.text, sc.anchor, out, gnss_outages, updates, tables, keep_solution)
     solution = None if sol is None else _frame(sol)
-    result = Result(json.loads(summary_text), out, _updates_frame(upd), solution, sc.warnings)
+    result = Result(json.loads(summary_text), out, _updates_frame(upd), solution, sc.warnings,
+                    solution_kept=keep_solution)
     cause = (result.summary.get("integrity") or {}).get("cause")
     if cause and not allow_degraded:
         e = NavfuseError(f"{cause} (the outputs are written; --allow-degraded to accept)")
@@ -278,7 +287,7 @@ def _table(a: Any, name: str) -> Any:
 def run_arrays(scenario: ScenarioLike, imu: Any, gnss: Any = None, reference: Any = None,
                speed: Any = None, *, out_dir: Union[str, "os.PathLike[str]", None] = None,
                gnss_outages: Optional[str] = None, updates: bool = True, allow_degraded: bool = False,
-               **overrides: Any) -> Result:
+               solution: bool = True, **overrides: Any) -> Result:
     """Runs ``scenario`` on in-memory arrays instead of the files its ``data`` sources name.
 
     Each array (numpy, or a DataFrame's ``.to_numpy()``) holds the rows of the source with the
@@ -300,7 +309,7 @@ def run_arrays(scenario: ScenarioLike, imu: Any, gnss: Any = None, reference: An
             continue
         t = _table(a, key)
         tables.append((key, t.tobytes(), t.shape[1]))
-    return _run(sc, tables, out_dir, gnss_outages, updates, allow_degraded)
+    return _run(sc, tables, out_dir, gnss_outages, updates, allow_degraded, solution)
 
 
 def default_simulation() -> Dict[str, Any]:
