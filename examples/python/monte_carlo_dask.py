@@ -7,7 +7,7 @@
 Two kinds of tasks:
 - `drive(seed)`: simulates one drive (deterministic from the seed) into a temporary folder of
   the worker and returns it in memory — the scenario and the arrays of its sources (IMU, GNSS,
-  reference, speed), the files read back number for number;
+  reference, speed), the files read back number for number (`navfuse.read_table`);
 - `job(drive, variant)`: runs one variant on those arrays (`navfuse.run_arrays`, GNSS outages,
   nothing written, no solution kept) and returns one row: horizontal and vertical RMSE
   against the truth, and the mean of the maximum horizontal drift inside the outages.
@@ -38,7 +38,6 @@ import tempfile
 import time
 from typing import Any, Dict, List, Tuple
 
-import numpy as np
 import pandas as pd
 
 import navfuse
@@ -90,13 +89,6 @@ def _duration(seg: Dict[str, Any]) -> float:
 SOURCES = ("imu", "gnss", "reference", "speed")
 
 
-def read_table(path: str) -> np.ndarray:
-    """A whitespace-separated text file of numbers (a simulated drive's file) as a 2-D float64
-    array: each number correctly rounded (`numpy.loadtxt`), as the pipeline reads the file, so
-    the run on the arrays equals the run on the file."""
-    return np.loadtxt(path, dtype=np.float64, comments="#", ndmin=2)
-
-
 def drive(seed: int, duration_s: float, rate_hz: float) -> Dict[str, Any]:
     """Simulates drive `seed` and returns it in memory: `{"seed", "scenario", "arrays"}`, the
     scenario (a `navfuse.Scenario`) and the arrays of its data sources (nothing stays on disk)."""
@@ -104,7 +96,8 @@ def drive(seed: int, duration_s: float, rate_hz: float) -> Dict[str, Any]:
         sim = navfuse.simulate(d, drive_config(duration_s, rate_hz), seed=seed)
         scenario = navfuse.Scenario.load(sim["scenario_path"])
         data = scenario.to_dict()["data"]
-        arrays = {k: read_table(os.path.join(d, data[k]["path"])) for k in SOURCES if data.get(k)}
+        # Read as the pipeline reads the files: the run on the arrays is the run on the files.
+        arrays = {k: navfuse.read_table(os.path.join(d, data[k]["path"])) for k in SOURCES if data.get(k)}
     return {"seed": seed, "scenario": scenario, "arrays": arrays}
 
 

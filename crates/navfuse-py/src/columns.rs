@@ -1,9 +1,37 @@
 //! Numeric tables between files, memory and Python: a run's `solution.csv` read into columns
 //! ([`scenarios::output::SolutionTable`]: the numbers exactly as written, `str::parse::<f64>`
-//! being correctly rounded), and float64 bytes to and from numpy.
+//! being correctly rounded), a text file of numbers read as the pipeline's readers read it,
+//! and float64 bytes to and from numpy.
 
+use nav_formats::readers::text::LineReader;
+use nav_formats::readers::TextOptions;
 use scenarios::output::SolutionTable;
 use std::path::Path;
+
+/// Reads a text file of numbers (white space or commas, `#` comments and blank lines skipped)
+/// with the pipeline's tokenizer and number parser ([`LineReader`]: correctly rounded, NaN and
+/// infinities rejected) into its values row after row and its number of columns (0 for a file
+/// without data). A line with another number of columns than the first, or a value that is not
+/// a number, is an error naming the file, the line and the column.
+pub fn read_text_table(path: &Path) -> Result<(Vec<f64>, usize), String> {
+    let mut r = LineReader::open(path, TextOptions::default()).map_err(|e| e.to_string())?;
+    let mut values = Vec::new();
+    let mut names: Vec<String> = Vec::new();
+    while r.next_record().map_err(|e| e.to_string())? {
+        if names.is_empty() {
+            names = (0..r.len()).map(|i| format!("column {i}")).collect();
+        }
+        if r.len() != names.len() {
+            return Err(r
+                .error(format!("{} columns, the first data line has {}", r.len(), names.len()))
+                .to_string());
+        }
+        for (i, name) in names.iter().enumerate() {
+            values.push(r.f64(i, name).map_err(|e| e.to_string())?);
+        }
+    }
+    Ok((values, names.len()))
+}
 
 /// Reads a CSV file with a header line into columns. A cell that is not a number is an error
 /// naming the file, the line and the column.

@@ -158,6 +158,14 @@ fn read_csv<'py>(py: Python<'py>, path: PathBuf) -> PyResult<PyColumns<'py>> {
     Ok(py_columns(py, c.names, &c.values))
 }
 
+/// Reads a text file of numbers (a simulated drive's `imu.txt`, …) as the pipeline's readers
+/// do: `(float64 bytes row after row, columns)`.
+#[pyfunction]
+fn read_table<'py>(py: Python<'py>, path: PathBuf) -> PyResult<(Bound<'py, PyBytes>, usize)> {
+    let (values, cols) = py.detach(|| columns::read_text_table(&path)).map_err(err)?;
+    Ok((PyBytes::new(py, columns::as_bytes(&values)), cols))
+}
+
 /// The built-in simulation configuration (`navfuse simulate` without a file) as JSON.
 #[pyfunction]
 fn default_simulation() -> PyResult<String> {
@@ -233,6 +241,7 @@ fn _navfuse(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(to_json, m)?)?;
     m.add_function(wrap_pyfunction!(run, m)?)?;
     m.add_function(wrap_pyfunction!(read_csv, m)?)?;
+    m.add_function(wrap_pyfunction!(read_table, m)?)?;
     m.add_function(wrap_pyfunction!(default_simulation, m)?)?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(eval, m)?)?;

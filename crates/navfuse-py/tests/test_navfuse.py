@@ -230,6 +230,20 @@ def test_solution_false_keeps_the_figures_only(drive):
         r2.solution
 
 
+def test_read_table_reads_as_the_readers(drive, tmp_path):
+    for key in ("imu_path", "gnss_path", "truth_path"):
+        a = navfuse.read_table(drive[key])
+        b = np.loadtxt(drive[key], ndmin=2)
+        assert a.shape == b.shape and a.tobytes() == b.tobytes(), key
+    bad = tmp_path / "bad.txt"
+    bad.write_text("# t x\n1.0 2.0\n\n2.0 abc\n")
+    with pytest.raises(navfuse.NavfuseError, match=r"bad.txt:4.*column 1"):
+        navfuse.read_table(bad)
+    bad.write_text("1.0 2.0\n2.0\n")
+    with pytest.raises(navfuse.NavfuseError, match=r"bad.txt:2.*1 columns"):
+        navfuse.read_table(bad)
+
+
 def test_result_pickles(drive):
     r = navfuse.run(drive["scenario_path"])
     r2 = pickle.loads(pickle.dumps(r))

@@ -312,6 +312,17 @@ def run_arrays(scenario: ScenarioLike, imu: Any, gnss: Any = None, reference: An
     return _run(sc, tables, out_dir, gnss_outages, updates, allow_degraded, solution)
 
 
+def read_table(path: Union[str, "os.PathLike[str]"]) -> np.ndarray:
+    """A text file of numbers (white space or commas; ``#`` comments and blank lines skipped),
+    e.g. a simulated drive's ``imu.txt``, as a 2-D float64 array (rows × columns), each number
+    parsed as navfuse's readers parse it (correctly rounded): :func:`run_arrays` on it gives the
+    run on the file. A bad value or a short line raises :class:`NavfuseError` naming the file
+    and the line."""
+    buf, cols = _navfuse.read_table(os.fspath(path))
+    a = np.frombuffer(buf, dtype=np.float64)
+    return a.reshape(-1, cols) if cols else a.reshape(0, 0)
+
+
 def default_simulation() -> Dict[str, Any]:
     """The built-in simulation configuration (``navfuse simulate`` without a file) as a dict,
     to edit and give to :func:`simulate`."""
