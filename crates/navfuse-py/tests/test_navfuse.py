@@ -216,6 +216,34 @@ def test_dict_scenario(drive):
     pd.testing.assert_frame_equal(a.solution, b.solution)
 
 
+def test_solution_false_keeps_the_figures_only(drive):
+    full = navfuse.run(drive["scenario_path"], updates=False)
+    r = navfuse.run(drive["scenario_path"], updates=False, solution=False)
+    # The same run: the same summary (but its wall time), without the solution's columns.
+    same = lambda s: {k: v for k, v in s.items() if k != "wall_time_s"}  # noqa: E731
+    assert same(r.summary) == same(full.summary) and r.output_dir is None
+    with pytest.raises(navfuse.NavfuseError, match="solution=False"):
+        r.solution
+    r2 = pickle.loads(pickle.dumps(r))
+    assert r2.summary == r.summary
+    with pytest.raises(navfuse.NavfuseError, match="not kept"):
+        r2.solution
+
+
+def test_read_table_reads_as_the_readers(drive, tmp_path):
+    for key in ("imu_path", "gnss_path", "truth_path"):
+        a = navfuse.read_table(drive[key])
+        b = np.loadtxt(drive[key], ndmin=2)
+        assert a.shape == b.shape and a.tobytes() == b.tobytes(), key
+    bad = tmp_path / "bad.txt"
+    bad.write_text("# t x\n1.0 2.0\n\n2.0 abc\n")
+    with pytest.raises(navfuse.NavfuseError, match=r"bad.txt:4.*column 1"):
+        navfuse.read_table(bad)
+    bad.write_text("1.0 2.0\n2.0\n")
+    with pytest.raises(navfuse.NavfuseError, match=r"bad.txt:2.*1 columns"):
+        navfuse.read_table(bad)
+
+
 def test_result_pickles(drive):
     r = navfuse.run(drive["scenario_path"])
     r2 = pickle.loads(pickle.dumps(r))
