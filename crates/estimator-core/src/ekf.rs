@@ -572,4 +572,172 @@ mod tests {
         let err = cov.check_health(&layout, 12.5).unwrap_err();
         assert!(err.to_string().contains("'b'") && err.to_string().contains("12.500"), "{err}");
     }
+
+    /// σ_i = √max(P_ii, 0) for the first min(n, len) components, read from the diagonal of a
+    /// full P (distinct off-diagonal entries, so that a wrong stride reads a wrong value), for
+    /// an odd n (the pairs and the remainder), a shorter and a longer output.
+    #[test]
+    fn sigmas_are_the_square_roots_of_the_diagonal() {
+        let n = 5;
+        let diag = [4.0, 9.0, -1.0, 0.25, 16.0];
+        let p = DMatrix::from_fn(n, n, |i, j| if i == j { diag[i] } else { 100.0 + (i + j) as f64 });
+        let cov = Covariance::new(p).unwrap();
+        let mut out = [-7.0; 7];
+        cov.sigmas_into(&mut out);
+        assert_eq!(out, [2.0, 3.0, 0.0, 0.5, 4.0, -7.0, -7.0]);
+        let mut out = [-7.0; 3];
+        cov.sigmas_into(&mut out);
+        assert_eq!(out, [2.0, 3.0, 0.0]);
+        let mut out = [-7.0; 4];
+        cov.sigmas_into(&mut out);
+        assert_eq!(out, [2.0, 3.0, 0.0, 0.5]);
+    }
+
+    /// P ← P + ½(dp + dpᵀ) over the blocks in the order given; a dp of the wrong size changes
+    /// nothing.
+    #[test]
+    fn add_over_blocks_adds_the_symmetric_part_in_block_order() {
+        let (layout, a, b) = layout2();
+        let p0 = DMatrix::from_row_slice(3, 3, &[2.0, 0.3, 0.1, 0.3, 1.5, -0.2, 0.1, -0.2, 0.8]);
+        let mut cov = Covariance::new(p0.clone()).unwrap();
+        // Rows and columns of dp: [b0, a0, a1] = state components [2, 0, 1].
+        let dp = DMatrix::from_row_slice(3, 3, &[1.0, 0.2, 0.4, 0.6, 2.0, 0.1, 0.0, 0.3, 3.0]);
+        cov.add_over_blocks(&layout, &[b, a], &dp);
+        assert_eq!(cov.touched_columns(), &[2, 0, 1]);
+        let idx = [2, 0, 1];
+        let mut expect = p0.clone();
+        for (x, &i) in idx.iter().enumerate() {
+            for (y, &j) in idx.iter().enumerate() {
+                expect[(i, j)] += 0.5 * (dp[(x, y)] + dp[(y, x)]);
+            }
+        }
+        assert!((cov.matrix() - &expect).amax() < 1e-15, "{} vs {expect}", cov.matrix());
+        assert_eq!(expect[(2, 0)], 0.1 + 0.4, "the reference itself");
+        // A dp that is 3 × 2 or 2 × 3 for three components is ignored.
+        let before = cov.matrix().clone();
+        cov.add_over_blocks(&layout, &[b, a], &DMatrix::from_element(3, 2, 1.0));
+        cov.add_over_blocks(&layout, &[b, a], &DMatrix::from_element(2, 3, 1.0));
+        assert_eq!(cov.matrix(), &before);
+    }
+
+    /// S = H P⁻ Hᵀ + R and the touched columns stay readable after an accepted and after a
+    /// rejected update.
+    #[test]
+    fn innovation_covariance_and_columns_of_the_last_update() {
+        let (layout, a, b) = layout2();
+        let p0 = DMatrix::from_row_slice(3, 3, &[2.0, 0.3, 0.1, 0.3, 1.5, -0.2, 0.1, -0.2, 0.8]);
+        let mut lin = Linearization::new(2, 3);
+        lin.h.copy_from_slice(&[1.0, 0.5, 0.0, 1.0, 0.2, -1.0]); // column-major 2×3
+        lin.r = DMatrix::from_row_slice(2, 2, &[0.3, 0.05, 0.05, 0.2]);
+        lin.residual = DVector::from_column_slice(&[0.4, -0.3]);
+        let mut h_full = DMatrix::zeros(2, 3);
+        for i in 0..2 {
+            h_full[(i, 2)] = lin.h[(i, 0)];
+            h_full[(i, 0)] = lin.h[(i, 1)];
+            h_full[(i, 1)] = lin.h[(i, 2)];
+        }
+        let s_ref = &h_full * &p0 * h_full.transpose() + &lin.r;
+        for threshold in [f64::INFINITY, 0.0] {
+            let mut cov = Covariance::new(p0.clone()).unwrap();
+            let res = cov.update(&layout, &[b, a], &lin, threshold, 0.0, "t").unwrap();
+            assert_eq!(res.accepted, threshold > 0.0);
+            assert!((cov.innovation_covariance(2) - &s_ref).amax() < 1e-14, "threshold {threshold}");
+            assert_eq!(cov.innovation_covariance(1).shape(), (1, 1));
+            assert_eq!(cov.touched_columns(), &[2, 0, 1]);
+        }
+    }
+
+    /// Gate boundary: a NIS equal to the threshold is accepted (reject only when above).
+    #[test]
+    fn a_nis_at_the_threshold_is_accepted() {
+        let (layout, _, b) = layout2();
+        let mut p0 = DMatrix::identity(3, 3);
+        p0[(2, 2)] = 0.5;
+        let mut lin = Linearization::new(1, 1);
+        lin.h[(0, 0)] = 1.0;
+        lin.r[(0, 0)] = 0.5;
+        lin.residual[0] = 2.0; // S = 1, NIS = 4 exactly
+        let mut cov = Covariance::new(p0.clone()).unwrap();
+        let res = cov.update(&layout, &[b], &lin, 4.0, 0.0, "t").unwrap();
+        assert_eq!(res, UpdateResult { nis: 4.0, accepted: true });
+        let res = Covariance::new(p0).unwrap().update(&layout, &[b], &lin, 3.999, 0.0, "t").unwrap();
+        assert!(!res.accepted);
+    }
+
+    /// The largest measurement dimension is accepted, one more is an error; an H or R of the
+    /// wrong size in any one of its four dimensions is an error naming the measurement.
+    #[test]
+    fn measurement_dimensions_are_checked() {
+        let mut layout = StateLayout::new();
+        let big = layout.add("big", MAX_MEASUREMENT_DIM + 1).unwrap();
+        let n = MAX_MEASUREMENT_DIM + 1;
+        let mut cov = Covariance::new(DMatrix::identity(n, n)).unwrap();
+        let m = MAX_MEASUREMENT_DIM;
+        let mut lin = Linearization::new(m, n);
+        for i in 0..m {
+            lin.h[(i, i)] = 1.0;
+            lin.r[(i, i)] = 1.0;
+            lin.residual[i] = 0.1;
+        }
+        let res = cov.update(&layout, &[big], &lin, f64::INFINITY, 0.0, "twelve").unwrap();
+        assert!(res.accepted && (res.nis - 12.0 * 0.01 / 2.0).abs() < 1e-12, "{res:?}");
+        let lin13 = Linearization::new(m + 1, n);
+        let err = cov.update(&layout, &[big], &lin13, f64::INFINITY, 0.0, "thirteen").unwrap_err();
+        assert!(matches!(err, FilterError::Dimension(_)) && err.to_string().contains("thirteen"), "{err}");
+        let (layout, a, _) = layout2();
+        let mut cov = Covariance::new(DMatrix::identity(3, 3)).unwrap();
+        let mut good = Linearization::new(2, 2);
+        good.r = DMatrix::identity(2, 2);
+        assert!(cov.update(&layout, &[a], &good, f64::INFINITY, 0.0, "ok").is_ok());
+        let wrong = [
+            (DMatrix::zeros(1, 2), DMatrix::zeros(2, 2)),
+            (DMatrix::zeros(2, 3), DMatrix::zeros(2, 2)),
+            (DMatrix::zeros(2, 2), DMatrix::zeros(1, 2)),
+            (DMatrix::zeros(2, 2), DMatrix::zeros(2, 1)),
+        ];
+        for (k, (h, r)) in wrong.into_iter().enumerate() {
+            let mut lin = Linearization::new(2, 2);
+            lin.h = h;
+            lin.r = r;
+            let err = cov.update(&layout, &[a], &lin, f64::INFINITY, 0.0, "bad").unwrap_err();
+            assert!(matches!(err, FilterError::Dimension(_)), "case {k}: {err}");
+        }
+    }
+
+    /// The fast path of the health check (smallest diagonal entry positive, sum finite) is
+    /// taken only by a healthy P: a negative, zero, infinite or NaN diagonal entry is named,
+    /// whatever the off-diagonal entries (all positive here, so that a wrong stride in the
+    /// fast path would see a healthy diagonal).
+    #[test]
+    fn health_check_rejects_every_unhealthy_diagonal() {
+        let (layout, _, _) = layout2();
+        let full = |d: [f64; 3]| DMatrix::from_fn(3, 3, |i, j| if i == j { d[i] } else { 0.5 });
+        assert!(Covariance::new(full([1.0, 2.0, 3.0])).unwrap().check_health(&layout, 0.0).is_ok());
+        let cases = [
+            ([1.0, 1.0, -1e-3], "'b'"),
+            ([1.0, 1.0, 0.0], "'b'"),
+            ([f64::INFINITY, 1.0, 1.0], "'a'"),
+            ([1.0, f64::NAN, 1.0], "'a'"),
+            ([1.0, 1.0, f64::NEG_INFINITY], "'b'"),
+        ];
+        for (d, block) in cases {
+            let err = Covariance::new(full(d)).unwrap().check_health(&layout, 3.0).unwrap_err();
+            assert!(err.to_string().contains(block), "{d:?}: {err}");
+            match err {
+                FilterError::Covariance { value, .. } => {
+                    let bad = d.iter().copied().find(|v| !(v.is_finite() && *v > 0.0)).unwrap();
+                    assert!(value == bad || (value.is_nan() && bad.is_nan()), "{d:?}: value {value}");
+                }
+                other => panic!("{d:?}: {other}"),
+            }
+        }
+    }
+
+    /// No gate: an infinite threshold; a χ² gate: the quantile at its probability.
+    #[test]
+    fn gate_thresholds() {
+        assert_eq!(gate_threshold(Gate::None, 3), f64::INFINITY);
+        let t = gate_threshold(Gate::ChiSquare { probability: 0.95, reacquire_after: 0 }, 1);
+        assert!((t - 3.841_458_820_694_124).abs() < 1e-9, "{t}");
+    }
 }
