@@ -654,4 +654,158 @@ mod tests {
         assert!(!PhiPattern::with_dim(n).predict(&phi, &q, &mut p));
         assert!(p.iter().all(|&v| v == 2.0));
     }
+
+    /// Φ (P + ½Q) Φᵀ + ½Q, dense (column-major n × n slices).
+    fn dense_reference(phi: &[f64], q: &[f64], p0: &[f64], n: usize) -> Vec<f64> {
+        let m: Vec<f64> = p0.iter().zip(q).map(|(p, q)| p + 0.5 * q).collect();
+        let mut pm = vec![0.0; n * n];
+        for i in 0..n {
+            for j in 0..n {
+                pm[j * n + i] = (0..n).map(|k| phi[k * n + i] * m[j * n + k]).sum();
+            }
+        }
+        let mut out = vec![0.0; n * n];
+        for i in 0..n {
+            for j in 0..n {
+                let s: f64 = (0..n).map(|k| pm[k * n + i] * phi[k * n + j]).sum();
+                out[j * n + i] = s + 0.5 * q[j * n + i];
+            }
+        }
+        out
+    }
+
+    /// A symmetric positive definite P (identity + G Gᵀ) and a small symmetric Q.
+    fn p_and_q(n: usize, rnd: &mut impl FnMut() -> f64) -> (Vec<f64>, Vec<f64>) {
+        let g: Vec<f64> = (0..n * n).map(|_| rnd()).collect();
+        let (mut q, mut p) = (vec![0.0; n * n], vec![0.0; n * n]);
+        for i in 0..n {
+            for j in 0..n {
+                let s: f64 = (0..n).map(|k| g[k * n + i] * g[k * n + j]).sum();
+                p[j * n + i] = s + if i == j { 1.0 } else { 0.0 };
+                q[j * n + i] = 1e-3 * s;
+            }
+        }
+        (p, q)
+    }
+
+    /// Runs both instances (separate and runtime-chosen) on fresh plans and checks them
+    /// against the dense formula (the sparse product must take Φ).
+    fn check_both(phi: &[f64], q: &[f64], p0: &[f64], n: usize, plans: &mut [PhiPattern; 2], what: &str) {
+        let expect = dense_reference(phi, q, p0, n);
+        let scale = expect.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let (mut pa, mut pb) = (p0.to_vec(), p0.to_vec());
+        assert!(plans[0].predict_with::<Separate>(phi, q, &mut pa), "{what}: declined");
+        assert!(plans[1].predict(phi, q, &mut pb), "{what}: declined");
+        for (name, got) in [("separate", &pa), ("chosen", &pb)] {
+            let diff = got.iter().zip(&expect).fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+            assert!(diff <= 1e-13 * scale, "{name}, {what}: {:e}", diff / scale);
+            for i in 0..n {
+                for j in 0..n {
+                    assert_eq!(got[j * n + i], got[i * n + j], "{name}, {what}: not symmetric");
+                }
+            }
+        }
+    }
+
+    fn lcg(mut seed: u64) -> impl FnMut() -> f64 {
+        move || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+        }
+    }
+
+    /// A diagonal Φ (no coupled row: r = 0) and a Φ whose every row is coupled (r = n, so
+    /// that every width of the Z step, r/4 rounded up = 1..8, is taken), for every dimension.
+    #[test]
+    fn diagonal_and_fully_coupled_transitions() {
+        let mut rnd = lcg(3);
+        for n in 1..=MAX_SPARSE_DIM {
+            let (p0, q) = p_and_q(n, &mut rnd);
+            let mut plans = [PhiPattern::with_dim(n), PhiPattern::with_dim(n)];
+            let mut phi = vec![0.0; n * n];
+            for i in 0..n {
+                phi[i * n + i] = 1.0 + 0.1 * rnd();
+            }
+            if n >= 2 {
+                check_both(&phi, &q, &p0, n, &mut plans, &format!("diagonal, n = {n}"));
+            }
+            if n >= 4 {
+                // Row i also depends on component i + 1 (mod n): 2n nonzeros ≤ n²/2.
+                for i in 0..n {
+                    phi[((i + 1) % n) * n + i] = rnd();
+                }
+                check_both(&phi, &q, &p0, n, &mut plans, &format!("coupled, n = {n}"));
+            }
+        }
+    }
+
+    /// The plan follows the pattern even when the new pattern shares no nonzero entry with
+    /// the previous one (a test that compares only the entries that stay nonzero would keep
+    /// the old plan).
+    #[test]
+    fn a_disjoint_pattern_rebuilds_the_plan() {
+        let mut rnd = lcg(9);
+        let n = 8;
+        let (p0, q) = p_and_q(n, &mut rnd);
+        let mut plans = [PhiPattern::with_dim(n), PhiPattern::with_dim(n)];
+        let mut diagonal = vec![0.0; n * n];
+        for i in 0..n {
+            diagonal[i * n + i] = 1.0 + 0.1 * rnd();
+        }
+        check_both(&diagonal, &q, &p0, n, &mut plans, "diagonal first");
+        // A cyclic shift: every nonzero where the diagonal one had a zero.
+        let mut shift = vec![0.0; n * n];
+        for i in 0..n {
+            shift[((i + 1) % n) * n + i] = 0.5 + rnd();
+        }
+        check_both(&shift, &q, &p0, n, &mut plans, "shift after the diagonal");
+        check_both(&diagonal, &q, &p0, n, &mut plans, "diagonal after the shift");
+    }
+
+    /// The sparse product takes a Φ with exactly half of its entries nonzero and declines one
+    /// more (leaving P untouched).
+    #[test]
+    fn half_nonzero_is_taken_and_one_more_is_declined() {
+        let mut rnd = lcg(21);
+        let n = 4;
+        let (p0, q) = p_and_q(n, &mut rnd);
+        let mut phi = vec![0.0; n * n];
+        for i in 0..n {
+            phi[i * n + i] = 1.0;
+            phi[((i + 1) % n) * n + i] = 0.25;
+        }
+        assert_eq!(phi.iter().filter(|v| **v != 0.0).count(), 8);
+        let mut plans = [PhiPattern::with_dim(n), PhiPattern::with_dim(n)];
+        check_both(&phi, &q, &p0, n, &mut plans, "8 of 16");
+        phi[2 * n] = 0.125; // entry (0, 2): 9 of 16
+        let mut p = p0.clone();
+        assert!(!plans[1].predict(&phi, &q, &mut p));
+        assert!(!plans[0].predict_with::<Separate>(&phi, &q, &mut p));
+        assert_eq!(p, p0);
+    }
+
+    /// The plan couples exactly the rows with a nonzero off the diagonal (the others take the
+    /// diagonal shortcut of step 5), in ascending order, with their entries and the coupled
+    /// rows below each column.
+    #[test]
+    fn the_plan_couples_only_rows_with_off_diagonal_entries() {
+        let n = 6;
+        let mut phi = vec![0.0; n * n];
+        for i in 0..n {
+            phi[i * n + i] = 1.0;
+        }
+        phi[3 * n + 1] = 0.5; // (1, 3)
+        phi[4] = -0.2; // (4, 0)
+        let (mut p, q) = p_and_q(n, &mut lcg(5));
+        let mut plan = PhiPattern::with_dim(n);
+        assert!(plan.predict(&phi, &q, &mut p));
+        assert_eq!(plan.nnz, 8);
+        assert_eq!(plan.coupled, [1, 4]);
+        let d = DIAGONAL_ROW;
+        assert_eq!(plan.slot, [d, 0, d, d, 1, d]);
+        assert_eq!(&plan.start[..3], &[0, 2, 4]);
+        // Row 1: (1, 1), (1, 3); row 4: (4, 0), (4, 4); column offsets j·LD with LD = 8.
+        assert_eq!(plan.entries, [(7, 8), (19, 24), (4, 0), (28, 32)]);
+        assert_eq!(plan.first_below, [0, 0, 1, 1, 1, 2]);
+    }
 }
