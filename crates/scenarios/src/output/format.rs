@@ -833,11 +833,11 @@ pub fn push_fixed(buf: &mut Vec<u8>, x: f64, decimals: usize) {
 /// ([`crate::output::SolutionWriter::in_memory`]).
 ///
 /// On the fast path of the formatters (`|x|·10^d < 2⁵²`, `d = decimals` clamped to
-/// [`MAX_DECIMALS`]) the text is the decimal `±m / 10^d` with `m` from [`round_scaled`] (the
+/// [`MAX_DECIMALS`]) the text is the decimal `±m / 10^d` with `m` from `round_scaled` (the
 /// same rounding). `m ≤ 2⁵²` and `10^d ≤ 10¹⁵` are exact f64, so the division `m / 10^d`,
 /// correctly rounded, is the f64 nearest to that decimal — the value a correctly rounded parser
 /// gives (Clinger's fast path). A value printed as zero has no minus sign and reads as `+0`.
-/// The other values (non-finite, `|x|·10^d ≥ 2⁵²`) are printed by [`fixed_cold`] and parsed.
+/// The other values (non-finite, `|x|·10^d ≥ 2⁵²`) are printed by `fixed_cold` and parsed.
 ///
 /// ```
 /// use scenarios::output::format::{fixed_value, push_fixed};
