@@ -129,10 +129,19 @@ def table(rows: List[Dict[str, Any]]) -> pd.DataFrame:
 
 def run_dask(client: Any, todo: List[Tuple[int, str]], duration_s: float, rate_hz: float) -> Tuple[pd.DataFrame, float]:
     """The jobs on `client`: one `drive` task per seed, one `job` task per (seed, variant) on
-    its drive's future; returns the table and the wall time."""
+    its drive's future; returns the table and the wall time.
+
+    The drives are dealt round-robin to the workers (sorted by address) and each drive's jobs
+    run where the drive is: the jobs of this example cost the same, so that splits the work
+    evenly and no drive's arrays (≈ 4 MB each) travel between workers. Left to the scheduler,
+    the busiest of 2 workers did 52–57 % of the work (BENCHMARKS.md §9).
+    """
     t = time.perf_counter()
-    drives = {s: client.submit(drive, s, duration_s, rate_hz, pure=False) for s in dict.fromkeys(s for s, _ in todo)}
-    futures = [client.submit(job, drives[s], v, pure=False) for s, v in todo]
+    workers = sorted(client.scheduler_info()["workers"])
+    seeds = list(dict.fromkeys(s for s, _ in todo))
+    home = {s: [workers[i % len(workers)]] for i, s in enumerate(seeds)}
+    drives = {s: client.submit(drive, s, duration_s, rate_hz, pure=False, workers=home[s]) for s in seeds}
+    futures = [client.submit(job, drives[s], v, pure=False, workers=home[s]) for s, v in todo]
     rows = client.gather(futures)
     return table(rows), time.perf_counter() - t
 
