@@ -369,7 +369,7 @@ fn default_max_ins_speed() -> f64 {
     0.3
 }
 
-fn default_resolve_after() -> f64 {
+pub(crate) fn default_resolve_after() -> f64 {
     3.0
 }
 

@@ -886,6 +886,16 @@ fn fixed_value_cold(x: f64, decimals: usize) -> f64 {
 mod tests {
     use super::*;
 
+    /// Deterministic pseudo-random 64-bit values (xorshift64, Marsaglia 2003) from the seed `s`.
+    fn xorshift(mut s: u64) -> impl FnMut() -> u64 {
+        move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            s
+        }
+    }
+
     fn fixed(x: f64, d: usize) -> String {
         let mut b = Vec::new();
         push_fixed(&mut b, x, d);
@@ -980,19 +990,13 @@ mod tests {
     #[test]
     fn output_format_matches_core_formatting() {
         // Deterministic pseudo-random values over many magnitudes (xorshift).
-        let mut s: u64 = 0x9E37_79B9_7F4A_7C15;
-        let mut next = || {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            s
-        };
+        let mut next = xorshift(0x9E37_79B9_7F4A_7C15);
         for _ in 0..50_000 {
             let mant = (next() >> 11) as f64 / (1u64 << 53) as f64;
             let exp = (next() % 16) as i32 - 8;
-            let sign = if next() % 2 == 0 { 1.0 } else { -1.0 };
+            let sign = if next().is_multiple_of(2) { 1.0 } else { -1.0 };
             // Every fourth value is a dyadic rational with few bits: many exact ties.
-            let x = if next() % 4 == 0 {
+            let x = if next().is_multiple_of(4) {
                 sign * (next() % 100_000) as f64 / f64::from(1u32 << (next() % 12))
             } else {
                 sign * mant * 10f64.powi(exp)
@@ -1015,13 +1019,7 @@ mod tests {
         // integer part (10⁸) and of the scaled value (2⁵², 2⁵³), rounding carries into a new
         // digit, exact ties and near ties, written back to back into one (small) buffer that
         // has to grow, with a scale.
-        let mut s: u64 = 0x2545_F491_4F6C_DD1D;
-        let mut next = || {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            s
-        };
+        let mut next = xorshift(0x2545_F491_4F6C_DD1D);
         let mut values = vec![
             0.0,
             -0.0,
@@ -1046,7 +1044,7 @@ mod tests {
         for _ in 0..4_000 {
             let mant = (next() >> 11) as f64 / (1u64 << 53) as f64;
             let exp = (next() % 24) as i32 - 8;
-            let sign = if next() % 2 == 0 { 1.0 } else { -1.0 };
+            let sign = if next().is_multiple_of(2) { 1.0 } else { -1.0 };
             values.push(sign * mant * 10f64.powi(exp));
             // Dyadic rationals (exact ties at some widths), and just below and above a rounding
             // boundary of some width.
@@ -1093,13 +1091,7 @@ mod tests {
         // Values repeated (same bits), changed, ±0, fallbacks (not kept) at every position,
         // with a scale; the memo is reused over many lines, as the writer does.
         let pool = [0.0, -0.0, 1.5, -2.25e-5, 99_999_999.999_999_99, 1e300, f64::NAN, f64::INFINITY, 7.0e-3];
-        let mut s: u64 = 0x2545_F491_4F6C_DD1D;
-        let mut next = || {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            s
-        };
+        let mut next = xorshift(0x2545_F491_4F6C_DD1D);
         for d in [0, 3, 4, 6, 10, 15] {
             let f = run_formatter(d, Separator::Space);
             let g = memo_run_formatter(d, Separator::Space);
@@ -1108,7 +1100,7 @@ mod tests {
             let mut values = [0.0; 5];
             for _ in 0..2_000 {
                 for v in values.iter_mut() {
-                    if next() % 3 == 0 {
+                    if next().is_multiple_of(3) {
                         *v = pool[(next() % pool.len() as u64) as usize];
                     }
                 }
@@ -1144,13 +1136,7 @@ mod tests {
         // Every decimals count, on values over many magnitudes, exact ties and values just
         // beside a rounding boundary, zeros of both signs, the fallbacks: the number kept in
         // memory has the bits of the printed text read back.
-        let mut s: u64 = 0x6A09_E667_F3BC_C908;
-        let mut next = || {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            s
-        };
+        let mut next = xorshift(0x6A09_E667_F3BC_C908);
         let mut values = vec![
             0.0,
             -0.0,
@@ -1171,7 +1157,7 @@ mod tests {
         for _ in 0..20_000 {
             let mant = (next() >> 11) as f64 / (1u64 << 53) as f64;
             let exp = (next() % 24) as i32 - 10;
-            let sign = if next() % 2 == 0 { 1.0 } else { -1.0 };
+            let sign = if next().is_multiple_of(2) { 1.0 } else { -1.0 };
             values.push(sign * mant * 10f64.powi(exp));
             values.push(sign * (next() % 1_000_000) as f64 / f64::from(1u32 << (next() % 16)));
             let k = (next() % 1_000_000) as f64 + 0.5;

@@ -43,12 +43,12 @@
 //! (`data.sources`) have no known time reversal and make `two_filter` refuse the scenario, as
 //! does `imu_model.adaptive_q` (its scales are adapted to the forward pass).
 
+use super::build::{gap_bridge, resolve_after_s};
 use super::inputs::{load_speed_input, GnssInput, ImuInput, MemoryRun};
 use super::static_stage::StaticStage;
 use super::InsFilter;
 use crate::error::ScenarioError;
 use crate::evaluation::gnss_alone;
-use crate::imu_gaps::GapBridge;
 use crate::load::LoadedScenario;
 use crate::outages::in_outage;
 use crate::pipeline::summary::imu_noise;
@@ -235,27 +235,10 @@ pub fn run(
     let windows: Vec<(f64, f64)> =
         ctx.windows.iter().map(|&(a, b)| (mirror(s, b), mirror(s, a))).rev().collect();
     let mut static_stage = detector.map(|(d, g)| {
-        let resolve_after_s = sc.static_detector.as_ref().map_or(3.0, |s| s.resolve_after_s);
-        StaticStage::new(
-            d,
-            g,
-            o_vel,
-            sc.data.gnss.is_some(),
-            windows,
-            resolve_after_s,
-            Arc::from(Vec::new()),
-            tau0,
-        )
+        let has_gnss = sc.data.gnss.is_some();
+        StaticStage::new(d, g, o_vel, has_gnss, windows, resolve_after_s(sc), Arc::from(Vec::new()), tau0)
     });
-    let mut gaps = GapBridge::new(
-        &filter,
-        nominal_dt_s,
-        sc.time.max_imu_gap_s,
-        sc.time.tolerance_s,
-        &data.gnss,
-        lever_arms.position_m,
-        sc.time.reanchor_after_dropout,
-    );
+    let mut gaps = gap_bridge(&filter, nominal_dt_s, sc, &data.gnss, lever_arms.position_m);
     let backward_err = |e: ScenarioError| ScenarioError::Other(format!("backward filter (two_filter): {e}"));
     for sample in &reversed {
         if let Some(st) = static_stage.as_mut() {

@@ -334,20 +334,10 @@ pub fn build(
         reference: reference.clone(),
         windows: windows.clone(),
     };
-    let static_stage = detector.map(|(d, g)| {
-        let resolve_after_s = sc.static_detector.as_ref().map_or(3.0, |s| s.resolve_after_s);
-        StaticStage::new(d, g, o_vel, has_gnss, windows, resolve_after_s, reference, t0)
-    });
+    let static_stage = detector
+        .map(|(d, g)| StaticStage::new(d, g, o_vel, has_gnss, windows, resolve_after_s(sc), reference, t0));
     let nominal_dt_s = imu.nominal_dt_s().unwrap_or(first.dt_s);
-    let gaps = GapBridge::new(
-        &filter,
-        nominal_dt_s,
-        sc.time.max_imu_gap_s,
-        sc.time.tolerance_s,
-        &data.gnss,
-        lever_arms.position_m,
-        sc.time.reanchor_after_dropout,
-    );
+    let gaps = gap_bridge(&filter, nominal_dt_s, sc, &data.gnss, lever_arms.position_m);
     Ok(Built {
         filter,
         imu,
@@ -400,4 +390,31 @@ fn initial_covariance(
         }
     }
     p
+}
+
+/// The static stage's `static_detector.resolve_after_s` (the schema's default without the
+/// section); the forward and the backward ([`super::backward`]) passes share it.
+pub(super) fn resolve_after_s(sc: &crate::schema::Scenario) -> f64 {
+    sc.static_detector.as_ref().map_or_else(crate::schema::default_resolve_after, |s| s.resolve_after_s)
+}
+
+/// The IMU gap bridge of a pass over `filter` with the scenario's `time:` settings
+/// ([`GapBridge::new`]); the forward and the backward ([`super::backward`]) passes share it.
+pub(super) fn gap_bridge(
+    filter: &InsFilter,
+    nominal_dt_s: f64,
+    sc: &crate::schema::Scenario,
+    gnss: &Series<ins_models::GnssFix>,
+    lever_arm_b_m: Vector3<f64>,
+) -> GapBridge {
+    let t = &sc.time;
+    GapBridge::new(
+        filter,
+        nominal_dt_s,
+        t.max_imu_gap_s,
+        t.tolerance_s,
+        gnss,
+        lever_arm_b_m,
+        t.reanchor_after_dropout,
+    )
 }
