@@ -81,6 +81,10 @@ measurements:
       std_mps: [0.1, 0.3]
       estimate_mount: true
       mount_std_deg: 2.0
+      # Where the rear axle is relative to the IMU is not given (SOURCE.md): the lever arm
+      # stays 0 with an honest 1σ (about the IMU being anywhere within a metre along the car),
+      # which loosens the constraint in proportion to the turn rate (ω × δl).
+      lever_arm_std_m: [1.0, 0.3, 0.3]
       interval_s: 0.1
       min_speed_mps: 0.5
   - zupt:
@@ -92,6 +96,9 @@ measurements:
       grade_std: 0.05        # downtown Kingston is not flat: the hold loosens with the distance
   - odometer:
       std_mps: 0.2
+      # The OBD-II logger's 1 Hz samples carry no time of measurement inside their second:
+      # uniform over the 1 s interval, 1σ = 1/√12 ≈ 0.3 s (the σ grows with the acceleration).
+      time_tag_std_s: 0.3
       estimate_scale: true
       gate_probability: 0.9999
 output:

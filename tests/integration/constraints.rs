@@ -49,7 +49,8 @@ fn kingston_constraints_full_gnss_and_outages() {
     assert_eq!(o.outages.len(), 11);
     // Issue 13: with the self-configuring detector (no preset) no worse than the figures with
     // the `kingston_tactical` preset (1.336 m, 3.120 m, 5.565 m): ≤ 1.34 m RMSE and ≤ 3.3/5.6 m
-    // mean/max drift; measured 1.323 m, 3.083 m, 5.576 m.
+    // mean/max drift; measured 1.167 m, 2.613 m, 4.856 m (stop 24: the NHC's lever-arm σ and
+    // the odometer's time-tag σ; 1.323 m, 3.083 m, 5.576 m without them).
     assert!(m.horizontal_rmse_m <= 1.34, "horizontal RMSE {}", m.horizontal_rmse_m);
     assert!(h.mean <= 3.3, "mean per-outage max drift {}", h.mean);
     assert!(h.max <= 5.6, "largest outage drift {}", h.max);
@@ -78,7 +79,7 @@ fn rtklib_constraints_halve_the_outage_drift() {
     assert!(c.mean <= 0.5 * p.mean, "constraints {} vs GNSS only {}", c.mean, p.mean);
     // KF-GINS, GNSS position only: 43.4 m. Issue 13: with `initial.mode: auto` and the
     // self-configuring detector (no preset) no worse than 6.6 m (6.12 m with the `mems100hz`
-    // preset and `gnss_heading`); measured 5.90 m.
+    // preset and `gnss_heading`); measured 6.12 m.
     assert!(c.mean <= 6.6, "constraints: mean per-outage max drift {}", c.mean);
     assert_eq!(cons.initialisation.mode, "auto: coarse_alignment");
     assert_eq!(cons.initialisation.heading_from, "gnss_velocity");

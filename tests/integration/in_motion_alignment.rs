@@ -267,8 +267,8 @@ fn kingston_auto_without_preset_run() -> Option<(f64, f64, f64)> {
     Some((h, d.mean, d.max))
 }
 
-/// Issue 13 acceptance on Kingston, the figures that are met: horizontal RMSE ≤ 1.34 m and mean
-/// per-outage drift ≤ 3.3 m (measured 1.322 m and 3.090 m).
+/// Issue 13 acceptance on Kingston: horizontal RMSE ≤ 1.34 m and mean per-outage drift
+/// ≤ 3.3 m (measured 1.167 m and 2.614 m).
 #[test]
 fn kingston_constraints_with_auto_alignment() {
     let Some((h, mean, _)) = kingston_auto_without_preset() else { return };
@@ -276,41 +276,26 @@ fn kingston_constraints_with_auto_alignment() {
     assert!(mean <= 3.3, "mean per-outage drift {mean}");
 }
 
-/// Issue 13 acceptance on Kingston, the largest per-outage drift ≤ 5.6 m: **missed**, measured
-/// 5.687 m (6.065 m before the exit test measured its own scale and tail). The cause, isolated
-/// by measurement: the worst outage (from 152743 s) starts 18 s after one OBD-II speed sample,
-/// 152725 s, that reads 2.50 m/s while the reference says 1.85 m/s (the vehicle accelerates at
-/// ≈ 1.2 m/s²; the OBD-II speed leads the reference by ≈ 0.5 s there, by 0.2 s in the best fit
-/// over the drive; 3.2σ of its 0.2 m/s).
-/// The 0.9999 χ² gate rejects it when the initial heading σ is ≤ 3.2° and accepts it from 3.4°
-/// on (scenario as written, only the yaw σ changed: 5.576 m at 2.4°, 3.0° and 3.2°; 5.686 m at
-/// 3.4°, 5.683–5.687 m from 3.5° to 14.7°). `auto` takes the alignment's own heading σ
-/// (14.7°); the scenario's 3° is below what its own gyro bias σ allows for gyrocompassing
-/// (1°/h / (Ω cos L) = 5.3° at Kingston), so no honest σ gets under 3.4°. With that one sample
-/// removed from the speed file, `auto` gives 5.575 m. Attitude, window and heading source are
-/// the same in both modes (heading error +2.4° at the start, +0.66° at the start of the worst
-/// outage in both).
-///
-/// Stop 23, the speed-source latency state (`odometer: { estimate_time_offset: true }`) does
-/// not reach it either. The OBD-II tags are not off by a constant: a fit of the speed to the
-/// reference in 300 s windows gives −0.46, −0.48, −0.36, −0.32, −0.24, −0.24, −0.12, −0.10,
-/// −0.06, +0.04 s from 300 s on (the logger's clock drifting by ≈ 180 ppm), and the state
-/// finds that (random walk 0.002 s/√s: −0.457 ± 0.050 s at 300 s, −0.463 ± 0.033 s at
-/// 600 s, −0.255 ± 0.026 s at 1500 s, −0.003 ± 0.031 s at the end). With it the figures get
-/// worse: max 7.092 m, mean 3.186 m, RMSE 1.345 m (random constant: 7.085 m, 3.346 m,
-/// 1.377 m; its −0.194 ± 0.007 s at the end does not cover the drift). Shifting the speed tags
-/// by a constant instead, without the state, gives 5.787 m at +0.2 s (the best constant fit)
-/// and 6.986 m at +0.47 s (the local fit at the worst outage). Aligning the speed in time
-/// lowers other outages (the third: 2.87 → 1.40 m) but raises this one (5.69 → 7.08 m). In
-/// this outage the state does what it should: at the stop (152791–152794 s) the error is
-/// 2.4 m instead of 5.5 m (the along-track −5.4 m of the run without it, where its 5.69 m
-/// peak is). But 3 s later the car turns left by 73° at ≈ 20°/s from rest, and both runs
-/// take a 5–6 m error step there (the reference is self-consistent: its position steps match
-/// its velocities within 0.3 m); without the state that step partly cancels the along-track
-/// error of the stop, with it it adds (7.03 m at 152798 s). So the 5.687 m was helped by a
-/// cancellation, and it stays missed; the bundled scenario keeps the state off.
+/// Issue 13 acceptance on Kingston, the largest per-outage drift ≤ 5.6 m: measured 4.856 m
+/// (stop 24). It was missed at 5.687 m until the scenario said what it does not know. The worst
+/// outage (from 152743 s) ends in a braking to a creep (152786–152794 s), then a 73° left turn
+/// from rest at ≈ 20°/s. Both steps came from constraints applied as exact:
+/// - the OBD-II speed, whose 1 Hz samples lead the reference by ≈ 0.5 s there, read 0.8–1.1 m/s
+///   low while braking at ≈ 1.5 m/s² and 0.5 m/s high while accelerating, and 55 s into the
+///   outage the position–velocity correlation turned each such innovation into metres of
+///   along-track correction (−5.7 m at the stop);
+/// - the NHC at an assumed zero lever arm to the rear axle, which is not given for this car:
+///   ω × l of an unknown l is lateral velocity in a turn (0.35 m/s per metre at 20°/s), and the
+///   turn added a 4.4 m cross-track step.
+/// The scenario now gives each its honest σ: `odometer.time_tag_std_s: 0.3` (a sample somewhere
+/// in its 1 s interval, 1/√12) and `nhc.lever_arm_std_m: [1.0, 0.3, 0.3]` (placement unknown
+/// within a metre along the car); each enters R (odometer and NHC module docs). Measured with
+/// this scenario, coarse or auto alike: RMSE 1.167 m, drift mean 2.61 m, max 4.86 m. Either σ
+/// alone makes this outage worse (7.32 m with the time-tag σ alone, 7.68 m with the lever-arm σ
+/// alone: each error had partly cancelled the other), both together lower every schedule tried
+/// (CHANGELOG, stop 24). The speed-latency state (stop 23) stays off: the logger's clock drifts
+/// (−0.46 s at 300 s to +0.04 s at the end) and with it this outage reached 7.09 m.
 #[test]
-#[ignore = "missed: 5.687 m measured (issue 13 asks ≤ 5.6 m)"]
 fn kingston_constraints_with_auto_alignment_largest_outage_drift() {
     let Some((_, _, max)) = kingston_auto_without_preset() else { return };
     assert!(max <= 5.6, "largest per-outage drift {max}");

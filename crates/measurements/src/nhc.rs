@@ -48,6 +48,20 @@
 //! 10 m/s is 0.09 m/s) and an unknown yaw mount the course; estimating them lets the
 //! constraint stay tight.
 //!
+//! # Lever-arm uncertainty
+//!
+//! Where the rear axle is relative to the IMU is often not measured. With a lever-arm error δl
+//! (body, 1σ `lever_arm_std_m` per axis, Σ_l = diag(σ²)) the model errs by
+//! δv^v = C_b^v (ω_nb^b × δl) = C_b^v (ω_nb×) δl, zero-mean and independent of the state, so it
+//! enters the noise instead of the state:
+//!
+//! > R = diag(std_mps²) + [G Σ_l Gᵀ]_{yz},  G = C_b^v (ω_nb^b×),
+//!
+//! rows and columns y, z (lateral, vertical). Driving straight, R is unchanged; in a turn at
+//! 20°/s a 1 m σ along the car adds 0.35 m/s to the lateral σ, so the constraint does not pull
+//! the solution sideways by a lever arm it does not know. H is unchanged (the Jacobian check
+//! does not see R).
+//!
 //! # Conditions
 //!
 //! Not applied while the static detector says static (`aux.is_static == Some(true)`; ZUPT
@@ -95,6 +109,11 @@ pub struct Nhc {
     /// Lever arm from the IMU centre to the non-holonomic point (rear axle), body FRD (m).
     #[serde(default)]
     pub lever_arm_m: [f64; 3],
+    /// 1σ of the lever arm's error per body axis (m); zeros (the default): exact. The
+    /// constraint's covariance then grows with the turn rate (module docs, "Lever-arm
+    /// uncertainty").
+    #[serde(default)]
+    pub lever_arm_std_m: [f64; 3],
     /// Minimum time between two updates (s).
     #[serde(default = "default_interval")]
     pub interval_s: f64,
@@ -135,6 +154,7 @@ impl Default for Nhc {
             std_mps: default_std(),
             mount_rpy_deg: [0.0; 3],
             lever_arm_m: [0.0; 3],
+            lever_arm_std_m: [0.0; 3],
             interval_s: default_interval(),
             min_speed_mps: default_min_speed(),
             gate_probability: None,
@@ -214,6 +234,17 @@ impl Measurement<InsState> for Nhc {
             }
         }
         lin.set_r_diagonal(&self.std_mps);
+        if self.lever_arm_std_m.iter().any(|&s| s > 0.0) {
+            // R += rows y, z of G Σ_l Gᵀ, G = C_b^v (ω_nb×) (module docs).
+            let g = (Matrix3::identity() - skew(&e)) * c_bv0 * skew(&vv.omega_nb_b);
+            let sigma = Matrix3::from_diagonal(&Vector3::from(self.lever_arm_std_m).map(|s| s * s));
+            let cov = g * sigma * g.transpose();
+            for (i, a) in [1usize, 2].into_iter().enumerate() {
+                for (j, b) in [1usize, 2].into_iter().enumerate() {
+                    lin.r[(i, j)] += cov[(a, b)];
+                }
+            }
+        }
         Ok(())
     }
 }
@@ -241,6 +272,9 @@ crate::register_measurement! {
             }
             validate_vec3("mount_rpy_deg", &self.mount_rpy_deg)?;
             validate_vec3("lever_arm_m", &self.lever_arm_m)?;
+            for s in self.lever_arm_std_m {
+                validate_non_negative("lever_arm_std_m", s)?;
+            }
             validate_non_negative("interval_s", self.interval_s)?;
             validate_non_negative("min_speed_mps", self.min_speed_mps)?;
             validate_gate("gate_probability", self.gate_probability)
@@ -351,6 +385,8 @@ pub(crate) struct VehicleVelocity {
     pub(crate) d_bg: Matrix3<f64>,
     /// ∂v^v/∂δs_g.
     pub(crate) d_sg: Matrix3<f64>,
+    /// ω_nb^b, the body's rate relative to the navigation frame (rad/s).
+    pub(crate) omega_nb_b: Vector3<f64>,
 }
 
 impl VehicleVelocity {
@@ -368,7 +404,14 @@ impl VehicleVelocity {
         let (db, ds) = gyro_partials(x);
         let d_bg = -lx * Matrix3::from_diagonal(&db);
         let d_sg = -lx * Matrix3::from_diagonal(&ds);
-        Self { v: c_bv * u, d_vel: c_bv * d_vel, d_att: c_bv * d_att, d_bg: c_bv * d_bg, d_sg: c_bv * d_sg }
+        Self {
+            v: c_bv * u,
+            d_vel: c_bv * d_vel,
+            d_att: c_bv * d_att,
+            d_bg: c_bv * d_bg,
+            d_sg: c_bv * d_sg,
+            omega_nb_b: w_nb,
+        }
     }
 
     /// Writes `scale` × row `axis` of the partials into row `row` of `h`, columns in the order
@@ -416,6 +459,46 @@ pub(crate) mod tests {
         };
         let raw = ImuIncrement { t_s: 10.0, dt_s: 0.01, dtheta_rad: w_b * 0.01, dvel_mps: Vector3::zeros() };
         (layout, InsState::new(pva, ImuErrors::default(), blocks, &raw))
+    }
+
+    #[test]
+    fn lever_arm_uncertainty_loosens_the_constraint_in_turns_only() {
+        // Heading north at 10 m/s. σ_l = (1.0, 0.3, 0.5) m. Yawing at ω_z = 0.35 rad/s:
+        // ω × δl = (−ω δl_y, ω δl_x, 0), lateral variance + (ω σ_x)², vertical unchanged.
+        // Rolling at ω_x = 0.2 rad/s: ω × δl = (0, −ω δl_z, ω δl_y), lateral + (ω σ_z)²,
+        // vertical + (ω σ_y)². Straight and level: R is diag(std²) exactly.
+        let m: Nhc = yaml_serde::from_str("std_mps: [0.1, 0.2]\nlever_arm_std_m: [1.0, 0.3, 0.5]").unwrap();
+        let cases = [
+            (Vector3::new(0.0, 0.0, 0.35), [0.01 + 0.35f64.powi(2), 0.04]),
+            (Vector3::new(0.2, 0.0, 0.0), [0.01 + (0.2f64 * 0.5).powi(2), 0.04 + (0.2f64 * 0.3).powi(2)]),
+            (Vector3::zeros(), [0.01, 0.04]),
+        ];
+        for (w_b, [r_y, r_z]) in cases {
+            let (layout, x) = level_state(Vector3::new(10.0, 0.0, 0.0), 0.0, w_b);
+            let mut m = m.clone();
+            m.bind(&layout).unwrap();
+            let mut lin = Linearization::new(2, 12);
+            m.linearize(&x, &mut lin).unwrap();
+            // ω_in (≈ 5·10⁻⁵ rad/s) is inside the tolerance.
+            assert!((lin.r[(0, 0)] - r_y).abs() < 1e-4, "ω {w_b:?}: R_yy {} vs {r_y}", lin.r[(0, 0)]);
+            assert!((lin.r[(1, 1)] - r_z).abs() < 1e-4, "ω {w_b:?}: R_zz {} vs {r_z}", lin.r[(1, 1)]);
+            assert_eq!(lin.r[(0, 1)], lin.r[(1, 0)], "R symmetric");
+        }
+        // Pitching and yawing together: the rows share δl_x (y: ω_z δl_x, z: −ω_y δl_x), so
+        // R_yz = −ω_y ω_z σ_x².
+        let (layout, x) = level_state(Vector3::new(10.0, 0.0, 0.0), 0.0, Vector3::new(0.0, 0.3, 0.35));
+        let mut mm = m.clone();
+        mm.bind(&layout).unwrap();
+        let mut lin = Linearization::new(2, 12);
+        mm.linearize(&x, &mut lin).unwrap();
+        let expected = [[0.01 + 0.35f64.powi(2), -0.3 * 0.35], [-0.3 * 0.35, 0.04 + 0.3f64.powi(2)]];
+        for (i, row) in expected.iter().enumerate() {
+            for (j, want) in row.iter().enumerate() {
+                assert!((lin.r[(i, j)] - want).abs() < 1e-4, "R[{i}][{j}] {} vs {want}", lin.r[(i, j)]);
+            }
+        }
+        let bad: Nhc = yaml_serde::from_str("lever_arm_std_m: [1.0, -0.1, 0.0]").unwrap();
+        assert!(bad.validate().unwrap_err().contains("lever_arm_std_m"));
     }
 
     #[test]

@@ -40,6 +40,19 @@
 //! The first-order model holds while |τ| is small against the time scale of the speed changes
 //! (≈ 1 s for a car): keep |τ| ≲ 0.5 s.
 //!
+//! # Time-tag noise
+//!
+//! A speed whose time tag errs by δt, independent from sample to sample (a logger that samples
+//! somewhere inside each output interval, 1σ `time_tag_std_s`), differs from the model by
+//! δz ≈ −a^v_x δt, with a^v_x the forward acceleration (`crate::body_acceleration`): it enters
+//! the noise,
+//!
+//! > σ² = std_mps² + (a^v_x σ_t)²,
+//!
+//! so a speed read while braking at 3 m/s² with σ_t = 0.3 s weighs as 0.92 m/s instead of
+//! 0.2 m/s. A latency common to all samples is the time-offset state's (above); the two can be
+//! combined. For samples known only to fall somewhere in an interval Δt, σ_t = Δt/√12.
+//!
 //! # Data
 //!
 //! The speeds (`SensorData.speed`) are time-stamped; [`next_time`](Measurement::next_time)
@@ -125,6 +138,11 @@ pub struct Odometer {
     /// Random-walk density of the time offset (s/√s); 0 (the default): a random constant.
     #[serde(default)]
     pub time_offset_random_walk_s_per_sqrt_s: f64,
+    /// 1σ of the time tags' own error, independent from sample to sample (s); 0 (the
+    /// default): exact tags. The speed's σ then grows with the acceleration (module docs,
+    /// "Time-tag noise").
+    #[serde(default)]
+    pub time_tag_std_s: f64,
     /// χ² gate probability; no gating when absent.
     #[serde(default)]
     pub gate_probability: Option<f64>,
@@ -171,6 +189,7 @@ impl Default for Odometer {
             estimate_time_offset: false,
             time_offset_std_s: default_offset_std(),
             time_offset_random_walk_s_per_sqrt_s: 0.0,
+            time_tag_std_s: 0.0,
             gate_probability: None,
             gate_reacquire_after: None,
             rt: Runtime::default(),
@@ -194,6 +213,20 @@ impl Odometer {
     /// Stages a signed forward speed directly (tests, interactive use).
     pub fn stage(&mut self, speed_mps: f64) {
         self.rt.staged = Some(speed_mps);
+    }
+
+    /// σ of the speed with the time-tag noise: √(std_mps² + (a^v_x σ_t)²) (module docs).
+    fn speed_std_mps(&self, x: &InsState) -> f64 {
+        if self.time_tag_std_s > 0.0 {
+            self.speed_std_mps_at(BodyAcceleration::at(x, &mount_dcm(&self.mount_rpy_deg)).a.x)
+        } else {
+            self.std_mps
+        }
+    }
+
+    /// The same for a known forward acceleration a^v_x (m/s²).
+    fn speed_std_mps_at(&self, accel_mps2: f64) -> f64 {
+        self.std_mps.hypot(accel_mps2 * self.time_tag_std_s)
     }
 
     fn vehicle_velocity(&self, x: &InsState) -> VehicleVelocity {
@@ -291,7 +324,7 @@ impl Measurement<InsState> for Odometer {
             if self.rt.scale.is_some() {
                 lin.h[(0, 6 + self.rt.gyro.cols())] = vv.v.x;
             }
-            lin.set_r_diagonal(&[self.std_mps]);
+            lin.set_r_diagonal(&[self.speed_std_mps(x)]);
             return Ok(());
         };
         // h = (1 + k)(v^v_x − τ a^v_x) (module docs).
@@ -323,7 +356,7 @@ impl Measurement<InsState> for Odometer {
         }
         put_row(&mut lin.h, 0, col, &(acc.d_pos.row(0) * (-tau * s)));
         lin.h[(0, col + 3)] = -s * acc.a.x;
-        lin.set_r_diagonal(&[self.std_mps]);
+        lin.set_r_diagonal(&[self.speed_std_mps_at(acc.a.x)]);
         Ok(())
     }
 }
@@ -344,6 +377,7 @@ crate::register_measurement! {
                 "time_offset_random_walk_s_per_sqrt_s",
                 self.time_offset_random_walk_s_per_sqrt_s,
             )?;
+            validate_non_negative("time_tag_std_s", self.time_tag_std_s)?;
             validate_gate("gate_probability", self.gate_probability)
         }
 
@@ -438,6 +472,40 @@ mod tests {
         m.stage(10.0);
         m.linearize(&x, &mut lin).unwrap();
         assert!(lin.residual[0].abs() < 2e-3 && lin.h[(0, cols - 1)].abs() < 2e-3);
+    }
+
+    #[test]
+    fn time_tag_noise_grows_the_sigma_with_the_acceleration() {
+        // Level, north at 10 m/s, braking at 3 m/s²: σ² = 0.2² + (3 · 0.3)² with or without the
+        // offset state; at a constant speed, or with exact tags, σ stays 0.2.
+        let (layout, mut x) = level_state(Vector3::new(10.0, 0.0, 0.0), 0.0, Vector3::zeros());
+        let g = ins_models::earth::gravity(x.pva.pos.lat_rad, x.pva.pos.h_m);
+        let braking = Vector3::new(-3.0, 0.0, -g) * x.imu_raw.dt_s;
+        let constant = Vector3::new(0.0, 0.0, -g) * x.imu_raw.dt_s;
+        let expected = 0.2f64.powi(2) + (3.0f64 * 0.3).powi(2);
+        for offset in [false, true] {
+            let m0: Odometer = yaml_serde::from_str("std_mps: 0.2\ntime_tag_std_s: 0.3").unwrap();
+            let m0 = m0.with_time_offset(offset);
+            let mut lay = layout.clone();
+            x.extra = ExtraStates::add_to(&mut lay, m0.extra_blocks()).unwrap();
+            let mut m = m0;
+            m.bind(&lay).unwrap();
+            let mut lin = Linearization::new(1, lay.dim());
+            for (dv, r) in [(braking, expected), (constant, 0.04)] {
+                x.imu_raw.dvel_mps = dv;
+                m.stage(10.0);
+                m.linearize(&x, &mut lin).unwrap();
+                // Coriolis and transport rate: ≈ 10⁻³ m/s² at 10 m/s.
+                assert!((lin.r[(0, 0)] - r).abs() < 5e-3, "offset {offset}: R {} vs {r}", lin.r[(0, 0)]);
+            }
+            let mut exact = m.clone();
+            exact.time_tag_std_s = 0.0;
+            x.imu_raw.dvel_mps = braking;
+            exact.linearize(&x, &mut lin).unwrap();
+            assert_eq!(lin.r[(0, 0)], 0.2 * 0.2, "exact tags: R is std_mps²");
+        }
+        let bad: Odometer = yaml_serde::from_str("time_tag_std_s: -0.1").unwrap();
+        assert!(bad.validate().unwrap_err().contains("time_tag_std_s"));
     }
 
     #[test]
