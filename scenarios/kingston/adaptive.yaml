@@ -98,6 +98,8 @@ measurements:
       std_mps: [0.1, 0.3]
       estimate_mount: true
       mount_std_deg: 2.0
+      # The rear axle's place is not given (SOURCE.md): the lever arm stays 0 with its 1σ.
+      lever_arm_std_m: [1.0, 0.3, 0.3]
       interval_s: 0.1
       min_speed_mps: 0.5
   - zupt:
@@ -109,6 +111,7 @@ measurements:
       grade_std: 0.05        # downtown Kingston is not flat: the hold loosens with the distance
   - odometer:
       std_mps: 0.2
+      time_tag_std_s: 0.3    # 1 Hz OBD-II samples: a time somewhere in the second, 1/√12 s
       estimate_scale: true
       gate_probability: 0.9999
 output:
