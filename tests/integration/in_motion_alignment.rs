@@ -287,6 +287,7 @@ fn kingston_constraints_with_auto_alignment() {
 /// - the NHC at an assumed zero lever arm to the rear axle, which is not given for this car:
 ///   ω × l of an unknown l is lateral velocity in a turn (0.35 m/s per metre at 20°/s), and the
 ///   turn added a 4.4 m cross-track step.
+///
 /// The scenario now gives each its honest σ: `odometer.time_tag_std_s: 0.3` (a sample somewhere
 /// in its 1 s interval, 1/√12) and `nhc.lever_arm_std_m: [1.0, 0.3, 0.3]` (placement unknown
 /// within a metre along the car); each enters R (odometer and NHC module docs). Measured with
