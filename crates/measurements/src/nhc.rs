@@ -251,7 +251,7 @@ impl Measurement<InsState> for Nhc {
 
 crate::register_measurement! {
     name: "nhc",
-    example: "nhc: { std_mps: [0.1, 0.1], lever_arm_m: [1.0, 0.0, 0.5], estimate_mount: true }",
+    example: "nhc: { std_mps: [0.1, 0.1], lever_arm_m: [1.0, 0.0, 0.5], lever_arm_std_m: [0.5, 0.2, 0.2], estimate_mount: true }",
     impl InsMeasurement for Nhc {
         fn extra_blocks(&self) -> Vec<ExtraBlockSpec> {
             if !self.estimate_mount {

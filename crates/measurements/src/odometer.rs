@@ -363,7 +363,7 @@ impl Measurement<InsState> for Odometer {
 
 crate::register_measurement! {
     name: "odometer",
-    example: "odometer: { std_mps: 0.1, estimate_scale: true, estimate_time_offset: true, time_offset_std_s: 0.3 }",
+    example: "odometer: { std_mps: 0.1, estimate_scale: true, estimate_time_offset: true, time_offset_std_s: 0.3, time_tag_std_s: 0.3 }",
     impl InsMeasurement for Odometer {
         fn validate(&self) -> Result<(), String> {
             validate_positive("std_mps", self.std_mps)?;
