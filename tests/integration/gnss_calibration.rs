@@ -50,6 +50,7 @@ pub(crate) fn drive(
         gps_week: 2300,
         start_sow_s: 100_000.0,
         trajectory: TrajectoryConfig {
+            imu_from_rear_axle_m: [0.0; 3],
             start_lat_lon_deg_h_m: [30.5, 114.3, 20.0],
             initial_heading_deg: -30.0,
             initial_speed_mps: 0.0,

@@ -21,6 +21,7 @@ mod in_motion_alignment;
 mod job_array;
 mod kfgins_compat;
 mod kingston_parity;
+mod nhc_lever_arm;
 mod observer_kingston;
 mod odometer_latency;
 mod output_safety;

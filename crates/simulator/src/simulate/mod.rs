@@ -326,6 +326,7 @@ impl SimulationConfig {
             gps_week: 2300,
             start_sow_s: 345_600.0,
             trajectory: TrajectoryConfig {
+                imu_from_rear_axle_m: [0.0; 3],
                 start_lat_lon_deg_h_m: [30.527_984, 114.355_671, 28.0],
                 initial_heading_deg: 30.0,
                 initial_speed_mps: 0.0,

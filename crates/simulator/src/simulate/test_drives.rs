@@ -66,6 +66,7 @@ impl TestDrive {
             gps_week: GPS_WEEK,
             start_sow_s: START_SOW_S,
             trajectory: TrajectoryConfig {
+                imu_from_rear_axle_m: [0.0; 3],
                 start_lat_lon_deg_h_m: START_LAT_LON_DEG_H_M,
                 initial_heading_deg: 30.0,
                 initial_speed_mps: 0.0,

@@ -20,6 +20,7 @@ fn ok<T, E: std::fmt::Display>(r: Result<T, E>) -> T {
 fn drive_600s() -> TrajectoryConfig {
     use Segment::*;
     TrajectoryConfig {
+        imu_from_rear_axle_m: [0.0; 3],
         start_lat_lon_deg_h_m: [44.23, -76.49, 80.0],
         initial_heading_deg: 20.0,
         initial_speed_mps: 0.0,
@@ -199,6 +200,68 @@ fn simulate_vibration_breaks_the_constraints_by_its_rms_and_stays_exact() {
     );
     assert!(err.norm() < 0.02, "{err}");
     assert!((truth.vel_n - pva.vel_n).norm() < 1e-3);
+}
+
+/// With the IMU ahead of and above the rear axle, the truth is the axle point's plus C_b^n l,
+/// its velocity is the derivative of its position, in a turn at 20°/s it moves sideways at
+/// ω_z l_x while the axle does not, and the mechanization over the exact increments still
+/// follows it (the IMU senses the centripetal and tangential terms of the offset).
+#[test]
+fn simulate_imu_ahead_of_the_rear_axle_slips_sideways_in_turns() {
+    use Segment::*;
+    let mut cfg = drive_600s();
+    cfg.segments = vec![
+        Static { duration_s: 10.0 },
+        Accelerate { duration_s: 8.0, accel_mps2: 1.0 },
+        Turn { duration_s: 6.5, yaw_rate_deg_per_s: 20.0 },
+        Cruise { duration_s: 10.0 },
+        Turn { duration_s: 6.5, yaw_rate_deg_per_s: -20.0 },
+        Stop { duration_s: 10.0, brake_s: Some(5.0) },
+    ];
+    let point = ok(cfg.build());
+    let l = Vector3::new(1.5, 0.2, -0.6);
+    cfg.imu_from_rear_axle_m = l.into();
+    let imu = ok(cfg.build());
+    let h = 1e-4;
+    let (mut max_lateral, mut max_rate) = (0.0f64, 0.0f64);
+    for i in 0..5100 {
+        let t = i as f64 * 0.01;
+        let (p, q) = (point.pva(t), imu.pva(t));
+        let c_bn = p.q_bn.to_rotation_matrix().into_inner();
+        let d = ned_difference(&p.pos, &q.pos);
+        assert!((d - c_bn * l).norm() < 1e-6, "t {t}: offset {d} vs {}", c_bn * l);
+        let v_b = q.q_bn.inverse() * q.vel_n;
+        let axle_v_b = p.q_bn.inverse() * p.vel_n;
+        assert!(axle_v_b.y.abs() < 1e-9, "t {t}: the axle point slips: {axle_v_b}");
+        let yaw_rate = (point.heading_rad(t + h) - point.heading_rad(t - h)) / (2.0 * h);
+        // ω × l with ω ≈ (0, grade rate = 0, ψ̇): lateral ψ̇ l_x, forward −ψ̇ l_y.
+        assert!((v_b.y - yaw_rate * l.x).abs() < 1e-4, "t {t}: lateral {} vs {}", v_b.y, yaw_rate * l.x);
+        assert!((v_b.x - (axle_v_b.x - yaw_rate * l.y)).abs() < 1e-4, "t {t}: forward {}", v_b.x);
+        max_lateral = max_lateral.max(v_b.y.abs());
+        max_rate = max_rate.max(yaw_rate.abs());
+        if i % 97 == 0 {
+            let dp = ned_difference(&imu.pva(t - h).pos, &imu.pva(t + h).pos) / (2.0 * h);
+            assert!((dp - q.vel_n).norm() < 1e-4, "t {t}: d(pos)/dt {dp} vs vel {}", q.vel_n);
+        }
+    }
+    // The turns peak above 20°/s (their raised-cosine ramps keep the 130° each).
+    assert!(max_rate > 20f64.to_radians(), "max yaw rate {max_rate}");
+    assert!((max_lateral - max_rate * 1.5).abs() < 1e-4, "max lateral {max_lateral} vs {}", max_rate * 1.5);
+
+    let dt = 0.005;
+    let mut pva = imu.pva(0.0);
+    let mut prev = exact_increment(&imu, -dt, 0.0, 1);
+    for k in 1..=(50.0 / dt) as usize {
+        let cur = exact_increment(&imu, (k - 1) as f64 * dt, k as f64 * dt, 1);
+        pva = mechanize(&pva, &prev, &cur, PositionMethod::Quaternion);
+        prev = cur;
+    }
+    let truth = imu.pva(50.0);
+    let err = ned_difference(&truth.pos, &pva.pos);
+    assert!(err.norm() < 1e-3, "mechanization with the offset after 50 s: {err}");
+    assert!((truth.vel_n - pva.vel_n).norm() < 1e-4);
+    let bad = TrajectoryConfig { imu_from_rear_axle_m: [f64::NAN, 0.0, 0.0], ..cfg };
+    assert!(bad.build().unwrap_err().to_string().contains("trajectory.imu_from_rear_axle_m"));
 }
 
 #[test]

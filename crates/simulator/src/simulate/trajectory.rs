@@ -236,6 +236,7 @@ impl Segment {
 ///         Segment::Accelerate { duration_s: 10.0, accel_mps2: 1.0 },
 ///         Segment::Turn { duration_s: 30.0, yaw_rate_deg_per_s: 3.0 },
 ///     ],
+///     imu_from_rear_axle_m: [0.0; 3],
 /// };
 /// let traj = cfg.build().unwrap();
 /// assert_eq!(traj.duration_s(), 50.0);
@@ -257,6 +258,16 @@ pub struct TrajectoryConfig {
     pub ramp_s: f64,
     /// The manoeuvres, in order.
     pub segments: Vec<Segment>,
+    /// Where the IMU sits relative to the vehicle's non-holonomic point (the middle of the rear
+    /// axle), body FRD (m); default zero. The segments move that point (it never slips
+    /// sideways nor leaves the road); the IMU, the truth and the GNSS lever arm are at the IMU,
+    /// which in a turn moves sideways at ω_nb × l. The odometer reads the point's speed.
+    #[serde(default, skip_serializing_if = "is_zero3")]
+    pub imu_from_rear_axle_m: [f64; 3],
+}
+
+fn is_zero3(v: &[f64; 3]) -> bool {
+    v.iter().all(|x| *x == 0.0)
 }
 
 /// What a precomputed segment does.
@@ -353,6 +364,8 @@ pub struct SegmentTrajectory {
     knots: Vec<Vector3<f64>>,
     /// Optional body vibration added to the position and velocity.
     vibration: Option<Vibration>,
+    /// The IMU's place relative to the rear-axle point, body FRD (m).
+    imu_offset_m: Vector3<f64>,
 }
 
 fn invalid(key: String, message: String) -> SimError {
@@ -380,6 +393,12 @@ impl TrajectoryConfig {
         }
         if self.segments.is_empty() {
             return Err(invalid("trajectory.segments".into(), "at least one segment is needed".into()));
+        }
+        if !self.imu_from_rear_axle_m.iter().all(|x| x.is_finite() && x.abs() <= 20.0) {
+            return Err(invalid(
+                "trajectory.imu_from_rear_axle_m".into(),
+                format!("must be finite, each |component| ≤ 20 m (got {:?})", self.imu_from_rear_axle_m),
+            ));
         }
         let initial =
             Motion { speed: self.initial_speed_mps, yaw: self.initial_heading_deg.to_radians(), grade: 0.0 };
@@ -461,6 +480,7 @@ impl TrajectoryConfig {
             duration: t0,
             knots: Vec::new(),
             vibration: None,
+            imu_offset_m: Vector3::from(self.imu_from_rear_axle_m),
         };
         traj.compute_knots();
         Ok(traj)
@@ -579,7 +599,8 @@ impl Trajectory for SegmentTrajectory {
         let mut y = self.position(t_s);
         let q_bn = euler_to_quaternion(&Vector3::new(0.0, m.grade.atan(), m.yaw));
         let mut vel_n = Self::vel_n(&m);
-        if let Some(vib) = &self.vibration {
+        let offset = self.imu_offset_m != Vector3::zeros();
+        if self.vibration.is_some() || offset {
             // Rates of the smooth nominal motion by central differences (the vibration itself
             // is differentiated analytically).
             let h = VIBRATION_DIFFERENCE_STEP_S;
@@ -589,10 +610,17 @@ impl Trajectory for SegmentTrajectory {
                     .to_rotation_matrix()
                     .into_inner()
             };
-            let speed_rate = (after.speed - before.speed) / (2.0 * h);
             let c_rate = (c(&after) - c(&before)) / (2.0 * h);
             let c_bn = q_bn.to_rotation_matrix().into_inner();
-            let (dn, dv) = vib.ned(t_s, m.speed, speed_rate, &c_bn, &c_rate);
+            // The body displacement of the vibration and of the IMU's place (NED, m) and its rate:
+            // r_imu = r_point + C_b^n l, v_imu = v_point + Ċ_b^n l (= C_b^n (ω_nb × l)).
+            let (mut dn, mut dv) = (c_bn * self.imu_offset_m, c_rate * self.imu_offset_m);
+            if let Some(vib) = &self.vibration {
+                let speed_rate = (after.speed - before.speed) / (2.0 * h);
+                let (vn, vv) = vib.ned(t_s, m.speed, speed_rate, &c_bn, &c_rate);
+                dn += vn;
+                dv += vv;
+            }
             let (rm, rn) = radii(y.x);
             y += Vector3::new(dn.x / (rm + y.z), dn.y / ((rn + y.z) * y.x.cos()), -dn.z);
             vel_n += dv;
