@@ -84,7 +84,12 @@ pub(crate) fn drive(
             outliers: None,
             latency_s,
         }),
-        odometer: Some(OdometerConfig { rate_hz: 10.0, speed_std_mps: 0.05, latency_s: 0.0 }),
+        odometer: Some(OdometerConfig {
+            rate_hz: 10.0,
+            speed_std_mps: 0.05,
+            latency_s: 0.0,
+            time_jitter_std_s: 0.0,
+        }),
         vibration: None,
         baro: None,
         truth_rate_hz: 10.0,

@@ -73,3 +73,60 @@ fn odometer_time_offset_is_recovered() {
         assert!((tau_end - latency).abs() < 0.01, "{tau_end} vs {latency}");
     }
 }
+
+/// The odometer's time-tag σ (`time_tag_std_s`, issue 13) against speed tags that err at
+/// random (`odometer.time_jitter_std_s: 0.3`, 1 Hz as an OBD-II logger; same drive, ICM-20602,
+/// 30 s GNSS outages every 60 s): without it the odometer claims its 0.05 m/s while the
+/// speed changes by up to 1.5 m/s² × 0.3 s, its mean NIS over all updates is far above 1 and
+/// its 0.9999 χ² gate rejects more than 5 % of them; with it the mean NIS is near 1 (dof 1),
+/// at most 1 % are rejected and the mean per-outage drift is no worse. Two seeds.
+#[test]
+fn jittered_speed_tags_are_weighed_by_their_time_sigma() {
+    use navfuse::scenarios::outages::OutageSchedule;
+    for seed in [35, 36] {
+        let mut cfg = drive(ImuGrade::Icm20602, seed, 1.0, [0.3, 0.3, 0.6], 0.0);
+        if let Some(o) = cfg.odometer.as_mut() {
+            (o.rate_hz, o.time_jitter_std_s) = (1.0, 0.3);
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let sim = simulate(&cfg, dir.path()).unwrap();
+        let text = std::fs::read_to_string(&sim.scenario_path).unwrap();
+        let line = format!("  - gnss_position: {{ lever_arm_m: {:?} }}", LEVER_M);
+        assert!(text.contains(&line), "{text}");
+        let go = |odometer: &str| {
+            let text = text.replace(
+                &line,
+                &format!(
+                    "{line}\n  - nhc: {{ std_mps: [0.05, 0.05] }}\n  - odometer: {{ std_mps: 0.05, \
+                     gate_probability: 0.9999, {odometer} }}"
+                ),
+            );
+            let loaded = scenarios::parse_scenario(&sim.scenario_path, &text).unwrap();
+            let outages = Some(OutageSchedule::periodic(STATIC_S + 30.0, 60.0, 30.0));
+            let s =
+                scenarios::run(&loaded, RunOptions { gnss_outages: outages, ..Default::default() }).unwrap();
+            let odo = s.measurements.iter().find(|m| m.name == "odometer").unwrap().clone();
+            let drift = s.outages.as_ref().and_then(|o| o.max_horizontal_m).map_or(f64::NAN, |d| d.mean);
+            let n = odo.accepted + odo.rejected;
+            (odo.nis_sum_all / n as f64, odo.rejected as f64 / n as f64, n, drift)
+        };
+        let exact = go("time_tag_std_s: 0.0");
+        let sigma = go("time_tag_std_s: 0.3");
+        println!(
+            "seed {seed}: odometer mean NIS / share rejected / updates / mean per-outage drift: exact tags {:.2} / \
+             {:.1} % / {} / {:.3} m, time_tag_std_s 0.3 {:.2} / {:.1} % / {} / {:.3} m",
+            exact.0,
+            100.0 * exact.1,
+            exact.2,
+            exact.3,
+            sigma.0,
+            100.0 * sigma.1,
+            sigma.2,
+            sigma.3
+        );
+        assert!(exact.0 > 3.0 && exact.1 > 0.05, "seed {seed}: exact tags should be inconsistent: {exact:?}");
+        assert!((0.5..=1.6).contains(&sigma.0), "seed {seed}: mean NIS {sigma:?}");
+        assert!(sigma.1 <= 0.01, "seed {seed}: rejections with the σ: {sigma:?}");
+        assert!(sigma.3 <= 1.05 * exact.3, "seed {seed}: drift {sigma:?} vs {exact:?}");
+    }
+}

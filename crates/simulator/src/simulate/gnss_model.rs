@@ -117,6 +117,12 @@ pub struct OdometerConfig {
     /// estimates this). Default 0.
     #[serde(default)]
     pub latency_s: f64,
+    /// 1σ of each sample's own time error (s): the speed tagged t is the vehicle's at
+    /// t − latency_s + δt, δt ~ N(0, σ²) independent from sample to sample (a logger that
+    /// samples somewhere inside its interval; the odometer's `time_tag_std_s` models it).
+    /// Default 0.
+    #[serde(default)]
+    pub time_jitter_std_s: f64,
 }
 
 impl OdometerConfig {
@@ -138,6 +144,12 @@ impl OdometerConfig {
             return Err(SimError::Invalid {
                 key: "odometer.latency_s".into(),
                 message: format!("must be within ±1 s (got {})", self.latency_s),
+            });
+        }
+        if !(self.time_jitter_std_s.is_finite() && (0.0..=1.0).contains(&self.time_jitter_std_s)) {
+            return Err(SimError::Invalid {
+                key: "odometer.time_jitter_std_s".into(),
+                message: format!("must be in [0, 1] s (got {})", self.time_jitter_std_s),
             });
         }
         Ok(())

@@ -342,7 +342,12 @@ impl SimulationConfig {
                 outliers: None::<OutlierConfig>,
                 latency_s: 0.0,
             }),
-            odometer: Some(OdometerConfig { rate_hz: 10.0, speed_std_mps: 0.05, latency_s: 0.0 }),
+            odometer: Some(OdometerConfig {
+                rate_hz: 10.0,
+                speed_std_mps: 0.05,
+                latency_s: 0.0,
+                time_jitter_std_s: 0.0,
+            }),
             vibration: None,
             baro: None,
             truth_rate_hz: 10.0,
@@ -521,10 +526,14 @@ pub fn simulate(cfg: &SimulationConfig, out_dir: &Path) -> Result<SimulationOutp
             let path = out_dir.join(writer::ODO_FILE);
             let mut w = writer::TextWriter::create(&path)?;
             let mut rng = rng::Rng::new(cfg.seed, 3);
+            // The jitter has a stream of its own: without it the speeds are those of before.
+            let mut jitter = rng::Rng::new(cfg.seed, 8);
             let n = (duration * o.rate_hz + 1e-6).floor() as u64;
             for j in 1..=n {
                 let t = j as f64 / o.rate_hz;
-                let v = traj.forward_speed_mps((t - o.latency_s).max(0.0)) + o.speed_std_mps * rng.normal();
+                let dt = if o.time_jitter_std_s > 0.0 { o.time_jitter_std_s * jitter.normal() } else { 0.0 };
+                let at = (t - o.latency_s + dt).max(0.0);
+                let v = traj.forward_speed_mps(at) + o.speed_std_mps * rng.normal();
                 writer::write_odo(&mut w, t0 + t, v)?;
                 odometer_samples += 1;
             }

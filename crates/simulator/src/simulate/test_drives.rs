@@ -118,7 +118,8 @@ impl TestDrive {
 
     /// An odometer at `rate_hz` with white speed noise `speed_std_mps`.
     pub fn odometer(mut self, rate_hz: f64, speed_std_mps: f64) -> Self {
-        self.0.odometer = Some(OdometerConfig { rate_hz, speed_std_mps, latency_s: 0.0 });
+        self.0.odometer =
+            Some(OdometerConfig { rate_hz, speed_std_mps, latency_s: 0.0, time_jitter_std_s: 0.0 });
         self
     }
 
