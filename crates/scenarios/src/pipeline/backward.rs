@@ -22,7 +22,8 @@
 //! the same equations with the Earth rate negated. So the backward INS is the ordinary
 //! mechanization (`ins_models::mechanization`, its linearisation F and the measurement
 //! models, which take ω_ie from the state, `InsState::earth_rate_radps`) fed with
-//! - the IMU samples in reverse order: the increment of (t_{k−1}, t_k] becomes the sample
+//! - the IMU samples in reverse order ([`super::reversed_imu`]: stored once in bounded memory,
+//!   spilled to a temporary file, and read back from the last): the increment of (t_{k−1}, t_k] becomes the sample
 //!   ending at τ = S − t_{k−1} with Δθ ↦ −Δθ and Δv unchanged (gravity is the normal gravity,
 //!   whose centrifugal term is even in ω_ie);
 //! - the GNSS fixes at τ = S − t with their velocity negated (positions and σ unchanged),
@@ -45,6 +46,7 @@
 
 use super::build::{gap_bridge, resolve_after_s};
 use super::inputs::{load_speed_input, GnssInput, ImuInput, MemoryRun};
+use super::reversed_imu::ReversedImu;
 use super::static_stage::StaticStage;
 use super::InsFilter;
 use crate::error::ScenarioError;
@@ -83,7 +85,7 @@ pub struct BackwardContext<'a> {
 }
 
 /// Mirrors a time: τ = S − t.
-fn mirror(s: f64, t: f64) -> f64 {
+pub(crate) fn mirror(s: f64, t: f64) -> f64 {
     s - t
 }
 
@@ -108,42 +110,18 @@ pub fn run(
     let s = t_first + t_last;
     let tol = sc.time.tolerance_s.max(1e-9);
 
-    // The IMU samples of the forward span, in reverse.
+    // The IMU samples of the forward span, stored (memory bounded) and read back in reverse.
     let imu_input = ImuInput::new(l.resolve(&sc.data.imu.path), ctx.memory.inputs.imu.as_ref());
-    let mut reversed: Vec<ImuIncrement> = Vec::new();
-    for sample in imu_input.open(&sc.data.imu)? {
-        let sample = sample?;
-        if sample.t_s > t_last + tol {
-            break;
-        }
-        if sample.t_s >= t_first - tol {
-            reversed.push(sample);
-        }
-    }
-    if reversed.len() < 2 {
-        return Err(refuse("fewer than two IMU samples in the forward span"));
-    }
-    // In place (one copy of the samples): entry i ← the increment of (t_i, t_{i+1}] ending at
-    // τ = S − t_i, Δθ negated; then the order reversed.
-    for i in 0..reversed.len() - 1 {
-        let (cur, next) = (reversed[i], reversed[i + 1]);
-        reversed[i] = ImuIncrement {
-            t_s: mirror(s, cur.t_s),
-            dt_s: next.t_s - cur.t_s,
-            dtheta_rad: -next.dtheta_rad,
-            dvel_mps: next.dvel_mps,
-        };
-    }
-    reversed.pop();
-    reversed.reverse();
-    reversed.shrink_to_fit();
-    let nominal_dt_s = {
-        let mut dts: Vec<f64> = reversed.iter().map(|r| r.dt_s).take(1000).collect();
-        dts.sort_by(f64::total_cmp);
-        dts[dts.len() / 2]
-    };
+    let mut reversed =
+        ReversedImu::load(imu_input.open(&sc.data.imu)?, ctx.span_s, tol, s, ctx.options.memory_bytes)?;
+    let nominal_dt_s = reversed.nominal_dt_s();
     let tau0 = mirror(s, t_last);
-    let first = ImuIncrement { t_s: tau0, ..reversed[0] };
+    let first_step = match reversed.next_increment() {
+        Some(r) => r?,
+        None => return Err(refuse("fewer than two IMU samples in the forward span")),
+    };
+    // The state's IMU memory at τ0 (the start of the first reversed increment).
+    let first = ImuIncrement { t_s: tau0, ..first_step };
 
     // GNSS: the fixes the forward pass used, mirrored.
     let gnss: Series<GnssFix> = match &sc.data.gnss {
@@ -240,7 +218,8 @@ pub fn run(
     });
     let mut gaps = gap_bridge(&filter, nominal_dt_s, sc, &data.gnss, lever_arms.position_m);
     let backward_err = |e: ScenarioError| ScenarioError::Other(format!("backward filter (two_filter): {e}"));
-    for sample in &reversed {
+    for sample in std::iter::once(Ok(first_step)).chain(reversed) {
+        let sample = &sample?;
         if let Some(st) = static_stage.as_mut() {
             st.before_step(&mut filter, sample);
         }

@@ -32,6 +32,7 @@ pub mod integrity;
 pub mod outage;
 pub mod plausibility;
 pub mod progress;
+pub mod reversed_imu;
 pub mod smoothing;
 pub mod solution;
 pub mod static_stage;

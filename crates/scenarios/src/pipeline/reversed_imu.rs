@@ -1,0 +1,185 @@
+//! The IMU samples of the forward span in reverse time, for the two-filter smoother's backward
+//! filter ([`super::backward`]), in bounded memory.
+//!
+//! The forward samples are read once, in time order, into a [`smoother::store::RecordStore`]
+//! (the smoother's one spill store: the first `memory_bytes` in memory, the rest in an
+//! anonymous temporary file that the operating system deletes when the store is dropped, on
+//! every path, an error or a panic included) and read back from the last, a block at a time.
+//! Peak memory is the store's budget plus its two 256 KiB buffers whatever the drive's length
+//! (the samples held in a `Vec` took 64 B each: 46 MB on a 1 h drive at 200 Hz).
+//!
+//! With forward samples t_0 < … < t_{N−1} (increment i covers (t_{i−1}, t_i]) and
+//! τ = S − t, reversed increment j = 0 … N−2 is built from forward samples i = N−2−j and
+//! i + 1:
+//!
+//! > τ_j = S − t_i,  dt_j = t_{i+1} − t_i,  Δθ_j = −Δθ_{i+1},  Δv_j = Δv_{i+1}
+//!
+//! (the increment of (t_i, t_{i+1}] run backwards ends at τ = S − t_i; the derivation of the
+//! signs is in [`super::backward`]).
+
+use super::backward::mirror;
+use crate::error::ScenarioError;
+use ins_models::ImuIncrement;
+use nalgebra::Vector3;
+use smoother::store::RecordStore;
+use std::collections::VecDeque;
+
+/// Values of one stored sample: t, dt, Δθ (3), Δv (3).
+const RECORD_LEN: usize = 8;
+
+/// Intervals (the last ones of the forward span) whose median is the nominal sample interval.
+const NOMINAL_DT_SAMPLES: usize = 1000;
+
+/// The forward span's IMU samples, stored for reading in reverse ([module docs](self)).
+pub struct ReversedImu {
+    store: RecordStore,
+    mirror_s: f64,
+    nominal_dt_s: f64,
+    /// Reversed increments not yet read.
+    left: usize,
+    /// The forward sample read last (the later one of the next pair).
+    later: Option<[f64; RECORD_LEN]>,
+}
+
+fn spill(e: smoother::SmootherError) -> ScenarioError {
+    ScenarioError::Other(format!("backward filter (two_filter): IMU samples: {e}"))
+}
+
+fn encode(s: &ImuIncrement) -> [f64; RECORD_LEN] {
+    let (a, b) = (s.dtheta_rad, s.dvel_mps);
+    [s.t_s, s.dt_s, a.x, a.y, a.z, b.x, b.y, b.z]
+}
+
+fn decode(r: &[f64; RECORD_LEN]) -> ImuIncrement {
+    ImuIncrement {
+        t_s: r[0],
+        dt_s: r[1],
+        dtheta_rad: Vector3::new(r[2], r[3], r[4]),
+        dvel_mps: Vector3::new(r[5], r[6], r[7]),
+    }
+}
+
+impl ReversedImu {
+    /// Stores the samples of `samples` (forward time order) inside
+    /// [`t_first_s` − `tol_s`, `t_last_s` + `tol_s`], keeping at most `memory_bytes` of them in
+    /// memory; `mirror_s` is S of τ = S − t. Fails on a read error of the input, a spill
+    /// error, or fewer than two samples in the span.
+    ///
+    /// ```
+    /// use ins_models::ImuIncrement;
+    /// use nalgebra::Vector3;
+    /// use scenarios::pipeline::reversed_imu::ReversedImu;
+    /// let samples = (1..=4).map(|i| ImuIncrement {
+    ///     t_s: i as f64 * 0.5,
+    ///     dt_s: 0.5,
+    ///     dtheta_rad: Vector3::new(i as f64, 0.0, 0.0),
+    ///     dvel_mps: Vector3::new(0.0, 0.0, -(i as f64)),
+    /// });
+    /// // Span [0.5, 2.0], S = 2.5; 16 bytes of memory: all but one sample spilled.
+    /// let mut rev = ReversedImu::load(samples.map(Ok), (0.5, 2.0), 1e-9, 2.5, 16).unwrap();
+    /// assert_eq!(rev.len(), 3);
+    /// assert_eq!(rev.nominal_dt_s(), 0.5);
+    /// let first = rev.next_increment().unwrap().unwrap();
+    /// // (1.5, 2.0] backwards: ends at τ = 2.5 − 1.5 = 1.0, Δθ negated, Δv unchanged.
+    /// assert_eq!((first.t_s, first.dt_s, first.dtheta_rad.x, first.dvel_mps.z), (1.0, 0.5, -4.0, -4.0));
+    /// assert_eq!(rev.next_increment().unwrap().unwrap().t_s, 1.5);
+    /// assert_eq!(rev.next_increment().unwrap().unwrap().t_s, 2.0);
+    /// assert!(rev.next_increment().is_none());
+    /// ```
+    pub fn load<E: Into<ScenarioError>>(
+        samples: impl IntoIterator<Item = Result<ImuIncrement, E>>,
+        (t_first_s, t_last_s): (f64, f64),
+        tol_s: f64,
+        mirror_s: f64,
+        memory_bytes: usize,
+    ) -> Result<Self, ScenarioError> {
+        let mut store = RecordStore::new(RECORD_LEN, memory_bytes);
+        let mut last_dts: VecDeque<f64> = VecDeque::with_capacity(NOMINAL_DT_SAMPLES);
+        let mut prev_t_s: Option<f64> = None;
+        for sample in samples {
+            let sample = sample.map_err(Into::into)?;
+            if sample.t_s > t_last_s + tol_s {
+                break;
+            }
+            if sample.t_s < t_first_s - tol_s {
+                continue;
+            }
+            if let Some(p) = prev_t_s {
+                if last_dts.len() == NOMINAL_DT_SAMPLES {
+                    last_dts.pop_front();
+                }
+                last_dts.push_back(sample.t_s - p);
+            }
+            prev_t_s = Some(sample.t_s);
+            store.push(&encode(&sample)).map_err(spill)?;
+        }
+        store.flush().map_err(spill)?;
+        if store.len() < 2 {
+            return Err(ScenarioError::Other(
+                "smoother.method two_filter: fewer than two IMU samples in the forward span".into(),
+            ));
+        }
+        let mut dts: Vec<f64> = last_dts.into();
+        dts.sort_by(f64::total_cmp);
+        let nominal_dt_s = dts[dts.len() / 2];
+        let left = store.len() - 1;
+        Ok(Self { store, mirror_s, nominal_dt_s, left, later: None })
+    }
+
+    /// Reversed increments left to read.
+    pub fn len(&self) -> usize {
+        self.left
+    }
+
+    /// Whether every reversed increment was read.
+    pub fn is_empty(&self) -> bool {
+        self.left == 0
+    }
+
+    /// The median of the last 1000 forward intervals, the first reversed ones (s).
+    pub fn nominal_dt_s(&self) -> f64 {
+        self.nominal_dt_s
+    }
+
+    /// The next reversed increment (the first call gives increment 0, the end of the forward
+    /// span), `None` after the last.
+    pub fn next_increment(&mut self) -> Option<Result<ImuIncrement, ScenarioError>> {
+        if self.left == 0 {
+            return None;
+        }
+        // Reversed increment j = N − 1 − left from forward samples i = left − 1 and i + 1
+        // (the latter read by the previous call).
+        let i = self.left - 1;
+        self.left -= 1;
+        let next = match self.later {
+            Some(r) => r,
+            None => {
+                let mut r = [0.0; RECORD_LEN];
+                if let Err(e) = self.store.read(i + 1, &mut r) {
+                    return Some(Err(spill(e)));
+                }
+                r
+            }
+        };
+        let mut cur = [0.0; RECORD_LEN];
+        if let Err(e) = self.store.read(i, &mut cur) {
+            return Some(Err(spill(e)));
+        }
+        self.later = Some(cur);
+        let (cur, next) = (decode(&cur), decode(&next));
+        Some(Ok(ImuIncrement {
+            t_s: mirror(self.mirror_s, cur.t_s),
+            dt_s: next.t_s - cur.t_s,
+            dtheta_rad: -next.dtheta_rad,
+            dvel_mps: next.dvel_mps,
+        }))
+    }
+}
+
+impl Iterator for ReversedImu {
+    type Item = Result<ImuIncrement, ScenarioError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        self.next_increment()
+    }
+}
