@@ -116,34 +116,58 @@ impl EpochLayout {
 
 /// Φ_acc ← Φ Φ_acc through the sparsity of Φ − I (an INS transition is the identity plus a
 /// few blocks): Φ Φ_acc = Φ_acc + (Φ − I) Φ_acc, row i of the second term Σ_k (Φ − I)_ik
-/// Φ_acc[k, :] over the non-zero (Φ − I)_ik only. The same product as the dense one up to the
-/// order of the additions, at n² + nnz·n multiply-adds instead of n³ (n = 21: 441 + ~60·21
-/// against 9 261 per IMU interval).
+/// Φ_acc[k, :] over the non-zero (Φ − I)_ik only, at n² + nnz·n multiply-adds instead of n³
+/// (n = 21: 441 + ~100·21 against 9 261 per IMU interval).
+///
+/// `acc` and `tmp` are n × n **row-major** (`acc[i * n + j]` = Φ_acc[i, j]), so that each
+/// non-zero (i, k, v) is one contiguous axpy, row i += v · row k, which the compiler
+/// vectorises. Every element Φ_acc[i, j] still receives its terms v · Φ_acc[k, j] one by one
+/// in ascending k, each a multiplication then an addition, starting from the old Φ_acc[i, j]:
+/// the same operations in the same order as the column-by-column loop this replaced, so the
+/// product is bit-identical to it.
 fn accumulate_phi(
     phi: &DMatrix<f64>,
-    acc: &mut DMatrix<f64>,
-    tmp: &mut DMatrix<f64>,
+    acc: &mut Vec<f64>,
+    tmp: &mut Vec<f64>,
     nonzeros: &mut Vec<(usize, usize, f64)>,
 ) {
-    let n = acc.nrows();
+    let n = phi.nrows();
     nonzeros.clear();
-    for k in 0..n {
-        for i in 0..n {
-            let v = if i == k { phi[(i, k)] - 1.0 } else { phi[(i, k)] };
+    // Column-major Φ: column k, then row i within it (ascending k, then i).
+    for (k, col) in phi.as_slice().chunks_exact(n).enumerate() {
+        for (i, &x) in col.iter().enumerate() {
+            let v = if i == k { x - 1.0 } else { x };
             if v != 0.0 {
                 nonzeros.push((i, k, v));
             }
         }
     }
-    tmp.copy_from(acc);
-    for j in 0..n {
-        let src = acc.column(j);
-        let mut dst = tmp.column_mut(j);
-        for &(i, k, v) in nonzeros.iter() {
-            dst[i] += v * src[k];
+    tmp.copy_from_slice(acc);
+    for &(i, k, v) in nonzeros.iter() {
+        let src = &acc[k * n..(k + 1) * n];
+        let dst = &mut tmp[i * n..(i + 1) * n];
+        for (d, s) in dst.iter_mut().zip(src) {
+            *d += v * s;
         }
     }
     std::mem::swap(tmp, acc);
+}
+
+/// Sets the row-major n × n `m` to the identity.
+fn set_identity(m: &mut [f64], n: usize) {
+    m.fill(0.0);
+    for i in 0..n {
+        m[i * n + i] = 1.0;
+    }
+}
+
+/// Writes the row-major n × n `m` column-major into `out` (the records' layout of Φ).
+fn write_column_major(m: &[f64], n: usize, out: &mut [f64]) {
+    for (j, col) in out.chunks_exact_mut(n).enumerate() {
+        for (i, o) in col.iter_mut().enumerate() {
+            *o = m[i * n + j];
+        }
+    }
 }
 
 /// The forward pass's observer (module docs).
@@ -154,9 +178,10 @@ pub struct RtsRecorder<S> {
     pub(crate) anchors: Vec<S>,
     pub(crate) epochs: RecordStore,
     pub(crate) full: RecordStore,
-    /// Φ product since the last closed epoch, and a product buffer.
-    phi_acc: DMatrix<f64>,
-    phi_tmp: DMatrix<f64>,
+    /// Φ product since the last closed epoch, and a product buffer (n × n, row-major:
+    /// [`accumulate_phi`]).
+    phi_acc: Vec<f64>,
+    phi_tmp: Vec<f64>,
     /// The non-zero entries of Φ − I of the last interval (reused buffer).
     nonzeros: Vec<(usize, usize, f64)>,
     /// The last covariance reported by the filter.
@@ -190,8 +215,12 @@ impl<S: ErrorState + Clone + 'static> RtsRecorder<S> {
             anchors: vec![x0.clone()],
             epochs: RecordStore::new(el.len(), options.memory_bytes),
             full: RecordStore::new(el.full_len(), options.memory_bytes),
-            phi_acc: DMatrix::identity(n, n),
-            phi_tmp: DMatrix::zeros(n, n),
+            phi_acc: {
+                let mut m = vec![0.0; n * n];
+                set_identity(&mut m, n);
+                m
+            },
+            phi_tmp: vec![0.0; n * n],
             nonzeros: Vec::with_capacity(n * n),
             last_cov: p0.clone(),
             dminus_last: vec![0.0; n],
@@ -231,7 +260,7 @@ impl<S: ErrorState + Clone + 'static> RtsRecorder<S> {
         self.record[1] = self.anchor_index();
         self.record[el.dminus()].copy_from_slice(&self.dminus_last);
         self.record[el.dplus()].copy_from_slice(&self.dminus_last);
-        self.record[el.phi()].copy_from_slice(self.phi_acc.as_slice());
+        write_column_major(&self.phi_acc, el.n, &mut self.record[el.phi()]);
         pack(&self.last_cov, &mut self.record[el.pminus()]);
         self.open = true;
         self.last_epoch_t_s = t_s;
@@ -248,7 +277,7 @@ impl<S: ErrorState + Clone + 'static> RtsRecorder<S> {
             self.error.get_or_insert(e);
         }
         self.open = false;
-        self.phi_acc.fill_with_identity();
+        set_identity(&mut self.phi_acc, self.el.n);
         self.epochs_since_anchor += 1;
     }
 }
@@ -311,9 +340,7 @@ impl<S: ErrorState + Clone + 'static> FilterObserver<S> for RtsRecorder<S> {
         let n = self.el.n;
         for &(i, _) in r.components {
             if i < n {
-                for j in 0..n {
-                    self.phi_acc[(i, j)] = 0.0;
-                }
+                self.phi_acc[i * n..(i + 1) * n].fill(0.0);
             }
         }
         self.last_cov.copy_from(r.covariance);
