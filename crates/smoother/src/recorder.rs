@@ -114,59 +114,106 @@ impl EpochLayout {
     }
 }
 
-/// Φ_acc ← Φ Φ_acc through the sparsity of Φ − I (an INS transition is the identity plus a
-/// few blocks): Φ Φ_acc = Φ_acc + (Φ − I) Φ_acc, row i of the second term Σ_k (Φ − I)_ik
-/// Φ_acc[k, :] over the non-zero (Φ − I)_ik only, at n² + nnz·n multiply-adds instead of n³
-/// (n = 21: 441 + ~100·21 against 9 261 per IMU interval).
-///
-/// `acc` and `tmp` are n × n **row-major** (`acc[i * n + j]` = Φ_acc[i, j]), so that each
-/// non-zero (i, k, v) is one contiguous axpy, row i += v · row k, which the compiler
-/// vectorises. Every element Φ_acc[i, j] still receives its terms v · Φ_acc[k, j] one by one
-/// in ascending k, each a multiplication then an addition, starting from the old Φ_acc[i, j]:
-/// the same operations in the same order as the column-by-column loop this replaced, so the
-/// product is bit-identical to it.
-fn accumulate_phi(
-    phi: &DMatrix<f64>,
-    acc: &mut Vec<f64>,
-    tmp: &mut Vec<f64>,
-    nonzeros: &mut Vec<(usize, usize, f64)>,
-) {
-    let n = phi.nrows();
-    nonzeros.clear();
-    // Column-major Φ: column k, then row i within it (ascending k, then i).
-    for (k, col) in phi.as_slice().chunks_exact(n).enumerate() {
-        for (i, &x) in col.iter().enumerate() {
-            let v = if i == k { x - 1.0 } else { x };
-            if v != 0.0 {
-                nonzeros.push((i, k, v));
+/// The running product Φ_acc = Φ_m ⋯ Φ_1 of the intervals' transitions since the last
+/// closed epoch, n × n **row-major** (`acc[i * n + j]` = Φ_acc[i, j]), with for every row the
+/// span of columns [lo, hi) outside which its entries are exactly +0.
+struct PhiProduct {
+    n: usize,
+    acc: Vec<f64>,
+    tmp: Vec<f64>,
+    spans: Vec<(usize, usize)>,
+    spans_tmp: Vec<(usize, usize)>,
+    /// The non-zero entries (i, k, v) of Φ − I of the last interval (reused buffer).
+    nonzeros: Vec<(usize, usize, f64)>,
+}
+
+impl PhiProduct {
+    fn identity(n: usize) -> Self {
+        let mut p = Self {
+            n,
+            acc: vec![0.0; n * n],
+            tmp: vec![0.0; n * n],
+            spans: vec![(0, 0); n],
+            spans_tmp: vec![(0, 0); n],
+            nonzeros: Vec::with_capacity(n * n),
+        };
+        p.set_identity();
+        p
+    }
+
+    fn set_identity(&mut self) {
+        let n = self.n;
+        self.acc.fill(0.0);
+        for i in 0..n {
+            self.acc[i * n + i] = 1.0;
+            self.spans[i] = (i, i + 1);
+        }
+    }
+
+    /// Row i ← 0 (a re-anchoring's J).
+    fn zero_row(&mut self, i: usize) {
+        let n = self.n;
+        self.acc[i * n..(i + 1) * n].fill(0.0);
+        self.spans[i] = (n, 0);
+    }
+
+    /// Writes Φ_acc column-major into `out` (the records' layout of Φ).
+    fn write_column_major(&self, out: &mut [f64]) {
+        let n = self.n;
+        for (j, col) in out.chunks_exact_mut(n).enumerate() {
+            for (i, o) in col.iter_mut().enumerate() {
+                *o = self.acc[i * n + j];
             }
         }
     }
-    tmp.copy_from_slice(acc);
-    for &(i, k, v) in nonzeros.iter() {
-        let src = &acc[k * n..(k + 1) * n];
-        let dst = &mut tmp[i * n..(i + 1) * n];
-        for (d, s) in dst.iter_mut().zip(src) {
-            *d += v * s;
-        }
-    }
-    std::mem::swap(tmp, acc);
-}
 
-/// Sets the row-major n × n `m` to the identity.
-fn set_identity(m: &mut [f64], n: usize) {
-    m.fill(0.0);
-    for i in 0..n {
-        m[i * n + i] = 1.0;
-    }
-}
-
-/// Writes the row-major n × n `m` column-major into `out` (the records' layout of Φ).
-fn write_column_major(m: &[f64], n: usize, out: &mut [f64]) {
-    for (j, col) in out.chunks_exact_mut(n).enumerate() {
-        for (i, o) in col.iter_mut().enumerate() {
-            *o = m[i * n + j];
+    /// Φ_acc ← Φ Φ_acc through the sparsity of Φ − I (an INS transition is the identity plus
+    /// a few blocks): Φ Φ_acc = Φ_acc + (Φ − I) Φ_acc, row i of the second term
+    /// Σ_k (Φ − I)_ik Φ_acc[k, :] over the non-zero (Φ − I)_ik only, each a contiguous axpy
+    /// row i += v · row k over the span of row k only (a bias row of Φ_acc has one non-zero
+    /// entry, a navigation row all n): n² + Σ_nz |span k| multiply-adds instead of n³.
+    ///
+    /// Bit-identical to the dense column-by-column product over the same non-zeros: every
+    /// element Φ_acc[i, j] receives its terms v · Φ_acc[k, j] one by one in ascending k, each a
+    /// multiplication then an addition, from the old Φ_acc[i, j]. The terms skipped outside
+    /// a span are v · (+0) = ±0 with v finite, and adding ±0 leaves any value but −0 unchanged;
+    /// no entry of Φ_acc is ever −0 (it starts at +0 or 1 and changes only by additions, and
+    /// a sum is −0 only when both terms are). A step whose Φ has a non-finite entry skips
+    /// nothing (v · 0 would be NaN there).
+    fn accumulate(&mut self, phi: &DMatrix<f64>) {
+        let n = self.n;
+        self.nonzeros.clear();
+        let mut finite = true;
+        // Column-major Φ: column k, then row i within it (ascending k, then i).
+        for (k, col) in phi.as_slice().chunks_exact(n).enumerate() {
+            for (i, &x) in col.iter().enumerate() {
+                let v = if i == k { x - 1.0 } else { x };
+                if v != 0.0 {
+                    finite &= v.is_finite();
+                    self.nonzeros.push((i, k, v));
+                }
+            }
         }
+        if !finite {
+            self.spans.fill((0, n));
+        }
+        self.tmp.copy_from_slice(&self.acc);
+        self.spans_tmp.copy_from_slice(&self.spans);
+        for &(i, k, v) in self.nonzeros.iter() {
+            let (lo, hi) = self.spans[k];
+            if lo >= hi {
+                continue;
+            }
+            let src = &self.acc[k * n + lo..k * n + hi];
+            let dst = &mut self.tmp[i * n + lo..i * n + hi];
+            for (d, s) in dst.iter_mut().zip(src) {
+                *d += v * s;
+            }
+            let span = &mut self.spans_tmp[i];
+            *span = (span.0.min(lo), span.1.max(hi));
+        }
+        std::mem::swap(&mut self.tmp, &mut self.acc);
+        std::mem::swap(&mut self.spans_tmp, &mut self.spans);
     }
 }
 
@@ -178,12 +225,8 @@ pub struct RtsRecorder<S> {
     pub(crate) anchors: Vec<S>,
     pub(crate) epochs: RecordStore,
     pub(crate) full: RecordStore,
-    /// Φ product since the last closed epoch, and a product buffer (n × n, row-major:
-    /// [`accumulate_phi`]).
-    phi_acc: Vec<f64>,
-    phi_tmp: Vec<f64>,
-    /// The non-zero entries of Φ − I of the last interval (reused buffer).
-    nonzeros: Vec<(usize, usize, f64)>,
+    /// Φ product since the last closed epoch.
+    phi: PhiProduct,
     /// The last covariance reported by the filter.
     last_cov: DMatrix<f64>,
     /// x⁻ ⊖ anchor after the last propagation.
@@ -215,13 +258,7 @@ impl<S: ErrorState + Clone + 'static> RtsRecorder<S> {
             anchors: vec![x0.clone()],
             epochs: RecordStore::new(el.len(), options.memory_bytes),
             full: RecordStore::new(el.full_len(), options.memory_bytes),
-            phi_acc: {
-                let mut m = vec![0.0; n * n];
-                set_identity(&mut m, n);
-                m
-            },
-            phi_tmp: vec![0.0; n * n],
-            nonzeros: Vec::with_capacity(n * n),
+            phi: PhiProduct::identity(n),
             last_cov: p0.clone(),
             dminus_last: vec![0.0; n],
             open: false,
@@ -260,7 +297,7 @@ impl<S: ErrorState + Clone + 'static> RtsRecorder<S> {
         self.record[1] = self.anchor_index();
         self.record[el.dminus()].copy_from_slice(&self.dminus_last);
         self.record[el.dplus()].copy_from_slice(&self.dminus_last);
-        write_column_major(&self.phi_acc, el.n, &mut self.record[el.phi()]);
+        self.phi.write_column_major(&mut self.record[el.phi()]);
         pack(&self.last_cov, &mut self.record[el.pminus()]);
         self.open = true;
         self.last_epoch_t_s = t_s;
@@ -277,7 +314,7 @@ impl<S: ErrorState + Clone + 'static> RtsRecorder<S> {
             self.error.get_or_insert(e);
         }
         self.open = false;
-        set_identity(&mut self.phi_acc, self.el.n);
+        self.phi.set_identity();
         self.epochs_since_anchor += 1;
     }
 }
@@ -289,7 +326,7 @@ impl<S: ErrorState + Clone + 'static> FilterObserver<S> for RtsRecorder<S> {
             self.anchors.push(p.state.clone());
             self.epochs_since_anchor = 0;
         }
-        accumulate_phi(&p.transition.phi, &mut self.phi_acc, &mut self.phi_tmp, &mut self.nonzeros);
+        self.phi.accumulate(&p.transition.phi);
         if let Some(c) = p.covariance {
             self.last_cov.copy_from(c);
         }
@@ -340,7 +377,7 @@ impl<S: ErrorState + Clone + 'static> FilterObserver<S> for RtsRecorder<S> {
         let n = self.el.n;
         for &(i, _) in r.components {
             if i < n {
-                self.phi_acc[i * n..(i + 1) * n].fill(0.0);
+                self.phi.zero_row(i);
             }
         }
         self.last_cov.copy_from(r.covariance);
@@ -432,5 +469,74 @@ impl<S> RtsRecorder<S> {
         }
         self.epochs.flush()?;
         self.full.flush()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::PhiProduct;
+    use nalgebra::DMatrix;
+
+    /// The column-by-column product over the non-zeros of Φ − I that [`PhiProduct`] replaced.
+    fn reference(phi: &DMatrix<f64>, acc: &DMatrix<f64>) -> DMatrix<f64> {
+        let n = acc.nrows();
+        let mut nonzeros = Vec::new();
+        for k in 0..n {
+            for i in 0..n {
+                let v = if i == k { phi[(i, k)] - 1.0 } else { phi[(i, k)] };
+                if v != 0.0 {
+                    nonzeros.push((i, k, v));
+                }
+            }
+        }
+        let mut out = acc.clone();
+        for j in 0..n {
+            for &(i, k, v) in &nonzeros {
+                out[(i, j)] += v * acc[(k, j)];
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn the_sparse_row_major_product_is_bit_identical_to_the_dense_one() {
+        // An INS-like Φ: 9 coupled rows (dense blocks, some entries exactly 0 at times), 12
+        // diagonal bias rows (1 − dt/τ), 200 intervals, a reset of two rows halfway.
+        let n = 21;
+        let mut seed = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut u = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let mut prod = PhiProduct::identity(n);
+        let mut acc = DMatrix::<f64>::identity(n, n);
+        for step in 0..200 {
+            let mut phi = DMatrix::<f64>::identity(n, n);
+            for i in 0..9 {
+                for j in 0..n {
+                    if (j < 9 || j % 3 == step % 3) && u() > -0.3 {
+                        phi[(i, j)] += 0.01 * u();
+                    }
+                }
+            }
+            for i in 9..n {
+                phi[(i, i)] = 1.0 - 0.005 * (1.0 + u());
+            }
+            acc = reference(&phi, &acc);
+            prod.accumulate(&phi);
+            if step == 100 {
+                for i in [4, 15] {
+                    acc.row_mut(i).fill(0.0);
+                    prod.zero_row(i);
+                }
+            }
+            let mut out = vec![0.0; n * n];
+            prod.write_column_major(&mut out);
+            for (a, b) in out.iter().zip(acc.as_slice()) {
+                assert_eq!(a.to_bits(), b.to_bits(), "step {step}");
+            }
+        }
     }
 }

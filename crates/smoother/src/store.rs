@@ -14,8 +14,13 @@ use crate::SmootherError;
 use std::fs::File;
 use std::io::{BufWriter, Read, Seek, SeekFrom, Write};
 
-/// Default memory budget of one store (bytes) before it spills to a file.
-pub const DEFAULT_MEMORY_BYTES: usize = 8 << 20;
+/// Default memory budget of one store (bytes) before it spills to a file. 1 MiB: the
+/// records of a run of a few minutes at a GNSS rate already exceed it, so that the peak memory
+/// of a smoothed run is the same for a 15 min drive as for a 60 min one (with 8 MiB, the
+/// stores of the 15 min / 200 Hz job stayed partly under it and the 60 min job's peak was
+/// 4.5 MB (RTS) and 9 MB (two_filter) higher); the extra spill traffic is a few MB per store,
+/// against the hundreds of MB of the full-rate records.
+pub const DEFAULT_MEMORY_BYTES: usize = 1 << 20;
 
 /// Size of the block of spilled records read back at once (bytes).
 const READ_BLOCK_BYTES: usize = 256 << 10;
