@@ -123,8 +123,13 @@ struct PhiProduct {
     tmp: Vec<f64>,
     spans: Vec<(usize, usize)>,
     spans_tmp: Vec<(usize, usize)>,
-    /// The non-zero entries (i, k, v) of Φ − I of the last interval (reused buffer).
-    nonzeros: Vec<(usize, usize, f64)>,
+    /// The identity, column-major.
+    eye: Vec<f64>,
+    /// The non-zero pattern of Φ − I of the last interval (column-major), and its entries
+    /// (i, k, index in Φ's column-major slice) in that order, and their values.
+    pattern: Vec<bool>,
+    nonzeros: Vec<(usize, usize, usize)>,
+    values: Vec<f64>,
 }
 
 impl PhiProduct {
@@ -135,7 +140,10 @@ impl PhiProduct {
             tmp: vec![0.0; n * n],
             spans: vec![(0, 0); n],
             spans_tmp: vec![(0, 0); n],
+            eye: DMatrix::<f64>::identity(n, n).as_slice().to_vec(),
+            pattern: vec![false; n * n],
             nonzeros: Vec::with_capacity(n * n),
+            values: Vec::with_capacity(n * n),
         };
         p.set_identity();
         p
@@ -182,24 +190,37 @@ impl PhiProduct {
     /// nothing (v · 0 would be NaN there).
     fn accumulate(&mut self, phi: &DMatrix<f64>) {
         let n = self.n;
-        self.nonzeros.clear();
-        let mut finite = true;
-        // Column-major Φ: column k, then row i within it (ascending k, then i).
-        for (k, col) in phi.as_slice().chunks_exact(n).enumerate() {
-            for (i, &x) in col.iter().enumerate() {
-                let v = if i == k { x - 1.0 } else { x };
-                if v != 0.0 {
-                    finite &= v.is_finite();
-                    self.nonzeros.push((i, k, v));
+        let phi = phi.as_slice();
+        // The non-zero pattern of Φ − I is that of the last interval nearly always: compared
+        // with it in one branch-free pass, the list rebuilt only when it changed.
+        let mut changed = false;
+        for ((&x, &e), &c) in phi.iter().zip(&self.eye).zip(&self.pattern) {
+            changed |= ((x - e) != 0.0) != c;
+        }
+        if changed {
+            self.nonzeros.clear();
+            // Column-major Φ: column k, then row i within it (ascending k, then i).
+            for (idx, (&x, &e)) in phi.iter().zip(&self.eye).enumerate() {
+                let nonzero = x - e != 0.0;
+                self.pattern[idx] = nonzero;
+                if nonzero {
+                    self.nonzeros.push((idx % n, idx / n, idx));
                 }
             }
+        }
+        self.values.clear();
+        let mut finite = true;
+        for &(_, _, idx) in &self.nonzeros {
+            let v = phi[idx] - self.eye[idx];
+            finite &= v.is_finite();
+            self.values.push(v);
         }
         if !finite {
             self.spans.fill((0, n));
         }
         self.tmp.copy_from_slice(&self.acc);
         self.spans_tmp.copy_from_slice(&self.spans);
-        for &(i, k, v) in self.nonzeros.iter() {
+        for (&(i, k, _), &v) in self.nonzeros.iter().zip(&self.values) {
             let (lo, hi) = self.spans[k];
             if lo >= hi {
                 continue;
@@ -500,8 +521,9 @@ mod tests {
 
     #[test]
     fn the_sparse_row_major_product_is_bit_identical_to_the_dense_one() {
-        // An INS-like Φ: 9 coupled rows (dense blocks, some entries exactly 0 at times), 12
-        // diagonal bias rows (1 − dt/τ), 200 intervals, a reset of two rows halfway.
+        // An INS-like Φ: 9 coupled rows (dense blocks, some entries exactly 0: a pattern that
+        // changes every 10 intervals), 12 diagonal bias rows (1 − dt/τ), 200 intervals, a
+        // reset of two rows halfway.
         let n = 21;
         let mut seed = 0x9e37_79b9_7f4a_7c15_u64;
         let mut u = move || {
@@ -516,7 +538,7 @@ mod tests {
             let mut phi = DMatrix::<f64>::identity(n, n);
             for i in 0..9 {
                 for j in 0..n {
-                    if (j < 9 || j % 3 == step % 3) && u() > -0.3 {
+                    if (j < 9 || j % 3 == i % 3) && (i * 7 + j * 3 + step / 10) % 5 != 0 {
                         phi[(i, j)] += 0.01 * u();
                     }
                 }
