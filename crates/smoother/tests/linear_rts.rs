@@ -5,7 +5,9 @@
 //! inside its two-sided 95 % χ² bounds, and (3) the full-rate outputs (interpolated corrections)
 //! against the truth: RMS below the forward one and ≥ 99 % inside 3σ, and (4) the update epochs
 //! against the textbook with two updates per epoch (position and velocity fixes) and two
-//! covariance inflations (one right after an update epoch, one between epochs).
+//! covariance inflations (one right after an update epoch, one between epochs); and (5) a
+//! Monte Carlo of the two-filter smoother's normalised errors at the update epochs inside the
+//! same χ² bounds.
 
 #![allow(clippy::needless_range_loop)]
 
@@ -15,7 +17,9 @@ use estimator_core::{
     Measurement, MeasurementError, ProcessError, ProcessModel, StateLayout, TimeSpan, Transition,
 };
 use nalgebra::{DMatrix, DVector, Matrix2, Vector2};
-use smoother::{take_recorder, RtsRecorder, SmootherOptions};
+use smoother::{
+    backward_prior, combine, take_backward, take_recorder, BackwardRecorder, RtsRecorder, SmootherOptions,
+};
 
 const DT_S: f64 = 0.1;
 const Q_TILDE: f64 = 0.05;
@@ -330,6 +334,90 @@ fn monte_carlo_smoothed_nees_is_inside_its_chi2_bounds() {
     );
     assert!(share >= 0.99, "{:.2} % inside 3σ", 100.0 * share);
     assert!(rms_s < 0.7 * rms_f, "smoothed RMS {rms_s:.3} m vs forward {rms_f:.3} m");
+}
+
+/// The two-filter smoother of drive `d`: the forward filter with its recorder, then the
+/// backward filter in reverse time τ = S − t (S = t_first + t_last = 0 + TICKS·DT_S; the
+/// state [p, −v] follows the same constant-velocity model, D = diag(1, −1)) from the forward
+/// final state with [`backward_prior`], the fixes at τ = S − t (the one at τ = 0, the
+/// backward start, is in its prior already), combined by [`combine`]. Returns the full-rate
+/// smoothed state and σ of both components per step end, and the fallbacks.
+fn run_two_filter(d: &Drive) -> (Vec<(Vector2<f64>, [f64; 2])>, usize) {
+    let mut layout = StateLayout::new();
+    layout.add("cv", 2).unwrap();
+    let p0 = DMatrix::from_column_slice(2, 2, d.p0.as_slice());
+    let x0 = Cv(d.x0);
+    let opts = SmootherOptions::default();
+    let mut f = Filter::new(layout.clone(), x0, Process, p0.clone(), 0.0, FilterOptions::default()).unwrap();
+    f.add_measurement(Box::new(Fix::position(d.fixes.clone()))).unwrap();
+    f.add_observer(Box::new(RtsRecorder::new(&layout, &x0, &p0, 0.0, opts)));
+    for k in 1..=TICKS {
+        f.step(&TimeSpan::new((k - 1) as f64 * DT_S, k as f64 * DT_S)).unwrap();
+    }
+    let s_end = TICKS as f64 * DT_S;
+    let reverse = |x: &Cv| Cv(Vector2::new(x.0[0], -x.0[1]));
+    let xb0 = reverse(f.state());
+    let pb0 = backward_prior(f.covariance().matrix());
+    let mut rec = take_recorder::<Cv>(f.take_observers()).0.unwrap();
+    let targets: Vec<f64> = rec.epoch_times().unwrap().iter().rev().map(|t| s_end - t).collect();
+    let mut b =
+        Filter::new(layout.clone(), xb0, Process, pb0.clone(), 0.0, FilterOptions::default()).unwrap();
+    let fixes: Vec<(f64, f64)> =
+        d.fixes.iter().rev().map(|&(t, z)| (s_end - t, z)).filter(|&(tau, _)| tau > 1e-9).collect();
+    b.add_measurement(Box::new(Fix::position(fixes))).unwrap();
+    b.add_observer(Box::new(BackwardRecorder::new(&layout, &xb0, &pb0, 0.0, targets, opts)));
+    for k in 1..=TICKS {
+        b.step(&TimeSpan::new((k - 1) as f64 * DT_S, k as f64 * DT_S)).unwrap();
+    }
+    let back = take_backward::<Cv>(b.take_observers()).unwrap();
+    let mut run = combine(rec, back, reverse, &[1.0, -1.0]).unwrap();
+    let mut full = Vec::new();
+    run.for_each_output(|s| {
+        full.push((s.state.0, [s.sigma[0], s.sigma[1]]));
+        Ok::<(), String>(())
+    })
+    .unwrap();
+    let r = &run.report;
+    (full, r.disagreement_fallbacks + r.covariance_fallbacks + r.gain_fallbacks)
+}
+
+/// The two-filter smoother's consistency: over 100 drives, the normalised squared errors of
+/// position and velocity at the update epochs (one every second: the full-rate output there
+/// is the combined estimate, σ from the diagonal of P_s; the combination's output exposes no
+/// cross-covariance, so these are per-axis terms, each ~χ²₁) average inside the two-sided
+/// 95 % bounds of χ²_{2·count}/count, as the RTS NEES above; and the full-rate output keeps
+/// ≥ 99 % of the positions inside 3σ.
+#[test]
+fn monte_carlo_two_filter_normalised_errors_are_inside_their_chi2_bounds() {
+    const RUNS: usize = 100;
+    let (mut sum, mut count) = (0.0, 0usize);
+    let (mut inside, mut total) = (0usize, 0usize);
+    for seed in 0..RUNS as u64 {
+        let d = simulate(seed + 100);
+        let (full, fallbacks) = run_two_filter(&d);
+        assert_eq!(fallbacks, 0, "seed {seed}");
+        assert_eq!(full.len(), TICKS);
+        for k in 1..=TICKS {
+            let (xs, sig) = full[k - 1];
+            let e = d.truth[k] - xs;
+            if k % FIX_EVERY == 0 {
+                sum += (e[0] / sig[0]).powi(2) + (e[1] / sig[1]).powi(2);
+                count += 1;
+            }
+            inside += usize::from(e[0].abs() <= 3.0 * sig[0]);
+            total += 1;
+        }
+    }
+    let anees = sum / count as f64;
+    let lo = chi2::quantile(0.025, 2 * count) / count as f64;
+    let hi = chi2::quantile(0.975, 2 * count) / count as f64;
+    let share = inside as f64 / total as f64;
+    println!(
+        "two_filter ANEES (per axis) {anees:.3} in [{lo:.3}, {hi:.3}] over {count} epochs; {:.2} % inside 3σ",
+        100.0 * share
+    );
+    assert!(anees > lo && anees < hi, "ANEES {anees:.3} outside [{lo:.3}, {hi:.3}]");
+    assert!(share >= 0.99, "{:.2} % inside 3σ", 100.0 * share);
 }
 
 /// Std of the velocity fixes of [`two_updates_per_epoch_and_inflations_equal_the_textbook_rts`] (m/s).
