@@ -114,6 +114,17 @@ impl EpochLayout {
     }
 }
 
+/// All ones for v ≠ 0 (NaN included), else 0: the lane of a vector comparison, so that the
+/// pattern test of [`PhiProduct::accumulate`] is one exclusive or per entry.
+#[inline(always)]
+fn nonzero_flag(v: f64) -> u64 {
+    if v != 0.0 {
+        u64::MAX
+    } else {
+        0
+    }
+}
+
 /// The running product Φ_acc = Φ_m ⋯ Φ_1 of the intervals' transitions since the last
 /// closed epoch, n × n **row-major** (`acc[i * n + j]` = Φ_acc[i, j]), with for every row the
 /// span of columns [lo, hi) outside which its entries are exactly +0.
@@ -125,9 +136,9 @@ struct PhiProduct {
     spans_tmp: Vec<(usize, usize)>,
     /// The identity, column-major.
     eye: Vec<f64>,
-    /// The non-zero pattern of Φ − I of the last interval (column-major), and its entries
-    /// (i, k, index in Φ's column-major slice) in that order, and their values.
-    pattern: Vec<bool>,
+    /// The non-zero pattern of Φ − I of the last interval (column-major, [`nonzero_flag`]),
+    /// and its entries (i, k, index in Φ's column-major slice) in that order, and their values.
+    pattern: Vec<u64>,
     nonzeros: Vec<(usize, usize, usize)>,
     values: Vec<f64>,
 }
@@ -141,7 +152,7 @@ impl PhiProduct {
             spans: vec![(0, 0); n],
             spans_tmp: vec![(0, 0); n],
             eye: DMatrix::<f64>::identity(n, n).as_slice().to_vec(),
-            pattern: vec![false; n * n],
+            pattern: vec![0; n * n],
             nonzeros: Vec::with_capacity(n * n),
             values: Vec::with_capacity(n * n),
         };
@@ -193,17 +204,19 @@ impl PhiProduct {
         let phi = phi.as_slice();
         // The non-zero pattern of Φ − I is that of the last interval nearly always: compared
         // with it in one branch-free pass, the list rebuilt only when it changed.
-        let mut changed = false;
-        for ((&x, &e), &c) in phi.iter().zip(&self.eye).zip(&self.pattern) {
-            changed |= ((x - e) != 0.0) != c;
+        let nn = n * n;
+        let (phi, eye, pattern) = (&phi[..nn], &self.eye[..nn], &self.pattern[..nn]);
+        let mut changed = 0u64;
+        for idx in 0..nn {
+            changed |= nonzero_flag(phi[idx] - eye[idx]) ^ pattern[idx];
         }
-        if changed {
+        if changed != 0 {
             self.nonzeros.clear();
             // Column-major Φ: column k, then row i within it (ascending k, then i).
-            for (idx, (&x, &e)) in phi.iter().zip(&self.eye).enumerate() {
-                let nonzero = x - e != 0.0;
-                self.pattern[idx] = nonzero;
-                if nonzero {
+            for idx in 0..nn {
+                let flag = nonzero_flag(phi[idx] - eye[idx]);
+                self.pattern[idx] = flag;
+                if flag != 0 {
                     self.nonzeros.push((idx % n, idx / n, idx));
                 }
             }
