@@ -137,10 +137,9 @@ struct PhiProduct {
     /// The identity, column-major.
     eye: Vec<f64>,
     /// The non-zero pattern of Φ − I of the last interval (column-major, [`nonzero_flag`]),
-    /// and its entries (i, k, index in Φ's column-major slice) in that order, and their values.
+    /// and its entries (i, k, index in Φ's column-major slice) in that order.
     pattern: Vec<u64>,
     nonzeros: Vec<(usize, usize, usize)>,
-    values: Vec<f64>,
 }
 
 impl PhiProduct {
@@ -154,7 +153,6 @@ impl PhiProduct {
             eye: DMatrix::<f64>::identity(n, n).as_slice().to_vec(),
             pattern: vec![0; n * n],
             nonzeros: Vec::with_capacity(n * n),
-            values: Vec::with_capacity(n * n),
         };
         p.set_identity();
         p
@@ -221,27 +219,25 @@ impl PhiProduct {
                 }
             }
         }
-        self.values.clear();
-        let mut finite = true;
-        for &(_, _, idx) in &self.nonzeros {
-            let v = phi[idx] - self.eye[idx];
-            finite &= v.is_finite();
-            self.values.push(v);
-        }
-        if !finite {
+        if !self.nonzeros.iter().all(|&(_, _, idx)| phi[idx].is_finite()) {
             self.spans.fill((0, n));
         }
         self.tmp.copy_from_slice(&self.acc);
         self.spans_tmp.copy_from_slice(&self.spans);
-        for (&(i, k, _), &v) in self.nonzeros.iter().zip(&self.values) {
+        for &(i, k, idx) in &self.nonzeros {
+            let v = phi[idx] - eye[idx];
             let (lo, hi) = self.spans[k];
-            if lo >= hi {
+            if hi == lo + 1 {
+                // A bias row of Φ_acc: its one entry.
+                self.tmp[i * n + lo] += v * self.acc[k * n + lo];
+            } else if lo < hi {
+                let src = &self.acc[k * n + lo..k * n + hi];
+                let dst = &mut self.tmp[i * n + lo..i * n + hi];
+                for (d, s) in dst.iter_mut().zip(src) {
+                    *d += v * s;
+                }
+            } else {
                 continue;
-            }
-            let src = &self.acc[k * n + lo..k * n + hi];
-            let dst = &mut self.tmp[i * n + lo..i * n + hi];
-            for (d, s) in dst.iter_mut().zip(src) {
-                *d += v * s;
             }
             let span = &mut self.spans_tmp[i];
             *span = (span.0.min(lo), span.1.max(hi));

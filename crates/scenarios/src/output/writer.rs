@@ -345,6 +345,12 @@ impl SolutionWriter {
         self.nav.is_none()
     }
 
+    /// Whether a record also goes to the CSV file or the in-memory table (the only outputs
+    /// that read the forward record of [`write_smoothed`](Self::write_smoothed)).
+    pub fn has_csv(&self) -> bool {
+        self.csv.is_some() || self.table.is_some()
+    }
+
     /// The state description the writer was created with.
     pub fn columns(&self) -> &StateColumns {
         &self.columns

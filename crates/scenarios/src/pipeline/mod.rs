@@ -78,8 +78,6 @@ pub struct ForwardSolution<'a> {
     pub state: &'a InsState,
     /// Its 1σ, √P_ii.
     pub sigma: &'a [f64],
-    /// Roll, pitch, yaw of its attitude (rad).
-    pub rpy_rad: &'a Vector3<f64>,
 }
 
 /// The end of a pass (forward or smoothed), for [`EpochObserver::finish`].

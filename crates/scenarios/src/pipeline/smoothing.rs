@@ -217,7 +217,6 @@ pub fn finish(
     run.for_each_output(|s| -> Result<(), ScenarioError> {
         count += 1;
         let rpy_rad = quaternion_to_euler(&s.state.pva.q_bn);
-        let rpy_forward = quaternion_to_euler(&s.forward.pva.q_bn);
         let e = Epoch {
             filter: None,
             state: s.state,
@@ -225,11 +224,7 @@ pub fn finish(
             t_s: s.t_s,
             sigma: s.sigma,
             rpy_rad: &rpy_rad,
-            forward: Some(ForwardSolution {
-                state: s.forward,
-                sigma: s.forward_sigma,
-                rpy_rad: &rpy_forward,
-            }),
+            forward: Some(ForwardSolution { state: s.forward, sigma: s.forward_sigma }),
         };
         for o in obs.iter_mut() {
             o.on_epoch(&e)?;

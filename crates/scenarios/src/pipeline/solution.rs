@@ -13,6 +13,7 @@ use super::{Epoch, EpochObserver, Findings, PassEnd};
 use crate::error::ScenarioError;
 use crate::output::{SolutionRecord, SolutionWriter};
 use crate::pipeline::summary::SUMMARY_FILE_NAME;
+use ins_models::rotation::quaternion_to_euler;
 use ins_models::state::InsState;
 
 /// Writes the solution records.
@@ -59,11 +60,16 @@ impl EpochObserver for SolutionObserver {
         };
         match &e.forward {
             None => self.writer.write(&rec)?,
+            // The forward record is read by the CSV line only: without one, the smoothed
+            // epoch's `.nav` and `_STD` lines alone (the forward attitude not converted).
+            Some(_) if !self.writer.has_csv() => {
+                self.writer.write(&SolutionRecord { is_static: None, ..rec })?
+            }
             Some(f) => {
                 extra_values_into(f.state, &mut self.extra_forward);
                 let forward = SolutionRecord {
                     pva: &f.state.pva,
-                    rpy_rad: *f.rpy_rad,
+                    rpy_rad: quaternion_to_euler(&f.state.pva.q_bn),
                     extra_values: &self.extra_forward,
                     sigma: f.sigma,
                     is_static: None,
