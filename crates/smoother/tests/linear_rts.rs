@@ -336,13 +336,16 @@ fn monte_carlo_smoothed_nees_is_inside_its_chi2_bounds() {
     assert!(rms_s < 0.7 * rms_f, "smoothed RMS {rms_s:.3} m vs forward {rms_f:.3} m");
 }
 
+/// A full-rate smoothed sample: the state and the σ of its two components.
+type Sample = (Vector2<f64>, [f64; 2]);
+
 /// The two-filter smoother of drive `d`: the forward filter with its recorder, then the
 /// backward filter in reverse time τ = S − t (S = t_first + t_last = 0 + TICKS·DT_S; the
 /// state [p, −v] follows the same constant-velocity model, D = diag(1, −1)) from the forward
 /// final state with [`backward_prior`], the fixes at τ = S − t (the one at τ = 0, the
 /// backward start, is in its prior already), combined by [`combine`]. Returns the full-rate
 /// smoothed state and σ of both components per step end, and the fallbacks.
-fn run_two_filter(d: &Drive) -> (Vec<(Vector2<f64>, [f64; 2])>, usize) {
+fn run_two_filter(d: &Drive) -> (Vec<Sample>, usize) {
     let mut layout = StateLayout::new();
     layout.add("cv", 2).unwrap();
     let p0 = DMatrix::from_column_slice(2, 2, d.p0.as_slice());

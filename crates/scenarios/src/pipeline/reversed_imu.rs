@@ -69,6 +69,7 @@ impl ReversedImu {
     /// use ins_models::ImuIncrement;
     /// use nalgebra::Vector3;
     /// use scenarios::pipeline::reversed_imu::ReversedImu;
+    /// use scenarios::ScenarioError;
     /// let samples = (1..=4).map(|i| ImuIncrement {
     ///     t_s: i as f64 * 0.5,
     ///     dt_s: 0.5,
@@ -76,7 +77,7 @@ impl ReversedImu {
     ///     dvel_mps: Vector3::new(0.0, 0.0, -(i as f64)),
     /// });
     /// // Span [0.5, 2.0], S = 2.5; 16 bytes of memory: all but one sample spilled.
-    /// let mut rev = ReversedImu::load(samples.map(Ok), (0.5, 2.0), 1e-9, 2.5, 16).unwrap();
+    /// let mut rev = ReversedImu::load(samples.map(Ok::<_, ScenarioError>), (0.5, 2.0), 1e-9, 2.5, 16).unwrap();
     /// assert_eq!(rev.len(), 3);
     /// assert_eq!(rev.nominal_dt_s(), 0.5);
     /// let first = rev.next_increment().unwrap().unwrap();
