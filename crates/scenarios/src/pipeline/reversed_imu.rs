@@ -184,3 +184,66 @@ impl Iterator for ReversedImu {
         self.next_increment()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample(i: usize) -> ImuIncrement {
+        let t = 100.0 + i as f64 * 0.005 + 1e-4 * ((i * 7919) % 13) as f64;
+        ImuIncrement {
+            t_s: t,
+            dt_s: 0.005,
+            dtheta_rad: Vector3::new(i as f64 * 1e-3, -(i as f64), 0.5),
+            dvel_mps: Vector3::new(1.0, i as f64 * 1e-2, -9.8),
+        }
+    }
+
+    #[test]
+    fn reversed_from_the_spill_file_equals_the_in_memory_reversal() {
+        // 20 000 samples, 4 KiB in memory: 1.2 MiB spilled, read back in five 256 KiB blocks.
+        let all: Vec<ImuIncrement> = (0..20_000).map(sample).collect();
+        let span = (all[10].t_s, all[19_990].t_s);
+        let s = span.0 + span.1;
+        let inside: Vec<ImuIncrement> =
+            all.iter().copied().filter(|x| x.t_s >= span.0 && x.t_s <= span.1).collect();
+        let mut expected: Vec<ImuIncrement> = inside
+            .windows(2)
+            .map(|w| ImuIncrement {
+                t_s: s - w[0].t_s,
+                dt_s: w[1].t_s - w[0].t_s,
+                dtheta_rad: -w[1].dtheta_rad,
+                dvel_mps: w[1].dvel_mps,
+            })
+            .collect();
+        expected.reverse();
+        let mut dts: Vec<f64> = expected.iter().take(NOMINAL_DT_SAMPLES).map(|r| r.dt_s).collect();
+        dts.sort_by(f64::total_cmp);
+        let rev = ReversedImu::load(all.iter().copied().map(Ok::<_, ScenarioError>), span, 1e-9, s, 4096)
+            .expect("stored");
+        assert_eq!(rev.nominal_dt_s(), dts[dts.len() / 2]);
+        assert_eq!(rev.len(), expected.len());
+        let got: Vec<ImuIncrement> = rev.map(|r| r.expect("read back")).collect();
+        assert_eq!(got.len(), expected.len());
+        for (j, (g, e)) in got.iter().zip(&expected).enumerate() {
+            assert_eq!(
+                (g.t_s.to_bits(), g.dt_s.to_bits(), g.dtheta_rad, g.dvel_mps),
+                (e.t_s.to_bits(), e.dt_s.to_bits(), e.dtheta_rad, e.dvel_mps),
+                "increment {j}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_read_error_or_a_short_span_is_an_error() {
+        let items =
+            (0..5).map(
+                |i| if i == 3 { Err(ScenarioError::Other("line 4: bad".into())) } else { Ok(sample(i)) },
+            );
+        let e = ReversedImu::load(items, (0.0, 1e9), 1e-9, 0.0, 16).err().expect("an error");
+        assert!(e.to_string().contains("line 4: bad"), "{e}");
+        let one = std::iter::once(Ok::<_, ScenarioError>(sample(0)));
+        let e = ReversedImu::load(one, (0.0, 1e9), 1e-9, 0.0, 16).err().expect("an error");
+        assert!(e.to_string().contains("fewer than two IMU samples"), "{e}");
+    }
+}
