@@ -69,9 +69,9 @@ fn adaptive_r_recovers_a_10x_overstated_gnss_std() {
             "{method}: RMSE {rmse:.3} m, {in3:.1} % in 3σ; true std {rmse_true:.3} m {in3_true:.1} %; \
              ×10 without adaptation {rmse_plain:.3} m"
         );
-        // Measured (seed 3): Sage–Husa 0.372 m against 0.298 m with the true std and 0.625 m
-        // without adaptation; on the 1800 s built-in drive it is within 5 % of the true std
-        // (0.293 vs 0.280 m), 290 s is too short for the adaptation to settle.
+        // Measured (seed 3): every method 0.298–0.300 m against 0.298 m with the true std and
+        // 0.625 m without adaptation (before the start-up scale of issue 17's stop 24:
+        // 0.321–0.422 m).
         assert!(rmse <= 0.8 * rmse_plain, "{method}: {rmse} vs {rmse_plain} without adaptation");
         assert!(in3 >= 99.0, "{method}: {in3} % inside 3σ");
         let csv = std::fs::read_to_string(out.join("adaptive_noise.csv")).unwrap();
@@ -311,25 +311,45 @@ fn miss_runs(sim: &SimulationOutput, out: &Path) -> Vec<(f64, f64)> {
     runs
 }
 
-/// The issue's acceptance for the GNSS std understated 10×: every method's horizontal RMSE
-/// within 10 % of the run with the true std and ≥ 99 % inside 3σ. Not met (seed 3, true std
-/// 0.298 m / 99.3 %, whose misses are 2 runs of 1 s):
-/// - Sage–Husa 0.321 m (1.08×), 97.8 %: misses 0.9–6.1 s, then 5 runs of ≤ 1 s. The first fix
-///   (0.9 s) passes the gate at scale 1 (the initial P is large) and collapses P to the
-///   understated R; the scale reaches 55 at 3.9 s and 100 at 6.9 s (censoring, lock-out guard).
-///   The steady state is biased low by the clamp: the true scale is the upper bound 100 (mean
-///   scale 83–88, 27 % of the updates at the bound; with `bounds: [0.01, 1000]` 98.1 %).
-/// - VB 27.5 km, IAE 19.2 km: not the clamp or the window but the gate. Fixes accepted while the
-///   scale is still low (VB 2.2, 12.8, 51 at 0.9, 3.9, 8.9 s) leave P overconfident and the state
-///   wrong; from 8.9 s the fixes are refused even at the true scale 100 (NIS 58 → 22 against
-///   γ = 21.1), and the core's re-acquisition takes them back only after 143 rejections (VB,
-///   reset at 152 s; IAE at 126 and 172 s).
-/// - `sample: residual`: IAE 17.2 m and 87.9 %, Sage–Husa 14.2 m and 88.3 % (both refused
-///   8.9–42.8 s: the residual sample is a slow fixed point while P_y ≫ R).
-///
-/// Hence ignored; run it with `--ignored --nocapture` to see where it stands (miss runs printed).
+/// The start-up scale (module `decorators`, "The first fixes") on the GNSS std understated 10×:
+/// Sage–Husa (the default) and VB within 10 % of the true-std run's RMSE and ≥ 99 % inside 3σ
+/// (seed 3: 0.298 / 0.297 m against 0.298 m, 99.0 / 99.3 %; without it 0.321 m / 97.8 % and
+/// 27.5 km / 49.8 %).
 #[test]
-#[ignore = "issue 17 acceptance for x0.1 not met (start-up transient; VB and IAE locked out by the gate): see the doc"]
+fn adaptive_r_starts_at_the_upper_bound_on_a_10x_understated_gnss_std() {
+    let dir = tempfile::tempdir().unwrap();
+    let sim = drive(dir.path(), 3);
+    let (rmse_true, _) = score(&run(&sim, &format!("{GATE} }}"), &dir.path().join("true")));
+    for (k, method) in ["sage_husa", "vb"].into_iter().enumerate() {
+        let s = run(
+            &sim,
+            &format!("{GATE}, std_scale: 0.1 }}\n    adaptive: {{ method: {method} }}"),
+            &dir.path().join(format!("v{k}")),
+        );
+        let (rmse, in3) = score(&s);
+        eprintln!("x0.1 {method}: RMSE {rmse:.3} m (true std {rmse_true:.3} m), {in3:.1} % in 3 sigma");
+        assert!(rmse <= 1.1 * rmse_true, "{method}: {rmse} vs {rmse_true}");
+        assert!(in3 >= 99.0, "{method}: {in3} % inside 3σ");
+        let report = &s.plugin_reports.iter().find(|r| r.measurement == "gnss_position").unwrap().report;
+        let start = report["adaptive"]["start_scale"].as_array().unwrap();
+        // The start-up estimate of the true scale 100 (the upper bound).
+        assert!(start.iter().all(|v| v.as_f64().is_some_and(|v| v > 50.0)), "{method}: start {start:?}");
+    }
+}
+
+/// The issue's acceptance for the GNSS std understated 10×: every method's horizontal RMSE
+/// within 10 % of the run with the true std and ≥ 99 % inside 3σ. Met by four of the five
+/// (seed 3, true std 0.298 m / 99.3 %, whose misses are 4 runs of ≤ 1 s): Sage–Husa 0.298 m /
+/// 99.0 %, VB 0.297 m / 99.3 %, both residual variants 0.296–0.297 m / 99.3 %; **IAE with the
+/// innovation sample 0.296 m but 98.7 %** (misses at 130 s and 240–243 s: its steady state,
+/// 98.4 % with the true std in the file too). Before the start-up scale (module
+/// `decorators`, "The first fixes"): Sage–Husa 0.321 m / 97.8 % (misses 0.9–6.1 s: the first
+/// fix collapsed P at scale 1), VB 27.5 km and IAE 19.2 km (locked out by the gate), the
+/// residual variants 14–17 m. Ignored while IAE misses; `--ignored --nocapture` prints where
+/// the 3σ misses are. The CI part is
+/// [`adaptive_r_starts_at_the_upper_bound_on_a_10x_understated_gnss_std`].
+#[test]
+#[ignore = "issue 17 acceptance for x0.1: IAE (innovation sample) 98.7 % inside 3σ, the other four met: see the doc"]
 fn adaptive_r_recovers_a_10x_understated_gnss_std() {
     let dir = tempfile::tempdir().unwrap();
     let sim = drive(dir.path(), 3);

@@ -292,6 +292,105 @@ impl Covariance {
         Ok(UpdateResult { nis, accepted: true })
     }
 
+    /// Rescales the covariance of what `h` observes, component by component, and leaves the
+    /// rest of the state's distribution given it unchanged. With y = H δx and A = H P Hᵀ, P is
+    /// the conditional covariance of δx given y, C = P − G A Gᵀ, plus the part carried by y,
+    /// G A Gᵀ, with the regression G = P Hᵀ A⁻¹. With F = diag(`factors`) the part carried by
+    /// y becomes G F^½ A F^½ Gᵀ:
+    ///
+    ///   P ← C + G F^½ A F^½ Gᵀ = P + G (F^½ A F^½ − A) Gᵀ,   H P Hᵀ ← F^½ A F^½
+    ///
+    /// (H C Hᵀ = A − A A⁻¹ A = 0). For any fᵢ > 0 the result is positive semi-definite (a sum
+    /// of C ⪰ 0 and a congruence of A ≻ 0) and exactly symmetric; with every fᵢ = f,
+    /// H P Hᵀ ← f A and the cross-covariances with y scale by f. Returns false, with P
+    /// unchanged, when A is not positive definite, a factor is not finite and > 0, every factor
+    /// is 1, or the dimensions disagree. H is over the components of `blocks` in order (as in
+    /// [`update`](Self::update)). No allocation.
+    pub fn rescale_observed(
+        &mut self,
+        layout: &StateLayout,
+        blocks: &[BlockId],
+        h: &DMatrix<f64>,
+        factors: &[f64],
+    ) -> bool {
+        let n = self.dim();
+        let m = h.nrows();
+        if factors.len() != m
+            || factors.iter().any(|f| !(f.is_finite() && *f > 0.0))
+            || factors.iter().all(|f| *f == 1.0)
+            || m == 0
+            || m > MAX_MEASUREMENT_DIM
+        {
+            return false;
+        }
+        self.cols.clear();
+        for b in blocks {
+            self.cols.extend(layout.block(*b).range());
+        }
+        if h.ncols() != self.cols.len() {
+            return false;
+        }
+        // PHᵀ (n × m) and A = H PHᵀ[c, :] (m × m, symmetrised; a copy kept for M).
+        for i in 0..m {
+            for r in 0..n {
+                let mut acc = 0.0;
+                for (j, &c) in self.cols.iter().enumerate() {
+                    acc += self.p[(r, c)] * h[(i, j)];
+                }
+                self.pht[(r, i)] = acc;
+            }
+        }
+        let mut a = [[0.0; MAX_MEASUREMENT_DIM]; MAX_MEASUREMENT_DIM];
+        for i in 0..m {
+            for l in 0..=i {
+                let mut acc = 0.0;
+                for (j, &c) in self.cols.iter().enumerate() {
+                    acc += 0.5 * (h[(i, j)] * self.pht[(c, l)] + h[(l, j)] * self.pht[(c, i)]);
+                }
+                a[i][l] = acc;
+                a[l][i] = acc;
+                self.s[(i, l)] = acc;
+                self.s[(l, i)] = acc;
+            }
+        }
+        if !cholesky_in_place(&mut self.s, m) {
+            return false;
+        }
+        // G = PHᵀ A⁻¹, row by row (A g_rᵀ = (PHᵀ)_rᵀ), in K's buffer.
+        let w = &mut self.w[..m];
+        for r in 0..n {
+            for i in 0..m {
+                w[i] = self.pht[(r, i)];
+            }
+            forward_substitute(&self.s, w);
+            backward_substitute(&self.s, w);
+            for i in 0..m {
+                self.k[(r, i)] = w[i];
+            }
+        }
+        // GM with M = F^½ A F^½ − A, in PHᵀ's buffer.
+        for r in 0..n {
+            for l in 0..m {
+                let mut acc = 0.0;
+                for i in 0..m {
+                    acc += self.k[(r, i)] * a[i][l] * ((factors[i] * factors[l]).sqrt() - 1.0);
+                }
+                self.pht[(r, l)] = acc;
+            }
+        }
+        for c in 0..n {
+            for r in c..n {
+                let mut acc = 0.0;
+                for i in 0..m {
+                    acc += 0.5 * (self.pht[(r, i)] * self.k[(c, i)] + self.k[(r, i)] * self.pht[(c, i)]);
+                }
+                self.p[(r, c)] += acc;
+                self.p[(c, r)] = self.p[(r, c)];
+            }
+        }
+        true
+    }
+
     /// Restores S over its lower triangle after the Cholesky factorisation (the upper
     /// triangle kept the off-diagonal entries, `s_diag` the diagonal).
     fn restore_s(&mut self, m: usize, s_diag: &[f64; MAX_MEASUREMENT_DIM]) {
@@ -455,6 +554,49 @@ mod tests {
         assert!(res.accepted);
         assert!((cov.matrix() - p_ref).amax() < 1e-12);
         assert!((cov.last_correction() - dx_ref).amax() < 1e-12);
+    }
+
+    /// The rescale of what H observes: H P Hᵀ becomes F^½ A F^½, the conditional covariance of
+    /// δx given y = H δx is unchanged, P stays symmetric positive definite (also for factors
+    /// below 1).
+    #[test]
+    fn rescale_observed_scales_the_observed_marginal_only() {
+        let (layout, a, b) = layout2();
+        let p0 = DMatrix::from_row_slice(3, 3, &[2.0, 0.3, 0.1, 0.3, 1.5, -0.2, 0.1, -0.2, 0.8]);
+        // H over [b0, a0, a1] (2 × 3), as in the two-block update.
+        let h = DMatrix::from_row_slice(2, 3, &[1.0, 0.5, 0.0, 1.0, 0.2, -1.0]);
+        let mut h_full = DMatrix::zeros(2, 3);
+        for i in 0..2 {
+            h_full[(i, 2)] = h[(i, 0)];
+            h_full[(i, 0)] = h[(i, 1)];
+            h_full[(i, 1)] = h[(i, 2)];
+        }
+        let conditional = |p: &DMatrix<f64>| {
+            let a = &h_full * p * h_full.transpose();
+            p - p * h_full.transpose() * a.try_inverse().unwrap() * &h_full * p
+        };
+        for factors in [[4.0, 4.0], [9.0, 1.0], [0.25, 2.0]] {
+            let mut cov = Covariance::new(p0.clone()).unwrap();
+            assert!(cov.rescale_observed(&layout, &[b, a], &h, &factors));
+            let p = cov.matrix();
+            let a0 = &h_full * &p0 * h_full.transpose();
+            let a1 = &h_full * p * h_full.transpose();
+            for i in 0..2 {
+                for j in 0..2 {
+                    let want = a0[(i, j)] * (factors[i] * factors[j]).sqrt();
+                    assert!((a1[(i, j)] - want).abs() < 1e-12, "{factors:?}: A {a1} vs {a0}");
+                }
+            }
+            assert!((conditional(p) - conditional(&p0)).abs().max() < 1e-12);
+            assert_eq!(p, &p.transpose());
+            assert!(p.clone().cholesky().is_some());
+        }
+        // Nothing to do, or a bad factor: P unchanged.
+        let mut cov = Covariance::new(p0.clone()).unwrap();
+        assert!(!cov.rescale_observed(&layout, &[b, a], &h, &[1.0, 1.0]));
+        assert!(!cov.rescale_observed(&layout, &[b, a], &h, &[2.0, f64::NAN]));
+        assert!(!cov.rescale_observed(&layout, &[b, a], &h, &[2.0, -1.0]));
+        assert_eq!(cov.matrix(), &p0);
     }
 
     #[test]

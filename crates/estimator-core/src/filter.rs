@@ -536,6 +536,37 @@ impl<S: ErrorState + 'static, P: ProcessModel<S>> Filter<S, P> {
             // A measurement that rewrites R after the gate (robust weights, adaptive R): the
             // gate is tested alone first (P untouched), then the update applies the new R.
             let mut apply_threshold = threshold;
+            if slot.model.reweights() {
+                // An adaptive R whose scale changed: the information its earlier updates put in
+                // P was mis-scaled; rescale what it observes before the gate tests it.
+                if let (Some(f), Some(&block)) =
+                    (slot.model.observed_covariance_scale(), slot.model.blocks().first())
+                {
+                    let range = self.layout.block(block).range();
+                    let before: Vec<f64> = if self.observers.is_empty() {
+                        Vec::new()
+                    } else {
+                        range.clone().map(|i| self.cov.matrix()[(i, i)]).collect()
+                    };
+                    if self.cov.rescale_observed(&self.layout, slot.model.blocks(), &slot.lin.h, &f)
+                        && !self.observers.is_empty()
+                    {
+                        let p = self.cov.matrix();
+                        // What the rescale changed on the diagonal over the first touched block
+                        // (negative where it shrank; ΔP is full: `covariance` has it).
+                        let variance: Vec<f64> =
+                            range.clone().zip(&before).map(|(i, b)| p[(i, i)] - b).collect();
+                        let e = Inflation {
+                            t_s: t,
+                            block,
+                            offset: range.start,
+                            variance: &variance,
+                            covariance: p,
+                        };
+                        notify(&mut self.observers, |o| o.on_inflation(&e));
+                    }
+                }
+            }
             if !over_bound && slot.model.reweights() {
                 let test = self.cov.update(
                     &self.layout,

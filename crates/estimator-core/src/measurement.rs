@@ -167,6 +167,19 @@ pub trait Measurement<S>: Send {
     /// first, then reweight: a datum the gate refused never comes here.
     fn reweight(&mut self, _residual: &DVector<f64>, _s: DMatrixView<'_, f64>, _r: &mut DMatrix<f64>) {}
 
+    /// Called only when [`reweights`](Self::reweights) is true, after
+    /// [`linearize`](Self::linearize) and before the gate: factors fᵢ > 0, one per component,
+    /// by which the filter rescales the covariance of what this measurement observes,
+    /// H P Hᵀ ← F^½ H P Hᵀ F^½ (F = diag(fᵢ)), keeping the rest of the state's distribution
+    /// given it (see [`Covariance::rescale_observed`](crate::ekf::Covariance::rescale_observed):
+    /// P stays positive semi-definite). For a measurement whose R was found to have been
+    /// mis-scaled at the updates that built P (an adaptive R): their information in P was
+    /// mis-scaled by as much. None (the default): nothing. Observers see it as an
+    /// [`on_inflation`](crate::FilterObserver::on_inflation).
+    fn observed_covariance_scale(&mut self) -> Option<Vec<f64>> {
+        None
+    }
+
     /// Called after each tested update, before [`finish`](Self::finish), with the innovation,
     /// S, H and R (e.g. for an adaptive R or a robust weight).
     fn innovation(&mut self, _detail: &Innovation<'_>) {}

@@ -140,7 +140,10 @@ pub struct Inflation<'a> {
     /// Offset of the block in the error state.
     pub offset: usize,
     /// Variance added to each component of the block (non-finite or non-positive entries were
-    /// skipped).
+    /// skipped). For the rescale of what a measurement observes
+    /// ([`crate::Measurement::observed_covariance_scale`]): the change of the diagonal over the
+    /// measurement's first block, negative where it shrank (the full change is in
+    /// `covariance`).
     pub variance: &'a [f64],
     /// P after the inflation.
     pub covariance: &'a DMatrix<f64>,

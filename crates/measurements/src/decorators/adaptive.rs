@@ -34,11 +34,15 @@ use std::collections::VecDeque;
 pub enum AdaptiveMethod {
     /// Innovation-based adaptive estimation, Mohamed & Schwarz (1999) eq. 30–31 with the
     /// windowed innovation covariance Ĉ_ν = (1/N) Σⱼ νⱼνⱼᵀ and R̂ = Ĉ_ν − H P⁻ Hᵀ: here
-    /// sᵢ = clamp((1/N) Σⱼ qᵢ,ⱼ) over the last N = `window` accepted epochs.
+    /// sᵢ = clamp(Σⱼ wᵢ,ⱼ qᵢ,ⱼ / Σⱼ wᵢ,ⱼ) over the last N = `window` accepted epochs, w the
+    /// information weight of each innovation sample (`information_weight`; 1 for the residual
+    /// sample).
     Iae,
     /// Sage–Husa (1969) with the fading factor b: R̂ₖ = (1 − dₖ) R̂ₖ₋₁ + dₖ (νₖνₖᵀ − H P⁻ Hᵀ),
     /// dₖ = (1 − b)/(1 − bᵏ⁺¹); here sᵢ,ₖ = clamp((1 − dₖ) sᵢ,ₖ₋₁ + dₖ qᵢ,ₖ) — the clamp is what
-    /// keeps R positive definite (the unbounded recursion goes indefinite), b = `forgetting`.
+    /// keeps R positive definite (the unbounded recursion goes indefinite), b = `forgetting` —
+    /// with dₖ = wₖ / Wₖ, Wₖ = b Wₖ₋₁ + wₖ, w the information weight of the innovation sample
+    /// (`information_weight`; 1 for the residual sample, where this is the classical dₖ).
     SageHusa,
     /// Variational Bayes, Särkkä & Nummenmaa (2009) (VB-AKF), one inverse-gamma IG(αᵢ, βᵢ)
     /// per scale: prediction αᵢ ← ρ αᵢ, βᵢ ← ρ βᵢ (ρ = `forgetting`, eq. 20), then the fixed
@@ -59,6 +63,20 @@ pub enum SampleKind {
     Innovation,
     /// qᵢ = ((r⁺ᵢ)² + (H P⁺ Hᵀ)ᵢᵢ)/r₀ᵢ with r⁺ = R S⁻¹ ν.
     Residual,
+}
+
+/// Where the scale starts (see the `decorators` module documentation, "The first fixes").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StartKind {
+    /// At the upper bound, falling to the upper 90 % bound of the evidence until
+    /// `BOOTSTRAP_WEIGHT` of it, then the estimator (the default).
+    #[default]
+    UpperBound,
+    /// At the nominal scale 1, the estimator from the first fix (before stop 24; with
+    /// `imu_model.adaptive_q` on the bias blocks the start-up at the upper bound makes the Q
+    /// scales fall: see the CHANGELOG).
+    Nominal,
 }
 
 /// Sage–Husa: the weight of the nominal scale 1 in samples (the recursion starts at k = 10,
@@ -97,6 +115,9 @@ pub struct AdaptiveSpec {
     /// [`SampleKind::Innovation`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sample: Option<SampleKind>,
+    /// Where the scale starts (default [`StartKind::UpperBound`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start: Option<StartKind>,
 }
 
 impl AdaptiveSpec {
@@ -148,11 +169,15 @@ impl AdaptiveSpec {
 pub struct ScaleEstimator {
     spec: AdaptiveSpec,
     scale: Vec<f64>,
-    /// IAE: the last samples of each component, and their sums.
-    window: Vec<VecDeque<f64>>,
+    /// IAE: the last (sample, information weight) pairs of each component, and the sums of
+    /// wq and w.
+    window: Vec<VecDeque<(f64, f64)>>,
     sums: Vec<f64>,
-    /// Sage–Husa: the number of samples so far per component.
+    weight_sums: Vec<f64>,
+    /// IAE: samples since the last exact recomputation of the sums.
     count: Vec<u64>,
+    /// Sage–Husa: the faded sum of the information weights, W (the prior's included).
+    faded_weight: Vec<f64>,
     /// VB: the inverse-gamma parameters.
     alpha: Vec<f64>,
     beta: Vec<f64>,
@@ -166,7 +191,9 @@ impl ScaleEstimator {
             scale: vec![1.0; m],
             window: vec![VecDeque::new(); m],
             sums: vec![0.0; m],
+            weight_sums: vec![0.0; m],
             count: vec![0; m],
+            faded_weight: vec![prior_weight(spec.forgetting.unwrap_or(DEFAULT_FORGETTING)); m],
             // A weak prior at the nominal R (one pseudo-observation).
             alpha: vec![1.0; m],
             beta: vec![1.0; m],
@@ -176,6 +203,18 @@ impl ScaleEstimator {
     /// The scales applied to R₀'s diagonal now.
     pub fn scale(&self) -> &[f64] {
         &self.scale
+    }
+
+    /// Sets every scale (clamped into the bounds), as if the estimator had converged there:
+    /// VB's β = s α (its mean), IAE's window restarts, Sage–Husa's weight is kept.
+    pub fn set_scale(&mut self, scale: &[f64]) {
+        for (i, s) in scale.iter().enumerate().take(self.scale.len()) {
+            self.scale[i] = self.clamp(*s);
+            self.beta[i] = self.scale[i] * self.alpha[i];
+            self.window[i].clear();
+            self.sums[i] = 0.0;
+            self.weight_sums[i] = 0.0;
+        }
     }
 
     fn clamp(&self, s: f64) -> f64 {
@@ -196,6 +235,7 @@ impl ScaleEstimator {
             self.beta[i] = self.scale[i] * self.alpha[i];
             self.window[i].clear();
             self.sums[i] = 0.0;
+            self.weight_sums[i] = 0.0;
         }
     }
 
@@ -218,26 +258,38 @@ impl ScaleEstimator {
             Some((e, p_post)) => (e[i] * e[i] + p_post[(i, i)].max(0.0)) / r0[(i, i)],
             None => (nu[i] * nu[i] - p_y[(i, i)]) / r0[(i, i)],
         };
+        // The information weight of the sample (see `information_weight`); the residual sample
+        // is a fixed-point step, which does not move where it carries no information.
+        let weight = |i: usize, s: f64| match &post {
+            Some(_) => 1.0,
+            None => information_weight(p_y[(i, i)], s * r0[(i, i)]),
+        };
         match self.spec.method {
             AdaptiveMethod::Iae => {
                 let n = self.spec.window.unwrap_or(DEFAULT_WINDOW);
                 for i in (0..m).filter(|&i| use_component[i]) {
                     let q = sample(i);
+                    let wq = weight(i, self.scale[i]);
                     let w = &mut self.window[i];
-                    w.push_back(q);
-                    self.sums[i] += q;
+                    w.push_back((q, wq));
+                    self.sums[i] += wq * q;
+                    self.weight_sums[i] += wq;
                     if w.len() > n {
-                        self.sums[i] -= w.pop_front().unwrap_or(0.0);
+                        let (q0, w0) = w.pop_front().unwrap_or((0.0, 0.0));
+                        self.sums[i] -= w0 * q0;
+                        self.weight_sums[i] -= w0;
                     }
                     // The estimate is used once a quarter of the window (at least 3) is in.
                     if w.len() >= (n / 4).max(3) {
                         // Recomputed from the samples now and then against rounding drift.
                         if self.count[i].is_multiple_of(1024) {
-                            self.sums[i] = w.iter().sum();
+                            self.sums[i] = w.iter().map(|(q, w)| w * q).sum();
+                            self.weight_sums[i] = w.iter().map(|(_, w)| w).sum();
                         }
                         self.count[i] += 1;
-                        let mean = self.sums[i] / w.len() as f64;
-                        self.scale[i] = self.clamp(mean);
+                        if self.weight_sums[i] > 0.0 {
+                            self.scale[i] = self.clamp(self.sums[i] / self.weight_sums[i]);
+                        }
                     }
                 }
             }
@@ -245,13 +297,16 @@ impl ScaleEstimator {
                 let b = self.spec.forgetting.unwrap_or(DEFAULT_FORGETTING);
                 for i in (0..m).filter(|&i| use_component[i]) {
                     let q = sample(i);
-                    // The nominal scale 1 counts as PRIOR_SAMPLES samples (d₀ = 1 would let the
-                    // first, noisiest sample replace it).
-                    let k = self.count[i] + PRIOR_SAMPLES;
-                    // dₖ = (1 − b)/(1 − bᵏ⁺¹); bᵏ⁺¹ underflows to 0 for large k.
-                    let d = (1.0 - b) / (1.0 - b.powi(i32::try_from(k + 1).unwrap_or(i32::MAX)));
-                    self.scale[i] = self.clamp((1.0 - d) * self.scale[i] + d * q);
-                    self.count[i] = k.saturating_add(1);
+                    let wq = weight(i, self.scale[i]);
+                    // W ← b W + w, d = w / W: the faded weighted mean of the samples, the
+                    // nominal scale 1 worth PRIOR_SAMPLES samples of weight 1 (with w ≡ 1,
+                    // dₖ = (1 − b)/(1 − bᵏ⁺¹) with k counted from PRIOR_SAMPLES).
+                    let big_w = b * self.faded_weight[i] + wq;
+                    self.faded_weight[i] = big_w;
+                    if big_w > 0.0 {
+                        let d = wq / big_w;
+                        self.scale[i] = self.clamp((1.0 - d) * self.scale[i] + d * q);
+                    }
                 }
             }
             AdaptiveMethod::Vb => self.vb_update(nu, p_y, r0, use_component),
@@ -292,6 +347,34 @@ impl ScaleEstimator {
         self.alpha = alpha;
         self.beta = beta;
         self.scale = s;
+    }
+}
+
+/// The Sage–Husa prior's weight W₀ = Σⱼ₌₀^{P−1} bʲ = (1 − bᴾ)/(1 − b), P = [`PRIOR_SAMPLES`]:
+/// the nominal scale counts as P samples of weight 1, the last of them one epoch old.
+fn prior_weight(b: f64) -> f64 {
+    (1.0 - b.powi(PRIOR_SAMPLES as i32)) / (1.0 - b)
+}
+
+/// The information weight of the innovation sample q = (ν² − p_y)/r₀ of a component with the
+/// predicted variance `p_y` = (H P⁻ Hᵀ)ᵢᵢ and the variance `r` = sᵢ r₀ᵢ applied now:
+/// w = (r / (p_y + r))² ∈ (0, 1].
+///
+/// For ν ~ N(0, p_y + t r₀) the sample is unbiased for the true scale t, with the variance
+/// Var q = 2 (p_y + t r₀)² / r₀², so its precision relative to a sample with a perfect prediction
+/// (p_y = 0) is (t r₀ / (p_y + t r₀))², evaluated at the current estimate s ≈ t. The precision-
+/// weighted mean Σ wⱼ qⱼ / Σ wⱼ is the Fisher-scoring step of the maximum-likelihood scale
+/// (score Σ (ν² − p_y − s r₀) r₀ / (p_y + s r₀)² = 0) and stays unbiased (w does not depend on
+/// ν). It matters where p_y ≫ r: at the first fix, whose P⁻ is the initial one (p_y/r₀ ~ 10⁴:
+/// w ~ 10⁻⁸, where an unweighted sample of standard deviation ~ 10⁴ moved the scale to a bound),
+/// and after an outage.
+fn information_weight(p_y: f64, r: f64) -> f64 {
+    let (p_y, r) = (p_y.max(0.0), r.max(f64::MIN_POSITIVE));
+    let w = r / (p_y + r);
+    if w.is_finite() {
+        w * w
+    } else {
+        0.0
     }
 }
 
@@ -340,7 +423,7 @@ mod tests {
     use super::*;
 
     fn spec(method: AdaptiveMethod) -> AdaptiveSpec {
-        AdaptiveSpec { method, window: None, forgetting: None, bounds: None, sample: None }
+        AdaptiveSpec { method, window: None, forgetting: None, bounds: None, sample: None, start: None }
     }
 
     /// Feeds N(0, true_var) innovations with P_y = 0 and R₀ = 1: every estimator converges to

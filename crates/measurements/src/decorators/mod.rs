@@ -19,12 +19,55 @@
 //! R = W D R₀ D W (W = diag(1/√wᵢ)). Without decorators nothing changes (the entry is the
 //! plug-in itself). The adapted scale over time is written to `adaptive_noise.csv` (see
 //! [`NoiseLog`]) and summarised in the run summary's `plugin_reports`.
+//!
+//! ## The first fixes
+//!
+//! An adaptive R starts with no evidence on its scale, which may be anywhere in the bounds
+//! [lo, hi] (a receiver's std understated 10×: the true scale is 100 = hi). Applied at the
+//! nominal scale 1, the first fixes collapse H P Hᵀ to the understated R; the next ones are
+//! then refused by a gate testing them against that S, the scale grows only through censored
+//! rejections and the lock-out guard, and P stays overconfident meanwhile (Sage–Husa 97.8 %
+//! inside 3σ over the drive, VB and IAE locked out for 126–152 s). A P too large is corrected
+//! by the next updates, a P too small only by more data than the gate lets through; so the
+//! start-up applies the *upper* bound of what the evidence allows, cᵢ, and lets it fall as
+//! evidence comes (`Bootstrap`, then the chosen estimator):
+//!
+//! - the first update is applied at cᵢ = hi;
+//! - each accepted update gives zᵢ² = νᵢ²/Sᵢᵢ with the information weight wᵢ = (Rᵢᵢ/Sᵢᵢ)²
+//!   (the share of S that is R, squared; ≈ 0 at a first fix whose P⁻ is large). While the
+//!   position was fixed by this measurement's own updates at cᵢ, S ∝ cᵢ and E[cᵢ zᵢ²] = tᵢ, the
+//!   true scale, whatever cᵢ (and where S is mostly P⁻, cᵢ zᵢ² ≥ tᵢ·(its share): conservative);
+//!   the estimate is t̂ᵢ = Σ wᵢ cᵢ zᵢ² / Σ wᵢ with νᵢ = Σ wᵢ degrees of freedom;
+//! - the next scale is its upper 90 % bound, cᵢ ← clamp(t̂ᵢ · νᵢ / χ²_νᵢ(10 %)) (Wilson–Hilferty
+//!   for the quantile; no bound, hence hi, below νᵢ ≈ 1);
+//! - once Σ wᵢ ≥ [`BOOTSTRAP_WEIGHT`] on every component, the estimator starts from t̂ᵢ
+//!   ([`ScaleEstimator::set_scale`]).
+//!
+//! When cᵢ rises (new evidence that the scale is larger than the bound thought), the updates
+//! already applied at the smaller scale overstated their information, and P is corrected
+//! before the next gate ([`Measurement::observed_covariance_scale`],
+//! [`estimator_core::Covariance::rescale_observed`]): with y = H δx and A = H P Hᵀ, P is the
+//! conditional covariance of δx given y, P − P Hᵀ A⁻¹ H P, plus the part carried by y; with
+//! F = diag(fᵢ), fᵢ = max(1, cᵢ′/cᵢ), the latter becomes P Hᵀ A⁻¹ F^½ A F^½ A⁻¹ H P:
+//!
+//!   P ← P + G (F^½ A F^½ − A) Gᵀ,   G = P Hᵀ A⁻¹,   H P Hᵀ ← F^½ A F^½,
+//!
+//! positive semi-definite for any F ≻ 0, exact where A was built by these updates and
+//! conservative otherwise. A fall of cᵢ is left to the updates (the Kalman update at the smaller
+//! R shrinks P by itself; shrinking A explicitly would be wrong where A is the prior's, e.g. a
+//! receiver's std overstated 10× beside an initial position known to 0.1 m).
+//!
+//! Measured (simulator seed 3, 290 s, GNSS std in the file ×0.1 and ×10; true std 0.298 m,
+//! 99.3 %): every method 0.296–0.300 m; ×0.1 inside 3σ 99.0–99.3 % except IAE with the
+//! innovation sample (98.7 %, its steady state: 98.4 % with the true std too); ×10 99.3–99.6 %.
+//! The start-up on an already-right nominal R costs a few fixes at a larger R, whose state is
+//! the same running mean of the fixes while P⁻ ≫ R (0.296 m adaptive at ×1).
 
 pub mod adaptive;
 mod entry;
 pub mod robust;
 
-pub use adaptive::{AdaptiveMethod, AdaptiveSpec, SampleKind, ScaleEstimator};
+pub use adaptive::{AdaptiveMethod, AdaptiveSpec, SampleKind, ScaleEstimator, StartKind};
 pub use entry::deserialize_list;
 pub use robust::{RobustMethod, RobustSpec};
 
@@ -107,6 +150,40 @@ pub const LOCK_GROWTH: f64 = 2.0;
 /// epochs), a run of them for an R that is too small.
 pub const CENSOR_STREAK: u32 = 2;
 
+/// A rise of the start-up scale by less than this fraction leaves P alone (rounding, not
+/// evidence).
+pub const RESCALE_TOLERANCE: f64 = 1e-9;
+
+/// The weight of evidence (Σ of the information weights (Rᵢᵢ/Sᵢᵢ)², per component, ≈ the
+/// number of fixes after the first) after which the start-up estimate of the scale is made.
+pub const BOOTSTRAP_WEIGHT: f64 = 8.0;
+
+/// The start-up estimate of the R scale (see the module documentation, "The first fixes").
+#[derive(Debug, Clone, Default)]
+struct Bootstrap {
+    /// Σ wᵢ cᵢ zᵢ² and Σ wᵢ per component, zᵢ² = νᵢ²/Sᵢᵢ, wᵢ = (Rᵢᵢ/Sᵢᵢ)², cᵢ the scale applied.
+    sum_wt: Vec<f64>,
+    sum_w: Vec<f64>,
+    /// The scale applied now, cᵢ (the upper bound at the first fix).
+    current: Vec<f64>,
+}
+
+/// The one-sided confidence of the start-up scale: cᵢ is the upper 90 % bound of the scale
+/// given the evidence so far (z = −1.2816, the standard normal 10 % quantile).
+pub const BOOTSTRAP_Z: f64 = -1.281_551_565_545;
+
+/// ν / χ²_ν(10 %) (Wilson–Hilferty: χ²_ν(p) ≈ ν (1 − 2/(9ν) + z_p √(2/(9ν)))³), the factor from
+/// an estimate of a variance with ν degrees of freedom to its upper 90 % bound; infinite below
+/// ν ≈ 1 (no bound).
+fn upper_bound_factor(nu: f64) -> f64 {
+    let base = 1.0 - 2.0 / (9.0 * nu) + BOOTSTRAP_Z * (2.0 / (9.0 * nu)).sqrt();
+    if nu > 0.0 && base > 0.0 {
+        1.0 / base.powi(3)
+    } else {
+        f64::INFINITY
+    }
+}
+
 /// Counts and running statistics of a decorated measurement.
 #[derive(Debug, Clone, Default)]
 struct Runtime {
@@ -126,6 +203,15 @@ struct Runtime {
     reject_streak: u32,
     lock_inflations: u64,
     censored: u64,
+    /// The start-up estimate of the scale, while it runs (see [`Bootstrap`]).
+    bootstrap: Option<Bootstrap>,
+    /// Factors of a rescale of the observed covariance decided at an update, applied before
+    /// the next gate.
+    pending_rescale: Option<Vec<f64>>,
+    /// Rescales of the observed covariance.
+    rescales: u64,
+    /// The start-up estimate of the scale, once made.
+    bootstrap_scale: Option<Vec<f64>>,
     log: NoiseLog,
 }
 
@@ -159,9 +245,68 @@ impl Decorated {
 
     /// The R scale of each component now (1 without `adaptive:`).
     pub fn scale(&self) -> Vec<f64> {
-        match &self.rt.estimator {
-            Some(e) => e.scale().to_vec(),
-            None => vec![1.0; self.inner.dim()],
+        match (&self.rt.estimator, &self.rt.bootstrap, self.adaptive) {
+            (Some(_), Some(b), Some(_)) => b.current.clone(),
+            (Some(e), _, _) => e.scale().to_vec(),
+            _ => vec![1.0; self.inner.dim()],
+        }
+    }
+
+    /// One accepted update of the start-up phase (see the module documentation, "The first
+    /// fixes"): accumulates the evidence, moves the applied scale to the upper 90 % bound of
+    /// the estimate and schedules the rescale of P by the change; once there is
+    /// [`BOOTSTRAP_WEIGHT`] of evidence on every component, hands the estimate to the
+    /// estimator.
+    fn bootstrap_step(
+        &mut self,
+        residual: &DVector<f64>,
+        s: DMatrixView<'_, f64>,
+        r: &DMatrix<f64>,
+        use_component: &[bool],
+    ) {
+        let Some(a) = self.adaptive else { return };
+        let [lo, hi] = a.bounds();
+        let Some(b) = self.rt.bootstrap.as_mut() else { return };
+        let m = residual.len();
+        for i in (0..m).filter(|&i| use_component[i]) {
+            let s_ii = s[(i, i)];
+            if !(s_ii > 0.0 && s_ii.is_finite()) {
+                continue;
+            }
+            let w = (r[(i, i)] / s_ii).powi(2);
+            b.sum_wt[i] += w * b.current[i] * residual[i] * residual[i] / s_ii;
+            b.sum_w[i] += w;
+        }
+        let estimate = |i: usize| {
+            if b.sum_w[i] > 0.0 {
+                (b.sum_wt[i] / b.sum_w[i]).clamp(lo, hi)
+            } else {
+                b.current[i]
+            }
+        };
+        let done = b.sum_w.iter().all(|w| *w >= BOOTSTRAP_WEIGHT);
+
+        let next: Vec<f64> = (0..m)
+            .map(|i| {
+                if done {
+                    estimate(i)
+                } else {
+                    (estimate(i) * upper_bound_factor(b.sum_w[i])).clamp(lo, hi)
+                }
+            })
+            .collect();
+        // Only a rise is followed (a fall is the updates' to make, see the module documentation).
+        let factors: Vec<f64> = next.iter().zip(&b.current).map(|(n, c)| (n / c).max(1.0)).collect();
+        if factors.iter().any(|f| *f > 1.0 + RESCALE_TOLERANCE) {
+            self.rt.pending_rescale = Some(factors);
+        }
+        b.current.clone_from(&next);
+        if done {
+            if let Some(e) = self.rt.estimator.as_mut() {
+                e.set_scale(&next);
+            }
+            self.rt.bootstrap_scale = Some(next);
+            self.rt.bootstrap = None;
         }
     }
 
@@ -172,6 +317,9 @@ impl Decorated {
     /// gate, biased low — and an understated R cannot grow (a GNSS std understated 10× rejects
     /// about half the fixes in no long run: the lock-out guard alone never fires).
     fn observe_censored(&mut self, detail: &Innovation<'_>) {
+        if self.rt.bootstrap.is_some() {
+            return;
+        }
         let Gate::ChiSquare { probability, .. } = self.inner.gate() else { return };
         let Some(e) = self.rt.estimator.as_mut() else { return };
         let m = detail.residual.len();
@@ -198,6 +346,9 @@ impl Decorated {
         let log = std::mem::take(&mut self.rt.log);
         self.rt = Runtime {
             estimator: self.adaptive.map(|a| ScaleEstimator::new(a, m)),
+            bootstrap: self.adaptive.filter(|a| a.start.unwrap_or_default() == StartKind::UpperBound).map(
+                |a| Bootstrap { sum_wt: vec![0.0; m], sum_w: vec![0.0; m], current: vec![a.bounds()[1]; m] },
+            ),
             weights: vec![1.0; m],
             applied_scale: vec![1.0; m],
             scale_sum: vec![0.0; m],
@@ -248,8 +399,8 @@ impl Measurement<InsState> for Decorated {
     /// The inner linearisation with R = D R₀ D (the current adapted scale).
     fn linearize(&self, x: &InsState, lin: &mut Linearization) -> Result<(), MeasurementError> {
         self.inner.linearize(x, lin)?;
-        if let Some(e) = &self.rt.estimator {
-            let s = e.scale();
+        if self.rt.estimator.is_some() {
+            let s = self.scale();
             let m = lin.r.nrows().min(s.len());
             for i in 0..m {
                 for j in 0..m {
@@ -262,6 +413,14 @@ impl Measurement<InsState> for Decorated {
 
     fn reweights(&self) -> bool {
         true
+    }
+
+    /// The rise of the start-up scale decided at the last update (see the module
+    /// documentation, "The first fixes"): P's observed covariance follows it before the gate.
+    fn observed_covariance_scale(&mut self) -> Option<Vec<f64>> {
+        let f = self.rt.pending_rescale.take()?;
+        self.rt.rescales += 1;
+        Some(f)
     }
 
     fn reweight(&mut self, residual: &DVector<f64>, s: DMatrixView<'_, f64>, r: &mut DMatrix<f64>) {
@@ -286,7 +445,9 @@ impl Measurement<InsState> for Decorated {
         self.rt.downweighted += u64::from(weights.iter().any(|w| *w < 1.0));
         self.rt.rejected_components += use_component.iter().filter(|u| !**u).count() as u64;
         let mut applied = scale_gated;
-        if let Some(e) = self.rt.estimator.as_mut() {
+        if self.rt.bootstrap.is_some() {
+            self.bootstrap_step(residual, s, r, &use_component);
+        } else if let Some(e) = self.rt.estimator.as_mut() {
             e.observe(residual, &p_y, &r0, &use_component);
             if self.adaptive.is_some_and(|a| a.method == AdaptiveMethod::Vb) {
                 // VB sets the scale of this very epoch.
@@ -306,7 +467,7 @@ impl Measurement<InsState> for Decorated {
             if self.rt.reject_streak >= CENSOR_STREAK {
                 self.observe_censored(detail);
             }
-            if self.rt.reject_streak >= LOCK_STREAK {
+            if self.rt.reject_streak >= LOCK_STREAK && self.rt.bootstrap.is_none() {
                 if let Some(e) = self.rt.estimator.as_mut() {
                     e.inflate(LOCK_GROWTH);
                     self.rt.lock_inflations += 1;
@@ -386,6 +547,8 @@ impl Measurement<InsState> for Decorated {
                     "share_at_bound": rt.at_bound as f64 / n,
                     "lock_inflations": rt.lock_inflations,
                     "censored_rejections": rt.censored,
+                    "covariance_rescales": rt.rescales,
+                    "start_scale": rt.bootstrap_scale,
                 }),
             );
         }
@@ -501,6 +664,7 @@ mod tests {
                 forgetting: None,
                 bounds: None,
                 sample: None,
+                start: None,
             }),
         );
         d.reset_runtime();
