@@ -270,7 +270,9 @@ fn sage_husa_r_and_q_stay_psd_and_bounded(laps: usize, span_s: f64) {
     assert!(q["samples"].as_u64().unwrap() as f64 >= span_s, "{q}");
     let m = summary.navfuse.as_ref().unwrap();
     eprintln!("24 h: horizontal RMSE {:.3} m", m.horizontal_rmse_m);
-    assert!(m.horizontal_rmse_m < 1.0, "{} m", m.horizontal_rmse_m);
+    // 0.281 m (2 h) and 0.501 m (24 h) measured; with the adaptive R started at its upper bound
+    // beside the adaptive Q (not the default then) 0.947 m and 0.799 m.
+    assert!(m.horizontal_rmse_m < 0.6, "{} m", m.horizontal_rmse_m);
 }
 
 /// The CI variant: 2 h (6 laps).

@@ -70,12 +70,13 @@ pub enum SampleKind {
 #[serde(rename_all = "snake_case")]
 pub enum StartKind {
     /// At the upper bound, falling to the upper 90 % bound of the evidence until
-    /// `BOOTSTRAP_WEIGHT` of it, then the estimator (the default).
+    /// `BOOTSTRAP_WEIGHT` of it, then the estimator (the default without
+    /// `imu_model.adaptive_q`).
     #[default]
     UpperBound,
-    /// At the nominal scale 1, the estimator from the first fix (before stop 24; with
-    /// `imu_model.adaptive_q` on the bias blocks the start-up at the upper bound makes the Q
-    /// scales fall: see the CHANGELOG).
+    /// At the nominal scale 1, the estimator from the first fix (before stop 24). The default
+    /// when `imu_model.adaptive_q` adapts Q: with Q on the bias blocks the start-up at the
+    /// upper bound makes the Q scales fall (see the CHANGELOG, stop 24).
     Nominal,
 }
 
@@ -115,7 +116,8 @@ pub struct AdaptiveSpec {
     /// [`SampleKind::Innovation`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sample: Option<SampleKind>,
-    /// Where the scale starts (default [`StartKind::UpperBound`]).
+    /// Where the scale starts (default [`StartKind::UpperBound`], or [`StartKind::Nominal`]
+    /// when `imu_model.adaptive_q` adapts Q).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub start: Option<StartKind>,
 }
