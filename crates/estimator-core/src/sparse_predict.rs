@@ -784,6 +784,25 @@ mod tests {
         assert_eq!(p, p0);
     }
 
+    /// Coupled rows 3 and 5 of n = 8 are not one run, yet c₀·r − 1 = c₀ + r/1 = 5 = c_last: a
+    /// run test that took them for rows 3..5 would overwrite row 4 (a diagonal row) with the
+    /// coupled product and leave row 5 diagonal.
+    #[test]
+    fn rows_with_a_gap_are_not_taken_for_a_run() {
+        let mut rnd = lcg(17);
+        let n = 8;
+        let (p0, q) = p_and_q(n, &mut rnd);
+        let mut phi = vec![0.0; n * n];
+        for i in 0..n {
+            phi[i * n + i] = 1.0 + 0.1 * rnd();
+        }
+        phi[6 * n + 3] = 0.5; // (3, 6)
+        phi[n + 5] = -0.25; // (5, 1)
+        let mut plans = [PhiPattern::with_dim(n), PhiPattern::with_dim(n)];
+        check_both(&phi, &q, &p0, n, &mut plans, "rows 3 and 5");
+        assert_eq!(plans[1].coupled, [3, 5]);
+    }
+
     /// The plan couples exactly the rows with a nonzero off the diagonal (the others take the
     /// diagonal shortcut of step 5), in ascending order, with their entries and the coupled
     /// rows below each column.
