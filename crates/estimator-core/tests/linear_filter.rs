@@ -328,3 +328,356 @@ fn a_measurement_may_change_its_gate_between_updates() {
     assert_eq!(reports.len(), 1);
     assert_eq!(reports[0].1["updates"], 2);
 }
+
+// ---------------------------------------------------------------------------------------------
+// The driver's bookkeeping, read back (issue 15: written against the mutants of `filter.rs`).
+
+/// What an observer saw, copied out of the views.
+#[derive(Default)]
+struct Log {
+    /// (t0, t1, P⁻ given) of every propagation interval.
+    intervals: Vec<(f64, f64, bool)>,
+    /// (t, intervals, dt, Φ, P after) of every deferred prediction.
+    deferred: Vec<(f64, u32, f64, DMatrix<f64>, DMatrix<f64>)>,
+    /// (t, covariance pending) of every step end.
+    step_ends: Vec<(f64, bool)>,
+    /// (offset, variance) of every inflation.
+    inflations: Vec<(usize, Vec<f64>)>,
+    /// The components of every reset.
+    resets: Vec<Vec<(usize, f64)>>,
+    /// (accepted, over bound, threshold) of every update.
+    updates: Vec<(bool, bool, f64)>,
+}
+
+impl FilterObserver<Cv> for Log {
+    fn on_propagate(&mut self, p: &observer::Propagation<'_, Cv>) {
+        self.intervals.push((p.t0_s, p.t1_s, p.covariance.is_some()));
+    }
+    fn on_deferred_prediction(&mut self, d: &observer::DeferredPrediction<'_>) {
+        self.deferred.push((
+            d.t_s,
+            d.intervals,
+            d.transition.dt_s,
+            d.transition.phi.clone(),
+            d.covariance.clone(),
+        ));
+    }
+    fn on_step_end(&mut self, e: &observer::StepEnd<'_, Cv>) {
+        self.step_ends.push((e.t_s, e.covariance_pending));
+    }
+    fn on_inflation(&mut self, i: &observer::Inflation<'_>) {
+        self.inflations.push((i.offset, i.variance.to_vec()));
+    }
+    fn on_reset(&mut self, r: &observer::Reset<'_>) {
+        self.resets.push(r.components.to_vec());
+    }
+    fn on_update(&mut self, u: &observer::Update<'_, Cv>) {
+        self.updates.push((u.gate.accepted, u.gate.over_bound, u.gate.threshold));
+    }
+}
+
+/// A filter over "pv" with P0 = `p0`, the options given and a [`Log`] attached.
+fn logged(p0: DMatrix<f64>, options: FilterOptions, velocity: f64) -> Filter<Cv, CvProcess> {
+    let mut layout = StateLayout::new();
+    layout.add("pv", 2).unwrap();
+    let mut f =
+        Filter::new(layout, Cv { x: Vector2::new(0.0, velocity) }, CvProcess { q: 0.01 }, p0, 0.0, options)
+            .unwrap();
+    f.add_observer(Box::<Log>::default());
+    f
+}
+
+fn log(f: &Filter<Cv, CvProcess>) -> &Log {
+    f.observer::<Log>().expect("the Log observer is attached")
+}
+
+/// With `covariance_every` = 3, P stays P0 for two intervals and is then propagated once with
+/// Φ_acc = I + Σ(Φ_k − I) = [[1, 3·dt], [0, 1]] and Q_acc = Σ Q_k (exact for this Φ), as the
+/// deferred-prediction view reports (3 intervals, 3·dt); the step ends say when P lags.
+#[test]
+fn covariance_every_defers_the_prediction_and_reports_it() {
+    let p0 = DMatrix::from_row_slice(2, 2, &[2.0, 0.5, 0.5, 3.0]);
+    let mut f = logged(p0.clone(), FilterOptions { covariance_every: 3, ..Default::default() }, 1.0);
+    for k in 1..=2 {
+        f.step(&TimeSpan::new(0.5 * (k - 1) as f64, 0.5 * k as f64)).unwrap();
+        assert_eq!(f.covariance().matrix(), &p0, "P lags until the third interval");
+    }
+    f.step(&TimeSpan::new(1.0, 1.5)).unwrap();
+    let phi = DMatrix::from_row_slice(2, 2, &[1.0, 1.5, 0.0, 1.0]);
+    let q = DMatrix::from_row_slice(2, 2, &[0.0, 0.0, 0.0, 3.0 * 0.01 * 0.5]);
+    let expect = &phi * (&p0 + &q * 0.5) * phi.transpose() + &q * 0.5;
+    assert!((f.covariance().matrix() - &expect).amax() < 1e-12, "{} vs {expect}", f.covariance().matrix());
+    let l = log(&f);
+    assert_eq!(l.intervals, [(0.0, 0.5, false), (0.5, 1.0, false), (1.0, 1.5, false)]);
+    assert_eq!(l.step_ends, [(0.5, true), (1.0, true), (1.5, false)]);
+    assert_eq!(l.deferred.len(), 1);
+    let (t, n, dt, phi_seen, p_seen) = &l.deferred[0];
+    assert_eq!((*t, *n), (1.5, 3));
+    assert!((dt - 1.5).abs() < 1e-12, "dt {dt}");
+    assert!((phi_seen - &phi).amax() < 1e-12, "Φ_acc {phi_seen}");
+    assert_eq!(p_seen, f.covariance().matrix());
+    // Every interval: P⁻ given with each propagation, no deferred prediction.
+    let mut g = logged(p0.clone(), FilterOptions::default(), 1.0);
+    g.step(&TimeSpan::new(0.0, 0.5)).unwrap();
+    assert_ne!(g.covariance().matrix(), &p0);
+    assert_eq!(log(&g).intervals, [(0.0, 0.5, true)]);
+    assert_eq!(log(&g).step_ends, [(0.5, false)]);
+    assert!(log(&g).deferred.is_empty());
+    assert_eq!(g.observers().len(), 1);
+    assert_eq!(g.take_observers().len(), 1);
+    assert!(g.observers().is_empty() && g.observer::<Log>().is_none());
+}
+
+/// `inflate_diagonal` adds the finite positive variances only, `reset_components` re-anchors
+/// the components in range with a finite non-negative variance (row and column zeroed), and
+/// the observers see both (the reset with the components applied).
+#[test]
+fn inflation_and_reset_edit_p_and_tell_the_observers() {
+    let p0 = DMatrix::from_row_slice(2, 2, &[2.0, 0.5, 0.5, 3.0]);
+    let mut f = logged(p0, FilterOptions::default(), 1.0);
+    let pv = f.layout().require("pv").unwrap();
+    f.inflate_diagonal(pv, &[0.25, -1.0]);
+    f.inflate_diagonal(pv, &[f64::INFINITY, f64::NAN]);
+    assert_eq!(f.covariance().matrix(), &DMatrix::from_row_slice(2, 2, &[2.25, 0.5, 0.5, 3.0]));
+    assert_eq!(log(&f).inflations.len(), 2);
+    assert_eq!(log(&f).inflations[0], (0, vec![0.25, -1.0]));
+    // Index 2 = n is out of range, −1 and NaN are not variances.
+    f.reset_components(&[(0, 4.0), (1, -1.0), (2, 1.0), (1, f64::NAN)]);
+    assert_eq!(f.covariance().matrix(), &DMatrix::from_row_slice(2, 2, &[4.0, 0.0, 0.0, 3.0]));
+    // A zero variance is one.
+    f.reset_components(&[(1, 0.0)]);
+    assert_eq!(f.covariance().matrix(), &DMatrix::from_row_slice(2, 2, &[4.0, 0.0, 0.0, 0.0]));
+    assert_eq!(log(&f).resets, [vec![(0, 4.0)], vec![(1, 0.0)]]);
+}
+
+/// A plug-in with an absolute bound on its residual (and no χ² gate), optionally re-weighting
+/// R after the gate (R·4), counting the `reweight` calls.
+struct Bounded {
+    inner: PosMeas,
+    bound: Option<f64>,
+    reweights: bool,
+    reweighted: usize,
+}
+
+impl Measurement<Cv> for Bounded {
+    fn name(&self) -> &str {
+        "bounded"
+    }
+    fn dim(&self) -> usize {
+        1
+    }
+    fn bind(&mut self, l: &StateLayout) -> Result<(), MeasurementError> {
+        self.inner.bind(l)
+    }
+    fn blocks(&self) -> &[BlockId] {
+        self.inner.blocks()
+    }
+    fn gate(&self) -> Gate {
+        self.inner.gate()
+    }
+    fn max_residual(&self) -> Option<f64> {
+        self.bound
+    }
+    fn next_time(&self) -> Option<f64> {
+        self.inner.next_time()
+    }
+    fn prepare(&mut self, t: f64, tol: f64, x: &Cv) -> bool {
+        self.inner.prepare(t, tol, x)
+    }
+    fn linearize(&self, x: &Cv, lin: &mut Linearization) -> Result<(), MeasurementError> {
+        self.inner.linearize(x, lin)
+    }
+    fn reweights(&self) -> bool {
+        self.reweights
+    }
+    fn reweight(
+        &mut self,
+        _residual: &nalgebra::DVector<f64>,
+        _s: nalgebra::DMatrixView<'_, f64>,
+        r: &mut DMatrix<f64>,
+    ) {
+        self.reweighted += 1;
+        r[(0, 0)] *= 4.0;
+    }
+    fn report(&self) -> Option<serde_json::Value> {
+        Some(serde_json::json!({ "reweighted": self.reweighted }))
+    }
+}
+
+fn bounded(data: Vec<(f64, f64)>, gate: Gate, bound: Option<f64>, reweights: bool) -> Box<Bounded> {
+    let inner = PosMeas { data, next: 0, staged: 0.0, blocks: vec![], gate };
+    Box::new(Bounded { inner, bound, reweights, reweighted: 0 })
+}
+
+/// One scalar update of x = (0 + 1·1, 1) with P = Φ (I + ½Q) Φᵀ + ½Q (t = 1) by z with
+/// variance `r`: the textbook Kalman filter.
+fn textbook_first_update(z: f64, r: f64) -> Vector2<f64> {
+    let phi = Matrix2::new(1.0, 1.0, 0.0, 1.0);
+    let q = Matrix2::new(0.0, 0.0, 0.0, 0.01);
+    let p = phi * (Matrix2::identity() + q * 0.5) * phi.transpose() + q * 0.5;
+    let k = p.column(0) / (p[(0, 0)] + r);
+    Vector2::new(1.0, 1.0) + k * (z - 1.0)
+}
+
+/// A residual of exactly the bound is applied, one beyond it is rejected (counted by bound,
+/// reported with a −∞ threshold) although there is no χ² gate.
+#[test]
+fn a_residual_beyond_the_bound_is_rejected_whatever_the_gate() {
+    let mut f = logged(DMatrix::identity(2, 2), FilterOptions::default(), 1.0);
+    // At t = 1, x = 1 exactly: the residual is 5 exactly; at t = 2 it is ≈ 9.
+    f.add_measurement(bounded(vec![(1.0, 6.0), (2.0, 15.0)], Gate::None, Some(5.0), false)).unwrap();
+    f.step(&TimeSpan::new(0.0, 1.0)).unwrap();
+    assert!((f.state().x - textbook_first_update(6.0, 0.25)).amax() < 1e-12);
+    f.step(&TimeSpan::new(1.0, 2.0)).unwrap();
+    let s = f.stats_of(0).unwrap();
+    assert_eq!((s.accepted, s.rejected, s.rejected_by_bound), (1, 1, 1), "{s:?}");
+    assert!(f.stats_of(1).is_none());
+    let l = log(&f);
+    assert_eq!(l.updates.len(), 2);
+    assert_eq!((l.updates[0].0, l.updates[0].1), (true, false));
+    assert_eq!(l.updates[1], (false, true, f64::NEG_INFINITY));
+}
+
+/// A re-weighting plug-in is gated with its own R, then applied with the R it rewrote (R·4);
+/// a datum the gate refuses is not re-weighted; a plug-in that does not re-weight is never
+/// asked to.
+#[test]
+fn a_reweighting_plugin_is_gated_first_then_applied_with_its_new_r() {
+    let gate = Gate::ChiSquare { probability: 0.99, reacquire_after: 0 };
+    let mut f = logged(DMatrix::identity(2, 2), FilterOptions::default(), 1.0);
+    // z = 2 at t = 1: residual 1, inside the gate; z = 60 at t = 2: far outside.
+    f.add_measurement(bounded(vec![(1.0, 2.0), (2.0, 60.0)], gate, None, true)).unwrap();
+    f.add_measurement(bounded(vec![(1.0, 2.0), (2.0, 60.0)], gate, None, false)).unwrap();
+    let mut g = logged(DMatrix::identity(2, 2), FilterOptions::default(), 1.0);
+    g.add_measurement(bounded(vec![(1.0, 2.0)], gate, None, true)).unwrap();
+    g.step(&TimeSpan::new(0.0, 1.0)).unwrap();
+    assert!((g.state().x - textbook_first_update(2.0, 4.0 * 0.25)).amax() < 1e-12, "{}", g.state().x);
+    for k in 1..=2 {
+        f.step(&TimeSpan::new((k - 1) as f64, k as f64)).unwrap();
+    }
+    let stats = f.stats();
+    assert_eq!((stats[0].accepted, stats[0].rejected), (1, 1));
+    let reports = f.reports();
+    assert_eq!(reports.len(), 2);
+    assert_eq!(
+        (reports[0].1["reweighted"].as_u64(), reports[1].1["reweighted"].as_u64()),
+        (Some(1), Some(0))
+    );
+}
+
+/// The statistics read back: name and dimension, the NIS sums of the accepted and of all
+/// tested updates (against the records), their mean, the filter time and its parts.
+#[test]
+fn statistics_time_and_parts_read_back() {
+    let mut data: Vec<(f64, f64)> = (1..=6).map(|i| (i as f64, 1.02 * i as f64)).collect();
+    data[3].1 += 40.0;
+    let mut f = make(data, Gate::ChiSquare { probability: 0.999, reacquire_after: 0 });
+    for k in 1..=6 {
+        f.step(&TimeSpan::new((k - 1) as f64, k as f64)).unwrap();
+    }
+    assert_eq!(f.time_s(), 6.0);
+    let s = f.stats_of(0).unwrap().clone();
+    assert_eq!(f.stats(), [s.clone()]);
+    assert_eq!((s.name.as_str(), s.dim, s.accepted, s.rejected), ("pos", 1, 5, 1));
+    let nis = |accepted_only: bool| -> f64 {
+        f.records().iter().filter(|r| r.outcome.accepted || !accepted_only).map(|r| r.outcome.nis).sum()
+    };
+    assert!(nis(true) > 0.0 && nis(false) > nis(true) + 100.0);
+    assert!((s.nis_sum_accepted - nis(true)).abs() < 1e-12 * nis(false));
+    assert!((s.nis_sum_all - nis(false)).abs() < 1e-12 * nis(false));
+    assert_eq!(s.mean_nis_accepted(), Some(s.nis_sum_accepted / 5.0));
+    let x = f.state().x;
+    let p = f.covariance().matrix().clone();
+    let (state, process, p_out) = f.into_parts();
+    assert_eq!((state.x, process.q, p_out), (x, 0.01, p));
+}
+
+/// The mean NIS is the sum over the count, and none without an accepted update.
+#[test]
+fn mean_nis_of_the_accepted_updates() {
+    let mut s = MeasurementStats::default();
+    assert_eq!(s.mean_nis_accepted(), None);
+    s.nis_sum_accepted = 3.0;
+    s.accepted = 2;
+    assert_eq!(s.mean_nis_accepted(), Some(1.5));
+    s.accepted = 1;
+    assert_eq!(s.mean_nis_accepted(), Some(3.0));
+}
+
+/// A non-finite nominal state after a propagation is an error naming the block.
+#[test]
+fn a_non_finite_state_is_an_error() {
+    let mut f = logged(DMatrix::identity(2, 2), FilterOptions::default(), f64::NAN);
+    let e = f.step(&TimeSpan::new(0.0, 1.0)).unwrap_err();
+    assert!(matches!(&e, FilterError::NonFiniteState { block, .. } if block == "pv"), "{e}");
+}
+
+/// A plug-in whose gate gains re-acquisition after its first update (`reacquire_after` 0 → 3)
+/// gets a rejection track that re-acquires: the drift of
+/// `gate_reacquires_when_the_rejected_data_agree_and_the_filter_drifted` is followed.
+#[test]
+fn a_gate_that_gains_reacquisition_gets_a_new_track() {
+    struct Later {
+        inner: PosMeas,
+        updates: usize,
+    }
+    impl Measurement<Cv> for Later {
+        fn name(&self) -> &str {
+            "later"
+        }
+        fn dim(&self) -> usize {
+            1
+        }
+        fn bind(&mut self, l: &StateLayout) -> Result<(), MeasurementError> {
+            self.inner.bind(l)
+        }
+        fn blocks(&self) -> &[BlockId] {
+            self.inner.blocks()
+        }
+        fn gate(&self) -> Gate {
+            let reacquire_after = if self.updates == 0 { 0 } else { 3 };
+            Gate::ChiSquare { probability: 0.999, reacquire_after }
+        }
+        fn next_time(&self) -> Option<f64> {
+            self.inner.next_time()
+        }
+        fn prepare(&mut self, t: f64, tol: f64, x: &Cv) -> bool {
+            self.inner.prepare(t, tol, x)
+        }
+        fn linearize(&self, x: &Cv, lin: &mut Linearization) -> Result<(), MeasurementError> {
+            self.inner.linearize(x, lin)
+        }
+        fn finish(&mut self, _o: &UpdateOutcome) {
+            self.updates += 1;
+        }
+    }
+    let data: Vec<(f64, f64)> =
+        (1..=20).map(|i| (i as f64, i as f64 + if i > 4 { 4.0 * (i - 4) as f64 } else { 0.0 })).collect();
+    let end = data[19].1;
+    let mut f = logged(DMatrix::identity(2, 2), FilterOptions::default(), 1.0);
+    let inner = PosMeas { data, next: 0, staged: 0.0, blocks: vec![], gate: Gate::None };
+    f.add_measurement(Box::new(Later { inner, updates: 0 })).unwrap();
+    for k in 1..=20 {
+        f.step(&TimeSpan::new((k - 1) as f64, k as f64)).unwrap();
+    }
+    assert!(f.stats()[0].reacquired >= 1, "{:?}", f.stats()[0]);
+    assert!((f.state().x[0] - end).abs() < 15.0, "{} vs {end}", f.state().x);
+}
+
+/// A datum within the time tolerance of an interval's start or end does not split it (no
+/// interval shorter than the tolerance); one inside it does.
+#[test]
+fn data_within_the_tolerance_of_the_ends_do_not_split_an_interval() {
+    let intervals = |data: Vec<(f64, f64)>| {
+        let mut f = logged(DMatrix::identity(2, 2), FilterOptions::default(), 1.0);
+        f.add_measurement(Box::new(PosMeas { data, next: 0, staged: 0.0, blocks: vec![], gate: Gate::None }))
+            .unwrap();
+        f.step(&TimeSpan::new(0.0, 1.0)).unwrap();
+        f.step(&TimeSpan::new(1.0, 2.0)).unwrap();
+        log(&f).intervals.iter().map(|&(t0, t1, _)| (t0, t1)).collect::<Vec<_>>()
+    };
+    // 1.0005 is the epoch 1 (1 ms tolerance), already updated: no split after it.
+    assert_eq!(intervals(vec![(1.0, 1.0), (1.0005, 1.0)]), [(0.0, 1.0), (1.0, 2.0)]);
+    // 1.5 splits [1, 2]; 1.9995 is the epoch 2.
+    assert_eq!(intervals(vec![(1.5, 1.5), (1.9995, 2.0)]), [(0.0, 1.0), (1.0, 1.5), (1.5, 2.0)]);
+}
