@@ -680,4 +680,8 @@ fn data_within_the_tolerance_of_the_ends_do_not_split_an_interval() {
     assert_eq!(intervals(vec![(1.0, 1.0), (1.0005, 1.0)]), [(0.0, 1.0), (1.0, 2.0)]);
     // 1.5 splits [1, 2]; 1.9995 is the epoch 2.
     assert_eq!(intervals(vec![(1.5, 1.5), (1.9995, 2.0)]), [(0.0, 1.0), (1.0, 1.5), (1.5, 2.0)]);
+    // Exactly one tolerance away is still the same epoch (the plug-ins match |t_d − t| ≤ tol):
+    // no split at t0 + tol or at t_end − tol (the same floating-point sums as the driver's).
+    assert_eq!(intervals(vec![(1.0, 1.0), (1.0 + 1e-3, 1.0)]), [(0.0, 1.0), (1.0, 2.0)]);
+    assert_eq!(intervals(vec![(2.0 - 1e-3, 2.0)]), [(0.0, 1.0), (1.0, 2.0)]);
 }
