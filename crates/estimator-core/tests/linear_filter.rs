@@ -416,6 +416,17 @@ fn covariance_every_defers_the_prediction_and_reports_it() {
     assert!((dt - 1.5).abs() < 1e-12, "dt {dt}");
     assert!((phi_seen - &phi).amax() < 1e-12, "Φ_acc {phi_seen}");
     assert_eq!(p_seen, f.covariance().matrix());
+    // One more interval is pending until `flush_covariance` applies it (one interval).
+    let p3 = f.covariance().matrix().clone();
+    f.step(&TimeSpan::new(1.5, 2.0)).unwrap();
+    assert_eq!(f.covariance().matrix(), &p3);
+    f.flush_covariance();
+    let (phi1, q1) = (DMatrix::from_row_slice(2, 2, &[1.0, 0.5, 0.0, 1.0]), &q / 3.0);
+    let expect = &phi1 * (&p3 + &q1 * 0.5) * phi1.transpose() + &q1 * 0.5;
+    assert!((f.covariance().matrix() - &expect).amax() < 1e-12, "{} vs {expect}", f.covariance().matrix());
+    assert_eq!(log(&f).deferred.iter().map(|d| (d.0, d.1)).collect::<Vec<_>>(), [(1.5, 3), (2.0, 1)]);
+    f.flush_covariance();
+    assert_eq!(log(&f).deferred.len(), 2, "nothing pending: no prediction");
     // Every interval: P⁻ given with each propagation, no deferred prediction.
     let mut g = logged(p0.clone(), FilterOptions::default(), 1.0);
     g.step(&TimeSpan::new(0.0, 0.5)).unwrap();
