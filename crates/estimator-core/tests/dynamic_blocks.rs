@@ -428,11 +428,17 @@ fn forbidden_changes_are_errors_and_change_nothing() {
         .contains("declared twice"));
     assert!(err(f.add_block(NewBlock::independent("z", &[0.0, 1.0], &[1.0], rc)).unwrap_err())
         .contains("needs 2 finite positive"));
+    // A zero or an infinite σ is not an initial uncertainty.
+    for std in [0.0, f64::INFINITY] {
+        assert!(err(f.add_block(NewBlock::independent("z", &[0.0], &[std], rc)).unwrap_err())
+            .contains("needs 1 finite positive"));
+    }
     let bad = BlockProcess::GaussMarkov { std: 1.0, corr_time_s: 0.0 };
     assert!(err(f.add_block(NewBlock::independent("z", &[0.0], &[1.0], bad)).unwrap_err())
         .contains("invalid process"));
     assert_eq!(f.covariance().matrix(), &p);
     assert_eq!(f.layout().dim(), 4);
+    assert_eq!(f.run_time_blocks(), [RunTimeBlock { id: c, process: BlockProcess::RandomConstant }]);
     f.remove_measurement("delayed").unwrap();
     f.remove_block(c).unwrap();
     let e = err(f.remove_block(c).unwrap_err());
