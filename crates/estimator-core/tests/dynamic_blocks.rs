@@ -455,6 +455,18 @@ fn forbidden_changes_are_errors_and_change_nothing() {
         process: rc,
     };
     assert!(err(f.add_block(given).unwrap_err()).contains("P_cx[0,0]"));
+    // A P_cx over the wrong number of states, an asymmetric P_cc.
+    let p_cx = DMatrix::from_row_slice(1, 3, &[0.0, 0.0, 0.0]);
+    let given = NewBlock { covariance: BlockCovariance::Given { p_cc: &p_cc, p_cx: &p_cx }, ..given };
+    assert!(err(f.add_block(given).unwrap_err()).contains("expected 1×1 and 1×2"));
+    let p_cc = DMatrix::from_row_slice(2, 2, &[1.0, 0.5, 0.25, 1.0]);
+    let p_cx = DMatrix::zeros(2, 2);
+    let given = NewBlock {
+        value: BlockValue::Values(&[0.0, 0.0]),
+        covariance: BlockCovariance::Given { p_cc: &p_cc, p_cx: &p_cx },
+        ..given
+    };
+    assert!(err(f.add_block(given).unwrap_err()).contains("not symmetric"));
     assert_eq!(f.layout().dim(), 2);
 }
 
@@ -486,4 +498,68 @@ fn no_allocation_per_step() {
     steps(&mut f, 41..=42);
     assert_eq!(steps(&mut f, 43..=60), 0, "after a removal");
     assert_eq!(f.stats()[0].accepted, 60);
+}
+
+/// A fix of the first component of `pv` that binds to every block of the layout (so its touched
+/// dimension follows the layout), or refuses a layout with a block named `veto` when `vetoes`.
+struct EveryBlock {
+    inner: Scalar,
+    vetoes: bool,
+}
+
+impl Measurement<Vectors> for EveryBlock {
+    fn name(&self) -> &str {
+        self.inner.name
+    }
+    fn dim(&self) -> usize {
+        1
+    }
+    fn bind(&mut self, l: &StateLayout) -> Result<(), MeasurementError> {
+        if self.vetoes && l.find("veto").is_some() {
+            return Err(MeasurementError::Config("no veto block, please".into()));
+        }
+        // `pv` first: the residual reads it.
+        self.inner.bind(l)?;
+        let pv = self.inner.blocks[0];
+        self.inner.blocks.extend(l.ids().iter().copied().filter(|&id| id != pv));
+        Ok(())
+    }
+    fn blocks(&self) -> &[BlockId] {
+        self.inner.blocks()
+    }
+    fn next_time(&self) -> Option<f64> {
+        self.inner.next_time()
+    }
+    fn prepare(&mut self, t: f64, tol: f64, x: &Vectors) -> bool {
+        self.inner.prepare(t, tol, x)
+    }
+    fn linearize(&self, x: &Vectors, lin: &mut Linearization) -> Result<(), MeasurementError> {
+        self.inner.linearize(x, lin)
+    }
+}
+
+/// Every measurement is bound again after a layout change (its touched dimension, and so its
+/// buffers, follow); when one refuses the new layout the change is an error and the others are
+/// bound to the current layout again.
+#[test]
+fn measurements_are_bound_again_and_restored_after_a_refusal() {
+    let (mut f, _) = filter();
+    let every = |name, vetoes| Box::new(EveryBlock { inner: Scalar::new(name, "pv", fixes()), vetoes });
+    f.add_measurement(every("follows", false)).unwrap();
+    f.add_measurement(every("vetoes", true)).unwrap();
+    let blocks = |f: &Filter<Vectors, Cv>| f.measurements().map(|m| m.blocks().len()).collect::<Vec<_>>();
+    for k in 1..=5 {
+        f.step(&tick(k)).unwrap();
+    }
+    let rc = BlockProcess::RandomConstant;
+    let e = f.add_block(NewBlock::independent("veto", &[0.0], &[1.0], rc)).unwrap_err().to_string();
+    assert!(e.contains("vetoes") && e.contains("no veto block"), "{e}");
+    assert_eq!((f.layout().dim(), blocks(&f)), (2, vec![1, 1]), "bound to the layout before the refusal");
+    f.add_block(NewBlock::independent("extra", &[0.0, 0.0], &[1.0, 1.0], rc)).unwrap();
+    assert_eq!((f.layout().dim(), blocks(&f)), (4, vec![2, 2]));
+    // Updates over the grown touched dimension (2 + 2 columns of H).
+    for k in 6..=30 {
+        f.step(&tick(k)).unwrap();
+    }
+    assert!(f.stats().iter().all(|s| s.accepted == 6), "{:?}", f.stats());
 }
