@@ -563,3 +563,27 @@ fn measurements_are_bound_again_and_restored_after_a_refusal() {
     }
     assert!(f.stats().iter().all(|s| s.accepted == 6), "{:?}", f.stats());
 }
+
+/// A given cross-covariance is accepted up to a correlation of one, |P_cx,ij| = √(P_cc,ii P_jj)
+/// (with a 1e-12 rounding allowance), and refused 5 % above; an asymmetry of P_cc within its
+/// rounding allowance (1e-12·√(P_cc,ii P_cc,jj)) is accepted.
+#[test]
+fn a_given_cross_covariance_is_bounded_by_a_correlation_of_one() {
+    let (mut f, _) = filter();
+    let rc = BlockProcess::RandomConstant;
+    let p_jj = P0[0];
+    let p_cc = DMatrix::from_element(1, 1, 2.25);
+    let at_one = (2.25 * p_jj).sqrt();
+    let add = |f: &mut Filter<Vectors, Cv>, name, p_cc: &DMatrix<f64>, p_cx: &DMatrix<f64>| {
+        let value = BlockValue::Values(if p_cc.nrows() == 1 { &[0.0] } else { &[0.0, 0.0] });
+        f.add_block(NewBlock { name, value, covariance: BlockCovariance::Given { p_cc, p_cx }, process: rc })
+    };
+    let over = DMatrix::from_row_slice(1, 2, &[1.05 * at_one, 0.0]);
+    let e = add(&mut f, "over", &p_cc, &over).unwrap_err().to_string();
+    assert!(e.contains("P_cx[0,0]"), "{e}");
+    add(&mut f, "at_one", &p_cc, &DMatrix::from_row_slice(1, 2, &[-at_one, 0.0])).unwrap();
+    // P_cc with diagonal 4 and 9: the allowance is 6e-12, the asymmetry 5e-12.
+    let p_cc = DMatrix::from_row_slice(2, 2, &[4.0, 5e-12, 0.0, 9.0]);
+    add(&mut f, "nearly_symmetric", &p_cc, &DMatrix::zeros(2, 3)).unwrap();
+    assert_eq!(f.layout().dim(), 5);
+}
