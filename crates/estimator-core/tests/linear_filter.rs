@@ -332,13 +332,23 @@ fn a_measurement_may_change_its_gate_between_updates() {
 // ---------------------------------------------------------------------------------------------
 // The driver's bookkeeping, read back (issue 15: written against the mutants of `filter.rs`).
 
+/// A deferred prediction as the observer saw it.
+struct Deferred {
+    t_s: f64,
+    intervals: u32,
+    dt_s: f64,
+    phi: DMatrix<f64>,
+    /// P after it.
+    p: DMatrix<f64>,
+}
+
 /// What an observer saw, copied out of the views.
 #[derive(Default)]
 struct Log {
     /// (t0, t1, P⁻ given) of every propagation interval.
     intervals: Vec<(f64, f64, bool)>,
-    /// (t, intervals, dt, Φ, P after) of every deferred prediction.
-    deferred: Vec<(f64, u32, f64, DMatrix<f64>, DMatrix<f64>)>,
+    /// Every deferred prediction.
+    deferred: Vec<Deferred>,
     /// (t, covariance pending) of every step end.
     step_ends: Vec<(f64, bool)>,
     /// (offset, variance) of every inflation.
@@ -354,13 +364,13 @@ impl FilterObserver<Cv> for Log {
         self.intervals.push((p.t0_s, p.t1_s, p.covariance.is_some()));
     }
     fn on_deferred_prediction(&mut self, d: &observer::DeferredPrediction<'_>) {
-        self.deferred.push((
-            d.t_s,
-            d.intervals,
-            d.transition.dt_s,
-            d.transition.phi.clone(),
-            d.covariance.clone(),
-        ));
+        self.deferred.push(Deferred {
+            t_s: d.t_s,
+            intervals: d.intervals,
+            dt_s: d.transition.dt_s,
+            phi: d.transition.phi.clone(),
+            p: d.covariance.clone(),
+        });
     }
     fn on_step_end(&mut self, e: &observer::StepEnd<'_, Cv>) {
         self.step_ends.push((e.t_s, e.covariance_pending));
@@ -411,7 +421,7 @@ fn covariance_every_defers_the_prediction_and_reports_it() {
     assert_eq!(l.intervals, [(0.0, 0.5, false), (0.5, 1.0, false), (1.0, 1.5, false)]);
     assert_eq!(l.step_ends, [(0.5, true), (1.0, true), (1.5, false)]);
     assert_eq!(l.deferred.len(), 1);
-    let (t, n, dt, phi_seen, p_seen) = &l.deferred[0];
+    let Deferred { t_s: t, intervals: n, dt_s: dt, phi: phi_seen, p: p_seen } = &l.deferred[0];
     assert_eq!((*t, *n), (1.5, 3));
     assert!((dt - 1.5).abs() < 1e-12, "dt {dt}");
     assert!((phi_seen - &phi).amax() < 1e-12, "Φ_acc {phi_seen}");
@@ -424,7 +434,10 @@ fn covariance_every_defers_the_prediction_and_reports_it() {
     let (phi1, q1) = (DMatrix::from_row_slice(2, 2, &[1.0, 0.5, 0.0, 1.0]), &q / 3.0);
     let expect = &phi1 * (&p3 + &q1 * 0.5) * phi1.transpose() + &q1 * 0.5;
     assert!((f.covariance().matrix() - &expect).amax() < 1e-12, "{} vs {expect}", f.covariance().matrix());
-    assert_eq!(log(&f).deferred.iter().map(|d| (d.0, d.1)).collect::<Vec<_>>(), [(1.5, 3), (2.0, 1)]);
+    assert_eq!(
+        log(&f).deferred.iter().map(|d| (d.t_s, d.intervals)).collect::<Vec<_>>(),
+        [(1.5, 3), (2.0, 1)]
+    );
     f.flush_covariance();
     assert_eq!(log(&f).deferred.len(), 2, "nothing pending: no prediction");
     // Every interval: P⁻ given with each propagation, no deferred prediction.
@@ -588,7 +601,7 @@ fn statistics_time_and_parts_read_back() {
     }
     assert_eq!(f.time_s(), 6.0);
     let s = f.stats_of(0).unwrap().clone();
-    assert_eq!(f.stats(), [s.clone()]);
+    assert_eq!(f.stats(), std::slice::from_ref(&s));
     assert_eq!((s.name.as_str(), s.dim, s.accepted, s.rejected), ("pos", 1, 5, 1));
     let nis = |accepted_only: bool| -> f64 {
         f.records().iter().filter(|r| r.outcome.accepted || !accepted_only).map(|r| r.outcome.nis).sum()
