@@ -218,3 +218,60 @@ fn unaided_error_covariance_matches_a_monte_carlo() {
     eprintln!("{report}");
     assert!(worst <= band, "a sample variance is outside 1 ± {band:.3} of P:\n{report}");
 }
+
+/// The adapted Q scales multiply each noise density (ARW, VRW, and the bias and scale-factor
+/// drivers' σ) by their square root (Q is quadratic in them), each scale its own block; the
+/// correlation times stay; without scales the noise is the configured one.
+#[test]
+fn q_scales_multiply_each_density_by_their_square_root() {
+    use ins_models::adaptive_q::{QBlock, QScale};
+    let (layout, _, _) = stationary(true, 0.01);
+    let n = noise();
+    let plain = InsProcess::new(n, PositionMethod::Quaternion, &layout).unwrap();
+    assert_eq!(plain.scaled_noise(), n);
+    let scale = QScale::default();
+    let p = InsProcess::new(n, PositionMethod::Quaternion, &layout).unwrap().with_q_scale(scale.clone());
+    assert_eq!(p.scaled_noise(), n, "unit scales");
+    // Scales 4, 9, 16, 25, 36, 49: square roots 2 … 7, one per block.
+    let root = |b: QBlock| 2.0 + QBlock::ALL.iter().position(|&a| a == b).unwrap() as f64;
+    for b in QBlock::ALL {
+        scale.set(b, root(b) * root(b));
+    }
+    let s = p.scaled_noise();
+    assert_eq!(s.arw_rad_per_sqrt_s, n.arw_rad_per_sqrt_s * root(QBlock::Attitude));
+    assert_eq!(s.vrw_mps_per_sqrt_s, n.vrw_mps_per_sqrt_s * root(QBlock::Velocity));
+    assert_eq!(s.gyro_bias_std_radps, n.gyro_bias_std_radps * root(QBlock::GyroBias));
+    assert_eq!(s.accel_bias_std_mps2, n.accel_bias_std_mps2 * root(QBlock::AccelBias));
+    assert_eq!(s.gyro_scale_std, n.gyro_scale_std * root(QBlock::GyroScale));
+    assert_eq!(s.accel_scale_std, n.accel_scale_std * root(QBlock::AccelScale));
+    let times = |m: &ImuNoise| {
+        [
+            m.gyro_bias_corr_time_s,
+            m.accel_bias_corr_time_s,
+            m.gyro_scale_corr_time_s,
+            m.accel_scale_corr_time_s,
+        ]
+    };
+    assert_eq!(times(&s), times(&n));
+}
+
+/// `f_matrix` is the continuous-time F of the propagation's Φ = I + F·dt (same state, same
+/// compensated rates): (Φ − I)/dt, with its structural zeros (F_rr's third row) and the
+/// Gauss–Markov diagonals −1/τ.
+#[test]
+fn f_matrix_is_phi_minus_identity_over_dt() {
+    let dt = 0.01;
+    let (layout, mut x, raw) = stationary(true, dt);
+    let n = layout.dim();
+    let mut p = InsProcess::new(noise(), PositionMethod::Quaternion, &layout).unwrap();
+    let x0 = x.clone();
+    let mut tr = Transition::new(n);
+    p.propagate(&mut x, &raw, &mut tr).unwrap();
+    let f = p.f_matrix(&x0, &(raw.dtheta_rad / dt), &(raw.dvel_mps / dt), n);
+    let from_phi = (&tr.phi - DMatrix::<f64>::identity(n, n)) / dt;
+    let scale = f.amax();
+    assert!((&f - &from_phi).amax() <= 1e-9 * scale, "F differs by {:e}", (&f - &from_phi).amax());
+    assert_eq!(f[(2, 2)], 0.0, "F_rr's third row is a structural zero");
+    let bg = 9;
+    assert!((f[(bg, bg)] + 1.0 / noise().gyro_bias_corr_time_s).abs() < 1e-12, "{}", f[(bg, bg)]);
+}
