@@ -2,7 +2,7 @@
 //! Cholesky solve and the Joseph form, symmetrisation and health checks. No heap allocation
 //! after construction.
 
-use crate::linalg::{backward_substitute, cholesky_in_place, forward_substitute};
+use crate::linalg::{cholesky_in_place, forward_substitute, solve_rows};
 use crate::sparse_predict::PhiPattern;
 use crate::{chi2, BlockId, Discretisation, FilterError, Gate, Linearization, StateLayout, Transition};
 use nalgebra::{DMatrix, DMatrixView, DVector};
@@ -244,16 +244,7 @@ impl Covariance {
             return Ok(UpdateResult { nis, accepted: false });
         }
         // K = PHᵀ S⁻¹: for each row r, solve S k_rᵀ = (PHᵀ)_rᵀ.
-        for r in 0..n {
-            for i in 0..m {
-                w[i] = self.pht[(r, i)];
-            }
-            forward_substitute(&self.s, w);
-            backward_substitute(&self.s, w);
-            for i in 0..m {
-                self.k[(r, i)] = w[i];
-            }
-        }
+        solve_rows(&self.s, &self.pht, &mut self.k, w, n);
         // δx = K y.
         for r in 0..n {
             let mut acc = 0.0;
@@ -357,17 +348,7 @@ impl Covariance {
             return false;
         }
         // G = PHᵀ A⁻¹, row by row (A g_rᵀ = (PHᵀ)_rᵀ), in K's buffer.
-        let w = &mut self.w[..m];
-        for r in 0..n {
-            for i in 0..m {
-                w[i] = self.pht[(r, i)];
-            }
-            forward_substitute(&self.s, w);
-            backward_substitute(&self.s, w);
-            for i in 0..m {
-                self.k[(r, i)] = w[i];
-            }
-        }
+        solve_rows(&self.s, &self.pht, &mut self.k, &mut self.w[..m], n);
         // GM with M = F^½ A F^½ − A, in PHᵀ's buffer.
         for r in 0..n {
             for l in 0..m {

@@ -52,6 +52,23 @@ pub fn backward_substitute(l: &DMatrix<f64>, b: &mut [f64]) {
     }
 }
 
+/// X = B A⁻¹ row by row, A = L Lᵀ with L from [`cholesky_in_place`]: for each of the first
+/// `n` rows r solves A x_rᵀ = b_rᵀ into row r of `x`; `w`, of the order m of A, is the work
+/// row. The gain solve K = PHᵀ S⁻¹ of the update and the observed-subspace rescale share it.
+pub fn solve_rows(l: &DMatrix<f64>, b: &DMatrix<f64>, x: &mut DMatrix<f64>, w: &mut [f64], n: usize) {
+    let m = w.len();
+    for r in 0..n {
+        for i in 0..m {
+            w[i] = b[(r, i)];
+        }
+        forward_substitute(l, w);
+        backward_substitute(l, w);
+        for i in 0..m {
+            x[(r, i)] = w[i];
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
