@@ -16,10 +16,10 @@
 
 use navfuse::scenarios::outages::OutageSchedule;
 use navfuse::scenarios::{self, RunOptions, RunSummary};
-use navfuse::simulator::gnss_model::{GnssConfig, OdometerConfig};
-use navfuse::simulator::imu_model::{ImuConfig, ImuGrade};
-use navfuse::simulator::trajectory::{Segment, TrajectoryConfig};
-use navfuse::simulator::{simulate, InitialStdConfig, SimulationConfig};
+use navfuse::simulator::imu_model::ImuGrade;
+use navfuse::simulator::test_drives::TestDrive;
+use navfuse::simulator::trajectory::Segment;
+use navfuse::simulator::{simulate, SimulationConfig};
 
 /// Where the IMU sits relative to the rear-axle point (FRD, m).
 const IMU_FROM_AXLE_M: [f64; 3] = [1.5, 0.0, -0.5];
@@ -41,39 +41,14 @@ fn drive(grade: ImuGrade, seed: u64) -> SimulationConfig {
             Stop { duration_s: 20.0, brake_s: Some(5.0) },
         ]);
     }
-    SimulationConfig {
-        name: Some(format!("nhc-lever-arm-{grade:?}-{seed}")),
-        seed,
-        gps_week: 2300,
-        start_sow_s: 200_000.0,
-        trajectory: TrajectoryConfig {
-            start_lat_lon_deg_h_m: [30.5, 114.3, 20.0],
-            initial_heading_deg: 10.0,
-            initial_speed_mps: 0.0,
-            ramp_s: 1.0,
-            segments,
-            imu_from_rear_axle_m: IMU_FROM_AXLE_M,
-        },
-        imu: ImuConfig { rate_hz: 100.0, grade: Some(grade), params: None },
-        gnss: Some(GnssConfig {
-            rate_hz: 1.0,
-            pos_std_ned_m: [0.3, 0.3, 0.6],
-            lever_arm_m: [0.0; 3],
-            outages_start_duration_s: Vec::new(),
-            outliers: None,
-            latency_s: 0.0,
-        }),
-        odometer: Some(OdometerConfig {
-            rate_hz: 10.0,
-            speed_std_mps: 0.05,
-            latency_s: 0.0,
-            time_jitter_std_s: 0.0,
-        }),
-        vibration: None,
-        baro: None,
-        truth_rate_hz: 10.0,
-        initial_std: InitialStdConfig::default(),
-    }
+    let mut cfg = TestDrive::new(format!("nhc-lever-arm-{grade:?}-{seed}"), seed, segments)
+        .imu(grade, 100.0)
+        .heading_deg(10.0)
+        .lever_arm_m([0.0; 3])
+        .odometer(10.0, 0.05)
+        .build();
+    cfg.trajectory.imu_from_rear_axle_m = IMU_FROM_AXLE_M;
+    cfg
 }
 
 /// (mean per-outage max horizontal drift (m), lowest horizontal share inside 3σ (%)).
