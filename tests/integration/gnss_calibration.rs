@@ -83,6 +83,7 @@ pub(crate) fn drive(
             outages_start_duration_s: Vec::new(),
             outliers: None,
             latency_s,
+            correlated_error: None,
         }),
         odometer: Some(OdometerConfig {
             rate_hz: 10.0,

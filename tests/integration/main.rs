@@ -13,6 +13,7 @@ mod consistency;
 mod constraints;
 mod divergence_exit;
 mod gnss_calibration;
+mod gnss_correlated_error;
 mod gnss_faults;
 mod icm20602_constraints;
 mod import_graph;

@@ -88,7 +88,8 @@ pub enum BlockProcess {
         density_per_sqrt_s: f64,
     },
     /// First-order Gauss–Markov with steady-state std σ and correlation time τ, to first order:
-    /// Φ_kk = 1 − dt/τ, Q_kk = 2σ²/τ · dt.
+    /// Φ_kk = 1 − dt/τ, Q_kk = 2σ²/τ · dt; the nominal value decays by the same factor
+    /// ([`BlockProcess::mean_factor`]), which the process model that owns the block applies.
     GaussMarkov {
         /// Steady-state 1σ (block units).
         std: f64,
@@ -116,6 +117,26 @@ impl BlockProcess {
         }
     }
 
+    /// The factor by which the expected value of each component changes over an interval of
+    /// `dt_s`, E[x(t + dt) | x(t)] = f · x(t): 1 for a random constant and a random walk,
+    /// 1 − dt/τ for a Gauss–Markov process (to first order, as its Φ_kk). The nominal value of
+    /// a Gauss–Markov block must be propagated by it, x̂ ← f x̂, or the error x − x̂ gains the
+    /// unmodelled mean (f − 1) x̂ at every interval (large when τ is short).
+    ///
+    /// ```
+    /// use estimator_core::BlockProcess;
+    /// assert_eq!(BlockProcess::RandomConstant.mean_factor(0.1), 1.0);
+    /// let gm = BlockProcess::GaussMarkov { std: 1.0, corr_time_s: 10.0 };
+    /// assert!((gm.mean_factor(0.1) - 0.99).abs() < 1e-15);
+    /// ```
+    #[inline]
+    pub fn mean_factor(&self, dt_s: f64) -> f64 {
+        match *self {
+            BlockProcess::RandomConstant | BlockProcess::RandomWalk { .. } => 1.0,
+            BlockProcess::GaussMarkov { corr_time_s, .. } => 1.0 - dt_s / corr_time_s,
+        }
+    }
+
     /// Writes Φ_kk and Q_kk of the components `range` for an interval of `dt_s` (the entries
     /// the process leaves alone — Φ_kk = 1, Q_kk = 0 of a random constant — are not written:
     /// the buffers hold them from [`Transition::new`]).
@@ -134,7 +155,7 @@ impl BlockProcess {
                     q[(k, k)] = density_per_sqrt_s * density_per_sqrt_s * dt_s
                 }
                 BlockProcess::GaussMarkov { std, corr_time_s } => {
-                    phi[(k, k)] = 1.0 - dt_s / corr_time_s;
+                    phi[(k, k)] = self.mean_factor(dt_s);
                     q[(k, k)] = 2.0 * std * std / corr_time_s * dt_s;
                 }
             }

@@ -436,6 +436,9 @@ fn forbidden_changes_are_errors_and_change_nothing() {
     let bad = BlockProcess::GaussMarkov { std: 1.0, corr_time_s: 0.0 };
     assert!(err(f.add_block(NewBlock::independent("z", &[0.0], &[1.0], bad)).unwrap_err())
         .contains("invalid process"));
+    let gm = BlockProcess::GaussMarkov { std: 1.0, corr_time_s: 10.0 };
+    assert!(err(f.add_block(NewBlock::independent("z", &[0.0], &[1.0], gm)).unwrap_err())
+        .contains("Gauss–Markov run-time block is not supported"));
     assert_eq!(f.covariance().matrix(), &p);
     assert_eq!(f.layout().dim(), 4);
     assert_eq!(f.run_time_blocks(), [RunTimeBlock { id: c, process: BlockProcess::RandomConstant }]);

@@ -98,6 +98,9 @@ pub struct InsProcess {
     pub method: PositionMethod,
     offsets: Offsets,
     extra: Vec<(usize, usize, ExtraProcess)>,
+    /// The Gauss–Markov extra blocks, whose nominal values decay between epochs
+    /// ([`ExtraProcess::mean_factor`]).
+    decaying: Vec<(BlockId, ExtraProcess)>,
     /// Adapted scales of Q's noise blocks (`imu_model.adaptive_q`), None: Q as `noise` gives it.
     q_scale: Option<QScale>,
 }
@@ -126,6 +129,9 @@ impl InsProcess {
         for (spec, id) in extra.specs.iter().zip(&extra.ids) {
             spec.process.validate().map_err(|e| format!("state block '{}': {e}", spec.name))?;
             p.extra.push((layout.offset(*id), layout.block(*id).dim, spec.process));
+            if matches!(spec.process, ExtraProcess::GaussMarkov { .. }) {
+                p.decaying.push((*id, spec.process));
+            }
         }
         Ok(p)
     }
@@ -148,6 +154,7 @@ impl InsProcess {
                 sa: b.accel_scale.map(off),
             },
             extra: Vec::new(),
+            decaying: Vec::new(),
             q_scale: None,
         })
     }
@@ -524,6 +531,12 @@ impl ProcessModel<InsState> for InsProcess {
         x.imu_prev = cur;
         x.imu_raw = *raw;
         x.t_s = raw.t_s;
+        for &(id, process) in &self.decaying {
+            let f = process.mean_factor(dt);
+            if let Some(i) = x.extra.ids.iter().position(|b| *b == id) {
+                x.extra.values[i].iter_mut().for_each(|v| *v *= f);
+            }
+        }
         Ok(())
     }
 }

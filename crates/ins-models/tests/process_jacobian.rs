@@ -94,12 +94,12 @@ fn noise() -> ImuNoise {
 
 /// The check used for the INS: steps per block, round-off resolutions (a latitude/longitude
 /// in f64 resolves ≈ 2e-9 m), and the Gauss–Markov diagonals (held constant by the nominal
-/// propagation) compared with −1/τ.
+/// propagation of the INS biases and scale factors, as in KF-GINS) compared with −1/τ.
 ///
 /// The relative tolerance is 1e-4 plus the largest scale-factor error: F's IMU-error columns
 /// use the compensated rates, −C_b^n and −C_b^n diag(f^b), where the exact derivative of the
 /// compensation (x̃ − b·dt)/(1 + s) carries another 1/(1 + s) (0.1 % at 1000 ppm).
-fn check(x: &InsState, extra_gm: Option<&str>) -> ProcessCheck {
+fn check(x: &InsState) -> ProcessCheck {
     let e = &x.imu_errors;
     let s_max = e.gyro_scale.amax().max(e.accel_scale.amax());
     let mut c = ProcessCheck {
@@ -129,9 +129,9 @@ fn check(x: &InsState, extra_gm: Option<&str>) -> ProcessCheck {
     ] {
         c = c.with_decay(b, tau);
     }
-    if let Some(b) = extra_gm {
-        c = c.with_decay(b, EXTRA_GM_TAU_S);
-    }
+    // A Gauss–Markov plug-in block's nominal value decays with it (`ExtraProcess::mean_factor`):
+    // its diagonal is checked numerically through the propagation like every other entry
+    // (with the nominal held constant it would be 0 against the analytic −1/τ).
     c
 }
 
@@ -158,7 +158,6 @@ struct Case {
     x: Ins,
     process: Process,
     input: ImuIncrement,
-    extra_gm: Option<String>,
 }
 
 prop_compose! {
@@ -186,7 +185,6 @@ prop_compose! {
         let input = ImuIncrement { t_s: 100.0 + dt, dt_s: dt, dtheta_rad: w * dt, dvel_mps: f_b * dt };
         let mut x = InsState::new(pva, errors, blocks, &prev);
         x.imu_prev = zero_prev(&prev);
-        let mut extra_gm = None;
         if let Some((dim, kind, value)) = extra {
             let process = match kind {
                 0 => ExtraProcess::RandomConstant,
@@ -195,13 +193,10 @@ prop_compose! {
             };
             let spec = ExtraBlockSpec { name: "plugin".into(), initial: vec![value; dim], initial_std: vec![0.1; dim], process };
             x.extra = ExtraStates::add_to(&mut layout, vec![spec]).unwrap();
-            if kind == 2 {
-                extra_gm = Some("plugin".to_string());
-            }
         }
         let method = if quaternion { PositionMethod::Quaternion } else { PositionMethod::Simple };
         let process = Process(InsProcess::with_extra(noise(), method, &layout, &x.extra).unwrap());
-        Case { layout, x: Ins(x), process, input, extra_gm }
+        Case { layout, x: Ins(x), process, input }
     }
 }
 
@@ -210,7 +205,7 @@ proptest! {
 
     #[test]
     fn process_jacobian_matches_the_mechanization(c in case()) {
-        check_process_jacobian(&c.process, &c.layout, &c.x, &c.input, &check(&c.x.0, c.extra_gm.as_deref()))
+        check_process_jacobian(&c.process, &c.layout, &c.x, &c.input, &check(&c.x.0))
             .map_err(TestCaseError::fail)?;
     }
 }
@@ -257,8 +252,8 @@ fn a_wrong_sign_in_f_is_caught_and_named() {
     let mut x = Ins(InsState::new(pva, ImuErrors::default(), blocks, &prev));
     x.0.imu_prev = zero_prev(&prev);
     let good = Process(InsProcess::new(noise(), PositionMethod::Quaternion, &layout).unwrap());
-    check_process_jacobian(&good, &layout, &x, &input, &check(&x.0, None)).unwrap();
+    check_process_jacobian(&good, &layout, &x, &input, &check(&x.0)).unwrap();
     let wrong = Wrong(good, layout.offset(blocks.vel), layout.offset(blocks.att));
-    let err = check_process_jacobian(&wrong, &layout, &x, &input, &check(&x.0, None)).unwrap_err();
+    let err = check_process_jacobian(&wrong, &layout, &x, &input, &check(&x.0)).unwrap_err();
     assert!(err.contains("F[vel, att]"), "{err}");
 }

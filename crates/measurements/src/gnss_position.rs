@@ -27,6 +27,20 @@
 //!   τ̂ |l| δb_g ≈ 10⁻⁷ m, is neglected). The offset's information is the change of the
 //!   speed: at rest it is unobservable (H_τ = 0), and at a constant velocity τ v is a
 //!   constant position bias; it separates from one only when the velocity changes.
+//! - `correlated_error: { horizontal_std_m, vertical_std_m, corr_time_s }` adds the blocks
+//!   `gnss_pos_error_ne` (dim 2) and `gnss_pos_error_d` (dim 1): the slowly varying part e of
+//!   the fix's error (multipath, atmosphere, orbit and clock of code-based GNSS), a first-order
+//!   Gauss–Markov process per N, E, D component, ė = −e/τ + w, of steady-state σ
+//!   (`horizontal_std_m` for N and E, `vertical_std_m` for D) and correlation time τ
+//!   (Farrell, *Aided Navigation* 2008, §8.2; Groves, *Principles of GNSS, Inertial, and
+//!   Multisensor Integrated Navigation Systems* 2013, §14.2.7). The fix is
+//!   r_gnss = r_antenna + e + white noise, so h gains + ê and H_e = I₃ (the block is additive),
+//!   and R keeps only the white part. Without it, the filter takes the error of consecutive
+//!   fixes as independent: it follows the slow error, its innovations are small (NIS below its
+//!   dof) and its σ too small for the error it has (the share inside 3σ falls). The block starts
+//!   at 0 with its steady-state σ; the position and e separate only through the inertial and
+//!   the other aiding measurements, as they should (e's σ stays near its steady state when
+//!   nothing else observes the position).
 
 use crate::{gate_from, validate_gate, validate_positive, validate_vec3, SensorData, Series, SeriesCursor};
 use estimator_core::{BlockId, Gate, Linearization, Measurement, MeasurementError, StateLayout};
@@ -54,6 +68,59 @@ pub const LEVER_ARM_BLOCK: &str = "gnss_lever_arm";
 
 /// Name of the GNSS time-offset block (`estimate_time_offset`).
 pub const TIME_OFFSET_BLOCK: &str = "gnss_time_offset";
+
+/// Name of the horizontal (N, E) block of the fixes' time-correlated error (`correlated_error`).
+pub const CORRELATED_NE_BLOCK: &str = "gnss_pos_error_ne";
+
+/// Name of the vertical (D) block of the fixes' time-correlated error (`correlated_error`).
+pub const CORRELATED_D_BLOCK: &str = "gnss_pos_error_d";
+
+/// The time-correlated part of the fixes' error, a first-order Gauss–Markov process per
+/// N, E, D component (module docs).
+///
+/// ```
+/// use measurements::gnss_position::CorrelatedError;
+/// let c: CorrelatedError =
+///     yaml_serde::from_str("{ horizontal_std_m: 1.5, vertical_std_m: 3.0, corr_time_s: 300 }").unwrap();
+/// assert_eq!((c.horizontal_std_m, c.vertical_std_m, c.corr_time_s), (1.5, 3.0, 300.0));
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CorrelatedError {
+    /// Steady-state 1σ of the north and east components (m).
+    pub horizontal_std_m: f64,
+    /// Steady-state 1σ of the down component (m).
+    pub vertical_std_m: f64,
+    /// Correlation time τ (s).
+    pub corr_time_s: f64,
+}
+
+impl CorrelatedError {
+    /// The two blocks, starting at 0 with their steady-state σ.
+    fn block_specs(&self) -> [ExtraBlockSpec; 2] {
+        let gm = |std: f64| ExtraProcess::GaussMarkov { std, corr_time_s: self.corr_time_s };
+        [
+            ExtraBlockSpec {
+                name: CORRELATED_NE_BLOCK.to_string(),
+                initial: vec![0.0; 2],
+                initial_std: vec![self.horizontal_std_m; 2],
+                process: gm(self.horizontal_std_m),
+            },
+            ExtraBlockSpec {
+                name: CORRELATED_D_BLOCK.to_string(),
+                initial: vec![0.0],
+                initial_std: vec![self.vertical_std_m],
+                process: gm(self.vertical_std_m),
+            },
+        ]
+    }
+
+    fn validate(&self) -> Result<(), String> {
+        validate_positive("correlated_error.horizontal_std_m", self.horizontal_std_m)?;
+        validate_positive("correlated_error.vertical_std_m", self.vertical_std_m)?;
+        validate_positive("correlated_error.corr_time_s", self.corr_time_s)
+    }
+}
 
 /// GNSS antenna position update.
 ///
@@ -100,6 +167,10 @@ pub struct GnssPosition {
     /// spike through); no bound when absent.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max_residual_m: Option<f64>,
+    /// Model the time-correlated part of the fixes' error in the blocks `gnss_pos_error_ne`
+    /// and `gnss_pos_error_d` (module docs); none when absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub correlated_error: Option<CorrelatedError>,
     #[serde(skip)]
     rt: Runtime,
 }
@@ -111,6 +182,8 @@ struct Runtime {
     blocks: Vec<BlockId>,
     lever: Option<BlockId>,
     offset: Option<BlockId>,
+    /// The `gnss_pos_error_ne` and `gnss_pos_error_d` handles.
+    correlated: Option<[BlockId; 2]>,
 }
 
 impl GnssPosition {
@@ -127,6 +200,7 @@ impl GnssPosition {
             estimate_time_offset: false,
             time_offset_std_s: default_offset_std(),
             max_residual_m: None,
+            correlated_error: None,
             rt: Runtime::default(),
         };
         m.rt.cursor = SeriesCursor::open(&fixes);
@@ -186,6 +260,12 @@ impl Measurement<InsState> for GnssPosition {
             let id = require(LEVER_ARM_BLOCK, 3)?;
             blocks.push(id);
             self.rt.lever = Some(id);
+        }
+        self.rt.correlated = None;
+        if self.correlated_error.is_some() {
+            let ids = [require(CORRELATED_NE_BLOCK, 2)?, require(CORRELATED_D_BLOCK, 1)?];
+            blocks.extend(ids);
+            self.rt.correlated = Some(ids);
         }
         self.rt.blocks = blocks;
         Ok(())
@@ -258,6 +338,18 @@ impl Measurement<InsState> for GnssPosition {
                     lin.h[(i, col + j)] = h_lever[(i, j)];
                 }
             }
+            col += 3;
+        }
+        if let Some([ne, d]) = self.rt.correlated {
+            // h gains + ê (N, E, D), H_e = I₃.
+            let e_ne = Self::extra(x, ne, CORRELATED_NE_BLOCK)?;
+            let e_d = Self::extra(x, d, CORRELATED_D_BLOCK)?;
+            y -= Vector3::new(e_ne[0], e_ne[1], e_d[0]);
+            for i in 0..3 {
+                for j in 0..3 {
+                    lin.h[(i, col + j)] = if i == j { 1.0 } else { 0.0 };
+                }
+            }
         }
         for i in 0..3 {
             lin.residual[i] = y[i];
@@ -273,7 +365,7 @@ impl Measurement<InsState> for GnssPosition {
 
 crate::register_measurement! {
     name: "gnss_position",
-    example: "gnss_position: { lever_arm_m: [0.1, -0.2, -0.8], estimate_lever_arm: true, gate_probability: 0.9999 }",
+    example: "gnss_position: { lever_arm_m: [0.1, -0.2, -0.8], estimate_lever_arm: true, gate_probability: 0.9999, correlated_error: { horizontal_std_m: 1.5, vertical_std_m: 3.0, corr_time_s: 300 } }",
     impl InsMeasurement for GnssPosition {
     fn validate(&self) -> Result<(), String> {
         validate_vec3("lever_arm_m", &self.lever_arm_m)?;
@@ -286,6 +378,9 @@ crate::register_measurement! {
             }
         }
         validate_gate("gate_probability", self.gate_probability)?;
+        if let Some(c) = &self.correlated_error {
+            c.validate()?;
+        }
         crate::validate_bound("max_residual_m", self.max_residual_m)
     }
 
@@ -310,6 +405,9 @@ crate::register_measurement! {
                 initial_std: vec![self.lever_arm_std_m; 3],
                 process: ExtraProcess::RandomConstant,
             });
+        }
+        if let Some(c) = &self.correlated_error {
+            specs.extend(c.block_specs());
         }
         specs
     }

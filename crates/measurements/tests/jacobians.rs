@@ -108,9 +108,16 @@ proptest! {
 
     #[test]
     fn gnss_position_calibration_jacobian((layout, x) in state(), lever in v3(), k in v3(),
-                                          tau in -0.3..0.3f64, which in 1..4u8) {
-        let (lever_on, offset_on) = (which & 1 != 0, which & 2 != 0);
+                                          tau in -0.3..0.3f64, e in v3(), which in 1..8u8) {
+        let (lever_on, offset_on, correlated_on) = (which & 1 != 0, which & 2 != 0, which & 4 != 0);
         let mut m = GnssPosition::new((lever * 2.0).into(), vec![].into()).with_calibration(lever_on, offset_on);
+        if correlated_on {
+            m.correlated_error = Some(measurements::gnss_position::CorrelatedError {
+                horizontal_std_m: 1.5,
+                vertical_std_m: 3.0,
+                corr_time_s: 120.0,
+            });
+        }
         let (mut layout, mut x) = (layout, x);
         x.extra = ins_models::state::ExtraStates::add_to(&mut layout, m.extra_blocks()).unwrap();
         let mut values = Vec::new();
@@ -119,6 +126,10 @@ proptest! {
         }
         if lever_on {
             values.push(vec![k.x * 0.5, k.y * 0.5, k.z * 0.5]);
+        }
+        if correlated_on {
+            values.push(vec![e.x * 3.0, e.y * 3.0]);
+            values.push(vec![e.z * 6.0]);
         }
         x.extra.values = values;
         m.bind(&layout).unwrap();

@@ -13,7 +13,7 @@ use estimator_core::testing::{check_measurement_jacobian, check_truth_perturbati
 use estimator_core::{Gate, Linearization, Measurement, StateLayout};
 use ins_models::earth::{offset_ned, omega_en_n, omega_ie_n};
 use ins_models::rotation::euler_to_quaternion;
-use ins_models::state::{ExtraStates, ImuErrorBlocks, ImuErrors, InsBlocks, InsState};
+use ins_models::state::{ExtraProcess, ExtraStates, ImuErrorBlocks, ImuErrors, InsBlocks, InsState};
 use ins_models::{Geodetic, GnssFix, ImuIncrement, Pva, SpeedSample};
 use measurements::{
     GnssPosition, GnssVelocity, HeadingZaru, HeightConstraint, InsMeasurement, Nhc, Odometer, SensorData,
@@ -139,6 +139,59 @@ fn gnss_position_truth_perturbation() {
     let antenna = offset_ned(&truth.pva.pos, &Vector3::new(-0.5, 1.0, -1.5));
     m.stage(fix_at(10.0, antenna, Vector3::repeat(1.0), None));
     check_truth_perturbation(&m, &layout, &truth, &delta(&layout), 1e-3, 1e-7).unwrap();
+}
+
+/// The correlated-error blocks: h gains + ê (N, E, D), H_e = I₃ after the other columns, the
+/// blocks start at 0 with their steady-state σ and decay as Gauss–Markov processes; a bad σ or
+/// τ is refused by name.
+#[test]
+fn gnss_position_correlated_error_adds_e_to_h() {
+    use measurements::gnss_position::{CorrelatedError, CORRELATED_D_BLOCK, CORRELATED_NE_BLOCK};
+    use measurements::InsMeasurement;
+    let (mut layout, mut x) = known_state(Vector3::new(0.0, 10.0, 0.0), Vector3::zeros());
+    let mut m = GnssPosition::new(LEVER_M, vec![].into());
+    m.correlated_error =
+        Some(CorrelatedError { horizontal_std_m: 1.5, vertical_std_m: 3.0, corr_time_s: 120.0 });
+    let specs = m.extra_blocks();
+    assert_eq!(specs.len(), 2);
+    assert_eq!((specs[0].name.as_str(), specs[1].name.as_str()), (CORRELATED_NE_BLOCK, CORRELATED_D_BLOCK));
+    assert_eq!((specs[0].initial_std.clone(), specs[1].initial_std.clone()), (vec![1.5, 1.5], vec![3.0]));
+    assert_eq!(specs[1].process, ExtraProcess::GaussMarkov { std: 3.0, corr_time_s: 120.0 });
+    x.extra = ExtraStates::add_to(&mut layout, specs).unwrap();
+    x.extra.values = vec![vec![0.7, -0.4], vec![1.1]];
+    m.bind(&layout).unwrap();
+    let antenna = offset_ned(&x.pva.pos, &Vector3::new(-0.5, 1.0, -1.5));
+    // The fix 3 m north and 1 m up of the antenna: y = (3, 0, −1) − ê.
+    m.stage(fix_at(10.0, offset_ned(&antenna, &Vector3::new(3.0, 0.0, -1.0)), Vector3::repeat(0.5), None));
+    let lin = linearize(&m, &layout, &x);
+    for (i, want) in [3.0 - 0.7, 0.4, -1.0 - 1.1].into_iter().enumerate() {
+        assert_close(lin.residual[i], want, 1e-6, "residual");
+    }
+    assert_block(&lin.h, 0, &Matrix3::identity(), 3, 0.0, "H_pos");
+    assert_block(&lin.h, 6, &Matrix3::identity(), 3, 0.0, "H_e");
+    // R keeps the white part only.
+    assert_block(&lin.r, 0, &Matrix3::from_diagonal_element(0.25), 3, 1e-15, "R");
+    // The sign convention: a fix of the antenna plus ê is h(truth); a δx over the e blocks too.
+    m.stage(fix_at(10.0, offset_ned(&antenna, &Vector3::new(0.7, -0.4, 1.1)), Vector3::repeat(0.5), None));
+    let mut dx = delta(&layout);
+    let o = layout.offset(layout.find(CORRELATED_NE_BLOCK).unwrap());
+    dx[o..o + 3].copy_from_slice(&[0.2, -0.1, 0.3]);
+    check_truth_perturbation(&m, &layout, &x, &dx, 1e-3, 1e-6).unwrap();
+    for (bad, key) in [
+        (
+            CorrelatedError { horizontal_std_m: 0.0, vertical_std_m: 3.0, corr_time_s: 120.0 },
+            "horizontal_std_m",
+        ),
+        (
+            CorrelatedError { horizontal_std_m: 1.0, vertical_std_m: f64::NAN, corr_time_s: 120.0 },
+            "vertical_std_m",
+        ),
+        (CorrelatedError { horizontal_std_m: 1.0, vertical_std_m: 3.0, corr_time_s: -1.0 }, "corr_time_s"),
+    ] {
+        m.correlated_error = Some(bad);
+        let e = m.validate().unwrap_err();
+        assert!(e.contains(&format!("correlated_error.{key}")), "{e}");
+    }
 }
 
 #[test]

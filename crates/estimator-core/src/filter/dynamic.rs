@@ -12,7 +12,10 @@
 //! - **Process.** The process model keeps the transition of the blocks it was built for (the
 //!   layout at [`Filter::new`], the *base* blocks, which stay first and cannot be removed). A
 //!   run-time block declares its own [`BlockProcess`] (uncoupled: its rows and columns of Φ are
-//!   those of the identity, except its own diagonal). While run-time blocks exist, the filter
+//!   those of the identity, except its own diagonal): a random constant or a random walk, whose
+//!   nominal value stays put between epochs. A Gauss–Markov block is refused: its nominal value
+//!   would have to decay ([`BlockProcess::mean_factor`]), and it lives in the state, which only
+//!   the process model propagates. While run-time blocks exist, the filter
 //!   composes the full transition Φ = blockdiag(Φ_base, Φ_run), Q = blockdiag(Q_base, Q_run)
 //!   into buffers sized at the change; without them the process model's buffers are used as
 //!   they are, so a fixed layout costs one emptiness test per interval.
@@ -149,6 +152,16 @@ impl<S: ErrorState + 'static, P: ProcessModel<S>> Filter<S, P> {
     pub fn add_block(&mut self, spec: NewBlock<'_>) -> Result<BlockId, FilterError> {
         self.flush_covariance();
         spec.process.validate().map_err(|e| self.block_error(spec.name, e))?;
+        if spec.process.mean_factor(1.0) != 1.0 {
+            // Its nominal value would have to decay, x̂ ← (1 − dt/τ) x̂ (`BlockProcess::mean_factor`),
+            // and the nominal lives in the state, which the filter does not propagate.
+            return Err(self.block_error(
+                spec.name,
+                "a Gauss–Markov run-time block is not supported (its nominal value must decay with \
+                 the process, which only the process model can do): declare it as a process-model \
+                 block, or use a random walk",
+            ));
+        }
         let source_dim = |id: BlockId, what: &str| {
             self.layout
                 .get(id)

@@ -3,8 +3,13 @@
 //! GNSS: at every epoch t₀ + j/rate (j ≥ 1) outside the outages, the antenna position
 //! r_ant^e = r_imu^e + C_n^e C_b^n l^b (exact, through ECEF) plus white noise N(0, σ²) in
 //! north, east and down, moved by D_R⁻¹; with probability `outliers.probability` an extra
-//! error of `outliers.magnitude_m` in a uniformly random 3-D direction is added. The file
-//! reports the configured σ (what a receiver would claim; outliers are not flagged).
+//! error of `outliers.magnitude_m` in a uniformly random 3-D direction is added; with
+//! `correlated_error` a time-correlated error e(t) is added too, a first-order Gauss–Markov
+//! process per N, E, D component of steady-state σ and correlation time τ, drawn exactly at
+//! the epochs: e(t₀) ~ N(0, σ²), e(t + Δ) = a e(t) + √(1 − a²) σ w, a = e^(−Δ/τ), w ~ N(0, 1)
+//! (its own random stream: without it every other error is unchanged). The file reports the
+//! configured white σ (what a receiver would claim; outliers are not flagged, the correlated
+//! part is not in the std, as with a real receiver's code-based std).
 //!
 //! Odometer: the speed along the body's forward axis at t − `latency_s` plus white noise, at its
 //! own rate.
@@ -27,12 +32,55 @@ pub struct OutlierConfig {
     pub magnitude_m: f64,
 }
 
+/// A time-correlated GNSS position error (multipath, atmosphere, orbit and clock errors of a
+/// code-based solution): a first-order Gauss–Markov process per N, E, D component (module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CorrelatedGnssError {
+    /// Steady-state 1σ north, east, down (m).
+    pub std_ned_m: [f64; 3],
+    /// Correlation time τ (s).
+    pub corr_time_s: f64,
+}
+
+/// The correlated error along the GNSS epochs, drawn from its own random stream.
+#[derive(Debug, Clone)]
+pub struct CorrelatedErrorProcess {
+    cfg: CorrelatedGnssError,
+    rng: Rng,
+    /// The last epoch (s since the start) and its error.
+    last: Option<(f64, Vector3<f64>)>,
+}
+
+impl CorrelatedErrorProcess {
+    /// The process of `cfg`, drawn from `rng`.
+    pub fn new(cfg: CorrelatedGnssError, rng: Rng) -> Self {
+        Self { cfg, rng, last: None }
+    }
+
+    /// The error at `t_s` (non-decreasing from call to call): stationary at the first call,
+    /// then the exact transition from the last epoch (module docs).
+    pub fn at(&mut self, t_s: f64) -> Vector3<f64> {
+        let sigma = Vector3::from(self.cfg.std_ned_m);
+        let e = match self.last {
+            None => self.rng.normal3(&sigma),
+            Some((t0, e0)) => {
+                let a = (-(t_s - t0).max(0.0) / self.cfg.corr_time_s).exp();
+                e0 * a + self.rng.normal3(&(sigma * (1.0 - a * a).sqrt()))
+            }
+        };
+        self.last = Some((t_s, e));
+        e
+    }
+}
+
 /// The simulated GNSS receiver (position solutions).
 ///
 /// ```
 /// use simulator::simulate::gnss_model::GnssConfig;
 /// let g = GnssConfig { rate_hz: 1.0, pos_std_ned_m: [0.3, 0.3, 0.6], lever_arm_m: [0.0; 3],
-///     outages_start_duration_s: vec![[100.0, 30.0]], outliers: None, latency_s: 0.0 };
+///     outages_start_duration_s: vec![[100.0, 30.0]], outliers: None, latency_s: 0.0,
+///     correlated_error: None };
 /// assert!(g.validate().is_ok());
 /// assert!(g.in_outage(110.0) && !g.in_outage(130.0));
 /// ```
@@ -57,6 +105,9 @@ pub struct GnssConfig {
     /// (> 0: tags late, < 0: early), as a receiver whose tags are off.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub latency_s: f64,
+    /// A time-correlated error added to the white noise (none by default; module docs).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub correlated_error: Option<CorrelatedGnssError>,
 }
 
 fn is_zero(v: &f64) -> bool {
@@ -85,6 +136,14 @@ impl GnssConfig {
                     &format!("outages_start_duration_s[{k}]"),
                     format!("needs a finite start and a duration ≥ 0 (got [{s}, {d}])"),
                 );
+            }
+        }
+        if let Some(c) = &self.correlated_error {
+            if !c.std_ned_m.iter().all(|s| s.is_finite() && *s >= 0.0) {
+                return bad("correlated_error.std_ned_m", format!("must be ≥ 0 (got {:?})", c.std_ned_m));
+            }
+            if !(c.corr_time_s.is_finite() && c.corr_time_s > 0.0) {
+                return bad("correlated_error.corr_time_s", format!("must be > 0 s (got {})", c.corr_time_s));
             }
         }
         if let Some(o) = &self.outliers {
@@ -166,10 +225,16 @@ pub fn antenna_position(pva: &Pva, lever_arm_m: &Vector3<f64>) -> Geodetic {
     ecef_to_geodetic(&r)
 }
 
-/// One noisy GNSS fix at the antenna: (position, was it an outlier).
-pub fn noisy_fix(cfg: &GnssConfig, pva: &Pva, rng: &mut Rng) -> (Geodetic, bool) {
+/// One noisy GNSS fix at the antenna, with `correlated_ned_m` (the time-correlated error of
+/// the epoch, N, E, D m) added: (position, was it an outlier).
+pub fn noisy_fix(
+    cfg: &GnssConfig,
+    pva: &Pva,
+    correlated_ned_m: &Vector3<f64>,
+    rng: &mut Rng,
+) -> (Geodetic, bool) {
     let truth = antenna_position(pva, &Vector3::from(cfg.lever_arm_m));
-    let mut err = rng.normal3(&Vector3::from(cfg.pos_std_ned_m));
+    let mut err = rng.normal3(&Vector3::from(cfg.pos_std_ned_m)) + correlated_ned_m;
     let mut outlier = false;
     if let Some(o) = &cfg.outliers {
         // Draw both numbers every epoch so the noise stream does not depend on the outcome.

@@ -341,6 +341,7 @@ impl SimulationConfig {
                 outages_start_duration_s: Vec::new(),
                 outliers: None::<OutlierConfig>,
                 latency_s: 0.0,
+                correlated_error: None,
             }),
             odometer: Some(OdometerConfig {
                 rate_hz: 10.0,
@@ -499,12 +500,17 @@ pub fn simulate(cfg: &SimulationConfig, out_dir: &Path) -> Result<SimulationOutp
             let path = out_dir.join(writer::GNSS_FILE);
             let mut w = writer::TextWriter::create(&path)?;
             let mut rng = rng::Rng::new(cfg.seed, 2);
+            // The correlated error has a stream of its own: without it the fixes are those of before.
+            let mut correlated = g
+                .correlated_error
+                .map(|c| gnss_model::CorrelatedErrorProcess::new(c, rng::Rng::new(cfg.seed, 9)));
             let n = (duration * g.rate_hz + 1e-6).floor() as u64;
             for j in 1..=n {
                 let t = j as f64 / g.rate_hz;
                 // Draw for every epoch so that outages do not shift the noise of the others.
+                let e = correlated.as_mut().map_or_else(Vector3::zeros, |c| c.at(t));
                 let (pos, outlier) =
-                    gnss_model::noisy_fix(g, &traj.pva((t - g.latency_s).max(0.0)), &mut rng);
+                    gnss_model::noisy_fix(g, &traj.pva((t - g.latency_s).max(0.0)), &e, &mut rng);
                 if g.in_outage(t) {
                     gnss_outage_epochs += 1;
                     continue;

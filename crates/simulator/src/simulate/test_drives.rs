@@ -38,6 +38,7 @@ pub fn gnss_1hz(lever_arm_m: [f64; 3]) -> GnssConfig {
         outages_start_duration_s: Vec::new(),
         outliers: None,
         latency_s: 0.0,
+        correlated_error: None,
     }
 }
 
