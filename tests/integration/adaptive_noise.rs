@@ -91,6 +91,8 @@ const DEG_PER_M_EAST: f64 = 1.0 / 96_020.0;
 fn igg3_beats_the_chi2_gate_on_heavy_tailed_gnss() {
     let dir = tempfile::tempdir().unwrap();
     let sim = drive(dir.path(), 5);
+    // The floor: the same filter on the fixes before they are contaminated.
+    let (floor, _) = score(&run(&sim, &format!("{GATE} }}"), &dir.path().join("clean")));
     // 5 % of the fixes get noise of 20× their std (a contaminated normal), the std unchanged.
     let gnss = std::fs::read_to_string(sim.gnss_path.as_ref().unwrap()).unwrap();
     let mut rng = Rng::new(11, 0);
@@ -121,9 +123,16 @@ fn igg3_beats_the_chi2_gate_on_heavy_tailed_gnss() {
         &dir.path().join("igg3"),
     );
     let ((g, _), (r, _)) = (score(&gated), score(&igg3));
-    eprintln!("heavy-tailed GNSS ({outliers} outliers): χ² gate {g:.3} m, IGG-III {r:.3} m ({:.2}×)", r / g);
-    // Measured (seed 5): gate 0.282 m, IGG-III 0.290 m: the χ² gate already refuses the large
-    // ones; IGG-III must not make it worse (the issue's 0.7× is not met).
+    eprintln!(
+        "heavy-tailed GNSS ({outliers} outliers): χ² gate {g:.3} m, IGG-III {r:.3} m ({:.2}×); \
+         outlier-free {floor:.3} m",
+        r / g
+    );
+    // Measured (seed 5, 8 outliers): gate 0.282 m, IGG-III 0.290 m, outlier-free 0.273 m.
+    // The χ² gate alone is within 10 % of the outlier-free filter: no re-weighting can be much
+    // better than the gate on this noise (the issue's 0.7× would be below the outlier-free
+    // RMSE: not reachable here, reported as missed). IGG-III must not make it worse.
+    assert!(g <= 1.1 * floor, "χ² gate {g} vs outlier-free {floor}");
     assert!(r <= 1.1 * g, "IGG-III {r} vs gate {g}");
 }
 
