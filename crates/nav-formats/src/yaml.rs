@@ -26,11 +26,55 @@ impl std::fmt::Display for YamlError {
 pub type Value = yaml_serde::Value;
 
 fn convert(e: yaml_serde::Error) -> YamlError {
-    let mut message = e.to_string();
-    if let Some(i) = message.rfind(" at line ") {
-        message.truncate(i);
+    let (message, inner) = tidy(&e.to_string());
+    let outer = e.location().map(|l| (l.line(), l.column()));
+    let at = inner.or(outer);
+    YamlError { line: at.map(|l| l.0), column: at.map(|l| l.1), message }
+}
+
+/// An error raised inside a value that a custom deserialiser reads (a measurement entry,
+/// its plug-in, a decorator) comes back wrapped once per level, each wrapper adding the path
+/// it knows and its own " at line L column C": `a[0]: a[0].b: a[0].b.c: unknown field … at
+/// line 72 column 27 at line 72 column 25 at line 72 column 7`. This keeps the longest path
+/// (the innermost, which contains the others) and the first location (the innermost, the
+/// offending key itself): `a[0].b.c: unknown field …`, line 72, column 27.
+fn tidy(raw: &str) -> (String, Option<(usize, usize)>) {
+    // The " at line L column C" suffixes, innermost first.
+    let mut body = raw;
+    let mut locations = Vec::new();
+    while let Some(i) = body.rfind(" at line ") {
+        let tail = &body[i + " at line ".len()..];
+        let mut parts = tail.split(" column ");
+        let line = parts.next().and_then(|l| l.trim().parse::<usize>().ok());
+        let column = parts.next().and_then(|c| c.trim().parse::<usize>().ok());
+        match (line, column, parts.next()) {
+            (Some(l), Some(c), None) => {
+                locations.push((l, c));
+                body = &body[..i];
+            }
+            _ => break,
+        }
     }
-    YamlError { line: e.location().map(|l| l.line()), column: e.location().map(|l| l.column()), message }
+    let first = locations.last().copied();
+    // Leading "path: " prefixes: keep the last (the longest) of those that nest.
+    let is_path = |p: &str| {
+        !p.is_empty() && !p.contains(' ') && p.chars().all(|c| c.is_alphanumeric() || "_.[]-".contains(c))
+    };
+    let mut rest = body;
+    let mut path: Option<&str> = None;
+    while let Some(i) = rest.find(": ") {
+        let head = &rest[..i];
+        if !is_path(head) || path.is_some_and(|p| !head.starts_with(p)) {
+            break;
+        }
+        path = Some(head);
+        rest = &rest[i + 2..];
+    }
+    let message = match path {
+        Some(p) => format!("{p}: {rest}"),
+        None => rest.to_string(),
+    };
+    (message, first)
 }
 
 /// Parses YAML text into `T` (unknown keys are rejected by the types that deny them).
@@ -191,6 +235,42 @@ mod tests {
         // One level more than the deserialiser's limit is refused either way.
         let too_deep = format!("a: {}1{}\n", "[".repeat(MAX_DEPTH + 1), "]".repeat(MAX_DEPTH + 1));
         assert!(from_str::<Value>(&too_deep).is_err());
+    }
+
+    #[test]
+    fn nested_errors_keep_the_innermost_path_and_location() {
+        let raw = "measurements[0]: measurements[0].gnss_position: measurements[0].gnss_position.correlated_error: \
+                   measurements[0].gnss_position.correlated_error: unknown field `horizontal_std`, expected one of \
+                   `horizontal_std_m` at line 72 column 27 at line 72 column 25 at line 72 column 7";
+        let (m, at) = tidy(raw);
+        assert_eq!(
+            m,
+            "measurements[0].gnss_position.correlated_error: unknown field `horizontal_std`, expected one of \
+             `horizontal_std_m`"
+        );
+        assert_eq!(at, Some((72, 27)));
+        // One level: unchanged but for the location.
+        assert_eq!(
+            tidy("name: invalid type: map at line 3 column 1"),
+            ("name: invalid type: map".into(), Some((3, 1)))
+        );
+        // A message with ": " that is not a path prefix is left alone.
+        assert_eq!(tidy("invalid value: 3, expected a string").0, "invalid value: 3, expected a string");
+        // Through the parser: a nested unknown key is reported at its own line.
+        #[derive(Debug, serde::Deserialize)]
+        #[serde(deny_unknown_fields)]
+        #[allow(dead_code)]
+        struct Inner {
+            a: f64,
+        }
+        #[derive(Debug, serde::Deserialize)]
+        #[allow(dead_code)]
+        struct Outer {
+            x: Vec<Inner>,
+        }
+        let e = from_str::<Outer>("x:\n  - a: 1\n  - b: 2\n").unwrap_err();
+        assert_eq!(e.line, Some(3), "{e}");
+        assert!(e.message.starts_with("x[1]: unknown field `b`"), "{e}");
     }
 
     #[test]
