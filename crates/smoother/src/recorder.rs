@@ -39,7 +39,8 @@
 //! a ⊕ d restores it (exactly, up to rounding, where the retraction is invertible, e.g. an
 //! attitude difference below π). One epoch record is then
 //! `[t, anchor, x⁻ ⊖ a, x⁺ ⊖ a, Φ_{k,k−1}, P⁻_k packed, P⁺_k packed]`, 2 + 2n + n² + n(n+1) values
-//! (9.8 KB for n = 24), and one full-rate record `[t, anchor, k, at_epoch, x ⊖ a, σ]`. Both go
+//! (9.8 KB for n = 24; without [`SmootherOptions::transition`], for the two-filter
+//! combination, the Φ block is left out and never accumulated), and one full-rate record `[t, anchor, k, at_epoch, x ⊖ a, σ]`. Both go
 //! to [`RecordStore`]s that keep [`SmootherOptions::memory_bytes`] in memory and spill the
 //! rest to a temporary file, so memory stays bounded whatever the drive's length.
 
@@ -54,6 +55,12 @@ use nalgebra::DMatrix;
 pub struct SmootherOptions {
     /// Record the forward solution at every step end, for full-rate smoothed outputs.
     pub full_rate: bool,
+    /// Accumulate and record the transition Φ_{k+1,k} between the epochs (the RTS gain needs
+    /// it). The two-filter combination ([`crate::two_filter`]) uses only the forward states
+    /// and covariances at the epochs: without it the recorder skips the interval Φ product
+    /// (the bulk of its cost) and its epoch records are n² values shorter, and
+    /// [`RtsRecorder::smooth`] refuses the recording.
+    pub transition: bool,
     /// Memory kept by each record store before it spills to a temporary file (bytes).
     pub memory_bytes: usize,
     /// A new anchor state every this many update epochs.
@@ -72,6 +79,7 @@ impl Default for SmootherOptions {
     fn default() -> Self {
         Self {
             full_rate: true,
+            transition: true,
             memory_bytes: DEFAULT_MEMORY_BYTES,
             anchor_every: 64,
             disagreement_sigma: 8.0,
@@ -84,11 +92,21 @@ impl Default for SmootherOptions {
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct EpochLayout {
     pub n: usize,
+    /// Whether the record holds Φ ([`SmootherOptions::transition`]).
+    pub transition: bool,
 }
 
 impl EpochLayout {
+    /// Length of the Φ block: n², or 0 without [`SmootherOptions::transition`].
+    fn phi_len(self) -> usize {
+        if self.transition {
+            self.n * self.n
+        } else {
+            0
+        }
+    }
     pub fn len(self) -> usize {
-        2 + 2 * self.n + self.n * self.n + 2 * packed_len(self.n)
+        2 + 2 * self.n + self.phi_len() + 2 * packed_len(self.n)
     }
     pub fn dminus(self) -> std::ops::Range<usize> {
         2..2 + self.n
@@ -96,16 +114,17 @@ impl EpochLayout {
     pub fn dplus(self) -> std::ops::Range<usize> {
         2 + self.n..2 + 2 * self.n
     }
+    /// The Φ block (empty without [`SmootherOptions::transition`]).
     pub fn phi(self) -> std::ops::Range<usize> {
         let s = 2 + 2 * self.n;
-        s..s + self.n * self.n
+        s..s + self.phi_len()
     }
     pub fn pminus(self) -> std::ops::Range<usize> {
-        let s = 2 + 2 * self.n + self.n * self.n;
+        let s = 2 + 2 * self.n + self.phi_len();
         s..s + packed_len(self.n)
     }
     pub fn pplus(self) -> std::ops::Range<usize> {
-        let s = 2 + 2 * self.n + self.n * self.n + packed_len(self.n);
+        let s = 2 + 2 * self.n + self.phi_len() + packed_len(self.n);
         s..s + packed_len(self.n)
     }
     /// Full-rate record length: t, anchor, k, at_epoch, d (n), σ (n).
@@ -280,7 +299,7 @@ impl<S: ErrorState + Clone + 'static> RtsRecorder<S> {
     /// `p0` (the initial epoch is the first smoothed epoch).
     pub fn new(layout: &StateLayout, x0: &S, p0: &DMatrix<f64>, t0_s: f64, options: SmootherOptions) -> Self {
         let n = layout.dim();
-        let el = EpochLayout { n };
+        let el = EpochLayout { n, transition: options.transition };
         let mut r = Self {
             layout: layout.clone(),
             el,
@@ -327,7 +346,9 @@ impl<S: ErrorState + Clone + 'static> RtsRecorder<S> {
         self.record[1] = self.anchor_index();
         self.record[el.dminus()].copy_from_slice(&self.dminus_last);
         self.record[el.dplus()].copy_from_slice(&self.dminus_last);
-        self.phi.write_column_major(&mut self.record[el.phi()]);
+        if el.transition {
+            self.phi.write_column_major(&mut self.record[el.phi()]);
+        }
         pack(&self.last_cov, &mut self.record[el.pminus()]);
         self.open = true;
         self.last_epoch_t_s = t_s;
@@ -344,7 +365,9 @@ impl<S: ErrorState + Clone + 'static> RtsRecorder<S> {
             self.error.get_or_insert(e);
         }
         self.open = false;
-        self.phi.set_identity();
+        if el.transition {
+            self.phi.set_identity();
+        }
         self.epochs_since_anchor += 1;
     }
 }
@@ -356,7 +379,9 @@ impl<S: ErrorState + Clone + 'static> FilterObserver<S> for RtsRecorder<S> {
             self.anchors.push(p.state.clone());
             self.epochs_since_anchor = 0;
         }
-        self.phi.accumulate(&p.transition.phi);
+        if self.el.transition {
+            self.phi.accumulate(&p.transition.phi);
+        }
         if let Some(c) = p.covariance {
             self.last_cov.copy_from(c);
         }
@@ -406,7 +431,7 @@ impl<S: ErrorState + Clone + 'static> FilterObserver<S> for RtsRecorder<S> {
         // Φ ← J Φ: the reset components' rows zeroed.
         let n = self.el.n;
         for &(i, _) in r.components {
-            if i < n {
+            if i < n && self.el.transition {
                 self.phi.zero_row(i);
             }
         }

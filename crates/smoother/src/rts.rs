@@ -174,7 +174,9 @@ impl<S: ErrorState + Clone + 'static> RtsRecorder<S> {
         e.anchor = buf[1] as usize;
         e.dminus.copy_from_slice(&buf[el.dminus()]);
         e.dplus.copy_from_slice(&buf[el.dplus()]);
-        e.phi.as_mut_slice().copy_from_slice(&buf[el.phi()]);
+        if el.transition {
+            e.phi.as_mut_slice().copy_from_slice(&buf[el.phi()]);
+        }
         unpack(&buf[el.pminus()], &mut e.pminus);
         unpack(&buf[el.pplus()], &mut e.pplus);
         Ok(())
@@ -196,6 +198,12 @@ impl<S: ErrorState + Clone + 'static> RtsRecorder<S> {
         mut self,
         mut visit: impl FnMut(&SmoothedEpoch<'_, S>),
     ) -> Result<SmoothedRun<S>, SmootherError> {
+        if !self.el.transition {
+            return Err(SmootherError::Recording(
+                "RTS needs the transitions between the epochs: recorded without them (SmootherOptions::transition)"
+                    .into(),
+            ));
+        }
         self.finish_recording()?;
         let n = self.el.n;
         let count = self.epochs.len();

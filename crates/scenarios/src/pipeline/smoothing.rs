@@ -101,9 +101,13 @@ pub fn method(sc: &Scenario) -> Option<SmootherMethod> {
     sc.smoother.as_ref().map(|s| s.method)
 }
 
-/// The smoother's options for the scenario (`smoother.disagreement_sigma`; the rest default).
+/// The smoother's options for the scenario (`smoother.disagreement_sigma`; `two_filter`
+/// records no transitions, which only RTS needs; the rest default).
 pub fn options(sc: &Scenario) -> SmootherOptions {
-    let mut o = SmootherOptions::default();
+    let mut o = SmootherOptions {
+        transition: method(sc) != Some(SmootherMethod::TwoFilter),
+        ..SmootherOptions::default()
+    };
     if let Some(k) = sc.smoother.as_ref().and_then(|s| s.disagreement_sigma) {
         o.disagreement_sigma = k;
     }
