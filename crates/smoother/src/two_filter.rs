@@ -112,6 +112,8 @@ pub struct BackwardRecorder<S> {
     last_d: Vec<f64>,
     last_cov: DMatrix<f64>,
     cov_valid: bool,
+    /// The last state kept is at a target's instant ([`Self::keep_state`]).
+    armed: bool,
     record: Vec<f64>,
     captured: usize,
     error: Option<SmootherError>,
@@ -144,6 +146,7 @@ impl<S: ErrorState + Clone + 'static> BackwardRecorder<S> {
             last_d: vec![0.0; n],
             last_cov: p0.clone(),
             cov_valid: true,
+            armed: false,
             record: vec![0.0; len],
             captured: 0,
             error: None,
@@ -176,12 +179,37 @@ impl<S: ErrorState + Clone + 'static> BackwardRecorder<S> {
         }
     }
 
+    /// Whether `t_s` is the instant of a target not yet recorded: only then can the state
+    /// and covariance kept at `t_s` end up in a valid record ([`Self::flush_until`] marks a
+    /// target valid only at the instant of the last state kept).
+    fn at_target(&self, t_s: f64) -> bool {
+        self.targets[self.next.min(self.targets.len())..]
+            .iter()
+            .take_while(|&&target| target <= t_s + MATCH_TOLERANCE_S)
+            .any(|&target| (target - t_s).abs() <= MATCH_TOLERANCE_S)
+    }
+
+    /// Keeps the filter's state at `t_s`, as its difference from the current anchor, when
+    /// `t_s` is a target's instant ([`Self::at_target`]; the covariance callbacks copy under
+    /// the same condition, `armed`): between the targets, at nearly every IMU interval, the
+    /// state and covariance would be overwritten before any valid record reads them. A target
+    /// recorded invalid (missing) carries whatever was kept last; it is never read.
     fn keep_state(&mut self, x: &S, t_s: f64) {
-        if let Some(a) = self.anchors.last() {
-            x.difference(&self.layout, a, &mut self.last_d);
+        self.armed = self.at_target(t_s);
+        if self.armed {
+            if let Some(a) = self.anchors.last() {
+                x.difference(&self.layout, a, &mut self.last_d);
+            }
         }
         self.last_anchor = self.anchors.len() - 1;
         self.last_t_s = t_s;
+    }
+
+    /// Copies the filter's covariance when the last state kept is at a target's instant.
+    fn keep_covariance(&mut self, c: &DMatrix<f64>) {
+        if self.armed {
+            self.last_cov.copy_from(c);
+        }
     }
 
     /// Records the targets left (the last ones at the backward filter's last state) and
@@ -205,7 +233,7 @@ impl<S: ErrorState + Clone + 'static> FilterObserver<S> for BackwardRecorder<S> 
         self.keep_state(p.state, p.t1_s);
         match p.covariance {
             Some(c) => {
-                self.last_cov.copy_from(c);
+                self.keep_covariance(c);
                 self.cov_valid = true;
             }
             None => self.cov_valid = false,
@@ -213,7 +241,7 @@ impl<S: ErrorState + Clone + 'static> FilterObserver<S> for BackwardRecorder<S> 
     }
 
     fn on_deferred_prediction(&mut self, d: &DeferredPrediction<'_>) {
-        self.last_cov.copy_from(d.covariance);
+        self.keep_covariance(d.covariance);
         self.cov_valid = true;
     }
 
@@ -222,16 +250,16 @@ impl<S: ErrorState + Clone + 'static> FilterObserver<S> for BackwardRecorder<S> 
             return;
         }
         self.keep_state(u.state, u.t_s);
-        self.last_cov.copy_from(u.covariance);
+        self.keep_covariance(u.covariance);
         self.cov_valid = true;
     }
 
     fn on_inflation(&mut self, i: &Inflation<'_>) {
-        self.last_cov.copy_from(i.covariance);
+        self.keep_covariance(i.covariance);
     }
 
     fn on_reset(&mut self, r: &Reset<'_>) {
-        self.last_cov.copy_from(r.covariance);
+        self.keep_covariance(r.covariance);
     }
 
     fn on_step_end(&mut self, e: &StepEnd<'_, S>) {
@@ -239,7 +267,7 @@ impl<S: ErrorState + Clone + 'static> FilterObserver<S> for BackwardRecorder<S> 
         if e.covariance_pending {
             self.cov_valid = false;
         } else {
-            self.last_cov.copy_from(e.covariance);
+            self.keep_covariance(e.covariance);
             self.cov_valid = true;
         }
     }
