@@ -22,7 +22,8 @@
 //! the same equations with the Earth rate negated. So the backward INS is the ordinary
 //! mechanization (`ins_models::mechanization`, its linearisation F and the measurement
 //! models, which take ω_ie from the state, `InsState::earth_rate_radps`) fed with
-//! - the IMU samples in reverse order ([`super::reversed_imu`]: stored once in bounded memory,
+//! - the IMU samples in reverse order ([`super::reversed_imu`]: kept by the forward pass as it
+//!   processes them, in bounded memory,
 //!   spilled to a temporary file, and read back from the last): the increment of (t_{k−1}, t_k] becomes the sample
 //!   ending at τ = S − t_{k−1} with Δθ ↦ −Δθ and Δv unchanged (gravity is the normal gravity,
 //!   whose centrifugal term is even in ω_ie);
@@ -45,8 +46,8 @@
 //! does `imu_model.adaptive_q` (its scales are adapted to the forward pass).
 
 use super::build::{gap_bridge, resolve_after_s};
-use super::inputs::{load_speed_input, GnssInput, ImuInput, MemoryRun};
-use super::reversed_imu::ReversedImu;
+use super::inputs::{load_speed_input, GnssInput, MemoryRun};
+use super::reversed_imu::ForwardImu;
 use super::static_stage::StaticStage;
 use super::InsFilter;
 use crate::error::ScenarioError;
@@ -90,10 +91,12 @@ pub(crate) fn mirror(s: f64, t: f64) -> f64 {
 }
 
 /// Runs the backward filter over the forward pass's span and returns its recorder, holding
-/// its posterior at each of the forward epochs `forward_times_s` (ascending forward times).
+/// its posterior at each of the forward epochs `forward_times_s` (ascending forward times);
+/// `samples` are the IMU samples the forward pass processed.
 pub fn run(
     ctx: &BackwardContext<'_>,
     forward_times_s: &[f64],
+    samples: ForwardImu,
 ) -> Result<BackwardRecorder<InsState>, ScenarioError> {
     let l = ctx.l;
     let sc = &l.scenario;
@@ -110,10 +113,9 @@ pub fn run(
     let s = t_first + t_last;
     let tol = sc.time.tolerance_s.max(1e-9);
 
-    // The IMU samples of the forward span, stored (memory bounded) and read back in reverse.
-    let imu_input = ImuInput::new(l.resolve(&sc.data.imu.path), ctx.memory.inputs.imu.as_ref());
-    let mut reversed =
-        ReversedImu::load(imu_input.open(&sc.data.imu)?, ctx.span_s, tol, s, ctx.options.memory_bytes)?;
+    // The IMU samples of the forward span, kept by the forward pass (memory bounded), read
+    // back in reverse.
+    let mut reversed = samples.reversed(s)?;
     let nominal_dt_s = reversed.nominal_dt_s();
     let tau0 = mirror(s, t_last);
     let first_step = match reversed.next_increment() {

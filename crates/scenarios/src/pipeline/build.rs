@@ -4,6 +4,8 @@
 use super::accuracy::AccuracyObserver;
 use super::gnss_alone::GnssAloneObserver;
 use super::inputs::{load_reference_input, load_speed_input, GnssInput, ImuInput, MemoryRun};
+use super::reversed_imu::ForwardImu;
+use crate::schema::SmootherMethod;
 use super::integrity::IntegrityObserver;
 use super::outage::OutageObserver;
 use super::progress::ProgressObserver;
@@ -77,6 +79,9 @@ pub struct SmoothingInputs {
     pub reference: Arc<[ReferencePoint]>,
     /// The GNSS outage windows (s).
     pub windows: Vec<(f64, f64)>,
+    /// `two_filter`: the IMU samples the forward pass processes, the first included, kept
+    /// for the backward filter ([`super::reversed_imu`]; [`super::forward`] pushes them).
+    pub imu: Option<ForwardImu>,
 }
 
 /// Builds a run of `l`: `write_dir` is the folder the outputs are written into (none: no
@@ -332,11 +337,20 @@ pub fn build(
         observers.push(Box::new(ProgressObserver::new(cb, t0, t_last_expected)));
     }
 
+    let imu_kept = if crate::pipeline::smoothing::method(sc) == Some(SmootherMethod::TwoFilter) {
+        let options = crate::pipeline::smoothing::options(sc);
+        let mut kept = ForwardImu::new(t0, sc.time.tolerance_s.max(1e-9), options.memory_bytes);
+        kept.push(&first)?;
+        Some(kept)
+    } else {
+        None
+    };
     let smoothing = SmoothingInputs {
         blocks,
         write_dir: write_dir.clone(),
         reference: reference.clone(),
         windows: windows.clone(),
+        imu: imu_kept,
     };
     let static_stage = detector
         .map(|(d, g)| StaticStage::new(d, g, o_vel, has_gnss, windows, resolve_after_s(sc), reference, t0));

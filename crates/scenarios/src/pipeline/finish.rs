@@ -133,6 +133,7 @@ pub fn finish(
         l,
         memory,
         detector: forward_detector,
+        imu: smoothing.imu,
     };
     let (smoothed, back, smoothed_files) = crate::pipeline::smoothing::finish(filter_observers, smooth_ctx)?;
     // The smoothed solution's trust folds into the run's integrity verdict (exit code).

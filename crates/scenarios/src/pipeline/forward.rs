@@ -14,7 +14,8 @@ pub struct Pass {
 }
 
 /// Every IMU epoch (the initialisation's replayed samples first, up to the end time) through
-/// the static stage, the IMU gap bridge, the filter step and the epoch observers.
+/// the static stage, the IMU gap bridge, the filter step and the epoch observers; kept for the
+/// two-filter smoother's backward filter when it runs (`Built::smoothing.imu`).
 pub fn forward(b: &mut Built) -> Result<Pass, ScenarioError> {
     let n = b.filter.layout().dim();
     let mut sigma = vec![0.0; n];
@@ -24,6 +25,9 @@ pub fn forward(b: &mut Built) -> Result<Pass, ScenarioError> {
         let sample = sample?;
         if sample.t_s > b.end_s {
             break;
+        }
+        if let Some(kept) = b.smoothing.imu.as_mut() {
+            kept.push(&sample)?;
         }
         if let Some(s) = b.static_stage.as_mut() {
             s.before_step(&mut b.filter, &sample);

@@ -1,12 +1,16 @@
 //! The IMU samples of the forward span in reverse time, for the two-filter smoother's backward
 //! filter ([`super::backward`]), in bounded memory.
 //!
-//! The forward samples are read once, in time order, into a [`smoother::store::RecordStore`]
+//! The forward samples are kept once, in time order, into a [`smoother::store::RecordStore`]
 //! (the smoother's one spill store: the first `memory_bytes` in memory, the rest in an
 //! anonymous temporary file that the operating system deletes when the store is dropped, on
 //! every path, an error or a panic included) and read back from the last, a block at a time.
 //! Peak memory is the store's budget plus its two 256 KiB buffers whatever the drive's length
 //! (the samples held in a `Vec` took 64 B each: 46 MB on a 1 h drive at 200 Hz).
+//!
+//! A run keeps them as its forward pass processes them ([`ForwardImu`], fed by
+//! [`super::forward`]: the IMU file is not read and parsed a second time); [`ReversedImu::load`]
+//! takes them from any time-ordered series.
 //!
 //! With forward samples t_0 < … < t_{N−1} (increment i covers (t_{i−1}, t_i]) and
 //! τ = S − t, reversed increment j = 0 … N−2 is built from forward samples i = N−2−j and
@@ -59,6 +63,62 @@ fn decode(r: &[f64; RECORD_LEN]) -> ImuIncrement {
     }
 }
 
+/// The forward span's IMU samples kept in time order as they come (the forward pass pushes
+/// every sample it processes, the first included), for [`ForwardImu::reversed`].
+pub struct ForwardImu {
+    store: RecordStore,
+    last_dts: VecDeque<f64>,
+    prev_t_s: Option<f64>,
+    t_first_s: f64,
+    tol_s: f64,
+}
+
+impl ForwardImu {
+    /// An empty store for the span starting at `t_first_s` (samples before `t_first_s` −
+    /// `tol_s` are skipped), keeping at most `memory_bytes` in memory.
+    pub fn new(t_first_s: f64, tol_s: f64, memory_bytes: usize) -> Self {
+        Self {
+            store: RecordStore::new(RECORD_LEN, memory_bytes),
+            last_dts: VecDeque::with_capacity(NOMINAL_DT_SAMPLES),
+            prev_t_s: None,
+            t_first_s,
+            tol_s,
+        }
+    }
+
+    /// Keeps `sample` (the next one in time order). Fails on a spill error.
+    pub fn push(&mut self, sample: &ImuIncrement) -> Result<(), ScenarioError> {
+        if sample.t_s < self.t_first_s - self.tol_s {
+            return Ok(());
+        }
+        if let Some(p) = self.prev_t_s {
+            if self.last_dts.len() == NOMINAL_DT_SAMPLES {
+                self.last_dts.pop_front();
+            }
+            self.last_dts.push_back(sample.t_s - p);
+        }
+        self.prev_t_s = Some(sample.t_s);
+        self.store.push(&encode(sample)).map_err(spill)
+    }
+
+    /// The samples kept, to be read in reverse time τ = `mirror_s` − t. Fails on a spill
+    /// error or fewer than two samples.
+    pub fn reversed(self, mirror_s: f64) -> Result<ReversedImu, ScenarioError> {
+        let Self { mut store, last_dts, .. } = self;
+        store.flush().map_err(spill)?;
+        if store.len() < 2 {
+            return Err(ScenarioError::Other(
+                "smoother.method two_filter: fewer than two IMU samples in the forward span".into(),
+            ));
+        }
+        let mut dts: Vec<f64> = last_dts.into();
+        dts.sort_by(f64::total_cmp);
+        let nominal_dt_s = dts[dts.len() / 2];
+        let left = store.len() - 1;
+        Ok(ReversedImu { store, mirror_s, nominal_dt_s, left, later: None })
+    }
+}
+
 impl ReversedImu {
     /// Stores the samples of `samples` (forward time order) inside
     /// [`t_first_s` − `tol_s`, `t_last_s` + `tol_s`], keeping at most `memory_bytes` of them in
@@ -94,37 +154,15 @@ impl ReversedImu {
         mirror_s: f64,
         memory_bytes: usize,
     ) -> Result<Self, ScenarioError> {
-        let mut store = RecordStore::new(RECORD_LEN, memory_bytes);
-        let mut last_dts: VecDeque<f64> = VecDeque::with_capacity(NOMINAL_DT_SAMPLES);
-        let mut prev_t_s: Option<f64> = None;
+        let mut kept = ForwardImu::new(t_first_s, tol_s, memory_bytes);
         for sample in samples {
             let sample = sample.map_err(Into::into)?;
             if sample.t_s > t_last_s + tol_s {
                 break;
             }
-            if sample.t_s < t_first_s - tol_s {
-                continue;
-            }
-            if let Some(p) = prev_t_s {
-                if last_dts.len() == NOMINAL_DT_SAMPLES {
-                    last_dts.pop_front();
-                }
-                last_dts.push_back(sample.t_s - p);
-            }
-            prev_t_s = Some(sample.t_s);
-            store.push(&encode(&sample)).map_err(spill)?;
+            kept.push(&sample)?;
         }
-        store.flush().map_err(spill)?;
-        if store.len() < 2 {
-            return Err(ScenarioError::Other(
-                "smoother.method two_filter: fewer than two IMU samples in the forward span".into(),
-            ));
-        }
-        let mut dts: Vec<f64> = last_dts.into();
-        dts.sort_by(f64::total_cmp);
-        let nominal_dt_s = dts[dts.len() / 2];
-        let left = store.len() - 1;
-        Ok(Self { store, mirror_s, nominal_dt_s, left, later: None })
+        kept.reversed(mirror_s)
     }
 
     /// Reversed increments left to read.

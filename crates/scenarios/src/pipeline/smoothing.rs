@@ -157,6 +157,8 @@ pub struct SmoothContext<'a> {
     pub memory: &'a crate::pipeline::inputs::MemoryRun,
     /// The forward pass's static detector after its last sample, if the run has one.
     pub detector: Option<ins_models::static_detector::self_configuring::ZeroVelocityDetector>,
+    /// `two_filter`: the IMU samples the forward pass processed ([`super::reversed_imu`]).
+    pub imu: Option<super::reversed_imu::ForwardImu>,
 }
 
 /// The epoch observers of the smoothed pass: the accuracy evaluator and the outage scorer
@@ -189,7 +191,7 @@ fn observers(ctx: &SmoothContext<'_>, sub: Option<&Path>) -> Result<EpochObserve
 /// smoothed epochs; returns the smoothed summary, the other observers and the names of the files written.
 pub fn finish(
     observers: RunObservers,
-    ctx: SmoothContext<'_>,
+    mut ctx: SmoothContext<'_>,
 ) -> Result<(Option<SmoothedSummary>, RunObservers, Vec<String>), ScenarioError> {
     let (rec, rest) = take_recorder::<InsState>(observers);
     let Some(rec) = rec else { return Ok((None, rest, Vec::new())) };
@@ -208,7 +210,10 @@ pub fn finish(
                 options: options(&ctx.l.scenario),
                 detector: ctx.detector.clone(),
             };
-            let back = crate::pipeline::backward::run(&bctx, &times)?;
+            let samples = ctx.imu.take().ok_or_else(|| {
+                ScenarioError::Other("two_filter: the forward pass kept no IMU samples".into())
+            })?;
+            let back = crate::pipeline::backward::run(&bctx, &times, samples)?;
             let signs = ctx.filter.state().reversal_signs(ctx.filter.layout());
             smoother::combine(rec, back, InsState::reversed_time, &signs).map_err(err)?
         }
