@@ -4,11 +4,10 @@
 use super::accuracy::AccuracyObserver;
 use super::gnss_alone::GnssAloneObserver;
 use super::inputs::{load_reference_input, load_speed_input, GnssInput, ImuInput, MemoryRun};
-use super::reversed_imu::ForwardImu;
-use crate::schema::SmootherMethod;
 use super::integrity::IntegrityObserver;
 use super::outage::OutageObserver;
 use super::progress::ProgressObserver;
+use super::reversed_imu::ForwardImu;
 use super::solution::SolutionObserver;
 use super::static_stage::StaticStage;
 use super::{EpochObservers, InsFilter};
@@ -23,6 +22,7 @@ use crate::pipeline::summary::{
     imu_noise, state_columns, RunObservers, RunOptions, DEG, DEG_PER_H, MGAL, PPM,
 };
 use crate::readers::ImuReader;
+use crate::schema::SmootherMethod;
 use crate::streams::{gnss_std_use, OutageCount};
 use estimator_core::{Filter, FilterOptions, StateLayout};
 use ins_models::adaptive_q::{AdaptiveQ, QScale};
