@@ -345,12 +345,14 @@ type Sample = (Vector2<f64>, [f64; 2]);
 /// final state with [`backward_prior`], the fixes at τ = S − t (the one at τ = 0, the
 /// backward start, is in its prior already), combined by [`combine`]. Returns the full-rate
 /// smoothed state and σ of both components per step end, and the fallbacks.
-fn run_two_filter(d: &Drive) -> (Vec<Sample>, usize) {
+/// `transition`: whether the forward recorder also keeps the transitions (only RTS needs
+/// them; the pipeline records none for `two_filter`).
+fn run_two_filter(d: &Drive, transition: bool) -> (Vec<Sample>, usize) {
     let mut layout = StateLayout::new();
     layout.add("cv", 2).unwrap();
     let p0 = DMatrix::from_column_slice(2, 2, d.p0.as_slice());
     let x0 = Cv(d.x0);
-    let opts = SmootherOptions::default();
+    let opts = SmootherOptions { transition, ..SmootherOptions::default() };
     let mut f = Filter::new(layout.clone(), x0, Process, p0.clone(), 0.0, FilterOptions::default()).unwrap();
     f.add_measurement(Box::new(Fix::position(d.fixes.clone()))).unwrap();
     f.add_observer(Box::new(RtsRecorder::new(&layout, &x0, &p0, 0.0, opts)));
@@ -397,7 +399,7 @@ fn monte_carlo_two_filter_normalised_errors_are_inside_their_chi2_bounds() {
     let (mut inside, mut total) = (0usize, 0usize);
     for seed in 0..RUNS as u64 {
         let d = simulate(seed + 100);
-        let (full, fallbacks) = run_two_filter(&d);
+        let (full, fallbacks) = run_two_filter(&d, false);
         assert_eq!(fallbacks, 0, "seed {seed}");
         assert_eq!(full.len(), TICKS);
         for k in 1..=TICKS {
@@ -616,4 +618,34 @@ fn resets_are_transitions_of_the_backward_pass() {
     }
     // The test can fail: the stale-cross-covariance answer is far from the smoother's.
     assert!(stale_gap > 1e-3, "the reset made no difference ({stale_gap})");
+}
+
+/// The two-filter combination reads no transition: recorded without them (as the pipeline does
+/// for `two_filter`) its outputs are bit-identical to those of a recording with them; RTS,
+/// which needs them, refuses such a recording.
+#[test]
+fn two_filter_needs_no_transitions_and_rts_refuses_a_recording_without_them() {
+    let d = simulate(7);
+    let (with, f_with) = run_two_filter(&d, true);
+    let (without, f_without) = run_two_filter(&d, false);
+    assert_eq!(f_with, f_without);
+    assert_eq!(with.len(), without.len());
+    for (k, (a, b)) in with.iter().zip(&without).enumerate() {
+        let bits = |s: &Sample| [s.0[0], s.0[1], s.1[0], s.1[1]].map(f64::to_bits);
+        assert_eq!(bits(a), bits(b), "sample {k}");
+    }
+    let mut layout = StateLayout::new();
+    layout.add("cv", 2).unwrap();
+    let p0 = DMatrix::from_column_slice(2, 2, d.p0.as_slice());
+    let x0 = Cv(d.x0);
+    let opts = SmootherOptions { transition: false, ..SmootherOptions::default() };
+    let mut f = Filter::new(layout.clone(), x0, Process, p0.clone(), 0.0, FilterOptions::default()).unwrap();
+    f.add_measurement(Box::new(Fix::position(d.fixes.clone()))).unwrap();
+    f.add_observer(Box::new(RtsRecorder::new(&layout, &x0, &p0, 0.0, opts)));
+    for k in 1..=TICKS {
+        f.step(&TimeSpan::new((k - 1) as f64 * DT_S, k as f64 * DT_S)).unwrap();
+    }
+    let rec = take_recorder::<Cv>(f.take_observers()).0.unwrap();
+    let e = rec.smooth(|_| {}).err().expect("refused");
+    assert!(e.to_string().contains("transitions"), "{e}");
 }
