@@ -66,6 +66,17 @@ pub(crate) fn pack(p: &nalgebra::DMatrix<f64>, out: &mut [f64]) {
     }
 }
 
+/// `dst` ← `src` (equal shapes) as one contiguous copy of the column-major storage: the
+/// recorders copy the filter's n × n covariance at every IMU interval, and nalgebra's
+/// `copy_from` goes element by element.
+///
+/// # Panics
+/// When the shapes differ, as `copy_from` does.
+pub(crate) fn copy_matrix(dst: &mut nalgebra::DMatrix<f64>, src: &nalgebra::DMatrix<f64>) {
+    assert_eq!(dst.shape(), src.shape(), "covariance shapes differ");
+    dst.as_mut_slice().copy_from_slice(src.as_slice());
+}
+
 /// Unpacks [`pack`]'s layout into the symmetric `p`.
 pub(crate) fn unpack(packed: &[f64], p: &mut nalgebra::DMatrix<f64>) {
     let n = p.nrows();

@@ -45,7 +45,7 @@
 //! rest to a temporary file, so memory stays bounded whatever the drive's length.
 
 use crate::store::{RecordStore, DEFAULT_MEMORY_BYTES};
-use crate::{pack, packed_len, ErrorState, SmootherError};
+use crate::{copy_matrix, pack, packed_len, ErrorState, SmootherError};
 use estimator_core::observer::{DeferredPrediction, Inflation, Propagation, Reset, StepEnd, Update};
 use estimator_core::{FilterObserver, StateLayout};
 use nalgebra::DMatrix;
@@ -383,7 +383,7 @@ impl<S: ErrorState + Clone + 'static> FilterObserver<S> for RtsRecorder<S> {
             self.phi.accumulate(&p.transition.phi);
         }
         if let Some(c) = p.covariance {
-            self.last_cov.copy_from(c);
+            copy_matrix(&mut self.last_cov, c);
         }
         if let Some(a) = self.anchors.last() {
             p.state.difference(&self.layout, a, &mut self.dminus_last);
@@ -391,7 +391,7 @@ impl<S: ErrorState + Clone + 'static> FilterObserver<S> for RtsRecorder<S> {
     }
 
     fn on_deferred_prediction(&mut self, d: &DeferredPrediction<'_>) {
-        self.last_cov.copy_from(d.covariance);
+        copy_matrix(&mut self.last_cov, d.covariance);
     }
 
     fn on_update(&mut self, u: &Update<'_, S>) {
@@ -414,7 +414,7 @@ impl<S: ErrorState + Clone + 'static> FilterObserver<S> for RtsRecorder<S> {
         } else if u.inflation.is_some() {
             self.unmodelled_inflations += 1;
         }
-        self.last_cov.copy_from(u.covariance);
+        copy_matrix(&mut self.last_cov, u.covariance);
         let el = self.el;
         if let Some(a) = self.anchors.last() {
             u.state.difference(&self.layout, a, &mut self.record[el.dplus()]);
@@ -423,7 +423,7 @@ impl<S: ErrorState + Clone + 'static> FilterObserver<S> for RtsRecorder<S> {
 
     fn on_inflation(&mut self, i: &Inflation<'_>) {
         self.close_epoch();
-        self.last_cov.copy_from(i.covariance);
+        copy_matrix(&mut self.last_cov, i.covariance);
     }
 
     fn on_reset(&mut self, r: &Reset<'_>) {
@@ -435,7 +435,7 @@ impl<S: ErrorState + Clone + 'static> FilterObserver<S> for RtsRecorder<S> {
                 self.phi.zero_row(i);
             }
         }
-        self.last_cov.copy_from(r.covariance);
+        copy_matrix(&mut self.last_cov, r.covariance);
         self.resets += 1;
     }
 
@@ -445,7 +445,7 @@ impl<S: ErrorState + Clone + 'static> FilterObserver<S> for RtsRecorder<S> {
             && e.t_s - self.last_epoch_t_s >= self.options.max_epoch_interval_s - 1e-9
         {
             // An epoch without update (closed by the next propagation, P⁺ = P⁻).
-            self.last_cov.copy_from(e.covariance);
+            copy_matrix(&mut self.last_cov, e.covariance);
             self.open_epoch(e.t_s);
         }
         if !self.options.full_rate {

@@ -83,7 +83,7 @@
 use crate::recorder::RtsRecorder;
 use crate::rts::{psd, ratio, symmetrise, write_row, Epoch};
 use crate::store::RecordStore;
-use crate::{pack, packed_len, unpack, ErrorState, SmootherError, SmootherReport};
+use crate::{copy_matrix, pack, packed_len, unpack, ErrorState, SmootherError, SmootherReport};
 use crate::{SmoothedRun, SmootherOptions};
 use estimator_core::observer::{DeferredPrediction, Inflation, Propagation, Reset, StepEnd, Update};
 use estimator_core::{FilterObserver, StateLayout};
@@ -208,7 +208,7 @@ impl<S: ErrorState + Clone + 'static> BackwardRecorder<S> {
     /// Copies the filter's covariance when the last state kept is at a target's instant.
     fn keep_covariance(&mut self, c: &DMatrix<f64>) {
         if self.armed {
-            self.last_cov.copy_from(c);
+            copy_matrix(&mut self.last_cov, c);
         }
     }
 
