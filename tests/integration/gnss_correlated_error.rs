@@ -17,12 +17,13 @@
 //! Measured (seeds 61–63, means): white 1.812 m / 19.5 %, modelled 1.455 m / 100.0 %; white
 //! fixes 0.167 m / 99.9 %, modelled 0.420 m / 100.0 %.
 
-use navfuse::scenarios::{self, RunOptions, RunSummary};
+use crate::support::simulate_and_run;
+use navfuse::scenarios::{RunOptions, RunSummary};
 use navfuse::simulator::gnss_model::CorrelatedGnssError;
 use navfuse::simulator::imu_model::ImuGrade;
 use navfuse::simulator::test_drives::TestDrive;
 use navfuse::simulator::trajectory::Segment;
-use navfuse::simulator::{simulate, SimulationConfig};
+use navfuse::simulator::SimulationConfig;
 
 const MODEL: &str = "correlated_error: { horizontal_std_m: 1.5, vertical_std_m: 3.0, corr_time_s: 120 }";
 
@@ -60,20 +61,12 @@ fn figures(s: &RunSummary) -> (f64, f64) {
 
 /// Simulates `cfg` and runs its scenario with NHC, odometer and `gnss_position: { <gnss> }`.
 fn run(cfg: &SimulationConfig, gnss: &str) -> (f64, f64) {
-    let dir = tempfile::tempdir().unwrap();
-    let sim = simulate(cfg, dir.path()).unwrap();
-    let text = std::fs::read_to_string(&sim.scenario_path).unwrap();
-    let line = "  - gnss_position: { lever_arm_m: [0.0, 0.0, 0.0] }";
-    assert!(text.contains(line), "{text}");
-    let text = text.replace(
-        line,
-        &format!(
-            "  - gnss_position: {{ lever_arm_m: [0.0, 0.0, 0.0]{gnss} }}\n  - nhc: {{ std_mps: [0.05, 0.05] }}\n  \
-             - odometer: {{ std_mps: 0.05 }}"
-        ),
+    let with = format!(
+        "  - gnss_position: {{ lever_arm_m: [0.0, 0.0, 0.0]{gnss} }}\n  - nhc: {{ std_mps: [0.05, 0.05] }}\n  \
+         - odometer: {{ std_mps: 0.05 }}"
     );
-    let loaded = scenarios::parse_scenario(&sim.scenario_path, &text).unwrap();
-    figures(&scenarios::run(&loaded, RunOptions::default()).unwrap())
+    let line = "  - gnss_position: { lever_arm_m: [0.0, 0.0, 0.0] }";
+    figures(&simulate_and_run(cfg, line, &with, RunOptions::default()))
 }
 
 fn mean(v: &[(f64, f64)]) -> (f64, f64) {

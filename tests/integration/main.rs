@@ -30,5 +30,6 @@ mod self_configuring_detector;
 mod smoothing;
 mod study_adaptive;
 mod study_integrity;
+mod support;
 mod utf8_bom;
 mod wrong_declarations;

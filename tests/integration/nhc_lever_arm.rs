@@ -14,12 +14,13 @@
 //! horizontal position epochs inside 3σ; *exact 0* is not). Two cases (ICM-20602 and
 //! MEMS, different seeds) so that the bounds are not a fit to one noise realisation.
 
+use crate::support::simulate_and_run;
 use navfuse::scenarios::outages::OutageSchedule;
-use navfuse::scenarios::{self, RunOptions, RunSummary};
+use navfuse::scenarios::{RunOptions, RunSummary};
 use navfuse::simulator::imu_model::ImuGrade;
 use navfuse::simulator::test_drives::TestDrive;
 use navfuse::simulator::trajectory::Segment;
-use navfuse::simulator::{simulate, SimulationConfig};
+use navfuse::simulator::SimulationConfig;
 
 /// Where the IMU sits relative to the rear-axle point (FRD, m).
 const IMU_FROM_AXLE_M: [f64; 3] = [1.5, 0.0, -0.5];
@@ -61,19 +62,11 @@ fn figures(s: &RunSummary) -> (f64, f64) {
 
 /// Simulates `cfg` and runs its scenario with the odometer and `nhc: { <nhc> }`.
 fn run(cfg: &SimulationConfig, nhc: &str) -> (f64, f64) {
-    let dir = tempfile::tempdir().unwrap();
-    let sim = simulate(cfg, dir.path()).unwrap();
-    let text = std::fs::read_to_string(&sim.scenario_path).unwrap();
     let line = "  - gnss_position: { lever_arm_m: [0.0, 0.0, 0.0] }";
-    assert!(text.contains(line), "{text}");
-    let text = text.replace(
-        line,
-        &format!("{line}\n  - nhc: {{ std_mps: [0.05, 0.05], {nhc} }}\n  - odometer: {{ std_mps: 0.05 }}"),
-    );
-    let loaded = scenarios::parse_scenario(&sim.scenario_path, &text).unwrap();
+    let with =
+        format!("{line}\n  - nhc: {{ std_mps: [0.05, 0.05], {nhc} }}\n  - odometer: {{ std_mps: 0.05 }}");
     let outages = Some(OutageSchedule::periodic(60.0, 60.0, 30.0));
-    let s = scenarios::run(&loaded, RunOptions { gnss_outages: outages, ..Default::default() }).unwrap();
-    figures(&s)
+    figures(&simulate_and_run(cfg, line, &with, RunOptions { gnss_outages: outages, ..Default::default() }))
 }
 
 fn case(grade: ImuGrade, seed: u64) {
