@@ -214,6 +214,9 @@ mod tests {
         assert_eq!(z.gnss_lever_arm_m(), None);
         assert!(z.noise_log().is_none());
         assert!(z.decorated_inner().is_none());
+        // A plain plug-in does not adapt its R: the Q/R guard of `imu_model.adaptive_q`
+        // (scenarios::load) is applied only to the entries that do.
+        assert!(!z.adapts_r());
         assert_eq!(undecorated(&z).name(), "zupt");
         let data = SensorData::default();
         let time = attach::TimeBase { start_s: 0.0, end_s: None };
