@@ -502,6 +502,36 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn lever_arm_noise_goes_through_the_estimated_mount() {
+        // Rolling at ω_x = 0.2 and pitching at ω_y = 0.3 rad/s, σ_l = (0, 0, 1) m:
+        // ω × δl = (ω_y, −ω_x, 0) δl_z. The estimated misalignment e = (0, e_θ, e_ψ) gives
+        // C_b^v = I − [e]× (no fixed mount), which maps it to lateral −(ω_x + e_ψ ω_y) δl_z and
+        // vertical e_θ ω_y δl_z: the lever-arm noise uses the same C_b^v as the prediction.
+        let (mut layout, mut x) = level_state(Vector3::new(10.0, 0.0, 0.0), 0.0, Vector3::new(0.2, 0.3, 0.0));
+        let mut m: Nhc =
+            yaml_serde::from_str("estimate_mount: true\nlever_arm_std_m: [0.0, 0.0, 1.0]").unwrap();
+        let (e_theta, e_psi) = (0.05, 0.1);
+        let mut extra = ins_models::state::ExtraStates::add_to(&mut layout, m.extra_blocks()).unwrap();
+        extra.values[0] = vec![e_theta, e_psi];
+        x.extra = extra;
+        m.bind(&layout).unwrap();
+        let mut lin = Linearization::new(2, 6 + m.rt.gyro.cols() + 2);
+        m.linearize(&x, &mut lin).unwrap();
+        let lateral = -(0.2 + e_psi * 0.3);
+        let vertical = e_theta * 0.3;
+        let expected = [
+            [0.01 + lateral * lateral, lateral * vertical],
+            [lateral * vertical, 0.01 + vertical * vertical],
+        ];
+        // ω_in (≈ 7·10⁻⁵ rad/s) is inside the tolerance.
+        for (i, row) in expected.iter().enumerate() {
+            for (j, want) in row.iter().enumerate() {
+                assert!((lin.r[(i, j)] - want).abs() < 1e-4, "R[{i}][{j}] {} vs {want}", lin.r[(i, j)]);
+            }
+        }
+    }
+
+    #[test]
     fn residual_is_minus_lateral_and_vertical_vehicle_velocity() {
         // Heading north-east (45°), moving north at 10 m/s: body velocity (7.07, −7.07, 0.3).
         let (layout, x) = level_state(Vector3::new(10.0, 0.0, 0.3), 45.0, Vector3::zeros());
