@@ -550,6 +550,18 @@ mod tests {
     }
 
     #[test]
+    fn heading_zaru_keys_left_out_take_their_documented_defaults() {
+        // std 0.1 deg/s per sample, jitter 0.1 deg/s, straight below 0.5 deg/s over a 2 s
+        // window above 3 m/s, at most one update a second.
+        let m: HeadingZaru = yaml_serde::from_str("{}").unwrap();
+        assert_eq!((m.std_deg_per_s, m.yaw_jitter_std_deg_per_s, m.max_yaw_rate_deg_per_s), (0.1, 0.1, 0.5));
+        assert_eq!((m.min_speed_mps, m.window_s, m.interval_s, m.gate_probability), (3.0, 2.0, 1.0, None));
+        let d = HeadingZaru::default();
+        assert_eq!((d.std_deg_per_s, d.yaw_jitter_std_deg_per_s, d.max_yaw_rate_deg_per_s), (0.1, 0.1, 0.5));
+        assert_eq!((d.min_speed_mps, d.window_s, d.interval_s), (3.0, 2.0, 1.0));
+    }
+
+    #[test]
     fn yaml_keys_are_checked() {
         assert!(yaml_serde::from_str::<HeadingZaru>("max_yaw_rate: 1.0").is_err());
         let bad: HeadingZaru = yaml_serde::from_str("window_s: 0.0").unwrap();
