@@ -550,6 +550,39 @@ mod tests {
     }
 
     #[test]
+    fn straight_line_window_restarts_after_a_gap_or_a_replay_only() {
+        // A 2 s window of 16 bins of 0.125 s; one sample per bin (t = k/8, exact in binary),
+        // straight and fast: the window is full at the 16th bin and stays full.
+        let (window_s, max_rate, min_speed) = (2.0, 0.01, 3.0);
+        let mut s = StraightLine::default();
+        let push = |s: &mut StraightLine, t: f64| s.push(t, 0.0, 10.0, window_s);
+        for k in 0..16 {
+            push(&mut s, f64::from(k) / 8.0);
+            assert_eq!(s.straight(max_rate, min_speed), k == 15, "bin {k}");
+        }
+        for k in 16..40 {
+            push(&mut s, f64::from(k) / 8.0);
+            assert!(s.straight(max_rate, min_speed), "bin {k}: the full window stays full");
+        }
+        // The same epoch again (a repeated call) adds to the current bin.
+        push(&mut s, 39.0 / 8.0);
+        assert!(s.straight(max_rate, min_speed), "a repeated epoch restarted the window");
+        // A gap of exactly half the window keeps it; one of more than half restarts it.
+        push(&mut s, 39.0 / 8.0 + 1.0);
+        assert!(s.straight(max_rate, min_speed), "a gap of half the window restarted it");
+        push(&mut s, 39.0 / 8.0 + 2.5);
+        assert!(!s.straight(max_rate, min_speed), "a gap of 1.5 s kept the window");
+        // Refilled, then time goes back (a replay): restarted.
+        let t0 = 39.0 / 8.0 + 2.5;
+        for k in 1..16 {
+            push(&mut s, t0 + f64::from(k) / 8.0);
+        }
+        assert!(s.straight(max_rate, min_speed), "refilled");
+        push(&mut s, t0);
+        assert!(!s.straight(max_rate, min_speed), "time going back kept the window");
+    }
+
+    #[test]
     fn heading_zaru_keys_left_out_take_their_documented_defaults() {
         // std 0.1 deg/s per sample, jitter 0.1 deg/s, straight below 0.5 deg/s over a 2 s
         // window above 3 m/s, at most one update a second.
