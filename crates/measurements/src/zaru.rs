@@ -482,6 +482,24 @@ mod tests {
         assert!((lin.residual[0] - (-0.002 + w_d)).abs() < 1e-12, "{}", lin.residual[0]);
     }
 
+    #[test]
+    fn heading_zaru_without_samples_or_time_uses_the_current_sample() {
+        // A sum with no sample, or with samples but no time (`prepare` adds both together;
+        // a direct call may not), is not a mean rate: the current sample's rate is used,
+        // as with nothing summed.
+        let (layout, x) = level_state(Vector3::new(10.0, 0.0, 0.0), 0.0, Vector3::new(0.0, 0.0, 0.002));
+        let mut m = HeadingZaru::default();
+        m.bind(&layout).unwrap();
+        let mut lin = Linearization::new(1, 12);
+        m.linearize(&x, &mut lin).unwrap();
+        let (current, r) = (lin.residual[0], lin.r[(0, 0)]);
+        for (n, dt_s) in [(3, 0.0), (0, 2.0)] {
+            m.rt.sum = RateSum { dtheta_z_rad: 1.0, dt_s, n, used: false };
+            m.linearize(&x, &mut lin).unwrap();
+            assert_eq!((lin.residual[0], lin.r[(0, 0)]), (current, r), "n {n}, dt {dt_s}");
+        }
+    }
+
     /// Drives `m` through `secs` of 100 Hz epochs with yaw rate `w_z` and speed `v`.
     fn drive(m: &mut HeadingZaru, x: &mut InsState, t0: f64, secs: f64, w_z: f64, v: f64) -> usize {
         x.pva.vel_n = Vector3::new(v, 0.0, 0.0);
