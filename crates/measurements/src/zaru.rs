@@ -482,6 +482,24 @@ mod tests {
         assert!((lin.residual[0] - (-0.002 + w_d)).abs() < 1e-12, "{}", lin.residual[0]);
     }
 
+    #[test]
+    fn heading_zaru_without_samples_or_time_uses_the_current_sample() {
+        // A sum with no sample, or with samples but no time (`prepare` adds both together;
+        // a direct call may not), is not a mean rate: the current sample's rate is used,
+        // as with nothing summed.
+        let (layout, x) = level_state(Vector3::new(10.0, 0.0, 0.0), 0.0, Vector3::new(0.0, 0.0, 0.002));
+        let mut m = HeadingZaru::default();
+        m.bind(&layout).unwrap();
+        let mut lin = Linearization::new(1, 12);
+        m.linearize(&x, &mut lin).unwrap();
+        let (current, r) = (lin.residual[0], lin.r[(0, 0)]);
+        for (n, dt_s) in [(3, 0.0), (0, 2.0)] {
+            m.rt.sum = RateSum { dtheta_z_rad: 1.0, dt_s, n, used: false };
+            m.linearize(&x, &mut lin).unwrap();
+            assert_eq!((lin.residual[0], lin.r[(0, 0)]), (current, r), "n {n}, dt {dt_s}");
+        }
+    }
+
     /// Drives `m` through `secs` of 100 Hz epochs with yaw rate `w_z` and speed `v`.
     fn drive(m: &mut HeadingZaru, x: &mut InsState, t0: f64, secs: f64, w_z: f64, v: f64) -> usize {
         x.pva.vel_n = Vector3::new(v, 0.0, 0.0);
@@ -547,6 +565,51 @@ mod tests {
         m.linearize(&x, &mut lin).unwrap();
         let want = m.std_deg_per_s.to_radians().powi(2) / 100.0 + 0.05f64.to_radians().powi(2);
         assert!((lin.r[(0, 0)] - want).abs() < 1e-18 && lin.residual[0].abs() < 1e-12);
+    }
+
+    #[test]
+    fn straight_line_window_restarts_after_a_gap_or_a_replay_only() {
+        // A 2 s window of 16 bins of 0.125 s; one sample per bin (t = k/8, exact in binary),
+        // straight and fast: the window is full at the 16th bin and stays full.
+        let (window_s, max_rate, min_speed) = (2.0, 0.01, 3.0);
+        let mut s = StraightLine::default();
+        let push = |s: &mut StraightLine, t: f64| s.push(t, 0.0, 10.0, window_s);
+        for k in 0..16 {
+            push(&mut s, f64::from(k) / 8.0);
+            assert_eq!(s.straight(max_rate, min_speed), k == 15, "bin {k}");
+        }
+        for k in 16..40 {
+            push(&mut s, f64::from(k) / 8.0);
+            assert!(s.straight(max_rate, min_speed), "bin {k}: the full window stays full");
+        }
+        // The same epoch again (a repeated call) adds to the current bin.
+        push(&mut s, 39.0 / 8.0);
+        assert!(s.straight(max_rate, min_speed), "a repeated epoch restarted the window");
+        // A gap of exactly half the window keeps it; one of more than half restarts it.
+        push(&mut s, 39.0 / 8.0 + 1.0);
+        assert!(s.straight(max_rate, min_speed), "a gap of half the window restarted it");
+        push(&mut s, 39.0 / 8.0 + 2.5);
+        assert!(!s.straight(max_rate, min_speed), "a gap of 1.5 s kept the window");
+        // Refilled, then time goes back (a replay): restarted.
+        let t0 = 39.0 / 8.0 + 2.5;
+        for k in 1..16 {
+            push(&mut s, t0 + f64::from(k) / 8.0);
+        }
+        assert!(s.straight(max_rate, min_speed), "refilled");
+        push(&mut s, t0);
+        assert!(!s.straight(max_rate, min_speed), "time going back kept the window");
+    }
+
+    #[test]
+    fn heading_zaru_keys_left_out_take_their_documented_defaults() {
+        // std 0.1 deg/s per sample, jitter 0.1 deg/s, straight below 0.5 deg/s over a 2 s
+        // window above 3 m/s, at most one update a second.
+        let m: HeadingZaru = yaml_serde::from_str("{}").unwrap();
+        assert_eq!((m.std_deg_per_s, m.yaw_jitter_std_deg_per_s, m.max_yaw_rate_deg_per_s), (0.1, 0.1, 0.5));
+        assert_eq!((m.min_speed_mps, m.window_s, m.interval_s, m.gate_probability), (3.0, 2.0, 1.0, None));
+        let d = HeadingZaru::default();
+        assert_eq!((d.std_deg_per_s, d.yaw_jitter_std_deg_per_s, d.max_yaw_rate_deg_per_s), (0.1, 0.1, 0.5));
+        assert_eq!((d.min_speed_mps, d.window_s, d.interval_s), (3.0, 2.0, 1.0));
     }
 
     #[test]
