@@ -149,3 +149,41 @@ impl<'de, D: Deserializer<'de>> MapAccess<'de> for OneEntry<D> {
         Some(usize::from(self.key.is_some()))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use crate::InsMeasurement;
+
+    #[derive(serde::Deserialize)]
+    struct List {
+        #[serde(deserialize_with = "super::deserialize_list")]
+        m: Vec<Box<dyn InsMeasurement>>,
+    }
+
+    fn err(text: &str) -> String {
+        match yaml_serde::from_str::<List>(text) {
+            Ok(_) => panic!("accepted: {text}"),
+            Err(e) => e.to_string(),
+        }
+    }
+
+    #[test]
+    fn decorator_keys_once_each_and_shapes_named_in_errors() {
+        let ok: List = yaml_serde::from_str(
+            "m:\n  - zupt: {}\n    adaptive: { method: sage_husa }\n    robust: { method: huber }\n",
+        )
+        .unwrap();
+        assert_eq!((ok.m.len(), ok.m[0].name()), (1, "zupt"));
+        let ok: List = yaml_serde::from_str("m:\n  - adaptive: { method: iae }\n    zupt: {}\n").unwrap();
+        assert_eq!(ok.m[0].name(), "zupt");
+        for key in ["robust", "adaptive"] {
+            let spec = if key == "robust" { "{ method: huber }" } else { "{ method: sage_husa }" };
+            let e = err(&format!("m:\n  - zupt: {{}}\n    {key}: {spec}\n    {key}: {spec}\n"));
+            assert!(e.contains(&format!("duplicate field `{key}`")), "{e}");
+        }
+        let e = err("m:\n  - 5\n");
+        assert!(e.contains("a measurement entry `<name>: {…}`"), "{e}");
+        let e = err("m: { a: 1 }\n");
+        assert!(e.contains("a list of measurements"), "{e}");
+    }
+}

@@ -140,5 +140,26 @@ mod tests {
         assert!(s.validate().unwrap_err().contains("robust.k1"));
         let s = RobustSpec { method: RobustMethod::Igg3, k0: None, k1: None };
         assert!(s.validate().is_ok());
+        // k0 must be finite and > 0: 0, a negative, an infinite and a NaN k0 are refused.
+        for k0 in [0.0, -1.0, f64::INFINITY, f64::NAN] {
+            let s = RobustSpec { method: RobustMethod::Huber, k0: Some(k0), k1: None };
+            assert!(s.validate().unwrap_err().contains("robust.k0"), "k0 = {k0}");
+        }
+        // IGG-III needs k1 > k0: k1 = k0 is refused.
+        let s = RobustSpec { method: RobustMethod::Igg3, k0: Some(2.0), k1: Some(2.0) };
+        assert!(s.validate().unwrap_err().contains("robust.k1"));
+    }
+
+    #[test]
+    fn weight_follows_the_method_and_its_constants() {
+        let igg3 = RobustSpec { method: RobustMethod::Igg3, k0: Some(2.0), k1: Some(6.0) };
+        assert_eq!(igg3.weight(1.0), 1.0);
+        assert!((igg3.weight(4.0) - 0.125).abs() < 1e-15);
+        assert_eq!(igg3.weight(7.0), 0.0);
+        let huber = RobustSpec { method: RobustMethod::Huber, k0: Some(1.345), k1: None };
+        assert!((huber.weight(2.69) - 0.5).abs() < 1e-12);
+        // The defaults (k0 = 2, k1 = 6 for IGG-III).
+        let default = RobustSpec { method: RobustMethod::Igg3, k0: None, k1: None };
+        assert!((default.weight(4.0) - 0.125).abs() < 1e-15);
     }
 }
