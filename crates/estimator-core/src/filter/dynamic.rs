@@ -152,7 +152,7 @@ impl<S: ErrorState + 'static, P: ProcessModel<S>> Filter<S, P> {
     pub fn add_block(&mut self, spec: NewBlock<'_>) -> Result<BlockId, FilterError> {
         self.flush_covariance();
         spec.process.validate().map_err(|e| self.block_error(spec.name, e))?;
-        if spec.process.mean_factor(1.0) != 1.0 {
+        if matches!(spec.process, BlockProcess::GaussMarkov { .. }) {
             // Its nominal value would have to decay, x̂ ← (1 − dt/τ) x̂ (`BlockProcess::mean_factor`),
             // and the nominal lives in the state, which the filter does not propagate.
             return Err(self.block_error(
