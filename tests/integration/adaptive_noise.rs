@@ -292,8 +292,19 @@ fn sage_husa_r_and_q_stay_psd_and_bounded_over_2_h() {
 
 /// The acceptance run: 24 h (68 laps, 87 100 s); ≈ 45 s wall on a loaded 2-core machine, so
 /// run on demand (`--ignored`).
+///
+/// **Fails today (found at stop 26) on its accuracy line, not on PSD:** R positive definite, Q
+/// PSD and every scale inside [0.01, 100] at every update hold, but the horizontal RMSE is
+/// 0.875 m (< 0.6 m asserted; 0.501 m was measured before stop 24's start-up changes, and this
+/// test was not re-run after them). The same drive gives 0.257 m with no adaptation, 0.257 m
+/// with the adaptive R alone and 0.265 m with the adaptive Q alone: the two together go wrong.
+/// With GNSS position only (no NHC), yaw is unobservable on the 300 s straights; the Sage–Husa
+/// Q holds the gyro-bias scale at its bound 100 most of the run, and the yaw error reaches
+/// 91° where its σ is 15° (13 800 s); at the next turns the innovations grow (window mean
+/// NIS 60), and the adaptive R climbs to its bound 100 and absorbs them instead of the gate
+/// rejecting them, so the integrity monitor still says "trusted". Open under issue 17.
 #[test]
-#[ignore = "24 h drive, ≈ 45 s: cargo test --release --test integration adaptive_noise:: -- --ignored"]
+#[ignore = "24 h drive, ≈ 45 s; FAILS its RMSE line (0.875 m, R and bias-Q adaptation together): see the doc"]
 fn sage_husa_r_and_q_stay_psd_and_bounded_over_24_h() {
     sage_husa_r_and_q_stay_psd_and_bounded(68, 86_400.0);
 }

@@ -201,8 +201,10 @@ impl Local {
 /// (solved by two fixed-point passes). This is eq. 21 in incremental form: it keeps the full
 /// relative precision of the step, whereas reading φ, λ afresh from the absolute quaternion at
 /// every epoch adds a deterministic rounding error (≈ 1e-16 rad ≈ 0.6 nm) that accumulates
-/// coherently (≈ 15 µm in 2 min at 200 Hz). Within 1e-6 rad of a pole, or for steps crossing
-/// it, φ and λ are read from the absolute q_n^e ([`lat_lon_from_q_ne`]) instead.
+/// coherently (≈ 15 µm in 2 min at 200 Hz). Within 1e-6 rad of a pole, or for steps of more
+/// than 30°, φ and λ are read from the absolute q_n^e ([`lat_lon_from_q_ne`]) instead. A step
+/// *across* a pole is not modelled (a land vehicle's mechanization): λ is read from n's east
+/// axis, which keeps the start's meridian, where the geographic frame turns by 180°.
 #[inline]
 fn propagate_lat_lon(at0: &Local, zeta: &Vector3<f64>, dt: f64) -> (f64, f64) {
     let pos = &at0.pos;
@@ -683,5 +685,81 @@ mod tests {
         assert_eq!(PositionMethod::deserialize(d), Ok(PositionMethod::Simple));
         let d: StrDeserializer<Error> = "quaternion".into_deserializer();
         assert_eq!(PositionMethod::deserialize(d), Ok(PositionMethod::Quaternion));
+    }
+
+    /// A [`Local`] at (`lat`, `lon`) rad, 100 m up, with the WGS-84 Earth rate.
+    fn local_at(lat: f64, lon: f64) -> Local {
+        Local::new(&Geodetic::new(lat, lon, 100.0), LatTrig::new(lat), WGS84_OMEGA_IE_RADPS)
+    }
+
+    /// Known answers of [`propagate_lat_lon`] on every path, with dt = 0 (no Earth rotation:
+    /// δq = q(ζ)). A rotation of n by Δλ about the Earth's axis, ζ = Δλ [cos φ, 0, −sin φ]ᵀ,
+    /// keeps φ and adds Δλ; one by Δφ about n's east axis, ζ = [0, −Δφ, 0]ᵀ, adds Δφ at λ. Cases: small steps (incremental),
+    /// a step of 100° of longitude at 80° and one of 40° of latitude (both fall back: more than
+    /// 30°), and steps within 1e-6 rad of the pole (fall back; not across it, see the function's
+    /// documentation). Then with the Earth rate:
+    /// ζ = ω_ie^n dt, the n frame turning with the Earth, stays put.
+    #[test]
+    fn lat_lon_steps_have_known_answers_on_every_path() {
+        let deg = std::f64::consts::PI / 180.0;
+        let half_pi = std::f64::consts::FRAC_PI_2;
+        let east = |lat: f64, dlon: f64| Vector3::new(dlon * lat.cos(), 0.0, -dlon * lat.sin());
+        let north = |dlat: f64| Vector3::new(0.0, -dlat, 0.0);
+        let cases = [
+            // (lat, lon, ζ, expected lat, expected lon), rad
+            (30.0 * deg, 114.0 * deg, east(30.0 * deg, 1e-4), 30.0 * deg, 114.0 * deg + 1e-4),
+            (30.0 * deg, 114.0 * deg, north(-2e-4), 30.0 * deg - 2e-4, 114.0 * deg),
+            (80.0 * deg, 10.0 * deg, east(80.0 * deg, 100.0 * deg), 80.0 * deg, 110.0 * deg),
+            (20.0 * deg, 10.0 * deg, north(40.0 * deg), 60.0 * deg, 10.0 * deg),
+            (half_pi - 1e-7, 0.3, east(half_pi - 1e-7, 0.5), half_pi - 1e-7, 0.8),
+            (half_pi - 1e-7, 0.3, north(-2e-3), half_pi - 1e-7 - 2e-3, 0.3),
+        ];
+        for (lat, lon, zeta, lat1, lon1) in cases {
+            let (got_lat, got_lon) = propagate_lat_lon(&local_at(lat, lon), &zeta, 0.0);
+            assert!(
+                (got_lat - lat1).abs() < 1e-12 && wrap_pi(got_lon - lon1).abs() < 1e-9,
+                "from ({lat}, {lon}) by ζ {zeta:?}: ({got_lat}, {got_lon}), expected ({lat1}, {lon1})"
+            );
+        }
+        for lat in [30.0 * deg, half_pi - 1e-7] {
+            let dt = 10.0;
+            let zeta = omega_ie_n_rate(&LatTrig::new(lat), WGS84_OMEGA_IE_RADPS) * dt;
+            let (got_lat, got_lon) = propagate_lat_lon(&local_at(lat, 1.0), &zeta, dt);
+            assert!(
+                (got_lat - lat).abs() < 1e-12 && (got_lon - 1.0).abs() < 1e-9,
+                "{lat}: ({got_lat}, {got_lon})"
+            );
+        }
+    }
+
+    /// [`velocity_update`] at rest (v = 0, C_b^n = I) against its terms computed by hand:
+    /// v = Δv + ½ Δθ × Δv + (Δθ_prev × Δv + Δv_prev × Δθ)/12 + g dt, the Earth-rate and
+    /// Coriolis terms below 1e-5 m/s for dt = 0.01 s. Each compensation is 4–25 mm/s here, so a
+    /// wrong sign or a missing term is seen.
+    #[test]
+    fn velocity_update_has_its_rotation_and_sculling_terms() {
+        let pos = Geodetic::new(0.5, 2.0, 100.0);
+        let at0 = Local::new(&pos, LatTrig::new(pos.lat_rad), WGS84_OMEGA_IE_RADPS);
+        let g0 = at0.gravity();
+        let prev = Pva { pos, vel_n: Vector3::zeros(), q_bn: UnitQuaternion::identity() };
+        let dt = 0.01;
+        let imu_prev = ImuIncrement {
+            t_s: 0.0,
+            dt_s: dt,
+            dtheta_rad: Vector3::new(0.1, 0.0, 0.0),
+            dvel_mps: Vector3::new(0.0, 0.0, 0.3),
+        };
+        let imu_cur = ImuIncrement {
+            t_s: dt,
+            dt_s: dt,
+            dtheta_rad: Vector3::new(0.0, 0.0, 0.05),
+            dvel_mps: Vector3::new(0.0, 1.0, 0.0),
+        };
+        let (dth, dv) = (imu_cur.dtheta_rad, imu_cur.dvel_mps);
+        let rotation = 0.5 * dth.cross(&dv); // (−0.025, 0, 0)
+        let sculling = (imu_prev.dtheta_rad.cross(&dv) + imu_prev.dvel_mps.cross(&dth)) / 12.0; // (0, 0, 1/120)
+        let expected = dv + rotation + sculling + Vector3::new(0.0, 0.0, g0 * dt);
+        let got = velocity_update(&prev, &at0, g0, &Matrix3::identity(), &imu_prev, &imu_cur);
+        assert!((got - expected).norm() < 1e-5, "{got:?} vs {expected:?}");
     }
 }
