@@ -279,8 +279,10 @@ fn sage_husa_r_and_q_stay_psd_and_bounded(laps: usize, span_s: f64) {
     assert!(q["samples"].as_u64().unwrap() as f64 >= span_s, "{q}");
     let m = summary.navfuse.as_ref().unwrap();
     eprintln!("24 h: horizontal RMSE {:.3} m", m.horizontal_rmse_m);
-    // 0.281 m (2 h) and 0.501 m (24 h) measured; with the adaptive R started at its upper bound
-    // beside the adaptive Q (not the default then) 0.947 m and 0.799 m.
+    // 0.266 m (2 h) measured (0.281 m before the Q samples' information weight of stop 26, whose
+    // scales then spanned the bounds 0.01–100; now 0.72–21); with the adaptive R started at its
+    // upper bound beside the adaptive Q (not the default) 0.947 m at stop 24. The 24 h drive
+    // misses this line: see its test.
     assert!(m.horizontal_rmse_m < 0.6, "{} m", m.horizontal_rmse_m);
 }
 
@@ -295,16 +297,20 @@ fn sage_husa_r_and_q_stay_psd_and_bounded_over_2_h() {
 ///
 /// **Fails today (found at stop 26) on its accuracy line, not on PSD:** R positive definite, Q
 /// PSD and every scale inside [0.01, 100] at every update hold, but the horizontal RMSE is
-/// 0.875 m (< 0.6 m asserted; 0.501 m was measured before stop 24's start-up changes, and this
-/// test was not re-run after them). The same drive gives 0.257 m with no adaptation, 0.257 m
-/// with the adaptive R alone and 0.265 m with the adaptive Q alone: the two together go wrong.
-/// With GNSS position only (no NHC), yaw is unobservable on the 300 s straights; the Sage–Husa
-/// Q holds the gyro-bias scale at its bound 100 most of the run, and the yaw error reaches
-/// 91° where its σ is 15° (13 800 s); at the next turns the innovations grow (window mean
-/// NIS 60), and the adaptive R climbs to its bound 100 and absorbs them instead of the gate
-/// rejecting them, so the integrity monitor still says "trusted". Open under issue 17.
+/// 0.710 m (< 0.6 m asserted; 0.501 m was measured before stop 24's start-up changes, and this
+/// test was not re-run after them; 0.875 m at stop 26 before the Q samples' information
+/// weight). The same drive gives 0.257 m with no adaptation, 0.257 m with the adaptive R alone
+/// and 0.258 m with the adaptive Q alone (its scales in 0.14–3.6, attitude 99.0–99.4 % inside
+/// 3σ; before the weight 0.265 m, 0.01–92.6, 96.6–97.3 %): the two together go wrong. With
+/// GNSS position only (no NHC), yaw is unobservable on the 300 s straights. The Sage–Husa
+/// bias and scale-factor Q scales climb over hours (before the weight: gyro bias mean 66, at
+/// times 100; with it, accel bias and scale factor still end near 100), although the
+/// simulated IMU has exactly the filter's model (true scale 1). Before the weight the yaw
+/// error reached 91° where its σ was 15° (13 800 s); at the next turns the innovations grew
+/// (window mean NIS 60) and the adaptive R climbed to its bound 100 and absorbed them instead of
+/// the gate rejecting them, so the integrity monitor still said "trusted". Open under issue 17.
 #[test]
-#[ignore = "24 h drive, ≈ 45 s; FAILS its RMSE line (0.875 m, R and bias-Q adaptation together): see the doc"]
+#[ignore = "24 h drive, ≈ 45 s; FAILS its RMSE line (0.710 m, R and bias-Q adaptation together): see the doc"]
 fn sage_husa_r_and_q_stay_psd_and_bounded_over_24_h() {
     sage_husa_r_and_q_stay_psd_and_bounded(68, 86_400.0);
 }

@@ -17,9 +17,14 @@
 //! q_b = s_b + Δ_b / Q_b,acc,
 //!
 //! unbiased (E\[δx δxᵀ\] = K S Kᵀ = P⁻ − P⁺ for a consistent filter, and then E\[q_b\] = s_b).
-//! `sage_husa`: s_b ← clamp((1 − d) s_b + d q_b), d = (1 − b)/(1 − bᵏ⁺¹) with the nominal scale
-//! counted as [`PRIOR_SAMPLES`] samples; `iae` (Mohamed & Schwarz 1999 eq. 37, windowed):
-//! s_b = clamp(mean of the last N samples).
+//! Each sample carries an information weight w_b = min(1, (s_b Q_b,acc / c_b)²), c_b =
+//! Σ_updates tr_b(P⁻ − P⁺) (`information_weight`): where the updates correct far more of a block
+//! than one interval's noise adds (the slow bias and scale-factor blocks), the raw sample's
+//! spread is c_b/Q_b,acc ≫ s_b.
+//! `sage_husa`: s_b ← clamp((1 − d) s_b + d q_b), d = w_b / W_b, W_b ← b W_b + w_b, with the
+//! nominal scale counted as [`PRIOR_SAMPLES`] samples of weight 1 (with w ≡ 1 this is the
+//! classical d = (1 − b)/(1 − bᵏ⁺¹)); `iae` (Mohamed & Schwarz 1999 eq. 37, windowed):
+//! s_b = clamp(weighted mean of the last N samples).
 //!
 //! **The Q/R guard.** The velocity and attitude noise drive position, velocity and attitude
 //! within one interval, and every INS measurement's innovation sees those states: an adaptive
@@ -257,8 +262,12 @@ struct Adapted {
     offset: usize,
     q_nom_acc: f64,
     discrepancy: f64,
+    /// Σ_updates tr_b(P⁻ − P⁺) since the last sample (what the updates learnt of the block).
+    reduction: f64,
     count: u64,
-    window: VecDeque<f64>,
+    /// Sage–Husa: the faded sum of the sample weights (the prior counted in).
+    faded_weight: f64,
+    window: VecDeque<(f64, f64)>,
     min: f64,
     max: f64,
     sum: f64,
@@ -305,7 +314,9 @@ impl AdaptiveQ {
                     offset: layout.offset(id),
                     q_nom_acc: 0.0,
                     discrepancy: 0.0,
+                    reduction: 0.0,
                     count: 0,
+                    faded_weight: prior_weight(spec.forgetting.unwrap_or(DEFAULT_FORGETTING)),
                     window: VecDeque::new(),
                     min: 1.0,
                     max: 1.0,
@@ -384,20 +395,28 @@ impl AdaptiveQ {
             }
             let s = self.scale.get(a.block);
             let q = s + a.discrepancy / a.q_nom_acc;
+            let w = information_weight(s * a.q_nom_acc, a.reduction);
             let new = match self.spec.method {
                 AdaptiveQMethod::SageHusa => {
-                    let k = a.count + PRIOR_SAMPLES;
-                    let d = (1.0 - b) / (1.0 - b.powi(i32::try_from(k + 1).unwrap_or(i32::MAX)));
-                    self.clamp((1.0 - d) * s + d * q)
+                    let a = &mut self.adapted[i];
+                    let big_w = b * a.faded_weight + w;
+                    a.faded_weight = big_w;
+                    if big_w > 0.0 {
+                        let d = w / big_w;
+                        self.clamp((1.0 - d) * s + d * q)
+                    } else {
+                        s
+                    }
                 }
                 AdaptiveQMethod::Iae => {
-                    let w = &mut self.adapted[i].window;
-                    w.push_back(q);
-                    if w.len() > window {
-                        w.pop_front();
+                    let win = &mut self.adapted[i].window;
+                    win.push_back((q, w));
+                    if win.len() > window {
+                        win.pop_front();
                     }
-                    if w.len() >= (window / 4).max(3) {
-                        let mean = w.iter().sum::<f64>() / w.len() as f64;
+                    let sum_w: f64 = win.iter().map(|(_, w)| w).sum();
+                    if win.len() >= (window / 4).max(3) && sum_w > 0.0 {
+                        let mean = win.iter().map(|(q, w)| w * q).sum::<f64>() / sum_w;
                         self.clamp(mean)
                     } else {
                         s
@@ -414,9 +433,41 @@ impl AdaptiveQ {
         for a in &mut self.adapted {
             a.q_nom_acc = 0.0;
             a.discrepancy = 0.0;
+            a.reduction = 0.0;
         }
         self.samples += 1;
         self.history.push(QSample { t_s, scale: self.scale.all() });
+    }
+}
+
+/// Sage–Husa's prior weight W₀ = Σⱼ₌₀^{P−1} bʲ = (1 − bᴾ)/(1 − b), P = [`PRIOR_SAMPLES`]: the
+/// nominal scale counts as P samples of weight 1.
+fn prior_weight(b: f64) -> f64 {
+    (1.0 - b.powi(PRIOR_SAMPLES as i32)) / (1.0 - b)
+}
+
+/// The information weight of one sample q_b = s_b + Δ_b/Q_b,acc, from the noise the block was
+/// given since the last sample, `q_applied` = s_b Q_b,acc, and what the updates learnt of it,
+/// `reduction` = c_b = Σ tr_b(P⁻ − P⁺): w = min(1, (s_b Q_b,acc / c_b)²).
+///
+/// The corrections δx of the block have the covariance P⁻ − P⁺ in a consistent filter, so the
+/// discrepancy Δ_b = tr_b(δx δxᵀ) − c_b has a standard deviation of order c_b, and q_b one of
+/// order c_b / Q_b,acc; a sample that sees the injected noise directly (c_b ≈ s_b Q_b,acc) has
+/// one of order s_b. The weight is that precision ratio, capped at 1. It matters where the
+/// updates correct far more uncertainty than one interval adds: the slow bias and
+/// scale-factor blocks (c_b/(s_b Q_b,acc) of 10–100 after the start or an outage), whose raw
+/// samples, of standard deviation 10–100 s_b, walked the scale between its bounds (stop 26: the
+/// gyro-bias scale averaged 66 on a consistent simulated drive whose true scale is 1).
+fn information_weight(q_applied: f64, reduction: f64) -> f64 {
+    let c = reduction.max(0.0);
+    if c <= q_applied {
+        return 1.0;
+    }
+    let w = q_applied / c;
+    if w.is_finite() {
+        w * w
+    } else {
+        0.0
     }
 }
 
@@ -441,7 +492,9 @@ impl<S: 'static> FilterObserver<S> for AdaptiveQ {
             if dx.len() == u.covariance.nrows() {
                 for (t, a) in self.p_trace.iter().zip(&mut self.adapted) {
                     let dx2: f64 = (a.offset..a.offset + 3).map(|i| dx[i] * dx[i]).sum();
-                    a.discrepancy += dx2 + block_trace(u.covariance, a.offset) - t;
+                    let p_post = block_trace(u.covariance, a.offset);
+                    a.discrepancy += dx2 + p_post - t;
+                    a.reduction += t - p_post;
                 }
                 self.updates += 1;
             }
@@ -503,5 +556,89 @@ mod tests {
         assert_eq!(s.all(), [1.0; 6]);
         s.set(QBlock::AccelBias, 3.5);
         assert_eq!(s.clone().get(QBlock::AccelBias), 3.5);
+    }
+
+    #[test]
+    fn information_weight_is_the_capped_precision_ratio() {
+        assert_eq!(information_weight(2.0, 1.0), 1.0, "less learnt than added: a full sample");
+        assert_eq!(information_weight(2.0, 2.0), 1.0);
+        assert_eq!(information_weight(1.0, 4.0), 1.0 / 16.0);
+        assert!((information_weight(3.0, 30.0) - 0.01).abs() < 1e-15);
+        assert_eq!(information_weight(1.0, -5.0), 1.0, "a negative reduction (rounding) counts as none");
+        assert_eq!(information_weight(0.0, 1.0), 0.0);
+    }
+
+    /// An estimator of the gyro-bias block with its accumulators set by hand (what the observer
+    /// hooks would have summed): the nominal noise 1, the discrepancy `discrepancy`, the
+    /// reduction `reduction`; returns the scale after one sample.
+    fn one_sample(method: &str, discrepancy: f64, reduction: f64) -> f64 {
+        let mut layout = StateLayout::new();
+        crate::state::InsBlocks::add_to(
+            &mut layout,
+            crate::state::ImuErrorBlocks { biases: true, scale_factors: false },
+        )
+        .unwrap();
+        let text = format!(r#"{{"method": "{method}", "blocks": ["gyro_bias"], "window": 4}}"#);
+        let text = if method == "iae" { text } else { text.replace(r#", "window": 4"#, "") };
+        let mut q = AdaptiveQ::new(spec(&text), QScale::default(), &layout).unwrap();
+        for _ in 0..if method == "iae" { 3 } else { 1 } {
+            q.adapted[0].q_nom_acc = 1.0;
+            q.adapted[0].discrepancy = discrepancy;
+            q.adapted[0].reduction = reduction;
+            q.sample(0.0);
+        }
+        q.scale.get(QBlock::GyroBias)
+    }
+
+    /// A sample q = s + Δ/Q_acc = 1 + 9 = 10 moves Sage–Husa's scale by d = w/W (W = b W₀ + w,
+    /// W₀ the prior's 10 samples) and sets IAE's to the weighted mean of its window; with the
+    /// reduction 100 × the noise added (w = 10⁻⁴) it barely moves either.
+    #[test]
+    fn a_sample_moves_the_scale_by_its_information_weight() {
+        let b = DEFAULT_FORGETTING;
+        let w0 = prior_weight(b);
+        let full = one_sample("sage_husa", 9.0, 0.5);
+        let d = 1.0 / (b * w0 + 1.0);
+        assert!((full - (1.0 + 9.0 * d)).abs() < 1e-12, "{full} vs {}", 1.0 + 9.0 * d);
+        let weak = one_sample("sage_husa", 9.0, 100.0);
+        let d = 1e-4 / (b * w0 + 1e-4);
+        assert!((weak - (1.0 + 9.0 * d)).abs() < 1e-12, "{weak}");
+        assert!(weak < 1.001, "{weak}");
+        // IAE: three equal samples of 10 (the scale after the first two is still 1: the
+        // window needs 3), then their weighted mean, 10 whatever their equal weights…
+        assert!((one_sample("iae", 9.0, 0.5) - 10.0).abs() < 1e-12);
+        // …and with no weight at all, the scale stays.
+        let mut layout = StateLayout::new();
+        crate::state::InsBlocks::add_to(
+            &mut layout,
+            crate::state::ImuErrorBlocks { biases: true, scale_factors: false },
+        )
+        .unwrap();
+        let mut q = AdaptiveQ::new(
+            spec(r#"{"method": "iae", "blocks": ["gyro_bias"], "window": 4}"#),
+            QScale::default(),
+            &layout,
+        )
+        .unwrap();
+        for _ in 0..3 {
+            q.adapted[0].q_nom_acc = 1.0;
+            q.adapted[0].discrepancy = 9.0;
+            q.adapted[0].reduction = f64::INFINITY;
+            q.sample(0.0);
+        }
+        assert_eq!(q.scale.get(QBlock::GyroBias), 1.0);
+    }
+
+    /// Sage–Husa with full weights is the classical recursion d_k = (1 − b)/(1 − b^{k+1}),
+    /// k counted from the prior's PRIOR_SAMPLES.
+    #[test]
+    fn full_weights_give_the_classical_sage_husa_weights() {
+        let b = DEFAULT_FORGETTING;
+        let mut w = prior_weight(b);
+        for k in 0..20u64 {
+            w = b * w + 1.0;
+            let classical = (1.0 - b) / (1.0 - b.powi((k + PRIOR_SAMPLES + 1) as i32));
+            assert!((1.0 / w - classical).abs() < 1e-12, "k {k}: {} vs {classical}", 1.0 / w);
+        }
     }
 }
