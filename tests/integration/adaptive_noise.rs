@@ -142,7 +142,7 @@ fn with_adaptive_q(text: &str, spec: &str) -> String {
 }
 
 #[test]
-fn adaptive_q_beside_an_adaptive_r_on_the_same_observable_is_a_load_error() {
+fn adaptive_q_beside_an_adaptive_r_is_a_load_error() {
     let dir = tempfile::tempdir().unwrap();
     let cfg =
         TestDrive::new("guard", 1, vec![Static { duration_s: 5.0 }]).imu(ImuGrade::Icm20602, 10.0).build();
@@ -153,18 +153,23 @@ fn adaptive_q_beside_an_adaptive_r_on_the_same_observable_is_a_load_error() {
     // Every block by default: velocity and attitude are among them.
     let text = with_adaptive_q(&adaptive_r, "{ method: sage_husa }");
     let e = match scenarios::parse_scenario(&sim.scenario_path, &text) {
-        Ok(_) => panic!("the guard refuses adaptive R on gnss_position with adaptive Q on velocity/attitude"),
+        Ok(_) => panic!("the guard refuses adaptive R on gnss_position with an adaptive Q"),
         Err(e) => e.to_string(),
     };
     assert!(
         e.contains("imu_model.adaptive_q") && e.contains("measurements[0].gnss_position.adaptive"),
         "{e}"
     );
-    assert!(e.contains("[velocity, attitude]"), "{e}");
-    // The bias and scale-factor blocks may adapt beside it.
+    assert!(e.contains("[velocity, attitude, gyro_bias"), "{e}");
+    // The bias and scale-factor blocks neither (since stop 26: the 24 h drive of
+    // `sage_husa_r_and_q_stay_psd_and_bounded`'s doc).
     let text = with_adaptive_q(&adaptive_r, "{ method: iae, blocks: [gyro_bias, accel_bias] }");
-    scenarios::parse_scenario(&sim.scenario_path, &text).unwrap();
-    // And the navigation blocks without an adaptive R.
+    let e = scenarios::parse_scenario(&sim.scenario_path, &text).err().unwrap().to_string();
+    assert!(
+        e.contains("[gyro_bias, accel_bias]") && e.contains("measurements[0].gnss_position.adaptive"),
+        "{e}"
+    );
+    // Every block without an adaptive R.
     let plain = std::fs::read_to_string(&sim.scenario_path).unwrap();
     scenarios::parse_scenario(&sim.scenario_path, &with_adaptive_q(&plain, "{ method: sage_husa }")).unwrap();
     // A bad key names itself.
@@ -232,10 +237,11 @@ fn scale_range(v: &serde_json::Value) -> (f64, f64) {
     (lo, hi)
 }
 
-/// A drive of `laps` rectangles (300 s sides, 90° turns, 1280 s a lap) with a Sage–Husa R on
-/// the GNSS position and a Sage–Husa Q on the bias and scale-factor blocks (the Q/R guard
-/// allows these): R positive definite and Q positive semi-definite at every update, every
-/// scale inside [0.01, 100] over the run. The IMU at 10 Hz and the truth at 1 Hz keep it cheap.
+/// A drive of `laps` rectangles (300 s sides, 90° turns, 1280 s a lap), run twice: with a
+/// Sage–Husa R on the GNSS position, and with a Sage–Husa Q on every block (the Q/R guard
+/// refuses the two together). R positive definite and Q positive semi-definite at every
+/// update, every scale inside [0.01, 100] over the run, and the horizontal RMSE < 0.6 m. The IMU
+/// at 10 Hz and the truth at 1 Hz keep it cheap.
 fn sage_husa_r_and_q_stay_psd_and_bounded(laps: usize, span_s: f64) {
     let dir = tempfile::tempdir().unwrap();
     let mut segments = vec![Static { duration_s: 60.0 }, Accelerate { duration_s: 10.0, accel_mps2: 1.0 }];
@@ -248,42 +254,48 @@ fn sage_husa_r_and_q_stay_psd_and_bounded(laps: usize, span_s: f64) {
     let mut cfg = TestDrive::new("day", 2, segments).imu(ImuGrade::Icm20602, 10.0).build();
     cfg.truth_rate_hz = 1.0;
     let sim = simulate(&cfg, &dir.path().join("sim")).unwrap();
-    let text = std::fs::read_to_string(&sim.scenario_path).unwrap();
-    let line = text.lines().find(|l| l.trim_start().starts_with("- gnss_position:")).unwrap();
-    let text =
-        text.replace(line, &format!("{line}\n    adaptive: {{ method: sage_husa, bounds: [0.01, 100] }}"));
-    let text = with_adaptive_q(
-        &text,
-        "{ method: sage_husa, bounds: [0.01, 100], blocks: [gyro_bias, accel_bias, gyro_scale, accel_scale] }",
-    );
-    let (summary, check) = run_checked(&sim, &text);
-    let span = summary.time_span_s.1 - summary.time_span_s.0;
-    assert!(span >= span_s, "{span} s");
-    assert!(check.updates as f64 >= span_s, "{} updates", check.updates);
-    assert!(check.failures.is_empty(), "{} failures, first: {}", check.failures.len(), check.failures[0]);
-    let report = |name: &str| {
-        summary.plugin_reports.iter().find(|r| r.measurement == name).map(|r| r.report.clone()).unwrap()
-    };
-    let r = report("gnss_position");
-    let (lo, hi) = scale_range(&r["adaptive"]);
-    eprintln!("24 h: R scale in [{lo:.3}, {hi:.3}], final {}", r["adaptive"]["final_scale"]);
-    assert!((0.01..=100.0).contains(&lo) && (0.01..=100.0).contains(&hi), "R scale [{lo}, {hi}]");
-    let q = report("imu_model.adaptive_q");
-    let blocks = q["blocks"].as_object().unwrap();
-    assert_eq!(blocks.len(), 4, "{q}");
-    for (name, b) in blocks {
-        let (lo, hi) = scale_range(b);
-        eprintln!("24 h: Q scale of {name} in [{lo:.3}, {hi:.3}], final {}", b["final_scale"]);
-        assert!((0.01..=100.0).contains(&lo) && (0.01..=100.0).contains(&hi), "{name}: [{lo}, {hi}]");
+    let plain = std::fs::read_to_string(&sim.scenario_path).unwrap();
+    let line = plain.lines().find(|l| l.trim_start().starts_with("- gnss_position:")).unwrap();
+    let adaptive_r =
+        plain.replace(line, &format!("{line}\n    adaptive: {{ method: sage_husa, bounds: [0.01, 100] }}"));
+    let adaptive_q = with_adaptive_q(&plain, "{ method: sage_husa, bounds: [0.01, 100] }");
+    let hours = span_s / 3600.0;
+    for (what, text) in [("R", adaptive_r), ("Q", adaptive_q)] {
+        let (summary, check) = run_checked(&sim, &text);
+        let span = summary.time_span_s.1 - summary.time_span_s.0;
+        assert!(span >= span_s, "{span} s");
+        assert!(check.updates as f64 >= span_s, "{} updates", check.updates);
+        assert!(check.failures.is_empty(), "{} failures, first: {}", check.failures.len(), check.failures[0]);
+        let report = |name: &str| {
+            summary.plugin_reports.iter().find(|r| r.measurement == name).map(|r| r.report.clone())
+        };
+        if what == "R" {
+            let r = report("gnss_position").unwrap();
+            let (lo, hi) = scale_range(&r["adaptive"]);
+            eprintln!("{hours} h: R scale in [{lo:.3}, {hi:.3}], final {}", r["adaptive"]["final_scale"]);
+            assert!((0.01..=100.0).contains(&lo) && (0.01..=100.0).contains(&hi), "R scale [{lo}, {hi}]");
+            assert!(report("imu_model.adaptive_q").is_none());
+        } else {
+            let q = report("imu_model.adaptive_q").unwrap();
+            let blocks = q["blocks"].as_object().unwrap();
+            assert_eq!(blocks.len(), 6, "{q}");
+            for (name, b) in blocks {
+                let (lo, hi) = scale_range(b);
+                eprintln!("{hours} h: Q scale of {name} in [{lo:.3}, {hi:.3}], final {}", b["final_scale"]);
+                assert!((0.01..=100.0).contains(&lo) && (0.01..=100.0).contains(&hi), "{name}: [{lo}, {hi}]");
+            }
+            assert!(q["samples"].as_u64().unwrap() as f64 >= span_s, "{q}");
+        }
+        let m = summary.navfuse.as_ref().unwrap();
+        eprintln!("{hours} h, adaptive {what}: horizontal RMSE {:.3} m", m.horizontal_rmse_m);
+        // Measured (stop 26): 2 h, R 0.255 m and Q 0.257 m; 24 h, R 0.257 m and Q 0.261 m. The R
+        // and Q adaptations together gave 0.266 m (2 h) but 0.710 m (24 h), which is why the
+        // guard refuses them together. Not asserted, and open (issue 17): the velocity and
+        // attitude Q scales end at 0.01–0.04 after 24 h (0.81 and 0.01 after 2 h) on this IMU
+        // whose ARW and VRW are the filter's (true scale 1); the bias and scale-factor scales
+        // stay in 0.07–1.8.
+        assert!(m.horizontal_rmse_m < 0.6, "adaptive {what}: {} m", m.horizontal_rmse_m);
     }
-    assert!(q["samples"].as_u64().unwrap() as f64 >= span_s, "{q}");
-    let m = summary.navfuse.as_ref().unwrap();
-    eprintln!("24 h: horizontal RMSE {:.3} m", m.horizontal_rmse_m);
-    // 0.266 m (2 h) measured (0.281 m before the Q samples' information weight of stop 26, whose
-    // scales then spanned the bounds 0.01–100; now 0.72–21); with the adaptive R started at its
-    // upper bound beside the adaptive Q (not the default) 0.947 m at stop 24. The 24 h drive
-    // misses this line: see its test.
-    assert!(m.horizontal_rmse_m < 0.6, "{} m", m.horizontal_rmse_m);
 }
 
 /// The CI variant: 2 h (6 laps).
@@ -292,25 +304,26 @@ fn sage_husa_r_and_q_stay_psd_and_bounded_over_2_h() {
     sage_husa_r_and_q_stay_psd_and_bounded(6, 7_200.0);
 }
 
-/// The acceptance run: 24 h (68 laps, 87 100 s); ≈ 45 s wall on a loaded 2-core machine, so
+/// The acceptance run: 24 h (68 laps, 87 100 s); ≈ 40 s wall on a loaded 2-core machine, so
 /// run on demand (`--ignored`).
 ///
-/// **Fails today (found at stop 26) on its accuracy line, not on PSD:** R positive definite, Q
-/// PSD and every scale inside [0.01, 100] at every update hold, but the horizontal RMSE is
-/// 0.710 m (< 0.6 m asserted; 0.501 m was measured before stop 24's start-up changes, and this
-/// test was not re-run after them; 0.875 m at stop 26 before the Q samples' information
-/// weight). The same drive gives 0.257 m with no adaptation, 0.257 m with the adaptive R alone
-/// and 0.258 m with the adaptive Q alone (its scales in 0.14–3.6, attitude 99.0–99.4 % inside
-/// 3σ; before the weight 0.265 m, 0.01–92.6, 96.6–97.3 %): the two together go wrong. With
-/// GNSS position only (no NHC), yaw is unobservable on the 300 s straights. The Sage–Husa
-/// bias and scale-factor Q scales climb over hours (before the weight: gyro bias mean 66, at
-/// times 100; with it, accel bias and scale factor still end near 100), although the
-/// simulated IMU has exactly the filter's model (true scale 1). Before the weight the yaw
-/// error reached 91° where its σ was 15° (13 800 s); at the next turns the innovations grew
-/// (window mean NIS 60) and the adaptive R climbed to its bound 100 and absorbed them instead of
-/// the gate rejecting them, so the integrity monitor still said "trusted". Open under issue 17.
+/// Until stop 26 the drive ran one filter with a Sage–Husa R on the GNSS position and a
+/// Sage–Husa Q on the bias and scale-factor blocks, which the Q/R guard allowed. PSD and the
+/// bounds held, but the horizontal RMSE was 0.875 m (0.501 m before stop 24's start-up
+/// changes; the test was not re-run after them) against 0.257 m with no adaptation, 0.257 m
+/// with the R alone and 0.265 m with the Q alone. With GNSS position only (no NHC), yaw is
+/// unobservable on the 300 s straights. The bias Q scales climbed to their bound 100 (the
+/// simulated IMU has exactly the filter's model: true scale 1). The yaw error reached 91°
+/// where its σ was 15° (13 800 s). At the next turns the innovations grew (window mean NIS
+/// 60), and the adaptive R climbed to 100 and absorbed them instead of the gate rejecting
+/// them, so the integrity monitor said "trusted". The Q samples' information weight (stop 26)
+/// brought that to 0.710 m and the Q alone to 0.258 m (scales 0.14–3.6 on the four bias and
+/// scale blocks, was 0.01–92.6; attitude inside 3σ 96.6–97.3 → 99.0–99.4 %). The rest is the
+/// Q/R coupling (module `ins_models::adaptive_q`, "The Q/R guard"), so the guard now refuses
+/// the pair. Now: the R alone 0.257 m, the Q alone on every block 0.261 m (see the comment in
+/// the function on its velocity and attitude scales).
 #[test]
-#[ignore = "24 h drive, ≈ 45 s; FAILS its RMSE line (0.710 m, R and bias-Q adaptation together): see the doc"]
+#[ignore = "24 h drive, ≈ 40 s: cargo test --release --test integration adaptive_noise:: -- --ignored"]
 fn sage_husa_r_and_q_stay_psd_and_bounded_over_24_h() {
     sage_husa_r_and_q_stay_psd_and_bounded(68, 86_400.0);
 }
@@ -339,13 +352,16 @@ fn miss_runs(sim: &SimulationOutput, out: &Path) -> Vec<(f64, f64)> {
     runs
 }
 
+/// (label, mean RMSE / true-std RMSE, mean share inside 3σ %) of one (method, std_scale).
+type SeedMean = (String, f64, f64);
+
 /// Seed means over `seeds` of every run the ×0.1 and ×10 tests make: (true-std RMSE m, its share
 /// inside 3σ %) and, per (method, std_scale), (RMSE / true-std RMSE, share inside 3σ %); one
 /// line per run on stderr, with where its 3σ misses are (s since the start).
-fn seed_means(seeds: &[u64], methods: &[&str], scales: &[&str]) -> ((f64, f64), Vec<(String, f64, f64)>) {
+fn seed_means(seeds: &[u64], methods: &[&str], scales: &[&str]) -> ((f64, f64), Vec<SeedMean>) {
     let n = seeds.len() as f64;
     let mut truth = (0.0, 0.0);
-    let mut means: Vec<(String, f64, f64)> = Vec::new();
+    let mut means: Vec<SeedMean> = Vec::new();
     for &seed in seeds {
         let dir = tempfile::tempdir().unwrap();
         let sim = drive(dir.path(), seed);

@@ -26,14 +26,20 @@
 //! classical d = (1 − b)/(1 − bᵏ⁺¹)); `iae` (Mohamed & Schwarz 1999 eq. 37, windowed):
 //! s_b = clamp(weighted mean of the last N samples).
 //!
-//! **The Q/R guard.** The velocity and attitude noise drive position, velocity and attitude
-//! within one interval, and every INS measurement's innovation sees those states: an adaptive
-//! R on any measurement and an adaptive Q on `velocity` or `attitude` would explain the same
-//! innovation scale twice (Q and R are not separately identifiable from one innovation
-//! sequence; the pair drifts to one bound each). [`check_guard`] refuses that combination at
-//! load time. The bias and scale-factor blocks act on the innovations only through their
-//! integration over many epochs (time scales of 10²–10⁴ s against the R's 1–50 s) and may
-//! adapt beside an adaptive R.
+//! **The Q/R guard.** Q and R are not separately identifiable from one innovation sequence,
+//! and [`check_guard`] refuses an adaptive Q beside any measurement with an adaptive R, whatever
+//! the blocks:
+//! - the velocity and attitude noise drive position, velocity and attitude within one
+//!   interval, and every INS measurement's innovation sees those states: Q and R would explain
+//!   the same innovation scale twice (the pair drifts to one bound each);
+//! - the bias and scale-factor blocks act on slower time scales, and were allowed beside an
+//!   adaptive R until stop 26, when the 24 h simulated drive showed them failing too: an R
+//!   estimated from the innovations fluctuates (±40 % here), the corrections δx = K ν of an
+//!   update with R too small are larger than K S Kᵀ predicts and those with R too large are
+//!   smaller, but K is larger in the first case, so the Q samples are biased upward. The bias
+//!   and scale-factor scales climbed to their bound 100 over hours (the simulated IMU has
+//!   exactly the filter's model) and the horizontal RMSE was 0.71 m against 0.26 m with either
+//!   adaptation alone.
 
 use crate::state::InsBlocks;
 use estimator_core::observer::{DeferredPrediction, Inflation, LayoutChange, Propagation, StepEnd, Update};
@@ -81,12 +87,6 @@ impl QBlock {
     /// The YAML name.
     pub fn name(self) -> &'static str {
         ["velocity", "attitude", "gyro_bias", "accel_bias", "gyro_scale", "accel_scale"][self.index()]
-    }
-
-    /// True for the blocks whose noise drives the navigation states within one interval (the
-    /// ones the Q/R guard refuses beside an adaptive R).
-    pub fn is_navigation(self) -> bool {
-        matches!(self, QBlock::Velocity | QBlock::Attitude)
     }
 }
 
@@ -190,29 +190,27 @@ impl AdaptiveQSpec {
     }
 }
 
-/// The Q/R guard (see the module documentation): an error naming both keys when `spec` adapts
-/// a navigation block while the measurement `measurement` (a key such as
-/// `measurements[0].gnss_position`) has an adaptive R.
+/// The Q/R guard (see the module documentation): an error naming both keys, since `spec`
+/// adapts Q while the measurement `measurement` (a key such as
+/// `measurements[0].gnss_position`) has an adaptive R. The scenario loader calls it for every
+/// measurement that adapts R (`measurements::InsMeasurement::adapts_r`).
 ///
 /// ```
 /// use ins_models::adaptive_q::{check_guard, AdaptiveQSpec};
 /// let q: AdaptiveQSpec = serde_json::from_str(r#"{"method": "sage_husa"}"#).unwrap();
 /// let e = check_guard(&q, "measurements[0].gnss_position").unwrap_err();
-/// assert!(e.contains("imu_model.adaptive_q.blocks") && e.contains("measurements[0].gnss_position.adaptive"));
+/// assert!(e.contains("imu_model.adaptive_q") && e.contains("measurements[0].gnss_position.adaptive"));
+/// assert!(e.contains("[velocity, attitude, gyro_bias, accel_bias, gyro_scale, accel_scale]"));
 /// let q: AdaptiveQSpec = serde_json::from_str(r#"{"method": "iae", "blocks": ["accel_bias"]}"#).unwrap();
-/// assert!(check_guard(&q, "measurements[0].gnss_position").is_ok());
+/// assert!(check_guard(&q, "measurements[0].gnss_position").unwrap_err().contains("[accel_bias]"));
 /// ```
 pub fn check_guard(spec: &AdaptiveQSpec, measurement: &str) -> Result<(), String> {
-    let nav: Vec<&str> = spec.blocks().into_iter().filter(|b| b.is_navigation()).map(QBlock::name).collect();
-    if nav.is_empty() {
-        return Ok(());
-    }
+    let blocks: Vec<&str> = spec.blocks().into_iter().map(QBlock::name).collect();
     Err(format!(
-        "imu_model.adaptive_q.blocks adapts [{}] and {measurement}.adaptive adapts R: both would \
-         explain the same innovations (Q and R are not free together on one observable); keep \
-         only bias/scale blocks in imu_model.adaptive_q.blocks (e.g. [gyro_bias, accel_bias]) or \
-         remove {measurement}.adaptive",
-        nav.join(", ")
+        "imu_model.adaptive_q adapts Q of [{}] and {measurement}.adaptive adapts R: Q and R are not \
+         free together (from the same innovations the pair drifts, the bias Q too: see \
+         ins_models::adaptive_q); keep one of imu_model.adaptive_q and {measurement}.adaptive",
+        blocks.join(", ")
     ))
 }
 
@@ -543,11 +541,12 @@ mod tests {
     }
 
     #[test]
-    fn the_guard_refuses_navigation_blocks_only() {
+    fn the_guard_refuses_every_block_beside_an_adaptive_r() {
         let e = check_guard(&spec(r#"{"method": "sage_husa", "blocks": ["attitude", "gyro_bias"]}"#), "m")
             .unwrap_err();
-        assert!(e.contains("[attitude]"), "{e}");
-        assert!(check_guard(&spec(r#"{"method": "sage_husa", "blocks": ["gyro_scale"]}"#), "m").is_ok());
+        assert!(e.contains("[attitude, gyro_bias]") && e.contains("m.adaptive"), "{e}");
+        let e = check_guard(&spec(r#"{"method": "iae", "blocks": ["gyro_scale"]}"#), "m").unwrap_err();
+        assert!(e.contains("[gyro_scale]"), "{e}");
     }
 
     #[test]

@@ -107,13 +107,6 @@ pub trait InsMeasurement: Measurement<InsState> + std::fmt::Debug {
         false
     }
 
-    /// Makes an adaptive R whose `start` the configuration leaves unset start at the nominal
-    /// scale ([`decorators::StartKind::Nominal`]); the pipeline calls it when
-    /// `imu_model.adaptive_q` adapts Q, because an R held at its upper bound while the first
-    /// fixes come in makes the Q scales fall (decorators module, "The first fixes"). A no-op
-    /// for an entry that does not adapt R.
-    fn default_adaptive_start_to_nominal(&mut self) {}
-
     /// The plug-in a decorator wraps (None for a plain plug-in); see [`undecorated`].
     fn decorated_inner(&self) -> Option<&dyn InsMeasurement> {
         None

@@ -320,7 +320,7 @@ pub fn validate(l: &LoadedScenario) -> Result<(), ScenarioError> {
                 ));
             }
         }
-        // The Q/R guard (ins_models::adaptive_q): never both free on the same observable.
+        // The Q/R guard (ins_models::adaptive_q): never an adaptive Q beside an adaptive R.
         for (k, meas) in s.measurements.iter().enumerate().filter(|(_, m)| m.adapts_r()) {
             let key = format!("measurements[{k}].{}", meas.name());
             ins_models::adaptive_q::check_guard(q, &key).map_err(|e| l.invalid("imu_model.adaptive_q", e))?;

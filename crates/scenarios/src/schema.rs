@@ -222,7 +222,7 @@ pub struct ImuModelConfig {
     /// Adaptive process noise: bounded scales of Q's noise blocks
     /// (`ins_models::adaptive_q`; `{ method: sage_husa | iae, window, forgetting, bounds,
     /// blocks: [velocity, attitude, gyro_bias, accel_bias, gyro_scale, accel_scale] }`). Never
-    /// with `velocity`/`attitude` beside an `adaptive:` measurement (the Q/R guard).
+    /// beside an `adaptive:` measurement (the Q/R guard).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub adaptive_q: Option<ins_models::adaptive_q::AdaptiveQSpec>,
 }

@@ -70,13 +70,10 @@ pub enum SampleKind {
 #[serde(rename_all = "snake_case")]
 pub enum StartKind {
     /// At the upper bound, falling to the upper 90 % bound of the evidence until
-    /// `BOOTSTRAP_WEIGHT` of it, then the estimator (the default without
-    /// `imu_model.adaptive_q`).
+    /// `BOOTSTRAP_WEIGHT` of it, then the estimator (the default).
     #[default]
     UpperBound,
-    /// At the nominal scale 1, the estimator from the first fix (before stop 24). The default
-    /// when `imu_model.adaptive_q` adapts Q: with Q on the bias blocks the start-up at the
-    /// upper bound makes the Q scales fall (see the CHANGELOG, stop 24).
+    /// At the nominal scale 1, the estimator from the first fix (before stop 24).
     Nominal,
 }
 

@@ -594,12 +594,6 @@ impl InsMeasurement for Decorated {
         self.adaptive.is_some()
     }
 
-    fn default_adaptive_start_to_nominal(&mut self) {
-        if let Some(a) = self.adaptive.as_mut() {
-            a.start.get_or_insert(StartKind::Nominal);
-        }
-    }
-
     fn decorated_inner(&self) -> Option<&dyn InsMeasurement> {
         Some(self.inner.as_ref())
     }

@@ -135,11 +135,7 @@ pub fn build(
     // The static detector (fed every IMU sample, from the first one) and its gate against the
     // filter's speed.
     let noise = imu_noise(&sc.imu_model);
-    let mut plugins: Vec<Box<dyn measurements::InsMeasurement>> = crate::load::measurements_of(l)?;
-    if sc.imu_model.adaptive_q.is_some() {
-        // An adaptive R beside an adaptive Q starts at its nominal scale unless told otherwise.
-        plugins.iter_mut().for_each(|m| m.default_adaptive_start_to_nominal());
-    }
+    let plugins: Vec<Box<dyn measurements::InsMeasurement>> = crate::load::measurements_of(l)?;
     let needs_detector = plugins.iter().any(|m| matches!(m.name(), "zupt" | "zaru"));
     let mut detector = crate::static_gate::build(sc.static_detector.as_ref(), needs_detector, &noise)
         .map_err(|e| l.invalid("static_detector", e))?;
