@@ -356,8 +356,8 @@ fn position_update_quaternion(prev: &Pva, at0: &Local, vel_n: &Vector3<f64>, dt:
 /// q_{n(k−1)}^{n(k)} = q(−ζ),   ζ = (ω_ie^n + ω_en^n)_{k−1/2} Δt
 /// ```
 ///
-/// where the mid-point is the mean of the old and new position and velocity: mean latitude,
-/// mean longitude (of the wrapped step), mean height. It differs from the point halfway along
+/// where the mid-point is the mean of the old and new position and velocity: mean latitude and
+/// height (ω_ie^n and ω_en^n do not depend on the longitude). It differs from the point halfway along
 /// the rotation between q_n^e(k−1) and q_n^e(k) by O(Δλ² sin φ) — about 1e-15 rad for one
 /// 200 Hz step at 40 m/s, far below what the rates evaluated there can resolve — and costs no
 /// trigonometry. The result is normalised.
@@ -371,8 +371,8 @@ fn attitude_update(
 ) -> UnitQuaternion<f64> {
     let dt = imu_cur.dt_s;
     let lat_mid = 0.5 * (prev.pos.lat_rad + pos.lat_rad);
-    let lon_mid = wrap_pi(prev.pos.lon_rad + 0.5 * wrap_pi(pos.lon_rad - prev.pos.lon_rad));
-    let pos_mid = Geodetic::new(lat_mid, lon_mid, 0.5 * (prev.pos.h_m + pos.h_m));
+    // The rates do not depend on λ: the mid-point keeps the start's.
+    let pos_mid = Geodetic::new(lat_mid, prev.pos.lon_rad, 0.5 * (prev.pos.h_m + pos.h_m));
     let vel_mid = 0.5 * (prev.vel_n + vel_n);
     let (w_ie, w_en) = at0.near(&pos_mid).omega_in_n(&vel_mid);
     let q_nn = rotvec_to_quaternion(&(-(w_ie + w_en) * dt));
@@ -761,5 +761,37 @@ mod tests {
         let expected = dv + rotation + sculling + Vector3::new(0.0, 0.0, g0 * dt);
         let got = velocity_update(&prev, &at0, g0, &Matrix3::identity(), &imu_prev, &imu_cur);
         assert!((got - expected).norm() < 1e-5, "{got:?} vs {expected:?}");
+    }
+
+    /// [`position_update_simple`] over a 10 km step due north at 45° (100 m/s for 100 s, 100 m
+    /// up) against the meridian arc: φ₁ with ∫_{φ₀}^{φ₁} (R_M(φ) + h) dφ = 10 km, R_M from the
+    /// WGS-84 constants, integrated by Simpson's rule. The method's mid-point radius (R_M at the
+    /// predicted mid-latitude) is within 1 mm here; R_M taken at the start instead moves φ₁ by
+    /// 7.9 cm, at the wrong side of the start by 15.8 cm.
+    #[test]
+    fn the_simple_position_update_follows_the_meridian_arc() {
+        use crate::earth::{WGS84_A_M, WGS84_E2};
+        let r_m = |lat: f64| WGS84_A_M * (1.0 - WGS84_E2) / (1.0 - WGS84_E2 * lat.sin().powi(2)).powf(1.5);
+        let (lat0, h, dist) = (45f64.to_radians(), 100.0, 10_000.0);
+        let arc = |lat1: f64| {
+            let n = 200;
+            let step = (lat1 - lat0) / n as f64;
+            let f = |i: usize| r_m(lat0 + step * i as f64) + h;
+            let inner: f64 = (1..n).map(|i| if i % 2 == 1 { 4.0 * f(i) } else { 2.0 * f(i) }).sum();
+            (f(0) + inner + f(n)) * step / 3.0
+        };
+        // Newton on the arc length (d arc / d φ₁ = R_M(φ₁) + h).
+        let mut lat1 = lat0 + dist / (r_m(lat0) + h);
+        for _ in 0..5 {
+            lat1 -= (arc(lat1) - dist) / (r_m(lat1) + h);
+        }
+        let pos = Geodetic::new(lat0, 0.3, h);
+        let vel = Vector3::new(100.0, 0.0, 0.0);
+        let prev = Pva { pos, vel_n: vel, q_bn: UnitQuaternion::identity() };
+        let at0 = Local::new(&pos, LatTrig::new(lat0), WGS84_OMEGA_IE_RADPS);
+        let got = position_update_simple(&prev, &at0, &vel, 100.0);
+        let err_m = (got.lat_rad - lat1) * (r_m(lat1) + h);
+        assert!(err_m.abs() < 1e-3, "{err_m} m along the meridian");
+        assert_eq!((got.lon_rad, got.h_m), (0.3, h));
     }
 }

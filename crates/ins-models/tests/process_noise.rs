@@ -275,3 +275,46 @@ fn f_matrix_is_phi_minus_identity_over_dt() {
     let bg = 9;
     assert!((f[(bg, bg)] + 1.0 / noise().gyro_bias_corr_time_s).abs() < 1e-12, "{}", f[(bg, bg)]);
 }
+
+/// `ImuNoise::validate` accepts a finite, non-negative noise with positive correlation times
+/// and names the first bad parameter otherwise: a negative, infinite or NaN density in any
+/// of the six vectors, a zero, negative, infinite or NaN correlation time.
+#[test]
+fn imu_noise_validation_names_the_bad_parameter() {
+    assert_eq!(noise().validate(), Ok(()));
+    let mut zero = noise();
+    zero.arw_rad_per_sqrt_s = Vector3::zeros();
+    assert_eq!(zero.validate(), Ok(()), "a zero density is allowed");
+    type Field = fn(&mut ImuNoise) -> &mut Vector3<f64>;
+    let fields: [(&str, Field); 6] = [
+        ("arw", |n| &mut n.arw_rad_per_sqrt_s),
+        ("vrw", |n| &mut n.vrw_mps_per_sqrt_s),
+        ("gyro_bias_std", |n| &mut n.gyro_bias_std_radps),
+        ("accel_bias_std", |n| &mut n.accel_bias_std_mps2),
+        ("gyro_scale_std", |n| &mut n.gyro_scale_std),
+        ("accel_scale_std", |n| &mut n.accel_scale_std),
+    ];
+    for (name, field) in fields {
+        for bad in [-1e-6, f64::INFINITY, f64::NAN] {
+            let mut n = noise();
+            field(&mut n).y = bad;
+            let e = n.validate().unwrap_err();
+            assert!(e.contains(&format!("'{name}'")) && e.contains("finite and ≥ 0"), "{name} = {bad}: {e}");
+        }
+    }
+    type Time = fn(&mut ImuNoise) -> &mut f64;
+    let times: [(&str, Time); 4] = [
+        ("gyro_bias_corr_time", |n| &mut n.gyro_bias_corr_time_s),
+        ("accel_bias_corr_time", |n| &mut n.accel_bias_corr_time_s),
+        ("gyro_scale_corr_time", |n| &mut n.gyro_scale_corr_time_s),
+        ("accel_scale_corr_time", |n| &mut n.accel_scale_corr_time_s),
+    ];
+    for (name, field) in times {
+        for bad in [0.0, -5.0, f64::INFINITY, f64::NAN] {
+            let mut n = noise();
+            *field(&mut n) = bad;
+            let e = n.validate().unwrap_err();
+            assert!(e.contains(&format!("'{name}'")) && e.contains("> 0 s"), "{name} = {bad}: {e}");
+        }
+    }
+}
