@@ -702,4 +702,119 @@ mod tests {
             }
         }
     }
+
+    /// ν/χ²_ν(10 %) by Wilson–Hilferty against the exact quantile within 1 % from ν = 8
+    /// (2.29 at 8, 1.46 at 30); > 1 and falling with ν; infinite where the approximation has no
+    /// bound (ν ≤ 0, or its base ≤ 0 as at ν = 0.5).
+    #[test]
+    fn upper_bound_factor_is_nu_over_the_lower_10_percent_chi2_quantile() {
+        let mut last = f64::INFINITY;
+        for nu in [2usize, 4, 8, 16, 30, 100] {
+            let f = upper_bound_factor(nu as f64);
+            let exact = nu as f64 / estimator_core::chi2::quantile(0.10, nu);
+            let tol = if nu >= 8 { 0.01 } else { 0.15 };
+            assert!((f / exact - 1.0).abs() < tol, "ν {nu}: {f} vs {exact}");
+            assert!(f > 1.0 && f < last, "ν {nu}: {f} after {last}");
+            last = f;
+        }
+        assert!((upper_bound_factor(8.0) - 2.2899).abs() < 1e-3, "{}", upper_bound_factor(8.0));
+        for nu in [0.5, 0.0, -1.0] {
+            assert_eq!(upper_bound_factor(nu), f64::INFINITY, "ν {nu}");
+        }
+    }
+
+    /// The scale a decorated measurement applies: the start-up scale (the upper bound) until the
+    /// start-up ends, then the estimator's; 1 without `adaptive:`.
+    #[test]
+    fn the_scale_is_the_start_up_one_then_the_estimators() {
+        let mut d = decorated(AdaptiveMethod::SageHusa, 3);
+        assert_eq!(d.scale(), vec![100.0; 3], "the start-up begins at the upper bound");
+        d.rt.bootstrap = None;
+        if let Some(e) = d.rt.estimator.as_mut() {
+            e.set_scale(&[3.0, 4.0, 5.0]);
+        }
+        assert_eq!(d.scale(), vec![3.0, 4.0, 5.0]);
+        let mut plain = Decorated::new(Box::new(crate::Zupt::default()), None, None);
+        plain.reset_runtime();
+        assert_eq!(plain.scale(), vec![1.0; 3]);
+    }
+
+    /// The start-up on fixes whose innovations say the scale is 4 (ν² = 4 r₀ with a perfect
+    /// prediction, so every fix weighs 1): the applied scale is the upper 90 % bound of the
+    /// evidence, 4 × `upper_bound_factor(k)` clamped to 100, falling fix by fix with no rescale
+    /// of P (a fall is the updates' to make); after `BOOTSTRAP_WEIGHT` fixes it is 4 and the
+    /// estimator takes over from it. A fix that raises the estimate schedules a rescale.
+    #[test]
+    fn the_start_up_follows_the_evidence_and_hands_over_its_estimate() {
+        let mut d = Decorated::new(
+            Box::new(crate::Zupt::default()),
+            None,
+            Some(AdaptiveSpec {
+                method: AdaptiveMethod::SageHusa,
+                window: None,
+                forgetting: None,
+                bounds: None,
+                sample: None,
+                start: None,
+            }),
+        );
+        d.reset_runtime();
+        let step = |d: &mut Decorated, nu2: f64| {
+            let c = d.scale();
+            let mut r = DMatrix::from_diagonal(&DVector::from_vec(c.clone()));
+            let s = r.clone();
+            let nu = DVector::from_element(3, nu2.sqrt());
+            d.reweight(&nu, s.view((0, 0), (3, 3)), &mut r);
+            d.finish(&UpdateOutcome { t_s: 0.0, nis: 0.0, dof: 3, accepted: true });
+        };
+        for k in 1..=8usize {
+            step(&mut d, 4.0);
+            let expected = if k < 8 { (4.0 * upper_bound_factor(k as f64)).min(100.0) } else { 4.0 };
+            for c in d.scale() {
+                assert!((c - expected).abs() < 1e-9 * expected, "fix {k}: {c} vs {expected}");
+            }
+            assert!(d.rt.pending_rescale.is_none(), "fix {k}: a fall rescales nothing");
+            assert_eq!(d.rt.bootstrap.is_none(), k == 8, "fix {k}");
+        }
+        assert_eq!(d.rt.bootstrap_scale, Some(vec![4.0; 3]));
+        assert_eq!(d.report().unwrap()["adaptive"]["start_scale"], serde_json::json!([4.0, 4.0, 4.0]));
+        // Another decorated measurement, three fixes at scale 4, then one at 400: a rise.
+        let mut d2 = Decorated::new(Box::new(crate::Zupt::default()), None, d.adaptive);
+        d2.reset_runtime();
+        for _ in 0..3 {
+            step(&mut d2, 4.0);
+        }
+        let before = d2.scale()[0];
+        step(&mut d2, 400.0);
+        assert!(d2.scale()[0] > before, "{} after {before}", d2.scale()[0]);
+        let f = d2.rt.pending_rescale.clone().expect("a rise is followed");
+        assert!(f.iter().all(|f| *f > 1.0), "{f:?}");
+        assert_eq!(d2.observed_covariance_scale(), Some(f));
+        assert!(d2.observed_covariance_scale().is_none(), "taken once");
+    }
+
+    /// Nothing is recorded until the noise log is asked for; then every finished update adds a
+    /// row with its scale and weights, under the measurement's name and dimension.
+    #[test]
+    fn the_noise_log_records_once_asked() {
+        let mut d = decorated(AdaptiveMethod::SageHusa, 3);
+        let outcome = |t_s: f64| UpdateOutcome { t_s, nis: 2.5, dof: 3, accepted: false };
+        d.finish(&outcome(1.0));
+        let log = d.noise_log().expect("a decorated measurement has a log");
+        assert!(log.snapshot().rows.is_empty(), "nothing before the log was asked for");
+        d.finish(&outcome(2.0));
+        d.finish(&outcome(3.0));
+        let data = log.snapshot();
+        assert_eq!((data.measurement.as_str(), data.dim, data.rows.len()), ("zupt", 3, 2));
+        let row = &data.rows[1];
+        assert_eq!((row.t_s, row.accepted, row.nis), (3.0, false, 2.5));
+        assert_eq!(row.scale, vec![100.0; 3]);
+        assert_eq!(row.weight, vec![1.0; 3]);
+        // A fresh log is off and records what it is given.
+        let fresh = NoiseLog::default();
+        assert!(!fresh.enabled());
+        fresh.push("nhc", row.clone());
+        assert_eq!(fresh.snapshot().rows.len(), 1);
+        assert_eq!((fresh.snapshot().measurement.as_str(), fresh.snapshot().dim), ("nhc", 3));
+    }
 }
