@@ -791,6 +791,15 @@ mod tests {
         assert!(f.iter().all(|f| *f > 1.0), "{f:?}");
         assert_eq!(d2.observed_covariance_scale(), Some(f));
         assert!(d2.observed_covariance_scale().is_none(), "taken once");
+        // A component whose S is not positive and finite brings no evidence.
+        let mut d3 = Decorated::new(Box::new(crate::Zupt::default()), None, d.adaptive);
+        d3.reset_runtime();
+        let mut r = DMatrix::from_diagonal(&DVector::from_vec(d3.scale()));
+        let s = DMatrix::from_diagonal(&DVector::from_vec(vec![100.0, 0.0, f64::INFINITY]));
+        d3.reweight(&DVector::from_element(3, 2.0), s.view((0, 0), (3, 3)), &mut r);
+        let b = d3.rt.bootstrap.as_ref().expect("still starting up");
+        assert_eq!(b.sum_w, vec![1.0, 0.0, 0.0]);
+        assert_eq!(b.sum_wt, vec![4.0, 0.0, 0.0]);
     }
 
     /// Nothing is recorded until the noise log is asked for; then every finished update adds a
