@@ -826,4 +826,76 @@ mod tests {
         assert_eq!(fresh.snapshot().rows.len(), 1);
         assert_eq!((fresh.snapshot().measurement.as_str(), fresh.snapshot().dim), ("nhc", 3));
     }
+
+    /// Rejected innovations: the first of a run is ignored; from the second
+    /// (`CENSOR_STREAK`) each is shown to the estimator scaled to the gate's edge,
+    /// ν_c = ν √(γ/d²) with R₀ = R / scale and H P Hᵀ = S − R, exactly as a reference
+    /// estimator fed those values by hand; from the third (`LOCK_STREAK`) the scale is also
+    /// inflated by `LOCK_GROWTH`. An accepted update ends the run; a rejection whose NIS is
+    /// not above γ, or a measurement without a χ² gate, shows nothing.
+    #[test]
+    fn a_run_of_rejections_is_shown_censored_at_the_gate_then_inflates() {
+        let spec = AdaptiveSpec {
+            method: AdaptiveMethod::SageHusa,
+            window: None,
+            forgetting: None,
+            bounds: None,
+            sample: None,
+            start: Some(StartKind::Nominal),
+        };
+        let mut gated = crate::Zupt::default();
+        gated.gate_probability = Some(0.999);
+        let mut d = Decorated::new(Box::new(gated), None, Some(spec));
+        d.reset_runtime();
+        let r = DMatrix::identity(3, 3) * 0.01;
+        let s = DMatrix::identity(3, 3) * 0.03;
+        let nu = DVector::from_vec(vec![0.5, -0.4, 0.6]);
+        let h = DMatrix::zeros(3, 3);
+        let d2 = (nu.transpose() * &s.clone().try_inverse().unwrap() * &nu)[0];
+        let gamma = estimator_core::chi2::quantile(0.999, 3);
+        assert!(d2 > gamma, "{d2} vs {gamma}");
+        let reject = |d: &mut Decorated, nis: f64, accepted: bool| {
+            let detail = Innovation {
+                outcome: UpdateOutcome { t_s: 0.0, nis, dof: 3, accepted },
+                residual: &nu,
+                s: s.view((0, 0), (3, 3)),
+                h: &h,
+                r: &r,
+                columns: &[0, 1, 2],
+            };
+            d.innovation(&detail);
+        };
+        let mut reference = ScaleEstimator::new(spec, 3);
+        let censored = &nu * (gamma / d2).sqrt();
+        let p_y = &s - &r;
+        reject(&mut d, d2, false);
+        assert_eq!((d.rt.censored, d.scale()), (0, vec![1.0; 3]), "an isolated rejection shows nothing");
+        reject(&mut d, d2, false);
+        reference.observe(&censored, &p_y, &r, &[true; 3]);
+        assert_eq!(d.rt.censored, 1);
+        let close = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(a, b)| (a - b).abs() < 1e-12 * b.abs());
+        assert!(close(&d.scale(), reference.scale()), "{:?} vs {:?}", d.scale(), reference.scale());
+        assert!(d.scale().iter().all(|s| *s > 1.0), "{:?}", d.scale());
+        reject(&mut d, d2, false);
+        let r_now =
+            DMatrix::from_fn(3, 3, |i, j| r[(i, j)] * (reference.scale()[i] * reference.scale()[j]).sqrt());
+        let _ = r_now; // the test feeds the same R; the decorator divides it by its scale
+        let scale_before = reference.scale().to_vec();
+        let r0 = DMatrix::from_fn(3, 3, |i, j| r[(i, j)] / (scale_before[i] * scale_before[j]).sqrt());
+        reference.observe(&censored, &p_y, &r0, &[true; 3]);
+        reference.inflate(LOCK_GROWTH);
+        assert_eq!((d.rt.censored, d.rt.lock_inflations), (2, 1));
+        assert!(close(&d.scale(), reference.scale()), "{:?} vs {:?}", d.scale(), reference.scale());
+        // An accepted update ends the run; then a rejection at or below γ shows nothing.
+        reject(&mut d, 1.0, true);
+        reject(&mut d, gamma, false);
+        reject(&mut d, gamma, false);
+        assert_eq!(d.rt.censored, 2);
+        // No χ² gate: nothing to censor at.
+        let mut ungated = Decorated::new(Box::new(crate::Zupt::default()), None, Some(spec));
+        ungated.reset_runtime();
+        reject(&mut ungated, d2, false);
+        reject(&mut ungated, d2, false);
+        assert_eq!((ungated.rt.censored, ungated.scale()), (0, vec![1.0; 3]));
+    }
 }
