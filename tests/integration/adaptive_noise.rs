@@ -291,9 +291,11 @@ fn sage_husa_r_and_q_stay_psd_and_bounded(laps: usize, span_s: f64) {
         // Measured (stop 26): 2 h, R 0.255 m and Q 0.257 m; 24 h, R 0.257 m and Q 0.261 m. The R
         // and Q adaptations together gave 0.266 m (2 h) but 0.710 m (24 h), which is why the
         // guard refuses them together. Not asserted, and open (issue 17): the velocity and
-        // attitude Q scales end at 0.01–0.04 after 24 h (0.81 and 0.01 after 2 h) on this IMU
-        // whose ARW and VRW are the filter's (true scale 1); the bias and scale-factor scales
-        // stay in 0.07–1.8.
+        // attitude Q scales walk between the bounds (0.01–100; 0.01–0.04 at the end of 24 h) on
+        // this IMU whose ARW and VRW are the filter's (true scale 1), with or without the
+        // samples' information weight (2 h, one block adapted: mean scale 9.5 and 13.6 with
+        // it, 19 and 40 without), at no cost in accuracy (0.256 and 0.257 m) or in the share
+        // inside 3σ (≥ 99.8 %); the bias and scale-factor scales stay in 0.07–1.8.
         assert!(m.horizontal_rmse_m < 0.6, "adaptive {what}: {} m", m.horizontal_rmse_m);
     }
 }
