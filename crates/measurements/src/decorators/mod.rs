@@ -898,4 +898,64 @@ mod tests {
         reject(&mut ungated, d2, false);
         assert_eq!((ungated.rt.censored, ungated.scale()), (0, vec![1.0; 3]));
     }
+
+    /// `linearize` of a decorated NHC at a random synthetic state: the residual and H of the
+    /// plug-in, and R = D R₀ D (D = diag √sᵢ, every entry R₀ᵢⱼ √(sᵢ sⱼ)) with the scales the
+    /// estimator holds; undecorated scales (no `adaptive:`) leave R₀.
+    #[test]
+    fn linearize_scales_r_by_the_adapted_scales() {
+        let spec = AdaptiveSpec {
+            method: AdaptiveMethod::SageHusa,
+            window: None,
+            forgetting: None,
+            bounds: None,
+            sample: None,
+            start: Some(StartKind::Nominal),
+        };
+        let mut rng = ins_models::rng::Rng::new(5, 0x7e57);
+        let case = crate::synthetic::SyntheticCase::random(&mut rng);
+        let data = crate::testing::synthetic_sensor_data(&case);
+        for adaptive in [Some(spec), None] {
+            let mut d = Decorated::new(Box::new(crate::Nhc::default()), None, adaptive);
+            let mut ctx =
+                crate::AttachContext::new(&data, ".", crate::TimeBase { start_s: 0.0, end_s: Some(5.0) });
+            d.attach_in(&mut ctx).unwrap();
+            let (layout, mut x) = case.state(&d).unwrap();
+            d.bind(&layout).unwrap();
+            let scale = [4.0, 9.0];
+            if let Some(e) = d.rt.estimator.as_mut() {
+                e.set_scale(&scale);
+            }
+            let k: usize = d.blocks().iter().map(|b| layout.block(*b).dim).sum();
+            let fired = (0..50).map(|i| f64::from(i) * 0.1).find(|&t| {
+                x.t_s = t;
+                x.imu_raw = case.imu_at(t);
+                d.prepare(t, 1e-3, &x)
+            });
+            assert!(fired.is_some(), "NHC never fired");
+            let (mut outer, mut inner) = (Linearization::new(2, k), Linearization::new(2, k));
+            d.linearize(&x, &mut outer).unwrap();
+            d.inner.linearize(&x, &mut inner).unwrap();
+            assert_eq!((&outer.residual, &outer.h), (&inner.residual, &inner.h));
+            for i in 0..2 {
+                for j in 0..2 {
+                    let f = if adaptive.is_some() { (scale[i] * scale[j]).sqrt() } else { 1.0 };
+                    let expected = inner.r[(i, j)] * f;
+                    assert!((outer.r[(i, j)] - expected).abs() <= 1e-15 * expected.abs(), "R[{i},{j}]");
+                }
+            }
+            assert!(inner.r[(0, 0)] > 0.0 && inner.r[(1, 1)] > 0.0);
+        }
+    }
+
+    /// The noise log handed out before a run keeps recording after the runtime is reset (the
+    /// pipeline asks for it once; a reset must not drop the handle's target).
+    #[test]
+    fn the_noise_log_survives_a_reset() {
+        let mut d = decorated(AdaptiveMethod::Vb, 3);
+        let log = d.noise_log().unwrap();
+        d.reset_runtime();
+        d.finish(&UpdateOutcome { t_s: 1.0, nis: 1.0, dof: 3, accepted: false });
+        assert_eq!(log.snapshot().rows.len(), 1);
+    }
 }
