@@ -958,4 +958,64 @@ mod tests {
         d.finish(&UpdateOutcome { t_s: 1.0, nis: 1.0, dof: 3, accepted: false });
         assert_eq!(log.snapshot().rows.len(), 1);
     }
+
+    /// The report of a decorated measurement against its own noise log over a few updates: an
+    /// inlier; one with a component between k0 and k1 (down-weighted) and one beyond k1
+    /// (rejected); a rejected update; the scale statistics (final, mean, min, max, share at a
+    /// bound) equal those of the logged rows, and the counters count.
+    #[test]
+    fn the_report_matches_the_logged_updates() {
+        let spec = AdaptiveSpec {
+            method: AdaptiveMethod::SageHusa,
+            window: None,
+            forgetting: Some(0.5),
+            bounds: Some([0.5, 2.0]),
+            sample: None,
+            start: Some(StartKind::Nominal),
+        };
+        let robust = RobustSpec { method: RobustMethod::Igg3, k0: None, k1: None };
+        let mut d = Decorated::new(Box::new(crate::Zupt::default()), Some(robust), Some(spec));
+        d.reset_runtime();
+        let log = d.noise_log().unwrap();
+        let s = DMatrix::identity(3, 3) * 2.0;
+        let update = |d: &mut Decorated, z: [f64; 3], t_s: f64| {
+            let c = d.scale();
+            let mut r = DMatrix::from_fn(3, 3, |i, j| if i == j { c[i] } else { 0.0 });
+            let nu = DVector::from_iterator(3, z.iter().map(|z| z * 2f64.sqrt()));
+            d.reweight(&nu, s.view((0, 0), (3, 3)), &mut r);
+            d.finish(&UpdateOutcome { t_s, nis: 1.0, dof: 3, accepted: true });
+        };
+        update(&mut d, [0.5, -0.3, 0.2], 1.0);
+        update(&mut d, [4.0, 10.0, 0.1], 2.0);
+        update(&mut d, [3.0, 0.4, -0.5], 3.0);
+        d.finish(&UpdateOutcome { t_s: 4.0, nis: 30.0, dof: 3, accepted: false });
+        let rows = log.snapshot().rows;
+        assert_eq!(rows.len(), 4);
+        assert_eq!(rows[1].weight[1], 0.0, "beyond k1: rejected");
+        assert!(rows[1].weight[0] > 0.0 && rows[1].weight[0] < 1.0, "{:?}", rows[1].weight);
+        assert_eq!(rows[3].weight, vec![1.0; 3], "a rejected update reweights nothing");
+        let rep = d.report().unwrap();
+        let (rb, ad) = (&rep["robust"], &rep["adaptive"]);
+        assert_eq!(
+            (rb["downweighted_updates"].as_u64(), rb["rejected_components"].as_u64()),
+            (Some(2), Some(1))
+        );
+        assert_eq!((rb["k0"].as_f64(), rb["k1"].as_f64()), (Some(2.0), Some(6.0)));
+        assert_eq!(ad["updates"].as_u64(), Some(4));
+        let col =
+            |k: &str| -> Vec<f64> { ad[k].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect() };
+        for i in 0..3 {
+            let v: Vec<f64> = rows.iter().map(|r| r.scale[i]).collect();
+            let mean = v.iter().sum::<f64>() / 4.0;
+            let (lo, hi) =
+                (v.iter().copied().fold(f64::INFINITY, f64::min), v.iter().copied().fold(0.0, f64::max));
+            assert!((col("mean_scale")[i] - mean).abs() < 1e-12, "mean {i}");
+            assert_eq!((col("min_scale")[i], col("max_scale")[i]), (lo, hi), "component {i}");
+            assert_eq!(col("final_scale")[i], d.scale()[i]);
+        }
+        let at_bound = rows.iter().filter(|r| r.scale.iter().any(|s| *s <= 0.5 || *s >= 2.0)).count();
+        assert!(at_bound > 0, "the test should reach a bound: {rows:?}");
+        assert!((ad["share_at_bound"].as_f64().unwrap() - at_bound as f64 / 4.0).abs() < 1e-12);
+        assert_eq!(ad["bounds"], serde_json::json!([0.5, 2.0]));
+    }
 }
