@@ -1018,4 +1018,49 @@ mod tests {
         assert!((ad["share_at_bound"].as_f64().unwrap() - at_bound as f64 / 4.0).abs() < 1e-12);
         assert_eq!(ad["bounds"], serde_json::json!([0.5, 2.0]));
     }
+
+    /// What a decorated plug-in does not decide itself comes from its inner plug-in: validation
+    /// (then its own keys), data attachment, extra state blocks, the GNSS lever arm; `adapts_r`
+    /// is its own.
+    #[test]
+    fn a_decorated_plugin_delegates_to_its_inner() {
+        let plugin = |yaml: &str| crate::testing::plugin_from_yaml(yaml).unwrap();
+        let gnss = "gnss_position: { lever_arm_m: [0.5, 0.0, -1.2], correlated_error: { horizontal_std_m: 1.0, vertical_std_m: 2.0, corr_time_s: 60.0 } }";
+        let adaptive = AdaptiveSpec {
+            method: AdaptiveMethod::Iae,
+            window: None,
+            forgetting: None,
+            bounds: None,
+            sample: None,
+            start: None,
+        };
+        let d = Decorated::new(plugin(gnss), None, Some(adaptive));
+        assert_eq!(d.validate(), Ok(()));
+        assert_eq!(d.gnss_lever_arm_m(), Some([0.5, 0.0, -1.2]));
+        let names = |v: Vec<ExtraBlockSpec>| v.into_iter().map(|b| b.name).collect::<Vec<_>>();
+        assert_eq!(names(d.extra_blocks()), names(plugin(gnss).extra_blocks()));
+        assert!(!d.extra_blocks().is_empty());
+        assert!(d.adapts_r());
+        let plain = Decorated::new(
+            plugin("zupt: {}"),
+            Some(RobustSpec { method: RobustMethod::Huber, k0: None, k1: None }),
+            None,
+        );
+        assert!(!plain.adapts_r());
+        assert_eq!(plain.gnss_lever_arm_m(), None);
+        // Validation: the inner's, then each decorator's.
+        let mut bad_inner = crate::Zupt::default();
+        bad_inner.gate_probability = Some(1.5);
+        assert!(Decorated::new(Box::new(bad_inner), None, None).validate().is_err());
+        let bad_robust = RobustSpec { method: RobustMethod::Igg3, k0: Some(-1.0), k1: None };
+        assert!(Decorated::new(plugin("zupt: {}"), Some(bad_robust), None).validate().is_err());
+        let bad_adaptive = AdaptiveSpec { bounds: Some([2.0, 1.0]), ..adaptive };
+        assert!(Decorated::new(plugin("zupt: {}"), None, Some(bad_adaptive)).validate().is_err());
+        // Attachment: an odometer without speed data fails decorated as it fails alone.
+        let data = SensorData::default();
+        let mut odo = Decorated::new(plugin("odometer: {}"), None, Some(adaptive));
+        let alone = plugin("odometer: {}").attach(&data).unwrap_err().to_string();
+        assert_eq!(odo.attach(&data).unwrap_err().to_string(), alone);
+        assert!(Decorated::new(plugin("zupt: {}"), None, None).attach(&data).is_ok());
+    }
 }
