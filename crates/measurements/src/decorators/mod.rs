@@ -1063,4 +1063,72 @@ mod tests {
         assert_eq!(odo.attach(&data).unwrap_err().to_string(), alone);
         assert!(Decorated::new(plugin("zupt: {}"), None, None).attach(&data).is_ok());
     }
+
+    /// The filter-facing side of a decorated GNSS position: its gate, residual bound and next
+    /// epoch are the plug-in's (after attaching to synthetic fixes), it asks to reweight, and a
+    /// rescale of P handed to the filter is counted in the report.
+    #[test]
+    fn the_filter_sees_the_inner_gate_bound_and_epochs() {
+        let yaml = "gnss_position: { gate_probability: 0.999, max_residual_m: 25.0 }";
+        let inner = crate::testing::plugin_from_yaml(yaml).unwrap();
+        let mut d = Decorated::new(crate::testing::plugin_from_yaml(yaml).unwrap(), None, None);
+        assert_eq!(d.gate(), inner.gate());
+        assert!(matches!(d.gate(), Gate::ChiSquare { probability, .. } if probability == 0.999));
+        assert_eq!(d.max_residual(), Some(25.0));
+        assert!(d.reweights());
+        let mut rng = ins_models::rng::Rng::new(3, 0x7e57);
+        let case = crate::synthetic::SyntheticCase::random(&mut rng);
+        let data = crate::testing::synthetic_sensor_data(&case);
+        let mut alone = crate::testing::plugin_from_yaml(yaml).unwrap();
+        let time = crate::TimeBase { start_s: 0.0, end_s: Some(5.0) };
+        alone.attach_in(&mut crate::AttachContext::new(&data, ".", time)).unwrap();
+        d.attach_in(&mut crate::AttachContext::new(&data, ".", time)).unwrap();
+        // The fixes are at 0, 1, 2, … s: past three of them the next is at 3 s.
+        let (_, x) = case.state(alone.as_ref()).unwrap();
+        for t in [0.0, 1.0, 2.0] {
+            assert!(alone.prepare(t, 1e-3, &x) && d.prepare(t, 1e-3, &x));
+        }
+        assert_eq!(alone.next_time(), Some(3.0));
+        assert_eq!(d.next_time(), Some(3.0));
+        // A pending rescale is handed over once and counted.
+        d.rt.pending_rescale = Some(vec![2.0; 3]);
+        assert_eq!(d.observed_covariance_scale(), Some(vec![2.0; 3]));
+        d.rt.pending_rescale = Some(vec![3.0; 3]);
+        assert!(d.observed_covariance_scale().is_some());
+        assert_eq!(d.rt.rescales, 2);
+    }
+
+    /// `reweight` shows the estimator the nominal R₀ = R / √(sᵢ sⱼ), not the scaled R it was
+    /// gated with: with the scale at 4 the estimator moves exactly as a reference one fed R₀.
+    #[test]
+    fn reweight_shows_the_estimator_the_nominal_r() {
+        let spec = AdaptiveSpec {
+            method: AdaptiveMethod::SageHusa,
+            window: None,
+            forgetting: None,
+            bounds: None,
+            sample: None,
+            start: Some(StartKind::Nominal),
+        };
+        let mut d = Decorated::new(Box::new(crate::Zupt::default()), None, Some(spec));
+        d.reset_runtime();
+        let scale = [4.0, 4.0, 4.0];
+        if let Some(e) = d.rt.estimator.as_mut() {
+            e.set_scale(&scale);
+        }
+        let r0 = DMatrix::from_row_slice(3, 3, &[0.02, 0.005, 0.0, 0.005, 0.03, 0.0, 0.0, 0.0, 0.01]);
+        let mut r = &r0 * 4.0;
+        let p_y = DMatrix::identity(3, 3) * 0.01;
+        let s = &p_y + &r;
+        let nu = DVector::from_vec(vec![0.35, -0.2, 0.25]);
+        let mut reference = ScaleEstimator::new(spec, 3);
+        reference.set_scale(&scale);
+        reference.observe(&nu, &p_y, &r0, &[true; 3]);
+        d.reweight(&nu, s.view((0, 0), (3, 3)), &mut r);
+        let got = d.scale();
+        for (g, e) in got.iter().zip(reference.scale()) {
+            assert!((g - e).abs() < 1e-12 * e, "{got:?} vs {:?}", reference.scale());
+        }
+        assert!(got.iter().all(|g| (g - 4.0).abs() > 1e-6), "the scale moved: {got:?}");
+    }
 }
