@@ -318,3 +318,30 @@ fn imu_noise_validation_names_the_bad_parameter() {
         }
     }
 }
+
+/// `propagate` refuses an interval that is not positive and finite, and a sample that is not
+/// finite, with an input error that names the epoch, and leaves the state as it was.
+#[test]
+fn propagate_refuses_a_bad_interval_or_sample() {
+    let (layout, x0, raw) = stationary(true, 0.01);
+    let mut p = InsProcess::new(noise(), PositionMethod::Quaternion, &layout).unwrap();
+    let mut tr = Transition::new(layout.dim());
+    let mut bad: Vec<(ImuIncrement, &str)> = [0.0, -0.01, f64::INFINITY, f64::NAN]
+        .into_iter()
+        .map(|dt_s| (ImuIncrement { t_s: 12.5, dt_s, ..raw }, "dt ="))
+        .collect();
+    let mut nan_rate = raw;
+    nan_rate.dtheta_rad.y = f64::NAN;
+    let mut inf_force = raw;
+    inf_force.dvel_mps.z = f64::INFINITY;
+    bad.push((ImuIncrement { t_s: 12.5, ..nan_rate }, "not finite"));
+    bad.push((ImuIncrement { t_s: 12.5, ..inf_force }, "not finite"));
+    for (sample, what) in bad {
+        let mut x = x0.clone();
+        let e = p.propagate(&mut x, &sample, &mut tr).unwrap_err().to_string();
+        assert!(e.contains("12.500000") && e.contains(what), "{sample:?}: {e}");
+        assert_eq!(x.pva.pos, x0.pva.pos);
+    }
+    let mut x = x0.clone();
+    assert!(p.propagate(&mut x, &ImuIncrement { t_s: 0.01, ..raw }, &mut tr).is_ok());
+}
