@@ -1130,5 +1130,8 @@ mod tests {
             assert!((g - e).abs() < 1e-12 * e, "{got:?} vs {:?}", reference.scale());
         }
         assert!(got.iter().all(|g| (g - 4.0).abs() > 1e-6), "the scale moved: {got:?}");
+        // Sage–Husa changes the scale for the next epoch: this one is updated with the R it
+        // was gated with (VB alone applies its new scale at once).
+        assert!((&r - &r0 * 4.0).abs().max() < 1e-15, "{r}");
     }
 }
