@@ -526,5 +526,23 @@ mod tests {
         let mut s = spec(AdaptiveMethod::Vb);
         s.sample = Some(SampleKind::Residual);
         assert!(s.validate().unwrap_err().contains("adaptive.sample"));
+        // The bounds' edges: lo > 0, lo ≤ 1 ≤ hi.
+        for (bounds, ok) in
+            [([0.0, 100.0], false), ([1e-9, 100.0], true), ([1.0, 1.0], true), ([1.0, 0.99], false)]
+        {
+            let mut s = spec(AdaptiveMethod::SageHusa);
+            s.bounds = Some(bounds);
+            assert_eq!(s.validate().is_ok(), ok, "{bounds:?}");
+        }
+        // IAE's window: at least 2.
+        for (window, ok) in [(0, false), (1, false), (2, true), (60, true)] {
+            let mut s = spec(AdaptiveMethod::Iae);
+            s.window = Some(window);
+            let r = s.validate();
+            assert_eq!(r.is_ok(), ok, "window {window}: {r:?}");
+            if !ok {
+                assert!(r.unwrap_err().contains("adaptive.window"));
+            }
+        }
     }
 }
