@@ -654,6 +654,18 @@ mod tests {
         }
     }
 
+    /// A Sage–Husa `adaptive:` with its defaults and the given start.
+    fn sage_husa(start: Option<StartKind>) -> AdaptiveSpec {
+        AdaptiveSpec {
+            method: AdaptiveMethod::SageHusa,
+            window: None,
+            forgetting: None,
+            bounds: None,
+            sample: None,
+            start,
+        }
+    }
+
     fn decorated(method: AdaptiveMethod, m: usize) -> Decorated {
         let mut d = Decorated::new(
             Box::new(crate::Zupt::default()),
@@ -746,18 +758,7 @@ mod tests {
     /// estimator takes over from it. A fix that raises the estimate schedules a rescale.
     #[test]
     fn the_start_up_follows_the_evidence_and_hands_over_its_estimate() {
-        let mut d = Decorated::new(
-            Box::new(crate::Zupt::default()),
-            None,
-            Some(AdaptiveSpec {
-                method: AdaptiveMethod::SageHusa,
-                window: None,
-                forgetting: None,
-                bounds: None,
-                sample: None,
-                start: None,
-            }),
-        );
+        let mut d = Decorated::new(Box::new(crate::Zupt::default()), None, Some(sage_husa(None)));
         d.reset_runtime();
         let step = |d: &mut Decorated, nu2: f64| {
             let c = d.scale();
@@ -835,14 +836,7 @@ mod tests {
     /// not above γ, or a measurement without a χ² gate, shows nothing.
     #[test]
     fn a_run_of_rejections_is_shown_censored_at_the_gate_then_inflates() {
-        let spec = AdaptiveSpec {
-            method: AdaptiveMethod::SageHusa,
-            window: None,
-            forgetting: None,
-            bounds: None,
-            sample: None,
-            start: Some(StartKind::Nominal),
-        };
+        let spec = sage_husa(Some(StartKind::Nominal));
         let mut gated = crate::Zupt::default();
         gated.gate_probability = Some(0.999);
         let mut d = Decorated::new(Box::new(gated), None, Some(spec));
@@ -904,14 +898,7 @@ mod tests {
     /// estimator holds; undecorated scales (no `adaptive:`) leave R₀.
     #[test]
     fn linearize_scales_r_by_the_adapted_scales() {
-        let spec = AdaptiveSpec {
-            method: AdaptiveMethod::SageHusa,
-            window: None,
-            forgetting: None,
-            bounds: None,
-            sample: None,
-            start: Some(StartKind::Nominal),
-        };
+        let spec = sage_husa(Some(StartKind::Nominal));
         let mut rng = ins_models::rng::Rng::new(5, 0x7e57);
         let case = crate::synthetic::SyntheticCase::random(&mut rng);
         let data = crate::testing::synthetic_sensor_data(&case);
@@ -1102,14 +1089,7 @@ mod tests {
     /// gated with: with the scale at 4 the estimator moves exactly as a reference one fed R₀.
     #[test]
     fn reweight_shows_the_estimator_the_nominal_r() {
-        let spec = AdaptiveSpec {
-            method: AdaptiveMethod::SageHusa,
-            window: None,
-            forgetting: None,
-            bounds: None,
-            sample: None,
-            start: Some(StartKind::Nominal),
-        };
+        let spec = sage_husa(Some(StartKind::Nominal));
         let mut d = Decorated::new(Box::new(crate::Zupt::default()), None, Some(spec));
         d.reset_runtime();
         let scale = [4.0, 4.0, 4.0];
