@@ -439,8 +439,16 @@ impl AdaptiveQ {
 }
 
 /// Sage–Husa's prior weight W₀ = Σⱼ₌₀^{P−1} bʲ = (1 − bᴾ)/(1 − b), P = [`PRIOR_SAMPLES`]: the
-/// nominal scale counts as P samples of weight 1.
-fn prior_weight(b: f64) -> f64 {
+/// nominal scale counts as P samples of weight 1, the last of them one epoch old. The one copy
+/// of the formula, used by this module's Q scales and by the adaptive R of
+/// `measurements::decorators::adaptive`.
+///
+/// ```
+/// use ins_models::adaptive_q::prior_weight;
+/// // b = 0.98: 1 + 0.98 + … + 0.98⁹ = (1 − 0.98¹⁰)/0.02.
+/// assert!((prior_weight(0.98) - 9.14636).abs() < 1e-5);
+/// ```
+pub fn prior_weight(b: f64) -> f64 {
     (1.0 - b.powi(PRIOR_SAMPLES as i32)) / (1.0 - b)
 }
 

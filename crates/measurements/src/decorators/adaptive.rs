@@ -77,9 +77,11 @@ pub enum StartKind {
     Nominal,
 }
 
+use ins_models::adaptive_q::prior_weight;
 /// Sage–Husa: the weight of the nominal scale 1 in samples (the recursion starts at k = 10,
-/// d = (1 − b)/(1 − b¹¹) ≈ 0.10 for b = 0.98, instead of d₀ = 1).
-pub const PRIOR_SAMPLES: u64 = 10;
+/// d = (1 − b)/(1 − b¹¹) ≈ 0.10 for b = 0.98, instead of d₀ = 1); the same prior as the
+/// adaptive Q's.
+pub use ins_models::adaptive_q::PRIOR_SAMPLES;
 
 /// Fixed-point iterations of the VB update per epoch (Särkkä & Nummenmaa use 2–5).
 pub const VB_ITERATIONS: usize = 5;
@@ -349,12 +351,6 @@ impl ScaleEstimator {
     }
 }
 
-/// The Sage–Husa prior's weight W₀ = Σⱼ₌₀^{P−1} bʲ = (1 − bᴾ)/(1 − b), P = [`PRIOR_SAMPLES`]:
-/// the nominal scale counts as P samples of weight 1, the last of them one epoch old.
-fn prior_weight(b: f64) -> f64 {
-    (1.0 - b.powi(PRIOR_SAMPLES as i32)) / (1.0 - b)
-}
-
 /// The information weight of the innovation sample q = (ν² − p_y)/r₀ of a component with the
 /// predicted variance `p_y` = (H P⁻ Hᵀ)ᵢᵢ and the variance `r` = sᵢ r₀ᵢ applied now:
 /// w = (r / (p_y + r))² ∈ (0, 1].
@@ -520,9 +516,18 @@ mod tests {
         let mut s = spec(AdaptiveMethod::Vb);
         s.bounds = Some([2.0, 100.0]);
         assert!(s.validate().unwrap_err().contains("adaptive.bounds"));
-        let mut s = spec(AdaptiveMethod::SageHusa);
-        s.forgetting = Some(1.0);
-        assert!(s.validate().unwrap_err().contains("adaptive.forgetting"));
+        // The forgetting factor's edges: 0 < b < 1.
+        for (b, ok) in [(0.0, false), (1e-9, true), (0.98, true), (1.0, false), (-0.5, false)] {
+            for method in [AdaptiveMethod::SageHusa, AdaptiveMethod::Vb] {
+                let mut s = spec(method);
+                s.forgetting = Some(b);
+                let r = s.validate();
+                assert_eq!(r.is_ok(), ok, "{method:?}, forgetting {b}: {r:?}");
+                if !ok {
+                    assert!(r.unwrap_err().contains("adaptive.forgetting"));
+                }
+            }
+        }
         let mut s = spec(AdaptiveMethod::Vb);
         s.sample = Some(SampleKind::Residual);
         assert!(s.validate().unwrap_err().contains("adaptive.sample"));
@@ -544,5 +549,116 @@ mod tests {
                 assert!(r.unwrap_err().contains("adaptive.window"));
             }
         }
+    }
+
+    /// A 1-component innovation ν = ±√(p_y + s r₀), exactly the predicted standard deviation
+    /// at the scale s: its innovation sample (ν² − p_y)/r₀ and its residual statistic
+    /// ((r⁺)² + H P⁺ Hᵀ)/r₀ (r⁺ = R S⁻¹ ν, S = p_y + s r₀) both equal s, so s is a fixed point of
+    /// every estimator.
+    fn fixed_point_innovation(p_y: f64, r0: f64, s: f64) -> DVector<f64> {
+        DVector::from_element(1, (p_y + s * r0).sqrt())
+    }
+
+    /// Every estimator at every sample kind keeps a scale fed its own fixed point, also with
+    /// P_y ≠ 0 and R₀ ≠ 1 (which the convergence tests, at P_y = 0 and R₀ = 1, do not see), and
+    /// after `set_scale` and `inflate` moved it: both must leave the estimator's whole state
+    /// (VB's β = s α, IAE's window) at the new scale.
+    #[test]
+    fn a_scale_at_its_fixed_point_stays_there_after_set_scale_and_inflate() {
+        let (p_y, r0) = (0.7_f64, 2.5_f64);
+        let (py, r0m) = (DMatrix::from_element(1, 1, p_y), DMatrix::from_element(1, 1, r0));
+        let cases = [
+            spec(AdaptiveMethod::Iae),
+            spec(AdaptiveMethod::SageHusa),
+            spec(AdaptiveMethod::Vb),
+            AdaptiveSpec { sample: Some(SampleKind::Residual), ..spec(AdaptiveMethod::Iae) },
+            AdaptiveSpec { sample: Some(SampleKind::Residual), ..spec(AdaptiveMethod::SageHusa) },
+        ];
+        for sp in cases {
+            let mut e = ScaleEstimator::new(sp, 1);
+            // Some history first, so that VB's α is no longer 1 (β = s α and β = s/α differ).
+            let mut rng = ins_models::rng::Rng::new(3, 0);
+            for _ in 0..20 {
+                let nu = DVector::from_element(1, (p_y + 1.3 * r0).sqrt() * rng.normal());
+                e.observe(&nu, &py, &r0m, &[true]);
+            }
+            e.set_scale(&[4.0]);
+            assert_eq!(e.scale(), &[4.0]);
+            for _ in 0..10 {
+                e.observe(&fixed_point_innovation(p_y, r0, 4.0), &py, &r0m, &[true]);
+                assert!(
+                    (e.scale()[0] / 4.0 - 1.0).abs() < 1e-9,
+                    "{sp:?}: {} after set_scale(4)",
+                    e.scale()[0]
+                );
+            }
+            e.inflate(2.5);
+            assert!((e.scale()[0] - 10.0).abs() < 1e-9, "{sp:?}: inflate(2.5) gave {}", e.scale()[0]);
+            for _ in 0..10 {
+                e.observe(&fixed_point_innovation(p_y, r0, 10.0), &py, &r0m, &[true]);
+                assert!((e.scale()[0] / 10.0 - 1.0).abs() < 1e-9, "{sp:?}: {} after inflate", e.scale()[0]);
+            }
+            // Both stay inside the bounds.
+            e.inflate(1e6);
+            assert_eq!(e.scale(), &[100.0]);
+            e.set_scale(&[1e-9]);
+            assert_eq!(e.scale(), &[0.01]);
+        }
+    }
+
+    /// One Sage–Husa step by hand: from the nominal scale 1 with b = 0.98, the prior weight
+    /// W₀ = (1 − 0.98¹⁰)/0.02 and one innovation sample of information weight
+    /// w = (r/(p_y + r))² = (2/(2 + 2))² = 0.25 (p_y = 2, r = s r₀ = 2): W = b W₀ + w,
+    /// d = w/W, s = (1 − d) + d q with q = (ν² − p_y)/r₀ = (11 − 2)/2 = 4.5.
+    #[test]
+    fn one_sage_husa_step_has_its_known_answer() {
+        let mut e = ScaleEstimator::new(spec(AdaptiveMethod::SageHusa), 1);
+        let w0 = (1.0 - 0.98_f64.powi(10)) / 0.02;
+        let d = 0.25 / (0.98 * w0 + 0.25);
+        let expected = (1.0 - d) + d * 4.5;
+        e.observe(
+            &DVector::from_element(1, 11.0_f64.sqrt()),
+            &DMatrix::from_element(1, 1, 2.0),
+            &DMatrix::from_element(1, 1, 2.0),
+            &[true],
+        );
+        assert!((e.scale()[0] - expected).abs() < 1e-12, "{} against {expected}", e.scale()[0]);
+        // A component a robust weight rejected is not learnt from.
+        let before = e.scale()[0];
+        e.observe(
+            &DVector::from_element(1, 30.0),
+            &DMatrix::from_element(1, 1, 2.0),
+            &DMatrix::from_element(1, 1, 2.0),
+            &[false],
+        );
+        assert_eq!(e.scale()[0], before);
+    }
+
+    /// IAE averages exactly the last `window` samples: with P_y = 0 (every information weight
+    /// is 1) and R₀ = 1, samples 1, 1, 1, 1 and then 5 give the mean (1 + 1 + 1 + 5)/4 = 2 over
+    /// a window of 4 (a window of 3 would give 7/3), and the estimate is used from the third
+    /// sample on ((n/4).max(3)).
+    #[test]
+    fn iae_averages_exactly_its_window() {
+        let mut e = ScaleEstimator::new(AdaptiveSpec { window: Some(4), ..spec(AdaptiveMethod::Iae) }, 1);
+        let (py, r0) = (DMatrix::zeros(1, 1), DMatrix::identity(1, 1));
+        let obs = |e: &mut ScaleEstimator, q: f64| {
+            e.observe(&DVector::from_element(1, q.sqrt()), &py, &r0, &[true])
+        };
+        obs(&mut e, 3.0);
+        obs(&mut e, 3.0);
+        assert_eq!(e.scale(), &[1.0], "used before three samples");
+        obs(&mut e, 3.0);
+        assert!((e.scale()[0] - 3.0).abs() < 1e-12);
+        e.set_scale(&[1.0]);
+        for _ in 0..4 {
+            obs(&mut e, 1.0);
+        }
+        obs(&mut e, 5.0);
+        assert!((e.scale()[0] - 2.0).abs() < 1e-12, "{}", e.scale()[0]);
+        // Two more: the window holds 1, 5, 5, 5 → 4.
+        obs(&mut e, 5.0);
+        obs(&mut e, 5.0);
+        assert!((e.scale()[0] - 4.0).abs() < 1e-12, "{}", e.scale()[0]);
     }
 }
