@@ -240,8 +240,9 @@ fn scale_range(v: &serde_json::Value) -> (f64, f64) {
 /// A drive of `laps` rectangles (300 s sides, 90° turns, 1280 s a lap), run twice: with a
 /// Sage–Husa R on the GNSS position, and with a Sage–Husa Q on every block (the Q/R guard
 /// refuses the two together). R positive definite and Q positive semi-definite at every
-/// update, every scale inside [0.01, 100] over the run, and the horizontal RMSE < 0.6 m. The IMU
-/// at 10 Hz and the truth at 1 Hz keep it cheap.
+/// update, every scale inside [0.01, 100] over the run, every Q block's mean scale within a
+/// factor 4 of its true value 1, and the horizontal RMSE < 0.6 m. The IMU at 10 Hz and the truth
+/// at 1 Hz keep it cheap.
 fn sage_husa_r_and_q_stay_psd_and_bounded(laps: usize, span_s: f64) {
     let dir = tempfile::tempdir().unwrap();
     let mut segments = vec![Static { duration_s: 60.0 }, Accelerate { duration_s: 10.0, accel_mps2: 1.0 }];
@@ -281,8 +282,14 @@ fn sage_husa_r_and_q_stay_psd_and_bounded(laps: usize, span_s: f64) {
             assert_eq!(blocks.len(), 6, "{q}");
             for (name, b) in blocks {
                 let (lo, hi) = scale_range(b);
-                eprintln!("{hours} h: Q scale of {name} in [{lo:.3}, {hi:.3}], final {}", b["final_scale"]);
+                let mean = b["mean_scale"].as_f64().unwrap();
+                eprintln!(
+                    "{hours} h: Q scale of {name} in [{lo:.3}, {hi:.3}], mean {mean:.3}, final {}",
+                    b["final_scale"]
+                );
                 assert!((0.01..=100.0).contains(&lo) && (0.01..=100.0).contains(&hi), "{name}: [{lo}, {hi}]");
+                // The IMU has the filter's noise model: every true scale is 1.
+                assert!((0.25..=4.0).contains(&mean), "{name}: mean scale {mean}");
             }
             assert!(q["samples"].as_u64().unwrap() as f64 >= span_s, "{q}");
         }
@@ -290,12 +297,14 @@ fn sage_husa_r_and_q_stay_psd_and_bounded(laps: usize, span_s: f64) {
         eprintln!("{hours} h, adaptive {what}: horizontal RMSE {:.3} m", m.horizontal_rmse_m);
         // Measured (stop 26): 2 h, R 0.255 m and Q 0.257 m; 24 h, R 0.257 m and Q 0.261 m. The R
         // and Q adaptations together gave 0.266 m (2 h) but 0.710 m (24 h), which is why the
-        // guard refuses them together. Not asserted, and open (issue 17): the velocity and
-        // attitude Q scales walk between the bounds (0.01–100; 0.01–0.04 at the end of 24 h) on
-        // this IMU whose ARW and VRW are the filter's (true scale 1), with or without the
-        // samples' information weight (2 h, one block adapted: mean scale 9.5 and 13.6 with
-        // it, 19 and 40 without), at no cost in accuracy (0.256 and 0.257 m) or in the share
-        // inside 3σ (≥ 99.8 %); the bias and scale-factor scales stay in 0.07–1.8.
+        // guard refuses them together. Until stop 27 the velocity and attitude Q scales walked
+        // between the bounds (2 h: mean 9.8 and 7.5, range 0.01–100; 24 h: 10.4 and 11.7) on
+        // this IMU whose ARW and VRW are the filter's: their samples are weak (w ≈ 10⁻⁴) and the
+        // per-sample fading let ≈ 50 of them set the scale. With the fading in information time
+        // (module `ins_models::adaptive_q`): 2 h, Q 0.255 m, every block's mean scale in
+        // 0.69–1.07 (velocity 1.07, attitude 1.05, ranges 0.91–1.18 and 0.94–1.15); 24 h, Q
+        // 0.258 m, means 0.33–2.19 (velocity 2.19 in 0.91–3.39, attitude 0.85; the accelerometer
+        // bias and scale factor 0.33 and 0.35 are the lowest).
         assert!(m.horizontal_rmse_m < 0.6, "adaptive {what}: {} m", m.horizontal_rmse_m);
     }
 }
@@ -322,8 +331,8 @@ fn sage_husa_r_and_q_stay_psd_and_bounded_over_2_h() {
 /// brought that to 0.710 m and the Q alone to 0.258 m (scales 0.14–3.6 on the four bias and
 /// scale blocks, was 0.01–92.6; attitude inside 3σ 96.6–97.3 → 99.0–99.4 %). The rest is the
 /// Q/R coupling (module `ins_models::adaptive_q`, "The Q/R guard"), so the guard now refuses
-/// the pair. Now: the R alone 0.257 m, the Q alone on every block 0.261 m (see the comment in
-/// the function on its velocity and attitude scales).
+/// the pair. Now: the R alone 0.257 m, the Q alone on every block 0.258 m (stop 27; see the
+/// comment in the function on its velocity and attitude scales).
 #[test]
 #[ignore = "24 h drive, ≈ 40 s: cargo test --release --test integration adaptive_noise:: -- --ignored"]
 fn sage_husa_r_and_q_stay_psd_and_bounded_over_24_h() {

@@ -21,10 +21,24 @@
 //! Σ_updates tr_b(P⁻ − P⁺) (`information_weight`): where the updates correct far more of a block
 //! than one interval's noise adds (the slow bias and scale-factor blocks), the raw sample's
 //! spread is c_b/Q_b,acc ≫ s_b.
-//! `sage_husa`: s_b ← clamp((1 − d) s_b + d q_b), d = w_b / W_b, W_b ← b W_b + w_b, with the
-//! nominal scale counted as [`PRIOR_SAMPLES`] samples of weight 1 (with w ≡ 1 this is the
+//! `sage_husa`: s_b ← clamp((1 − d) s_b + d q_b), d = w_b / W_b, W_b ← b^{w_b} W_b + w_b, with
+//! the nominal scale counted as [`PRIOR_SAMPLES`] samples of weight 1 (with w ≡ 1 this is the
 //! classical d = (1 − b)/(1 − bᵏ⁺¹)); `iae` (Mohamed & Schwarz 1999 eq. 37, windowed):
-//! s_b = clamp(weighted mean of the last N samples).
+//! s_b = clamp((f + Σ w q)/(f + Σ w)) over the last N samples, where f = max(0, P − Σ w),
+//! P = [`PRIOR_SAMPLES`]: the nominal scale fills the window up to P samples' worth of
+//! information (with full weights and N ≥ P, the classical mean of the window).
+//!
+//! **Fading in information time.** Both estimators forget by information, not by epochs: a
+//! sample of weight w fades the older evidence by b^w, and IAE's nominal fill stands in for
+//! what its window lacks. With the classical per-sample fading b, W settles at w/(1 − b) when
+//! every sample is weak, so d → 1 − b whatever w is: the weight then orders the samples but no
+//! longer limits how far they move the scale. The velocity and attitude blocks are that case
+//! with 1 Hz GNSS position (w ≈ 10⁻⁴–10⁻⁸: an update corrects 50–1000 × the interval's noise
+//! of those blocks, through the attitude–velocity coupling), and their scales walked between
+//! the bounds on a consistent simulated drive (true scale 1; stop 26, 2 h, every block
+//! adapted: mean 9.8 and 7.5, range 0.01–100). Fading by b^w keeps a memory of 1/(1 − b) full
+//! samples' worth of information: on the same drive those scales now stay in 0.91–1.18
+//! (stop 27).
 //!
 //! **The Q/R guard.** Q and R are not separately identifiable from one innovation sequence,
 //! and [`check_guard`] refuses an adaptive Q beside any measurement with an adaptive R, whatever
@@ -397,7 +411,9 @@ impl AdaptiveQ {
             let new = match self.spec.method {
                 AdaptiveQMethod::SageHusa => {
                     let a = &mut self.adapted[i];
-                    let big_w = b * a.faded_weight + w;
+                    // Fading in information time: a sample of weight w fades the older
+                    // evidence (and the prior) by b^w (b for a full sample).
+                    let big_w = b.powf(w) * a.faded_weight + w;
                     a.faded_weight = big_w;
                     if big_w > 0.0 {
                         let d = w / big_w;
@@ -413,9 +429,12 @@ impl AdaptiveQ {
                         win.pop_front();
                     }
                     let sum_w: f64 = win.iter().map(|(_, w)| w).sum();
-                    if win.len() >= (window / 4).max(3) && sum_w > 0.0 {
-                        let mean = win.iter().map(|(q, w)| w * q).sum::<f64>() / sum_w;
-                        self.clamp(mean)
+                    if win.len() >= (window / 4).max(3) {
+                        // The nominal scale 1 fills the window up to PRIOR_SAMPLES of
+                        // information.
+                        let fill = (PRIOR_SAMPLES as f64 - sum_w).max(0.0);
+                        let sum_wq = win.iter().map(|(q, w)| w * q).sum::<f64>();
+                        self.clamp((fill + sum_wq) / (fill + sum_w))
                     } else {
                         s
                     }
@@ -597,9 +616,9 @@ mod tests {
         q.scale.get(QBlock::GyroBias)
     }
 
-    /// A sample q = s + Δ/Q_acc = 1 + 9 = 10 moves Sage–Husa's scale by d = w/W (W = b W₀ + w,
-    /// W₀ the prior's 10 samples) and sets IAE's to the weighted mean of its window; with the
-    /// reduction 100 × the noise added (w = 10⁻⁴) it barely moves either.
+    /// A sample q = s + Δ/Q_acc = 1 + 9 = 10 moves Sage–Husa's scale by d = w/W (W = b^w W₀ +
+    /// w, W₀ the prior's 10 samples) and sets IAE's to the weighted mean of its window with the
+    /// nominal fill; with the reduction 100 × the noise added (w = 10⁻⁴) it barely moves either.
     #[test]
     fn a_sample_moves_the_scale_by_its_information_weight() {
         let b = DEFAULT_FORGETTING;
@@ -608,12 +627,15 @@ mod tests {
         let d = 1.0 / (b * w0 + 1.0);
         assert!((full - (1.0 + 9.0 * d)).abs() < 1e-12, "{full} vs {}", 1.0 + 9.0 * d);
         let weak = one_sample("sage_husa", 9.0, 100.0);
-        let d = 1e-4 / (b * w0 + 1e-4);
+        let d = 1e-4 / (b.powf(1e-4) * w0 + 1e-4);
         assert!((weak - (1.0 + 9.0 * d)).abs() < 1e-12, "{weak}");
         assert!(weak < 1.001, "{weak}");
-        // IAE: three equal samples of 10 (the scale after the first two is still 1: the
-        // window needs 3), then their weighted mean, 10 whatever their equal weights…
-        assert!((one_sample("iae", 9.0, 0.5) - 10.0).abs() < 1e-12);
+        // IAE: three full samples of 10 (the scale after the first two is still 1: the
+        // window needs 3), then their mean with the nominal filling the other 7 of the
+        // PRIOR_SAMPLES: (7 · 1 + 3 · 10)/10…
+        assert!((one_sample("iae", 9.0, 0.5) - 3.7).abs() < 1e-12);
+        // …with weight 10⁻⁴ each, (9.9997 + 3 · 10⁻³)/10…
+        assert!((one_sample("iae", 9.0, 100.0) - (10.0 - 3e-4 + 3e-3) / 10.0).abs() < 1e-12);
         // …and with no weight at all, the scale stays.
         let mut layout = StateLayout::new();
         crate::state::InsBlocks::add_to(
@@ -634,6 +656,37 @@ mod tests {
             q.sample(0.0);
         }
         assert_eq!(q.scale.get(QBlock::GyroBias), 1.0);
+    }
+
+    /// Weak samples fade the prior by their information, not by their number: 1000 samples of
+    /// weight 10⁻³ (one full sample's worth) move Sage–Husa's scale about as far as one full
+    /// sample, where a per-sample fading would have forgotten the prior and moved it nearly to
+    /// the samples' value 10. IAE with a window of 1000 such samples: (9 · 1 + 1 · 10)/10.
+    #[test]
+    fn weak_samples_fade_the_prior_by_their_information() {
+        let mut layout = StateLayout::new();
+        crate::state::InsBlocks::add_to(
+            &mut layout,
+            crate::state::ImuErrorBlocks { biases: true, scale_factors: false },
+        )
+        .unwrap();
+        let full = one_sample("sage_husa", 9.0, 0.5) - 1.0;
+        for (text, lo, hi) in [
+            (r#"{"method": "sage_husa", "blocks": ["gyro_bias"]}"#, 0.5 * full, 2.0 * full),
+            (r#"{"method": "iae", "blocks": ["gyro_bias"], "window": 1000}"#, 0.9 - 1e-9, 0.9 + 1e-9),
+        ] {
+            let mut q = AdaptiveQ::new(spec(text), QScale::default(), &layout).unwrap();
+            for _ in 0..1000 {
+                q.adapted[0].q_nom_acc = 1.0;
+                // w = (s Q_acc / c)² = 10⁻³: c = s/√10⁻³; Δ = 10 − s keeps q = s + Δ = 10.
+                let s = q.scale.get(QBlock::GyroBias);
+                q.adapted[0].discrepancy = 10.0 - s;
+                q.adapted[0].reduction = s / 1e-3_f64.sqrt();
+                q.sample(0.0);
+            }
+            let moved = q.scale.get(QBlock::GyroBias) - 1.0;
+            assert!(moved > lo && moved < hi, "{text}: moved {moved}, one full sample {full}");
+        }
     }
 
     /// Sage–Husa with full weights is the classical recursion d_k = (1 − b)/(1 − b^{k+1}),

@@ -462,6 +462,11 @@ mod tests {
             assert!(back_q.iter().all(|a| a.is_finite()));
             assert_relative_eq!(euler_to_dcm(&back_q), c, epsilon = 1e-7);
         }
+        // A matrix with a zero third row (not a rotation: ρ = 0 in the gimbal-lock branch)
+        // gives finite angles too.
+        let mut c = Matrix3::identity();
+        c.row_mut(2).fill(0.0);
+        assert!(dcm_to_euler(&c).iter().all(|a| a.is_finite()), "{}", dcm_to_euler(&c));
         // Rounding pushing |c31| above 1 must not give NaN.
         let mut c = euler_to_dcm(&Vector3::new(0.0, FRAC_PI_2, 0.0));
         c[(2, 0)] = -1.0 - 1e-15;

@@ -660,5 +660,48 @@ mod tests {
         obs(&mut e, 5.0);
         obs(&mut e, 5.0);
         assert!((e.scale()[0] - 4.0).abs() < 1e-12, "{}", e.scale()[0]);
+        // A window of 20 is used from its fifth sample (20/4) on.
+        let mut e = ScaleEstimator::new(AdaptiveSpec { window: Some(20), ..spec(AdaptiveMethod::Iae) }, 1);
+        for k in 1..=5 {
+            obs(&mut e, 3.0);
+            let expected = if k < 5 { 1.0 } else { 3.0 };
+            assert!((e.scale()[0] - expected).abs() < 1e-12, "sample {k}: {}", e.scale()[0]);
+        }
+    }
+
+    /// Samples that carry no information (P_y ≫ R: every information weight underflows to 0)
+    /// never move a scale: IAE's weighted mean has nothing to divide by, and Sage–Husa's faded
+    /// weight W may underflow to 0 as well (b = 10⁻⁹), where d = w/W would be 0/0.
+    #[test]
+    fn samples_without_information_leave_the_scale() {
+        let (py, r0) = (DMatrix::from_element(1, 1, 1e300), DMatrix::from_element(1, 1, 2.5));
+        let nu = DVector::from_element(1, 1.0);
+        for sp in [
+            spec(AdaptiveMethod::Iae),
+            AdaptiveSpec { forgetting: Some(1e-9), ..spec(AdaptiveMethod::SageHusa) },
+        ] {
+            let mut e = ScaleEstimator::new(sp, 1);
+            e.set_scale(&[5.0]);
+            for k in 0..60 {
+                e.observe(&nu, &py, &r0, &[true]);
+                assert_eq!(e.scale(), &[5.0], "{sp:?}, sample {k}");
+            }
+        }
+    }
+
+    /// R = W D R₀ D W: entry (i, j) of R₀ times √(sᵢ sⱼ / (wᵢ wⱼ)); no weights means wᵢ = 1,
+    /// and a weight below `MIN_WEIGHT` counts as `MIN_WEIGHT`.
+    #[test]
+    fn scaled_r_has_its_known_entries() {
+        let r0 = DMatrix::from_row_slice(2, 2, &[4.0, 1.0, 1.0, 9.0]);
+        let mut r = DMatrix::zeros(2, 2);
+        scaled_r_into(&r0, &[4.0, 9.0], &[], &mut r);
+        assert_eq!(r, DMatrix::from_row_slice(2, 2, &[16.0, 6.0, 6.0, 81.0]));
+        scaled_r_into(&r0, &[4.0, 9.0], &[0.25, 1.0], &mut r);
+        // √(4/0.25) = 4, √9 = 3.
+        assert_eq!(r, DMatrix::from_row_slice(2, 2, &[64.0, 12.0, 12.0, 81.0]));
+        let tiny = super::super::robust::MIN_WEIGHT;
+        scaled_r_into(&r0, &[1.0, 1.0], &[0.0, 1.0], &mut r);
+        assert!((r[(0, 0)] - 4.0 / tiny).abs() <= 1e-9 * r[(0, 0)], "{r}");
     }
 }
