@@ -428,6 +428,15 @@ mod tests {
             assert!(q.angle_to(&qn) < 1e-14);
             assert!(dcm_to_quaternion(&euler_to_dcm(&rpy)).angle_to(&q) < 1e-14);
         }
+        // Half turns, exact entries: each of Shepperd's pivots (the trace's is then −1, and a
+        // pivot that is not the largest divides by 4q = 0).
+        for axis in [Vector3::x_axis(), Vector3::y_axis(), Vector3::z_axis()] {
+            let c = Matrix3::from_diagonal(&(axis.into_inner() * 2.0 - Vector3::repeat(1.0)));
+            let q = dcm_to_quaternion(&c);
+            assert!(q.coords.iter().all(|v| v.is_finite()), "{c}: {q:?}");
+            assert!(q.angle_to(&UnitQuaternion::from_axis_angle(&axis, PI)) < 1e-15, "{c}: {q:?}");
+        }
+        assert_eq!(dcm_to_quaternion(&Matrix3::identity()), UnitQuaternion::identity());
     }
 
     #[test]
@@ -461,6 +470,16 @@ mod tests {
             let back_q = quaternion_to_euler(&euler_to_quaternion(&rpy));
             assert!(back_q.iter().all(|a| a.is_finite()));
             assert_relative_eq!(euler_to_dcm(&back_q), c, epsilon = 1e-7);
+        }
+        // Exactly at gimbal lock, entries exact (c32 = c33 = 0, so cos pitch = 0): roll = 0
+        // (as documented) and the combination goes into yaw.
+        for &(p, psi) in &[(FRAC_PI_2, 0.7), (FRAC_PI_2, -2.9), (-FRAC_PI_2, 1.2), (-FRAC_PI_2, -0.3)] {
+            let c = euler_to_dcm(&Vector3::new(0.0, p, psi)).map(|x| if x.abs() < 1e-15 { 0.0 } else { x });
+            assert_eq!((c[(2, 1)], c[(2, 2)]), (0.0, 0.0));
+            let back = dcm_to_euler(&c);
+            assert_eq!(back.x, 0.0, "roll at lock: {back}");
+            assert_relative_eq!(back.y, p, epsilon = 1e-15);
+            assert_relative_eq!(back.z, psi, epsilon = 1e-15);
         }
         // A matrix with a zero third row (not a rotation: ρ = 0 in the gimbal-lock branch)
         // gives finite angles too.

@@ -95,3 +95,104 @@ impl SyntheticCase {
         ImuIncrement { t_s, dt_s: 0.01, dtheta_rad: self.w_radps * 0.01, dvel_mps: self.f_mps2 * 0.01 }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ins_models::rotation::quaternion_to_euler;
+
+    /// Running minimum and maximum of one drawn quantity.
+    #[derive(Debug, Clone, Copy)]
+    struct Span(f64, f64);
+
+    impl Span {
+        fn new() -> Self {
+            Span(f64::INFINITY, f64::NEG_INFINITY)
+        }
+        fn add(&mut self, x: f64) {
+            self.0 = self.0.min(x);
+            self.1 = self.1.max(x);
+        }
+        /// Inside [lo, hi] and reaching within `reach` of both ends.
+        fn check(&self, what: &str, lo: f64, hi: f64, reach: f64) {
+            assert!(self.0 >= lo && self.1 <= hi, "{what}: [{}, {}] outside [{lo}, {hi}]", self.0, self.1);
+            assert!(
+                self.0 < lo + reach && self.1 > hi - reach,
+                "{what}: [{}, {}] does not cover [{lo}, {hi}]",
+                self.0,
+                self.1
+            );
+        }
+    }
+
+    /// The documented ranges, drawn over 3000 cases: each quantity stays inside its range and
+    /// reaches near both ends, the speed is uniform (its mean ≈ 20 m/s), the directions and the
+    /// flags are balanced.
+    #[test]
+    fn random_cases_cover_their_documented_ranges() {
+        let mut rng = Rng::new(11, 0);
+        let n = 3000;
+        let mut s: Vec<Span> = vec![Span::new(); 16];
+        let (mut speed_sum, mut north, mut straight, mut scales) = (0.0, 0, 0, 0);
+        let mut flags = [0; 3];
+        for _ in 0..n {
+            let c = SyntheticCase::random(&mut rng);
+            let p = c.pva.pos;
+            s[0].add(p.lat_rad.to_degrees());
+            s[1].add(p.lon_rad.to_degrees());
+            s[2].add(p.h_m);
+            let speed = c.pva.vel_n.norm();
+            s[3].add(speed);
+            speed_sum += speed;
+            north += usize::from(c.pva.vel_n.x > 0.0);
+            let rpy = quaternion_to_euler(&c.pva.q_bn);
+            s[4].add(rpy.x);
+            s[5].add(rpy.y);
+            s[6].add(rpy.z);
+            let w_max = c.w_radps.amax();
+            if w_max < 1e-4 {
+                straight += 1;
+                s[7].add(w_max);
+            } else {
+                s[8].add(c.w_radps.x);
+            }
+            s[9].add(c.f_mps2.x);
+            s[10].add(c.f_mps2.z);
+            s[11].add(c.errors.gyro_bias_radps.y);
+            s[12].add(c.errors.accel_bias_mps2.z);
+            s[13].add(c.errors.gyro_scale.x);
+            s[14].add(c.errors.accel_scale.y);
+            s[15].add(c.errors.accel_bias_mps2.x);
+            flags[match c.is_static {
+                None => 0,
+                Some(false) => 1,
+                Some(true) => 2,
+            }] += 1;
+            scales += usize::from(c.scales);
+        }
+        s[0].check("latitude (deg)", -89.0, 89.0, 2.0);
+        s[1].check("longitude (deg)", -180.0, 180.0, 2.0);
+        s[2].check("height (m)", -100.0, 3000.0, 20.0);
+        s[3].check("speed (m/s)", 0.0, 40.0, 0.5);
+        s[4].check("roll (rad)", -3.1, 3.1, 0.05);
+        s[5].check("pitch (rad)", -1.5, 1.5, 0.05);
+        s[6].check("yaw (rad)", -3.1, 3.1, 0.05);
+        s[7].check("straight |ω| (rad/s)", 0.0, 1e-5, 1e-6);
+        s[8].check("turning ω_x (rad/s)", -0.8, 0.8, 0.02);
+        s[9].check("f_x (m/s²)", -10.0, 10.0, 0.2);
+        s[10].check("f_z (m/s²)", -10.0, 10.0, 0.2);
+        s[11].check("gyro bias (rad/s)", -1e-3, 1e-3, 2e-5);
+        s[12].check("accel bias z (m/s²)", -0.05, 0.05, 1e-3);
+        s[13].check("gyro scale", -1e-3, 1e-3, 2e-5);
+        s[14].check("accel scale", -1e-3, 1e-3, 2e-5);
+        s[15].check("accel bias x (m/s²)", -0.05, 0.05, 1e-3);
+        let frac = |k: usize| k as f64 / n as f64;
+        assert!((speed_sum / n as f64 - 20.0).abs() < 1.0, "mean speed {}", speed_sum / n as f64);
+        assert!((frac(north) - 0.5).abs() < 0.05, "northward share {}", frac(north));
+        assert!((frac(straight) - 0.5).abs() < 0.05, "straight share {}", frac(straight));
+        assert!((frac(scales) - 0.5).abs() < 0.05, "scale-factor share {}", frac(scales));
+        for (k, f) in flags.iter().enumerate() {
+            assert!((frac(*f) - 1.0 / 3.0).abs() < 0.05, "static flag {k}: share {}", frac(*f));
+        }
+    }
+}
