@@ -188,3 +188,58 @@ fn check_registration(r: &Registration, cases: u32, seed: u64, min_checks: u32, 
         ));
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The synthetic data hold what their documentation says: 21 fixes at 1 Hz from t = 0,
+    /// 1 m above the state with the velocity offset (0.1, −0.1, 0.05) m/s, then speeds at 10 Hz
+    /// over [`WALK_S`], 0.05 m/s above the state's speed.
+    #[test]
+    fn synthetic_sensor_data_hold_what_their_doc_says() {
+        let mut rng = Rng::new(5, 0);
+        let c = SyntheticCase::random(&mut rng);
+        let d = synthetic_sensor_data(&c);
+        let gnss = d.gnss.as_slice().unwrap();
+        assert_eq!(gnss.len(), 21);
+        for (k, f) in gnss.iter().enumerate() {
+            assert_eq!(f.t_s, k as f64);
+            assert_eq!((f.pos.lat_rad, f.pos.lon_rad), (c.pva.pos.lat_rad, c.pva.pos.lon_rad));
+            assert!((f.pos.h_m - (c.pva.pos.h_m + 1.0)).abs() < 1e-12, "{}", f.pos.h_m);
+            let dv = f.vel_n.unwrap() - c.pva.vel_n;
+            assert!((dv - Vector3::new(0.1, -0.1, 0.05)).norm() < 1e-12, "{dv}");
+            assert_eq!((f.pos_std_m, f.vel_std_mps), (Vector3::repeat(0.5), Some(Vector3::repeat(0.1))));
+        }
+        let speed = d.speed.as_slice().unwrap();
+        assert_eq!(speed.len(), (WALK_S * 10.0) as usize + 1);
+        for (k, s) in speed.iter().enumerate() {
+            assert!((s.t_s - 0.1 * k as f64).abs() < 1e-12);
+            assert!((s.speed_mps - (c.pva.vel_n.norm() + 0.05)).abs() < 1e-12);
+        }
+    }
+
+    /// `check_at_case` stops after [`CHECKS_PER_STATE`] checks of a plug-in that fires at every
+    /// fix, and counts none where it never fires (fixes only after the walk).
+    #[test]
+    fn check_at_case_counts_its_checks() {
+        let reg = crate::registry::find("gnss_position").unwrap();
+        let mut rng = Rng::new(9, 0);
+        let c = SyntheticCase::random(&mut rng);
+        let n = check_at_case(plugin_from_yaml(reg.example_yaml).unwrap(), &c, &synthetic_sensor_data(&c));
+        assert_eq!(n, Ok(CHECKS_PER_STATE));
+        let mut late = synthetic_sensor_data(&c);
+        let fixes: Vec<GnssFix> = late
+            .gnss
+            .as_slice()
+            .unwrap()
+            .iter()
+            .map(|f| GnssFix { t_s: f.t_s + 2.0 * WALK_S, ..f.clone() })
+            .collect();
+        late.gnss = fixes.into();
+        match check_at_case(plugin_from_yaml(reg.example_yaml).unwrap(), &c, &late) {
+            Ok(n) => assert_eq!(n, 0),
+            Err(e) => assert!(e.contains("gnss_position"), "{e}"),
+        }
+    }
+}
