@@ -234,7 +234,7 @@ mod tests {
             .as_slice()
             .unwrap()
             .iter()
-            .map(|f| GnssFix { t_s: f.t_s + 2.0 * WALK_S, ..f.clone() })
+            .map(|f| GnssFix { t_s: f.t_s + 2.0 * WALK_S, ..*f })
             .collect();
         late.gnss = fixes.into();
         match check_at_case(plugin_from_yaml(reg.example_yaml).unwrap(), &c, &late) {
