@@ -195,4 +195,29 @@ mod tests {
             assert!((frac(*f) - 1.0 / 3.0).abs() < 0.05, "static flag {k}: share {}", frac(*f));
         }
     }
+
+    /// `state` offsets each extra block by 0.01 from its initial value (so a Jacobian check does
+    /// not sit at a plug-in's special point), and `imu_at` is the 100 Hz increment of the
+    /// case's rates.
+    #[test]
+    fn the_state_offsets_extra_blocks_and_the_imu_increment_is_100_hz() {
+        let mut rng = Rng::new(2, 0);
+        let c = SyntheticCase::random(&mut rng);
+        let reg = crate::registry::find("odometer").unwrap();
+        let m = crate::testing::plugin_from_yaml(reg.example_yaml).unwrap();
+        let specs = m.extra_blocks();
+        assert!(!specs.is_empty(), "the odometer example estimates its scale factor");
+        let (_, x) = c.state(m.as_ref()).unwrap();
+        assert_eq!(x.aux.is_static, c.is_static);
+        for (spec, v) in specs.iter().zip(&x.extra.values) {
+            assert_eq!(v.len(), spec.initial.len());
+            for (a, b) in v.iter().zip(&spec.initial) {
+                assert!((a - b - 0.01).abs() < 1e-15, "{}: {a} from {b}", spec.name);
+            }
+        }
+        let imu = c.imu_at(1.5);
+        assert_eq!((imu.t_s, imu.dt_s), (1.5, 0.01));
+        assert!((imu.dtheta_rad - c.w_radps * 0.01).norm() < 1e-18);
+        assert!((imu.dvel_mps - c.f_mps2 * 0.01).norm() < 1e-15);
+    }
 }

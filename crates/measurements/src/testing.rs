@@ -242,4 +242,42 @@ mod tests {
             Err(e) => assert!(e.contains("gnss_position"), "{e}"),
         }
     }
+
+    /// The counts add up over the cases: two random states of a plug-in that fires at every
+    /// fix give 2 × [`CHECKS_PER_STATE`] checks, which `min_checks` then compares against.
+    #[test]
+    fn the_registry_check_adds_up_its_cases_and_names_what_failed() {
+        let reg = crate::registry::find("gnss_position").unwrap();
+        assert_eq!(check_plugin_yaml_with(reg.example_yaml, 2, 1), Ok(2 * CHECKS_PER_STATE));
+        for (min_checks, fails) in [(2 * CHECKS_PER_STATE, false), (2 * CHECKS_PER_STATE + 1, true)] {
+            let mut report = RegistryReport::default();
+            check_registration(reg, 2, 1, min_checks, &mut report);
+            assert_eq!(report.checks.get("gnss_position"), Some(&(2 * CHECKS_PER_STATE)));
+            assert_eq!(
+                report.failed("gnss_position"),
+                fails,
+                "min_checks {min_checks}: {:?}",
+                report.failures
+            );
+            assert!(!report.failed("zupt"));
+            if fails {
+                assert!(
+                    report.failures[0].1.contains(&format!("fired only {} times", 2 * CHECKS_PER_STATE)),
+                    "{:?}",
+                    report.failures
+                );
+            }
+        }
+        // An example that builds another plug-in than the name it is registered under.
+        let wrong = crate::registry::Registration {
+            name: "not_gnss_position",
+            example_yaml: reg.example_yaml,
+            synthetic_data: synthetic_sensor_data,
+            module: "testing::tests",
+        };
+        let mut report = RegistryReport::default();
+        check_registration(&wrong, 2, 1, 0, &mut report);
+        assert!(report.failed("not_gnss_position"), "{:?}", report.failures);
+        assert!(report.failures[0].1.contains("builds 'gnss_position'"), "{:?}", report.failures);
+    }
 }
