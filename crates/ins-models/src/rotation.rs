@@ -504,6 +504,9 @@ mod tests {
         // It turns x into y.
         assert_relative_eq!(q * Vector3::x(), Vector3::y(), epsilon = 1e-15);
         assert_relative_eq!(quaternion_to_rotvec(&q), Vector3::new(0.0, 0.0, FRAC_PI_2), epsilon = 1e-15);
+        // A half turn (q_w = 0, already ≥ 0) keeps its vector part's sign: +π about +z.
+        let half = UnitQuaternion::new_unchecked(Quaternion::new(0.0, 0.0, 0.0, 1.0));
+        assert_relative_eq!(quaternion_to_rotvec(&half), Vector3::new(0.0, 0.0, PI), epsilon = 1e-15);
     }
 
     #[test]
@@ -560,6 +563,9 @@ mod tests {
         // flu: x forward, y left, z up (ROS body convention) = roll 180°.
         let c = axis_permutation("flu").unwrap();
         assert_relative_eq!(c, euler_to_dcm(&Vector3::new(PI, 0.0, 0.0)), epsilon = 1e-15);
+        // bld: x back, y left, z down = yaw 180°; brd is left-handed.
+        assert_eq!(axis_permutation("bld").unwrap(), Matrix3::from_diagonal(&Vector3::new(-1.0, -1.0, 1.0)));
+        assert!(matches!(axis_permutation("brd"), Err(AxisError::LeftHanded { .. })));
         // Every valid name is a proper rotation; exactly 24 names are accepted.
         let letters = ['f', 'b', 'r', 'l', 'd', 'u'];
         let mut accepted = 0;
