@@ -126,14 +126,15 @@ mod tests {
     }
 
     /// The documented ranges, drawn over 3000 cases: each quantity stays inside its range and
-    /// reaches near both ends, the speed is uniform (its mean ≈ 20 m/s), the directions and the
-    /// flags are balanced.
+    /// reaches near both ends, the speed is uniform (its mean ≈ 20 m/s), the directions (each
+    /// velocity component's sign) and the flags are balanced.
     #[test]
     fn random_cases_cover_their_documented_ranges() {
         let mut rng = Rng::new(11, 0);
         let n = 3000;
         let mut s: Vec<Span> = vec![Span::new(); 16];
-        let (mut speed_sum, mut north, mut straight, mut scales) = (0.0, 0, 0, 0);
+        let (mut speed_sum, mut straight, mut scales) = (0.0, 0, 0);
+        let mut positive = [0; 3];
         let mut flags = [0; 3];
         for _ in 0..n {
             let c = SyntheticCase::random(&mut rng);
@@ -144,7 +145,9 @@ mod tests {
             let speed = c.pva.vel_n.norm();
             s[3].add(speed);
             speed_sum += speed;
-            north += usize::from(c.pva.vel_n.x > 0.0);
+            for (k, p) in positive.iter_mut().enumerate() {
+                *p += usize::from(c.pva.vel_n[k] > 0.0);
+            }
             let rpy = quaternion_to_euler(&c.pva.q_bn);
             s[4].add(rpy.x);
             s[5].add(rpy.y);
@@ -188,7 +191,13 @@ mod tests {
         s[15].check("accel bias x (m/s²)", -0.05, 0.05, 1e-3);
         let frac = |k: usize| k as f64 / n as f64;
         assert!((speed_sum / n as f64 - 20.0).abs() < 1.0, "mean speed {}", speed_sum / n as f64);
-        assert!((frac(north) - 0.5).abs() < 0.05, "northward share {}", frac(north));
+        for (k, p) in positive.iter().enumerate() {
+            assert!(
+                (frac(*p) - 0.5).abs() < 0.05,
+                "share with a positive velocity component {k}: {}",
+                frac(*p)
+            );
+        }
         assert!((frac(straight) - 0.5).abs() < 0.05, "straight share {}", frac(straight));
         assert!((frac(scales) - 0.5).abs() < 0.05, "scale-factor share {}", frac(scales));
         for (k, f) in flags.iter().enumerate() {
