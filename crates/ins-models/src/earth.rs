@@ -347,6 +347,35 @@ mod tests {
     use super::*;
     use approx::assert_relative_eq;
 
+    /// `LatTrig::near` agrees with sin and cos evaluated afresh to a few ulp, on the series
+    /// path (|δ| < 1e-4 rad, up to its edge, where the truncated terms are largest) and on the
+    /// fresh path (large offsets), across the equator and from a latitude close to it.
+    #[test]
+    fn lat_trig_near_matches_fresh_sin_and_cos() {
+        let mut cases = Vec::new();
+        for phi in [0.7, -1.2, 1.5, 0.0, 5e-5, -3e-5] {
+            for d in [9.9e-5, -9.9e-5, 3e-5, 1e-7, -1e-9, 0.0, 0.3, -1.0] {
+                cases.push((phi, phi + d));
+            }
+        }
+        // From 5e-5 rad to 1e-9 rad: δ ≈ −5e-5 is on the series path (a ratio of the two
+        // latitudes, 2e-5, would be too).
+        cases.push((5e-5, 1e-9));
+        for (phi, lat) in cases {
+            let near = LatTrig::new(phi).near(lat);
+            let fresh = LatTrig::new(lat);
+            assert_eq!(near.lat_rad, lat);
+            assert!(
+                (near.sin - fresh.sin).abs() < 1e-15 && (near.cos - fresh.cos).abs() < 1e-15,
+                "{phi} → {lat}: sin {} vs {}, cos {} vs {}",
+                near.sin,
+                fresh.sin,
+                near.cos,
+                fresh.cos
+            );
+        }
+    }
+
     #[test]
     fn radii_at_equator_and_pole() {
         let (rm, rn) = radii(0.0);
