@@ -347,6 +347,49 @@ mod tests {
     use super::*;
     use approx::assert_relative_eq;
 
+    /// ∂ω_in^n/∂δr against central differences of ω_ie^n + ω_en^n: the height column
+    /// (δr_D = −δh) to 1e-6 relative, the north column (δφ = δr_N/(R_M + h)) to 1 % (the
+    /// change of R_M and R_N with latitude, relative e² sin φ cos φ ≈ 3e-3, is neglected by
+    /// design), the east column zero. The entries are ~1e-12 rad/s/m, far below what the process
+    /// Jacobian check resolves in Φ, so they are checked here one by one.
+    #[test]
+    fn d_omega_in_d_pos_matches_central_differences() {
+        let vel = Vector3::new(15.0, -12.0, 0.3);
+        for (lat, h) in [(0.6, 3000.0), (-1.1, -50.0), (0.05, 800.0)] {
+            let pos = Geodetic { lat_rad: lat, lon_rad: 0.3, h_m: h };
+            let w = |p: &Geodetic| omega_ie_n(p.lat_rad) + omega_en_n(p, &vel);
+            let j = d_omega_in_d_pos(&pos, &vel);
+            let (rm, _) = radii(lat);
+            let step_m = 10.0;
+            let dphi = step_m / (rm + h);
+            let north = (w(&Geodetic { lat_rad: lat + dphi, ..pos })
+                - w(&Geodetic { lat_rad: lat - dphi, ..pos }))
+                / (2.0 * step_m);
+            // δr_D = +step is δh = −step.
+            let down = (w(&Geodetic { h_m: h - step_m, ..pos }) - w(&Geodetic { h_m: h + step_m, ..pos }))
+                / (2.0 * step_m);
+            // The neglected radius change gives the north column an absolute error of up to
+            // 1 % of its largest entry (∂ω_E/∂r_N, −v_N ∂(1/(R_M + h))/∂φ, is 0 in the model).
+            let north_tol = 1e-2 * north.amax();
+            for i in 0..3 {
+                let close = |a: f64, b: f64, rel: f64| (a - b).abs() <= rel * b.abs().max(1e-300);
+                assert!(
+                    (j[(i, 0)] - north[i]).abs() <= north_tol,
+                    "({lat}, {h}): ∂ω_{i}/∂r_N {} vs {}",
+                    j[(i, 0)],
+                    north[i]
+                );
+                assert!(
+                    close(j[(i, 2)], down[i], 1e-6),
+                    "({lat}, {h}): ∂ω_{i}/∂r_D {} vs {}",
+                    j[(i, 2)],
+                    down[i]
+                );
+                assert_eq!(j[(i, 1)], 0.0);
+            }
+        }
+    }
+
     /// `LatTrig::near` agrees with sin and cos evaluated afresh to a few ulp, on the series
     /// path (|δ| < 1e-4 rad, up to its edge, where the truncated terms are largest) and on the
     /// fresh path (large offsets), across the equator and from a latitude close to it.
