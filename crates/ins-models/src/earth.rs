@@ -390,6 +390,20 @@ mod tests {
         }
     }
 
+    /// On the polar axis (p = 0, the branch for cos φ ≈ 0) the height is |z| − b and the
+    /// latitude ±90°, for points above and below the ellipsoid.
+    #[test]
+    fn ecef_to_geodetic_on_the_polar_axis() {
+        for (sign, h) in [(1.0, 0.0), (1.0, 1234.5), (-1.0, 250.0), (-1.0, -80.0)] {
+            let r = Vector3::new(0.0, 0.0, sign * (WGS84_B_M + h));
+            let g = ecef_to_geodetic(&r);
+            assert!((g.lat_rad - sign * std::f64::consts::FRAC_PI_2).abs() < 1e-15, "{g:?}");
+            assert!((g.h_m - h).abs() < 1e-6, "{sign}, {h}: {}", g.h_m);
+            // And back.
+            assert!((geodetic_to_ecef(&g) - r).norm() < 1e-6);
+        }
+    }
+
     /// `LatTrig::near` agrees with sin and cos evaluated afresh to a few ulp, on the series
     /// path (|δ| < 1e-4 rad, up to its edge, where the truncated terms are largest) and on the
     /// fresh path (large offsets), across the equator and from a latitude close to it.
