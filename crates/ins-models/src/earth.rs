@@ -390,6 +390,28 @@ mod tests {
         }
     }
 
+    /// ∂ω_in^n/∂δv^n against differences of ω_en^n, which is linear in v (so the differences
+    /// are exact up to rounding): 1e-9 relative, entry by entry.
+    #[test]
+    fn d_omega_in_d_vel_matches_differences() {
+        for (lat, h) in [(0.6, 3000.0), (-1.1, -50.0), (0.05, 800.0)] {
+            let pos = Geodetic { lat_rad: lat, lon_rad: -2.0, h_m: h };
+            let vel = Vector3::new(15.0, -12.0, 0.3);
+            let j = d_omega_in_d_vel(&pos);
+            for k in 0..3 {
+                let step = Vector3::ith(k, 1.0);
+                let col = (omega_en_n(&pos, &(vel + step)) - omega_en_n(&pos, &(vel - step))) / 2.0;
+                for i in 0..3 {
+                    let (a, b) = (j[(i, k)], col[i]);
+                    assert!(
+                        (a - b).abs() <= 1e-9 * b.abs() + 1e-25,
+                        "({lat}, {h}): ∂ω_{i}/∂v_{k} {a} vs {b}"
+                    );
+                }
+            }
+        }
+    }
+
     /// On the polar axis (p = 0, the branch for cos φ ≈ 0) the height is |z| − b and the
     /// latitude ±90°, for points above and below the ellipsoid.
     #[test]
