@@ -412,6 +412,29 @@ mod tests {
         }
     }
 
+    /// Two fixes 2 s apart, the second 10 m north and 4 m up of the first: 5 m/s north and
+    /// −2 m/s down, and σ = √(σ_a² + σ_b²)/Δt per axis.
+    #[test]
+    fn velocity_since_has_its_known_answer() {
+        let a = GnssFix {
+            t_s: 100.0,
+            pos: Geodetic { lat_rad: 0.5, lon_rad: 1.0, h_m: 20.0 },
+            pos_std_m: Vector3::new(0.3, 0.4, 1.0),
+            vel_n: None,
+            vel_std_mps: None,
+            quality: None,
+        };
+        let b = GnssFix {
+            t_s: 102.0,
+            pos: offset_ned(&a.pos, &Vector3::new(10.0, 0.0, -4.0)),
+            pos_std_m: Vector3::new(0.4, 0.3, 2.0),
+            ..a
+        };
+        let (v, s) = b.velocity_since(&a);
+        assert!((v - Vector3::new(5.0, 0.0, -2.0)).norm() < 1e-6, "{v}");
+        assert!((s - Vector3::new(0.25, 0.25, 5f64.sqrt() / 2.0)).norm() < 1e-12, "{s}");
+    }
+
     /// On the polar axis (p = 0, the branch for cos φ ≈ 0) the height is |z| − b and the
     /// latitude ±90°, for points above and below the ellipsoid.
     #[test]
