@@ -435,6 +435,17 @@ mod tests {
         assert!((s - Vector3::new(0.25, 0.25, 5f64.sqrt() / 2.0)).norm() < 1e-12, "{s}");
     }
 
+    /// Normal gravity at 3000 m on the equator against NIMA TR8350.2's published constants
+    /// (γ_e = 9.7803253359 m/s², m = 0.00344978650684, f = 1/298.257223563): γ_e [1 −
+    /// 2(1 + f + m) h/a + 3h²/a²]. Its second-order term (≈ 6.5e-6 m/s² here) and m (≈ 3e-5
+    /// m/s² through the first-order term) are far above the tolerance.
+    #[test]
+    fn gravity_at_altitude_matches_the_published_constants() {
+        let (a, f, m, h) = (6_378_137.0, 1.0 / 298.257_223_563, 0.003_449_786_506_84, 3000.0);
+        let expected = 9.780_325_335_9 * (1.0 - 2.0 * (1.0 + f + m) * h / a + 3.0 * h * h / (a * a));
+        assert!((gravity(0.0, h) - expected).abs() < 1e-9, "{} vs {expected}", gravity(0.0, h));
+    }
+
     /// On the polar axis (p = 0, the branch for cos φ ≈ 0) the height is |z| − b and the
     /// latitude ±90°, for points above and below the ellipsoid.
     #[test]
