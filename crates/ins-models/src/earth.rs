@@ -446,6 +446,18 @@ mod tests {
         assert!((gravity(0.0, h) - expected).abs() < 1e-9, "{} vs {expected}", gravity(0.0, h));
     }
 
+    /// ∂γ/∂h against central differences of `gravity` (the doctest's check, which mutation
+    /// runs do not execute), at three latitudes and heights: 1e-12 s⁻² of ≈ 3.1e-6.
+    #[test]
+    fn gravity_height_derivative_matches_central_differences() {
+        for (lat, h) in [(0.7, 100.0), (0.0, 3000.0), (-1.3, -50.0)] {
+            let numerical = (gravity(lat, h + 1.0) - gravity(lat, h - 1.0)) / 2.0;
+            let d = gravity_height_derivative(lat, h);
+            assert!((d - numerical).abs() < 1e-12, "({lat}, {h}): {d} vs {numerical}");
+            assert!((-3.2e-6..-3.0e-6).contains(&d), "{d}");
+        }
+    }
+
     /// On the polar axis (p = 0, the branch for cos φ ≈ 0) the height is |z| − b and the
     /// latitude ±90°, for points above and below the ellipsoid.
     #[test]
