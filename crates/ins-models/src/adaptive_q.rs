@@ -594,19 +594,25 @@ mod tests {
         assert_eq!(information_weight(0.0, 1.0), 0.0);
     }
 
-    /// An estimator of the gyro-bias block with its accumulators set by hand (what the observer
-    /// hooks would have summed): the nominal noise 1, the discrepancy `discrepancy`, the
-    /// reduction `reduction`; returns the scale after one sample.
-    fn one_sample(method: &str, discrepancy: f64, reduction: f64) -> f64 {
+    /// An estimator of `text` (JSON of an [`AdaptiveQSpec`]) over a layout of the INS blocks
+    /// and the biases, nothing else.
+    fn bias_only(text: &str) -> AdaptiveQ {
         let mut layout = StateLayout::new();
         crate::state::InsBlocks::add_to(
             &mut layout,
             crate::state::ImuErrorBlocks { biases: true, scale_factors: false },
         )
         .unwrap();
+        AdaptiveQ::new(spec(text), QScale::default(), &layout).unwrap()
+    }
+
+    /// An estimator of the gyro-bias block with its accumulators set by hand (what the observer
+    /// hooks would have summed): the nominal noise 1, the discrepancy `discrepancy`, the
+    /// reduction `reduction`; returns the scale after one sample.
+    fn one_sample(method: &str, discrepancy: f64, reduction: f64) -> f64 {
         let text = format!(r#"{{"method": "{method}", "blocks": ["gyro_bias"], "window": 4}}"#);
         let text = if method == "iae" { text } else { text.replace(r#", "window": 4"#, "") };
-        let mut q = AdaptiveQ::new(spec(&text), QScale::default(), &layout).unwrap();
+        let mut q = bias_only(&text);
         for _ in 0..if method == "iae" { 3 } else { 1 } {
             q.adapted[0].q_nom_acc = 1.0;
             q.adapted[0].discrepancy = discrepancy;
@@ -637,18 +643,7 @@ mod tests {
         // …with weight 10⁻⁴ each, (9.9997 + 3 · 10⁻³)/10…
         assert!((one_sample("iae", 9.0, 100.0) - (10.0 - 3e-4 + 3e-3) / 10.0).abs() < 1e-12);
         // …and with no weight at all, the scale stays.
-        let mut layout = StateLayout::new();
-        crate::state::InsBlocks::add_to(
-            &mut layout,
-            crate::state::ImuErrorBlocks { biases: true, scale_factors: false },
-        )
-        .unwrap();
-        let mut q = AdaptiveQ::new(
-            spec(r#"{"method": "iae", "blocks": ["gyro_bias"], "window": 4}"#),
-            QScale::default(),
-            &layout,
-        )
-        .unwrap();
+        let mut q = bias_only(r#"{"method": "iae", "blocks": ["gyro_bias"], "window": 4}"#);
         for _ in 0..3 {
             q.adapted[0].q_nom_acc = 1.0;
             q.adapted[0].discrepancy = 9.0;
@@ -664,18 +659,12 @@ mod tests {
     /// the samples' value 10. IAE with a window of 1000 such samples: (9 · 1 + 1 · 10)/10.
     #[test]
     fn weak_samples_fade_the_prior_by_their_information() {
-        let mut layout = StateLayout::new();
-        crate::state::InsBlocks::add_to(
-            &mut layout,
-            crate::state::ImuErrorBlocks { biases: true, scale_factors: false },
-        )
-        .unwrap();
         let full = one_sample("sage_husa", 9.0, 0.5) - 1.0;
         for (text, lo, hi) in [
             (r#"{"method": "sage_husa", "blocks": ["gyro_bias"]}"#, 0.5 * full, 2.0 * full),
             (r#"{"method": "iae", "blocks": ["gyro_bias"], "window": 1000}"#, 0.9 - 1e-9, 0.9 + 1e-9),
         ] {
-            let mut q = AdaptiveQ::new(spec(text), QScale::default(), &layout).unwrap();
+            let mut q = bias_only(text);
             for _ in 0..1000 {
                 q.adapted[0].q_nom_acc = 1.0;
                 // w = (s Q_acc / c)² = 10⁻³: c = s/√10⁻³; Δ = 10 − s keeps q = s + Δ = 10.

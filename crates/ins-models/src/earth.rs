@@ -563,4 +563,95 @@ mod tests {
         let q = offset_ned(&p, &d);
         assert_relative_eq!(ned_difference(&p, &q), d, epsilon = 1e-9);
     }
+
+    /// The NED metres of a small geodetic step exactly: C_e^n (r_e(p + δ) − r_e(p)), to
+    /// second order in δ (≈ 10⁻⁷ m for the steps below).
+    fn exact_ned(p: &Geodetic, dlat: f64, dlon: f64, dh: f64) -> Vector3<f64> {
+        let q = Geodetic::new(p.lat_rad + dlat, p.lon_rad + dlon, p.h_m + dh);
+        c_ne(p.lat_rad, p.lon_rad).transpose() * (geodetic_to_ecef(&q) - geodetic_to_ecef(p))
+    }
+
+    /// D_R maps (δφ, δλ, δh) to the NED metres of the ECEF step, column by column, and D_R⁻¹
+    /// is its inverse (D_R D_R⁻¹ = I to rounding); at points off the equator, below and above
+    /// the ellipsoid.
+    #[test]
+    fn dr_and_dr_inv_map_geodetic_steps_to_ned_metres() {
+        for (lat, lon, h) in [(0.6, 0.3, 3000.0), (-1.1, -2.0, -50.0), (0.05, 3.0, 800.0)] {
+            let p = Geodetic::new(lat, lon, h);
+            let (d, di) = (dr(&p), dr_inv(&p));
+            for (k, step) in
+                [Vector3::new(1e-7, 0.0, 0.0), Vector3::new(0.0, 1e-7, 0.0), Vector3::new(0.0, 0.0, 0.5)]
+                    .iter()
+                    .enumerate()
+            {
+                let exact = exact_ned(&p, step.x, step.y, step.z);
+                let mapped = d * step;
+                assert!((mapped - exact).norm() < 1e-6, "{p:?}, column {k}: {mapped} vs {exact}");
+            }
+            assert_relative_eq!(d * di, Matrix3::identity(), epsilon = 1e-15);
+        }
+    }
+
+    /// offset_ned moves by the NED metres it is given (against the ECEF step), and
+    /// offset_ned_with with the same radii is the same function.
+    #[test]
+    fn offset_ned_moves_by_its_ned_metres() {
+        for (lat, lon, h) in [(0.6, 0.3, 3000.0), (-1.1, -2.0, -50.0)] {
+            let p = Geodetic::new(lat, lon, h);
+            let d = Vector3::new(0.7, -0.4, 0.25);
+            let q = offset_ned(&p, &d);
+            let exact = exact_ned(&p, q.lat_rad - p.lat_rad, q.lon_rad - p.lon_rad, q.h_m - p.h_m);
+            assert!((exact - d).norm() < 1e-6, "{p:?}: {exact} vs {d}");
+            let (rm, rn) = radii(lat);
+            assert_eq!(offset_ned_with(&p, &d, rm, rn, lat.cos()), q);
+        }
+    }
+
+    /// ned_difference takes the short way across the antimeridian, in both directions, and
+    /// gives the ECEF step's NED metres.
+    #[test]
+    fn ned_difference_wraps_the_longitude() {
+        use std::f64::consts::PI;
+        let dl = 2e-7;
+        for (from_lon, to_lon) in [(PI - 1e-7, -PI + 1e-7), (-PI + 1e-7, PI - 1e-7), (0.3, 0.3 + dl)] {
+            let from = Geodetic::new(0.6, from_lon, 100.0);
+            let to = Geodetic::new(0.6 + 1e-7, to_lon, 101.0);
+            let step = (to_lon - from_lon + 3.0 * PI).rem_euclid(2.0 * PI) - PI;
+            assert!(step.abs() < 1e-6);
+            let exact = exact_ned(&from, 1e-7, step, 1.0);
+            let d = ned_difference(&from, &to);
+            assert!((d - exact).norm() < 1e-6, "{from_lon} → {to_lon}: {d} vs {exact}");
+        }
+    }
+
+    /// Gravity points down with the magnitude of [`gravity`].
+    #[test]
+    fn gravity_n_points_down() {
+        let p = Geodetic::new(0.6, 0.3, 250.0);
+        assert_eq!(gravity_n(&p), Vector3::new(0.0, 0.0, gravity(0.6, 250.0)));
+    }
+
+    /// Geodetic → ECEF at points whose coordinates are known in closed form: the poles at
+    /// ±(b + h) on the axis, the equator at 90° east at (0, a + h, 0), and a point at 45° N,
+    /// 45° E, h = 0: x = y = R_N / 2, z = (1 − e²) R_N / √2, R_N = a/√(1 − e²/2).
+    #[test]
+    fn geodetic_to_ecef_known_points() {
+        use std::f64::consts::FRAC_PI_2;
+        let north = geodetic_to_ecef(&Geodetic::new(FRAC_PI_2, 0.4, 10.0));
+        assert!(north.x.abs() < 1e-9 && north.y.abs() < 1e-9, "{north}");
+        assert_relative_eq!(north.z, WGS84_B_M + 10.0, epsilon = 1e-8);
+        let south = geodetic_to_ecef(&Geodetic::new(-FRAC_PI_2, 0.0, 0.0));
+        assert_relative_eq!(south.z, -WGS84_B_M, epsilon = 1e-8);
+        let east = geodetic_to_ecef(&Geodetic::new(0.0, FRAC_PI_2, 100.0));
+        assert!(east.x.abs() < 1e-8 && east.z.abs() < 1e-9, "{east}");
+        assert_relative_eq!(east.y, WGS84_A_M + 100.0, epsilon = 1e-8);
+        let q = std::f64::consts::FRAC_PI_4;
+        let rn = WGS84_A_M / (1.0 - WGS84_E2 / 2.0).sqrt();
+        let mid = geodetic_to_ecef(&Geodetic::new(q, q, 0.0));
+        assert_relative_eq!(
+            mid,
+            Vector3::new(rn / 2.0, rn / 2.0, (1.0 - WGS84_E2) * rn / 2f64.sqrt()),
+            epsilon = 1e-7
+        );
+    }
 }
