@@ -418,11 +418,12 @@ fn seed_means(seeds: &[u64], methods: &[&str], scales: &[&str]) -> ((f64, f64), 
 
 /// The start-up scale (module `decorators`, "The first fixes") on the GNSS std understated 10×,
 /// over seeds 1–4: Sage–Husa (the default) and VB within 10 % of the true-std run's RMSE on
-/// average, and their mean share inside 3σ no more than 1 point below that run's (measured:
-/// RMSE 1.000 and 1.001 of it, 98.49 % and 98.80 % against 99.16 %; without the start-up scale
+/// average, and their mean share inside 3σ no more than 1 point below that run's (measured,
+/// stop 28: RMSE 0.995 and 0.996 of it, 99.02 % and 99.24 % against 99.16 %; with the upper
+/// bound 100 of stops 24–27, 1.000 and 1.001, 98.49 % and 98.80 %; without the start-up scale
 /// seed 3 alone gave Sage–Husa 0.321 m / 97.8 %, misses 0.9–6.1 s, and VB 27.5 km). The share
-/// is not held to the issue's 99 % here: the adaptive runs with the *true* std in the file
-/// score 98.3–98.7 % on seed 4 (see [`adaptive_r_recovers_a_10x_understated_gnss_std`]).
+/// is held to the issue's 99 % over eight seeds by
+/// [`adaptive_r_recovers_a_10x_understated_gnss_std`].
 #[test]
 fn adaptive_r_starts_at_the_upper_bound_on_a_10x_understated_gnss_std() {
     let ((_, in3_true), means) = seed_means(&[1, 2, 3, 4], &["sage_husa", "vb"], &["0.1"]);
@@ -445,20 +446,52 @@ fn adaptive_r_starts_at_the_upper_bound_on_a_10x_understated_gnss_std() {
     }
 }
 
+/// IAE (the innovation sample) over 24 seeds, with the GNSS std in the file true and
+/// understated 10×: no run ends worse than 1.5× the true-std run's horizontal RMSE, and the
+/// mean share inside 3σ is ≥ 99 %. Until stop 28 the first IAE estimate after the start-up's
+/// hand-over was the mean of a quarter window with no prior: on seed 9 it fell from 1.23 to the
+/// lower bound 0.01 in one update and the run diverged (11.4 km at ×1, 4.7 km at ×0.1; seeds
+/// 1–8, which the other tests use, never did). With the prior fill: every ratio ≤ 1.08, means
+/// 99.27 % (×0.1) and 99.28 % (×1).
+#[test]
+fn iae_never_collapses_after_its_hand_over() {
+    let seeds: Vec<u64> = (1..=24).collect();
+    for scale in ["1", "0.1"] {
+        let mut worst: (f64, u64) = (0.0, 0);
+        let mut in3_sum = 0.0;
+        for &seed in &seeds {
+            let dir = tempfile::tempdir().unwrap();
+            let sim = drive(dir.path(), seed);
+            let (rmse_true, _) = score(&run(&sim, &format!("{GATE} }}"), &dir.path().join("true")));
+            let entry = format!("{GATE}, std_scale: {scale} }}\n    adaptive: {{ method: iae }}");
+            let (rmse, in3) = score(&run(&sim, &entry, &dir.path().join("iae")));
+            if rmse / rmse_true > worst.0 {
+                worst = (rmse / rmse_true, seed);
+            }
+            in3_sum += in3;
+        }
+        let in3 = in3_sum / seeds.len() as f64;
+        eprintln!(
+            "x{scale} iae: worst RMSE {:.3} of the true std run (seed {}), {in3:.2} % in 3 sigma",
+            worst.0, worst.1
+        );
+        assert!(worst.0 <= 1.5, "x{scale}: seed {}: RMSE {} of the true std run", worst.1, worst.0);
+        assert!(in3 >= 99.0, "x{scale}: {in3} % inside 3σ");
+    }
+}
+
 /// The issue's acceptance for the GNSS std understated and overstated 10×, as seed means over
 /// eight seeds (one seed's share inside 3σ moves by ±0.7 points from seed to seed): every
 /// method's horizontal RMSE within 10 % of the run with the true std and ≥ 99 % inside 3σ.
-/// Measured (stop 26): ×10, every method 0.99–1.01 of the true-std RMSE and 99.3–100 % on every
-/// seed (means 99.57–99.65 %); ×0.1, RMSE 1.000–1.003 for all, inside 3σ Sage–Husa 98.86 %,
-/// VB 99.06 %, IAE 98.90 %, the residual variants 99.03 % (Sage–Husa) and 99.06 % (IAE), against
-/// 99.32 % for the filter told the true std. **Missed** for Sage–Husa and IAE with the innovation sample: seeds 2 and 4 score
-/// 97.8–98.6 %. The misses are one GNSS interval each (an update that left the error outside
-/// 3σ until the next fix), mostly the true-std run's own, plus a few where the adapted scale was
-/// low by chance — with the true std in the file and adaptation on, seed 4 scores 98.3–98.7 %.
-/// Before (stop 25) this test ran seed 3 alone, on which only IAE missed (98.7 %).
-/// `--ignored --nocapture` prints every run and where its 3σ misses are.
+/// Measured (stop 28, the default bounds [0.01, 1000]): ×0.1, RMSE 0.996–0.998 of the
+/// true-std run, inside 3σ Sage–Husa 99.28 %, VB 99.38 %, IAE 99.10 %, the residual variants
+/// 99.32 % (Sage–Husa) and 99.36 % (IAE), against 99.32 % for the filter told the true std;
+/// ×10, 0.997–0.999 and 99.57–99.65 %. Until stop 27 the default upper bound was 100, the true
+/// scale of ×0.1 itself, and the estimate sat below it: Sage–Husa 98.86 % and IAE 98.90 %
+/// (missed). On seeds 9–24 (not asserted here; see [`iae_never_collapses_after_its_hand_over`]
+/// for IAE) every method's mean is 99.3–99.5 % at ×0.1. `--nocapture` prints every run and
+/// where its 3σ misses are. ≈ 11 s.
 #[test]
-#[ignore = "issue 17 acceptance for x0.1 (8-seed means): Sage–Husa 98.86 %, IAE 98.90 % inside 3σ: see the doc"]
 fn adaptive_r_recovers_a_10x_understated_gnss_std() {
     let methods = ["sage_husa", "vb", "iae", "sage_husa, sample: residual", "iae, sample: residual"];
     let (_, means) = seed_means(&[1, 2, 3, 4, 5, 6, 7, 8], &methods, &["0.1", "10"]);

@@ -114,7 +114,8 @@ pub enum AdaptiveQMethod {
     Iae,
 }
 
-/// Sage–Husa: the weight of the nominal scale 1, in samples.
+/// The weight of the prior scale, in samples: Sage–Husa's [`prior_weight`] and IAE's fill
+/// ([`filled_window_mean`]).
 pub const PRIOR_SAMPLES: u64 = 10;
 
 /// Default IAE window (samples).
@@ -432,9 +433,8 @@ impl AdaptiveQ {
                     if win.len() >= (window / 4).max(3) {
                         // The nominal scale 1 fills the window up to PRIOR_SAMPLES of
                         // information.
-                        let fill = (PRIOR_SAMPLES as f64 - sum_w).max(0.0);
                         let sum_wq = win.iter().map(|(q, w)| w * q).sum::<f64>();
-                        self.clamp((fill + sum_wq) / (fill + sum_w))
+                        self.clamp(filled_window_mean(1.0, sum_wq, sum_w))
                     } else {
                         s
                     }
@@ -469,6 +469,26 @@ impl AdaptiveQ {
 /// ```
 pub fn prior_weight(b: f64) -> f64 {
     (1.0 - b.powi(PRIOR_SAMPLES as i32)) / (1.0 - b)
+}
+
+/// IAE's window mean with its prior: (f s₀ + Σ wq)/(f + Σ w), f = max(0, P − Σ w),
+/// P = [`PRIOR_SAMPLES`]: the prior scale s₀ fills the window up to P samples' worth of
+/// information, so a window of weak samples (or an empty one) stays near s₀ and a window of
+/// ≥ P full samples is their classical mean. The one copy of the formula, used by this
+/// module's Q scales (s₀ = 1) and by the adaptive R of `measurements::decorators::adaptive`
+/// (s₀ = the scale its window restarted from).
+///
+/// ```
+/// use ins_models::adaptive_q::filled_window_mean;
+/// // Three full samples of 10 and the prior 1 filling the other 7 of the 10: (7 + 30)/10.
+/// assert!((filled_window_mean(1.0, 30.0, 3.0) - 3.7).abs() < 1e-12);
+/// // An empty window is the prior; twelve full samples of 2 are their mean.
+/// assert_eq!(filled_window_mean(4.0, 0.0, 0.0), 4.0);
+/// assert_eq!(filled_window_mean(4.0, 24.0, 12.0), 2.0);
+/// ```
+pub fn filled_window_mean(prior_scale: f64, sum_wq: f64, sum_w: f64) -> f64 {
+    let fill = (PRIOR_SAMPLES as f64 - sum_w).max(0.0);
+    (fill * prior_scale + sum_wq) / (fill + sum_w)
 }
 
 /// The information weight of one sample q_b = s_b + Δ_b/Q_b,acc, from the noise the block was

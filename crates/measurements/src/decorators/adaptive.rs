@@ -34,9 +34,17 @@ use std::collections::VecDeque;
 pub enum AdaptiveMethod {
     /// Innovation-based adaptive estimation, Mohamed & Schwarz (1999) eq. 30–31 with the
     /// windowed innovation covariance Ĉ_ν = (1/N) Σⱼ νⱼνⱼᵀ and R̂ = Ĉ_ν − H P⁻ Hᵀ: here
-    /// sᵢ = clamp(Σⱼ wᵢ,ⱼ qᵢ,ⱼ / Σⱼ wᵢ,ⱼ) over the last N = `window` accepted epochs, w the
-    /// information weight of each innovation sample (`information_weight`; 1 for the residual
-    /// sample).
+    /// sᵢ = clamp((f s₀ᵢ + Σⱼ wᵢ,ⱼ qᵢ,ⱼ) / (f + Σⱼ wᵢ,ⱼ)) over the last N = `window` accepted
+    /// epochs, w the information weight of each innovation sample (`information_weight`; 1 for
+    /// the residual sample), and s₀ᵢ the scale the window restarted from (1 at the start, the
+    /// start-up's estimate at its hand-over, the lock-out guard's inflated scale), which fills
+    /// the window up to f = max(0, `PRIOR_SAMPLES` − Σ w) of information
+    /// (`ins_models::adaptive_q::filled_window_mean`, the Q side's formula). Without the fill,
+    /// the first estimate after a restart was the mean of a quarter window (15 samples, spread
+    /// ≈ ±0.5 of the scale): on the simulator, seed 9, it fell from the hand-over's 1.23 to the
+    /// lower bound 0.01 in one update, the gate then took some fixes at an R 100× too small,
+    /// and the run diverged to 11 km (caught by the integrity check; 2 of 24 seeds ended above
+    /// 1 km, at ×1 and ×0.1).
     Iae,
     /// Sage–Husa (1969) with the fading factor b: R̂ₖ = (1 − dₖ) R̂ₖ₋₁ + dₖ (νₖνₖᵀ − H P⁻ Hᵀ),
     /// dₖ = (1 − b)/(1 − bᵏ⁺¹); here sᵢ,ₖ = clamp((1 − dₖ) sᵢ,ₖ₋₁ + dₖ qᵢ,ₖ) — the clamp is what
@@ -77,11 +85,11 @@ pub enum StartKind {
     Nominal,
 }
 
-use ins_models::adaptive_q::prior_weight;
-/// Sage–Husa: the weight of the nominal scale 1 in samples (the recursion starts at k = 10,
-/// d = (1 − b)/(1 − b¹¹) ≈ 0.10 for b = 0.98, instead of d₀ = 1); the same prior as the
-/// adaptive Q's.
+/// The weight of the prior scale in samples: Sage–Husa's recursion starts at k = 10
+/// (d = (1 − b)/(1 − b¹¹) ≈ 0.10 for b = 0.98, instead of d₀ = 1), and IAE's prior fills its
+/// window up to 10 samples of information; the same prior as the adaptive Q's.
 pub use ins_models::adaptive_q::PRIOR_SAMPLES;
+use ins_models::adaptive_q::{filled_window_mean, prior_weight};
 
 /// Fixed-point iterations of the VB update per epoch (Särkkä & Nummenmaa use 2–5).
 pub const VB_ITERATIONS: usize = 5;
@@ -93,8 +101,23 @@ pub const DEFAULT_WINDOW: usize = 60;
 /// epochs).
 pub const DEFAULT_FORGETTING: f64 = 0.98;
 
-/// Default bounds of the scale: PSINS bounds its Sage–Husa R and Q to 0.01–100 × nominal.
-pub const DEFAULT_BOUNDS: [f64; 2] = [0.01, 100.0];
+/// Default bounds of the scale: [0.01, 1000] × nominal, a std stated up to 10× too large or
+/// ≈ 32× too small.
+///
+/// PSINS bounds its Sage–Husa R and Q to 0.01–100. The upper bound is wider here because an
+/// estimate whose truth sits at a bound is biased towards the inside, and the two sides do not
+/// fail alike:
+/// - At the lower bound (a std overstated 10×), R comes out a little large: a conservative σ.
+/// - At the upper bound (a std understated 10×, the true scale 100, a receiver's std in
+///   multipath), R comes out too small: an overconfident σ.
+///
+/// Measured on the simulator (`adaptive_r_recovers_a_10x_understated_gnss_std`, 8-seed means,
+/// std ×0.1), the share inside 3σ with the upper bound 100 → 1000:
+/// - Sage–Husa 98.86 → 99.28 % (the true-std filter: 99.32 %);
+/// - IAE 98.90 → 99.11 %.
+///
+/// The RMSE stays within 0.3 % of the true-std run, and ×10 is unchanged (99.61 %, 99.65 %).
+pub const DEFAULT_BOUNDS: [f64; 2] = [0.01, 1000.0];
 
 /// The `adaptive:` configuration of a measurement entry.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -177,6 +200,9 @@ pub struct ScaleEstimator {
     weight_sums: Vec<f64>,
     /// IAE: samples since the last exact recomputation of the sums.
     count: Vec<u64>,
+    /// IAE: the scale the window restarted from (1, or the one `set_scale`/`inflate` gave),
+    /// which fills it up to `PRIOR_SAMPLES` of information.
+    prior: Vec<f64>,
     /// Sage–Husa: the faded sum of the information weights, W (the prior's included).
     faded_weight: Vec<f64>,
     /// VB: the inverse-gamma parameters.
@@ -194,6 +220,7 @@ impl ScaleEstimator {
             sums: vec![0.0; m],
             weight_sums: vec![0.0; m],
             count: vec![0; m],
+            prior: vec![1.0; m],
             faded_weight: vec![prior_weight(spec.forgetting.unwrap_or(DEFAULT_FORGETTING)); m],
             // A weak prior at the nominal R (one pseudo-observation).
             alpha: vec![1.0; m],
@@ -212,6 +239,7 @@ impl ScaleEstimator {
         for (i, s) in scale.iter().enumerate().take(self.scale.len()) {
             self.scale[i] = self.clamp(*s);
             self.beta[i] = self.scale[i] * self.alpha[i];
+            self.prior[i] = self.scale[i];
             self.window[i].clear();
             self.sums[i] = 0.0;
             self.weight_sums[i] = 0.0;
@@ -234,6 +262,7 @@ impl ScaleEstimator {
         for i in 0..self.scale.len() {
             self.scale[i] = self.clamp(self.scale[i] * factor);
             self.beta[i] = self.scale[i] * self.alpha[i];
+            self.prior[i] = self.scale[i];
             self.window[i].clear();
             self.sums[i] = 0.0;
             self.weight_sums[i] = 0.0;
@@ -288,9 +317,10 @@ impl ScaleEstimator {
                             self.weight_sums[i] = w.iter().map(|(_, w)| w).sum();
                         }
                         self.count[i] += 1;
-                        if self.weight_sums[i] > 0.0 {
-                            self.scale[i] = self.clamp(self.sums[i] / self.weight_sums[i]);
-                        }
+                        // The scale the window restarted from fills it up to PRIOR_SAMPLES of
+                        // information.
+                        self.scale[i] =
+                            self.clamp(filled_window_mean(self.prior[i], self.sums[i], self.weight_sums[i]));
                     }
                 }
             }
@@ -438,7 +468,7 @@ mod tests {
             let nu = DVector::from_element(1, true_var.sqrt() * rng.normal());
             e.observe(&nu, &p_y, &r0, &[true]);
             assert!(
-                (0.01..=100.0).contains(&e.scale()[0]),
+                (DEFAULT_BOUNDS[0]..=DEFAULT_BOUNDS[1]).contains(&e.scale()[0]),
                 "{method:?}: scale {} out of bounds",
                 e.scale()[0]
             );
@@ -502,7 +532,7 @@ mod tests {
     fn the_scale_stays_inside_the_bounds() {
         for method in [AdaptiveMethod::Iae, AdaptiveMethod::SageHusa, AdaptiveMethod::Vb] {
             let hi = converges(method, 1e6);
-            assert!(hi > 90.0, "{method:?}: {hi}");
+            assert!(hi > 0.9 * DEFAULT_BOUNDS[1], "{method:?}: {hi}");
             let lo = converges(method, 1e-6);
             assert!(lo < 0.011, "{method:?}: {lo}");
         }
@@ -600,7 +630,7 @@ mod tests {
             }
             // Both stay inside the bounds.
             e.inflate(1e6);
-            assert_eq!(e.scale(), &[100.0]);
+            assert_eq!(e.scale(), &[DEFAULT_BOUNDS[1]]);
             e.set_scale(&[1e-9]);
             assert_eq!(e.scale(), &[0.01]);
         }
@@ -634,10 +664,10 @@ mod tests {
         assert_eq!(e.scale()[0], before);
     }
 
-    /// IAE averages exactly the last `window` samples: with P_y = 0 (every information weight
-    /// is 1) and R₀ = 1, samples 1, 1, 1, 1 and then 5 give the mean (1 + 1 + 1 + 5)/4 = 2 over
-    /// a window of 4 (a window of 3 would give 7/3), and the estimate is used from the third
-    /// sample on ((n/4).max(3)).
+    /// IAE averages exactly the last `window` samples with its prior: with P_y = 0 (every
+    /// information weight is 1) and R₀ = 1, the scale the window restarted from, s₀, fills it up
+    /// to PRIOR_SAMPLES (10) of information, (f s₀ + Σ q)/(f + n), f = max(0, 10 − n), and the
+    /// estimate is used from the third sample on ((n/4).max(3)).
     #[test]
     fn iae_averages_exactly_its_window() {
         let mut e = ScaleEstimator::new(AdaptiveSpec { window: Some(4), ..spec(AdaptiveMethod::Iae) }, 1);
@@ -649,24 +679,36 @@ mod tests {
         obs(&mut e, 3.0);
         assert_eq!(e.scale(), &[1.0], "used before three samples");
         obs(&mut e, 3.0);
-        assert!((e.scale()[0] - 3.0).abs() < 1e-12);
-        e.set_scale(&[1.0]);
+        // (7 · 1 + 3 · 3)/10.
+        assert!((e.scale()[0] - 1.6).abs() < 1e-12, "{}", e.scale()[0]);
+        // Restarted at 2: samples 1, 1, 1, 1, 5 leave 1, 1, 1, 5 in a window of 4,
+        // (6 · 2 + 8)/10 = 2 (a window of 3 would give (7 · 2 + 7)/10 = 2.1).
+        e.set_scale(&[2.0]);
         for _ in 0..4 {
             obs(&mut e, 1.0);
         }
         obs(&mut e, 5.0);
         assert!((e.scale()[0] - 2.0).abs() < 1e-12, "{}", e.scale()[0]);
-        // Two more: the window holds 1, 5, 5, 5 → 4.
+        // Two more: the window holds 1, 5, 5, 5 → (12 + 16)/10.
         obs(&mut e, 5.0);
         obs(&mut e, 5.0);
-        assert!((e.scale()[0] - 4.0).abs() < 1e-12, "{}", e.scale()[0]);
-        // A window of 20 is used from its fifth sample (20/4) on.
+        assert!((e.scale()[0] - 2.8).abs() < 1e-12, "{}", e.scale()[0]);
+        // A window of 20 is used from its fifth sample (20/4) on: (5 · 1 + 5 · 3)/10.
         let mut e = ScaleEstimator::new(AdaptiveSpec { window: Some(20), ..spec(AdaptiveMethod::Iae) }, 1);
         for k in 1..=5 {
             obs(&mut e, 3.0);
-            let expected = if k < 5 { 1.0 } else { 3.0 };
+            let expected = if k < 5 { 1.0 } else { 2.0 };
             assert!((e.scale()[0] - expected).abs() < 1e-12, "sample {k}: {}", e.scale()[0]);
         }
+        // A window of 12 full samples is their classical mean: twelve 2s, then a 14 that
+        // pushes the first 2 out, (11 · 2 + 14)/12.
+        let mut e = ScaleEstimator::new(AdaptiveSpec { window: Some(12), ..spec(AdaptiveMethod::Iae) }, 1);
+        for _ in 0..12 {
+            obs(&mut e, 2.0);
+        }
+        assert!((e.scale()[0] - 2.0).abs() < 1e-12, "{}", e.scale()[0]);
+        obs(&mut e, 14.0);
+        assert!((e.scale()[0] - 3.0).abs() < 1e-12, "{}", e.scale()[0]);
     }
 
     /// Samples that carry no information (P_y ≫ R: every information weight underflows to 0)

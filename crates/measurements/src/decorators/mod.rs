@@ -23,7 +23,7 @@
 //! ## The first fixes
 //!
 //! An adaptive R starts with no evidence on its scale, which may be anywhere in the bounds
-//! [lo, hi] (a receiver's std understated 10×: the true scale is 100 = hi). Applied at the
+//! [lo, hi] (a receiver's std understated 10×: the true scale is 100). Applied at the
 //! nominal scale 1, the first fixes collapse H P Hᵀ to the understated R; the next ones are
 //! then refused by a gate testing them against that S, the scale grows only through censored
 //! rejections and the lock-out guard, and P stays overconfident meanwhile (Sage–Husa 97.8 %
@@ -141,7 +141,8 @@ impl NoiseLog {
 /// 5 % of isolated outliers.
 pub const LOCK_STREAK: u32 = 3;
 
-/// The factor of the lock-out guard per rejection (×100, the default upper bound, in 7).
+/// The factor of the lock-out guard per rejection (×100 in 7, ×1000, the default upper bound,
+/// in 10).
 pub const LOCK_GROWTH: f64 = 2.0;
 
 /// Consecutive gate rejections from which each further rejected innovation is shown to the
@@ -602,6 +603,7 @@ impl InsMeasurement for Decorated {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use adaptive::DEFAULT_BOUNDS;
     use proptest::prelude::*;
 
     /// `- <entry>` with both decorators, in the flat form and in the `decorated:` form.
@@ -710,7 +712,7 @@ mod tests {
                 d.finish(&UpdateOutcome { t_s: k as f64, nis: 0.0, dof: 3, accepted: true });
                 prop_assert!((&r - r.transpose()).abs().max() <= 1e-9 * r.abs().max());
                 prop_assert!(r.clone().cholesky().is_some(), "R not positive definite at {}: {}", k, r);
-                prop_assert!(d.scale().iter().all(|s| (0.01..=100.0).contains(s)));
+                prop_assert!(d.scale().iter().all(|s| (DEFAULT_BOUNDS[0]..=DEFAULT_BOUNDS[1]).contains(s)));
             }
         }
     }
@@ -740,7 +742,7 @@ mod tests {
     #[test]
     fn the_scale_is_the_start_up_one_then_the_estimators() {
         let mut d = decorated(AdaptiveMethod::SageHusa, 3);
-        assert_eq!(d.scale(), vec![100.0; 3], "the start-up begins at the upper bound");
+        assert_eq!(d.scale(), vec![DEFAULT_BOUNDS[1]; 3], "the start-up begins at the upper bound");
         d.rt.bootstrap = None;
         if let Some(e) = d.rt.estimator.as_mut() {
             e.set_scale(&[3.0, 4.0, 5.0]);
@@ -753,7 +755,7 @@ mod tests {
 
     /// The start-up on fixes whose innovations say the scale is 4 (ν² = 4 r₀ with a perfect
     /// prediction, so every fix weighs 1): the applied scale is the upper 90 % bound of the
-    /// evidence, 4 × `upper_bound_factor(k)` clamped to 100, falling fix by fix with no rescale
+    /// evidence, 4 × `upper_bound_factor(k)` clamped to the upper bound, falling fix by fix with no rescale
     /// of P (a fall is the updates' to make); after `BOOTSTRAP_WEIGHT` fixes it is 4 and the
     /// estimator takes over from it. A fix that raises the estimate schedules a rescale.
     #[test]
@@ -770,7 +772,8 @@ mod tests {
         };
         for k in 1..=8usize {
             step(&mut d, 4.0);
-            let expected = if k < 8 { (4.0 * upper_bound_factor(k as f64)).min(100.0) } else { 4.0 };
+            let expected =
+                if k < 8 { (4.0 * upper_bound_factor(k as f64)).min(DEFAULT_BOUNDS[1]) } else { 4.0 };
             for c in d.scale() {
                 assert!((c - expected).abs() < 1e-9 * expected, "fix {k}: {c} vs {expected}");
             }
@@ -796,7 +799,8 @@ mod tests {
         let mut d3 = Decorated::new(Box::new(crate::Zupt::default()), None, d.adaptive);
         d3.reset_runtime();
         let mut r = DMatrix::from_diagonal(&DVector::from_vec(d3.scale()));
-        let s = DMatrix::from_diagonal(&DVector::from_vec(vec![100.0, 0.0, f64::INFINITY]));
+        // S₀₀ = R₀₀ (the start-up scale, the upper bound): weight 1, evidence 1 × ν²/S × scale = 4.
+        let s = DMatrix::from_diagonal(&DVector::from_vec(vec![DEFAULT_BOUNDS[1], 0.0, f64::INFINITY]));
         d3.reweight(&DVector::from_element(3, 2.0), s.view((0, 0), (3, 3)), &mut r);
         let b = d3.rt.bootstrap.as_ref().expect("still starting up");
         assert_eq!(b.sum_w, vec![1.0, 0.0, 0.0]);
@@ -818,7 +822,7 @@ mod tests {
         assert_eq!((data.measurement.as_str(), data.dim, data.rows.len()), ("zupt", 3, 2));
         let row = &data.rows[1];
         assert_eq!((row.t_s, row.accepted, row.nis), (3.0, false, 2.5));
-        assert_eq!(row.scale, vec![100.0; 3]);
+        assert_eq!(row.scale, vec![DEFAULT_BOUNDS[1]; 3]);
         assert_eq!(row.weight, vec![1.0; 3]);
         // A fresh log is off and records what it is given.
         let fresh = NoiseLog::default();
