@@ -673,6 +673,18 @@ mod tests {
         assert_eq!(q.scale.get(QBlock::GyroBias), 1.0);
     }
 
+    /// IAE's prior fill with a prior scale other than 1 (the adaptive R's restart): the window
+    /// short of PRIOR_SAMPLES of information is filled by the prior, a full one is its own mean.
+    #[test]
+    fn the_window_is_filled_by_its_prior_scale() {
+        assert_eq!(filled_window_mean(4.0, 0.0, 0.0), 4.0);
+        // Two full samples of 1 and eight of the prior 4: (32 + 2)/10.
+        assert!((filled_window_mean(4.0, 2.0, 2.0) - 3.4).abs() < 1e-12);
+        // Weak samples: Σw = 0.5, Σwq = 5 (q = 10), (9.5 · 0.2 + 5)/10.
+        assert!((filled_window_mean(0.2, 5.0, 0.5) - 0.69).abs() < 1e-12);
+        assert_eq!(filled_window_mean(0.2, 36.0, 12.0), 3.0);
+    }
+
     /// Weak samples fade the prior by their information, not by their number: 1000 samples of
     /// weight 10⁻³ (one full sample's worth) move Sage–Husa's scale about as far as one full
     /// sample, where a per-sample fading would have forgotten the prior and moved it nearly to
