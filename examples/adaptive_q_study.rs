@@ -19,8 +19,16 @@
 //! cargo run --release --example adaptive_q_study -- --laps 68          # 24 h (≈ 1 min a run)
 //! ```
 //!
-//! Figures of stop 27 (CHANGELOG, issue 17) came from this drive with seed 2. Everything is
-//! written to a temporary directory that is removed at the end.
+//! The stop 27 figures of the adaptive Q (CHANGELOG, issue 17; seed 2, 2 h) come from:
+//! - true model, every block (`--blocks '[velocity, attitude, gyro_bias, accel_bias,
+//!   gyro_scale, accel_scale]'`): RMSE 0.255 m for all three; velocity and attitude mean
+//!   scales 1.07 and 1.05 (Sage–Husa);
+//! - `--bias-std-factor 0.1 --blocks '[gyro_bias]'`: 0.513 m without adaptation (78.3 %
+//!   inside 3σ), 0.266 m Sage–Husa, 0.263 m IAE; `--bias-std-factor 10`: 0.370 m without;
+//! - `--random-walk-factor 10 --blocks '[velocity, attitude]'`: 0.276 m without, 0.261 m
+//!   Sage–Husa, 0.271 m IAE; `--random-walk-factor 0.1`: 0.255 m for all three.
+//!
+//! Everything is written to a temporary directory that is removed at the end.
 
 use clap::Parser;
 use navfuse::scenarios::{self, RunOptions, RunSummary};
