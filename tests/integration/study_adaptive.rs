@@ -75,7 +75,7 @@ fn a_study_draws_the_adapted_scales_of_an_adaptive_solution() {
     // The R of gnss_position; the two Q blocks; the plain solution has no row.
     let r = rows("(b) adaptive");
     assert_eq!(r.len(), 1, "{md}");
-    assert!(r[0].contains("| gnss_position | R | sage_husa | 0.010 / 100.000 |"), "{r:?}");
+    assert!(r[0].contains("| gnss_position | R | sage_husa | 0.010 / 1000.000 |"), "{r:?}");
     let q = rows("(c) adaptive Q");
     assert_eq!(q.len(), 2, "{md}");
     assert!(
