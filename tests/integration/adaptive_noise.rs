@@ -93,28 +93,7 @@ fn igg3_beats_the_chi2_gate_on_heavy_tailed_gnss() {
     let sim = drive(dir.path(), 5);
     // The floor: the same filter on the fixes before they are contaminated.
     let (floor, _) = score(&run(&sim, &format!("{GATE} }}"), &dir.path().join("clean")));
-    // 5 % of the fixes get noise of 20× their std (a contaminated normal), the std unchanged.
-    let gnss = std::fs::read_to_string(sim.gnss_path.as_ref().unwrap()).unwrap();
-    let mut rng = Rng::new(11, 0);
-    let mut out = String::new();
-    let mut outliers = 0;
-    for line in gnss.lines() {
-        let mut c: Vec<f64> = line.split_ascii_whitespace().map(|v| v.parse().unwrap()).collect();
-        if rng.uniform() < 0.05 {
-            outliers += 1;
-            c[1] += 20.0 * c[4] * rng.normal() * DEG_PER_M_NORTH;
-            c[2] += 20.0 * c[5] * rng.normal() * DEG_PER_M_EAST;
-            c[3] += 20.0 * c[6] * rng.normal();
-        }
-        let s: Vec<String> = c
-            .iter()
-            .enumerate()
-            .map(|(i, v)| if i == 1 || i == 2 { format!("{v:.11}") } else { format!("{v:.4}") })
-            .collect();
-        out.push_str(&s.join(" "));
-        out.push('\n');
-    }
-    std::fs::write(sim.gnss_path.as_ref().unwrap(), out).unwrap();
+    let outliers = contaminate(&sim, 11);
     assert!(outliers > 5);
     let gated = run(&sim, &format!("{GATE} }}"), &dir.path().join("gated"));
     let igg3 = run(
@@ -134,6 +113,74 @@ fn igg3_beats_the_chi2_gate_on_heavy_tailed_gnss() {
     // RMSE: not reachable here, reported as missed). IGG-III must not make it worse.
     assert!(g <= 1.1 * floor, "χ² gate {g} vs outlier-free {floor}");
     assert!(r <= 1.1 * g, "IGG-III {r} vs gate {g}");
+}
+
+/// Contaminates the simulated fixes of `sim` in place: 5 % of them (drawn from the random
+/// stream `stream`) get noise of 20× their std (a contaminated normal), the std unchanged.
+/// Returns the number of outliers.
+fn contaminate(sim: &SimulationOutput, stream: u64) -> usize {
+    let path = sim.gnss_path.as_ref().unwrap();
+    let gnss = std::fs::read_to_string(path).unwrap();
+    let mut rng = Rng::new(stream, 0);
+    let mut out = String::new();
+    let mut outliers = 0;
+    for line in gnss.lines() {
+        let mut c: Vec<f64> = line.split_ascii_whitespace().map(|v| v.parse().unwrap()).collect();
+        if rng.uniform() < 0.05 {
+            outliers += 1;
+            c[1] += 20.0 * c[4] * rng.normal() * DEG_PER_M_NORTH;
+            c[2] += 20.0 * c[5] * rng.normal() * DEG_PER_M_EAST;
+            c[3] += 20.0 * c[6] * rng.normal();
+        }
+        let s: Vec<String> = c
+            .iter()
+            .enumerate()
+            .map(|(i, v)| if i == 1 || i == 2 { format!("{v:.11}") } else { format!("{v:.4}") })
+            .collect();
+        out.push_str(&s.join(" "));
+        out.push('\n');
+    }
+    std::fs::write(path, out).unwrap();
+    outliers
+}
+
+/// **Known failure (found at stop 28, not fixed):** an adaptive R on heavy-tailed GNSS whose
+/// *first* fixes are outliers. Seed 10 with the contamination of stream 21 puts outliers at
+/// 1 s and 2 s (15 in 290 fixes). The χ² gate alone: 0.286 m. Every adaptive R does worse:
+/// - IGG-III + IAE 11.4 m (71.9 % inside 3σ), and `navfuse run` exits 0 ("trusted", one
+///   degraded stretch);
+/// - IAE alone 9.4 m;
+/// - IGG-III + Sage–Husa 0.535 m, VB 0.504 m, the residual samples 0.58–0.64 m.
+///
+/// From `adaptive_noise.csv` (IGG-III + IAE): the start-up's evidence takes in the two
+/// outliers, so the hand-over scale is 59 (true 1). IAE then falls to 1.05, and a run of 8
+/// rejections follows. The lock-out guard raises the scale to 232 while the core's
+/// re-acquisition inflates P. On the inflated P the innovation samples (ν² − H P Hᵀ)/r₀ are
+/// strongly negative, and the window's first estimate after the restart is the lower bound
+/// 0.01. On seeds 1–9 and 11–16 (contamination stream 11 + seed), IGG-III with Sage–Husa or
+/// IAE stays within 1.11× the gate (the worst, seed 3: 0.342 and 0.346 m against 0.311 m).
+/// Asserted here: every adaptive variant within 1.1× the gate's RMSE. Run with `--ignored`.
+#[test]
+#[ignore = "known failure (stop 28): adaptive R on heavy-tailed GNSS whose first fixes are outliers; see the doc"]
+fn adaptive_r_survives_outliers_among_the_first_fixes() {
+    let dir = tempfile::tempdir().unwrap();
+    let sim = drive(dir.path(), 10);
+    contaminate(&sim, 21);
+    let (gate, _) = score(&run(&sim, &format!("{GATE} }}"), &dir.path().join("gated")));
+    let mut worse = Vec::new();
+    for (k, spec) in ["igg3, k0: 2.0, k1: 6.0", ""].iter().enumerate() {
+        for method in ["sage_husa", "iae", "vb"] {
+            let robust =
+                if spec.is_empty() { String::new() } else { format!("\n    robust: {{ method: {spec} }}") };
+            let entry = format!("{GATE} }}{robust}\n    adaptive: {{ method: {method} }}");
+            let (rmse, in3) = score(&run(&sim, &entry, &dir.path().join(format!("{k}{method}"))));
+            eprintln!("robust [{spec}] adaptive {method}: {rmse:.3} m ({in3:.1} %), gate {gate:.3} m");
+            if rmse > 1.1 * gate {
+                worse.push(format!("robust [{spec}] {method}: {rmse:.3} m"));
+            }
+        }
+    }
+    assert!(worse.is_empty(), "gate alone {gate:.3} m; {worse:?}");
 }
 
 /// `imu_model.adaptive_q` inserted into a simulated scenario's text.
