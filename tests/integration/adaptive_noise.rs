@@ -503,21 +503,26 @@ fn adaptive_r_starts_at_the_upper_bound_on_a_10x_understated_gnss_std() {
 #[test]
 fn iae_never_collapses_after_its_hand_over() {
     let seeds: Vec<u64> = (1..=24).collect();
-    for scale in ["1", "0.1"] {
-        let mut worst: (f64, u64) = (0.0, 0);
-        let mut in3_sum = 0.0;
-        for &seed in &seeds {
-            let dir = tempfile::tempdir().unwrap();
-            let sim = drive(dir.path(), seed);
-            let (rmse_true, _) = score(&run(&sim, &format!("{GATE} }}"), &dir.path().join("true")));
+    let scales = ["1", "0.1"];
+    // Per scale: the worst (RMSE ratio, seed) and the sum of the shares inside 3σ.
+    let mut worst = [(0.0_f64, 0_u64); 2];
+    let mut in3_sum = [0.0_f64; 2];
+    for &seed in &seeds {
+        let dir = tempfile::tempdir().unwrap();
+        let sim = drive(dir.path(), seed);
+        // The true-std run, once per seed for both scales.
+        let (rmse_true, _) = score(&run(&sim, &format!("{GATE} }}"), &dir.path().join("true")));
+        for (k, scale) in scales.iter().enumerate() {
             let entry = format!("{GATE}, std_scale: {scale} }}\n    adaptive: {{ method: iae }}");
-            let (rmse, in3) = score(&run(&sim, &entry, &dir.path().join("iae")));
-            if rmse / rmse_true > worst.0 {
-                worst = (rmse / rmse_true, seed);
+            let (rmse, in3) = score(&run(&sim, &entry, &dir.path().join(format!("iae{k}"))));
+            if rmse / rmse_true > worst[k].0 {
+                worst[k] = (rmse / rmse_true, seed);
             }
-            in3_sum += in3;
+            in3_sum[k] += in3;
         }
-        let in3 = in3_sum / seeds.len() as f64;
+    }
+    for (k, scale) in scales.iter().enumerate() {
+        let (worst, in3) = (worst[k], in3_sum[k] / seeds.len() as f64);
         eprintln!(
             "x{scale} iae: worst RMSE {:.3} of the true std run (seed {}), {in3:.2} % in 3 sigma",
             worst.0, worst.1

@@ -43,8 +43,8 @@ pub enum AdaptiveMethod {
     /// the first estimate after a restart was the mean of a quarter window (15 samples, spread
     /// ≈ ±0.5 of the scale): on the simulator, seed 9, it fell from the hand-over's 1.23 to the
     /// lower bound 0.01 in one update, the gate then took some fixes at an R 100× too small,
-    /// and the run diverged to 11 km (caught by the integrity check; 2 of 24 seeds ended above
-    /// 1 km, at ×1 and ×0.1).
+    /// and the run diverged to 11 km (caught by the integrity check; the one seed of 24 that
+    /// diverged, at ×1 and at ×0.1).
     Iae,
     /// Sage–Husa (1969) with the fading factor b: R̂ₖ = (1 − dₖ) R̂ₖ₋₁ + dₖ (νₖνₖᵀ − H P⁻ Hᵀ),
     /// dₖ = (1 − b)/(1 − bᵏ⁺¹); here sᵢ,ₖ = clamp((1 − dₖ) sᵢ,ₖ₋₁ + dₖ qᵢ,ₖ) — the clamp is what
@@ -114,7 +114,7 @@ pub const DEFAULT_FORGETTING: f64 = 0.98;
 /// Measured on the simulator (`adaptive_r_recovers_a_10x_understated_gnss_std`, 8-seed means,
 /// std ×0.1), the share inside 3σ with the upper bound 100 → 1000:
 /// - Sage–Husa 98.86 → 99.28 % (the true-std filter: 99.32 %);
-/// - IAE 98.90 → 99.11 %.
+/// - IAE 98.90 → 99.10 % (with IAE's prior fill; 99.11 % with the bound alone).
 ///
 /// The RMSE stays within 0.3 % of the true-std run, and ×10 is unchanged (99.61 %, 99.65 %).
 pub const DEFAULT_BOUNDS: [f64; 2] = [0.01, 1000.0];
@@ -237,13 +237,19 @@ impl ScaleEstimator {
     /// VB's β = s α (its mean), IAE's window restarts, Sage–Husa's weight is kept.
     pub fn set_scale(&mut self, scale: &[f64]) {
         for (i, s) in scale.iter().enumerate().take(self.scale.len()) {
-            self.scale[i] = self.clamp(*s);
-            self.beta[i] = self.scale[i] * self.alpha[i];
-            self.prior[i] = self.scale[i];
-            self.window[i].clear();
-            self.sums[i] = 0.0;
-            self.weight_sums[i] = 0.0;
+            self.restart_at(i, *s);
         }
+    }
+
+    /// Component `i` restarts at the scale `s` (clamped): VB's β = s α, IAE's window empty with
+    /// `s` as its prior; Sage–Husa's weight is kept.
+    fn restart_at(&mut self, i: usize, s: f64) {
+        self.scale[i] = self.clamp(s);
+        self.beta[i] = self.scale[i] * self.alpha[i];
+        self.prior[i] = self.scale[i];
+        self.window[i].clear();
+        self.sums[i] = 0.0;
+        self.weight_sums[i] = 0.0;
     }
 
     fn clamp(&self, s: f64) -> f64 {
@@ -260,12 +266,7 @@ impl ScaleEstimator {
     /// The IAE window restarts (its old samples are what made R too small).
     pub fn inflate(&mut self, factor: f64) {
         for i in 0..self.scale.len() {
-            self.scale[i] = self.clamp(self.scale[i] * factor);
-            self.beta[i] = self.scale[i] * self.alpha[i];
-            self.prior[i] = self.scale[i];
-            self.window[i].clear();
-            self.sums[i] = 0.0;
-            self.weight_sums[i] = 0.0;
+            self.restart_at(i, self.scale[i] * factor);
         }
     }
 
