@@ -119,19 +119,46 @@ fn igg3_beats_the_chi2_gate_on_heavy_tailed_gnss() {
 /// stream `stream`) get noise of 20× their std (a contaminated normal), the std unchanged.
 /// Returns the number of outliers.
 fn contaminate(sim: &SimulationOutput, stream: u64) -> usize {
-    let path = sim.gnss_path.as_ref().unwrap();
-    let gnss = std::fs::read_to_string(path).unwrap();
     let mut rng = Rng::new(stream, 0);
-    let mut out = String::new();
     let mut outliers = 0;
-    for line in gnss.lines() {
-        let mut c: Vec<f64> = line.split_ascii_whitespace().map(|v| v.parse().unwrap()).collect();
+    rewrite_fixes(sim, |_, c| {
         if rng.uniform() < 0.05 {
             outliers += 1;
-            c[1] += 20.0 * c[4] * rng.normal() * DEG_PER_M_NORTH;
-            c[2] += 20.0 * c[5] * rng.normal() * DEG_PER_M_EAST;
-            c[3] += 20.0 * c[6] * rng.normal();
+            add_noise(c, 20.0, &mut rng);
         }
+    });
+    outliers
+}
+
+/// A multipath episode: the fixes from `from_s` to `to_s` after the first get noise of
+/// `factor` × their std (random stream `stream`), the std in the file unchanged.
+fn multipath_episode(sim: &SimulationOutput, stream: u64, from_s: f64, to_s: f64, factor: f64) {
+    let mut rng = Rng::new(stream, 0);
+    rewrite_fixes(sim, |t_s, c| {
+        if (from_s..to_s).contains(&t_s) {
+            add_noise(c, factor, &mut rng);
+        }
+    });
+}
+
+/// Adds noise of `factor` × the fix's own std to its latitude, longitude and height.
+fn add_noise(c: &mut [f64], factor: f64, rng: &mut Rng) {
+    c[1] += factor * c[4] * rng.normal() * DEG_PER_M_NORTH;
+    c[2] += factor * c[5] * rng.normal() * DEG_PER_M_EAST;
+    c[3] += factor * c[6] * rng.normal();
+}
+
+/// Rewrites the simulated GNSS file in place, each fix (its columns) through `edit` with its
+/// time after the first fix (s).
+fn rewrite_fixes(sim: &SimulationOutput, mut edit: impl FnMut(f64, &mut [f64])) {
+    let path = sim.gnss_path.as_ref().unwrap();
+    let gnss = std::fs::read_to_string(path).unwrap();
+    let mut out = String::new();
+    let mut first = None;
+    for line in gnss.lines() {
+        let mut c: Vec<f64> = line.split_ascii_whitespace().map(|v| v.parse().unwrap()).collect();
+        let t0 = *first.get_or_insert(c[0]);
+        edit(c[0] - t0, &mut c);
         let s: Vec<String> = c
             .iter()
             .enumerate()
@@ -141,27 +168,25 @@ fn contaminate(sim: &SimulationOutput, stream: u64) -> usize {
         out.push('\n');
     }
     std::fs::write(path, out).unwrap();
-    outliers
 }
 
-/// **Known failure (found at stop 28, not fixed):** an adaptive R on heavy-tailed GNSS whose
-/// *first* fixes are outliers. Seed 10 with the contamination of stream 21 puts outliers at
-/// 1 s and 2 s (15 in 290 fixes). The χ² gate alone: 0.286 m. Every adaptive R does worse:
-/// - IGG-III + IAE 11.4 m (71.9 % inside 3σ), and `navfuse run` exits 0 ("trusted", one
-///   degraded stretch);
-/// - IAE alone 9.4 m;
-/// - IGG-III + Sage–Husa 0.535 m, VB 0.504 m, the residual samples 0.58–0.64 m.
+/// An adaptive R on heavy-tailed GNSS whose *first* fixes are outliers: seed 10 with the
+/// contamination of stream 21 puts outliers at 1 s and 2 s (15 in 290 fixes). Every adaptive
+/// variant within 1.1× the χ² gate alone's RMSE.
 ///
-/// From `adaptive_noise.csv` (IGG-III + IAE): the start-up's evidence takes in the two
-/// outliers, so the hand-over scale is 59 (true 1). IAE then falls to 1.05, and a run of 8
-/// rejections follows. The lock-out guard raises the scale to 232 while the core's
-/// re-acquisition inflates P. On the inflated P the innovation samples (ν² − H P Hᵀ)/r₀ are
-/// strongly negative, and the window's first estimate after the restart is the lower bound
-/// 0.01. On seeds 1–9 and 11–16 (contamination stream 11 + seed), IGG-III with Sage–Husa or
-/// IAE stays within 1.11× the gate (the worst, seed 3: 0.342 and 0.346 m against 0.311 m).
-/// Asserted here: every adaptive variant within 1.1× the gate's RMSE. Run with `--ignored`.
+/// Found at stop 28, fixed at stop 29. The gate alone: 0.286 m. Before, every adaptive R did
+/// worse: IGG-III + IAE 11.4 m (71.9 % inside 3σ, and `navfuse run` exited 0), IAE alone
+/// 9.4 m, Sage–Husa 0.535 m, VB 0.504 m. Two causes:
+/// - the start-up's evidence took the two outliers in (its R at the upper bound cannot tell
+///   them from the others): hand-over at 38–352 for a true scale of 1. The start-up estimate
+///   now leaves out, by a forward search, what is improbable against the evidence below it;
+/// - IAE weighed its window's samples at the scale applied: after that overstated R, P⁻ was
+///   overstated too and the samples biased low; weighed as if informative, they drove the
+///   scale to the lower bound 0.01, the gate then refused the fixes at an R 100× too small.
+///   The window's estimate is now the fixed point of its information-weighted mean.
+///
+/// Measured (stop 29): every variant 0.288–0.293 m (≤ 1.03× the gate).
 #[test]
-#[ignore = "known failure (stop 28): adaptive R on heavy-tailed GNSS whose first fixes are outliers; see the doc"]
 fn adaptive_r_survives_outliers_among_the_first_fixes() {
     let dir = tempfile::tempdir().unwrap();
     let sim = drive(dir.path(), 10);
@@ -181,6 +206,51 @@ fn adaptive_r_survives_outliers_among_the_first_fixes() {
         }
     }
     assert!(worse.is_empty(), "gate alone {gate:.3} m; {worse:?}");
+}
+
+/// A multipath episode: for 60 s (100–160 s after the first fix, through the first cruise and
+/// turn) the GNSS noise is 10× the std in the file. The filter told the file's std takes some
+/// of those fixes at face value and diverges; it must be flagged (`integrity.trusted` false, so
+/// `navfuse run` exits non-zero). Every adaptive R rides through, trusted, with a consistent σ:
+/// mean share inside 3σ over the seeds ≥ 98 % and each run ≥ 96 %, horizontal RMSE ≤ 1.5 m.
+///
+/// Measured (stop 29, seeds 1–4; the share is the smaller of north and east): the χ² gate alone
+/// ends 4.0 km, 31 m, 4.8 m and 4.8 km off (all flagged). Adaptive, RMSE 0.75–1.18 m; mean
+/// inside 3σ Sage–Husa 98.90 %, IGG-III + Sage–Husa 98.66 %, IAE 99.34 %, VB 98.56 %; the
+/// lowest run VB seed 1, 96.90 %.
+#[test]
+fn adaptive_r_rides_through_a_multipath_episode() {
+    let variants = [
+        "adaptive: { method: sage_husa }",
+        "robust: { method: igg3 }\n    adaptive: { method: sage_husa }",
+        "adaptive: { method: iae }",
+        "adaptive: { method: vb }",
+    ];
+    let seeds = [1_u64, 2, 3, 4];
+    let mut in3_sum = vec![0.0; variants.len()];
+    for seed in seeds {
+        let dir = tempfile::tempdir().unwrap();
+        let sim = drive(dir.path(), seed);
+        multipath_episode(&sim, 40 + seed, 100.0, 160.0, 10.0);
+        let gated = run(&sim, &format!("{GATE} }}"), &dir.path().join("gated"));
+        let (g, _) = score(&gated);
+        eprintln!("seed {seed}: χ² gate alone {g:.1} m, trusted {}", gated.integrity.trusted);
+        assert!(!gated.integrity.trusted, "seed {seed}: the fixed-R run ({g:.1} m) must be flagged");
+        for (k, v) in variants.iter().enumerate() {
+            let s = run(&sim, &format!("{GATE} }}\n    {v}"), &dir.path().join(format!("v{k}")));
+            let (rmse, in3) = score(&s);
+            eprintln!("seed {seed}, {}: {rmse:.3} m, {in3:.2} % inside 3σ", v.replace("\n   ", ""));
+            assert!(s.integrity.trusted, "seed {seed}, {v}: {:?}", s.integrity.cause);
+            assert!(rmse <= 1.5, "seed {seed}, {v}: {rmse} m");
+            assert!(in3 >= 96.0, "seed {seed}, {v}: {in3} % inside 3σ");
+            in3_sum[k] += in3;
+        }
+    }
+    for (k, v) in variants.iter().enumerate() {
+        let mean = in3_sum[k] / seeds.len() as f64;
+        eprintln!("{}: mean {mean:.2} % inside 3σ", v.replace("\n   ", ""));
+        assert!(mean >= 98.0, "{v}: mean {mean} % inside 3σ");
+    }
 }
 
 /// `imu_model.adaptive_q` inserted into a simulated scenario's text.

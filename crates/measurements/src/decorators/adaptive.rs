@@ -36,15 +36,20 @@ pub enum AdaptiveMethod {
     /// windowed innovation covariance Ĉ_ν = (1/N) Σⱼ νⱼνⱼᵀ and R̂ = Ĉ_ν − H P⁻ Hᵀ: here
     /// sᵢ = clamp((f s₀ᵢ + Σⱼ wᵢ,ⱼ qᵢ,ⱼ) / (f + Σⱼ wᵢ,ⱼ)) over the last N = `window` accepted
     /// epochs, w the information weight of each innovation sample (`information_weight`; 1 for
-    /// the residual sample), and s₀ᵢ the scale the window restarted from (1 at the start, the
+    /// the residual sample) taken at sᵢ itself (the fixed point, `window_scale`: weights taken at
+    /// the scale applied drove IAE to the lower bound after an overstated R, whose P⁻ biases the
+    /// samples low), and s₀ᵢ the scale the window restarted from (1 at the start, the
     /// start-up's estimate at its hand-over, the lock-out guard's inflated scale), which fills
     /// the window up to f = max(0, `PRIOR_SAMPLES` − Σ w) of information
-    /// (`ins_models::adaptive_q::filled_window_mean`, the Q side's formula). Without the fill,
-    /// the first estimate after a restart was the mean of a quarter window (15 samples, spread
-    /// ≈ ±0.5 of the scale): on the simulator, seed 9, it fell from the hand-over's 1.23 to the
-    /// lower bound 0.01 in one update, the gate then took some fixes at an R 100× too small,
-    /// and the run diverged to 11 km (caught by the integrity check; the one seed of 24 that
-    /// diverged, at ×1 and at ×0.1).
+    /// (`ins_models::adaptive_q::filled_window_mean`, the Q side's formula), used from the first
+    /// sample after a restart. Without the fill, the first estimate after a restart was the
+    /// mean of a quarter window (15 samples, spread ≈ ±0.5 of the scale): on the simulator,
+    /// seed 9, it fell from the hand-over's 1.23 to the lower bound 0.01 in one update, the gate
+    /// then took some fixes at an R 100× too small, and the run diverged to 11 km (caught by the
+    /// integrity check; the one seed of 24 that diverged, at ×1 and at ×0.1). With the fill,
+    /// waiting for that quarter window only held the scale of a lock-out inflation for 15
+    /// epochs: through a 60 s multipath episode (GNSS noise 10× its std), 98.4 % inside 3σ
+    /// over 12 seeds against 99.5 % without the wait.
     Iae,
     /// Sage–Husa (1969) with the fading factor b: R̂ₖ = (1 − dₖ) R̂ₖ₋₁ + dₖ (νₖνₖᵀ − H P⁻ Hᵀ),
     /// dₖ = (1 − b)/(1 − bᵏ⁺¹); here sᵢ,ₖ = clamp((1 − dₖ) sᵢ,ₖ₋₁ + dₖ qᵢ,ₖ) — the clamp is what
@@ -193,13 +198,9 @@ impl AdaptiveSpec {
 pub struct ScaleEstimator {
     spec: AdaptiveSpec,
     scale: Vec<f64>,
-    /// IAE: the last (sample, information weight) pairs of each component, and the sums of
-    /// wq and w.
+    /// IAE: the last (sample qⱼ, predicted variance ratio ρⱼ = (H P⁻ Hᵀ)ᵢᵢ / r₀ᵢ) pairs of
+    /// each component (ρⱼ = 0 for the residual sample, whose weight is 1).
     window: Vec<VecDeque<(f64, f64)>>,
-    sums: Vec<f64>,
-    weight_sums: Vec<f64>,
-    /// IAE: samples since the last exact recomputation of the sums.
-    count: Vec<u64>,
     /// IAE: the scale the window restarted from (1, or the one `set_scale`/`inflate` gave),
     /// which fills it up to `PRIOR_SAMPLES` of information.
     prior: Vec<f64>,
@@ -217,9 +218,6 @@ impl ScaleEstimator {
             spec,
             scale: vec![1.0; m],
             window: vec![VecDeque::new(); m],
-            sums: vec![0.0; m],
-            weight_sums: vec![0.0; m],
-            count: vec![0; m],
             prior: vec![1.0; m],
             faded_weight: vec![prior_weight(spec.forgetting.unwrap_or(DEFAULT_FORGETTING)); m],
             // A weak prior at the nominal R (one pseudo-observation).
@@ -248,8 +246,6 @@ impl ScaleEstimator {
         self.beta[i] = self.scale[i] * self.alpha[i];
         self.prior[i] = self.scale[i];
         self.window[i].clear();
-        self.sums[i] = 0.0;
-        self.weight_sums[i] = 0.0;
     }
 
     fn clamp(&self, s: f64) -> f64 {
@@ -300,29 +296,17 @@ impl ScaleEstimator {
                 let n = self.spec.window.unwrap_or(DEFAULT_WINDOW);
                 for i in (0..m).filter(|&i| use_component[i]) {
                     let q = sample(i);
-                    let wq = weight(i, self.scale[i]);
+                    // ρ = 0 gives the residual sample its weight 1 at every scale.
+                    let rho = if post.is_some() { 0.0 } else { p_y[(i, i)].max(0.0) / r0[(i, i)] };
                     let w = &mut self.window[i];
-                    w.push_back((q, wq));
-                    self.sums[i] += wq * q;
-                    self.weight_sums[i] += wq;
+                    w.push_back((q, rho));
                     if w.len() > n {
-                        let (q0, w0) = w.pop_front().unwrap_or((0.0, 0.0));
-                        self.sums[i] -= w0 * q0;
-                        self.weight_sums[i] -= w0;
+                        w.pop_front();
                     }
-                    // The estimate is used once a quarter of the window (at least 3) is in.
-                    if w.len() >= (n / 4).max(3) {
-                        // Recomputed from the samples now and then against rounding drift.
-                        if self.count[i].is_multiple_of(1024) {
-                            self.sums[i] = w.iter().map(|(q, w)| w * q).sum();
-                            self.weight_sums[i] = w.iter().map(|(_, w)| w).sum();
-                        }
-                        self.count[i] += 1;
-                        // The scale the window restarted from fills it up to PRIOR_SAMPLES of
-                        // information.
-                        self.scale[i] =
-                            self.clamp(filled_window_mean(self.prior[i], self.sums[i], self.weight_sums[i]));
-                    }
+                    // From the first sample on (the prior fill keeps an early estimate near
+                    // the scale the window restarted from).
+                    let [lo, hi] = self.spec.bounds();
+                    self.scale[i] = window_scale(w, self.prior[i], lo, hi);
                 }
             }
             AdaptiveMethod::SageHusa => {
@@ -381,6 +365,62 @@ impl ScaleEstimator {
         self.scale = s;
     }
 }
+
+/// IAE's estimate from its window: the scale s in [lo, hi] at which the window's samples, each
+/// weighed by its information at s itself, w(ρⱼ, s) = (s / (ρⱼ + s))² (`information_weight` with
+/// p_y = ρⱼ r₀, r = s r₀), and the prior scale s₀ filling the window up to `PRIOR_SAMPLES`, average
+/// to s:
+///
+///   s = (f(s) s₀ + Σⱼ w(ρⱼ, s) qⱼ) / (f(s) + Σⱼ w(ρⱼ, s)),   f(s) = max(0, `PRIOR_SAMPLES` − Σⱼ w(ρⱼ, s)),
+///
+/// the score equation of the scale's likelihood over the window (ν ~ N(0, p_y + s r₀): the score
+/// Σⱼ (νⱼ² − p_yⱼ − s r₀) r₀ / (p_yⱼ + s r₀)² = 0 is Σⱼ w(ρⱼ, s) (qⱼ − s) = 0) with the prior's
+/// pseudo-samples, found by bisection on log s (`ins_models::adaptive_q::filled_window_mean`
+/// evaluates it at a given s). With every ρⱼ ≪ s (a prediction better than a datum) the weights
+/// are 1 and this is the window's weighted mean; it differs where P⁻ is large against the scale
+/// the data bear out. There, weights taken at the scale applied *now* are wrong: after R was
+/// overstated (the start-up's scale, a lock-out inflation), P is overstated as well, so the
+/// samples qⱼ = (νⱼ² − ρⱼ r₀)/r₀ are biased low by the excess of ρⱼ, and weighed at the large
+/// scale (w ≈ 1) they drove the mean to the lower bound in a few updates. The gate then refused
+/// the fixes at an R 100× too small (simulator seed 10, 5 % of fixes 10σ off, two of them among
+/// the first: 8.3 m horizontal RMSE, the run trusted). Weighed at the scale they imply, the
+/// samples whose ρⱼ dwarfs it count for little, and the estimate falls as fast as P does.
+fn window_scale(window: &VecDeque<(f64, f64)>, prior: f64, lo: f64, hi: f64) -> f64 {
+    // h(s) = estimate(s) − s, positive at lo and negative at hi unless the root is at a bound.
+    let estimate = |s: f64| {
+        let (sum_wq, sum_w) = window.iter().fold((0.0, 0.0), |(a, b), (q, rho)| {
+            let w = information_weight(*rho, s);
+            (a + w * q, b + w)
+        });
+        filled_window_mean(prior, sum_wq, sum_w)
+    };
+    let (at_lo, at_hi) = (estimate(lo), estimate(hi));
+    if at_lo == at_hi || at_lo.is_nan() || at_hi.is_nan() {
+        // Weights that do not depend on s (every ρⱼ = 0, or no information at all): the
+        // weighted mean itself.
+        return if at_lo.is_nan() { prior.clamp(lo, hi) } else { at_lo.clamp(lo, hi) };
+    }
+    if at_lo <= lo {
+        return lo;
+    }
+    if at_hi >= hi {
+        return hi;
+    }
+    let h = |s: f64| estimate(s) - s;
+    let (mut a, mut b) = (lo.ln(), hi.ln());
+    for _ in 0..WINDOW_BISECTIONS {
+        let mid = 0.5 * (a + b);
+        if h(mid.exp()) > 0.0 {
+            a = mid;
+        } else {
+            b = mid;
+        }
+    }
+    (0.5 * (a + b)).exp()
+}
+
+/// Bisections of IAE's fixed point on log s (`window_scale`): [0.01, 1000] to a relative 10⁻¹².
+const WINDOW_BISECTIONS: usize = 48;
 
 /// The information weight of the innovation sample q = (ν² − p_y)/r₀ of a component with the
 /// predicted variance `p_y` = (H P⁻ Hᵀ)ᵢᵢ and the variance `r` = sᵢ r₀ᵢ applied now:
@@ -667,8 +707,8 @@ mod tests {
 
     /// IAE averages exactly the last `window` samples with its prior: with P_y = 0 (every
     /// information weight is 1) and R₀ = 1, the scale the window restarted from, s₀, fills it up
-    /// to PRIOR_SAMPLES (10) of information, (f s₀ + Σ q)/(f + n), f = max(0, 10 − n), and the
-    /// estimate is used from the third sample on ((n/4).max(3)).
+    /// to PRIOR_SAMPLES (10) of information, (f s₀ + Σ q)/(f + n), f = max(0, 10 − n), from the
+    /// first sample on.
     #[test]
     fn iae_averages_exactly_its_window() {
         let mut e = ScaleEstimator::new(AdaptiveSpec { window: Some(4), ..spec(AdaptiveMethod::Iae) }, 1);
@@ -676,16 +716,18 @@ mod tests {
         let obs = |e: &mut ScaleEstimator, q: f64| {
             e.observe(&DVector::from_element(1, q.sqrt()), &py, &r0, &[true])
         };
-        obs(&mut e, 3.0);
-        obs(&mut e, 3.0);
-        assert_eq!(e.scale(), &[1.0], "used before three samples");
-        obs(&mut e, 3.0);
-        // (7 · 1 + 3 · 3)/10.
-        assert!((e.scale()[0] - 1.6).abs() < 1e-12, "{}", e.scale()[0]);
+        // (9 · 1 + 3)/10, (8 · 1 + 6)/10, (7 · 1 + 9)/10.
+        for expected in [1.2, 1.4, 1.6] {
+            obs(&mut e, 3.0);
+            assert!((e.scale()[0] - expected).abs() < 1e-12, "{} against {expected}", e.scale()[0]);
+        }
         // Restarted at 2: samples 1, 1, 1, 1, 5 leave 1, 1, 1, 5 in a window of 4,
         // (6 · 2 + 8)/10 = 2 (a window of 3 would give (7 · 2 + 7)/10 = 2.1).
         e.set_scale(&[2.0]);
-        for _ in 0..4 {
+        obs(&mut e, 1.0);
+        // The first sample after the restart: (9 · 2 + 1)/10.
+        assert!((e.scale()[0] - 1.9).abs() < 1e-12, "{}", e.scale()[0]);
+        for _ in 0..3 {
             obs(&mut e, 1.0);
         }
         obs(&mut e, 5.0);
@@ -694,13 +736,6 @@ mod tests {
         obs(&mut e, 5.0);
         obs(&mut e, 5.0);
         assert!((e.scale()[0] - 2.8).abs() < 1e-12, "{}", e.scale()[0]);
-        // A window of 20 is used from its fifth sample (20/4) on: (5 · 1 + 5 · 3)/10.
-        let mut e = ScaleEstimator::new(AdaptiveSpec { window: Some(20), ..spec(AdaptiveMethod::Iae) }, 1);
-        for k in 1..=5 {
-            obs(&mut e, 3.0);
-            let expected = if k < 5 { 1.0 } else { 2.0 };
-            assert!((e.scale()[0] - expected).abs() < 1e-12, "sample {k}: {}", e.scale()[0]);
-        }
         // A window of 12 full samples is their classical mean: twelve 2s, then a 14 that
         // pushes the first 2 out, (11 · 2 + 14)/12.
         let mut e = ScaleEstimator::new(AdaptiveSpec { window: Some(12), ..spec(AdaptiveMethod::Iae) }, 1);
@@ -710,6 +745,42 @@ mod tests {
         assert!((e.scale()[0] - 2.0).abs() < 1e-12, "{}", e.scale()[0]);
         obs(&mut e, 14.0);
         assert!((e.scale()[0] - 3.0).abs() < 1e-12, "{}", e.scale()[0]);
+    }
+
+    /// IAE's window estimate is the fixed point of its information-weighted mean, the weights
+    /// taken at the estimate itself: the returned s satisfies
+    /// s = (f s₀ + Σ w(ρⱼ, s) qⱼ)/(f + Σ w(ρⱼ, s)). After an overstated R (prior s₀ = 88, P⁻
+    /// built by its updates: ρ = 5, the samples biased low to q ≈ −3), the weights at the scale
+    /// applied (w(5, 88) ≈ 0.89) gave the window's mean −3, the lower bound; at the fixed point
+    /// they count for what they bear at the scale they imply, and the estimate stays between.
+    #[test]
+    fn iae_weighs_its_window_at_its_own_estimate() {
+        let (lo, hi) = (DEFAULT_BOUNDS[0], DEFAULT_BOUNDS[1]);
+        let window: VecDeque<(f64, f64)> = (0..16).map(|k| (-3.0 + 0.1 * f64::from(k % 3), 5.0)).collect();
+        let s = window_scale(&window, 88.0, lo, hi);
+        let (sum_wq, sum_w) = window.iter().fold((0.0, 0.0), |(a, b), (q, rho)| {
+            (a + information_weight(*rho, s) * q, b + information_weight(*rho, s))
+        });
+        let fixed = filled_window_mean(88.0, sum_wq, sum_w);
+        assert!((fixed / s - 1.0).abs() < 1e-9, "{s} against {fixed}");
+        assert!(s > 5.0 && s < 30.0, "{s}");
+        // The weights at the scale applied: the old estimate, the mean of the samples.
+        let (a, b) = window.iter().fold((0.0, 0.0), |(a, b), (q, rho)| {
+            (a + information_weight(*rho, 88.0) * q, b + information_weight(*rho, 88.0))
+        });
+        assert!(filled_window_mean(88.0, a, b) < 0.0);
+        // Samples with a perfect prediction (ρ = 0): the plain mean; beyond the bounds, the bound.
+        let plain: VecDeque<(f64, f64)> = [(2.0, 0.0), (4.0, 0.0)].into_iter().collect();
+        assert_eq!(window_scale(&plain, 3.0, lo, hi), (8.0 * 3.0 + 6.0) / 10.0);
+        let huge: VecDeque<(f64, f64)> = (0..20).map(|_| (1e7, 0.5)).collect();
+        assert_eq!(window_scale(&huge, 1.0, lo, hi), hi);
+        let negative: VecDeque<(f64, f64)> = (0..20).map(|_| (-5.0, 0.0)).collect();
+        assert_eq!(window_scale(&negative, 1.0, lo, hi), lo);
+        // With large ρ but honest samples (q ≈ the true scale 2 on average), the estimate is 2.
+        let honest: VecDeque<(f64, f64)> =
+            (0..40).map(|k| (if k % 2 == 0 { 1.0 } else { 3.0 }, 0.3)).collect();
+        let s = window_scale(&honest, 2.0, lo, hi);
+        assert!((s - 2.0).abs() < 1e-9, "{s}");
     }
 
     /// Samples that carry no information (P_y ≫ R: every information weight underflows to 0)

@@ -37,7 +37,11 @@
 //!   (the share of S that is R, squared; ≈ 0 at a first fix whose P⁻ is large). While the
 //!   position was fixed by this measurement's own updates at cᵢ, S ∝ cᵢ and E[cᵢ zᵢ²] = tᵢ, the
 //!   true scale, whatever cᵢ (and where S is mostly P⁻, cᵢ zᵢ² ≥ tᵢ·(its share): conservative);
-//!   the estimate is t̂ᵢ = Σ wᵢ cᵢ zᵢ² / Σ wᵢ with νᵢ = Σ wᵢ degrees of freedom;
+//!   the estimate is t̂ᵢ = Σ wᵢ cᵢ zᵢ² / Σ wᵢ with νᵢ = Σ wᵢ degrees of freedom, the sums over
+//!   the evidence left after a forward search for outliers (`trimmed_scale_estimate`): with R
+//!   at the upper bound an outlier among the first fixes passes the gate and the robust weights
+//!   as an inlier, and its z² (≈ 400 for 20σ against ≈ 1) would dominate a plain mean (simulator
+//!   seed 10, outliers at the first two fixes: hand-over at 38–352 for a true scale of 1);
 //! - the next scale is its upper 90 % bound, cᵢ ← clamp(t̂ᵢ · νᵢ / χ²_νᵢ(10 %)) (Wilson–Hilferty
 //!   for the quantile; no bound, hence hi, below νᵢ ≈ 1);
 //! - once Σ wᵢ ≥ [`BOOTSTRAP_WEIGHT`] on every component, the estimator starts from t̂ᵢ
@@ -162,12 +166,114 @@ pub const BOOTSTRAP_WEIGHT: f64 = 8.0;
 /// The start-up estimate of the R scale (see the module documentation, "The first fixes").
 #[derive(Debug, Clone, Default)]
 struct Bootstrap {
-    /// Σ wᵢ cᵢ zᵢ² and Σ wᵢ per component, zᵢ² = νᵢ²/Sᵢᵢ, wᵢ = (Rᵢᵢ/Sᵢᵢ)², cᵢ the scale applied.
-    sum_wt: Vec<f64>,
-    sum_w: Vec<f64>,
+    /// The evidence of each component, one per accepted fix.
+    samples: Vec<Vec<Evidence>>,
     /// The scale applied now, cᵢ (the upper bound at the first fix).
     current: Vec<f64>,
 }
+
+/// The median of χ²₁ (of z² for a standard normal z): the weighted median of the start-up
+/// evidence divided by it is a scale that a minority of outliers, or of near-zero innovations,
+/// does not move.
+pub const CHI2_1_MEDIAN: f64 = 0.454_936_423_119_572_7;
+
+/// The floor of the scale a value of the start-up evidence is tested against, as a fraction of
+/// the median-based scale: a cluster of near-zero evidence below the median (a receiver holding
+/// its fix while static: on Kingston the first three fixes give 10⁻⁵ against ≈ 0.05 for the
+/// rest) would otherwise make every honest value above it an outlier. The floor only ever
+/// raises the cut (for honest χ²₁ evidence the mean of what is below a value is about a third
+/// of it or more).
+pub const MEDIAN_FLOOR: f64 = 0.1;
+
+/// One fix's start-up evidence on the scale of one component: cᵢ zᵢ² (zᵢ² = νᵢ²/Sᵢᵢ, cᵢ the
+/// scale applied), its information weight wᵢ = (Rᵢᵢ/Sᵢᵢ)², and their product.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Evidence {
+    value: f64,
+    weight: f64,
+    weighted: f64,
+}
+
+impl Evidence {
+    #[cfg(test)]
+    fn new(value: f64, weight: f64) -> Self {
+        Self { value, weight, weighted: weight * value }
+    }
+}
+
+/// The outlier threshold of the start-up evidence: z² = 16 (a 4σ innovation; an honest one
+/// exceeds it once in 16 000), against the scale's upper 99 % bound (see
+/// `trimmed_scale_estimate`).
+pub const BOOTSTRAP_TRIM: f64 = 16.0;
+
+/// The confidence of the scale an outlier of the start-up evidence is tested against: its
+/// upper 99 % bound (z = −2.3263, the standard normal 1 % quantile).
+pub const TRIM_Z: f64 = -2.326_347_874_040_841;
+
+/// The robust estimate of a scale from weighted evidence (value vⱼ, weight wⱼ), and the weight
+/// it keeps; None without weight. A forward search: in increasing order, each value is tested
+/// against the weighted mean t_L of those below it (ν_L = their weight) and is an outlier, with
+/// every value above it, when vⱼ > [`BOOTSTRAP_TRIM`] × t_L × `upper_bound_factor_at`(ν_L,
+/// [`TRIM_Z`]) — 4σ at the upper 99 % bound of the scale those below bear out. The bound is
+/// infinite below ν_L ≈ 1.65, so that two fixes, however spread, trim nothing, and a lower set
+/// that is small by chance trims only what is improbable even against its bound (×685 at
+/// ν = 2, ×40 at 3, ×5.9 at 7, ×2.4 at 20, → 1).
+///
+/// With R at the upper bound, an outlier among the first fixes passes the gate and the robust
+/// weights as an inlier, and its evidence (z² ≈ 400 for 20σ, against ≈ 1) would dominate a
+/// plain mean; searching from below, several outliers do not mask each other (each is tested
+/// against what is below it only). What passes (≈ 9.7σ at seven honest fixes, 6.2σ at twenty)
+/// is the estimator's robust weights' to handle.
+fn trimmed_scale_estimate(samples: &[Evidence]) -> Option<(f64, f64)> {
+    let mut sorted: Vec<(f64, f64)> =
+        samples.iter().filter(|e| e.weight > 0.0).map(|e| (e.value, e.weight)).collect();
+    sorted.sort_by(|a, b| a.0.total_cmp(&b.0));
+    // The median-based scale, a floor of the scale each value is tested against.
+    let total: f64 = sorted.iter().map(|(_, w)| w).sum();
+    let mut cumulative = 0.0;
+    let median = sorted
+        .iter()
+        .find(|(_, w)| {
+            cumulative += w;
+            cumulative >= 0.5 * total
+        })
+        .map_or(0.0, |(v, _)| *v);
+    let floor = MEDIAN_FLOOR * median / CHI2_1_MEDIAN;
+    // The smallest outlier, if any.
+    let (mut sum_wv, mut sum_w) = (0.0_f64, 0.0_f64);
+    let mut first_outlier = f64::INFINITY;
+    for (v, w) in sorted {
+        if sum_w > 0.0 {
+            let below = (sum_wv / sum_w).max(floor);
+            if below > 0.0 && v > BOOTSTRAP_TRIM * below * upper_bound_factor_at(sum_w, TRIM_Z) {
+                first_outlier = v;
+                break;
+            }
+        }
+        sum_wv += w * v;
+        sum_w += w;
+    }
+    // Only outliers that are a clear minority of evidence that is not too little are left out.
+    if !(sum_w >= TRIM_MIN_WEIGHT && sum_w >= TRIM_MIN_SHARE * total) {
+        first_outlier = f64::INFINITY;
+    }
+    // The mean of the rest, summed in the order of the evidence (what a plain mean gave,
+    // to the last bit, where nothing is left out).
+    let (sum_wv, sum_w) = samples
+        .iter()
+        .filter(|e| e.weight > 0.0 && e.value < first_outlier)
+        .fold((0.0, 0.0), |(a, b), e| (a + e.weighted, b + e.weight));
+    (sum_w > 0.0).then(|| (sum_wv / sum_w, sum_w))
+}
+
+/// The least weight of start-up evidence kept when outliers are left out (four fixes).
+pub const TRIM_MIN_WEIGHT: f64 = 4.0;
+
+/// The least share of the start-up evidence's weight kept when outliers are left out: they
+/// must be a clear minority (a third at most). Below either, a cluster of near-zero evidence
+/// (fixes held by the receiver) would make the honest values outliers: the plain mean is the
+/// safe side (an outlier only keeps the scale larger).
+pub const TRIM_MIN_SHARE: f64 = 2.0 / 3.0;
 
 /// The one-sided confidence of the start-up scale: cᵢ is the upper 90 % bound of the scale
 /// given the evidence so far (z = −1.2816, the standard normal 10 % quantile).
@@ -177,7 +283,13 @@ pub const BOOTSTRAP_Z: f64 = -1.281_551_565_545;
 /// an estimate of a variance with ν degrees of freedom to its upper 90 % bound; infinite below
 /// ν ≈ 1 (no bound).
 fn upper_bound_factor(nu: f64) -> f64 {
-    let base = 1.0 - 2.0 / (9.0 * nu) + BOOTSTRAP_Z * (2.0 / (9.0 * nu)).sqrt();
+    upper_bound_factor_at(nu, BOOTSTRAP_Z)
+}
+
+/// ν / χ²_ν(p) for the standard normal quantile z = z_p (Wilson–Hilferty, as
+/// `upper_bound_factor`), infinite where the approximation has no bound.
+fn upper_bound_factor_at(nu: f64, z: f64) -> f64 {
+    let base = 1.0 - 2.0 / (9.0 * nu) + z * (2.0 / (9.0 * nu)).sqrt();
     if nu > 0.0 && base > 0.0 {
         1.0 / base.powi(3)
     } else {
@@ -275,25 +387,23 @@ impl Decorated {
                 continue;
             }
             let w = (r[(i, i)] / s_ii).powi(2);
-            b.sum_wt[i] += w * b.current[i] * residual[i] * residual[i] / s_ii;
-            b.sum_w[i] += w;
+            // wᵢ cᵢ zᵢ² in that order of operations (the sums of the plain mean, to the last bit).
+            let weighted = w * b.current[i] * residual[i] * residual[i] / s_ii;
+            b.samples[i].push(Evidence {
+                value: b.current[i] * residual[i] * residual[i] / s_ii,
+                weight: w,
+                weighted,
+            });
         }
-        let estimate = |i: usize| {
-            if b.sum_w[i] > 0.0 {
-                (b.sum_wt[i] / b.sum_w[i]).clamp(lo, hi)
-            } else {
-                b.current[i]
-            }
-        };
-        let done = b.sum_w.iter().all(|w| *w >= BOOTSTRAP_WEIGHT);
-
+        // (t̂ᵢ, νᵢ): the estimate left after the outliers and the weight of evidence it keeps.
+        let estimates: Vec<Option<(f64, f64)>> =
+            b.samples.iter().map(|v| trimmed_scale_estimate(v)).collect();
+        let done = estimates.iter().all(|e| e.is_some_and(|(_, nu)| nu >= BOOTSTRAP_WEIGHT));
         let next: Vec<f64> = (0..m)
-            .map(|i| {
-                if done {
-                    estimate(i)
-                } else {
-                    (estimate(i) * upper_bound_factor(b.sum_w[i])).clamp(lo, hi)
-                }
+            .map(|i| match estimates[i] {
+                None => b.current[i],
+                Some((t, _)) if done => t.clamp(lo, hi),
+                Some((t, nu)) => (t.clamp(lo, hi) * upper_bound_factor(nu)).clamp(lo, hi),
             })
             .collect();
         // Only a rise is followed (a fall is the updates' to make, see the module documentation).
@@ -347,9 +457,10 @@ impl Decorated {
         let log = std::mem::take(&mut self.rt.log);
         self.rt = Runtime {
             estimator: self.adaptive.map(|a| ScaleEstimator::new(a, m)),
-            bootstrap: self.adaptive.filter(|a| a.start.unwrap_or_default() == StartKind::UpperBound).map(
-                |a| Bootstrap { sum_wt: vec![0.0; m], sum_w: vec![0.0; m], current: vec![a.bounds()[1]; m] },
-            ),
+            bootstrap: self
+                .adaptive
+                .filter(|a| a.start.unwrap_or_default() == StartKind::UpperBound)
+                .map(|a| Bootstrap { samples: vec![Vec::new(); m], current: vec![a.bounds()[1]; m] }),
             weights: vec![1.0; m],
             applied_scale: vec![1.0; m],
             scale_sum: vec![0.0; m],
@@ -803,8 +914,97 @@ mod tests {
         let s = DMatrix::from_diagonal(&DVector::from_vec(vec![DEFAULT_BOUNDS[1], 0.0, f64::INFINITY]));
         d3.reweight(&DVector::from_element(3, 2.0), s.view((0, 0), (3, 3)), &mut r);
         let b = d3.rt.bootstrap.as_ref().expect("still starting up");
-        assert_eq!(b.sum_w, vec![1.0, 0.0, 0.0]);
-        assert_eq!(b.sum_wt, vec![4.0, 0.0, 0.0]);
+        assert_eq!(b.samples, vec![vec![Evidence::new(4.0, 1.0)], vec![], vec![]]);
+    }
+
+    /// The robust start-up estimate, by hand: a forward search, each value against
+    /// `BOOTSTRAP_TRIM` × the mean of those below × `upper_bound_factor_at`(their weight, `TRIM_Z`).
+    #[test]
+    fn the_start_up_estimate_leaves_out_what_is_improbable_against_the_values_below() {
+        let est = |v: &[(f64, f64)]| {
+            trimmed_scale_estimate(&v.iter().map(|(v, w)| Evidence::new(*v, *w)).collect::<Vec<_>>())
+        };
+        let honest = [0.2, 0.5, 0.9, 1.1, 1.5, 2.0, 0.7, 0.4];
+        let mean = honest.iter().sum::<f64>() / 8.0;
+        let with = |extra: &[(f64, f64)]| {
+            let mut v: Vec<(f64, f64)> = honest.iter().map(|x| (*x, 1.0)).collect();
+            v.extend_from_slice(extra);
+            est(&v).unwrap()
+        };
+        // Two outliers of 20σ do not mask each other: both out (the cut above the eight is
+        // 16 × 0.9125 × 5.01 = 73).
+        let cut = BOOTSTRAP_TRIM * mean * upper_bound_factor_at(8.0, TRIM_Z);
+        assert!((cut - 73.1).abs() < 0.1, "{cut}");
+        assert_eq!(with(&[(400.0, 1.0), (400.0, 1.0)]), (mean, 8.0));
+        // At the cut: a value just below stays, one just above goes, with all above it.
+        let kept = with(&[(0.999 * cut, 1.0)]);
+        assert!((kept.0 - (8.0 * mean + 0.999 * cut) / 9.0).abs() < 1e-12 && kept.1 == 9.0, "{kept:?}");
+        assert_eq!(with(&[(1.001 * cut, 1.0), (2000.0, 1.0)]), (mean, 8.0));
+        // An honest 3σ (z² = 9) stays, and so does what is not improbable against it and those
+        // below; the search stops at the first outlier.
+        let (t, w) = with(&[(9.0, 1.0), (60.0, 1.0), (1e4, 1.0)]);
+        assert!((t - (8.0 * mean + 69.0) / 10.0).abs() < 1e-12 && w == 10.0, "{t} {w}");
+        // The weights count in the means and the degrees of freedom; a weight of 0 not at all.
+        let (t, w) = est(&[(1.0, 3.0), (2.0, 1.0), (1e9, 0.0)]).unwrap();
+        assert!((t - 1.25).abs() < 1e-12 && w == 4.0, "{t} {w}");
+        // Weight 4 below: ×16.09; 1.0 × 16 × 16.09 = 257 lets 250 in and keeps 260 out.
+        let four = |v: f64| est(&[(1.0, 4.0), (v, 1.0)]).unwrap();
+        assert_eq!(four(250.0), ((4.0 + 250.0) / 5.0, 5.0));
+        assert_eq!(four(260.0), (1.0, 4.0));
+        // Two fixes trim nothing, however spread (one value below has no upper bound), and three
+        // only what is beyond ×685 × 16 of the two below.
+        assert_eq!(est(&[(0.001, 1.0), (500.0, 1.0)]), Some((250.0005, 2.0)));
+        let three = est(&[(0.001, 1.0), (0.002, 1.0), (3.0, 1.0), (5.0, 1.0)]).unwrap();
+        assert_eq!(three.1, 4.0, "{three:?}");
+        // Outliers are left out only from at least TRIM_MIN_WEIGHT (4) of evidence kept and a
+        // kept share of at least TRIM_MIN_SHARE (2/3): two below or four of seven keep all.
+        assert_eq!(est(&[(1.0, 1.0), (1.0, 1.0), (1e5, 1.0)]), Some(((2.0 + 1e5) / 3.0, 3.0)));
+        assert_eq!(est(&[(1.0, 2.0), (1.0, 2.0), (1e5, 1.0)]), Some((1.0, 4.0)));
+        let seven = [(1.0, 1.0), (1.0, 1.0), (1.0, 1.0), (1.0, 1.0), (1e5, 1.0), (1e5, 1.0), (1e5, 1.0)];
+        assert_eq!(est(&seven).unwrap().1, 7.0);
+        assert_eq!(est(&seven[1..]).unwrap().1, 6.0, "three of six: not a clear minority");
+        assert_eq!(est(&[(1.0, 4.0), (1e5, 2.0)]), Some((1.0, 4.0)), "a third: left out");
+        // Near-zero evidence below the median (a receiver holding its fix) does not make the
+        // honest values above it outliers: the scale tested against is at least
+        // MEDIAN_FLOOR × median / CHI2_1_MEDIAN. Without the floor, 0.03 would be tested
+        // against 16 × 10⁻⁵ × 40 = 0.0064 and everything from it on left out.
+        let held = [1e-5, 1e-5, 1e-5, 0.03, 0.05, 0.2, 0.08, 0.12, 0.04];
+        let v: Vec<(f64, f64)> = held.iter().map(|x| (*x, 1.0)).collect();
+        let (t, w) = est(&v).unwrap();
+        assert!(w == 9.0 && (t - held.iter().sum::<f64>() / 9.0).abs() < 1e-15, "{t} {w}");
+        assert!(BOOTSTRAP_TRIM * 1e-5 * upper_bound_factor_at(3.0, TRIM_Z) < 0.03);
+        // Zeros below test nothing (no positive scale to test against).
+        assert_eq!(est(&[(0.0, 1.0), (0.0, 1.0), (6.0, 1.0)]), Some((2.0, 3.0)));
+        // No weight, no estimate.
+        assert_eq!(est(&[]), None);
+        assert_eq!(est(&[(1.0, 0.0)]), None);
+    }
+
+    /// The start-up on two outlier fixes (ν² = 1600 r₀, 20σ at the scale 4) and then fixes at the
+    /// scale 4: the outliers are left out once the honest fixes outnumber them enough, and the
+    /// hand-over after eight honest fixes is at 4 exactly (a plain mean: (2 × 1600 + 8 × 4)/10 =
+    /// 323). While the outliers are in, the applied scale stays at the upper bound.
+    #[test]
+    fn outliers_among_the_first_fixes_do_not_reach_the_start_up_estimate() {
+        let mut d = Decorated::new(Box::new(crate::Zupt::default()), None, Some(sage_husa(None)));
+        d.reset_runtime();
+        let step = |d: &mut Decorated, nu2: f64| {
+            let c = d.scale();
+            let mut r = DMatrix::from_diagonal(&DVector::from_vec(c.clone()));
+            let s = r.clone();
+            d.reweight(&DVector::from_element(3, nu2.sqrt()), s.view((0, 0), (3, 3)), &mut r);
+            d.finish(&UpdateOutcome { t_s: 0.0, nis: 0.0, dof: 3, accepted: true });
+        };
+        step(&mut d, 1600.0);
+        step(&mut d, 1600.0);
+        assert_eq!(d.scale(), vec![DEFAULT_BOUNDS[1]; 3]);
+        for k in 1..=8 {
+            assert!(d.rt.bootstrap.is_some(), "honest fix {k}: still starting up");
+            step(&mut d, 4.0);
+        }
+        assert!(d.rt.bootstrap.is_none());
+        assert_eq!(d.rt.bootstrap_scale, Some(vec![4.0; 3]));
+        assert_eq!(d.scale(), vec![4.0; 3]);
     }
 
     /// Nothing is recorded until the noise log is asked for; then every finished update adds a
