@@ -172,19 +172,6 @@ struct Bootstrap {
     current: Vec<f64>,
 }
 
-/// The median of χ²₁ (of z² for a standard normal z): the weighted median of the start-up
-/// evidence divided by it is a scale that a minority of outliers, or of near-zero innovations,
-/// does not move.
-pub const CHI2_1_MEDIAN: f64 = 0.454_936_423_119_572_7;
-
-/// The floor of the scale a value of the start-up evidence is tested against, as a fraction of
-/// the median-based scale: a cluster of near-zero evidence below the median (a receiver holding
-/// its fix while static: on Kingston the first three fixes give 10⁻⁵ against ≈ 0.05 for the
-/// rest) would otherwise make every honest value above it an outlier. The floor only ever
-/// raises the cut (for honest χ²₁ evidence the mean of what is below a value is about a third
-/// of it or more).
-pub const MEDIAN_FLOOR: f64 = 0.1;
-
 /// One fix's start-up evidence on the scale of one component: cᵢ zᵢ² (zᵢ² = νᵢ²/Sᵢᵢ, cᵢ the
 /// scale applied), its information weight wᵢ = (Rᵢᵢ/Sᵢᵢ)², and their product.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -225,30 +212,19 @@ pub const TRIM_Z: f64 = -2.326_347_874_040_841;
 /// against what is below it only). What passes (≈ 9.7σ at seven honest fixes, 6.2σ at twenty)
 /// is the estimator's robust weights' to handle.
 fn trimmed_scale_estimate(samples: &[Evidence]) -> Option<(f64, f64)> {
-    let mut sorted: Vec<(f64, f64)> =
-        samples.iter().filter(|e| e.weight > 0.0).map(|e| (e.value, e.weight)).collect();
+    // (A weight is a square, ≥ 0; one of 0 changes neither the search nor the means.)
+    let mut sorted: Vec<(f64, f64)> = samples.iter().map(|e| (e.value, e.weight)).collect();
     sorted.sort_by(|a, b| a.0.total_cmp(&b.0));
-    // The median-based scale, a floor of the scale each value is tested against.
     let total: f64 = sorted.iter().map(|(_, w)| w).sum();
-    let mut cumulative = 0.0;
-    let median = sorted
-        .iter()
-        .find(|(_, w)| {
-            cumulative += w;
-            cumulative >= 0.5 * total
-        })
-        .map_or(0.0, |(v, _)| *v);
-    let floor = MEDIAN_FLOOR * median / CHI2_1_MEDIAN;
     // The smallest outlier, if any.
     let (mut sum_wv, mut sum_w) = (0.0_f64, 0.0_f64);
     let mut first_outlier = f64::INFINITY;
     for (v, w) in sorted {
-        if sum_w > 0.0 {
-            let below = (sum_wv / sum_w).max(floor);
-            if below > 0.0 && v > BOOTSTRAP_TRIM * below * upper_bound_factor_at(sum_w, TRIM_Z) {
-                first_outlier = v;
-                break;
-            }
+        // Nothing below yet: the mean is NaN and the bound infinite, and nothing is tested.
+        let below = sum_wv / sum_w;
+        if below > 0.0 && v > BOOTSTRAP_TRIM * below * upper_bound_factor_at(sum_w, TRIM_Z) {
+            first_outlier = v;
+            break;
         }
         sum_wv += w * v;
         sum_w += w;
@@ -261,7 +237,7 @@ fn trimmed_scale_estimate(samples: &[Evidence]) -> Option<(f64, f64)> {
     // to the last bit, where nothing is left out).
     let (sum_wv, sum_w) = samples
         .iter()
-        .filter(|e| e.weight > 0.0 && e.value < first_outlier)
+        .filter(|e| e.value < first_outlier)
         .fold((0.0, 0.0), |(a, b), e| (a + e.weighted, b + e.weight));
     (sum_w > 0.0).then(|| (sum_wv / sum_w, sum_w))
 }
@@ -964,17 +940,24 @@ mod tests {
         assert_eq!(est(&seven).unwrap().1, 7.0);
         assert_eq!(est(&seven[1..]).unwrap().1, 6.0, "three of six: not a clear minority");
         assert_eq!(est(&[(1.0, 4.0), (1e5, 2.0)]), Some((1.0, 4.0)), "a third: left out");
-        // Near-zero evidence below the median (a receiver holding its fix) does not make the
-        // honest values above it outliers: the scale tested against is at least
-        // MEDIAN_FLOOR × median / CHI2_1_MEDIAN. Without the floor, 0.03 would be tested
-        // against 16 × 10⁻⁵ × 40 = 0.0064 and everything from it on left out.
+        // Three near-zero values (a receiver holding its fix, as on Kingston's first fixes) do
+        // not make the honest values above them outliers: 0.03 is improbable against them
+        // (16 × 10⁻⁵ × 40 = 0.0064), but three are less than TRIM_MIN_WEIGHT to keep.
         let held = [1e-5, 1e-5, 1e-5, 0.03, 0.05, 0.2, 0.08, 0.12, 0.04];
         let v: Vec<(f64, f64)> = held.iter().map(|x| (*x, 1.0)).collect();
         let (t, w) = est(&v).unwrap();
         assert!(w == 9.0 && (t - held.iter().sum::<f64>() / 9.0).abs() < 1e-15, "{t} {w}");
         assert!(BOOTSTRAP_TRIM * 1e-5 * upper_bound_factor_at(3.0, TRIM_Z) < 0.03);
         // Zeros below test nothing (no positive scale to test against).
-        assert_eq!(est(&[(0.0, 1.0), (0.0, 1.0), (6.0, 1.0)]), Some((2.0, 3.0)));
+        let zeros = [(0.0, 1.0), (0.0, 1.0), (0.0, 1.0), (0.0, 1.0), (6.0, 1.0)];
+        assert_eq!(est(&zeros), Some((1.2, 5.0)));
+        // A value exactly at the cut stays (the mean of eight 1s is exactly 1).
+        let at = BOOTSTRAP_TRIM * 1.0 * upper_bound_factor_at(8.0, TRIM_Z);
+        let mut v = vec![(1.0, 1.0); 8];
+        v.push((at, 1.0));
+        assert_eq!(est(&v).unwrap().1, 9.0);
+        v[8].0 = at * (1.0 + 1e-15);
+        assert_eq!(est(&v), Some((1.0, 8.0)));
         // No weight, no estimate.
         assert_eq!(est(&[]), None);
         assert_eq!(est(&[(1.0, 0.0)]), None);
