@@ -840,6 +840,16 @@ mod tests {
         assert_eq!(plain.scale(), vec![1.0; 3]);
     }
 
+    /// One accepted update of a 3-component decorated measurement with a perfect prediction
+    /// (S = R = the scale applied, R₀ = I) and ν² = `nu2` on every component: its evidence is
+    /// `nu2` with weight 1.
+    fn start_up_step(d: &mut Decorated, nu2: f64) {
+        let mut r = DMatrix::from_diagonal(&DVector::from_vec(d.scale()));
+        let s = r.clone();
+        d.reweight(&DVector::from_element(3, nu2.sqrt()), s.view((0, 0), (3, 3)), &mut r);
+        d.finish(&UpdateOutcome { t_s: 0.0, nis: 0.0, dof: 3, accepted: true });
+    }
+
     /// The start-up on fixes whose innovations say the scale is 4 (ν² = 4 r₀ with a perfect
     /// prediction, so every fix weighs 1): the applied scale is the upper 90 % bound of the
     /// evidence, 4 × `upper_bound_factor(k)` clamped to the upper bound, falling fix by fix with no rescale
@@ -849,14 +859,7 @@ mod tests {
     fn the_start_up_follows_the_evidence_and_hands_over_its_estimate() {
         let mut d = Decorated::new(Box::new(crate::Zupt::default()), None, Some(sage_husa(None)));
         d.reset_runtime();
-        let step = |d: &mut Decorated, nu2: f64| {
-            let c = d.scale();
-            let mut r = DMatrix::from_diagonal(&DVector::from_vec(c.clone()));
-            let s = r.clone();
-            let nu = DVector::from_element(3, nu2.sqrt());
-            d.reweight(&nu, s.view((0, 0), (3, 3)), &mut r);
-            d.finish(&UpdateOutcome { t_s: 0.0, nis: 0.0, dof: 3, accepted: true });
-        };
+        let step = start_up_step;
         for k in 1..=8usize {
             step(&mut d, 4.0);
             let expected =
@@ -971,13 +974,7 @@ mod tests {
     fn outliers_among_the_first_fixes_do_not_reach_the_start_up_estimate() {
         let mut d = Decorated::new(Box::new(crate::Zupt::default()), None, Some(sage_husa(None)));
         d.reset_runtime();
-        let step = |d: &mut Decorated, nu2: f64| {
-            let c = d.scale();
-            let mut r = DMatrix::from_diagonal(&DVector::from_vec(c.clone()));
-            let s = r.clone();
-            d.reweight(&DVector::from_element(3, nu2.sqrt()), s.view((0, 0), (3, 3)), &mut r);
-            d.finish(&UpdateOutcome { t_s: 0.0, nis: 0.0, dof: 3, accepted: true });
-        };
+        let step = start_up_step;
         step(&mut d, 1600.0);
         step(&mut d, 1600.0);
         assert_eq!(d.scale(), vec![DEFAULT_BOUNDS[1]; 3]);
