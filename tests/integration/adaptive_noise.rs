@@ -211,7 +211,8 @@ fn adaptive_r_survives_outliers_among_the_first_fixes() {
 /// A multipath episode: for 60 s (100–160 s after the first fix, through the first cruise and
 /// turn) the GNSS noise is 10× the std in the file. The filter told the file's std takes some
 /// of those fixes at face value and diverges; it must be flagged (`integrity.trusted` false, so
-/// `navfuse run` exits non-zero). Every adaptive R rides through, trusted, with a consistent σ:
+/// `navfuse run` exits non-zero) with the GNSS std named as the likely cause (the fixes' third
+/// differences, `scenarios::gnss_scatter`). Every adaptive R rides through, trusted, with a consistent σ:
 /// mean share inside 3σ over the seeds ≥ 98 % and each run ≥ 96 %, horizontal RMSE ≤ 1.5 m.
 ///
 /// Measured (stop 29, seeds 1–4; the share is the smaller of north and east): the χ² gate alone
@@ -236,6 +237,9 @@ fn adaptive_r_rides_through_a_multipath_episode() {
         let (g, _) = score(&gated);
         eprintln!("seed {seed}: χ² gate alone {g:.1} m, trusted {}", gated.integrity.trusted);
         assert!(!gated.integrity.trusted, "seed {seed}: the fixed-R run ({g:.1} m) must be flagged");
+        // … naming the GNSS std, not the IMU, as what to check.
+        let cause = gated.integrity.cause.clone().unwrap_or_default();
+        assert!(cause.contains("their std understates their noise"), "seed {seed}: {cause}");
         for (k, v) in variants.iter().enumerate() {
             let s = run(&sim, &format!("{GATE} }}\n    {v}"), &dir.path().join(format!("v{k}")));
             let (rmse, in3) = score(&s);

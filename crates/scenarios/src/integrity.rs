@@ -11,7 +11,11 @@
 //!   (the antenna lever arm is not applied: the bound is tens of metres), against
 //!   `max(DISAGREE_MIN_M, DISAGREE_SIGMAS·σ_h(fix))`, from its own cursor over the GNSS
 //!   stream (the fixes left after the outage windows);
-//! - the covariance health: the horizontal position σ, `√(P_NN + P_EE)`, read once a bucket.
+//! - the covariance health: the horizontal position σ, `√(P_NN + P_EE)`, read once a bucket;
+//! - the scatter of the GNSS fixes against their stated std, from the third differences of the
+//!   same residuals ([`crate::gnss_scatter`]): it names the likely cause when the run is not
+//!   trusted (a receiver whose std understates its noise, as in multipath, rather than the
+//!   IMU's units or axes).
 //!
 //! A window is degraded when more than [`DEGRADED_SHARE`] of its tested updates (at least
 //! [`MIN_TESTED`]) were rejected, or of its compared fixes disagree; consecutive degraded
@@ -20,6 +24,7 @@
 //! [`MIN_TESTED_RUN`] tests and most of them were rejected, or when GNSS fixes were given
 //! but none could be compared with the solution.
 
+use crate::gnss_scatter::ScatterTrack;
 use estimator_core::{Covariance, MeasurementStats};
 use ins_models::earth::ned_difference;
 use ins_models::{GnssFix, Pva};
@@ -44,6 +49,11 @@ pub const DISAGREE_SIGMAS: f64 = 6.0;
 pub const UNTRUSTED_STRETCH_S: f64 = 60.0;
 /// Horizontal position σ above which the covariance is reported as unhealthy (m).
 pub const SIGMA_H_LARGE_M: f64 = 100.0;
+/// GNSS fixes scattering this many times their stated std or more (the square root of the
+/// mean third-difference z² over 2) are named as the likely cause of an untrusted run.
+pub const SCATTER_STD_RATIO_BAD: f64 = 2.0;
+/// Quadruples of fixes a window needs before its scatter is judged.
+pub const MIN_SCATTER_QUADS: u64 = 5;
 
 /// Counts of one bucket or window.
 #[derive(Debug, Clone, Copy, Default)]
@@ -231,6 +241,22 @@ pub struct IntegrityReport {
     pub max_horizontal_sigma_m: Option<f64>,
     /// Every degraded stretch, by start time.
     pub degraded: Vec<DegradedStretch>,
+    /// The GNSS fixes' scatter against their stated std.
+    pub gnss_scatter: GnssScatter,
+}
+
+/// The scatter of the GNSS fixes against their stated std ([`crate::gnss_scatter`]):
+/// √(mean z² / 2), ≈ 1 for fixes as noisy as they say (less where the filter follows them).
+#[derive(Debug, Clone, Serialize)]
+pub struct GnssScatter {
+    /// Quadruples of consecutive, evenly spaced fixes near the solution.
+    pub quadruples: u64,
+    /// Over the run.
+    pub std_ratio: Option<f64>,
+    /// The largest over a window (of at least `MIN_SCATTER_QUADS` quadruples).
+    pub worst_window_std_ratio: Option<f64>,
+    /// End of that window (s).
+    pub worst_window_end_s: Option<f64>,
 }
 
 impl IntegrityReport {
@@ -272,6 +298,10 @@ pub struct IntegrityMonitor {
     d2_sum: f64,
     d_max: f64,
     max_sigma_h: f64,
+    scatter: ScatterTrack,
+    /// Σ z² and quadruples of the current bucket, then of each closed one (with its end, s).
+    scatter_bucket: (f64, u64),
+    scatter_buckets: Vec<(f64, f64, u64)>,
 }
 
 impl IntegrityMonitor {
@@ -303,6 +333,9 @@ impl IntegrityMonitor {
             d2_sum: 0.0,
             d_max: 0.0,
             max_sigma_h: 0.0,
+            scatter: ScatterTrack::new(DISAGREE_MIN_M),
+            scatter_bucket: (0.0, 0),
+            scatter_buckets: Vec::new(),
         }
     }
 
@@ -358,6 +391,21 @@ impl IntegrityMonitor {
             self.d2_sum += dist * dist;
             self.d_max = self.d_max.max(dist);
         }
+        if let Some(z2) = self.scatter.push(f.t_s, [d_n, d_e], [f.pos_std_m.x, f.pos_std_m.y]) {
+            self.scatter_bucket.0 += z2;
+            self.scatter_bucket.1 += 1;
+        }
+    }
+
+    /// √(Σ z² / 2n) over the closed buckets whose end is in (from_s, to_s], with n; None below
+    /// `MIN_SCATTER_QUADS`.
+    fn scatter_ratio(&self, from_s: f64, to_s: f64) -> Option<(f64, u64)> {
+        let (sum, n) = self
+            .scatter_buckets
+            .iter()
+            .filter(|(end, _, _)| *end > from_s && *end <= to_s)
+            .fold((0.0, 0), |(s, n), (_, bs, bn)| (s + bs, n + bn));
+        (n >= MIN_SCATTER_QUADS).then(|| ((sum / (2.0 * n as f64)).sqrt(), n))
     }
 
     fn close_buckets(&mut self, cov: &Covariance) {
@@ -372,6 +420,8 @@ impl IntegrityMonitor {
         for ch in self.gates.iter_mut().chain([&mut self.disagreement, &mut self.sigma]) {
             ch.close_bucket(end);
         }
+        let (sum, n) = std::mem::take(&mut self.scatter_bucket);
+        self.scatter_buckets.push((end, sum, n));
         self.bucket_end_s += BUCKET_S;
     }
 
@@ -415,10 +465,11 @@ impl IntegrityMonitor {
                 &mut cause,
                 d.start_s,
                 format!(
-                    "diverged from GNSS at t={:.1} s: {what} since, until {} ({:.0} s); check the IMU units and axes, the lever arms and the time tags",
+                    "diverged from GNSS at t={:.1} s: {what} since, until {} ({:.0} s); {}",
                     d.start_s,
                     if d.open_at_end { "the end".to_string() } else { format!("t={:.1} s", d.end_s) },
-                    d.duration_s()
+                    d.duration_s(),
+                    self.likely_cause(d.start_s)
                 ),
             );
         }
@@ -433,9 +484,10 @@ impl IntegrityMonitor {
                     &mut cause,
                     ch.total.first_fail_t_s.unwrap_or(t_end_s),
                     format!(
-                        "{:.0} % of the {} {name} updates were rejected over the run; check the IMU units and axes, the lever arms and the time tags",
+                        "{:.0} % of the {} {name} updates were rejected over the run; {}",
                         100.0 * ch.total.share(),
-                        ch.total.tested
+                        ch.total.tested,
+                        self.likely_cause(ch.total.first_fail_t_s.unwrap_or(t_end_s))
                     ),
                 );
             }
@@ -464,6 +516,41 @@ impl IntegrityMonitor {
             },
             max_horizontal_sigma_m: (self.max_sigma_h > 0.0).then_some(self.max_sigma_h),
             degraded,
+            gnss_scatter: self.scatter_report(),
+        }
+    }
+
+    /// What to check for a failure that began at `t_s`: the GNSS std when the fixes about it
+    /// (from a window before to two windows after) scatter [`SCATTER_STD_RATIO_BAD`]× their
+    /// stated std or more, else the IMU and the geometry.
+    fn likely_cause(&self, t_s: f64) -> String {
+        let window_s = BUCKET_S * WINDOW_BUCKETS as f64;
+        match self.scatter_ratio(t_s - window_s, t_s + 2.0 * window_s) {
+            Some((ratio, n)) if ratio >= SCATTER_STD_RATIO_BAD => format!(
+                "the GNSS fixes about it scatter {ratio:.1}× their stated std ({n} third differences against the solution): their std understates their noise (multipath?); use `adaptive:` on the GNSS measurements or a larger std"
+            ),
+            _ => "check the IMU units and axes, the lever arms and the time tags".to_string(),
+        }
+    }
+
+    fn scatter_report(&self) -> GnssScatter {
+        let n: u64 = self.scatter_buckets.iter().map(|b| b.2).sum();
+        let run = self.scatter_ratio(f64::NEG_INFINITY, f64::INFINITY).map(|(r, _)| r);
+        // Windows of WINDOW_BUCKETS consecutive buckets.
+        let worst = self
+            .scatter_buckets
+            .windows(WINDOW_BUCKETS)
+            .filter_map(|w| {
+                let (sum, n) = w.iter().fold((0.0, 0), |(s, n), b| (s + b.1, n + b.2));
+                let end = w[WINDOW_BUCKETS - 1].0;
+                (n >= MIN_SCATTER_QUADS).then(|| ((sum / (2.0 * n as f64)).sqrt(), end))
+            })
+            .max_by(|a, b| a.0.total_cmp(&b.0));
+        GnssScatter {
+            quadruples: n,
+            std_ratio: run.filter(|_| n > 0),
+            worst_window_std_ratio: worst.map(|w| w.0),
+            worst_window_end_s: worst.map(|w| w.1),
         }
     }
 }
@@ -478,6 +565,53 @@ fn blame(cause: &mut Option<(f64, String)>, t: f64, why: String) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The likely cause of a failure at t: the GNSS std when the fixes from a window before to
+    /// two windows after scatter `SCATTER_STD_RATIO_BAD`× their std or more (over at least
+    /// `MIN_SCATTER_QUADS` quadruples), else the IMU; the report's run and worst-window ratios.
+    #[test]
+    fn the_likely_cause_follows_the_fixes_scatter() {
+        let empty: Series<ins_models::GnssFix> = Series::from(Vec::new());
+        let mut m = IntegrityMonitor::new(0.0, std::iter::empty(), &empty, 0, 9);
+        let imu = "check the IMU units and axes";
+        assert!(m.likely_cause(100.0).starts_with(imu));
+        // Buckets ending at 10, 20, …, 200 s, 10 quadruples each at z² = 2 (ratio 1), but those
+        // ending at 110–130 s at z² = 2 × 4 (ratio 2, the threshold).
+        m.scatter_buckets = (1..=20)
+            .map(|k| {
+                let end = 10.0 * k as f64;
+                let z2 = if (110.0..=130.0).contains(&end) { 8.0 } else { 2.0 };
+                (end, 10.0 * z2, 10)
+            })
+            .collect();
+        // At 100 s: buckets ending in (70, 160]: 3 of 9 at ratio² 4, the rest 1: √2 < 2.
+        assert!(m.likely_cause(100.0).starts_with(imu), "{}", m.likely_cause(100.0));
+        // Over the bad buckets alone: exactly the threshold.
+        let (r, n) = m.scatter_ratio(100.0, 130.0).unwrap();
+        assert!((r - 2.0).abs() < 1e-12 && n == 30, "{r} {n}");
+        m.scatter_buckets.retain(|b| (100.0..=140.0).contains(&b.0));
+        // Now (70, 160] holds 110–130 (ratio 2) and 100, 140 (ratio 1): √((3·4 + 2)/5) < 2.
+        assert!(m.likely_cause(100.0).starts_with(imu));
+        m.scatter_buckets.retain(|b| b.0 != 100.0 && b.0 != 140.0);
+        let hint = m.likely_cause(100.0);
+        assert!(
+            hint.contains("scatter 2.0× their stated std (30 third differences")
+                && hint.contains("adaptive:"),
+            "{hint}"
+        );
+        // Too few quadruples to judge: the IMU.
+        m.scatter_buckets = vec![(110.0, 4.0 * 8.0, 4)];
+        assert!(m.likely_cause(100.0).starts_with(imu));
+        m.scatter_buckets[0] = (110.0, 5.0 * 8.0, 5);
+        assert!(m.likely_cause(100.0).contains("scatter"), "five quadruples are enough");
+        // The report: the run's ratio and the worst window of three consecutive buckets.
+        m.scatter_buckets = vec![(10.0, 20.0, 10), (20.0, 20.0, 10), (30.0, 80.0, 10), (40.0, 10.0, 10)];
+        let rep = m.scatter_report();
+        assert_eq!(rep.quadruples, 40);
+        assert!((rep.std_ratio.unwrap() - (130.0_f64 / 80.0).sqrt()).abs() < 1e-12);
+        assert!((rep.worst_window_std_ratio.unwrap() - 2.0_f64.sqrt()).abs() < 1e-12);
+        assert_eq!(rep.worst_window_end_s, Some(30.0));
+    }
 
     #[test]
     fn a_long_rejected_stretch_is_degraded_and_blamed_a_short_one_only_reported() {

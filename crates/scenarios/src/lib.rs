@@ -17,6 +17,7 @@ pub mod adaptive_noise;
 pub mod batch;
 pub mod error;
 pub mod evaluation;
+pub mod gnss_scatter;
 pub mod import;
 pub mod imu_gaps;
 pub mod initialisation;
