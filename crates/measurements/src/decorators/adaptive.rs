@@ -776,6 +776,16 @@ mod tests {
         assert_eq!(window_scale(&huge, 1.0, lo, hi), hi);
         let negative: VecDeque<(f64, f64)> = (0..20).map(|_| (-5.0, 0.0)).collect();
         assert_eq!(window_scale(&negative, 1.0, lo, hi), lo);
+        // Through `observe`: P_y = 2 and R₀ = 4 give ρ = 0.5 and q = (ν² − 2)/4 per sample.
+        let mut e = ScaleEstimator::new(spec(AdaptiveMethod::Iae), 1);
+        let (py, r0) = (DMatrix::from_element(1, 1, 2.0), DMatrix::from_element(1, 1, 4.0));
+        let mut expected = VecDeque::new();
+        for nu2 in [30.0_f64, 3.0, 12.0] {
+            e.observe(&DVector::from_element(1, nu2.sqrt()), &py, &r0, &[true]);
+            expected.push_back(((nu2 - 2.0) / 4.0, 0.5));
+            let want = window_scale(&expected, 1.0, lo, hi);
+            assert!((e.scale()[0] - want).abs() < 1e-12 * want, "{} against {want}", e.scale()[0]);
+        }
         // With large ρ but honest samples (q ≈ the true scale 2 on average), the estimate is 2.
         let honest: VecDeque<(f64, f64)> =
             (0..40).map(|k| (if k % 2 == 0 { 1.0 } else { 3.0 }, 0.3)).collect();
