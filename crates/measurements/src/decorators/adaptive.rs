@@ -395,9 +395,10 @@ fn window_scale(window: &VecDeque<(f64, f64)>, prior: f64, lo: f64, hi: f64) -> 
         filled_window_mean(prior, sum_wq, sum_w)
     };
     let (at_lo, at_hi) = (estimate(lo), estimate(hi));
-    if at_lo == at_hi || at_lo.is_nan() || at_hi.is_nan() {
+    // (A NaN sample makes both NaN.)
+    if at_lo == at_hi || at_lo.is_nan() {
         // Weights that do not depend on s (every ρⱼ = 0, or no information at all): the
-        // weighted mean itself.
+        // weighted mean itself; the prior for a NaN sample.
         return if at_lo.is_nan() { prior.clamp(lo, hi) } else { at_lo.clamp(lo, hi) };
     }
     if at_lo <= lo {
@@ -776,6 +777,10 @@ mod tests {
         assert_eq!(window_scale(&huge, 1.0, lo, hi), hi);
         let negative: VecDeque<(f64, f64)> = (0..20).map(|_| (-5.0, 0.0)).collect();
         assert_eq!(window_scale(&negative, 1.0, lo, hi), lo);
+        // A NaN sample leaves the prior (clamped).
+        let nan: VecDeque<(f64, f64)> = [(f64::NAN, 0.5), (1.0, 0.5)].into_iter().collect();
+        assert_eq!(window_scale(&nan, 7.0, lo, hi), 7.0);
+        assert_eq!(window_scale(&nan, 1e9, lo, hi), hi);
         // Through `observe`: P_y = 2 and R₀ = 4 give ρ = 0.5 and q = (ν² − 2)/4 per sample.
         let mut e = ScaleEstimator::new(spec(AdaptiveMethod::Iae), 1);
         let (py, r0) = (DMatrix::from_element(1, 1, 2.0), DMatrix::from_element(1, 1, 4.0));
