@@ -74,9 +74,7 @@ impl ScatterTrack {
                 + 9.0 * s2.sigma[j].powi(2)
                 + 9.0 * s1.sigma[j].powi(2)
                 + s0.sigma[j].powi(2);
-            if var.is_nan() || var <= 0.0 {
-                return None;
-            }
+            // (A σ of 0 or NaN gives an infinite or NaN z², refused below.)
             z2 += e * e / var;
         }
         z2.is_finite().then_some(z2)
@@ -135,6 +133,19 @@ mod tests {
         for k in 0..4 {
             assert_eq!(t.push(k as f64, [0.0, 0.0], [0.0, 0.3]), None);
         }
+        // The tolerance is relative: at 4 Hz, a step of 0.26 s after 0.25 s is uneven; four
+        // fixes at one time are no quadruple at all.
+        let mut t = ScatterTrack::new(30.0);
+        let mut out = Some(0.0);
+        for time in [0.0, 0.25, 0.5, 0.76] {
+            out = t.push(time, [1.0, 0.0], [0.3, 0.3]);
+        }
+        assert_eq!(out, None);
+        let mut t = ScatterTrack::new(30.0);
+        for _ in 0..4 {
+            out = t.push(5.0, [1.0, 0.0], [0.3, 0.3]);
+        }
+        assert_eq!(out, None);
         // A known value: one spike of 1 m north at the last fix, σ = 0.5 m: e = 1,
         // Var = 20 × 0.25 = 5, z² = 0.2.
         let mut t = ScatterTrack::new(30.0);
