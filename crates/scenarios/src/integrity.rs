@@ -604,6 +604,23 @@ mod tests {
         assert!(m.likely_cause(100.0).starts_with(imu));
         m.scatter_buckets[0] = (110.0, 5.0 * 8.0, 5);
         assert!(m.likely_cause(100.0).contains("scatter"), "five quadruples are enough");
+        // The edges: the buckets that end in (t − 30 s, t + 60 s] count, no other.
+        let only = |end: f64| vec![(end, 10.0 * 8.0, 10)];
+        for (bad_end, t, counts) in [
+            (60.0, 100.0, false),
+            (60.0, 80.0, true),
+            (170.0, 100.0, false),
+            (170.0, 110.0, true),
+            (150.0, 100.0, true),
+        ] {
+            m.scatter_buckets = only(bad_end);
+            let hint = m.likely_cause(t);
+            assert_eq!(
+                hint.contains("scatter"),
+                counts,
+                "a bad bucket ending at {bad_end} s, failure at {t} s: {hint}"
+            );
+        }
         // The report: the run's ratio and the worst window of three consecutive buckets.
         m.scatter_buckets = vec![(10.0, 20.0, 10), (20.0, 20.0, 10), (30.0, 80.0, 10), (40.0, 10.0, 10)];
         let rep = m.scatter_report();
