@@ -548,7 +548,7 @@ impl IntegrityMonitor {
             .max_by(|a, b| a.0.total_cmp(&b.0));
         GnssScatter {
             quadruples: n,
-            std_ratio: run.filter(|_| n > 0),
+            std_ratio: run,
             worst_window_std_ratio: worst.map(|w| w.0),
             worst_window_end_s: worst.map(|w| w.1),
         }
