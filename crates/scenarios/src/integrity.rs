@@ -405,7 +405,7 @@ impl IntegrityMonitor {
             .iter()
             .filter(|(end, _, _)| *end > from_s && *end <= to_s)
             .fold((0.0, 0), |(s, n), (_, bs, bn)| (s + bs, n + bn));
-        (n >= MIN_SCATTER_QUADS).then(|| ((sum / (2.0 * n as f64)).sqrt(), n))
+        scatter_std_ratio(sum, n).map(|r| (r, n))
     }
 
     fn close_buckets(&mut self, cov: &Covariance) {
@@ -543,7 +543,7 @@ impl IntegrityMonitor {
             .filter_map(|w| {
                 let (sum, n) = w.iter().fold((0.0, 0), |(s, n), b| (s + b.1, n + b.2));
                 let end = w[WINDOW_BUCKETS - 1].0;
-                (n >= MIN_SCATTER_QUADS).then(|| ((sum / (2.0 * n as f64)).sqrt(), end))
+                scatter_std_ratio(sum, n).map(|r| (r, end))
             })
             .max_by(|a, b| a.0.total_cmp(&b.0));
         GnssScatter {
@@ -553,6 +553,12 @@ impl IntegrityMonitor {
             worst_window_end_s: worst.map(|w| w.1),
         }
     }
+}
+
+/// √(Σ z² / 2n), the fixes' scatter over their stated std from n third-difference z² (2
+/// degrees of freedom each, `gnss_scatter`); None below `MIN_SCATTER_QUADS`.
+fn scatter_std_ratio(sum_z2: f64, n: u64) -> Option<f64> {
+    (n >= MIN_SCATTER_QUADS).then(|| (sum_z2 / (2.0 * n as f64)).sqrt())
 }
 
 /// Keeps the earliest cause.
