@@ -148,25 +148,22 @@ fn add_noise(c: &mut [f64], factor: f64, rng: &mut Rng) {
     c[3] += factor * c[6] * rng.normal();
 }
 
-/// Rewrites the simulated GNSS file in place, each fix (its columns) through `edit` with its
-/// time after the first fix (s).
+/// Rewrites the simulated GNSS file in place (`fault_injection::map_lines`), each fix (its
+/// columns) through `edit` with its time after the first fix (s).
 fn rewrite_fixes(sim: &SimulationOutput, mut edit: impl FnMut(f64, &mut [f64])) {
     let path = sim.gnss_path.as_ref().unwrap();
     let gnss = std::fs::read_to_string(path).unwrap();
-    let mut out = String::new();
     let mut first = None;
-    for line in gnss.lines() {
+    let out = crate::fault_injection::map_lines(&gnss, |t, line| {
         let mut c: Vec<f64> = line.split_ascii_whitespace().map(|v| v.parse().unwrap()).collect();
-        let t0 = *first.get_or_insert(c[0]);
-        edit(c[0] - t0, &mut c);
+        edit(t - *first.get_or_insert(t), &mut c);
         let s: Vec<String> = c
             .iter()
             .enumerate()
             .map(|(i, v)| if i == 1 || i == 2 { format!("{v:.11}") } else { format!("{v:.4}") })
             .collect();
-        out.push_str(&s.join(" "));
-        out.push('\n');
-    }
+        Some(s.join(" "))
+    });
     std::fs::write(path, out).unwrap();
 }
 

@@ -106,7 +106,7 @@ pub fn clean(_: &str, text: String) -> String {
 
 /// Maps every data line (not starting with `#`) of `text` through `f(time, line)`; a `None`
 /// deletes the line.
-pub fn map_lines(text: &str, f: impl Fn(f64, &str) -> Option<String>) -> String {
+pub fn map_lines(text: &str, mut f: impl FnMut(f64, &str) -> Option<String>) -> String {
     let mut out = String::with_capacity(text.len());
     for l in text.lines() {
         let t = l.split_ascii_whitespace().next().and_then(|c| c.parse::<f64>().ok());
