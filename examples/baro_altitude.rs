@@ -220,43 +220,61 @@ fn hilly_drive() -> navfuse::simulator::SimulationConfig {
 
 #[cfg(test)]
 mod tests {
+    /// The hilly drive simulated into a temporary folder: the folder, the simulation's files and
+    /// its scenario text.
+    fn simulated() -> (tempfile::TempDir, navfuse::simulator::SimulationOutput, String) {
+        let dir = tempfile::tempdir().unwrap();
+        let sim = navfuse::simulator::simulate(&super::hilly_drive(), dir.path()).unwrap();
+        let base = std::fs::read_to_string(&sim.scenario_path).unwrap();
+        (dir, sim, base)
+    }
+
+    /// The hilly drive's scenario (with 60 s GNSS outages every 120 s) and, when `baro` is
+    /// given as (file, entry), the barometer's named source and `entry` among the measurements.
+    fn hilly_scenario(base: &str, baro: Option<(&str, &str)>) -> String {
+        let mut text = String::new();
+        for line in base.lines() {
+            text.push_str(line);
+            text.push('\n');
+            if let (Some((file, _)), "data:") = (baro, line) {
+                text.push_str(&format!("  sources:\n    baro: {{ format: timed_scalar, path: {file} }}\n"));
+            }
+            if let (Some((_, entry)), true) = (baro, line.trim_start().starts_with("- gnss_position:")) {
+                text.push_str(entry);
+            }
+        }
+        text.push_str("gnss_outages: { start_s: 80.0, period_s: 120.0, duration_s: 60.0 }\n");
+        text
+    }
+
+    /// Runs the scenario text (no output files).
+    fn run(path: &std::path::Path, text: &str) -> navfuse::scenarios::RunSummary {
+        let mut l = navfuse::scenarios::parse_scenario(path, text).unwrap_or_else(|e| panic!("{e}"));
+        l.scenario.output.dir = None;
+        navfuse::scenarios::run(&l, Default::default()).unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    /// The mean and the per-outage maximum vertical drifts of a run.
+    fn vertical_drifts(s: &navfuse::scenarios::RunSummary) -> (f64, Vec<f64>) {
+        let o = s.outages.as_ref().expect("outage report");
+        (o.max_vertical_m.expect("vertical drift").mean, o.outages.iter().map(|d| d.max_vertical_m).collect())
+    }
+
+    const BARO: &str = "  - baro_altitude: { source: baro, std_m: 0.3 }\n";
+
     /// On the hilly drive with 60 s GNSS outages every 120 s, the simulator's barometer (from
     /// its named source, with its bias state) at least halves the mean per-outage vertical
     /// drift.
     #[test]
     fn halves_the_vertical_drift_in_outages() {
-        let cfg = super::hilly_drive();
-        let dir = tempfile::tempdir().unwrap();
-        let sim = navfuse::simulator::simulate(&cfg, dir.path()).unwrap();
+        let (dir, sim, base) = simulated();
         assert_eq!(sim.baro_path.as_deref(), Some(dir.path().join("baro.txt").as_path()));
-        let base = std::fs::read_to_string(&sim.scenario_path).unwrap();
-        let run = |baro_file: Option<&str>| {
-            let baro = baro_file.is_some();
-            let mut text = String::new();
-            for line in base.lines() {
-                text.push_str(line);
-                text.push('\n');
-                if let (Some(f), "data:") = (baro_file, line) {
-                    text.push_str(&format!("  sources:\n    baro: {{ format: timed_scalar, path: {f} }}\n"));
-                }
-                if baro && line.trim_start().starts_with("- gnss_position:") {
-                    text.push_str("  - baro_altitude: { source: baro, std_m: 0.3 }\n");
-                }
-            }
-            text.push_str("gnss_outages: { start_s: 80.0, period_s: 120.0, duration_s: 60.0 }\n");
-            let mut l = navfuse::scenarios::parse_scenario(&sim.scenario_path, &text)
-                .unwrap_or_else(|e| panic!("{e}"));
-            l.scenario.output.dir = None;
-            let s = navfuse::scenarios::run(&l, Default::default()).unwrap_or_else(|e| panic!("{e}"));
-            let o = s.outages.expect("outage report");
-            let per: Vec<f64> = o.outages.iter().map(|d| d.max_vertical_m).collect();
-            (o.max_vertical_m.expect("vertical drift").mean, per, s.measurements, s.warnings)
-        };
-        let (without, per0, _, _) = run(None);
-        let (with, per1, stats, warnings) = run(Some("baro.txt"));
-        assert!(!warnings.iter().any(|w| w.starts_with("baro_altitude")), "{warnings:?}");
+        let (without, per0) = vertical_drifts(&run(&sim.scenario_path, &hilly_scenario(&base, None)));
+        let s = run(&sim.scenario_path, &hilly_scenario(&base, Some(("baro.txt", BARO))));
+        let (with, per1) = vertical_drifts(&s);
+        assert!(!s.warnings.iter().any(|w| w.starts_with("baro_altitude")), "{:?}", s.warnings);
         eprintln!("mean per-outage max vertical drift: without baro {without:.3} m {per0:.2?}, with {with:.3} m {per1:.2?}");
-        let baro = stats.iter().find(|m| m.name == "baro_altitude").expect("baro stats");
+        let baro = s.measurements.iter().find(|m| m.name == "baro_altitude").expect("baro stats");
         assert!(baro.accepted > 1000, "{} baro updates", baro.accepted);
         assert!(per0.len() >= 5, "{} outages", per0.len());
         assert!(with <= 0.5 * without, "with baro {with:.3} m vs without {without:.3} m");
@@ -265,9 +283,57 @@ mod tests {
         let full = std::fs::read_to_string(dir.path().join("baro.txt")).unwrap();
         let late: String = full.lines().skip(300).map(|l| format!("{l}\n")).collect();
         std::fs::write(dir.path().join("baro_late.txt"), late).unwrap();
-        let (_, _, _, warnings) = run(Some("baro_late.txt"));
-        let w = warnings.iter().find(|w| w.starts_with("baro_altitude: source 'baro' starts at"));
-        assert!(w.is_some_and(|w| w.contains("s after the run")), "{warnings:?}");
+        let s = run(&sim.scenario_path, &hilly_scenario(&base, Some(("baro_late.txt", BARO))));
+        let w = s.warnings.iter().find(|w| w.starts_with("baro_altitude: source 'baro' starts at"));
+        assert!(w.is_some_and(|w| w.contains("s after the run")), "{:?}", s.warnings);
+    }
+
+    /// The decorators on this plug-in, from YAML, with no edit to it (issue 17): the
+    /// barometer's std declared 5× its true 0.3 m (`std_m: 1.5`, an R 25× too large), IGG-III
+    /// weights and an adaptive R. Undecorated, its mean NIS is far below its 1 dof; with each
+    /// adaptive method the final R scale is within a factor 2 of the true (0.3/1.5)² = 0.04
+    /// (the mean over the run, which includes the start-up at the upper bound, below 0.5),
+    /// the mean NIS is back near 1, the vertical position stays inside its 3σ and the barometer
+    /// still at least halves the vertical drift in the outages.
+    #[test]
+    fn decorators_learn_an_overstated_std() {
+        let (_dir, sim, base) = simulated();
+        let (without, _) = vertical_drifts(&run(&sim.scenario_path, &hilly_scenario(&base, None)));
+        let plain = run(
+            &sim.scenario_path,
+            &hilly_scenario(&base, Some(("baro.txt", "  - baro_altitude: { source: baro, std_m: 1.5 }\n"))),
+        );
+        assert!(plain.plugin_reports.iter().all(|r| r.measurement != "baro_altitude"));
+        let (overstated, _) = vertical_drifts(&plain);
+        let nis = |s: &navfuse::scenarios::RunSummary| {
+            let m = s.measurements.iter().find(|m| m.name == "baro_altitude").expect("baro stats");
+            m.nis_sum_accepted / m.accepted.max(1) as f64
+        };
+        let inside_3sigma_down = |s: &navfuse::scenarios::RunSummary| {
+            s.navfuse.as_ref().and_then(|m| m.within_3sigma_pct.as_ref()).and_then(|w| w.pos).expect("3σ").d
+        };
+        assert!(nis(&plain) < 0.2, "undecorated, std overstated: NIS {:.3}", nis(&plain));
+        for method in ["sage_husa", "iae", "vb"] {
+            let entry = format!(
+                "  - baro_altitude: {{ source: baro, std_m: 1.5 }}\n    robust: {{ method: igg3 }}\n    adaptive: {{ method: {method} }}\n"
+            );
+            let s = run(&sim.scenario_path, &hilly_scenario(&base, Some(("baro.txt", &entry))));
+            assert!(s.integrity.trusted, "{method}: {:?}", s.integrity.cause);
+            let (with, _) = vertical_drifts(&s);
+            let report =
+                &s.plugin_reports.iter().find(|r| r.measurement == "baro_altitude").expect("report").report;
+            let mean = report["adaptive"]["mean_scale"][0].as_f64().expect("mean scale");
+            let fin = report["adaptive"]["final_scale"][0].as_f64().expect("final scale");
+            eprintln!(
+                "{method}: R scale mean {mean:.4}, final {fin:.4} (true 0.04); NIS {:.3} (undecorated {:.3}); down inside 3σ {:.2} %; vertical drift {with:.3} m (undecorated {overstated:.3} m; no baro {without:.3} m)",
+                nis(&s), nis(&plain), inside_3sigma_down(&s)
+            );
+            assert!((0.02..=0.08).contains(&fin), "{method}: final R scale {fin}");
+            assert!(mean < 0.5, "{method}: mean R scale {mean}");
+            assert!((0.6..=1.5).contains(&nis(&s)), "{method}: NIS {:.3}", nis(&s));
+            assert!(inside_3sigma_down(&s) >= 97.0, "{method}: {:.2} % inside 3σ", inside_3sigma_down(&s));
+            assert!(with <= 0.5 * without, "{method}: with baro {with:.3} m vs without {without:.3} m");
+        }
     }
 
     /// The plug-in through the RTS smoother (issue 16): the hilly drive with the barometer and
@@ -279,26 +345,9 @@ mod tests {
     /// forward one.
     #[test]
     fn smooths_with_its_bias_state() {
-        let cfg = super::hilly_drive();
-        let dir = tempfile::tempdir().unwrap();
-        let sim = navfuse::simulator::simulate(&cfg, dir.path()).unwrap();
-        let mut text = String::new();
-        for line in std::fs::read_to_string(&sim.scenario_path).unwrap().lines() {
-            text.push_str(line);
-            text.push('\n');
-            if line == "data:" {
-                text.push_str("  sources:\n    baro: { format: timed_scalar, path: baro.txt }\n");
-            }
-            if line.trim_start().starts_with("- gnss_position:") {
-                text.push_str("  - baro_altitude: { source: baro, std_m: 0.3 }\n");
-            }
-        }
-        text.push_str("gnss_outages: { start_s: 80.0, period_s: 120.0, duration_s: 60.0 }\n");
-        text.push_str("smoother: { method: rts }\n");
-        let mut l =
-            navfuse::scenarios::parse_scenario(&sim.scenario_path, &text).unwrap_or_else(|e| panic!("{e}"));
-        l.scenario.output.dir = None;
-        let s = navfuse::scenarios::run(&l, Default::default()).unwrap_or_else(|e| panic!("{e}"));
+        let (_dir, sim, base) = simulated();
+        let text = hilly_scenario(&base, Some(("baro.txt", BARO))) + "smoother: { method: rts }\n";
+        let s = run(&sim.scenario_path, &text);
         assert!(s.layout.contains(super::BIAS_BLOCK), "{}", s.layout);
         let sm = s.smoothed.as_ref().expect("smoothed");
         let r = &sm.smoother;
@@ -326,6 +375,14 @@ mod tests {
     #[test]
     fn jacobian_in_one_line() {
         navfuse::testing::check_plugin_yaml("baro_altitude: { source: baro }").unwrap();
+    }
+
+    /// The same check under every decorator (`robust:`, `adaptive:` and both): the residual
+    /// and H stay this plug-in's, R its own scaled by the adapted scale.
+    #[test]
+    fn jacobian_unchanged_under_every_decorator() {
+        let n = navfuse::testing::check_decorated_plugin_yaml("baro_altitude: { source: baro }").unwrap();
+        assert!(n >= navfuse::testing::DECORATIONS.len() as u32, "{n} checks");
     }
 
     /// The registry check finds this plug-in (listed nowhere) and passes it with the built-ins.

@@ -27,7 +27,9 @@
 //! confirms them numerically through the retraction before it runs anything (it is covered by
 //! the generic Jacobian check with one line:
 //! `navfuse::testing::check_plugin_yaml("road_direction: { segments: [[0.0, 60.0, 30.0]] }")`),
-//! and so does the `#[test]` of this file (`cargo test --release --example road_direction`).
+//! and so do the `#[test]`s of this file (`cargo test --release --example road_direction`, part of
+//! the workspace's tests), also under every decorator
+//! (`navfuse::testing::check_decorated_plugin_yaml`) and decorated from YAML in the drive.
 //! Near θ = ±90° the yaw is undefined; a land vehicle never gets there.
 //!
 //! # The demonstration
@@ -269,6 +271,76 @@ mod tests {
     #[test]
     fn jacobian_matches_the_numerical_one() {
         super::check_jacobian().unwrap();
+    }
+
+    /// The same check under every decorator (`robust:`, `adaptive:` and both): the residual
+    /// and H stay this plug-in's, R its own scaled by the adapted scale.
+    #[test]
+    fn jacobian_unchanged_under_every_decorator() {
+        let entry = "road_direction: { segments: [[0.0, 60.0, 30.0]], std_deg: 0.5 }";
+        let n = navfuse::testing::check_decorated_plugin_yaml(entry).unwrap();
+        assert!(n >= navfuse::testing::DECORATIONS.len() as u32, "{n} checks");
+    }
+
+    /// The demonstration drive with the plug-in decorated from YAML (`robust:` IGG-III and an
+    /// IAE `adaptive:` beside the entry, no edit to the plug-in): it is applied at the same
+    /// epochs, its report carries the decorators' sections with one adapted scale per update,
+    /// the scale stays inside its bounds, and the outage drift stays within 10 % of the plain
+    /// plug-in's. (The simulated map's azimuths are exact, so the IAE scale ends at its lower
+    /// bound: the heading error left is the filter's own.)
+    #[test]
+    fn runs_decorated_from_yaml() {
+        let cfg = super::drive();
+        let dir = tempfile::tempdir().unwrap();
+        let sim = navfuse::simulator::simulate(&cfg, dir.path()).unwrap();
+        let base = std::fs::read_to_string(&sim.scenario_path).unwrap();
+        let list: Vec<String> = super::straight_stretches(&cfg)
+            .iter()
+            .map(|s| format!("[{:?}, {:?}, {:?}]", s[0], s[1], s[2]))
+            .collect();
+        let nhc = "  - nhc: { std_mps: [0.05, 0.05] }\n";
+        let road = format!(
+            "  - road_direction: {{ segments: [{}], std_deg: 0.5, interval_s: 1.0 }}\n",
+            list.join(", ")
+        );
+        let decorators = "    robust: { method: igg3 }\n    adaptive: { method: iae, window: 30 }\n";
+        let plain = super::run(&sim.scenario_path, &super::scenario_text(&base, &format!("{nhc}{road}")));
+        let decorated =
+            super::run(&sim.scenario_path, &super::scenario_text(&base, &format!("{nhc}{road}{decorators}")));
+        let stats = |s: &navfuse::scenarios::RunSummary| {
+            s.measurements.iter().find(|m| m.name == "road_direction").map(|m| m.accepted).expect("stats")
+        };
+        let drift = |s: &navfuse::scenarios::RunSummary| {
+            s.outages.as_ref().and_then(|o| o.max_horizontal_m).expect("drift").mean
+        };
+        let report = &decorated
+            .plugin_reports
+            .iter()
+            .find(|r| r.measurement == "road_direction")
+            .expect("report")
+            .report;
+        eprintln!(
+            "road_direction: {} / {} updates accepted plain / decorated; mean outage drift {:.3} / {:.3} m; {report}",
+            stats(&plain),
+            stats(&decorated),
+            drift(&plain),
+            drift(&decorated)
+        );
+        assert!(decorated.integrity.trusted, "{:?}", decorated.integrity.cause);
+        assert!(stats(&decorated) > 200 && stats(&decorated).abs_diff(stats(&plain)) <= 5);
+        assert!(report["robust"]["method"] == "igg3", "{report}");
+        assert_eq!(report["adaptive"]["updates"].as_u64(), Some(stats(&decorated) as u64), "{report}");
+        let [lo, hi] = [0, 1].map(|i| report["adaptive"]["bounds"][i].as_f64().unwrap());
+        for key in ["min_scale", "max_scale"] {
+            let v = report["adaptive"][key][0].as_f64().unwrap();
+            assert!((lo..=hi).contains(&v), "{key} {v} outside [{lo}, {hi}]");
+        }
+        assert!(
+            drift(&decorated) <= 1.1 * drift(&plain),
+            "{:.3} vs {:.3} m",
+            drift(&decorated),
+            drift(&plain)
+        );
     }
 
     /// The registry check finds this plug-in (registered in this file, listed nowhere) and

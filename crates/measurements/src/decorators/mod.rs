@@ -505,15 +505,27 @@ impl Measurement<InsState> for Decorated {
 
     /// The rise of the start-up scale decided at the last update (see the module
     /// documentation, "The first fixes"): P's observed covariance follows it before the gate.
+    /// The inner plug-in's own factors (it may rescale P too) times the decorator's.
     fn observed_covariance_scale(&mut self) -> Option<Vec<f64>> {
-        let f = self.rt.pending_rescale.take()?;
-        self.rt.rescales += 1;
-        Some(f)
+        let inner = self.inner.observed_covariance_scale();
+        let own = self.rt.pending_rescale.take();
+        self.rt.rescales += u64::from(own.is_some());
+        match (inner, own) {
+            (Some(a), Some(b)) => Some(a.iter().zip(&b).map(|(a, b)| a * b).collect()),
+            (a, b) => a.or(b),
+        }
     }
 
+    /// An inner plug-in that rewrites its own R ([`Measurement::reweights`]) does so first, on
+    /// the gated R; `robust:` weights its result (`adaptive:` over such a plug-in is refused
+    /// by `validate`).
     fn reweight(&mut self, residual: &DVector<f64>, s: DMatrixView<'_, f64>, r: &mut DMatrix<f64>) {
         let m = residual.len();
         let scale_gated = self.scale();
+        let p_y = adaptive::predicted_covariance(s, r);
+        if self.inner.reweights() {
+            self.inner.reweight(residual, s, r);
+        }
         // R₀ from the gated R (= D R₀ D).
         let mut r0 = r.clone();
         for i in 0..m {
@@ -521,7 +533,6 @@ impl Measurement<InsState> for Decorated {
                 r0[(i, j)] /= (scale_gated[i] * scale_gated[j]).sqrt();
             }
         }
-        let p_y = adaptive::predicted_covariance(s, r);
         let mut weights = vec![1.0; m];
         if let Some(spec) = &self.robust {
             for (i, w) in weights.iter_mut().enumerate() {
@@ -648,6 +659,12 @@ impl Measurement<InsState> for Decorated {
 impl InsMeasurement for Decorated {
     fn validate(&self) -> Result<(), String> {
         self.inner.validate()?;
+        if self.adaptive.is_some() && self.inner.reweights() {
+            return Err(format!(
+                "'{}' rewrites its own R after the gate: an `adaptive:` R over it would learn from a moving target (use `robust:`, which weights the plug-in's R, or adapt inside the plug-in)",
+                self.inner.name()
+            ));
+        }
         if let Some(r) = &self.robust {
             r.validate()?;
         }
@@ -733,14 +750,88 @@ mod tests {
         assert!(e.to_string().contains("bogus") && e.to_string().contains("line 4"), "{e}");
     }
 
-    /// The Jacobian check of every registered plug-in, decorated: unchanged (the decorators
-    /// leave H and the residual alone and, at scale 1, R too).
+    /// The Jacobian check of every registered plug-in, decorated: unchanged, under every
+    /// decoration of [`crate::testing::DECORATIONS`] (the decorators leave H and the residual
+    /// alone and scale R by the adapted scale), and through the YAML `decorated:` form.
     #[test]
     fn every_registered_plugin_keeps_its_jacobian_check_when_decorated() {
         for r in crate::registry::registered() {
+            let n = crate::testing::check_decorated_plugin_yaml(r.example_yaml)
+                .unwrap_or_else(|e| panic!("{}: {e}", r.name));
+            assert!(n >= crate::testing::DECORATIONS.len() as u32, "{}: {n} checks", r.name);
             let yaml = format!("decorated: {{ inner: {{ {} }}, {DECORATORS} }}", r.example_yaml);
             crate::testing::check_plugin_yaml_with(&yaml, 4, 3).unwrap_or_else(|e| panic!("{}: {e}", r.name));
         }
+    }
+
+    /// A user plug-in that rewrites its own R (×4 on every update) and asks for its own
+    /// rescale of P (×2): a ZUPT inside.
+    #[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
+    struct SelfWeighting {
+        inner: crate::Zupt,
+        #[serde(skip)]
+        rescale_pending: bool,
+    }
+
+    impl Measurement<InsState> for SelfWeighting {
+        fn name(&self) -> &str {
+            "self_weighting"
+        }
+        fn dim(&self) -> usize {
+            3
+        }
+        fn bind(&mut self, layout: &StateLayout) -> Result<(), MeasurementError> {
+            self.inner.bind(layout)
+        }
+        fn blocks(&self) -> &[BlockId] {
+            self.inner.blocks()
+        }
+        fn prepare(&mut self, t_s: f64, tol_s: f64, x: &InsState) -> bool {
+            self.inner.prepare(t_s, tol_s, x)
+        }
+        fn linearize(&self, x: &InsState, lin: &mut Linearization) -> Result<(), MeasurementError> {
+            self.inner.linearize(x, lin)
+        }
+        fn reweights(&self) -> bool {
+            true
+        }
+        fn reweight(&mut self, _residual: &DVector<f64>, _s: DMatrixView<'_, f64>, r: &mut DMatrix<f64>) {
+            *r *= 4.0;
+            self.rescale_pending = true;
+        }
+        fn observed_covariance_scale(&mut self) -> Option<Vec<f64>> {
+            std::mem::take(&mut self.rescale_pending).then(|| vec![2.0; 3])
+        }
+    }
+
+    #[typetag::serde(name = "test_self_weighting")]
+    impl InsMeasurement for SelfWeighting {}
+
+    /// `robust:` chains after a plug-in's own reweighting and rescale: with a residual inside
+    /// k0 (weight 1), the applied R is the plug-in's own 4 R, and its rescale of P reaches the
+    /// filter. `adaptive:` over such a plug-in is refused.
+    #[test]
+    fn a_plugin_that_reweights_its_own_r_is_chained_not_ignored() {
+        let r = DMatrix::from_diagonal_element(3, 3, 1e-4);
+        let s = DMatrix::from_diagonal_element(3, 3, 2e-4);
+        let nu = DVector::from_element(3, 1e-3);
+        let mut d = Decorated::new(
+            Box::new(SelfWeighting::default()),
+            Some(RobustSpec { method: RobustMethod::Igg3, k0: None, k1: None }),
+            None,
+        );
+        d.reset_runtime();
+        let mut applied = r.clone();
+        d.reweight(&nu, s.as_view(), &mut applied);
+        assert_eq!(applied, &r * 4.0);
+        assert_eq!(d.observed_covariance_scale(), Some(vec![2.0; 3]));
+        assert_eq!(d.observed_covariance_scale(), None);
+
+        // An adaptive R over it would learn from an R that the plug-in rewrites after the gate:
+        // refused when the entry is validated, naming both.
+        let d = Decorated::new(Box::new(SelfWeighting::default()), None, Some(sage_husa(None)));
+        let e = d.validate().unwrap_err();
+        assert!(e.contains("self_weighting") && e.contains("adaptive"), "{e}");
     }
 
     /// A Sage–Husa `adaptive:` with its defaults and the given start.

@@ -1,6 +1,7 @@
 //! The public test harness of measurement plug-ins: random nominal states, synthetic sensor
 //! data, and one-call Jacobian checks of a plug-in from its YAML ([`check_plugin_yaml`]) and of
-//! every registered plug-in ([`check_registry`]).
+//! every registered plug-in ([`check_registry`]), and the same under every decorator
+//! ([`check_decorated_plugin_yaml`]).
 //!
 //! Each check builds the plug-in from YAML exactly as a scenario file does, validates it,
 //! attaches it to synthetic data, appends its extra state blocks and binds it over the INS
@@ -12,6 +13,13 @@
 //! let checks = measurements::testing::check_plugin_yaml("nhc: { std_mps: [0.1, 0.1] }").unwrap();
 //! assert!(checks > 0);
 //! ```
+
+mod decorated;
+
+pub use decorated::{
+    check_decorated_at_case, check_decorated_plugin_yaml, check_decorated_plugin_yaml_with, decorate,
+    DECORATIONS,
+};
 
 use crate::registry::{registered, Registration};
 use crate::{InsMeasurement, SensorData};
@@ -70,24 +78,47 @@ pub fn plugin_from_yaml(yaml: &str) -> Result<Box<dyn InsMeasurement>, String> {
     Ok(m)
 }
 
-/// Walks a fresh plug-in over [`WALK_S`] of 10 Hz epochs at the case's state, attached to
-/// `data`, and checks its Jacobian at the first [`CHECKS_PER_STATE`] epochs where it fires.
-/// Returns the number of checks (0: it never fired).
-pub fn check_at_case(
+/// A plug-in attached to `data`, with its extra blocks in the case's layout and bound over it,
+/// the case's state and the check's steps: what [`check_at_case`] and the decorated check
+/// ([`decorated::check_decorated_at_case`]) walk.
+type Prepared =
+    (Box<dyn InsMeasurement>, estimator_core::StateLayout, ins_models::state::InsState, JacobianCheck);
+
+fn check_at_case_with(
     mut m: Box<dyn InsMeasurement>,
     case: &SyntheticCase,
     data: &SensorData,
-) -> Result<u32, String> {
+) -> Result<Prepared, String> {
     let name = m.name().to_string();
     let mut ctx = crate::AttachContext::new(data, ".", crate::TimeBase { start_s: 0.0, end_s: Some(WALK_S) });
     m.attach_in(&mut ctx).map_err(|e| format!("'{name}': attach failed: {e}"))?;
-    let (layout, mut x) = case.state(m.as_ref())?;
+    let (layout, x) = case.state(m.as_ref())?;
     m.bind(&layout).map_err(|e| format!("'{name}': bind failed: {e}"))?;
     // Example configurations (a zero lever arm or mount) and random states (zero rates) can
     // make some declared blocks' H legitimately zero here; `tests/jacobians.rs` checks the
     // built-ins strictly, at nonzero lever arms.
     let mut check = ins_jacobian_check();
     check.zero_blocks_allowed = layout.names().iter().map(|n| n.to_string()).collect();
+    Ok((m, layout, x, check))
+}
+
+/// The synthetic data of the plug-in registered as `name` ([`synthetic_sensor_data`] when it
+/// is not registered).
+fn data_for(name: &str) -> fn(&SyntheticCase) -> SensorData {
+    crate::registry::find(name)
+        .map_or(synthetic_sensor_data as fn(&SyntheticCase) -> SensorData, |r| r.synthetic_data)
+}
+
+/// Walks a fresh plug-in over [`WALK_S`] of 10 Hz epochs at the case's state, attached to
+/// `data`, and checks its Jacobian at the first [`CHECKS_PER_STATE`] epochs where it fires.
+/// Returns the number of checks (0: it never fired).
+pub fn check_at_case(
+    m: Box<dyn InsMeasurement>,
+    case: &SyntheticCase,
+    data: &SensorData,
+) -> Result<u32, String> {
+    let (mut m, layout, mut x, check) = check_at_case_with(m, case, data)?;
+    let name = m.name().to_string();
     let mut checks = 0;
     for k in 0..=(WALK_S * 10.0) as u32 {
         let t = f64::from(k) * 0.1;
@@ -111,8 +142,7 @@ pub fn check_at_case(
 /// or says that it never fired.
 pub fn check_plugin_yaml_with(yaml: &str, cases: u32, seed: u64) -> Result<u32, String> {
     let name = plugin_from_yaml(yaml)?.name().to_string();
-    let data = crate::registry::find(&name)
-        .map_or(synthetic_sensor_data as fn(&SyntheticCase) -> SensorData, |r| r.synthetic_data);
+    let data = data_for(&name);
     let mut rng = Rng::new(seed, 0x7e57);
     let mut checks = 0;
     for _ in 0..cases {

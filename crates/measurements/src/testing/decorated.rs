@@ -1,0 +1,164 @@
+//! The Jacobian check of a plug-in under the decorators ([`check_decorated_plugin_yaml`]):
+//! every `robust:` and `adaptive:` method, alone and together, leaves the plug-in's model alone.
+//!
+//! A [`Decorated`] entry takes its name, blocks, data, residual and H from the plug-in it wraps
+//! and changes only R, to R = D R₀ D with D = diag(√sᵢ) the adapted scale (module
+//! [`crate::decorators`]; the robust weights enter only the R of the update itself, after the
+//! gate). The check walks the plain plug-in and its decorated copy in lock-step over the same
+//! random state and synthetic data and, at every epoch where they fire:
+//! - they fire at the same epochs;
+//! - the residual and H are the plain plug-in's, bit for bit;
+//! - R is the plain R₀ scaled by the decorator's current scale, Rᵢⱼ = R₀ᵢⱼ √(sᵢ sⱼ);
+//! - the decorated plug-in passes the generic Jacobian check
+//!   ([`estimator_core::testing::check_measurement_jacobian`]) with the same steps.
+//!
+//! After each checked epoch the decorated copy is shown an accepted update whose innovation is
+//! three times the residual (the core's order: [`Measurement::reweight`],
+//! [`Measurement::innovation`], [`Measurement::finish`]), so that the later epochs are checked
+//! at an adapted scale away from its start, not only at the start-up.
+
+use super::{check_at_case_with, plugin_from_yaml, CHECKS_PER_STATE, WALK_S};
+use crate::decorators::{AdaptiveSpec, Decorated, RobustSpec};
+use crate::{InsMeasurement, SensorData};
+use estimator_core::testing::check_measurement_jacobian;
+use estimator_core::{Innovation, Linearization, Measurement, UpdateOutcome};
+use ins_models::rng::Rng;
+use nalgebra::DMatrix;
+use serde::Deserialize;
+
+/// The decorations [`check_decorated_plugin_yaml`] applies, one at a time: each robust
+/// method, each adaptive method, and IGG-III with each adaptive method.
+pub const DECORATIONS: &[&str] = &[
+    "{ robust: { method: huber } }",
+    "{ robust: { method: igg3, k0: 2.0, k1: 6.0 } }",
+    "{ adaptive: { method: sage_husa, forgetting: 0.98, bounds: [0.01, 100] } }",
+    "{ adaptive: { method: iae, window: 8 } }",
+    "{ adaptive: { method: vb, forgetting: 0.95 } }",
+    "{ robust: { method: igg3 }, adaptive: { method: sage_husa } }",
+    "{ robust: { method: igg3 }, adaptive: { method: iae, window: 8 } }",
+    "{ robust: { method: huber }, adaptive: { method: vb } }",
+];
+
+/// One decoration: the `robust:` and `adaptive:` keys of a measurement entry.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Decoration {
+    #[serde(default)]
+    robust: Option<RobustSpec>,
+    #[serde(default)]
+    adaptive: Option<AdaptiveSpec>,
+}
+
+/// `entry` (one `measurements:` entry, `name: { … }`) wrapped in `decoration` (a YAML map with
+/// `robust:` and/or `adaptive:`), validated.
+pub fn decorate(entry: &str, decoration: &str) -> Result<Decorated, String> {
+    let d: Decoration =
+        yaml_serde::from_str(decoration).map_err(|e| format!("decoration {decoration:?}: {e}"))?;
+    let m = Decorated::new(plugin_from_yaml(entry)?, d.robust, d.adaptive);
+    m.validate().map_err(|e| format!("{entry:?} with {decoration}: {e}"))?;
+    Ok(m)
+}
+
+/// Checks `entry` under every decoration of [`DECORATIONS`] at `cases` random states (seeded
+/// by `seed`) on the synthetic data of its registration (or
+/// [`synthetic_sensor_data`](super::synthetic_sensor_data)), as the module documentation
+/// says. Returns the number of decorated epochs checked; an error names the plug-in, the
+/// decoration, the epoch and what differs.
+///
+/// ```
+/// let n = measurements::testing::check_decorated_plugin_yaml_with("zupt: { std_mps: 0.02 }", 2, 1).unwrap();
+/// assert!(n > 0);
+/// ```
+pub fn check_decorated_plugin_yaml_with(entry: &str, cases: u32, seed: u64) -> Result<u32, String> {
+    let mut checks = 0;
+    for decoration in DECORATIONS {
+        let mut rng = Rng::new(seed, 0x7e57);
+        let mut n = 0;
+        for _ in 0..cases {
+            let case = super::SyntheticCase::random(&mut rng);
+            let plain = plugin_from_yaml(entry)?;
+            let data = super::data_for(plain.name())(&case);
+            n += check_decorated_at_case(plain, decorate(entry, decoration)?, &case, &data)
+                .map_err(|e| format!("{e} (decorated with {decoration})"))?;
+        }
+        if n == 0 {
+            return Err(format!("{entry:?} with {decoration} never fired at {cases} random states"));
+        }
+        checks += n;
+    }
+    Ok(checks)
+}
+
+/// [`check_decorated_plugin_yaml_with`] at 8 random states.
+pub fn check_decorated_plugin_yaml(entry: &str) -> Result<u32, String> {
+    check_decorated_plugin_yaml_with(entry, 8, 1)
+}
+
+/// Walks `plain` and `decorated` (the same plug-in) in lock-step at one random state (module
+/// documentation). Returns the number of epochs checked.
+pub fn check_decorated_at_case(
+    plain: Box<dyn InsMeasurement>,
+    mut decorated: Decorated,
+    case: &super::SyntheticCase,
+    data: &SensorData,
+) -> Result<u32, String> {
+    let (mut plain, layout, mut x, check) = check_at_case_with(plain, case, data)?;
+    let name = plain.name().to_string();
+    let mut ctx = crate::AttachContext::new(data, ".", crate::TimeBase { start_s: 0.0, end_s: Some(WALK_S) });
+    decorated.attach_in(&mut ctx).map_err(|e| format!("'{name}' decorated: attach failed: {e}"))?;
+    decorated.bind(&layout).map_err(|e| format!("'{name}' decorated: bind failed: {e}"))?;
+    let dim = plain.dim();
+    let k: usize = plain.blocks().iter().map(|b| layout.block(*b).dim).sum();
+    let (mut lp, mut ld) = (Linearization::new(dim, k), Linearization::new(dim, k));
+    let mut checks = 0;
+    for step in 0..=(WALK_S * 10.0) as u32 {
+        let t = f64::from(step) * 0.1;
+        x.t_s = t;
+        x.imu_raw = case.imu_at(t);
+        let (fp, fd) = (plain.prepare(t, 1e-3, &x), decorated.prepare(t, 1e-3, &x));
+        if fp != fd {
+            return Err(format!("'{name}' at t = {t} s: fires {fp} plain, {fd} decorated"));
+        }
+        if !fp {
+            continue;
+        }
+        let _ = decorated.observed_covariance_scale();
+        plain.linearize(&x, &mut lp).map_err(|e| format!("'{name}' at t = {t} s: {e}"))?;
+        decorated.linearize(&x, &mut ld).map_err(|e| format!("'{name}' decorated at t = {t} s: {e}"))?;
+        if lp.residual != ld.residual || lp.h != ld.h {
+            return Err(format!(
+                "'{name}' at t = {t} s: the decorated residual or H differs from the plain one: {} {} vs {} {}",
+                lp.residual, lp.h, ld.residual, ld.h
+            ));
+        }
+        let scale = decorated.scale();
+        let expected = DMatrix::from_fn(dim, dim, |i, j| lp.r[(i, j)] * (scale[i] * scale[j]).sqrt());
+        if (&ld.r - &expected).amax() > 1e-12 * expected.amax() {
+            return Err(format!(
+                "'{name}' at t = {t} s: decorated R {} is not the plain R scaled by {scale:?}: {expected}",
+                ld.r
+            ));
+        }
+        check_measurement_jacobian(&decorated, &layout, &x, &check)
+            .map_err(|e| format!("'{name}' decorated at t = {t} s: {e}"))?;
+        checks += 1;
+        accept_once(&mut decorated, t, &ld);
+        if checks >= 2 * CHECKS_PER_STATE {
+            break;
+        }
+    }
+    Ok(checks)
+}
+
+/// Shows `m` an accepted update at `t_s` with the innovation 3 × the residual of `lin` and
+/// S = R + diag(R) (as the filter calls it: reweight, innovation, finish).
+fn accept_once(m: &mut Decorated, t_s: f64, lin: &Linearization) {
+    let nu = &lin.residual * 3.0;
+    let s = &lin.r + DMatrix::from_diagonal(&lin.r.diagonal());
+    let mut r = lin.r.clone();
+    m.reweight(&nu, s.as_view(), &mut r);
+    let outcome = UpdateOutcome { t_s, nis: 0.0, dof: nu.len(), accepted: true };
+    let columns: Vec<usize> = (0..lin.h.ncols()).collect();
+    m.innovation(&Innovation { outcome, residual: &nu, s: s.as_view(), h: &lin.h, r: &r, columns: &columns });
+    m.finish(&outcome);
+}
