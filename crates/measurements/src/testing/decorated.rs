@@ -151,14 +151,68 @@ pub fn check_decorated_at_case(
 }
 
 /// Shows `m` an accepted update at `t_s` with the innovation 3 × the residual of `lin` and
-/// S = R + diag(R) (as the filter calls it: reweight, innovation, finish).
+/// S = R + diag(R)/100 (a P⁻ small beside R: informative for the adaptation), as the filter
+/// calls it: reweight, innovation, finish.
 fn accept_once(m: &mut Decorated, t_s: f64, lin: &Linearization) {
     let nu = &lin.residual * 3.0;
-    let s = &lin.r + DMatrix::from_diagonal(&lin.r.diagonal());
+    let s = &lin.r + DMatrix::from_diagonal(&lin.r.diagonal()) * 0.01;
     let mut r = lin.r.clone();
     m.reweight(&nu, s.as_view(), &mut r);
     let outcome = UpdateOutcome { t_s, nis: 0.0, dof: nu.len(), accepted: true };
     let columns: Vec<usize> = (0..lin.h.ncols()).collect();
     m.innovation(&Innovation { outcome, residual: &nu, s: s.as_view(), h: &lin.h, r: &r, columns: &columns });
     m.finish(&outcome);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The first error of the lock-step walk of `plain` against `decorated_entry` under
+    /// `decoration`, over up to 16 random states.
+    fn first_error(plain: &str, decorated_entry: &str, decoration: &str) -> Option<String> {
+        let mut rng = Rng::new(1, 0x7e57);
+        (0..16).find_map(|_| {
+            let case = super::super::SyntheticCase::random(&mut rng);
+            let p = plugin_from_yaml(plain).unwrap();
+            let data = super::super::data_for(p.name())(&case);
+            check_decorated_at_case(p, decorate(decorated_entry, decoration).unwrap(), &case, &data).err()
+        })
+    }
+
+    /// The walk tells a decorated plug-in that is not the plain one apart, by what differs:
+    /// its R (another std), its residual and H (another lever arm), its epochs (another
+    /// interval).
+    #[test]
+    fn a_decorated_plugin_that_is_not_the_plain_one_is_named() {
+        let robust = "{ robust: { method: huber } }";
+        let e = first_error("gnss_position: { std_scale: 1.0 }", "gnss_position: { std_scale: 2.0 }", robust);
+        assert!(e.as_deref().is_some_and(|e| e.contains("is not the plain R")), "{e:?}");
+        let e = first_error("gnss_position: {}", "gnss_position: { lever_arm_m: [1.0, 0.0, 0.0] }", robust);
+        assert!(e.as_deref().is_some_and(|e| e.contains("residual or H differs")), "{e:?}");
+        let e = first_error("zupt: { interval_s: 0.1 }", "zupt: { interval_s: 1.0 }", robust);
+        assert!(e.as_deref().is_some_and(|e| e.contains("fires true plain, false decorated")), "{e:?}");
+        assert_eq!(first_error("gnss_position: {}", "gnss_position: {}", DECORATIONS[7]), None);
+    }
+
+    /// The accepted updates of one walk (one fewer than its checked epochs) move every
+    /// adaptive scale (the later epochs are checked away from the start-up), and leave a
+    /// robust-only decoration's scale at 1.
+    #[test]
+    fn one_accepted_update_moves_the_adaptive_scale() {
+        for decoration in DECORATIONS {
+            let mut d = decorate("zupt: { std_mps: 0.02 }", decoration).unwrap();
+            let case = super::super::SyntheticCase::random(&mut Rng::new(2, 0));
+            d.bind(&case.state(&d).unwrap().0).unwrap();
+            let before = d.scale();
+            let mut lin = Linearization::new(3, 3);
+            lin.residual.fill(0.01);
+            lin.r = DMatrix::from_diagonal_element(3, 3, 4e-4 * before[0]);
+            for k in 1..2 * CHECKS_PER_STATE {
+                accept_once(&mut d, f64::from(k), &lin);
+            }
+            let adapts = decoration.contains("adaptive");
+            assert_eq!(d.scale() != before, adapts, "{decoration}: {before:?} → {:?}", d.scale());
+        }
+    }
 }
