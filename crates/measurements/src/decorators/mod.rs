@@ -448,6 +448,14 @@ impl Decorated {
     }
 }
 
+/// Two requests to rescale the observed covariance, factor by factor (either alone as it is).
+fn combined_rescale(a: Option<Vec<f64>>, b: Option<Vec<f64>>) -> Option<Vec<f64>> {
+    match (a, b) {
+        (Some(a), Some(b)) => Some(a.iter().zip(&b).map(|(a, b)| a * b).collect()),
+        (a, b) => a.or(b),
+    }
+}
+
 impl Measurement<InsState> for Decorated {
     fn name(&self) -> &str {
         self.inner.name()
@@ -510,10 +518,7 @@ impl Measurement<InsState> for Decorated {
         let inner = self.inner.observed_covariance_scale();
         let own = self.rt.pending_rescale.take();
         self.rt.rescales += u64::from(own.is_some());
-        match (inner, own) {
-            (Some(a), Some(b)) => Some(a.iter().zip(&b).map(|(a, b)| a * b).collect()),
-            (a, b) => a.or(b),
-        }
+        combined_rescale(inner, own)
     }
 
     /// An inner plug-in that rewrites its own R ([`Measurement::reweights`]) does so first, on
@@ -832,6 +837,14 @@ mod tests {
         let d = Decorated::new(Box::new(SelfWeighting::default()), None, Some(sage_husa(None)));
         let e = d.validate().unwrap_err();
         assert!(e.contains("self_weighting") && e.contains("adaptive"), "{e}");
+    }
+
+    #[test]
+    fn rescale_requests_multiply_factor_by_factor() {
+        assert_eq!(combined_rescale(Some(vec![2.0, 3.0]), Some(vec![5.0, 0.5])), Some(vec![10.0, 1.5]));
+        assert_eq!(combined_rescale(Some(vec![2.0]), None), Some(vec![2.0]));
+        assert_eq!(combined_rescale(None, Some(vec![3.0])), Some(vec![3.0]));
+        assert_eq!(combined_rescale(None, None), None);
     }
 
     /// A Sage–Husa `adaptive:` with its defaults and the given start.

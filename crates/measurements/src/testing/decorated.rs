@@ -125,7 +125,7 @@ pub fn check_decorated_at_case(
         let _ = decorated.observed_covariance_scale();
         plain.linearize(&x, &mut lp).map_err(|e| format!("'{name}' at t = {t} s: {e}"))?;
         decorated.linearize(&x, &mut ld).map_err(|e| format!("'{name}' decorated at t = {t} s: {e}"))?;
-        if lp.residual != ld.residual || lp.h != ld.h {
+        if (&lp.residual, &lp.h) != (&ld.residual, &ld.h) {
             return Err(format!(
                 "'{name}' at t = {t} s: the decorated residual or H differs from the plain one: {} {} vs {} {}",
                 lp.residual, lp.h, ld.residual, ld.h
@@ -186,13 +186,25 @@ mod tests {
     #[test]
     fn a_decorated_plugin_that_is_not_the_plain_one_is_named() {
         let robust = "{ robust: { method: huber } }";
-        let e = first_error("gnss_position: { std_scale: 1.0 }", "gnss_position: { std_scale: 2.0 }", robust);
+        let e = first_error(
+            "gnss_position: { std_scale: 1.0 }",
+            "gnss_position: { std_scale: 1.000001 }",
+            robust,
+        );
         assert!(e.as_deref().is_some_and(|e| e.contains("is not the plain R")), "{e:?}");
         let e = first_error("gnss_position: {}", "gnss_position: { lever_arm_m: [1.0, 0.0, 0.0] }", robust);
         assert!(e.as_deref().is_some_and(|e| e.contains("residual or H differs")), "{e:?}");
         let e = first_error("zupt: { interval_s: 0.1 }", "zupt: { interval_s: 1.0 }", robust);
         assert!(e.as_deref().is_some_and(|e| e.contains("fires true plain, false decorated")), "{e:?}");
         assert_eq!(first_error("gnss_position: {}", "gnss_position: {}", DECORATIONS[7]), None);
+    }
+
+    /// The count: a plug-in that fires at every fix (the 21 fixes of the synthetic data) is
+    /// checked at 2 × [`CHECKS_PER_STATE`] epochs per state, under each decoration.
+    #[test]
+    fn the_decorated_check_counts_every_epoch_it_checked() {
+        let n = check_decorated_plugin_yaml_with("gnss_position: {}", 2, 1);
+        assert_eq!(n, Ok(2 * 2 * CHECKS_PER_STATE * DECORATIONS.len() as u32));
     }
 
     /// The accepted updates of one walk (one fewer than its checked epochs) move every
