@@ -192,6 +192,9 @@ mod tests {
             robust,
         );
         assert!(e.as_deref().is_some_and(|e| e.contains("is not the plain R")), "{e:?}");
+        // The tolerance is relative: a ZUPT's R of 4·10⁻⁴ m²/s² off by 2·10⁻⁸ of itself.
+        let e = first_error("zupt: { std_mps: 0.02 }", "zupt: { std_mps: 0.0200000002 }", robust);
+        assert!(e.as_deref().is_some_and(|e| e.contains("is not the plain R")), "{e:?}");
         let e = first_error("gnss_position: {}", "gnss_position: { lever_arm_m: [1.0, 0.0, 0.0] }", robust);
         assert!(e.as_deref().is_some_and(|e| e.contains("residual or H differs")), "{e:?}");
         let e = first_error("zupt: { interval_s: 0.1 }", "zupt: { interval_s: 1.0 }", robust);
