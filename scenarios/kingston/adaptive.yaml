@@ -14,7 +14,8 @@
 # GNSS position and velocity: χ² gate, then IGG-III weights (Yang 2001, k0 = 2, k1 = 6), then a
 # Sage-Husa R scale bounded to 0.1-100 × the nominal (the PSINS lower bound 0.01 lets R follow
 # the time-correlated GNSS error of the 528 s static start down to 1/100 and the gate then locks
-# the fixes out for 250 s once moving).
+# the fixes out for 250 s once moving). The run warns that the position scale sits at this
+# lower bound at 47 % of its updates: it does, by this choice.
 name: kingston-adaptive
 gps_week: 1485
 data:

@@ -10,7 +10,10 @@
 #   gyro bias 0.2 deg/s (720 deg/h) and accelerometer bias 0.2 m/s² (20000 mGal): the source's
 #     own configuration (datasheet-level initial biases);
 #   GNSS std: the file's (RTKLIB, without the hand-set × 3), χ² gate, IGG-III (k0 = 2, k1 = 6) and
-#     a Sage-Husa R scale in 0.01-100; NHC, ZUPT, ZARU, height: as constraints.yaml, not adapted
+#     a Sage-Husa R scale in 0.01-100 (the run warns that the position scale sits at the upper
+#     bound 100 at 47 % of its updates: the std of RTKLIB's solutions understate their error
+#     more than 10× at times; bounds [0.01, 1000] give the same mean outage drift, 5.62 m against
+#     5.61 m, and a max of 8.86 m against 10.02 m); NHC, ZUPT, ZARU, height: as constraints.yaml, not adapted
 #     (adapting them too gave a mean outage drift of 11.1 m: their errors are vibration, not
 #     white, and a smaller R there makes the filter overconfident inside the outages).
 # Run: navfuse run scenarios/rtklib-drive0708/adaptive.yaml --gnss-outages 126.5,90,30

@@ -254,6 +254,51 @@ fn adaptive_r_rides_through_a_multipath_episode() {
     }
 }
 
+/// The std as the configuration applies it, not only as the file says: with `std_scale: 0.01`
+/// (the fixes' noise 100× the σ the filter uses) the run diverges, is flagged, and its one-line
+/// cause names the GNSS std, with the bound an adaptive R would need (until stop 30 the
+/// scatter was measured against the file's std, which is right here, so the cause said to
+/// check the IMU). An adaptive R held at a bound says so in the run's warnings: at the lower
+/// bound with the std overstated 30× (`std_scale: 30`, the scale would be 1/900 < 0.01), at the
+/// upper one understated 33× (1111 > 1000); with the true std, no bound warning.
+#[test]
+fn a_configured_std_that_misstates_the_noise_is_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let sim = drive(dir.path(), 1);
+    let s = run(&sim, &format!("{GATE}, std_scale: 0.01 }}"), &dir.path().join("understated"));
+    let cause = s.integrity.cause.clone().unwrap_or_default();
+    eprintln!("std_scale 0.01: {cause}");
+    assert!(!s.integrity.trusted);
+    assert!(
+        cause.contains("their std understates their noise")
+            && cause.contains("with an upper bound of at least")
+            && !cause.contains("IMU units"),
+        "{cause}"
+    );
+    let ratio = s.integrity.gnss_scatter.std_ratio.unwrap();
+    assert!((50.0..=200.0).contains(&ratio), "scatter {ratio}× the applied std (true 100×)");
+    let bound_warnings = |s: &RunSummary| -> Vec<String> {
+        s.warnings.iter().filter(|w| w.contains("its adaptive R scale sat at its")).cloned().collect()
+    };
+    for (std_scale, bound) in
+        [(30.0, Some("lower bound 0.01")), (0.03, Some("upper bound 1000")), (1.0, None)]
+    {
+        let entry = format!("{GATE}, std_scale: {std_scale} }}\n    adaptive: {{ method: iae }}");
+        let s = run(&sim, &entry, &dir.path().join(format!("scale{std_scale}")));
+        let w = bound_warnings(&s);
+        eprintln!("std_scale {std_scale}: {w:?}");
+        assert!(s.integrity.trusted, "{std_scale}: {:?}", s.integrity.cause);
+        match bound {
+            Some(b) => assert!(
+                w.len() == 1
+                    && w[0].starts_with(&format!("gnss_position: its adaptive R scale sat at its {b}")),
+                "{std_scale}: {w:?}"
+            ),
+            None => assert!(w.is_empty(), "{std_scale}: {w:?}"),
+        }
+    }
+}
+
 /// `imu_model.adaptive_q` inserted into a simulated scenario's text.
 fn with_adaptive_q(text: &str, spec: &str) -> String {
     text.replacen("imu_model:\n", &format!("imu_model:\n  adaptive_q: {spec}\n"), 1)

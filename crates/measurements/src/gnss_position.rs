@@ -187,6 +187,11 @@ struct Runtime {
 }
 
 impl GnssPosition {
+    /// How R's σ follows from a fix's std: `std_m` when given, else the file's × `std_scale`.
+    pub fn fix_std(&self) -> crate::FixStd {
+        self.std_m.map_or(crate::FixStd::Scaled(self.std_scale), crate::FixStd::Fixed)
+    }
+
     /// A GNSS position measurement over `fixes` with the given lever arm and no gating.
     pub fn new(lever_arm_m: [f64; 3], fixes: Series<GnssFix>) -> Self {
         let mut m = Self {
@@ -354,11 +359,7 @@ impl Measurement<InsState> for GnssPosition {
         for i in 0..3 {
             lin.residual[i] = y[i];
         }
-        let sigma = match self.std_m {
-            Some(s) => s,
-            None => (fix.pos_std_m * self.std_scale).into(),
-        };
-        lin.set_r_diagonal(&sigma);
+        lin.set_r_diagonal(&self.fix_std().apply(fix.pos_std_m));
         Ok(())
     }
 }
@@ -386,6 +387,10 @@ crate::register_measurement! {
 
     fn gnss_lever_arm_m(&self) -> Option<[f64; 3]> {
         Some(self.lever_arm_m)
+    }
+
+    fn gnss_fix_std(&self) -> Option<crate::FixStd> {
+        Some(self.fix_std())
     }
 
     fn extra_blocks(&self) -> Vec<ExtraBlockSpec> {

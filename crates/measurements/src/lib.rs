@@ -95,6 +95,13 @@ pub trait InsMeasurement: Measurement<InsState> + std::fmt::Debug {
         None
     }
 
+    /// How this measurement sets the position std of a GNSS fix, if it is the GNSS position
+    /// measurement; the integrity monitor compares the fixes' scatter with it (a `std_scale`
+    /// or `std_m` that understates the noise is named as the likely cause of a failure).
+    fn gnss_fix_std(&self) -> Option<FixStd> {
+        None
+    }
+
     /// The record of the adapted noise of a decorated measurement ([`decorators::Decorated`]):
     /// asking for it turns the recording on. None for a plain plug-in.
     fn noise_log(&self) -> Option<decorators::NoiseLog> {
@@ -110,6 +117,41 @@ pub trait InsMeasurement: Measurement<InsState> + std::fmt::Debug {
     /// The plug-in a decorator wraps (None for a plain plug-in); see [`undecorated`].
     fn decorated_inner(&self) -> Option<&dyn InsMeasurement> {
         None
+    }
+}
+
+/// How a GNSS position measurement sets the 1σ (N, E, D, m) of a fix from the std in the file
+/// ([`InsMeasurement::gnss_fix_std`]).
+///
+/// ```
+/// use measurements::FixStd;
+/// use nalgebra::Vector3;
+/// let file = Vector3::new(0.5, 0.5, 1.0);
+/// assert_eq!(FixStd::Scaled(3.0).apply(file), [1.5, 1.5, 3.0]);
+/// assert_eq!(FixStd::Fixed([0.2, 0.2, 0.4]).apply(file), [0.2, 0.2, 0.4]);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum FixStd {
+    /// The file's std times a factor (`gnss_position.std_scale`).
+    Scaled(f64),
+    /// A fixed std whatever the file says (`gnss_position.std_m`).
+    Fixed([f64; 3]),
+}
+
+impl Default for FixStd {
+    /// The file's std as it is.
+    fn default() -> Self {
+        Self::Scaled(1.0)
+    }
+}
+
+impl FixStd {
+    /// The 1σ applied to a fix whose file std is `file_std_m`.
+    pub fn apply(&self, file_std_m: nalgebra::Vector3<f64>) -> [f64; 3] {
+        match *self {
+            Self::Scaled(k) => (file_std_m * k).into(),
+            Self::Fixed(s) => s,
+        }
     }
 }
 

@@ -15,7 +15,9 @@
 //! - the scatter of the GNSS fixes against their stated std, from the third differences of the
 //!   same residuals ([`crate::gnss_scatter`]): it names the likely cause when the run is not
 //!   trusted (a receiver whose std understates its noise, as in multipath, rather than the
-//!   IMU's units or axes).
+//!   IMU's units or axes). The stated std is the one the GNSS position measurement applies
+//!   (the file's × `std_scale`, or `std_m`: [`IntegrityMonitor::with_fix_std`]), so a
+//!   configuration that understates the noise is named too.
 //!
 //! A window is degraded when more than [`DEGRADED_SHARE`] of its tested updates (at least
 //! [`MIN_TESTED`]) were rejected, or of its compared fixes disagree; consecutive degraded
@@ -28,7 +30,7 @@ use crate::gnss_scatter::ScatterTrack;
 use estimator_core::{Covariance, MeasurementStats};
 use ins_models::earth::ned_difference;
 use ins_models::{GnssFix, Pva};
-use measurements::{Series, SeriesCursor};
+use measurements::{FixStd, Series, SeriesCursor};
 use serde::Serialize;
 
 /// Length of a counting bucket (s).
@@ -245,8 +247,9 @@ pub struct IntegrityReport {
     pub gnss_scatter: GnssScatter,
 }
 
-/// The scatter of the GNSS fixes against their stated std ([`crate::gnss_scatter`]):
-/// √(mean z² / 2), ≈ 1 for fixes as noisy as they say (less where the filter follows them).
+/// The scatter of the GNSS fixes against their stated std (as the GNSS position measurement
+/// applies it, [`crate::gnss_scatter`]): √(mean z² / 2), ≈ 1 for fixes as noisy as they say
+/// (less where the filter follows them).
 #[derive(Debug, Clone, Serialize)]
 pub struct GnssScatter {
     /// Quadruples of consecutive, evenly spaced fixes near the solution.
@@ -302,6 +305,9 @@ pub struct IntegrityMonitor {
     /// Σ z² and quadruples of the current bucket, then of each closed one (with its end, s).
     scatter_bucket: (f64, u64),
     scatter_buckets: Vec<(f64, f64, u64)>,
+    /// How the GNSS position measurement sets a fix's σ from its file std: the scatter is
+    /// compared with the σ the filter applies.
+    fix_std: FixStd,
 }
 
 impl IntegrityMonitor {
@@ -336,7 +342,16 @@ impl IntegrityMonitor {
             scatter: ScatterTrack::new(DISAGREE_MIN_M),
             scatter_bucket: (0.0, 0),
             scatter_buckets: Vec::new(),
+            fix_std: FixStd::default(),
         }
+    }
+
+    /// The monitor comparing the fixes' scatter with the σ the GNSS position measurement
+    /// applies (`std_scale`, `std_m`: [`measurements::InsMeasurement::gnss_fix_std`]) rather
+    /// than with the file's std.
+    pub fn with_fix_std(mut self, fix_std: FixStd) -> Self {
+        self.fix_std = fix_std;
+        self
     }
 
     /// One epoch: the filter time, its measurement statistics, its solution and covariance.
@@ -391,7 +406,8 @@ impl IntegrityMonitor {
             self.d2_sum += dist * dist;
             self.d_max = self.d_max.max(dist);
         }
-        if let Some(z2) = self.scatter.push(f.t_s, [d_n, d_e], [f.pos_std_m.x, f.pos_std_m.y]) {
+        let [std_n, std_e, _] = self.fix_std.apply(f.pos_std_m);
+        if let Some(z2) = self.scatter.push(f.t_s, [d_n, d_e], [std_n, std_e]) {
             self.scatter_bucket.0 += z2;
             self.scatter_bucket.1 += 1;
         }
@@ -527,7 +543,8 @@ impl IntegrityMonitor {
         let window_s = BUCKET_S * WINDOW_BUCKETS as f64;
         match self.scatter_ratio(t_s - window_s, t_s + 2.0 * window_s) {
             Some((ratio, n)) if ratio >= SCATTER_STD_RATIO_BAD => format!(
-                "the GNSS fixes about it scatter {ratio:.1}× their stated std ({n} third differences against the solution): their std understates their noise (multipath?); use `adaptive:` on the GNSS measurements or a larger std"
+                "the GNSS fixes about it scatter {ratio:.1}× their stated std ({n} third differences against the solution): their std understates their noise (multipath?); use `adaptive:` on the GNSS measurements, with an upper bound of at least {:.0} (the ratio squared), or a larger std",
+                ratio * ratio
             ),
             _ => "check the IMU units and axes, the lever arms and the time tags".to_string(),
         }
@@ -602,7 +619,7 @@ mod tests {
         let hint = m.likely_cause(100.0);
         assert!(
             hint.contains("scatter 2.0× their stated std (30 third differences")
-                && hint.contains("adaptive:"),
+                && hint.contains("`adaptive:` on the GNSS measurements, with an upper bound of at least 4 (the ratio squared)"),
             "{hint}"
         );
         // Too few quadruples to judge: the IMU.

@@ -13,6 +13,7 @@
 //! The simulator (crate `simulator`) and the study with its plots (crate `study`) build on this
 //! crate; it depends on neither, so running a filter compiles neither plotters nor the simulator.
 
+pub mod adaptive_bounds;
 pub mod adaptive_noise;
 pub mod batch;
 pub mod error;

@@ -289,6 +289,11 @@ struct Runtime {
     scale_min: Vec<f64>,
     scale_max: Vec<f64>,
     at_bound: u64,
+    /// Updates after the start-up (the estimator's own), and those of them with a component
+    /// at the lower and at the upper bound.
+    adapted: u64,
+    at_lower: u64,
+    at_upper: u64,
     reject_streak: u32,
     lock_inflations: u64,
     censored: u64,
@@ -597,7 +602,13 @@ impl Measurement<InsState> for Decorated {
             self.rt.scale_max[i] = self.rt.scale_max[i].max(s);
         }
         if let Some([lo, hi]) = bounds {
-            self.rt.at_bound += u64::from(self.rt.applied_scale.iter().any(|s| *s <= lo || *s >= hi));
+            let applied = &self.rt.applied_scale;
+            self.rt.at_bound += u64::from(applied.iter().any(|s| *s <= lo || *s >= hi));
+            if self.rt.bootstrap.is_none() {
+                self.rt.adapted += 1;
+                self.rt.at_lower += u64::from(applied.iter().any(|s| *s <= lo));
+                self.rt.at_upper += u64::from(applied.iter().any(|s| *s >= hi));
+            }
         }
         if self.rt.log.enabled() {
             let row = NoiseRow {
@@ -615,7 +626,9 @@ impl Measurement<InsState> for Decorated {
 
     /// `{ inner: <the inner report>, robust: { method, k0, k1, downweighted_updates,
     /// rejected_components }, adaptive: { method, bounds, final_scale, mean_scale, min_scale,
-    /// max_scale, share_at_bound } }`.
+    /// max_scale, share_at_bound, updates_after_start_up, share_at_lower_bound,
+    /// share_at_upper_bound, … } }` (the last two: the share of the updates after the start-up
+    /// with a component at that bound).
     fn report(&self) -> Option<serde_json::Value> {
         let rt = &self.rt;
         let n = rt.updates.max(1) as f64;
@@ -649,6 +662,9 @@ impl Measurement<InsState> for Decorated {
                     "min_scale": finite(&rt.scale_min),
                     "max_scale": rt.scale_max,
                     "share_at_bound": rt.at_bound as f64 / n,
+                    "updates_after_start_up": rt.adapted,
+                    "share_at_lower_bound": rt.at_lower as f64 / rt.adapted.max(1) as f64,
+                    "share_at_upper_bound": rt.at_upper as f64 / rt.adapted.max(1) as f64,
                     "lock_inflations": rt.lock_inflations,
                     "censored_rejections": rt.censored,
                     "covariance_rescales": rt.rescales,
@@ -693,6 +709,10 @@ impl InsMeasurement for Decorated {
 
     fn gnss_lever_arm_m(&self) -> Option<[f64; 3]> {
         self.inner.gnss_lever_arm_m()
+    }
+
+    fn gnss_fix_std(&self) -> Option<crate::FixStd> {
+        self.inner.gnss_fix_std()
     }
 
     fn noise_log(&self) -> Option<NoiseLog> {
@@ -1292,6 +1312,30 @@ mod tests {
         assert!(at_bound > 0, "the test should reach a bound: {rows:?}");
         assert!((ad["share_at_bound"].as_f64().unwrap() - at_bound as f64 / 4.0).abs() < 1e-12);
         assert_eq!(ad["bounds"], serde_json::json!([0.5, 2.0]));
+        // The nominal start has no start-up: every update is the estimator's.
+        assert_eq!(ad["updates_after_start_up"].as_u64(), Some(4));
+        for (key, at) in [("share_at_lower_bound", 0.5), ("share_at_upper_bound", 2.0)] {
+            let n = rows.iter().filter(|r| r.scale.contains(&at)).count();
+            assert!((ad[key].as_f64().unwrap() - n as f64 / 4.0).abs() < 1e-12, "{key}: {n} of {rows:?}");
+        }
+        assert!(ad["share_at_upper_bound"].as_f64().unwrap() > 0.0, "{rows:?}");
+    }
+
+    /// The start-up's updates (applied at or near the upper bound on purpose) are not counted
+    /// as the estimator's time at a bound.
+    #[test]
+    fn the_start_up_is_not_counted_at_the_bound() {
+        let mut d = decorated(AdaptiveMethod::SageHusa, 3);
+        let c = d.scale();
+        assert_eq!(c, vec![DEFAULT_BOUNDS[1]; 3]);
+        let mut r = DMatrix::from_diagonal(&DVector::from_vec(c));
+        let s = &r * 1.01;
+        d.reweight(&DVector::from_element(3, 0.1), s.as_view(), &mut r);
+        d.finish(&UpdateOutcome { t_s: 1.0, nis: 1.0, dof: 3, accepted: true });
+        let rep = d.report().unwrap();
+        assert_eq!(rep["adaptive"]["share_at_bound"].as_f64(), Some(1.0), "{rep}");
+        assert_eq!(rep["adaptive"]["updates_after_start_up"].as_u64(), Some(0), "{rep}");
+        assert_eq!(rep["adaptive"]["share_at_upper_bound"].as_f64(), Some(0.0), "{rep}");
     }
 
     /// What a decorated plug-in does not decide itself comes from its inner plug-in: validation

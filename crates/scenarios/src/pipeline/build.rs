@@ -259,6 +259,7 @@ pub fn build(
     let time_base = measurements::TimeBase { start_s: t0, end_s: end.is_finite().then_some(end) };
     let mut attach_ctx = measurements::AttachContext::new(&data, l.base_dir(), time_base);
     let noise_logs = crate::adaptive_noise::logs_of(&plugins);
+    let fix_std = plugins.iter().find_map(|m| m.gnss_fix_std()).unwrap_or_default();
     for (k, mut m) in plugins.into_iter().enumerate() {
         m.attach_in(&mut attach_ctx).map_err(|e| l.invalid(&format!("measurements[{k}]"), e.to_string()))?;
         filter.add_measurement(m)?;
@@ -267,13 +268,9 @@ pub fn build(
 
     // The epoch observers: integrity, accuracy, outputs (into the staging folder), GNSS alone,
     // outages, progress.
-    let mut observers: EpochObservers = vec![Box::new(IntegrityObserver(IntegrityMonitor::new(
-        t0,
-        filter.stats_iter(),
-        &data.gnss,
-        o_pos,
-        layout.dim(),
-    )))];
+    let mut observers: EpochObservers = vec![Box::new(IntegrityObserver(
+        IntegrityMonitor::new(t0, filter.stats_iter(), &data.gnss, o_pos, layout.dim()).with_fix_std(fix_std),
+    ))];
     let has_reference = !reference.is_empty();
     // The evaluator keeps the reference (sorted, finite epochs) and shares it back: one copy.
     let evaluator = has_reference.then(|| Evaluator::new(std::mem::take(&mut reference)));

@@ -106,6 +106,7 @@ pub fn finish(
         smoothed: None,
         solution: found.solution,
     };
+    summary.warnings.extend(crate::adaptive_bounds::bound_warnings(&summary.plugin_reports));
     // The adaptive process noise: its report beside the plug-ins' and its samples for
     // adaptive_noise.csv (the observer is the run's own, not given back).
     let q_log = filter.observer::<AdaptiveQ>().map(|a| {
