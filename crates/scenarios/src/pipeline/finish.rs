@@ -106,7 +106,9 @@ pub fn finish(
         smoothed: None,
         solution: found.solution,
     };
-    summary.warnings.extend(crate::adaptive_bounds::bound_warnings(&summary.plugin_reports));
+    let reports = summary.plugin_reports.iter().map(|r| (r.measurement.as_str(), &r.report));
+    let bound_warnings = crate::adaptive_bounds::bound_warnings(reports);
+    summary.warnings.extend(bound_warnings);
     // The adaptive process noise: its report beside the plug-ins' and its samples for
     // adaptive_noise.csv (the observer is the run's own, not given back).
     let q_log = filter.observer::<AdaptiveQ>().map(|a| {
