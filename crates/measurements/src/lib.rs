@@ -219,6 +219,25 @@ pub fn validate_positive(key: &str, v: f64) -> Result<(), String> {
 mod tests {
     use super::*;
 
+    /// The σ of a fix: the file's × the scale, or the fixed σ; only the GNSS position
+    /// measurement answers (the integrity monitor takes the first plug-in that does).
+    #[test]
+    fn the_fix_std_is_the_gnss_position_measurements() {
+        let file = nalgebra::Vector3::new(0.5, 0.25, 2.0);
+        assert_eq!(FixStd::Scaled(4.0).apply(file), [2.0, 1.0, 8.0]);
+        assert_eq!(FixStd::default().apply(file), [0.5, 0.25, 2.0]);
+        assert_eq!(FixStd::Fixed([0.1, 0.2, 0.3]).apply(file), [0.1, 0.2, 0.3]);
+        let plugin = |yaml: &str| testing::plugin_from_yaml(yaml).unwrap();
+        assert_eq!(
+            plugin("gnss_position: { std_m: [0.1, 0.2, 0.3] }").gnss_fix_std(),
+            Some(FixStd::Fixed([0.1, 0.2, 0.3]))
+        );
+        assert_eq!(plugin("gnss_position: { std_scale: 2.0 }").gnss_fix_std(), Some(FixStd::Scaled(2.0)));
+        for r in registry::registered().into_iter().filter(|r| r.name != "gnss_position") {
+            assert_eq!(plugin(r.example_yaml).gnss_fix_std(), None, "{}", r.name);
+        }
+    }
+
     #[test]
     fn validators_accept_their_range_and_name_the_key() {
         assert!(validate_gate("g", None).is_ok());

@@ -1356,6 +1356,10 @@ mod tests {
         let d = Decorated::new(plugin(gnss), None, Some(adaptive));
         assert_eq!(d.validate(), Ok(()));
         assert_eq!(d.gnss_lever_arm_m(), Some([0.5, 0.0, -1.2]));
+        assert_eq!(d.gnss_fix_std(), Some(crate::FixStd::Scaled(1.0)));
+        let scaled = Decorated::new(plugin("gnss_position: { std_scale: 3.0 }"), None, Some(adaptive));
+        assert_eq!(scaled.gnss_fix_std(), Some(crate::FixStd::Scaled(3.0)));
+        assert_eq!(Decorated::new(plugin("zupt: {}"), None, Some(adaptive)).gnss_fix_std(), None);
         let names = |v: Vec<ExtraBlockSpec>| v.into_iter().map(|b| b.name).collect::<Vec<_>>();
         assert_eq!(names(d.extra_blocks()), names(plugin(gnss).extra_blocks()));
         assert!(!d.extra_blocks().is_empty());
