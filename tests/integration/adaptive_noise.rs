@@ -299,6 +299,36 @@ fn a_configured_std_that_misstates_the_noise_is_named() {
     }
 }
 
+/// The same for the adaptive Q, per block: the velocity random walk stated 30× too large in a
+/// scenario that bounds the velocity Q scale tightly, to [0.9, 1.1]; the run names the block
+/// and its lower bound. (This 290 s drive moves the Q scale slowly: with [0.5, 2] the scale
+/// reached 0.5 at 4 % of its samples, and a VRW stated 10× too small did not bring it to 1.1.)
+#[test]
+fn an_adaptive_q_held_at_a_bound_is_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let sim = drive(dir.path(), 1);
+    let plain = std::fs::read_to_string(&sim.scenario_path).unwrap();
+    let vrw =
+        plain.lines().find(|l| l.trim_start().starts_with("vrw_m_per_s_per_sqrt_h:")).unwrap().to_string();
+    let spec = "{ method: sage_husa, bounds: [0.9, 1.1], blocks: [velocity] }";
+    let (factor, bound) = (30.0, "lower bound 0.9");
+    let values: Vec<f64> = vrw
+        .split(['[', ']'])
+        .nth(1)
+        .unwrap()
+        .split(',')
+        .map(|v| v.trim().parse::<f64>().unwrap() * factor)
+        .collect();
+    let text = with_adaptive_q(&plain.replace(&vrw, &format!("  vrw_m_per_s_per_sqrt_h: {values:?}")), spec);
+    let loaded = scenarios::parse_scenario(&sim.scenario_path, &text).unwrap();
+    let s =
+        scenarios::run(&loaded, RunOptions { out_dir: None, progress: None, gnss_outages: None }).unwrap();
+    let w: Vec<&String> = s.warnings.iter().filter(|w| w.contains("Q scale sat at its")).collect();
+    eprintln!("VRW × {factor}: {w:?}");
+    let expected = format!("imu_model.adaptive_q: its velocity Q scale sat at its {bound}");
+    assert!(w.iter().any(|w| w.starts_with(&expected)), "VRW × {factor}: {w:?}");
+}
+
 /// `imu_model.adaptive_q` inserted into a simulated scenario's text.
 fn with_adaptive_q(text: &str, spec: &str) -> String {
     text.replacen("imu_model:\n", &format!("imu_model:\n  adaptive_q: {spec}\n"), 1)

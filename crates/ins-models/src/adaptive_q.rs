@@ -284,6 +284,9 @@ struct Adapted {
     min: f64,
     max: f64,
     sum: f64,
+    /// Samples that ended at the lower and at the upper bound.
+    at_lower: u64,
+    at_upper: u64,
 }
 
 /// The process-noise estimator (a [`FilterObserver`]; see the module documentation).
@@ -334,6 +337,8 @@ impl AdaptiveQ {
                     min: 1.0,
                     max: 1.0,
                     sum: 0.0,
+                    at_lower: 0,
+                    at_upper: 0,
                 })
             })
             .collect();
@@ -357,7 +362,8 @@ impl AdaptiveQ {
     }
 
     /// `{ method, bounds, samples, blocks: { <name>: { final_scale, mean_scale, min_scale,
-    /// max_scale } } }`.
+    /// max_scale, samples, share_at_lower_bound, share_at_upper_bound } } }` (the shares: of
+    /// the block's samples, those that ended at that bound).
     pub fn report(&self) -> serde_json::Value {
         let n = self.samples.max(1) as f64;
         let blocks: serde_json::Map<String, serde_json::Value> = self
@@ -371,6 +377,9 @@ impl AdaptiveQ {
                         "mean_scale": if self.samples == 0 { 1.0 } else { a.sum / n },
                         "min_scale": a.min,
                         "max_scale": a.max,
+                        "samples": a.count,
+                        "share_at_lower_bound": a.at_lower as f64 / a.count.max(1) as f64,
+                        "share_at_upper_bound": a.at_upper as f64 / a.count.max(1) as f64,
                     }),
                 )
             })
@@ -441,11 +450,14 @@ impl AdaptiveQ {
                 }
             };
             self.scale.set(self.adapted[i].block, new);
+            let [lo, hi] = self.spec.bounds();
             let a = &mut self.adapted[i];
             a.count = a.count.saturating_add(1);
             a.min = a.min.min(new);
             a.max = a.max.max(new);
             a.sum += new;
+            a.at_lower += u64::from(new <= lo);
+            a.at_upper += u64::from(new >= hi);
         }
         for a in &mut self.adapted {
             a.q_nom_acc = 0.0;
@@ -671,6 +683,36 @@ mod tests {
             q.sample(0.0);
         }
         assert_eq!(q.scale.get(QBlock::GyroBias), 1.0);
+    }
+
+    /// The report counts, per block, the samples that ended at each bound: Sage–Husa with
+    /// bounds [0.5, 2] driven up by large discrepancies, then down by negative ones.
+    #[test]
+    fn the_report_counts_the_samples_at_each_bound() {
+        let mut q = bias_only(r#"{"method": "sage_husa", "blocks": ["gyro_bias"], "bounds": [0.5, 2.0]}"#);
+        let mut push = |discrepancy: f64| {
+            q.adapted[0].q_nom_acc = 1.0;
+            q.adapted[0].discrepancy = discrepancy;
+            q.adapted[0].reduction = 0.5;
+            q.sample(0.0);
+            q.scale.get(QBlock::GyroBias)
+        };
+        let scales: Vec<f64> =
+            [100.0, 100.0, 100.0, -100.0, -100.0, -100.0, -100.0, 0.0].map(&mut push).to_vec();
+        let (lower, upper) =
+            (scales.iter().filter(|s| **s == 0.5).count(), scales.iter().filter(|s| **s == 2.0).count());
+        assert!(lower > 0 && upper > 0, "{scales:?}");
+        let r = q.report();
+        let b = &r["blocks"]["gyro_bias"];
+        assert_eq!(b["samples"].as_u64(), Some(8), "{r}");
+        assert!(
+            (b["share_at_lower_bound"].as_f64().unwrap() - lower as f64 / 8.0).abs() < 1e-12,
+            "{r} {scales:?}"
+        );
+        assert!(
+            (b["share_at_upper_bound"].as_f64().unwrap() - upper as f64 / 8.0).abs() < 1e-12,
+            "{r} {scales:?}"
+        );
     }
 
     /// IAE's prior fill with a prior scale other than 1 (the adaptive R's restart): the window

@@ -106,9 +106,6 @@ pub fn finish(
         smoothed: None,
         solution: found.solution,
     };
-    let reports = summary.plugin_reports.iter().map(|r| (r.measurement.as_str(), &r.report));
-    let bound_warnings = crate::adaptive_bounds::bound_warnings(reports);
-    summary.warnings.extend(bound_warnings);
     // The adaptive process noise: its report beside the plug-ins' and its samples for
     // adaptive_noise.csv (the observer is the run's own, not given back).
     let q_log = filter.observer::<AdaptiveQ>().map(|a| {
@@ -117,6 +114,10 @@ pub fn finish(
             .push(PluginReport { measurement: crate::adaptive_noise::Q_NAME.into(), report: a.report() });
         (a.blocks(), a.history().to_vec())
     });
+    // An adapted R or Q held at a bound (after the adaptive Q's report is in).
+    let reports = summary.plugin_reports.iter().map(|r| (r.measurement.as_str(), &r.report));
+    let bound_warnings = crate::adaptive_bounds::bound_warnings(reports);
+    summary.warnings.extend(bound_warnings);
     let filter_observers: RunObservers = filter
         .take_observers()
         .into_iter()
