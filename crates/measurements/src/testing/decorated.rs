@@ -17,44 +17,33 @@
 //! [`Measurement::innovation`], [`Measurement::finish`]), so that the later epochs are checked
 //! at an adapted scale away from its start, not only at the start-up.
 
-use super::{check_at_case_with, plugin_from_yaml, CHECKS_PER_STATE, WALK_S};
-use crate::decorators::{AdaptiveSpec, Decorated, RobustSpec};
+use super::{attach_synthetic, check_at_case_with, plugin_from_yaml, CHECKS_PER_STATE, WALK_S};
+use crate::decorators::Decorated;
 use crate::{InsMeasurement, SensorData};
 use estimator_core::testing::check_measurement_jacobian;
 use estimator_core::{Innovation, Linearization, Measurement, UpdateOutcome};
 use ins_models::rng::Rng;
 use nalgebra::DMatrix;
-use serde::Deserialize;
 
-/// The decorations [`check_decorated_plugin_yaml`] applies, one at a time: each robust
-/// method, each adaptive method, and IGG-III with each adaptive method.
+/// The decorations [`check_decorated_plugin_yaml`] applies, one at a time (the `robust:` and
+/// `adaptive:` keys of an entry): each robust method, each adaptive method, and IGG-III or
+/// Huber with an adaptive method.
 pub const DECORATIONS: &[&str] = &[
-    "{ robust: { method: huber } }",
-    "{ robust: { method: igg3, k0: 2.0, k1: 6.0 } }",
-    "{ adaptive: { method: sage_husa, forgetting: 0.98, bounds: [0.01, 100] } }",
-    "{ adaptive: { method: iae, window: 8 } }",
-    "{ adaptive: { method: vb, forgetting: 0.95 } }",
-    "{ robust: { method: igg3 }, adaptive: { method: sage_husa } }",
-    "{ robust: { method: igg3 }, adaptive: { method: iae, window: 8 } }",
-    "{ robust: { method: huber }, adaptive: { method: vb } }",
+    "robust: { method: huber }",
+    "robust: { method: igg3, k0: 2.0, k1: 6.0 }",
+    "adaptive: { method: sage_husa, forgetting: 0.98, bounds: [0.01, 100] }",
+    "adaptive: { method: iae, window: 8 }",
+    "adaptive: { method: vb, forgetting: 0.95 }",
+    "robust: { method: igg3 }, adaptive: { method: sage_husa }",
+    "robust: { method: igg3 }, adaptive: { method: iae, window: 8 }",
+    "robust: { method: huber }, adaptive: { method: vb }",
 ];
 
-/// One decoration: the `robust:` and `adaptive:` keys of a measurement entry.
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct Decoration {
-    #[serde(default)]
-    robust: Option<RobustSpec>,
-    #[serde(default)]
-    adaptive: Option<AdaptiveSpec>,
-}
-
-/// `entry` (one `measurements:` entry, `name: { … }`) wrapped in `decoration` (a YAML map with
-/// `robust:` and/or `adaptive:`), validated.
+/// `entry` (one `measurements:` entry, `name: { … }`) wrapped in `decoration` (its `robust:`
+/// and/or `adaptive:` keys), read as the `decorated:` form of a scenario reads it, validated.
 pub fn decorate(entry: &str, decoration: &str) -> Result<Decorated, String> {
-    let d: Decoration =
-        yaml_serde::from_str(decoration).map_err(|e| format!("decoration {decoration:?}: {e}"))?;
-    let m = Decorated::new(plugin_from_yaml(entry)?, d.robust, d.adaptive);
+    let yaml = format!("{{ inner: {{ {entry} }}, {decoration} }}");
+    let m: Decorated = yaml_serde::from_str(&yaml).map_err(|e| format!("decoration {yaml:?}: {e}"))?;
     m.validate().map_err(|e| format!("{entry:?} with {decoration}: {e}"))?;
     Ok(m)
 }
@@ -104,8 +93,7 @@ pub fn check_decorated_at_case(
 ) -> Result<u32, String> {
     let (mut plain, layout, mut x, check) = check_at_case_with(plain, case, data)?;
     let name = plain.name().to_string();
-    let mut ctx = crate::AttachContext::new(data, ".", crate::TimeBase { start_s: 0.0, end_s: Some(WALK_S) });
-    decorated.attach_in(&mut ctx).map_err(|e| format!("'{name}' decorated: attach failed: {e}"))?;
+    attach_synthetic(&mut decorated, data).map_err(|e| format!("{e} (decorated)"))?;
     decorated.bind(&layout).map_err(|e| format!("'{name}' decorated: bind failed: {e}"))?;
     let dim = plain.dim();
     let k: usize = plain.blocks().iter().map(|b| layout.block(*b).dim).sum();
@@ -185,7 +173,7 @@ mod tests {
     /// interval).
     #[test]
     fn a_decorated_plugin_that_is_not_the_plain_one_is_named() {
-        let robust = "{ robust: { method: huber } }";
+        let robust = "robust: { method: huber }";
         let e = first_error(
             "gnss_position: { std_scale: 1.0 }",
             "gnss_position: { std_scale: 1.000001 }",

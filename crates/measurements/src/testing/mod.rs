@@ -89,17 +89,21 @@ fn check_at_case_with(
     case: &SyntheticCase,
     data: &SensorData,
 ) -> Result<Prepared, String> {
-    let name = m.name().to_string();
-    let mut ctx = crate::AttachContext::new(data, ".", crate::TimeBase { start_s: 0.0, end_s: Some(WALK_S) });
-    m.attach_in(&mut ctx).map_err(|e| format!("'{name}': attach failed: {e}"))?;
+    attach_synthetic(m.as_mut(), data)?;
     let (layout, x) = case.state(m.as_ref())?;
-    m.bind(&layout).map_err(|e| format!("'{name}': bind failed: {e}"))?;
+    m.bind(&layout).map_err(|e| format!("'{}': bind failed: {e}", m.name()))?;
     // Example configurations (a zero lever arm or mount) and random states (zero rates) can
     // make some declared blocks' H legitimately zero here; `tests/jacobians.rs` checks the
     // built-ins strictly, at nonzero lever arms.
     let mut check = ins_jacobian_check();
     check.zero_blocks_allowed = layout.names().iter().map(|n| n.to_string()).collect();
     Ok((m, layout, x, check))
+}
+
+/// Attaches `m` to `data` over the walk's [`WALK_S`] from t = 0.
+fn attach_synthetic(m: &mut dyn InsMeasurement, data: &SensorData) -> Result<(), String> {
+    let mut ctx = crate::AttachContext::new(data, ".", crate::TimeBase { start_s: 0.0, end_s: Some(WALK_S) });
+    m.attach_in(&mut ctx).map_err(|e| format!("'{}': attach failed: {e}", m.name()))
 }
 
 /// The synthetic data of the plug-in registered as `name` ([`synthetic_sensor_data`] when it
